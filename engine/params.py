@@ -1,0 +1,277 @@
+"""Every tunable value of every stage, grouped per stage, with a default, a unit and a meaning.
+
+Use `Params()` for the defaults, `Params.from_toml(path)` / `params.to_toml(path)` for files,
+`params.slabs.z_bin_m` to read a value. Unknown keys and out-of-range values raise
+`ParamsError` naming the key. Each group is a dataclass whose fields carry their unit,
+one-line description and limits in `field(metadata=...)`; the GUI's Parameters dock is built
+from that metadata.
+
+To add a param: add one `_p(...)` line to its stage's group below. Nothing else needs to change.
+"""
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class ParamsError(ValueError):
+    """A params file or value is wrong; the message names the key."""
+
+
+def _p(default: Any, unit: str, doc: str, lo: float | None = None, hi: float | None = None,
+       choices: tuple | None = None):
+    return field(default=default, metadata={"unit": unit, "doc": doc, "min": lo, "max": hi,
+                                            "choices": choices})
+
+
+@dataclass
+class IoParams:
+    chunk_points: int = _p(2_000_000, "points", "Points per chunk when streaming a file", 10_000, 100_000_000)
+    max_in_memory_points: int = _p(60_000_000, "points",
+                                   "Clouds with more points than this are streamed from disk instead of loaded",
+                                   1, 10_000_000_000)
+    text_unit_scale: float = _p(1.0, "m/unit", "Scale applied to text clouds' coordinates (0.001 for mm files)",
+                                1e-6, 1e6)
+
+
+@dataclass
+class PreprocessParams:
+    crop_enabled: bool = _p(False, "", "Keep only points inside the crop box below")
+    crop_min_x: float = _p(-1e9, "m", "Crop box minimum x (local frame)")
+    crop_min_y: float = _p(-1e9, "m", "Crop box minimum y (local frame)")
+    crop_min_z: float = _p(-1e9, "m", "Crop box minimum z (local frame)")
+    crop_max_x: float = _p(1e9, "m", "Crop box maximum x (local frame)")
+    crop_max_y: float = _p(1e9, "m", "Crop box maximum y (local frame)")
+    crop_max_z: float = _p(1e9, "m", "Crop box maximum z (local frame)")
+    voxel_m: float = _p(0.0, "m", "Voxel size for thinning (one point kept per voxel); 0 keeps every point", 0, 1)
+    outlier_removal: bool = _p(True, "", "Drop isolated points (few neighbours in their voxel neighbourhood)")
+    outlier_voxel_m: float = _p(0.1, "m", "Voxel size used to count neighbours for outlier removal", 0.01, 1)
+    outlier_min_neighbours: int = _p(3, "points",
+                                     "A point is kept if its 3x3x3 voxel neighbourhood holds at least this many points",
+                                     1, 1000)
+    level_frame: bool = _p(True, "", "Level a tilted scan so that the floor is horizontal (from the floor normal)")
+    direction_bin_deg: float = _p(0.5, "deg", "Angle bin of the dominant-direction histogram", 0.05, 5)
+
+
+@dataclass
+class SlabParams:
+    z_bin_m: float = _p(0.01, "m", "Bin size of the z histogram", 0.001, 0.2)
+    min_surface_fraction: float = _p(0.25, "ratio",
+                                     "A horizontal surface's peak must reach this fraction of the largest peak",
+                                     0.0, 1.0)
+    min_surface_area_m2: float = _p(4.0, "m2", "Smallest horizontal surface counted as floor or ceiling", 0.1, 1e6)
+    plan_cell_m: float = _p(0.1, "m", "Cell size of the occupancy raster used for surface areas and outlines",
+                            0.01, 1.0)
+    min_thickness_m: float = _p(0.08, "m", "Thinnest slab (ceiling below to floor above)", 0.01, 2.0)
+    max_thickness_m: float = _p(0.8, "m", "Thickest slab (ceiling below to floor above)", 0.05, 3.0)
+    default_thickness_m: float = _p(0.25, "m", "Thickness of a slab whose underside is not seen (flagged as assumed)",
+                                    0.02, 2.0)
+    outline_simplify_m: float = _p(0.10, "m", "Douglas-Peucker tolerance of slab outlines", 0.0, 2.0)
+
+
+@dataclass
+class StoreyParams:
+    min_height_m: float = _p(2.0, "m", "Lowest storey height (floor top to ceiling)", 1.0, 20)
+    max_height_m: float = _p(8.0, "m", "Highest storey height", 1.5, 50)
+    wall_band_bottom_m: float = _p(1.2, "m", "Bottom of the wall band above the floor (above most furniture)",
+                                   0.0, 10)
+    wall_band_below_ceiling_m: float = _p(0.3, "m", "Top of the wall band below the ceiling (clear of the ceiling)",
+                                          0.0, 10)
+
+
+@dataclass
+class PlanParams:
+    cell_m: float = _p(0.02, "m", "Pixel size of the plan density raster", 0.005, 0.5)
+    density_threshold: float = _p(0.5, "ratio",
+                                  "Mask threshold as a fraction of a full-height wall's expected cell count",
+                                  0.0, 10.0)
+    close_px: int = _p(2, "px", "Morphological closing radius applied to the plan mask", 0, 50)
+
+
+@dataclass
+class WallParams:
+    min_length_m: float = _p(0.4, "m", "Shortest wall kept", 0.05, 100)
+    min_face_length_m: float = _p(0.3, "m", "Shortest straight face segment kept", 0.05, 100)
+    simplify_m: float = _p(0.03, "m", "Douglas-Peucker tolerance of face contours", 0.001, 1)
+    angle_tolerance_deg: float = _p(3.0, "deg", "Faces within this angle are parallel / collinear", 0.1, 20)
+    merge_gap_m: float = _p(1.6, "m", "Collinear pieces closer than this (a door, clutter) become one wall", 0, 10)
+    min_thickness_m: float = _p(0.06, "m", "Thinnest wall when pairing faces", 0.01, 2)
+    max_thickness_m: float = _p(0.6, "m", "Thickest wall when pairing faces", 0.05, 3)
+    default_exterior_thickness_m: float = _p(0.30, "m",
+                                             "Thickness of an exterior wall seen from one side only (assumed)",
+                                             0.02, 2)
+    default_interior_thickness_m: float = _p(0.12, "m",
+                                             "Thickness of an interior wall seen from one side only (assumed)",
+                                             0.02, 2)
+    min_height_fraction: float = _p(0.6, "ratio",
+                                    "A wall must be seen over this fraction of the wall band's height; "
+                                    "furniture is lower", 0, 1)
+    join_tolerance_m: float = _p(0.5, "m", "Wall ends closer than this to another wall are joined to it", 0, 5)
+
+
+@dataclass
+class ElevationParams:
+    cell_m: float = _p(0.02, "m", "Pixel size of the wall elevation rasters (u along the wall, z up)", 0.005, 0.5)
+    face_margin_m: float = _p(0.08, "m", "Points up to this far outside a wall face count for that face", 0.0, 1)
+
+
+@dataclass
+class OpeningParams:
+    empty_fraction: float = _p(0.15, "ratio",
+                               "A column is empty when its density is below this fraction of the wall's median",
+                               0, 1)
+    min_width_m: float = _p(0.4, "m", "Narrowest opening", 0.05, 10)
+    max_width_m: float = _p(4.0, "m", "Widest opening", 0.1, 20)
+    min_height_m: float = _p(0.3, "m", "Lowest opening", 0.05, 10)
+    door_max_sill_m: float = _p(0.1, "m", "An opening whose bottom is at most this high is a door", 0, 2)
+    door_min_height_m: float = _p(1.8, "m", "A door is at least this tall", 0.5, 5)
+    min_edge_distance_m: float = _p(0.05, "m", "Openings closer than this to the wall's ends are rejected", 0, 2)
+
+
+@dataclass
+class SpaceParams:
+    enabled: bool = _p(True, "", "Detect rooms (IfcSpace)")
+    min_area_m2: float = _p(1.0, "m2", "Smallest room kept", 0.01, 1e5)
+
+
+@dataclass
+class ProjectParams:
+    """What the IFC says about the project; edited in the GUI's Project properties."""
+
+    project_name: str = _p("cloud2ifc project", "", "IfcProject Name")
+    long_name: str = _p("", "", "IfcProject LongName")
+    description: str = _p("", "", "IfcProject Description")
+    phase: str = _p("As-built survey", "", "IfcProject Phase")
+    building_name: str = _p("Building", "", "IfcBuilding Name")
+    building_type: str = _p("", "", "IfcBuilding ObjectType (e.g. Office)")
+    author_given_name: str = _p("", "", "Author's given name (IfcPerson)")
+    author_family_name: str = _p("", "", "Author's family name (IfcPerson)")
+    organisation: str = _p("", "", "Author's organisation (IfcOrganization)")
+    site_latitude_deg: float = _p(0.0, "deg", "IfcSite RefLatitude", -90, 90)
+    site_longitude_deg: float = _p(0.0, "deg", "IfcSite RefLongitude", -180, 180)
+    site_elevation_m: float = _p(0.0, "m", "IfcSite RefElevation")
+    crs_name: str = _p("", "", "Projected CRS of the survey coordinates (e.g. EPSG:25832); empty for none")
+
+
+GROUPS: dict[str, type] = {
+    "io": IoParams,
+    "preprocess": PreprocessParams,
+    "slabs": SlabParams,
+    "storeys": StoreyParams,
+    "plan": PlanParams,
+    "walls": WallParams,
+    "elevation": ElevationParams,
+    "openings": OpeningParams,
+    "spaces": SpaceParams,
+    "project": ProjectParams,
+}
+
+
+@dataclass
+class Params:
+    io: IoParams = field(default_factory=IoParams)
+    preprocess: PreprocessParams = field(default_factory=PreprocessParams)
+    slabs: SlabParams = field(default_factory=SlabParams)
+    storeys: StoreyParams = field(default_factory=StoreyParams)
+    plan: PlanParams = field(default_factory=PlanParams)
+    walls: WallParams = field(default_factory=WallParams)
+    elevation: ElevationParams = field(default_factory=ElevationParams)
+    openings: OpeningParams = field(default_factory=OpeningParams)
+    spaces: SpaceParams = field(default_factory=SpaceParams)
+    project: ProjectParams = field(default_factory=ProjectParams)
+
+    # -- dict / TOML ----------------------------------------------------------------------
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "params") -> "Params":
+        """Build params from a nested dict; missing keys keep their defaults."""
+        params = cls()
+        for group_name, values in data.items():
+            if group_name not in GROUPS:
+                raise ParamsError(f"{source}: unknown params group [{group_name}] "
+                                  f"(known: {', '.join(GROUPS)})")
+            if not isinstance(values, dict):
+                raise ParamsError(f"{source}: [{group_name}] must be a table of values")
+            group = getattr(params, group_name)
+            for key, value in values.items():
+                set_value(group, group_name, key, value, source)
+        return params
+
+    @classmethod
+    def from_toml(cls, path: str) -> "Params":
+        try:
+            with open(path, "rb") as f:
+                data = tomllib.load(f)
+        except FileNotFoundError:
+            raise ParamsError(f"{path}: params file not found") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ParamsError(f"{path}: not a valid TOML file ({exc})") from None
+        return cls.from_dict(data, source=path)
+
+    def to_toml(self, path: str | None = None) -> str:
+        """The params as TOML text, with each value's unit and meaning as a comment; written to
+        `path` (atomically) when given."""
+        lines = ["# cloud2ifc parameters. Units and meanings in the comments.", ""]
+        for group_name in GROUPS:
+            lines.append(f"[{group_name}]")
+            group = getattr(self, group_name)
+            for f in dataclasses.fields(group):
+                unit = f.metadata["unit"]
+                lines.append(f"# {f.metadata['doc']}" + (f" [{unit}]" if unit else ""))
+                lines.append(f"{f.name} = {_toml_value(getattr(group, f.name))}")
+            lines.append("")
+        text = "\n".join(lines)
+        if path is not None:
+            from engine.model import write_atomically
+            write_atomically(path, text)
+        return text
+
+    def copy(self) -> "Params":
+        return Params.from_dict(self.to_dict())
+
+
+def describe(group_name: str) -> list[dict[str, Any]]:
+    """Each field of a group as a dict: name, default, type, unit, doc, min, max (for the GUI)."""
+    out = []
+    for f in dataclasses.fields(GROUPS[group_name]):
+        out.append({"name": f.name, "default": f.default, "type": type(f.default), **f.metadata})
+    return out
+
+
+def set_value(group: Any, group_name: str, key: str, value: Any, source: str = "params") -> None:
+    """Set one value after checking its key, type and range; raises ParamsError naming the key."""
+    fields = {f.name: f for f in dataclasses.fields(group)}
+    if key not in fields:
+        raise ParamsError(f"{source}: unknown key {group_name}.{key}")
+    f = fields[key]
+    kind = type(f.default)
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ParamsError(f"{source}: {group_name}.{key} must be true or false, got {value!r}")
+    elif kind in (int, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParamsError(f"{source}: {group_name}.{key} must be a number, got {value!r}")
+        if kind is int and float(value) != int(value):
+            raise ParamsError(f"{source}: {group_name}.{key} must be a whole number, got {value!r}")
+        value = kind(value)
+        lo, hi = f.metadata["min"], f.metadata["max"]
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise ParamsError(f"{source}: {group_name}.{key} = {value} is out of range [{lo}, {hi}]")
+    elif kind is str and not isinstance(value, str):
+        raise ParamsError(f"{source}: {group_name}.{key} must be text, got {value!r}")
+    choices = f.metadata["choices"]
+    if choices and value not in choices:
+        raise ParamsError(f"{source}: {group_name}.{key} must be one of {choices}, got {value!r}")
+    setattr(group, key, value)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(value)
