@@ -1,0 +1,44 @@
+"""Deterministic GlobalIds: the same element id always gets the same GlobalId, so re-exporting a
+building after an edit keeps the GlobalIds of every unchanged element (and of its relationships)."""
+from __future__ import annotations
+
+import uuid
+
+import ifcopenshell
+import ifcopenshell.guid
+
+#: Namespace of every cloud2ifc GlobalId (uuid5 of this namespace and an element key).
+GUID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "https://cloud2ifc/ifc/globalid")
+
+
+def guid_for(key: str) -> str:
+    """The 22-character IFC GlobalId of `key` (for example "IfcWall:w-12")."""
+    return ifcopenshell.guid.compress(uuid.uuid5(GUID_NAMESPACE, key).hex)
+
+
+def stabilise_relationship_guids(model: ifcopenshell.file) -> None:
+    """Give every IfcRelationship a GlobalId derived from its class and the GlobalIds of the objects
+    it relates (helpers in ifcopenshell.api create them with random ones). Elements must already
+    carry their final GlobalIds. Returns nothing; edits `model` in place."""
+    used: set[str] = set()
+    for root in model.by_type("IfcRoot"):
+        if not root.is_a("IfcRelationship"):
+            used.add(root.GlobalId)
+    for rel in sorted(model.by_type("IfcRelationship"), key=lambda r: r.id()):
+        parts = [rel.is_a()]
+        for name in rel.wrapped_data.get_attribute_names()[4:]:  # skip GlobalId, OwnerHistory, Name, Description
+            parts.append(name + "=" + _reference_key(getattr(rel, name)))
+        key = "|".join(parts)
+        guid, n = guid_for(key), 1
+        while guid in used:  # identical relationships twice: still deterministic (creation order)
+            guid, n = guid_for(f"{key}#{n}"), n + 1
+        used.add(guid)
+        rel.GlobalId = guid
+
+
+def _reference_key(value) -> str:
+    if isinstance(value, ifcopenshell.entity_instance):
+        return value.GlobalId if hasattr(value, "GlobalId") else value.is_a()
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(sorted(_reference_key(v) for v in value)) + "]"
+    return str(value)

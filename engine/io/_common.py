@@ -1,0 +1,63 @@
+"""Shared pieces of the readers: the raw chunk every format yields, colour scaling, safe file access."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from engine.errors import InputError
+
+
+@dataclass
+class RawChunk:
+    """What a format reader yields before the origin is subtracted.
+
+    xyz: (N, 3) float64 world coordinates in the file's unit; rgb: (N, 3) uint8 or None;
+    intensity: (N,) float32 or None; scan: scan number inside the file (E57 station) for every
+    point of the chunk; warnings: notes about this chunk (skipped invalid points, ignored columns).
+    """
+
+    xyz: np.ndarray
+    rgb: np.ndarray | None = None
+    intensity: np.ndarray | None = None
+    scan: int = 0
+    warnings: list[str] = field(default_factory=list)
+
+
+def file_size(path) -> int:
+    """Size in bytes of an existing, readable, non-empty regular file, else InputError."""
+    if not os.path.exists(path):
+        raise InputError(path, "file not found")
+    if os.path.isdir(path):
+        raise InputError(path, "is a folder, not a point cloud file")
+    size = os.path.getsize(path)
+    if size == 0:
+        raise InputError(path, "file is empty (0 bytes)")
+    return size
+
+
+def colours_to_uint8(channels: np.ndarray, full_scale: float) -> np.ndarray:
+    """(N, 3) colour values with `full_scale` as the brightest value -> (N, 3) uint8 (0-255)."""
+    if full_scale == 255:
+        return np.clip(channels, 0, 255).astype(np.uint8)
+    scaled = np.asarray(channels, dtype=np.float64) * (255.0 / full_scale)
+    return np.clip(np.rint(scaled), 0, 255).astype(np.uint8)
+
+
+def colour_full_scale(sample: np.ndarray) -> float:
+    """Brightest possible value of a colour sample: 1 (floats 0-1), 255 (8 bit) or 65535 (16 bit).
+
+    Integral values up to 255 are taken as 8 bit; integral values above 255 as 16 bit; values
+    within [0, 1] that are not all 0/1 as normalised floats. Returns 0 when the sample cannot be
+    a colour (negative, above 65535 or fractional above 1).
+    """
+    if sample.size == 0:
+        return 255.0
+    lo, hi = float(np.min(sample)), float(np.max(sample))
+    if lo < 0 or hi > 65535:
+        return 0.0
+    integral = bool(np.all(np.mod(sample, 1) == 0))
+    if integral:
+        return 255.0 if hi <= 255 else 65535.0
+    return 1.0 if hi <= 1.0 else 0.0

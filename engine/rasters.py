@@ -1,0 +1,83 @@
+"""Rasters that stages compute and the GUI shows (plan density per storey, elevation per wall).
+
+Convention for every raster: `image[row, col]` with row = index along the second axis (y in a plan,
+z in an elevation) increasing upwards, col = index along the first axis (x, or u along a wall).
+Cell (row, col) covers [x0 + col*cell_m, x0 + (col+1)*cell_m) x [y0 + row*cell_m, ...).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Grid:
+    """A regular 2D grid: lower-left corner (x0, y0) in metres, cell size in metres, shape (rows, cols)."""
+
+    x0: float
+    y0: float
+    cell_m: float
+    rows: int
+    cols: int
+
+    @classmethod
+    def covering(cls, xmin: float, ymin: float, xmax: float, ymax: float, cell_m: float,
+                 margin_cells: int = 2) -> "Grid":
+        """The grid of `cell_m` cells that covers the box with `margin_cells` cells to spare."""
+        x0 = np.floor(xmin / cell_m) * cell_m - margin_cells * cell_m
+        y0 = np.floor(ymin / cell_m) * cell_m - margin_cells * cell_m
+        cols = int(np.ceil((xmax - x0) / cell_m)) + margin_cells
+        rows = int(np.ceil((ymax - y0) / cell_m)) + margin_cells
+        return cls(float(x0), float(y0), float(cell_m), max(rows, 1), max(cols, 1))
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) in metres."""
+        return (self.x0, self.y0, self.x0 + self.cols * self.cell_m, self.y0 + self.rows * self.cell_m)
+
+    def cell_index(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(flat cell index, inside mask) of coordinates; flat = row * cols + col."""
+        col = np.floor((x - self.x0) / self.cell_m).astype(np.int64)
+        row = np.floor((y - self.y0) / self.cell_m).astype(np.int64)
+        inside = (col >= 0) & (col < self.cols) & (row >= 0) & (row < self.rows)
+        return row * self.cols + col, inside
+
+    def count(self, x: np.ndarray, y: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Point counts per cell as (rows, cols) int64, added to `out` when given (chunks add up)."""
+        flat, inside = self.cell_index(x, y)
+        counts = np.bincount(flat[inside], minlength=self.rows * self.cols).reshape(self.rows, self.cols)
+        if out is None:
+            return counts
+        out += counts
+        return out
+
+    def centres(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World coordinates of cell centres."""
+        return self.x0 + (cols + 0.5) * self.cell_m, self.y0 + (rows + 0.5) * self.cell_m
+
+
+@dataclass
+class PlanRaster:
+    """A storey's plan: point density of its wall band and the binary wall mask (both (rows, cols))."""
+
+    storey_id: str
+    grid: Grid
+    density: np.ndarray
+    mask: np.ndarray
+    threshold: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class ElevationRaster:
+    """A wall seen face-on: u along the axis from its start (grid x), z up from the storey elevation
+    (grid y). `faces` holds density images for "left" (the side of Wall.normal), "right" and "inside"
+    (the space within the wall's thickness); profiles are densities summed over rows / columns."""
+
+    wall_id: str
+    grid: Grid
+    faces: dict[str, np.ndarray]
+    u_profile: np.ndarray
+    z_profile: np.ndarray
+    extra: dict = field(default_factory=dict)
