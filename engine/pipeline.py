@@ -180,9 +180,10 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
     counts = [count_points(p) for p in state.sources]
     total = sum(c for c in counts if c is not None)
     if all(c is not None for c in counts) and total > params.io.max_in_memory_points:
+        # Too large for memory: later stages stream the files; the first chunk fixes the origin.
+        from engine.io import iter_chunks
         state.streamed = True
-        first_chunk = next(iter_first_chunk(state.sources[0]))
-        state.origin = first_chunk.origin.copy()
+        state.origin = next(iter(iter_chunks(state.sources[0], 10_000))).origin.copy()
     else:
         ctx.report(0.1)
         cloud = read_cloud(state.sources if len(state.sources) > 1 else state.sources[0],
@@ -191,11 +192,6 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
         state.origin = cloud.origin.copy()
         state.building.warnings.extend(cloud.warnings)
     state.building.origin = [float(v) for v in state.origin]
-
-
-def iter_first_chunk(path: str):
-    from engine.io import iter_chunks
-    return iter_chunks(path, 10_000)
 
 
 # --- segmentation stages: preprocess, slabs, storeys, plan, walls (owned by the walls work) ---
