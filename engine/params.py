@@ -32,6 +32,8 @@ class IoParams:
     max_in_memory_points: int = _p(60_000_000, "points",
                                    "Clouds with more points than this are streamed from disk instead of loaded",
                                    1, 10_000_000_000)
+    stream_voxel_m: float = _p(0.01, "m", "Voxel size of the one-point-per-voxel thinning applied while streaming "
+                               "a cloud too large for memory", 0.002, 0.2)
     text_unit_scale: float = _p(1.0, "m/unit", "Scale applied to text clouds' coordinates (0.001 for mm files)",
                                 1e-6, 1e6)
 
@@ -115,6 +117,9 @@ class WallParams:
 class ElevationParams:
     cell_m: float = _p(0.02, "m", "Pixel size of the wall elevation rasters (u along the wall, z up)", 0.005, 0.5)
     face_margin_m: float = _p(0.08, "m", "Points up to this far outside a wall face count for that face", 0.0, 1)
+    inside_margin_m: float = _p(0.02, "m", "Points closer than this to a face (inside the wall) count for the face, not the inside", 0.0, 0.5)
+    front_depth_m: float = _p(0.8, "m", "Depth of the space in front of each face kept to see occluders (furniture) and points beyond openings", 0.0, 5)
+    label_cell_m: float = _p(0.05, "m", "Pixel size of the plan label raster that assigns points to walls", 0.005, 0.5)
 
 
 @dataclass

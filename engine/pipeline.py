@@ -180,17 +180,22 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
     counts = [count_points(p) for p in state.sources]
     total = sum(c for c in counts if c is not None)
     if all(c is not None for c in counts) and total > params.io.max_in_memory_points:
-        # Too large for memory: later stages stream the files; the first chunk fixes the origin.
+        # Too large for memory: read once, chunk by chunk, keeping one point per voxel.
         from engine.io import iter_chunks
-        state.streamed = True
-        state.origin = next(iter(iter_chunks(state.sources[0], 10_000))).origin.copy()
+        from engine.stream import stream_thinned
+
+        def all_chunks():
+            for path in state.sources:
+                yield from iter_chunks(path, params.io.chunk_points)
+        cloud = stream_thinned(all_chunks(), params.io.stream_voxel_m,
+                               on_chunk=lambda read: ctx.report(read / max(total, 1)))
     else:
         ctx.report(0.1)
         cloud = read_cloud(state.sources if len(state.sources) > 1 else state.sources[0],
                            unit_scale=params.io.text_unit_scale)
-        state.cloud = cloud
-        state.origin = cloud.origin.copy()
-        state.building.warnings.extend(cloud.warnings)
+    state.cloud = cloud
+    state.origin = cloud.origin.copy()
+    state.building.warnings.extend(cloud.warnings)
     state.building.origin = [float(v) for v in state.origin]
 
 

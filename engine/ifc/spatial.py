@@ -1,0 +1,130 @@
+"""The file skeleton: header, units, contexts, owner history and the spatial structure
+IfcProject > IfcSite > IfcBuilding > IfcBuildingStorey."""
+from __future__ import annotations
+
+import datetime
+import math
+
+import ifcopenshell
+import ifcopenshell.api.aggregate
+import ifcopenshell.api.context
+import ifcopenshell.api.project
+import ifcopenshell.api.unit
+
+from engine import __version__
+from engine.ifc.guids import guid_for
+from engine.ifc.properties import add_detection_properties, add_quantity_set
+from engine.model import Building, Storey
+from engine.params import ProjectParams
+
+APPLICATION_NAME = "cloud2ifc"
+VIEW_DEFINITION = "ViewDefinition [DesignTransferView]"
+
+
+def create_model(file_name: str, project: ProjectParams, timestamp_s: int):
+    """A new IFC4 file with header, SI units (metre, m2, m3, radian) and the Model context with
+    its Body and Axis subcontexts. Returns (model, body_context, axis_context, model_context)."""
+    model = ifcopenshell.api.project.create_file(version="IFC4")
+    stamp = datetime.datetime.fromtimestamp(timestamp_s, datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S")
+    header = model.header
+    header.file_description.description = (VIEW_DEFINITION,)
+    header.file_name.name = file_name
+    header.file_name.time_stamp = stamp
+    header.file_name.author = (_author_text(project),)
+    header.file_name.organization = (project.organisation or "",)
+    header.file_name.preprocessor_version = f"IfcOpenShell {ifcopenshell.version}"
+    header.file_name.originating_system = f"{APPLICATION_NAME} {__version__}"
+    header.file_name.authorization = _author_text(project)
+
+    model_context = ifcopenshell.api.context.add_context(model, context_type="Model")
+    body = ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Body",
+                                                target_view="MODEL_VIEW", parent=model_context)
+    axis = ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Axis",
+                                                target_view="GRAPH_VIEW", parent=model_context)
+    return model, body, axis, model_context
+
+
+def create_owner_history(model: ifcopenshell.file, project: ProjectParams, timestamp_s: int):
+    """One IfcOwnerHistory naming the author, their organisation and cloud2ifc with its version."""
+    person = model.create_entity("IfcPerson", GivenName=project.author_given_name or None,
+                                 FamilyName=project.author_family_name or None,
+                                 Identification=None if (project.author_given_name or project.author_family_name)
+                                 else "unknown author")
+    organisation = model.create_entity("IfcOrganization", Name=project.organisation or "unknown organisation")
+    developer = model.create_entity("IfcOrganization", Name="cloud2ifc developers")
+    application = model.create_entity("IfcApplication", ApplicationDeveloper=developer, Version=__version__,
+                                      ApplicationFullName="cloud2ifc Scan-to-BIM",
+                                      ApplicationIdentifier=APPLICATION_NAME)
+    user = model.create_entity("IfcPersonAndOrganization", ThePerson=person, TheOrganization=organisation)
+    return model.create_entity("IfcOwnerHistory", OwningUser=user, OwningApplication=application,
+                               ChangeAction="ADDED", CreationDate=int(timestamp_s))
+
+
+def assign_si_units(model: ifcopenshell.file) -> None:
+    """Metre, square metre, cubic metre and radian as the project units."""
+    units = [ifcopenshell.api.unit.add_si_unit(model, unit_type=kind)
+             for kind in ("LENGTHUNIT", "AREAUNIT", "VOLUMEUNIT", "PLANEANGLEUNIT")]
+    ifcopenshell.api.unit.assign_unit(model, units=units)
+
+
+def compound_angle(degrees: float) -> list[int]:
+    """IfcCompoundPlaneAngleMeasure of `degrees`: [deg, min, s, millionths of s], all one sign."""
+    sign = -1 if degrees < 0 else 1
+    micro = round(abs(degrees) * 3600e6)
+    d, rest = divmod(micro, 3600 * 10**6)
+    mi, rest = divmod(rest, 60 * 10**6)
+    s, us = divmod(rest, 10**6)
+    return [sign * int(v) for v in (d, mi, s, us)]
+
+
+def create_spatial_structure(model: ifcopenshell.file, shapes, building: Building, project: ProjectParams,
+                             storeys: list[Storey]):
+    """IfcProject, IfcSite (RefLatitude/RefLongitude/RefElevation), IfcBuilding and one
+    IfcBuildingStorey per storey (Elevation, placement relative to the building).
+    Returns (ifc_project, site, ifc_building, {storey id: (IfcBuildingStorey, its IfcLocalPlacement)})."""
+    ifc_project = model.create_entity("IfcProject", GlobalId=guid_for("IfcProject"), Name=project.project_name,
+                                      LongName=project.long_name or None,
+                                      Description=project.description or None, Phase=project.phase or None)
+    assign_si_units(model)
+    ifc_project.RepresentationContexts = list(model.by_type("IfcGeometricRepresentationContext", include_subtypes=False))
+    site = model.create_entity("IfcSite", GlobalId=guid_for("IfcSite"), Name="Site", CompositionType="ELEMENT",
+                               RefLatitude=compound_angle(project.site_latitude_deg),
+                               RefLongitude=compound_angle(project.site_longitude_deg),
+                               RefElevation=float(project.site_elevation_m))
+    ifc_building = model.create_entity("IfcBuilding", GlobalId=guid_for("IfcBuilding"),
+                                       Name=project.building_name or building.name,
+                                       ObjectType=project.building_type or None, CompositionType="ELEMENT")
+    ifcopenshell.api.aggregate.assign_object(model, products=[site], relating_object=ifc_project)
+    ifcopenshell.api.aggregate.assign_object(model, products=[ifc_building], relating_object=site)
+    site.ObjectPlacement = shapes.placement(None, (0.0, 0.0, 0.0))
+    ifc_building.ObjectPlacement = shapes.placement(site.ObjectPlacement, (0.0, 0.0, 0.0))
+
+    by_id = {}
+    ordered = sorted(storeys, key=lambda s: s.elevation)
+    for index, storey in enumerate(ordered):
+        ifc_storey = model.create_entity("IfcBuildingStorey", GlobalId=guid_for(f"IfcBuildingStorey:{storey.id}"),
+                                         Name=storey.name or f"Storey {index}", CompositionType="ELEMENT",
+                                         Elevation=float(storey.elevation))
+        by_id[storey.id] = ifc_storey
+    ifcopenshell.api.aggregate.assign_object(model, products=list(by_id.values()), relating_object=ifc_building)
+    placements = {}
+    for index, storey in enumerate(ordered):
+        ifc_storey = by_id[storey.id]
+        ifc_storey.ObjectPlacement = shapes.placement(ifc_building.ObjectPlacement, (0.0, 0.0, storey.elevation))
+        placements[storey.id] = (ifc_storey, ifc_storey.ObjectPlacement)
+        add_detection_properties(model, ifc_storey, storey)
+        heights = {"NetHeight": ("length", storey.height)}
+        if index + 1 < len(ordered):
+            heights["GrossHeight"] = ("length", ordered[index + 1].elevation - storey.elevation)
+        add_quantity_set(model, ifc_storey, "Qto_BuildingStoreyBaseQuantities", heights)
+    return ifc_project, site, ifc_building, placements
+
+
+def _author_text(project: ProjectParams) -> str:
+    return " ".join(p for p in (project.author_given_name, project.author_family_name) if p)
+
+
+def assert_finite(values, what: str) -> None:
+    """Raise ValueError naming `what` when a coordinate is NaN or infinite."""
+    if not all(math.isfinite(float(v)) for v in values):
+        raise ValueError(f"{what} has a non-finite coordinate: {list(values)}")

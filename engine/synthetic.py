@@ -1,0 +1,808 @@
+"""A terrestrial laser scanner simulator: procedural buildings with exact truth -> point clouds.
+
+Scene model
+-----------
+`make_building` draws a building from a seed: a rectangular or L-shaped footprint (10-20 m x 8-15 m),
+2-3 storeys of 2.6-3.4 m on slabs 0.2-0.35 m thick, exterior walls on the footprint's edges (axes meet
+at the corners), a main interior wall along the building and cross walls from the façade to it
+(T-junctions: every interior axis ends on another wall's axis), optionally one cross wall at 60-75 deg,
+doors in interior walls, windows in the façade (one per room span at least) and an entrance door.
+The truth is an `engine.model.Building` in the local frame: rotated by `rotation_deg` about z and
+placed at `survey_offset` (Building.origin), exactly like the cloud.
+
+`make_scene` turns a Building (truth, or any Building) into oriented boxes: walls cut into solid
+pieces around their openings, a glass pane in every window, slabs (L footprints as two boxes),
+the terrain around the building, and optionally furniture (tables on legs, cabinets and shelves
+against walls, all in front of no door and no tall one in front of a window) and ceiling lamps.
+
+`scan_building` casts rays from stations: 1-3 per room at scanner height, plus optional stations
+5-10 m in front of the façade on the terrain. Each station sweeps a regular azimuth x elevation grid
+(constant angular step, elevation -60..+90 deg as on common phase scanners), keeps the nearest hit
+within [min_range_m, max_range_m] and adds Gaussian range noise along the ray. Rays are grouped in
+angular tiles; each tile tests only the boxes inside its cone, nearest first, and stops once every
+ray of the tile has a hit nearer than the next box can be.
+
+What is realistic: occlusion and shadows behind furniture, one-sided exterior walls where no
+outside station looks at them, range-dependent density (points thin out with distance and at
+grazing angles), window reveals, door and window openings that show what lies beyond them, sparse
+returns from glass (a fraction of the rays return, the rest pass through), slab edges on the façade,
+one point cloud per station (`scan_index`), survey coordinates with float32 local offsets.
+What is not: every surface is a perfect plane (no plaster bumps, skirting boards, radiators,
+window frames or door leaves), no mixed pixels at edges, no registration error between stations,
+no people or moving objects, no stairs, intensity is only a function of the incidence angle and
+no colour is simulated.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Point, Polygon, box as shapely_box
+from shapely.ops import unary_union
+
+from engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall
+
+SOLID, GLASS = 0, 1
+
+
+# ------------------------------------------------------------------------------------------
+# Building description and truth
+# ------------------------------------------------------------------------------------------
+@dataclass
+class BuildingSpec:
+    """A procedural building. Every random choice comes from `seed`.
+
+    storeys: number of storeys; rotation_deg: rotation of the whole building about z (deg);
+    survey_offset: survey coordinates (m) of the local origin; non_orthogonal_wall: one interior
+    wall per storey at 60-75 deg to the façade; furniture: tables, cabinets, shelves (scene only,
+    not truth); ceiling_lamps: lamps under the ceilings (scene only); footprint: "rect" or "L";
+    entrance_door: an exterior door on the ground storey; terrain_drop_m: how far the terrain lies
+    below the ground-floor top (m); size ranges are (min, max) in metres.
+    """
+
+    storeys: int = 2
+    seed: int = 0
+    rotation_deg: float = 0.0
+    survey_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    non_orthogonal_wall: bool = False
+    furniture: bool = False
+    ceiling_lamps: bool = False
+    footprint: str = "rect"
+    entrance_door: bool = True
+    terrain_drop_m: float = 0.3
+    length_range_m: tuple[float, float] = (10.0, 20.0)
+    depth_range_m: tuple[float, float] = (8.0, 15.0)
+    storey_height_range_m: tuple[float, float] = (2.6, 3.4)
+    slab_thickness_range_m: tuple[float, float] = (0.2, 0.35)
+    exterior_thickness_range_m: tuple[float, float] = (0.25, 0.5)
+    interior_thickness_range_m: tuple[float, float] = (0.08, 0.25)
+
+
+@dataclass
+class _WallDraft:
+    start: np.ndarray
+    end: np.ndarray
+    thickness: float
+    external: bool
+
+
+def make_building(spec: BuildingSpec = BuildingSpec()) -> Building:
+    """The exact truth of the building described by `spec` (deterministic for spec.seed).
+
+    Returns a Building in the local frame (rotated by spec.rotation_deg about the local origin)
+    with Building.origin = spec.survey_offset.
+    """
+    if spec.storeys < 1:
+        raise ValueError(f"BuildingSpec.storeys must be >= 1, got {spec.storeys}")
+    if spec.footprint not in ("rect", "L"):
+        raise ValueError(f'BuildingSpec.footprint must be "rect" or "L", got {spec.footprint!r}')
+    rng = np.random.default_rng(spec.seed)
+    length = float(rng.uniform(*spec.length_range_m))
+    depth = float(rng.uniform(*spec.depth_range_m))
+    t_ext = round(float(rng.uniform(*spec.exterior_thickness_range_m)), 2)
+    corners = _footprint_axes(spec.footprint, length, depth, rng)
+
+    building = Building(name=f"Synthetic building (seed {spec.seed})",
+                        origin=[float(v) for v in spec.survey_offset])
+    outer = Polygon(corners).buffer(t_ext / 2, join_style="mitre")
+    outer_outline = _ccw_outline(outer)
+    inner = Polygon(corners).buffer(-t_ext / 2, join_style="mitre")
+
+    elevation = 0.0
+    slab_t = round(float(rng.uniform(*spec.slab_thickness_range_m)), 2)
+    for s in range(spec.storeys):
+        height = round(float(rng.uniform(*spec.storey_height_range_m)), 2)
+        sid = f"S{s}"
+        building.storeys.append(Storey(id=sid, name=f"Storey {s}", elevation=elevation, height=height,
+                                       wall_band_bottom_m=elevation, wall_band_top_m=elevation + height))
+        building.slabs.append(Slab(id=f"SL{s}", kind="floor" if s == 0 else "intermediate", top_z=elevation,
+                                   thickness=slab_t, outline=outer_outline, storey_id=sid))
+        drafts = [_WallDraft(np.array(corners[i]), np.array(corners[(i + 1) % len(corners)]), t_ext, True)
+                  for i in range(len(corners))]
+        drafts += _interior_layout(corners, length, depth, t_ext, spec, rng)
+        walls = []
+        for i, d in enumerate(drafts):
+            walls.append(Wall(id=f"W{s}-{i}", storey_id=sid, start=[float(v) for v in d.start],
+                              end=[float(v) for v in d.end], thickness=d.thickness, base_z=elevation,
+                              height=height, is_external=d.external))
+        building.walls += walls
+        building.openings += _place_openings(walls, s, spec, rng)
+        building.spaces += _spaces(walls, inner, sid, s, height)
+        slab_t = round(float(rng.uniform(*spec.slab_thickness_range_m)), 2)
+        elevation = round(elevation + height + slab_t, 3)
+    top = building.storeys[-1]
+    building.slabs.append(Slab(id=f"SL{spec.storeys}", kind="roof", top_z=top.elevation + top.height + slab_t,
+                               thickness=slab_t, outline=outer_outline, storey_id=top.id))
+    if spec.rotation_deg:
+        rotate_building(building, spec.rotation_deg)
+    return building
+
+
+def rotate_building(building: Building, angle_deg: float) -> None:
+    """Rotate every plan coordinate of `building` in place about the local origin by angle_deg."""
+    c, s = math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))
+
+    def rot(p):
+        return [c * p[0] - s * p[1], s * p[0] + c * p[1]]
+
+    for w in building.walls:
+        w.start, w.end = rot(w.start), rot(w.end)
+    for slab in building.slabs:
+        slab.outline = [rot(p) for p in slab.outline]
+    for sp in building.spaces:
+        sp.outline = [rot(p) for p in sp.outline]
+
+
+def _footprint_axes(kind, length, depth, rng) -> list[tuple[float, float]]:
+    """Counter-clockwise corner points of the exterior wall axes."""
+    if kind == "rect":
+        return [(0.0, 0.0), (length, 0.0), (length, depth), (0.0, depth)]
+    notch_x = round(float(rng.uniform(0.3, 0.45)) * length, 2)
+    notch_y = round(float(rng.uniform(0.25 * depth, max(0.25 * depth, min(0.45 * depth, depth - 5.5)))), 2)
+    return [(0.0, 0.0), (length, 0.0), (length, depth - notch_y), (length - notch_x, depth - notch_y),
+            (length - notch_x, depth), (0.0, depth)]
+
+
+def _interior_layout(corners, length, depth, t_ext, spec, rng) -> list[_WallDraft]:
+    """A main wall along x and cross walls from the façade to it: 3-6 rooms."""
+    back_depth_limit = depth if spec.footprint == "rect" else corners[2][1]
+    back_x_limit = length if spec.footprint == "rect" else corners[3][0]
+    y_main = round(float(rng.uniform(0.4, 0.6)) * back_depth_limit, 2)
+    if spec.footprint == "L":
+        y_main = round(float(rng.uniform(2.8, max(2.8, back_depth_limit - 2.6))), 2)
+    t_main = round(float(rng.uniform(max(0.15, spec.interior_thickness_range_m[0]),
+                                     spec.interior_thickness_range_m[1])), 2)
+    drafts = [_WallDraft(np.array([0.0, y_main]), np.array([length, y_main]), t_main, False)]
+    while True:
+        n_front, n_back = int(rng.integers(0, 3)), int(rng.integers(0, 3))
+        if 1 <= n_front + n_back <= 4:
+            break
+    tilted_strip = int(rng.integers(0, 2)) if spec.non_orthogonal_wall else -1
+    if tilted_strip == 0 and n_front == 0:
+        n_front = 1
+    if tilted_strip == 1 and n_back == 0:
+        n_back = 1
+    strips = [(0.0, y_main, length, n_front), (y_main, depth, back_x_limit, n_back)]
+    for k, (y0, y1, x_max, n) in enumerate(strips):
+        xs = _spread_positions(n, 0.0, x_max, 2.6, rng)
+        for j, x in enumerate(xs):
+            t = round(float(rng.uniform(*spec.interior_thickness_range_m)), 2)
+            x_top = x
+            if k == tilted_strip and j == 0:
+                # 60-75 deg to the facade; thin, so its square end stays inside the host walls
+                angle = math.radians(float(rng.uniform(60, 75)))
+                shift = (y1 - y0) / math.tan(angle)
+                t = 0.1
+                left = xs[j - 1] if j > 0 else 0.0
+                right = xs[j + 1] if j + 1 < len(xs) else x_max
+                x_top = x + shift if right - x - shift >= 2.0 else x - shift
+                if x_top - left < 2.0 or right - x_top < 2.0:
+                    x_top, shift = x, 0.0  # no room to tilt without a tiny room: stay square
+            drafts.append(_WallDraft(np.array([x, y0]), np.array([x_top, y1]), t, False))
+    return drafts
+
+
+def _spread_positions(n, lo, hi, min_gap, rng) -> list[float]:
+    """n positions in (lo, hi), at least min_gap apart and from the ends, randomly jittered."""
+    if n == 0:
+        return []
+    n = min(n, int((hi - lo) // min_gap) - 1)
+    if n <= 0:
+        return []
+    slack = (hi - lo) - (n + 1) * min_gap
+    gaps = rng.dirichlet(np.ones(n + 1)) * slack + min_gap
+    return [round(float(v), 2) for v in lo + np.cumsum(gaps)[:-1]]
+
+
+def _junctions(wall: Wall, walls: list[Wall]) -> list[tuple[float, float]]:
+    """(u, half-width) of every place along `wall`'s axis that another wall touches."""
+    a, d = np.asarray(wall.start), wall.direction
+    out = []
+    for other in walls:
+        if other is wall:
+            continue
+        for p in (other.start, other.end):
+            rel = np.asarray(p) - a
+            u = float(rel @ d)
+            off = abs(float(rel[0] * d[1] - rel[1] * d[0]))
+            if off < 1e-6 and -1e-6 <= u <= wall.length + 1e-6:
+                sin = abs(float(d[0] * other.direction[1] - d[1] * other.direction[0]))
+                out.append((u, other.thickness / 2 / max(sin, 0.2)))
+    return out
+
+
+def _free_intervals(wall: Wall, walls: list[Wall], clearance: float) -> list[tuple[float, float]]:
+    """Stretches of the axis away from junctions and ends, each as (u0, u1)."""
+    blocked = [(u - h - clearance, u + h + clearance) for u, h in _junctions(wall, walls)]
+    blocked += [(-1.0, clearance), (wall.length - clearance, wall.length + 1.0)]
+    blocked.sort()
+    free, cursor = [], -1.0
+    for b0, b1 in blocked:
+        if b0 > cursor:
+            free.append((cursor, b0))
+        cursor = max(cursor, b1)
+    return [(max(a, 0.0), b) for a, b in free if b > a]
+
+
+def _place_openings(walls: list[Wall], s: int, spec: BuildingSpec, rng) -> list[Opening]:
+    """Windows in every façade span between junctions, one door per interior wall span pair."""
+    openings = []
+    main = next(w for w in walls if not w.is_external)
+    for wi, wall in enumerate(walls):
+        rects = []
+        if wall.is_external:
+            for u0, u1 in _free_intervals(wall, walls, 0.3):
+                span = u1 - u0
+                n = 0 if span < 1.2 else (1 if span < 5.0 else 2)
+                for k in range(n):
+                    w = round(float(rng.uniform(0.8, min(1.6, span / n - 0.3))), 2)
+                    if w < 0.8:
+                        continue
+                    slot0 = u0 + k * span / n
+                    start = slot0 + float(rng.uniform(0.1, max(0.1, span / n - w - 0.1)))
+                    rects.append(("window", start, w, round(float(rng.uniform(1.2, 1.5)), 2),
+                                  round(float(rng.uniform(0.8, 1.0)), 2)))
+            if s == 0 and spec.entrance_door and wi == 0:
+                rects = _add_door_replacing(rects, wall, walls, rng, width_range=(1.0, 1.2))
+        elif wall is main:
+            # one door in every span between cross walls
+            for u0, u1 in _free_intervals(wall, walls, 0.15):
+                if u1 - u0 >= 1.2:
+                    rects.append(_door_in(u0, u1, rng))
+        else:
+            free = [iv for iv in _free_intervals(wall, walls, 0.15) if iv[1] - iv[0] >= 1.2]
+            if free:
+                rects.append(_door_in(*max(free, key=lambda iv: iv[1] - iv[0]), rng))
+        rects.sort(key=lambda r: r[1])
+        for j, (kind, u, w, h, sill) in enumerate(rects):
+            h = min(h, wall.height - sill - 0.15)
+            openings.append(Opening(id=f"O{s}-{wi}-{j}", wall_id=wall.id, kind=kind, u_start_m=round(u, 3),
+                                    width_m=w, height_m=round(h, 2), sill_m=sill))
+    return openings
+
+
+def _door_in(u0, u1, rng):
+    w = round(float(rng.uniform(0.8, min(1.0, u1 - u0 - 0.2))), 2)
+    start = u0 + float(rng.uniform(0.1, max(0.1, u1 - u0 - w - 0.1)))
+    return ("door", start, w, round(float(rng.uniform(2.0, 2.2)), 2), 0.0)
+
+
+def _add_door_replacing(rects, wall, walls, rng, width_range):
+    """An entrance door in the widest free span of the façade wall, replacing a window there."""
+    u0, u1 = max(_free_intervals(wall, walls, 0.3), key=lambda iv: iv[1] - iv[0])
+    if u1 - u0 < width_range[0] + 0.2:
+        return rects
+    w = round(float(rng.uniform(width_range[0], min(width_range[1], u1 - u0 - 0.2))), 2)
+    centre = (u0 + u1) / 2
+    kept = [r for r in rects if r[1] + r[2] < u0 - 1e-9 or r[1] > u1 + 1e-9]
+    # keep one window in the span if it fits beside the door
+    return kept + [("door", centre - w / 2, w, round(float(rng.uniform(2.1, 2.3)), 2), 0.0)]
+
+
+def _spaces(walls: list[Wall], inner: Polygon, sid: str, s: int, height: float) -> list[Space]:
+    """Rooms: the footprint's clear interior minus the interior walls' bodies."""
+    bodies = [LineString([w.start, w.end]).buffer(w.thickness / 2, cap_style="flat")
+              for w in walls if not w.is_external]
+    rooms = inner.difference(unary_union(bodies)) if bodies else inner
+    polys = [g for g in getattr(rooms, "geoms", [rooms]) if g.area > 0.5]
+    polys.sort(key=lambda p: (round(p.centroid.y, 1), p.centroid.x))
+    return [Space(id=f"SP{s}-{k}", storey_id=sid, name=f"Room {s}.{k + 1}", outline=_ccw_outline(p),
+                  area_m2=round(float(p.area), 4), height_m=height) for k, p in enumerate(polys)]
+
+
+def _ccw_outline(poly: Polygon) -> list[list[float]]:
+    poly = shapely.geometry.polygon.orient(shapely.simplify(poly, 1e-6), 1.0)
+    return [[round(float(x), 6), round(float(y), 6)] for x, y in list(poly.exterior.coords)[:-1]]
+
+
+# ------------------------------------------------------------------------------------------
+# Scene: oriented boxes
+# ------------------------------------------------------------------------------------------
+@dataclass
+class Scene:
+    """Oriented boxes. centres (K, 3); axes (K, 3, 3): rows are each box's unit axes in the local
+    frame; half_sizes (K, 3) m along those axes; material (K,) SOLID or GLASS; labels: what each
+    box is ("wall W0-1", "glass O0-1-0", "slab SL0", "terrain", "table", ...)."""
+
+    centres: np.ndarray
+    axes: np.ndarray
+    half_sizes: np.ndarray
+    material: np.ndarray
+    labels: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.centres)
+
+
+class _SceneBuilder:
+    def __init__(self):
+        self.c, self.a, self.h, self.m, self.labels = [], [], [], [], []
+
+    def add(self, centre, axes, half, label, material=SOLID):
+        self.c.append(np.asarray(centre, float)); self.a.append(np.asarray(axes, float))
+        self.h.append(np.asarray(half, float)); self.m.append(material); self.labels.append(label)
+
+    def add_plan_box(self, centre_xy, direction_xy, length, depth, z0, z1, label, material=SOLID):
+        """A box standing on the floor: length along direction_xy, depth across, from z0 to z1."""
+        d = np.asarray(direction_xy, float) / np.hypot(*direction_xy)
+        axes = [[d[0], d[1], 0.0], [-d[1], d[0], 0.0], [0.0, 0.0, 1.0]]
+        self.add([centre_xy[0], centre_xy[1], (z0 + z1) / 2], axes, [length / 2, depth / 2, (z1 - z0) / 2],
+                 label, material)
+
+    def scene(self) -> Scene:
+        return Scene(np.array(self.c).reshape(-1, 3), np.array(self.a).reshape(-1, 3, 3),
+                     np.array(self.h).reshape(-1, 3), np.array(self.m, dtype=np.int8), self.labels)
+
+
+def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
+    """The boxes a scanner sees for `truth`: walls cut around openings, glass, slabs, terrain, plus
+    furniture and lamps if spec asks for them (placed from spec.seed). spec None: no clutter."""
+    spec = spec or BuildingSpec(furniture=False, ceiling_lamps=False)
+    sb = _SceneBuilder()
+    for wall in truth.walls:
+        _add_wall_pieces(sb, wall, truth.openings_of(wall.id))
+    for slab in truth.slabs:
+        poly = Polygon(slab.outline)
+        for piece in _rectangles_of(poly):
+            centre, direction, length, width = piece
+            sb.add_plan_box(centre, direction, length, width, slab.bottom_z, slab.top_z, f"slab {slab.id}")
+    ground = truth.slabs[0] if truth.slabs else None
+    if ground is not None:
+        poly = Polygon(ground.outline)
+        centre, direction, length, width = _rectangles_of(shapely.oriented_envelope(poly))[0]
+        z_top = ground.top_z - spec.terrain_drop_m
+        sb.add_plan_box(centre, direction, length + 40, width + 40, z_top - 0.5, z_top, "terrain")
+    rng = np.random.default_rng([spec.seed, 7])
+    if spec.furniture:
+        _add_furniture(sb, truth, rng)
+    if spec.ceiling_lamps:
+        _add_lamps(sb, truth, rng)
+    return sb.scene()
+
+
+def _add_wall_pieces(sb: _SceneBuilder, wall: Wall, openings: list[Opening]) -> None:
+    """Solid pieces of a wall around its openings, and a glass pane in each window."""
+    d = wall.direction
+    ext = wall.thickness / 2 if wall.is_external else 0.0  # façade walls fill their corners
+    u_lo, u_hi = -ext, wall.length + ext
+    z0, z1 = wall.base_z, wall.base_z + wall.height
+    start = np.asarray(wall.start, float)
+
+    def piece(ua, ub, za, zb, label=f"wall {wall.id}", material=SOLID, depth=wall.thickness):
+        if ub - ua > 1e-6 and zb - za > 1e-6:
+            sb.add_plan_box(start + d * (ua + ub) / 2, d, ub - ua, depth, za, zb, label, material)
+
+    cursor = u_lo
+    for o in sorted(openings, key=lambda o: o.u_start_m):
+        oa, ob = o.u_start_m, o.u_start_m + o.width_m
+        bottom, top = z0 + o.sill_m, z0 + o.sill_m + o.height_m
+        piece(cursor, oa, z0, z1)
+        piece(oa, ob, z0, bottom)
+        piece(oa, ob, top, z1)
+        if o.kind == "window":
+            piece(oa, ob, bottom, top, f"glass {o.id}", GLASS, depth=0.02)
+        cursor = ob
+    piece(cursor, u_hi, z0, z1)
+
+
+def _rectangles_of(poly: Polygon) -> list[tuple[np.ndarray, np.ndarray, float, float]]:
+    """Cover an orthogonal polygon (rectangle or L in any rotation) by rectangles:
+    (centre_xy, direction_xy, length, width) each."""
+    coords = np.asarray(poly.exterior.coords)[:-1]
+    edge = coords[1] - coords[0]
+    direction = edge / np.hypot(*edge)
+    normal = np.array([-direction[1], direction[0]])
+    local = np.c_[coords @ direction, coords @ normal]
+    local_poly = Polygon(local)
+    xs = np.unique(np.round(local[:, 0], 6))
+    out = []
+    for xa, xb in zip(xs[:-1], xs[1:]):
+        strip = local_poly.intersection(shapely_box(xa, local[:, 1].min() - 1, xb, local[:, 1].max() + 1))
+        if strip.area < 1e-9:
+            continue
+        x0, y0, x1, y1 = strip.bounds
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        out.append((cx * direction + cy * normal, direction, x1 - x0, y1 - y0))
+    return out
+
+
+def _add_furniture(sb: _SceneBuilder, truth: Building, rng) -> None:
+    """Per room: cabinets and shelves against walls, a table on legs; never in front of a door,
+    tall pieces never in front of a window."""
+    for space in truth.spaces:
+        storey = truth.storey(space.storey_id)
+        z = storey.elevation
+        room = Polygon(space.outline)
+        keep_clear_door, keep_clear_window = _opening_zones(truth, storey.id)
+        taken = [keep_clear_door]
+        edges = np.asarray(space.outline + space.outline[:1])
+        order = rng.permutation(len(edges) - 1)
+        n_against = int(rng.integers(1, 4))
+        placed = 0
+        for i in order:
+            if placed >= n_against:
+                break
+            a, b = edges[i], edges[i + 1]
+            seg = b - a
+            seg_len = float(np.hypot(*seg))
+            if seg_len < 1.5:
+                continue
+            kind = ["cabinet", "shelf", "sideboard"][int(rng.integers(0, 3))]
+            width = float(rng.uniform(0.8, min(2.0, seg_len - 0.4)))
+            depth, height = {"cabinet": (0.6, float(rng.uniform(1.8, 2.1))),
+                             "shelf": (0.4, float(rng.uniform(1.8, 2.2))),
+                             "sideboard": (0.5, float(rng.uniform(0.7, 0.9)))}[kind]
+            direction = seg / seg_len
+            inward = np.array([-direction[1], direction[0]])  # outline is CCW: left is inside
+            for _ in range(10):
+                u = float(rng.uniform(0.2 + width / 2, seg_len - 0.2 - width / 2))
+                centre = a + direction * u + inward * (depth / 2 + 0.02)
+                foot = _plan_rect(centre, direction, width, depth)
+                blocked = any(foot.intersects(t) for t in taken)
+                if height > 1.0 and foot.intersects(keep_clear_window):
+                    blocked = True
+                if not blocked and room.buffer(1e-6).contains(foot):
+                    sb.add_plan_box(centre, direction, width, depth, z, z + height, kind)
+                    taken.append(foot.buffer(0.3))
+                    placed += 1
+                    break
+        _add_table(sb, room, taken, z, rng)
+
+
+def _add_table(sb, room: Polygon, taken, z, rng) -> None:
+    """A table (top on four legs) somewhere free in the room."""
+    length, width = float(rng.uniform(1.2, 2.0)), float(rng.uniform(0.7, 1.0))
+    core = room.buffer(-0.9)
+    if core.is_empty:
+        return
+    x0, y0, x1, y1 = core.bounds
+    angle = float(rng.uniform(0, np.pi))
+    direction = np.array([np.cos(angle), np.sin(angle)])
+    for _ in range(20):
+        centre = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+        foot = _plan_rect(centre, direction, length, width)
+        if room.buffer(-0.5).contains(foot) and not any(foot.intersects(t) for t in taken):
+            top = z + 0.75
+            sb.add_plan_box(centre, direction, length, width, top - 0.04, top, "table")
+            normal = np.array([-direction[1], direction[0]])
+            for sx in (-1, 1):
+                for sy in (-1, 1):
+                    leg = centre + direction * sx * (length / 2 - 0.06) + normal * sy * (width / 2 - 0.06)
+                    sb.add_plan_box(leg, direction, 0.05, 0.05, z, top - 0.04, "table leg")
+            taken.append(foot.buffer(0.6))
+            return
+
+
+def _opening_zones(truth: Building, storey_id: str):
+    """Plan areas to keep free: 1 m in front of doors on both sides; 0.7 m in front of windows."""
+    doors, windows = [], []
+    for wall in truth.walls_of(storey_id):
+        d, n = wall.direction, wall.normal
+        for o in truth.openings_of(wall.id):
+            centre = np.asarray(wall.start) + d * o.u_center_m
+            reach = 1.0 if o.kind == "door" else 0.7
+            rect = _plan_rect(centre, d, o.width_m + 0.2, wall.thickness + 2 * reach)
+            (doors if o.kind == "door" else windows).append(rect)
+    return unary_union(doors) if doors else Polygon(), unary_union(windows) if windows else Polygon()
+
+
+def _plan_rect(centre, direction, length, width) -> Polygon:
+    d = np.asarray(direction, float)
+    n = np.array([-d[1], d[0]])
+    c = np.asarray(centre, float)
+    pts = [c + sx * d * length / 2 + sy * n * width / 2 for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    return Polygon(pts)
+
+
+def _add_lamps(sb: _SceneBuilder, truth: Building, rng) -> None:
+    """1-2 ceiling lamps per room: 0.6 m panels 0-0.4 m below the ceiling."""
+    for space in truth.spaces:
+        storey = truth.storey(space.storey_id)
+        ceiling = storey.elevation + storey.height
+        core = Polygon(space.outline).buffer(-0.8)
+        if core.is_empty:
+            continue
+        x0, y0, x1, y1 = core.bounds
+        for _ in range(int(rng.integers(1, 3))):
+            for _ in range(20):
+                p = Point(rng.uniform(x0, x1), rng.uniform(y0, y1))
+                if core.contains(p):
+                    drop = float(rng.uniform(0.0, 0.4))
+                    sb.add_plan_box([p.x, p.y], [1.0, 0.0], 0.6, 0.6, ceiling - drop - 0.06, ceiling - drop, "lamp")
+                    if drop > 0.01:
+                        sb.add_plan_box([p.x, p.y], [1.0, 0.0], 0.01, 0.01, ceiling - drop, ceiling, "lamp cord")
+                    break
+
+
+# ------------------------------------------------------------------------------------------
+# Scanner
+# ------------------------------------------------------------------------------------------
+@dataclass
+class ScanSpec:
+    """How the building is scanned.
+
+    seed: station placement and noise; stations_per_room: 1-3 stations in every room;
+    outside_stations: stations 5-10 m in front of the façade; inside_only_rooms_fraction: fraction
+    of the façade sides with no outside station, so the rooms behind them are scanned from inside
+    only and their exterior walls are one-sided; angular_step_deg: the scanner's constant angular
+    step in azimuth and elevation; range_noise_m: standard deviation of the range noise;
+    min_range_m / max_range_m: returns nearer / farther are dropped; glass_return_fraction:
+    fraction of rays that return from glass (the rest pass through); scanner_height_m: above the
+    floor (or terrain); elevation_min_deg: lowest ray (the tripod hides the rest);
+    outside_distance_m: (min, max) distance of outside stations from the façade;
+    outside_spacing_m: one outside station per this much façade length.
+    """
+
+    seed: int = 0
+    stations_per_room: int = 1
+    outside_stations: bool = True
+    inside_only_rooms_fraction: float = 0.0
+    angular_step_deg: float = 0.4
+    range_noise_m: float = 0.002
+    min_range_m: float = 0.6
+    max_range_m: float = 30.0
+    glass_return_fraction: float = 0.03
+    scanner_height_m: float = 1.5
+    elevation_min_deg: float = -60.0
+    outside_distance_m: tuple[float, float] = (5.0, 10.0)
+    outside_spacing_m: float = 9.0
+
+
+def scanner_stations(truth: Building, scan: ScanSpec, scene: Scene | None = None) -> np.ndarray:
+    """(S, 3) station positions in the local frame: per room then outside; deterministic for scan.seed."""
+    if not 1 <= scan.stations_per_room <= 3:
+        raise ValueError(f"ScanSpec.stations_per_room must be 1-3, got {scan.stations_per_room}")
+    rng = np.random.default_rng([scan.seed, 11])
+    stations = []
+    for space in truth.spaces:
+        z = truth.storey(space.storey_id).elevation + scan.scanner_height_m
+        stations += _room_stations(Polygon(space.outline), z, scan.stations_per_room, scene, rng)
+    if scan.outside_stations and truth.slabs:
+        stations += _outside_stations(truth, scan, scene, rng)
+    return np.array(stations, dtype=np.float64).reshape(-1, 3)
+
+
+def _room_stations(room: Polygon, z, count, scene, rng) -> list[list[float]]:
+    core = room.buffer(-0.7)
+    if core.is_empty:
+        core = room.buffer(-0.3)
+    x0, y0, x1, y1 = core.bounds
+    candidates = []
+    for _ in range(400):
+        p = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1), z])
+        if core.contains(Point(p[0], p[1])) and (scene is None or not _inside_any(scene, p, margin=0.3)):
+            candidates.append(p)
+        if len(candidates) >= 40:
+            break
+    if not candidates:
+        c = core.representative_point()
+        return [[c.x, c.y, z]]
+    candidates = np.array(candidates)
+    # spread the stations: the first near the room's middle, the others farthest from the chosen ones
+    centroid = np.array([room.centroid.x, room.centroid.y, z])
+    chosen = [candidates[np.argmin(np.linalg.norm(candidates - centroid, axis=1))]]
+    while len(chosen) < count:
+        dist = np.min(np.linalg.norm(candidates[:, None] - np.array(chosen)[None], axis=2), axis=1)
+        chosen.append(candidates[np.argmax(dist)])
+    return [list(p) for p in chosen]
+
+
+def _inside_any(scene: Scene, p, margin) -> bool:
+    local = np.einsum("kji,ki->kj", scene.axes, p - scene.centres)
+    return bool(np.any(np.all(np.abs(local) <= scene.half_sizes + margin, axis=1)))
+
+
+def _outside_stations(truth: Building, scan: ScanSpec, scene: Scene | None, rng) -> list[list[float]]:
+    """Stations in front of each façade side (outer outline edge), on the terrain."""
+    outline = np.asarray(truth.slabs[0].outline)
+    terrain = [k for k, label in enumerate(scene.labels) if label == "terrain"] if scene is not None else []
+    ground_z = (scene.centres[terrain[0], 2] + scene.half_sizes[terrain[0], 2] if terrain
+                else truth.slabs[0].bottom_z)
+    z = ground_z + scan.scanner_height_m
+    n_sides = len(outline)
+    n_skip = int(round(scan.inside_only_rooms_fraction * n_sides))
+    skipped = set(rng.permutation(n_sides)[:n_skip].tolist())
+    footprint = Polygon(outline)
+    out = []
+    for i in range(n_sides):
+        a, b = outline[i], outline[(i + 1) % n_sides]
+        seg = b - a
+        length = float(np.hypot(*seg))
+        if i in skipped or length < 1.0:
+            continue
+        d = seg / length
+        outward = np.array([d[1], -d[0]])  # CCW outline: right is outside
+        n = max(1, int(math.ceil(length / scan.outside_spacing_m)))
+        for k in range(n):
+            u = (k + 0.5) / n * length + rng.uniform(-0.1, 0.1) * length / n
+            dist = rng.uniform(*scan.outside_distance_m)
+            p = a + d * u + outward * dist
+            if footprint.distance(Point(p)) >= scan.outside_distance_m[0] * 0.8:
+                out.append([p[0], p[1], z])
+    return out
+
+
+def ray_directions(angular_step_deg: float, elevation_min_deg: float = -60.0,
+                   azimuth_offset_deg: float = 0.0) -> np.ndarray:
+    """(n_elevation, n_azimuth, 3) unit ray directions of one sweep with a constant angular step."""
+    step = math.radians(angular_step_deg)
+    az = math.radians(azimuth_offset_deg) + np.arange(int(round(2 * np.pi / step))) * step
+    el = np.arange(math.radians(elevation_min_deg), np.pi / 2 - step / 2, step)
+    ce = np.cos(el)[:, None]
+    return np.stack([ce * np.cos(az)[None], ce * np.sin(az)[None], np.broadcast_to(np.sin(el)[:, None], (len(el), len(az)))],
+                    axis=-1)
+
+
+def cast_rays(scene: Scene, origin: np.ndarray, directions: np.ndarray, *, max_range_m: float = 30.0,
+              glass_return_fraction: float = 0.03, ray_keys: np.ndarray | None = None,
+              tile_rays: int = 2048, batch_boxes: int = 24) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest hit of rays from one origin against the scene's boxes.
+
+    directions: (M, 3) unit vectors, ideally ordered so that consecutive rays are neighbours
+    (tiles of tile_rays consecutive rays share one culling cone). ray_keys: (M,) uniform [0, 1)
+    numbers deciding which rays return from glass (a ray returns from glass box k when
+    frac(key + 0.618 k) < glass_return_fraction).
+    Returns (range_m (M,) with inf for no hit, box index (M,) int with -1 for no hit,
+    |cos incidence| (M,)).
+    """
+    origin = np.asarray(origin, np.float64)
+    directions = np.asarray(directions, np.float64).reshape(-1, 3)
+    m = len(directions)
+    t_best = np.full(m, np.inf)
+    k_best = np.full(m, -1, dtype=np.int64)
+    cos_best = np.zeros(m)
+    if len(scene) == 0 or m == 0:
+        return t_best, k_best, cos_best
+    if ray_keys is None:
+        ray_keys = np.zeros(m)
+    local_origin = np.einsum("kji,ki->kj", scene.axes, origin - scene.centres)  # (K, 3)
+    # lower bound of the range to each box: distance from the origin to the box
+    lower = np.linalg.norm(np.maximum(np.abs(local_origin) - scene.half_sizes, 0.0), axis=1)
+    to_centre = scene.centres - origin
+    dist_centre = np.linalg.norm(to_centre, axis=1)
+    radius = np.linalg.norm(scene.half_sizes, axis=1)
+    unit_centre = to_centre / np.maximum(dist_centre, 1e-9)[:, None]
+    ang_radius = np.where(dist_centre > radius, np.arcsin(np.clip(radius / np.maximum(dist_centre, 1e-9), 0, 1)),
+                          np.pi)
+    reachable = lower <= max_range_m
+    glass_box = scene.material == GLASS
+    for t0 in range(0, m, tile_rays):
+        sl = slice(t0, min(m, t0 + tile_rays))
+        d = directions[sl]
+        mean = d.mean(axis=0)
+        norm = np.linalg.norm(mean)
+        if norm < 1e-6:
+            cand = np.flatnonzero(reachable)
+        else:
+            axis = mean / norm
+            half_angle = float(np.arccos(np.clip((d @ axis).min(), -1, 1)))
+            ang = np.arccos(np.clip(unit_centre @ axis, -1, 1))
+            cand = np.flatnonzero(reachable & (ang <= half_angle + ang_radius + 1e-6))
+        if len(cand) == 0:
+            continue
+        cand = cand[np.argsort(lower[cand], kind="stable")]
+        tb, kb, cb = t_best[sl], k_best[sl], cos_best[sl]
+        keys = ray_keys[sl]
+        for b0 in range(0, len(cand), batch_boxes):
+            if np.all(tb <= lower[cand[b0]]):
+                break
+            ks = cand[b0:b0 + batch_boxes]
+            dl = np.einsum("mi,kji->mkj", d, scene.axes[ks])  # (M, B, 3)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inv = 1.0 / np.where(dl == 0.0, 1e-30, dl)
+                ta = (-scene.half_sizes[ks] - local_origin[ks]) * inv
+                tz = (scene.half_sizes[ks] - local_origin[ks]) * inv
+            near = np.minimum(ta, tz)
+            t_in = near.max(axis=2)
+            t_out = np.maximum(ta, tz).min(axis=2)
+            hit = (t_out >= t_in) & (t_in > 1e-9)
+            if glass_box[ks].any():
+                sees_glass = np.modf(keys[:, None] + 0.6180339887 * ks[None, :])[0] < glass_return_fraction
+                hit &= ~glass_box[ks][None, :] | sees_glass
+            t_hit = np.where(hit, t_in, np.inf)
+            j = np.argmin(t_hit, axis=1)
+            rows = np.arange(len(j))
+            t_new = t_hit[rows, j]
+            better = t_new < tb
+            if better.any():
+                face_axis = near[rows, j].argmax(axis=1)
+                cos_new = np.abs(dl[rows, j, face_axis])
+                tb[better] = t_new[better]
+                kb[better] = ks[j[better]]
+                cb[better] = cos_new[better]
+        t_best[sl], k_best[sl], cos_best[sl] = tb, kb, cb
+    return t_best, k_best, cos_best
+
+
+def _tile_order(n_el: int, n_az: int, tile: int) -> np.ndarray:
+    """Flat indices of an (n_el, n_az) grid ordered tile by tile (tile x tile blocks)."""
+    idx = np.arange(n_el * n_az).reshape(n_el, n_az)
+    pe, pa = (-n_el) % tile, (-n_az) % tile
+    padded = np.pad(idx, ((0, pe), (0, pa)), constant_values=-1)
+    blocks = padded.reshape(padded.shape[0] // tile, tile, padded.shape[1] // tile, tile).transpose(0, 2, 1, 3)
+    flat = blocks.reshape(-1)
+    return flat[flat >= 0]
+
+
+def scan_building(truth: Building, scan: ScanSpec = ScanSpec(), scene: Scene | None = None) -> PointCloud:
+    """Simulated terrestrial laser scan of `truth` (deterministic for scan.seed).
+
+    scene: the boxes to scan (make_scene(truth, spec) for furniture and lamps); None scans the bare
+    building. Returns a PointCloud: float32 xyz in the local frame, origin = truth.origin,
+    scan_index = station number, intensity = reflectance-like value from the incidence angle.
+    """
+    if scene is None:
+        scene = make_scene(truth)
+    stations = scanner_stations(truth, scan, scene)
+    rng = np.random.default_rng([scan.seed, 13])
+    chunks, stations_idx, intensity = [], [], []
+    tile = 48
+    for s_i, origin in enumerate(stations):
+        grid = ray_directions(scan.angular_step_deg, scan.elevation_min_deg, float(rng.uniform(0, scan.angular_step_deg)))
+        n_el, n_az = grid.shape[:2]
+        order = _tile_order(n_el, n_az, tile)
+        dirs = grid.reshape(-1, 3)[order]
+        keys = rng.random(len(dirs))
+        t, k, cos = cast_rays(scene, origin, dirs, max_range_m=scan.max_range_m,
+                              glass_return_fraction=scan.glass_return_fraction, ray_keys=keys,
+                              tile_rays=tile * tile)
+        ok = np.isfinite(t) & (t >= scan.min_range_m) & (t <= scan.max_range_m)
+        r = t[ok] + rng.normal(0.0, scan.range_noise_m, int(ok.sum()))
+        chunks.append((origin + dirs[ok] * r[:, None]).astype(np.float32))
+        stations_idx.append(np.full(len(r), s_i, dtype=np.uint16))
+        intensity.append((0.2 + 0.8 * cos[ok]).astype(np.float32))
+    xyz = np.concatenate(chunks) if chunks else np.zeros((0, 3), np.float32)
+    cloud = PointCloud(xyz, origin=np.asarray(truth.origin, np.float64),
+                       intensity=np.concatenate(intensity) if intensity else None,
+                       scan_index=np.concatenate(stations_idx) if stations_idx else None,
+                       source=f"synthetic: {truth.name}, {len(stations)} stations")
+    return cloud
+
+
+def simulate(spec: BuildingSpec = BuildingSpec(), scan: ScanSpec = ScanSpec()) -> tuple[PointCloud, Building]:
+    """Make the building of `spec`, scan it as `scan` says; returns (cloud, truth)."""
+    truth = make_building(spec)
+    cloud = scan_building(truth, scan, make_scene(truth, spec))
+    return cloud, truth
+
+
+def simple_building(seed: int = 0, storeys: int = 2) -> tuple[PointCloud, Building]:
+    """An axis-aligned building without clutter, scanned from every room and from outside."""
+    return simulate(BuildingSpec(storeys=storeys, seed=seed),
+                    ScanSpec(seed=seed, stations_per_room=1, outside_stations=True))
+
+
+def realistic_building(seed: int = 0, storeys: int = 2) -> tuple[PointCloud, Building]:
+    """A harder survey: rotated 15-40 deg, survey coordinates, furniture, lamps, one wall per storey
+    at 60-75 deg, 1-2 stations per room and some façade sides never scanned from outside."""
+    rng = np.random.default_rng([seed, 1])
+    spec = BuildingSpec(storeys=storeys, seed=seed, rotation_deg=float(rng.uniform(15, 40)),
+                        survey_offset=(512000.0 + float(rng.uniform(0, 500)), 5412000.0 + float(rng.uniform(0, 500)),
+                                       250.0 + float(rng.uniform(0, 50))),
+                        non_orthogonal_wall=True, furniture=True, ceiling_lamps=True,
+                        footprint="L" if rng.random() < 0.4 else "rect")
+    scan = ScanSpec(seed=seed, stations_per_room=int(rng.integers(1, 3)), outside_stations=True,
+                    inside_only_rooms_fraction=float(rng.uniform(0.25, 0.5)))
+    return simulate(spec, scan)

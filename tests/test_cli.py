@@ -1,0 +1,71 @@
+"""cloud2ifc-run: exit codes, messages that name the file, outputs written whole or not at all."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from engine import cli
+from engine.model import PointCloud
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "engine.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_missing_file_exits_2_naming_the_file(tmp_path):
+    missing = tmp_path / "nope.laz"
+    result = run_cli(str(missing), "-o", str(tmp_path / "out.ifc"))
+    assert result.returncode == 2
+    assert "nope.laz" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out.ifc").exists()
+
+
+def test_unknown_format_exits_2(tmp_path):
+    bad = tmp_path / "scan.xyz"
+    bad.write_bytes(bytes(range(256)) * 40)
+    result = run_cli(str(bad), "-o", str(tmp_path / "out.ifc"))
+    assert result.returncode == 2, result.stderr
+    assert "scan.xyz" in result.stderr
+    assert list(tmp_path.iterdir()) == [bad]
+
+
+def test_bad_params_exit_2_naming_the_key(tmp_path):
+    params = tmp_path / "p.toml"
+    params.write_text("[walls]\nmin_length_m = -1\n")
+    result = run_cli("--demo", "-o", str(tmp_path / "out.ifc"), "--params", str(params))
+    assert result.returncode == 2
+    assert "walls.min_length_m" in result.stderr
+
+
+def test_no_input_or_no_output_exit_2(tmp_path):
+    assert run_cli("-o", str(tmp_path / "x.ifc")).returncode == 2
+    assert run_cli("--demo").returncode == 2
+
+
+def test_internal_error_exits_1(monkeypatch, tmp_path, capsys):
+    from engine import pipeline
+
+    def explode(*args, **kwargs):
+        raise RuntimeError("boom")
+    monkeypatch.setattr(pipeline, "run", explode)
+    assert cli.main(["--demo", "--report", str(tmp_path / "r.json")]) == 1
+    assert "internal error" in capsys.readouterr().err
+    assert not (tmp_path / "r.json").exists()
+
+
+def test_report_summarises_the_run(tmp_path, monkeypatch):
+    from engine import pipeline
+    from engine.io import write_las
+    rng = np.random.default_rng(0)
+    cloud = PointCloud(rng.uniform(0, 5, (20000, 3)), origin=[512000.0, 5412000.0, 250.0])
+    scan = tmp_path / "box.las"
+    write_las(str(scan), cloud)
+    report = tmp_path / "r.json"
+    assert cli.main([str(scan), "--report", str(report), "--quiet"]) == 0
+    data = json.loads(report.read_text())
+    assert data["building"]["origin"] == pytest.approx([512000.0, 5412000.0, 250.0], abs=1.0)
+    assert set(data["summary"]["timings_s"]) == set(pipeline.STAGES)
+    assert data["summary"]["points"] == 20000
