@@ -55,6 +55,10 @@ class PreprocessParams:
                                      1, 1000)
     level_frame: bool = _p(True, "", "Level a tilted scan so that the floor is horizontal (from the floor normal)")
     direction_bin_deg: float = _p(0.5, "deg", "Angle bin of the dominant-direction histogram", 0.05, 5)
+    normal_voxel_m: float = _p(0.25, "m", "Voxel size of the local plane fits behind levelling and wall directions",
+                               0.02, 2)
+    level_min_tilt_deg: float = _p(0.02, "deg", "Tilts smaller than this are left alone (no levelling rotation)",
+                                   0, 10)
 
 
 @dataclass
@@ -71,6 +75,10 @@ class SlabParams:
     default_thickness_m: float = _p(0.25, "m", "Thickness of a slab whose underside is not seen (flagged as assumed)",
                                     0.02, 2.0)
     outline_simplify_m: float = _p(0.10, "m", "Douglas-Peucker tolerance of slab outlines", 0.0, 2.0)
+    surface_half_width_m: float = _p(0.03, "m", "Half the z band counted as one horizontal surface (noise, tilt)",
+                                     0.002, 0.5)
+    probe_m: float = _p(0.5, "m", "How far above and below a surface points are counted to tell floor from ceiling",
+                        0.05, 3.0)
 
 
 @dataclass
@@ -89,7 +97,8 @@ class PlanParams:
     density_threshold: float = _p(0.5, "ratio",
                                   "Mask threshold as a fraction of a full-height wall's expected cell count",
                                   0.0, 10.0)
-    close_px: int = _p(2, "px", "Morphological closing radius applied to the plan mask", 0, 50)
+    close_px: int = _p(1, "px", "Morphological closing radius applied to the plan mask", 0, 50)
+    n_slices: int = _p(6, "slices", "The wall band is cut into this many z slices to measure height coverage", 2, 8)
 
 
 @dataclass
@@ -133,12 +142,20 @@ class OpeningParams:
     door_max_sill_m: float = _p(0.1, "m", "An opening whose bottom is at most this high is a door", 0, 2)
     door_min_height_m: float = _p(1.8, "m", "A door is at least this tall", 0.5, 5)
     min_edge_distance_m: float = _p(0.05, "m", "Openings closer than this to the wall's ends are rejected", 0, 2)
+    reference_window_m: float = _p(1.0, "m", "Window over which a face's local solid density is measured", 0.1, 10)
+    min_points_per_window: float = _p(6.0, "points", "Smoothing window holds about this many points on a solid face", 1, 1000)
+    seen_min_fraction: float = _p(0.25, "ratio", "A face counts as scanned when this fraction of it holds points", 0, 1)
+    occluder_margin_m: float = _p(0.1, "m", "On a one-sided wall, cells this close to something in front of the face are no opening evidence", 0, 2)
+    occluder_max_fraction: float = _p(0.3, "ratio", "An empty region with something in front of this fraction of it is a shadow", 0, 1)
+    min_reveal_points: float = _p(8.0, "points", "Points on a reveal/sill/head line needed to place an edge from it", 1, 10000)
+    min_reveal_edges_one_sided: int = _p(1, "edges", "On a wall scanned from one side, an opening needs this many edges seen as reveal/sill/head (a shadow has none)", 0, 4)
 
 
 @dataclass
 class SpaceParams:
     enabled: bool = _p(True, "", "Detect rooms (IfcSpace)")
     min_area_m2: float = _p(1.0, "m2", "Smallest room kept", 0.01, 1e5)
+    axis_extension_m: float = _p(0.3, "m", "Wall axes are extended by half their thickness plus this to close gaps at junctions", 0, 5)
 
 
 @dataclass

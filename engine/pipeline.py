@@ -201,10 +201,275 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
 
 # --- segmentation stages: preprocess, slabs, storeys, plan, walls (owned by the walls work) ---
 
+def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> None:
+    from engine import preprocess as pre
+    p = params.preprocess
+    diag: dict = {"points_in": None, "removed_by_crop": 0, "removed_by_thinning": 0,
+                  "removed_as_outliers": 0, "levelling_rotation": np.eye(3).tolist(), "tilt_deg": 0.0}
+    box_min = (p.crop_min_x, p.crop_min_y, p.crop_min_z)
+    box_max = (p.crop_max_x, p.crop_max_y, p.crop_max_z)
+    if state.cloud is not None:
+        cloud = state.cloud
+        diag["points_in"] = len(cloud)
+        if p.crop_enabled:
+            keep = pre.crop_mask(cloud.xyz, box_min, box_max)
+            diag["removed_by_crop"] = int(len(cloud) - keep.sum())
+            cloud = cloud.subset(keep)
+        ctx.report(0.1)
+        if p.voxel_m > 0:
+            keep = pre.voxel_thin(cloud.xyz, p.voxel_m)
+            diag["removed_by_thinning"] = int(len(cloud) - len(keep))
+            cloud = cloud.subset(keep)
+        ctx.report(0.3)
+        if p.outlier_removal:
+            keep = pre.outlier_mask(cloud.xyz, p.outlier_voxel_m, p.outlier_min_neighbours)
+            diag["removed_as_outliers"] = int(len(cloud) - keep.sum())
+            if not keep.all():
+                cloud = cloud.subset(keep)
+        ctx.report(0.6)
+        sample = cloud.xyz
+    else:
+        sample = next(state.chunks(params.io.chunk_points))
+        if p.crop_enabled:
+            sample = sample[pre.crop_mask(sample, box_min, box_max)]
+        state.building.warnings.append("streamed cloud: voxel thinning and outlier removal are not applied")
+    if len(sample) == 0:
+        raise InputError(state.sources[0] if state.sources else "", "no points left after preprocessing")
+    normals, planarity, _ = pre.voxel_normals(sample, p.normal_voxel_m)
+    rotation = np.eye(3)
+    if p.level_frame:
+        rotation, tilt = pre.levelling_rotation(normals, planarity)
+        diag["tilt_deg"] = tilt
+        if tilt < p.level_min_tilt_deg:
+            rotation = np.eye(3)
+        else:
+            normals = normals @ rotation.T
+            state.building.warnings.append(f"scan levelled: its floor was tilted by {tilt:.3f} deg")
+    diag["levelling_rotation"] = rotation.tolist()
+    try:
+        angle, direction_hist = pre.dominant_direction(normals, planarity, p.direction_bin_deg)
+    except ValueError:
+        angle, direction_hist = 0.0, np.zeros(int(round(90 / p.direction_bin_deg)))
+        state.building.warnings.append("no walls seen by the direction estimate: building frame = local axes")
+    diag["dominant_direction_deg"] = angle
+    diag["direction_histogram"] = direction_hist
+    diag["direction_bin_deg"] = p.direction_bin_deg
+    rot32 = rotation.T.astype(np.float32)
+    levelled = not np.allclose(rotation, np.eye(3))
+    if state.cloud is not None:
+        if levelled:
+            cloud = PointCloud(cloud.xyz @ rot32, cloud.origin, cloud.rgb, cloud.intensity, cloud.scan_index,
+                               cloud.source, list(cloud.warnings))
+        state.cloud = cloud
+        diag["points_out"] = len(cloud)
+    else:
+        crop = p.crop_enabled
+
+        def transform(xyz: np.ndarray) -> np.ndarray:
+            if crop:
+                xyz = xyz[pre.crop_mask(xyz, box_min, box_max)]
+            return xyz @ rot32 if levelled else xyz
+        state.chunk_transform = transform
+    state.diagnostics["preprocess"] = diag
+
+
+def _stage_slabs(state: PipelineState, params: Params, ctx: _Context) -> None:
+    from engine import slabs as sl
+    from engine.rasters import Grid
+    from engine.storeys import build_storeys
+    p = params.slabs
+    n = params.io.chunk_points
+    hist = sl.ZHistogram(p.z_bin_m)
+    for chunk in state.chunks(n):
+        hist.add(chunk)
+        ctx.report(0.2)
+    if hist.counts.sum() == 0:
+        raise InputError(state.sources[0] if state.sources else "", "the cloud has no points")
+    surfaces, threshold = sl.find_surfaces(hist, p.min_surface_fraction, p.surface_half_width_m)
+    grid = Grid.covering(*hist.xy_min, *hist.xy_max, p.plan_cell_m)
+    rasters = sl.SurfaceRasters.empty(surfaces, hist, grid, p.probe_m)
+    for chunk in state.chunks(n):
+        rasters.add(chunk)
+        ctx.report(0.6)
+    rasters.refine(surfaces)
+    sl.classify_surfaces(surfaces, rasters, p.min_surface_area_m2)
+    levels, notes = sl.pair_levels(surfaces, params.storeys.min_height_m, params.storeys.max_height_m,
+                                   p.min_thickness_m, p.max_thickness_m)
+    if not levels:
+        raise InputError(state.sources[0] if state.sources else "",
+                         f"no floor found among {len(surfaces)} horizontal surfaces "
+                         f"({', '.join(f'{s.z:.2f} m: {s.reason}' for s in surfaces)})")
+    _, slabs, _ = build_storeys(levels, hist, grid, default_slab_thickness_m=p.default_thickness_m,
+                                outline_simplify_m=p.outline_simplify_m)
+    state.building.slabs = slabs
+    state.diagnostics["slabs"] = {
+        "z_hist_counts": hist.counts, "z_hist_z0_m": hist.z0, "z_bin_m": hist.bin_m,
+        "threshold": threshold, "surfaces": [s.summary() for s in surfaces], "notes": notes,
+        "surface_grid": grid, "surface_masks": [s.mask for s in surfaces],
+        "levels": levels, "histogram": hist}
+
+
+def _stage_storeys(state: PipelineState, params: Params, ctx: _Context) -> None:
+    from engine.storeys import build_storeys
+    d = state.diagnostics["slabs"]
+    p = params.storeys
+    storeys, _, warnings = build_storeys(d["levels"], d["histogram"], d["surface_grid"],
+                                         bottom_above_floor_m=p.wall_band_bottom_m,
+                                         below_ceiling_m=p.wall_band_below_ceiling_m,
+                                         default_slab_thickness_m=params.slabs.default_thickness_m,
+                                         outline_simplify_m=params.slabs.outline_simplify_m)
+    state.building.storeys = storeys
+    state.building.warnings.extend(warnings)
+    state.diagnostics["storeys"] = {
+        "storeys": [{"id": s.id, "elevation": s.elevation, "height": s.height,
+                     "wall_band": (s.wall_band_bottom_m, s.wall_band_top_m), "assumed": list(s.assumed)}
+                    for s in storeys], "warnings": warnings}
+
+
+def _stage_plan(state: PipelineState, params: Params, ctx: _Context) -> None:
+    from engine.plan import BandAccumulator, plan_rasters
+    from engine.rasters import Grid
+    d = state.diagnostics["slabs"]
+    sgrid = d["surface_grid"]
+    footprint = np.any([level.footprint for level in d["levels"]], axis=0)
+    rows, cols = np.nonzero(footprint)
+    margin = 1.0  # exterior faces lie outside the scanned floors by up to a wall thickness
+    x0, y0 = sgrid.centres(rows.min(), cols.min())
+    x1, y1 = sgrid.centres(rows.max(), cols.max())
+    grid = Grid.covering(x0 - margin, y0 - margin, x1 + margin, y1 + margin, params.plan.cell_m)
+    acc = BandAccumulator(state.building.storeys, grid, d["histogram"], params.plan.n_slices)
+    for chunk in state.chunks(params.io.chunk_points):
+        acc.add(chunk)
+        ctx.report(0.5)
+    state.diagnostics["plan"] = plan_rasters(acc, params.walls.min_height_fraction, params.plan.close_px)
+
+
+def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
+    from shapely.geometry import Polygon
+    from engine import walls as wl
+    from engine.slabs import footprint_mask, mask_outline
+    p = params.walls
+    plan = state.diagnostics["plan"]
+    slabs_d = state.diagnostics["slabs"]
+    dominant = float(state.diagnostics.get("preprocess", {}).get("dominant_direction_deg", 0.0))
+    storeys = state.building.storeys
+    labels, families, diag = [], [], {}
+    for storey in storeys:
+        raster = plan[storey.id]
+        line_deg, coherence = wl.orientations(raster.mask)
+        fams, fam_hist = wl.direction_families(line_deg, coherence, raster.mask, raster.grid.cell_m, dominant,
+                                               min_support_m=2 * p.min_length_m,
+                                               tolerance_deg=p.angle_tolerance_deg)
+        labels.append(wl.family_labels(line_deg, coherence, raster.mask, fams))
+        families.append(fams)
+        diag[storey.id] = {"families_deg": fams, "direction_histogram": fam_hist,
+                           "family_labels": labels[-1], "faces": [], "pairings": [], "one_sided": []}
+    grid = next(iter(plan.values())).grid if plan else None
+    acc = wl.FaceAccumulator(grid, slabs_d["histogram"], [(s.wall_band_bottom_m, s.wall_band_top_m) for s in storeys],
+                             labels, families)
+    for chunk in state.chunks(params.io.chunk_points):
+        acc.add(chunk)
+        ctx.report(0.5)
+    sgrid = slabs_d["surface_grid"]
+    walls = []
+    for s_index, (storey, level) in enumerate(zip(storeys, slabs_d["levels"])):
+        room = level.floor.mask | (level.ceiling.mask if level.ceiling is not None else False)
+        inside = footprint_mask(room)
+        outline = mask_outline(inside, sgrid, 0.05)
+        room_polygon = Polygon(outline) if len(outline) >= 3 else None
+        rows, cols = np.nonzero(inside)
+        centre = np.array(sgrid.centres(rows, cols)).mean(axis=1) if len(rows) else np.zeros(2)
+        drafts = []
+        for k, frame in enumerate(acc.frames[s_index]):
+            counts, sums = acc.counts[s_index][k], acc.sum_v[s_index][k]
+            faces = wl.extract_faces(counts, sums, frame, k, p.min_face_length_m)
+            pieces, leftovers = wl.pair_faces(faces, p.min_thickness_m, p.max_thickness_m, p.min_face_length_m,
+                                              counts, frame)
+            one_sided = []
+            for face, u0, u1 in leftovers:
+                exterior = _one_sided_is_exterior(face, u0, u1, frame, inside, sgrid)
+                t = p.default_exterior_thickness_m if exterior else p.default_interior_thickness_m
+                for piece in wl.one_sided_pieces([(face, u0, u1)], frame, room, sgrid, centre, t, p.min_length_m):
+                    piece.external = exterior
+                    one_sided.append(piece)
+            merged = wl.drop_enclosed(wl.merge_collinear(pieces + one_sided, p.merge_gap_m))
+            drafts += wl.to_drafts([m for m in merged if m.u1 - m.u0 >= p.min_length_m], frame)
+            d = diag[storey.id]
+            d["faces"] += [f.as_dict(frame) for f in faces]
+            d["pairings"] += [{"family": k, "v_lo": q.v_lo, "v_hi": q.v_hi, "u0": q.u0, "u1": q.u1} for q in pieces]
+            d["one_sided"] += [{"family": k, "v_lo": q.v_lo, "v_hi": q.v_hi, "u0": q.u0, "u1": q.u1,
+                                "evidence": q.side_evidence} for q in one_sided]
+        # an end short of a crossing wall by up to a door's width (merge_gap_m) still reaches it
+        wl.join_walls(drafts, max(p.join_tolerance_m, p.merge_gap_m))
+        footprint = wl.footprint_polygon(drafts, room_polygon)
+        for w in drafts:
+            w.external = wl.is_exterior(w, footprint)
+        diag[storey.id]["footprint"] = [list(c) for c in footprint.exterior.coords] if not footprint.is_empty else []
+        walls += wl.make_walls(drafts, storey.id, storey.elevation, storey.height, 0, p.min_length_m)
+    state.building.walls = walls
+    state.diagnostics["walls"] = diag
+
+
+def _one_sided_is_exterior(face, u0: float, u1: float, frame, inside: np.ndarray, grid) -> bool:
+    """A one-sided face is exterior when, a little beyond it on either side, lies the outside of the
+    scanned storey (`inside`: the storey's floor and ceiling area, on `grid`)."""
+    u = 0.5 * (u0 + u1)
+    for offset in (0.45, -0.45):
+        x, y = frame.xy(u, face.v + offset)
+        col, row = int((x - grid.x0) / grid.cell_m), int((y - grid.y0) / grid.cell_m)
+        if not (0 <= row < grid.rows and 0 <= col < grid.cols) or not inside[row, col]:
+            return True
+    return False
+
 
 # --- end of segmentation stages ---
 
 # --- opening stages: elevation, openings, spaces (owned by the openings work) ---
+
+def _stage_elevation(state: PipelineState, params: Params, ctx: _Context) -> None:
+    """Per-wall elevation rasters from one pass over the points (chunks add up)."""
+    from engine.elevation import elevation_rasters
+    walls = [w for w in state.building.walls if w.status != "rejected"]
+    total = len(state.cloud) if state.cloud is not None else None
+    chunks_done = [0]
+
+    def report(points_done: int) -> None:
+        chunks_done[0] += 1
+        # streamed clouds have no known total: creep towards the end of the stage
+        ctx.report(points_done / total if total else 1 - 0.5 ** chunks_done[0])
+
+    p = params.elevation
+    rasters = elevation_rasters(state.chunks(params.io.chunk_points), walls, state.building.storeys,
+                                cell_m=p.cell_m, face_margin_m=p.face_margin_m,
+                                inside_margin_m=p.inside_margin_m, front_depth_m=p.front_depth_m,
+                                label_cell_m=p.label_cell_m, report=report)
+    state.diagnostics["elevation"] = rasters
+
+
+def _stage_openings(state: PipelineState, params: Params, ctx: _Context) -> None:
+    """Doors and windows from the elevation rasters only (never touches points, so it re-runs fast)."""
+    from engine.openings import detect_all_openings
+    rasters = state.diagnostics.get("elevation")
+    if rasters is None:
+        raise ValueError("the openings stage needs the elevation stage's rasters")
+    walls = [w for w in state.building.walls if w.status != "rejected"]
+    openings, diagnostics = detect_all_openings(rasters, walls, params.openings, report=ctx.report)
+    state.building.openings = openings
+    state.diagnostics["openings"] = diagnostics
+
+
+def _stage_spaces(state: PipelineState, params: Params, ctx: _Context) -> None:
+    """Rooms per storey from the wall axes."""
+    from engine.spaces import detect_spaces
+    if not params.spaces.enabled:
+        state.building.spaces = []
+        state.diagnostics["spaces"] = {"skipped": "spaces.enabled is false"}
+        return
+    spaces, diagnostics = detect_spaces(state.building.walls, state.building.storeys,
+                                        axis_extension_m=params.spaces.axis_extension_m,
+                                        min_area_m2=params.spaces.min_area_m2)
+    state.building.spaces = spaces
+    state.diagnostics["spaces"] = diagnostics
 
 
 # --- end of opening stages ---
@@ -222,6 +487,14 @@ _STAGE_FUNCTIONS: dict[str, Callable[[PipelineState, Params, _Context], None]] =
     **{name: _not_built(name) for name in STAGES[1:]},
 }
 # Segmentation stage registrations (one line per stage, e.g. _STAGE_FUNCTIONS["slabs"] = _stage_slabs):
+_STAGE_FUNCTIONS["preprocess"] = _stage_preprocess
+_STAGE_FUNCTIONS["slabs"] = _stage_slabs
+_STAGE_FUNCTIONS["storeys"] = _stage_storeys
+_STAGE_FUNCTIONS["plan"] = _stage_plan
+_STAGE_FUNCTIONS["walls"] = _stage_walls
 
 # Opening stage registrations:
+_STAGE_FUNCTIONS["elevation"] = _stage_elevation
+_STAGE_FUNCTIONS["openings"] = _stage_openings
+_STAGE_FUNCTIONS["spaces"] = _stage_spaces
 

@@ -175,32 +175,39 @@ def _interior_layout(corners, length, depth, t_ext, spec, rng) -> list[_WallDraf
     t_main = round(float(rng.uniform(max(0.15, spec.interior_thickness_range_m[0]),
                                      spec.interior_thickness_range_m[1])), 2)
     drafts = [_WallDraft(np.array([0.0, y_main]), np.array([length, y_main]), t_main, False)]
+    # rooms no wider than about 9 m; 3-6 rooms in all
+    min_front, min_back = int(length // 9.0), int(back_x_limit // 9.0)
     while True:
-        n_front, n_back = int(rng.integers(0, 3)), int(rng.integers(0, 3))
+        n_front, n_back = int(rng.integers(min_front, 3)), int(rng.integers(min_back, 3))
         if 1 <= n_front + n_back <= 4:
             break
-    tilted_strip = int(rng.integers(0, 2)) if spec.non_orthogonal_wall else -1
-    if tilted_strip == 0 and n_front == 0:
-        n_front = 1
-    if tilted_strip == 1 and n_back == 0:
-        n_back = 1
-    strips = [(0.0, y_main, length, n_front), (y_main, depth, back_x_limit, n_back)]
+    strips = [[0.0, y_main, length, n_front], [y_main, depth, back_x_limit, n_back]]
+    gap = 2.6
+    tilted_strip, angle = -1, 0.0
+    if spec.non_orthogonal_wall:
+        # the steepest lean (smallest angle) that still leaves two rooms of `gap` width in the strip
+        for k in rng.permutation(2):
+            y0, y1, x_max, _ = strips[k]
+            lo = max(60.0, math.degrees(math.atan2(y1 - y0, max(x_max - 2 * gap, 1e-6))))
+            if lo <= 75.0:
+                tilted_strip, angle = int(k), math.radians(float(rng.uniform(lo, 75.0)))
+                strips[k][3] = max(1, strips[k][3])
+                break
     for k, (y0, y1, x_max, n) in enumerate(strips):
-        xs = _spread_positions(n, 0.0, x_max, 2.6, rng)
+        shift = (y1 - y0) / math.tan(angle) if k == tilted_strip else 0.0
+        xs = _spread_positions(n, 0.0, x_max - shift, gap, rng)
+        lean = 1.0 if rng.random() < 0.5 else -1.0
         for j, x in enumerate(xs):
             t = round(float(rng.uniform(*spec.interior_thickness_range_m)), 2)
-            x_top = x
-            if k == tilted_strip and j == 0:
-                # 60-75 deg to the facade; thin, so its square end stays inside the host walls
-                angle = math.radians(float(rng.uniform(60, 75)))
-                shift = (y1 - y0) / math.tan(angle)
-                t = 0.1
-                left = xs[j - 1] if j > 0 else 0.0
-                right = xs[j + 1] if j + 1 < len(xs) else x_max
-                x_top = x + shift if right - x - shift >= 2.0 else x - shift
-                if x_top - left < 2.0 or right - x_top < 2.0:
-                    x_top, shift = x, 0.0  # no room to tilt without a tiny room: stay square
-            drafts.append(_WallDraft(np.array([x, y0]), np.array([x_top, y1]), t, False))
+            bottom, top = x, x
+            if k == tilted_strip:
+                if j == 0:
+                    # thin, so that its square ends stay inside the walls it meets
+                    t = 0.1
+                    bottom, top = (x, x + shift) if lean > 0 else (x + shift, x)
+                else:
+                    bottom = top = x + shift
+            drafts.append(_WallDraft(np.array([bottom, y0]), np.array([top, y1]), t, False))
     return drafts
 
 
@@ -309,7 +316,7 @@ def _spaces(walls: list[Wall], inner: Polygon, sid: str, s: int, height: float) 
     polys = [g for g in getattr(rooms, "geoms", [rooms]) if g.area > 0.5]
     polys.sort(key=lambda p: (round(p.centroid.y, 1), p.centroid.x))
     return [Space(id=f"SP{s}-{k}", storey_id=sid, name=f"Room {s}.{k + 1}", outline=_ccw_outline(p),
-                  area_m2=round(float(p.area), 4), height_m=height) for k, p in enumerate(polys)]
+                  area_m2=float(p.area), height_m=height) for k, p in enumerate(polys)]
 
 
 def _ccw_outline(poly: Polygon) -> list[list[float]]:
@@ -559,7 +566,7 @@ class ScanSpec:
     stations_per_room: int = 1
     outside_stations: bool = True
     inside_only_rooms_fraction: float = 0.0
-    angular_step_deg: float = 0.4
+    angular_step_deg: float = 0.5
     range_noise_m: float = 0.002
     min_range_m: float = 0.6
     max_range_m: float = 30.0

@@ -16,18 +16,24 @@ def guid_for(key: str) -> str:
     return ifcopenshell.guid.compress(uuid.uuid5(GUID_NAMESPACE, key).hex)
 
 
-def stabilise_relationship_guids(model: ifcopenshell.file) -> None:
-    """Give every IfcRelationship a GlobalId derived from its class and the GlobalIds of the objects
-    it relates (helpers in ifcopenshell.api create them with random ones). Elements must already
-    carry their final GlobalIds. Returns nothing; edits `model` in place."""
+#: Relationships that ifcopenshell.api helpers create with random GlobalIds.
+API_RELATIONSHIPS = ("IfcRelAggregates", "IfcRelVoidsElement", "IfcRelFillsElement", "IfcRelDefinesByType",
+                     "IfcRelAssociatesMaterial", "IfcRelContainedInSpatialStructure")
+
+
+def stabilise_relationship_guids(model: ifcopenshell.file, classes=API_RELATIONSHIPS) -> None:
+    """Give every relationship of `classes` a GlobalId derived from its class and the GlobalIds of
+    the objects it relates (the ifcopenshell.api helpers create them with random ones). Elements
+    must already carry their final GlobalIds. Returns nothing; edits `model` in place."""
     used: set[str] = set()
     for root in model.by_type("IfcRoot"):
-        if not root.is_a("IfcRelationship"):
+        if root.is_a() not in classes:
             used.add(root.GlobalId)
-    for rel in sorted(model.by_type("IfcRelationship"), key=lambda r: r.id()):
+    rels = sorted((r for c in classes for r in model.by_type(c)), key=lambda r: r.id())
+    for rel in rels:
         parts = [rel.is_a()]
-        for name in rel.wrapped_data.get_attribute_names()[4:]:  # skip GlobalId, OwnerHistory, Name, Description
-            parts.append(name + "=" + _reference_key(getattr(rel, name)))
+        for value in list(rel)[4:]:  # skip GlobalId, OwnerHistory, Name, Description
+            parts.append(_reference_key(value))
         key = "|".join(parts)
         guid, n = guid_for(key), 1
         while guid in used:  # identical relationships twice: still deterministic (creation order)

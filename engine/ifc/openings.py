@@ -2,10 +2,12 @@
 IfcWindow whose body comes from its IfcDoorType / IfcWindowType (one per distinct size)."""
 from __future__ import annotations
 
+import numpy as np
 import ifcopenshell
 import ifcopenshell.api.feature
 import ifcopenshell.api.geometry
 import ifcopenshell.api.type
+import ifcopenshell.geom
 
 from engine.ifc.guids import guid_for
 from engine.ifc.properties import add_detection_properties, add_quantity_set
@@ -14,8 +16,8 @@ from engine.model import Opening, Wall
 
 #: How far the void body sticks out of each wall face, so it cuts cleanly in every viewer (m).
 OPENING_MARGIN_M = 0.05
-#: Depth of the door/window lining from ifcopenshell's representation helpers' defaults (m).
-LINING_DEPTH_M = 0.05
+
+_GEOMETRY_SETTINGS = ifcopenshell.geom.settings()
 
 _KIND = {"door": ("IfcDoor", "IfcDoorType", "DOOR", "Qto_DoorBaseQuantities"),
          "window": ("IfcWindow", "IfcWindowType", "WINDOW", "Qto_WindowBaseQuantities")}
@@ -30,7 +32,8 @@ def size_name(opening: Opening) -> str:
 def create_filling_types(model: ifcopenshell.file, body_context, openings: list[Opening]) -> dict[str, object]:
     """One IfcDoorType / IfcWindowType per distinct size (rounded to 1 cm), each with a body
     (lining, panel or glass) from ifcopenshell's door/window representation helpers, stored as a
-    representation map that every occurrence uses. Returns {type name: type entity}."""
+    representation map that every occurrence uses. Returns {type name: (type entity, y centre of
+    its body in m)}; the y centre lets each occurrence sit in the middle of its wall."""
     types = {}
     for opening in sorted(openings, key=size_name):
         name = size_name(opening)
@@ -49,7 +52,8 @@ def create_filling_types(model: ifcopenshell.file, body_context, openings: list[
             body = ifcopenshell.api.geometry.add_window_representation(
                 model, context=body_context, overall_width=width, overall_height=height, unit_scale=1.0)
         ifcopenshell.api.geometry.assign_representation(model, product=filling_type, representation=body)
-        types[name] = filling_type
+        y = np.asarray(ifcopenshell.geom.create_shape(_GEOMETRY_SETTINGS, body).verts).reshape(-1, 3)[:, 1]
+        types[name] = (filling_type, float(y.min() + y.max()) / 2)
     return types
 
 
@@ -77,11 +81,11 @@ def create_openings(model: ifcopenshell.file, shapes, wall: Wall, ifc_wall, open
         filling = model.create_entity(ifc_class, GlobalId=guid_for(f"{ifc_class}:{opening.id}"), Name=opening.id,
                                       PredefinedType=predefined, OverallWidth=float(opening.width_m),
                                       OverallHeight=float(opening.height_m))
-        ifcopenshell.api.type.assign_type(model, related_objects=[filling],
-                                          relating_type=filling_types[size_name(opening)])
+        filling_type, body_y_centre = filling_types[size_name(opening)]
+        ifcopenshell.api.type.assign_type(model, related_objects=[filling], relating_type=filling_type)
         ifcopenshell.api.feature.add_filling(model, opening=void, element=filling)
         filling.ObjectPlacement = shapes.placement(
-            void.ObjectPlacement, (0.0, OPENING_MARGIN_M + (wall.thickness - LINING_DEPTH_M) / 2, 0.0))
+            void.ObjectPlacement, (0.0, OPENING_MARGIN_M + wall.thickness / 2 - body_y_centre, 0.0))
         add_quantity_set(model, filling, qto_name, {"Width": ("length", opening.width_m),
                                                     "Height": ("length", opening.height_m),
                                                     "Area": ("area", opening.width_m * opening.height_m)})

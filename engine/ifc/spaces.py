@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ifcopenshell
+import ifcopenshell.api.aggregate
 
 from engine.ifc.guids import guid_for
 from engine.ifc.properties import add_detection_properties, add_quantity_set
@@ -9,15 +10,16 @@ from engine.ifc.quantities import space_quantities
 from engine.model import Space
 
 
-def create_space(model: ifcopenshell.file, shapes, space: Space, storey_placement, index: int):
-    """IfcSpace (INTERNAL) on the storey's floor (placement relative to the storey), the outline
-    extruded up by height_m, with Qto_SpaceBaseQuantities and detection properties. The caller
-    aggregates it under the storey. Returns the IfcSpace."""
+def create_space(model: ifcopenshell.file, shapes, space: Space, ifc_storey, index: int):
+    """IfcSpace (INTERNAL) aggregated under `ifc_storey` and placed on its floor (relative to the
+    storey), the outline extruded up by height_m, with Qto_SpaceBaseQuantities and detection
+    properties. Returns the IfcSpace."""
     ifc_space = model.create_entity("IfcSpace", GlobalId=guid_for(f"IfcSpace:{space.id}"),
                                     Name=space.name or f"Room {index + 1}", LongName=space.name or None,
                                     CompositionType="ELEMENT", PredefinedType="INTERNAL")
     ifc_space.Representation = shapes.product_shape(shapes.outline_representation(space.outline, space.height_m))
-    ifc_space.ObjectPlacement = shapes.placement(storey_placement, (0.0, 0.0, 0.0))
+    ifcopenshell.api.aggregate.assign_object(model, products=[ifc_space], relating_object=ifc_storey)
+    ifc_space.ObjectPlacement = shapes.placement(ifc_storey.ObjectPlacement, (0.0, 0.0, 0.0))
     add_quantity_set(model, ifc_space, "Qto_SpaceBaseQuantities", {
         k: ("length" if k in ("Height", "GrossPerimeter") else "area" if "Area" in k else "volume", v)
         for k, v in space_quantities(space).items()})

@@ -23,7 +23,8 @@ VIEW_DEFINITION = "ViewDefinition [DesignTransferView]"
 
 def create_model(file_name: str, project: ProjectParams, timestamp_s: int):
     """A new IFC4 file with header, SI units (metre, m2, m3, radian) and the Model context with
-    its Body and Axis subcontexts. Returns (model, body_context, axis_context, model_context)."""
+    its Body and Axis subcontexts, and the IfcProject (named from params.project).
+    Returns (model, ifc_project, body_context, axis_context, model_context)."""
     model = ifcopenshell.api.project.create_file(version="IFC4")
     stamp = datetime.datetime.fromtimestamp(timestamp_s, datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S")
     header = model.header
@@ -36,12 +37,16 @@ def create_model(file_name: str, project: ProjectParams, timestamp_s: int):
     header.file_name.originating_system = f"{APPLICATION_NAME} {__version__}"
     header.file_name.authorization = _author_text(project)
 
+    ifc_project = model.create_entity("IfcProject", GlobalId=guid_for("IfcProject"), Name=project.project_name,
+                                      LongName=project.long_name or None,
+                                      Description=project.description or None, Phase=project.phase or None)
+    assign_si_units(model)
     model_context = ifcopenshell.api.context.add_context(model, context_type="Model")
     body = ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Body",
                                                 target_view="MODEL_VIEW", parent=model_context)
     axis = ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Axis",
                                                 target_view="GRAPH_VIEW", parent=model_context)
-    return model, body, axis, model_context
+    return model, ifc_project, body, axis, model_context
 
 
 def create_owner_history(model: ifcopenshell.file, project: ProjectParams, timestamp_s: int):
@@ -57,7 +62,8 @@ def create_owner_history(model: ifcopenshell.file, project: ProjectParams, times
                                       ApplicationIdentifier=APPLICATION_NAME)
     user = model.create_entity("IfcPersonAndOrganization", ThePerson=person, TheOrganization=organisation)
     return model.create_entity("IfcOwnerHistory", OwningUser=user, OwningApplication=application,
-                               ChangeAction="ADDED", CreationDate=int(timestamp_s))
+                               ChangeAction="ADDED", LastModifiedDate=int(timestamp_s), LastModifyingUser=user,
+                               LastModifyingApplication=application, CreationDate=int(timestamp_s))
 
 
 def assign_si_units(model: ifcopenshell.file) -> None:
@@ -77,16 +83,11 @@ def compound_angle(degrees: float) -> list[int]:
     return [sign * int(v) for v in (d, mi, s, us)]
 
 
-def create_spatial_structure(model: ifcopenshell.file, shapes, building: Building, project: ProjectParams,
-                             storeys: list[Storey]):
-    """IfcProject, IfcSite (RefLatitude/RefLongitude/RefElevation), IfcBuilding and one
+def create_spatial_structure(model: ifcopenshell.file, shapes, ifc_project, building: Building,
+                             project: ProjectParams, storeys: list[Storey]):
+    """IfcSite (RefLatitude/RefLongitude/RefElevation), IfcBuilding and one
     IfcBuildingStorey per storey (Elevation, placement relative to the building).
-    Returns (ifc_project, site, ifc_building, {storey id: (IfcBuildingStorey, its IfcLocalPlacement)})."""
-    ifc_project = model.create_entity("IfcProject", GlobalId=guid_for("IfcProject"), Name=project.project_name,
-                                      LongName=project.long_name or None,
-                                      Description=project.description or None, Phase=project.phase or None)
-    assign_si_units(model)
-    ifc_project.RepresentationContexts = list(model.by_type("IfcGeometricRepresentationContext", include_subtypes=False))
+    Returns (site, ifc_building, {storey id: (IfcBuildingStorey, its IfcLocalPlacement)})."""
     site = model.create_entity("IfcSite", GlobalId=guid_for("IfcSite"), Name="Site", CompositionType="ELEMENT",
                                RefLatitude=compound_angle(project.site_latitude_deg),
                                RefLongitude=compound_angle(project.site_longitude_deg),
@@ -117,7 +118,7 @@ def create_spatial_structure(model: ifcopenshell.file, shapes, building: Buildin
         if index + 1 < len(ordered):
             heights["GrossHeight"] = ("length", ordered[index + 1].elevation - storey.elevation)
         add_quantity_set(model, ifc_storey, "Qto_BuildingStoreyBaseQuantities", heights)
-    return ifc_project, site, ifc_building, placements
+    return site, ifc_building, placements
 
 
 def _author_text(project: ProjectParams) -> str:

@@ -39,6 +39,13 @@ def file_size(path) -> int:
 
 def colours_to_uint8(channels: np.ndarray, full_scale: float) -> np.ndarray:
     """(N, 3) colour values with `full_scale` as the brightest value -> (N, 3) uint8 (0-255)."""
+    if np.issubdtype(channels.dtype, np.unsignedinteger):  # fast integer paths (LAS, PLY uchar/ushort)
+        if channels.dtype == np.uint8 and full_scale == 255:
+            return channels
+        if channels.dtype == np.uint16 and full_scale == 65535:
+            return (channels >> 8).astype(np.uint8)  # exact inverse of the usual v * 257
+        if full_scale == 255:
+            return np.minimum(channels, 255).astype(np.uint8)
     if full_scale == 255:
         return np.clip(channels, 0, 255).astype(np.uint8)
     scaled = np.asarray(channels, dtype=np.float64) * (255.0 / full_scale)
@@ -61,3 +68,10 @@ def colour_full_scale(sample: np.ndarray) -> float:
     if integral:
         return 255.0 if hi <= 255 else 65535.0
     return 1.0 if hi <= 1.0 else 0.0
+
+
+def one_line(err: BaseException) -> str:
+    """A library exception as one line: its type and the first line of its message (libe57 appends
+    multi-line debug dumps)."""
+    text = str(err).strip().splitlines()
+    return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")

@@ -13,6 +13,7 @@ from typing import Iterator
 import numpy as np
 
 from engine.errors import InputError
+from engine.io._write import atomic_output
 from engine.io._common import RawChunk, file_size
 from engine.io.lzf import LzfError, lzf_compress_literal, lzf_decompress
 from engine.io.text import parse_numeric_lines
@@ -164,6 +165,9 @@ def _decompress_columns(path, header: PcdHeader, size: int) -> dict[str, np.ndar
         if raw_size != header.points * dtype.itemsize:
             raise InputError(path, f"binary_compressed block expands to {raw_size} bytes, "
                                    f"{header.points} points need {header.points * dtype.itemsize}")
+        if raw_size > 88 * compressed_size + 8:  # one 3-byte LZF token expands to at most 264 bytes
+            raise InputError(path, f"corrupt binary_compressed data: {compressed_size} bytes cannot expand "
+                                   f"to {raw_size}")
         if header.data_offset + 8 + compressed_size > size:
             raise InputError(path, f"truncated: compressed block of {compressed_size} bytes, "
                                    f"{size - header.data_offset - 8} present")
@@ -223,8 +227,6 @@ def write_pcd(path, cloud, data: str = "binary") -> None:
     lose millimetres at survey coordinates); rgb (packed U 4) and intensity (F 4) when present.
     binary_compressed is written with LZF literal runs only: valid for every PCD reader, not smaller.
     """
-    from engine.io._write import atomic_output
-
     if data not in ("ascii", "binary", "binary_compressed"):
         raise ValueError(f"data must be ascii, binary or binary_compressed, not {data!r}")
     n = len(cloud)

@@ -14,6 +14,7 @@ from typing import Iterator
 import numpy as np
 
 from engine.errors import InputError
+from engine.io._write import atomic_output
 from engine.io._common import RawChunk, colour_full_scale, colours_to_uint8, file_size
 from engine.io.text import parse_numeric_lines
 
@@ -149,7 +150,8 @@ def iter_ply(path, chunk_points: int, with_colour: bool) -> Iterator[RawChunk]:
     dtype = np.dtype([(n, order + t) for n, (_, t) in zip(names, vertex.properties)])
     needed = offset + vertex.count * dtype.itemsize
     if size < needed:
-        raise InputError(path, f"truncated: header says {vertex.count} vertices ({needed} bytes), file has {size} bytes")
+        raise InputError(path, f"truncated: header says {vertex.count} vertices ({needed} bytes), "
+                               f"file has {size} bytes")
     if vertex.count == 0:
         return
     records = np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=(vertex.count,))
@@ -176,7 +178,8 @@ def _iter_ascii(path, header, vertex, chunk_points, colour, intensity, colour_ty
             if element is vertex:
                 break
             for _ in range(element.count):  # elements before the vertices: one line each, skipped
-                f.readline()
+                if f.readline() == "":
+                    raise InputError(path, f"truncated: file ends inside element {element.name!r}")
             line_number += element.count
         done = 0
         colour_scale = None
@@ -203,8 +206,6 @@ def write_ply(path, cloud, binary: bool = True) -> None:
     x y z are float when the cloud's origin is zero, else double world coordinates (float would lose
     millimetres at survey coordinates); red green blue (uchar) and intensity (float) when present.
     """
-    from engine.io._write import atomic_output
-
     n = len(cloud)
     coord = "f8" if not np.all(cloud.origin == 0) else "f4"
     props = [("x", coord), ("y", coord), ("z", coord)]

@@ -19,6 +19,7 @@ from typing import Iterator
 import numpy as np
 
 from engine.errors import InputError
+from engine.io._write import atomic_output
 from engine.io._common import RawChunk, colour_full_scale, colours_to_uint8, file_size
 
 TEXT_EXTENSIONS = (".xyz", ".pts", ".txt", ".csv", ".asc")
@@ -110,7 +111,8 @@ def _header(f, path) -> tuple[int, str, str | None, bool, int]:
         nums = _numbers(line, delimiter, decimal_comma)
         if nums is not None and len(nums) >= 3:
             return number - 1, line, delimiter, decimal_comma, len(nums)
-    raise InputError(path, f"no line of 3 or more numbers in the first {_MAX_HEADER_LINES} lines: not a text point cloud")
+    raise InputError(path, f"no line of 3 or more numbers in the first {_MAX_HEADER_LINES} lines: "
+                           "not a text point cloud")
 
 
 def _layout(values: np.ndarray, n_columns: int, with_colour: bool):
@@ -146,14 +148,19 @@ def iter_text(path, chunk_points: int, with_colour: bool) -> Iterator[RawChunk]:
         block_bytes = max(chunk_points * len(first_line), 1)
         layout = None
         while True:
+            block, pending = pending, []
             try:
-                block = pending + f.readlines(block_bytes)
+                while len(block) < chunk_points:
+                    more = f.readlines(block_bytes)
+                    if not more:
+                        break
+                    block += more
             except UnicodeDecodeError as err:
-                raise InputError(path, f"after line {line_number + len(pending)}: binary content in a text file "
+                raise InputError(path, f"after line {line_number + len(block)}: binary content in a text file "
                                        f"({err.reason})") from None
-            pending = []
             if not block:
                 return
+            block, pending = block[:chunk_points], block[chunk_points:]
             values = parse_numeric_lines(block, n_columns, path, line_number, delimiter, decimal_comma)
             line_number += len(block)
             if layout is None:
@@ -176,8 +183,6 @@ def iter_text(path, chunk_points: int, with_colour: bool) -> Iterator[RawChunk]:
 def write_xyz(path, cloud, sep: str = " ") -> None:
     """Write `cloud` as text: one line per point, x y z [intensity] [r g b] in world metres, 0.1 mm
     resolution, `sep` between values. Written through a temporary file so a failure leaves nothing."""
-    from engine.io._write import atomic_output
-
     n = len(cloud)
     columns = ["%.4f", "%.4f", "%.4f"]
     if cloud.intensity is not None:

@@ -1,0 +1,60 @@
+"""Seconds to write (and validate, read back) an IFC4 file of a many-wall building.
+
+Usage: python bench/bench_ifc_write.py [n_walls=500]
+Every wall gets a door or a window; rooms of 4 x 4 m on a grid, one storey.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from engine.ifc import read_ifc, validate_ifc, write_ifc
+from engine.model import Building, Opening, Slab, Storey, Wall
+
+
+def grid_building(n_walls: int = 500, room_m: float = 4.0, height_m: float = 3.0) -> Building:
+    """A one-storey building of room_m x room_m rooms with about n_walls walls, each with one opening."""
+    cells = int(math.ceil(math.sqrt(n_walls / 2)))
+    b = Building(name=f"Grid {n_walls}")
+    b.storeys.append(Storey(id="s0", name="Level 0", elevation=0.0, height=height_m))
+    size = cells * room_m
+    b.slabs.append(Slab(id="floor", kind="floor", top_z=0.0, thickness=0.3, storey_id="s0",
+                        outline=[[0, 0], [size, 0], [size, size], [0, size]]))
+    for i in range(cells + 1):
+        for j in range(cells):
+            for start, end in (([room_m * i, room_m * j], [room_m * i, room_m * (j + 1)]),
+                               ([room_m * j, room_m * i], [room_m * (j + 1), room_m * i])):
+                k = len(b.walls)
+                if k == n_walls:
+                    return b
+                b.walls.append(Wall(id=f"w{k}", storey_id="s0", start=start, end=end,
+                                    thickness=0.1 + (k % 3) * 0.05, base_z=0.0, height=height_m))
+                door = k % 2 == 1
+                b.openings.append(Opening(id=f"o{k}", wall_id=f"w{k}", kind="door" if door else "window",
+                                          u_start_m=1.5, width_m=0.9, height_m=2.1 if door else 1.2,
+                                          sill_m=0.0 if door else 0.9))
+    return b
+
+
+def main(n_walls: int = 500) -> None:
+    building = grid_building(n_walls)
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "grid.ifc"
+        t0 = time.perf_counter()
+        write_ifc(building, path)
+        t1 = time.perf_counter()
+        errors = validate_ifc(path)
+        t2 = time.perf_counter()
+        back = read_ifc(path)
+        t3 = time.perf_counter()
+        size_mb = path.stat().st_size / 1e6
+    print(f"{len(building.walls)} walls, {len(building.openings)} openings: write {t1 - t0:.2f} s "
+          f"({size_mb:.1f} MB), validate {t2 - t1:.2f} s ({len(errors)} errors), "
+          f"read back {t3 - t2:.2f} s ({len(back.walls)} walls, {len(back.openings)} openings)")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 500)

@@ -1,0 +1,179 @@
+"""write_ifc: Building -> IFC4 file (.ifc or .ifczip), atomic and deterministic."""
+from __future__ import annotations
+
+import logging
+import os
+import zipfile
+from pathlib import Path
+
+import ifcopenshell
+import shapely
+
+from engine.errors import InputError
+from engine.ifc.georef import UNKNOWN_CRS_NAME, add_map_conversion
+from engine.ifc.guids import guid_for, stabilise_relationship_guids
+from engine.ifc.openings import create_filling_types, create_openings
+from engine.ifc.properties import add_detection_properties, add_property_set
+from engine.ifc.shapes import ShapeBuilder
+from engine.ifc.slabs import create_slab
+from engine.ifc.spaces import create_space
+from engine.ifc.spatial import create_model, create_owner_history, create_spatial_structure
+from engine.ifc.walls import create_wall_types, create_walls, infer_external
+from engine.model import Building, write_atomically
+from engine.params import Params
+
+log = logging.getLogger(__name__)
+
+#: Default file timestamp (seconds since 1970, UTC): fixed so that the same input gives the same bytes.
+DEFAULT_TIMESTAMP_S = 0
+#: Walls shorter than this cannot be modelled (m).
+MIN_WALL_LENGTH_M = 0.001
+#: Same-storey wall axis ends closer than this (plus half the wall thickness) are joined (m).
+JOIN_TOLERANCE_M = 0.05
+
+
+def exportable(building: Building) -> tuple[Building, list[str]]:
+    """The part of `building` that goes into the IFC: without rejected elements, elements of
+    rejected or missing storeys/walls, and degenerate geometry. Returns (building, notes) where the
+    notes say what was left out or assumed (for the export report and the IfcProject)."""
+    notes = []
+    keep = lambda e: e.status != "rejected"  # noqa: E731
+    storeys = [s for s in building.storeys if keep(s)]
+    storey_ids = {s.id for s in storeys}
+    walls = []
+    for wall in building.walls:
+        if not keep(wall) or wall.storey_id not in storey_ids:
+            continue
+        if wall.length < MIN_WALL_LENGTH_M or wall.thickness <= 0 or wall.height <= 0:
+            notes.append(f"wall {wall.id} left out: degenerate (length {wall.length:.4f} m, "
+                         f"thickness {wall.thickness} m, height {wall.height} m)")
+            continue
+        walls.append(wall)
+    wall_ids = {w.id for w in walls}
+    openings = []
+    for opening in building.openings:
+        if not keep(opening) or opening.wall_id not in wall_ids:
+            continue
+        if opening.width_m <= 0 or opening.height_m <= 0 or opening.kind not in ("door", "window"):
+            notes.append(f"opening {opening.id} left out: kind {opening.kind!r}, "
+                         f"size {opening.width_m} x {opening.height_m} m")
+            continue
+        openings.append(opening)
+    slabs, spaces = [], []
+    for group, target, what in ((building.slabs, slabs, "slab"), (building.spaces, spaces, "space")):
+        for item in group:
+            if not keep(item) or item.storey_id not in storey_ids:
+                continue
+            if len(item.outline) < 3 or not shapely.Polygon(item.outline).area > 0:
+                notes.append(f"{what} {item.id} left out: its outline has no area")
+                continue
+            target.append(item)
+    if not storeys:
+        notes.append("no storey: the IFC has only the project, site and building")
+    result = Building(name=building.name, origin=list(building.origin), storeys=storeys, slabs=slabs,
+                      walls=walls, openings=openings, spaces=spaces, params=building.params,
+                      warnings=list(building.warnings), software_version=building.software_version)
+    return result, notes
+
+
+def export_notes(building: Building, params: Params | None = None) -> list[str]:
+    """What an export of `building` leaves out or assumes (rejected elements are not listed:
+    leaving them out is what the user asked for)."""
+    params = params or Params()
+    notes = exportable(building)[1]
+    if not params.project.crs_name.strip():
+        notes.append(f"no CRS given (params.project.crs_name): IfcProjectedCRS named {UNKNOWN_CRS_NAME!r}")
+    unknown = [w.id for w in building.walls if w.is_external is None and w.status != "rejected"]
+    if unknown:
+        notes.append(f"{len(unknown)} walls of unknown IsExternal: inferred from the storey footprint")
+    return notes
+
+
+def build_model(building: Building, params: Params | None = None, file_name: str = "model.ifc",
+                timestamp_s: int = DEFAULT_TIMESTAMP_S) -> ifcopenshell.file:
+    """The IFC4 model of `building` in memory (see write_ifc)."""
+    params = params or Params()
+    project = params.project
+    notes = export_notes(building, params)
+    building, _ = exportable(building)
+    model, ifc_project, body, axis, model_context = create_model(file_name, project, timestamp_s)
+    shapes = ShapeBuilder(model, body, axis)
+    site, ifc_building, storeys = create_spatial_structure(model, shapes, ifc_project, building, project,
+                                                           building.storeys)
+    add_map_conversion(model, model_context, building.origin, project.crs_name)
+    add_property_set(model, ifc_project, "Cloud2IFC_Export", {
+        "SoftwareVersion": ("IfcLabel", building.software_version),
+        "Warnings": ("IfcText", "; ".join(building.warnings + notes) or None),
+    })
+
+    wall_types = create_wall_types(model, building.walls)
+    filling_types = create_filling_types(model, body, building.openings)
+    openings_by_wall: dict[str, list] = {}
+    for opening in building.openings:
+        openings_by_wall.setdefault(opening.wall_id, []).append(opening)
+
+    for storey in sorted(building.storeys, key=lambda s: s.elevation):
+        ifc_storey, placement = storeys[storey.id]
+        contained = []
+        walls = building.walls_of(storey.id)
+        external = infer_external(walls)
+        for k, wall in enumerate(walls):
+            if wall.is_external is not None:
+                external[k] = wall.is_external
+        ifc_walls = create_walls(model, shapes, walls, openings_by_wall, placement, storey.elevation,
+                                 wall_types, external, JOIN_TOLERANCE_M)
+        for wall, ifc_wall in zip(walls, ifc_walls):
+            add_detection_properties(model, ifc_wall, wall,
+                                     ["is_external"] if wall.is_external is None else None)
+            contained.append(ifc_wall)
+            create_openings(model, shapes, wall, ifc_wall, openings_by_wall.get(wall.id, []), storey.elevation,
+                            filling_types, contained)
+        for slab in building.slabs:
+            if slab.storey_id == storey.id:
+                contained.append(create_slab(model, shapes, slab, placement, storey.elevation))
+        if contained:  # created directly: the api helper re-computes every placement (3 s for 500 walls)
+            model.create_entity("IfcRelContainedInSpatialStructure", GlobalId=guid_for(f"contains|{storey.id}"),
+                                RelatedElements=contained, RelatingStructure=ifc_storey)
+        for index, space in enumerate(building.spaces_of(storey.id)):
+            create_space(model, shapes, space, ifc_storey, index)
+
+    owner_history = create_owner_history(model, project, timestamp_s)
+    for root in model.by_type("IfcRoot"):
+        root.OwnerHistory = owner_history
+    stabilise_relationship_guids(model)
+    return model
+
+
+def write_ifc(building: Building, path, params: Params | None = None,
+              timestamp_s: int = DEFAULT_TIMESTAMP_S) -> ifcopenshell.file:
+    """Write `building` as IFC4 to `path` (.ifc, or .ifczip: a zip holding the .ifc), through a
+    temporary file and a rename so a failure never leaves a half-written file. The same input
+    gives the same bytes: GlobalIds come from element ids and the file's timestamps from
+    `timestamp_s` (seconds since 1970 UTC, default fixed). Returns the ifcopenshell file."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".ifc", ".ifczip"):
+        raise InputError(path, f"cannot write IFC: unknown extension {path.suffix!r} (use .ifc or .ifczip)")
+    if not path.parent.is_dir():
+        raise InputError(path, "cannot write IFC: the folder does not exist")
+    inner_name = path.with_suffix(".ifc").name
+    model = build_model(building, params, inner_name, timestamp_s)
+    text = model.to_string()
+    if suffix == ".ifczip":
+        write_atomically(path, _zip_bytes(inner_name, text))
+    else:
+        write_atomically(path, text)
+    for note in export_notes(building, params):
+        log.info("%s: %s", path, note)
+    return model
+
+
+def _zip_bytes(inner_name: str, text: str) -> bytes:
+    """A deterministic zip (fixed member date) holding one file."""
+    import io
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        info = zipfile.ZipInfo(inner_name, date_time=(1980, 1, 1, 0, 0, 0))
+        info.compress_type = zipfile.ZIP_DEFLATED
+        archive.writestr(info, text.encode("utf-8"))
+    return buffer.getvalue()

@@ -1,0 +1,240 @@
+"""Point-cloud readers and writers: E57, LAS/LAZ, PLY, PCD and text (.xyz/.pts/.txt/.csv/.asc).
+
+    read_cloud(path_or_paths)      -> PointCloud (whole file(s) in memory)
+    iter_chunks(path_or_paths, n)  -> PointClouds of at most n points, the whole file never in memory
+    count_points(path)             -> point count from the header, None when unknown (text)
+    write_las / write_e57 / write_ply / write_pcd / write_xyz
+
+The format is picked from the file's content (signature bytes) first and its extension second.
+
+Origin: every cloud read from one call shares one float64 origin, taken from the first valid point:
+per axis, 0 when that coordinate is below 1 km in magnitude, else the coordinate rounded to a whole
+metre. xyz is float32 relative to it, so survey coordinates (x = 512 345.678) keep millimetres.
+
+Points with NaN/inf coordinates are dropped and counted in `cloud.warnings`. Every problem with the
+input raises engine.errors.InputError whose message starts with the path.
+"""
+from __future__ import annotations
+
+import os
+from typing import Callable, Iterator, Sequence
+
+import numpy as np
+
+from engine.errors import InputError
+from engine.io import e57 as _e57
+from engine.io import las as _las
+from engine.io import pcd as _pcd
+from engine.io import ply as _ply
+from engine.io import text as _text
+from engine.io._common import RawChunk, file_size, one_line
+from engine.io.e57 import write_e57
+from engine.io.las import write_las
+from engine.io.pcd import write_pcd
+from engine.io.ply import write_ply
+from engine.io.text import write_xyz
+from engine.model import PointCloud
+
+__all__ = ["read_cloud", "iter_chunks", "count_points", "detect_format", "write_las", "write_e57",
+           "write_ply", "write_pcd", "write_xyz", "ORIGIN_THRESHOLD_M"]
+
+#: Coordinates at or beyond this magnitude (m) move into the origin; below it they stay in xyz.
+ORIGIN_THRESHOLD_M = 1000.0
+
+_READERS: dict[str, Callable[..., Iterator[RawChunk]]] = {
+    "las": _las.iter_las, "e57": _e57.iter_e57, "ply": _ply.iter_ply, "pcd": _pcd.iter_pcd, "text": _text.iter_text,
+}
+_EXTENSIONS = {".las": "las", ".laz": "las", ".e57": "e57", ".ply": "ply", ".pcd": "pcd"}
+_SIGNATURES = (("las", _las.looks_like_las), ("e57", _e57.looks_like_e57), ("ply", _ply.looks_like_ply),
+               ("pcd", _pcd.looks_like_pcd))
+
+
+def detect_format(path) -> str:
+    """"las", "e57", "ply", "pcd" or "text" for a point-cloud file, judged by its first bytes and
+    then its extension; InputError for a missing/empty file or an unknown format."""
+    file_size(path)
+    with open(path, "rb") as f:
+        head = f.read(65536)
+    for name, matches in _SIGNATURES:
+        if matches(head):
+            return name
+    ext = os.path.splitext(str(path))[1].lower()
+    if ext in _EXTENSIONS:
+        raise InputError(path, f"extension {ext} but the content is not {_EXTENSIONS[ext].upper()} "
+                               "(no valid signature at the start)")
+    if ext in _text.TEXT_EXTENSIONS:
+        if not _text.looks_like_text(head):
+            raise InputError(path, "binary content, not a text point cloud (x y z per line)")
+        return "text"
+    raise InputError(path, f"unknown point cloud format (extension {ext or 'none'!r}, no known signature); "
+                           "supported: .e57 .las .laz .ply .pcd .xyz .pts .txt .csv .asc")
+
+
+def count_points(path) -> int | None:
+    """Number of points stated in the file's header (cheap; E57 counts every scan, invalid points
+    included); None when the format has no count (text). A list of paths gives the sum (None if any is None)."""
+    if isinstance(path, (list, tuple)):
+        counts = [count_points(p) for p in path]
+        return None if any(c is None for c in counts) else sum(counts)
+    fmt = detect_format(path)
+    counters = {"las": _las.count_las, "e57": _e57.count_e57, "ply": _ply.count_ply, "pcd": _pcd.count_pcd}
+    return counters[fmt](path) if fmt in counters else None
+
+
+def _origin_for(point: np.ndarray) -> np.ndarray:
+    return np.where(np.abs(point) >= ORIGIN_THRESHOLD_M, np.round(point), 0.0)
+
+
+def _paths(path_or_paths) -> list:
+    if isinstance(path_or_paths, (list, tuple)):
+        if not path_or_paths:
+            raise InputError("", "no input files given")
+        return list(path_or_paths)
+    return [path_or_paths]
+
+
+def _scans_in(path, fmt: str) -> int:
+    return _e57.scan_count(path) if fmt == "e57" else 1
+
+
+def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bool
+            ) -> Iterator[tuple[PointCloud, int]]:
+    """Yield (chunk, NaN/inf points dropped from it). Chunks are never empty except for a final
+    one carrying the count of dropped points."""
+    if chunk_points < 1:
+        raise ValueError(f"chunk_points must be at least 1, not {chunk_points}")
+    origin = None
+    scan_base = 0
+    for path in _paths(path_or_paths):
+        fmt = detect_format(path)
+        source = os.fspath(path)
+        kept = dropped_pending = total_dropped = 0
+        warnings_pending: list[str] = []
+        try:
+            for raw in _READERS[fmt](path, chunk_points, with_colour):
+                xyz = raw.xyz * unit_scale if unit_scale != 1.0 else raw.xyz
+                finite = np.isfinite(xyz).all(axis=1)
+                n_bad = int(len(xyz) - np.count_nonzero(finite))
+                warnings_pending += raw.warnings
+                if n_bad:
+                    dropped_pending += n_bad
+                    total_dropped += n_bad
+                    xyz = xyz[finite]
+                if len(xyz) == 0:
+                    continue
+                pick = (lambda a: a if a is None or not n_bad else a[finite])  # noqa: E731
+                if origin is None:
+                    origin = _origin_for(xyz[0])
+                cloud = PointCloud(
+                    (xyz - origin).astype(np.float32), origin.copy(), pick(raw.rgb), pick(raw.intensity),
+                    np.full(len(xyz), scan_base + raw.scan, dtype=np.uint16), source,
+                    [f"{source}: {w}" for w in warnings_pending])
+                yield cloud, dropped_pending
+                kept += len(xyz)
+                dropped_pending, warnings_pending = 0, []
+        except InputError:
+            raise
+        except (MemoryError, KeyboardInterrupt):
+            raise
+        except Exception as err:  # a library failed on bad content: name the file, not a traceback
+            raise InputError(path, f"cannot read {fmt.upper()} data (truncated or corrupt?): "
+                                   f"{one_line(err)}") from None
+        if kept == 0:
+            detail = f" (all {total_dropped} have NaN/inf coordinates)" if total_dropped else ""
+            raise InputError(path, f"contains no points{detail}")
+        if dropped_pending or warnings_pending:
+            yield PointCloud(np.empty((0, 3), np.float32), origin.copy(), None, None,
+                             np.empty(0, np.uint16), source, [f"{source}: {w}" for w in warnings_pending]), \
+                dropped_pending
+        scan_base += _scans_in(path, fmt)
+
+
+def _nan_warning(source: str, dropped: int) -> str:
+    return f"{source}: dropped {dropped} points with NaN/inf coordinates"
+
+
+def iter_chunks(path, chunk_points: int = 2_000_000, *, unit_scale: float = 1.0,
+                with_colour: bool = True) -> Iterator[PointCloud]:
+    """Stream a point cloud file (or a list of files) as PointClouds of at most `chunk_points` points.
+
+    All chunks share one origin. LAS/LAZ, E57 (per slice of each scan), PLY and PCD binary (memmap)
+    and text are read piece by piece; PCD binary_compressed is decoded whole, then sliced.
+    unit_scale: metres per file unit (0.001 for a file in millimetres). A chunk's warnings say what
+    was dropped from it; a last, empty chunk may carry the count of dropped points at the file's end.
+    """
+    for cloud, dropped in _stream(path, chunk_points, unit_scale, with_colour):
+        if dropped:
+            cloud.warnings.append(_nan_warning(cloud.source, dropped))
+        yield cloud
+
+
+def read_cloud(path, *, unit_scale: float = 1.0, with_colour: bool = True,
+               chunk_points: int = 2_000_000) -> PointCloud:
+    """Read a point cloud file, or a list of files concatenated, into one PointCloud.
+
+    unit_scale: metres per file unit (0.001 for a file in millimetres); with_colour: False skips colour.
+    scan_index numbers the scans: E57 scans in file order, then one per further file.
+    Memory: the result's arrays plus one chunk of `chunk_points` points in float64.
+    Returns the cloud; its warnings list every dropped point count and ignored column.
+    """
+    paths = _paths(path)
+    expected = count_points(paths) if all(detect_format(p) != "text" for p in paths) else None
+    parts: list[PointCloud] = []
+    dropped: dict[str, int] = {}
+    warnings: list[str] = []
+    filled = 0
+    out = None
+    for cloud, n_dropped in _stream(paths, chunk_points, unit_scale, with_colour):
+        if n_dropped:
+            dropped[cloud.source] = dropped.get(cloud.source, 0) + n_dropped
+        warnings += cloud.warnings
+        if expected is not None and filled + len(cloud) <= expected:
+            out = out or _allocate(expected, cloud)
+            _fill(out, filled, cloud)
+            filled += len(cloud)
+        else:
+            parts.append(cloud)
+    if out is not None:
+        parts.insert(0, _truncate(out, filled))
+    result = _concatenate(parts)
+    result.source = ";".join(os.fspath(p) for p in paths)
+    result.warnings = warnings + [_nan_warning(s, n) for s, n in dropped.items()]
+    return result
+
+
+def _allocate(n: int, like: PointCloud) -> dict:
+    """Arrays for n points. Colour/intensity are allocated when the first chunk has them."""
+    return {"xyz": np.empty((n, 3), np.float32), "origin": like.origin,
+            "rgb": np.empty((n, 3), np.uint8) if like.rgb is not None else None,
+            "intensity": np.empty(n, np.float32) if like.intensity is not None else None,
+            "scan_index": np.empty(n, np.uint16)}
+
+
+def _fill(out: dict, start: int, cloud: PointCloud) -> None:
+    stop = start + len(cloud)
+    out["xyz"][start:stop] = cloud.xyz
+    out["scan_index"][start:stop] = cloud.scan_index
+    for name in ("rgb", "intensity"):
+        value = getattr(cloud, name)
+        if out[name] is not None and value is not None:
+            out[name][start:stop] = value
+        elif out[name] is not None:  # a later file without this attribute: drop it for all
+            out[name] = None
+
+
+def _truncate(out: dict, n: int) -> PointCloud:
+    cut = lambda a: None if a is None else (a[:n] if len(a) != n else a)  # noqa: E731
+    return PointCloud(cut(out["xyz"]), out["origin"], cut(out["rgb"]), cut(out["intensity"]),
+                      cut(out["scan_index"]))
+
+
+def _concatenate(parts: Sequence[PointCloud]) -> PointCloud:
+    parts = [p for p in parts if len(p)] or list(parts[:1])
+    if len(parts) == 1:
+        return parts[0]
+
+    def join(name):
+        values = [getattr(p, name) for p in parts]
+        return None if any(v is None for v in values) else np.concatenate(values)
+
+    return PointCloud(join("xyz"), parts[0].origin, join("rgb"), join("intensity"), join("scan_index"))

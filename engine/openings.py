@@ -1,0 +1,324 @@
+"""Doors and windows from a wall's elevation raster (engine.elevation), without touching points.
+
+Per wall:
+1. Each face's density is compared with the local density of that face's solid parts (a normalised
+   box filter over `reference_window_m`), at a smoothing scale that holds a few points even where
+   the scan is sparse. A cell is empty on a face when its density is below `empty_fraction` of that.
+2. Evidence of an opening: a face that was scanned ("seen": enough of it holds points) must be empty.
+   With both faces seen, a furniture shadow (empty on one face only) never qualifies. With one face
+   seen, cells hidden behind something standing in front of that face (points in its front band)
+   are no evidence: a shadow has its occluder in front, an opening has nothing in front of it.
+3. Connected empty regions (after removing slivers narrower than half the minimum size) give
+   candidate rectangles; each edge is refined to sub-cell precision from the reveal / sill / head
+   points inside the wall thickness when there are enough of them, else from the face's density
+   step (the filled fraction of the edge cells).
+4. Candidates that are too small or too large, too close to the wall's ends, overlapping a better
+   one, mostly occluded, or with low doors, are rejected; the reason is kept in the diagnostics.
+"""
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from scipy import ndimage
+
+from engine.model import Opening, Wall
+from engine.params import OpeningParams
+from engine.rasters import ElevationRaster
+
+#: Rows at the bottom of an elevation (floor returns) ignored when looking for occluders (m).
+_FLOOR_BAND_M = 0.06
+
+
+def face_density(counts: np.ndarray, window_cells: int) -> np.ndarray:
+    """Mean points per cell in a square window of `window_cells` cells around each cell (float32)."""
+    return ndimage.uniform_filter(counts.astype(np.float32), size=window_cells, mode="nearest")
+
+
+def reference_density(counts: np.ndarray, occupied: np.ndarray, window_cells: int,
+                      fallback: float) -> np.ndarray:
+    """Local density of a face's solid parts: mean count of the occupied cells in a window of
+    `window_cells` cells (normalised box filter), `fallback` where the window holds (almost) none."""
+    total = ndimage.uniform_filter(counts.astype(np.float32) * occupied, size=window_cells, mode="nearest")
+    share = ndimage.uniform_filter(occupied.astype(np.float32), size=window_cells, mode="nearest")
+    return np.where(share > 0.05, total / np.maximum(share, 1e-6), fallback).astype(np.float32)
+
+
+def opening_evidence(raster: ElevationRaster, params: OpeningParams,
+                     covered_u: list[tuple[float, float]] = ()) -> tuple[np.ndarray, dict]:
+    """Boolean (rows, cols) image of cells that look like an opening, and what was decided on the way:
+    which faces count as seen, the smoothing windows and reference densities used.
+    covered_u: u intervals (m) where another wall abuts or crosses this one: its faces are hidden
+    there by that wall, which is no evidence of an opening."""
+    cell = raster.grid.cell_m
+    ref_window = max(3, int(round(params.reference_window_m / cell)) | 1)
+    faces = {}
+    for name in ("left", "right"):
+        counts = raster.faces[name]
+        coarse = face_density(counts, max(3, int(round(0.1 / cell)) | 1))
+        occupied_fraction = float((coarse > 0).mean())
+        level = float(np.median(counts[coarse > 0])) if occupied_fraction > 0 else 0.0
+        mean_level = float(counts.sum() / max((coarse > 0).sum(), 1))
+        # window holding about `params.min_points_per_window` points on this face's solid parts
+        window = int(np.clip(np.ceil(np.sqrt(params.min_points_per_window / max(mean_level, 1e-6))), 3, 25)) | 1
+        faces[name] = {"seen": occupied_fraction >= params.seen_min_fraction, "occupied_fraction": occupied_fraction,
+                       "window_cells": window, "mean_level": mean_level, "median_level": level}
+    seen = [n for n in faces if faces[n]["seen"]]
+    info = {"faces": faces, "seen_faces": seen, "reference_window_cells": ref_window}
+    if not seen:
+        return np.zeros(raster.faces["left"].shape, dtype=bool), info
+    evidence = np.ones(raster.faces["left"].shape, dtype=bool)
+    floor_rows = int(np.ceil(_FLOOR_BAND_M / cell))
+    for name in seen:
+        counts = raster.faces[name]
+        f = faces[name]
+        density = face_density(counts, f["window_cells"])
+        ref = reference_density(counts, density > 0, ref_window, f["mean_level"])
+        evidence &= density < params.empty_fraction * ref
+        if len(seen) == 1:
+            front = raster.faces[f"{name}_front"].astype(np.float32)
+            front[:floor_rows] = 0
+            occluded = face_density(front, f["window_cells"]) * f["window_cells"] ** 2 >= 1.0
+            grow = int(round(params.occluder_margin_m / cell))
+            if grow > 0:
+                occluded = ndimage.binary_dilation(occluded, np.ones((2 * grow + 1, 2 * grow + 1), bool))
+            evidence &= ~occluded
+    for u0, u1 in covered_u:
+        evidence[:, max(int(np.floor(u0 / cell)), 0):max(int(np.ceil(u1 / cell)), 0)] = False
+    info["covered_u_m"] = [[round(a, 3), round(b, 3)] for a, b in covered_u]
+    return evidence, info
+
+
+def _edge_from_profile(profile: np.ndarray, edge: int, outward: int, cell_m: float, level: float,
+                       span: int) -> float | None:
+    """Sub-cell position (m) of a step in a 1D count profile near cell boundary `edge`.
+
+    The solid side lies in direction `outward` (+1: higher indices). The position is the boundary of
+    the solid run shifted by the filled fraction of the cells next to it (count / level)."""
+    if level <= 0:
+        return None
+    n = len(profile)
+    if outward > 0:
+        lo, hi = max(edge - span, 0), min(edge + span, n)
+        filled = np.clip(profile[lo:hi] / level, 0, 1).sum()
+        return (hi - filled) * cell_m
+    lo, hi = max(edge - span, 0), min(edge + span, n)
+    filled = np.clip(profile[lo:hi] / level, 0, 1).sum()
+    return (lo + filled) * cell_m
+
+
+def _reveal_position(profile: np.ndarray, edge: int, cell_m: float, min_points: float,
+                     span: int) -> float | None:
+    """Sub-cell position (m) of a reveal (a dense line in the wall-thickness band) near boundary `edge`:
+    the count-weighted centre of the densest cell within `span` cells and its two neighbours."""
+    lo, hi = max(edge - span, 0), min(edge + span, len(profile))
+    if hi <= lo:
+        return None
+    k = lo + int(np.argmax(profile[lo:hi]))
+    a, b = max(k - 1, 0), min(k + 2, len(profile))
+    weights = profile[a:b].astype(np.float64)
+    if weights.sum() < min_points:
+        return None
+    return float(((np.arange(a, b) + 0.5) * weights).sum() / weights.sum() * cell_m)
+
+
+def refine_rectangle(raster: ElevationRaster, seen: list[str], box: tuple[int, int, int, int],
+                     min_reveal_points: float, search_cells: int = 6) -> dict:
+    """Sub-cell edges (m) of the candidate `box` = (col0, col1, row0, row1) (cell bounds, exclusive end),
+    searching `search_cells` cells either side of each edge (the candidate is blurred by smoothing).
+
+    Returns {"u0", "u1", "z0", "z1", "sources": which evidence set each edge ("reveal" / "face")}."""
+    cell = raster.grid.cell_m
+    c0, c1, r0, r1 = box
+    inside = raster.faces["inside"].astype(np.float64)
+    face = sum(raster.faces[n].astype(np.float64) for n in seen)
+    # inner part of the candidate, clear of the corners
+    rm0, rm1 = r0 + (r1 - r0) // 5, r1 - (r1 - r0) // 5
+    cm0, cm1 = c0 + (c1 - c0) // 5, c1 - (c1 - c0) // 5
+    col_inside = inside[rm0:rm1].sum(axis=0)
+    col_face = face[rm0:rm1].sum(axis=0)
+    row_inside = inside[:, cm0:cm1].sum(axis=1)
+    row_face = face[:, cm0:cm1].sum(axis=1)
+
+    def level(profile, a, b):
+        part = profile[max(a, 0):max(min(b, len(profile)), 0)]
+        return float(np.median(part)) if len(part) else 0.0
+
+    out, sources = {}, {}
+    for key, prof_in, prof_face, edge, outward in (
+            ("u0", col_inside, col_face, c0, -1), ("u1", col_inside, col_face, c1, +1),
+            ("z0", row_inside, row_face, r0, -1), ("z1", row_inside, row_face, r1, +1)):
+        far = search_cells + 10
+        lvl = (level(prof_face, edge + search_cells, edge + far) if outward > 0
+               else level(prof_face, edge - far, edge - search_cells))
+        step = _edge_from_profile(prof_face, edge, outward, cell, lvl, search_cells)
+        # a reveal is looked for next to the density step, so glass or clutter further in is not taken
+        near = edge if step is None else int(round(step / cell))
+        pos = _reveal_position(prof_in, near, cell, min_reveal_points, 3 if step is not None else search_cells)
+        if pos is not None:
+            out[key], sources[key] = pos, "reveal"
+        elif step is not None:
+            out[key], sources[key] = step, "face"
+        else:
+            out[key], sources[key] = edge * cell, "cell"
+    if r0 == 0:
+        out["z0"], sources["z0"] = 0.0, "floor"
+    out["sources"] = sources
+    return out
+
+
+def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams = OpeningParams(),
+                    covered_u: list[tuple[float, float]] = ()) -> tuple[list[Opening], dict]:
+    """Openings of one wall from its elevation raster; covered_u: u intervals (m) hidden by abutting
+    walls (see junction_intervals).
+
+    Returns (openings, diagnostics) where diagnostics holds the thresholds used, the seen faces and
+    "rejected": [{"u_start_m", "width_m", "sill_m", "height_m", "reason"}]. Opening ids are
+    "<wall id>-O<k>" in order along the wall; sill_m is measured from the storey elevation.
+    """
+    cell = raster.grid.cell_m
+    evidence, info = opening_evidence(raster, params, covered_u)
+    diag = {"thresholds": {"empty_fraction": params.empty_fraction, "min_width_m": params.min_width_m,
+                           "max_width_m": params.max_width_m, "min_height_m": params.min_height_m,
+                           "door_max_sill_m": params.door_max_sill_m,
+                           "door_min_height_m": params.door_min_height_m,
+                           "min_edge_distance_m": params.min_edge_distance_m,
+                           "occluder_max_fraction": params.occluder_max_fraction,
+                           "min_reveal_edges_one_sided": params.min_reveal_edges_one_sided},
+            **info, "rejected": [], "candidates": 0}
+    if not info["seen_faces"]:
+        diag["note"] = "no face of this wall was scanned: openings cannot be detected"
+        return [], diag
+    # drop slivers narrower than half the smallest opening, then fill specks of noise inside openings
+    kw = max(1, int(params.min_width_m / 2 / cell))
+    kh = max(1, int(params.min_height_m / 2 / cell))
+    mask = ndimage.binary_opening(evidence, np.ones((kh, kw), bool))
+    labels, n = ndimage.label(mask)
+    diag["candidates"] = int(n)
+    candidates = []
+    length = raster.grid.cols * cell
+    top = raster.grid.rows * cell
+    for k, sl in enumerate(ndimage.find_objects(labels)):
+        r0, r1, c0, c1 = sl[0].start, sl[0].stop, sl[1].start, sl[1].stop
+        search = max(info["faces"][f]["window_cells"] for f in info["seen_faces"]) // 2 + 3
+        e = refine_rectangle(raster, info["seen_faces"], (c0, c1, r0, r1), params.min_reveal_points, search)
+        u0, u1, z0, z1 = e["u0"], e["u1"], e["z0"], e["z1"]
+        record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": round(z0, 4),
+                  "height_m": round(z1 - z0, 4)}
+        region = labels[sl] == k + 1
+        fill = float(region.mean())
+        reason = None
+        if u1 - u0 < params.min_width_m:
+            reason = f"narrower than {params.min_width_m} m"
+        elif u1 - u0 > params.max_width_m:
+            reason = f"wider than {params.max_width_m} m"
+        elif z1 - z0 < params.min_height_m:
+            reason = f"lower than {params.min_height_m} m"
+        elif u0 < params.min_edge_distance_m or u1 > length - params.min_edge_distance_m:
+            reason = f"closer than {params.min_edge_distance_m} m to the wall's end"
+        elif z1 > top - 0.02:
+            reason = "reaches the top of the wall"
+        elif fill < 0.7:
+            reason = f"not rectangular (fills {fill:.0%} of its bounding box)"
+        door = z0 <= params.door_max_sill_m
+        if reason is None and door and z1 - z0 < params.door_min_height_m:
+            reason = f"at floor level but lower than a door ({params.door_min_height_m} m)"
+        occluded = _occluded_fraction(raster, info["seen_faces"], (c0, c1, r0, r1))
+        record["occluded_fraction"] = round(occluded, 3)
+        reveal_edges = sum(s == "reveal" for s in e["sources"].values())
+        record["reveal_edges"] = reveal_edges
+        if reason is None and occluded > params.occluder_max_fraction:
+            reason = f"something stands in front of it ({occluded:.0%} covered): a shadow"
+        if (reason is None and len(info["seen_faces"]) == 1
+                and reveal_edges < params.min_reveal_edges_one_sided):
+            reason = (f"one-sided wall and only {reveal_edges} edge(s) seen as reveal/sill/head "
+                      f"(needs {params.min_reveal_edges_one_sided}): a shadow")
+        if reason is not None:
+            diag["rejected"].append({**record, "reason": reason})
+            continue
+        two_faces = len(info["seen_faces"]) == 2
+        confidence = min(1.0, 0.4 + 0.15 * reveal_edges + (0.2 if two_faces else 0.0)) * (1 - occluded)
+        candidates.append((confidence, record, door, e, int(raster.faces["inside"][sl][region].sum())))
+    # overlapping candidates: keep the more confident one
+    candidates.sort(key=lambda c: -c[0])
+    kept = []
+    for cand in candidates:
+        r = cand[1]
+        if any(r["u_start_m"] < o[1]["u_start_m"] + o[1]["width_m"] and o[1]["u_start_m"] < r["u_start_m"] + r["width_m"]
+               and r["sill_m"] < o[1]["sill_m"] + o[1]["height_m"] and o[1]["sill_m"] < r["sill_m"] + r["height_m"]
+               for o in kept):
+            diag["rejected"].append({**r, "reason": "overlaps a more confident opening"})
+            continue
+        kept.append(cand)
+    kept.sort(key=lambda c: c[1]["u_start_m"])
+    openings = []
+    for j, (confidence, r, door, e, support) in enumerate(kept):
+        sill = 0.0 if door else r["sill_m"]
+        height = r["height_m"] + (r["sill_m"] if door else 0.0)
+        openings.append(Opening(
+            id=f"{wall.id}-O{j}", wall_id=wall.id, kind="door" if door else "window",
+            u_start_m=r["u_start_m"], width_m=r["width_m"], height_m=round(height, 4), sill_m=sill,
+            confidence=round(confidence, 3), point_support=support,
+            assumed=[] if len(info["seen_faces"]) == 2 else ["seen from one side only"]))
+    diag["accepted"] = [{"id": o.id, "sources": e["sources"], "reveal_edges": r["reveal_edges"],
+                         "occluded_fraction": r["occluded_fraction"]} for o, (_, r, _, e, _) in zip(openings, kept)]
+    return openings, diag
+
+
+def _occluded_fraction(raster: ElevationRaster, seen: list[str], box: tuple[int, int, int, int]) -> float:
+    """Share of the candidate's cells (above the floor band) with points in front of every seen face
+    within 10 cm: something stands in front of it on all sides that were scanned."""
+    c0, c1, r0, r1 = box
+    cell = raster.grid.cell_m
+    r0 = max(r0, int(np.ceil(_FLOOR_BAND_M / cell)))
+    if r1 <= r0:
+        return 0.0
+    window = max(3, int(round(0.1 / cell)) | 1)
+    covered = np.ones((r1 - r0, c1 - c0), dtype=bool)
+    for name in seen:
+        front = raster.faces[f"{name}_front"][r0:r1, c0:c1].astype(np.float32)
+        covered &= face_density(front, window) > 0
+    return float(covered.mean())
+
+
+def detect_all_openings(rasters: dict[str, ElevationRaster], walls: list[Wall],
+                        params: OpeningParams = OpeningParams(), report=None) -> tuple[list[Opening], dict]:
+    """Openings of every wall that has a raster. report(fraction) is called per wall (may raise
+    Cancelled). Returns (openings, {wall_id: diagnostics})."""
+    openings, diagnostics = [], {}
+    covered = junction_intervals(walls)
+    for k, wall in enumerate(walls):
+        raster = rasters.get(wall.id)
+        if raster is None:
+            diagnostics[wall.id] = {"note": "no elevation raster", "rejected": []}
+            continue
+        found, diag = detect_openings(raster, wall, params, covered[wall.id])
+        openings.extend(found)
+        diagnostics[wall.id] = diag
+        if report is not None:
+            report((k + 1) / len(walls))
+    return openings, diagnostics
+
+
+def junction_intervals(walls: list[Wall], margin_m: float = 0.02) -> dict[str, list[tuple[float, float]]]:
+    """For each wall, the u intervals (m, along its axis) that other walls of its storey cover where
+    they abut or cross it: the other wall's footprint (widened by `margin_m`) inside this wall's
+    footprint widened by `margin_m`."""
+    from engine.spaces import wall_footprint
+    out: dict[str, list[tuple[float, float]]] = {w.id: [] for w in walls}
+    by_storey: dict[str, list[Wall]] = {}
+    for w in walls:
+        by_storey.setdefault(w.storey_id, []).append(w)
+    for group in by_storey.values():
+        feet = [wall_footprint(w).buffer(margin_m, join_style="mitre") for w in group]
+        tree = shapely.STRtree(feet)
+        for i, wall in enumerate(group):
+            for j in tree.query(feet[i], predicate="intersects"):
+                if j == i or abs(float(np.dot(group[j].direction, wall.direction))) > 0.97:
+                    continue        # itself, or a collinear / parallel neighbour
+                part = feet[i].intersection(feet[j])
+                if part.is_empty:
+                    continue
+                xy = np.asarray(part.exterior.coords) - wall.start
+                u = xy @ wall.direction
+                out[wall.id].append((float(u.min()), float(u.max())))
+    return out

@@ -1,0 +1,95 @@
+"""Plan rasters: per storey, the xy density of its wall band and the binary wall mask.
+
+The band is cut into `n_slices` z slices; a cell's *coverage* is the number of slices holding points
+in it or its 8 neighbours. A wall is occupied through the whole band, furniture only low down and
+a lamp only near the ceiling, so the mask keeps the cells covered in at least `min_height_fraction`
+of the slices. Counting is one bincount per slice per chunk, so chunks add up.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from engine.model import Storey
+from engine.rasters import Grid, PlanRaster
+from engine.slabs import ZHistogram, _cell_of, bin_labels
+
+
+class BandAccumulator:
+    """Per storey, point counts per (z slice, plan cell) of its wall band, summed over chunks."""
+
+    def __init__(self, storeys: list[Storey], grid: Grid, hist: ZHistogram, n_slices: int = 6):
+        self.storeys, self.grid, self.hist, self.n_slices = storeys, grid, hist, n_slices
+        ranges = []
+        for s in storeys:
+            edges = np.linspace(s.wall_band_bottom_m, s.wall_band_top_m, n_slices + 1)
+            ranges += list(zip(edges[:-1], edges[1:]))
+        self.table = hist.table(ranges, dtype=np.int32)
+        # one uint8 bit per slice (coverage) and a count image per storey
+        self.bits = np.zeros((len(storeys), grid.rows, grid.cols), np.uint8)
+        self.density = np.zeros((len(storeys), grid.rows, grid.cols), np.int32)
+
+    def add(self, xyz: np.ndarray) -> None:
+        """Add a chunk of (n, 3) points."""
+        label = bin_labels(xyz[:, 2], self.hist.z0, self.hist.bin_m, self.table)
+        inside = self._inside(xyz)
+        pick = np.nonzero((label >= 0) & inside)[0]
+        if len(pick) == 0:
+            return
+        label = label[pick]
+        flat = _cell_of(self.grid, xyz[pick, 0], xyz[pick, 1])
+        cells = self.grid.rows * self.grid.cols
+        order = np.argsort(label, kind="stable")
+        label, flat = label[order], flat[order]
+        bounds = np.searchsorted(label, np.arange(len(self.storeys) * self.n_slices + 1))
+        for k in range(len(self.storeys) * self.n_slices):
+            lo, hi = bounds[k], bounds[k + 1]
+            if hi == lo:
+                continue
+            storey, slice_ = divmod(k, self.n_slices)
+            counts = np.bincount(flat[lo:hi], minlength=cells).reshape(self.grid.rows, self.grid.cols)
+            self.density[storey] += counts.astype(np.int32)
+            self.bits[storey] |= (counts > 0).astype(np.uint8) << slice_
+
+    def _inside(self, xyz: np.ndarray) -> np.ndarray:
+        x0, y0, x1, y1 = self.grid.extent
+        x, y = xyz[:, 0], xyz[:, 1]
+        return (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
+
+
+def coverage(bits: np.ndarray, n_slices: int, neighbourhood_px: int = 1) -> np.ndarray:
+    """Number of slices (0..n_slices) with points in each cell or its neighbours within
+    `neighbourhood_px` (noise spreads one face over neighbouring cells)."""
+    kernel = np.ones((2 * neighbourhood_px + 1,) * 2, np.uint8)
+    grown = cv2.dilate(bits, kernel) if neighbourhood_px > 0 else bits
+    out = np.zeros(bits.shape, np.uint8)
+    for k in range(n_slices):
+        out += (grown >> k) & 1
+    return out
+
+
+def wall_mask(density: np.ndarray, covered: np.ndarray, n_slices: int, min_height_fraction: float = 0.6,
+              min_points: int = 2, close_px: int = 1) -> np.ndarray:
+    """Cells of full-height vertical surfaces: covered in at least `min_height_fraction` of the slices,
+    holding at least `min_points` points (in the cell and its 8 neighbours), closed by `close_px`."""
+    kernel = np.ones((3, 3), np.float32)
+    local = cv2.filter2D(density.astype(np.float32), -1, kernel, borderType=cv2.BORDER_CONSTANT)
+    mask = (covered >= np.ceil(min_height_fraction * n_slices - 1e-9)) & (local >= min_points) & (density > 0)
+    if close_px > 0:
+        k = np.ones((2 * close_px + 1,) * 2, np.uint8)
+        mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, k).astype(bool) | mask
+    return mask
+
+
+def plan_rasters(acc: BandAccumulator, min_height_fraction: float = 0.6, close_px: int = 1) -> dict[str, PlanRaster]:
+    """{storey id: PlanRaster} from a filled accumulator. PlanRaster.extra holds the per-cell
+    `coverage` (slices occupied) and `n_slices`; `threshold` is the minimum number of slices."""
+    out = {}
+    for k, storey in enumerate(acc.storeys):
+        covered = coverage(acc.bits[k], acc.n_slices)
+        mask = wall_mask(acc.density[k], covered, acc.n_slices, min_height_fraction, close_px=close_px)
+        out[storey.id] = PlanRaster(storey.id, acc.grid, acc.density[k], mask,
+                                    threshold=float(np.ceil(min_height_fraction * acc.n_slices - 1e-9)),
+                                    extra={"coverage": covered, "n_slices": acc.n_slices,
+                                           "band_m": (storey.wall_band_bottom_m, storey.wall_band_top_m)})
+    return out

@@ -1,0 +1,138 @@
+"""Preprocessing: crop, voxel thinning, outlier removal, levelling and the building's dominant direction.
+
+Every function takes (N, 3) float32 local coordinates and returns masks, indices, rotations or angles;
+none of them loops over points in Python. The surface orientations behind levelling and the dominant
+direction come from `voxel_normals`: a plane fitted to the points of each voxel (from bincount sums,
+so the estimate is O(N) and adds up over chunks of a subsample).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from engine.stream import voxel_keys, voxel_thin_indices
+
+
+def crop_mask(xyz: np.ndarray, box_min: tuple[float, float, float],
+              box_max: tuple[float, float, float]) -> np.ndarray:
+    """(N,) bool: True for points inside the axis-aligned box [box_min, box_max] (metres, local frame)."""
+    lo = np.asarray(box_min, dtype=np.float32)
+    hi = np.asarray(box_max, dtype=np.float32)
+    return np.all((xyz >= lo) & (xyz <= hi), axis=1)
+
+
+def voxel_thin(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
+    """Indices (ascending) of the points kept by voxel thinning: the first point of each voxel of
+    edge `voxel_m` metres. voxel_m <= 0 keeps every point."""
+    if voxel_m <= 0 or len(xyz) == 0:
+        return np.arange(len(xyz))
+    return voxel_thin_indices(xyz, voxel_m)
+
+
+def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: int = 3) -> np.ndarray:
+    """(N,) bool: True for points kept, i.e. whose 3x3x3 voxel neighbourhood (voxels of `voxel_m`
+    metres) holds at least `min_neighbours` points, the point itself included.
+
+    Works on the occupied voxels only (sorted keys + searchsorted), so memory is O(N) however large
+    the bounding box; about 2 s for 10 M points.
+    """
+    if len(xyz) == 0:
+        return np.zeros(0, dtype=bool)
+    keys = voxel_keys(xyz, voxel_m)
+    unique, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    neighbourhood = np.zeros(len(unique), dtype=np.int64)
+    bits = 21
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            for dz in (-1, 0, 1):
+                shifted = unique + ((dx << (2 * bits)) + (dy << bits) + dz)
+                pos = np.searchsorted(unique, shifted)
+                pos = np.minimum(pos, len(unique) - 1)
+                hit = unique[pos] == shifted
+                neighbourhood[hit] += counts[pos[hit]]
+    return neighbourhood[inverse.ravel()] >= min_neighbours
+
+
+def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_points: int = 10,
+                  max_points: int = 2_000_000, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Plane normals of the points of each voxel of `voxel_m` metres.
+
+    At most `max_points` points (a reproducible random subsample) are used. Returns
+    (normals (K, 3) unit vectors, planarity (K,) in [0, 1] = 1 - smallest/middle eigenvalue,
+    counts (K,) points per voxel) for the voxels holding at least `min_points` points.
+    """
+    if len(xyz) > max_points:
+        pick = np.random.default_rng(seed).choice(len(xyz), max_points, replace=False)
+        xyz = xyz[np.sort(pick)]
+    if len(xyz) == 0:
+        return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
+    _, inverse, counts = np.unique(voxel_keys(xyz, voxel_m), return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    k = len(counts)
+    # centre per voxel first (sums of squares of large coordinates lose precision in float64 too)
+    p = xyz.astype(np.float64)
+    mean = np.stack([np.bincount(inverse, p[:, i], k) for i in range(3)], axis=1) / counts[:, None]
+    d = p - mean[inverse]
+    cov = np.empty((k, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            cov[:, i, j] = cov[:, j, i] = np.bincount(inverse, d[:, i] * d[:, j], k) / counts
+    keep = counts >= min_points
+    values, vectors = np.linalg.eigh(cov[keep])
+    planarity = 1.0 - values[:, 0] / np.maximum(values[:, 1], 1e-12)
+    return vectors[:, :, 0], planarity, counts[keep]
+
+
+def levelling_rotation(normals: np.ndarray, planarity: np.ndarray, max_tilt_deg: float = 15.0,
+                       min_planarity: float = 0.9) -> tuple[np.ndarray, float]:
+    """The rotation that makes the horizontal surfaces (floors, ceilings) horizontal.
+
+    normals/planarity: from `voxel_normals`. Normals within `max_tilt_deg` of z on planar voxels
+    (planarity >= `min_planarity`) are averaged with their sign turned up. Returns
+    (R (3, 3) so that levelled = xyz @ R.T, tilt_deg of the estimated up vector from z).
+    Raises ValueError when no horizontal surface is seen.
+    """
+    nz = np.abs(normals[:, 2])
+    use = (nz >= np.cos(np.radians(max_tilt_deg))) & (planarity >= min_planarity)
+    if not np.any(use):
+        raise ValueError("no horizontal surface found to level the scan")
+    up = normals[use] * np.sign(normals[use, 2:3])
+    up = up.sum(axis=0)
+    up /= np.linalg.norm(up)
+    tilt = float(np.degrees(np.arccos(np.clip(up[2], -1, 1))))
+    return _rotation_onto_z(up), tilt
+
+
+def _rotation_onto_z(up: np.ndarray) -> np.ndarray:
+    """Rodrigues rotation taking the unit vector `up` onto +z."""
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(up, z)
+    s, c = np.linalg.norm(axis), float(up @ z)
+    if s < 1e-12:
+        return np.eye(3)
+    axis /= s
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + s * k + (1 - c) * (k @ k)
+
+
+def dominant_direction(normals: np.ndarray, planarity: np.ndarray, bin_deg: float = 0.5,
+                       max_normal_z: float = 0.2, min_planarity: float = 0.9) -> tuple[float, np.ndarray]:
+    """The building's dominant wall direction, in degrees in [0, 90) (walls at this angle and at
+    this angle + 90 deg form the building frame).
+
+    Uses planar voxels with a near-horizontal normal (|n_z| <= `max_normal_z`), one vote per voxel
+    (roughly proportional to wall area, independent of the scanner's distance), folded modulo 90 deg.
+    Returns (angle_deg, histogram of votes over [0, 90) in `bin_deg` bins). The peak is refined by a
+    circular mean around it, so the angle is finer than the bin. Raises ValueError without walls.
+    """
+    use = (np.abs(normals[:, 2]) <= max_normal_z) & (planarity >= min_planarity)
+    if not np.any(use):
+        raise ValueError("no vertical surface found to estimate the wall directions")
+    # the wall direction is perpendicular to the normal; modulo 90 the two are the same
+    angle = np.degrees(np.arctan2(normals[use, 1], normals[use, 0])) % 90.0
+    bins = int(round(90.0 / bin_deg))
+    hist = np.bincount(np.minimum((angle / bin_deg).astype(np.int64), bins - 1), minlength=bins)
+    smooth = hist + np.roll(hist, 1) + np.roll(hist, -1)
+    peak = (np.argmax(smooth) + 0.5) * bin_deg
+    near = np.abs(((angle - peak + 45.0) % 90.0) - 45.0) <= 3 * bin_deg
+    phase = np.exp(1j * np.radians(angle[near]) * 4).mean()
+    return float(np.degrees(np.angle(phase)) / 4 % 90.0), hist

@@ -1,0 +1,356 @@
+"""Slabs: the z-density histogram -> horizontal surfaces -> floors, ceilings -> slabs.
+
+Two passes over the points, each a sum of per-chunk histograms (so a streamed cloud gives the same
+result as one in memory):
+
+1. `ZHistogram`: counts and summed z per z bin (the summed z gives each peak's height finer than a bin).
+2. `SurfaceRasters`: for each candidate surface (a peak), a coarse plan raster of its own points and of
+   the points just above and just below it.
+
+A surface is a *floor* when the space just above it, over the cells it covers, holds points (walls,
+furniture: the room) and the space just below it is empty (the slab), a *ceiling* in the opposite case.
+Ceilings below and floors above within the thickness limits are paired by geometry into slabs, so an
+extra surface (a table level) or a missing one (no roof scanned) never shifts the others.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import shapely
+from scipy import ndimage, signal
+from shapely.geometry import Polygon
+
+from engine.rasters import Grid
+
+FLOOR, CEILING, OTHER = "floor", "ceiling", "other"
+
+
+def bin_labels(z: np.ndarray, z0: float, bin_m: float, table: np.ndarray) -> np.ndarray:
+    """Per point, `table[z bin]` (bins of `bin_m` from `z0`; points outside the table get -1).
+
+    The z bins are the common currency of every pass: a label table built once per stage turns
+    "is this point in band k" into one integer look-up per point."""
+    b = ((z - np.float32(z0)) * np.float32(1.0 / bin_m)).astype(np.intp)
+    np.clip(b, -1, len(table), out=b)
+    padded = np.concatenate([[-1], table, [-1]]).astype(table.dtype)
+    return padded[b + 1]
+
+
+@dataclass
+class ZHistogram:
+    """Point counts per z bin of `bin_m` metres starting at `z0`, and the plan bounds of the points;
+    grows as chunks are added."""
+
+    bin_m: float
+    z0: float = 0.0
+    counts: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    xy_min: np.ndarray = field(default_factory=lambda: np.full(2, np.inf))
+    xy_max: np.ndarray = field(default_factory=lambda: np.full(2, -np.inf))
+
+    def add(self, xyz: np.ndarray) -> None:
+        """Add a chunk of (n, 3) points."""
+        if len(xyz) == 0:
+            return
+        z = xyz[:, 2]
+        lo, hi = float(z.min()), float(z.max())
+        if len(self.counts) == 0:
+            self.z0 = float(np.floor(lo / self.bin_m) * self.bin_m)
+        first = int(np.floor((lo - self.z0) / self.bin_m))
+        if first < 0:  # grow downwards
+            self.z0 += first * self.bin_m
+            self.counts = np.concatenate([np.zeros(-first, np.int64), self.counts])
+        idx = ((z - np.float32(self.z0)) * np.float32(1.0 / self.bin_m)).astype(np.intp)
+        np.maximum(idx, 0, out=idx)
+        n = max(int(np.floor((hi - self.z0) / self.bin_m)) + 2, len(self.counts))
+        self.counts = np.pad(self.counts, (0, n - len(self.counts))) + np.bincount(idx, minlength=n)[:n]
+        for axis in (0, 1):
+            col = xyz[:, axis]
+            self.xy_min[axis] = min(self.xy_min[axis], float(col.min()))
+            self.xy_max[axis] = max(self.xy_max[axis], float(col.max()))
+
+    @property
+    def centres(self) -> np.ndarray:
+        return self.z0 + (np.arange(len(self.counts)) + 0.5) * self.bin_m
+
+    def table(self, ranges: list[tuple[float, float]], dtype=np.int16) -> np.ndarray:
+        """A `bin_labels` table: label k for the bins whose centre lies in ranges[k] = (z_lo, z_hi),
+        -1 elsewhere (later ranges win where ranges overlap)."""
+        table = np.full(len(self.counts), -1, dtype=dtype)
+        c = self.centres
+        for k, (lo, hi) in enumerate(ranges):
+            table[(c >= lo) & (c <= hi)] = k
+        return table
+
+
+@dataclass
+class Surface:
+    """A horizontal surface: a peak of the z histogram.
+
+    z: mean z of its points (m); half_width_m: half the z band counted as the surface;
+    count: points in the band; role: floor / ceiling / other after `classify_surfaces`;
+    area_m2, above, below, reason: filled by `classify_surfaces`; mask: its plan occupancy (bool).
+    """
+
+    z: float
+    half_width_m: float
+    count: int
+    prominence: float
+    role: str = OTHER
+    area_m2: float = 0.0
+    above: int = 0
+    below: int = 0
+    reason: str = ""
+    mask: np.ndarray | None = None
+
+    def summary(self) -> dict:
+        return {"z": self.z, "half_width_m": self.half_width_m, "count": self.count, "role": self.role,
+                "area_m2": self.area_m2, "points_above": self.above, "points_below": self.below,
+                "reason": self.reason}
+
+
+def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: float = 0.03) -> tuple[list[Surface], float]:
+    """Peaks of the z histogram whose prominence reaches `min_fraction` of the strongest one.
+
+    A peak's z here is its bin centre; `SurfaceRasters` refines it to the mean z of the points within
+    `half_width_m`. Returns (surfaces ordered by z, the prominence threshold used).
+    """
+    counts = hist.counts.astype(np.float64)
+    if counts.sum() == 0:
+        return [], 0.0
+    half = max(1, int(round(half_width_m / hist.bin_m)))
+    peaks, props = signal.find_peaks(counts, prominence=0, wlen=max(3, int(round(1.0 / hist.bin_m))))
+    if len(peaks) == 0:
+        return [], 0.0
+    threshold = float(min_fraction * props["prominences"].max())
+    surfaces = []
+    for p, prom in zip(peaks, props["prominences"]):
+        if prom >= threshold:
+            lo, hi = max(0, p - half), min(len(counts), p + half + 1)
+            surfaces.append(Surface(z=float(hist.centres[p]), half_width_m=half * hist.bin_m,
+                                    count=int(counts[lo:hi].sum()), prominence=float(prom)))
+    return surfaces, threshold
+
+
+@dataclass
+class SurfaceRasters:
+    """Per surface i: plan counts of its own points (`on[i]`), of the points in the probe band just
+    above (`above[i]`) and just below (`below[i]`), all (n_surfaces, rows, cols) on `grid`, and the
+    summed z of its own points (`sum_z[i]`, for its mean height)."""
+
+    grid: Grid
+    hist: ZHistogram
+    tables: list[np.ndarray]   # z-bin label tables: own, above, below
+    on: np.ndarray
+    above: np.ndarray
+    below: np.ndarray
+    sum_z: np.ndarray
+    bands: list[list[tuple[float, float]]]
+
+    @classmethod
+    def empty(cls, surfaces: list[Surface], hist: ZHistogram, grid: Grid, probe_m: float = 0.5,
+              margin_m: float = 0.01) -> "SurfaceRasters":
+        """Rasters for `surfaces` (ordered by z); the probe bands reach `probe_m` from a surface but
+        stop `margin_m` short of the neighbouring surface's band."""
+        n = len(surfaces)
+        bands: list[list[tuple[float, float]]] = [[], [], []]
+        for i, s in enumerate(surfaces):
+            top = surfaces[i + 1].z - surfaces[i + 1].half_width_m - margin_m if i + 1 < n else np.inf
+            bottom = surfaces[i - 1].z + surfaces[i - 1].half_width_m + margin_m if i > 0 else -np.inf
+            bands[0].append((s.z - s.half_width_m, s.z + s.half_width_m))
+            bands[1].append((s.z + s.half_width_m + margin_m, min(s.z + probe_m, top)))
+            bands[2].append((max(s.z - probe_m, bottom), s.z - s.half_width_m - margin_m))
+        shape = (n, grid.rows, grid.cols)
+        return cls(grid, hist, [hist.table(b) for b in bands], np.zeros(shape, np.int64),
+                   np.zeros(shape, np.int64), np.zeros(shape, np.int64), np.zeros(n), bands)
+
+    def add(self, xyz: np.ndarray) -> None:
+        """Add a chunk of (n, 3) points."""
+        n = len(self.bands[0])
+        if n == 0 or len(xyz) == 0:
+            return
+        any_band = np.max(self.tables, axis=0)
+        near = np.nonzero(bin_labels(xyz[:, 2], self.hist.z0, self.hist.bin_m, any_band) >= 0)[0]
+        z = xyz[near, 2]
+        flat = _cell_of(self.grid, xyz[near, 0], xyz[near, 1])
+        cells = self.grid.rows * self.grid.cols
+        for role, out in enumerate((self.on, self.above, self.below)):
+            label = bin_labels(z, self.hist.z0, self.hist.bin_m, self.tables[role]).astype(np.intp)
+            hit = label >= 0
+            out += np.bincount(label[hit] * cells + flat[hit], minlength=n * cells).reshape(out.shape)
+            if role == 0:
+                self.sum_z += np.bincount(label[hit], z[hit].astype(np.float64), n)
+
+    def refine(self, surfaces: list[Surface]) -> None:
+        """Set each surface's z to the mean z of its points and its count to their number."""
+        counts = self.on.reshape(len(surfaces), -1).sum(axis=1)
+        for s, n, total in zip(surfaces, counts, self.sum_z):
+            if n:
+                s.z, s.count = float(total / n), int(n)
+
+
+def _cell_of(grid: Grid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Flat cell index of coordinates inside `grid` (clipped to its border)."""
+    inv = np.float32(1.0 / grid.cell_m)
+    col = ((x - np.float32(grid.x0)) * inv).astype(np.intp)
+    row = ((y - np.float32(grid.y0)) * inv).astype(np.intp)
+    np.clip(col, 0, grid.cols - 1, out=col)
+    np.clip(row, 0, grid.rows - 1, out=row)
+    return row * grid.cols + col
+
+
+def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area_m2: float = 4.0,
+                      min_side_ratio: float = 0.01, dominance: float = 5.0) -> None:
+    """Set each surface's role (floor / ceiling / other), area and evidence, in place.
+
+    Over the cells a surface covers (grown by one cell, to reach the walls standing on it), the
+    points just above and just below it are counted. A floor has the room above it: at least
+    `min_side_ratio` of its own point count above and `dominance` times more above than below;
+    a ceiling the opposite. Surfaces smaller than `min_area_m2` are "other".
+    """
+    cell_area = rasters.grid.cell_m ** 2
+    for i, s in enumerate(surfaces):
+        occupied = rasters.on[i] > 0
+        s.mask = occupied
+        s.area_m2 = float(occupied.sum() * cell_area)
+        cover = _dilate(occupied, 1)
+        s.above = int(rasters.above[i][cover].sum())
+        s.below = int(rasters.below[i][cover].sum())
+        if s.area_m2 < min_area_m2:
+            s.role, s.reason = OTHER, f"area {s.area_m2:.1f} m2 below {min_area_m2} m2"
+        elif s.above >= min_side_ratio * s.count and s.above >= dominance * s.below:
+            s.role, s.reason = FLOOR, "room above, empty below"
+        elif s.below >= min_side_ratio * s.count and s.below >= dominance * s.above:
+            s.role, s.reason = CEILING, "room below, empty above"
+        else:
+            s.role, s.reason = OTHER, "points on both sides (furniture level) or on neither"
+
+
+def overlap_fraction(a: np.ndarray, b: np.ndarray, grow_cells: int = 3) -> float:
+    """Fraction of the cells of mask `a` that lie under mask `b` (b grown by `grow_cells`)."""
+    n = a.sum()
+    if n == 0:
+        return 0.0
+    grown = _dilate(b, grow_cells)
+    return float((a & grown).sum() / n)
+
+
+def footprint_mask(mask: np.ndarray, close_cells: int = 3) -> np.ndarray:
+    """A surface's plan occupancy closed over wall footprints and furniture shadows, holes filled."""
+    closed = _dilate(mask, close_cells)
+    if close_cells > 0:
+        kernel = np.ones((2 * close_cells + 1, 2 * close_cells + 1), np.uint8)
+        closed = cv2.erode(closed.astype(np.uint8), kernel, borderValue=0).astype(bool)
+    return ndimage.binary_fill_holes(closed | mask)
+
+
+def _dilate(mask: np.ndarray, cells: int) -> np.ndarray:
+    """Binary dilation by a (2 cells + 1) square."""
+    if cells <= 0:
+        return mask
+    kernel = np.ones((2 * cells + 1, 2 * cells + 1), np.uint8)
+    return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
+
+
+def mask_outline(mask: np.ndarray, grid: Grid, simplify_m: float = 0.1) -> list[list[float]]:
+    """The outline of the largest connected region of `mask` as a counter-clockwise polygon
+    [[x, y], ...] in metres (non-convex shapes kept), simplified with tolerance `simplify_m`."""
+    if not mask.any():
+        return []
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contour = max(contours, key=cv2.contourArea)[:, 0, :].astype(np.float64)
+    if len(contour) < 3:
+        return []
+    # contour points are pixel centres of the boundary cells: grow by half a cell to the cell edges
+    xy = np.column_stack([grid.x0 + (contour[:, 0] + 0.5) * grid.cell_m,
+                          grid.y0 + (contour[:, 1] + 0.5) * grid.cell_m])
+    poly = Polygon(xy).buffer(grid.cell_m / 2, join_style="mitre").simplify(simplify_m)
+    if poly.geom_type != "Polygon":
+        poly = max(poly.geoms, key=lambda g: g.area)
+    poly = shapely.geometry.polygon.orient(poly, sign=1.0)
+    return [[float(x), float(y)] for x, y in np.asarray(poly.exterior.coords)[:-1]]
+
+
+@dataclass
+class Level:
+    """A storey found from the surfaces: its floor, the ceiling above it (or None) and the slab pairing."""
+
+    floor: Surface
+    ceiling: Surface | None
+    floor_underside: Surface | None     # the ceiling of the storey below, paired with this floor
+    footprint: np.ndarray               # plan mask of floor (and ceiling)
+
+
+def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_storey_height_m: float = 8.0,
+                min_thickness_m: float = 0.08, max_thickness_m: float = 0.8,
+                min_overlap: float = 0.5) -> tuple[list[Level], list[str]]:
+    """Group floors and ceilings into storeys by geometry (never by index parity).
+
+    Each floor takes the lowest ceiling above it within [min, max] storey height that overlaps it in
+    plan. When several floors share one ceiling (a table level, a raised platform), the lowest one
+    is the storey's floor. A floor without any ceiling above is a storey when it lies inside the
+    building (overlaps another storey's footprint) or when it is the only candidate (an open room);
+    otherwise it is terrain. A ceiling pairs with the floor above it within the thickness limits
+    (the two faces of one slab). Returns (levels ordered by elevation, notes on rejected surfaces).
+    """
+    notes: list[str] = []
+    floors = [s for s in surfaces if s.role == FLOOR]
+    ceilings = [s for s in surfaces if s.role == CEILING]
+    chosen: dict[int, Surface] = {}     # id(ceiling) -> its floor
+    no_ceiling: list[Surface] = []
+    for f in floors:
+        above = [c for c in ceilings if min_storey_height_m <= c.z - f.z <= max_storey_height_m
+                 and overlap_fraction(f.mask, c.mask) >= min_overlap]
+        if not above:
+            no_ceiling.append(f)
+            continue
+        c = min(above, key=lambda c: c.z)
+        if id(c) not in chosen or f.z < chosen[id(c)].z:
+            if id(c) in chosen:
+                notes.append(f"surface at z={chosen[id(c)].z:.3f} m ignored: a higher level under the same ceiling")
+            chosen[id(c)] = f
+        else:
+            notes.append(f"surface at z={f.z:.3f} m ignored: a higher level under the same ceiling")
+    ceiling_of = {id(f): c for c in ceilings for f in [chosen.get(id(c))] if f is not None}
+    storey_floors = sorted(chosen.values(), key=lambda f: f.z)
+    footprints = [footprint_mask(f.mask | ceiling_of[id(f)].mask) for f in storey_floors]
+    building = np.any(footprints, axis=0) if footprints else None
+    for f in no_ceiling:
+        if any(0 < f.z - g.z < min_storey_height_m for g in storey_floors):
+            notes.append(f"surface at z={f.z:.3f} m ignored: no ceiling above, less than a storey above a floor")
+        elif building is None or overlap_fraction(f.mask, building) >= min_overlap:
+            storey_floors.append(f)
+            footprints.append(footprint_mask(f.mask))
+        else:
+            notes.append(f"surface at z={f.z:.3f} m ignored: no ceiling above and outside the building (terrain)")
+    if building is None and len(storey_floors) > 1:
+        # no ceiling anywhere: keep the largest open floor, the others are outside or furniture
+        keep = max(range(len(storey_floors)), key=lambda k: storey_floors[k].area_m2)
+        for k, f in enumerate(storey_floors):
+            if k != keep:
+                notes.append(f"surface at z={f.z:.3f} m ignored: smaller than the main open floor")
+        storey_floors, footprints = [storey_floors[keep]], [footprints[keep]]
+    order = np.argsort([f.z for f in storey_floors])
+    levels = []
+    for k in order:
+        f = storey_floors[k]
+        underside = [c for c in ceilings if min_thickness_m <= f.z - c.z <= max_thickness_m
+                     and overlap_fraction(f.mask, c.mask) >= min_overlap * 0.5]
+        levels.append(Level(floor=f, ceiling=ceiling_of.get(id(f)),
+                            floor_underside=max(underside, key=lambda c: c.z) if underside else None,
+                            footprint=footprints[k]))
+    return levels, notes
+
+
+def wall_top_z(hist: ZHistogram, floor_z: float, top_limit_z: float | None = None,
+               min_fraction: float = 0.05) -> float:
+    """The top of the walls above a floor that has no ceiling: the highest z (below `top_limit_z`)
+    whose histogram count reaches `min_fraction` of the median count of the occupied bins above the floor."""
+    c = hist.centres
+    sel = (c > floor_z + 0.1) & (c < (top_limit_z if top_limit_z is not None else np.inf))
+    counts = hist.counts[sel]
+    if not np.any(counts > 0):
+        return floor_z
+    level = min_fraction * np.median(counts[counts > 0])
+    return float(c[sel][np.nonzero(counts >= level)[0].max()] + hist.bin_m / 2)

@@ -1,0 +1,78 @@
+"""Rooms (IfcSpace) per storey: the regions enclosed by the wall axes, shrunk to the clear interior.
+
+The axes of a storey's walls, each extended a little past its ends so that T-junctions and corners
+that miss by a few centimetres still close, are noded and polygonised (shapely). Every bounded face
+of that arrangement is a room candidate; its clear floor outline is the face minus the wall
+footprints (each wall's rectangle of its own thickness), so walls of different thickness are
+handled exactly. Doors are part of their walls here, so rooms joined by a door stay separate.
+"""
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon
+
+from engine.model import Space, Storey, Wall
+
+
+def wall_footprint(wall: Wall, extend_m: float = 0.0) -> Polygon:
+    """The wall's plan rectangle (its thickness about the axis), lengthened by half its thickness
+    plus `extend_m` (m) at each end so that corners are covered."""
+    d, n = wall.direction, wall.normal
+    ext = wall.thickness / 2 + extend_m
+    s = np.asarray(wall.start) - d * ext
+    e = np.asarray(wall.end) + d * ext
+    h = wall.thickness / 2
+    return Polygon([s + n * h, e + n * h, e - n * h, s - n * h])
+
+
+def room_polygons(walls: list[Wall], axis_extension_m: float = 0.3, min_area_m2: float = 1.0,
+                  simplify_m: float = 0.01) -> list[Polygon]:
+    """Clear-interior room outlines enclosed by `walls` (one storey).
+
+    axis_extension_m: each axis is extended by its half thickness plus this (m) at both ends to
+    close small gaps at junctions; min_area_m2: smaller regions are dropped (m2); simplify_m:
+    outline simplification tolerance (m). Returns polygons sorted by (min y, min x) of their bounds.
+    """
+    if len(walls) < 3:
+        return []
+    lines = []
+    for wall in walls:
+        d = wall.direction
+        ext = wall.thickness / 2 + axis_extension_m
+        lines.append(LineString([np.asarray(wall.start) - d * ext, np.asarray(wall.end) + d * ext]))
+    noded = shapely.unary_union(lines)
+    faces = shapely.get_parts(shapely.polygonize(shapely.get_parts(noded)))
+    solid = shapely.unary_union([wall_footprint(w) for w in walls])
+    rooms = []
+    for face in faces:
+        clear = face.difference(solid)
+        for part in shapely.get_parts(clear):
+            if part.area >= min_area_m2:
+                rooms.append(part.simplify(simplify_m, preserve_topology=True))
+    rooms.sort(key=lambda p: (round(p.bounds[1], 2), round(p.bounds[0], 2)))
+    return rooms
+
+
+def detect_spaces(walls: list[Wall], storeys: list[Storey], axis_extension_m: float = 0.3,
+                  min_area_m2: float = 1.0) -> tuple[list[Space], dict[str, dict]]:
+    """Spaces of every storey. Returns (spaces, diagnostics per storey id).
+
+    Names are "Room <storey number>.<room number>" (storeys from 0 by elevation, rooms from 1);
+    height_m is the storey height; outlines are counter-clockwise without the closing vertex.
+    Only the outer ring is kept as the outline; the area is the clear area (inner rings subtracted).
+    """
+    spaces, diagnostics = [], {}
+    for number, storey in enumerate(sorted(storeys, key=lambda s: s.elevation)):
+        mine = [w for w in walls if w.storey_id == storey.id and w.status != "rejected"]
+        rooms = room_polygons(mine, axis_extension_m, min_area_m2)
+        for k, room in enumerate(rooms):
+            ring = shapely.geometry.polygon.orient(room, sign=1.0).exterior.coords[:-1]
+            spaces.append(Space(
+                id=f"space-{storey.id}-{k}", storey_id=storey.id, name=f"Room {number}.{k + 1}",
+                outline=[[float(x), float(y)] for x, y in ring], area_m2=float(room.area),
+                height_m=float(storey.height), confidence=1.0))
+        diagnostics[storey.id] = {"walls_used": len(mine), "rooms": len(rooms),
+                                  "axis_extension_m": axis_extension_m, "min_area_m2": min_area_m2,
+                                  "areas_m2": [float(r.area) for r in rooms]}
+    return spaces, diagnostics

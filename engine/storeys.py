@@ -1,0 +1,79 @@
+"""Storeys and slabs from the levels that `engine.slabs.pair_levels` found.
+
+One storey per storey floor: elevation = the floor's top, height = up to the ceiling (the underside of
+the slab above), and the z band used for walls, chosen clear of furniture and of the ceiling.
+"""
+from __future__ import annotations
+
+from engine.model import Slab, Storey
+from engine.rasters import Grid
+from engine.slabs import Level, ZHistogram, footprint_mask, mask_outline, wall_top_z
+
+
+def wall_band(elevation: float, height: float, bottom_above_floor_m: float = 1.2,
+              below_ceiling_m: float = 0.3, min_band_m: float = 0.4) -> tuple[float, float, bool]:
+    """The z band (absolute) used to find walls: from `bottom_above_floor_m` above the floor (above
+    most furniture) to `below_ceiling_m` under the ceiling (clear of it and of lamps).
+
+    When the storey is too low for that band to be `min_band_m` high, the band becomes the middle
+    35 %-85 % of the storey. Returns (bottom_z, top_z, adapted: True when the fallback was used).
+    """
+    bottom, top = elevation + bottom_above_floor_m, elevation + height - below_ceiling_m
+    if top - bottom >= min_band_m:
+        return bottom, top, False
+    return elevation + 0.35 * height, elevation + 0.85 * height, True
+
+
+def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_above_floor_m: float = 1.2,
+                  below_ceiling_m: float = 0.3, default_slab_thickness_m: float = 0.25,
+                  outline_simplify_m: float = 0.1) -> tuple[list[Storey], list[Slab], list[str]]:
+    """Storeys (ordered by elevation) and their slabs (floor, intermediate, roof) from `levels`.
+
+    A storey without a ceiling takes its height from the wall tops (flagged "height" in
+    Storey.assumed); a slab whose underside is not seen gets `default_slab_thickness_m` (flagged
+    "thickness"); the roof's top face is never seen from inside, so its top is its underside plus
+    the default thickness. `grid` is the plan grid of the levels' masks. Returns
+    (storeys, slabs, warnings for Building.warnings).
+    """
+    storeys: list[Storey] = []
+    slabs: list[Slab] = []
+    warnings: list[str] = []
+    for k, level in enumerate(levels):
+        sid = f"S{k}"
+        elevation = level.floor.z
+        assumed = []
+        if level.ceiling is not None:
+            height = level.ceiling.z - elevation
+        else:
+            limit = levels[k + 1].floor.z if k + 1 < len(levels) else None
+            height = wall_top_z(hist, elevation, limit) - elevation
+            assumed.append("height")
+            warnings.append(f"storey {sid}: no ceiling found: storey height {height:.2f} m taken from the wall tops")
+        bottom, top, adapted = wall_band(elevation, height, bottom_above_floor_m, below_ceiling_m)
+        if adapted:
+            warnings.append(f"storey {sid}: only {height:.2f} m high: wall band set to {bottom - elevation:.2f}-"
+                            f"{top - elevation:.2f} m above the floor")
+        support = level.floor.count + (level.ceiling.count if level.ceiling is not None else 0)
+        storeys.append(Storey(id=sid, name=f"Storey {k}", elevation=float(elevation), height=float(height),
+                              wall_band_bottom_m=float(bottom), wall_band_top_m=float(top),
+                              confidence=1.0 if level.ceiling is not None else 0.6,
+                              point_support=int(support), assumed=assumed))
+        under = level.floor_underside
+        slab_assumed = [] if under is not None else ["thickness"]
+        thickness = elevation - under.z if under is not None else default_slab_thickness_m
+        mask = level.floor.mask | (under.mask if under is not None else False)
+        slabs.append(Slab(id=f"SL{k}", kind="floor" if k == 0 else "intermediate", top_z=float(elevation),
+                          thickness=float(thickness), outline=mask_outline(footprint_mask(mask), grid,
+                                                                            outline_simplify_m),
+                          storey_id=sid, confidence=1.0 if under is not None else 0.7,
+                          point_support=int(level.floor.count + (under.count if under is not None else 0)),
+                          assumed=slab_assumed))
+    if levels and levels[-1].ceiling is not None:
+        top_level = levels[-1]
+        ceiling = top_level.ceiling
+        slabs.append(Slab(id=f"SL{len(levels)}", kind="roof", top_z=float(ceiling.z + default_slab_thickness_m),
+                          thickness=float(default_slab_thickness_m),
+                          outline=mask_outline(footprint_mask(ceiling.mask), grid, outline_simplify_m),
+                          storey_id=storeys[-1].id, confidence=0.7, point_support=int(ceiling.count),
+                          assumed=["thickness", "top_z"]))
+    return storeys, slabs, warnings

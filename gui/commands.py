@@ -1,0 +1,57 @@
+"""Undoable edits. Each command changes the project through gui.project.Project (which records the
+edit so it survives re-runs) and then asks the window to refresh."""
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from PySide6.QtGui import QUndoCommand
+
+from gui.project import Project
+
+
+class SetFieldsCommand(QUndoCommand):
+    """Set one or more fields of one element, e.g. {"status": "rejected"} or {"kind": "door", "sill_m": 0}."""
+
+    def __init__(self, project: Project, element_id: str, values: dict[str, Any], text: str,
+                 refresh: Callable[[], None]) -> None:
+        super().__init__(text)
+        self.project, self.element_id, self.values, self.refresh = project, element_id, dict(values), refresh
+        self._tokens: list[tuple] = []
+
+    def redo(self) -> None:
+        self._tokens = [self.project.set_field(self.element_id, name, value) for name, value in self.values.items()]
+        self.refresh()
+
+    def undo(self) -> None:
+        for token in reversed(self._tokens):
+            self.project.restore_field(token)
+        self.refresh()
+
+
+class DeleteElementCommand(QUndoCommand):
+    def __init__(self, project: Project, element_id: str, refresh: Callable[[], None]) -> None:
+        super().__init__(f"Delete {element_id}")
+        self.project, self.element_id, self.refresh = project, element_id, refresh
+        self._removed: list = []
+
+    def redo(self) -> None:
+        self._removed = self.project.delete_element(self.element_id)
+        self.refresh()
+
+    def undo(self) -> None:
+        self.project.undelete(self._removed)
+        self.refresh()
+
+
+class AddElementCommand(QUndoCommand):
+    def __init__(self, project: Project, element, refresh: Callable[[], None]) -> None:
+        super().__init__(f"Add {element.id}")
+        self.project, self.element, self.refresh = project, element, refresh
+
+    def redo(self) -> None:
+        self.project.add_element(self.element)
+        self.refresh()
+
+    def undo(self) -> None:
+        self.project.remove_added(self.element.id)
+        self.refresh()

@@ -1,0 +1,867 @@
+"""The main window: menus, toolbar, docks (building tree, properties, parameters, log), the plan /
+elevation / z-histogram views, the status bar with progress and cancel, review and editing.
+
+The window owns a gui.project.Project. Engine work runs in gui.worker.PipelineWorker; when a run
+ends the window adopts its state (re-applying the user's edits) and redraws. Every edit goes
+through the QUndoStack (gui.commands).
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+from PySide6.QtCore import QSettings, Qt, Signal
+from PySide6.QtGui import QAction, QKeySequence, QUndoStack
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QDockWidget, QFileDialog,
+                               QFormLayout, QLabel, QLineEdit, QDoubleSpinBox, QMainWindow, QMessageBox,
+                               QProgressBar, QSplitter, QToolButton, QVBoxLayout, QWidget)
+
+from engine import __version__
+from engine.errors import InputError
+from engine.model import Opening, Storey, Wall
+from engine.params import ParamsError, describe, set_value
+from gui.commands import AddElementCommand, DeleteElementCommand, SetFieldsCommand
+from gui.panels.building_tree import BuildingTree
+from gui.panels.log import LogPanel
+from gui.panels.parameters import ParametersPanel
+from gui.panels.properties import PropertiesPanel
+from gui.project import GROUP_START_STAGE, Project, exportable_building
+from gui.views.elevation_view import ElevationView
+from gui.views.histogram_view import ZHistogramView
+from gui.views.plan_view import PlanView
+from gui.worker import PipelineWorker
+
+SCAN_FILTER = "Point clouds (*.e57 *.las *.laz *.ply *.pcd *.xyz *.pts *.txt *.csv);;All files (*)"
+PROJECT_FILTER = "cloud2ifc project (*.c2i)"
+PROJECT_SUFFIX = ".c2i"
+MAX_RECENT = 10
+
+
+class MainWindow(QMainWindow):
+    pipelineFinished = Signal(str)          # "finished", "error" or "cancelled"
+
+    def __init__(self, settings: QSettings | None = None) -> None:
+        super().__init__()
+        self.setObjectName("MainWindow")
+        self.settings = settings or QSettings("cloud2ifc", "cloud2ifc")
+        self.project = Project()
+        self.undo_stack = QUndoStack(self)
+        self.worker: PipelineWorker | None = None
+        self._outcome: tuple = ()
+        self._storey_index = 0
+        self.selected_id = ""
+        self.last_message: QMessageBox | None = None
+        self.timings: dict[str, float] = {}
+        self._run_started = 0.0
+        self._run_kind = ""
+        self.setAcceptDrops(True)
+        self.resize(1600, 1000)
+        self._build_views()
+        self._build_docks()
+        self._build_actions()
+        self._build_menus()
+        self._build_toolbar()
+        self._build_status_bar()
+        self._connect()
+        self.parameters.set_params(self.project.params)
+        self._default_state = self.saveState()
+        self._restore_settings()
+        self._update_title()
+        self._update_enabled()
+
+    # ------------------------------------------------------------------------------------
+    # construction
+    # ------------------------------------------------------------------------------------
+    def _build_views(self) -> None:
+        self.plan_view = PlanView()
+        self.elevation_view = ElevationView()
+        self.histogram_view = ZHistogramView()
+        right = QSplitter(Qt.Vertical)
+        right.addWidget(self.elevation_view)
+        right.addWidget(self.histogram_view)
+        right.setSizes([600, 400])
+        self.central_splitter = QSplitter(Qt.Horizontal)
+        self.central_splitter.addWidget(self.plan_view)
+        self.central_splitter.addWidget(right)
+        self.central_splitter.setSizes([620, 520])
+        self.setCentralWidget(self.central_splitter)
+
+    def _dock(self, title: str, name: str, widget: QWidget, area) -> QDockWidget:
+        dock = QDockWidget(title, self)
+        dock.setObjectName(name)
+        dock.setWidget(widget)
+        self.addDockWidget(area, dock)
+        return dock
+
+    def _build_docks(self) -> None:
+        self.tree = BuildingTree()
+        self.low_confidence_box = QCheckBox("Only low confidence (< 0.5)")
+        self.low_confidence_box.setToolTip("Show only elements whose confidence is below 0.5, to review them first")
+        tree_box = QWidget()
+        layout = QVBoxLayout(tree_box)
+        layout.setContentsMargins(2, 2, 2, 2)
+        layout.addWidget(self.low_confidence_box)
+        layout.addWidget(self.tree, 1)
+        self.properties = PropertiesPanel()
+        self.parameters = ParametersPanel()
+        self.log_panel = LogPanel()
+        self.tree_dock = self._dock("Building", "buildingDock", tree_box, Qt.LeftDockWidgetArea)
+        self.properties_dock = self._dock("Properties", "propertiesDock", self.properties, Qt.LeftDockWidgetArea)
+        self.parameters_dock = self._dock("Parameters", "parametersDock", self.parameters, Qt.RightDockWidgetArea)
+        self.log_dock = self._dock("Log", "logDock", self.log_panel, Qt.BottomDockWidgetArea)
+        self.resizeDocks([self.tree_dock, self.parameters_dock], [360, 320], Qt.Horizontal)
+        self.resizeDocks([self.tree_dock, self.properties_dock], [520, 330], Qt.Vertical)
+        self.resizeDocks([self.log_dock], [130], Qt.Vertical)
+
+    def _action(self, name: str, text: str, slot=None, shortcut=None, tip: str = "",
+                checkable: bool = False) -> QAction:
+        action = QAction(text, self)
+        action.setObjectName(name)
+        if shortcut is not None:
+            if isinstance(shortcut, (list, tuple)):
+                action.setShortcuts([QKeySequence(s) for s in shortcut])
+            else:
+                action.setShortcut(QKeySequence(shortcut))
+        action.setToolTip(tip or text.replace("...", ""))
+        action.setStatusTip(tip or text.replace("...", ""))
+        action.setCheckable(checkable)
+        if slot is not None:
+            (action.toggled if checkable else action.triggered).connect(slot)
+        self.addAction(action)            # shortcuts work even when the toolbar is hidden
+        return action
+
+    def _build_actions(self) -> None:
+        a = self._action
+        self.actionOpenScan = a("actionOpenScan", "&Open Scan...", self._open_scan_dialog, QKeySequence.Open,
+                                "Open a point cloud (E57, LAS/LAZ, PLY, PCD, XYZ) and detect the building")
+        self.actionOpenProject = a("actionOpenProject", "Open &Project...", self._open_project_dialog,
+                                   tip="Open a cloud2ifc project (.c2i)")
+        self.actionSaveProject = a("actionSaveProject", "&Save Project", self.save_project, QKeySequence.Save)
+        self.actionSaveProjectAs = a("actionSaveProjectAs", "Save Project &As...", self._save_as_dialog,
+                                     QKeySequence.SaveAs)
+        self.actionExportIfc = a("actionExportIfc", "&Export IFC...", self._export_dialog, "Ctrl+E",
+                                 "Write the accepted and proposed elements as IFC4")
+        self.actionProjectProperties = a("actionProjectProperties", "Project P&roperties...",
+                                         self.edit_project_properties)
+        self.actionQuit = a("actionQuit", "&Quit", self.close, QKeySequence.Quit)
+        self.actionUndo = self.undo_stack.createUndoAction(self, "&Undo")
+        self.actionUndo.setObjectName("actionUndo")
+        self.actionUndo.setShortcut(QKeySequence.Undo)
+        self.actionRedo = self.undo_stack.createRedoAction(self, "&Redo")
+        self.actionRedo.setObjectName("actionRedo")
+        self.actionRedo.setShortcuts([QKeySequence.Redo, QKeySequence("Ctrl+Y")])
+        self.addAction(self.actionUndo)
+        self.addAction(self.actionRedo)
+        self.actionDelete = a("actionDelete", "&Delete Element", self.delete_selected, QKeySequence.Delete)
+        self.actionAccept = a("actionAccept", "&Accept", lambda: self.set_selected_status("accepted"), "A",
+                              "Accept the selected element (A)")
+        self.actionReject = a("actionReject", "&Reject", lambda: self.set_selected_status("rejected"), "R",
+                              "Reject the selected element: it is not exported (R)")
+        self.actionToggleKind = a("actionToggleKind", "Door \u2194 &Window", self.toggle_opening_kind, "K",
+                                  "Change the selected opening from door to window or back (K)")
+        self.actionAddWall = a("actionAddWall", "Add &Wall", self.plan_view.set_add_wall_mode, "W",
+                               "Add a wall: click its two end points in the plan (W)", checkable=True)
+        self.actionRunAll = a("actionRunAll", "&Run All", self.run_all, "F5", "Run every stage on the scan (F5)")
+        self.actionCancel = a("actionCancel", "&Cancel", self.cancel_run, "Esc", "Cancel the running stage (Esc)")
+        self.actionNextStorey = a("actionNextStorey", "Next Storey", self.next_storey, QKeySequence.MoveToNextPage,
+                                  "Next storey up (Page Down)")
+        self.actionPreviousStorey = a("actionPreviousStorey", "Previous Storey", self.previous_storey,
+                                      QKeySequence.MoveToPreviousPage, "Previous storey down (Page Up)")
+        self.actionZoomExtent = a("actionZoomExtent", "Zoom to &Extent", self.plan_view.zoom_to_extent, "Home")
+        self.actionShowMask = a("actionShowMask", "Show &Mask", self.plan_view.set_show_mask, "M",
+                                "Show the binary wall mask instead of the density image (M)", checkable=True)
+        self.actionColourConfidence = a("actionColourConfidence", "Colour by &Confidence",
+                                        lambda on: self.plan_view.set_colour_mode("confidence" if on else "kind"),
+                                        "C", "Colour elements by confidence (red low, green high) instead of kind",
+                                        checkable=True)
+        self.actionResetLayout = a("actionResetLayout", "&Reset Layout", self.reset_layout)
+        self.actionAbout = a("actionAbout", "&About cloud2ifc", self.about)
+
+    def _build_menus(self) -> None:
+        bar = self.menuBar()
+        file_menu = bar.addMenu("&File")
+        for action in (self.actionOpenScan, self.actionOpenProject):
+            file_menu.addAction(action)
+        self.recent_menu = file_menu.addMenu("Recent")
+        file_menu.addSeparator()
+        for action in (self.actionSaveProject, self.actionSaveProjectAs, self.actionProjectProperties):
+            file_menu.addAction(action)
+        file_menu.addSeparator()
+        file_menu.addAction(self.actionExportIfc)
+        file_menu.addSeparator()
+        file_menu.addAction(self.actionQuit)
+        edit = bar.addMenu("&Edit")
+        for action in (self.actionUndo, self.actionRedo, None, self.actionAccept, self.actionReject, None,
+                       self.actionDelete, self.actionToggleKind, self.actionAddWall):
+            edit.addSeparator() if action is None else edit.addAction(action)
+        view = bar.addMenu("&View")
+        for dock in (self.tree_dock, self.properties_dock, self.parameters_dock, self.log_dock):
+            view.addAction(dock.toggleViewAction())
+        view.addSeparator()
+        for action in (self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent,
+                       self.actionPreviousStorey, self.actionNextStorey, None, self.actionResetLayout):
+            view.addSeparator() if action is None else view.addAction(action)
+        process = bar.addMenu("&Process")
+        process.addAction(self.actionRunAll)
+        process.addAction(self.actionCancel)
+        help_menu = bar.addMenu("&Help")
+        help_menu.addAction(self.actionAbout)
+        for action in (self.actionAccept, self.actionReject, self.actionDelete, self.actionToggleKind):
+            self.tree.addAction(action)
+
+    def _build_toolbar(self) -> None:
+        bar = self.addToolBar("Main")
+        bar.setObjectName("mainToolBar")
+        for action in (self.actionOpenScan, self.actionSaveProject, self.actionExportIfc, None,
+                       self.actionRunAll, self.actionCancel, None, self.actionPreviousStorey):
+            bar.addSeparator() if action is None else bar.addAction(action)
+        self.storey_combo = QComboBox()
+        self.storey_combo.setObjectName("storeyCombo")
+        self.storey_combo.setMinimumWidth(160)
+        self.storey_combo.setToolTip("Current storey")
+        bar.addWidget(self.storey_combo)
+        bar.addAction(self.actionNextStorey)
+        self.storey_label = QLabel("No storey")
+        self.storey_label.setObjectName("storeyLabel")
+        self.storey_label.setStyleSheet("QLabel { font-weight: bold; padding: 0 10px; }")
+        bar.addWidget(self.storey_label)
+        bar.addSeparator()
+        for action in (self.actionAccept, self.actionReject, self.actionToggleKind, self.actionAddWall, None,
+                       self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent, None,
+                       self.actionUndo, self.actionRedo):
+            bar.addSeparator() if action is None else bar.addAction(action)
+
+    def _build_status_bar(self) -> None:
+        status = self.statusBar()
+        self.stage_label = QLabel("Ready")
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 1000)
+        self.progress.setMaximumWidth(240)
+        self.progress.setTextVisible(True)
+        self.progress.setVisible(False)
+        self.cancel_button = QToolButton()
+        self.cancel_button.setDefaultAction(self.actionCancel)
+        self.cancel_button.setVisible(False)
+        self.coords_label = QLabel("x -, y - m")
+        self.coords_label.setMinimumWidth(200)
+        status.addWidget(self.stage_label, 1)
+        status.addPermanentWidget(self.progress)
+        status.addPermanentWidget(self.cancel_button)
+        status.addPermanentWidget(self.coords_label)
+
+    def _connect(self) -> None:
+        self.tree.elementSelected.connect(self.select_element)
+        self.tree.visibilityChanged.connect(self._on_visibility)
+        self.low_confidence_box.toggled.connect(self._on_low_confidence)
+        self.plan_view.elementClicked.connect(self.select_element)
+        self.plan_view.cursorMoved.connect(
+            lambda x, y: self.coords_label.setText(f"x {x:.3f} m, y {y:.3f} m"))
+        self.plan_view.wallEndMoved.connect(self._on_wall_end_moved)
+        self.plan_view.wallDrawn.connect(self._on_wall_drawn)
+        self.properties.editRequested.connect(self._on_property_edit)
+        self.parameters.rerunRequested.connect(self.rerun_from_group)
+        self.parameters.message.connect(lambda text: self.log_panel.log(text, "warning"))
+        self.storey_combo.currentIndexChanged.connect(self._on_storey_combo)
+        self.undo_stack.cleanChanged.connect(self._update_title)
+        self.undo_stack.indexChanged.connect(self._update_title)
+
+    # ------------------------------------------------------------------------------------
+    # settings, title
+    # ------------------------------------------------------------------------------------
+    def _restore_settings(self) -> None:
+        geometry = self.settings.value("window/geometry")
+        state = self.settings.value("window/state")
+        if geometry is not None:
+            self.restoreGeometry(geometry)
+        if state is not None:
+            self.restoreState(state)
+        self._fill_recent_menu()
+
+    def _save_settings(self) -> None:
+        self.settings.setValue("window/geometry", self.saveGeometry())
+        self.settings.setValue("window/state", self.saveState())
+        self.settings.sync()
+
+    def reset_layout(self) -> None:
+        for dock in (self.tree_dock, self.properties_dock, self.parameters_dock, self.log_dock):
+            dock.setVisible(True)
+        self.restoreState(self._default_state)
+
+    def recent_files(self) -> list[str]:
+        value = self.settings.value("recent", [])
+        if isinstance(value, str):
+            value = [value]
+        return [str(v) for v in (value or [])]
+
+    def _remember(self, path: str) -> None:
+        path = os.path.abspath(path)
+        recent = [path] + [p for p in self.recent_files() if p != path]
+        self.settings.setValue("recent", recent[:MAX_RECENT])
+        self.settings.setValue("lastFolder", os.path.dirname(path))
+        self._fill_recent_menu()
+
+    def _fill_recent_menu(self) -> None:
+        self.recent_menu.clear()
+        for path in self.recent_files():
+            action = self.recent_menu.addAction(path)
+            action.triggered.connect(lambda _=False, p=path: self.open_path(p))
+        self.recent_menu.setEnabled(bool(self.recent_files()))
+
+    def _last_folder(self) -> str:
+        return str(self.settings.value("lastFolder", str(Path.home())))
+
+    def is_modified(self) -> bool:
+        return self.project.dirty
+
+    def _update_title(self, *_) -> None:
+        name = os.path.basename(self.project.path) if self.project.path else (
+            os.path.basename(self.project.sources[0]) if self.project.sources else "untitled")
+        self.setWindowTitle(f"{name}{' *' if self.is_modified() else ''} - cloud2ifc {__version__}")
+
+    def _update_enabled(self) -> None:
+        running = self.worker is not None
+        has_result = self.project.building is not None
+        self.actionCancel.setEnabled(running)
+        self.actionRunAll.setEnabled(not running and bool(self.project.sources))
+        self.actionExportIfc.setEnabled(not running and has_result)
+        self.actionSaveProject.setEnabled(has_result)
+        self.actionSaveProjectAs.setEnabled(has_result)
+        for action in (self.actionOpenScan, self.actionOpenProject):
+            action.setEnabled(not running)
+        self.parameters.setEnabled(not running)
+        n = len(self.project.building.storeys) if has_result else 0
+        self.actionNextStorey.setEnabled(self._storey_index < n - 1)
+        self.actionPreviousStorey.setEnabled(self._storey_index > 0)
+
+    # ------------------------------------------------------------------------------------
+    # opening, running
+    # ------------------------------------------------------------------------------------
+    def _open_scan_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open scan", self._last_folder(), SCAN_FILTER)
+        if path:
+            self.open_path(path)
+
+    def _open_project_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open project", self._last_folder(), PROJECT_FILTER)
+        if path:
+            self.open_path(path)
+
+    def open_path(self, path) -> bool:
+        """Open a scan (starts loading and processing in the background) or a .c2i project.
+        Returns False when nothing was started (a run is going, or the user kept unsaved edits)."""
+        path = os.fspath(path)
+        if self.worker is not None:
+            self.log_panel.log("a run is in progress: cancel it first (Esc)", "warning")
+            return False
+        if not self._confirm_discard():
+            return False
+        if path.lower().endswith(PROJECT_SUFFIX):
+            return self.open_project(path)
+        self._remember(path)
+        self.project = Project()
+        self.project.params = self.parameters.params
+        self.undo_stack.clear()
+        self.selected_id = ""
+        self._storey_index = 0
+        self.show_state(None)
+        self.log_panel.log(f"opening {path}")
+        self._start(PipelineWorker(self.project.params, source=path), "open")
+        return True
+
+    def open_project(self, path: str) -> bool:
+        try:
+            project = Project.load(path)
+        except (InputError, ParamsError, OSError, ValueError, KeyError, TypeError) as exc:
+            self.show_error("Cannot open project", str(exc), "")
+            return False
+        self._remember(path)
+        self.project = project
+        self.parameters.set_params(project.params)
+        self.undo_stack.clear()
+        self.selected_id = ""
+        self._storey_index = 0
+        self.show_state(project.state, zoom=True)
+        self.log_panel.log(f"project {path} opened ({self._counts_text()}); the scan is read again only "
+                           "when a re-run needs it", "ok")
+        self._update_title()
+        self.pipelineFinished.emit("finished")
+        return True
+
+    def run_all(self) -> None:
+        if not self.project.sources:
+            self.log_panel.log("open a scan first", "warning")
+            return
+        self._start(PipelineWorker(self.project.params, source=self.project.sources), "run all")
+
+    def rerun_from_group(self, group: str) -> None:
+        """Re-run the stage of params `group` and the stages after it from the cached results."""
+        stage = GROUP_START_STAGE.get(group, "read")
+        state = self.project.state
+        if state is None:
+            self.log_panel.log("nothing to re-run: open a scan first", "warning")
+            return
+        if stage == "read" or not state.completed:
+            self.run_all()
+            return
+        reload_points = self.project.needs_points()
+        if reload_points:
+            self.log_panel.log("this project holds no points: reading the scan again first")
+        self._start(PipelineWorker(self.project.params, state=state, start_stage=stage,
+                                   reload_points=reload_points), f"re-run from {stage}")
+
+    def _start(self, worker: PipelineWorker, kind: str) -> None:
+        if self.worker is not None:
+            self.log_panel.log("a run is already in progress", "warning")
+            return
+        self.worker = worker
+        self._outcome = ()
+        self._run_kind = kind
+        self._run_started = time.perf_counter()
+        worker.progressChanged.connect(self._on_progress)
+        worker.succeeded.connect(lambda state: setattr(self, "_outcome", ("finished", state)))
+        worker.failed.connect(lambda message, details: setattr(self, "_outcome", ("error", message, details)))
+        worker.cancelled.connect(lambda message: setattr(self, "_outcome", ("cancelled", message)))
+        worker.finished.connect(self._on_worker_finished)
+        self.progress.setValue(0)
+        self.progress.setVisible(True)
+        self.cancel_button.setVisible(True)
+        self.stage_label.setText(f"{kind}: starting")
+        self._update_enabled()
+        worker.start()
+
+    def cancel_run(self) -> None:
+        if self.worker is not None:
+            self.worker.cancel()
+            self.stage_label.setText("cancelling...")
+            self.log_panel.log("cancel requested")
+
+    def _on_progress(self, fraction: float, stage: str) -> None:
+        self.progress.setValue(int(fraction * 1000))
+        self.progress.setFormat(f"{stage} %p%")
+        self.stage_label.setText(f"{self._run_kind}: {stage}")
+
+    def _on_worker_finished(self) -> None:
+        """The worker thread has ended: adopt its result, report, and tell listeners."""
+        worker, self.worker = self.worker, None
+        outcome = self._outcome or ("error", "the worker ended without a result", "")
+        seconds = time.perf_counter() - self._run_started
+        self.progress.setVisible(False)
+        self.cancel_button.setVisible(False)
+        status = outcome[0]
+        if status == "finished":
+            state = outcome[1]
+            missing = self.project.adopt_state(state)
+            if missing:
+                self.log_panel.log(f"{len(missing)} edited element(s) no longer exist after the re-run: "
+                                   + ", ".join(missing[:10]), "warning")
+            self.show_state(state, zoom=self._run_kind in ("open", "run all"))
+            seconds = time.perf_counter() - self._run_started
+            self.timings[self._run_kind] = seconds
+            stage_times = ", ".join(f"{k} {v:.2f}s" for k, v in state.timings.items())
+            self.log_panel.log(f"{self._run_kind} done in {seconds:.2f} s ({self._counts_text()}); {stage_times}",
+                               "ok")
+            for warning in state.building.warnings:
+                self.log_panel.log(warning, "warning")
+            self.stage_label.setText(f"{self._run_kind} done in {seconds:.2f} s")
+        elif status == "cancelled":
+            self.log_panel.log(f"{self._run_kind} cancelled after {seconds:.1f} s; the previous result is kept",
+                               "warning")
+            self.stage_label.setText("Cancelled")
+        else:
+            self.show_error(f"{self._run_kind.capitalize()} failed", outcome[1], outcome[2])
+            self.stage_label.setText("Failed: " + outcome[1])
+        self._update_enabled()
+        self._update_title()
+        if worker is not None:
+            worker.deleteLater()
+        self.pipelineFinished.emit(status)
+
+    def show_error(self, title: str, message: str, details: str) -> None:
+        """Log the error and show it in a non-modal message box (the window stays usable)."""
+        self.log_panel.log(f"{title}: {message}", "error")
+        box = QMessageBox(QMessageBox.Warning, title, message, QMessageBox.Ok, self)
+        if details:
+            box.setDetailedText(details)
+        box.setWindowModality(Qt.NonModal)
+        box.setAttribute(Qt.WA_DeleteOnClose)
+        box.show()
+        self.last_message = box
+
+    def _info(self, title: str, message: str) -> None:
+        box = QMessageBox(QMessageBox.Information, title, message, QMessageBox.Ok, self)
+        box.setWindowModality(Qt.NonModal)
+        box.setAttribute(Qt.WA_DeleteOnClose)
+        box.show()
+        self.last_message = box
+
+    # ------------------------------------------------------------------------------------
+    # showing results
+    # ------------------------------------------------------------------------------------
+    def show_state(self, state, zoom: bool = True) -> None:
+        """Show a PipelineState (or None to clear). Also usable directly with a state made elsewhere."""
+        if state is not None and state is not self.project.state:
+            self.project.adopt_state(state)
+        building = self.project.building
+        n = len(building.storeys) if building is not None else 0
+        self._storey_index = min(self._storey_index, max(n - 1, 0))
+        self.storey_combo.blockSignals(True)
+        self.storey_combo.clear()
+        if building is not None:
+            for storey in building.storeys:
+                self.storey_combo.addItem(f"{storey.name or storey.id}  {storey.elevation:+.2f} m", storey.id)
+        self.storey_combo.setCurrentIndex(self._storey_index if n else -1)
+        self.storey_combo.blockSignals(False)
+        if self.selected_id and building is not None and not self._exists(self.selected_id):
+            self.selected_id = ""
+        self.refresh(zoom=zoom)
+
+    def _exists(self, element_id: str) -> bool:
+        try:
+            self.project.building.element(element_id)
+            return True
+        except KeyError:
+            return False
+
+    def current_storey_index(self) -> int:
+        return self._storey_index
+
+    def current_storey(self):
+        building = self.project.building
+        if building is None or not building.storeys:
+            return None
+        return building.storeys[self._storey_index]
+
+    def set_current_storey(self, index: int) -> None:
+        building = self.project.building
+        if building is None or not building.storeys:
+            return
+        index = max(0, min(index, len(building.storeys) - 1))
+        if index == self._storey_index and self.storey_combo.currentIndex() == index:
+            return
+        started = time.perf_counter()
+        self._storey_index = index
+        self.storey_combo.blockSignals(True)
+        self.storey_combo.setCurrentIndex(index)
+        self.storey_combo.blockSignals(False)
+        selected = self._element_or_none(self.selected_id)
+        if selected is not None and self._storey_of(selected) not in ("", self.current_storey().id):
+            self.selected_id = ""
+        self.refresh(zoom=False)
+        self.timings["storey step"] = time.perf_counter() - started
+
+    def next_storey(self) -> None:
+        self.set_current_storey(self._storey_index + 1)
+
+    def previous_storey(self) -> None:
+        self.set_current_storey(self._storey_index - 1)
+
+    def _on_storey_combo(self, index: int) -> None:
+        if index >= 0:
+            self.set_current_storey(index)
+
+    def _storey_text(self) -> str:
+        storey = self.current_storey()
+        if storey is None:
+            return "No storey"
+        n = len(self.project.building.storeys)
+        return f"{storey.name or storey.id}: Storey {self._storey_index + 1} of {n}, {storey.elevation:+.2f} m"
+
+    def _counts_text(self) -> str:
+        b = self.project.building
+        if b is None:
+            return "no result"
+        doors = sum(o.kind == "door" for o in b.openings)
+        return (f"{len(b.storeys)} storeys, {len(b.slabs)} slabs, {len(b.walls)} walls, {doors} doors, "
+                f"{len(b.openings) - doors} windows, {len(b.spaces)} spaces")
+
+    def refresh(self, zoom: bool = False) -> None:
+        """Redraw every view and panel from the project (after a run, an edit or a storey step)."""
+        building = self.project.building
+        storey = self.current_storey()
+        diagnostics = self.project.diagnostics
+        hidden = self.tree.hidden_ids()
+        self.tree.set_building(building, hidden, self.selected_id)
+        plans = diagnostics.get("plan")
+        raster = plans.get(storey.id) if isinstance(plans, dict) and storey is not None else None
+        self.plan_view.selected_id = self.selected_id
+        self.plan_view.set_content(building, storey, raster, hidden, zoom=zoom)
+        self.histogram_view.set_content(building, diagnostics.get("slabs"), storey.id if storey else "")
+        self.storey_label.setText(self._storey_text())
+        self._show_selection_details()
+        self._update_enabled()
+        self._update_title()
+
+    def _show_selection_details(self) -> None:
+        building = self.project.building
+        element = self._element_or_none(self.selected_id)
+        self.properties.show_element(building, element)
+        wall = None
+        if isinstance(element, Wall):
+            wall = element
+        elif isinstance(element, Opening):
+            wall = self._element_or_none(element.wall_id)
+        elevations = self.project.diagnostics.get("elevation")
+        openings = self.project.diagnostics.get("openings")
+        raster = elevations.get(wall.id) if isinstance(elevations, dict) and wall is not None else None
+        diag = openings.get(wall.id) if isinstance(openings, dict) and wall is not None else None
+        self.elevation_view.set_wall(building, wall, raster, diag, self.selected_id)
+
+    def _element_or_none(self, element_id: str):
+        if not element_id or self.project.building is None:
+            return None
+        try:
+            return self.project.building.element(element_id)
+        except KeyError:
+            return None
+
+    def _storey_of(self, element) -> str:
+        if isinstance(element, Opening):
+            wall = self._element_or_none(element.wall_id)
+            return wall.storey_id if wall is not None else ""
+        return getattr(element, "storey_id", "") or ""
+
+    def select_element(self, element_id: str) -> None:
+        """Select an element everywhere (tree, plan, properties, elevation); switches storey if needed."""
+        element = self._element_or_none(element_id)
+        self.selected_id = element.id if element is not None else ""
+        storey_id = element.id if isinstance(element, Storey) else self._storey_of(element) if element else ""
+        building = self.project.building
+        if storey_id and building is not None:
+            index = next((i for i, s in enumerate(building.storeys) if s.id == storey_id), self._storey_index)
+            if index != self._storey_index:
+                self.set_current_storey(index)
+        self.tree.select_id(self.selected_id)
+        self.plan_view.set_selected(self.selected_id)
+        self._show_selection_details()
+
+    def _on_visibility(self) -> None:
+        self.plan_view.hidden = self.tree.hidden_ids()
+        self.plan_view.redraw_overlay()
+
+    def _on_low_confidence(self, on: bool) -> None:
+        self.tree.low_confidence_only = on
+        self.refresh()
+
+    # ------------------------------------------------------------------------------------
+    # editing (always through the undo stack)
+    # ------------------------------------------------------------------------------------
+    def _edit(self, element_id: str, values: dict, text: str) -> None:
+        self.undo_stack.push(SetFieldsCommand(self.project, element_id, values, text, self.refresh))
+
+    def set_selected_status(self, status: str) -> None:
+        element = self._element_or_none(self.selected_id)
+        if element is None:
+            self.log_panel.log("select an element first", "warning")
+            return
+        if element.status != status:
+            self._edit(element.id, {"status": status}, f"{status.capitalize()} {element.id}")
+
+    def delete_selected(self) -> None:
+        element = self._element_or_none(self.selected_id)
+        if element is None:
+            return
+        self.selected_id = ""
+        self.undo_stack.push(DeleteElementCommand(self.project, element.id, self.refresh))
+
+    def toggle_opening_kind(self) -> None:
+        element = self._element_or_none(self.selected_id)
+        if not isinstance(element, Opening):
+            self.log_panel.log("select a door or window first", "warning")
+            return
+        if element.kind == "door":
+            self._edit(element.id, {"kind": "window"}, f"{element.id}: door to window")
+        else:
+            # a door stands on the floor: keep its top where the window's top was
+            self._edit(element.id, {"kind": "door", "sill_m": 0.0, "height_m": element.height_m + element.sill_m},
+                       f"{element.id}: window to door")
+
+    def _on_property_edit(self, element_id: str, field: str, value) -> None:
+        self._edit(element_id, {field: value}, f"Edit {element_id}.{field}")
+
+    def _on_wall_end_moved(self, wall_id: str, which: str, x: float, y: float) -> None:
+        self._edit(wall_id, {which: [x, y]}, f"Move {wall_id} {which}")
+
+    def _on_wall_drawn(self, x0: float, y0: float, x1: float, y1: float) -> None:
+        storey = self.current_storey()
+        if storey is None or (abs(x1 - x0) < 1e-3 and abs(y1 - y0) < 1e-3):
+            return
+        thickness = self.project.params.walls.default_interior_thickness_m
+        wall = Wall(id=self.project.new_element_id("user-wall"), confidence=1.0, point_support=0,
+                    status="accepted", assumed=["thickness", "height"], storey_id=storey.id,
+                    start=[x0, y0], end=[x1, y1], thickness=thickness, base_z=storey.elevation,
+                    height=storey.height, is_external=None)
+        self.undo_stack.push(AddElementCommand(self.project, wall, self.refresh))
+        self.actionAddWall.setChecked(False)
+        self.select_element(wall.id)
+
+    # ------------------------------------------------------------------------------------
+    # files: project, IFC
+    # ------------------------------------------------------------------------------------
+    def save_project(self, path: str | None = None) -> bool:
+        path = path or self.project.path
+        if not path:
+            return self._save_as_dialog()
+        if not path.lower().endswith(PROJECT_SUFFIX):
+            path += PROJECT_SUFFIX
+        try:
+            self.project.save(path)
+        except OSError as exc:
+            self.show_error("Cannot save project", f"{path}: {exc}", "")
+            return False
+        self.undo_stack.setClean()
+        self._remember(path)
+        self.log_panel.log(f"project saved to {path}", "ok")
+        self._update_title()
+        return True
+
+    def _save_as_dialog(self) -> bool:
+        default = os.path.join(self._last_folder(), "project.c2i")
+        path, _ = QFileDialog.getSaveFileName(self, "Save project", default, PROJECT_FILTER)
+        return self.save_project(path) if path else False
+
+    def _export_dialog(self) -> None:
+        default = os.path.join(self._last_folder(), "model.ifc")
+        path, _ = QFileDialog.getSaveFileName(self, "Export IFC", default, "IFC (*.ifc *.ifczip)")
+        if path:
+            self.export_ifc(path)
+
+    def export_ifc(self, path) -> dict | None:
+        """Write the reviewed building (rejected elements left out) as IFC4 and validate it.
+        Returns a summary {"path", "per_storey", "errors"} or None when writing failed."""
+        path = os.fspath(path)
+        if self.project.building is None:
+            self.show_error("Nothing to export", "open a scan or a project first", "")
+            return None
+        from engine.ifc import validate_ifc, write_ifc   # heavy import, only when exporting
+        building = exportable_building(self.project.building)
+        self.stage_label.setText(f"writing {path}")
+        self.setCursor(Qt.WaitCursor)
+        try:
+            started = time.perf_counter()
+            model = write_ifc(building, path, self.project.params)
+            errors = validate_ifc(model)
+            seconds = time.perf_counter() - started
+        except (InputError, OSError, ValueError) as exc:
+            self.show_error("IFC export failed", str(exc), "")
+            return None
+        finally:
+            self.unsetCursor()
+        per_storey = {}
+        for storey in building.storeys:
+            walls = building.walls_of(storey.id)
+            openings = [o for w in walls for o in building.openings_of(w.id)]
+            per_storey[storey.name or storey.id] = {
+                "walls": len(walls), "doors": sum(o.kind == "door" for o in openings),
+                "windows": sum(o.kind == "window" for o in openings),
+                "slabs": sum(s.storey_id == storey.id for s in building.slabs),
+                "spaces": len(building.spaces_of(storey.id))}
+        rejected = sum(e.status == "rejected" for g in (self.project.building.walls, self.project.building.openings,
+                                                         self.project.building.slabs, self.project.building.spaces)
+                       for e in g)
+        lines = [f"{name}: {c['walls']} walls, {c['doors']} doors, {c['windows']} windows, {c['slabs']} slabs, "
+                 f"{c['spaces']} spaces" for name, c in per_storey.items()]
+        validity = "valid (no schema or rule errors)" if not errors else f"{len(errors)} validation error(s)"
+        text = (f"Wrote {path} in {seconds:.1f} s\n\n" + "\n".join(lines)
+                + f"\n\n{rejected} rejected element(s) left out.\nValidation: {validity}")
+        self.log_panel.log(text.replace("\n\n", "\n"), "ok" if not errors else "warning")
+        for error in errors[:20]:
+            self.log_panel.log(error, "error")
+        self._info("IFC exported", text)
+        self._remember_folder(path)
+        self.stage_label.setText(f"exported {os.path.basename(path)}")
+        return {"path": path, "per_storey": per_storey, "errors": errors}
+
+    def _remember_folder(self, path: str) -> None:
+        self.settings.setValue("lastFolder", os.path.dirname(os.path.abspath(path)))
+
+    def edit_project_properties(self) -> None:
+        dialog = ProjectPropertiesDialog(self.project.params.project, self)
+        if dialog.exec() == QDialog.Accepted:
+            if dialog.apply():
+                self.project.dirty = True
+                self.log_panel.log("project properties changed")
+                self._update_title()
+
+    def about(self) -> None:
+        self._info("About cloud2ifc",
+                   f"cloud2ifc {__version__}\n\nScan-to-BIM: finds slabs, storeys, walls, doors, windows and "
+                   "rooms in laser scans by point density, lets you review them storey by storey, and writes "
+                   "IFC4.")
+
+    # ------------------------------------------------------------------------------------
+    # window events
+    # ------------------------------------------------------------------------------------
+    def _ask_save_changes(self) -> str:
+        """"save", "discard" or "cancel" (a method so scripts can answer it)."""
+        answer = QMessageBox.question(self, "Unsaved edits", "The project has unsaved edits. Save them?",
+                                      QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel,
+                                      QMessageBox.Save)
+        return {QMessageBox.Save: "save", QMessageBox.Discard: "discard"}.get(answer, "cancel")
+
+    def _confirm_discard(self) -> bool:
+        if not self.is_modified():
+            return True
+        answer = self._ask_save_changes()
+        if answer == "save":
+            return self.save_project()
+        return answer == "discard"
+
+    def closeEvent(self, event) -> None:
+        if not self._confirm_discard():
+            event.ignore()
+            return
+        if self.worker is not None:
+            self.worker.cancel()
+            self.worker.wait(5000)
+        self._save_settings()
+        event.accept()
+
+    def dragEnterEvent(self, event) -> None:
+        if event.mimeData().hasUrls():
+            event.acceptProposedAction()
+
+    def dropEvent(self, event) -> None:
+        urls = [u.toLocalFile() for u in event.mimeData().urls() if u.isLocalFile()]
+        if urls:
+            event.acceptProposedAction()
+            self.open_path(urls[0])
+
+
+class ProjectPropertiesDialog(QDialog):
+    """Project and building names, phase, author, organisation, site and CRS, as written to the IFC."""
+
+    def __init__(self, project_params, parent=None) -> None:
+        super().__init__(parent)
+        self.setWindowTitle("Project properties")
+        self.project_params = project_params
+        self.editors = {}
+        form = QFormLayout(self)
+        for info in describe("project"):
+            value = getattr(project_params, info["name"])
+            if info["type"] is float:
+                editor = QDoubleSpinBox()
+                editor.setDecimals(6 if info["unit"] == "deg" else 3)
+                editor.setRange(info["min"] if info["min"] is not None else -1e9,
+                                info["max"] if info["max"] is not None else 1e9)
+                editor.setValue(value)
+            else:
+                editor = QLineEdit(str(value))
+            editor.setToolTip(info["doc"])
+            unit = f" [{info['unit']}]" if info["unit"] else ""
+            form.addRow(info["name"].replace("_", " ").capitalize() + unit, editor)
+            self.editors[info["name"]] = editor
+        buttons = QDialogButtonBox(QDialogButtonBox.Ok | QDialogButtonBox.Cancel)
+        buttons.accepted.connect(self.accept)
+        buttons.rejected.connect(self.reject)
+        form.addRow(buttons)
+
+    def apply(self) -> bool:
+        """Copy the editors into the params; returns True when something changed."""
+        changed = False
+        for name, editor in self.editors.items():
+            value = editor.value() if isinstance(editor, QDoubleSpinBox) else editor.text()
+            if getattr(self.project_params, name) != value:
+                set_value(self.project_params, "project", name, value, source="Project properties")
+                changed = True
+        return changed

@@ -1,0 +1,346 @@
+"""Plan view of one storey: density image (or mask) with walls, openings, slab outline and spaces.
+
+World coordinates are the Building's local metres, x right, y up (the raster's rows run along y
+upwards, so the image is transposed for pyqtgraph's [x, y] image axis order and placed by its extent).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtGui import QBrush, QColor, QPainterPath, QPolygonF
+from PySide6.QtWidgets import QGraphicsPathItem, QGraphicsPolygonItem
+
+from gui.views import style
+
+#: Hit tolerance of a click, in screen pixels.
+CLICK_TOLERANCE_PX = 6
+
+
+def wall_outline(wall) -> np.ndarray:
+    """(4, 2) corners of a wall's footprint: its axis offset by half the thickness on both sides."""
+    start, end = np.asarray(wall.start, float), np.asarray(wall.end, float)
+    offset = wall.normal * wall.thickness / 2
+    return np.array([start + offset, end + offset, end - offset, start - offset])
+
+
+def opening_span(wall, opening) -> tuple[np.ndarray, np.ndarray]:
+    """World points of an opening's two edges on its wall's axis."""
+    start, d = np.asarray(wall.start, float), wall.direction
+    return start + d * opening.u_start_m, start + d * (opening.u_start_m + opening.width_m)
+
+
+def _polygon(points) -> QPolygonF:
+    return QPolygonF([QPointF(float(x), float(y)) for x, y in points])
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """(distance from p to segment ab, position along ab in metres from a)."""
+    ab = b - a
+    length = float(np.hypot(*ab))
+    if length < 1e-9:
+        return float(np.hypot(*(p - a))), 0.0
+    u = float(np.dot(p - a, ab) / length)
+    closest = a + ab * (np.clip(u, 0.0, length) / length)
+    return float(np.hypot(*(p - closest))), u
+
+
+class PlanView(pg.PlotWidget):
+    """The storey plan. Signals carry element ids and world coordinates in metres."""
+
+    elementClicked = Signal(str)                      # "" when the click hit nothing
+    cursorMoved = Signal(float, float)
+    wallEndMoved = Signal(str, str, float, float)     # wall id, "start" | "end", x, y
+    wallDrawn = Signal(float, float, float, float)    # x0, y0, x1, y1
+
+    def __init__(self, parent=None) -> None:
+        super().__init__(parent, background=QColor(18, 18, 24))
+        self.setObjectName("planView")
+        self.setAspectLocked(True)
+        self.showGrid(x=False, y=False)
+        self.setLabel("bottom", "x", units="m")
+        self.setLabel("left", "y", units="m")
+        self.getPlotItem().hideButtons()
+        self._image = pg.ImageItem()
+        self._image.setZValue(-10)
+        self.addItem(self._image)
+        self._overlay: list = []
+        self._handles: list = []
+        self._message = pg.TextItem("", color=(220, 220, 220), anchor=(0.5, 0.5))
+        self.addItem(self._message, ignoreBounds=True)
+        self._scale = pg.ScaleBar(1.0, suffix="m", brush=pg.mkBrush(240, 240, 240), pen=pg.mkPen(None))
+        self._scale.setParentItem(self.getViewBox())
+        self._scale.anchor((1, 1), (1, 1), offset=(-30, -30))
+        self.building = None
+        self.storey = None
+        self.raster = None
+        self.hidden: set[str] = set()
+        self.selected_id = ""
+        self.colour_mode = "kind"
+        self.show_mask = False
+        self.add_wall_mode = False
+        self._first_click = None
+        self.scene().sigMouseClicked.connect(self._on_click)
+        self.scene().sigMouseMoved.connect(self._on_move)
+
+    # -- content -------------------------------------------------------------------------
+    def set_content(self, building, storey, raster, hidden: set[str] | None = None,
+                    zoom: bool = False) -> None:
+        """Show `storey` of `building` over `raster` (a PlanRaster, or None: "not available")."""
+        self.building, self.storey, self.raster = building, storey, raster
+        if hidden is not None:
+            self.hidden = set(hidden)
+        self._draw_image()
+        self.redraw_overlay()
+        if zoom:
+            self.zoom_to_extent()
+
+    def set_colour_mode(self, mode: str) -> None:
+        """"kind" or "confidence"."""
+        self.colour_mode = mode
+        self.redraw_overlay()
+
+    def set_show_mask(self, show: bool) -> None:
+        self.show_mask = bool(show)
+        self._draw_image()
+
+    def set_selected(self, element_id: str) -> None:
+        self.selected_id = element_id or ""
+        self.redraw_overlay()
+
+    def set_add_wall_mode(self, on: bool) -> None:
+        self.add_wall_mode = bool(on)
+        self._first_click = None
+        self.setCursor(Qt.CrossCursor if on else Qt.ArrowCursor)
+        self.redraw_overlay()
+
+    def zoom_to_extent(self) -> None:
+        box = self._extent()
+        if box is not None:
+            x0, y0, x1, y1 = box
+            self.getViewBox().setRange(QRectF(x0, y0, x1 - x0, y1 - y0), padding=0.04)
+
+    def _extent(self):
+        if self.raster is not None and getattr(self.raster, "grid", None) is not None:
+            return self.raster.grid.extent
+        if self.building is not None and self.storey is not None:
+            pts = [p for w in self.building.walls_of(self.storey.id) for p in (w.start, w.end)]
+            pts += [p for s in self.building.slabs if s.storey_id == self.storey.id for p in s.outline]
+            if pts:
+                arr = np.asarray(pts, float)
+                return (*arr.min(axis=0), *arr.max(axis=0))
+        return None
+
+    def _draw_image(self) -> None:
+        raster = self.raster
+        image = None
+        if raster is not None:
+            image = getattr(raster, "mask" if self.show_mask else "density", None)
+        if image is None or getattr(raster, "grid", None) is None or np.size(image) == 0:
+            self._image.clear()
+            self._image.setVisible(False)
+            self._message.setText("" if self.storey is None else "plan raster not available")
+            return
+        self._image.setVisible(True)
+        self._message.setText("")
+        if self.show_mask:
+            data = np.asarray(image, dtype=np.float32).T
+            self._image.setLookupTable(None)
+            self._image.setImage(data, levels=(0, 1.4), autoLevels=False)
+        else:
+            data = style.log_density(image).T
+            top = float(np.percentile(data[data > 0], 99.5)) if np.any(data > 0) else 1.0
+            self._image.setColorMap(style.density_colormap())
+            self._image.setImage(data, levels=(0.0, max(top, 1e-6)), autoLevels=False)
+        x0, y0, x1, y1 = raster.grid.extent
+        self._image.setRect(QRectF(x0, y0, x1 - x0, y1 - y0))
+
+    # -- overlay -------------------------------------------------------------------------
+    def redraw_overlay(self) -> None:
+        for item in self._overlay + self._handles:
+            self.removeItem(item)
+        self._overlay, self._handles = [], []
+        building, storey = self.building, self.storey
+        if building is None or storey is None:
+            return
+        for slab in building.slabs:
+            if slab.storey_id == storey.id and slab.kind != "roof" and len(slab.outline) >= 3 \
+                    and slab.id not in self.hidden:
+                self._add_slab(slab)
+        for space in building.spaces_of(storey.id):
+            if space.id not in self.hidden:
+                self._add_space(space)
+        walls = [w for w in building.walls_of(storey.id) if w.id not in self.hidden]
+        for wall in walls:
+            self._add_wall(wall)
+        for wall in walls:
+            for opening in building.openings_of(wall.id):
+                if opening.id not in self.hidden:
+                    self._add_opening(wall, opening)
+        if self.selected_id:
+            self._add_selection_handles()
+        if self._first_click is not None:
+            marker = pg.ScatterPlotItem([self._first_click[0]], [self._first_click[1]], size=10,
+                                        brush=pg.mkBrush(style.KIND_COLOURS["user"]), symbol="+")
+            self._keep(marker)
+
+    def _keep(self, item, bounds: bool = False):
+        self.addItem(item, ignoreBounds=not bounds)
+        self._overlay.append(item)
+        return item
+
+    def _element_colour(self, element, kind_key: str) -> QColor:
+        if self.colour_mode == "confidence":
+            return style.confidence_colour(element.confidence)
+        return QColor(style.KIND_COLOURS[kind_key])
+
+    def _add_wall(self, wall) -> None:
+        colour = self._element_colour(wall, style.wall_colour_key(wall.is_external))
+        rejected = wall.status == "rejected"
+        fill = QColor(colour)
+        fill.setAlpha(40 if rejected else 110)
+        outline = pg.mkPen(colour, width=1.5, style=Qt.DotLine if rejected else Qt.SolidLine)
+        face = QGraphicsPolygonItem(_polygon(wall_outline(wall)))
+        face.setPen(outline)
+        face.setBrush(QBrush(fill))
+        self._keep(face)
+        axis = pg.PlotDataItem([wall.start[0], wall.end[0]], [wall.start[1], wall.end[1]],
+                               pen=pg.mkPen(colour.lighter(150), width=1, style=Qt.DashLine))
+        self._keep(axis)
+        if wall.id == self.selected_id:
+            halo = QGraphicsPolygonItem(_polygon(wall_outline(wall)))
+            halo.setPen(pg.mkPen(style.KIND_COLOURS["selected"], width=3))
+            halo.setZValue(5)
+            self._keep(halo)
+        mid = (np.asarray(wall.start) + np.asarray(wall.end)) / 2 + wall.normal * (wall.thickness / 2 + 0.05)
+        label = pg.TextItem(wall.id, color=(235, 235, 235, 200), anchor=(0.5, 1.0))
+        label.setPos(*mid)
+        label.setZValue(6)
+        self._keep(label)
+
+    def _add_opening(self, wall, opening) -> None:
+        a, b = opening_span(wall, opening)
+        n, half = wall.normal, wall.thickness / 2
+        kind_key = "door" if opening.kind == "door" else "window"
+        colour = self._element_colour(opening, kind_key)
+        selected = opening.id == self.selected_id
+        pen = pg.mkPen(style.KIND_COLOURS["selected"] if selected else colour, width=3 if selected else 2)
+        # the opening cuts the wall: paint its footprint in the canvas colour
+        gap = QGraphicsPolygonItem(_polygon([a + n * half, b + n * half, b - n * half, a - n * half]))
+        gap.setBrush(QBrush(QColor(18, 18, 24, 230)))
+        gap.setPen(pg.mkPen(colour, width=1))
+        gap.setZValue(2)
+        self._keep(gap)
+        path = QPainterPath()
+        if opening.kind == "door":
+            # leaf drawn open at 90 degrees from the hinge `a`, and the swing arc to `b`
+            width = opening.width_m
+            tip = a + n * width
+            path.moveTo(*a)
+            path.lineTo(*tip)
+            angles = np.linspace(0, np.pi / 2, 24)
+            d = wall.direction
+            for t in angles:
+                p = a + width * (np.cos(t) * n + np.sin(t) * d)
+                path.lineTo(*p)
+        else:
+            # window: frame lines on both faces and the glass on the axis
+            for offset in (half, 0.0, -half):
+                path.moveTo(*(a + n * offset))
+                path.lineTo(*(b + n * offset))
+            path.moveTo(*(a + n * half))
+            path.lineTo(*(a - n * half))
+            path.moveTo(*(b + n * half))
+            path.lineTo(*(b - n * half))
+        item = QGraphicsPathItem(path)
+        item.setPen(pen)
+        item.setZValue(3)
+        self._keep(item)
+        tag = "D" if opening.kind == "door" else "W"
+        label = pg.TextItem(f"{tag} {opening.width_m * 100:.0f}", color=colour, anchor=(0.5, 0.0))
+        label.setPos(*((a + b) / 2 - n * (half + 0.05)))
+        label.setZValue(6)
+        self._keep(label)
+
+    def _add_slab(self, slab) -> None:
+        colour = self._element_colour(slab, "slab")
+        outline = list(slab.outline) + [slab.outline[0]]
+        xs, ys = zip(*outline)
+        self._keep(pg.PlotDataItem(xs, ys, pen=pg.mkPen(colour, width=1.5, style=Qt.DashDotLine)), bounds=True)
+
+    def _add_space(self, space) -> None:
+        colour = self._element_colour(space, "space")
+        if len(space.outline) >= 3:
+            fill = QColor(colour)
+            fill.setAlpha(28)
+            poly = QGraphicsPolygonItem(_polygon(space.outline))
+            poly.setBrush(QBrush(fill))
+            poly.setPen(pg.mkPen(None))
+            poly.setZValue(-5)
+            self._keep(poly)
+            centre = np.asarray(space.outline, float).mean(axis=0)
+            label = pg.TextItem(html=f"<div style='text-align:center;color:#f0f0f0'><b>{space.name or space.id}"
+                                     f"</b><br>{space.area_m2:.1f} m²</div>", anchor=(0.5, 0.5))
+            label.setPos(*centre)
+            label.setZValue(6)
+            self._keep(label)
+
+    def _add_selection_handles(self) -> None:
+        try:
+            wall = self.building.wall(self.selected_id)
+        except KeyError:
+            return
+        for which in ("start", "end"):
+            handle = pg.TargetItem(pos=tuple(getattr(wall, which)), size=12, symbol="s", movable=True,
+                                   pen=pg.mkPen(style.KIND_COLOURS["selected"], width=2),
+                                   brush=pg.mkBrush(255, 255, 255, 120))
+            handle.setZValue(10)
+            handle.sigPositionChangeFinished.connect(
+                lambda item, w=wall.id, end=which: self.wallEndMoved.emit(w, end, float(item.pos().x()),
+                                                                          float(item.pos().y())))
+            self.addItem(handle, ignoreBounds=True)
+            self._handles.append(handle)
+
+    # -- mouse ---------------------------------------------------------------------------
+    def world_pos(self, scene_pos) -> tuple[float, float]:
+        p = self.getViewBox().mapSceneToView(scene_pos)
+        return float(p.x()), float(p.y())
+
+    def _on_move(self, scene_pos) -> None:
+        if self.getViewBox().sceneBoundingRect().contains(scene_pos):
+            self.cursorMoved.emit(*self.world_pos(scene_pos))
+
+    def _on_click(self, event) -> None:
+        if event.button() != Qt.LeftButton:
+            return
+        if not self.getViewBox().sceneBoundingRect().contains(event.scenePos()):
+            return
+        x, y = self.world_pos(event.scenePos())
+        if self.add_wall_mode:
+            if self._first_click is None:
+                self._first_click = (x, y)
+                self.redraw_overlay()
+            else:
+                (x0, y0), self._first_click = self._first_click, None
+                self.wallDrawn.emit(x0, y0, x, y)
+            return
+        self.elementClicked.emit(self.element_at(x, y))
+
+    def element_at(self, x: float, y: float) -> str:
+        """Id of the opening or wall under the world point (openings win), or ""."""
+        if self.building is None or self.storey is None:
+            return ""
+        tolerance = CLICK_TOLERANCE_PX * abs(self.getViewBox().viewPixelSize()[0])
+        p = np.array([x, y])
+        best, best_d = "", np.inf
+        walls = [w for w in self.building.walls_of(self.storey.id) if w.id not in self.hidden]
+        for wall in walls:
+            d, u = _segment_distance(p, np.asarray(wall.start, float), np.asarray(wall.end, float))
+            if d > wall.thickness / 2 + tolerance:
+                continue
+            for opening in self.building.openings_of(wall.id):
+                if opening.id not in self.hidden and opening.u_start_m <= u <= opening.u_start_m + opening.width_m:
+                    return opening.id
+            if d < best_d:
+                best, best_d = wall.id, d
+        return best

@@ -1,0 +1,609 @@
+"""IFC4 export: validity, geometry, georeferencing, round trip, IDS, determinism, speed."""
+from __future__ import annotations
+
+import math
+import time
+import zipfile
+
+import numpy as np
+import pytest
+import shapely
+
+import ifcopenshell
+import ifcopenshell.geom
+import ifcopenshell.util.element
+import ifcopenshell.util.placement
+import ifcopenshell.util.shape
+
+from engine import RESOURCES
+from engine.ifc import read_ifc, validate_ifc, write_ifc
+from engine.model import Building, Opening, Slab, Space, Storey, Wall
+from engine.params import Params
+
+
+# -- hand-made buildings ----------------------------------------------------------------------
+
+def _rotate(points, angle_deg, shift=(0.0, 0.0)):
+    a = math.radians(angle_deg)
+    c, s = math.cos(a), math.sin(a)
+    return [[c * x - s * y + shift[0], s * x + c * y + shift[1]] for x, y in points]
+
+
+def box_building(n_storeys=2, ground_elevation_m=0.0, storey_height_m=2.9, slab_m=0.3, angle_deg=0.0,
+                 origin=(0.0, 0.0, 0.0), size=(10.0, 8.0)) -> Building:
+    """A box of size[0] x size[1] m (axis lines), 0.3 m exterior walls, an interior wall at x = 4 with a
+    door, a cross wall (T-junction) with a door, one front door and windows, on n storeys."""
+    sx, sy = size
+    b = Building(name="Box", origin=list(origin))
+    rot = lambda pts: _rotate(pts, angle_deg)  # noqa: E731
+    z = ground_elevation_m
+    for k in range(n_storeys):
+        sid = f"s{k}"
+        b.storeys.append(Storey(id=sid, name=f"Level {k}", elevation=z, height=storey_height_m,
+                                confidence=0.9, point_support=10_000))
+        hull = rot([[-0.15, -0.15], [sx + 0.15, -0.15], [sx + 0.15, sy + 0.15], [-0.15, sy + 0.15]])
+        b.slabs.append(Slab(id=f"slab{k}", kind="floor" if k == 0 else "intermediate", top_z=z,
+                            thickness=slab_m, outline=hull, storey_id=sid, point_support=5000))
+        corners = rot([[0, 0], [sx, 0], [sx, sy], [0, sy]])
+        for i in range(4):
+            b.walls.append(Wall(id=f"{sid}-ext{i}", storey_id=sid, start=corners[i], end=corners[(i + 1) % 4],
+                                thickness=0.3, base_z=z, height=storey_height_m, is_external=True,
+                                confidence=0.8, point_support=3000))
+        inner = rot([[4.0, 0.0], [4.0, sy]])
+        b.walls.append(Wall(id=f"{sid}-int0", storey_id=sid, start=inner[0], end=inner[1], thickness=0.12,
+                            base_z=z, height=storey_height_m, is_external=False, assumed=["thickness"]))
+        cross = rot([[4.0, 4.0], [sx, 4.0]])
+        b.walls.append(Wall(id=f"{sid}-int1", storey_id=sid, start=cross[0], end=cross[1], thickness=0.12,
+                            base_z=z, height=storey_height_m, is_external=None))
+        b.openings += [
+            Opening(id=f"{sid}-d0", wall_id=f"{sid}-int0", kind="door", u_start_m=1.0, width_m=0.9,
+                    height_m=2.1, sill_m=0.0, confidence=0.7),
+            Opening(id=f"{sid}-d1", wall_id=f"{sid}-int1", kind="door", u_start_m=2.5, width_m=0.8,
+                    height_m=2.0, sill_m=0.0),
+            Opening(id=f"{sid}-w0", wall_id=f"{sid}-ext0", kind="window", u_start_m=1.5, width_m=1.2,
+                    height_m=1.3, sill_m=0.9),
+            Opening(id=f"{sid}-w1", wall_id=f"{sid}-ext1", kind="window", u_start_m=3.0, width_m=1.0,
+                    height_m=1.2, sill_m=1.0),
+        ]
+        if k == 0:
+            b.openings.append(Opening(id=f"{sid}-front", wall_id=f"{sid}-ext2", kind="door", u_start_m=2.0,
+                                      width_m=1.0, height_m=2.2, sill_m=0.0))
+        room_a = rot([[0.15, 0.15], [3.94, 0.15], [3.94, sy - 0.15], [0.15, sy - 0.15]])
+        room_b = rot([[4.06, 0.15], [sx - 0.15, 0.15], [sx - 0.15, 3.94], [4.06, 3.94]])
+        b.spaces += [Space(id=f"{sid}-r0", storey_id=sid, name="Room A", outline=room_a,
+                           area_m2=shapely.Polygon(room_a).area, height_m=storey_height_m),
+                     Space(id=f"{sid}-r1", storey_id=sid, name="", outline=room_b, area_m2=0.0,
+                           height_m=storey_height_m)]
+        z += storey_height_m + slab_m
+    hull = rot([[-0.15, -0.15], [sx + 0.15, -0.15], [sx + 0.15, sy + 0.15], [-0.15, sy + 0.15]])
+    b.slabs.append(Slab(id="roof", kind="roof", top_z=z, thickness=slab_m, outline=hull,
+                        storey_id=f"s{n_storeys - 1}"))
+    return b
+
+
+def edge_case_building() -> Building:
+    """A storey without walls, a wall with three openings, a 0.3 m wall, a wall at 67 degrees,
+    rejected elements, a raised ground floor (elevation 0.30 m)."""
+    b = Building(name="Edge cases", origin=[1000.0, 2000.0, 100.0])
+    b.storeys = [Storey(id="g", name="Ground", elevation=0.30, height=2.7),
+                 Storey(id="empty", name="Attic", elevation=3.30, height=2.2),
+                 Storey(id="gone", name="Rejected storey", elevation=6.0, status="rejected")]
+    b.slabs = [Slab(id="f0", kind="floor", top_z=0.30, thickness=0.25,
+                    outline=[[-1, -1], [9, -1], [9, 6], [-1, 6]], storey_id="g"),
+               Slab(id="f1", kind="intermediate", top_z=3.30, thickness=0.3,
+                    outline=[[-1, -1], [9, -1], [9, 6], [-1, 6]], storey_id="empty")]
+    d67 = np.array([math.cos(math.radians(67)), math.sin(math.radians(67))])
+    b.walls = [
+        Wall(id="long", storey_id="g", start=[0, 0], end=[8, 0], thickness=0.24, base_z=0.30, height=2.7,
+             is_external=True),
+        Wall(id="short", storey_id="g", start=[8, 0], end=[8, 0.3], thickness=0.24, base_z=0.30, height=2.7),
+        Wall(id="slant", storey_id="g", start=[0, 0], end=list(d67 * 5.0), thickness=0.175, base_z=0.30,
+             height=2.7),
+        Wall(id="lower", storey_id="g", start=[2, 3], end=[6, 3], thickness=0.1, base_z=0.5, height=2.0,
+             is_external=False),
+        Wall(id="nope", storey_id="g", start=[1, 1], end=[3, 1], status="rejected"),
+        Wall(id="orphan", storey_id="gone", start=[1, 1], end=[3, 1], base_z=6.0),
+    ]
+    b.openings = [
+        Opening(id="o1", wall_id="long", kind="door", u_start_m=0.5, width_m=0.9, height_m=2.1, sill_m=0.0),
+        Opening(id="o2", wall_id="long", kind="window", u_start_m=2.5, width_m=1.5, height_m=1.4, sill_m=0.85),
+        Opening(id="o3", wall_id="long", kind="window", u_start_m=5.0, width_m=2.0, height_m=1.0, sill_m=1.2),
+        Opening(id="o4", wall_id="slant", kind="window", u_start_m=1.0, width_m=1.0, height_m=1.0, sill_m=1.0),
+        Opening(id="o5", wall_id="lower", kind="window", u_start_m=1.0, width_m=1.0, height_m=1.0, sill_m=0.5),
+        Opening(id="o-rej", wall_id="long", kind="window", u_start_m=7.0, width_m=0.5, height_m=0.5,
+                sill_m=1.0, status="rejected"),
+        Opening(id="o-nowall", wall_id="nope", kind="door", u_start_m=0.5, width_m=0.8, height_m=2.0),
+    ]
+    b.spaces = [Space(id="sp", storey_id="empty", name="Attic room", outline=[[0, 0], [8, 0], [8, 5], [0, 5]],
+                      area_m2=40.0, height_m=2.2),
+                Space(id="sp-rej", storey_id="g", outline=[[0, 0], [1, 0], [1, 1]], status="rejected")]
+    return b
+
+
+def grid_building(n_walls=500, storey_height_m=3.0) -> Building:
+    """Rooms of 4 x 4 m on a grid; about n_walls walls, each with a door or a window."""
+    b = Building(name="Grid", origin=[0.0, 0.0, 0.0])
+    b.storeys.append(Storey(id="s0", name="Level 0", elevation=0.0, height=storey_height_m))
+    cells = int(math.ceil(math.sqrt(n_walls / 2)))
+    k = 0
+    for i in range(cells + 1):
+        for j in range(cells):
+            for start, end in (([4.0 * i, 4.0 * j], [4.0 * i, 4.0 * j + 4]),
+                               ([4.0 * j, 4.0 * i], [4.0 * j + 4, 4.0 * i])):
+                if k >= n_walls:
+                    break
+                b.walls.append(Wall(id=f"w{k}", storey_id="s0", start=start, end=end, thickness=0.1 + (k % 3) * 0.05,
+                                    base_z=0.0, height=storey_height_m))
+                kind = "door" if k % 2 else "window"
+                b.openings.append(Opening(id=f"o{k}", wall_id=f"w{k}", kind=kind, u_start_m=1.5, width_m=0.9,
+                                          height_m=2.1 if kind == "door" else 1.2, sill_m=0.0 if kind == "door" else 0.9))
+                k += 1
+    return b
+
+
+def synthetic_truth(**spec) -> Building:
+    """The scanner simulator's truth building (no scan needed)."""
+    synthetic = pytest.importorskip("engine.synthetic")
+    return synthetic.make_building(synthetic.BuildingSpec(**spec))
+
+
+SURVEY_ORIGIN = (512345.678, 5412345.678, 250.0)
+BUILDINGS = {
+    "box": lambda: box_building(),
+    "rotated": lambda: box_building(angle_deg=30.0, origin=SURVEY_ORIGIN, ground_elevation_m=0.30),
+    "edge": edge_case_building,
+    "synthetic": lambda: synthetic_truth(seed=1, rotation_deg=23.0, survey_offset=SURVEY_ORIGIN,
+                                         non_orthogonal_wall=True),
+    "synthetic_L": lambda: synthetic_truth(seed=2, storeys=3, footprint="L"),
+}
+
+
+def project_params(crs_name="EPSG:25832") -> Params:
+    params = Params()
+    p = params.project
+    p.project_name, p.long_name, p.description = "Survey 42", "Office survey 42", "As-built model from scans"
+    p.building_name, p.building_type = "Main house", "Office"
+    p.author_given_name, p.author_family_name, p.organisation = "Ada", "Lovelace", "Survey Ltd"
+    p.site_latitude_deg, p.site_longitude_deg, p.site_elevation_m = 48.137154, -11.576124, 519.0
+    p.crs_name = crs_name
+    return params
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """name -> (written building, exported part of it, path, opened model); written once per module."""
+    from engine.ifc.write import exportable
+    folder = tmp_path_factory.mktemp("ifc")
+    result = {}
+    for name, make in BUILDINGS.items():
+        try:
+            building = make()
+        except pytest.skip.Exception:
+            continue
+        path = folder / f"{name}.ifc"
+        write_ifc(building, path, project_params("" if name == "edge" else "EPSG:25832"))
+        result[name] = (building, exportable(building)[0], path, ifcopenshell.open(str(path)))
+    return result
+
+
+def _model(exported, name):
+    if name not in exported:
+        pytest.skip(f"{name} building not available (engine.synthetic missing)")
+    return exported[name]
+
+
+def _world_settings(openings=True):
+    settings = ifcopenshell.geom.settings()
+    settings.set("use-world-coords", True)
+    if not openings:
+        settings.set("disable-opening-subtractions", True)
+    return settings
+
+
+def _verts(model_product, settings):
+    shape = ifcopenshell.geom.create_shape(settings, model_product)
+    return np.asarray(shape.geometry.verts, float).reshape(-1, 3), shape
+
+
+def _by_name(model, ifc_class):
+    return {e.Name: e for e in model.by_type(ifc_class)}
+
+
+# -- validity, geometry --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", list(BUILDINGS))
+def test_file_is_valid_ifc4(exported, name):
+    building, _, path, model = _model(exported, name)
+    assert model.schema == "IFC4"
+    assert validate_ifc(path) == []
+
+
+def test_validator_reports_broken_rules(exported):
+    _, _, path, _ = _model(exported, "edge")
+    model = ifcopenshell.open(str(path))
+    model.by_type("IfcOwnerHistory")[0].LastModifiedDate = None  # where-rule: ADDED needs a date
+    model.by_type("IfcWall")[0].GlobalId = "not a guid"
+    errors = validate_ifc(model)
+    assert len(errors) == 2
+    assert any("IfcOwnerHistory" in e for e in errors) and any("GlobalId" in e for e in errors)
+
+
+@pytest.mark.parametrize("name", list(BUILDINGS))
+def test_every_product_triangulates_at_its_position(exported, name):
+    _, kept, _, model = _model(exported, name)
+    settings = _world_settings()
+    products = [p for p in model.by_type("IfcProduct") if p.Representation is not None]
+    assert len(products) >= len(kept.walls) + 2 * len(kept.openings) + len(kept.slabs) + len(kept.spaces)
+    for product in products:
+        verts, shape = _verts(product, settings)
+        assert len(verts) >= 8 and len(shape.geometry.faces) >= 12, product
+    walls = _by_name(model, "IfcWall")
+    for wall in kept.walls:  # body bottom at base_z, axis ends at the body's ends (local frame, m)
+        verts, _ = _verts(walls[wall.id], _world_settings(openings=False))
+        assert verts[:, 2].min() == pytest.approx(wall.base_z, abs=1e-6)
+        assert verts[:, 2].max() == pytest.approx(wall.base_z + wall.height, abs=1e-6)
+        rel = verts[:, :2] - wall.start
+        assert (rel @ wall.direction).min() == pytest.approx(0.0, abs=1e-6)
+        assert np.abs(rel @ wall.normal).max() == pytest.approx(wall.thickness / 2, abs=1e-6)
+
+
+@pytest.mark.parametrize("name", list(BUILDINGS))
+def test_openings_at_their_true_absolute_height(exported, name):
+    _, kept, _, model = _model(exported, name)
+    voids = {o.HasFillings[0].RelatedBuildingElement.Name: o for o in model.by_type("IfcOpeningElement")}
+    fillings = {**_by_name(model, "IfcDoor"), **_by_name(model, "IfcWindow")}
+    assert sorted(voids) == sorted(o.id for o in kept.openings)
+    settings = _world_settings()
+    for opening in kept.openings:
+        wall = kept.wall(opening.wall_id)
+        bottom = kept.storey(wall.storey_id).elevation + opening.sill_m
+        verts, _ = _verts(voids[opening.id], settings)
+        assert verts[:, 2].min() == pytest.approx(bottom, abs=1e-6), opening.id
+        assert verts[:, 2].max() == pytest.approx(bottom + opening.height_m, abs=1e-6)
+        rel = verts[:, :2] - wall.start
+        assert (rel @ wall.direction).min() == pytest.approx(opening.u_start_m, abs=1e-6)
+        assert np.abs(rel @ wall.normal).max() > wall.thickness / 2 + 0.04  # deeper than the wall
+        filling, _ = _verts(fillings[opening.id], settings)
+        assert filling[:, 2].min() == pytest.approx(bottom, abs=0.03)  # door/window body in its opening
+        centre = (filling[:, :2] - wall.start) @ wall.normal
+        assert abs(centre.min() + centre.max()) / 2 < 0.01  # centred in the wall
+        assert fillings[opening.id].OverallWidth == pytest.approx(opening.width_m)
+        assert fillings[opening.id].OverallHeight == pytest.approx(opening.height_m)
+        assert fillings[opening.id].is_a() == ("IfcDoor" if opening.kind == "door" else "IfcWindow")
+
+
+def test_raised_ground_floor_openings_not_shifted(exported):
+    """The reference implementation put ground-floor openings 0.30 m too low: check absolute z."""
+    _, kept, _, model = _model(exported, "rotated")
+    assert kept.storeys[0].elevation == pytest.approx(0.30)
+    verts, _ = _verts(_by_name(model, "IfcOpeningElement")["Opening s0-w0"], _world_settings())
+    assert verts[:, 2].min() == pytest.approx(0.30 + 0.9, abs=1e-6)
+
+
+@pytest.mark.parametrize("name", ["box", "edge", "synthetic"])
+def test_wall_volume_minus_openings(exported, name):
+    from engine.ifc.quantities import opening_in_wall
+    _, kept, _, model = _model(exported, name)
+    walls = _by_name(model, "IfcWall")
+    checked = 0
+    for wall in kept.walls:
+        openings = kept.openings_of(wall.id)
+        with_cuts = ifcopenshell.util.shape.get_volume(_verts(walls[wall.id], _world_settings())[1].geometry)
+        solid = ifcopenshell.util.shape.get_volume(_verts(walls[wall.id], _world_settings(False))[1].geometry)
+        elevation = kept.storey(wall.storey_id).elevation
+        cut = sum(w * h * wall.thickness for w, h in (opening_in_wall(wall, o, elevation) for o in openings))
+        assert solid == pytest.approx(wall.length * wall.height * wall.thickness, rel=1e-6)
+        assert with_cuts == pytest.approx(solid - cut, rel=1e-6), wall.id
+        qto = ifcopenshell.util.element.get_pset(walls[wall.id], "Qto_WallBaseQuantities")
+        assert qto["NetVolume"] == pytest.approx(with_cuts, rel=1e-6)
+        assert qto["GrossVolume"] == pytest.approx(solid, rel=1e-6)
+        checked += bool(openings)
+    assert checked >= 3
+
+
+# -- structure, georeferencing, types, joins -----------------------------------------------------
+
+def test_spatial_structure_units_header_owner(exported):
+    building, kept, path, model = _model(exported, "box")
+    project = model.by_type("IfcProject")[0]
+    assert (project.Name, project.LongName, project.Phase) == ("Survey 42", "Office survey 42", "As-built survey")
+    units = {u.UnitType: (u.Prefix, u.Name) for u in project.UnitsInContext.Units}
+    assert units["LENGTHUNIT"] == (None, "METRE") and units["AREAUNIT"] == (None, "SQUARE_METRE")
+    assert units["VOLUMEUNIT"] == (None, "CUBIC_METRE") and units["PLANEANGLEUNIT"] == (None, "RADIAN")
+    sites = model.by_type("IfcSite")
+    assert len(sites) == 1 and sites[0].Decomposes[0].RelatingObject == project
+    assert sites[0].RefLatitude == (48, 8, 13, 754400) and sites[0].RefLongitude == (-11, -34, -34, -46400)
+    assert sites[0].RefElevation == 519.0
+    ifc_building = model.by_type("IfcBuilding")[0]
+    assert (ifc_building.Name, ifc_building.ObjectType) == ("Main house", "Office")
+    storeys = sorted(model.by_type("IfcBuildingStorey"), key=lambda s: s.Elevation)
+    assert [s.Name for s in storeys] == ["Level 0", "Level 1"]
+    assert [s.Elevation for s in storeys] == pytest.approx([0.0, 3.2])
+    assert all(s.Decomposes[0].RelatingObject == ifc_building for s in storeys)
+    # placements are relative to the parent, not absolute
+    wall = _by_name(model, "IfcWall")["s1-ext0"]
+    assert wall.ContainedInStructure[0].RelatingStructure == storeys[1]
+    assert wall.ObjectPlacement.PlacementRelTo == storeys[1].ObjectPlacement
+    assert wall.ObjectPlacement.RelativePlacement.Location.Coordinates == (0.0, 0.0, 0.0)
+    assert storeys[1].ObjectPlacement.RelativePlacement.Location.Coordinates[2] == pytest.approx(3.2)
+    void = _by_name(model, "IfcOpeningElement")["Opening s1-w0"]
+    assert void.ObjectPlacement.PlacementRelTo == wall.ObjectPlacement
+    # owner history and header identify cloud2ifc and the author
+    history = wall.OwnerHistory
+    assert history.OwningApplication.ApplicationIdentifier == "cloud2ifc"
+    assert history.OwningApplication.Version == __import__("engine").__version__
+    assert history.OwningUser.ThePerson.FamilyName == "Lovelace"
+    assert history.OwningUser.TheOrganization.Name == "Survey Ltd"
+    assert all(r.OwnerHistory == history for r in model.by_type("IfcRoot"))
+    text = path.read_text()
+    assert "FILE_DESCRIPTION(('ViewDefinition [DesignTransferView]')" in text
+    assert "cloud2ifc " + __import__("engine").__version__ in text
+
+
+@pytest.mark.parametrize("name", ["rotated", "synthetic", "edge"])
+def test_map_conversion_holds_the_survey_origin(exported, name):
+    building, _, _, model = _model(exported, name)
+    conversion = model.by_type("IfcMapConversion")[0]
+    assert (conversion.Eastings, conversion.Northings, conversion.OrthogonalHeight) == tuple(building.origin)
+    assert conversion.SourceCRS.ContextType == "Model"
+    expected_crs = "Unknown survey CRS" if name == "edge" else "EPSG:25832"
+    assert conversion.TargetCRS.Name == expected_crs
+    warnings = ifcopenshell.util.element.get_pset(model.by_type("IfcProject")[0], "Cloud2IFC_Export")["Warnings"]
+    assert ("no CRS given" in warnings) == (name == "edge")
+    # the model stays small: every coordinate in the file is local
+    coordinates = np.array([c for p in model.by_type("IfcCartesianPoint") for c in p.Coordinates])
+    assert np.abs(coordinates).max() < 1000
+
+
+def test_wall_and_opening_types_and_materials(exported):
+    _, kept, _, model = _model(exported, "box")
+    types = {t.Name for t in model.by_type("IfcWallType")}
+    assert types == {"Wall 300 mm", "Wall 120 mm"}
+    for wall in kept.walls:
+        ifc_wall = _by_name(model, "IfcWall")[wall.id]
+        assert ifc_wall.IsTypedBy[0].RelatingType.Name == f"Wall {round(wall.thickness * 1000)} mm"
+        usage = ifcopenshell.util.element.get_material(ifc_wall, should_skip_usage=False)
+        assert usage.is_a("IfcMaterialLayerSetUsage")
+        assert usage.OffsetFromReferenceLine == pytest.approx(-wall.thickness / 2)
+        assert sum(layer.LayerThickness for layer in usage.ForLayerSet.MaterialLayers) == pytest.approx(wall.thickness)
+        representations = {r.RepresentationIdentifier: r for r in ifc_wall.Representation.Representations}
+        assert representations["Axis"].ContextOfItems.ContextIdentifier == "Axis"
+        assert representations["Body"].ContextOfItems.ContextIdentifier == "Body"
+    door_types = sorted(t.Name for t in model.by_type("IfcDoorType"))
+    assert door_types == ["Door 1000 x 2200 mm", "Door 800 x 2000 mm", "Door 900 x 2100 mm"]
+    assert len(model.by_type("IfcWindowType")) == 2
+
+
+def test_walls_joined_at_corners_and_t_junctions(exported):
+    _, kept, _, model = _model(exported, "box")
+    joins = {(r.RelatingElement.Name, r.RelatingConnectionType, r.RelatedElement.Name, r.RelatedConnectionType)
+             for r in model.by_type("IfcRelConnectsPathElements")}
+    for s in ("s0", "s1"):
+        for i in range(4):  # each corner once: the end of one exterior wall on the start of the next
+            a, b = sorted([i, (i + 1) % 4])
+            end_a, end_b = ("ATEND", "ATSTART") if b == i + 1 else ("ATSTART", "ATEND")
+            assert (f"{s}-ext{a}", end_a, f"{s}-ext{b}", end_b) in joins
+        assert (f"{s}-int0", "ATSTART", f"{s}-ext0", "ATPATH") in joins
+        assert (f"{s}-int0", "ATEND", f"{s}-ext2", "ATPATH") in joins
+        assert (f"{s}-int1", "ATSTART", f"{s}-int0", "ATPATH") in joins
+        assert (f"{s}-int1", "ATEND", f"{s}-ext1", "ATPATH") in joins
+    assert len(joins) == 16
+    _, _, _, edge = _model(exported, "edge")
+    edge_joins = {(r.RelatingElement.Name, r.RelatedElement.Name) for r in edge.by_type("IfcRelConnectsPathElements")}
+    assert edge_joins == {("long", "short"), ("long", "slant")}  # "lower" stands free
+
+
+def test_spaces_slabs_and_pset_wall_common(exported):
+    _, kept, _, model = _model(exported, "box")
+    for space in kept.spaces:
+        ifc_space = _by_name(model, "IfcSpace")[space.name or "Room 2"]
+        assert ifc_space.Decomposes[0].RelatingObject.Name == kept.storey(space.storey_id).name
+        assert not ifc_space.ContainedInStructure
+        qto = ifcopenshell.util.element.get_pset(ifc_space, "Qto_SpaceBaseQuantities")
+        assert qto["GrossFloorArea"] == pytest.approx(shapely.Polygon(space.outline).area)
+        assert qto["Height"] == pytest.approx(space.height_m)
+        verts, _ = _verts(ifc_space, _world_settings())
+        elevation = kept.storey(space.storey_id).elevation
+        assert (verts[:, 2].min(), verts[:, 2].max()) == pytest.approx((elevation, elevation + space.height_m))
+    slabs = _by_name(model, "IfcSlab")
+    assert [slabs[s].PredefinedType for s in ("slab0", "slab1", "roof")] == ["FLOOR", "FLOOR", "ROOF"]
+    for slab in kept.slabs:
+        verts, _ = _verts(slabs[slab.id], _world_settings())
+        assert verts[:, 2].max() == pytest.approx(slab.top_z, abs=1e-9)  # storey elevation = top of floor
+        assert verts[:, 2].min() == pytest.approx(slab.top_z - slab.thickness, abs=1e-9)
+        qto = ifcopenshell.util.element.get_pset(slabs[slab.id], "Qto_SlabBaseQuantities")
+        assert qto["GrossArea"] == pytest.approx(shapely.Polygon(slab.outline).area)
+    walls = _by_name(model, "IfcWall")
+    external = {w.id: ifcopenshell.util.element.get_pset(walls[w.id], "Pset_WallCommon")["IsExternal"]
+                for w in kept.walls}
+    assert external["s0-ext0"] is True and external["s0-int0"] is False
+    assert external["s0-int1"] is False  # unknown in the model: inferred from the footprint and flagged
+    detection = ifcopenshell.util.element.get_pset(walls["s0-int1"], "Cloud2IFC_Detection")
+    assert "is_external" in detection["AssumedValues"]
+    assert "LoadBearing" not in ifcopenshell.util.element.get_pset(walls["s0-ext0"], "Pset_WallCommon")
+
+
+def test_detection_properties_on_every_element(exported):
+    building, kept, _, model = _model(exported, "box")
+    by_id = {}
+    for product in model.by_type("IfcProduct"):
+        props = ifcopenshell.util.element.get_pset(product, "Cloud2IFC_Detection")
+        if props:
+            by_id[props["ElementId"]] = props
+    for element in kept.walls + kept.openings + kept.slabs + kept.spaces + kept.storeys:
+        props = by_id[element.id]
+        assert props["Confidence"] == pytest.approx(element.confidence)
+        assert props["PointSupport"] == element.point_support
+        assert props["ReviewStatus"] == element.status
+    assert by_id["s0-int0"]["AssumedValues"] == "thickness"
+    assert by_id["s0-ext0"]["Confidence"] == pytest.approx(0.8) and by_id["s0-ext0"]["PointSupport"] == 3000
+
+
+def test_rejected_elements_are_not_exported(exported):
+    building, kept, path, model = _model(exported, "edge")
+    names = {e.Name for e in model.by_type("IfcRoot")}
+    ids = {ifcopenshell.util.element.get_pset(p, "Cloud2IFC_Detection").get("ElementId")
+           for p in model.by_type("IfcProduct") if ifcopenshell.util.element.get_pset(p, "Cloud2IFC_Detection")}
+    for gone in ("nope", "orphan", "o-rej", "o-nowall", "sp-rej", "gone"):
+        assert gone not in ids
+    assert "Rejected storey" not in names
+    assert {w.Name for w in model.by_type("IfcWall")} == {"long", "short", "slant", "lower"}
+    assert len(model.by_type("IfcOpeningElement")) == 5 and len(model.by_type("IfcBuildingStorey")) == 2
+    long_wall = _by_name(model, "IfcWall")["long"]
+    assert len(long_wall.HasOpenings) == 3
+
+
+# -- round trip, IDS, determinism, files ---------------------------------------------------------
+
+def _compare(written: Building, back: Building) -> None:
+    """Exact-match scoring of `back` (read from the IFC) against `written` (what was exported)."""
+    assert back.origin == pytest.approx(written.origin, abs=1e-9)
+    for group in ("storeys", "walls", "openings", "slabs", "spaces"):
+        assert sorted(e.id for e in getattr(back, group)) == sorted(e.id for e in getattr(written, group)), group
+    for storey in written.storeys:
+        got = back.storey(storey.id)
+        assert (got.name, got.elevation, got.height) == (storey.name or got.name, pytest.approx(storey.elevation),
+                                                         pytest.approx(storey.height))
+    for wall in written.walls:
+        got = back.wall(wall.id)
+        assert got.storey_id == wall.storey_id
+        assert np.abs(np.subtract(got.start, wall.start)).max() < 1e-4  # sub-millimetre
+        assert np.abs(np.subtract(got.end, wall.end)).max() < 1e-4
+        for attr in ("thickness", "base_z", "height"):
+            assert abs(getattr(got, attr) - getattr(wall, attr)) < 1e-4, (wall.id, attr)
+        assert (got.confidence, got.point_support, got.status) == (pytest.approx(wall.confidence),
+                                                                   wall.point_support, wall.status)
+        if wall.is_external is not None:
+            assert got.is_external == wall.is_external
+    for opening in written.openings:
+        got = next(o for o in back.openings if o.id == opening.id)
+        assert (got.wall_id, got.kind) == (opening.wall_id, opening.kind)
+        for attr in ("u_start_m", "width_m", "height_m", "sill_m"):
+            assert abs(getattr(got, attr) - getattr(opening, attr)) < 1e-4, (opening.id, attr)
+        assert abs(back.opening_bottom_z(got) - written.opening_bottom_z(opening)) < 1e-4
+        assert got.assumed == opening.assumed
+    for slab in written.slabs:
+        got = next(s for s in back.slabs if s.id == slab.id)
+        assert (got.kind, got.storey_id) == (slab.kind, slab.storey_id)
+        assert abs(got.top_z - slab.top_z) < 1e-4 and abs(got.thickness - slab.thickness) < 1e-4
+        assert shapely.Polygon(got.outline).symmetric_difference(shapely.Polygon(slab.outline)).area < 1e-4
+    for space in written.spaces:
+        got = next(s for s in back.spaces if s.id == space.id)
+        assert shapely.Polygon(got.outline).symmetric_difference(shapely.Polygon(space.outline)).area < 1e-4
+        assert abs(got.height_m - space.height_m) < 1e-4
+
+
+@pytest.mark.parametrize("name", list(BUILDINGS))
+def test_read_back_matches_what_was_written(exported, name):
+    _, kept, path, _ = _model(exported, name)
+    back = read_ifc(path)
+    assert back.warnings == []
+    _compare(kept, back)
+    try:
+        from engine.evaluate import evaluate
+    except ImportError:
+        return
+    report = evaluate(back, kept)
+    assert report.walls.f1 == 1.0 and report.openings.f1 == 1.0
+
+
+@pytest.mark.parametrize("name", list(BUILDINGS))
+def test_ids_passes(exported, name):
+    ids_module = pytest.importorskip("ifctester.ids")
+    _, _, _, model = _model(exported, name)
+    ids = ids_module.open(str(RESOURCES / "cloud2ifc.ids"), validate=True)
+    ids.validate(model)
+    failed = [s.name for s in ids.specifications if not s.status]
+    assert failed == []
+
+
+def test_ids_fails_a_wall_without_is_external(exported, tmp_path):
+    ids_module = pytest.importorskip("ifctester.ids")
+    _, _, path, _ = _model(exported, "box")
+    model = ifcopenshell.open(str(path))
+    wall = model.by_type("IfcWall")[0]
+    for rel in wall.IsDefinedBy:
+        if rel.RelatingPropertyDefinition.Name == "Pset_WallCommon":
+            model.remove(rel)
+    ids = ids_module.open(str(RESOURCES / "cloud2ifc.ids"))
+    ids.validate(model)
+    failed = [s.name for s in ids.specifications if not s.status]
+    assert failed == ["Walls say whether they are external and have a material layer set"]
+
+
+def test_same_input_same_bytes_and_stable_guids(tmp_path):
+    building = box_building(angle_deg=30.0, origin=SURVEY_ORIGIN)
+    (tmp_path / "a").mkdir(), (tmp_path / "b").mkdir()
+    for folder in ("a", "b"):
+        write_ifc(box_building(angle_deg=30.0, origin=SURVEY_ORIGIN), tmp_path / folder / "m.ifc", project_params())
+        write_ifc(building, tmp_path / folder / "m.ifczip", project_params())
+    assert (tmp_path / "a" / "m.ifc").read_bytes() == (tmp_path / "b" / "m.ifc").read_bytes()
+    assert (tmp_path / "a" / "m.ifczip").read_bytes() == (tmp_path / "b" / "m.ifczip").read_bytes()
+    before = {e.GlobalId: e.is_a() for e in ifcopenshell.open(str(tmp_path / "a" / "m.ifc")).by_type("IfcRoot")}
+    assert all(len(g) == 22 for g in before)
+    assert len(before) == len(ifcopenshell.open(str(tmp_path / "a" / "m.ifc")).by_type("IfcRoot"))  # unique
+    # the user moves one wall's end and deletes a window: everything else keeps its GlobalId
+    building.wall("s1-int0").end = [building.wall("s1-int0").end[0] + 0.1, building.wall("s1-int0").end[1]]
+    building.openings = [o for o in building.openings if o.id != "s1-w1"]
+    after_model = write_ifc(building, tmp_path / "edited.ifc", project_params())
+    after = {e.GlobalId for e in after_model.by_type("IfcProduct")}
+    products_before = {g for g, cls in before.items() if cls in ("IfcWall", "IfcDoor", "IfcWindow", "IfcSlab",
+                                                                 "IfcSpace", "IfcOpeningElement")}
+    lost = products_before - after
+    assert len(lost) == 2  # the deleted window and its opening
+    assert before.keys() != {e.GlobalId for e in after_model.by_type("IfcRoot")}
+
+
+def test_ifczip_reads_back(tmp_path):
+    building = edge_case_building()
+    write_ifc(building, tmp_path / "edge.ifczip")
+    with zipfile.ZipFile(tmp_path / "edge.ifczip") as archive:
+        assert archive.namelist() == ["edge.ifc"]
+        assert archive.read("edge.ifc").startswith(b"ISO-10303-21;")
+    back = read_ifc(tmp_path / "edge.ifczip")
+    assert sorted(w.id for w in back.walls) == ["long", "lower", "short", "slant"]
+
+
+def test_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
+    path = tmp_path / "model.ifc"
+    path.write_text("old")
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+    monkeypatch.setattr("os.replace", broken_replace)
+    with pytest.raises(OSError, match="disk full"):
+        write_ifc(box_building(n_storeys=1), path)
+    assert path.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["model.ifc"]  # no temporary file left behind
+
+
+def test_bad_paths_raise_input_error(tmp_path):
+    from engine.errors import InputError
+    with pytest.raises(InputError, match="unknown extension"):
+        write_ifc(box_building(n_storeys=1), tmp_path / "model.txt")
+    with pytest.raises(InputError, match="folder does not exist"):
+        write_ifc(box_building(n_storeys=1), tmp_path / "missing" / "model.ifc")
+    with pytest.raises(InputError, match="not found"):
+        read_ifc(tmp_path / "nothing.ifc")
+    (tmp_path / "junk.ifc").write_text("this is not STEP")
+    with pytest.raises(InputError, match="junk.ifc"):
+        read_ifc(tmp_path / "junk.ifc")
+
+
+def test_reads_a_foreign_ifc4_file():
+    path = __import__("pathlib").Path("/work/shared/data/ifc/AC20-FZK-Haus.ifc")
+    if not path.exists():
+        pytest.skip("sample IFC not available")
+    back = read_ifc(path)
+    assert [(s.name, round(s.elevation, 2)) for s in back.storeys] == [("Erdgeschoss", 0.0), ("Dachgeschoss", 2.7)]
+    assert len(back.walls) == 13 and len(back.openings) >= 14
+    assert {o.kind for o in back.openings} == {"door", "window"}
+    assert all(0.05 < w.thickness < 0.5 for w in back.walls)
+
+
+def test_500_walls_write_quickly(tmp_path):
+    building = grid_building(500)
+    t0 = time.perf_counter()
+    model = write_ifc(building, tmp_path / "grid.ifc")
+    seconds = time.perf_counter() - t0
+    assert len(model.by_type("IfcWall")) == 500 and len(model.by_type("IfcOpeningElement")) == 500
+    assert seconds < 15.0  # about 3.5 s on an idle machine; loose bound for the shared CPU
