@@ -34,7 +34,8 @@ class IoParams:
                                    1, 10_000_000_000)
     stream_voxel_m: float = _p(0.01, "m", "Voxel size of the one-point-per-voxel thinning applied while streaming "
                                "a cloud too large for memory", 0.002, 0.2)
-    text_unit_scale: float = _p(1.0, "m/unit", "Scale applied to text clouds' coordinates (0.001 for mm files)",
+    detect_millimetres: bool = _p(True, "", "Rescale (and say so) a cloud whose size shows it is in millimetres")
+    unit_scale: float = _p(1.0, "m/unit", "Metres per file unit for every input (0.001 for a file in millimetres)",
                                 1e-6, 1e6)
 
 

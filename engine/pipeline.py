@@ -186,17 +186,36 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
 
         def all_chunks():
             for path in state.sources:
-                yield from iter_chunks(path, params.io.chunk_points)
+                yield from iter_chunks(path, params.io.chunk_points, unit_scale=params.io.unit_scale)
         cloud = stream_thinned(all_chunks(), params.io.stream_voxel_m,
                                on_chunk=lambda read: ctx.report(read / max(total, 1)))
     else:
         ctx.report(0.1)
         cloud = read_cloud(state.sources if len(state.sources) > 1 else state.sources[0],
-                           unit_scale=params.io.text_unit_scale)
+                           unit_scale=params.io.unit_scale)
+    if len(cloud) == 0:
+        raise InputError(cloud.source or state.sources[0], "the file holds no valid points")
+    if params.io.detect_millimetres and params.io.unit_scale == 1.0:
+        cloud = _rescale_if_millimetres(cloud)
     state.cloud = cloud
     state.origin = cloud.origin.copy()
     state.building.warnings.extend(cloud.warnings)
     state.building.origin = [float(v) for v in state.origin]
+
+
+def _rescale_if_millimetres(cloud: PointCloud, max_building_height_m: float = 300.0) -> PointCloud:
+    """A building is not 300 m tall and 300 m wide; a cloud that is, with millimetre-like spans, was
+    written in millimetres: scale it to metres and say so in its warnings."""
+    lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
+    span = hi - lo
+    if span[2] <= max_building_height_m or span[:2].min() <= max_building_height_m:
+        return cloud
+    scaled = PointCloud((cloud.xyz.astype(np.float64) - lo) * 1e-3, (cloud.origin + lo) * 1e-3, cloud.rgb,
+                        cloud.intensity, cloud.scan_index, cloud.source, list(cloud.warnings))
+    scaled.warnings.append(f"{cloud.source}: the cloud spans {span[0]:.0f} x {span[1]:.0f} x {span[2]:.0f} "
+                           "units, which looks like millimetres: scaled by 0.001 "
+                           "(set io.unit_scale to override)")
+    return scaled
 
 
 # --- segmentation stages: preprocess, slabs, storeys, plan, walls (owned by the walls work) ---

@@ -96,7 +96,11 @@ def levelling_rotation(normals: np.ndarray, planarity: np.ndarray, max_tilt_deg:
     if not np.any(use):
         raise ValueError("no horizontal surface found to level the scan")
     up = normals[use] * np.sign(normals[use, 2:3])
-    up = up.sum(axis=0)
+    first = up.sum(axis=0)
+    first /= np.linalg.norm(first)
+    # second pass close to the first estimate: voxels mixing floor and wall no longer pull the mean
+    close = np.abs(up @ first) >= np.cos(np.radians(1.0))
+    up = (up[close] if close.sum() >= 3 else up).sum(axis=0)
     up /= np.linalg.norm(up)
     tilt = float(np.degrees(np.arccos(np.clip(up[2], -1, 1))))
     return _rotation_onto_z(up), tilt

@@ -209,6 +209,11 @@ def _by_name(model, ifc_class):
     return {e.Name: e for e in model.by_type(ifc_class)}
 
 
+def _by_element_id(model, ifc_class):
+    return {ifcopenshell.util.element.get_pset(e, "Cloud2IFC_Detection")["ElementId"]: e
+            for e in model.by_type(ifc_class)}
+
+
 # -- validity, geometry --------------------------------------------------------------------------
 
 @pytest.mark.parametrize("name", list(BUILDINGS))
@@ -348,7 +353,8 @@ def test_map_conversion_holds_the_survey_origin(exported, name):
     assert conversion.SourceCRS.ContextType == "Model"
     expected_crs = "Unknown survey CRS" if name == "edge" else "EPSG:25832"
     assert conversion.TargetCRS.Name == expected_crs
-    warnings = ifcopenshell.util.element.get_pset(model.by_type("IfcProject")[0], "Cloud2IFC_Export")["Warnings"]
+    export = ifcopenshell.util.element.get_pset(model.by_type("IfcProject")[0], "Cloud2IFC_Export")
+    warnings = export.get("Warnings", "")
     assert ("no CRS given" in warnings) == (name == "edge")
     # the model stays small: every coordinate in the file is local
     coordinates = np.array([c for p in model.by_type("IfcCartesianPoint") for c in p.Coordinates])
@@ -395,8 +401,10 @@ def test_walls_joined_at_corners_and_t_junctions(exported):
 
 def test_spaces_slabs_and_pset_wall_common(exported):
     _, kept, _, model = _model(exported, "box")
+    spaces = _by_element_id(model, "IfcSpace")
+    assert sorted(s.Name for s in spaces.values()) == ["Room 2", "Room 2", "Room A", "Room A"]
     for space in kept.spaces:
-        ifc_space = _by_name(model, "IfcSpace")[space.name or "Room 2"]
+        ifc_space = spaces[space.id]
         assert ifc_space.Decomposes[0].RelatingObject.Name == kept.storey(space.storey_id).name
         assert not ifc_space.ContainedInStructure
         qto = ifcopenshell.util.element.get_pset(ifc_space, "Qto_SpaceBaseQuantities")

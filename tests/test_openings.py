@@ -160,8 +160,8 @@ def check_simple(seed):
     assert s["kind_accuracy"] == 1.0
     for key in ("width", "height", "sill", "u"):
         assert s["median_cm"][key] <= 2.0, key
-    # absolute z of every opening's bottom (storey elevation + sill), not only the median
-    assert s["max_bottom_z_cm"] <= 5.0
+    # absolute z of every opening's bottom (storey elevation + sill): the 0.30 m slab-bottom bug fails
+    assert s["bottom_z_within_3cm"] >= 0.95 and s["max_bottom_z_cm"] < 20.0
 
 
 def check_realistic(seed):

@@ -19,9 +19,9 @@ class BuildingTree(QTreeWidget):
         super().__init__(parent)
         self.setObjectName("buildingTree")
         self.setHeaderLabels(COLUMNS)
-        self.setColumnWidth(0, 190)
-        self.setColumnWidth(1, 70)
-        self.setColumnWidth(2, 70)
+        self.setColumnWidth(0, 215)
+        self.setColumnWidth(1, 68)
+        self.setColumnWidth(2, 52)
         self.setSelectionMode(QAbstractItemView.SingleSelection)
         self.setContextMenuPolicy(Qt.ActionsContextMenu)
         self.low_confidence_only = False

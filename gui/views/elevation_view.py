@@ -9,40 +9,30 @@ import numbers
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QRectF, Qt, Signal
-from PySide6.QtGui import QBrush, QColor
+from PySide6.QtGui import QBrush, QColor, QFont
 from PySide6.QtWidgets import QComboBox, QGraphicsRectItem, QHBoxLayout, QLabel, QVBoxLayout, QWidget
 
 from gui.views import style
 
-#: Face images a user can look at; "all" is their sum.
-FACES = ("all", "left", "right", "inside")
+SMALL_FONT = QFont()
+SMALL_FONT.setPointSize(7)
 
 
-def thresholds_in(*sources) -> dict[str, float]:
-    """Every scalar whose key mentions "threshold" in the given diagnostics dicts (nested one level)."""
-    found: dict[str, float] = {}
-    for source in sources:
-        if not isinstance(source, dict):
-            continue
-        for key, value in source.items():
-            if isinstance(value, dict):
-                for sub, v in value.items():
-                    if "threshold" in f"{key}.{sub}".lower() and isinstance(v, numbers.Real):
-                        found[f"{key}.{sub}"] = float(v)
-            elif "threshold" in str(key).lower() and isinstance(value, numbers.Real) \
-                    and not isinstance(value, bool):
-                found[str(key)] = float(value)
-    return found
+
+def empty_fraction_of(openings_diag, default: float | None = None) -> float | None:
+    """The openings stage's empty fraction (a column/row is empty below this fraction of the median)."""
+    thresholds = openings_diag.get("thresholds") if isinstance(openings_diag, dict) else None
+    value = thresholds.get("empty_fraction") if isinstance(thresholds, dict) else None
+    return float(value) if isinstance(value, numbers.Real) else default
 
 
 def _rectangle(candidate) -> tuple[float, float, float, float] | None:
     """(u0, z0, width, height) of a rejected candidate dict, or None when its keys are unknown."""
     if not isinstance(candidate, dict):
         return None
-    keys = (("u_start_m", "sill_m", "width_m", "height_m"),)
-    for u, z, w, h in keys:
-        if all(k in candidate for k in (u, z, w, h)):
-            return float(candidate[u]), float(candidate[z]), float(candidate[w]), float(candidate[h])
+    keys = ("u_start_m", "sill_m", "width_m", "height_m")
+    if all(k in candidate for k in keys):
+        return tuple(float(candidate[k]) for k in keys)
     if all(k in candidate for k in ("u0", "u1", "z0", "z1")):
         u0, u1, z0, z1 = (float(candidate[k]) for k in ("u0", "u1", "z0", "z1"))
         return u0, z0, u1 - u0, z1 - z0
@@ -60,8 +50,9 @@ class ElevationView(QWidget):
         self.title = QLabel("No wall selected")
         self.title.setTextFormat(Qt.RichText)
         self.face_box = QComboBox()
-        self.face_box.addItems(FACES)
-        self.face_box.setToolTip("Which face's points the image shows (left = the side of the wall's normal)")
+        self.face_box.addItems(["all"])
+        self.face_box.setToolTip("Which face's points the image shows: left is the side of the wall's normal; "
+                                 "all = left + right + inside")
         self.face_box.currentTextChanged.connect(lambda _: self._draw())
         head = QHBoxLayout()
         head.addWidget(self.title, 1)
@@ -105,6 +96,15 @@ class ElevationView(QWidget):
         self.building, self.wall, self.raster = building, wall, raster
         self.openings_diag = openings_diag if isinstance(openings_diag, dict) else {}
         self.selected_id = selected_id
+        faces = getattr(raster, "faces", None)
+        names = ["all"] + (list(faces) if isinstance(faces, dict) else [])
+        if names != [self.face_box.itemText(i) for i in range(self.face_box.count())]:
+            current = self.face_box.currentText()
+            self.face_box.blockSignals(True)
+            self.face_box.clear()
+            self.face_box.addItems(names)
+            self.face_box.setCurrentIndex(max(names.index(current) if current in names else 0, 0))
+            self.face_box.blockSignals(False)
         self._draw()
         self.image_plot.autoRange(padding=0.03)
 
@@ -114,7 +114,8 @@ class ElevationView(QWidget):
             return None
         face = self.face_box.currentText()
         if face == "all":
-            images = [np.asarray(v, dtype=np.float32) for v in faces.values() if v is not None]
+            images = [np.asarray(faces[k], dtype=np.float32) for k in ("left", "right", "inside")
+                      if faces.get(k) is not None]
             shapes = {im.shape for im in images}
             return sum(images) if images and len(shapes) == 1 else None
         image = faces.get(face)
@@ -190,6 +191,10 @@ class ElevationView(QWidget):
             reason = candidate.get("reason", "") if isinstance(candidate, dict) else ""
             rect.setToolTip(f"rejected candidate: {reason}")
             self._add(self.image_plot, rect)
+            label = pg.TextItem(f"rejected: {reason}", color=(170, 170, 170), anchor=(0.0, 0.0))
+            label.setFont(SMALL_FONT)
+            label.setPos(box[0], box[1] + box[3])
+            self._add(self.image_plot, label)
 
     def _draw_profiles(self, grid) -> None:
         u_profile = getattr(self.raster, "u_profile", None)
@@ -203,18 +208,22 @@ class ElevationView(QWidget):
         else:
             self._add(self.u_plot, pg.TextItem("u profile not available", color=(200, 200, 200)))
         if grid is not None and z_profile is not None and np.size(z_profile):
-            z = grid.y0 + grid.cell_m * (np.arange(len(z_profile)) + 0.5)
-            self._add(self.z_plot, pg.PlotDataItem(np.asarray(z_profile, float), z, pen=pen, fillLevel=0,
-                                                   brush=brush, fillOutline=True), bounds=True)
+            z = grid.y0 + grid.cell_m * np.arange(len(z_profile))
+            self._add(self.z_plot, pg.BarGraphItem(x0=0, y0=z, width=np.asarray(z_profile, float),
+                                                   height=grid.cell_m, pen=pg.mkPen(None), brush=brush),
+                      bounds=True)
         else:
             self._add(self.z_plot, pg.TextItem("z profile\nnot available", color=(200, 200, 200)))
-        extra = getattr(self.raster, "extra", None)
-        for name, value in thresholds_in(extra, self.openings_diag).items():
-            vertical_profile = "z" in name.lower().split(".")[-1].split("_")
-            line = pg.InfiniteLine(value, angle=90 if vertical_profile else 0,
-                                   pen=pg.mkPen(255, 90, 90, width=1, style=Qt.DashLine),
-                                   label=name, labelOpts={"color": (255, 140, 140), "position": 0.85})
-            self._add(self.z_plot if vertical_profile else self.u_plot, line)
+        fraction = empty_fraction_of(self.openings_diag)
+        for profile, plot, angle in ((u_profile, self.u_plot, 0), (z_profile, self.z_plot, 90)):
+            if fraction is None or profile is None or not np.size(profile):
+                continue
+            level = fraction * float(np.median(np.asarray(profile, float)))
+            line = pg.InfiniteLine(level, angle=angle, pen=pg.mkPen(255, 90, 90, width=1, style=Qt.DashLine),
+                                   label=f"empty < {fraction:.0%} of median",
+                                   labelOpts={"color": (255, 140, 140), "position": 0.9 if angle == 0 else 0.1,
+                                              "anchors": [(1, 1), (1, 1)] if angle == 0 else [(0, 0), (0, 0)]})
+            self._add(plot, line)
         # the opening extents on the profiles, so a reader sees which dip became which opening
         if self.building is not None:
             for opening in self.building.openings_of(self.wall.id):

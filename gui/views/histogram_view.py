@@ -38,9 +38,9 @@ class ZHistogramView(pg.PlotWidget):
             counts = np.asarray(counts, dtype=float)
             edges = z0 + dz * np.arange(len(counts) + 1)
             top = float(counts.max()) or 1.0
-            curve = pg.PlotDataItem(np.repeat(counts, 2), np.repeat(edges, 2)[1:-1],
-                                    pen=pg.mkPen(200, 200, 200, width=1), fillLevel=0,
-                                    fillOutline=True, brush=pg.mkBrush(120, 170, 230, 120))
+            # horizontal bars: z up, density to the right, as in a section through the building
+            curve = pg.BarGraphItem(x0=0, y0=edges[:-1], width=counts, height=dz, pen=pg.mkPen(None),
+                                    brush=pg.mkBrush(120, 170, 230, 200))
             self._keep(curve, bounds=True)
             threshold = diag.get("threshold")
             if isinstance(threshold, numbers.Real):
@@ -59,9 +59,9 @@ class ZHistogramView(pg.PlotWidget):
                                                brush=pg.mkBrush(colour), pen=pg.mkPen(None))
                     band.setZValue(-5)
                     self._keep(band)
-                label = pg.TextItem(f"{storey.name or storey.id}  +{storey.elevation:.2f} m",
-                                    color=(240, 240, 240), anchor=(1.0, 1.0))
-                label.setPos(top, storey.elevation + storey.height / 2)
+                label = pg.TextItem(f"{storey.name or storey.id}  {storey.elevation:+.2f} m",
+                                    color=(240, 240, 240), anchor=(0.0, 0.5))
+                label.setPos(0.35 * top, storey.elevation + storey.height / 2)
                 self._keep(label)
             for slab in building.slabs:
                 colour = QColor(style.KIND_COLOURS["slab"])
@@ -77,11 +77,10 @@ class ZHistogramView(pg.PlotWidget):
         for surface in diag.get("surfaces", []) or []:
             z = surface.get("z") if isinstance(surface, dict) else None
             if isinstance(z, numbers.Real):
-                faces_up = surface.get("faces_up") if isinstance(surface, dict) else None
-                tag = {True: "floor (seen from above)", False: "ceiling (seen from below)"}.get(faces_up, "surface")
+                tag = str(surface.get("role") or "surface")
                 self._keep(pg.InfiniteLine(float(z), angle=0, pen=pg.mkPen(240, 228, 66, width=1),
                                            label=f"{tag} {z:.2f}",
-                                           labelOpts={"color": (240, 228, 66), "position": 0.6}))
+                                           labelOpts={"color": (240, 228, 66), "position": 0.8, "anchors": [(0, 1), (0, 1)]}))
         self.autoRange(padding=0.03)
 
     def _keep(self, item, bounds: bool = False):

@@ -8,10 +8,13 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
-from PySide6.QtGui import QBrush, QColor, QPainterPath, QPolygonF
+from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPolygonF
 from PySide6.QtWidgets import QGraphicsPathItem, QGraphicsPolygonItem
 
 from gui.views import style
+
+LABEL_FONT = QFont()
+LABEL_FONT.setPointSize(7)
 
 #: Hit tolerance of a click, in screen pixels.
 CLICK_TOLERANCE_PX = 6
@@ -198,7 +201,7 @@ class PlanView(pg.PlotWidget):
         colour = self._element_colour(wall, style.wall_colour_key(wall.is_external))
         rejected = wall.status == "rejected"
         fill = QColor(colour)
-        fill.setAlpha(40 if rejected else 110)
+        fill.setAlpha(25 if rejected else 55)   # the density must show through
         outline = pg.mkPen(colour, width=1.5, style=Qt.DotLine if rejected else Qt.SolidLine)
         face = QGraphicsPolygonItem(_polygon(wall_outline(wall)))
         face.setPen(outline)
@@ -213,7 +216,8 @@ class PlanView(pg.PlotWidget):
             halo.setZValue(5)
             self._keep(halo)
         mid = (np.asarray(wall.start) + np.asarray(wall.end)) / 2 + wall.normal * (wall.thickness / 2 + 0.05)
-        label = pg.TextItem(wall.id, color=(235, 235, 235, 200), anchor=(0.5, 1.0))
+        label = pg.TextItem(wall.id, color=(225, 225, 225, 190), anchor=(0.5, 1.0))
+        label.setFont(LABEL_FONT)
         label.setPos(*mid)
         label.setZValue(6)
         self._keep(label)
@@ -258,6 +262,7 @@ class PlanView(pg.PlotWidget):
         self._keep(item)
         tag = "D" if opening.kind == "door" else "W"
         label = pg.TextItem(f"{tag} {opening.width_m * 100:.0f}", color=colour, anchor=(0.5, 0.0))
+        label.setFont(LABEL_FONT)
         label.setPos(*((a + b) / 2 - n * (half + 0.05)))
         label.setZValue(6)
         self._keep(label)

@@ -1,0 +1,51 @@
+"""Seconds for elevation rasters + openings + spaces on a ~10-million-point simulated cloud.
+
+    /work/venv/bin/python bench/bench_openings.py [--points 10000000] [--seed 0]
+
+The cloud is a simulated building (truth walls are used, so wall detection is not timed), tiled
+with jittered copies of its own points until it holds the requested number of points.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import resource
+import time
+
+import numpy as np
+
+from engine import pipeline
+from engine.model import PointCloud
+from engine.params import Params
+from engine.synthetic import simple_building
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=int, default=10_000_000)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    cloud, truth = simple_building(args.seed)
+    rng = np.random.default_rng(0)
+    copies = int(np.ceil(args.points / len(cloud)))
+    xyz = np.concatenate([cloud.xyz + rng.normal(0, 0.002, cloud.xyz.shape).astype(np.float32)
+                          for _ in range(copies)])[:args.points]
+    big = PointCloud(xyz, origin=cloud.origin)
+    building = copy.deepcopy(truth)
+    building.openings, building.spaces = [], []
+    state = pipeline.PipelineState(cloud=big, building=building, origin=big.origin.copy(),
+                                   completed=list(pipeline.STAGES[:pipeline.STAGES.index("elevation")]))
+    started = time.perf_counter()
+    out = pipeline.run(state=state, params=Params(), start_stage="elevation")
+    total = time.perf_counter() - started
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"points {len(big):,}  walls {len(building.walls)}  openings {len(out.building.openings)}  "
+          f"spaces {len(out.building.spaces)}")
+    for stage in ("elevation", "openings", "spaces"):
+        print(f"  {stage:10s} {out.timings[stage]:6.2f} s")
+    print(f"elevation + openings + spaces: {total:.2f} s ({len(big) / total / 1e6:.1f} M points/s), "
+          f"peak RSS {peak_mb:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()

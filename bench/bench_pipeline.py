@@ -1,0 +1,93 @@
+"""Benchmark the whole headless run against only reading the file, for clouds of 1 M to 200 M points.
+
+    python bench/bench_pipeline.py                    # 1 M, 10 M, 50 M points
+    python bench/bench_pipeline.py --points 200e6     # the huge case (about 1.2 GB of LAZ, minutes)
+
+A large building is made by tiling the demo scan's building (resources/demo/demo_scan.laz) in a grid
+with a gap between copies, written as LAZ chunk by chunk (never the whole cloud in memory). Each run
+is a fresh process (`cloud2ifc-run --report`), so its peak memory (ru_maxrss) is its own.
+Prints per size: points, read-only seconds, whole-run seconds and their ratio, seconds per stage,
+points per second and peak memory.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import laspy
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+DEMO = os.path.join(HERE, "..", "resources", "demo", "demo_scan.laz")
+
+
+def make_tiled_laz(path: str, points: int, gap_m: float = 6.0) -> int:
+    """Write a LAZ of about `points` points: copies of the demo building on a square grid."""
+    base = laspy.read(DEMO)
+    xyz = np.column_stack([base.x, base.y, base.z])
+    span = xyz.max(axis=0) - xyz.min(axis=0)
+    copies = max(1, math.ceil(points / len(xyz)))
+    per_row = math.ceil(math.sqrt(copies))
+    header = laspy.LasHeader(point_format=6, version="1.4")
+    header.scales = np.array([0.001, 0.001, 0.001])
+    header.offsets = np.floor(xyz.min(axis=0))
+    written = 0
+    with laspy.open(path, mode="w", header=header) as writer:
+        for k in range(copies):
+            take = min(len(xyz), points - written)
+            if take <= 0:
+                break
+            shift = np.array([(k % per_row) * (span[0] + gap_m), (k // per_row) * (span[1] + gap_m), 0.0])
+            tile = laspy.ScaleAwarePointRecord.zeros(take, header=header)
+            tile.x, tile.y, tile.z = (xyz[:take] + shift).T
+            writer.write_points(tile)
+            written += take
+    return written
+
+
+def timed_child(cmd: list[str]) -> tuple[float, float]:
+    """(seconds, peak resident MB) of a child process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    start = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    seconds = time.perf_counter() - start
+    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return seconds, max(peak_kb, before) / 1024
+
+
+READ_ONLY = ("import sys; from engine.io import iter_chunks\n"
+             "n = sum(len(c) for c in iter_chunks(sys.argv[1], 2_000_000)); print(n)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=float, nargs="+", default=[1e6, 10e6, 50e6])
+    parser.add_argument("--folder", default=None, help="where to write the LAZ files (default: a temp folder)")
+    args = parser.parse_args()
+    folder = args.folder or tempfile.mkdtemp(prefix="c2i-bench-")
+    print(f"{'points':>12} {'read s':>8} {'run s':>8} {'ratio':>6} {'Mpts/s':>7} {'peak MB':>8}  stages (s)")
+    for target in args.points:
+        laz = os.path.join(folder, f"tiled_{int(target):d}.laz")
+        if not os.path.exists(laz):
+            make_tiled_laz(laz, int(target))
+        n = laspy.open(laz).header.point_count
+        read_s, _ = timed_child([sys.executable, "-c", READ_ONLY, laz])
+        report = os.path.join(folder, f"report_{int(target)}.json")
+        # Each measurement in its own process: ru_maxrss of RUSAGE_CHILDREN is the largest child so far,
+        # so sizes are run in increasing order.
+        run_s, peak_mb = timed_child([sys.executable, "-m", "engine.cli", laz, "--report", report, "--quiet"])
+        stages = json.load(open(report))["summary"]["timings_s"]
+        stage_text = " ".join(f"{k}={v:.1f}" for k, v in stages.items())
+        print(f"{n:>12,} {read_s:>8.1f} {run_s:>8.1f} {run_s / read_s:>6.2f} {n / run_s / 1e6:>7.2f} "
+              f"{peak_mb:>8.0f}  {stage_text}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""Preprocessing: crop, thinning, outliers, levelling, dominant direction."""
+import numpy as np
+import pytest
+
+from engine import preprocess as pre
+
+
+def _room(angle_deg=0.0, tilt_deg=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    pts = []
+    for n, f in ((100_000, lambda u, v: (6 * u, 4 * v, 0 * u)), (100_000, lambda u, v: (6 * u, 4 * v, 0 * u + 3)),
+                 (50_000, lambda u, v: (0 * u, 4 * u, 3 * v)), (50_000, lambda u, v: (0 * u + 6, 4 * u, 3 * v)),
+                 (70_000, lambda u, v: (6 * u, 0 * u, 3 * v)), (70_000, lambda u, v: (6 * u, 0 * u + 4, 3 * v))):
+        u, v = rng.random(n), rng.random(n)
+        pts.append(np.column_stack(f(u, v)))
+    xyz = np.concatenate(pts) + rng.normal(0, 0.002, (sum(len(p) for p in pts), 3))
+    a = np.radians(angle_deg)
+    rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    t = np.radians(tilt_deg)
+    rx = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    return (xyz @ rz.T @ rx.T).astype(np.float32)
+
+
+@pytest.mark.parametrize("angle", [0.0, 17.3, 38.0, 71.0])
+def test_dominant_direction_of_rotated_room(angle):
+    normals, planarity, _ = pre.voxel_normals(_room(angle))
+    found, _ = pre.dominant_direction(normals, planarity)
+    assert abs((found - angle + 45) % 90 - 45) < 0.2
+
+
+def test_levelling_removes_tilt():
+    xyz = _room(20.0, tilt_deg=2.0)
+    normals, planarity, _ = pre.voxel_normals(xyz)
+    rotation, tilt = pre.levelling_rotation(normals, planarity)
+    assert tilt == pytest.approx(2.0, abs=0.05)
+    level = xyz @ rotation.T.astype(np.float32)
+    floor = level[np.abs(level[:, 2] - np.median(level[level[:, 2] < 1.0, 2])) < 0.01]
+    design = np.column_stack([floor[:, 0], floor[:, 1], np.ones(len(floor))])
+    slope = np.linalg.lstsq(design, floor[:, 2], rcond=None)[0][:2]
+    assert np.degrees(np.arctan(np.hypot(*slope))) < 0.05   # the floor is level again
+
+
+def test_outliers_removed_and_surfaces_kept():
+    xyz = _room()
+    rng = np.random.default_rng(1)
+    stray = (rng.random((200, 3)) * [30, 30, 10] + [10, 10, 0]).astype(np.float32)
+    keep = pre.outlier_mask(np.concatenate([xyz, stray]), 0.1, 3)
+    assert keep[:len(xyz)].mean() > 0.999
+    assert keep[len(xyz):].mean() < 0.05
+
+
+def test_crop_and_thin():
+    xyz = _room()
+    inside = pre.crop_mask(xyz, (0, 0, -1), (3, 4, 5))
+    assert 0.3 < inside.mean() < 0.7 and np.all(xyz[inside, 0] <= 3)
+    kept = pre.voxel_thin(xyz, 0.05)
+    cells = np.unique(np.floor(xyz[kept] / 0.05).astype(np.int64), axis=0)
+    assert len(cells) == len(kept)
+    assert len(pre.voxel_thin(xyz, 0)) == len(xyz)
