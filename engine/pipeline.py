@@ -212,7 +212,7 @@ def _rescale_if_millimetres(cloud: PointCloud, max_building_height_m: float = 30
         return cloud
     scaled = PointCloud((cloud.xyz.astype(np.float64) - lo) * 1e-3, (cloud.origin + lo) * 1e-3, cloud.rgb,
                         cloud.intensity, cloud.scan_index, cloud.source, list(cloud.warnings))
-    scaled.warnings.append(f"{cloud.source}: the cloud spans {span[0]:.0f} x {span[1]:.0f} x {span[2]:.0f} "
+    scaled.warnings.append(f"{cloud.source or 'input'}: the cloud spans {span[0]:.0f} x {span[1]:.0f} x {span[2]:.0f} "
                            "units, which looks like millimetres: scaled by 0.001 "
                            "(set io.unit_scale to override)")
     return scaled

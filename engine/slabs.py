@@ -120,7 +120,10 @@ def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: fl
     if counts.sum() == 0:
         return [], 0.0
     half = max(1, int(round(half_width_m / hist.bin_m)))
-    peaks, props = signal.find_peaks(counts, prominence=0, wlen=max(3, int(round(1.0 / hist.bin_m))))
+    # zeros around: a floor in the first bin (nothing scanned below it) is a peak too
+    peaks, props = signal.find_peaks(np.concatenate([[0.0], counts, [0.0]]), prominence=0,
+                                     wlen=max(3, int(round(1.0 / hist.bin_m))))
+    peaks = peaks - 1
     if len(peaks) == 0:
         return [], 0.0
     threshold = float(min_fraction * props["prominences"].max())

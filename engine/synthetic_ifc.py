@@ -510,34 +510,62 @@ def render_station(triangles: np.ndarray, material: np.ndarray, station: np.ndar
     rel = np.asarray(triangles, np.float64) - np.asarray(station, np.float64)
     terms = _triangle_terms(rel)
     i_lo, i_hi, j_lo, j_hi = _angular_boxes(rel, terms, n_el, n_az, el_min, step_el, az0)
-    n_rows = np.maximum(i_hi - i_lo + 1, 0)
-    n_cols = np.maximum(j_hi - j_lo + 1, 0)
-    counts = n_rows * n_cols
-    # nearest triangles first, so that most later pairs fall behind a hit already found
+    # columns start in [0, n_az); a box that passes the seam becomes two pieces
+    shift = np.where(j_lo < 0, n_az, 0)
+    j_lo, j_hi = j_lo + shift, j_hi + shift
+    wraps = j_hi >= n_az
+    tri = np.concatenate([np.arange(len(rel)), np.flatnonzero(wraps)])
+    p_i_lo, p_i_hi = i_lo[tri], i_hi[tri]
+    p_j_lo = np.concatenate([j_lo, np.zeros(int(wraps.sum()), np.int64)])
+    p_j_hi = np.concatenate([np.minimum(j_hi, n_az - 1), j_hi[wraps] - n_az])
+    size = np.maximum(p_i_hi - p_i_lo + 1, 0) * np.maximum(p_j_hi - p_j_lo + 1, 0)
+
+    # nearest first, so that most later triangles fall behind hits already found; the lower bound
+    # of a triangle's range is the larger of its plane's and its bounding box's distance
     normal = terms[0] / np.maximum(np.linalg.norm(terms[0], axis=1), 1e-300)[:, None]
     plane_dist = np.abs(np.einsum("ij,ij->i", rel[:, 0], normal))
-    order = np.argsort(plane_dist, kind="stable")
-    order = order[counts[order] > 0]
-    a, b, c, t_num = (x[order] for x in terms)
-    i_lo, j_lo, n_cols, counts = i_lo[order], j_lo[order], n_cols[order], counts[order]
-    lower = plane_dist[order]
-    glass = material[order] == GLASS
+    box_dist = np.linalg.norm(np.maximum(np.maximum(rel.min(axis=1), -rel.max(axis=1)), 0.0), axis=1)
+    lower_tri = np.maximum(plane_dist, box_dist)
+    order = np.argsort(lower_tri[tri], kind="stable")
+    order = order[size[order] > 0]
+    tri, size = tri[order], size[order]
+    p_i_lo, p_i_hi, p_j_lo, p_j_hi = p_i_lo[order], p_i_hi[order], p_j_lo[order], p_j_hi[order]
+    lower = lower_tri[tri]
+    a, b, c, t_num = terms
+    glass = material == GLASS
 
+    tile = 16
+    n_ti, n_tj = -(-n_el // tile), -(-n_az // tile)
+    tile_far = np.full(n_ti * n_tj, np.inf)  # farthest hit in each tile (inf while a pixel has none)
     best_t = np.full(n_el * n_az, np.inf)
     best_k = np.full(n_el * n_az, -1, dtype=np.int64)
-    ends = np.cumsum(counts)
+    ends = np.cumsum(size)
     first = 0
-    while first < len(order):
-        last = max(first + 1, int(np.searchsorted(ends, ends[first] - counts[first] + max_pairs, "right")))
-        ks = np.arange(first, last)
-        cnt = counts[ks]
-        k = np.repeat(ks, cnt)
-        local = np.arange(len(k)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        nc = n_cols[k]
-        i = i_lo[k] + local // nc
-        j = (j_lo[k] + local % nc) % n_az
+    while first < len(tri):
+        last = max(first + 1, int(np.searchsorted(ends, ends[first] - size[first] + max_pairs, "right")))
+        ps = np.arange(first, last)
+        # (piece, tile) pairs, dropping tiles whose every pixel already has a nearer hit
+        ti0, tj0 = p_i_lo[ps] // tile, p_j_lo[ps] // tile
+        ntc = p_j_hi[ps] // tile - tj0 + 1
+        ntiles = (p_i_hi[ps] // tile - ti0 + 1) * ntc
+        q = np.repeat(ps, ntiles)
+        local = np.arange(len(q)) - np.repeat(np.cumsum(ntiles) - ntiles, ntiles)
+        nt = np.repeat(ntc, ntiles)
+        ti, tj = np.repeat(ti0, ntiles) + local // nt, np.repeat(tj0, ntiles) + local % nt
+        visible = tile_far[ti * n_tj + tj] > lower[q]
+        q, ti, tj = q[visible], ti[visible], tj[visible]
+        r0, r1 = np.maximum(p_i_lo[q], ti * tile), np.minimum(p_i_hi[q], ti * tile + tile - 1)
+        c0, c1 = np.maximum(p_j_lo[q], tj * tile), np.minimum(p_j_hi[q], tj * tile + tile - 1)
+        nc = c1 - c0 + 1
+        cnt = (r1 - r0 + 1) * nc
+        owner = np.repeat(np.arange(len(q)), cnt)
+        local = np.arange(len(owner)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        ncp = nc[owner]
+        i = r0[owner] + local // ncp
+        j = c0[owner] + local % ncp
+        k = tri[q[owner]]
         pix = i * n_az + j
-        keep = best_t[pix] > lower[k]
+        keep = best_t[pix] > lower_tri[k]
         k, i, j, pix = k[keep], i[keep], j[keep], pix[keep]
         dx, dy, dz = cos_el[i] * cos_az[j], cos_el[i] * sin_az[j], sin_el[i]
         det = dx * a[k, 0] + dy * a[k, 1] + dz * a[k, 2]
@@ -547,13 +575,17 @@ def render_station(triangles: np.ndarray, material: np.ndarray, station: np.ndar
             v = (dx * c[k, 0] + dy * c[k, 1] + dz * c[k, 2]) * inv
             t = t_num[k] * inv
             hit = (np.abs(det) > 1e-15) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-6)
-        if glass_return_fraction < 1 and glass[ks].any():
+        if glass_return_fraction < 1:
             g = hit & glass[k]
-            hit[g] = rng.random(int(g.sum())) < glass_return_fraction
+            if g.any():
+                hit[g] = rng.random(int(g.sum())) < glass_return_fraction
         pix, t, k = pix[hit], t[hit], k[hit]
         np.minimum.at(best_t, pix, t)
         won = t == best_t[pix]
-        best_k[pix[won]] = order[k[won]]
+        best_k[pix[won]] = k[won]
+        padded = np.full((n_ti * tile, n_tj * tile), -np.inf)
+        padded[:n_el, :n_az] = best_t.reshape(n_el, n_az)
+        tile_far = padded.reshape(n_ti, tile, n_tj, tile).max(axis=(1, 3)).reshape(-1)
         first = last
     dirs = np.stack([cos_el[:, None] * cos_az[None], cos_el[:, None] * sin_az[None],
                      np.broadcast_to(sin_el[:, None], (n_el, n_az))], axis=-1)

@@ -303,8 +303,8 @@ def test_change_an_opening_param_reruns_only_openings_and_keeps_edits(qtbot, rev
     window.select_element(rejected_wall.id)
     window.actionReject.trigger()
     plan_before = window.project.diagnostics.get("plan")
-    narrowest = min(o.width_m for o in before)
-    new_min = round(narrowest + 0.02, 3)
+    narrow = min(before, key=lambda o: o.width_m)
+    new_min = round(narrow.width_m + 0.02, 3)
     window.parameters.set_value("openings", "min_width_m", new_min)
     assert window.project.params.openings.min_width_m == pytest.approx(new_min)
     from PySide6.QtWidgets import QPushButton
@@ -313,7 +313,7 @@ def test_change_an_opening_param_reruns_only_openings_and_keeps_edits(qtbot, rev
     assert status == "finished", window.log_panel.text()
     after = window.project.building.openings
     assert all(o.width_m >= new_min - 1e-9 for o in after)
-    assert len(after) < len(before)
+    assert not any(o.wall_id == narrow.wall_id and abs(o.u_start_m - narrow.u_start_m) < 0.05 for o in after)
     assert window.project.diagnostics.get("plan") is plan_before          # earlier stages not re-run
     assert window.project.building.wall(rejected_wall.id).status == "rejected"   # edit survived
     print(f"\nopening re-run: {seconds:.2f} s ({len(before)} -> {len(after)} openings)")

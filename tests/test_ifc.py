@@ -406,7 +406,7 @@ def test_spaces_slabs_and_pset_wall_common(exported):
     for space in kept.spaces:
         ifc_space = spaces[space.id]
         assert ifc_space.Decomposes[0].RelatingObject.Name == kept.storey(space.storey_id).name
-        assert not ifc_space.ContainedInStructure
+        assert all(ifc_space not in r.RelatedElements for r in model.by_type("IfcRelContainedInSpatialStructure"))
         qto = ifcopenshell.util.element.get_pset(ifc_space, "Qto_SpaceBaseQuantities")
         assert qto["GrossFloorArea"] == pytest.approx(shapely.Polygon(space.outline).area)
         assert qto["Height"] == pytest.approx(space.height_m)

@@ -140,8 +140,18 @@ def build_model(building: Building, params: Params | None = None, file_name: str
     owner_history = create_owner_history(model, project, timestamp_s)
     for root in model.by_type("IfcRoot"):
         root.OwnerHistory = owner_history
+    _sort_related_objects(model)
     stabilise_relationship_guids(model)
     return model
+
+
+def _sort_related_objects(model: ifcopenshell.file) -> None:
+    """Put the members of every relationship in creation order (some ifcopenshell.api helpers
+    collect them in sets, whose order changes from run to run)."""
+    for rel in model.by_type("IfcRelationship"):
+        for index, value in enumerate(rel):
+            if isinstance(value, tuple) and len(value) > 1 and isinstance(value[0], ifcopenshell.entity_instance):
+                rel[index] = sorted(value, key=lambda e: e.id())
 
 
 def write_ifc(building: Building, path, params: Params | None = None,
