@@ -65,7 +65,7 @@ class PreprocessParams:
 @dataclass
 class SlabParams:
     z_bin_m: float = _p(0.01, "m", "Bin size of the z histogram", 0.001, 0.2)
-    min_surface_fraction: float = _p(0.25, "ratio",
+    min_surface_fraction: float = _p(0.05, "ratio",
                                      "A horizontal surface's peak must reach this fraction of the largest peak",
                                      0.0, 1.0)
     min_surface_area_m2: float = _p(4.0, "m2", "Smallest horizontal surface counted as floor or ceiling", 0.1, 1e6)

@@ -121,7 +121,7 @@ def make_building(spec: BuildingSpec = BuildingSpec()) -> Building:
                                    thickness=slab_t, outline=outer_outline, storey_id=sid))
         drafts = [_WallDraft(np.array(corners[i]), np.array(corners[(i + 1) % len(corners)]), t_ext, True)
                   for i in range(len(corners))]
-        drafts += _interior_layout(corners, length, depth, t_ext, spec, rng)
+        drafts += _interior_layout(corners, length, depth, spec, rng)
         walls = []
         for i, d in enumerate(drafts):
             walls.append(Wall(id=f"W{s}-{i}", storey_id=sid, start=[float(v) for v in d.start],
@@ -165,7 +165,7 @@ def _footprint_axes(kind, length, depth, rng) -> list[tuple[float, float]]:
             (length - notch_x, depth), (0.0, depth)]
 
 
-def _interior_layout(corners, length, depth, t_ext, spec, rng) -> list[_WallDraft]:
+def _interior_layout(corners, length, depth, spec, rng) -> list[_WallDraft]:
     """A main wall along x and cross walls from the façade to it: 3-6 rooms."""
     back_depth_limit = depth if spec.footprint == "rect" else corners[2][1]
     back_x_limit = length if spec.footprint == "rect" else corners[3][0]
@@ -304,7 +304,6 @@ def _add_door_replacing(rects, wall, walls, rng, width_range):
     w = round(float(rng.uniform(width_range[0], min(width_range[1], u1 - u0 - 0.2))), 2)
     centre = (u0 + u1) / 2
     kept = [r for r in rects if r[1] + r[2] < u0 - 1e-9 or r[1] > u1 + 1e-9]
-    # keep one window in the span if it fits beside the door
     return kept + [("door", centre - w / 2, w, round(float(rng.uniform(2.1, 2.3)), 2), 0.0)]
 
 
@@ -758,7 +757,7 @@ def scan_building(truth: Building, scan: ScanSpec = ScanSpec(), scene: Scene | N
 
     scene: the boxes to scan (make_scene(truth, spec) for furniture and lamps); None scans the bare
     building. Returns a PointCloud: float32 xyz in the local frame, origin = truth.origin,
-    scan_index = station number, intensity = reflectance-like value from the incidence angle.
+    scan_index = station number, intensity in 0.2-1 from the incidence angle (1 = head-on).
     """
     if scene is None:
         scene = make_scene(truth)

@@ -84,7 +84,7 @@ class MainWindow(QMainWindow):
         self.central_splitter = QSplitter(Qt.Horizontal)
         self.central_splitter.addWidget(self.plan_view)
         self.central_splitter.addWidget(right)
-        self.central_splitter.setSizes([700, 560])
+        self.central_splitter.setSizes([820, 480])
         self.setCentralWidget(self.central_splitter)
 
     def _dock(self, title: str, name: str, widget: QWidget, area) -> QDockWidget:
@@ -110,7 +110,7 @@ class MainWindow(QMainWindow):
         self.properties_dock = self._dock("Properties", "propertiesDock", self.properties, Qt.LeftDockWidgetArea)
         self.parameters_dock = self._dock("Parameters", "parametersDock", self.parameters, Qt.RightDockWidgetArea)
         self.log_dock = self._dock("Log", "logDock", self.log_panel, Qt.BottomDockWidgetArea)
-        self.resizeDocks([self.tree_dock, self.parameters_dock], [380, 330], Qt.Horizontal)
+        self.resizeDocks([self.tree_dock, self.parameters_dock], [370, 290], Qt.Horizontal)
         self.resizeDocks([self.tree_dock, self.properties_dock], [520, 330], Qt.Vertical)
         self.resizeDocks([self.log_dock], [130], Qt.Vertical)
 
@@ -515,6 +515,8 @@ class MainWindow(QMainWindow):
         if self.selected_id and building is not None and not self._exists(self.selected_id):
             self.selected_id = ""
         self.refresh(zoom=zoom)
+        if building is not None:
+            self.log_panel.log(f"showing {self._counts_text()}")
 
     def _exists(self, element_id: str) -> bool:
         try:

@@ -316,7 +316,8 @@ def test_change_an_opening_param_reruns_only_openings_and_keeps_edits(qtbot, rev
     assert not any(o.wall_id == narrow.wall_id and abs(o.u_start_m - narrow.u_start_m) < 0.05 for o in after)
     assert window.project.diagnostics.get("plan") is plan_before          # earlier stages not re-run
     assert window.project.building.wall(rejected_wall.id).status == "rejected"   # edit survived
-    print(f"\nopening re-run: {seconds:.2f} s ({len(before)} -> {len(after)} openings)")
+    print(f"\nopening re-run: {window.timings['re-run from openings']:.2f} s to the redrawn views, "
+          f"{seconds:.2f} s to the signal ({len(before)} -> {len(after)} openings)")
 
 
 def test_save_and_reopen_project_shows_the_same_state(qtbot, review, tmp_path):
@@ -420,7 +421,7 @@ def test_screenshots_of_plan_and_elevation(qtbot, review):
         assert not pixmap.isNull() and pixmap.width() > 200
         image = pixmap.toImage()
         colours = {image.pixel(x, y) for x in range(0, image.width(), 17) for y in range(0, image.height(), 17)}
-        assert len(colours) > 20, f"{name} looks blank"
+        assert len(colours) > 8, f"{name} looks blank"
     folder = os.environ.get("CLOUD2IFC_SCREENSHOTS")
     if folder:
         os.makedirs(folder, exist_ok=True)

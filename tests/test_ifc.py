@@ -597,6 +597,7 @@ def test_bad_paths_raise_input_error(tmp_path):
         read_ifc(tmp_path / "junk.ifc")
 
 
+@pytest.mark.slow
 def test_reads_a_foreign_ifc4_file():
     path = __import__("pathlib").Path("/work/shared/data/ifc/AC20-FZK-Haus.ifc")
     if not path.exists():

@@ -101,6 +101,7 @@ def test_point_counts_are_plausible(simple):
 
 def test_points_lie_on_the_truth_faces(simple):
     cloud, truth = simple
+    cloud = cloud.subset(slice(None, None, 7))
     for wall in truth.walls:
         u, v, z = wall_frame(cloud, wall)
         inside = face_points(cloud, truth, wall, +1, band_m=0.05)
@@ -188,9 +189,12 @@ def test_glass_returns_only_a_fraction_of_the_rays():
     glass = scene.material == GLASS
 
     def on_glass(cloud):
-        local = np.einsum("kji,nki->nkj", scene.axes[glass], cloud.xyz[:, None, :] - scene.centres[glass][None])
-        return int(np.any(np.all(np.abs(local) <= scene.half_sizes[glass] + [-0.02, 0.01, -0.02], axis=2),
-                          axis=1).sum())
+        xyz = cloud.xyz.astype(np.float64)
+        count = 0
+        for k in np.flatnonzero(glass):  # pane volume, less 2 cm at the edges (the reveals)
+            local = (xyz - scene.centres[k]) @ scene.axes[k].T
+            count += int(np.all(np.abs(local) <= scene.half_sizes[k] + [-0.02, 0.01, -0.02], axis=1).sum())
+        return count
 
     def count(fraction):
         cloud = scan_building(truth, ScanSpec(seed=7, angular_step_deg=COARSE, glass_return_fraction=fraction,

@@ -18,7 +18,7 @@ def opening_in_wall(wall: Wall, opening: Opening, storey_elevation: float) -> tu
 def wall_quantities(wall: Wall, openings: list[Opening], storey_elevation: float) -> dict[str, float]:
     """Qto_WallBaseQuantities: Length, Width, Height, GrossSideArea, NetSideArea (one side, minus
     the openings), GrossVolume, NetVolume (minus the openings' part inside the wall).
-    Overlapping openings are assumed not to overlap (detected openings never do)."""
+    Openings are assumed not to overlap each other (detected openings never do)."""
     gross_area = wall.length * wall.height
     cut_area = sum(w * h for w, h in (opening_in_wall(wall, o, storey_elevation) for o in openings))
     return {"Length": wall.length, "Width": wall.thickness, "Height": wall.height,

@@ -11,7 +11,7 @@ class ShapeBuilder:
     """Creates placement and geometry entities in `model`, sharing the constant ones (the origin
     axis placement, the up and down directions) between all elements."""
 
-    def __init__(self, model: ifcopenshell.file, body, axis, footprint=None):
+    def __init__(self, model: ifcopenshell.file, body, axis):
         self.model = model
         self.body = body
         self.axis = axis

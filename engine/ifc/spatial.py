@@ -3,7 +3,6 @@ IfcProject > IfcSite > IfcBuilding > IfcBuildingStorey."""
 from __future__ import annotations
 
 import datetime
-import math
 
 import ifcopenshell
 import ifcopenshell.api.aggregate
@@ -124,8 +123,3 @@ def create_spatial_structure(model: ifcopenshell.file, shapes, ifc_project, buil
 def _author_text(project: ProjectParams) -> str:
     return " ".join(p for p in (project.author_given_name, project.author_family_name) if p)
 
-
-def assert_finite(values, what: str) -> None:
-    """Raise ValueError naming `what` when a coordinate is NaN or infinite."""
-    if not all(math.isfinite(float(v)) for v in values):
-        raise ValueError(f"{what} has a non-finite coordinate: {list(values)}")

@@ -8,7 +8,7 @@ from PySide6.QtWidgets import QAbstractItemView, QTreeWidget, QTreeWidgetItem
 from gui.views import style
 
 ID_ROLE = Qt.UserRole
-COLUMNS = ("Element", "Status", "Confidence", "Points")
+COLUMNS = ("Element", "Status", "Conf.", "Points")
 
 
 class BuildingTree(QTreeWidget):

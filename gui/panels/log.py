@@ -16,6 +16,7 @@ class LogPanel(QPlainTextEdit):
         self.setObjectName("logPanel")
         self.setReadOnly(True)
         self.setMaximumBlockCount(5000)
+        self.setStyleSheet("QPlainTextEdit { background: #141418; font-family: monospace; }")
         self.lines: list[str] = []
 
     def log(self, message: str, level: str = "info") -> None:

@@ -208,10 +208,12 @@ class ElevationView(QWidget):
         else:
             self._add(self.u_plot, pg.TextItem("u profile not available", color=(200, 200, 200)))
         if grid is not None and z_profile is not None and np.size(z_profile):
-            z = grid.y0 + grid.cell_m * np.arange(len(z_profile))
-            self._add(self.z_plot, pg.BarGraphItem(x0=0, y0=z, width=np.asarray(z_profile, float),
-                                                   height=grid.cell_m, pen=pg.mkPen(None), brush=brush),
-                      bounds=True)
+            z = grid.y0 + grid.cell_m * (np.arange(len(z_profile)) + 0.5)
+            curve = pg.PlotDataItem(np.asarray(z_profile, float), z, pen=pen)
+            base = pg.PlotDataItem(np.zeros_like(z), z, pen=pg.mkPen(None))
+            self._add(self.z_plot, curve, bounds=True)
+            self._add(self.z_plot, base)
+            self._add(self.z_plot, pg.FillBetweenItem(curve, base, brush=brush))
         else:
             self._add(self.z_plot, pg.TextItem("z profile\nnot available", color=(200, 200, 200)))
         fraction = empty_fraction_of(self.openings_diag)

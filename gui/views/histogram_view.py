@@ -38,9 +38,13 @@ class ZHistogramView(pg.PlotWidget):
             counts = np.asarray(counts, dtype=float)
             edges = z0 + dz * np.arange(len(counts) + 1)
             top = float(counts.max()) or 1.0
-            # horizontal bars: z up, density to the right, as in a section through the building
-            curve = pg.BarGraphItem(x0=0, y0=edges[:-1], width=counts, height=dz, pen=pg.mkPen(None),
-                                    brush=pg.mkBrush(120, 170, 230, 200))
+            # z up, density to the right, as in a section through the building
+            z = edges[:-1] + dz / 2
+            curve = pg.PlotDataItem(counts, z, pen=pg.mkPen(150, 200, 255, width=1.5))
+            curve.setZValue(20)           # the peaks sit exactly on the surface lines: draw them on top
+            base = pg.PlotDataItem(np.zeros_like(z), z, pen=pg.mkPen(None))
+            self._keep(base)
+            self._keep(pg.FillBetweenItem(curve, base, brush=pg.mkBrush(120, 170, 230, 110)))
             self._keep(curve, bounds=True)
             threshold = diag.get("threshold")
             if isinstance(threshold, numbers.Real):
@@ -70,9 +74,9 @@ class ZHistogramView(pg.PlotWidget):
                                              movable=False, brush=pg.mkBrush(colour),
                                              pen=pg.mkPen(style.KIND_COLOURS["slab"]))
                 self._keep(region)
-                label = pg.TextItem(f"{slab.kind} {slab.thickness * 100:.0f} cm", color=style.KIND_COLOURS["slab"],
-                                    anchor=(1.0, 0.5))
-                label.setPos(top, slab.top_z)
+                label = pg.TextItem(f"{slab.kind} slab {slab.thickness * 100:.0f} cm",
+                                    color=style.KIND_COLOURS["slab"], anchor=(0.0, 0.5))
+                label.setPos(0.35 * top, (slab.top_z + slab.bottom_z) / 2)
                 self._keep(label)
         for surface in diag.get("surfaces", []) or []:
             z = surface.get("z") if isinstance(surface, dict) else None

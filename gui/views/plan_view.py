@@ -13,6 +13,7 @@ from PySide6.QtWidgets import QGraphicsPathItem, QGraphicsPolygonItem
 
 from gui.views import style
 
+MASK_COLOURS = pg.ColorMap([0.0, 1.0], [(10, 10, 14), (225, 225, 225)])
 LABEL_FONT = QFont()
 LABEL_FONT.setPointSize(7)
 
@@ -64,7 +65,7 @@ class PlanView(pg.PlotWidget):
         self.setLabel("bottom", "x", units="m")
         self.setLabel("left", "y", units="m")
         self.getPlotItem().hideButtons()
-        self._image = pg.ImageItem()
+        self._image = pg.ImageItem(autoDownsample=True)   # thin walls stay visible when zoomed out
         self._image.setZValue(-10)
         self.addItem(self._image)
         self._overlay: list = []
@@ -83,6 +84,7 @@ class PlanView(pg.PlotWidget):
         self.show_mask = False
         self.add_wall_mode = False
         self._first_click = None
+        self._drawn_key = None
         self.scene().sigMouseClicked.connect(self._on_click)
         self.scene().sigMouseMoved.connect(self._on_move)
 
@@ -136,6 +138,10 @@ class PlanView(pg.PlotWidget):
 
     def _draw_image(self) -> None:
         raster = self.raster
+        key = (id(raster), id(getattr(raster, "density", None)), self.show_mask)
+        if raster is not None and key == self._drawn_key:
+            return                       # same raster as shown: an edit or re-run of later stages
+        self._drawn_key = key
         image = None
         if raster is not None:
             image = getattr(raster, "mask" if self.show_mask else "density", None)
@@ -148,11 +154,11 @@ class PlanView(pg.PlotWidget):
         self._message.setText("")
         if self.show_mask:
             data = np.asarray(image, dtype=np.float32).T
-            self._image.setLookupTable(None)
-            self._image.setImage(data, levels=(0, 1.4), autoLevels=False)
+            self._image.setColorMap(MASK_COLOURS)
+            self._image.setImage(data, levels=(0, 1), autoLevels=False)
         else:
             data = style.log_density(image).T
-            top = float(np.percentile(data[data > 0], 99.5)) if np.any(data > 0) else 1.0
+            top = float(np.percentile(data[data > 0], 98)) if np.any(data > 0) else 1.0
             self._image.setColorMap(style.density_colormap())
             self._image.setImage(data, levels=(0.0, max(top, 1e-6)), autoLevels=False)
         x0, y0, x1, y1 = raster.grid.extent
