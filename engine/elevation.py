@@ -15,7 +15,7 @@ np.bincount per group of walls, so rasters add up across chunks.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
 import numpy as np
@@ -32,7 +32,12 @@ _MAX_CELLS_PER_BINCOUNT = 8_000_000
 
 @dataclass
 class WallFrames:
-    """Per-wall constants as arrays (index = position in the walls list), for vectorised transforms."""
+    """Per-wall constants as arrays (index = position in the walls list), for vectorised transforms.
+
+    The transform of a plan point (x, y) into a wall's frame is affine, so it is stored as float32
+    coefficients: u = x * u_coef[k, 0] + y * u_coef[k, 1] + u_coef[k, 2] (d likewise with d_coef).
+    Local coordinates stay within a few hundred metres, where float32 keeps better than 0.1 mm.
+    """
 
     start: np.ndarray          # (W, 2) float64 axis start
     direction: np.ndarray      # (W, 2) float64 unit vector along the axis
@@ -42,10 +47,23 @@ class WallFrames:
     rows: np.ndarray           # (W,) int64 raster rows (z)
     cols: np.ndarray           # (W,) int64 raster columns (u)
     offset: np.ndarray         # (W + 1,) int64 start of each wall's cells in the flat accumulator
+    layer: np.ndarray          # (W,) int64 index of the wall's storey in the label layers, -1 if unknown
+    u_coef: np.ndarray = field(init=False)   # (W, 3) float32 affine coefficients of u
+    d_coef: np.ndarray = field(init=False)   # (W, 3) float32 affine coefficients of d
+    half_thickness32: np.ndarray = field(init=False)   # (W,) float32
+
+    def __post_init__(self) -> None:
+        shift_u = -(self.start * self.direction).sum(axis=1)
+        shift_d = -(self.start * self.normal).sum(axis=1)
+        self.u_coef = np.c_[self.direction, shift_u].astype(np.float32)
+        self.d_coef = np.c_[self.normal, shift_d].astype(np.float32)
+        self.half_thickness32 = self.half_thickness.astype(np.float32)
 
 
-def wall_frames(walls: list[Wall], storey_elevation_m: dict[str, float], cell_m: float) -> WallFrames:
-    """The frames and raster sizes of `walls`; `storey_elevation_m` maps storey id -> elevation (m).
+def wall_frames(walls: list[Wall], storey_elevation_m: dict[str, float], cell_m: float,
+                storey_ids: list[str] = ()) -> WallFrames:
+    """The frames and raster sizes of `walls`; `storey_elevation_m` maps storey id -> elevation (m),
+    `storey_ids` lists the label layers (see wall_label_raster) in order.
     A wall whose storey is unknown uses its own base_z as z = 0."""
     start = np.array([w.start for w in walls], dtype=np.float64).reshape(-1, 2)
     direction = np.array([w.direction for w in walls], dtype=np.float64).reshape(-1, 2)
@@ -56,7 +74,9 @@ def wall_frames(walls: list[Wall], storey_elevation_m: dict[str, float], cell_m:
     rows = np.maximum(np.ceil(top / cell_m), 1).astype(np.int64)
     cols = np.maximum(np.ceil(np.array([w.length for w in walls]) / cell_m), 1).astype(np.int64)
     offset = np.concatenate([[0], np.cumsum(rows * cols * len(BANDS))]).astype(np.int64)
-    return WallFrames(start, direction, normal, half, z0, rows, cols, offset)
+    layer_of = {sid: i for i, sid in enumerate(storey_ids)}
+    layer = np.array([layer_of.get(w.storey_id, -1) for w in walls], dtype=np.int64)
+    return WallFrames(start, direction, normal, half, z0, rows, cols, offset, layer)
 
 
 def wall_label_raster(walls: list[Wall], storey_ids: list[str], cell_m: float = 0.05,
@@ -105,37 +125,55 @@ def point_bands(xyz: np.ndarray, frames: WallFrames, grid: Grid, labels: np.ndar
     storey_elevations_m: elevation of each label layer (ascending); a point belongs to the highest
     storey whose elevation minus 5 cm is below it. Index = offset[wall] + band * rows * cols
     + row * cols + col, with band codes in the order of BANDS.
+
+    The work is ordered so that the cheap tests (storey and z row, then the plan label) discard
+    floors, ceilings and points far from walls before any per-wall transform is computed; all
+    coordinate maths is float32.
     """
-    z = xyz[:, 2]
     floor_tolerance_m = 0.05   # floor points measured slightly below the floor's top
-    layer = np.searchsorted(storey_elevations_m - floor_tolerance_m, z, side="right") - 1
-    flat_cell, inside_grid = grid.cell_index(xyz[:, 0], xyz[:, 1])
-    keep = inside_grid & (layer >= 0)
+    inv_cell = np.float32(1.0 / cell_m)
+    x, y, z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    elevations = np.asarray(storey_elevations_m, dtype=np.float32)
+    layer = np.searchsorted(elevations - np.float32(floor_tolerance_m), z, side="right") - 1
+    # z row in the storey's frame; the highest wall of each storey bounds the rows worth keeping
+    layer_rows = np.zeros(len(elevations) + 1, dtype=np.float32)      # last slot (-1): below every storey
+    known = frames.layer >= 0
+    np.maximum.at(layer_rows, frames.layer[known], frames.rows[known])
+    row_f = (z - np.append(elevations, 0)[layer]) * inv_cell
+    keep = (row_f >= 0) & (row_f < layer_rows[layer])
+    # plan label of the point's cell in its storey's layer
+    plan_inv = np.float32(1.0 / grid.cell_m)
+    px = (x - np.float32(grid.x0)) * plan_inv
+    py = (y - np.float32(grid.y0)) * plan_inv
+    keep &= (px >= 0) & (px < grid.cols) & (py >= 0) & (py < grid.rows)
     idx = np.flatnonzero(keep)
-    label = labels.reshape(-1)[layer[idx].astype(np.int64) * (grid.rows * grid.cols) + flat_cell[idx]]
-    hit = label > 0
-    idx, w = idx[hit], label[hit] - 1
-    rel_x = xyz[idx, 0] - frames.start[w, 0]
-    rel_y = xyz[idx, 1] - frames.start[w, 1]
-    u = rel_x * frames.direction[w, 0] + rel_y * frames.direction[w, 1]
-    d = rel_x * frames.normal[w, 0] + rel_y * frames.normal[w, 1]
-    zr = xyz[idx, 2] - frames.z0[w]
-    col = np.floor(u / cell_m).astype(np.int64)
-    row = np.floor(zr / cell_m).astype(np.int64)
-    h = frames.half_thickness[w]
-    ad = np.abs(d)
-    left = d > 0
-    band = np.full(len(idx), -1, dtype=np.int64)
-    band[ad <= h + face_margin_m + front_depth_m] = 3
-    band[ad <= h + face_margin_m] = 0
-    band[ad < h - inside_margin_m] = 2
-    band[~left & (band == 0)] = 1
-    band[~left & (band == 3)] = 4
-    cols, rows = frames.cols[w], frames.rows[w]
-    valid = (band >= 0) & (col >= 0) & (col < cols) & (row >= 0) & (row < rows)
-    cells = rows * cols
-    flat = frames.offset[w] + band * cells + row * cols + col
+    plan_cell = (py[idx].astype(np.int64) * grid.cols + px[idx].astype(np.int64)
+                 + layer[idx] * (grid.rows * grid.cols))
+    wall = labels.reshape(-1)[plan_cell] - 1
+    hit = wall >= 0
+    idx, wall = idx[hit], wall[hit]
+    # the wall's own frame: u along the axis, d across it (float32 affine coefficients)
+    xs, ys = x[idx], y[idx]
+    uc, dc = frames.u_coef[wall], frames.d_coef[wall]
+    u_f = (xs * uc[:, 0] + ys * uc[:, 1] + uc[:, 2]) * inv_cell
+    d = xs * dc[:, 0] + ys * dc[:, 1] + dc[:, 2]
+    # band by the distance beyond the face: 0 inside, 1 face, 2 front, 3 too far
+    beyond = np.abs(d) - frames.half_thickness32[wall]
+    step = ((beyond >= np.float32(-inside_margin_m)).view(np.int8)
+            + (beyond > np.float32(face_margin_m)).view(np.int8)
+            + (beyond > np.float32(face_margin_m + front_depth_m)).view(np.int8))
+    band = _BAND_CODE[2 * step + (d <= 0).view(np.int8)]
+    cols = frames.cols[wall]
+    col = u_f.astype(np.int64)
+    valid = (band >= 0) & (u_f >= 0) & (col < cols)
+    row = row_f[idx].astype(np.int64)
+    valid &= row < frames.rows[wall]
+    flat = frames.offset[wall] + band * (frames.rows[wall] * cols) + row * cols + col
     return flat[valid]
+
+
+#: Band code (index in BANDS, -1 = none) by 2 * step + (point on the right side).
+_BAND_CODE = np.array([2, 2, 0, 1, 3, 4, -1, -1], dtype=np.int64)
 
 
 def elevation_rasters(chunks: Iterable[np.ndarray], walls: list[Wall], storeys: list[Storey],
@@ -154,22 +192,17 @@ def elevation_rasters(chunks: Iterable[np.ndarray], walls: list[Wall], storeys: 
         return {}
     order = sorted(storeys, key=lambda s: s.elevation)
     storey_ids = [s.id for s in order]
-    frames = wall_frames(walls, {s.id: s.elevation for s in order}, cell_m)
+    frames = wall_frames(walls, {s.id: s.elevation for s in order}, cell_m, storey_ids)
     grid, labels = wall_label_raster(walls, storey_ids, label_cell_m, face_margin_m, front_depth_m)
     elevations = np.array([s.elevation for s in order], dtype=np.float64)
     total = int(frames.offset[-1])
-    groups = _cell_groups(frames.offset)
+    bounds = _cell_groups(frames.offset)
     acc = np.zeros(total, dtype=np.int32)
     done = 0
     for chunk in chunks:
         flat = point_bands(chunk, frames, grid, labels, elevations, cell_m, face_margin_m,
                            inside_margin_m, front_depth_m)
-        if len(groups) == 1:
-            acc += np.bincount(flat, minlength=total).astype(np.int32)
-        else:
-            for a, b in groups:
-                part = flat[(flat >= a) & (flat < b)] - a
-                acc[a:b] += np.bincount(part, minlength=b - a).astype(np.int32)
+        _accumulate(acc, flat, bounds)
         done += len(chunk)
         if report is not None:
             report(done)
@@ -188,6 +221,26 @@ def elevation_rasters(chunks: Iterable[np.ndarray], walls: list[Wall], storeys: 
                    "point_count": int(images.sum()),
                    "face_point_counts": {name: int(faces[name].sum()) for name in BANDS}})
     return out
+
+
+def _accumulate(acc: np.ndarray, flat: np.ndarray, bounds: list[tuple[int, int]]) -> None:
+    """Add the counts of the flat indices to `acc`, one np.bincount per group of cells `bounds`.
+
+    With several groups the indices are split by group with a stable radix sort of the (small)
+    group numbers, so the cost does not grow with the number of groups."""
+    if len(bounds) == 1:
+        np.add(acc, np.bincount(flat, minlength=len(acc)), out=acc, casting="unsafe")
+        return
+    starts = np.array([a for a, _ in bounds], dtype=np.int64)
+    group = (np.searchsorted(starts, flat, side="right") - 1).astype(np.uint16)
+    order = np.argsort(group, kind="stable")
+    ends = np.cumsum(np.bincount(group, minlength=len(bounds)))
+    flat = flat[order]
+    first = 0
+    for (a, b), last in zip(bounds, ends):
+        part = acc[a:b]
+        np.add(part, np.bincount(flat[first:last] - a, minlength=b - a), out=part, casting="unsafe")
+        first = last
 
 
 def _cell_groups(offset: np.ndarray) -> list[tuple[int, int]]:

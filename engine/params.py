@@ -30,7 +30,7 @@ def _p(default: Any, unit: str, doc: str, lo: float | None = None, hi: float | N
 class IoParams:
     chunk_points: int = _p(2_000_000, "points", "Points per chunk when streaming a file", 10_000, 100_000_000)
     max_in_memory_points: int = _p(60_000_000, "points",
-                                   "Clouds with more points than this are streamed from disk instead of loaded",
+                                   "Clouds with more points than this are read chunk by chunk and thinned to one point per stream_voxel_m voxel",
                                    1, 10_000_000_000)
     stream_voxel_m: float = _p(0.01, "m", "Voxel size of the one-point-per-voxel thinning applied while streaming "
                                "a cloud too large for memory", 0.002, 0.2)
@@ -80,6 +80,7 @@ class SlabParams:
                                      0.002, 0.5)
     probe_m: float = _p(0.5, "m", "How far above and below a surface points are counted to tell floor from ceiling",
                         0.05, 3.0)
+    max_surface_half_width_m: float = _p(0.15, "m", "A horizontal surface spread in z (sag, scanner range error) is counted up to this far from its peak", 0.005, 1.0)
 
 
 @dataclass
@@ -164,6 +165,9 @@ class ProjectParams:
     """What the IFC says about the project; edited in the GUI's Project properties."""
 
     project_name: str = _p("cloud2ifc project", "", "IfcProject Name")
+    project_uid: str = _p("", "", "Stable identifier of the project (e.g. a UUID made once when the project is "
+                          "created); IFC GlobalIds derive from it. Empty: from the project name and the "
+                          "survey origin rounded to 1 m")
     long_name: str = _p("", "", "IfcProject LongName")
     description: str = _p("", "", "IfcProject Description")
     phase: str = _p("As-built survey", "", "IfcProject Phase")

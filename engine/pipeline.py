@@ -11,11 +11,15 @@ to need points: the points come from `state.chunks()` (the preprocessed cloud in
 file streamed chunk by chunk when it is larger than `params.io.max_in_memory_points`).
 
 Diagnostics per stage (what the GUI draws):
-  preprocess: dict (dominant_directions_deg, levelling rotation, points removed, ...)
-  slabs:      dict (z_hist_counts, z_hist_z0_m, z_bin_m, threshold, surfaces, ...)
-  storeys:    dict
-  plan:       {storey_id: engine.rasters.PlanRaster}
-  walls:      {storey_id: dict (face segments, pairings, ...)}
+  preprocess: dict (points_in, points_out, removed_by_crop/_thinning, removed_as_outliers, tilt_deg,
+              levelling_rotation 3x3, dominant_direction_deg, direction_histogram, direction_bin_deg)
+  slabs:      dict (z_hist_counts, z_hist_z0_m, z_bin_m, threshold (peak prominence), surfaces (list of
+              dicts: z, role floor/ceiling/other, area_m2, points_above/below, reason), notes (rejected
+              surfaces), surface_grid + surface_masks (plan occupancy per surface), levels, histogram)
+  storeys:    dict (storeys: id, elevation, height, wall_band, assumed; warnings)
+  plan:       {storey_id: engine.rasters.PlanRaster} (extra: coverage, n_slices, band_m)
+  walls:      {storey_id: dict (families_deg, direction_histogram, family_labels image, faces (start,
+              end, v, support), pairings, one_sided (with side evidence), footprint polygon)}
   elevation:  {wall_id: engine.rasters.ElevationRaster}
   openings:   {wall_id: dict (thresholds, rejected candidates with reasons)}
   spaces:     {storey_id: dict}
@@ -50,6 +54,7 @@ class PipelineState:
 
     sources: list[str] = field(default_factory=list)
     cloud: PointCloud | None = None          # preprocessed cloud when it fits in memory
+    raw_cloud: PointCloud | None = None      # the cloud as read (preprocess always starts from it)
     streamed: bool = False                    # True when points are streamed from `sources`
     origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
     building: Building = field(default_factory=Building)
@@ -148,7 +153,8 @@ def _source_list(source) -> list[str]:
 
 def _copy_state(state: PipelineState, keep: tuple[str, ...]) -> PipelineState:
     """A state holding only the results of the stages in `keep`; the point cloud is shared, not copied."""
-    new = PipelineState(sources=list(state.sources), cloud=state.cloud, streamed=state.streamed,
+    new = PipelineState(sources=list(state.sources), cloud=state.cloud, raw_cloud=state.raw_cloud,
+                        streamed=state.streamed,
                         origin=state.origin.copy(), chunk_transform=state.chunk_transform)
     new.building = copy.deepcopy(state.building)
     new.diagnostics = {k: v for k, v in state.diagnostics.items() if k in keep}
@@ -171,6 +177,7 @@ _STAGE_OUTPUTS = {"slabs": ("slabs",), "storeys": ("storeys",), "walls": ("walls
 
 def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
     if state.cloud is not None:
+        state.raw_cloud = state.raw_cloud if state.raw_cloud is not None else state.cloud
         state.origin = state.cloud.origin.copy()
         state.building.origin = [float(v) for v in state.origin]
         return
@@ -197,7 +204,7 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
         raise InputError(cloud.source or state.sources[0], "the file holds no valid points")
     if params.io.detect_millimetres and params.io.unit_scale == 1.0:
         cloud = _rescale_if_millimetres(cloud)
-    state.cloud = cloud
+    state.cloud = state.raw_cloud = cloud
     state.origin = cloud.origin.copy()
     state.building.warnings.extend(cloud.warnings)
     state.building.origin = [float(v) for v in state.origin]
@@ -221,14 +228,17 @@ def _rescale_if_millimetres(cloud: PointCloud, max_building_height_m: float = 30
 # --- segmentation stages: preprocess, slabs, storeys, plan, walls (owned by the walls work) ---
 
 def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> None:
+    """Crop, thin, drop outliers, level and find the dominant direction, always starting from the
+    cloud as read (`state.raw_cloud`), so that re-running this stage never applies it twice."""
     from engine import preprocess as pre
     p = params.preprocess
     diag: dict = {"points_in": None, "removed_by_crop": 0, "removed_by_thinning": 0,
                   "removed_as_outliers": 0, "levelling_rotation": np.eye(3).tolist(), "tilt_deg": 0.0}
     box_min = (p.crop_min_x, p.crop_min_y, p.crop_min_z)
     box_max = (p.crop_max_x, p.crop_max_y, p.crop_max_z)
-    if state.cloud is not None:
-        cloud = state.cloud
+    source = state.sources[0] if state.sources else ""
+    cloud = state.raw_cloud if state.raw_cloud is not None else state.cloud
+    if cloud is not None:
         diag["points_in"] = len(cloud)
         if p.crop_enabled:
             keep = pre.crop_mask(cloud.xyz, box_min, box_max)
@@ -253,12 +263,16 @@ def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> No
             sample = sample[pre.crop_mask(sample, box_min, box_max)]
         state.building.warnings.append("streamed cloud: voxel thinning and outlier removal are not applied")
     if len(sample) == 0:
-        raise InputError(state.sources[0] if state.sources else "", "no points left after preprocessing")
-    normals, planarity, _ = pre.voxel_normals(sample, p.normal_voxel_m)
+        raise InputError(source, "no points left after preprocessing (crop box or outlier removal)")
+    normals, planarity, _, centres = pre.voxel_normals(sample, p.normal_voxel_m)
     rotation = np.eye(3)
     if p.level_frame:
-        rotation, tilt = pre.levelling_rotation(normals, planarity)
-        diag["tilt_deg"] = tilt
+        try:
+            rotation, tilt, floor_z = pre.levelling_rotation(normals, planarity, centres)
+        except ValueError:
+            tilt, floor_z = 0.0, None
+            state.building.warnings.append("no horizontal surface found to level the scan: frame left as read")
+        diag["tilt_deg"], diag["floor_z_m"] = tilt, floor_z
         if tilt < p.level_min_tilt_deg:
             rotation = np.eye(3)
         else:
@@ -275,7 +289,7 @@ def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> No
     diag["direction_bin_deg"] = p.direction_bin_deg
     rot32 = rotation.T.astype(np.float32)
     levelled = not np.allclose(rotation, np.eye(3))
-    if state.cloud is not None:
+    if cloud is not None:
         if levelled:
             cloud = PointCloud(cloud.xyz @ rot32, cloud.origin, cloud.rgb, cloud.intensity, cloud.scan_index,
                                cloud.source, list(cloud.warnings))
@@ -304,7 +318,8 @@ def _stage_slabs(state: PipelineState, params: Params, ctx: _Context) -> None:
         ctx.report(0.2)
     if hist.counts.sum() == 0:
         raise InputError(state.sources[0] if state.sources else "", "the cloud has no points")
-    surfaces, threshold = sl.find_surfaces(hist, p.min_surface_fraction, p.surface_half_width_m)
+    surfaces, threshold = sl.find_surfaces(hist, p.min_surface_fraction, p.surface_half_width_m,
+                                           p.max_surface_half_width_m)
     grid = Grid.covering(*hist.xy_min, *hist.xy_max, p.plan_cell_m)
     rasters = sl.SurfaceRasters.empty(surfaces, hist, grid, p.probe_m)
     for chunk in state.chunks(n):

@@ -53,18 +53,20 @@ def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: int = 3)
 
 
 def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_points: int = 10,
-                  max_points: int = 2_000_000, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  max_points: int = 2_000_000, seed: int = 0
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Plane normals of the points of each voxel of `voxel_m` metres.
 
     At most `max_points` points (a reproducible random subsample) are used. Returns
     (normals (K, 3) unit vectors, planarity (K,) in [0, 1] = 1 - smallest/middle eigenvalue,
-    counts (K,) points per voxel) for the voxels holding at least `min_points` points.
+    counts (K,) points per voxel, centres (K, 3) mean point of each voxel in metres) for the
+    voxels holding at least `min_points` points.
     """
     if len(xyz) > max_points:
         pick = np.random.default_rng(seed).choice(len(xyz), max_points, replace=False)
         xyz = xyz[np.sort(pick)]
     if len(xyz) == 0:
-        return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
+        return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 3))
     _, inverse, counts = np.unique(voxel_keys(xyz, voxel_m), return_inverse=True, return_counts=True)
     inverse = inverse.ravel()
     k = len(counts)
@@ -79,31 +81,58 @@ def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_points: int = 10,
     keep = counts >= min_points
     values, vectors = np.linalg.eigh(cov[keep])
     planarity = 1.0 - values[:, 0] / np.maximum(values[:, 1], 1e-12)
-    return vectors[:, :, 0], planarity, counts[keep]
+    return vectors[:, :, 0], planarity, counts[keep], mean[keep]
 
 
-def levelling_rotation(normals: np.ndarray, planarity: np.ndarray, max_tilt_deg: float = 15.0,
-                       min_planarity: float = 0.9) -> tuple[np.ndarray, float]:
-    """The rotation that makes the horizontal surfaces (floors, ceilings) horizontal.
+def levelling_rotation(normals: np.ndarray, planarity: np.ndarray, centres: np.ndarray,
+                       max_tilt_deg: float = 15.0, min_planarity: float = 0.9, level_bin_m: float = 0.05,
+                       min_floor_share: float = 0.25, inlier_m: float = 0.04) -> tuple[np.ndarray, float, float]:
+    """The rotation that makes the floor horizontal, from a plane fitted to the floor.
 
-    normals/planarity: from `voxel_normals`. Normals within `max_tilt_deg` of z on planar voxels
-    (planarity >= `min_planarity`) are averaged with their sign turned up. Returns
-    (R (3, 3) so that levelled = xyz @ R.T, tilt_deg of the estimated up vector from z).
-    Raises ValueError when no horizontal surface is seen.
+    normals/planarity/centres: from `voxel_normals`. Planar voxels (planarity >= `min_planarity`)
+    whose normal lies within `max_tilt_deg` of z are the horizontal surfaces; their mean normal is a
+    first up vector. Along it, the voxel centres are binned in `level_bin_m` bins (one vote per
+    voxel, so area counts, not point density): the floor is the lowest level holding at least
+    `min_floor_share` of the strongest level's voxels (a ceiling is often seen whole and a floor
+    half hidden by furniture, so the strongest level can be the ceiling). A plane is then fitted
+    to the floor voxels' centres (total least squares, refitted on the centres within `inlier_m`
+    of it): its normal spans the whole floor, so it is not biased by noisy local normals.
+    Returns (R (3, 3) so that levelled = xyz @ R.T, tilt_deg of the floor normal from z,
+    floor_z_m: the floor's height along the normal). Raises ValueError when no horizontal
+    surface is seen.
     """
     nz = np.abs(normals[:, 2])
     use = (nz >= np.cos(np.radians(max_tilt_deg))) & (planarity >= min_planarity)
-    if not np.any(use):
+    if use.sum() < 3:
         raise ValueError("no horizontal surface found to level the scan")
-    up = normals[use] * np.sign(normals[use, 2:3])
-    first = up.sum(axis=0)
-    first /= np.linalg.norm(first)
-    # second pass close to the first estimate: voxels mixing floor and wall no longer pull the mean
-    close = np.abs(up @ first) >= np.cos(np.radians(1.0))
-    up = (up[close] if close.sum() >= 3 else up).sum(axis=0)
+    normals, centres = normals[use] * np.sign(normals[use, 2:3]), centres[use]
+    up = normals.sum(axis=0)
     up /= np.linalg.norm(up)
+    # second pass close to the first estimate: voxels mixing floor and wall no longer pull the mean
+    close = np.abs(normals @ up) >= np.cos(np.radians(1.0))
+    if close.sum() >= 3:
+        up = normals[close].sum(axis=0)
+        up /= np.linalg.norm(up)
+    height = centres @ up
+    bins = np.floor((height - height.min()) / level_bin_m).astype(np.int64)
+    votes = np.bincount(bins)
+    smooth = votes + np.concatenate([[0], votes[:-1]]) + np.concatenate([votes[1:], [0]])
+    floor_bin = int(np.nonzero(smooth >= min_floor_share * smooth.max())[0][0])
+    floor_bin += int(np.argmax(smooth[floor_bin:floor_bin + 3]))  # the top of that level's peak
+    on_floor = np.abs(bins - floor_bin) <= 1
+    for _ in range(3):
+        if on_floor.sum() < 3:
+            break
+        centre = centres[on_floor].mean(axis=0)
+        _, spread, vt = np.linalg.svd(centres[on_floor] - centre, full_matrices=False)
+        normal = vt[2] * np.sign(vt[2, 2])
+        if spread[1] < 5 * spread[2] or normal @ up < np.cos(np.radians(max_tilt_deg)):
+            break  # a floor too small or too narrow to define a plane: keep the mean normal
+        up = normal
+        on_floor = np.abs((centres - centre) @ up) <= inlier_m
     tilt = float(np.degrees(np.arccos(np.clip(up[2], -1, 1))))
-    return _rotation_onto_z(up), tilt
+    floor_z = float(np.median(centres[on_floor] @ up)) if on_floor.any() else float(height.min())
+    return _rotation_onto_z(up), tilt, floor_z
 
 
 def _rotation_onto_z(up: np.ndarray) -> np.ndarray:

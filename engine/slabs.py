@@ -88,7 +88,8 @@ class ZHistogram:
 class Surface:
     """A horizontal surface: a peak of the z histogram.
 
-    z: mean z of its points (m); half_width_m: half the z band counted as the surface;
+    z: mean z of its points (m); z_lo, z_hi: the z band counted as the surface (m);
+    half_width_m: the larger distance from the peak to the band's ends;
     count: points in the band; role: floor / ceiling / other after `classify_surfaces`;
     area_m2, above, below, reason: filled by `classify_surfaces`; mask: its plan occupancy (bool).
     """
@@ -97,6 +98,8 @@ class Surface:
     half_width_m: float
     count: int
     prominence: float
+    z_lo: float = np.nan
+    z_hi: float = np.nan
     role: str = OTHER
     area_m2: float = 0.0
     above: int = 0
@@ -105,34 +108,66 @@ class Surface:
     mask: np.ndarray | None = None
 
     def summary(self) -> dict:
-        return {"z": self.z, "half_width_m": self.half_width_m, "count": self.count, "role": self.role,
+        return {"z": self.z, "z_lo": self.z_lo, "z_hi": self.z_hi, "half_width_m": self.half_width_m,
+                "count": self.count, "role": self.role,
                 "area_m2": self.area_m2, "points_above": self.above, "points_below": self.below,
                 "reason": self.reason}
 
 
-def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: float = 0.03) -> tuple[list[Surface], float]:
+def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: float = 0.03,
+                  max_half_width_m: float = 0.15, spread_rel_height: float = 0.9,
+                  merge_valley_ratio: float = 0.5) -> tuple[list[Surface], float]:
     """Peaks of the z histogram whose prominence reaches `min_fraction` of the strongest one.
 
-    A peak's z here is its bin centre; `SurfaceRasters` refines it to the mean z of the points within
-    `half_width_m`. Returns (surfaces ordered by z, the prominence threshold used).
+    Each surface's z band reaches down and up to where its peak has fallen by `spread_rel_height`
+    of its prominence (a real floor or ceiling is not a perfect plane: a slight sag or a
+    range-dependent scanner error spreads it over several centimetres), at least `half_width_m` and
+    at most `max_half_width_m` from the peak, and never into the band of the next surface. Two
+    neighbouring peaks with no real valley between them (the valley stays above
+    `merge_valley_ratio` of the lower peak) are one surface. A surface's z here is its peak's bin
+    centre; `SurfaceRasters` refines it to the mean z of the points of its band. Returns
+    (surfaces ordered by z, the prominence threshold used).
     """
     counts = hist.counts.astype(np.float64)
     if counts.sum() == 0:
         return [], 0.0
-    half = max(1, int(round(half_width_m / hist.bin_m)))
+    wlen = max(3, int(round(1.0 / hist.bin_m)))
     # zeros around: a floor in the first bin (nothing scanned below it) is a peak too
-    peaks, props = signal.find_peaks(np.concatenate([[0.0], counts, [0.0]]), prominence=0,
-                                     wlen=max(3, int(round(1.0 / hist.bin_m))))
-    peaks = peaks - 1
+    padded = np.concatenate([[0.0], counts, [0.0]])
+    peaks, props = signal.find_peaks(padded, prominence=0, wlen=wlen)
     if len(peaks) == 0:
         return [], 0.0
     threshold = float(min_fraction * props["prominences"].max())
+    strong = props["prominences"] >= threshold
+    peaks, prominences = peaks[strong], props["prominences"][strong]
+    _, _, left, right = signal.peak_widths(padded, peaks, rel_height=spread_rel_height, wlen=wlen)
+    groups: list[list[int]] = []
+    for k in range(len(peaks)):
+        if groups:
+            prev = groups[-1][-1]
+            valley = padded[peaks[prev]:peaks[k] + 1].min()
+            if valley >= merge_valley_ratio * min(padded[peaks[prev]], padded[peaks[k]]):
+                groups[-1].append(k)
+                continue
+        groups.append([k])
+    half, max_half = half_width_m / hist.bin_m, max_half_width_m / hist.bin_m
+    bands = []   # (peak, lo, hi) in padded-bin units, lo/hi as bin edges
+    for g in groups:
+        top = g[int(np.argmax(padded[peaks[g]]))]
+        lo = max(min(left[g[0]], peaks[top] - half), peaks[top] - max_half)
+        hi = min(max(right[g[-1]], peaks[top] + half), peaks[top] + max_half)
+        bands.append([peaks[top], lo, hi, float(prominences[g].max())])
+    for a, b in zip(bands[:-1], bands[1:]):
+        if a[2] > b[1]:  # overlapping bands: split at the lowest bin between the two peaks
+            cut = a[0] + int(np.argmin(padded[a[0]:b[0] + 1])) + 0.5
+            a[2], b[1] = min(a[2], cut), max(b[1], cut)
     surfaces = []
-    for p, prom in zip(peaks, props["prominences"]):
-        if prom >= threshold:
-            lo, hi = max(0, p - half), min(len(counts), p + half + 1)
-            surfaces.append(Surface(z=float(hist.centres[p]), half_width_m=half * hist.bin_m,
-                                    count=int(counts[lo:hi].sum()), prominence=float(prom)))
+    for peak, lo, hi, prominence in bands:
+        z = float(hist.centres[peak - 1])
+        z_lo, z_hi = hist.z0 + (lo - 1 + 0.5) * hist.bin_m, hist.z0 + (hi - 1 + 0.5) * hist.bin_m
+        inside = (hist.centres >= z_lo) & (hist.centres <= z_hi)
+        surfaces.append(Surface(z=z, half_width_m=max(z - z_lo, z_hi - z), count=int(counts[inside].sum()),
+                                prominence=prominence, z_lo=z_lo, z_hi=z_hi))
     return surfaces, threshold
 
 
@@ -159,11 +194,11 @@ class SurfaceRasters:
         n = len(surfaces)
         bands: list[list[tuple[float, float]]] = [[], [], []]
         for i, s in enumerate(surfaces):
-            top = surfaces[i + 1].z - surfaces[i + 1].half_width_m - margin_m if i + 1 < n else np.inf
-            bottom = surfaces[i - 1].z + surfaces[i - 1].half_width_m + margin_m if i > 0 else -np.inf
-            bands[0].append((s.z - s.half_width_m, s.z + s.half_width_m))
-            bands[1].append((s.z + s.half_width_m + margin_m, min(s.z + probe_m, top)))
-            bands[2].append((max(s.z - probe_m, bottom), s.z - s.half_width_m - margin_m))
+            top = surfaces[i + 1].z_lo - margin_m if i + 1 < n else np.inf
+            bottom = surfaces[i - 1].z_hi + margin_m if i > 0 else -np.inf
+            bands[0].append((s.z_lo, s.z_hi))
+            bands[1].append((s.z_hi + margin_m, min(s.z_hi + probe_m, top)))
+            bands[2].append((max(s.z_lo - probe_m, bottom), s.z_lo - margin_m))
         shape = (n, grid.rows, grid.cols)
         return cls(grid, hist, [hist.table(b) for b in bands], np.zeros(shape, np.int64),
                    np.zeros(shape, np.int64), np.zeros(shape, np.int64), np.zeros(n), bands)
@@ -248,6 +283,18 @@ def footprint_mask(mask: np.ndarray, close_cells: int = 3) -> np.ndarray:
     return ndimage.binary_fill_holes(closed | mask)
 
 
+def building_extent(footprint: np.ndarray, wall_cells: np.ndarray, reach_cells: int = 6,
+                    close_cells: int = 2) -> np.ndarray:
+    """A storey's plan extent out to the outer face of its walls: the scanned `footprint` (floor or
+    ceiling cells, closed) joined with the `wall_cells` (cells holding points just above a floor or
+    just below a ceiling: the walls standing on it) within `reach_cells` of it, closed by
+    `close_cells` and holes filled. Wall cells farther out (a room seen through a door, the terrain)
+    are left out. Returns a bool mask on the footprint's grid."""
+    base = footprint_mask(footprint)
+    near = wall_cells & _dilate(base, reach_cells)
+    return footprint_mask(base | near, close_cells)
+
+
 def _dilate(mask: np.ndarray, cells: int) -> np.ndarray:
     """Binary dilation by a (2 cells + 1) square."""
     if cells <= 0:
@@ -283,6 +330,7 @@ class Level:
     ceiling: Surface | None
     floor_underside: Surface | None     # the ceiling of the storey below, paired with this floor
     footprint: np.ndarray               # plan mask of floor (and ceiling)
+    extent: np.ndarray | None = None    # footprint grown to the outer face of the walls (`building_extent`)
 
 
 def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_storey_height_m: float = 8.0,

@@ -21,6 +21,8 @@ Elements that a scan-based detector cannot be scored on are kept but tagged in `
   "truth:not_across_wall_band"   wall that does not span the storey's wall band, 1.2-1.7 m above the
                                   floor by default (knee walls, parapets, bulkheads above a ceiling)
   "truth:no_room"                 storey (and its walls and openings) with no room that gets a station
+  "truth:lining_of_another_wall"  the thinner of two walls standing face to face (a lining or stud wall
+                                  against a masonry wall): a scan sees one solid, not two walls
 `scoring_truth(truth)` keeps only the untagged elements.
 
 Scan
@@ -43,7 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, MultiPoint, Point, Polygon, box as shapely_box
+from shapely.geometry import LineString, MultiPoint, Polygon
 
 from engine.errors import InputError
 from engine.model import Building, Opening, PointCloud, Space, Storey, Wall
@@ -58,6 +60,7 @@ OBSTACLE_MAX_EXTENT_M = 4.0
 TAG_NOT_PRISMATIC = "truth:not_straight_prismatic"
 TAG_LOW_WALL = "truth:not_across_wall_band"
 TAG_NO_ROOM = "truth:no_room"
+TAG_LINING = "truth:lining_of_another_wall"
 
 
 @dataclass
@@ -269,8 +272,28 @@ def ifc_truth(path, *, scanner_height_m: float = 1.5, wall_band_bottom_m: float 
                 if TAG_NO_ROOM in storey.assumed:
                     opening.assumed.append(TAG_NO_ROOM)
                 truth.openings.append(opening)
+    _tag_linings(truth.walls)
     truth.warnings.extend(scene.warnings)
     return truth
+
+
+def _tag_linings(walls: list[Wall], contact_m: float = 0.01, min_overlap: float = 0.5) -> None:
+    """Tag TAG_LINING on the thinner wall of each pair in the same storey that stand face to face:
+    parallel, centrelines (t1 + t2) / 2 apart within contact_m, overlapping along the axis by at least
+    min_overlap of the thinner wall's length."""
+    for i, a in enumerate(walls):
+        for b in walls[i + 1:]:
+            if a.storey_id != b.storey_id or abs(a.direction @ b.normal) > 0.02:
+                continue
+            gap = abs((np.subtract(b.start, a.start)) @ a.normal)
+            if abs(gap - (a.thickness + b.thickness) / 2) > contact_m:
+                continue
+            ua = sorted([0.0, a.length])
+            ub = sorted([(np.subtract(b.start, a.start)) @ a.direction, (np.subtract(b.end, a.start)) @ a.direction])
+            thin, thick = (a, b) if a.thickness < b.thickness else (b, a)
+            overlap = min(ua[1], ub[1]) - max(ua[0], ub[0])
+            if overlap >= min_overlap * thin.length and TAG_LINING not in thin.assumed:
+                thin.assumed.append(TAG_LINING)
 
 
 def _space_truth(sp, origin) -> Space | None:
@@ -317,9 +340,9 @@ def _ray_hits(rel: np.ndarray, d: np.ndarray) -> float:
     return float(t[ok].min()) if ok.any() else math.inf
 
 
-def _wall_frame(w, verts: np.ndarray, scale: float):
-    """(origin (3,), unit direction (2,)) of the wall's own frame in the local frame: the placement
-    origin and the Axis direction (the placement x axis when there is no polyline Axis)."""
+def _wall_direction(w) -> np.ndarray:
+    """Unit plan direction (2,) of the wall's own x axis: its polyline Axis turned by its placement
+    (the placement x axis when there is no polyline Axis)."""
     import ifcopenshell.util.placement as up
     m = up.get_local_placement(w.ObjectPlacement)
     direction = np.array([1.0, 0.0])
@@ -341,7 +364,7 @@ def _wall_truth(w, verts: np.ndarray, storey: Storey, scale: float, wall_band_bo
     (local frame, openings not subtracted); also the frame (start (2,), direction (2,), normal (2,))
     used for its openings."""
     import ifcopenshell.util.element as ue
-    d = _wall_frame(w, verts, scale)
+    d = _wall_direction(w)
     n = np.array([-d[1], d[0]])
     x, y, z = verts[:, :2] @ d, verts[:, :2] @ n, verts[:, 2]
     tol = 0.002
@@ -646,7 +669,7 @@ def room_stations(truth: Building, scene: IfcScene, *, stations_per_room: int = 
     return np.array(stations, np.float64).reshape(-1, 3)
 
 
-def outside_stations(truth: Building, scene: IfcScene, *, distance_m: float = 6.0, spacing_m: float = 9.0,
+def terrain_stations(truth: Building, scene: IfcScene, *, distance_m: float = 6.0, spacing_m: float = 9.0,
                      scanner_height_m: float = 1.5, rng: np.random.Generator | None = None) -> np.ndarray:
     """(S, 3) stations on the terrain around the building: along each side of the walls' minimum
     rotated rectangle, distance_m out (nearer, down to 2 m, where the terrain ends sooner), one per
@@ -703,9 +726,9 @@ def scan_ifc(path, *, seed: int = 0, stations_per_room: int = 1, angular_step_de
     stations = room_stations(truth, scene, stations_per_room=spec.stations_per_room,
                              scanner_height_m=spec.scanner_height_m, rng=rng)
     if spec.outside_stations:
-        outside = globals()["outside_stations"](truth, scene, distance_m=float(np.mean(spec.outside_distance_m)),
-                                                spacing_m=spec.outside_spacing_m,
-                                                scanner_height_m=spec.scanner_height_m, rng=rng)
+        outside = terrain_stations(truth, scene, distance_m=float(np.mean(spec.outside_distance_m)),
+                                   spacing_m=spec.outside_spacing_m, scanner_height_m=spec.scanner_height_m,
+                                   rng=rng)
         stations = np.concatenate([stations, outside])
     if len(stations) == 0:
         raise InputError(path, "no room with a ceiling to put a scanner station in, and no outside station")

@@ -273,6 +273,11 @@ def test_reject_wall_undo_and_export_ifc_without_it(qtbot, review, tmp_path):
     window.actionRedo.trigger()
     assert building.wall(wall.id).status == "rejected"
     assert window.windowTitle().split(" - ")[0].endswith("*")
+    from gui.main_window import ProjectPropertiesDialog
+    dialog = ProjectPropertiesDialog(window.project.params.project, window)
+    dialog.editors["project_name"].setText("Survey of Demo House")
+    dialog.editors["organisation"].setText("Example Surveys Ltd")
+    assert dialog.apply()
     path = tmp_path / "model.ifc"
     summary = window.export_ifc(path)
     assert summary is not None and summary["errors"] == [], summary
@@ -283,6 +288,8 @@ def test_reject_wall_undo_and_export_ifc_without_it(qtbot, review, tmp_path):
     exported_openings = len(model.by_type("IfcDoor")) + len(model.by_type("IfcWindow"))
     assert exported_openings == len(building.openings) - len(building.openings_of(wall.id))
     assert len(model.by_type("IfcBuildingStorey")) == len(building.storeys)
+    assert model.by_type("IfcProject")[0].Name == "Survey of Demo House"
+    assert "Example Surveys Ltd" in {o.Name for o in model.by_type("IfcOrganization")}
     assert window.last_message is not None and "model.ifc" in window.last_message.text()
 
 

@@ -23,15 +23,16 @@ def _room(angle_deg=0.0, tilt_deg=0.0, seed=0):
 
 @pytest.mark.parametrize("angle", [0.0, 17.3, 38.0, 71.0])
 def test_dominant_direction_of_rotated_room(angle):
-    normals, planarity, _ = pre.voxel_normals(_room(angle))
+    normals, planarity, _, _ = pre.voxel_normals(_room(angle))
     found, _ = pre.dominant_direction(normals, planarity)
     assert abs((found - angle + 45) % 90 - 45) < 0.2
 
 
 def test_levelling_removes_tilt():
     xyz = _room(20.0, tilt_deg=2.0)
-    normals, planarity, _ = pre.voxel_normals(xyz)
-    rotation, tilt = pre.levelling_rotation(normals, planarity)
+    normals, planarity, _, centres = pre.voxel_normals(xyz)
+    rotation, tilt, floor_z = pre.levelling_rotation(normals, planarity, centres)
+    assert floor_z == pytest.approx(0.0, abs=0.01)
     assert tilt == pytest.approx(2.0, abs=0.05)
     level = xyz @ rotation.T.astype(np.float32)
     floor = level[np.abs(level[:, 2] - np.median(level[level[:, 2] < 1.0, 2])) < 0.01]

@@ -1,5 +1,9 @@
-"""Deterministic GlobalIds: the same element id always gets the same GlobalId, so re-exporting a
-building after an edit keeps the GlobalIds of every unchanged element (and of its relationships)."""
+"""Deterministic GlobalIds: derived from the project's identity and the element id, so that
+- the same input always gives the same GlobalIds (and bytes),
+- re-exporting a project after an edit keeps the GlobalIds of every unchanged element (and of its
+  relationships),
+- two different projects that happen to use the same element ids ("w-1") get different GlobalIds
+  (a model federated from both in a BIM tool has no clashes)."""
 from __future__ import annotations
 
 import uuid
@@ -7,13 +11,31 @@ import uuid
 import ifcopenshell
 import ifcopenshell.guid
 
-#: Namespace of every cloud2ifc GlobalId (uuid5 of this namespace and an element key).
+#: Root namespace of every cloud2ifc GlobalId; a project's namespace is uuid5(this, project identity).
 GUID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "https://cloud2ifc/ifc/globalid")
 
 
-def guid_for(key: str) -> str:
-    """The 22-character IFC GlobalId of `key` (for example "IfcWall:w-12")."""
-    return ifcopenshell.guid.compress(uuid.uuid5(GUID_NAMESPACE, key).hex)
+def project_identity(project_uid: str, project_name: str, origin_m, origin_step_m: float = 1.0) -> str:
+    """The text that identifies a project for its GlobalIds: "uid:<project_uid>" when the project
+    has a stable identifier (params.project.project_uid), else its name and its survey origin
+    (Building.origin) rounded to origin_step_m metres, so that re-registering the same scan to
+    within centimetres keeps the identity."""
+    if project_uid.strip():
+        return f"uid:{project_uid.strip()}"
+    rounded = ",".join(str(int(round(float(v) / origin_step_m))) for v in origin_m)
+    return f"name:{project_name.strip()}|origin:{rounded}|step:{origin_step_m:g}"
+
+
+class GuidSource:
+    """Makes the GlobalIds of one project: `guids("IfcWall:w-12")` is the 22-character IFC GlobalId
+    of that key within the project named by `identity` (see project_identity)."""
+
+    def __init__(self, identity: str):
+        self.identity = identity
+        self.namespace = uuid.uuid5(GUID_NAMESPACE, identity)
+
+    def __call__(self, key: str) -> str:
+        return ifcopenshell.guid.compress(uuid.uuid5(self.namespace, key).hex)
 
 
 #: Relationships that ifcopenshell.api helpers create with random GlobalIds.
@@ -21,7 +43,7 @@ API_RELATIONSHIPS = ("IfcRelAggregates", "IfcRelVoidsElement", "IfcRelFillsEleme
                      "IfcRelAssociatesMaterial", "IfcRelContainedInSpatialStructure")
 
 
-def stabilise_relationship_guids(model: ifcopenshell.file, classes=API_RELATIONSHIPS) -> None:
+def stabilise_relationship_guids(model: ifcopenshell.file, guids: GuidSource, classes=API_RELATIONSHIPS) -> None:
     """Give every relationship of `classes` a GlobalId derived from its class and the GlobalIds of
     the objects it relates (the ifcopenshell.api helpers create them with random ones). Elements
     must already carry their final GlobalIds. Returns nothing; edits `model` in place."""
@@ -35,9 +57,9 @@ def stabilise_relationship_guids(model: ifcopenshell.file, classes=API_RELATIONS
         for value in list(rel)[4:]:  # skip GlobalId, OwnerHistory, Name, Description
             parts.append(_reference_key(value))
         key = "|".join(parts)
-        guid, n = guid_for(key), 1
+        guid, n = guids(key), 1
         while guid in used:  # identical relationships twice: still deterministic (creation order)
-            guid, n = guid_for(f"{key}#{n}"), n + 1
+            guid, n = guids(f"{key}#{n}"), n + 1
         used.add(guid)
         rel.GlobalId = guid
 
@@ -48,3 +70,9 @@ def _reference_key(value) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ",".join(sorted(_reference_key(v) for v in value)) + "]"
     return str(value)
+
+
+def derived_guid(key: str) -> str:
+    """GlobalId of an entity that belongs to another one whose (project-specific) GlobalId is part
+    of `key`, e.g. a property set: f"{product.GlobalId}|Pset_WallCommon"."""
+    return ifcopenshell.guid.compress(uuid.uuid5(GUID_NAMESPACE, key).hex)

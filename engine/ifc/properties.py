@@ -6,7 +6,7 @@ from typing import Any
 
 import ifcopenshell
 
-from engine.ifc.guids import guid_for
+from engine.ifc.guids import derived_guid
 from engine.model import Element
 
 #: Name of the property set carrying each element's detection provenance.
@@ -25,7 +25,7 @@ def add_property_set(model: ifcopenshell.file, product: ifcopenshell.entity_inst
     properties = [model.create_entity("IfcPropertySingleValue", Name=key,
                                       NominalValue=model.create_entity(kind, value))
                   for key, (kind, value) in values.items() if value is not None]
-    pset = model.create_entity("IfcPropertySet", GlobalId=guid_for(f"{product.GlobalId}|{name}"),
+    pset = model.create_entity("IfcPropertySet", GlobalId=derived_guid(f"{product.GlobalId}|{name}"),
                                Name=name, HasProperties=properties)
     _define_by(model, product, pset)
     return pset
@@ -40,7 +40,7 @@ def add_quantity_set(model: ifcopenshell.file, product: ifcopenshell.entity_inst
     for key, (kind, value) in values.items():
         cls, attribute = _QUANTITY_CLASS[kind]
         quantities.append(model.create_entity(cls, Name=key, **{attribute: float(value)}))
-    qto = model.create_entity("IfcElementQuantity", GlobalId=guid_for(f"{product.GlobalId}|{name}"),
+    qto = model.create_entity("IfcElementQuantity", GlobalId=derived_guid(f"{product.GlobalId}|{name}"),
                               Name=name, MethodOfMeasurement="cloud2ifc: from the detected geometry",
                               Quantities=quantities)
     _define_by(model, product, qto)
@@ -62,5 +62,5 @@ def add_detection_properties(model: ifcopenshell.file, product: ifcopenshell.ent
 
 
 def _define_by(model, product, definition) -> None:
-    model.create_entity("IfcRelDefinesByProperties", GlobalId=guid_for(f"rel|{definition.GlobalId}"),
+    model.create_entity("IfcRelDefinesByProperties", GlobalId=derived_guid(f"rel|{definition.GlobalId}"),
                         RelatedObjects=[product], RelatingPropertyDefinition=definition)

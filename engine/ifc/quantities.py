@@ -6,24 +6,52 @@ import shapely
 from engine.model import Opening, Slab, Space, Wall
 
 
-def opening_in_wall(wall: Wall, opening: Opening, storey_elevation: float) -> tuple[float, float]:
-    """(width, height) in metres of the part of `opening` inside the wall's extent: its u range
-    clipped to [0, wall length] and its z range (storey elevation + sill) to the wall's base..top."""
-    u0, u1 = max(opening.u_start_m, 0.0), min(opening.u_start_m + opening.width_m, wall.length)
+def body_outline(wall: Wall, face_ends_m: np.ndarray) -> list[list[float]]:
+    """The wall body's plan outline in the wall's frame (x along the axis from its start, y to the
+    left), counter-clockwise: a quadrilateral with its long sides on the faces at +-thickness/2.
+    face_ends_m: one wall's (2 ends, 2 faces) array from engine.ifc.walls.wall_body_ends."""
+    h = wall.thickness / 2
+    (start_left, start_right), (end_left, end_right) = face_ends_m
+    return [[float(start_right), -h], [float(end_right), -h], [float(end_left), h], [float(start_left), h]]
+
+
+def opening_in_wall(wall: Wall, opening: Opening, storey_elevation: float,
+                    face_ends_m=None) -> tuple[float, float, float]:
+    """(width m, height m, plan area m2) of the part of `opening` inside the wall's body: width is
+    its u range clipped to the body's centreline, height its z range (storey elevation + sill)
+    clipped to the wall's base..top, plan area the part of the body's plan outline inside its u range
+    (exact at mitred ends). face_ends_m: the body's (2 ends, 2 faces) ends along the axis
+    (engine.ifc.walls.wall_body_ends); None for a body from axis end to axis end."""
+    if face_ends_m is None:
+        face_ends_m = [[0.0, 0.0], [wall.length, wall.length]]
+    body = shapely.Polygon(body_outline(wall, face_ends_m))
+    middle_start, middle_end = (sum(face_ends_m[0]) / 2, sum(face_ends_m[1]) / 2)
+    u0, u1 = opening.u_start_m, opening.u_start_m + opening.width_m
+    width = max(min(u1, middle_end) - max(u0, middle_start), 0.0)
+    strip = shapely.box(u0, -wall.thickness, u1, wall.thickness)
     z_bottom = storey_elevation + opening.sill_m
     z0, z1 = max(z_bottom, wall.base_z), min(z_bottom + opening.height_m, wall.base_z + wall.height)
-    return max(u1 - u0, 0.0), max(z1 - z0, 0.0)
+    return width, max(z1 - z0, 0.0), body.intersection(strip).area
 
 
-def wall_quantities(wall: Wall, openings: list[Opening], storey_elevation: float) -> dict[str, float]:
-    """Qto_WallBaseQuantities: Length, Width, Height, GrossSideArea, NetSideArea (one side, minus
-    the openings), GrossVolume, NetVolume (minus the openings' part inside the wall).
+def wall_quantities(wall: Wall, openings: list[Opening], storey_elevation: float,
+                    face_ends_m=None) -> dict[str, float]:
+    """Qto_WallBaseQuantities of the wall's body: Length (of the body's centreline: the mean of its
+    two faces, so that Length x Width x Height is its volume), Width, Height, GrossSideArea,
+    NetSideArea (on the centre plane, minus the openings), GrossVolume, NetVolume (minus the
+    openings' part inside the body). face_ends_m: as in opening_in_wall.
     Openings are assumed not to overlap each other (detected openings never do)."""
-    gross_area = wall.length * wall.height
-    cut_area = sum(w * h for w, h in (opening_in_wall(wall, o, storey_elevation) for o in openings))
-    return {"Length": wall.length, "Width": wall.thickness, "Height": wall.height,
-            "GrossSideArea": gross_area, "NetSideArea": gross_area - cut_area,
-            "GrossVolume": gross_area * wall.thickness, "NetVolume": (gross_area - cut_area) * wall.thickness}
+    if face_ends_m is None:
+        face_ends_m = [[0.0, 0.0], [wall.length, wall.length]]
+    length = (face_ends_m[1][0] - face_ends_m[0][0] + face_ends_m[1][1] - face_ends_m[0][1]) / 2
+    gross_area = length * wall.height
+    cuts = [opening_in_wall(wall, o, storey_elevation, face_ends_m) for o in openings]
+    cut_area = sum(w * h for w, h, _ in cuts)
+    cut_volume = sum(h * plan for _, h, plan in cuts)
+    return {"Length": float(length), "Width": wall.thickness, "Height": wall.height,
+            "GrossSideArea": float(gross_area), "NetSideArea": float(gross_area - cut_area),
+            "GrossVolume": float(gross_area * wall.thickness),
+            "NetVolume": float(gross_area * wall.thickness - cut_volume)}
 
 
 def opening_quantities(opening: Opening, depth_m: float) -> dict[str, float]:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import ifcopenshell
 
-from engine.ifc.guids import guid_for
 from engine.ifc.properties import add_detection_properties, add_quantity_set
 from engine.ifc.quantities import slab_quantities
 from engine.model import Slab
@@ -12,10 +11,10 @@ from engine.model import Slab
 PREDEFINED_TYPE = {"floor": "FLOOR", "intermediate": "FLOOR", "roof": "ROOF"}
 
 
-def create_slab(model: ifcopenshell.file, shapes, slab: Slab, storey_placement, storey_elevation: float):
+def create_slab(model: ifcopenshell.file, guids, shapes, slab: Slab, storey_placement, storey_elevation: float):
     """IfcSlab placed relative to its storey at z = top_z (outline in local x, y), extruded down by
     its thickness, with Qto_SlabBaseQuantities and detection properties. Returns the IfcSlab."""
-    ifc_slab = model.create_entity("IfcSlab", GlobalId=guid_for(f"IfcSlab:{slab.id}"), Name=slab.id,
+    ifc_slab = model.create_entity("IfcSlab", GlobalId=guids(f"IfcSlab:{slab.id}"), Name=slab.id,
                                    ObjectType=slab.kind, PredefinedType=PREDEFINED_TYPE[slab.kind])
     ifc_slab.Representation = shapes.product_shape(
         shapes.outline_representation(slab.outline, slab.thickness, downwards=True))

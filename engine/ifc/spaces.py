@@ -4,17 +4,16 @@ from __future__ import annotations
 import ifcopenshell
 import ifcopenshell.api.aggregate
 
-from engine.ifc.guids import guid_for
 from engine.ifc.properties import add_detection_properties, add_quantity_set
 from engine.ifc.quantities import space_quantities
 from engine.model import Space
 
 
-def create_space(model: ifcopenshell.file, shapes, space: Space, ifc_storey, index: int):
+def create_space(model: ifcopenshell.file, guids, shapes, space: Space, ifc_storey, index: int):
     """IfcSpace (INTERNAL) aggregated under `ifc_storey` and placed on its floor (relative to the
     storey), the outline extruded up by height_m, with Qto_SpaceBaseQuantities and detection
     properties. Returns the IfcSpace."""
-    ifc_space = model.create_entity("IfcSpace", GlobalId=guid_for(f"IfcSpace:{space.id}"),
+    ifc_space = model.create_entity("IfcSpace", GlobalId=guids(f"IfcSpace:{space.id}"),
                                     Name=space.name or f"Room {index + 1}", LongName=space.name or None,
                                     CompositionType="ELEMENT", PredefinedType="INTERNAL")
     ifc_space.Representation = shapes.product_shape(shapes.outline_representation(space.outline, space.height_m))

@@ -11,7 +11,6 @@ import ifcopenshell.api.project
 import ifcopenshell.api.unit
 
 from engine import __version__
-from engine.ifc.guids import guid_for
 from engine.ifc.properties import add_detection_properties, add_quantity_set
 from engine.model import Building, Storey
 from engine.params import ProjectParams
@@ -20,7 +19,7 @@ APPLICATION_NAME = "cloud2ifc"
 VIEW_DEFINITION = "ViewDefinition [DesignTransferView]"
 
 
-def create_model(file_name: str, project: ProjectParams, timestamp_s: int):
+def create_model(file_name: str, project: ProjectParams, timestamp_s: int, guids):
     """A new IFC4 file with header, SI units (metre, m2, m3, radian) and the Model context with
     its Body and Axis subcontexts, and the IfcProject (named from params.project).
     Returns (model, ifc_project, body_context, axis_context, model_context)."""
@@ -36,7 +35,7 @@ def create_model(file_name: str, project: ProjectParams, timestamp_s: int):
     header.file_name.originating_system = f"{APPLICATION_NAME} {__version__}"
     header.file_name.authorization = _author_text(project)
 
-    ifc_project = model.create_entity("IfcProject", GlobalId=guid_for("IfcProject"), Name=project.project_name,
+    ifc_project = model.create_entity("IfcProject", GlobalId=guids("IfcProject"), Name=project.project_name,
                                       LongName=project.long_name or None,
                                       Description=project.description or None, Phase=project.phase or None)
     assign_si_units(model)
@@ -82,16 +81,16 @@ def compound_angle(degrees: float) -> list[int]:
     return [sign * int(v) for v in (d, mi, s, us)]
 
 
-def create_spatial_structure(model: ifcopenshell.file, shapes, ifc_project, building: Building,
+def create_spatial_structure(model: ifcopenshell.file, guids, shapes, ifc_project, building: Building,
                              project: ProjectParams, storeys: list[Storey]):
     """IfcSite (RefLatitude/RefLongitude/RefElevation), IfcBuilding and one
     IfcBuildingStorey per storey (Elevation, placement relative to the building).
     Returns (site, ifc_building, {storey id: (IfcBuildingStorey, its IfcLocalPlacement)})."""
-    site = model.create_entity("IfcSite", GlobalId=guid_for("IfcSite"), Name="Site", CompositionType="ELEMENT",
+    site = model.create_entity("IfcSite", GlobalId=guids("IfcSite"), Name="Site", CompositionType="ELEMENT",
                                RefLatitude=compound_angle(project.site_latitude_deg),
                                RefLongitude=compound_angle(project.site_longitude_deg),
                                RefElevation=float(project.site_elevation_m))
-    ifc_building = model.create_entity("IfcBuilding", GlobalId=guid_for("IfcBuilding"),
+    ifc_building = model.create_entity("IfcBuilding", GlobalId=guids("IfcBuilding"),
                                        Name=project.building_name or building.name,
                                        ObjectType=project.building_type or None, CompositionType="ELEMENT")
     ifcopenshell.api.aggregate.assign_object(model, products=[site], relating_object=ifc_project)
@@ -102,7 +101,7 @@ def create_spatial_structure(model: ifcopenshell.file, shapes, ifc_project, buil
     by_id = {}
     ordered = sorted(storeys, key=lambda s: s.elevation)
     for index, storey in enumerate(ordered):
-        ifc_storey = model.create_entity("IfcBuildingStorey", GlobalId=guid_for(f"IfcBuildingStorey:{storey.id}"),
+        ifc_storey = model.create_entity("IfcBuildingStorey", GlobalId=guids(f"IfcBuildingStorey:{storey.id}"),
                                          Name=storey.name or f"Storey {index}", CompositionType="ELEMENT",
                                          Elevation=float(storey.elevation))
         by_id[storey.id] = ifc_storey

@@ -9,9 +9,8 @@ import ifcopenshell.api.material
 import ifcopenshell.api.type
 import shapely
 
-from engine.ifc.guids import guid_for
 from engine.ifc.properties import add_property_set, add_quantity_set
-from engine.ifc.quantities import wall_quantities
+from engine.ifc.quantities import body_outline, wall_quantities
 from engine.model import Opening, Wall
 
 
@@ -20,7 +19,7 @@ def wall_type_name(thickness_m: float) -> str:
     return f"Wall {round(thickness_m * 100) * 10} mm"
 
 
-def create_wall_types(model: ifcopenshell.file, walls: list[Wall]) -> dict[str, ifcopenshell.entity_instance]:
+def create_wall_types(model: ifcopenshell.file, guids, walls: list[Wall]) -> dict[str, ifcopenshell.entity_instance]:
     """One IfcWallType per distinct thickness (rounded to 1 cm), each with a one-layer
     IfcMaterialLayerSet of that thickness. Returns {type name: IfcWallType}."""
     types = {}
@@ -30,7 +29,7 @@ def create_wall_types(model: ifcopenshell.file, walls: list[Wall]) -> dict[str, 
             material = ifcopenshell.api.material.add_material(model, name="Unidentified wall material",
                                                               category="not classified")
         thickness = int(name.split()[1]) / 1000
-        wall_type = model.create_entity("IfcWallType", GlobalId=guid_for(f"IfcWallType:{name}"), Name=name,
+        wall_type = model.create_entity("IfcWallType", GlobalId=guids(f"IfcWallType:{name}"), Name=name,
                                         PredefinedType="STANDARD")
         layer_set = ifcopenshell.api.material.add_material_set(model, name=name, set_type="IfcMaterialLayerSet")
         layer = ifcopenshell.api.material.add_layer(model, layer_set=layer_set, material=material)
@@ -98,27 +97,162 @@ def find_joins(walls: list[Wall], tolerance_m: float = 0.05) -> list[tuple[int, 
     return joins
 
 
-def create_walls(model: ifcopenshell.file, shapes, walls: list[Wall], openings_by_wall: dict[str, list[Opening]],
-                 storey_placement, storey_elevation: float, wall_types: dict, external: np.ndarray,
-                 join_tolerance_m: float = 0.05) -> list[ifcopenshell.entity_instance]:
+#: Walls whose directions differ by less than this are collinear: their bodies meet square (butt).
+COLLINEAR_ANGLE_DEG = 5.0
+#: A mitre may move a body end at most this many times the thicker wall's thickness beyond the
+#: axis end (very acute corners): beyond that the walls meet square and a note says so.
+MAX_MITRE_EXTENSION = 4.0
+#: Shortest body face (m) left after trimming a wall at its junctions.
+MIN_FACE_LENGTH_M = 0.001
+
+
+def wall_body_ends(walls: list[Wall], joins: list[tuple[int, str, int, str]],
+                   collinear_angle_deg: float = COLLINEAR_ANGLE_DEG,
+                   max_mitre_extension: float = MAX_MITRE_EXTENSION) -> tuple[np.ndarray, list[str]]:
+    """Where each wall's body ends so that joined walls meet cleanly, from `joins` (find_joins).
+
+    Returns (ends, notes): ends[k, e, f] is the distance in metres along wall k's axis from its
+    start to the end of its body at axis end e (0 start, 1 end) on face f (0 the left face at
+    +thickness/2, 1 the right face); without a join it is the axis end (0 or length). notes say
+    where a junction could not be modelled cleanly.
+    - Two walls meeting end to end (an L corner) are mitred: both bodies end on the line through
+      the corner of their outer faces and the corner of their inner faces, so the outer corner is
+      closed and the bodies do not overlap, whatever their thicknesses. Collinear walls meet square.
+    - A wall ending on the side of another (ATPATH, a T-junction) ends on that wall's near face.
+    - At a point where three or more wall ends meet, the thickest collinear pair runs through
+      (square ends) and the others end on its face.
+    """
+    n = len(walls)
+    ends = np.zeros((n, 2, 2))
+    if n == 0:
+        return ends, []
+    start = np.array([w.start for w in walls], float)
+    direction = np.array([w.direction for w in walls])
+    normal = np.stack([-direction[:, 1], direction[:, 0]], axis=1)
+    half = np.array([w.thickness for w in walls]) / 2
+    length = np.array([w.length for w in walls])
+    ends[:, 1, :] = length[:, None]
+    sin_collinear = np.sin(np.radians(collinear_angle_deg))
+    notes = []
+    end_index = {"ATSTART": 0, "ATEND": 1}
+
+    def away(k, e):  # unit vector from wall k's end e into its body
+        return direction[k] if e == 0 else -direction[k]
+
+    def face_cut(k, q, u):
+        """Distances along wall k's axis where its left and right face lines cross the line q + s u."""
+        cross = direction[k, 0] * u[1] - direction[k, 1] * u[0]
+        if abs(cross) < sin_collinear:
+            return None
+        result = []
+        for side in (1.0, -1.0):
+            rel = q - (start[k] + normal[k] * side * half[k])
+            result.append((rel[0] * u[1] - rel[1] * u[0]) / cross)
+        return np.array(result)
+
+    def end_on_face(k, e, j):
+        """Wall k's end e stops on the face of wall j on k's side of j."""
+        side = np.sign((start[k] + direction[k] * length[k] / 2 - start[j]) @ normal[j])
+        cut = face_cut(k, start[j] + normal[j] * side * half[j], direction[j]) if side else None
+        if cut is not None:
+            ends[k, e] = cut
+
+    def mitre(i, ei, j, ej):
+        away_i, away_j = away(i, ei), away(j, ej)
+        if abs(direction[i, 0] * direction[j, 1] - direction[i, 1] * direction[j, 0]) < sin_collinear:
+            return  # collinear (straight on or folded back): square ends at the axis point
+        out_i, out_j = -np.sign(normal[i] @ away_j), -np.sign(normal[j] @ away_i)
+        corners = []
+        for sign in (1.0, -1.0):  # outer faces' corner, then inner faces' corner
+            p, q = start[i] + normal[i] * sign * out_i * half[i], start[j] + normal[j] * sign * out_j * half[j]
+            rel = q - p
+            a = (rel[0] * direction[j, 1] - rel[1] * direction[j, 0]) / \
+                (direction[i, 0] * direction[j, 1] - direction[i, 1] * direction[j, 0])
+            corners.append(p + a * direction[i])
+        cut_line = corners[1] - corners[0]
+        if np.hypot(*cut_line) < 1e-9:
+            return
+        cut_line /= np.hypot(*cut_line)
+        cut_i, cut_j = face_cut(i, corners[0], cut_line), face_cut(j, corners[0], cut_line)
+        limit = max_mitre_extension * 2 * max(half[i], half[j])
+        if cut_i is None or cut_j is None or np.abs(cut_i - ends[i, ei]).max() > limit \
+                or np.abs(cut_j - ends[j, ej]).max() > limit:
+            notes.append(f"walls {walls[i].id} and {walls[j].id} meet at too acute an angle for a mitre: "
+                         "square ends at their axis point")
+            return
+        ends[i, ei], ends[j, ej] = cut_i, cut_j
+
+    # wall ends that meet end to end form nodes (union-find over (wall, end) keys)
+    parent: dict[tuple[int, int], tuple[int, int]] = {}
+
+    def root(key):
+        while parent.setdefault(key, key) != key:
+            key = parent[key]
+        return key
+
+    on_path: dict[tuple[int, int], list[int]] = {}
+    for i, end_i, j, end_j in joins:
+        a = (i, end_index[end_i])
+        if end_j == "ATPATH":
+            on_path.setdefault(a, []).append(j)
+        else:
+            parent[root(a)] = root((j, end_index[end_j]))
+    nodes: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for key in sorted(parent):
+        nodes.setdefault(root(key), []).append(key)
+    for members in nodes.values():
+        members = [m for m in members if m not in on_path]
+        if len(members) == 2:
+            mitre(*members[0], *members[1])
+        elif len(members) > 2:
+            pairs = [(min(half[a[0]], half[b[0]]), -a[0], -b[0], a, b) for x, a in enumerate(members)
+                     for b in members[x + 1:] if away(*a) @ away(*b) < -np.cos(np.radians(collinear_angle_deg))]
+            if not pairs:
+                notes.append("walls " + ", ".join(walls[k].id for k, _ in members) +
+                             " meet at one point without a straight pair: their bodies overlap there")
+                continue
+            *_, a, b = max(pairs)
+            through = a[0] if half[a[0]] >= half[b[0]] else b[0]
+            for k, e in members:
+                if (k, e) not in (a, b):
+                    end_on_face(k, e, through)
+    for (k, e), targets in sorted(on_path.items()):
+        point = start[k] + direction[k] * length[k] * e
+        across = [abs((point - start[j]) @ normal[j]) for j in targets]
+        end_on_face(k, e, targets[int(np.argmin(across))])
+    short = np.nonzero((ends[:, 1, :] - ends[:, 0, :]).min(axis=1) < MIN_FACE_LENGTH_M)[0]
+    for k in short:
+        notes.append(f"wall {walls[k].id} is too short for its junctions: its body runs from axis end to end")
+        ends[k] = [[0.0, 0.0], [length[k], length[k]]]
+    return ends, notes
+
+
+def create_walls(model: ifcopenshell.file, guids, shapes, walls: list[Wall],
+                 openings_by_wall: dict[str, list[Opening]], storey_placement, storey_elevation: float,
+                 wall_types: dict, external: np.ndarray,
+                 join_tolerance_m: float = 0.05) -> tuple[list[ifcopenshell.entity_instance], list[str]]:
     """IfcWall per wall of one storey, placed relative to the storey at its axis start (x along
-    the axis, base at base_z), with Axis + Body, material layer set usage (centred on the axis),
-    Pset_WallCommon, Qto_WallBaseQuantities, and path connections. Returns the IfcWalls in order."""
+    the axis, base at base_z), with an Axis (the centreline, start to end) and a Body (the plan
+    outline from wall_body_ends: mitred at corners, ending on the through wall's face at
+    T-junctions) representation, material layer set usage (centred on the axis),
+    Pset_WallCommon, Qto_WallBaseQuantities of that body, and path connections.
+    Returns (the IfcWalls in order, notes on junctions that could not be modelled cleanly)."""
+    joins = find_joins(walls, join_tolerance_m)
+    face_ends, notes = wall_body_ends(walls, joins)
     products = []
-    for wall, is_external in zip(walls, external):
-        length = wall.length
-        ifc_wall = model.create_entity("IfcWall", GlobalId=guid_for(f"IfcWall:{wall.id}"), Name=wall.id,
+    for wall, is_external, wall_ends in zip(walls, external, face_ends):
+        ifc_wall = model.create_entity("IfcWall", GlobalId=guids(f"IfcWall:{wall.id}"), Name=wall.id,
                                        PredefinedType="STANDARD")
         ifc_wall.Representation = shapes.product_shape(
-            shapes.axis_representation(length),
-            shapes.box_representation(0.0, -wall.thickness / 2, length, wall.thickness, wall.height))
+            shapes.axis_representation(wall.length),
+            shapes.outline_representation(body_outline(wall, wall_ends), wall.height))
         ifc_wall.ObjectPlacement = shapes.placement(
             storey_placement, (wall.start[0], wall.start[1], wall.base_z - storey_elevation), wall.direction)
         add_property_set(model, ifc_wall, "Pset_WallCommon", {
             "Reference": ("IfcIdentifier", wall_type_name(wall.thickness)),
             "IsExternal": ("IfcBoolean", bool(is_external)),
         })
-        quantities = wall_quantities(wall, openings_by_wall.get(wall.id, []), storey_elevation)
+        quantities = wall_quantities(wall, openings_by_wall.get(wall.id, []), storey_elevation, wall_ends)
         add_quantity_set(model, ifc_wall, "Qto_WallBaseQuantities",
                          {k: ("area" if "Area" in k else "volume" if "Volume" in k else "length", v)
                           for k, v in quantities.items()})
@@ -138,9 +272,9 @@ def create_walls(model: ifcopenshell.file, shapes, walls: list[Wall], openings_b
         # the axis is the wall's centreline: the layer set starts half a thickness to the right
         usage.OffsetFromReferenceLine = -wall_types[wall_type_name(wall.thickness)].HasAssociations[0] \
             .RelatingMaterial.MaterialLayers[0].LayerThickness / 2
-    for i, end_i, j, end_j in find_joins(walls, join_tolerance_m):
-        model.create_entity("IfcRelConnectsPathElements", GlobalId=guid_for(f"join:{walls[i].id}:{walls[j].id}"),
+    for i, end_i, j, end_j in joins:
+        model.create_entity("IfcRelConnectsPathElements", GlobalId=guids(f"join:{walls[i].id}:{walls[j].id}"),
                             RelatingElement=products[i], RelatedElement=products[j],
                             RelatingPriorities=[], RelatedPriorities=[],
                             RelatingConnectionType=end_i, RelatedConnectionType=end_j)
-    return products
+    return products, notes

@@ -1,0 +1,40 @@
+"""A cloud larger than `io.max_in_memory_points` is read once in chunks, thinned to one point per
+voxel while reading, and gives the same building as the in-memory run on the thinned copy."""
+import numpy as np
+import pytest
+
+from bench.bench_pipeline import make_tiled_laz
+from engine import pipeline
+from engine.io import read_cloud
+from engine.params import Params
+from engine.stream import voxel_thin_indices
+
+
+@pytest.fixture(scope="module")
+def five_million_point_laz(tmp_path_factory):
+    path = tmp_path_factory.mktemp("huge") / "tiled.laz"
+    assert make_tiled_laz(str(path), 5_000_000) == 5_000_000
+    return path
+
+
+def test_streamed_run_equals_in_memory_run_on_thinned_copy(five_million_point_laz):
+    params = Params()
+    params.io.max_in_memory_points = 1_000_000
+    params.io.chunk_points = 500_000
+    params.io.stream_voxel_m = 0.03  # coarser than the default keeps the two runs quick
+    streamed = pipeline.run(str(five_million_point_laz), params)
+    assert any("streamed 5,000,000 points" in w for w in streamed.building.warnings)
+
+    whole = read_cloud(str(five_million_point_laz))
+    thinned = whole.subset(voxel_thin_indices(whole.xyz, params.io.stream_voxel_m))
+    del whole
+    assert f"thinned to {len(thinned):,} " in " ".join(streamed.building.warnings)
+    in_memory = pipeline.run(thinned, params)
+
+    a, b = streamed.building, in_memory.building
+    assert len(a.storeys) == len(b.storeys) >= 2
+    assert [s.elevation for s in a.storeys] == pytest.approx([s.elevation for s in b.storeys], abs=1e-6)
+    assert len(a.walls) == len(b.walls) > 4 * 8  # four copies of the demo building, at least 8 walls each
+    for wa, wb in zip(a.walls, b.walls):
+        assert np.allclose(wa.start, wb.start, atol=1e-6) and np.allclose(wa.end, wb.end, atol=1e-6)
+    assert [(o.kind, round(o.u_start_m, 6)) for o in a.openings] == [(o.kind, round(o.u_start_m, 6)) for o in b.openings]
