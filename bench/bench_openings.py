@@ -3,7 +3,9 @@
     /work/venv/bin/python bench/bench_openings.py [--points 10000000] [--seed 0]
 
 The cloud is a simulated building (truth walls are used, so wall detection is not timed), tiled
-with jittered copies of its own points until it holds the requested number of points.
+with jittered copies of its own points until it holds the requested number of points. The stage
+modules are imported before the clock starts (an application has them loaded already); the load
+average is printed because the machine is shared.
 """
 from __future__ import annotations
 
@@ -12,8 +14,13 @@ import copy
 import resource
 import time
 
+import os
+
 import numpy as np
 
+import engine.elevation  # noqa: F401  (imported before timing, see above)
+import engine.openings  # noqa: F401
+import engine.spaces  # noqa: F401
 from engine import pipeline
 from engine.model import PointCloud
 from engine.params import Params
@@ -44,7 +51,7 @@ def main() -> None:
     for stage in ("elevation", "openings", "spaces"):
         print(f"  {stage:10s} {out.timings[stage]:6.2f} s")
     print(f"elevation + openings + spaces: {total:.2f} s ({len(big) / total / 1e6:.1f} M points/s), "
-          f"peak RSS {peak_mb:.0f} MB")
+          f"peak RSS {peak_mb:.0f} MB, load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -88,43 +88,79 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
     return evidence, info
 
 
-def _edge_from_profile(profile: np.ndarray, edge: int, outward: int, cell_m: float, level: float,
-                       span: int) -> float | None:
+def _edge_from_profile(profile: np.ndarray, edge: int, outward: int, cell_m: float,
+                       span: int, max_gap_cells: int = 3, run_cells: int = 20) -> float | None:
     """Sub-cell position (m) of a step in a 1D count profile near cell boundary `edge`.
 
-    The solid side lies in direction `outward` (+1: higher indices). The position is the boundary of
-    the solid run shifted by the filled fraction of the cells next to it (count / level)."""
-    if level <= 0:
-        return None
+    The solid side lies in direction `outward` (+1: higher indices). Looking outward from `span`
+    cells inside the edge, the solid run starts at the first occupied cell that has an occupied
+    neighbour within `max_gap_cells` (a lone point is noise) and ends at the first gap longer than
+    that (a junction, a corner, the next opening) or after `run_cells` cells. Its mean count per cell,
+    empty cells between scan lines included, is the solid level; the summed count / level up to the
+    end of the run is, on average, the number of solid cells, so the step lies that many cells
+    before the run's end. The level is measured after the run's first cell (which holds the step),
+    up to its last occupied cell: between two scan lines that is exact. Unlike a per-cell fill fraction this is unbiased when the scan lines are
+    sparser than the cells. Returns None when no solid run is found."""
     n = len(profile)
     if outward > 0:
-        lo, hi = max(edge - span, 0), min(edge + span, n)
-        filled = np.clip(profile[lo:hi] / level, 0, 1).sum()
-        return (hi - filled) * cell_m
-    lo, hi = max(edge - span, 0), min(edge + span, n)
-    filled = np.clip(profile[lo:hi] / level, 0, 1).sum()
-    return (lo + filled) * cell_m
+        lo = max(edge - span, 0)
+        q = profile[lo:min(edge + span + run_cells, n)]
+    else:
+        hi = min(edge + span, n)
+        q = profile[max(edge - span - run_cells, 0):hi][::-1]
+    occupied = np.flatnonzero(q > 0)
+    if len(occupied) < 2:
+        return None
+    gaps = np.diff(occupied) - 1
+    starts = np.flatnonzero(gaps <= max_gap_cells)
+    if len(starts) == 0 or occupied[starts[0]] >= 2 * span:
+        return None
+    first = starts[0]
+    breaks = np.flatnonzero(gaps[first:] > max_gap_cells)
+    last = occupied[first + breaks[0]] if len(breaks) else occupied[-1]
+    k = occupied[first]
+    end = min(last + 1, k + run_cells)
+    # the first cell holds the step itself: the level is measured after it
+    level = q[k + 1:end].sum() / (end - k - 1)
+    # Scan lines `spacing` cells apart: the first line lies on average half a spacing beyond the
+    # step, so the first occupied cell counts for at most (spacing + 1) / 2 cells (a fill fraction
+    # <= 1 on a dense face). That cap also stops the reveal's points next to the face, which pile
+    # up in the edge cell, from moving the edge; elsewhere a cap well above the level keeps a frame
+    # or clutter line from moving it far.
+    spacing = (end - k - 1) / max(np.count_nonzero(q[k + 1:end]), 1)
+    filled = np.minimum(q[:end] / level, 4.0)
+    filled[k] = min(filled[k], (spacing + 1) / 2)
+    solid_cells = filled.sum()
+    position = end - solid_cells
+    return (lo + position) * cell_m if outward > 0 else (hi - position) * cell_m
 
 
 def _reveal_position(profile: np.ndarray, edge: int, cell_m: float, min_points: float,
-                     span: int) -> float | None:
+                     span: int, background: float = 0.0, contrast: float = 3.0) -> float | None:
     """Sub-cell position (m) of a reveal (a dense line in the wall-thickness band) near boundary `edge`:
-    the count-weighted centre of the densest cell within `span` cells and its two neighbours."""
+    the count-weighted centre of the densest cell within `span` cells and its two neighbours.
+
+    The line needs `min_points` points and its densest cell at least `contrast` times `background`
+    (the band's mean count per cell inside the opening, where glass and frames leave sparse points),
+    else None."""
     lo, hi = max(edge - span, 0), min(edge + span, len(profile))
     if hi <= lo:
         return None
     k = lo + int(np.argmax(profile[lo:hi]))
     a, b = max(k - 1, 0), min(k + 2, len(profile))
     weights = profile[a:b].astype(np.float64)
-    if weights.sum() < min_points:
+    if weights.sum() < min_points or profile[k] < contrast * background:
         return None
     return float(((np.arange(a, b) + 0.5) * weights).sum() / weights.sum() * cell_m)
 
 
 def refine_rectangle(raster: ElevationRaster, seen: list[str], box: tuple[int, int, int, int],
-                     min_reveal_points: float, search_cells: int = 6) -> dict:
+                     min_reveal_points: float, search_cells: int = 6, shrink_cells: int = 0) -> dict:
     """Sub-cell edges (m) of the candidate `box` = (col0, col1, row0, row1) (cell bounds, exclusive end),
     searching `search_cells` cells either side of each edge (the candidate is blurred by smoothing).
+    shrink_cells: how far (cells) the candidate may have shrunk away from a true edge because cells
+    near an occluder were taken as no evidence; an edge without a face step (the face is hidden
+    there) looks that much further for its reveal.
 
     Returns {"u0", "u1", "z0", "z1", "sources": which evidence set each edge ("reveal" / "face")}."""
     cell = raster.grid.cell_m
@@ -139,21 +175,21 @@ def refine_rectangle(raster: ElevationRaster, seen: list[str], box: tuple[int, i
     row_inside = inside[:, cm0:cm1].sum(axis=1)
     row_face = face[:, cm0:cm1].sum(axis=1)
 
-    def level(profile, a, b):
-        part = profile[max(a, 0):max(min(b, len(profile)), 0)]
-        return float(np.median(part)) if len(part) else 0.0
-
+    # sparse returns from glass and frames inside the opening, which a reveal must stand out from
+    margin = search_cells
+    col_background = float(col_inside[c0 + margin:c1 - margin].mean()) if c1 - c0 > 2 * margin else 0.0
+    row_background = float(row_inside[r0 + margin:r1 - margin].mean()) if r1 - r0 > 2 * margin else 0.0
     out, sources = {}, {}
     for key, prof_in, prof_face, edge, outward in (
             ("u0", col_inside, col_face, c0, -1), ("u1", col_inside, col_face, c1, +1),
             ("z0", row_inside, row_face, r0, -1), ("z1", row_inside, row_face, r1, +1)):
-        far = search_cells + 10
-        lvl = (level(prof_face, edge + search_cells, edge + far) if outward > 0
-               else level(prof_face, edge - far, edge - search_cells))
-        step = _edge_from_profile(prof_face, edge, outward, cell, lvl, search_cells)
-        # a reveal is looked for next to the density step, so glass or clutter further in is not taken
+        step = _edge_from_profile(prof_face, edge, outward, cell, search_cells)
+        # a reveal is looked for next to the density step (it is the face's corner), so glass or
+        # clutter further in is not taken
         near = edge if step is None else int(round(step / cell))
-        pos = _reveal_position(prof_in, near, cell, min_reveal_points, 3 if step is not None else search_cells)
+        background = col_background if key[0] == "u" else row_background
+        pos = _reveal_position(prof_in, near, cell, min_reveal_points,
+                               2 if step is not None else search_cells + shrink_cells, background)
         if pos is not None:
             out[key], sources[key] = pos, "reveal"
         elif step is not None:
@@ -163,6 +199,33 @@ def refine_rectangle(raster: ElevationRaster, seen: list[str], box: tuple[int, i
     if r0 == 0:
         out["z0"], sources["z0"] = 0.0, "floor"
     out["sources"] = sources
+    return out
+
+
+def split_at_steps(region: np.ndarray, row0: int, col0: int, step_cells: int,
+                   min_cols: int) -> list[tuple[int, int, int, int, np.ndarray]]:
+    """Split one connected empty region (boolean image of its bounding box, whose corner is cell
+    (row0, col0)) into column ranges of constant vertical extent.
+
+    An opening is a rectangle: its columns all start at the sill and end at the head. Where a
+    window's empty cells merge with a neighbouring empty area (an unscanned stretch of the wall,
+    a shadow reaching the floor or the ceiling), the region's bottom or top row jumps by more than
+    `step_cells` between neighbouring columns; the region is cut there. Pieces narrower than
+    `min_cols` columns are dropped. Returns [(row0, row1, col0, col1, piece mask), ...] in cell
+    bounds of the elevation raster (exclusive ends), the mask cropped to the piece's box."""
+    rows = np.arange(region.shape[0])[:, None]
+    # a median over `min_cols` columns ignores a stray line of points (a frame, noise) in one column
+    bottom = ndimage.median_filter(np.where(region, rows, region.shape[0]).min(axis=0), min_cols, mode="nearest")
+    top = ndimage.median_filter(np.where(region, rows, -1).max(axis=0), min_cols, mode="nearest")
+    cuts = np.flatnonzero((np.abs(np.diff(bottom)) > step_cells) | (np.abs(np.diff(top)) > step_cells)) + 1
+    out = []
+    for a, b in zip([0, *cuts], [*cuts, region.shape[1]]):
+        part = region[:, a:b]
+        filled = np.flatnonzero(part.any(axis=1))
+        if b - a < min_cols or len(filled) == 0:
+            continue
+        r0, r1 = int(filled[0]), int(filled[-1]) + 1
+        out.append((row0 + r0, row0 + r1, col0 + a, col0 + b, part[r0:r1]))
     return out
 
 
@@ -197,14 +260,16 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
     candidates = []
     length = raster.grid.cols * cell
     top = raster.grid.rows * cell
-    for k, sl in enumerate(ndimage.find_objects(labels)):
-        r0, r1, c0, c1 = sl[0].start, sl[0].stop, sl[1].start, sl[1].stop
+    pieces = [piece for k, sl in enumerate(ndimage.find_objects(labels))
+              for piece in split_at_steps(labels[sl] == k + 1, sl[0].start, sl[1].start, kh, kw)]
+    diag["pieces"] = len(pieces)
+    for r0, r1, c0, c1, region in pieces:
         search = max(info["faces"][f]["window_cells"] for f in info["seen_faces"]) // 2 + 3
-        e = refine_rectangle(raster, info["seen_faces"], (c0, c1, r0, r1), params.min_reveal_points, search)
+        shrink = int(round(params.occluder_margin_m / cell)) if len(info["seen_faces"]) == 1 else 0
+        e = refine_rectangle(raster, info["seen_faces"], (c0, c1, r0, r1), params.min_reveal_points, search, shrink)
         u0, u1, z0, z1 = e["u0"], e["u1"], e["z0"], e["z1"]
         record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": round(z0, 4),
                   "height_m": round(z1 - z0, 4)}
-        region = labels[sl] == k + 1
         fill = float(region.mean())
         reason = None
         if u1 - u0 < params.min_width_m:
@@ -237,7 +302,7 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             continue
         two_faces = len(info["seen_faces"]) == 2
         confidence = min(1.0, 0.4 + 0.15 * reveal_edges + (0.2 if two_faces else 0.0)) * (1 - occluded)
-        candidates.append((confidence, record, door, e, int(raster.faces["inside"][sl][region].sum())))
+        candidates.append((confidence, record, door, e, int(raster.faces["inside"][r0:r1, c0:c1][region].sum())))
     # overlapping candidates: keep the more confident one
     candidates.sort(key=lambda c: -c[0])
     kept = []

@@ -80,6 +80,7 @@ class SlabParams:
                                      0.002, 0.5)
     probe_m: float = _p(0.5, "m", "How far above and below a surface points are counted to tell floor from ceiling",
                         0.05, 3.0)
+    outline_reach_m: float = _p(0.6, "m", "Wall points up to this far outside a scanned floor extend its slab outline to the walls' outer face", 0.0, 3.0)
     max_surface_half_width_m: float = _p(0.15, "m", "A horizontal surface spread in z (sag, scanner range error) is counted up to this far from its peak", 0.005, 1.0)
 
 
@@ -109,7 +110,7 @@ class WallParams:
     min_face_length_m: float = _p(0.3, "m", "Shortest straight face segment kept", 0.05, 100)
     simplify_m: float = _p(0.03, "m", "Douglas-Peucker tolerance of face contours", 0.001, 1)
     angle_tolerance_deg: float = _p(3.0, "deg", "Faces within this angle are parallel / collinear", 0.1, 20)
-    merge_gap_m: float = _p(1.6, "m", "Collinear pieces closer than this (a door, clutter) become one wall", 0, 10)
+    merge_gap_m: float = _p(4.0, "m", "Collinear pieces closer than this (a door, a window, clutter) become one wall unless a crossing wall lies between", 0, 20)
     min_thickness_m: float = _p(0.06, "m", "Thinnest wall when pairing faces", 0.01, 2)
     max_thickness_m: float = _p(0.6, "m", "Thickest wall when pairing faces", 0.05, 3)
     default_exterior_thickness_m: float = _p(0.30, "m",

@@ -263,7 +263,10 @@ def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> No
             sample = sample[pre.crop_mask(sample, box_min, box_max)]
         state.building.warnings.append("streamed cloud: voxel thinning and outlier removal are not applied")
     if len(sample) == 0:
-        raise InputError(source, "no points left after preprocessing (crop box or outlier removal)")
+        raise InputError(source, f"no points left after preprocessing: {diag['points_in']} read, "
+                                 f"{diag['removed_by_crop']} outside the crop box, {diag['removed_as_outliers']} "
+                                 f"isolated (fewer than {p.outlier_min_neighbours} points in their 3x3x3 "
+                                 f"neighbourhood of {p.outlier_voxel_m} m voxels)")
     normals, planarity, _, centres = pre.voxel_normals(sample, p.normal_voxel_m)
     rotation = np.eye(3)
     if p.level_frame:
@@ -312,12 +315,13 @@ def _stage_slabs(state: PipelineState, params: Params, ctx: _Context) -> None:
     from engine.storeys import build_storeys
     p = params.slabs
     n = params.io.chunk_points
+    source = state.sources[0] if state.sources else ""
     hist = sl.ZHistogram(p.z_bin_m)
     for chunk in state.chunks(n):
         hist.add(chunk)
         ctx.report(0.2)
     if hist.counts.sum() == 0:
-        raise InputError(state.sources[0] if state.sources else "", "the cloud has no points")
+        raise InputError(source, "the cloud has no points")
     surfaces, threshold = sl.find_surfaces(hist, p.min_surface_fraction, p.surface_half_width_m,
                                            p.max_surface_half_width_m)
     grid = Grid.covering(*hist.xy_min, *hist.xy_max, p.plan_cell_m)
@@ -329,18 +333,28 @@ def _stage_slabs(state: PipelineState, params: Params, ctx: _Context) -> None:
     sl.classify_surfaces(surfaces, rasters, p.min_surface_area_m2)
     levels, notes = sl.pair_levels(surfaces, params.storeys.min_height_m, params.storeys.max_height_m,
                                    p.min_thickness_m, p.max_thickness_m)
+    reach = max(1, int(round(p.outline_reach_m / grid.cell_m)))
+    index = {id(s): i for i, s in enumerate(surfaces)}
+    for level in levels:
+        level.extent = sl.building_extent(sl.storey_cover(level), rasters.above[index[id(level.floor)]] > 0, reach)
+        if level.ceiling is not None:
+            level.ceiling_extent = sl.building_extent(level.ceiling.mask, rasters.below[index[id(level.ceiling)]] > 0,
+                                                      reach)
+    warnings = []
     if not levels:
-        raise InputError(state.sources[0] if state.sources else "",
-                         f"no floor found among {len(surfaces)} horizontal surfaces "
-                         f"({', '.join(f'{s.z:.2f} m: {s.reason}' for s in surfaces)})")
-    _, slabs, _ = build_storeys(levels, hist, grid, default_slab_thickness_m=p.default_thickness_m,
-                                outline_simplify_m=p.outline_simplify_m)
+        largest = sorted(surfaces, key=lambda s: -s.count)[:5]
+        found = "; ".join(f"z={s.z:.2f} m: {s.reason}" for s in largest) or "none"
+        more = f" and {len(surfaces) - len(largest)} smaller ones" if len(surfaces) > len(largest) else ""
+        warnings.append(f"{source or 'input'}: no floor found: no storeys (horizontal surfaces: {found}{more})")
+    slabs = build_storeys(levels, hist, grid, default_slab_thickness_m=p.default_thickness_m,
+                          outline_simplify_m=p.outline_simplify_m)[1] if levels else []
     state.building.slabs = slabs
+    state.building.warnings.extend(warnings)
     state.diagnostics["slabs"] = {
         "z_hist_counts": hist.counts, "z_hist_z0_m": hist.z0, "z_bin_m": hist.bin_m,
         "threshold": threshold, "surfaces": [s.summary() for s in surfaces], "notes": notes,
         "surface_grid": grid, "surface_masks": [s.mask for s in surfaces],
-        "levels": levels, "histogram": hist}
+        "levels": levels, "histogram": hist, "warnings": warnings}
 
 
 def _stage_storeys(state: PipelineState, params: Params, ctx: _Context) -> None:
@@ -364,6 +378,9 @@ def _stage_plan(state: PipelineState, params: Params, ctx: _Context) -> None:
     from engine.plan import BandAccumulator, plan_rasters
     from engine.rasters import Grid
     d = state.diagnostics["slabs"]
+    if not d["levels"]:  # no storeys: nothing to rasterise (the slabs stage said why)
+        state.diagnostics["plan"] = {}
+        return
     sgrid = d["surface_grid"]
     footprint = np.any([level.footprint for level in d["levels"]], axis=0)
     rows, cols = np.nonzero(footprint)
@@ -387,20 +404,32 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
     slabs_d = state.diagnostics["slabs"]
     dominant = float(state.diagnostics.get("preprocess", {}).get("dominant_direction_deg", 0.0))
     storeys = state.building.storeys
-    labels, families, diag = [], [], {}
+    labels, families, extents, diag = [], [], [], {}
     for storey in storeys:
         raster = plan[storey.id]
         line_deg, coherence = wl.orientations(raster.mask)
         fams, fam_hist = wl.direction_families(line_deg, coherence, raster.mask, raster.grid.cell_m, dominant,
                                                min_support_m=2 * p.min_length_m,
                                                tolerance_deg=p.angle_tolerance_deg)
-        labels.append(wl.family_labels(line_deg, coherence, raster.mask, fams))
+        lab = wl.family_labels(line_deg, coherence, raster.mask, fams)
+        rows, cols = np.nonzero(lab >= 0)
+        x, y = raster.grid.centres(rows, cols)
+        weight = raster.density[rows, cols].astype(np.float64)
+        which = lab[rows, cols]
+        fams = [wl.refine_angle(x[which == k], y[which == k], weight[which == k], f) for k, f in enumerate(fams)]
+        rows, cols = np.nonzero(raster.density > 0)
+        if len(rows):
+            bx = np.array([cols.min(), cols.max() + 1, cols.max() + 1, cols.min()]) * raster.grid.cell_m + raster.grid.x0
+            by = np.array([rows.min(), rows.min(), rows.max() + 1, rows.max() + 1]) * raster.grid.cell_m + raster.grid.y0
+        else:
+            bx = by = np.zeros(0)
+        labels.append(lab)
         families.append(fams)
+        extents.append((bx, by))
         diag[storey.id] = {"families_deg": fams, "direction_histogram": fam_hist,
-                           "family_labels": labels[-1], "faces": [], "pairings": [], "one_sided": []}
+                           "family_labels": lab, "faces": [], "pairings": [], "one_sided": []}
     grid = next(iter(plan.values())).grid if plan else None
-    acc = wl.FaceAccumulator(grid, slabs_d["histogram"], [(s.wall_band_bottom_m, s.wall_band_top_m) for s in storeys],
-                             labels, families)
+    acc = wl.FaceAccumulator(grid, slabs_d["histogram"], storeys, labels, families, extents)
     for chunk in state.chunks(params.io.chunk_points):
         acc.add(chunk)
         ctx.report(0.5)
@@ -413,28 +442,40 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
         room_polygon = Polygon(outline) if len(outline) >= 3 else None
         rows, cols = np.nonzero(inside)
         centre = np.array(sgrid.centres(rows, cols)).mean(axis=1) if len(rows) else np.zeros(2)
-        drafts = []
+        per_family = []
         for k, frame in enumerate(acc.frames[s_index]):
-            counts, sums = acc.counts[s_index][k], acc.sum_v[s_index][k]
-            faces = wl.extract_faces(counts, sums, frame, k, p.min_face_length_m)
+            arr = acc.arrays[s_index][k]
+            min_bins = p.min_face_length_m / frame.u_bin_m
+            lines = wl.face_lines(arr.labelled, min_points=2 * min_bins)
+            faces = wl.extract_faces(arr, frame, k, lines, p.min_face_length_m, p.min_height_fraction)
+            faces = wl.drop_furniture_faces(faces, arr, frame, lines)
             pieces, leftovers = wl.pair_faces(faces, p.min_thickness_m, p.max_thickness_m, p.min_face_length_m,
-                                              counts, frame)
-            one_sided = []
-            for face, u0, u1 in leftovers:
-                exterior = _one_sided_is_exterior(face, u0, u1, frame, inside, sgrid)
-                t = p.default_exterior_thickness_m if exterior else p.default_interior_thickness_m
-                for piece in wl.one_sided_pieces([(face, u0, u1)], frame, room, sgrid, centre, t, p.min_length_m):
-                    piece.external = exterior
-                    one_sided.append(piece)
-            merged = wl.drop_enclosed(wl.merge_collinear(pieces + one_sided, p.merge_gap_m))
-            drafts += wl.to_drafts([m for m in merged if m.u1 - m.u0 >= p.min_length_m], frame)
+                                              arr.counts, frame, arr.room)
+
+            def thickness_of(face, u0, u1, body_sign, frame=frame):
+                exterior = _beyond_is_outside(frame, 0.5 * (u0 + u1), face.v, body_sign, inside, sgrid)
+                return p.default_exterior_thickness_m if exterior else p.default_interior_thickness_m
+
+            def side_of(face, u0, u1, frame=frame):
+                normal = frame.xy(0.0, 1.0) - frame.xy(0.0, 0.0)
+                towards_centre = float(np.dot(centre - frame.xy(0.5 * (u0 + u1), face.v), normal))
+                return (-1 if towards_centre > 0 else 1), "side not seen: wall placed towards the building centre"
+
+            one_sided = wl.one_sided_pieces(leftovers, thickness_of, p.min_length_m, side_of)
+            per_family.append(pieces + one_sided)
             d = diag[storey.id]
             d["faces"] += [f.as_dict(frame) for f in faces]
             d["pairings"] += [{"family": k, "v_lo": q.v_lo, "v_hi": q.v_hi, "u0": q.u0, "u1": q.u1} for q in pieces]
             d["one_sided"] += [{"family": k, "v_lo": q.v_lo, "v_hi": q.v_hi, "u0": q.u0, "u1": q.u1,
                                 "evidence": q.side_evidence} for q in one_sided]
-        # an end short of a crossing wall by up to a door's width (merge_gap_m) still reaches it
-        wl.join_walls(drafts, max(p.join_tolerance_m, p.merge_gap_m))
+        drafts = []
+        frames = acc.frames[s_index]
+        for k, pieces in enumerate(per_family):
+            crossing = [q.body(frames[j]) for j, other in enumerate(per_family) if j != k for q in other]
+            blocked = _crossing_test(frames[k], crossing)
+            merged = wl.drop_enclosed(wl.merge_collinear(pieces, p.merge_gap_m, blocked=blocked))
+            drafts += wl.to_drafts([m for m in merged if m.u1 - m.u0 >= p.min_length_m], frames[k])
+        wl.join_walls(drafts, p.join_tolerance_m)
         footprint = wl.footprint_polygon(drafts, room_polygon)
         for w in drafts:
             w.external = wl.is_exterior(w, footprint)
@@ -444,16 +485,33 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
     state.diagnostics["walls"] = diag
 
 
-def _one_sided_is_exterior(face, u0: float, u1: float, frame, inside: np.ndarray, grid) -> bool:
-    """A one-sided face is exterior when, a little beyond it on either side, lies the outside of the
-    scanned storey (`inside`: the storey's floor and ceiling area, on `grid`)."""
-    u = 0.5 * (u0 + u1)
-    for offset in (0.45, -0.45):
-        x, y = frame.xy(u, face.v + offset)
-        col, row = int((x - grid.x0) / grid.cell_m), int((y - grid.y0) / grid.cell_m)
-        if not (0 <= row < grid.rows and 0 <= col < grid.cols) or not inside[row, col]:
-            return True
-    return False
+def _crossing_test(frame, bodies, clearance_m: float = 0.03):
+    """blocked(a, b) for walls.merge_collinear: True when one of `bodies` (plan polygons of walls of
+    other directions) enters the gap between pieces a and b (`clearance_m` inside their faces)."""
+    from shapely.geometry import Polygon
+    from shapely.strtree import STRtree
+    tree = STRtree(bodies) if bodies else None
+
+    def blocked(a, b) -> bool:
+        if tree is None:
+            return False
+        u0, u1 = min(a.u1, b.u1), max(a.u0, b.u0)
+        v0 = max(a.v_lo, b.v_lo) + clearance_m
+        v1 = min(a.v_hi, b.v_hi) - clearance_m
+        if v1 <= v0:
+            v0 = v1 = 0.5 * (max(a.v_lo, b.v_lo) + min(a.v_hi, b.v_hi))
+            v1 += 1e-3
+        gap = Polygon([frame.xy(u0, v0), frame.xy(u1, v0), frame.xy(u1, v1), frame.xy(u0, v1)])
+        return len(tree.query(gap, predicate="intersects")) > 0
+    return blocked
+
+
+def _beyond_is_outside(frame, u: float, v: float, sign: int, inside: np.ndarray, grid, probe_m: float = 0.45) -> bool:
+    """True when `probe_m` beyond a face on side `sign` (+1 towards +v) lies outside the scanned
+    storey (`inside`: its floor and ceiling area on `grid`): the face's wall is exterior."""
+    x, y = frame.xy(u, v + sign * probe_m)
+    col, row = int((x - grid.x0) / grid.cell_m), int((y - grid.y0) / grid.cell_m)
+    return not (0 <= row < grid.rows and 0 <= col < grid.cols) or not inside[row, col]
 
 
 # --- end of segmentation stages ---

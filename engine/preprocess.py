@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.stream import voxel_keys, voxel_thin_indices
+from engine.stream import voxel_thin_indices
 
 
 def crop_mask(xyz: np.ndarray, box_min: tuple[float, float, float],
@@ -28,28 +28,67 @@ def voxel_thin(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
     return voxel_thin_indices(xyz, voxel_m)
 
 
+def voxel_groups(xyz: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The points grouped by voxel of edge `voxel_m` metres, with one sort.
+
+    Returns (order: point indices sorted by voxel, voxel: the sorted voxels' linear indices in the
+    cloud's bounding grid (unique, ascending), counts: points per voxel, dims: (nx, ny, nz) of that
+    grid). The voxel index and the point index are packed into one int64 so that a plain
+    `np.sort` (SIMD, several times faster than `argsort`) orders the points; clouds whose grid is too
+    large to pack fall back to `argsort`.
+    """
+    lo = xyz.min(axis=0)
+    cell = np.floor((xyz - lo) * np.float32(1.0 / voxel_m)).astype(np.int64)
+    dims = cell.max(axis=0) + 1
+    linear = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    del cell
+    index_bits = max(1, int(len(xyz) - 1).bit_length())
+    voxel_bits = int(np.prod(dims, dtype=np.float64) - 1).bit_length()
+    if index_bits + voxel_bits <= 63:
+        packed = np.sort((linear << index_bits) | np.arange(len(xyz), dtype=np.int64))
+        order = packed & ((1 << index_bits) - 1)
+        linear = packed >> index_bits
+        del packed
+    else:
+        order = np.argsort(linear, kind="stable")
+        linear = linear[order]
+    starts = np.flatnonzero(np.concatenate([[True], linear[1:] != linear[:-1]]))
+    counts = np.diff(np.append(starts, len(linear)))
+    return order, linear[starts], counts, dims
+
+
 def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: int = 3) -> np.ndarray:
     """(N,) bool: True for points kept, i.e. whose 3x3x3 voxel neighbourhood (voxels of `voxel_m`
     metres) holds at least `min_neighbours` points, the point itself included.
 
-    Works on the occupied voxels only (sorted keys + searchsorted), so memory is O(N) however large
-    the bounding box; about 2 s for 10 M points.
+    One sort of the points by voxel (`voxel_groups`); only the voxels holding fewer than
+    `min_neighbours` points look at their 26 neighbours (searchsorted among the occupied voxels),
+    so memory is O(N) however large the bounding box.
     """
     if len(xyz) == 0:
         return np.zeros(0, dtype=bool)
-    keys = voxel_keys(xyz, voxel_m)
-    unique, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    neighbourhood = np.zeros(len(unique), dtype=np.int64)
-    bits = 21
-    for dx in (-1, 0, 1):
-        for dy in (-1, 0, 1):
-            for dz in (-1, 0, 1):
-                shifted = unique + ((dx << (2 * bits)) + (dy << bits) + dz)
-                pos = np.searchsorted(unique, shifted)
-                pos = np.minimum(pos, len(unique) - 1)
-                hit = unique[pos] == shifted
-                neighbourhood[hit] += counts[pos[hit]]
-    return neighbourhood[inverse.ravel()] >= min_neighbours
+    order, voxel, counts, dims = voxel_groups(xyz, voxel_m)
+    ok = counts >= min_neighbours
+    sparse = np.flatnonzero(~ok)
+    if len(sparse):
+        total = np.zeros(len(sparse), dtype=np.int64)
+        key = voxel[sparse]
+        cz = key % dims[2]
+        cy = (key // dims[2]) % dims[1]
+        cx = key // (dims[1] * dims[2])
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for dz in (-1, 0, 1):
+                    nx, ny, nz = cx + dx, cy + dy, cz + dz
+                    valid = (nx >= 0) & (nx < dims[0]) & (ny >= 0) & (ny < dims[1]) & (nz >= 0) & (nz < dims[2])
+                    shifted = (nx * dims[1] + ny) * dims[2] + nz
+                    pos = np.minimum(np.searchsorted(voxel, shifted), len(voxel) - 1)
+                    hit = valid & (voxel[pos] == shifted)
+                    total[hit] += counts[pos[hit]]
+        ok[sparse] = total >= min_neighbours
+    keep = np.empty(len(xyz), dtype=bool)
+    keep[order] = np.repeat(ok, counts)
+    return keep
 
 
 def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_points: int = 10,
@@ -67,9 +106,10 @@ def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_points: int = 10,
         xyz = xyz[np.sort(pick)]
     if len(xyz) == 0:
         return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 3))
-    _, inverse, counts = np.unique(voxel_keys(xyz, voxel_m), return_inverse=True, return_counts=True)
-    inverse = inverse.ravel()
+    order, _, counts, _ = voxel_groups(xyz, voxel_m)
     k = len(counts)
+    inverse = np.empty(len(xyz), dtype=np.int64)
+    inverse[order] = np.repeat(np.arange(k), counts)
     # centre per voxel first (sums of squares of large coordinates lose precision in float64 too)
     p = xyz.astype(np.float64)
     mean = np.stack([np.bincount(inverse, p[:, i], k) for i in range(3)], axis=1) / counts[:, None]

@@ -261,8 +261,10 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
             s.role, s.reason = FLOOR, "room above, empty below"
         elif s.below >= min_side_ratio * s.count and s.below >= dominance * s.above:
             s.role, s.reason = CEILING, "room below, empty above"
+        elif s.above < min_side_ratio * s.count and s.below < min_side_ratio * s.count:
+            s.role, s.reason = OTHER, "nothing above or below it (a lone plane, not a room)"
         else:
-            s.role, s.reason = OTHER, "points on both sides (furniture level) or on neither"
+            s.role, s.reason = OTHER, "points on both sides (a furniture level)"
 
 
 def overlap_fraction(a: np.ndarray, b: np.ndarray, grow_cells: int = 3) -> float:
@@ -281,6 +283,15 @@ def footprint_mask(mask: np.ndarray, close_cells: int = 3) -> np.ndarray:
         kernel = np.ones((2 * close_cells + 1, 2 * close_cells + 1), np.uint8)
         closed = cv2.erode(closed.astype(np.uint8), kernel, borderValue=0).astype(bool)
     return ndimage.binary_fill_holes(closed | mask)
+
+
+def storey_cover(level: "Level", grow_cells: int = 3) -> np.ndarray:
+    """The plan cells a storey covers: its floor and ceiling cells, and when it has a ceiling only
+    those under it (grown by `grow_cells`): a terrace or the terrain beside an L-shaped building at
+    floor level has open sky above, so it is not part of the storey."""
+    if level.ceiling is None:
+        return level.floor.mask
+    return (level.floor.mask | level.ceiling.mask) & _dilate(level.ceiling.mask, grow_cells)
 
 
 def building_extent(footprint: np.ndarray, wall_cells: np.ndarray, reach_cells: int = 6,
@@ -330,7 +341,8 @@ class Level:
     ceiling: Surface | None
     floor_underside: Surface | None     # the ceiling of the storey below, paired with this floor
     footprint: np.ndarray               # plan mask of floor (and ceiling)
-    extent: np.ndarray | None = None    # footprint grown to the outer face of the walls (`building_extent`)
+    extent: np.ndarray | None = None    # floor grown to the outer face of the walls (`building_extent`)
+    ceiling_extent: np.ndarray | None = None  # ceiling grown likewise (the roof's outline on the top level)
 
 
 def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_storey_height_m: float = 8.0,

@@ -26,7 +26,7 @@ def wall_band(elevation: float, height: float, bottom_above_floor_m: float = 1.2
 
 def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_above_floor_m: float = 1.2,
                   below_ceiling_m: float = 0.3, default_slab_thickness_m: float = 0.25,
-                  outline_simplify_m: float = 0.1, roof_extent=None) -> tuple[list[Storey], list[Slab], list[str]]:
+                  outline_simplify_m: float = 0.1) -> tuple[list[Storey], list[Slab], list[str]]:
     """Storeys (ordered by elevation) and their slabs (floor, intermediate, roof) from `levels`.
 
     A storey without a ceiling takes its height from the wall tops (flagged "height" in
@@ -34,7 +34,7 @@ def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_a
     "thickness"); the roof's top face is never seen from inside, so its top is its underside plus
     the default thickness. `grid` is the plan grid of the levels' masks. Slab outlines follow each
     level's `extent` (out to the walls' outer faces) when set, else its scanned floor; the roof's
-    follows `roof_extent` (bool mask on `grid`) when given, else the top ceiling. Returns
+    follows the top level's `ceiling_extent` likewise. Returns
     (storeys, slabs, warnings for Building.warnings).
     """
     storeys: list[Storey] = []
@@ -75,7 +75,7 @@ def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_a
         ceiling = top_level.ceiling
         slabs.append(Slab(id=f"SL{len(levels)}", kind="roof", top_z=float(ceiling.z + default_slab_thickness_m),
                           thickness=float(default_slab_thickness_m),
-                          outline=mask_outline(roof_extent if roof_extent is not None
+                          outline=mask_outline(top_level.ceiling_extent if top_level.ceiling_extent is not None
                                                else footprint_mask(ceiling.mask), grid, outline_simplify_m),
                           storey_id=storeys[-1].id, confidence=0.7, point_support=int(ceiling.count),
                           assumed=["thickness", "top_z"]))

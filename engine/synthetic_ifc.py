@@ -38,6 +38,7 @@ around the building on the terrain (the IfcSite body, or an assumed ground plane
 """
 from __future__ import annotations
 
+import copy
 import functools
 import math
 import os
@@ -48,7 +49,7 @@ import shapely
 from shapely.geometry import LineString, MultiPoint, Polygon
 
 from engine.errors import InputError
-from engine.model import Building, Opening, PointCloud, Space, Storey, Wall
+from engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall
 from engine.synthetic import GLASS, SOLID, ScanSpec
 
 #: IFC classes left out of the scanned scene: voids, rooms, open doors and non-physical objects.
@@ -209,10 +210,17 @@ def ifc_truth(path, *, scanner_height_m: float = 1.5, wall_band_bottom_m: float 
     TAG_LOW_WALL. Elements a scan cannot be scored on are tagged
     in `assumed` (see the module docstring).
     """
+    path = os.fspath(path)
+    _load(path)  # raises InputError for a missing or unreadable file
+    full = os.path.abspath(path)
+    return copy.deepcopy(_truth(path, os.path.getmtime(full), scanner_height_m, wall_band_bottom_m))
+
+
+@functools.lru_cache(maxsize=4)
+def _truth(path: str, mtime: float, scanner_height_m: float, wall_band_bottom_m: float) -> Building:
     import ifcopenshell.geom
     import ifcopenshell.util.element as ue
     import ifcopenshell.util.unit as uu
-    path = os.fspath(path)
     model, meshes = _load(path)
     scale = uu.calculate_unit_scale(model)
     origin = _local_origin(model, meshes)
@@ -273,8 +281,66 @@ def ifc_truth(path, *, scanner_height_m: float = 1.5, wall_band_bottom_m: float 
                     opening.assumed.append(TAG_NO_ROOM)
                 truth.openings.append(opening)
     _tag_linings(truth.walls)
+    truth.slabs = _slab_truth(model, meshes, origin, truth, path)
     truth.warnings.extend(scene.warnings)
     return truth
+
+
+def _slab_truth(model, meshes, origin, truth: Building, path, level_tol_m: float = 0.05) -> list[Slab]:
+    """One Slab per horizontal level: the horizontal IfcSlabs whose tops lie within level_tol_m of each
+    other (a structural slab and the finish floor on it) become one slab whose top is the highest top
+    (what a scanner sees), whose thickness reaches the lowest bottom and whose outline is the union of
+    their footprints. Sloped slabs (pitched roofs) are left out, with a warning; the level under them
+    is "intermediate", not "roof"."""
+    pieces, sloped_top = [], -np.inf
+    for slab in model.by_type("IfcSlab"):
+        if slab.id() not in meshes:
+            continue
+        verts, faces, _ = meshes[slab.id()]
+        verts = verts - origin
+        z = verts[:, 2]
+        top, bottom = z.max(), z.min()
+        if not np.all((np.abs(z - top) < 0.003) | (np.abs(z - bottom) < 0.003)):
+            truth.warnings.append(f"{path}: slab {slab.GlobalId} ({slab.Name}) is not horizontal: "
+                                  "left out of the slab truth")
+            sloped_top = max(sloped_top, top)
+            continue
+        pieces.append((top, bottom, _footprint(verts, faces), slab.PredefinedType == "ROOF"))
+    pieces.sort(key=lambda p: p[0])
+    groups: list[list] = []
+    for piece in pieces:
+        if groups and piece[0] - groups[-1][0][0] <= level_tol_m:
+            groups[-1].append(piece)
+        else:
+            groups.append([piece])
+    slabs = []
+    for n, group in enumerate(groups):
+        top = max(p[0] for p in group)
+        footprint = shapely.union_all([p[2] for p in group if p[2] is not None])
+        if footprint.is_empty:
+            continue
+        if footprint.geom_type != "Polygon":
+            footprint = max(footprint.geoms, key=lambda g: g.area)
+        outline = np.asarray(shapely.geometry.polygon.orient(footprint.simplify(0.01), 1.0).exterior.coords)[:-1]
+        topmost = n == len(groups) - 1 and sloped_top < top  # under a pitched roof it is a floor
+        kind = "floor" if n == 0 else "roof" if (topmost or any(p[3] for p in group)) else "intermediate"
+        below = [s for s in truth.storeys if s.elevation <= top + 0.1]
+        storey = below[-1] if below else truth.storeys[0]
+        slabs.append(Slab(id=f"slab@{top:.3f}", kind=kind, top_z=float(top),
+                          thickness=float(top - min(p[1] for p in group)), outline=outline.round(4).tolist(),
+                          storey_id=storey.id))
+    return slabs
+
+
+def _footprint(verts: np.ndarray, faces: np.ndarray):
+    """Union of a mesh's triangles projected on the plan (a shapely geometry), or None."""
+    tri = verts[faces][:, :, :2]
+    area2 = (tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1]) - \
+            (tri[:, 2, 0] - tri[:, 0, 0]) * (tri[:, 1, 1] - tri[:, 0, 1])
+    polys = shapely.polygons(tri[np.abs(area2) > 1e-8])
+    if len(polys) == 0:
+        return None
+    return shapely.union_all(polys).buffer(0.001).buffer(-0.001)
 
 
 def _tag_linings(walls: list[Wall], contact_m: float = 0.01, min_overlap: float = 0.5) -> None:
@@ -303,13 +369,10 @@ def _space_truth(sp, origin) -> Space | None:
     except RuntimeError:
         return None
     verts = verts - origin
-    tri = verts[faces][:, :, :2]
-    area2 = (tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1]) - \
-            (tri[:, 2, 0] - tri[:, 0, 0]) * (tri[:, 1, 1] - tri[:, 0, 1])
-    polys = [Polygon(t) for t in tri[np.abs(area2) > 1e-8]]
-    if not polys:
+    outline = _footprint(verts, faces)
+    if outline is None:
         return None
-    outline = shapely.union_all(polys).buffer(0.001).buffer(-0.001).simplify(0.002)
+    outline = outline.simplify(0.002)
     if outline.geom_type != "Polygon":
         outline = max(outline.geoms, key=lambda g: g.area)
     outline = shapely.geometry.polygon.orient(outline, 1.0)
@@ -434,7 +497,6 @@ def _opening_truth(opening_el, wall: Wall, frame, storey: Storey, origin, path, 
 def scoring_truth(truth: Building) -> Building:
     """A copy of `truth` with only the elements a scan-based detector is scored on: storeys with a
     room, straight prismatic walls reaching the wall band in those storeys, and their openings."""
-    import copy
     out = copy.deepcopy(truth)
     tagged = lambda e: any(a.startswith("truth:") and not a.startswith("truth:layer") for a in e.assumed)  # noqa: E731
     out.storeys = [s for s in out.storeys if not tagged(s)]

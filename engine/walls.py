@@ -2,15 +2,21 @@
 
 1. `orientations`: the line direction of every mask pixel (structure tensor) and how clear it is.
 2. `direction_families`: the building's two dominant directions plus every other direction with
-   enough face length (a wall at 65 deg is a family of its own).
-3. `FaceAccumulator`: per family, the band points of the pixels of that direction in the family's own
-   frame (u along, v across), binned finely across (v) and coarsely along (u), with the summed v, so
-   a face's position is the mean of its points (sub-centimetre), not a pixel centre. Chunks add up.
-4. `extract_faces`: peaks of the v profile, and along each peak the runs of occupied u bins.
-5. `pair_faces`: faces facing each other within the thickness limits become two-sided walls; what is
-   left is one-sided, with the default thickness placed on the unseen side (assumed).
-6. `merge_collinear`, `join_walls`, `mark_exterior`: one wall per straight wall, axes meeting at
-   corners and T-junctions, exterior from the building outline.
+   enough face length (a wall at 65 deg is a family of its own); `refine_angle` sharpens each one.
+3. `FaceAccumulator`: per storey and family, the points in the family's own frame (u along, v across),
+   binned finely across (1 cm) and coarsely along: counts, summed v (a face's position is the mean of
+   its points, sub-centimetre), which z slices of the wall band hold points, and the points outside
+   the band (floor, ceiling, terrain) that show which side of a face is open space. Chunks add up.
+4. `face_lines` + `extract_faces`: peaks of the across profile, then along each line the stretches
+   covered over most of the band's height (a wall; furniture and openings are not), with the side
+   the face was seen from. `drop_furniture_faces`: a face with something seen behind it from the
+   same side does not reach the band's top (a cabinet or shelf), so it is no wall.
+5. `pair_faces`: a face seen from -v and one seen from +v within the thickness limits, with nothing
+   between them, make a two-sided wall; what is left is one-sided, with the default thickness of its
+   kind on the unseen side (assumed).
+6. `merge_collinear` (across doors, windows and clutter, never across a crossing wall),
+   `drop_enclosed`, `join_walls`, `is_exterior`: one wall per straight wall, axes meeting at corners
+   and T-junctions.
 """
 from __future__ import annotations
 
@@ -18,13 +24,16 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from scipy import signal
+from scipy import ndimage, signal
 from shapely.geometry import LineString, Point, Polygon
 from shapely.ops import unary_union
 
-from engine.model import Wall
+from engine.model import Storey, Wall
 from engine.rasters import Grid
 from engine.slabs import ZHistogram, _cell_of, bin_labels
+
+#: number of set bits of every uint8 value (slice coverage counts)
+_POPCOUNT = np.array([bin(i).count("1") for i in range(256)], np.uint8)
 
 
 def orientations(mask: np.ndarray, sigma_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
@@ -99,6 +108,25 @@ def family_labels(line_deg: np.ndarray, coherence: np.ndarray, mask: np.ndarray,
     return labels
 
 
+def refine_angle(x: np.ndarray, y: np.ndarray, weight: np.ndarray, angle_deg: float, search_deg: float = 1.0,
+                 step_deg: float = 0.02, bin_m: float = 0.01) -> float:
+    """The direction (deg) within `search_deg` of `angle_deg` that makes the across-line histogram
+    of the weighted points (x, y, weight: plan cells of one family and their counts) sharpest
+    (largest sum of squared bin counts): long faces then fall into one bin along their length.
+    Cell centres are quantised, so several angles score alike: the middle of the best ones wins."""
+    if len(x) < 2:
+        return angle_deg
+    angles = angle_deg + np.arange(-search_deg, search_deg + step_deg / 2, step_deg)
+    scores = np.empty(len(angles))
+    for i, a in enumerate(angles):
+        c, s = np.cos(np.radians(a)), np.sin(np.radians(a))
+        v = y * c - x * s
+        h = np.bincount(((v - v.min()) / bin_m).astype(np.intp), weight)
+        scores[i] = float(h @ h)
+    best = angles[scores >= scores.max() * (1 - 1e-3)]
+    return float(np.median(best)) % 180.0
+
+
 @dataclass
 class FamilyFrame:
     """The frame of one direction family: u along angle_deg, v across (to the left); histogram
@@ -120,103 +148,264 @@ class FamilyFrame:
         c, s = np.cos(np.radians(self.angle_deg)), np.sin(np.radians(self.angle_deg))
         return np.array([u * c - v * s, u * s + v * c])
 
+    def row(self, v: float) -> int:
+        return int(np.floor((v - self.v0) / self.v_bin_m))
+
+    def col(self, u: float) -> int:
+        return int(np.floor((u - self.u0) / self.u_bin_m))
+
+
+@dataclass
+class FamilyArrays:
+    """(nv, nu) histograms of one storey and family (see FaceAccumulator)."""
+
+    labelled: np.ndarray   # band points on plan pixels of this family's direction
+    counts: np.ndarray     # all band points
+    sum_v: np.ndarray      # summed v offset within the bin (m) of the band points
+    bits: np.ndarray       # uint8: bit k set when z slice k of the band holds points
+    room: np.ndarray       # points of the storey outside the band (floor, ceiling, terrain)
+    n_slices: int
+
 
 class FaceAccumulator:
-    """Per storey and family: counts and summed v of the band points in (v bin, u bin) cells."""
+    """Per storey and family: `FamilyArrays` of the points in the family's frame, summed over chunks.
 
-    def __init__(self, grid: Grid, hist: ZHistogram, bands: list[tuple[float, float]],
-                 labels: list[np.ndarray], families: list[list[float]], u_bin_m: float = 0.1,
-                 v_bin_m: float = 0.01, margin_m: float = 0.3):
-        self.grid, self.hist = grid, hist
-        self.table = hist.table(bands, dtype=np.int32)
+    grid: the plan grid of `labels`; hist: the z histogram (its bins label the points' z);
+    storeys: their wall bands are cut into `n_slices` (<= 8) slices; the storey's other points from
+    its floor (or `below_floor_m` lower on the lowest storey: terrain beside a façade) to just above
+    its ceiling count as "room" evidence, within `near_wall_m` of a wall pixel; labels: per storey, the family index of each plan pixel
+    (-1 for none); families: per storey, the family angles (deg)."""
+
+    def __init__(self, grid: Grid, hist: ZHistogram, storeys: list[Storey], labels: list[np.ndarray],
+                 families: list[list[float]], extents: list[tuple[np.ndarray, np.ndarray]],
+                 n_slices: int = 8, u_bin_m: float = 0.1, v_bin_m: float = 0.01, margin_m: float = 0.5,
+                 below_floor_m: float = 0.6, near_wall_m: float = 0.6):
+        if not 1 <= n_slices <= 8:
+            raise ValueError(f"n_slices must be 1..8, got {n_slices}")
+        self.grid, self.hist, self.n_slices = grid, hist, n_slices
+        self.storeys = storeys
+        ranges: list[tuple[float, float]] = []
+        lowest = min((s.elevation for s in storeys), default=0.0)
+        for s in storeys:
+            bottom = s.elevation - (below_floor_m if s.elevation == lowest else 0.05)
+            # room ranges first: the band's slices win where they touch
+            ranges += [(bottom, s.wall_band_bottom_m), (s.wall_band_top_m, s.elevation + s.height + 0.05)]
+        self._room_label = n_slices
+        table = np.full(len(hist.counts), -1, np.int16)
+        c = hist.centres
+        stride = n_slices + 1
+        for i, s in enumerate(storeys):
+            for lo, hi in ranges[2 * i:2 * i + 2]:
+                table[(c >= lo) & (c <= hi)] = i * stride + n_slices
+            edges = np.linspace(s.wall_band_bottom_m, s.wall_band_top_m, n_slices + 1)
+            for k in range(n_slices):
+                table[(c >= edges[k]) & (c < edges[k + 1])] = i * stride + k
+        self.table = table
         self.labels = [lab.ravel() for lab in labels]
+        near_px = int(np.ceil(near_wall_m / grid.cell_m))
+        kernel = np.ones((2 * near_px + 1,) * 2, np.uint8)
+        self.near_walls = [cv2.dilate((lab >= 0).astype(np.uint8), kernel).astype(bool).ravel() for lab in labels]
         self.frames: list[list[FamilyFrame]] = []
-        self.counts: list[list[np.ndarray]] = []
-        self.sum_v: list[list[np.ndarray]] = []
-        for lab, fams in zip(labels, families):
-            frames, counts, sums = [], [], []
-            for k, angle in enumerate(fams):
-                rows, cols = np.nonzero(lab == k)
-                x, y = grid.centres(rows, cols)
+        self.arrays: list[list[FamilyArrays]] = []
+        for fams, (x, y) in zip(families, extents):
+            frames, arrays = [], []
+            for angle in fams:
                 frame = FamilyFrame(angle, 0, 0, 1, 1, u_bin_m, v_bin_m)
-                u, v = frame.uv(x.astype(np.float32), y.astype(np.float32))
-                frame.u0, frame.v0 = float(u.min()) - margin_m, float(v.min()) - margin_m
-                frame.nu = int((u.max() - frame.u0 + margin_m) / u_bin_m) + 1
-                frame.nv = int((v.max() - frame.v0 + margin_m) / v_bin_m) + 1
+                if len(x):
+                    u, v = frame.uv(x.astype(np.float32), y.astype(np.float32))
+                    frame.u0, frame.v0 = float(u.min()) - margin_m, float(v.min()) - margin_m
+                    frame.nu = int((u.max() - frame.u0 + margin_m) / u_bin_m) + 1
+                    frame.nv = int((v.max() - frame.v0 + margin_m) / v_bin_m) + 1
+                shape = (frame.nv, frame.nu)
                 frames.append(frame)
-                counts.append(np.zeros((frame.nv, frame.nu), np.int64))
-                sums.append(np.zeros((frame.nv, frame.nu), np.float64))
+                arrays.append(FamilyArrays(np.zeros(shape, np.int32), np.zeros(shape, np.int32),
+                                           np.zeros(shape, np.float64), np.zeros(shape, np.uint8),
+                                           np.zeros(shape, np.int32), n_slices))
             self.frames.append(frames)
-            self.counts.append(counts)
-            self.sum_v.append(sums)
+            self.arrays.append(arrays)
 
     def add(self, xyz: np.ndarray) -> None:
         """Add a chunk of (n, 3) points."""
-        band = bin_labels(xyz[:, 2], self.hist.z0, self.hist.bin_m, self.table)
-        x0, y0, x1, y1 = self.grid.extent
-        for s, labels in enumerate(self.labels):
-            pick = np.nonzero(band == s)[0]
-            if len(pick) == 0:
+        label = bin_labels(xyz[:, 2], self.hist.z0, self.hist.bin_m, self.table)
+        stride = self.n_slices + 1
+        for s in range(len(self.storeys)):
+            pick = np.nonzero((label >= s * stride) & (label < (s + 1) * stride))[0]
+            if len(pick) == 0 or not self.frames[s]:
                 continue
+            cell = _cell_of(self.grid, xyz[pick, 0], xyz[pick, 1])
+            slice_ = (label[pick] - s * stride).astype(np.intp)
+            # room points only matter beside walls: the rest of the floor and ceiling is skipped
+            keep = (slice_ < self.n_slices) | self.near_walls[s][cell]
+            pick, cell, slice_ = pick[keep], cell[keep], slice_[keep]
             x, y = xyz[pick, 0], xyz[pick, 1]
-            inside = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
-            fam = np.where(inside, labels[_cell_of(self.grid, x, y)], -1)
-            for k, frame in enumerate(self.frames[s]):
-                sel = fam == k
-                u, v = frame.uv(x[sel], y[sel])
-                iu = ((u - np.float32(frame.u0)) / np.float32(frame.u_bin_m)).astype(np.intp)
-                fv = (v - np.float32(frame.v0)) / np.float32(frame.v_bin_m)
+            band = slice_ < self.n_slices
+            fam = np.where(band, self.labels[s][cell], -1)
+            for k, (frame, arr) in enumerate(zip(self.frames[s], self.arrays[s])):
+                u, v = frame.uv(x, y)
+                iu = ((u - np.float32(frame.u0)) * np.float32(1.0 / frame.u_bin_m)).astype(np.intp)
+                fv = (v - np.float32(frame.v0)) * np.float32(1.0 / frame.v_bin_m)
                 iv = fv.astype(np.intp)
-                ok = (iu >= 0) & (iu < frame.nu) & (iv >= 0) & (iv < frame.nv)
-                flat = iv[ok] * frame.nu + iu[ok]
+                ok = (iu >= 0) & (iu < frame.nu) & (iv >= 0) & (iv < frame.nv) & (fv >= 0)
                 size = frame.nv * frame.nu
-                self.counts[s][k] += np.bincount(flat, minlength=size).reshape(frame.nv, frame.nu)
-                # v within its bin, in metres: the face position to well below a bin
-                frac = (fv[ok] - iv[ok]).astype(np.float64) * frame.v_bin_m
-                self.sum_v[s][k] += np.bincount(flat, frac, size).reshape(frame.nv, frame.nu)
+                flat = iv[ok] * frame.nu + iu[ok]
+                sl = slice_[ok]
+                inband = sl < self.n_slices
+                flat_band = flat[inband]
+                arr.counts += np.bincount(flat_band, minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
+                arr.room += np.bincount(flat[~inband], minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
+                np.bitwise_or.at(arr.bits.reshape(-1), flat_band, (1 << sl[inband]).astype(np.uint8))
+                frac = (fv[ok][inband] - iv[ok][inband]).astype(np.float64) * frame.v_bin_m
+                arr.sum_v += np.bincount(flat_band, frac, size).reshape(frame.nv, frame.nu)
+                mine = fam[ok] == k
+                arr.labelled += np.bincount(flat[mine], minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
 
 
 @dataclass
 class Face:
-    """A straight face segment in a family frame: v (m, mean of its points), u0..u1 (m), support points."""
+    """A straight face segment in a family frame: v (m, mean of its points), u0..u1 (m), support
+    points; side: +1 when it was seen from +v (open space there), -1 from -v, 0 unknown;
+    top_slice: the highest band slice it typically reaches; row: its v bin."""
 
     family: int
     v: float
     u0: float
     u1: float
     support: int
+    side: int = 0
+    top_slice: int = 0
+    row: int = 0
 
     def as_dict(self, frame: FamilyFrame) -> dict:
         return {"family": self.family, "v": self.v, "u0": self.u0, "u1": self.u1, "support": self.support,
-                "start": frame.xy(self.u0, self.v).tolist(), "end": frame.xy(self.u1, self.v).tolist()}
+                "side": self.side, "start": frame.xy(self.u0, self.v).tolist(),
+                "end": frame.xy(self.u1, self.v).tolist()}
 
 
-def extract_faces(counts: np.ndarray, sum_v: np.ndarray, frame: FamilyFrame, family: int,
-                  min_face_length_m: float = 0.3, strip_bins: int = 1, bridge_m: float = 0.2,
-                  min_points_per_bin: int = 2) -> list[Face]:
-    """Face segments of one family: peaks of the v profile, then along each peak (+- `strip_bins`
-    v bins) the runs of u bins holding at least `min_points_per_bin` points, gaps up to `bridge_m`
-    bridged, at least `min_face_length_m` long. Each run's v is the mean v of its points."""
-    profile = counts.sum(axis=1).astype(np.float64)
-    min_points = min_face_length_m / frame.u_bin_m * min_points_per_bin
-    peaks, _ = signal.find_peaks(np.concatenate([[0], profile, [0]]), height=min_points)
+def face_lines(labelled: np.ndarray, min_points: float, min_separation_bins: int = 4,
+               background_bins: int = 31, contrast: float = 3.0) -> np.ndarray:
+    """Rows (v bins) of candidate face lines: peaks of the across profile of `labelled` holding at
+    least `min_points` and `contrast` times the profile's running median over `background_bins`
+    (crossing walls and clutter add a smooth background); peaks closer than `min_separation_bins`
+    keep the stronger."""
+    profile = labelled.sum(axis=1).astype(np.float64)
+    if len(profile) < 3:
+        return np.zeros(0, np.intp)
+    background = ndimage.median_filter(profile, size=background_bins, mode="constant")
+    peaks, _ = signal.find_peaks(np.concatenate([[0], profile, [0]]), distance=min_separation_bins)
     peaks -= 1
-    faces = []
+    keep = (profile[peaks] >= min_points) & (profile[peaks] >= contrast * background[peaks])
+    return peaks[keep]
+
+
+def _strip(arr: FamilyArrays, row: int, half_bins: int) -> tuple[slice, np.ndarray, np.ndarray]:
+    rows = slice(max(0, row - half_bins), min(arr.counts.shape[0], row + half_bins + 1))
+    bits = np.bitwise_or.reduce(arr.bits[rows], axis=0)
+    return rows, bits, arr.counts[rows].sum(axis=0)
+
+
+def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.ndarray,
+                  min_face_length_m: float = 0.3, min_height_fraction: float = 0.6, bridge_m: float = 0.2,
+                  strip_half_bins: int = 2, probe_bins: tuple[int, int] = (3, 25)) -> list[Face]:
+    """Face segments along the candidate lines `rows`: the stretches of u bins whose strip (the line
+    +- `strip_half_bins` v bins) holds points in at least `min_height_fraction` of the band's z
+    slices (all band points, so faces run up to the walls they meet), gaps up to `bridge_m`
+    bridged, at least `min_face_length_m` long. Each face's v is the mean of its points; its side
+    compares the room points (floor, ceiling, terrain) `probe_bins` v bins beyond it on both sides:
+    the inside of a wall holds none."""
+    need = int(np.ceil(min_height_fraction * arr.n_slices - 1e-9))
     bridge = int(round(bridge_m / frame.u_bin_m))
-    min_bins = int(np.ceil(min_face_length_m / frame.u_bin_m))
-    for p in peaks:
-        lo, hi = max(0, p - strip_bins), min(frame.nv, p + strip_bins + 1)
-        strip = counts[lo:hi]
-        along = strip.sum(axis=0)
-        for a, b in _runs(along >= min_points_per_bin, bridge):
+    min_bins = int(np.ceil(min_face_length_m / frame.u_bin_m - 1e-9))
+    faces = []
+    for row in rows:
+        rsl, bits, along = _strip(arr, int(row), strip_half_bins)
+        solid = _POPCOUNT[bits] >= need
+        for a, b in _runs(solid, bridge):
             if b - a < min_bins:
                 continue
-            n = strip[:, a:b].sum()
-            rows = np.arange(lo, hi)[:, None]
-            v_sum = (sum_v[lo:hi, a:b] + strip[:, a:b] * (frame.v0 + rows * frame.v_bin_m)).sum()
-            faces.append(Face(family, float(v_sum / n), frame.u0 + a * frame.u_bin_m,
-                              frame.u0 + b * frame.u_bin_m, int(n)))
+            n = int(arr.counts[rsl, a:b].sum())
+            if n == 0:
+                continue
+            base = frame.v0 + np.arange(rsl.start, rsl.stop)[:, None] * frame.v_bin_m
+            v = float((arr.sum_v[rsl, a:b] + arr.counts[rsl, a:b] * base).sum() / n)
+            side = _seen_side(arr.room, frame.row(v), a, b, probe_bins, arr.counts)
+            top = int(np.median(_top_slice(bits[a:b][solid[a:b]])))
+            faces.append(Face(family, v, frame.u0 + a * frame.u_bin_m, frame.u0 + b * frame.u_bin_m, n, side,
+                              top, frame.row(v)))
     return faces
+
+
+def _top_slice(bits: np.ndarray) -> np.ndarray:
+    """Index of the highest set bit of each uint8 (-1 for 0)."""
+    out = np.full(bits.shape, -1, np.int64)
+    for k in range(8):
+        out[(bits >> k) & 1 == 1] = k
+    return out
+
+
+def _seen_side(room: np.ndarray, row: int, c0: int, c1: int, probe_bins: tuple[int, int] = (3, 25),
+               counts: np.ndarray | None = None, min_points: float = 0.5, ratio: float = 2.0) -> int:
+    """+1 / -1 when the room points beside a face (rows `probe_bins` away, columns c0..c1) are on
+    the +v / -v side: at least `min_points` per column there (trimmed mean) and `ratio` times the
+    other side; 0 when unclear.
+    Rows holding another face in the band (`counts`, over a tenth of the face's own row) and their
+    neighbours are left out: the lower part of that face is no floor."""
+    lo, hi = probe_bins
+    n = room.shape[0]
+    rows_plus = np.arange(row + lo, row + hi + 1)
+    rows_minus = np.arange(row - hi, row - lo + 1)
+    rows_plus, rows_minus = rows_plus[(rows_plus >= 0) & (rows_plus < n)], rows_minus[(rows_minus >= 0) & (rows_minus < n)]
+    if counts is not None:
+        # stop each probe before the next face in the band (the wall's other face, for a thin wall)
+        own = counts[max(0, row - 1):row + 2, c0:c1].sum(axis=1).max(initial=0)
+        busy = counts[:, c0:c1].sum(axis=1) > 0.1 * own
+        rows_plus = rows_plus[:max(0, _first_true(busy[rows_plus]) - 2)]
+        rows_minus = rows_minus[::-1]
+        rows_minus = rows_minus[:max(0, _first_true(busy[rows_minus]) - 2)]
+    # room points per column, the densest quarter of the columns left out: a few dense spots (a
+    # window's sill and reveals inside the body at an opening's edge) weigh little
+    plus, minus = (_trimmed_mean(room[r, c0:c1].sum(axis=0)) if len(r) and c1 > c0 else 0.0
+                   for r in (rows_plus, rows_minus))
+    if max(plus, minus) >= min_points and max(plus, minus) >= ratio * min(plus, minus):
+        return 1 if plus > minus else -1
+    return 0
+
+
+def _first_true(flags: np.ndarray) -> int:
+    """Index of the first True (len(flags) + 2 when none, so that `- 2` keeps everything)."""
+    hit = np.nonzero(flags)[0]
+    return int(hit[0]) if len(hit) else len(flags) + 2
+
+
+def _trimmed_mean(values: np.ndarray, keep: float = 0.75) -> float:
+    values = np.sort(values)
+    return float(values[:max(1, int(len(values) * keep))].mean())
+
+
+def drop_furniture_faces(faces: list[Face], arr: FamilyArrays, frame: FamilyFrame, rows: np.ndarray,
+                         depth_m: float = 1.0, min_behind_fraction: float = 0.5, strip_half_bins: int = 2,
+                         probe_bins: tuple[int, int] = (3, 25)) -> list[Face]:
+    """Faces that are no wall: a face seen from one side with another line behind it (up to
+    `depth_m`, on its unseen side) that was seen from the same side over at least
+    `min_behind_fraction` of the face's length above the face's top. A full-height wall hides
+    everything behind it, so the face is the front of a cabinet or a shelf."""
+    keep = []
+    depth_bins = int(round(depth_m / frame.v_bin_m))
+    for f in faces:
+        if f.side == 0 or f.top_slice >= arr.n_slices - 1:
+            keep.append(f)
+            continue
+        c0, c1 = frame.col(f.u0), frame.col(f.u1)
+        behind = [r for r in rows if 0 < (f.row - r) * f.side <= depth_bins and abs(r - f.row) > 2 * strip_half_bins]
+        furniture = False
+        for r in behind:
+            _, bits, _ = _strip(arr, int(r), strip_half_bins)
+            above = (bits[c0:c1] >> (f.top_slice + 1)) > 0
+            if above.mean() >= min_behind_fraction and _seen_side(arr.room, int(r), c0, c1, probe_bins, arr.counts) == f.side:
+                furniture = True
+                break
+        if not furniture:
+            keep.append(f)
+    return keep
 
 
 def _runs(occupied: np.ndarray, bridge: int) -> list[tuple[int, int]]:
@@ -254,23 +443,32 @@ class WallPiece:
     def axis_v(self) -> float:
         return 0.5 * (self.v_lo + self.v_hi)
 
+    def body(self, frame: FamilyFrame, shrink_m: float = 0.0) -> Polygon:
+        """The piece's plan rectangle in the local frame, `shrink_m` smaller on every side."""
+        u0, u1, v0, v1 = self.u0 + shrink_m, self.u1 - shrink_m, self.v_lo + shrink_m, self.v_hi - shrink_m
+        return Polygon([frame.xy(u0, v0), frame.xy(u1, v0), frame.xy(u1, v1), frame.xy(u0, v1)])
+
 
 def pair_faces(faces: list[Face], min_thickness_m: float = 0.06, max_thickness_m: float = 0.6,
-               min_overlap_m: float = 0.3, empty_between: np.ndarray | None = None,
-               frame: FamilyFrame | None = None) -> tuple[list[WallPiece], list[tuple[Face, float, float]]]:
+               min_overlap_m: float = 0.3, counts: np.ndarray | None = None,
+               frame: FamilyFrame | None = None, room: np.ndarray | None = None) -> tuple[list[WallPiece], list[tuple[Face, float, float]]]:
     """Pair faces of one family into two-sided wall pieces, nearest partners first.
 
-    Two faces pair over the u range they share (at least `min_overlap_m`) when their distance lies
-    within the thickness limits and (when `empty_between`, the family's count histogram, is given)
-    the space between them holds few points: a wall's inside is never scanned. Each face's u range
-    is claimed piece by piece, so one long face can pair with several shorter ones. Returns
-    (two-sided pieces, the unclaimed parts of faces as (face, u0, u1))."""
+    A wall's low face is seen from -v and its high face from +v (faces of unknown side pair either
+    way); their distance lies within the thickness limits, they share at least `min_overlap_m` of u
+    and (when `counts`, the family's band point histogram, and `room`, its histogram of floor,
+    ceiling and terrain points, are given) the space between them holds almost no points: a wall's
+    inside is never scanned, while a cabinet's front and the wall behind it enclose a ceiling. Each face's u range is claimed piece by
+    piece, so one long face can pair with several shorter ones. Returns (two-sided pieces, the
+    unclaimed parts of faces as (face, u0, u1))."""
     free = {id(f): [(f.u0, f.u1)] for f in faces}
     candidates = []
     for i, a in enumerate(faces):
         for b in faces[i + 1:]:
             lo, hi = (a, b) if a.v < b.v else (b, a)
             gap = hi.v - lo.v
+            if lo.side > 0 or hi.side < 0:
+                continue
             if min_thickness_m <= gap <= max_thickness_m and min(a.u1, b.u1) - max(a.u0, b.u0) >= min_overlap_m:
                 candidates.append((gap, lo, hi))
     candidates.sort(key=lambda c: c[0])
@@ -281,11 +479,12 @@ def pair_faces(faces: list[Face], min_thickness_m: float = 0.06, max_thickness_m
                 u0, u1 = max(a0, b0), min(a1, b1)
                 if u1 - u0 < min_overlap_m:
                     continue
-                if empty_between is not None and frame is not None and not _empty_between(
-                        empty_between, frame, lo.v, hi.v, u0, u1, lo.support / max(lo.u1 - lo.u0, 1e-6),
-                        hi.support / max(hi.u1 - hi.u0, 1e-6)):
+                if counts is not None and frame is not None and not _empty_between(
+                        counts, frame, lo, hi, u0, u1):
                     continue
-                share = (u1 - u0)
+                if room is not None and frame is not None and _room_between(room, frame, lo, hi, u0, u1):
+                    continue
+                share = u1 - u0
                 support = int(lo.support * share / max(lo.u1 - lo.u0, 1e-6) + hi.support * share / max(hi.u1 - hi.u0, 1e-6))
                 pieces.append(WallPiece(lo.family, lo.v, hi.v, u0, u1, True, True, support))
                 free[id(lo)] = _subtract(free[id(lo)], u0, u1)
@@ -295,15 +494,35 @@ def pair_faces(faces: list[Face], min_thickness_m: float = 0.06, max_thickness_m
     return pieces, leftovers
 
 
-def _empty_between(counts, frame, v_lo, v_hi, u0, u1, density_lo, density_hi, max_ratio=0.2) -> bool:
-    """True when the cells strictly between two faces hold less than `max_ratio` of a face's points per metre."""
-    r0 = int((v_lo - frame.v0) / frame.v_bin_m) + 2
-    r1 = int((v_hi - frame.v0) / frame.v_bin_m) - 1
-    c0, c1 = int((u0 - frame.u0) / frame.u_bin_m), int(np.ceil((u1 - frame.u0) / frame.u_bin_m))
+def _empty_between(counts: np.ndarray, frame: FamilyFrame, lo: Face, hi: Face, u0: float, u1: float,
+                   max_ratio: float = 0.05, clear_bins: int = 3) -> bool:
+    """True when the cells between two faces (`clear_bins` away from each) hold less than
+    `max_ratio` of the sparser face's points per metre (per column, the densest quarter of the
+    columns left out: reveals at an opening's edge)."""
+    r0, r1 = frame.row(lo.v) + clear_bins, frame.row(hi.v) - clear_bins + 1
     if r1 <= r0:
         return True
-    per_m = counts[r0:r1, c0:c1].sum() / max(u1 - u0, 1e-6)
-    return per_m <= max_ratio * min(density_lo, density_hi)
+    c0, c1 = frame.col(u0), frame.col(u1)
+    per_column = _trimmed_mean(counts[r0:r1, c0:c1].sum(axis=0)) / frame.u_bin_m if c1 > c0 else 0.0
+    density = min(lo.support / max(lo.u1 - lo.u0, 1e-6), hi.support / max(hi.u1 - hi.u0, 1e-6))
+    return per_column <= max_ratio * density
+
+
+def _room_between(room: np.ndarray, frame: FamilyFrame, lo: Face, hi: Face, u0: float, u1: float,
+                  max_ratio: float = 0.25, clear_bins: int = 3) -> bool:
+    """True when floor/ceiling points lie between two faces: their density per v bin there is more
+    than `max_ratio` of the density on the open side(s) beside the pair (as wide as the gap)."""
+    r_lo, r_hi = frame.row(lo.v), frame.row(hi.v)
+    width = r_hi - r_lo
+    c0, c1 = frame.col(u0), frame.col(u1)
+    inner = room[r_lo + clear_bins:r_hi - clear_bins + 1, c0:c1]
+    if inner.size == 0:
+        return False
+    beside = [room[max(0, r_lo - clear_bins - width):max(0, r_lo - clear_bins + 1), c0:c1],
+              room[r_hi + clear_bins:r_hi + clear_bins + width + 1, c0:c1]]
+    outer = max(_trimmed_mean(b.sum(axis=0)) / max(b.shape[0], 1) if b.size else 0.0 for b in beside)
+    density = _trimmed_mean(inner.sum(axis=0)) / inner.shape[0]
+    return density > max_ratio * outer and density > 0
 
 
 def _subtract(intervals, u0, u1):
@@ -319,12 +538,32 @@ def _subtract(intervals, u0, u1):
     return out
 
 
-def merge_collinear(pieces: list[WallPiece], merge_gap_m: float = 1.6, face_tolerance_m: float = 0.03,
+def one_sided_pieces(leftovers: list[tuple[Face, float, float]], thickness_of, min_length_m: float = 0.4,
+                     side_of=None) -> list[WallPiece]:
+    """One-sided wall pieces from unpaired face parts at least `min_length_m` long. The body lies on
+    the side the face was not seen from; `thickness_of(face, body_sign)` gives its (default)
+    thickness in m; a face of unknown side takes its side from `side_of(face, u0, u1)` -> (side,
+    evidence text)."""
+    pieces = []
+    for face, u0, u1 in leftovers:
+        if u1 - u0 < min_length_m:
+            continue
+        side, evidence = (face.side, "open space seen on this side") if face.side else side_of(face, u0, u1)
+        t = thickness_of(face, u0, u1, -side)
+        share = int(face.support * (u1 - u0) / max(face.u1 - face.u0, 1e-6))
+        if side > 0:   # open towards +v: body towards -v, the seen face is the high one
+            pieces.append(WallPiece(face.family, face.v - t, face.v, u0, u1, False, True, share, None, evidence))
+        else:
+            pieces.append(WallPiece(face.family, face.v, face.v + t, u0, u1, True, False, share, None, evidence))
+    return pieces
+
+
+def merge_collinear(pieces: list[WallPiece], merge_gap_m: float = 4.0, face_tolerance_m: float = 0.03,
                     blocked=None) -> list[WallPiece]:
     """Merge pieces of one family that lie on the same face lines (a measured face of one within
-    `face_tolerance_m` of the same face of the other, seen faces agreeing) and are at most
-    `merge_gap_m` apart along u, unless `blocked(piece_a, piece_b)` says a crossing wall lies in the gap.
-    Measured faces are averaged weighted by support; unmeasured ones keep the thickness measured."""
+    `face_tolerance_m` of the same face of the other) and are at most `merge_gap_m` apart along u
+    (a door, a window, clutter) and no farther than the longer one is long (a wall is mostly solid),
+    unless `blocked(piece_a, piece_b)` says a crossing wall lies in the gap. Measured faces are averaged weighted by support; unmeasured ones keep the thickness measured."""
     pieces = sorted(pieces, key=lambda p: p.u0)
     merged = True
     while merged:
@@ -332,8 +571,9 @@ def merge_collinear(pieces: list[WallPiece], merge_gap_m: float = 1.6, face_tole
         for i in range(len(pieces)):
             for j in range(i + 1, len(pieces)):
                 a, b = pieces[i], pieces[j]
-                if _same_line(a, b, face_tolerance_m) and max(a.u0, b.u0) - min(a.u1, b.u1) <= merge_gap_m \
-                        and not (blocked is not None and blocked(a, b)):
+                gap = max(a.u0, b.u0) - min(a.u1, b.u1)
+                if _same_line(a, b, face_tolerance_m) and gap <= min(merge_gap_m, max(a.u1 - a.u0, b.u1 - b.u0)) \
+                        and not (blocked is not None and max(a.u0, b.u0) > min(a.u1, b.u1) and blocked(a, b)):
                     pieces[i] = _combine(a, b)
                     del pieces[j]
                     merged = True
@@ -400,50 +640,6 @@ def drop_enclosed(pieces: list[WallPiece], tolerance_m: float = 0.03) -> list[Wa
                 continue
         keep.append(p)
     return keep
-
-
-def seen_side(face_v: float, u0: float, u1: float, frame: FamilyFrame, room_mask: np.ndarray, room_grid: Grid,
-              centre_xy: np.ndarray, probe_m: tuple[float, float] = (0.03, 0.25)) -> tuple[int, str]:
-    """Which side of a one-sided face the scanner saw it from: +1 (towards +v) or -1.
-
-    The seen side is the room: its floor and ceiling were scanned (`room_mask`, on `room_grid`); the
-    wall's body is on the other side. Counted on strips `probe_m` away on both sides; when neither
-    side shows a room (a façade seen from outside, an unscanned room behind), the wall is taken to
-    lie towards the building's centre `centre_xy`. Returns (side, evidence text)."""
-    us = np.linspace(u0, u1, max(3, int((u1 - u0) / 0.2)))
-    ds = np.linspace(probe_m[0], probe_m[1], 6)
-    score = []
-    for sign in (1, -1):
-        uu, dd = np.meshgrid(us, face_v + sign * ds)
-        xy = np.array([frame.xy(u, v) for u, v in zip(uu.ravel(), dd.ravel())])
-        col = np.floor((xy[:, 0] - room_grid.x0) / room_grid.cell_m).astype(int)
-        row = np.floor((xy[:, 1] - room_grid.y0) / room_grid.cell_m).astype(int)
-        ok = (col >= 0) & (col < room_grid.cols) & (row >= 0) & (row < room_grid.rows)
-        score.append(room_mask[row[ok], col[ok]].mean() if ok.any() else 0.0)
-    if max(score) >= 0.3 and max(score) >= 2 * min(score):
-        return (1 if score[0] > score[1] else -1), "room seen on this side"
-    mid = frame.xy(0.5 * (u0 + u1), face_v)
-    normal = frame.xy(0.0, 1.0) - frame.xy(0.0, 0.0)
-    towards_centre = float(np.dot(centre_xy - mid, normal))
-    return (-1 if towards_centre > 0 else 1), "no room on either side: wall placed towards the building centre"
-
-
-def one_sided_pieces(leftovers, frame: FamilyFrame, room_mask, room_grid, centre_xy, default_thickness,
-                     min_length_m: float = 0.4) -> list[WallPiece]:
-    """One-sided wall pieces from unpaired face parts at least `min_length_m` long; the body (of
-    `default_thickness(face)` metres) lies on the unseen side."""
-    pieces = []
-    for face, u0, u1 in leftovers:
-        if u1 - u0 < min_length_m:
-            continue
-        side, evidence = seen_side(face.v, u0, u1, frame, room_mask, room_grid, centre_xy)
-        t = default_thickness
-        share = int(face.support * (u1 - u0) / max(face.u1 - face.u0, 1e-6))
-        if side > 0:   # room towards +v: body towards -v, the seen face is the high one
-            pieces.append(WallPiece(face.family, face.v - t, face.v, u0, u1, False, True, share, None, evidence))
-        else:
-            pieces.append(WallPiece(face.family, face.v, face.v + t, u0, u1, True, False, share, None, evidence))
-    return pieces
 
 
 @dataclass

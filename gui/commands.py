@@ -1,5 +1,5 @@
 """Undoable edits. Each command changes the project through gui.project.Project (which records the
-edit so it survives re-runs) and then asks the window to refresh."""
+edit so it survives re-runs, and maps ids a re-run renumbered) and then asks the window to refresh."""
 from __future__ import annotations
 
 from typing import Any, Callable
@@ -16,10 +16,13 @@ class SetFieldsCommand(QUndoCommand):
                  refresh: Callable[[], None]) -> None:
         super().__init__(text)
         self.project, self.element_id, self.values, self.refresh = project, element_id, dict(values), refresh
+        self.generation = project.generation
         self._tokens: list[tuple] = []
 
     def redo(self) -> None:
-        self._tokens = [self.project.set_field(self.element_id, name, value) for name, value in self.values.items()]
+        # a re-run since the edit may have renumbered the element
+        element_id = self.project.current_id(self.element_id, self.generation)
+        self._tokens = [self.project.set_field(element_id, name, value) for name, value in self.values.items()]
         self.refresh()
 
     def undo(self) -> None:
@@ -32,10 +35,11 @@ class DeleteElementCommand(QUndoCommand):
     def __init__(self, project: Project, element_id: str, refresh: Callable[[], None]) -> None:
         super().__init__(f"Delete {element_id}")
         self.project, self.element_id, self.refresh = project, element_id, refresh
-        self._removed: list = []
+        self.generation = project.generation
+        self._removed: tuple = ()
 
     def redo(self) -> None:
-        self._removed = self.project.delete_element(self.element_id)
+        self._removed = self.project.delete_element(self.project.current_id(self.element_id, self.generation))
         self.refresh()
 
     def undo(self) -> None:

@@ -30,7 +30,7 @@ from gui.project import GROUP_START_STAGE, Project, exportable_building
 from gui.views.elevation_view import ElevationView
 from gui.views.histogram_view import ZHistogramView
 from gui.views.plan_view import PlanView
-from gui.worker import PipelineWorker
+from gui.worker import BackgroundTask, ExportWorker, PipelineWorker
 
 SCAN_FILTER = "Point clouds (*.e57 *.las *.laz *.ply *.pcd *.xyz *.pts *.txt *.csv);;All files (*)"
 PROJECT_FILTER = "cloud2ifc project (*.c2i)"
@@ -40,6 +40,7 @@ MAX_RECENT = 10
 
 class MainWindow(QMainWindow):
     pipelineFinished = Signal(str)          # "finished", "error" or "cancelled"
+    exportFinished = Signal(str)            # the same, for an IFC export
 
     def __init__(self, settings: QSettings | None = None) -> None:
         super().__init__()
@@ -47,11 +48,13 @@ class MainWindow(QMainWindow):
         self.settings = settings or QSettings("cloud2ifc", "cloud2ifc")
         self.project = Project()
         self.undo_stack = QUndoStack(self)
-        self.worker: PipelineWorker | None = None
+        self.worker: BackgroundTask | None = None
+        self._export_context: tuple = ()
         self._outcome: tuple = ()
         self._storey_index = 0
         self.selected_id = ""
         self.last_message: QMessageBox | None = None
+        self.last_export: dict | None = None
         self.timings: dict[str, float] = {}
         self._run_started = 0.0
         self._run_kind = ""
@@ -410,16 +413,17 @@ class MainWindow(QMainWindow):
         self._start(PipelineWorker(self.project.params, state=state, start_stage=stage,
                                    reload_points=reload_points), f"re-run from {stage}")
 
-    def _start(self, worker: PipelineWorker, kind: str) -> None:
+    def _start(self, worker: BackgroundTask, kind: str) -> bool:
+        """Start a background task (pipeline run or export); progress and Cancel in the status bar."""
         if self.worker is not None:
-            self.log_panel.log("a run is already in progress", "warning")
-            return
+            self.log_panel.log("a task is already running: wait for it or cancel it (Esc)", "warning")
+            return False
         self.worker = worker
         self._outcome = ()
         self._run_kind = kind
         self._run_started = time.perf_counter()
         worker.progressChanged.connect(self._on_progress)
-        worker.succeeded.connect(lambda state: setattr(self, "_outcome", ("finished", state)))
+        worker.succeeded.connect(lambda result: setattr(self, "_outcome", ("finished", result)))
         worker.failed.connect(lambda message, details: setattr(self, "_outcome", ("error", message, details)))
         worker.cancelled.connect(lambda message: setattr(self, "_outcome", ("cancelled", message)))
         worker.finished.connect(self._on_worker_finished)
@@ -429,12 +433,13 @@ class MainWindow(QMainWindow):
         self.stage_label.setText(f"{kind}: starting")
         self._update_enabled()
         worker.start()
+        return True
 
     def cancel_run(self) -> None:
         if self.worker is not None:
             self.worker.cancel()
             self.stage_label.setText("cancelling...")
-            self.log_panel.log("cancel requested")
+            self.log_panel.log(f"cancel of {self._run_kind} requested")
 
     def _on_progress(self, fraction: float, stage: str) -> None:
         self.progress.setValue(int(fraction * 1000))
@@ -442,19 +447,32 @@ class MainWindow(QMainWindow):
         self.stage_label.setText(f"{self._run_kind}: {stage}")
 
     def _on_worker_finished(self) -> None:
-        """The worker thread has ended: adopt its result, report, and tell listeners."""
+        """The worker thread has ended: adopt or show its result, report, and tell listeners."""
         worker, self.worker = self.worker, None
-        outcome = self._outcome or ("error", "the worker ended without a result", "")
-        seconds = time.perf_counter() - self._run_started
+        outcome = self._outcome or ("error", "the task ended without a result", "")
         self.progress.setVisible(False)
         self.cancel_button.setVisible(False)
+        if worker is not None and worker.kind == "export":
+            self._export_finished(worker, outcome)
+        else:
+            self._pipeline_finished(outcome)
+        self._update_enabled()
+        self._update_title()
+        if worker is not None:
+            worker.deleteLater()
+        if worker is not None and worker.kind == "export":
+            self.exportFinished.emit(outcome[0])
+        else:
+            self.pipelineFinished.emit(outcome[0])
+
+    def _pipeline_finished(self, outcome: tuple) -> None:
         status = outcome[0]
+        seconds = time.perf_counter() - self._run_started
         if status == "finished":
             state = outcome[1]
-            missing = self.project.adopt_state(state)
-            if missing:
-                self.log_panel.log(f"{len(missing)} edited element(s) no longer exist after the re-run: "
-                                   + ", ".join(missing[:10]), "warning")
+            report = self.project.adopt_state(state)
+            for line in report:
+                self.log_panel.log(line, "warning")
             self.show_state(state, zoom=self._run_kind in ("open", "run all"))
             seconds = time.perf_counter() - self._run_started
             self.timings[self._run_kind] = seconds
@@ -471,11 +489,6 @@ class MainWindow(QMainWindow):
         else:
             self.show_error(f"{self._run_kind.capitalize()} failed", outcome[1], outcome[2])
             self.stage_label.setText("Failed: " + outcome[1])
-        self._update_enabled()
-        self._update_title()
-        if worker is not None:
-            worker.deleteLater()
-        self.pipelineFinished.emit(status)
 
     def show_error(self, title: str, message: str, details: str) -> None:
         """Log the error and show it in a non-modal message box (the window stays usable)."""
@@ -501,7 +514,8 @@ class MainWindow(QMainWindow):
     def show_state(self, state, zoom: bool = True) -> None:
         """Show a PipelineState (or None to clear). Also usable directly with a state made elsewhere."""
         if state is not None and state is not self.project.state:
-            self.project.adopt_state(state)
+            for line in self.project.adopt_state(state):
+                self.log_panel.log(line, "warning")
         building = self.project.building
         n = len(building.storeys) if building is not None else 0
         self._storey_index = min(self._storey_index, max(n - 1, 0))
@@ -728,27 +742,39 @@ class MainWindow(QMainWindow):
         if path:
             self.export_ifc(path)
 
-    def export_ifc(self, path) -> dict | None:
-        """Write the reviewed building (rejected elements left out) as IFC4 and validate it.
-        Returns a summary {"path", "per_storey", "errors"} or None when writing failed."""
-        path = os.fspath(path)
+    def export_ifc(self, path) -> bool:
+        """Start writing the reviewed building (rejected elements left out) as IFC4 to `path` and
+        validating it, in the background (progress and Cancel in the status bar). When it ends,
+        `exportFinished` is emitted ("finished", "error" or "cancelled"), `last_export` holds the
+        summary {"path", "per_storey", "errors", "seconds"} (None unless finished) and the summary is
+        shown in a non-modal message and the Log. Returns False when nothing was started."""
+        path = os.path.abspath(os.fspath(path))
         if self.project.building is None:
             self.show_error("Nothing to export", "open a scan or a project first", "")
-            return None
-        from engine.ifc import validate_ifc, write_ifc   # heavy import, only when exporting
+            return False
+        self.last_export = None
+        # a copy made here, in the GUI thread: edits made during the export do not race with the writer
         building = exportable_building(self.project.building)
-        self.stage_label.setText(f"writing {path}")
-        self.setCursor(Qt.WaitCursor)
-        try:
-            started = time.perf_counter()
-            model = write_ifc(building, path, self.project.params)
-            errors = validate_ifc(model)
-            seconds = time.perf_counter() - started
-        except (InputError, OSError, ValueError) as exc:
-            self.show_error("IFC export failed", str(exc), "")
-            return None
-        finally:
-            self.unsetCursor()
+        rejected = sum(e.status == "rejected" for g in (self.project.building.walls, self.project.building.openings,
+                                                         self.project.building.slabs, self.project.building.spaces)
+                       for e in g)
+        worker = ExportWorker(building, path, self.project.params)
+        self._export_context = (building, rejected)
+        self.log_panel.log(f"exporting IFC to {path}")
+        return self._start(worker, "export")
+
+    def _export_finished(self, worker: "ExportWorker", outcome: tuple) -> None:
+        status = outcome[0]
+        if status == "cancelled":
+            self.log_panel.log(f"IFC export cancelled: {worker.path} was not written", "warning")
+            self.stage_label.setText("Export cancelled")
+            return
+        if status != "finished":
+            self.show_error("IFC export failed", outcome[1], outcome[2])
+            self.stage_label.setText("Export failed")
+            return
+        result = outcome[1]
+        building, rejected = self._export_context
         per_storey = {}
         for storey in building.storeys:
             walls = building.walls_of(storey.id)
@@ -758,21 +784,22 @@ class MainWindow(QMainWindow):
                 "windows": sum(o.kind == "window" for o in openings),
                 "slabs": sum(s.storey_id == storey.id for s in building.slabs),
                 "spaces": len(building.spaces_of(storey.id))}
-        rejected = sum(e.status == "rejected" for g in (self.project.building.walls, self.project.building.openings,
-                                                         self.project.building.slabs, self.project.building.spaces)
-                       for e in g)
+        errors = result["errors"]
         lines = [f"{name}: {c['walls']} walls, {c['doors']} doors, {c['windows']} windows, {c['slabs']} slabs, "
                  f"{c['spaces']} spaces" for name, c in per_storey.items()]
-        validity = "valid (no schema or rule errors)" if not errors else f"{len(errors)} validation error(s)"
-        text = (f"Wrote {path} in {seconds:.1f} s\n\n" + "\n".join(lines)
+        validity = "valid (no schema or rule errors)" if not errors else f"{len(errors)} validation error(s), see the Log"
+        seconds = result["write_s"] + result["validate_s"]
+        text = (f"Wrote {result['path']}\n(written in {result['write_s']:.1f} s, validated in "
+                f"{result['validate_s']:.1f} s)\n\n" + "\n".join(lines)
                 + f"\n\n{rejected} rejected element(s) left out.\nValidation: {validity}")
         self.log_panel.log(text.replace("\n\n", "\n"), "ok" if not errors else "warning")
         for error in errors[:20]:
             self.log_panel.log(error, "error")
         self._info("IFC exported", text)
-        self._remember_folder(path)
-        self.stage_label.setText(f"exported {os.path.basename(path)}")
-        return {"path": path, "per_storey": per_storey, "errors": errors}
+        self._remember_folder(result["path"])
+        self.timings["export"] = seconds
+        self.stage_label.setText(f"exported {os.path.basename(result['path'])}")
+        self.last_export = {"path": result["path"], "per_storey": per_storey, "errors": errors, "seconds": seconds}
 
     def _remember_folder(self, path: str) -> None:
         self.settings.setValue("lastFolder", os.path.dirname(os.path.abspath(path)))

@@ -2,8 +2,11 @@
 
 Qt-free, so it can be tested and scripted without a display. The GUI changes the Building only
 through the edit methods here (wrapped in QUndoCommands by gui/commands.py), which record every
-change in `Edits`. After a re-run of some stages, `adopt_state` applies the recorded edits again to
-every element whose id still exists, so corrections survive re-running later stages.
+change in `Edits`, with where the element was before its first edit (its anchor). After a re-run of
+some stages, `adopt_state` applies the recorded edits again to the same elements: by id when the
+element at that id is still at its anchor, otherwise to the element found at the anchor (a re-run
+may renumber a wall's openings), so corrections survive re-running later stages and never land on
+a different element.
 
 Files: `name.c2i` is JSON (format "cloud2ifc-project", version 1): sources, params, the Building
 (with the edits applied), the edits themselves, completed stages and timings. The diagnostics the
@@ -51,48 +54,261 @@ def element_kind(element: Element) -> str:
     raise TypeError(f"not a Building element: {element!r}")
 
 
+#: An edited element is the same element after a re-run when it lies within these limits of where
+#: it was when edited: openings by their centre (and the same host wall), walls by their axis.
+MATCH_DISTANCE_M = 0.15
+MATCH_ANGLE_DEG = 5.0
+#: Walls and rooms whose base differs by more than this are on another storey (storeys are >= 1 m apart).
+STOREY_MATCH_M = 0.5
+#: A room's centroid moves when any of its walls does: a looser limit than for walls and openings.
+SPACE_MATCH_M = 0.5
+
+
 @dataclass
 class Edits:
     """The user's corrections, keyed by element id so they can be applied again after a re-run.
 
     overrides: {element id: {field name: value}} (review status is the field "status");
-    deleted: ids removed by the user; added: {id: {"kind": "wall", "data": {...}}} elements the user drew.
+    deleted: ids removed by the user; added: {id: {"kind": "wall", "data": {...}}} elements the user drew;
+    anchors: {element id: where the element was as detected, before the user's first edit to it}
+    (see `element_anchor`), so that an edit is re-applied only to the same element even when a
+    re-run renumbers elements.
     """
 
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
     deleted: list[str] = field(default_factory=list)
     added: dict[str, dict[str, Any]] = field(default_factory=dict)
+    anchors: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"overrides": self.overrides, "deleted": list(self.deleted), "added": self.added}
+        return {"overrides": self.overrides, "deleted": list(self.deleted), "added": self.added,
+                "anchors": self.anchors}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "Edits":
-        return cls(dict(data.get("overrides", {})), list(data.get("deleted", [])), dict(data.get("added", {})))
+        return cls(dict(data.get("overrides", {})), list(data.get("deleted", [])), dict(data.get("added", {})),
+                   dict(data.get("anchors", {})))
 
     def is_empty(self) -> bool:
         return not (self.overrides or self.deleted or self.added)
 
 
-def apply_edits(building: Building, edits: Edits) -> list[str]:
-    """Apply `edits` to `building` in place; returns the ids of edited elements that no longer exist
-    (their edits are kept, in case a later re-run brings them back)."""
-    missing = []
+def element_anchor(building: Building, element: Element, anchors: dict[str, dict] | None = None) -> dict:
+    """The geometry that identifies `element` across re-runs, as plain JSON values in metres:
+    wall {"kind", "start", "end", "base_z"}; opening {"kind", "wall_id", "wall" (its host's wall
+    anchor: the host's own anchor from `anchors` when the host was edited first), "storey_z",
+    "u_start_m", "width_m", "sill_m", "height_m"}; storey {"kind", "elevation"}; slab {"kind",
+    "slab_kind", "top_z"}; space {"kind", "centre", "storey_z"}."""
+    anchors = anchors or {}
+    if isinstance(element, Wall):
+        return {"kind": "wall", "start": [float(v) for v in element.start], "end": [float(v) for v in element.end],
+                "base_z": float(element.base_z)}
+    if isinstance(element, Opening):
+        host = building.wall(element.wall_id)
+        host_anchor = anchors.get(host.id) or element_anchor(building, host)
+        return {"kind": "opening", "wall_id": host.id, "wall": host_anchor, "storey_z": _storey_z(building, host),
+                "u_start_m": float(element.u_start_m), "width_m": float(element.width_m),
+                "sill_m": float(element.sill_m), "height_m": float(element.height_m)}
+    if isinstance(element, Storey):
+        return {"kind": "storey", "elevation": float(element.elevation)}
+    if isinstance(element, Slab):
+        return {"kind": "slab", "slab_kind": element.kind, "top_z": float(element.top_z)}
+    if isinstance(element, Space):
+        centre = np.asarray(element.outline, float).mean(axis=0) if element.outline else np.zeros(2)
+        try:
+            storey_z = building.storey(element.storey_id).elevation
+        except KeyError:
+            storey_z = 0.0
+        return {"kind": "space", "centre": [float(v) for v in centre], "storey_z": float(storey_z)}
+    raise TypeError(f"not a Building element: {element!r}")
+
+
+def _storey_z(building: Building, wall: Wall) -> float:
+    try:
+        return float(building.storey(wall.storey_id).elevation)
+    except KeyError:
+        return float(wall.base_z)
+
+
+def _variants(anchor: dict, overrides: dict | None) -> list[dict]:
+    """The anchor as detected, and as the user edited it (an element carried over from the last run
+    by a re-run of later stages already has the edited values)."""
+    if not overrides:
+        return [anchor]
+    edited = dict(anchor)
+    edited.update({k: v for k, v in overrides.items() if k in anchor and k != "kind"})
+    return [anchor, edited]
+
+
+def wall_match_m(wall: Wall, anchor: dict) -> float | None:
+    """Distance (m) from a wall anchor's axis midpoint to `wall`'s axis when they are the same wall:
+    parallel within MATCH_ANGLE_DEG, the midpoint within MATCH_DISTANCE_M of the axis and along
+    it, the base within STOREY_MATCH_M; None otherwise."""
+    if abs(float(wall.base_z) - anchor["base_z"]) > STOREY_MATCH_M:
+        return None
+    a0, a1 = np.asarray(anchor["start"], float), np.asarray(anchor["end"], float)
+    da = a1 - a0
+    if np.hypot(*da) < 1e-9:
+        return None
+    da = da / np.hypot(*da)
+    d = wall.direction
+    if abs(float(da[0] * d[1] - da[1] * d[0])) > np.sin(np.radians(MATCH_ANGLE_DEG)):
+        return None
+    mid = (a0 + a1) / 2 - np.asarray(wall.start, float)
+    along = float(np.dot(mid, d))
+    across = abs(float(mid[0] * d[1] - mid[1] * d[0]))
+    if across > MATCH_DISTANCE_M or not -MATCH_DISTANCE_M <= along <= wall.length + MATCH_DISTANCE_M:
+        return None
+    # of two pieces of a split wall, prefer the one whose ends are closest to the anchor's
+    ends = min(np.hypot(*(a0 - wall.start)) + np.hypot(*(a1 - wall.end)),
+               np.hypot(*(a0 - wall.end)) + np.hypot(*(a1 - wall.start)))
+    return across + 1e-3 * float(ends)
+
+
+def opening_match_m(building: Building, opening: Opening, anchor: dict, host_overrides: dict | None = None,
+                    overrides: dict | None = None) -> float | None:
+    """Distance (m) between an opening anchor's centre and `opening`'s when they are the same
+    opening: the host walls match (`wall_match_m`) and the centres (along the wall and in height)
+    lie within MATCH_DISTANCE_M; None otherwise. The centre is compared in plan position (survives
+    a re-detected wall start) and along the wall (survives a user's move of the wall's ends)."""
+    try:
+        host = building.wall(opening.wall_id)
+    except KeyError:
+        return None
+    if all(wall_match_m(host, v) is None for v in _variants(anchor["wall"], host_overrides)):
+        return None
+    u_c, z_c = opening.u_center_m, _storey_z(building, host) + opening.sill_m + opening.height_m / 2
+    xy = np.asarray(host.start, float) + host.direction * u_c
+    best = None
+    for v in _variants(anchor, overrides):
+        a_u = v["u_start_m"] + v["width_m"] / 2
+        a_z = v["storey_z"] + v["sill_m"] + v["height_m"] / 2
+        w0, w1 = np.asarray(v["wall"]["start"], float), np.asarray(v["wall"]["end"], float)
+        a_xy = w0 + (w1 - w0) / max(np.hypot(*(w1 - w0)), 1e-12) * a_u
+        for distance in (np.hypot(*(a_xy - xy), a_z - z_c), np.hypot(a_u - u_c, a_z - z_c)):
+            if distance <= MATCH_DISTANCE_M and (best is None or distance < best):
+                best = float(distance)
+    return best
+
+
+def match_m(building: Building, element: Element, anchor: dict, edits: Edits, edit_id: str) -> float | None:
+    """How far `element` is from the edited element `edit_id` (whose anchor is `anchor`), or None
+    when it is not the same element."""
+    overrides = edits.overrides.get(edit_id)
+    kind = anchor.get("kind")
+    if kind == "wall" and isinstance(element, Wall):
+        scores = [wall_match_m(element, v) for v in _variants(anchor, overrides)]
+    elif kind == "opening" and isinstance(element, Opening):
+        scores = [opening_match_m(building, element, anchor, edits.overrides.get(anchor["wall_id"]), overrides)]
+    elif kind == "storey" and isinstance(element, Storey):
+        scores = [abs(element.elevation - v["elevation"]) for v in _variants(anchor, overrides)]
+        scores = [d for d in scores if d <= MATCH_DISTANCE_M]
+    elif kind == "slab" and isinstance(element, Slab) and element.kind == anchor["slab_kind"]:
+        scores = [d for d in [abs(element.top_z - anchor["top_z"])] if d <= MATCH_DISTANCE_M]
+    elif kind == "space" and isinstance(element, Space) and element.outline:
+        other = element_anchor(building, element)
+        d = float(np.hypot(*np.subtract(other["centre"], anchor["centre"])))
+        scores = [d] if d <= SPACE_MATCH_M and abs(other["storey_z"] - anchor["storey_z"]) <= STOREY_MATCH_M else []
+    else:
+        scores = []
+    scores = [s for s in scores if s is not None]
+    return min(scores) if scores else None
+
+
+_ANCHOR_LISTS = {"wall": "walls", "opening": "openings", "storey": "storeys", "slab": "slabs", "space": "spaces"}
+
+
+def apply_edits(building: Building, edits: Edits) -> tuple[list[str], dict[str, str]]:
+    """Apply `edits` to `building` (a fresh run's result) in place.
+
+    An edit goes to the element with its id only when that element is still the same element
+    (`match_m` against the edit's anchor); otherwise to the unclaimed element of its kind that
+    matches best, and the edit is re-keyed to that element's id (`edits` is updated). Edits whose
+    element is gone are kept (a later re-run may bring it back) and reported.
+    Returns (report lines for the Log, {old id: new id} of re-keyed edits)."""
+    report: list[str] = []
     for element_id, data in edits.added.items():
         if not _exists(building, element_id):
             element = _KINDS[data["kind"]](**copy.deepcopy(data["data"]))
             getattr(building, _LISTS[type(element)]).append(element)
+    edited = [i for i in dict.fromkeys(list(edits.overrides) + list(edits.deleted)) if i not in edits.added]
+    target: dict[str, str] = {}
+    pending = []
+    for element_id in edited:
+        anchor = edits.anchors.get(element_id)
+        element = _find(building, element_id)
+        if element is not None and (anchor is None or match_m(building, element, anchor, edits, element_id)
+                                    is not None):
+            target[element_id] = element_id
+        elif anchor is not None:
+            pending.append(element_id)
+        else:
+            report.append(f"edit to {element_id} no longer applies: the element was not found again")
+    claimed = set(target.values())
+    pairs = []
+    for element_id in pending:
+        anchor = edits.anchors[element_id]
+        for candidate in getattr(building, _ANCHOR_LISTS.get(anchor.get("kind"), "walls")):
+            if candidate.id not in claimed and candidate.id not in edits.added:
+                score = match_m(building, candidate, anchor, edits, element_id)
+                if score is not None:
+                    pairs.append((score, element_id, candidate.id))
+    renames: dict[str, str] = {}
+    for score, element_id, candidate_id in sorted(pairs):
+        if element_id not in target and candidate_id not in claimed:
+            target[element_id] = renames[element_id] = candidate_id
+            claimed.add(candidate_id)
+    for element_id in pending:
+        if element_id not in target:
+            kind = edits.anchors[element_id].get("kind", "element")
+            report.append(f"edit to {element_id} no longer applies: the {kind} was not found again")
+    for old, new in renames.items():
+        report.append(f"edit to {old} applied to {new}: the re-run renumbered it")
+    _rekey(edits, renames, report)
     for element_id, fields in edits.overrides.items():
-        try:
-            element = building.element(element_id)
-        except KeyError:
-            missing.append(element_id)
-            continue
-        for name, value in fields.items():
-            setattr(element, name, copy.deepcopy(value))
+        element = _find(building, element_id) if element_id in target.values() else None
+        if element is not None:
+            for name, value in fields.items():
+                setattr(element, name, copy.deepcopy(value))
     for element_id in edits.deleted:
-        _remove(building, element_id)
-    return missing
+        if element_id in target.values():
+            _remove(building, element_id)
+    return report, renames
+
+
+def _rekey(edits: Edits, renames: dict[str, str], report: list[str]) -> None:
+    """Move re-keyed edits to their new ids. An edit left behind whose old id now names another
+    (re-keyed) element's edit is dropped: two edits cannot share an id."""
+    if not renames:
+        return
+    moved = set(renames)
+    taken = set(renames.values())
+    overrides, anchors, deleted = {}, {}, []
+    for old in list(dict.fromkeys(list(edits.overrides) + list(edits.deleted))):
+        new = renames.get(old, old)
+        if old not in moved and old in taken:
+            report.append(f"edit to {old} dropped: its element is gone and the id now names another element")
+            continue
+        if old in edits.overrides:
+            overrides[new] = edits.overrides[old]
+        if old in edits.deleted:
+            deleted.append(new)
+        if old in edits.anchors:
+            anchors[new] = edits.anchors[old]
+    for key, anchor in edits.anchors.items():       # anchors of hosts referenced by opening anchors
+        if key not in moved and key not in anchors and key not in taken:
+            anchors[key] = anchor
+    for anchor in anchors.values():
+        if anchor.get("kind") == "opening" and anchor.get("wall_id") in renames:
+            anchor["wall_id"] = renames[anchor["wall_id"]]
+    edits.overrides, edits.anchors, edits.deleted = overrides, anchors, deleted
+
+
+def _find(building: Building, element_id: str):
+    try:
+        return building.element(element_id)
+    except KeyError:
+        return None
 
 
 def _exists(building: Building, element_id: str) -> bool:
@@ -139,6 +355,7 @@ class Project:
         self.state = None              # engine.pipeline.PipelineState of the last run (or a restored one)
         self.edits = Edits()
         self.dirty = False
+        self._renames: list[dict[str, str]] = []     # one {old id: new id} per adopted result
 
     # -- state ----------------------------------------------------------------------------
     @property
@@ -154,14 +371,37 @@ class Project:
         return self.state.diagnostics if self.state is not None else {}
 
     def adopt_state(self, state) -> list[str]:
-        """Take the result of a run and re-apply the user's edits to it; returns ids of edited
-        elements that the run no longer produced."""
+        """Take the result of a run and re-apply the user's edits to it (see `apply_edits`); returns
+        the report lines (edits re-keyed to renumbered elements, edits that no longer apply)."""
         self.state = state
-        return apply_edits(state.building, self.edits)
+        report, renames = apply_edits(state.building, self.edits)
+        self._renames.append(renames)
+        return report
+
+    @property
+    def generation(self) -> int:
+        """How many results this project has adopted; ids recorded at one generation are mapped to
+        later ones with `current_id` (a re-run may renumber an edited element)."""
+        return len(self._renames)
+
+    def current_id(self, element_id: str, generation: int) -> str:
+        """The id now carrying the edits of `element_id` as it was named at `generation`."""
+        for renames in self._renames[generation:]:
+            element_id = renames.get(element_id, element_id)
+        return element_id
 
     def needs_points(self) -> bool:
         """True when a re-run must read the scan first (a reopened project holds no points)."""
         return self.state is None or (self.state.cloud is None and not self.state.streamed)
+
+    def _anchor(self, element_id: str, element: Element) -> None:
+        """Remember where a detected element was before the user's first edit to it."""
+        if element_id not in self.edits.anchors and element_id not in self.edits.added:
+            self.edits.anchors[element_id] = element_anchor(self.building, element, self.edits.anchors)
+
+    def _drop_anchor_if_unedited(self, element_id: str) -> None:
+        if element_id not in self.edits.overrides and element_id not in self.edits.deleted:
+            self.edits.anchors.pop(element_id, None)
 
     # -- edits (each returns what its undo needs) ----------------------------------------
     def set_field(self, element_id: str, name: str, value: Any) -> tuple:
@@ -169,8 +409,9 @@ class Project:
         element = self.building.element(element_id)
         if not any(f.name == name for f in dataclasses.fields(element)):
             raise KeyError(f"{element_id} has no field {name!r}")
+        self._anchor(element_id, element)
         overrides = self.edits.overrides.get(element_id, {})
-        token = (element_id, name, copy.deepcopy(getattr(element, name)),
+        token = (self.generation, element_id, name, copy.deepcopy(getattr(element, name)),
                  name in overrides, copy.deepcopy(overrides.get(name)))
         setattr(element, name, copy.deepcopy(value))
         self.edits.overrides.setdefault(element_id, {})[name] = copy.deepcopy(value)
@@ -179,8 +420,12 @@ class Project:
         return token
 
     def restore_field(self, token: tuple) -> None:
-        element_id, name, old_value, had_override, old_override = token
-        setattr(self.building.element(element_id), name, copy.deepcopy(old_value))
+        """Undo one `set_field`, also after a re-run renumbered the element (or lost it)."""
+        generation, element_id, name, old_value, had_override, old_override = token
+        element_id = self.current_id(element_id, generation)
+        element = _find(self.building, element_id)
+        if element is not None:
+            setattr(element, name, copy.deepcopy(old_value))
         overrides = self.edits.overrides.setdefault(element_id, {})
         if had_override:
             overrides[name] = old_override
@@ -188,24 +433,39 @@ class Project:
             overrides.pop(name, None)
         if not overrides:
             del self.edits.overrides[element_id]
-        self._update_added(element_id)
+            self._drop_anchor_if_unedited(element_id)
+        if element is not None:
+            self._update_added(element_id)
         self.dirty = True
 
-    def delete_element(self, element_id: str) -> list[tuple[str, int, Element]]:
-        removed = _remove(self.building, element_id)
-        if not removed:
+    def delete_element(self, element_id: str) -> tuple[int, list[tuple[str, int, Element]]]:
+        element = _find(self.building, element_id)
+        if element is None:
             raise KeyError(element_id)
+        self._anchor(element_id, element)
+        removed = _remove(self.building, element_id)
         if element_id not in self.edits.deleted:
             self.edits.deleted.append(element_id)
         self.dirty = True
-        return removed
+        return self.generation, removed
 
-    def undelete(self, removed: list[tuple[str, int, Element]]) -> None:
-        for attr, index, element in reversed(removed):
-            getattr(self.building, attr).insert(index, element)
-        element_id = removed[0][2].id
+    def undelete(self, token: tuple[int, list[tuple[str, int, Element]]]) -> None:
+        generation, removed = token
+        element_id = self.current_id(removed[0][2].id, generation)
+        if generation == self.generation:
+            for attr, index, element in reversed(removed):
+                getattr(self.building, attr).insert(index, element)
+        else:
+            # a re-run since: the element (re-detected under `element_id`) was deleted again by
+            # the edit; bring back the objects as they were, under their current id
+            for attr, index, element in reversed(removed):
+                if _find(self.building, self.current_id(element.id, generation)) is None:
+                    element.id = self.current_id(element.id, generation)
+                    items = getattr(self.building, attr)
+                    items.insert(min(index, len(items)), element)
         if element_id in self.edits.deleted:
             self.edits.deleted.remove(element_id)
+        self._drop_anchor_if_unedited(element_id)
         self.dirty = True
 
     def add_element(self, element: Element) -> None:

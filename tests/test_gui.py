@@ -1,11 +1,10 @@
 """The desktop app driven like a user would (pytest-qt, offscreen).
 
-The scan is the bundled demo (resources/demo/demo_scan.laz) when it exists, else a small simulated
-two-storey scan written as LAZ. Stages of the engine that are not built yet are stood in for by the
-simulator's truth (marked in each test that needs it), so the window is tested either way; once
-the engine is complete every test runs on real detections.
+The scan is the bundled demo (resources/demo/demo_scan.laz). It is opened once per module through
+the window (`demo_run`); tests that review, edit or export start from a copy of that run's result.
 
-Screenshots: set CLOUD2IFC_SCREENSHOTS=/some/folder to keep PNGs of the window, plan and elevation.
+Screenshots: set CLOUD2IFC_SCREENSHOTS=/some/folder to keep PNGs of each step (after open, a
+selected wall's elevation, the z histogram, storey 2, confidence colouring, the mask).
 """
 from __future__ import annotations
 
@@ -21,49 +20,58 @@ import pytest  # noqa: E402
 
 pytest.importorskip("pytestqt")
 
-from PySide6.QtCore import QSettings, Qt  # noqa: E402
+from PySide6.QtCore import QEventLoop, QMimeData, QPoint, QPointF, QSettings, Qt, QTimer, QUrl  # noqa: E402
 
 from engine import RESOURCES, pipeline  # noqa: E402
-from engine.params import Params  # noqa: E402
-from engine.rasters import ElevationRaster, Grid, PlanRaster  # noqa: E402
+from engine.model import Building  # noqa: E402
 
 DEMO_SCAN = RESOURCES / "demo" / "demo_scan.laz"
+REAL_SCANS = [f"/work/shared/data/real/room_scan{i}.pcd" for i in (1, 2)]
 RUN_TIMEOUT_MS = 240_000
 
 
-def stage_built(stage: str) -> bool:
-    return "_not_built" not in pipeline._STAGE_FUNCTIONS[stage].__qualname__
+def _new_window(settings_path):
+    from gui.app import create_main_window
+    win = create_main_window(QSettings(str(settings_path), QSettings.IniFormat))
+    win._ask_save_changes = lambda: "discard"      # no modal question when a test closes it
+    win.resize(1800, 1100)
+    return win
 
 
-ENGINE_COMPLETE = all(stage_built(s) for s in pipeline.STAGES if s != "spaces")
+def wait_for(signal, start, timeout_ms: int = RUN_TIMEOUT_MS):
+    """Call start(), spin the event loop until `signal` fires; returns (its args, seconds)."""
+    loop, got = QEventLoop(), []
+    signal.connect(lambda *args: (got.append(args), loop.quit()))
+    QTimer.singleShot(timeout_ms, loop.quit)
+    started = time.perf_counter()
+    start()
+    if not got:
+        loop.exec()
+    assert got, f"no signal within {timeout_ms} ms"
+    return got[0], time.perf_counter() - started
 
 
-# -- test data --------------------------------------------------------------------------------
-@pytest.fixture(scope="session")
-def scan_and_truth(tmp_path_factory):
-    """(scan path, truth Building or None)."""
-    if DEMO_SCAN.is_file():
-        truth_file = DEMO_SCAN.with_name("demo_truth.json")
-        from engine.model import Building
-        truth = Building.from_json(truth_file.read_text()) if truth_file.is_file() else None
-        return str(DEMO_SCAN), truth
-    from engine.io.las import write_las
-    from engine.synthetic import BuildingSpec, ScanSpec, simulate
-    cloud, truth = simulate(BuildingSpec(storeys=2, seed=1, length_range_m=(7, 8), depth_range_m=(6, 7)),
-                            ScanSpec(angular_step_deg=1.0))
-    path = tmp_path_factory.mktemp("scan") / "small_scan.laz"
-    write_las(path, cloud)
-    return str(path), truth
+@pytest.fixture(scope="module")
+def demo_run(qapp, tmp_path_factory):
+    """The demo scan opened through a window (the same path a user takes), once per module:
+    {"status", "seconds", "started_in_background", "state", "image_visible", "log"}."""
+    win = _new_window(tmp_path_factory.mktemp("demo") / "settings.ini")
+    win.show()
+    running = []
+    (status,), seconds = wait_for(win.pipelineFinished,
+                                  lambda: (win.open_path(str(DEMO_SCAN)), running.append(win.worker.isRunning())))
+    result = {"status": status, "seconds": seconds, "started_in_background": running == [True],
+              "state": win.project.state, "image_visible": win.plan_view._image.isVisible(),
+              "log": win.log_panel.text(), "combo": win.storey_combo.count(), "index": win.current_storey_index()}
+    win.close()
+    win.deleteLater()
+    return result
 
 
-@pytest.fixture(scope="session")
-def reference_state(scan_and_truth):
-    """One pipeline run on the scan, outside the GUI; missing engine stages filled from the truth."""
-    path, truth = scan_and_truth
-    state = pipeline.run(path, Params())
-    if not state.building.walls and truth is not None:
-        fill_from_truth(state, truth)
-    return state
+@pytest.fixture
+def reference_state(demo_run):
+    assert demo_run["status"] == "finished", demo_run["log"]
+    return demo_run["state"]
 
 
 def fresh_copy(state):
@@ -72,79 +80,10 @@ def fresh_copy(state):
                                timings=dict(state.timings), completed=list(state.completed))
 
 
-def fill_from_truth(state, truth) -> None:
-    """Stand-in for stages not built yet: the truth elements and rasters drawn from their geometry."""
-    building = state.building
-    for name in ("storeys", "slabs", "walls", "openings", "spaces"):
-        if not getattr(building, name):
-            setattr(building, name, copy.deepcopy(getattr(truth, name)))
-    rng = np.random.default_rng(0)
-    for i, wall in enumerate(building.walls):
-        wall.confidence = float(0.3 + 0.7 * ((i * 37) % 10) / 10)
-        wall.point_support = int(wall.length * 4000)
-    if not isinstance(state.diagnostics.get("plan"), dict) or "skipped" in state.diagnostics["plan"]:
-        state.diagnostics["plan"] = {s.id: _plan_raster(building, s, rng) for s in building.storeys}
-    if not isinstance(state.diagnostics.get("elevation"), dict) or "skipped" in state.diagnostics["elevation"]:
-        state.diagnostics["elevation"] = {w.id: _elevation_raster(building, w, rng) for w in building.walls}
-    if not isinstance(state.diagnostics.get("slabs"), dict) or "z_hist_counts" not in state.diagnostics["slabs"]:
-        z0, dz = -1.0, 0.01
-        z = z0 + dz * (np.arange(int((max(s.top_z for s in building.slabs) + 1 - z0) / dz)) + 0.5)
-        counts = np.full(len(z), 200.0)
-        for slab in building.slabs:
-            counts += 20000 * np.exp(-0.5 * ((z - slab.top_z) / 0.01) ** 2)
-            counts += 9000 * np.exp(-0.5 * ((z - slab.bottom_z) / 0.01) ** 2)
-        state.diagnostics["slabs"] = {"z_hist_counts": rng.poisson(counts), "z_hist_z0_m": z0, "z_bin_m": dz,
-                                      "threshold": 5000.0,
-                                      "surfaces": [{"z": s.top_z} for s in building.slabs]}
-    for stage in pipeline.STAGES:
-        if stage not in state.completed:
-            state.completed.append(stage)
-
-
-def _plan_raster(building, storey, rng) -> PlanRaster:
-    from skimage.draw import polygon
-    from gui.views.plan_view import opening_span, wall_outline
-    walls = building.walls_of(storey.id)
-    ends = np.array([p for w in walls for p in (w.start, w.end)])
-    grid = Grid.covering(*(ends.min(axis=0) - 0.5), *(ends.max(axis=0) + 0.5), 0.03)
-    density = np.zeros((grid.rows, grid.cols))
-    for wall in walls:
-        corners = (wall_outline(wall) - [grid.x0, grid.y0]) / grid.cell_m
-        rr, cc = polygon(corners[:, 1], corners[:, 0], density.shape)
-        density[rr, cc] += rng.poisson(60, len(rr))
-        for opening in building.openings_of(wall.id):
-            a, b = opening_span(wall, opening)
-            n = wall.normal * wall.thickness
-            box = (np.array([a + n, b + n, b - n, a - n]) - [grid.x0, grid.y0]) / grid.cell_m
-            rr, cc = polygon(box[:, 1], box[:, 0], density.shape)
-            density[rr, cc] *= 0.05 if opening.kind == "door" else 0.4
-    return PlanRaster(storey.id, grid, density, density > 20, threshold=20.0)
-
-
-def _elevation_raster(building, wall, rng) -> ElevationRaster:
-    grid = Grid(0.0, 0.0, 0.04, int(np.ceil(wall.height / 0.04)), int(np.ceil(wall.length / 0.04)))
-    u = (np.arange(grid.cols) + 0.5) * grid.cell_m
-    z = (np.arange(grid.rows) + 0.5) * grid.cell_m
-    expected = np.full((grid.rows, grid.cols), 40.0)
-    for opening in building.openings_of(wall.id):
-        inside = ((u >= opening.u_start_m) & (u <= opening.u_start_m + opening.width_m))[None, :] & \
-                 ((z >= opening.sill_m) & (z <= opening.sill_m + opening.height_m))[:, None]
-        expected[inside] = 0.5
-    left, right = rng.poisson(expected), rng.poisson(expected * 0.7)
-    both = left + right
-    return ElevationRaster(wall.id, grid, {"left": left, "right": right, "inside": np.zeros_like(left)},
-                           both.sum(axis=0), both.sum(axis=1),
-                           extra={"u_threshold": float(0.15 * np.median(both.sum(axis=0)))})
-
-
 # -- the window -------------------------------------------------------------------------------
 @pytest.fixture
 def window(qtbot, tmp_path):
-    from gui.app import create_main_window
-    settings = QSettings(str(tmp_path / "settings.ini"), QSettings.IniFormat)
-    win = create_main_window(settings)
-    win._ask_save_changes = lambda: "discard"      # no modal question when the test closes it
-    win.resize(1800, 1100)
+    win = _new_window(tmp_path / "settings.ini")
     qtbot.addWidget(win)
     win.show()
     qtbot.waitExposed(win)
@@ -161,9 +100,9 @@ def review(window, reference_state):
     return window
 
 
-def run_and_wait(qtbot, window, start) -> tuple[str, float]:
+def run_and_wait(qtbot, window, start, signal=None) -> tuple[str, float]:
     started = time.perf_counter()
-    with qtbot.waitSignal(window.pipelineFinished, timeout=RUN_TIMEOUT_MS) as blocker:
+    with qtbot.waitSignal(signal or window.pipelineFinished, timeout=RUN_TIMEOUT_MS) as blocker:
         start()
     return blocker.args[0], time.perf_counter() - started
 
@@ -172,22 +111,24 @@ def wall_with_most_openings(building):
     return max(building.walls, key=lambda w: (len(building.openings_of(w.id)), w.length))
 
 
+def save_shot(widget, name: str) -> None:
+    folder = os.environ.get("CLOUD2IFC_SCREENSHOTS")
+    if folder:
+        os.makedirs(folder, exist_ok=True)
+        assert widget.grab().save(os.path.join(folder, f"gui_{name}.png"))
+
+
 # -- tests ------------------------------------------------------------------------------------
-def test_open_scan_runs_in_background_and_shows_the_first_storey(qtbot, window, scan_and_truth):
-    path, _ = scan_and_truth
-    repaints = []
-    status, seconds = run_and_wait(qtbot, window, lambda: (window.open_path(path),
-                                                            repaints.append(window.worker.isRunning())))
-    assert status == "finished", window.log_panel.text()
-    assert repaints == [True]                    # open_path returned while the worker was running
-    building = window.project.building
-    assert window.storey_combo.count() == len(building.storeys)
-    assert window.current_storey_index() == 0
-    assert "done" in window.log_panel.text()
-    if ENGINE_COMPLETE:
-        assert len(building.storeys) >= 2 and building.walls
-        assert window.plan_view._image.isVisible()
-    print(f"\nscan open to first plan view: {seconds:.2f} s ({path})")
+def test_open_scan_runs_in_background_and_shows_the_first_storey(demo_run):
+    assert demo_run["status"] == "finished", demo_run["log"]
+    assert demo_run["started_in_background"]          # open_path returned while the worker was running
+    building = demo_run["state"].building
+    assert demo_run["combo"] == len(building.storeys) >= 2
+    assert demo_run["index"] == 0
+    assert building.walls and building.openings
+    assert demo_run["image_visible"]
+    assert "open done" in demo_run["log"]
+    print(f"\nscan open to first plan view: {demo_run['seconds']:.2f} s ({DEMO_SCAN.name})")
 
 
 def test_step_through_storeys_with_actions_and_keys(qtbot, review):
@@ -279,8 +220,23 @@ def test_reject_wall_undo_and_export_ifc_without_it(qtbot, review, tmp_path):
     dialog.editors["organisation"].setText("Example Surveys Ltd")
     assert dialog.apply()
     path = tmp_path / "model.ifc"
-    summary = window.export_ifc(path)
+    ticks = []
+    timer = QTimer()
+    timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
+    timer.start(20)
+    running = []
+    status, seconds = run_and_wait(qtbot, window, lambda: (window.export_ifc(path),
+                                                            running.append(window.worker is not None and
+                                                                           window.worker.isRunning())),
+                                   signal=window.exportFinished)
+    timer.stop()
+    assert status == "finished", window.log_panel.text()
+    assert running == [True]                          # export_ifc returned while writing went on
+    assert len(ticks) >= seconds / 0.02 * 0.3         # the GUI thread kept running during the export
+    summary = window.last_export
     assert summary is not None and summary["errors"] == [], summary
+    assert not window.last_message.isModal()
+    assert "Validation: valid" in window.last_message.text()
     model = ifcopenshell.open(str(path))
     names = {w.Name for w in model.by_type("IfcWall")}
     assert wall.id not in names
@@ -293,16 +249,8 @@ def test_reject_wall_undo_and_export_ifc_without_it(qtbot, review, tmp_path):
     assert window.last_message is not None and "model.ifc" in window.last_message.text()
 
 
-def test_change_an_opening_param_reruns_only_openings_and_keeps_edits(qtbot, review, monkeypatch):
+def test_change_an_opening_param_reruns_only_openings_and_keeps_edits(qtbot, review):
     window = review
-    if not stage_built("openings"):
-        truth_openings = copy.deepcopy(window.project.building.openings)
-
-        def stand_in(state, params, ctx):           # the openings stage, until it is built
-            state.building.openings = [copy.deepcopy(o) for o in truth_openings
-                                       if o.width_m >= params.openings.min_width_m]
-            state.diagnostics["openings"] = {}
-        monkeypatch.setitem(pipeline._STAGE_FUNCTIONS, "openings", stand_in)
     building = window.project.building
     before = list(building.openings)
     assert before, "the scan has openings"
@@ -362,9 +310,8 @@ def test_save_and_reopen_project_shows_the_same_state(qtbot, review, tmp_path):
     assert other.tree.item_for(wall.id).text(1) == "rejected"
 
 
-def test_cancel_a_run_keeps_the_window_usable(qtbot, window, scan_and_truth):
-    path, _ = scan_and_truth
-    status, seconds = run_and_wait(qtbot, window, lambda: (window.open_path(path), window.cancel_run()))
+def test_cancel_a_run_keeps_the_window_usable(qtbot, window):
+    status, seconds = run_and_wait(qtbot, window, lambda: (window.open_path(str(DEMO_SCAN)), window.cancel_run()))
     assert status == "cancelled"
     assert window.project.building is None                 # no partial result
     assert "cancelled" in window.log_panel.text()
@@ -373,22 +320,204 @@ def test_cancel_a_run_keeps_the_window_usable(qtbot, window, scan_and_truth):
     assert seconds < 10
 
 
-def test_broken_file_shows_a_message_and_the_window_still_works(qtbot, window, tmp_path, reference_state):
-    broken = tmp_path / "broken.laz"
-    broken.write_bytes(b"LASF" + b"\x00" * 50)
-    status, _ = run_and_wait(qtbot, window, lambda: window.open_path(str(broken)))
-    assert status == "error"
-    box = window.last_message
-    assert box is not None and box.isVisible() and not box.isModal()
-    assert "broken.laz" in box.text()
-    assert "broken.laz" in window.log_panel.text()
+def _bad_files(folder):
+    """(path, words the message must contain): a truncated LAS, a LAS with no points, random bytes
+    named .xyz."""
+    from engine.io.las import write_las
+    from engine.model import PointCloud
+    rng = np.random.default_rng(0)
+    full = folder / "full.las"
+    write_las(full, PointCloud(rng.random((20_000, 3)).astype(np.float32)))
+    data = full.read_bytes()
+    (folder / "truncated.las").write_bytes(data[:len(data) // 2])
+    write_las(folder / "empty.las", PointCloud(np.zeros((0, 3), np.float32)))
+    (folder / "binary.xyz").write_bytes(rng.bytes(5000))
+    return [(folder / "truncated.las", "truncated"), (folder / "empty.las", "no points"),
+            (folder / "binary.xyz", "binary")]
+
+
+def test_bad_files_show_the_engine_message_and_the_window_still_opens_the_demo(qtbot, window, tmp_path):
+    for path, problem in _bad_files(tmp_path):
+        status, _ = run_and_wait(qtbot, window, lambda p=path: window.open_path(str(p)))
+        assert status == "error"
+        box = window.last_message
+        assert box is not None and box.isVisible() and not box.isModal()
+        assert path.name in box.text() and problem in box.text(), box.text()
+        assert f"{path.name}: " in window.log_panel.text() and problem in window.log_panel.text()
+        assert window.project.building is None and window.actionOpenScan.isEnabled()
+        status, _ = run_and_wait(qtbot, window, lambda: window.open_path(str(DEMO_SCAN)))
+        assert status == "finished", window.log_panel.text()
+        assert len(window.project.building.storeys) >= 2 and window.project.building.walls
+        assert window.plan_view._image.isVisible()
     missing = tmp_path / "nothing_here.e57"
     status, _ = run_and_wait(qtbot, window, lambda: window.open_path(str(missing)))
     assert status == "error" and "nothing_here.e57" in window.last_message.text()
-    window.show_state(fresh_copy(reference_state))
-    window.next_storey()
-    assert window.current_storey_index() == 1
-    assert window.actionExportIfc.isEnabled()
+
+
+@pytest.mark.parametrize("scan", REAL_SCANS, ids=["room_scan1", "room_scan2"])
+def test_real_pcd_scan_opens_and_shows_its_plan(qtbot, window, scan):
+    if not os.path.isfile(scan):
+        pytest.skip(f"{scan} not on this machine")
+    status, seconds = run_and_wait(qtbot, window, lambda: window.open_path(scan))
+    assert status == "finished", window.log_panel.text()
+    image = window.plan_view._image
+    assert image.isVisible() and image.image is not None
+    assert np.count_nonzero(image.image) > 1000              # a density image, not an empty raster
+    storeys_item = window.tree.topLevelItem(0)
+    assert storeys_item.text(0) == "Storeys (1)" and storeys_item.childCount() == 1
+    assert window.storey_label.text().endswith("Storey 1 of 1, " + f"{window.current_storey().elevation:+.2f} m")
+    print(f"\n{os.path.basename(scan)}: {seconds:.2f} s, {len(window.project.building.walls)} walls")
+
+
+def test_dropping_a_file_on_the_window_starts_loading_it(qtbot, window):
+    from PySide6.QtGui import QDragEnterEvent, QDropEvent
+    scan = REAL_SCANS[0] if os.path.isfile(REAL_SCANS[0]) else str(DEMO_SCAN)
+    mime = QMimeData()
+    mime.setUrls([QUrl.fromLocalFile(scan)])
+    centre = QPoint(window.width() // 2, window.height() // 2)
+    enter = QDragEnterEvent(centre, Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
+    window.dragEnterEvent(enter)
+    assert enter.isAccepted()
+    drop = QDropEvent(QPointF(centre), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
+    with qtbot.waitSignal(window.pipelineFinished, timeout=RUN_TIMEOUT_MS) as blocker:
+        window.dropEvent(drop)
+        assert window.worker is not None and window.worker.isRunning()   # loading started
+        assert window.progress.isVisible()
+    assert blocker.args[0] == "finished", window.log_panel.text()
+    assert window.project.sources == [scan]
+
+
+def test_export_errors_and_cancel_leave_the_window_usable(qtbot, review, tmp_path):
+    window = review
+    status, _ = run_and_wait(qtbot, window, lambda: window.export_ifc(tmp_path / "no_such_folder" / "m.ifc"),
+                             signal=window.exportFinished)
+    assert status == "error"
+    assert "no_such_folder" in window.last_message.text() and "folder does not exist" in window.last_message.text()
+    assert "IFC export failed" in window.log_panel.text()
+    target = tmp_path / "cancelled.ifc"
+    status, _ = run_and_wait(qtbot, window, lambda: (window.export_ifc(target), window.cancel_run()),
+                             signal=window.exportFinished)
+    assert status == "cancelled" and not target.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".cloud2ifc-export")]   # no scratch left
+    assert window.last_export is None and window.actionExportIfc.isEnabled()
+    assert not window.progress.isVisible()
+
+
+def _renumbering_openings_stage(wall_id):
+    """The real openings stage, then the wall's first opening lost and the others renumbered, as a
+    re-run with other params can do."""
+    real = pipeline._STAGE_FUNCTIONS["openings"]
+
+    def stage(state, params, ctx):
+        real(state, params, ctx)
+        openings = state.building.openings
+        own = [o for o in openings if o.wall_id == wall_id]
+        ids = [o.id for o in own]
+        openings.remove(own[0])
+        for opening, new_id in zip(own[1:], ids):
+            opening.id = new_id
+    return stage
+
+
+def test_edits_follow_renumbered_openings_and_report_lost_ones(qtbot, review, monkeypatch):
+    window = review
+    building = window.project.building
+    wall = wall_with_most_openings(building)
+    first, second = building.openings_of(wall.id)[:2]
+    second_kind = second.kind
+    window.select_element(first.id)
+    window.actionReject.trigger()                      # its opening is lost in the re-run
+    window.select_element(second.id)
+    window.actionToggleKind.trigger()                  # it is renumbered to the first one's id
+    centre_before = second.u_center_m
+    monkeypatch.setitem(pipeline._STAGE_FUNCTIONS, "openings", _renumbering_openings_stage(wall.id))
+    status, _ = run_and_wait(qtbot, window, lambda: window.rerun_from_group("openings"))
+    assert status == "finished", window.log_panel.text()
+    after = window.project.building
+    moved = after.element(first.id)                    # the former second opening now has this id
+    assert moved.u_center_m == pytest.approx(centre_before, abs=1e-6)
+    assert moved.kind != second_kind                   # the kind change went with the opening
+    assert moved.status != "rejected"                  # the lost opening's rejection did not land here
+    log = window.log_panel.text()
+    assert f"edit to {first.id} no longer applies: the opening was not found again" in log
+    assert f"edit to {second.id} applied to {first.id}" in log
+    assert first.id in window.project.edits.overrides and second.id not in window.project.edits.overrides
+    window.actionUndo.trigger()                        # undo the kind change: on the renumbered opening
+    assert after.element(first.id).kind == second_kind
+    assert first.id not in window.project.edits.overrides
+
+
+def test_wall_edits_are_matched_by_geometry_not_by_id(reference_state):
+    from gui.project import Project
+    project = Project()
+    project.adopt_state(fresh_copy(reference_state))
+    walls = project.building.walls
+    target, other = walls[0], walls[1]
+    project.set_field(target.id, "status", "rejected")
+    project.set_field(other.id, "thickness", 0.5)
+    project.delete_element(walls[2].id)
+    # a re-run that renumbers every wall, nudges target by 5 cm and 2 deg, and moves `other` 30 cm
+    rerun = fresh_copy(reference_state)
+    ids = [w.id for w in rerun.building.walls]
+    rerun.building.walls = rerun.building.walls[::-1]
+    for wall, new_id in zip(rerun.building.walls, ids):
+        wall.id = new_id
+    moved_target = next(w for w in rerun.building.walls if np.allclose(w.start, target.start))
+    centre = (np.asarray(moved_target.start) + moved_target.end) / 2
+    turn = np.radians(2)
+    rot = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    for key in ("start", "end"):
+        p = (rot @ (np.asarray(getattr(moved_target, key)) - centre) + centre + moved_target.normal * 0.05)
+        setattr(moved_target, key, [float(v) for v in p])
+    moved_other = next(w for w in rerun.building.walls if np.allclose(w.start, other.start))
+    for key in ("start", "end"):
+        setattr(moved_other, key, [float(v) for v in np.asarray(getattr(moved_other, key)) + moved_other.normal * 0.3])
+    deleted_twin = next(w for w in rerun.building.walls if np.allclose(w.start, walls[2].start))
+    report = project.adopt_state(rerun)
+    b = project.building
+    assert b.element(moved_target.id).status == "rejected"
+    assert [w.id for w in b.walls if w.status == "rejected"] == [moved_target.id]
+    assert all(w.thickness != 0.5 for w in b.walls)               # 30 cm away: not the same wall
+    assert f"edit to {other.id} no longer applies: the wall was not found again" in report
+    assert deleted_twin.id not in {w.id for w in b.walls}
+    assert len(b.walls) == len(walls) - 1
+
+
+def test_space_labels_show_name_and_area(review):
+    window = review
+    building = window.project.building
+    if not building.spaces:                                      # an engine result without rooms
+        truth = Building.from_json((DEMO_SCAN.with_name("demo_truth.json")).read_text())
+        building.spaces = truth.spaces
+        window.refresh()
+    storey = window.current_storey()
+    spaces = building.spaces_of(storey.id)
+    assert spaces, "the demo's ground floor has rooms"
+    labels = [item for item in window.plan_view._overlay if type(item).__name__ == "TextItem"
+              and "m²" in item.textItem.toPlainText()]
+    assert len(labels) == len(spaces)
+    texts = {item.textItem.toPlainText() for item in labels}
+    for space in spaces:
+        assert any(space.name in t and f"{space.area_m2:.1f} m²" in t for t in texts)
+
+
+def test_walls_lie_on_the_dense_lines_of_the_plan_image(review):
+    """The drawn walls and the displayed density image line up: the image under each wall's faces
+    (mapped through the image item, as on screen) is far denser than the image's typical value."""
+    window = review
+    image = window.plan_view._image
+    data = image.image
+    typical = float(np.median(data[data > 0]))
+    on_walls = []
+    for wall in window.project.building.walls_of(window.current_storey().id):
+        for t in (0.25, 0.5, 0.75):
+            for side in (-1, 1):
+                p = np.asarray(wall.start) + (np.asarray(wall.end) - wall.start) * t + side * wall.normal * wall.thickness / 2
+                local = image.mapFromView(QPointF(*p))
+                i, j = int(local.x()), int(local.y())
+                patch = data[max(i - 2, 0):i + 3, max(j - 2, 0):j + 3]
+                on_walls.append(float(patch.max()) if patch.size else 0.0)
+    assert np.median(on_walls) > 2 * typical, (np.median(on_walls), typical)
 
 
 def test_add_wall_by_two_clicks_and_delete_are_undoable(qtbot, review):
@@ -415,26 +544,37 @@ def test_add_wall_by_two_clicks_and_delete_are_undoable(qtbot, review):
     assert wall.start == pytest.approx(start)
 
 
-def test_screenshots_of_plan_and_elevation(qtbot, review):
+def test_screenshots_of_each_step(qtbot, review):
     window = review
     building = window.project.building
+    window.plan_view.zoom_to_extent()
+    qtbot.wait(50)
+    shots = {"1_after_open": window}
+    save_shot(window, "1_after_open")
     wall = wall_with_most_openings(building)
     window.select_element(wall.id)
+    qtbot.wait(50)
+    save_shot(window, "2_selected_wall")
+    save_shot(window.elevation_view, "2_elevation")
+    save_shot(window.histogram_view, "3_zhistogram")
+    shots.update({"2_elevation": window.elevation_view, "3_zhistogram": window.histogram_view})
+    window.select_element("")
+    window.set_current_storey(1)
     window.plan_view.zoom_to_extent()
-    qtbot.wait(200)
-    shots = {"window": window.grab(), "plan": window.plan_view.grab(), "elevation": window.elevation_view.grab(),
-             "zhistogram": window.histogram_view.grab()}
-    for name, pixmap in shots.items():
+    qtbot.wait(50)
+    save_shot(window, "4_storey2")
+    save_shot(window.plan_view, "4_storey2_plan")
+    window.actionColourConfidence.setChecked(True)
+    qtbot.wait(50)
+    save_shot(window.plan_view, "5_confidence")
+    window.actionColourConfidence.setChecked(False)
+    window.actionShowMask.setChecked(True)
+    qtbot.wait(50)
+    save_shot(window.plan_view, "6_mask")
+    shots["6_mask"] = window.plan_view
+    for name, widget in shots.items():
+        pixmap = widget.grab()
         assert not pixmap.isNull() and pixmap.width() > 200
         image = pixmap.toImage()
         colours = {image.pixel(x, y) for x in range(0, image.width(), 17) for y in range(0, image.height(), 17)}
         assert len(colours) > 8, f"{name} looks blank"
-    folder = os.environ.get("CLOUD2IFC_SCREENSHOTS")
-    if folder:
-        os.makedirs(folder, exist_ok=True)
-        for name, pixmap in shots.items():
-            assert pixmap.save(os.path.join(folder, f"gui_{name}.png"))
-        window.actionShowMask.setChecked(True)
-        window.actionColourConfidence.setChecked(True)
-        qtbot.wait(100)
-        window.plan_view.grab().save(os.path.join(folder, "gui_plan_mask_confidence.png"))

@@ -209,6 +209,16 @@ def _by_name(model, ifc_class):
     return {e.Name: e for e in model.by_type(ifc_class)}
 
 
+def _plan_polygon(verts, wall=None):
+    """Plan outline (convex hull) of a convex body's vertices: in the local xy frame, or in `wall`'s
+    frame (u along its axis from its start, v to the left) when given."""
+    xy = verts[:, :2]
+    if wall is not None:
+        rel = xy - wall.start
+        xy = np.stack([rel @ wall.direction, rel @ wall.normal], axis=1)
+    return shapely.MultiPoint(xy).convex_hull
+
+
 def _by_element_id(model, ifc_class):
     return {ifcopenshell.util.element.get_pset(e, "Cloud2IFC_Detection")["ElementId"]: e
             for e in model.by_type(ifc_class)}
@@ -248,7 +258,9 @@ def test_every_product_triangulates_at_its_position(exported, name):
         assert verts[:, 2].min() == pytest.approx(wall.base_z, abs=1e-6)
         assert verts[:, 2].max() == pytest.approx(wall.base_z + wall.height, abs=1e-6)
         rel = verts[:, :2] - wall.start
-        assert (rel @ wall.direction).min() == pytest.approx(0.0, abs=1e-6)
+        along = rel @ wall.direction  # the body runs along its axis, give or take its junctions
+        reach = 2 * max(w.thickness for w in kept.walls_of(wall.storey_id))
+        assert -reach < along.min() < wall.length / 2 < along.max() < wall.length + reach
         assert np.abs(rel @ wall.normal).max() == pytest.approx(wall.thickness / 2, abs=1e-6)
 
 
@@ -287,23 +299,138 @@ def test_raised_ground_floor_openings_not_shifted(exported):
 
 @pytest.mark.parametrize("name", ["box", "edge", "synthetic"])
 def test_wall_volume_minus_openings(exported, name):
-    from engine.ifc.quantities import opening_in_wall
     _, kept, _, model = _model(exported, name)
     walls = _by_name(model, "IfcWall")
     checked = 0
     for wall in kept.walls:
         openings = kept.openings_of(wall.id)
         with_cuts = ifcopenshell.util.shape.get_volume(_verts(walls[wall.id], _world_settings())[1].geometry)
-        solid = ifcopenshell.util.shape.get_volume(_verts(walls[wall.id], _world_settings(False))[1].geometry)
+        verts, shape = _verts(walls[wall.id], _world_settings(False))
+        solid = ifcopenshell.util.shape.get_volume(shape.geometry)
+        plan = _plan_polygon(verts, wall)  # the body's outline in the wall frame (u along, v across)
         elevation = kept.storey(wall.storey_id).elevation
-        cut = sum(w * h * wall.thickness for w, h in (opening_in_wall(wall, o, elevation) for o in openings))
-        assert solid == pytest.approx(wall.length * wall.height * wall.thickness, rel=1e-6)
-        assert with_cuts == pytest.approx(solid - cut, rel=1e-6), wall.id
+        cut = 0.0
+        for o in openings:  # each void cuts the body's plan outline over its u range, and its z range
+            bottom = max(elevation + o.sill_m, wall.base_z)
+            top = min(elevation + o.sill_m + o.height_m, wall.base_z + wall.height)
+            strip = shapely.box(o.u_start_m, -wall.thickness, o.u_start_m + o.width_m, wall.thickness)
+            cut += plan.intersection(strip).area * max(top - bottom, 0.0)
         qto = ifcopenshell.util.element.get_pset(walls[wall.id], "Qto_WallBaseQuantities")
+        assert solid == pytest.approx(qto["Length"] * wall.height * wall.thickness, rel=1e-6)
+        assert with_cuts == pytest.approx(solid - cut, rel=1e-6), wall.id
         assert qto["NetVolume"] == pytest.approx(with_cuts, rel=1e-6)
         assert qto["GrossVolume"] == pytest.approx(solid, rel=1e-6)
+        assert qto["GrossSideArea"] == pytest.approx(qto["Length"] * wall.height, rel=1e-9)
+        assert qto["NetSideArea"] <= qto["GrossSideArea"] - 0.5 * cut / wall.thickness
         checked += bool(openings)
     assert checked >= 3
+
+
+# -- clean junctions, door/window depth ------------------------------------------------------------
+
+def _wall_plans(model, walls):
+    """{wall id: (plan polygon in the local frame, volume m3)} of the bodies without openings."""
+    ifc_walls, result = _by_name(model, "IfcWall"), {}
+    for wall in walls:
+        verts, shape = _verts(ifc_walls[wall.id], _world_settings(openings=False))
+        result[wall.id] = (_plan_polygon(verts), ifcopenshell.util.shape.get_volume(shape.geometry))
+    return result
+
+
+@pytest.mark.parametrize("name, angle_deg", [("box", 0.0), ("rotated", 30.0)])
+def test_exterior_corners_are_closed_without_overlap(exported, name, angle_deg):
+    """The four exterior walls of the 10 x 8 m box (0.3 m) tile the exact ring between the outer and
+    inner face rectangles: no t/2 x t/2 notch outside a corner, no overlap inside."""
+    _, kept, _, model = _model(exported, name)
+    for storey in kept.storeys:
+        ext = [w for w in kept.walls_of(storey.id) if "-ext" in w.id]
+        plans = _wall_plans(model, ext)
+        outer = shapely.Polygon(_rotate([[-0.15, -0.15], [10.15, -0.15], [10.15, 8.15], [-0.15, 8.15]], angle_deg))
+        inner = shapely.Polygon(_rotate([[0.15, 0.15], [9.85, 0.15], [9.85, 7.85], [0.15, 7.85]], angle_deg))
+        ring = outer.difference(inner)
+        union = shapely.union_all([plan for plan, _ in plans.values()])
+        assert union.area == pytest.approx(ring.area, rel=1e-6)
+        assert union.symmetric_difference(ring).area < 1e-6 * ring.area  # corners closed
+        assert sum(plan.area for plan, _ in plans.values()) == pytest.approx(union.area, rel=1e-6)  # no overlap
+        assert sum(v for _, v in plans.values()) == pytest.approx(ring.area * storey.height, rel=1e-6)
+
+
+def test_t_junction_stems_end_on_the_through_walls_face(exported):
+    """The interior walls of the box stop on the faces of the walls they meet: no two bodies overlap
+    and the storey's wall volume is the analytic one; their axes still run to the junction points."""
+    _, kept, _, model = _model(exported, "box")
+    walls = kept.walls_of("s0")
+    plans = _wall_plans(model, walls)
+    ids = sorted(plans)
+    for a in range(len(ids)):
+        for b in range(a + 1, len(ids)):
+            assert plans[ids[a]][0].intersection(plans[ids[b]][0]).area < 1e-9, (ids[a], ids[b])
+    height = kept.storeys[0].height
+    ring = 2 * 0.3 * (10.0 + 8.0)
+    stem_x = (8.0 - 0.15 - 0.15) * 0.12  # x = 4 wall between the inner faces of ext0 and ext2
+    stem_y = (10.0 - 0.15 - (4.0 + 0.06)) * 0.12  # y = 4 wall from the x = 4 wall's face to ext1's face
+    assert sum(v for _, v in plans.values()) == pytest.approx((ring + stem_x + stem_y) * height, rel=1e-6)
+    qto = ifcopenshell.util.element.get_pset(_by_name(model, "IfcWall")["s0-int1"], "Qto_WallBaseQuantities")
+    assert qto["Length"] == pytest.approx(10.0 - 0.15 - 4.06)
+    axis = next(r for r in _by_name(model, "IfcWall")["s0-int1"].Representation.Representations
+                if r.RepresentationIdentifier == "Axis")
+    assert [p.Coordinates for p in axis.Items[0].Points] == [(0.0, 0.0), (6.0, 0.0)]
+
+
+def test_acute_and_multiway_junctions():
+    """An L corner at 67 degrees is mitred (both bodies end on one line, no overlap, outer corner
+    closed); four walls meeting at a cross: the thicker pair runs through, the others stop on its faces."""
+    from engine.ifc.walls import find_joins, wall_body_ends
+    d67 = [math.cos(math.radians(67)), math.sin(math.radians(67))]
+    walls = [Wall(id="a", start=[0, 0], end=[8, 0], thickness=0.24),
+             Wall(id="b", start=[0, 0], end=[5 * d67[0], 5 * d67[1]], thickness=0.175)]
+    ends, notes = wall_body_ends(walls, find_joins(walls))
+    assert notes == []
+    from engine.ifc.quantities import body_outline
+    plans = [shapely.Polygon(np.array(body_outline(w, e)) @ np.array([w.direction, w.normal]) + w.start)
+             for w, e in zip(walls, ends)]
+    assert plans[0].intersection(plans[1]).area < 1e-12
+    outer_corner = shapely.Point(plans[0].exterior.coords[0])  # a's start on its right face: the outside
+    assert plans[1].distance(outer_corner) < 1e-9  # closed: b's body reaches it
+    cross = [Wall(id="e", start=[0, 0], end=[2, 0], thickness=0.3), Wall(id="w", start=[0, 0], end=[-2, 0],
+             thickness=0.3), Wall(id="n", start=[0, 0], end=[0, 2], thickness=0.1),
+             Wall(id="s", start=[0, -2], end=[0, 0], thickness=0.1)]
+    ends, notes = wall_body_ends(cross, find_joins(cross))
+    assert notes == []
+    assert ends[0, 0] == pytest.approx([0, 0]) and ends[1, 0] == pytest.approx([0, 0])  # through pair: square
+    assert ends[2, 0] == pytest.approx([0.15, 0.15]) and ends[3, 1] == pytest.approx([1.85, 1.85])
+
+
+@pytest.mark.parametrize("name", list(BUILDINGS))
+def test_doors_and_windows_lie_within_their_wall(exported, name):
+    """No lining, casing, leaf or handle sticks out of the host wall's faces (1 mm tolerance)."""
+    _, kept, _, model = _model(exported, name)
+    fillings = {**_by_name(model, "IfcDoor"), **_by_name(model, "IfcWindow")}
+    for opening in kept.openings:
+        wall = kept.wall(opening.wall_id)
+        verts, _ = _verts(fillings[opening.id], _world_settings())
+        across = (verts[:, :2] - wall.start) @ wall.normal
+        assert np.abs(across).max() <= wall.thickness / 2 + 0.001, (opening.id, across.min(), across.max())
+        along = (verts[:, :2] - wall.start) @ wall.direction
+        assert along.min() >= opening.u_start_m - 0.001 and along.max() <= opening.u_start_m + opening.width_m + 0.001
+
+
+def test_thin_walls_grid_is_valid_with_fillings_inside(tmp_path):
+    """Doors and windows in 0.10-0.20 m walls meeting at crosses and T-junctions: the file is valid,
+    no wall bodies overlap, and door handles fit inside the wall (thinner leaf)."""
+    building = grid_building(12)
+    model = write_ifc(building, tmp_path / "grid.ifc")
+    assert validate_ifc(model) == []
+    fillings = {**_by_name(model, "IfcDoor"), **_by_name(model, "IfcWindow")}
+    assert len(fillings) == 12
+    for opening in building.openings:
+        wall = building.wall(opening.wall_id)
+        verts, _ = _verts(fillings[opening.id], _world_settings())
+        assert np.abs((verts[:, :2] - wall.start) @ wall.normal).max() <= wall.thickness / 2 + 0.001, opening.id
+    plans = _wall_plans(model, building.walls)
+    ids = sorted(plans)
+    overlap = sum(plans[a][0].intersection(plans[b][0]).area for x, a in enumerate(ids) for b in ids[x + 1:])
+    assert overlap < 1e-9
 
 
 # -- structure, georeferencing, types, joins -----------------------------------------------------
@@ -376,7 +503,8 @@ def test_wall_and_opening_types_and_materials(exported):
         assert representations["Axis"].ContextOfItems.ContextIdentifier == "Axis"
         assert representations["Body"].ContextOfItems.ContextIdentifier == "Body"
     door_types = sorted(t.Name for t in model.by_type("IfcDoorType"))
-    assert door_types == ["Door 1000 x 2200 mm", "Door 800 x 2000 mm", "Door 900 x 2100 mm"]
+    assert door_types == ["Door 1000 x 2200 mm, 300 mm deep", "Door 800 x 2000 mm, 120 mm deep",
+                          "Door 900 x 2100 mm, 120 mm deep"]
     assert len(model.by_type("IfcWindowType")) == 2
 
 
@@ -560,6 +688,49 @@ def test_same_input_same_bytes_and_stable_guids(tmp_path):
     lost = products_before - after
     assert len(lost) == 2  # the deleted window and its opening
     assert before.keys() != {e.GlobalId for e in after_model.by_type("IfcRoot")}
+
+
+def _product_guids(building, params):
+    from engine.ifc.write import build_model
+    return {e.Name: e.GlobalId for e in build_model(building, params).by_type("IfcProduct")}
+
+
+def test_guids_differ_between_projects_with_the_same_element_ids():
+    """Two projects that both call their walls "s0-ext0"... share no GlobalId; the same project
+    re-registered a few centimetres off keeps all of them; a project_uid survives a rename."""
+    first = _product_guids(box_building(n_storeys=1, origin=SURVEY_ORIGIN), project_params())
+    other_site = _product_guids(box_building(n_storeys=1, origin=(600000.0, 5400000.0, 0.0)), project_params())
+    renamed_params = project_params()
+    renamed_params.project.project_name = "Survey 43"
+    renamed = _product_guids(box_building(n_storeys=1, origin=SURVEY_ORIGIN), renamed_params)
+    assert set(first) == set(other_site) == set(renamed)
+    assert not set(first.values()) & set(other_site.values())
+    assert not set(first.values()) & set(renamed.values())
+    shifted = (SURVEY_ORIGIN[0] + 0.03, SURVEY_ORIGIN[1] - 0.04, SURVEY_ORIGIN[2] + 0.01)
+    assert _product_guids(box_building(n_storeys=1, origin=shifted), project_params()) == first
+    with_uid = project_params()
+    with_uid.project.project_uid = "3f2b1c9e-8d1a-4c57-9a0e-2b6f4d3c1a10"
+    kept_uid = _product_guids(box_building(n_storeys=1, origin=SURVEY_ORIGIN), with_uid)
+    with_uid.project.project_name = "Renamed survey"
+    assert _product_guids(box_building(n_storeys=1, origin=(0.0, 0.0, 0.0)), with_uid) == kept_uid
+    assert not set(kept_uid.values()) & set(first.values())
+
+
+def test_validator_works_without_the_rule_cache_internals(exported, monkeypatch):
+    """After an ifcopenshell upgrade that removes the rule executor internals the cache hooks into,
+    validation still runs (plain ifcopenshell.validate call) and still finds errors."""
+    import types
+    import engine.ifc.validate as validate_module
+    assert validate_module.rules_cache_supported()  # this ifcopenshell: the cache is used
+    monkeypatch.setattr(validate_module, "rule_executor", types.SimpleNamespace(run=None))  # no `ast`
+    assert not validate_module.rules_cache_supported()
+    monkeypatch.setattr(validate_module, "rule_executor", None)  # the module is gone
+    assert not validate_module.rules_cache_supported()
+    _, _, path, _ = _model(exported, "edge")
+    model = ifcopenshell.open(str(path))  # valid (test_file_is_valid_ifc4) but for one broken where-rule:
+    model.by_type("IfcOwnerHistory")[0].LastModifiedDate = None  # ADDED needs a date
+    errors = validate_ifc(model)  # uncached: about 7 s
+    assert len(errors) == 1 and "IfcOwnerHistory" in errors[0]
 
 
 def test_ifczip_reads_back(tmp_path):

@@ -9,7 +9,8 @@ import pytest
 
 from engine.synthetic import GLASS
 from engine.synthetic_ifc import (TAG_LINING, TAG_LOW_WALL, TAG_NO_ROOM, TAG_NOT_PRISMATIC, ifc_scene, ifc_truth,
-                                  render_station, room_stations, scan_ifc, scoring_truth)
+                                  render_station, room_stations, scan_ifc, scoring_truth,
+                                  terrain_stations)
 
 IFC_DIR = Path(os.environ.get("CLOUD2IFC_IFC_DATA",
                               Path(__file__).resolve().parents[2] / "shared" / "data" / "ifc"))
@@ -49,6 +50,10 @@ def test_fzk_truth_counts_and_storeys(fzk):
     assert len(fzk.spaces) == 7
     # the ground floor's rooms are 2.5 m high (floor slab top 0.0, slab above from 2.5 m)
     assert fzk.storeys[0].height == pytest.approx(2.5, abs=0.01)
+    # horizontal slabs: the base slab and the attic floor; the pitched roof is not a level
+    assert [(s.kind, round(s.top_z, 3), round(s.thickness, 3)) for s in fzk.slabs] == [
+        ("floor", 0.0, 0.2), ("intermediate", 2.7, 0.2)]
+    assert sum("not horizontal" in w for w in fzk.warnings) == 2
 
 
 def test_fzk_centrelines_are_mid_body_not_on_the_axis(fzk):
@@ -88,6 +93,9 @@ def test_duplex_truth_counts_and_storeys(duplex):
     # 24 windows in the file: 2 are skylights in the roof, not in a wall
     assert _kinds(duplex) == (14, 22)
     assert duplex.origin[:2] == [0.0, -18.0]
+    # a finish floor 1-2 cm thick lies on each structural slab: the slab truth's top is the finish
+    assert [(s.kind, round(s.top_z, 2)) for s in duplex.slabs] == [("floor", 0.02), ("intermediate", 3.12),
+                                                                  ("roof", 6.46)]
     assert all(0 <= c < 25 for w in duplex.walls for c in (*w.start, *w.end))
     # the foundation storey and the roof terrace have no room: not scored
     no_room = [s.name for s in duplex.storeys if TAG_NO_ROOM in s.assumed]
@@ -132,9 +140,10 @@ def _nearest_hit_brute_force(triangles, origin, d):
     return t[ok].min() if ok.any() else np.inf
 
 
-def test_render_station_finds_the_nearest_surface_of_every_ray(fzk):
+@pytest.mark.parametrize("where", ["room", "terrain"])
+def test_render_station_finds_the_nearest_surface_of_every_ray(fzk, where):
     scene = ifc_scene(FZK)
-    station = room_stations(fzk, scene)[0]
+    station = room_stations(fzk, scene)[0] if where == "room" else terrain_stations(fzk, scene)[0]
     t, k, dirs = render_station(scene.triangles, scene.material, station, angular_step_deg=2.0,
                                 glass_return_fraction=1.0)
     rng = np.random.default_rng(1)
@@ -143,7 +152,8 @@ def test_render_station_finds_the_nearest_surface_of_every_ray(fzk):
     got = t.reshape(-1)[flat]
     assert np.array_equal(np.isfinite(got), np.isfinite(expected))
     finite = np.isfinite(got)
-    assert finite.mean() > 0.95  # a closed room with glass that stops every ray
+    # a closed room with glass that stops every ray; outside, the sky
+    assert finite.mean() > 0.95 if where == "room" else 0.2 < finite.mean() < 0.8
     assert np.max(np.abs(got[finite] - expected[finite])) < 1e-6
     # the winning triangle is the one the point lies on
     hits = np.flatnonzero(np.isfinite(t.reshape(-1)))
@@ -152,6 +162,28 @@ def test_render_station_finds_the_nearest_surface_of_every_ray(fzk):
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     normal /= np.linalg.norm(normal, axis=1)[:, None]
     assert np.max(np.abs(np.einsum("ij,ij->i", points - tri[:, 0], normal))) < 1e-6
+
+
+def test_scene_leaves_out_doors_voids_and_rooms(fzk):
+    scene = ifc_scene(FZK)
+    assert not {"IfcDoor", "IfcOpeningElement", "IfcSpace"} & set(scene.classes)
+    glass_owners = {scene.classes[p] for p in np.unique(scene.product[scene.material == GLASS])}
+    assert glass_owners == {"IfcWindow"}
+    assert scene.triangles.shape == (len(scene), 3, 3) and len(scene) > 10_000
+
+
+def test_two_stations_per_room_inside_their_rooms(fzk):
+    from shapely.geometry import Point, Polygon
+    scene = ifc_scene(FZK)
+    stations = room_stations(fzk, scene, stations_per_room=2, rng=np.random.default_rng(2))
+    rooms = [s for s in fzk.spaces if TAG_NO_ROOM not in s.assumed]
+    assert len(stations) == 2 * len(rooms)
+    for k, space in enumerate(rooms):
+        pair = stations[2 * k:2 * k + 2]
+        room = Polygon(space.outline)
+        assert all(room.buffer(-0.3).contains(Point(p[0], p[1])) for p in pair)
+        assert np.hypot(*(pair[0, :2] - pair[1, :2])) > 1.0
+        assert np.allclose(pair[:, 2], fzk.storey(space.storey_id).elevation + 1.5)
 
 
 def test_glass_lets_most_rays_through(fzk):

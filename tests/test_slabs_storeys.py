@@ -92,3 +92,45 @@ def test_room_without_ceiling_takes_height_from_wall_tops_and_says_so():
     assert "height" in b.storeys[0].assumed
     assert b.storeys[0].height == pytest.approx(2.6, abs=0.05)
     assert any("no ceiling" in w for w in b.warnings)
+
+
+def test_slab_outlines_reach_the_outer_faces_and_keep_an_l_shape(storeys_run):
+    from shapely.geometry import Polygon
+    state, truth = storeys_run
+    truth_outline = Polygon(truth.slabs[0].outline)
+    for slab in state.building.slabs:
+        outline = Polygon(slab.outline)
+        assert outline.is_valid and outline.area > 0
+        if truth_outline.convex_hull.area > 1.03 * truth_outline.area:   # an L-shaped building
+            assert outline.convex_hull.area > 1.01 * outline.area, f"{slab.id}: the L's notch is filled"
+        else:
+            assert outline.area == pytest.approx(truth_outline.area, rel=0.05), slab.id
+
+
+def test_a_sagging_ceiling_is_one_surface():
+    """A ceiling 12 cm lower at the room's ends than in its middle (a sag, or a scanner's range
+    error) is still one ceiling, not two surfaces that each cover too little of the floor."""
+    cloud = _box_room(ceiling=False)
+    rng = np.random.default_rng(5)
+    x, y = rng.random(200_000) * 6, rng.random(200_000) * 4
+    z = 3.0 - 0.12 * np.hypot(x - 3, y - 2) / np.hypot(3, 2)
+    xyz = np.concatenate([cloud.xyz, np.column_stack([x, y, z]).astype(np.float32)])
+    state = run(PointCloud(xyz), _fast_params(), stop_after="storeys")
+    b = state.building
+    assert len(b.storeys) == 1 and "height" not in b.storeys[0].assumed, b.warnings
+    assert b.storeys[0].height == pytest.approx(float(np.mean(z)), abs=0.02)
+
+
+def test_rerunning_preprocess_starts_from_the_cloud_as_read():
+    xyz = _box_room().xyz.astype(np.float64)
+    t = np.radians(2.0)
+    tilt = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    cloud = PointCloud((xyz @ tilt.T).astype(np.float32))
+    first = run(cloud, _fast_params(), stop_after="storeys")
+    again = run(state=first, params=_fast_params(), start_stage="preprocess", stop_after="storeys")
+    assert first.diagnostics["preprocess"]["tilt_deg"] == pytest.approx(2.0, abs=0.05)
+    # the same tilt again (not ~0: the levelled cloud is not levelled a second time)
+    assert again.diagnostics["preprocess"]["tilt_deg"] == pytest.approx(first.diagnostics["preprocess"]["tilt_deg"],
+                                                                       abs=1e-9)
+    assert again.diagnostics["preprocess"]["points_in"] == len(cloud)
+    assert again.building.storeys[0].elevation == pytest.approx(first.building.storeys[0].elevation, abs=1e-6)

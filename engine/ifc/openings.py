@@ -1,6 +1,8 @@
 """Openings: IfcOpeningElement (deeper than its wall) voiding the wall, filled by an IfcDoor or
-IfcWindow whose body comes from its IfcDoorType / IfcWindowType (one per distinct size)."""
+IfcWindow whose body comes from its IfcDoorType / IfcWindowType (one per distinct size and host wall depth)."""
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 import ifcopenshell
@@ -8,7 +10,9 @@ import ifcopenshell.api.feature
 import ifcopenshell.api.geometry
 import ifcopenshell.api.type
 import ifcopenshell.geom
-import ifcopenshell.util.element
+import ifcopenshell.api.context
+import ifcopenshell.api.project
+import ifcopenshell.api.unit
 
 from engine.ifc.properties import add_detection_properties, add_quantity_set
 from engine.ifc.quantities import opening_quantities
@@ -56,31 +60,43 @@ def filling_body(model: ifcopenshell.file, body_context, kind: str, width_m: flo
     the wall faces), the leaf / frame centred in the lining and made thinner (down to
     MIN_LEAF_DEPTH_M) where the door handles would otherwise stick out of the wall.
     Returns (representation, (y min, y max) of the body in m, note or None)."""
-    leaf = LEAF_DEPTH_M
-    for _ in range(2):
+    def build(target_model, context, leaf):
         if kind == "door":
             body = ifcopenshell.api.geometry.add_door_representation(
-                model, context=body_context, overall_width=width_m, overall_height=height_m, unit_scale=1.0,
+                target_model, context=context, overall_width=width_m, overall_height=height_m, unit_scale=1.0,
                 lining_properties={"LiningDepth": depth_m, "CasingThickness": 0.0, "LiningOffset": 0.0,
                                    "LiningToPanelOffsetY": (depth_m - leaf) / 2},
                 panel_properties={"PanelDepth": leaf})
         else:
             body = ifcopenshell.api.geometry.add_window_representation(
-                model, context=body_context, overall_width=width_m, overall_height=height_m, unit_scale=1.0,
-                lining_properties={"LiningDepth": depth_m, "LiningOffset": 0.0,
-                                   "LiningToPanelOffsetY": (depth_m - leaf) / 2},
+                target_model, context=context, overall_width=width_m, overall_height=height_m, unit_scale=1.0,
+                lining_properties={"LiningDepth": depth_m, "LiningOffset": 0.0,  # frame at depth + offset - leaf
+                                   "LiningToPanelOffsetY": (leaf - depth_m) / 2},
                 panel_properties=[{"FrameDepth": leaf}])
         y = np.asarray(ifcopenshell.geom.create_shape(_GEOMETRY_SETTINGS, body).verts).reshape(-1, 3)[:, 1]
-        excess = float(np.ptp(y)) - depth_m
-        if excess <= 1e-6 or leaf <= MIN_LEAF_DEPTH_M:
-            break
-        ifcopenshell.util.element.remove_deep2(model, body)
-        leaf = max(min(leaf, depth_m) - excess, MIN_LEAF_DEPTH_M)
+        return body, y, float(np.ptp(y)) - depth_m
+
+    leaf = min(LEAF_DEPTH_M, depth_m)
+    _, _, excess = build(*_scratch_model(), leaf)  # try the default leaf in a scratch file first
+    if excess > 1e-6:  # thinner leaf so that the handles fit in the wall
+        leaf = max(leaf - excess, MIN_LEAF_DEPTH_M)
+    body, y, excess = build(model, body_context, leaf)
     note = None
     if excess > 1e-6:
         note = (f"{kind} {width_m:.2f} x {height_m:.2f} m: its body is {excess * 1000:.0f} mm deeper than "
                 f"its {depth_m * 1000:.0f} mm wall (handles)")
     return body, (float(y.min()), float(y.max())), note
+
+
+@functools.lru_cache(maxsize=1)
+def _scratch_model():
+    """(an IFC4 file in metres, its Body context) for trying out door/window bodies."""
+    model = ifcopenshell.api.project.create_file(version="IFC4")
+    model.createIfcProject(GlobalId="0" * 22)
+    ifcopenshell.api.unit.assign_unit(model, units=[ifcopenshell.api.unit.add_si_unit(model, unit_type="LENGTHUNIT")])
+    parent = ifcopenshell.api.context.add_context(model, context_type="Model")
+    return model, ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Body",
+                                                       target_view="MODEL_VIEW", parent=parent)
 
 
 def create_filling_types(model: ifcopenshell.file, guids, body_context, openings: list[Opening],

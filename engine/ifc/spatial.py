@@ -69,6 +69,8 @@ def assign_si_units(model: ifcopenshell.file) -> None:
     units = [ifcopenshell.api.unit.add_si_unit(model, unit_type=kind)
              for kind in ("LENGTHUNIT", "AREAUNIT", "VOLUMEUNIT", "PLANEANGLEUNIT")]
     ifcopenshell.api.unit.assign_unit(model, units=units)
+    for assignment in model.by_type("IfcUnitAssignment"):  # the helper collects them in a set: fix the order
+        assignment.Units = sorted(assignment.Units, key=lambda u: u.id())
 
 
 def compound_angle(degrees: float) -> list[int]:

@@ -5,9 +5,15 @@ import ast
 import os
 import threading
 
+import logging
+
 import ifcopenshell
-import ifcopenshell.express.rule_executor as rule_executor
 import ifcopenshell.validate
+
+try:  # an ifcopenshell internal: the cache below is only an optimisation
+    import ifcopenshell.express.rule_executor as rule_executor
+except ImportError:
+    rule_executor = None
 
 from engine.errors import InputError
 
@@ -15,6 +21,7 @@ from engine.errors import InputError
 # per file); the compiled rules do not depend on the file, so keep them per schema for the process.
 _COMPILED_RULES: dict[str, object] = {}
 _RULES_LOCK = threading.Lock()
+log = logging.getLogger(__name__)
 
 
 def validate_ifc(path_or_file) -> list[str]:
@@ -29,7 +36,12 @@ def validate_ifc(path_or_file) -> list[str]:
             raise InputError(path_or_file, f"cannot open IFC: {exc}") from None
     logger = ifcopenshell.validate.json_logger()
     with _RULES_LOCK:
-        _validate_with_cached_rules(model, logger)
+        if rules_cache_supported():
+            _validate_with_cached_rules(model, logger)
+        else:
+            log.info("ifcopenshell %s: rule executor internals not found, validating without the rule cache "
+                     "(about 7 s per file)", ifcopenshell.version)
+            ifcopenshell.validate.validate(model, logger, express_rules=True)
     errors = []
     for statement in logger.statements:
         if statement["level"] not in ("error", "critical"):
@@ -40,12 +52,22 @@ def validate_ifc(path_or_file) -> list[str]:
     return errors
 
 
+def rules_cache_supported() -> bool:
+    """Whether this ifcopenshell's rule executor parses its rules with the module-level `ast`
+    (the hook the rule cache uses); False after an upgrade that changed it."""
+    return rule_executor is not None and getattr(rule_executor, "ast", None) is ast \
+        and callable(getattr(rule_executor, "ast").parse)
+
+
 def _validate_with_cached_rules(model: ifcopenshell.file, logger) -> None:
     """ifcopenshell.validate.validate(express_rules=True), compiling the schema's rules only once."""
     schema = model.schema_identifier
     cached = _COMPILED_RULES.get(schema)
 
     class _Parser:  # rule_executor calls ast.parse then compile: hand it an empty tree when cached
+        def __getattr__(self, name):  # everything else is the real ast module
+            return getattr(ast, name)
+
         @staticmethod
         def parse(source):
             return ast.Module(body=[], type_ignores=[]) if cached is not None else ast.parse(source)
@@ -57,9 +79,14 @@ def _validate_with_cached_rules(model: ifcopenshell.file, logger) -> None:
         _COMPILED_RULES[schema] = code
         return code
 
-    rule_executor.ast, rule_executor.compile = _Parser, _compile
+    had_compile = "compile" in vars(rule_executor)
+    original_compile = vars(rule_executor).get("compile")
+    rule_executor.ast, rule_executor.compile = _Parser(), _compile
     try:
         ifcopenshell.validate.validate(model, logger, express_rules=True)
     finally:
         rule_executor.ast = ast
-        del rule_executor.compile
+        if had_compile:
+            rule_executor.compile = original_compile
+        else:
+            del rule_executor.compile

@@ -10,7 +10,7 @@ import shapely
 
 from engine.errors import InputError
 from engine.ifc.georef import UNKNOWN_CRS_NAME, add_map_conversion
-from engine.ifc.guids import guid_for, stabilise_relationship_guids
+from engine.ifc.guids import GuidSource, project_identity, stabilise_relationship_guids
 from engine.ifc.openings import create_filling_types, create_openings
 from engine.ifc.properties import add_detection_properties, add_property_set
 from engine.ifc.shapes import ShapeBuilder
@@ -82,31 +82,44 @@ def export_notes(building: Building, params: Params | None = None) -> list[str]:
     notes = exportable(building)[1]
     if not params.project.crs_name.strip():
         notes.append(f"no CRS given (params.project.crs_name): IfcProjectedCRS named {UNKNOWN_CRS_NAME!r}")
+    if not params.project.project_uid.strip():
+        notes.append("no project identifier (params.project.project_uid): GlobalIds derived from the project "
+                     "name and the survey origin rounded to 1 m")
     unknown = [w.id for w in building.walls if w.is_external is None and w.status != "rejected"]
     if unknown:
         notes.append(f"{len(unknown)} walls of unknown IsExternal: inferred from the storey footprint")
     return notes
 
 
+def project_guids(building: Building, params: Params) -> GuidSource:
+    """The GlobalId source of this project: from params.project.project_uid, else from the project
+    name and building.origin (see engine.ifc.guids.project_identity)."""
+    project = params.project
+    return GuidSource(project_identity(project.project_uid, project.project_name, building.origin))
+
+
 def build_model(building: Building, params: Params | None = None, file_name: str = "model.ifc",
                 timestamp_s: int = DEFAULT_TIMESTAMP_S) -> ifcopenshell.file:
     """The IFC4 model of `building` in memory (see write_ifc)."""
-    params = params or Params()
+    return _build(building, params or Params(), file_name, timestamp_s)[0]
+
+
+def _build(building: Building, params: Params, file_name: str, timestamp_s: int) -> tuple[ifcopenshell.file, list[str]]:
+    """(the IFC4 model, every note on what was left out, assumed or not modelled cleanly)."""
     project = params.project
     notes = export_notes(building, params)
+    guids = project_guids(building, params)
     building, _ = exportable(building)
-    model, ifc_project, body, axis, model_context = create_model(file_name, project, timestamp_s)
+    model, ifc_project, body, axis, model_context = create_model(file_name, project, timestamp_s, guids)
     shapes = ShapeBuilder(model, body, axis)
-    site, ifc_building, storeys = create_spatial_structure(model, shapes, ifc_project, building, project,
+    site, ifc_building, storeys = create_spatial_structure(model, guids, shapes, ifc_project, building, project,
                                                            building.storeys)
     add_map_conversion(model, model_context, building.origin, project.crs_name)
-    add_property_set(model, ifc_project, "Cloud2IFC_Export", {
-        "SoftwareVersion": ("IfcLabel", building.software_version),
-        "Warnings": ("IfcText", "; ".join(building.warnings + notes) or None),
-    })
 
-    wall_types = create_wall_types(model, building.walls)
-    filling_types = create_filling_types(model, body, building.openings)
+    wall_types = create_wall_types(model, guids, building.walls)
+    filling_types, filling_notes = create_filling_types(model, guids, body, building.openings,
+                                                        {w.id: w.thickness for w in building.walls})
+    notes += filling_notes
     openings_by_wall: dict[str, list] = {}
     for opening in building.openings:
         openings_by_wall.setdefault(opening.wall_id, []).append(opening)
@@ -119,29 +132,34 @@ def build_model(building: Building, params: Params | None = None, file_name: str
         for k, wall in enumerate(walls):
             if wall.is_external is not None:
                 external[k] = wall.is_external
-        ifc_walls = create_walls(model, shapes, walls, openings_by_wall, placement, storey.elevation,
-                                 wall_types, external, JOIN_TOLERANCE_M)
+        ifc_walls, wall_notes = create_walls(model, guids, shapes, walls, openings_by_wall, placement,
+                                             storey.elevation, wall_types, external, JOIN_TOLERANCE_M)
+        notes += wall_notes
         for wall, ifc_wall in zip(walls, ifc_walls):
             add_detection_properties(model, ifc_wall, wall,
                                      ["is_external"] if wall.is_external is None else None)
             contained.append(ifc_wall)
-            create_openings(model, shapes, wall, ifc_wall, openings_by_wall.get(wall.id, []), storey.elevation,
-                            filling_types, contained)
+            create_openings(model, guids, shapes, wall, ifc_wall, openings_by_wall.get(wall.id, []),
+                            storey.elevation, filling_types, contained)
         for slab in building.slabs:
             if slab.storey_id == storey.id:
-                contained.append(create_slab(model, shapes, slab, placement, storey.elevation))
+                contained.append(create_slab(model, guids, shapes, slab, placement, storey.elevation))
         if contained:  # created directly: the api helper re-computes every placement (3 s for 500 walls)
-            model.create_entity("IfcRelContainedInSpatialStructure", GlobalId=guid_for(f"contains|{storey.id}"),
+            model.create_entity("IfcRelContainedInSpatialStructure", GlobalId=guids(f"contains|{storey.id}"),
                                 RelatedElements=contained, RelatingStructure=ifc_storey)
         for index, space in enumerate(building.spaces_of(storey.id)):
-            create_space(model, shapes, space, ifc_storey, index)
+            create_space(model, guids, shapes, space, ifc_storey, index)
 
+    add_property_set(model, ifc_project, "Cloud2IFC_Export", {
+        "SoftwareVersion": ("IfcLabel", building.software_version),
+        "Warnings": ("IfcText", "; ".join(building.warnings + notes) or None),
+    })
     owner_history = create_owner_history(model, project, timestamp_s)
     for root in model.by_type("IfcRoot"):
         root.OwnerHistory = owner_history
     _sort_related_objects(model)
-    stabilise_relationship_guids(model)
-    return model
+    stabilise_relationship_guids(model, guids)
+    return model, notes
 
 
 def _sort_related_objects(model: ifcopenshell.file) -> None:
@@ -157,7 +175,8 @@ def write_ifc(building: Building, path, params: Params | None = None,
               timestamp_s: int = DEFAULT_TIMESTAMP_S) -> ifcopenshell.file:
     """Write `building` as IFC4 to `path` (.ifc, or .ifczip: a zip holding the .ifc), through a
     temporary file and a rename so a failure never leaves a half-written file. The same input
-    gives the same bytes: GlobalIds come from element ids and the file's timestamps from
+    gives the same bytes: GlobalIds come from the project's identity (project_guids) and the
+    element ids, the file's timestamps from
     `timestamp_s` (seconds since 1970 UTC, default fixed). Returns the ifcopenshell file."""
     path = Path(path)
     suffix = path.suffix.lower()
@@ -166,13 +185,13 @@ def write_ifc(building: Building, path, params: Params | None = None,
     if not path.parent.is_dir():
         raise InputError(path, "cannot write IFC: the folder does not exist")
     inner_name = path.with_suffix(".ifc").name
-    model = build_model(building, params, inner_name, timestamp_s)
+    model, notes = _build(building, params or Params(), inner_name, timestamp_s)
     text = model.to_string()
     if suffix == ".ifczip":
         write_atomically(path, _zip_bytes(inner_name, text))
     else:
         write_atomically(path, text)
-    for note in export_notes(building, params):
+    for note in notes:
         log.info("%s: %s", path, note)
     return model
 

@@ -1,0 +1,100 @@
+"""Two real single-station laser scans of one office room (PCD binary_compressed, frame not levelled).
+
+The room, measured by hand on the wall band of the levelled scans: about 10.7 m x 4.55 m between
+its wall faces, floor to ceiling about 2.93 m (a plane fitted to the ceiling points sits 2.95 m above
+the floor's above the station; both surfaces sag away from the scanner, the ceiling by about 13 cm
+at 5.5 m, so the mean height is a little lower). A doorway shows the next room; windows and the
+doorway let the scanner see ceilings and floors beyond the room.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from engine.pipeline import run
+
+DATA = Path("/work/shared/data/real")
+SCANS = ["room_scan1.pcd", "room_scan2.pcd"]
+
+pytestmark = pytest.mark.skipif(not all((DATA / s).exists() for s in SCANS), reason="real scans not available")
+
+
+@pytest.fixture(scope="module", params=SCANS)
+def real_run(request):
+    return request.param, run(str(DATA / request.param))
+
+
+def _plane_fit(xyz: np.ndarray, iterations: int = 6, inlier_m: float = 0.02):
+    """Least-squares plane z = a + b x + c y, refitted on the points within `inlier_m` of it."""
+    keep = np.ones(len(xyz), bool)
+    for _ in range(iterations):
+        design = np.column_stack([np.ones(len(xyz)), xyz[:, 0], xyz[:, 1]])
+        coef = np.linalg.lstsq(design[keep], xyz[keep, 2], rcond=None)[0]
+        keep = np.abs(xyz[:, 2] - design @ coef) <= inlier_m
+    return coef, keep
+
+
+def test_one_storey_with_floor_and_ceiling_about_three_metres_apart(real_run):
+    name, state = real_run
+    b = state.building
+    assert len(b.storeys) == 1, b.warnings
+    storey = b.storeys[0]
+    assert "height" not in storey.assumed, "the ceiling must be found, not the wall tops"
+    assert sorted(s.kind for s in b.slabs) == ["floor", "roof"]
+    assert storey.height == pytest.approx(3.0, abs=0.15)
+
+
+def test_levelled_floor_and_height_agree_with_direct_plane_fits(real_run):
+    name, state = real_run
+    storey = state.building.storeys[0]
+    xyz = state.cloud.xyz.astype(np.float64)
+    near = np.hypot(xyz[:, 0], xyz[:, 1]) < 6.0   # the room around the station
+    floor = xyz[near & (np.abs(xyz[:, 2] - storey.elevation) < 0.1)]
+    ceiling = xyz[near & (np.abs(xyz[:, 2] - (storey.elevation + storey.height)) < 0.15)]
+    floor_coef, floor_in = _plane_fit(floor)
+    ceiling_coef, _ = _plane_fit(ceiling)
+    tilt_left = np.degrees(np.arctan(np.hypot(*floor_coef[1:])))
+    assert tilt_left < 0.15, f"{name}: floor still tilted by {tilt_left:.3f} deg after levelling"
+    x, y = floor[floor_in, 0].mean(), floor[floor_in, 1].mean()
+    fitted_height = (ceiling_coef - floor_coef) @ [1.0, x, y]
+    assert storey.elevation == pytest.approx(floor_coef @ [1.0, x, y], abs=0.02)
+    assert storey.height == pytest.approx(fitted_height, abs=0.05)
+
+
+def test_pipeline_runs_end_to_end_and_finds_walls(real_run):
+    name, state = real_run
+    assert state.completed[-1] == "spaces"
+    if name == "room_scan2.pcd" and not state.building.walls:
+        pytest.xfail("walls: measured 0 walls on room_scan2: the 2 cm plan raster holds 3505 occupied cells and "
+                     "its wall mask 190 (real density is far below the simulator's)")
+    assert len(state.building.walls) >= 2, f"{name}: {len(state.building.walls)} walls"
+
+
+def _room_walls(walls, min_length_m=2.0):
+    """Spacings of the parallel pairs among walls longer than `min_length_m`."""
+    long = [w for w in walls if w.length >= min_length_m]
+    spacings = []
+    for i, a in enumerate(long):
+        for b in long[i + 1:]:
+            if abs(a.direction @ b.direction) > np.cos(np.radians(5)):
+                spacings.append(abs(a.normal @ (np.subtract(b.start, a.start))))
+    return long, spacings
+
+
+@pytest.mark.xfail(reason="walls (engine/walls.py, being improved): measured room_scan1: 2 walls of 3.1 and 3.0 m "
+                          "(the two long walls, 4.44 m apart), room_scan2: no walls", strict=False)
+def test_the_four_walls_of_the_room(real_run):
+    name, state = real_run
+    long, spacings = _room_walls(state.building.walls)
+    assert len(long) >= 4, f"{name}: {len(long)} walls of 2 m or more"
+    # axes lie half a wall thickness behind the faces: 4.55 m and 10.7 m plus one thickness
+    assert any(4.5 <= s <= 5.2 for s in spacings), spacings
+    assert any(10.5 <= s <= 11.4 for s in spacings), spacings
+
+
+@pytest.mark.xfail(reason="openings need the room's walls first (see test_the_four_walls_of_the_room); "
+                          "measured: no opening on either scan", strict=False)
+def test_the_doorway(real_run):
+    name, state = real_run
+    doors = [o for o in state.building.openings if o.kind == "door"]
+    assert any(0.7 <= d.width_m <= 1.4 and d.height_m >= 1.9 for d in doors), state.building.openings
