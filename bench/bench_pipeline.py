@@ -3,9 +3,11 @@
     python bench/bench_pipeline.py                    # 1 M, 10 M, 50 M points
     python bench/bench_pipeline.py --points 200e6     # the huge case (about 1.2 GB of LAZ, minutes)
 
-A large building is made by tiling the demo scan's building (resources/demo/demo_scan.laz) in a grid
-with a gap between copies, written as LAZ chunk by chunk (never the whole cloud in memory). Each run
-is a fresh process (`cloud2ifc-run --report`), so its peak memory (ru_maxrss) is its own.
+A large building is made by tiling one scanned building in a grid with a gap between copies, written
+as LAZ chunk by chunk (never the whole cloud in memory). The tile is the demo scan for the tests
+(`make_tiled_laz`) and, in this script, a densely simulated 2-storey building (0.2 deg step, several
+stations per room: the redundancy of a real survey), cached in the folder. Each run is a fresh process
+(`cloud2ifc-run --report`), so its peak memory (ru_maxrss) is its own.
 Prints per size: points, read-only seconds, whole-run seconds and their ratio, seconds per stage,
 points per second and peak memory.
 """
@@ -28,9 +30,21 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 DEMO = os.path.join(HERE, "..", "resources", "demo", "demo_scan.laz")
 
 
-def make_tiled_laz(path: str, points: int, gap_m: float = 6.0) -> int:
-    """Write a LAZ of about `points` points: copies of the demo building on a square grid."""
-    base = laspy.read(DEMO)
+def dense_tile(folder: str) -> str:
+    """A densely scanned 2-storey simulator building as LAS (made once, then cached in `folder`)."""
+    path = os.path.join(folder, "dense_tile.las")
+    if not os.path.exists(path):
+        from engine.io import write_las
+        from engine.synthetic import BuildingSpec, ScanSpec, simulate
+        cloud, _ = simulate(BuildingSpec(storeys=2, seed=5, furniture=True),
+                            ScanSpec(seed=5, stations_per_room=2, angular_step_deg=0.2))
+        write_las(path, cloud)
+    return path
+
+
+def make_tiled_laz(path: str, points: int, gap_m: float = 6.0, tile: str = DEMO) -> int:
+    """Write a LAZ of `points` points: copies of the building scanned in `tile` on a square grid."""
+    base = laspy.read(tile)
     xyz = np.column_stack([base.x, base.y, base.z])
     span = xyz.max(axis=0) - xyz.min(axis=0)
     copies = max(1, math.ceil(points / len(xyz)))
@@ -76,7 +90,7 @@ def main() -> None:
     for target in args.points:
         laz = os.path.join(folder, f"tiled_{int(target):d}.laz")
         if not os.path.exists(laz):
-            make_tiled_laz(laz, int(target))
+            make_tiled_laz(laz, int(target), tile=dense_tile(folder))
         n = laspy.open(laz).header.point_count
         read_s, _ = timed_child([sys.executable, "-c", READ_ONLY, laz])
         report = os.path.join(folder, f"report_{int(target)}.json")

@@ -32,8 +32,9 @@ class IoParams:
     max_in_memory_points: int = _p(60_000_000, "points",
                                    "Clouds with more points than this are read chunk by chunk and thinned to one point per stream_voxel_m voxel",
                                    1, 10_000_000_000)
-    stream_voxel_m: float = _p(0.01, "m", "Voxel size of the one-point-per-voxel thinning applied while streaming "
-                               "a cloud too large for memory", 0.002, 0.2)
+    stream_voxel_m: float = _p(0.03, "m", "Voxel size of the one-point-per-voxel thinning applied while streaming "
+                               "a cloud too large for memory (memory grows with surface area / voxel size^2)",
+                               0.002, 0.2)
     detect_millimetres: bool = _p(True, "", "Rescale (and say so) a cloud whose size shows it is in millimetres")
     unit_scale: float = _p(1.0, "m/unit", "Metres per file unit for every input (0.001 for a file in millimetres)",
                                 1e-6, 1e6)

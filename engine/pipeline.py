@@ -401,6 +401,9 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
     from engine.slabs import footprint_mask, mask_outline
     p = params.walls
     plan = state.diagnostics["plan"]
+    if not plan:  # no storeys (the slabs stage said why): no walls
+        state.building.walls, state.diagnostics["walls"] = [], {}
+        return
     slabs_d = state.diagnostics["slabs"]
     dominant = float(state.diagnostics.get("preprocess", {}).get("dominant_direction_deg", 0.0))
     storeys = state.building.storeys

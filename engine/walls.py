@@ -391,18 +391,21 @@ def drop_furniture_faces(faces: list[Face], arr: FamilyArrays, frame: FamilyFram
     keep = []
     depth_bins = int(round(depth_m / frame.v_bin_m))
     for f in faces:
-        if f.side == 0 or f.top_slice >= arr.n_slices - 1:
+        if f.top_slice >= arr.n_slices - 1:
             keep.append(f)
             continue
         c0, c1 = frame.col(f.u0), frame.col(f.u1)
-        behind = [r for r in rows if 0 < (f.row - r) * f.side <= depth_bins and abs(r - f.row) > 2 * strip_half_bins]
         furniture = False
-        for r in behind:
-            _, bits, _ = _strip(arr, int(r), strip_half_bins)
-            above = (bits[c0:c1] >> (f.top_slice + 1)) > 0
-            if above.mean() >= min_behind_fraction and _seen_side(arr.room, int(r), c0, c1, probe_bins, arr.counts) == f.side:
-                furniture = True
-                break
+        # a face of unknown side is tested both ways: the line behind tells the side
+        for side in ((f.side,) if f.side else (1, -1)):
+            behind = [r for r in rows if 0 < (f.row - r) * side <= depth_bins and abs(r - f.row) > 2 * strip_half_bins]
+            for r in behind:
+                _, bits, _ = _strip(arr, int(r), strip_half_bins)
+                above = (bits[c0:c1] >> (f.top_slice + 1)) > 0
+                if above.mean() >= min_behind_fraction and \
+                        _seen_side(arr.room, int(r), c0, c1, probe_bins, arr.counts) == side:
+                    furniture = True
+                    break
         if not furniture:
             keep.append(f)
     return keep

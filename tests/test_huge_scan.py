@@ -21,7 +21,6 @@ def test_streamed_run_equals_in_memory_run_on_thinned_copy(five_million_point_la
     params = Params()
     params.io.max_in_memory_points = 1_000_000
     params.io.chunk_points = 500_000
-    params.io.stream_voxel_m = 0.03  # coarser than the default keeps the two runs quick
     streamed = pipeline.run(str(five_million_point_laz), params)
     assert any("streamed 5,000,000 points" in w for w in streamed.building.warnings)
 

@@ -279,10 +279,11 @@ def duplex_run():
     return _pipeline_scores(DUPLEX, 0.7)
 
 
-FZK_SLAB = ("measured 2026-12-13 (0.5 deg, 2.01 M points): 1 of 2 storeys; slabs.classify_surfaces calls the "
-            "upper floor (z 2.70, one attic station) 'other': 42 434 points above vs 13 341 below in its "
-            "probe band 2.54-2.66 m (stair, stair-hole edges), ratio 3.2 < dominance 5; the ground storey then "
-            "gets a 6.07 m height and a 1.2-5.77 m wall band")
+FZK_SLAB = ("measured 2026-12-13 19:30 (0.5 deg, 2.01 M points): 1 of 2 storeys; slabs.classify_surfaces "
+            "calls the attic floor (z 2.70, one attic station) 'other': 42 434 points above vs 13 341 below "
+            "in its probe band 2.54-2.66 m (façade outer faces seen from the terrain inside the grown "
+            "footprint, stair-hole edges), ratio 3.2 < dominance 5; the ground storey then gets a 6.07 m "
+            "height and a 1.2-5.77 m wall band")
 
 
 @pytest.mark.slow
@@ -295,17 +296,17 @@ def test_fzk_pipeline_storeys_exact(fzk_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured: wall recall 0.33 (3 of 9), precision 1.00; the 2.5 m interior walls "
-                          "fail min_height_fraction in the 1.2-5.77 m band left by the missing upper floor. "
-                          + FZK_SLAB, strict=False)
+@pytest.mark.xfail(reason="measured: wall recall 0.33 (3 of 9), precision 0.60; in the 1.2-5.77 m band the "
+                          "2.5 m interior walls fail min_height_fraction and the façades' two faces become "
+                          "one-sided 0.12 m walls. " + FZK_SLAB, strict=False)
 def test_fzk_pipeline_walls(fzk_run):
     _, figures = fzk_run
     assert figures["wall_recall"] >= 0.85 and figures["wall_precision"] >= 0.9, figures
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured: opening F1 0.43 (precision 0.56, recall 0.36): openings of the missed "
-                          "walls are missed; follows from the missed upper floor. " + FZK_SLAB, strict=False)
+@pytest.mark.xfail(reason="measured: opening F1 0.43 (precision 0.56, recall 0.36): the openings of the "
+                          "missed walls are missed. " + FZK_SLAB, strict=False)
 def test_fzk_pipeline_openings(fzk_run):
     _, figures = fzk_run
     assert figures["opening_f1"] >= 0.8, figures
@@ -320,12 +321,13 @@ def test_duplex_pipeline_storeys_exact(duplex_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured 2026-12-13 (0.7 deg, 2.34 M points): wall recall 0.70, precision 0.55. "
-                          "The end façades of Level 1 are 4.83 m of glass (window sill 0.10, 2.42 m high) plus "
-                          "a door in 8.4-8.8 m: walls splits them into pieces covering < 50 % of the truth "
-                          "length (merge_gap_m 1.6, openings max_width_m 4.0), each piece a false positive "
-                          "and the façade a miss; masonry party walls with a stud lining are one 0.6 m solid "
-                          "paired at an offset face; short 0.12 m walls with an assumed thickness",
+@pytest.mark.xfail(reason="measured 2026-12-13 19:30 (0.7 deg, 2.34 M points): wall recall 0.77, precision "
+                          "0.49. (1) The ground floor's masonry party walls (0.493 m) carry a 0.152 m stud lining: "
+                          "one 0.645 m solid, thicker than walls.max_thickness_m 0.6, so each face becomes a "
+                          "one-sided 0.12 m wall 0.25-0.32 m off the truth axis (2 misses, ~8 false positives). "
+                          "(2) The Level-1 end façades are 4.83 m of glass (sill 0.10, 2.42 m high) plus a "
+                          "door in 8.4-8.8 m: the wall pieces cover < 50 % of the truth length. (3) Short "
+                          "one-sided pieces (0.5-1.5 m) at stairs and wall ends",
                    strict=False)
 def test_duplex_pipeline_walls(duplex_run):
     _, figures = duplex_run
@@ -333,10 +335,10 @@ def test_duplex_pipeline_walls(duplex_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured: opening F1 0.42 (precision 0.42, recall 0.41): the 4.83 m glazed "
-                          "façades exceed openings.max_width_m 4.0; 19 unmatched detections lie on the two 8.4 m "
-                          "Level-2 walls at y 6.39 and 11.81, which join shorter truth walls across the stair "
-                          "well and the party wall",
+@pytest.mark.xfail(reason="measured: opening F1 0.35 (precision 0.53, recall 0.26): openings of missed "
+                          "walls are missed (the glazed façades' 4.83 m windows also exceed openings.max_width_m "
+                          "4.0); the 8.4 m Level-2 wall at y 11.81, which joins shorter truth walls across the "
+                          "stair well and the party wall, carries 6 unmatched openings",
                    strict=False)
 def test_duplex_pipeline_openings(duplex_run):
     _, figures = duplex_run

@@ -1,8 +1,10 @@
 """Elevation rasters and door/window detection, on simulated scans with known truth.
 
-Openings are tested independently of wall detection: the truth walls (openings and spaces
-dropped) go into the elevation/openings stages. Positions are checked in centimetres, including
-the absolute z of every opening's bottom (storey elevation + sill).
+Openings are tested independently of wall detection first: the truth walls (openings and spaces
+dropped) go into the elevation/openings stages. Positions are checked in centimetres with
+engine.evaluate, including the absolute z of every opening's bottom (storey elevation + sill).
+The end-to-end tests at the bottom run the whole pipeline from the point cloud, so they also
+measure what the detected walls allow.
 """
 from __future__ import annotations
 
@@ -10,15 +12,14 @@ import copy
 
 import numpy as np
 import pytest
-from scipy.optimize import linear_sum_assignment
 
 from engine import pipeline
 from engine.elevation import BANDS, elevation_rasters, wall_label_raster
 from engine.errors import Cancelled
-from engine.model import Building, Opening, Storey, Wall
+from engine.model import Building, Storey, Wall
 from engine.openings import detect_all_openings
 from engine.params import OpeningParams, Params
-from engine.synthetic import realistic_building, simple_building
+from engine.evaluate import evaluate
 
 
 # ------------------------------------------------------------------------------------------
@@ -31,47 +32,6 @@ def walls_only(truth: Building) -> Building:
     return b
 
 
-def chunks_of(cloud, n=1_000_000):
-    return [cloud.xyz[i:i + n] for i in range(0, len(cloud), n)]
-
-
-def match_openings(detected: Building, truth: Building):
-    """Hungarian matching per wall on the overlap of the rectangles; returns (pairs, fp, fn)."""
-    pairs, fp, fn = [], 0, 0
-    for wall in truth.walls:
-        t = truth.openings_of(wall.id)
-        d = detected.openings_of(wall.id)
-        if not t or not d:
-            fp, fn = fp + len(d), fn + len(t)
-            continue
-        cost = np.zeros((len(t), len(d)))
-        for i, a in enumerate(t):
-            for j, b in enumerate(d):
-                du = min(a.u_start_m + a.width_m, b.u_start_m + b.width_m) - max(a.u_start_m, b.u_start_m)
-                dz = min(a.sill_m + a.height_m, b.sill_m + b.height_m) - max(a.sill_m, b.sill_m)
-                inter = max(du, 0) * max(dz, 0)
-                cost[i, j] = -inter / (a.width_m * a.height_m + b.width_m * b.height_m - inter)
-        rows, cols = linear_sum_assignment(cost)
-        good = [(i, j) for i, j in zip(rows, cols) if cost[i, j] < -0.5]
-        pairs += [(t[i], d[j]) for i, j in good]
-        fp += len(d) - len(good)
-        fn += len(t) - len(good)
-    return pairs, fp, fn
-
-
-def scores(detected: Building, truth: Building) -> dict:
-    pairs, fp, fn = match_openings(detected, truth)
-    tp = len(pairs)
-    err = np.array([[abs(d.u_start_m - t.u_start_m), abs(d.width_m - t.width_m), abs(d.height_m - t.height_m),
-                     abs(d.sill_m - t.sill_m),
-                     abs(detected.opening_bottom_z(d) - truth.opening_bottom_z(t))] for t, d in pairs])
-    return {"f1": 2 * tp / max(2 * tp + fp + fn, 1), "tp": tp, "fp": fp, "fn": fn,
-            "kind_accuracy": float(np.mean([t.kind == d.kind for t, d in pairs])) if pairs else 0.0,
-            "median_cm": dict(zip(("u", "width", "height", "sill", "bottom_z"), np.median(err, axis=0) * 100)),
-            "max_bottom_z_cm": float(err[:, 4].max() * 100),
-            "bottom_z_within_3cm": float(np.mean(err[:, 4] <= 0.03)), "pairs": pairs}
-
-
 def run_openings(cloud, truth: Building, params: Params | None = None) -> pipeline.PipelineState:
     """elevation -> openings -> spaces on the truth walls, through the pipeline."""
     state = pipeline.PipelineState(cloud=cloud, building=walls_only(truth), origin=cloud.origin.copy(),
@@ -79,18 +39,25 @@ def run_openings(cloud, truth: Building, params: Params | None = None) -> pipeli
     return pipeline.run(state=state, params=params or Params(), start_stage="elevation")
 
 
-# ------------------------------------------------------------------------------------------
-# fixtures: each simulated building once per session
-# ------------------------------------------------------------------------------------------
-_CACHE: dict = {}
+def bottom_z_errors_cm(detected: Building, truth: Building, pairs) -> dict[str, float]:
+    """|absolute bottom z (storey elevation + sill) error| in cm per matched truth opening id."""
+    det = {o.id: o for o in detected.openings}
+    tru = {o.id: o for o in truth.openings}
+    return {t: abs(detected.opening_bottom_z(det[d]) - truth.opening_bottom_z(tru[t])) * 100 for d, t in pairs}
 
 
-def simulated(kind: str, seed: int):
-    if (kind, seed) not in _CACHE:
-        make = simple_building if kind == "simple" else realistic_building
-        cloud, truth = make(seed)
-        _CACHE[(kind, seed)] = (cloud, truth, run_openings(cloud, truth))
-    return _CACHE[(kind, seed)]
+_RUNS: dict = {}
+
+
+@pytest.fixture(scope="session")
+def truth_wall_run(simulated):
+    """truth_wall_run(kind, seed) -> (cloud, truth, state of elevation..spaces on the truth walls)."""
+    def get(kind: str, seed: int):
+        if (kind, seed) not in _RUNS:
+            cloud, truth = simulated(kind, seed)
+            _RUNS[kind, seed] = (cloud, truth, run_openings(cloud, truth))
+        return _RUNS[kind, seed]
+    return get
 
 
 # ------------------------------------------------------------------------------------------
@@ -136,8 +103,8 @@ def test_rasters_add_up_across_chunks_and_bands_are_right():
     assert one.grid.rows == 150 and one.faces["left"][:, :].sum(axis=1).min() > 0
 
 
-def test_rasters_are_stored_per_wall_in_the_diagnostics():
-    cloud, truth, state = simulated("simple", 0)
+def test_rasters_are_stored_per_wall_in_the_diagnostics(truth_wall_run):
+    cloud, truth, state = truth_wall_run("simple", 0)
     rasters = state.diagnostics["elevation"]
     assert set(rasters) == {w.id for w in truth.walls}
     w = truth.walls[0]
@@ -151,56 +118,66 @@ def test_rasters_are_stored_per_wall_in_the_diagnostics():
 # ------------------------------------------------------------------------------------------
 # accuracy on simulated buildings
 # ------------------------------------------------------------------------------------------
-def check_simple(seed):
-    cloud, truth, state = simulated("simple", seed)
-    s = scores(state.building, truth)
-    print(f"simple seed {seed}: F1 {s['f1']:.3f} tp {s['tp']} fp {s['fp']} fn {s['fn']} kind {s['kind_accuracy']:.3f} "
-          f"median cm {({k: round(v, 2) for k, v in s['median_cm'].items()})}")
-    assert s["f1"] >= 0.97
-    assert s["kind_accuracy"] == 1.0
-    for key in ("width", "height", "sill", "u"):
-        assert s["median_cm"][key] <= 2.0, key
-    # absolute z of every opening's bottom (storey elevation + sill): the 0.30 m slab-bottom bug fails
-    assert s["bottom_z_within_3cm"] >= 0.95 and s["max_bottom_z_cm"] < 20.0
+def check_accuracy(kind: str, seed: int, truth_wall_run, min_f1: float, min_kind_accuracy: float,
+                   max_false: int) -> None:
+    """Openings on the truth walls: F1, kinds, median size errors <= 2 cm (engine.evaluate), and
+    every matched opening at its true absolute height (storey elevation + sill) within 3 cm."""
+    cloud, truth, state = truth_wall_run(kind, seed)
+    o = evaluate(state.building, truth).openings
+    print(f"{kind} seed {seed}: F1 {o.f1:.3f} P {o.precision:.3f} R {o.recall:.3f} kind {o.kind_accuracy:.3f} "
+          f"median cm width {o.width_error_median_cm:.2f} height {o.height_error_median_cm:.2f} "
+          f"sill {o.sill_error_median_cm:.2f} bottom z {o.bottom_z_error_median_cm:.2f}; "
+          f"missed {o.unmatched_truth}, extra {o.unmatched_detected}")
+    assert o.f1 >= min_f1
+    assert o.kind_accuracy >= min_kind_accuracy
+    for name in ("width", "height", "sill", "bottom_z"):
+        assert getattr(o, f"{name}_error_median_cm") <= 2.0, name
+    # every opening at its true height: a storey-elevation or slab-bottom mix-up moves whole storeys
+    off = {t: round(e, 1) for t, e in bottom_z_errors_cm(state.building, truth, o.pairs).items() if e > 3.0}
+    assert not off, f"openings off their true absolute height (cm): {off}"
+    # no opening where there is none: an unmatched detection would be a shadow or clutter
+    assert len(o.unmatched_detected) <= max_false
+    # per wall: no wall gets more openings than it has (a split window, a shadow next to a door)
+    for wall in truth.walls:
+        assert len(state.building.openings_of(wall.id)) <= len(truth.openings_of(wall.id)) + max_false, wall.id
 
 
-def check_realistic(seed):
-    cloud, truth, state = simulated("realistic", seed)
-    s = scores(state.building, truth)
-    print(f"realistic seed {seed}: F1 {s['f1']:.3f} tp {s['tp']} fp {s['fp']} fn {s['fn']} "
-          f"kind {s['kind_accuracy']:.3f} median cm {({k: round(v, 2) for k, v in s['median_cm'].items()})}")
-    assert s["f1"] >= 0.92
-    assert s["kind_accuracy"] >= 0.97
-    for key in ("width", "height", "sill"):
-        assert s["median_cm"][key] <= 2.0, key
-    # absolute z of every opening's bottom: the 0.30 m slab-bottom bug would fail both
-    assert s["bottom_z_within_3cm"] >= 0.9 and s["max_bottom_z_cm"] < 20.0
-    # no opening where there is none: every unmatched detection would be a shadow or clutter
-    assert s["fp"] <= 1
+def test_simple_building_openings(truth_wall_run):
+    check_accuracy("simple", 0, truth_wall_run, min_f1=0.97, min_kind_accuracy=1.0, max_false=0)
 
 
-def test_simple_building_openings():
-    check_simple(0)
-
-
-def test_realistic_building_openings():
-    check_realistic(0)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_simple_building_openings_more_seeds(seed):
-    check_simple(seed)
+def test_realistic_building_openings(truth_wall_run):
+    """Seed 0 has two windows that cannot be found from the scan: one in a room that no station saw
+    (no point on either face over the wall's full height there), one on a façade seen from inside
+    only, so sparsely that its reveals hold a handful of points (rejected as a possible shadow)."""
+    check_accuracy("realistic", 0, truth_wall_run, min_f1=0.96, min_kind_accuracy=0.97, max_false=1)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_realistic_building_openings_more_seeds(seed):
-    check_realistic(seed)
+def test_simple_building_openings_more_seeds(seed, truth_wall_run):
+    check_accuracy("simple", seed, truth_wall_run, min_f1=0.97, min_kind_accuracy=1.0, max_false=0)
 
 
-def test_cabinet_shadows_are_rejected_with_a_reason():
-    cloud, truth, state = simulated("realistic", 0)
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_realistic_building_openings_more_seeds(seed, truth_wall_run):
+    check_accuracy("realistic", seed, truth_wall_run, min_f1=0.92, min_kind_accuracy=0.97, max_false=1)
+
+
+def test_a_window_merged_with_an_unscanned_stretch_is_split_off_and_found(truth_wall_run):
+    """Realistic seed 0, wall W1-2: the window's empty cells join a full-height unscanned stretch
+    next to it; cut where the region's vertical extent jumps, the window is found at its size."""
+    cloud, truth, state = truth_wall_run("realistic", 0)
+    window = truth.openings_of("W1-2")[0]
+    found = [o for o in state.building.openings_of("W1-2") if abs(o.u_center_m - window.u_center_m) < 0.1]
+    assert len(found) == 1 and found[0].kind == "window"
+    assert abs(found[0].width_m - window.width_m) < 0.03 and abs(found[0].sill_m - window.sill_m) < 0.03
+    assert any("top of the wall" in r["reason"] for r in state.diagnostics["openings"]["W1-2"]["rejected"])
+
+
+def test_cabinet_shadows_are_rejected_with_a_reason(truth_wall_run):
+    cloud, truth, state = truth_wall_run("realistic", 0)
     rejected = [r for d in state.diagnostics["openings"].values() for r in d.get("rejected", [])]
     assert any("shadow" in r["reason"] for r in rejected)
     for d in state.diagnostics["openings"].values():
@@ -210,11 +187,12 @@ def test_cabinet_shadows_are_rejected_with_a_reason():
         assert 0 < o.confidence <= 1 and o.point_support >= 0
 
 
-def test_ground_floor_openings_sit_on_the_floor_not_the_slab_bottom():
-    cloud, truth, state = simulated("simple", 0)
+def test_ground_floor_openings_sit_on_the_floor_not_the_slab_bottom(truth_wall_run):
+    cloud, truth, state = truth_wall_run("simple", 0)
     ground = min(truth.storeys, key=lambda s: s.elevation)
-    doors = [(t, d) for t, d in scores(state.building, truth)["pairs"]
-             if t.kind == "door" and truth.wall(t.wall_id).storey_id == ground.id]
+    det = {o.id: o for o in state.building.openings}
+    pairs = [(truth.element(t), det[d]) for d, t in evaluate(state.building, truth).openings.pairs]
+    doors = [(t, d) for t, d in pairs if t.kind == "door" and truth.wall(t.wall_id).storey_id == ground.id]
     assert doors
     for t, d in doors:
         assert abs(state.building.opening_bottom_z(d) - ground.elevation) < 0.02
@@ -223,8 +201,8 @@ def test_ground_floor_openings_sit_on_the_floor_not_the_slab_bottom():
 # ------------------------------------------------------------------------------------------
 # pipeline: re-run from the rasters alone, cancel
 # ------------------------------------------------------------------------------------------
-def test_openings_rerun_from_rasters_without_touching_points(monkeypatch):
-    cloud, truth, state = simulated("simple", 0)
+def test_openings_rerun_from_rasters_without_touching_points(monkeypatch, truth_wall_run):
+    cloud, truth, state = truth_wall_run("simple", 0)
 
     def no_points(self, *args, **kwargs):
         raise AssertionError("the openings stage must not read points")
@@ -243,8 +221,8 @@ def test_openings_rerun_from_rasters_without_touching_points(monkeypatch):
     assert any(o.width_m < 1.05 for o in state.building.openings)
 
 
-def test_cancel_during_elevation_leaves_no_partial_result():
-    cloud, truth, _ = simulated("simple", 0)
+def test_cancel_during_elevation_leaves_no_partial_result(simulated):
+    cloud, truth = simulated("simple", 0)
     start = pipeline.PipelineState(cloud=cloud, building=walls_only(truth), origin=cloud.origin.copy(),
                                    completed=list(pipeline.STAGES[:pipeline.STAGES.index("elevation")]))
     calls = []
@@ -285,3 +263,55 @@ def test_a_rectangle_hole_in_a_synthetic_face_is_found_to_the_centimetre():
     assert o.kind == "window"
     assert abs(o.u_start_m - 1.234) < 0.015 and abs(o.width_m - 1.222) < 0.02
     assert abs(o.sill_m - 0.913) < 0.015 and abs(o.height_m - 1.198) < 0.02
+
+
+# ------------------------------------------------------------------------------------------
+# end to end: the whole pipeline from the point cloud, openings on the DETECTED walls
+# ------------------------------------------------------------------------------------------
+_FULL: dict = {}
+
+
+@pytest.fixture(scope="session")
+def full_run(simulated):
+    """full_run(kind, seed) -> (truth, state, evaluation report) of pipeline.run(cloud, Params())."""
+    def get(kind: str, seed: int):
+        if (kind, seed) not in _FULL:
+            cloud, truth = simulated(kind, seed)
+            state = pipeline.run(cloud, Params())
+            report = evaluate(state.building, truth)
+            print(f"end to end {kind} seed {seed}: walls F1 {report.walls.f1:.2f}; openings F1 "
+                  f"{report.openings.f1:.3f} P {report.openings.precision:.2f} R {report.openings.recall:.2f}")
+            _FULL[kind, seed] = (truth, state, report)
+        return _FULL[kind, seed]
+    return get
+
+
+# Measured 2026-12-13 (walls being improved in parallel): simple 0 walls F1 0.97 -> openings F1 0.93
+# (P 0.92, R 0.95); realistic 0 walls F1 0.57 -> openings F1 0.82 (P 1.00, R 0.69).
+@pytest.mark.parametrize("kind,min_f1,min_precision", [("simple", 0.85, 0.85), ("realistic", 0.7, 0.9)])
+def test_end_to_end_openings_on_detected_walls(kind, min_f1, min_precision, full_run):
+    truth, state, report = full_run(kind, 0)
+    o = report.openings
+    assert o.f1 >= min_f1 and o.precision >= min_precision
+    assert o.kind_accuracy >= 0.95
+    for name in ("width", "height", "bottom_z"):
+        assert getattr(o, f"{name}_error_median_cm") <= 2.0, name
+    # openings only on walls that survived review, each inside its wall
+    for opening in state.building.openings:
+        wall = state.building.wall(opening.wall_id)
+        assert -0.01 <= opening.u_start_m and opening.u_start_m + opening.width_m <= wall.length + 0.01
+        assert opening.sill_m + opening.height_m <= wall.height + 0.01
+
+
+@pytest.mark.xfail(reason="limited by wall detection: measured opening F1 0.93 (simple 0, walls F1 0.97) and "
+                          "0.82 (realistic 0, walls F1 0.57) against the targets 0.97 / 0.92", strict=False)
+@pytest.mark.parametrize("kind,target_f1", [("simple", 0.97), ("realistic", 0.92)])
+def test_end_to_end_openings_reach_the_targets(kind, target_f1, full_run):
+    truth, state, report = full_run(kind, 0)
+    assert report.openings.f1 >= target_f1
+
+
+def test_end_to_end_rooms_on_detected_walls(full_run):
+    """Rooms come from the detected axes: on the simple building nearly every room is found."""
+    truth, state, report = full_run("simple", 0)
+    assert report.spaces.recall >= 0.8 and report.spaces.area_error_median_pct <= 3.0

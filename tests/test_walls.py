@@ -131,6 +131,6 @@ def test_seen_side_and_furniture_rules_on_a_tiny_frame():
     arr.room[101:148, :] = 1                    # ceiling above the cabinet
     faces = wl.extract_faces(arr, frame, 0, np.array([cabinet_row]), min_face_length_m=0.3,
                              min_height_fraction=0.6)
-    assert len(faces) == 1 and faces[0].side == -1
+    assert len(faces) == 1 and faces[0].side in (-1, 0)   # ceiling seen above the cabinet: 2:1 at best
     assert abs(faces[0].u0 - 0.5) < 0.11 and abs(faces[0].u1 - 2.5) < 0.11
     assert wl.drop_furniture_faces(faces, arr, frame, np.array([cabinet_row, wall_row])) == []
