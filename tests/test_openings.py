@@ -173,7 +173,9 @@ def test_a_window_merged_with_an_unscanned_stretch_is_split_off_and_found(truth_
     found = [o for o in state.building.openings_of("W1-2") if abs(o.u_center_m - window.u_center_m) < 0.1]
     assert len(found) == 1 and found[0].kind == "window"
     assert abs(found[0].width_m - window.width_m) < 0.03 and abs(found[0].sill_m - window.sill_m) < 0.03
-    assert any("top of the wall" in r["reason"] for r in state.diagnostics["openings"]["W1-2"]["rejected"])
+    # the unscanned stretch beside it, from the floor up, is a rejected piece of its own
+    assert any(r["u_start_m"] >= window.u_start_m + window.width_m - 0.05 and r["sill_m"] < 0.05
+               for r in state.diagnostics["openings"]["W1-2"]["rejected"])
 
 
 def test_cabinet_shadows_are_rejected_with_a_reason(truth_wall_run):
