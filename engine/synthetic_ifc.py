@@ -13,7 +13,8 @@ Axis direction): thickness = extent across the axis, centreline = the middle lin
 that middle line leaves the footprint (so a mitred corner ends at the centreline intersection). The Axis
 itself is not trusted: ArchiCAD puts it on a face. Openings (IfcRelVoidsElement) take their size and
 position from the opening element's geometry clipped to the wall; the kind comes from the filling
-(IfcRelFillsElement: IfcDoor / IfcWindow).
+(IfcRelFillsElement: IfcDoor / IfcWindow). Slabs: one per horizontal level (a structural slab and
+its finish floor are one level, topped by the finish); pitched roof slabs are not levels.
 
 Elements that a scan-based detector cannot be scored on are kept but tagged in `Element.assumed`:
   "truth:not_straight_prismatic"  wall whose body is not a straight box-like prism (gables under a
@@ -201,14 +202,14 @@ def _storey_has_spaces(model, storey) -> bool:
 # Truth
 # ------------------------------------------------------------------------------------------
 def ifc_truth(path, *, scanner_height_m: float = 1.5, wall_band_bottom_m: float = 1.2) -> Building:
-    """The storeys, walls, openings and spaces of the IFC file `path` as an engine.model.Building
-    in the local frame (Building.origin = the IFC world point of the local zero).
+    """The storeys, slabs, walls, openings and spaces of the IFC file `path` as an
+    engine.model.Building in the local frame (Building.origin = the IFC world point of the local zero).
 
     scanner_height_m: height above the floor of the room stations (a space is a room, and gets a
     station, when a ceiling lies above that point); walls that do not span the band from
     wall_band_bottom_m to wall_band_bottom_m + 0.5 m above their storey's elevation are tagged
-    TAG_LOW_WALL. Elements a scan cannot be scored on are tagged
-    in `assumed` (see the module docstring).
+    TAG_LOW_WALL. Elements a scan cannot be scored on are tagged in `assumed` (see the module
+    docstring). Raises InputError naming the file when it is missing or unreadable.
     """
     path = os.fspath(path)
     _load(path)  # raises InputError for a missing or unreadable file
