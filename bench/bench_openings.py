@@ -42,6 +42,7 @@ def main() -> None:
     building.openings, building.spaces = [], []
     state = pipeline.PipelineState(cloud=big, building=building, origin=big.origin.copy(),
                                    completed=list(pipeline.STAGES[:pipeline.STAGES.index("elevation")]))
+    before_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # cloud and its copies
     started = time.perf_counter()
     out = pipeline.run(state=state, params=Params(), start_stage="elevation")
     total = time.perf_counter() - started
@@ -51,7 +52,8 @@ def main() -> None:
     for stage in ("elevation", "openings", "spaces"):
         print(f"  {stage:10s} {out.timings[stage]:6.2f} s")
     print(f"elevation + openings + spaces: {total:.2f} s ({len(big) / total / 1e6:.1f} M points/s), "
-          f"peak RSS {peak_mb:.0f} MB, load average {os.getloadavg()[0]:.2f}")
+          f"peak RSS {peak_mb:.0f} MB ({before_mb:.0f} MB before the stages), "
+          f"load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -50,7 +50,8 @@ def summary(state) -> dict:
     assumed = [{"id": e.id, "assumed": e.assumed}
                for group in (b.storeys, b.slabs, b.walls, b.openings, b.spaces) for e in group if e.assumed]
     return {"software_version": b.software_version, "sources": state.sources,
-            "points": None if state.cloud is None else len(state.cloud),
+            "points_read": None if state.raw_cloud is None else len(state.raw_cloud),
+            "points_after_preprocessing": None if state.cloud is None else len(state.cloud),
             "storeys": per_storey, "slabs": len(b.slabs), "assumed": assumed, "warnings": b.warnings,
             "timings_s": {k: round(v, 3) for k, v in state.timings.items()}}
 

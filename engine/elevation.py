@@ -8,10 +8,13 @@ into one band by its distance d from the axis (h = half the thickness):
     "left"/"right"  h - inside_margin <= |d| <= h + face_margin     (the two faces)
     "left_front"/"right_front"  up to front_depth further out       (occluders, points beyond openings)
 
-Points are assigned to walls in one vectorised pass per chunk: a plan label raster (one image
-per storey) holds, for every plan cell, the wall whose surface is nearest (within the face margin
-plus `front_depth_m`). Counts are accumulated with one
-np.bincount per group of walls, so rasters add up across chunks.
+Points are assigned to walls in one vectorised float32 pass per chunk: the storey and z row first
+(floors, ceilings and slabs drop out), then a plan label raster (one image per storey) that holds,
+for every plan cell, the wall whose surface is nearest (within the face margin plus
+`front_depth_m`), then the wall's own frame from per-wall affine coefficients. Counts of the flat
+(wall, band, row, col) indices are accumulated with one np.bincount per chunk (per group of walls
+when a huge building's accumulator would make the temporary too large), so rasters add up across
+chunks.
 """
 from __future__ import annotations
 
@@ -48,16 +51,22 @@ class WallFrames:
     cols: np.ndarray           # (W,) int64 raster columns (u)
     offset: np.ndarray         # (W + 1,) int64 start of each wall's cells in the flat accumulator
     layer: np.ndarray          # (W,) int64 index of the wall's storey in the label layers, -1 if unknown
-    u_coef: np.ndarray = field(init=False)   # (W, 3) float32 affine coefficients of u
-    d_coef: np.ndarray = field(init=False)   # (W, 3) float32 affine coefficients of d
+    u_coef: np.ndarray = field(init=False)   # (3, W) float32 affine coefficients of u (x, y, 1)
+    d_coef: np.ndarray = field(init=False)   # (3, W) float32 affine coefficients of d
     half_thickness32: np.ndarray = field(init=False)   # (W,) float32
+    rows32: np.ndarray = field(init=False)   # (W,) int32
+    cols32: np.ndarray = field(init=False)   # (W,) int32
+    band_start: np.ndarray = field(init=False)   # (W * len(BANDS),) int64 start of each (wall, band) image
 
     def __post_init__(self) -> None:
         shift_u = -(self.start * self.direction).sum(axis=1)
         shift_d = -(self.start * self.normal).sum(axis=1)
-        self.u_coef = np.c_[self.direction, shift_u].astype(np.float32)
-        self.d_coef = np.c_[self.normal, shift_d].astype(np.float32)
+        self.u_coef = np.ascontiguousarray(np.c_[self.direction, shift_u].T, dtype=np.float32)
+        self.d_coef = np.ascontiguousarray(np.c_[self.normal, shift_d].T, dtype=np.float32)
         self.half_thickness32 = self.half_thickness.astype(np.float32)
+        self.rows32, self.cols32 = self.rows.astype(np.int32), self.cols.astype(np.int32)
+        cells = self.rows * self.cols
+        self.band_start = (self.offset[:-1, None] + np.arange(len(BANDS)) * cells[:, None]).reshape(-1)
 
 
 def wall_frames(walls: list[Wall], storey_elevation_m: dict[str, float], cell_m: float,
@@ -147,33 +156,35 @@ def point_bands(xyz: np.ndarray, frames: WallFrames, grid: Grid, labels: np.ndar
     py = (y - np.float32(grid.y0)) * plan_inv
     keep &= (px >= 0) & (px < grid.cols) & (py >= 0) & (py < grid.rows)
     idx = np.flatnonzero(keep)
-    plan_cell = (py[idx].astype(np.int64) * grid.cols + px[idx].astype(np.int64)
-                 + layer[idx] * (grid.rows * grid.cols))
+    # int32 indices: the label image (int32) itself is far smaller than 2**31 cells
+    plan_cell = (py[idx].astype(np.int32) * np.int32(grid.cols) + px[idx].astype(np.int32)
+                 + layer[idx].astype(np.int32) * np.int32(grid.rows * grid.cols))
     wall = labels.reshape(-1)[plan_cell] - 1
     hit = wall >= 0
     idx, wall = idx[hit], wall[hit]
-    # the wall's own frame: u along the axis, d across it (float32 affine coefficients)
+    # the wall's own frame: u along the axis, d across it (float32 affine coefficients; 1D tables
+    # gathered with np.take are much faster than rows of a 2D table)
     xs, ys = x[idx], y[idx]
-    uc, dc = frames.u_coef[wall], frames.d_coef[wall]
-    u_f = (xs * uc[:, 0] + ys * uc[:, 1] + uc[:, 2]) * inv_cell
-    d = xs * dc[:, 0] + ys * dc[:, 1] + dc[:, 2]
+    u_f = (xs * frames.u_coef[0].take(wall) + ys * frames.u_coef[1].take(wall)
+           + frames.u_coef[2].take(wall)) * inv_cell
+    d = xs * frames.d_coef[0].take(wall) + ys * frames.d_coef[1].take(wall) + frames.d_coef[2].take(wall)
     # band by the distance beyond the face: 0 inside, 1 face, 2 front, 3 too far
-    beyond = np.abs(d) - frames.half_thickness32[wall]
+    beyond = np.abs(d) - frames.half_thickness32.take(wall)
     step = ((beyond >= np.float32(-inside_margin_m)).view(np.int8)
             + (beyond > np.float32(face_margin_m)).view(np.int8)
             + (beyond > np.float32(face_margin_m + front_depth_m)).view(np.int8))
-    band = _BAND_CODE[2 * step + (d <= 0).view(np.int8)]
-    cols = frames.cols[wall]
-    col = u_f.astype(np.int64)
-    valid = (band >= 0) & (u_f >= 0) & (col < cols)
-    row = row_f[idx].astype(np.int64)
-    valid &= row < frames.rows[wall]
-    flat = frames.offset[wall] + band * (frames.rows[wall] * cols) + row * cols + col
+    band = _BAND_CODE.take(2 * step + (d <= 0).view(np.int8))
+    cols = frames.cols32.take(wall)
+    col = u_f.astype(np.int32)
+    row = row_f[idx].astype(np.int32)
+    valid = (band >= 0) & (u_f >= 0) & (col < cols) & (row < frames.rows32.take(wall))
+    # start of (wall, band) in the accumulator, then row-major cells
+    flat = frames.band_start.take(wall * len(BANDS) + band) + (row * cols + col)
     return flat[valid]
 
 
 #: Band code (index in BANDS, -1 = none) by 2 * step + (point on the right side).
-_BAND_CODE = np.array([2, 2, 0, 1, 3, 4, -1, -1], dtype=np.int64)
+_BAND_CODE = np.array([2, 2, 0, 1, 3, 4, -1, -1], dtype=np.int32)
 
 
 def elevation_rasters(chunks: Iterable[np.ndarray], walls: list[Wall], storeys: list[Storey],

@@ -8,15 +8,17 @@ Per wall:
    With both faces seen, a furniture shadow (empty on one face only) never qualifies. With one face
    seen, cells hidden behind something standing in front of that face (points in its front band)
    are no evidence: a shadow has its occluder in front, an opening has nothing in front of it.
-3. Connected empty regions (after removing slivers narrower than half the minimum size) give
-   candidate rectangles; each edge is refined to sub-cell precision from the reveal / sill / head
-   points inside the wall thickness when there are enough of them, else from the face's density
-   step (the filled fraction of the edge cells).
+3. Connected empty regions (after removing slivers narrower than half the minimum size) are cut
+   where their bottom or top row jumps (a window merged with an unscanned stretch beside it) and
+   give candidate rectangles; each edge is refined to sub-cell precision from the reveal / sill /
+   head line inside the wall thickness when it stands out, else from the face's density step
+   (summed counts over the solid level, which stays unbiased when scan lines are sparser than cells).
 4. Candidates that are too small or too large, too close to the wall's ends, overlapping a better
    one, mostly occluded, or with low doors, are rejected; the reason is kept in the diagnostics.
 """
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import shapely
 from scipy import ndimage
@@ -29,18 +31,44 @@ from engine.rasters import ElevationRaster
 _FLOOR_BAND_M = 0.06
 
 
+def box_mean(counts: np.ndarray, window_cells: int) -> np.ndarray:
+    """Mean of a non-negative whole-number image (counts, masks) in a square window of
+    `window_cells` (odd) cells around each cell, edges repeated outwards (float32).
+
+    OpenCV's box filter (several times faster than scipy's here) keeps running sums, which leave
+    float residues of either sign where a window has emptied; a true mean is a multiple of
+    1 / window_cells**2, so anything below half of that is exactly 0 (an empty window must read
+    as empty, or a zero reference density makes a hole in an opening's evidence)."""
+    mean = cv2.blur(np.asarray(counts, dtype=np.float32), (window_cells, window_cells),
+                    borderType=cv2.BORDER_REPLICATE)
+    mean[mean < 0.5 / window_cells ** 2] = 0.0
+    return mean
+
+
+def open_rectangle(mask: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Binary opening of `mask` by a rows x cols rectangle (same result as
+    ndimage.binary_opening with np.ones((rows, cols))), as separable min / max filters."""
+    even = (-1 if rows % 2 == 0 else 0, -1 if cols % 2 == 0 else 0)
+    eroded = ndimage.minimum_filter(mask.view(np.uint8), (rows, cols), mode="constant", cval=0)
+    return ndimage.maximum_filter(eroded, (rows, cols), mode="constant", cval=0, origin=even).view(bool)
+
+
 def face_density(counts: np.ndarray, window_cells: int) -> np.ndarray:
     """Mean points per cell in a square window of `window_cells` cells around each cell (float32)."""
-    return ndimage.uniform_filter(counts.astype(np.float32), size=window_cells, mode="nearest")
+    return box_mean(counts, window_cells)
 
 
 def reference_density(counts: np.ndarray, occupied: np.ndarray, window_cells: int,
                       fallback: float) -> np.ndarray:
     """Local density of a face's solid parts: mean count of the occupied cells in a window of
-    `window_cells` cells (normalised box filter), `fallback` where the window holds (almost) none."""
-    total = ndimage.uniform_filter(counts.astype(np.float32) * occupied, size=window_cells, mode="nearest")
-    share = ndimage.uniform_filter(occupied.astype(np.float32), size=window_cells, mode="nearest")
-    return np.where(share > 0.05, total / np.maximum(share, 1e-6), fallback).astype(np.float32)
+    `window_cells` cells (normalised box filter), `fallback` where the window holds (almost) none
+    or none of them holds a point."""
+    total = box_mean(counts.astype(np.float32) * occupied, window_cells)
+    share = box_mean(occupied, window_cells)
+    # a window whose occupied cells hold no point (they are occupied through the smoothing of points
+    # just outside it) says nothing about the solid level either
+    known = (share > 0.05) & (total > 0)
+    return np.where(known, total / np.maximum(share, 1e-6), fallback).astype(np.float32)
 
 
 def opening_evidence(raster: ElevationRaster, params: OpeningParams,
@@ -77,10 +105,11 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
         if len(seen) == 1:
             front = raster.faces[f"{name}_front"].astype(np.float32)
             front[:floor_rows] = 0
-            occluded = face_density(front, f["window_cells"]) * f["window_cells"] ** 2 >= 1.0
+            # at least one point in the window (the window sum is a whole number: >= 0.5 is >= 1)
+            occluded = face_density(front, f["window_cells"]) * f["window_cells"] ** 2 >= 0.5
             grow = int(round(params.occluder_margin_m / cell))
             if grow > 0:
-                occluded = ndimage.binary_dilation(occluded, np.ones((2 * grow + 1, 2 * grow + 1), bool))
+                occluded = ndimage.maximum_filter(occluded.view(np.uint8), 2 * grow + 1, mode="constant").view(bool)
             evidence &= ~occluded
     for u0, u1 in covered_u:
         evidence[:, max(int(np.floor(u0 / cell)), 0):max(int(np.ceil(u1 / cell)), 0)] = False
@@ -215,8 +244,9 @@ def split_at_steps(region: np.ndarray, row0: int, col0: int, step_cells: int,
     bounds of the elevation raster (exclusive ends), the mask cropped to the piece's box."""
     rows = np.arange(region.shape[0])[:, None]
     # a median over `min_cols` columns ignores a stray line of points (a frame, noise) in one column
-    bottom = ndimage.median_filter(np.where(region, rows, region.shape[0]).min(axis=0), min_cols, mode="nearest")
-    top = ndimage.median_filter(np.where(region, rows, -1).max(axis=0), min_cols, mode="nearest")
+    size = min_cols | 1         # odd: centred on the column
+    bottom = ndimage.median_filter(np.where(region, rows, region.shape[0]).min(axis=0), size, mode="nearest")
+    top = ndimage.median_filter(np.where(region, rows, -1).max(axis=0), size, mode="nearest")
     cuts = np.flatnonzero((np.abs(np.diff(bottom)) > step_cells) | (np.abs(np.diff(top)) > step_cells)) + 1
     out = []
     for a, b in zip([0, *cuts], [*cuts, region.shape[1]]):
@@ -254,7 +284,7 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
     # drop slivers narrower than half the smallest opening, then fill specks of noise inside openings
     kw = max(1, int(params.min_width_m / 2 / cell))
     kh = max(1, int(params.min_height_m / 2 / cell))
-    mask = ndimage.binary_opening(evidence, np.ones((kh, kw), bool))
+    mask = open_rectangle(evidence, kh, kw)
     labels, n = ndimage.label(mask)
     diag["candidates"] = int(n)
     candidates = []

@@ -432,7 +432,8 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
         diag[storey.id] = {"families_deg": fams, "direction_histogram": fam_hist,
                            "family_labels": lab, "faces": [], "pairings": [], "one_sided": []}
     grid = next(iter(plan.values())).grid if plan else None
-    acc = wl.FaceAccumulator(grid, slabs_d["histogram"], storeys, labels, families, extents)
+    acc = wl.FaceAccumulator(grid, slabs_d["histogram"], storeys, labels, families, extents,
+                             top_below_ceiling_m=p.top_below_ceiling_m)
     for chunk in state.chunks(params.io.chunk_points):
         acc.add(chunk)
         ctx.report(0.5)
@@ -446,11 +447,26 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
         rows, cols = np.nonzero(inside)
         centre = np.array(sgrid.centres(rows, cols)).mean(axis=1) if len(rows) else np.zeros(2)
         per_family = []
+        candidates = []
         for k, frame in enumerate(acc.frames[s_index]):
             arr = acc.arrays[s_index][k]
             min_bins = p.min_face_length_m / frame.u_bin_m
             lines = wl.face_lines(arr.labelled, min_points=2 * min_bins)
-            faces = wl.extract_faces(arr, frame, k, lines, p.min_face_length_m, p.min_height_fraction)
+            candidates.append((lines, wl.extract_faces(arr, frame, k, lines, p.min_face_length_m,
+                                                       p.min_height_fraction, min_top_fraction=0.0)))
+        # walls reach the ceiling, furniture does not; a scan whose faces are hardly ever seen just
+        # below the ceiling (a sagging or unseen ceiling) cannot tell them apart that way
+        use_top = wl.top_slice_usable([f for _, faces in candidates for f in faces], p.min_top_fraction)
+        if not use_top:
+            state.building.warnings.append(
+                f"storey {storey.id}: wall faces are rarely seen just below the ceiling: walls were not "
+                f"required to reach it (furniture may be taken for walls)")
+        diag[storey.id]["top_slice_used"] = use_top
+        for k, frame in enumerate(acc.frames[s_index]):
+            arr = acc.arrays[s_index][k]
+            lines, faces = candidates[k]
+            if use_top:
+                faces = [f for f in faces if f.top_fraction >= p.min_top_fraction]
             faces = wl.drop_furniture_faces(faces, arr, frame, lines)
             pieces, leftovers = wl.pair_faces(faces, p.min_thickness_m, p.max_thickness_m, p.min_face_length_m,
                                               arr.counts, frame, arr.room)
@@ -473,11 +489,18 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
                                 "evidence": q.side_evidence} for q in one_sided]
         drafts = []
         frames = acc.frames[s_index]
+        per_family = wl.drop_reveals(per_family, frames, p.merge_gap_m)
+        per_family = [wl.drop_returns(pieces, p.max_thickness_m) for pieces in per_family]
         for k, pieces in enumerate(per_family):
             crossing = [q.body(frames[j]) for j, other in enumerate(per_family) if j != k for q in other]
             blocked = _crossing_test(frames[k], crossing)
-            merged = wl.drop_enclosed(wl.merge_collinear(pieces, p.merge_gap_m, blocked=blocked))
-            drafts += wl.to_drafts([m for m in merged if m.u1 - m.u0 >= p.min_length_m], frames[k])
+
+            def gap_is_wall(a, b, arr=acc.arrays[s_index][k], frame=frames[k]):
+                return wl.gap_shows_wall(arr, frame, a, b, p.min_top_fraction)
+            merged = wl.drop_enclosed(wl.merge_collinear(pieces, p.merge_gap_m, blocked=blocked,
+                                                         gap_is_wall=gap_is_wall if use_top else None,
+                                                         thickness_range_m=(p.min_thickness_m, p.max_thickness_m)))
+            drafts += wl.to_drafts(wl.drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
         wl.join_walls(drafts, p.join_tolerance_m)
         footprint = wl.footprint_polygon(drafts, room_polygon)
         for w in drafts:
@@ -488,24 +511,31 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
     state.diagnostics["walls"] = diag
 
 
-def _crossing_test(frame, bodies, clearance_m: float = 0.03):
+def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0.1):
     """blocked(a, b) for walls.merge_collinear: True when one of `bodies` (plan polygons of walls of
-    other directions) enters the gap between pieces a and b (`clearance_m` inside their faces)."""
+    other directions) runs across the gap between pieces a and b: it enters the gap (`clearance_m`
+    inside their faces) and reaches `beyond_m` past both faces (a wall that passes through the line;
+    a wall ending on it from one side, as at a T-junction, or a reveal does not split it)."""
     from shapely.geometry import Polygon
     from shapely.strtree import STRtree
     tree = STRtree(bodies) if bodies else None
+
+    def rect(u0, u1, v0, v1):
+        return Polygon([frame.xy(u0, v0), frame.xy(u1, v0), frame.xy(u1, v1), frame.xy(u0, v1)])
 
     def blocked(a, b) -> bool:
         if tree is None:
             return False
         u0, u1 = min(a.u1, b.u1), max(a.u0, b.u0)
-        v0 = max(a.v_lo, b.v_lo) + clearance_m
-        v1 = min(a.v_hi, b.v_hi) - clearance_m
+        lo, hi = max(a.v_lo, b.v_lo), min(a.v_hi, b.v_hi)
+        v0, v1 = lo + clearance_m, hi - clearance_m
         if v1 <= v0:
-            v0 = v1 = 0.5 * (max(a.v_lo, b.v_lo) + min(a.v_hi, b.v_hi))
+            v0 = v1 = 0.5 * (lo + hi)
             v1 += 1e-3
-        gap = Polygon([frame.xy(u0, v0), frame.xy(u1, v0), frame.xy(u1, v1), frame.xy(u0, v1)])
-        return len(tree.query(gap, predicate="intersects")) > 0
+        gap = rect(u0, u1, v0, v1)
+        below, above = rect(u0, u1, lo - beyond_m - 1e-3, lo - beyond_m), rect(u0, u1, hi + beyond_m, hi + beyond_m + 1e-3)
+        return any(bodies[i].intersects(below) and bodies[i].intersects(above)
+                   for i in tree.query(gap, predicate="intersects"))
     return blocked
 
 

@@ -7,8 +7,10 @@ result as one in memory):
 2. `SurfaceRasters`: for each candidate surface (a peak), a coarse plan raster of its own points and of
    the points just above and just below it.
 
-A surface is a *floor* when the space just above it, over the cells it covers, holds points (walls,
-furniture: the room) and the space just below it is empty (the slab), a *ceiling* in the opposite case.
+A surface is a *floor* when, cell by cell over the plan cells it covers, the space just above it
+holds points (walls, furniture: the room) and the space just below it is empty (the slab), a *ceiling*
+in the opposite case; cells with points on both sides (vertical structure passing through the level,
+such as a facade seen from outside) are no evidence either way.
 Ceilings below and floors above within the thickness limits are paired by geometry into slabs, so an
 extra surface (a table level) or a missing one (no roof scanned) never shifts the others.
 """
@@ -91,7 +93,9 @@ class Surface:
     z: mean z of its points (m); z_lo, z_hi: the z band counted as the surface (m);
     half_width_m: the larger distance from the peak to the band's ends;
     count: points in the band; role: floor / ceiling / other after `classify_surfaces`;
-    area_m2, above, below, reason: filled by `classify_surfaces`; mask: its plan occupancy (bool).
+    area_m2, above, below (points in the cells voting for each side), cells_above, cells_below,
+    cells_through (cells with points on both sides, left out), reason: filled by
+    `classify_surfaces`; mask: its plan occupancy (bool).
     """
 
     z: float
@@ -104,6 +108,9 @@ class Surface:
     area_m2: float = 0.0
     above: int = 0
     below: int = 0
+    cells_above: int = 0
+    cells_below: int = 0
+    cells_through: int = 0
     reason: str = ""
     mask: np.ndarray | None = None
 
@@ -111,7 +118,8 @@ class Surface:
         return {"z": self.z, "z_lo": self.z_lo, "z_hi": self.z_hi, "half_width_m": self.half_width_m,
                 "count": self.count, "role": self.role,
                 "area_m2": self.area_m2, "points_above": self.above, "points_below": self.below,
-                "reason": self.reason}
+                "cells_above": self.cells_above, "cells_below": self.cells_below,
+                "cells_through": self.cells_through, "reason": self.reason}
 
 
 def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: float = 0.03,
@@ -242,29 +250,44 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
                       min_side_ratio: float = 0.01, dominance: float = 5.0) -> None:
     """Set each surface's role (floor / ceiling / other), area and evidence, in place.
 
-    Over the cells a surface covers (grown by one cell, to reach the walls standing on it), the
-    points just above and just below it are counted. A floor has the room above it: at least
-    `min_side_ratio` of its own point count above and `dominance` times more above than below;
-    a ceiling the opposite. Surfaces smaller than `min_area_m2` are "other".
+    The evidence is judged per plan cell over the cells a surface covers (grown by one cell, to
+    reach the walls standing on it or hanging under it). A cell with points both just above and just
+    below the surface is vertical structure passing through its level (a facade seen from outside,
+    the edge of a stair hole, a shaft): it says nothing about which side the room is on and is left
+    out. Of the other cells, those with points only above vote "floor" (walls and furniture of the
+    room on it), those with points only below vote "ceiling". A floor needs `dominance` times more
+    floor votes than ceiling votes and, above it, at least `min_side_ratio` of its own point count
+    (a lone plane with a few stray points is not a room); a ceiling the opposite. Surfaces smaller
+    than `min_area_m2`, counted over the cells not passed through by vertical structure, are "other".
+    Sets Surface.area_m2 (that area), above / below (points in the voting cells),
+    cells_above / cells_below (the votes) and cells_through (the cells left out).
     """
     cell_area = rasters.grid.cell_m ** 2
     for i, s in enumerate(surfaces):
         occupied = rasters.on[i] > 0
         s.mask = occupied
-        s.area_m2 = float(occupied.sum() * cell_area)
         cover = _dilate(occupied, 1)
-        s.above = int(rasters.above[i][cover].sum())
-        s.below = int(rasters.below[i][cover].sum())
+        above, below = rasters.above[i], rasters.below[i]
+        up, down = cover & (above > 0), cover & (below > 0)
+        through = up & down
+        up, down = up & ~through, down & ~through
+        # a band through the walls (door and window heads) is no surface: only its cells off them count
+        s.area_m2 = float((occupied & ~through).sum() * cell_area)
+        s.above, s.below = int(above[up].sum()), int(below[down].sum())
+        s.cells_above, s.cells_below, s.cells_through = int(up.sum()), int(down.sum()), int(through.sum())
+        room_above = s.above >= min_side_ratio * s.count
+        room_below = s.below >= min_side_ratio * s.count
+        votes = f"{s.cells_above} cells with points above only, {s.cells_below} below only"
         if s.area_m2 < min_area_m2:
             s.role, s.reason = OTHER, f"area {s.area_m2:.1f} m2 below {min_area_m2} m2"
-        elif s.above >= min_side_ratio * s.count and s.above >= dominance * s.below:
-            s.role, s.reason = FLOOR, "room above, empty below"
-        elif s.below >= min_side_ratio * s.count and s.below >= dominance * s.above:
-            s.role, s.reason = CEILING, "room below, empty above"
-        elif s.above < min_side_ratio * s.count and s.below < min_side_ratio * s.count:
+        elif room_above and s.cells_above >= dominance * s.cells_below:
+            s.role, s.reason = FLOOR, f"room above, empty below ({votes})"
+        elif room_below and s.cells_below >= dominance * s.cells_above:
+            s.role, s.reason = CEILING, f"room below, empty above ({votes})"
+        elif not room_above and not room_below:
             s.role, s.reason = OTHER, "nothing above or below it (a lone plane, not a room)"
         else:
-            s.role, s.reason = OTHER, "points on both sides (a furniture level)"
+            s.role, s.reason = OTHER, f"points on both sides (a furniture level: {votes})"
 
 
 def overlap_fraction(a: np.ndarray, b: np.ndarray, grow_cells: int = 3) -> float:
@@ -274,6 +297,13 @@ def overlap_fraction(a: np.ndarray, b: np.ndarray, grow_cells: int = 3) -> float
         return 0.0
     grown = _dilate(b, grow_cells)
     return float((a & grown).sum() / n)
+
+
+def shared_overlap(a: np.ndarray, b: np.ndarray, grow_cells: int = 3) -> float:
+    """The larger of `overlap_fraction(a, b)` and `overlap_fraction(b, a)`: how much of the smaller
+    of two surfaces lies over the other. A ground floor flush with the terrain around it covers far
+    more than its ceiling, yet the whole ceiling lies over it."""
+    return max(overlap_fraction(a, b, grow_cells), overlap_fraction(b, a, grow_cells))
 
 
 def footprint_mask(mask: np.ndarray, close_cells: int = 3) -> np.ndarray:
@@ -351,7 +381,7 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     """Group floors and ceilings into storeys by geometry (never by index parity).
 
     Each floor takes the lowest ceiling above it within [min, max] storey height that overlaps it in
-    plan. When several floors share one ceiling (a table level, a raised platform), the lowest one
+    plan (`shared_overlap`: at least `min_overlap` of the smaller of the two lies over the other). When several floors share one ceiling (a table level, a raised platform), the lowest one
     is the storey's floor. A floor without any ceiling above is a storey when it lies inside the
     building (overlaps another storey's footprint) or when it is the only candidate (an open room);
     otherwise it is terrain. A ceiling pairs with the floor above it within the thickness limits
@@ -364,7 +394,7 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     no_ceiling: list[Surface] = []
     for f in floors:
         above = [c for c in ceilings if min_storey_height_m <= c.z - f.z <= max_storey_height_m
-                 and overlap_fraction(f.mask, c.mask) >= min_overlap]
+                 and shared_overlap(f.mask, c.mask) >= min_overlap]
         if not above:
             no_ceiling.append(f)
             continue
@@ -399,7 +429,7 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     for k in order:
         f = storey_floors[k]
         underside = [c for c in ceilings if min_thickness_m <= f.z - c.z <= max_thickness_m
-                     and overlap_fraction(f.mask, c.mask) >= min_overlap * 0.5]
+                     and shared_overlap(f.mask, c.mask) >= min_overlap * 0.5]
         levels.append(Level(floor=f, ceiling=ceiling_of.get(id(f)),
                             floor_underside=max(underside, key=lambda c: c.z) if underside else None,
                             footprint=footprints[k]))

@@ -58,9 +58,9 @@ def direction_families(line_deg: np.ndarray, coherence: np.ndarray, mask: np.nda
                        dominant_deg: float, min_support_m: float = 1.0, tolerance_deg: float = 3.0,
                        min_coherence: float = 0.7) -> tuple[list[float], np.ndarray]:
     """Wall directions (degrees in [0, 180)) of one storey: the dominant pair (dominant_deg and
-    dominant_deg + 90) refined on this storey's mask, then every other histogram peak farther than
-    2 x `tolerance_deg` from the families found so far whose clear pixels add up to `min_support_m`
-    of face length. Returns (families, histogram of clear mask pixels per 0.5 deg)."""
+    dominant_deg + 90) refined on this storey's mask, then every other histogram peak (strongest
+    first) farther than max(10 deg, 3 x `tolerance_deg`) from the families found so far whose clear
+    pixels add up to `min_support_m` of face length. Returns (families, histogram of clear mask pixels per 0.5 deg)."""
     clear = mask & (coherence >= min_coherence)
     angles = line_deg[clear]
     hist = np.bincount(np.minimum((angles / 0.5).astype(np.int64), 359), minlength=360).astype(np.float64)
@@ -71,8 +71,9 @@ def direction_families(line_deg: np.ndarray, coherence: np.ndarray, mask: np.nda
             families.append(_circular_mean_deg(angles[near]))
     smooth = hist + np.roll(hist, 1) + np.roll(hist, -1)
     min_px = min_support_m / cell_m
-    peaks, _ = signal.find_peaks(np.concatenate([smooth[-10:], smooth, smooth[:10]]), height=min_px / 4)
-    for p in peaks - 10:
+    peaks, props = signal.find_peaks(np.concatenate([smooth[-10:], smooth, smooth[:10]]), height=min_px / 4)
+    # strongest first: a weak bump beside a real family must not take its place
+    for p in (peaks - 10)[np.argsort(-props["peak_heights"], kind="stable")]:
         if not 0 <= p < 360:
             continue
         centre = (p + 0.5) * 0.5
@@ -165,38 +166,40 @@ class FamilyArrays:
     bits: np.ndarray       # uint8: bit k set when z slice k of the band holds points
     room: np.ndarray       # points of the storey outside the band (floor, ceiling, terrain)
     n_slices: int
+    top: np.ndarray | None = None   # points of the slice just below the ceiling (walls reach it, furniture not)
 
 
 class FaceAccumulator:
     """Per storey and family: `FamilyArrays` of the points in the family's frame, summed over chunks.
 
     grid: the plan grid of `labels`; hist: the z histogram (its bins label the points' z);
-    storeys: their wall bands are cut into `n_slices` (<= 8) slices; the storey's other points from
-    its floor (or `below_floor_m` lower on the lowest storey: terrain beside a façade) to just above
-    its ceiling count as "room" evidence, within `near_wall_m` of a wall pixel; labels: per storey, the family index of each plan pixel
-    (-1 for none); families: per storey, the family angles (deg)."""
+    storeys: their wall bands are cut into `n_slices` (<= 8) slices; the slice from
+    `top_below_ceiling_m` to `top_clear_m` below each storey's ceiling is kept apart (`top`): a wall
+    reaches its ceiling, furniture does not; the storey's other points from its floor (or
+    `below_floor_m` lower on the lowest storey: terrain beside a façade) to just above its ceiling
+    count as "room" evidence, within `near_wall_m` of a wall pixel; labels: per storey, the family
+    index of each plan pixel (-1 for none); families: per storey, the family angles (deg)."""
 
     def __init__(self, grid: Grid, hist: ZHistogram, storeys: list[Storey], labels: list[np.ndarray],
                  families: list[list[float]], extents: list[tuple[np.ndarray, np.ndarray]],
                  n_slices: int = 8, u_bin_m: float = 0.1, v_bin_m: float = 0.01, margin_m: float = 0.5,
-                 below_floor_m: float = 0.6, near_wall_m: float = 0.6):
+                 below_floor_m: float = 0.6, near_wall_m: float = 0.6, top_below_ceiling_m: float = 0.15,
+                 top_clear_m: float = 0.04):
         if not 1 <= n_slices <= 8:
             raise ValueError(f"n_slices must be 1..8, got {n_slices}")
         self.grid, self.hist, self.n_slices = grid, hist, n_slices
         self.storeys = storeys
-        ranges: list[tuple[float, float]] = []
         lowest = min((s.elevation for s in storeys), default=0.0)
-        for s in storeys:
-            bottom = s.elevation - (below_floor_m if s.elevation == lowest else 0.05)
-            # room ranges first: the band's slices win where they touch
-            ranges += [(bottom, s.wall_band_bottom_m), (s.wall_band_top_m, s.elevation + s.height + 0.05)]
-        self._room_label = n_slices
         table = np.full(len(hist.counts), -1, np.int16)
         c = hist.centres
-        stride = n_slices + 1
+        self.stride = stride = n_slices + 2   # band slices, room, top
         for i, s in enumerate(storeys):
-            for lo, hi in ranges[2 * i:2 * i + 2]:
+            ceiling = s.elevation + s.height
+            bottom = s.elevation - (below_floor_m if s.elevation == lowest else 0.05)
+            # room ranges first: the band's slices and the top slice win where they touch
+            for lo, hi in ((bottom, s.wall_band_bottom_m), (s.wall_band_top_m, ceiling + 0.05)):
                 table[(c >= lo) & (c <= hi)] = i * stride + n_slices
+            table[(c >= ceiling - top_below_ceiling_m) & (c < ceiling - top_clear_m)] = i * stride + n_slices + 1
             edges = np.linspace(s.wall_band_bottom_m, s.wall_band_top_m, n_slices + 1)
             for k in range(n_slices):
                 table[(c >= edges[k]) & (c < edges[k + 1])] = i * stride + k
@@ -220,21 +223,21 @@ class FaceAccumulator:
                 frames.append(frame)
                 arrays.append(FamilyArrays(np.zeros(shape, np.int32), np.zeros(shape, np.int32),
                                            np.zeros(shape, np.float64), np.zeros(shape, np.uint8),
-                                           np.zeros(shape, np.int32), n_slices))
+                                           np.zeros(shape, np.int32), n_slices, np.zeros(shape, np.int32)))
             self.frames.append(frames)
             self.arrays.append(arrays)
 
     def add(self, xyz: np.ndarray) -> None:
         """Add a chunk of (n, 3) points."""
         label = bin_labels(xyz[:, 2], self.hist.z0, self.hist.bin_m, self.table)
-        stride = self.n_slices + 1
+        stride = self.stride
         for s in range(len(self.storeys)):
             pick = np.nonzero((label >= s * stride) & (label < (s + 1) * stride))[0]
             if len(pick) == 0 or not self.frames[s]:
                 continue
             cell = _cell_of(self.grid, xyz[pick, 0], xyz[pick, 1])
             slice_ = (label[pick] - s * stride).astype(np.intp)
-            # room points only matter beside walls: the rest of the floor and ceiling is skipped
+            # points outside the band only matter beside walls: the rest of the floor and ceiling is skipped
             keep = (slice_ < self.n_slices) | self.near_walls[s][cell]
             pick, cell, slice_ = pick[keep], cell[keep], slice_[keep]
             x, y = xyz[pick, 0], xyz[pick, 1]
@@ -252,8 +255,11 @@ class FaceAccumulator:
                 inband = sl < self.n_slices
                 flat_band = flat[inband]
                 arr.counts += np.bincount(flat_band, minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
-                arr.room += np.bincount(flat[~inband], minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
-                np.bitwise_or.at(arr.bits.reshape(-1), flat_band, (1 << sl[inband]).astype(np.uint8))
+                arr.room += np.bincount(flat[sl == self.n_slices], minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
+                arr.top += np.bincount(flat[sl == self.n_slices + 1], minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
+                # which slices hold points, per cell: one bincount over (cell, slice), packed into bits
+                held = np.bincount(flat_band * self.n_slices + sl[inband], minlength=size * self.n_slices) > 0
+                arr.bits |= np.packbits(held.reshape(size, self.n_slices), axis=1, bitorder="little")[:, 0].reshape(frame.nv, frame.nu)
                 frac = (fv[ok][inband] - iv[ok][inband]).astype(np.float64) * frame.v_bin_m
                 arr.sum_v += np.bincount(flat_band, frac, size).reshape(frame.nv, frame.nu)
                 mine = fam[ok] == k
@@ -264,7 +270,8 @@ class FaceAccumulator:
 class Face:
     """A straight face segment in a family frame: v (m, mean of its points), u0..u1 (m), support
     points; side: +1 when it was seen from +v (open space there), -1 from -v, 0 unknown;
-    top_slice: the highest band slice it typically reaches; row: its v bin."""
+    top_slice: the highest band slice it typically reaches; row: its v bin; top_fraction: the share
+    of its length seen in the slice just below the ceiling."""
 
     family: int
     v: float
@@ -274,6 +281,7 @@ class Face:
     side: int = 0
     top_slice: int = 0
     row: int = 0
+    top_fraction: float = 1.0
 
     def as_dict(self, frame: FamilyFrame) -> dict:
         return {"family": self.family, "v": self.v, "u0": self.u0, "u1": self.u1, "support": self.support,
@@ -305,13 +313,17 @@ def _strip(arr: FamilyArrays, row: int, half_bins: int) -> tuple[slice, np.ndarr
 
 def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.ndarray,
                   min_face_length_m: float = 0.3, min_height_fraction: float = 0.6, bridge_m: float = 0.2,
-                  strip_half_bins: int = 2, probe_bins: tuple[int, int] = (3, 25)) -> list[Face]:
+                  strip_half_bins: int = 2, probe_bins: tuple[int, int] = (3, 25),
+                  min_top_fraction: float = 0.5, min_solid_fraction: float = 0.7) -> list[Face]:
     """Face segments along the candidate lines `rows`: the stretches of u bins whose strip (the line
     +- `strip_half_bins` v bins) holds points in at least `min_height_fraction` of the band's z
     slices (all band points, so faces run up to the walls they meet), gaps up to `bridge_m`
-    bridged, at least `min_face_length_m` long. Each face's v is the mean of its points; its side
-    compares the room points (floor, ceiling, terrain) `probe_bins` v bins beyond it on both sides:
-    the inside of a wall holds none."""
+    bridged, at least `min_face_length_m` long, solid (not bridged) over `min_solid_fraction` of
+    their length (a line across a crossing wall meets only its two faces), and seen just below the
+    ceiling (`arr.top`) over at least `min_top_fraction` of their length: a wall reaches its
+    ceiling, a cabinet, a shelf or a window reveal does not. Each face's v is the mean of its points; its side compares the room
+    points (floor, ceiling, terrain) `probe_bins` v bins beyond it on both sides: the inside of a
+    wall holds none."""
     need = int(np.ceil(min_height_fraction * arr.n_slices - 1e-9))
     bridge = int(round(bridge_m / frame.u_bin_m))
     min_bins = int(np.ceil(min_face_length_m / frame.u_bin_m - 1e-9))
@@ -319,19 +331,33 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
     for row in rows:
         rsl, bits, along = _strip(arr, int(row), strip_half_bins)
         solid = _POPCOUNT[bits] >= need
+        top = arr.top[rsl].sum(axis=0) > 0 if arr.top is not None else np.ones(len(solid), bool)
         for a, b in _runs(solid, bridge):
             if b - a < min_bins:
                 continue
             n = int(arr.counts[rsl, a:b].sum())
-            if n == 0:
+            top_fraction = float(top[a:b].mean())
+            if n == 0 or top_fraction < min_top_fraction or solid[a:b].mean() < min_solid_fraction:
                 continue
             base = frame.v0 + np.arange(rsl.start, rsl.stop)[:, None] * frame.v_bin_m
             v = float((arr.sum_v[rsl, a:b] + arr.counts[rsl, a:b] * base).sum() / n)
             side = _seen_side(arr.room, frame.row(v), a, b, probe_bins, arr.counts)
-            top = int(np.median(_top_slice(bits[a:b][solid[a:b]])))
+            top_slice = int(np.median(_top_slice(bits[a:b][solid[a:b]])))
             faces.append(Face(family, v, frame.u0 + a * frame.u_bin_m, frame.u0 + b * frame.u_bin_m, n, side,
-                              top, frame.row(v)))
+                              top_slice, frame.row(v), top_fraction))
     return faces
+
+
+def top_slice_usable(faces: list[Face], min_top_fraction: float = 0.5) -> bool:
+    """True when most face length of a storey (length-weighted median) is seen just below the
+    ceiling: only then does missing evidence there mark furniture."""
+    if not faces:
+        return True
+    length = np.array([f.u1 - f.u0 for f in faces])
+    top = np.array([f.top_fraction for f in faces])
+    order = np.argsort(top)
+    median = top[order][np.searchsorted(np.cumsum(length[order]), 0.5 * length.sum())]
+    return bool(median >= min_top_fraction)
 
 
 def _top_slice(bits: np.ndarray) -> np.ndarray:
@@ -437,6 +463,7 @@ class WallPiece:
     support: int
     external: bool | None = None
     side_evidence: str = ""
+    side_seen: bool = True   # False for a one-sided piece whose open side was guessed
 
     @property
     def thickness(self) -> float:
@@ -554,19 +581,24 @@ def one_sided_pieces(leftovers: list[tuple[Face, float, float]], thickness_of, m
         side, evidence = (face.side, "open space seen on this side") if face.side else side_of(face, u0, u1)
         t = thickness_of(face, u0, u1, -side)
         share = int(face.support * (u1 - u0) / max(face.u1 - face.u0, 1e-6))
+        seen = bool(face.side)
         if side > 0:   # open towards +v: body towards -v, the seen face is the high one
-            pieces.append(WallPiece(face.family, face.v - t, face.v, u0, u1, False, True, share, None, evidence))
+            pieces.append(WallPiece(face.family, face.v - t, face.v, u0, u1, False, True, share, None, evidence, seen))
         else:
-            pieces.append(WallPiece(face.family, face.v, face.v + t, u0, u1, True, False, share, None, evidence))
+            pieces.append(WallPiece(face.family, face.v, face.v + t, u0, u1, True, False, share, None, evidence, seen))
     return pieces
 
 
 def merge_collinear(pieces: list[WallPiece], merge_gap_m: float = 4.0, face_tolerance_m: float = 0.03,
-                    blocked=None) -> list[WallPiece]:
+                    blocked=None, gap_is_wall=None, free_gap_m: float = 0.3,
+                    thickness_range_m: tuple[float, float] = (0.06, 0.6)) -> list[WallPiece]:
     """Merge pieces of one family that lie on the same face lines (a measured face of one within
     `face_tolerance_m` of the same face of the other) and are at most `merge_gap_m` apart along u
-    (a door, a window, clutter) and no farther than the longer one is long (a wall is mostly solid),
-    unless `blocked(piece_a, piece_b)` says a crossing wall lies in the gap. Measured faces are averaged weighted by support; unmeasured ones keep the thickness measured."""
+    (a door, a window, clutter), unless `blocked(piece_a, piece_b)` says a crossing wall lies in the
+    gap; a gap wider than `free_gap_m` also needs `gap_is_wall(piece_a, piece_b)` (the wall seen
+    above the opening) or, without that test, to be no longer than the longer piece.
+    Two one-sided pieces seen from opposite sides, whose faces lie `thickness_range_m` apart with
+    both bodies between them, are the two faces of one wall seen on different stretches. Measured faces are averaged weighted by support; unmeasured ones keep the thickness measured."""
     pieces = sorted(pieces, key=lambda p: p.u0)
     merged = True
     while merged:
@@ -575,18 +607,60 @@ def merge_collinear(pieces: list[WallPiece], merge_gap_m: float = 4.0, face_tole
             for j in range(i + 1, len(pieces)):
                 a, b = pieces[i], pieces[j]
                 gap = max(a.u0, b.u0) - min(a.u1, b.u1)
-                if _same_line(a, b, face_tolerance_m) and gap <= min(merge_gap_m, max(a.u1 - a.u0, b.u1 - b.u0)) \
-                        and not (blocked is not None and max(a.u0, b.u0) > min(a.u1, b.u1) and blocked(a, b)):
-                    pieces[i] = _combine(a, b)
-                    del pieces[j]
-                    merged = True
-                    break
+                if not (_same_line(a, b, face_tolerance_m, thickness_range_m) and gap <= merge_gap_m):
+                    continue
+                if gap > 0 and blocked is not None and blocked(a, b):
+                    continue
+                if gap > free_gap_m and not (gap_is_wall(a, b) if gap_is_wall is not None
+                                             else gap <= max(a.u1 - a.u0, b.u1 - b.u0)):
+                    continue
+                pieces[i] = _combine(a, b)
+                del pieces[j]
+                merged = True
+                break
             if merged:
                 break
     return pieces
 
 
-def _same_line(a: WallPiece, b: WallPiece, tol: float) -> bool:
+def gap_shows_wall(arr: FamilyArrays, frame: FamilyFrame, a: WallPiece, b: WallPiece,
+                   min_fraction: float = 0.5, strip_half_bins: int = 2, hidden_m: float = 0.15) -> bool:
+    """True when the gap between two collinear pieces is wall, not open space: a measured face line
+    is seen just below the ceiling (the `top` slice) over at least `min_fraction` of the gap (the
+    lintel above a door or a window, the wall above a cabinet), or nothing at all was seen within
+    `hidden_m` of the face line there (hidden, e.g. behind a tall cabinet). An opening without a
+    wall shows the floor or the ceiling through the gap."""
+    if arr.top is None:
+        return True
+    c0, c1 = frame.col(min(a.u1, b.u1)), frame.col(max(a.u0, b.u0))
+    if c1 <= c0:
+        return True
+    hidden_bins = int(round(hidden_m / frame.v_bin_m))
+    for v, seen in ((a.v_lo, a.seen_lo and b.seen_lo), (a.v_hi, a.seen_hi and b.seen_hi),
+                    (a.v_lo if a.seen_lo else a.v_hi, a.seen_lo != a.seen_hi),
+                    (b.v_lo if b.seen_lo else b.v_hi, b.seen_lo != b.seen_hi)):
+        if not seen:
+            continue
+        r = frame.row(v)
+        rows = slice(max(0, r - strip_half_bins), max(0, r + strip_half_bins + 1))
+        if float((arr.top[rows, c0:c1].sum(axis=0) > 0).mean()) >= min_fraction:
+            return True
+        near = slice(max(0, r - hidden_bins), max(0, r + hidden_bins + 1))
+        seen_anything = (arr.counts[near, c0:c1] + arr.room[near, c0:c1] + arr.top[near, c0:c1]).sum(axis=0) > 0
+        if seen_anything.mean() <= 1 - min_fraction:
+            return True
+    return False
+
+
+def _complementary(a: WallPiece, b: WallPiece, thickness_range_m: tuple[float, float]) -> bool:
+    """a seen from -v only and b from +v only, their faces a wall's thickness apart."""
+    return (a.seen_lo and not a.seen_hi and b.seen_hi and not b.seen_lo
+            and thickness_range_m[0] <= b.v_hi - a.v_lo <= thickness_range_m[1])
+
+
+def _same_line(a: WallPiece, b: WallPiece, tol: float, thickness_range_m: tuple[float, float] = (0.06, 0.6)) -> bool:
+    if _complementary(a, b, thickness_range_m) or _complementary(b, a, thickness_range_m):
+        return True
     for one, two in ((a, b), (b, a)):
         # a one-sided piece whose seen face lies on either face of a two-sided one is part of it
         # (its side may have been misjudged where the other face was hidden)
@@ -607,6 +681,11 @@ def _same_line(a: WallPiece, b: WallPiece, tol: float) -> bool:
 
 def _combine(a: WallPiece, b: WallPiece) -> WallPiece:
     for one, two in ((a, b), (b, a)):
+        if one.seen_lo and not one.seen_hi and two.seen_hi and not two.seen_lo and two.v_hi > one.v_lo:
+            return WallPiece(a.family, one.v_lo, two.v_hi, min(a.u0, b.u0), max(a.u1, b.u1), True, True,
+                             a.support + b.support, a.external if a.external is not None else b.external,
+                             "both faces seen, on different stretches")
+    for one, two in ((a, b), (b, a)):
         if one.seen_lo != one.seen_hi and two.seen_lo and two.seen_hi:
             return WallPiece(two.family, two.v_lo, two.v_hi, min(a.u0, b.u0), max(a.u1, b.u1), True, True,
                              a.support + b.support, two.external, two.side_evidence)
@@ -626,7 +705,8 @@ def _combine(a: WallPiece, b: WallPiece) -> WallPiece:
     if hi is None:
         hi = lo + thickness
     return WallPiece(a.family, lo, hi, min(a.u0, b.u0), max(a.u1, b.u1), seen_lo, seen_hi, a.support + b.support,
-                     a.external if a.external is not None else b.external, a.side_evidence or b.side_evidence)
+                     a.external if a.external is not None else b.external, a.side_evidence or b.side_evidence,
+                     a.side_seen or b.side_seen)
 
 
 def drop_enclosed(pieces: list[WallPiece], tolerance_m: float = 0.03) -> list[WallPiece]:
@@ -643,6 +723,51 @@ def drop_enclosed(pieces: list[WallPiece], tolerance_m: float = 0.03) -> list[Wa
                 continue
         keep.append(p)
     return keep
+
+
+def drop_returns(pieces: list[WallPiece], max_thickness_m: float = 0.6, min_overlap: float = 0.5) -> list[WallPiece]:
+    """Drop one-sided pieces whose seen face lies within `max_thickness_m` of a face of a parallel
+    two-sided piece of the same family over at least `min_overlap` of their length: the returns of
+    a reveal, a cabinet's front or a pane beside a wall, not a wall of their own."""
+    two_sided = [q for q in pieces if q.seen_lo and q.seen_hi]
+    keep = []
+    for p in pieces:
+        if not (p.seen_lo and p.seen_hi):
+            face = p.v_lo if p.seen_lo else p.v_hi
+            near = [q for q in two_sided if q.v_lo - max_thickness_m <= face <= q.v_hi + max_thickness_m
+                    and min(p.u1, q.u1) - max(p.u0, q.u0) >= min_overlap * (p.u1 - p.u0)]
+            if near:
+                continue
+        keep.append(p)
+    return keep
+
+
+def drop_reveals(per_family: list[list[WallPiece]], frames: list[FamilyFrame], reach_m: float = 4.0,
+                 margin_m: float = 0.1, max_excess_m: float = 0.25, min_inside: float = 0.8) -> list[list[WallPiece]]:
+    """Drop short pieces lying across a wall of another family: the reveals of its doors and
+    windows and the stubs where a face line crosses it. A piece no longer than that wall's
+    thickness plus `max_excess_m` whose axis lies at least `min_inside` within the wall's zone (its
+    faces `margin_m` outwards, its length extended by `reach_m`: the openings between its pieces)
+    is dropped."""
+    zones = []
+    for k, pieces in enumerate(per_family):
+        for q in pieces:
+            if q.seen_lo and q.seen_hi:
+                zone = WallPiece(q.family, q.v_lo - margin_m, q.v_hi + margin_m, q.u0 - reach_m, q.u1 + reach_m,
+                                 True, True, 0).body(frames[k])
+                zones.append((k, q.thickness, zone))
+    out = []
+    for k, pieces in enumerate(per_family):
+        keep = []
+        for p in pieces:
+            axis = LineString([frames[k].xy(p.u0, p.axis_v), frames[k].xy(p.u1, p.axis_v)])
+            length = p.u1 - p.u0
+            reveal = any(j != k and length <= t + max_excess_m and axis.intersection(zone).length >= min_inside * length
+                         for j, t, zone in zones)
+            if not reveal:
+                keep.append(p)
+        out.append(keep)
+    return out
 
 
 @dataclass
@@ -740,20 +865,44 @@ def is_exterior(draft: WallDraft, footprint: Polygon, probe_m: float = 0.25) -> 
     return outside >= 2
 
 
+def _canonical(drafts: list[WallDraft], position_step_m: float = 0.05):
+    """(draft, start, end) sorted by direction (whole degrees in [0, 180)), offset across it and
+    position along it, each pointing along its rounded direction."""
+    out = []
+    for w in drafts:
+        angle = int(round(float(np.degrees(np.arctan2(w.direction[1], w.direction[0]))))) % 180
+        axis = np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
+        start, end = (w.start, w.end) if float(w.direction @ axis) >= 0 else (w.end, w.start)
+        offset = float(start[1] * axis[0] - start[0] * axis[1])
+        out.append(((angle, int(round(offset / position_step_m)), float(start @ axis)), w, start, end))
+    out.sort(key=lambda t: t[0])
+    return [(w, start, end) for _, w, start, end in out]
+
+
 def make_walls(drafts: list[WallDraft], storey_id: str, base_z: float, height: float, start_index: int = 0,
                min_length_m: float = 0.4) -> list[Wall]:
     """Model walls from joined drafts at least `min_length_m` long; confidence grows with the seen faces
-    and the point support per metre."""
+    and the point support per metre. Walls are ordered and oriented the same way whatever the order
+    the directions were found in (by direction to the degree, then position across and along), so a
+    denser or re-run scan numbers its walls alike."""
     walls = []
-    for w in drafts:
+    for w, start, end in _canonical(drafts):
         if w.length < min_length_m:
             continue
         p = w.piece
         assumed = [] if (p.seen_lo and p.seen_hi) else ["thickness"]
         confidence = (0.9 if not assumed else 0.6) * min(1.0, p.support / max(w.length, 1e-6) / 500.0) ** 0.25
         walls.append(Wall(id=f"W{storey_id[1:] if storey_id.startswith('S') else storey_id}-{start_index + len(walls)}",
-                          storey_id=storey_id, start=[float(v) for v in w.start], end=[float(v) for v in w.end],
+                          storey_id=storey_id, start=[float(v) for v in start], end=[float(v) for v in end],
                           thickness=float(w.thickness), base_z=float(base_z), height=float(height),
                           is_external=w.external, confidence=float(round(confidence, 3)),
                           point_support=int(p.support), assumed=assumed))
     return walls
+
+
+def drop_doubtful(pieces: list[WallPiece], min_length_m: float = 0.4, min_unseen_side_length_m: float = 1.0) -> list[WallPiece]:
+    """Pieces worth a wall: at least `min_length_m` long, and one-sided pieces whose open side was
+    never seen (no floor, ceiling or terrain beside either face: corners, clutter) at least
+    `min_unseen_side_length_m` long."""
+    return [q for q in pieces if q.u1 - q.u0 >= min_length_m
+            and (q.side_seen or (q.seen_lo and q.seen_hi) or q.u1 - q.u0 >= min_unseen_side_length_m)]

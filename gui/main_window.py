@@ -113,7 +113,7 @@ class MainWindow(QMainWindow):
         self.properties_dock = self._dock("Properties", "propertiesDock", self.properties, Qt.LeftDockWidgetArea)
         self.parameters_dock = self._dock("Parameters", "parametersDock", self.parameters, Qt.RightDockWidgetArea)
         self.log_dock = self._dock("Log", "logDock", self.log_panel, Qt.BottomDockWidgetArea)
-        self.resizeDocks([self.tree_dock, self.parameters_dock], [370, 290], Qt.Horizontal)
+        self.resizeDocks([self.tree_dock, self.parameters_dock], [430, 290], Qt.Horizontal)
         self.resizeDocks([self.tree_dock, self.properties_dock], [520, 330], Qt.Vertical)
         self.resizeDocks([self.log_dock], [130], Qt.Vertical)
 
@@ -452,10 +452,15 @@ class MainWindow(QMainWindow):
         outcome = self._outcome or ("error", "the task ended without a result", "")
         self.progress.setVisible(False)
         self.cancel_button.setVisible(False)
-        if worker is not None and worker.kind == "export":
-            self._export_finished(worker, outcome)
-        else:
-            self._pipeline_finished(outcome)
+        try:
+            if worker is not None and worker.kind == "export":
+                self._export_finished(worker, outcome)
+            else:
+                self._pipeline_finished(outcome)
+        except Exception as exc:  # a bug in showing the result must not leave the window half-updated
+            import traceback
+            self.show_error("Cannot show the result", f"{type(exc).__name__}: {exc}", traceback.format_exc())
+            outcome = ("error",)
         self._update_enabled()
         self._update_title()
         if worker is not None:
@@ -581,7 +586,8 @@ class MainWindow(QMainWindow):
         if storey is None:
             return "No storey"
         n = len(self.project.building.storeys)
-        return f"{storey.name or storey.id}: Storey {self._storey_index + 1} of {n}, {storey.elevation:+.2f} m"
+        # the engine's names count from 0 ("Storey 0"): the position is what a user steps through
+        return f"Storey {self._storey_index + 1} of {n}, {storey.elevation:+.2f} m"
 
     def _counts_text(self) -> str:
         b = self.project.building

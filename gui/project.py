@@ -21,6 +21,7 @@ import copy
 import dataclasses
 import io
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -185,7 +186,7 @@ def opening_match_m(building: Building, opening: Opening, anchor: dict, host_ove
         a_z = v["storey_z"] + v["sill_m"] + v["height_m"] / 2
         w0, w1 = np.asarray(v["wall"]["start"], float), np.asarray(v["wall"]["end"], float)
         a_xy = w0 + (w1 - w0) / max(np.hypot(*(w1 - w0)), 1e-12) * a_u
-        for distance in (np.hypot(*(a_xy - xy), a_z - z_c), np.hypot(a_u - u_c, a_z - z_c)):
+        for distance in (math.hypot(*(a_xy - xy), a_z - z_c), math.hypot(a_u - u_c, a_z - z_c)):
             if distance <= MATCH_DISTANCE_M and (best is None or distance < best):
                 best = float(distance)
     return best

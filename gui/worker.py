@@ -127,50 +127,72 @@ class PipelineWorker(BackgroundTask):
 
 
 class ExportWorker(BackgroundTask):
-    """Write `building` (already stripped of rejected elements) as IFC4 to `path`, then validate it.
+    """Write `building` (already stripped of rejected elements) as IFC4 to `path`, then validate it,
+    in a child process (gui.export_process: the IFC library holds the GIL, and Cancel can stop it).
 
     The file is written into a temporary folder next to `path` and moved over `path` only when
-    writing and validation finished without a cancel, so a cancelled export leaves any earlier
-    file at `path` untouched. succeeded carries {"path", "errors", "write_s", "validate_s"}.
-    The engine's writer has no progress or cancel hooks: a cancel takes effect after the write.
+    writing and validation finished without a cancel, so a cancelled or failed export leaves any
+    earlier file at `path` untouched. succeeded carries {"path", "errors", "write_s", "validate_s"}.
     """
 
     kind = "export"
+    #: How often the worker looks at the child and the cancel flag.
+    POLL_S = 0.05
 
     def __init__(self, building, path: str, params: Params, parent=None) -> None:
         super().__init__(parent)
-        self.building = building
+        self.building_dict = building.to_dict()
+        self.params_dict = params.to_dict()
         self.path = os.path.abspath(os.fspath(path))
-        self.params = params.copy()
 
     def work(self):
         folder = os.path.dirname(self.path)
         if not os.path.isdir(folder):
             raise InputError(self.path, "cannot write IFC: the folder does not exist")
         self.check("IFC export")
-        self.report(0.02, "writing IFC")
+        self.report(0.02, "starting IFC export")
         try:
-            return self._write_validate(folder)
+            scratch = tempfile.mkdtemp(prefix=".cloud2ifc-export-", dir=folder)
         except OSError as exc:
             raise InputError(self.path, f"cannot write IFC: {exc.strerror or exc}") from exc
-
-    def _write_validate(self, folder: str) -> dict:
-        from engine.ifc import validate_ifc, write_ifc
-        scratch = tempfile.mkdtemp(prefix=".cloud2ifc-export-", dir=folder)
         try:
             # same file name inside the scratch folder: the name written in the IFC header stays right
             draft = os.path.join(scratch, os.path.basename(self.path))
-            started = time.perf_counter()
-            model = write_ifc(self.building, draft, self.params)
-            write_s = time.perf_counter() - started
-            self.check("IFC export (after writing)")
-            self.report(0.5, "validating IFC")
-            started = time.perf_counter()
-            errors = validate_ifc(model)
-            validate_s = time.perf_counter() - started
-            self.check("IFC validation")
+            result = self._run_child(draft)
             os.replace(draft, self.path)
         finally:
             shutil.rmtree(scratch, ignore_errors=True)
         self.report(1.0, "exported")
-        return {"path": self.path, "errors": errors, "write_s": write_s, "validate_s": validate_s}
+        return {"path": self.path, **result}
+
+    def _run_child(self, draft: str) -> dict:
+        import multiprocessing
+        import queue
+        from gui.export_process import export_in_child
+        context = multiprocessing.get_context("spawn")     # never fork a process that runs Qt
+        messages = context.Queue()
+        child = context.Process(target=export_in_child, name="cloud2ifc-export", daemon=True,
+                                args=(self.building_dict, self.params_dict, draft, messages))
+        child.start()
+        try:
+            while True:
+                if self._cancel.is_set():
+                    raise Cancelled("cancelled during IFC export")
+                try:
+                    message = messages.get(timeout=self.POLL_S)
+                except queue.Empty:
+                    if not child.is_alive():
+                        raise RuntimeError(f"the export process ended without a result "
+                                           f"(exit code {child.exitcode})") from None
+                    continue
+                if message[0] == "progress":
+                    self.report(message[1], message[2])
+                elif message[0] == "done":
+                    return message[1]
+                else:       # the child's one-line message, naming the file the user chose
+                    raise InputError("", message[1].replace(draft, self.path))
+        finally:
+            if child.is_alive():
+                child.terminate()
+            child.join(5)
+            messages.close()

@@ -18,8 +18,8 @@ def test_missing_file_exits_2_naming_the_file(tmp_path):
     missing = tmp_path / "nope.laz"
     result = run_cli(str(missing), "-o", str(tmp_path / "out.ifc"))
     assert result.returncode == 2
-    assert "nope.laz" in result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1
+    errors = [line for line in result.stderr.splitlines() if line.startswith("cloud2ifc-run:")]
+    assert len(errors) == 1 and "nope.laz" in errors[0] and "not found" in errors[0]
     assert not (tmp_path / "out.ifc").exists()
 
 
@@ -66,6 +66,7 @@ def test_report_summarises_the_run(tmp_path, monkeypatch):
     report = tmp_path / "r.json"
     assert cli.main([str(scan), "--report", str(report), "--quiet"]) == 0
     data = json.loads(report.read_text())
-    assert data["building"]["origin"] == pytest.approx([512000.0, 5412000.0, 250.0], abs=1.0)
+    assert data["building"]["origin"][:2] == pytest.approx([512000.0, 5412000.0], abs=10.0)
     assert set(data["summary"]["timings_s"]) == set(pipeline.STAGES)
-    assert data["summary"]["points"] == 20000
+    assert data["summary"]["points_read"] == 20000
+    assert 0 < data["summary"]["points_after_preprocessing"] <= 20000

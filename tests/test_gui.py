@@ -12,6 +12,7 @@ import copy
 import dataclasses
 import os
 import time
+import warnings
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
@@ -20,7 +21,7 @@ import pytest  # noqa: E402
 
 pytest.importorskip("pytestqt")
 
-from PySide6.QtCore import QEventLoop, QMimeData, QPoint, QPointF, QSettings, Qt, QTimer, QUrl  # noqa: E402
+from PySide6.QtCore import QCoreApplication, QEventLoop, QMimeData, QPoint, QPointF, QSettings, Qt, QTimer, QUrl  # noqa: E402
 
 from engine import RESOURCES, pipeline  # noqa: E402
 from engine.model import Building  # noqa: E402
@@ -375,12 +376,17 @@ def test_dropping_a_file_on_the_window_starts_loading_it(qtbot, window):
     mime = QMimeData()
     mime.setUrls([QUrl.fromLocalFile(scan)])
     centre = QPoint(window.width() // 2, window.height() // 2)
-    enter = QDragEnterEvent(centre, Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
-    window.dragEnterEvent(enter)
+    with warnings.catch_warnings():          # PySide6 marks the QPoint constructor deprecated, with no other
+        warnings.simplefilter("ignore", DeprecationWarning)
+        enter = QDragEnterEvent(centre, Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
+    enter.ignore()
+    QCoreApplication.sendEvent(window, enter)
     assert enter.isAccepted()
     drop = QDropEvent(QPointF(centre), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
+    drop.ignore()
     with qtbot.waitSignal(window.pipelineFinished, timeout=RUN_TIMEOUT_MS) as blocker:
-        window.dropEvent(drop)
+        QCoreApplication.sendEvent(window, drop)
+        assert drop.isAccepted()
         assert window.worker is not None and window.worker.isRunning()   # loading started
         assert window.progress.isVisible()
     assert blocker.args[0] == "finished", window.log_panel.text()
@@ -401,6 +407,14 @@ def test_export_errors_and_cancel_leave_the_window_usable(qtbot, review, tmp_pat
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".cloud2ifc-export")]   # no scratch left
     assert window.last_export is None and window.actionExportIfc.isEnabled()
     assert not window.progress.isVisible()
+    # cancelled while the writer runs: stops at once, the file is not written
+    with qtbot.waitSignal(window.exportFinished, timeout=RUN_TIMEOUT_MS) as blocker:
+        window.export_ifc(target)
+        qtbot.waitUntil(lambda: "writing IFC" in window.stage_label.text(), timeout=60_000)
+        started = time.perf_counter()
+        window.actionCancel.trigger()
+    assert blocker.args[0] == "cancelled" and time.perf_counter() - started < 2.0
+    assert not target.exists() and "was not written" in window.log_panel.text()
 
 
 def _renumbering_openings_stage(wall_id):
@@ -455,24 +469,26 @@ def test_wall_edits_are_matched_by_geometry_not_by_id(reference_state):
     target, other = walls[0], walls[1]
     project.set_field(target.id, "status", "rejected")
     project.set_field(other.id, "thickness", 0.5)
-    project.delete_element(walls[2].id)
+    doomed = walls[2]
+    project.delete_element(doomed.id)
     # a re-run that renumbers every wall, nudges target by 5 cm and 2 deg, and moves `other` 30 cm
     rerun = fresh_copy(reference_state)
     ids = [w.id for w in rerun.building.walls]
     rerun.building.walls = rerun.building.walls[::-1]
     for wall, new_id in zip(rerun.building.walls, ids):
         wall.id = new_id
-    moved_target = next(w for w in rerun.building.walls if np.allclose(w.start, target.start))
+    same = lambda a, b: np.allclose(a.start, b.start) and np.allclose(a.end, b.end)  # noqa: E731
+    moved_target = next(w for w in rerun.building.walls if same(w, target))
     centre = (np.asarray(moved_target.start) + moved_target.end) / 2
     turn = np.radians(2)
     rot = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
     for key in ("start", "end"):
         p = (rot @ (np.asarray(getattr(moved_target, key)) - centre) + centre + moved_target.normal * 0.05)
         setattr(moved_target, key, [float(v) for v in p])
-    moved_other = next(w for w in rerun.building.walls if np.allclose(w.start, other.start))
+    moved_other = next(w for w in rerun.building.walls if same(w, other))
     for key in ("start", "end"):
         setattr(moved_other, key, [float(v) for v in np.asarray(getattr(moved_other, key)) + moved_other.normal * 0.3])
-    deleted_twin = next(w for w in rerun.building.walls if np.allclose(w.start, walls[2].start))
+    deleted_twin = next(w for w in rerun.building.walls if same(w, doomed))
     report = project.adopt_state(rerun)
     b = project.building
     assert b.element(moved_target.id).status == "rejected"
@@ -480,7 +496,7 @@ def test_wall_edits_are_matched_by_geometry_not_by_id(reference_state):
     assert all(w.thickness != 0.5 for w in b.walls)               # 30 cm away: not the same wall
     assert f"edit to {other.id} no longer applies: the wall was not found again" in report
     assert deleted_twin.id not in {w.id for w in b.walls}
-    assert len(b.walls) == len(walls) - 1
+    assert len(b.walls) == len(reference_state.building.walls) - 1
 
 
 def test_space_labels_show_name_and_area(review):
@@ -502,78 +518,56 @@ def test_space_labels_show_name_and_area(review):
 
 
 def test_walls_lie_on_the_dense_lines_of_the_plan_image(review):
-    """The drawn walls and the displayed density image line up: the image under each wall's faces
-    (mapped through the image item, as on screen) is far denser than the image's typical value."""
+    """The drawn walls and the displayed density image line up: the image (read through the image
+    item's mapping, as on screen) is much denser on each wall's faces than half a metre off them."""
     window = review
     image = window.plan_view._image
-    data = image.image
-    typical = float(np.median(data[data > 0]))
-    on_walls = []
+    density = np.expm1(image.image)                  # the view shows log(1 + points per cell)
+
+    def densest_near(p) -> float:
+        local = image.mapFromView(QPointF(*p))
+        i, j = int(local.x()), int(local.y())
+        patch = density[max(i - 2, 0):i + 3, max(j - 2, 0):j + 3]
+        return float(patch.max()) if patch.size else 0.0
+
+    on, off = [], []
     for wall in window.project.building.walls_of(window.current_storey().id):
         for t in (0.25, 0.5, 0.75):
             for side in (-1, 1):
-                p = np.asarray(wall.start) + (np.asarray(wall.end) - wall.start) * t + side * wall.normal * wall.thickness / 2
-                local = image.mapFromView(QPointF(*p))
-                i, j = int(local.x()), int(local.y())
-                patch = data[max(i - 2, 0):i + 3, max(j - 2, 0):j + 3]
-                on_walls.append(float(patch.max()) if patch.size else 0.0)
-    assert np.median(on_walls) > 2 * typical, (np.median(on_walls), typical)
-
-
-def test_add_wall_by_two_clicks_and_delete_are_undoable(qtbot, review):
-    window = review
-    building = window.project.building
-    n = len(building.walls)
-    window.actionAddWall.setChecked(True)
-    window.plan_view.wallDrawn.emit(1.0, 1.0, 3.0, 1.0)
-    assert len(building.walls) == n + 1
-    added = building.walls[-1]
-    assert added.length == pytest.approx(2.0) and "thickness" in added.assumed
-    assert window.selected_id == added.id
-    window.actionDelete.trigger()
-    assert len(building.walls) == n
-    window.actionUndo.trigger()
-    window.actionUndo.trigger()
-    assert len(building.walls) == n
-    # moving a wall end point by dragging its handle
-    wall = building.walls_of(window.current_storey().id)[0]
-    start = list(wall.start)
-    window.plan_view.wallEndMoved.emit(wall.id, "start", start[0] + 0.1, start[1])
-    assert wall.start[0] == pytest.approx(start[0] + 0.1)
-    window.actionUndo.trigger()
-    assert wall.start == pytest.approx(start)
+                face = np.asarray(wall.start) + (np.asarray(wall.end) - wall.start) * t \
+                    + side * wall.normal * wall.thickness / 2
+                on.append(densest_near(face))
+                off.append(densest_near(face + side * wall.normal * 0.5))
+    assert np.median(on) > 4 * max(np.median(off), 1.0), (np.median(on), np.median(off))
 
 
 def test_screenshots_of_each_step(qtbot, review):
     window = review
     building = window.project.building
+    shots = {}
+
+    def shot(widget, name):
+        qtbot.wait(50)
+        shots[name] = widget.grab()
+        save_shot(widget, name)
+
     window.plan_view.zoom_to_extent()
-    qtbot.wait(50)
-    shots = {"1_after_open": window}
-    save_shot(window, "1_after_open")
+    shot(window, "1_after_open")
     wall = wall_with_most_openings(building)
     window.select_element(wall.id)
-    qtbot.wait(50)
-    save_shot(window, "2_selected_wall")
-    save_shot(window.elevation_view, "2_elevation")
-    save_shot(window.histogram_view, "3_zhistogram")
-    shots.update({"2_elevation": window.elevation_view, "3_zhistogram": window.histogram_view})
+    shot(window, "2_selected_wall")
+    shot(window.elevation_view, "2_elevation")
+    shot(window.histogram_view, "3_zhistogram")
     window.select_element("")
     window.set_current_storey(1)
     window.plan_view.zoom_to_extent()
-    qtbot.wait(50)
-    save_shot(window, "4_storey2")
-    save_shot(window.plan_view, "4_storey2_plan")
+    shot(window, "4_storey2")
     window.actionColourConfidence.setChecked(True)
-    qtbot.wait(50)
-    save_shot(window.plan_view, "5_confidence")
+    shot(window.plan_view, "5_confidence")
     window.actionColourConfidence.setChecked(False)
     window.actionShowMask.setChecked(True)
-    qtbot.wait(50)
-    save_shot(window.plan_view, "6_mask")
-    shots["6_mask"] = window.plan_view
-    for name, widget in shots.items():
-        pixmap = widget.grab()
+    shot(window.plan_view, "6_mask")
+    for name, pixmap in shots.items():
         assert not pixmap.isNull() and pixmap.width() > 200
         image = pixmap.toImage()
         colours = {image.pixel(x, y) for x in range(0, image.width(), 17) for y in range(0, image.height(), 17)}

@@ -11,20 +11,20 @@ from engine.stream import voxel_thin_indices
 
 
 @pytest.fixture(scope="module")
-def five_million_point_laz(tmp_path_factory):
-    path = tmp_path_factory.mktemp("huge") / "tiled.laz"
+def five_million_point_scan(tmp_path_factory):
+    path = tmp_path_factory.mktemp("huge") / "tiled.las"  # LAS: the test is about streaming, not LAZ decoding
     assert make_tiled_laz(str(path), 5_000_000) == 5_000_000
     return path
 
 
-def test_streamed_run_equals_in_memory_run_on_thinned_copy(five_million_point_laz):
+def test_streamed_run_equals_in_memory_run_on_thinned_copy(five_million_point_scan):
     params = Params()
     params.io.max_in_memory_points = 1_000_000
     params.io.chunk_points = 500_000
-    streamed = pipeline.run(str(five_million_point_laz), params)
+    streamed = pipeline.run(str(five_million_point_scan), params)
     assert any("streamed 5,000,000 points" in w for w in streamed.building.warnings)
 
-    whole = read_cloud(str(five_million_point_laz))
+    whole = read_cloud(str(five_million_point_scan))
     thinned = whole.subset(voxel_thin_indices(whole.xyz, params.io.stream_voxel_m))
     del whole
     assert f"thinned to {len(thinned):,} " in " ".join(streamed.building.warnings)

@@ -103,6 +103,25 @@ def test_rasters_add_up_across_chunks_and_bands_are_right():
     assert one.grid.rows == 150 and one.faces["left"][:, :].sum(axis=1).min() > 0
 
 
+def test_rasters_are_the_same_when_the_accumulator_is_split_into_groups(monkeypatch):
+    """Large buildings count their cells in several np.bincount groups: same images as one group."""
+    from engine import elevation
+    walls = [Wall(id=f"W{k}", storey_id="S", start=[0, 2.0 * k], end=[6, 2.0 * k], thickness=0.2, height=3)
+             for k in range(4)]
+    storey = Storey(id="S", elevation=0.0, height=3)
+    rng = np.random.default_rng(2)
+    n = 200_000
+    xyz = np.c_[rng.uniform(-0.5, 6.5, n), rng.uniform(-0.5, 6.5, n), rng.uniform(-0.2, 3.2, n)].astype(np.float32)
+    one = elevation_rasters([xyz], walls, [storey])
+    monkeypatch.setattr(elevation, "_MAX_CELLS_PER_BINCOUNT", 50_000)
+    assert len(elevation._cell_groups(elevation.wall_frames(walls, {"S": 0.0}, 0.02).offset)) == 4
+    split = elevation_rasters([xyz[: n // 2], xyz[n // 2:]], walls, [storey])
+    for w in walls:
+        for band in BANDS:
+            assert np.array_equal(one[w.id].faces[band], split[w.id].faces[band]), (w.id, band)
+    assert sum(r.extra["point_count"] for r in one.values()) > n / 4
+
+
 def test_rasters_are_stored_per_wall_in_the_diagnostics(truth_wall_run):
     cloud, truth, state = truth_wall_run("simple", 0)
     rasters = state.diagnostics["elevation"]
@@ -288,32 +307,72 @@ def full_run(simulated):
     return get
 
 
-# Measured 2026-12-13 (walls being improved in parallel): simple 0 walls F1 0.97 -> openings F1 0.93
-# (P 0.92, R 0.95); realistic 0 walls F1 0.57 -> openings F1 0.82 (P 1.00, R 0.69).
-@pytest.mark.parametrize("kind,min_f1,min_precision", [("simple", 0.85, 0.85), ("realistic", 0.7, 0.9)])
-def test_end_to_end_openings_on_detected_walls(kind, min_f1, min_precision, full_run):
-    truth, state, report = full_run(kind, 0)
+# Issue-4 targets: opening F1 >= 0.97 (simple) and >= 0.92 (realistic) from the point cloud.
+# Measured 2026-12-13 with the walls of that day (wall F1 0.85-1.00): simple seeds 0-3 opening F1
+# 1.00, 0.99, 1.00, 0.98; realistic seeds 0-3 0.96, 0.98, 0.99, 1.00; precision 1.00 throughout.
+def check_end_to_end(kind: str, seed: int, full_run, target_f1: float) -> None:
+    truth, state, report = full_run(kind, seed)
     o = report.openings
-    assert o.f1 >= min_f1 and o.precision >= min_precision
-    assert o.kind_accuracy >= 0.95
+    assert o.f1 >= target_f1, f"opening F1 {o.f1:.3f} with wall F1 {report.walls.f1:.2f}"
+    assert o.precision >= 0.95
+    assert o.kind_accuracy >= 0.97
     for name in ("width", "height", "bottom_z"):
         assert getattr(o, f"{name}_error_median_cm") <= 2.0, name
-    # openings only on walls that survived review, each inside its wall
+    # every opening lies inside its (detected) wall
     for opening in state.building.openings:
         wall = state.building.wall(opening.wall_id)
         assert -0.01 <= opening.u_start_m and opening.u_start_m + opening.width_m <= wall.length + 0.01
         assert opening.sill_m + opening.height_m <= wall.height + 0.01
 
 
-@pytest.mark.xfail(reason="limited by wall detection: measured opening F1 0.93 (simple 0, walls F1 0.97) and "
-                          "0.82 (realistic 0, walls F1 0.57) against the targets 0.97 / 0.92", strict=False)
 @pytest.mark.parametrize("kind,target_f1", [("simple", 0.97), ("realistic", 0.92)])
-def test_end_to_end_openings_reach_the_targets(kind, target_f1, full_run):
-    truth, state, report = full_run(kind, 0)
-    assert report.openings.f1 >= target_f1
+def test_end_to_end_openings_on_detected_walls(kind, target_f1, full_run):
+    check_end_to_end(kind, 0, full_run, target_f1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("kind,target_f1", [("simple", 0.97), ("realistic", 0.92)])
+def test_end_to_end_openings_on_detected_walls_more_seeds(kind, target_f1, seed, full_run):
+    check_end_to_end(kind, seed, full_run, target_f1)
 
 
 def test_end_to_end_rooms_on_detected_walls(full_run):
     """Rooms come from the detected axes: on the simple building nearly every room is found."""
     truth, state, report = full_run("simple", 0)
     assert report.spaces.recall >= 0.8 and report.spaces.area_error_median_pct <= 3.0
+
+
+# ------------------------------------------------------------------------------------------
+# edge refinement and region splitting on hand-made data
+# ------------------------------------------------------------------------------------------
+def test_window_edges_are_unbiased_when_scan_lines_are_sparser_than_cells():
+    """Vertical scan lines every 5 cm (2.5 raster cells): the face step alone fixes each edge only
+    to within a line spacing, but over many line phases the width error averages out (a fill
+    fraction or median level would make every window about a spacing too wide)."""
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
+    storey = Storey(id="S", elevation=0.0, height=3)
+    rng = np.random.default_rng(3)
+    errors = []
+    for phase in np.linspace(0, 0.05, 8, endpoint=False):
+        u = np.repeat(np.arange(phase, 5, 0.05), 300)
+        z = rng.uniform(0, 3, len(u))
+        keep = ~((u > 1.5) & (u < 2.7) & (z > 0.9) & (z < 2.1))
+        side = np.where(rng.random(len(u)) < 0.5, 0.1, -0.1)
+        xyz = np.c_[u, side, z][keep].astype(np.float32)
+        openings, _ = detect_all_openings(elevation_rasters([xyz], [wall], [storey]), [wall])
+        assert len(openings) == 1
+        errors.append(openings[0].width_m - 1.2)
+    # each edge lies within half a line spacing; on average over the phases, on the true edge
+    assert abs(np.mean(errors)) < 0.015 and np.max(np.abs(errors)) < 0.06
+
+
+def test_a_region_is_cut_where_its_vertical_extent_jumps():
+    from engine.openings import split_at_steps
+    region = np.zeros((100, 60), dtype=bool)
+    region[40:80, 0:30] = True        # a window: sill row 40, head row 80
+    region[0:100, 30:60] = True       # an unscanned stretch from floor to top beside it
+    region[0:40, 12] = True           # one stray column reaching down (noise): no cut there
+    pieces = split_at_steps(region, row0=5, col0=100, step_cells=7, min_cols=10)
+    assert [(r0, r1, c0, c1) for r0, r1, c0, c1, _ in pieces] == [(5, 85, 100, 130), (5, 105, 130, 160)]
+    assert pieces[1][4].all()

@@ -81,8 +81,10 @@ def _room_walls(walls, min_length_m=2.0):
     return long, spacings
 
 
-@pytest.mark.xfail(reason="walls (engine/walls.py, being improved): measured room_scan1: 2 walls of 3.1 and 3.0 m "
-                          "(the two long walls, 4.44 m apart), room_scan2: no walls", strict=False)
+@pytest.mark.xfail(reason="walls: measured room_scan1: 2 one-sided walls of 3.1 and 1.9 m (the two long walls, "
+                          "4.86 m apart; one direction family only: the 2 cm plan mask holds 339 cells, the band's "
+                          "point spacing is about 4.5 cm and faces are rarely seen just below the sagging ceiling), "
+                          "room_scan2: no walls", strict=False)
 def test_the_four_walls_of_the_room(real_run):
     name, state = real_run
     long, spacings = _room_walls(state.building.walls)

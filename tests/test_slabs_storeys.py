@@ -1,5 +1,6 @@
 """Slabs and storeys on simulated buildings (engine.synthetic + engine.evaluate) and on small cases."""
 import pickle
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -40,6 +41,8 @@ def test_storeys_count_elevation_and_slab_thickness(storeys_run):
     report = evaluate(state.building, truth)
     assert len(state.building.storeys) == len(truth.storeys)
     assert report.storeys.max_elevation_error_m <= 0.01
+    # the ceiling is the room's, not a band of door and window heads through the walls
+    assert max(abs(e) for e in report.storeys.height_error_m) <= 0.02, report.storeys.height_error_m
     intermediate = [e for e, (d, t) in zip(report.slabs.thickness_error_m, report.slabs.pairs)
                     if state.building.slabs[[s.id for s in state.building.slabs].index(d)].kind == "intermediate"]
     assert intermediate and max(abs(e) for e in intermediate) <= 0.01
@@ -94,17 +97,36 @@ def test_room_without_ceiling_takes_height_from_wall_tops_and_says_so():
     assert any("no ceiling" in w for w in b.warnings)
 
 
+def _scanned_slab_footprint(truth, slab_id: str):
+    """The plan footprint of the slab boxes the simulator put in the scanned scene for `slab_id`."""
+    from shapely import union_all
+    from shapely.geometry import Polygon
+    from engine.synthetic import make_scene
+    scene = make_scene(truth)
+    boxes = []
+    for c, axes, half, label in zip(scene.centres, scene.axes, scene.half_sizes, scene.labels):
+        if label == f"slab {slab_id}":
+            u, v = axes[0, :2] * half[0], axes[1, :2] * half[1]
+            boxes.append(Polygon([c[:2] - u - v, c[:2] + u - v, c[:2] + u + v, c[:2] - u + v]))
+    return union_all(boxes)
+
+
 def test_slab_outlines_reach_the_outer_faces_and_keep_an_l_shape(storeys_run):
+    """Every slab outline covers the scanned slab within 5 % of its area, L-shaped ones included.
+    The reference is the slab geometry the simulator scanned (for L footprints the simulator's
+    slab boxes currently fill part of the notch: see engine.synthetic._rectangles_of), which is the
+    truth outline once the two agree."""
     from shapely.geometry import Polygon
     state, truth = storeys_run
-    truth_outline = Polygon(truth.slabs[0].outline)
     for slab in state.building.slabs:
         outline = Polygon(slab.outline)
         assert outline.is_valid and outline.area > 0
-        if truth_outline.convex_hull.area > 1.03 * truth_outline.area:   # an L-shaped building
+        truth_slab = min(truth.slabs, key=lambda t: abs(t.top_z - slab.top_z))
+        scanned = _scanned_slab_footprint(truth, truth_slab.id)
+        assert outline.area == pytest.approx(scanned.area, rel=0.05), slab.id
+        assert outline.symmetric_difference(scanned).area <= 0.05 * scanned.area, slab.id
+        if scanned.convex_hull.area > 1.03 * scanned.area:   # an L-shaped slab: the notch stays open
             assert outline.convex_hull.area > 1.01 * outline.area, f"{slab.id}: the L's notch is filled"
-        else:
-            assert outline.area == pytest.approx(truth_outline.area, rel=0.05), slab.id
 
 
 def test_a_sagging_ceiling_is_one_surface():
@@ -134,3 +156,93 @@ def test_rerunning_preprocess_starts_from_the_cloud_as_read():
                                                                        abs=1e-9)
     assert again.diagnostics["preprocess"]["points_in"] == len(cloud)
     assert again.building.storeys[0].elevation == pytest.approx(first.building.storeys[0].elevation, abs=1e-6)
+
+
+def _two_storey_box_seen_from_outside(seed=0):
+    """A 10 x 8 m two-storey box: ground floor 0.0, its ceiling 2.5, a 0.2 m slab, an upper floor at
+    2.7 scanned from one station (sparse walls), and facade outer faces 0.3 m outside the rooms seen
+    densely from outside over their whole height (0-5.5 m): they cross the slab's thickness."""
+    rng = np.random.default_rng(seed)
+    pts = []
+
+    def plane(n, fx, fy, fz):
+        u, v = rng.random(n), rng.random(n)
+        pts.append(np.column_stack([fx(u, v), fy(u, v), fz(u, v)]) + rng.normal(0, 0.002, (n, 3)))
+
+    for z, n in ((0.0, 200_000), (2.5, 200_000), (2.7, 60_000)):
+        plane(n, lambda u, v: 10 * u, lambda u, v: 8 * v, lambda u, v: 0 * u + z)
+    for z0, z1, n in ((0.0, 2.5, 60_000), (2.7, 5.0, 4_000)):   # inner wall faces per side
+        for x in (0.0, 10.0):
+            plane(n, lambda u, v: 0 * u + x, lambda u, v: 8 * u, lambda u, v: z0 + (z1 - z0) * v)
+        for y in (0.0, 8.0):
+            plane(n, lambda u, v: 10 * u, lambda u, v: 0 * u + y, lambda u, v: z0 + (z1 - z0) * v)
+    for x in (-0.3, 10.3):                                         # facade outer faces
+        plane(150_000, lambda u, v: 0 * u + x, lambda u, v: -0.3 + 8.6 * u, lambda u, v: 5.5 * v)
+    for y in (-0.3, 8.3):
+        plane(150_000, lambda u, v: -0.3 + 10.6 * u, lambda u, v: 0 * u + y, lambda u, v: 5.5 * v)
+    return PointCloud(np.concatenate(pts).astype(np.float32))
+
+
+def test_facades_crossing_a_slab_do_not_hide_the_floor_above_it():
+    """Points of a facade seen from outside lie just below the upper floor (inside its slab's
+    thickness) as much as above it: they are no evidence, so the sparse upper room still makes the
+    2.7 m surface a floor and the building two storeys."""
+    state = run(_two_storey_box_seen_from_outside(), _fast_params(), stop_after="storeys")
+    surfaces = {round(s["z"], 1): s for s in state.diagnostics["slabs"]["surfaces"]}
+    assert surfaces[2.7]["role"] == "floor", surfaces[2.7]
+    assert surfaces[2.7]["cells_through"] > 0   # the facade cells were seen and left out
+    b = state.building
+    assert [round(s.elevation, 2) for s in b.storeys] == [0.0, 2.7]
+    assert b.storeys[0].height == pytest.approx(2.5, abs=0.01)
+    intermediate = [s for s in b.slabs if s.kind == "intermediate"]
+    assert len(intermediate) == 1 and intermediate[0].thickness == pytest.approx(0.2, abs=0.01)
+
+
+IFC_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "ifc"
+FZK = IFC_DIR / "AC20-FZK-Haus.ifc"
+
+
+def _ifc_scan(request, path: Path, angular_step_deg: float):
+    """scan_ifc(path, seed=0) cached on disk in pytest's cache (loading and scanning take 15-30 s),
+    keyed by the file's size and modification time."""
+    from engine.synthetic_ifc import scan_ifc
+    stat = path.stat()
+    folder = request.config.cache.mkdir("cloud2ifc-ifc-scans")
+    cached = folder / f"{path.stem}-{stat.st_size}-{int(stat.st_mtime)}-{angular_step_deg}.pkl"
+    if cached.exists():
+        return pickle.loads(cached.read_bytes())
+    data = scan_ifc(path, seed=0, angular_step_deg=angular_step_deg)
+    cached.write_bytes(pickle.dumps(data))
+    return data
+
+
+def _check_fzk_storeys(cloud, truth):
+    from engine.synthetic_ifc import scoring_truth
+    state = run(cloud, Params(), stop_after="storeys")
+    b = state.building
+    surfaces = state.diagnostics["slabs"]["surfaces"]
+    attic = min(surfaces, key=lambda s: abs(s["z"] - 2.7))
+    assert abs(attic["z"] - 2.7) < 0.03 and attic["role"] == "floor", attic
+    assert len(b.storeys) == 2, b.warnings
+    assert b.storeys[0].elevation == pytest.approx(0.0, abs=0.03)
+    assert b.storeys[1].elevation == pytest.approx(2.7, abs=0.03)
+    # the ground storey reaches its own ceiling (2.5 m), so its wall band stays below the attic floor
+    assert b.storeys[0].height == pytest.approx(2.5, abs=0.03)
+    assert b.storeys[0].wall_band_top_m < 2.5
+    report = evaluate(b, scoring_truth(truth))
+    assert report.slabs.matched == len(truth.slabs) == 2, report.slabs
+    return b
+
+
+@pytest.mark.skipif(not FZK.exists(), reason=f"the shared IFC sample is not in {IFC_DIR}")
+def test_fzk_haus_has_two_storeys_and_its_attic_floor_is_a_floor(request):
+    """The AC20-FZK-Haus scanned coarsely (1.5 deg, about 0.2 M points): the attic floor at 2.70 m,
+    whose slab edge is crossed by facades seen from outside and by the stair hole, is a floor."""
+    _check_fzk_storeys(*_ifc_scan(request, FZK, 1.5))
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not FZK.exists(), reason=f"the shared IFC sample is not in {IFC_DIR}")
+def test_fzk_haus_storeys_at_full_resolution(request):
+    """The same at the scanner resolution of tests/test_ifc_scenes.py (0.5 deg, about 2 M points)."""
+    _check_fzk_storeys(*_ifc_scan(request, FZK, 0.5))

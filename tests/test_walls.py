@@ -1,10 +1,8 @@
 """Walls on simulated buildings, scored with engine.evaluate (several seeds, never tuned to one).
 
-Figures reached when this was written (issue-3 targets in brackets):
-simple seeds 0/1/2: F1 0.97 / 0.91 / 0.70 [0.98], axis offset median 0.01 cm [1 cm], measured
-thickness error median 0.01-0.02 cm [1 cm]; realistic seeds 0/1/2: F1 0.58 / 0.65 / 0.67 [0.95],
-axis offset median 0.02-0.03 cm [2 cm]. The targets that are not reached are xfail tests that
-state the measured figure; the floors below them are asserted so that a regression fails.
+Figures reached when this was written (issue-3 targets in brackets): simple seeds 0/1/2 (and 3):
+F1 1.00 [0.98], axis offset median 0.01-0.02 cm [1 cm]; realistic seeds 0/1/2 (and 3, 4): F1 1.00
+[0.95], the 60-75 deg wall found on every storey, axis offset median 0.02-0.03 cm [2 cm].
 """
 import pickle
 
@@ -53,8 +51,7 @@ def realistic(request):
 def test_simple_building_walls(simple):
     state, truth, report = simple
     w = report.walls
-    assert w.f1 >= 0.65            # reached: 0.70-0.97 over seeds 0-2
-    assert w.recall >= 0.85
+    assert w.f1 >= 0.98, (w.unmatched_detected, w.unmatched_truth)
     assert w.axis_offset_median_cm <= 1.0
     assert w.thickness_error_measured_median_cm <= 1.0
     # every detected wall carries its evidence
@@ -64,12 +61,6 @@ def test_simple_building_walls(simple):
     tru = {x.id: x for x in truth.walls}
     pairs = [(det[d], tru[t]) for d, t in w.pairs]
     assert np.mean([d.is_external == t.is_external for d, t in pairs]) >= 0.9
-
-
-@pytest.mark.xfail(reason="issue-3 target F1 >= 0.98 on simple buildings not reached: measured 0.97 / 0.91 / 0.70 "
-                          "(seeds 0/1/2); extra one-sided pieces, see the walls report", strict=False)
-def test_simple_building_walls_target(simple):
-    assert simple[2].walls.f1 >= 0.98
 
 
 def _oblique_truth_ids(state, truth):
@@ -85,18 +76,10 @@ def _oblique_truth_ids(state, truth):
 def test_realistic_building_walls(realistic):
     state, truth, report = realistic
     w = report.walls
-    assert w.f1 >= 0.55            # reached: 0.58-0.67 over seeds 0-2
-    assert w.recall >= 0.75
+    assert w.f1 >= 0.95, (w.unmatched_detected, w.unmatched_truth)
     assert w.axis_offset_median_cm <= 2.0
 
 
-@pytest.mark.xfail(reason="issue-3 target F1 >= 0.95 on realistic buildings not reached: measured 0.58 / 0.65 / "
-                          "0.67 (seeds 0/1/2)", strict=False)
-def test_realistic_building_walls_target(realistic):
-    assert realistic[2].walls.f1 >= 0.95
-
-
-@pytest.mark.xfail(reason="the 60-75 deg wall is not found on every seed and storey", strict=False)
 def test_realistic_building_non_orthogonal_wall_found(realistic):
     state, truth, report = realistic
     matched = {t for _, t in report.walls.pairs}
@@ -134,3 +117,44 @@ def test_seen_side_and_furniture_rules_on_a_tiny_frame():
     assert len(faces) == 1 and faces[0].side in (-1, 0)   # ceiling seen above the cabinet: 2:1 at best
     assert abs(faces[0].u0 - 0.5) < 0.11 and abs(faces[0].u1 - 2.5) < 0.11
     assert wl.drop_furniture_faces(faces, arr, frame, np.array([cabinet_row, wall_row])) == []
+
+
+def _tiny_arrays(nv=200, nu=40, n_slices=8):
+    from engine import walls as wl
+    frame = wl.FamilyFrame(0.0, 0.0, 0.0, nu, nv)
+    z = lambda dtype=np.int32: np.zeros((nv, nu), dtype)
+    return frame, wl.FamilyArrays(z(), z(), z(np.float64), z(np.uint8), z(), n_slices, z())
+
+
+def test_a_face_that_does_not_reach_the_ceiling_is_no_wall():
+    """A shelf's front covers the whole band of a low storey but is never seen just below the
+    ceiling; the wall is."""
+    from engine import walls as wl
+    frame, arr = _tiny_arrays()
+    shelf_row, wall_row = 100, 150
+    for row, reach in ((shelf_row, False), (wall_row, True)):
+        arr.counts[row, 5:35] = 40
+        arr.bits[row, 5:35] = 0xFF
+        if reach:
+            arr.top[row, 5:35] = 3
+    arr.room[:95, :] = 2
+    faces = wl.extract_faces(arr, frame, 0, np.array([shelf_row, wall_row]), min_top_fraction=0.5)
+    assert [f.row for f in faces] == [wall_row]
+
+
+def test_collinear_pieces_merge_across_a_lintel_but_not_across_open_space_or_a_crossing_wall():
+    from engine import walls as wl
+    from engine.pipeline import _crossing_test
+    frame, arr = _tiny_arrays(nu=100)
+    a = wl.WallPiece(0, 1.00, 1.20, 0.5, 2.5, True, True, 100)
+    b = wl.WallPiece(0, 1.00, 1.20, 3.5, 5.5, True, True, 100)
+    lintel = lambda x, y: wl.gap_shows_wall(arr, frame, x, y)
+    arr.room[80:140, :] = 1                        # floor and ceiling seen all along the line
+    assert len(wl.merge_collinear([a, b], gap_is_wall=lintel)) == 2      # open space in the gap
+    arr.top[frame.row(1.0), 20:40] = 2                                    # the lintel above a door
+    assert len(wl.merge_collinear([a, b], gap_is_wall=lintel)) == 1
+    # a wall of the other direction passing through the gap splits them; one ending on the line does not
+    through = wl.WallPiece(0, -3.1, -2.9, -3.0, 3.0, True, True, 100).body(wl.FamilyFrame(90.0, 0, 0, 1, 1))
+    ending = wl.WallPiece(0, -3.1, -2.9, 1.1, 3.0, True, True, 100).body(wl.FamilyFrame(90.0, 0, 0, 1, 1))
+    assert len(wl.merge_collinear([a, b], blocked=_crossing_test(frame, [through]), gap_is_wall=lintel)) == 2
+    assert len(wl.merge_collinear([a, b], blocked=_crossing_test(frame, [ending]), gap_is_wall=lintel)) == 1

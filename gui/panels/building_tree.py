@@ -3,7 +3,7 @@ an icon per kind and review status. Selecting an element emits its id."""
 from __future__ import annotations
 
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtWidgets import QAbstractItemView, QTreeWidget, QTreeWidgetItem
+from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTreeWidget, QTreeWidgetItem
 
 from gui.views import style
 
@@ -19,9 +19,11 @@ class BuildingTree(QTreeWidget):
         super().__init__(parent)
         self.setObjectName("buildingTree")
         self.setHeaderLabels(COLUMNS)
-        self.setColumnWidth(0, 215)
-        self.setColumnWidth(1, 68)
-        self.setColumnWidth(2, 52)
+        header = self.header()
+        header.setStretchLastSection(False)
+        header.setSectionResizeMode(0, QHeaderView.Stretch)       # the names get what the numbers leave
+        for column in range(1, len(COLUMNS)):
+            header.setSectionResizeMode(column, QHeaderView.ResizeToContents)
         self.setSelectionMode(QAbstractItemView.SingleSelection)
         self.setContextMenuPolicy(Qt.ActionsContextMenu)
         self.low_confidence_only = False
@@ -55,7 +57,7 @@ class BuildingTree(QTreeWidget):
                     if not self._shown(wall) and not any(self._shown(o) for o in openings):
                         continue
                     w_item = self._element(w_group, wall, style.wall_colour_key(wall.is_external),
-                                           f"{wall.id}  {wall.length:.2f} m x {wall.thickness * 100:.0f} cm"
+                                           f"{wall.id}  {wall.length:.2f} m \u00d7 {wall.thickness * 100:.0f} cm"
                                            + (f"  ({len(openings)})" if openings else ""), hidden)
                     for opening in openings:
                         if self._shown(opening):

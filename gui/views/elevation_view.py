@@ -8,9 +8,10 @@ import numbers
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QRectF, Qt, Signal
+from PySide6.QtCore import QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import QBrush, QColor, QFont
-from PySide6.QtWidgets import QComboBox, QGraphicsRectItem, QHBoxLayout, QLabel, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (QComboBox, QGraphicsRectItem, QHBoxLayout, QLabel, QStackedWidget, QVBoxLayout,
+                               QWidget)
 
 from gui.views import style
 
@@ -49,6 +50,8 @@ class ElevationView(QWidget):
         self.setObjectName("elevationView")
         self.title = QLabel("No wall selected")
         self.title.setTextFormat(Qt.RichText)
+        self.title.setWordWrap(True)          # a long title must not widen the panel and squeeze the plan
+        self.title.setMinimumWidth(50)
         self.face_box = QComboBox()
         self.face_box.addItems(["all"])
         self.face_box.setToolTip("Which face's points the image shows: left is the side of the wall's normal; "
@@ -63,7 +66,19 @@ class ElevationView(QWidget):
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
         layout.addLayout(head)
-        layout.addWidget(self.graphics, 1)
+        self.placeholder = QLabel("Select a wall in the plan or in the Building tree\nto see its elevation: "
+                                  "the face density with its openings\nand the density profiles along and up the wall.")
+        self.placeholder.setAlignment(Qt.AlignCenter)
+        self.placeholder.setStyleSheet("QLabel { color: #a0a0a8; background: #121218; }")
+        self.stack = QStackedWidget()
+        self.stack.addWidget(self.placeholder)
+        self.stack.addWidget(self.graphics)
+        layout.addWidget(self.stack, 1)
+        self.legend = QLabel("")
+        self.legend.setWordWrap(True)
+        self.legend.setTextFormat(Qt.RichText)
+        self.legend.setStyleSheet("QLabel { color: #b0b0b8; font-size: 8pt; }")
+        layout.addWidget(self.legend)
 
         self.image_plot = self.graphics.addPlot(row=0, col=0)
         self.image_plot.setAspectLocked(True)
@@ -72,12 +87,17 @@ class ElevationView(QWidget):
         self.z_plot = self.graphics.addPlot(row=0, col=1)
         self.z_plot.setLabel("bottom", "density")
         self.z_plot.setYLink(self.image_plot)
+        self.z_plot.setMinimumWidth(90)        # the aspect-locked image must not squeeze it away
+        self.z_plot.setMaximumWidth(150)
         self.z_plot.hideButtons()
         self.u_plot = self.graphics.addPlot(row=1, col=0)
         self.u_plot.setLabel("bottom", "u along wall", units="m")
         self.u_plot.setLabel("left", "density")
         self.u_plot.setXLink(self.image_plot)
         self.u_plot.hideButtons()
+        for plot in (self.image_plot, self.z_plot, self.u_plot):
+            for axis in ("left", "bottom"):
+                plot.getAxis(axis).enableAutoSIPrefix(False)     # metres stay metres
         self.graphics.ci.layout.setColumnStretchFactor(0, 5)
         self.graphics.ci.layout.setColumnStretchFactor(1, 1)
         self.graphics.ci.layout.setRowStretchFactor(0, 3)
@@ -107,6 +127,8 @@ class ElevationView(QWidget):
             self.face_box.blockSignals(False)
         self._draw()
         self.image_plot.autoRange(padding=0.03)
+        # the plots may have just been shown (placeholder before): fit again once laid out
+        QTimer.singleShot(0, lambda: self.image_plot.autoRange(padding=0.03))
 
     def current_face_image(self) -> np.ndarray | None:
         faces = getattr(self.raster, "faces", None)
@@ -135,10 +157,13 @@ class ElevationView(QWidget):
         self._clear()
         wall = self.wall
         if wall is None:
-            self.title.setText("No wall selected: click a wall in the plan or the tree")
+            self.title.setText("No wall selected")
             self.image.clear()
             self.message.setText("")
+            self.stack.setCurrentWidget(self.placeholder)
+            self.legend.setText("")
             return
+        self.stack.setCurrentWidget(self.graphics)
         n_open = len(self.building.openings_of(wall.id)) if self.building is not None else 0
         side = {True: "exterior", False: "interior"}.get(wall.is_external, "unknown side")
         self.title.setText(f"<b>{wall.id}</b> &nbsp; length {wall.length:.2f} m, thickness "
@@ -167,7 +192,8 @@ class ElevationView(QWidget):
     def _draw_openings(self) -> None:
         if self.building is None:
             return
-        for opening in self.building.openings_of(self.wall.id):
+        ordered = sorted(self.building.openings_of(self.wall.id), key=lambda o: o.u_start_m)
+        for index, opening in enumerate(ordered):
             colour = QColor(style.KIND_COLOURS["door" if opening.kind == "door" else "window"])
             selected = opening.id == self.selected_id
             rect = QGraphicsRectItem(QRectF(opening.u_start_m, opening.sill_m, opening.width_m, opening.height_m))
@@ -178,9 +204,12 @@ class ElevationView(QWidget):
             fill.setAlpha(35)
             rect.setBrush(QBrush(fill))
             self._add(self.image_plot, rect, bounds=True)
-            label = pg.TextItem(f"{opening.kind} {opening.width_m * 100:.0f} x {opening.height_m * 100:.0f}",
-                                color=colour, anchor=(0.5, 1.0))
-            label.setPos(opening.u_center_m, opening.sill_m + opening.height_m)
+            # neighbours' labels alternate above and below their openings, so they never overlap
+            above = index % 2 == 0
+            label = pg.TextItem(f"{'D' if opening.kind == 'door' else 'W'} {opening.width_m * 100:.0f}\u00d7"
+                                f"{opening.height_m * 100:.0f}", color=colour, anchor=(0.5, 1.0 if above else 0.0))
+            label.setFont(SMALL_FONT)
+            label.setPos(opening.u_center_m, opening.sill_m + opening.height_m if above else opening.sill_m)
             self._add(self.image_plot, label)
         for candidate in self.openings_diag.get("rejected", []) or []:
             box = _rectangle(candidate)
@@ -221,11 +250,12 @@ class ElevationView(QWidget):
             if fraction is None or profile is None or not np.size(profile):
                 continue
             level = fraction * float(np.median(np.asarray(profile, float)))
-            line = pg.InfiniteLine(level, angle=angle, pen=pg.mkPen(255, 90, 90, width=1, style=Qt.DashLine),
-                                   label=f"empty < {fraction:.0%} of median",
-                                   labelOpts={"color": (255, 140, 140), "position": 0.9 if angle == 0 else 0.1,
-                                              "anchors": [(1, 1), (1, 1)] if angle == 0 else [(0, 0), (0, 0)]})
+            line = pg.InfiniteLine(level, angle=angle, pen=pg.mkPen(255, 90, 90, width=1, style=Qt.DashLine))
             self._add(plot, line)
+        # in a QLabel, not a plot title: a title's width would squeeze the z profile out of the layout
+        self.legend.setText("Profiles: points per column along the wall (below) and per row in height (right)" + (
+            f"; <span style='color:#ff8080'>dashed: empty below {fraction:.0%} of the median</span>"
+            if fraction is not None else ""))
         # the opening extents on the profiles, so a reader sees which dip became which opening
         if self.building is not None:
             for opening in self.building.openings_of(self.wall.id):

@@ -1,5 +1,6 @@
-"""Z histogram: point density in height (z up, density to the right) with the detected horizontal
-surfaces, the slabs (top to underside) and each storey's wall band marked."""
+"""Z histogram: point density in height (z up, points per bin to the right on a log scale, so the
+walls' plateau shows next to the floor and ceiling peaks) with the detected horizontal surfaces,
+the slabs (top to underside) and each storey's wall band marked."""
 from __future__ import annotations
 
 import numbers
@@ -7,9 +8,32 @@ import numbers
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
-from PySide6.QtGui import QColor
+from PySide6.QtGui import QColor, QFont
 
 from gui.views import style
+
+LABEL_FONT = QFont()
+LABEL_FONT.setPointSize(8)
+#: Labels in one column closer than this fraction of the z range are pushed apart (about one text line).
+LABEL_GAP_FRACTION = 0.045
+
+
+def spread_labels(z: np.ndarray, gap: float) -> np.ndarray:
+    """Label heights moved apart so that consecutive ones (in z order) are at least `gap` apart,
+    keeping the group centred where the labels wanted to be. Returns the new heights (same order)."""
+    z = np.asarray(z, dtype=float)
+    if len(z) < 2:
+        return z.copy()
+    order = np.argsort(z)
+    placed = z[order].copy()
+    for i in range(1, len(placed)):
+        placed[i] = max(placed[i], placed[i - 1] + gap)
+    placed -= max(0.0, (placed - z[order]).mean())   # share the shift up and down
+    for i in range(1, len(placed)):
+        placed[i] = max(placed[i], placed[i - 1] + gap)
+    out = np.empty_like(placed)
+    out[order] = placed
+    return out
 
 
 class ZHistogramView(pg.PlotWidget):
@@ -17,7 +41,8 @@ class ZHistogramView(pg.PlotWidget):
         super().__init__(parent, background=QColor(18, 18, 24))
         self.setObjectName("zHistogramView")
         self.setLabel("left", "z", units="m")
-        self.setLabel("bottom", "points per bin")
+        self.getAxis("left").enableAutoSIPrefix(False)
+        self.setLogMode(x=True, y=False)
         self.getPlotItem().hideButtons()
         self._items: list = []
         self.current_storey_id = ""
@@ -33,26 +58,30 @@ class ZHistogramView(pg.PlotWidget):
         z0, dz = diag.get("z_hist_z0_m"), diag.get("z_bin_m")
         has_hist = counts is not None and np.size(counts) and isinstance(z0, numbers.Real) \
             and isinstance(dz, numbers.Real)
-        top = 1.0
+        threshold = diag.get("threshold")
+        title = "points per bin (log)"
+        if isinstance(threshold, numbers.Real) and threshold > 0:
+            title += f"; <span style='color:#ff8080'>dashed: surface threshold {threshold:.0f}</span>"
+        self.setLabel("bottom", title)
+        log_top = 1.0
+        z_range = [0.0, 1.0]
         if has_hist:
             counts = np.asarray(counts, dtype=float)
-            edges = z0 + dz * np.arange(len(counts) + 1)
-            top = float(counts.max()) or 1.0
-            # z up, density to the right, as in a section through the building
-            z = edges[:-1] + dz / 2
-            curve = pg.PlotDataItem(counts, z, pen=pg.mkPen(150, 200, 255, width=1.5))
+            z = z0 + dz * (np.arange(len(counts)) + 0.5)
+            log_top = float(np.log10(max(counts.max(), 10.0)))
+            z_range = [float(z[0]), float(z[-1])]
+            # z up, density to the right, as in a section through the building; empty bins drawn as 1
+            curve = pg.PlotDataItem(np.maximum(counts, 1.0), z, pen=pg.mkPen(150, 200, 255, width=1.5))
             curve.setZValue(20)           # the peaks sit exactly on the surface lines: draw them on top
-            base = pg.PlotDataItem(np.zeros_like(z), z, pen=pg.mkPen(None))
-            self._keep(base)
-            self._keep(pg.FillBetweenItem(curve, base, brush=pg.mkBrush(120, 170, 230, 110)))
             self._keep(curve, bounds=True)
-            threshold = diag.get("threshold")
-            if isinstance(threshold, numbers.Real):
-                self._keep(pg.InfiniteLine(float(threshold), angle=90, label="threshold",
-                                           pen=pg.mkPen(255, 90, 90, style=Qt.DashLine),
-                                           labelOpts={"color": (255, 140, 140), "position": 0.95}))
+            if isinstance(threshold, numbers.Real) and threshold > 0:
+                self._keep(pg.InfiniteLine(float(np.log10(threshold)), angle=90,
+                                           pen=pg.mkPen(255, 90, 90, style=Qt.DashLine)))
         else:
             self._keep(pg.TextItem("z histogram not available", color=(220, 220, 220)))
+        gap = LABEL_GAP_FRACTION * max(z_range[1] - z_range[0], 1.0)
+        left: list[tuple[float, str, QColor]] = []       # storey and slab names, at the left
+        right: list[tuple[float, str, QColor]] = []      # detected surfaces, at the right
         if building is not None:
             for storey in building.storeys:
                 colour = QColor(style.KIND_COLOURS["storey"])
@@ -63,28 +92,29 @@ class ZHistogramView(pg.PlotWidget):
                                                brush=pg.mkBrush(colour), pen=pg.mkPen(None))
                     band.setZValue(-5)
                     self._keep(band)
-                label = pg.TextItem(f"{storey.name or storey.id}  {storey.elevation:+.2f} m",
-                                    color=(240, 240, 240), anchor=(0.0, 0.5))
-                label.setPos(0.35 * top, storey.elevation + storey.height / 2)
-                self._keep(label)
+                left.append((storey.elevation + storey.height / 2,
+                             f"{storey.name or storey.id}  {storey.elevation:+.2f} m", QColor(240, 240, 240)))
             for slab in building.slabs:
                 colour = QColor(style.KIND_COLOURS["slab"])
                 colour.setAlpha(90)
-                region = pg.LinearRegionItem((slab.bottom_z, slab.top_z), orientation="horizontal",
-                                             movable=False, brush=pg.mkBrush(colour),
-                                             pen=pg.mkPen(style.KIND_COLOURS["slab"]))
-                self._keep(region)
-                label = pg.TextItem(f"{slab.kind} slab {slab.thickness * 100:.0f} cm",
-                                    color=style.KIND_COLOURS["slab"], anchor=(0.0, 0.5))
-                label.setPos(0.35 * top, (slab.top_z + slab.bottom_z) / 2)
-                self._keep(label)
+                self._keep(pg.LinearRegionItem((slab.bottom_z, slab.top_z), orientation="horizontal",
+                                               movable=False, brush=pg.mkBrush(colour),
+                                               pen=pg.mkPen(style.KIND_COLOURS["slab"])))
+                left.append(((slab.top_z + slab.bottom_z) / 2, f"{slab.kind} slab {slab.thickness * 100:.0f} cm",
+                             QColor(style.KIND_COLOURS["slab"]).lighter(130)))
         for surface in diag.get("surfaces", []) or []:
             z = surface.get("z") if isinstance(surface, dict) else None
             if isinstance(z, numbers.Real):
-                tag = str(surface.get("role") or "surface")
-                self._keep(pg.InfiniteLine(float(z), angle=0, pen=pg.mkPen(240, 228, 66, width=1),
-                                           label=f"{tag} {z:.2f}",
-                                           labelOpts={"color": (240, 228, 66), "position": 0.8, "anchors": [(0, 1), (0, 1)]}))
+                self._keep(pg.InfiniteLine(float(z), angle=0, pen=pg.mkPen(240, 228, 66, width=1)))
+                right.append((float(z), f"{surface.get('role') or 'surface'} {z:.2f}", QColor(240, 228, 66)))
+        for labels, x, anchor in ((left, 0.03 * log_top, (0.0, 0.5)), (right, 0.99 * log_top, (1.0, 0.5))):
+            heights = spread_labels(np.array([z for z, _, _ in labels]), gap)
+            for (_, text, colour), z in zip(labels, heights):
+                label = pg.TextItem(text, color=colour, anchor=anchor, fill=pg.mkBrush(18, 18, 24, 170))
+                label.setFont(LABEL_FONT)
+                label.setPos(x, z)
+                label.setZValue(30)
+                self._keep(label)
         self.autoRange(padding=0.03)
 
     def _keep(self, item, bounds: bool = False):

@@ -34,6 +34,18 @@ def opening_span(wall, opening) -> tuple[np.ndarray, np.ndarray]:
     return start + d * opening.u_start_m, start + d * (opening.u_start_m + opening.width_m)
 
 
+def label_point(outline) -> np.ndarray:
+    """A point well inside a polygon (its pole of inaccessibility, within 5 cm), where a label does
+    not sit on the walls the way a vertex mean can in an L-shaped room."""
+    from shapely.geometry import Polygon
+    from shapely.ops import polylabel
+    polygon = Polygon(outline)
+    if not polygon.is_valid or polygon.area <= 0:
+        return np.asarray(outline, float).mean(axis=0)
+    p = polylabel(polygon, tolerance=0.05)
+    return np.array([p.x, p.y])
+
+
 def _polygon(points) -> QPolygonF:
     return QPolygonF([QPointF(float(x), float(y)) for x, y in points])
 
@@ -289,7 +301,7 @@ class PlanView(pg.PlotWidget):
             poly.setPen(pg.mkPen(None))
             poly.setZValue(-5)
             self._keep(poly)
-            centre = np.asarray(space.outline, float).mean(axis=0)
+            centre = label_point(space.outline)
             label = pg.TextItem(html=f"<div style='text-align:center;color:#f0f0f0'><b>{space.name or space.id}"
                                      f"</b><br>{space.area_m2:.1f} m²</div>", anchor=(0.5, 0.5))
             label.setPos(*centre)

@@ -1,0 +1,70 @@
+"""Times a user sees in the desktop app (offscreen): scan open to the first plan view, one storey
+step, and the re-run after changing an opening param, on a tiled copy of the demo building.
+
+    QT_QPA_PLATFORM=offscreen /work/venv/bin/python bench/bench_gui.py [--points 10000000]
+
+The LAZ is written once to /tmp (bench.bench_pipeline.make_tiled_laz). The load average is printed
+because the machine may be shared.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=float, default=10e6)
+    args = parser.parse_args()
+    points = int(args.points)
+    from bench.bench_pipeline import make_tiled_laz
+    path = f"/tmp/cloud2ifc_gui_bench_{points}.laz"
+    if not os.path.isfile(path):
+        make_tiled_laz(path, points)
+    from PySide6.QtCore import QEventLoop, QSettings, QTimer
+    from gui.app import create_main_window
+    window = create_main_window(QSettings("/tmp/cloud2ifc_gui_bench.ini", QSettings.IniFormat))
+    window._ask_save_changes = lambda: "discard"
+    window.resize(1800, 1100)
+    window.show()
+
+    def wait(start):
+        loop, got = QEventLoop(), []
+        window.pipelineFinished.connect(lambda status: (got.append(status), loop.quit()))
+        ticks = []
+        timer = QTimer()
+        timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
+        timer.start(20)
+        started = time.perf_counter()
+        start()
+        loop.exec()
+        timer.stop()
+        seconds = time.perf_counter() - started
+        gaps = max(b - a for a, b in zip(ticks, ticks[1:])) if len(ticks) > 1 else seconds
+        return got[0], seconds, gaps
+
+    print(f"load average {os.getloadavg()[0]:.1f}; {path}")
+    status, seconds, gap = wait(lambda: window.open_path(path))
+    building = window.project.building
+    if status != "finished":
+        raise SystemExit(f"open {status} after {seconds:.1f} s:\n" + "\n".join(window.log_panel.lines[-5:]))
+    print(f"open to first plan view: {seconds:.1f} s ({status}; {len(building.storeys)} storeys, "
+          f"{len(building.walls)} walls, {len(building.openings)} openings; longest GUI stall {gap:.2f} s)")
+    print("  stages: " + ", ".join(f"{k} {v:.1f}s" for k, v in window.project.state.timings.items()))
+    window.next_storey()
+    window.previous_storey()
+    print(f"storey step: {window.timings['storey step'] * 1000:.0f} ms")
+    storey_points = window.project.state.diagnostics["plan"][building.storeys[0].id].density.sum()
+    window.parameters.set_value("openings", "min_width_m", 0.45)
+    status, seconds, gap = wait(lambda: window.rerun_from_group("openings"))
+    print(f"opening re-run: {seconds:.2f} s to the redrawn views ({status}; openings stage "
+          f"{window.project.state.timings['openings']:.2f} s, spaces {window.project.state.timings['spaces']:.2f} s;"
+          f" storey 1 wall band holds {storey_points / 1e6:.1f} M points)")
+    window.close()
+
+
+if __name__ == "__main__":
+    main()
