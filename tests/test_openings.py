@@ -308,8 +308,8 @@ def full_run(simulated):
 
 
 # Issue-4 targets: opening F1 >= 0.97 (simple) and >= 0.92 (realistic) from the point cloud.
-# Measured 2026-12-13 with the walls of that day (wall F1 0.85-1.00): simple seeds 0-3 opening F1
-# 1.00, 0.99, 1.00, 0.98; realistic seeds 0-3 0.96, 0.98, 0.99, 1.00; precision 1.00 throughout.
+# Measured 2026-12-13 with the walls of that day (wall F1 1.00 on all eight): simple seeds 0-3
+# opening F1 1.00, 0.99, 1.00, 0.98; realistic seeds 0-3 0.99, 0.98, 0.99, 1.00; precision 1.00.
 def check_end_to_end(kind: str, seed: int, full_run, target_f1: float) -> None:
     truth, state, report = full_run(kind, seed)
     o = report.openings

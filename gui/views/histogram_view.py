@@ -46,9 +46,19 @@ class ZHistogramView(pg.PlotWidget):
         self.getPlotItem().hideButtons()
         self._items: list = []
         self.current_storey_id = ""
+        self._drawn_key = None
 
     def set_content(self, building, slabs_diag, current_storey_id: str = "") -> None:
-        """Draw the histogram of the slabs stage (a dict; anything else: "not available")."""
+        """Draw the histogram of the slabs stage (a dict; anything else: "not available").
+        Nothing is redrawn when neither the histogram nor the storeys and slabs changed (a re-run
+        of later stages, an edit of a wall)."""
+        key = (id(slabs_diag), current_storey_id, None if building is None else (
+            tuple((s.id, s.name, s.elevation, s.height, s.wall_band_bottom_m, s.wall_band_top_m)
+                  for s in building.storeys),
+            tuple((s.kind, s.top_z, s.thickness) for s in building.slabs)))
+        if key == self._drawn_key:
+            return
+        self._drawn_key = key
         for item in self._items:
             self.removeItem(item)
         self._items = []
