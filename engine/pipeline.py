@@ -7,8 +7,10 @@
 
 A stage is a function `_stage_<name>(state, params, ctx)` that reads what earlier stages left in
 `state` and stores its own results there. It never re-reads the file when it is not the first stage
-to need points: the points come from `state.chunks()` (the preprocessed cloud in memory, or the
-file streamed chunk by chunk when it is larger than `params.io.max_in_memory_points`).
+to need points: the points come from `state.chunks()`, slices of the preprocessed cloud. A file
+larger than `params.io.max_in_memory_points` is read once, chunk by chunk, and thinned to one point
+per `params.io.stream_voxel_m` voxel while reading (engine/stream.py), so every stage after `read`
+works on a cloud in memory whatever the file's size.
 
 Diagnostics per stage (what the GUI draws):
   preprocess: dict (points_in, points_out, removed_by_crop/_thinning, removed_as_outliers, tilt_deg,
@@ -55,26 +57,16 @@ class PipelineState:
     sources: list[str] = field(default_factory=list)
     cloud: PointCloud | None = None          # preprocessed cloud when it fits in memory
     raw_cloud: PointCloud | None = None      # the cloud as read (preprocess always starts from it)
-    streamed: bool = False                    # True when points are streamed from `sources`
     origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
     building: Building = field(default_factory=Building)
     diagnostics: dict[str, object] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
     completed: list[str] = field(default_factory=list)
-    chunk_transform: Callable[[np.ndarray], np.ndarray] | None = None  # set by preprocess when streaming
 
     def chunks(self, chunk_points: int = 2_000_000) -> Iterator[np.ndarray]:
         """The preprocessed points as (n, 3) float32 arrays in the local frame."""
-        if self.cloud is not None:
-            for start in range(0, len(self.cloud), chunk_points):
-                yield self.cloud.xyz[start:start + chunk_points]
-            return
-        from engine.io import iter_chunks
-        for path in self.sources:
-            for chunk in iter_chunks(path, chunk_points):
-                xyz = chunk.xyz.astype(np.float64) + (chunk.origin - self.origin)
-                xyz = xyz.astype(np.float32)
-                yield self.chunk_transform(xyz) if self.chunk_transform else xyz
+        for start in range(0, len(self.cloud), chunk_points):
+            yield self.cloud.xyz[start:start + chunk_points]
 
 
 @dataclass
@@ -154,8 +146,7 @@ def _source_list(source) -> list[str]:
 def _copy_state(state: PipelineState, keep: tuple[str, ...]) -> PipelineState:
     """A state holding only the results of the stages in `keep`; the point cloud is shared, not copied."""
     new = PipelineState(sources=list(state.sources), cloud=state.cloud, raw_cloud=state.raw_cloud,
-                        streamed=state.streamed,
-                        origin=state.origin.copy(), chunk_transform=state.chunk_transform)
+                        origin=state.origin.copy())
     new.building = copy.deepcopy(state.building)
     new.diagnostics = {k: v for k, v in state.diagnostics.items() if k in keep}
     new.timings = {k: v for k, v in state.timings.items() if k in keep}
@@ -225,8 +216,6 @@ def _rescale_if_millimetres(cloud: PointCloud, max_building_height_m: float = 30
     return scaled
 
 
-# --- segmentation stages: preprocess, slabs, storeys, plan, walls (owned by the walls work) ---
-
 def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> None:
     """Crop, thin, drop outliers, level and find the dominant direction, always starting from the
     cloud as read (`state.raw_cloud`), so that re-running this stage never applies it twice."""
@@ -238,30 +227,24 @@ def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> No
     box_max = (p.crop_max_x, p.crop_max_y, p.crop_max_z)
     source = state.sources[0] if state.sources else ""
     cloud = state.raw_cloud if state.raw_cloud is not None else state.cloud
-    if cloud is not None:
-        diag["points_in"] = len(cloud)
-        if p.crop_enabled:
-            keep = pre.crop_mask(cloud.xyz, box_min, box_max)
-            diag["removed_by_crop"] = int(len(cloud) - keep.sum())
+    diag["points_in"] = len(cloud)
+    if p.crop_enabled:
+        keep = pre.crop_mask(cloud.xyz, box_min, box_max)
+        diag["removed_by_crop"] = int(len(cloud) - keep.sum())
+        cloud = cloud.subset(keep)
+    ctx.report(0.1)
+    if p.voxel_m > 0:
+        keep = pre.voxel_thin(cloud.xyz, p.voxel_m)
+        diag["removed_by_thinning"] = int(len(cloud) - len(keep))
+        cloud = cloud.subset(keep)
+    ctx.report(0.3)
+    if p.outlier_removal:
+        keep = pre.outlier_mask(cloud.xyz, p.outlier_voxel_m, p.outlier_min_neighbours)
+        diag["removed_as_outliers"] = int(len(cloud) - keep.sum())
+        if not keep.all():
             cloud = cloud.subset(keep)
-        ctx.report(0.1)
-        if p.voxel_m > 0:
-            keep = pre.voxel_thin(cloud.xyz, p.voxel_m)
-            diag["removed_by_thinning"] = int(len(cloud) - len(keep))
-            cloud = cloud.subset(keep)
-        ctx.report(0.3)
-        if p.outlier_removal:
-            keep = pre.outlier_mask(cloud.xyz, p.outlier_voxel_m, p.outlier_min_neighbours)
-            diag["removed_as_outliers"] = int(len(cloud) - keep.sum())
-            if not keep.all():
-                cloud = cloud.subset(keep)
-        ctx.report(0.6)
-        sample = cloud.xyz
-    else:
-        sample = next(state.chunks(params.io.chunk_points))
-        if p.crop_enabled:
-            sample = sample[pre.crop_mask(sample, box_min, box_max)]
-        state.building.warnings.append("streamed cloud: voxel thinning and outlier removal are not applied")
+    ctx.report(0.6)
+    sample = cloud.xyz
     if len(sample) == 0:
         raise InputError(source, f"no points left after preprocessing: {diag['points_in']} read, "
                                  f"{diag['removed_by_crop']} outside the crop box, {diag['removed_as_outliers']} "
@@ -290,22 +273,11 @@ def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> No
     diag["dominant_direction_deg"] = angle
     diag["direction_histogram"] = direction_hist
     diag["direction_bin_deg"] = p.direction_bin_deg
-    rot32 = rotation.T.astype(np.float32)
-    levelled = not np.allclose(rotation, np.eye(3))
-    if cloud is not None:
-        if levelled:
-            cloud = PointCloud(cloud.xyz @ rot32, cloud.origin, cloud.rgb, cloud.intensity, cloud.scan_index,
-                               cloud.source, list(cloud.warnings))
-        state.cloud = cloud
-        diag["points_out"] = len(cloud)
-    else:
-        crop = p.crop_enabled
-
-        def transform(xyz: np.ndarray) -> np.ndarray:
-            if crop:
-                xyz = xyz[pre.crop_mask(xyz, box_min, box_max)]
-            return xyz @ rot32 if levelled else xyz
-        state.chunk_transform = transform
+    if not np.allclose(rotation, np.eye(3)):
+        cloud = PointCloud(cloud.xyz @ rotation.T.astype(np.float32), cloud.origin, cloud.rgb, cloud.intensity,
+                           cloud.scan_index, cloud.source, list(cloud.warnings))
+    state.cloud = cloud
+    diag["points_out"] = len(cloud)
     state.diagnostics["preprocess"] = diag
 
 
@@ -547,21 +519,14 @@ def _beyond_is_outside(frame, u: float, v: float, sign: int, inside: np.ndarray,
     return not (0 <= row < grid.rows and 0 <= col < grid.cols) or not inside[row, col]
 
 
-# --- end of segmentation stages ---
-
-# --- opening stages: elevation, openings, spaces (owned by the openings work) ---
-
 def _stage_elevation(state: PipelineState, params: Params, ctx: _Context) -> None:
     """Per-wall elevation rasters from one pass over the points (chunks add up)."""
     from engine.elevation import elevation_rasters
     walls = [w for w in state.building.walls if w.status != "rejected"]
-    total = len(state.cloud) if state.cloud is not None else None
-    chunks_done = [0]
+    total = max(len(state.cloud), 1)
 
     def report(points_done: int) -> None:
-        chunks_done[0] += 1
-        # streamed clouds have no known total: creep towards the end of the stage
-        ctx.report(points_done / total if total else 1 - 0.5 ** chunks_done[0])
+        ctx.report(points_done / total)
 
     p = params.elevation
     rasters = elevation_rasters(state.chunks(params.io.chunk_points), walls, state.building.storeys,
@@ -597,29 +562,8 @@ def _stage_spaces(state: PipelineState, params: Params, ctx: _Context) -> None:
     state.diagnostics["spaces"] = diagnostics
 
 
-# --- end of opening stages ---
-
-
-def _not_built(stage: str):
-    def stage_fn(state: PipelineState, params: Params, ctx: _Context) -> None:
-        state.building.warnings.append(f"stage '{stage}' is not built yet: skipped")
-        state.diagnostics[stage] = {"skipped": True}
-    return stage_fn
-
-
 _STAGE_FUNCTIONS: dict[str, Callable[[PipelineState, Params, _Context], None]] = {
-    "read": _stage_read,
-    **{name: _not_built(name) for name in STAGES[1:]},
+    "read": _stage_read, "preprocess": _stage_preprocess, "slabs": _stage_slabs, "storeys": _stage_storeys,
+    "plan": _stage_plan, "walls": _stage_walls, "elevation": _stage_elevation, "openings": _stage_openings,
+    "spaces": _stage_spaces,
 }
-# Segmentation stage registrations (one line per stage, e.g. _STAGE_FUNCTIONS["slabs"] = _stage_slabs):
-_STAGE_FUNCTIONS["preprocess"] = _stage_preprocess
-_STAGE_FUNCTIONS["slabs"] = _stage_slabs
-_STAGE_FUNCTIONS["storeys"] = _stage_storeys
-_STAGE_FUNCTIONS["plan"] = _stage_plan
-_STAGE_FUNCTIONS["walls"] = _stage_walls
-
-# Opening stage registrations:
-_STAGE_FUNCTIONS["elevation"] = _stage_elevation
-_STAGE_FUNCTIONS["openings"] = _stage_openings
-_STAGE_FUNCTIONS["spaces"] = _stage_spaces
-

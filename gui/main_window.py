@@ -568,7 +568,7 @@ class MainWindow(QMainWindow):
         selected = self._element_or_none(self.selected_id)
         if selected is not None and self._storey_of(selected) not in ("", self.current_storey().id):
             self.selected_id = ""
-        self.refresh(zoom=False)
+        self.refresh(zoom=False, tree=False)
         self.timings["storey step"] = time.perf_counter() - started
 
     def next_storey(self) -> None:
@@ -597,13 +597,17 @@ class MainWindow(QMainWindow):
         return (f"{len(b.storeys)} storeys, {len(b.slabs)} slabs, {len(b.walls)} walls, {doors} doors, "
                 f"{len(b.openings) - doors} windows, {len(b.spaces)} spaces")
 
-    def refresh(self, zoom: bool = False) -> None:
-        """Redraw every view and panel from the project (after a run, an edit or a storey step)."""
+    def refresh(self, zoom: bool = False, tree: bool = True) -> None:
+        """Redraw the views and panels from the project (after a run, an edit or a storey step);
+        tree=False keeps the Building tree as it is (a storey step changes only the selection)."""
         building = self.project.building
         storey = self.current_storey()
         diagnostics = self.project.diagnostics
         hidden = self.tree.hidden_ids()
-        self.tree.set_building(building, hidden, self.selected_id)
+        if tree:
+            self.tree.set_building(building, hidden, self.selected_id)
+        else:
+            self.tree.select_id(self.selected_id)
         plans = diagnostics.get("plan")
         raster = plans.get(storey.id) if isinstance(plans, dict) and storey is not None else None
         self.plan_view.selected_id = self.selected_id

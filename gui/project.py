@@ -393,7 +393,7 @@ class Project:
 
     def needs_points(self) -> bool:
         """True when a re-run must read the scan first (a reopened project holds no points)."""
-        return self.state is None or (self.state.cloud is None and not self.state.streamed)
+        return self.state is None or self.state.cloud is None
 
     def _anchor(self, element_id: str, element: Element) -> None:
         """Remember where a detected element was before the user's first edit to it."""

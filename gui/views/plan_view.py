@@ -17,6 +17,8 @@ MASK_COLOURS = pg.ColorMap([0.0, 1.0], [(10, 10, 14), (225, 225, 225)])
 LABEL_FONT = QFont()
 LABEL_FONT.setPointSize(7)
 
+#: Display images kept for quick storey stepping.
+IMAGE_CACHE_SIZE = 3
 #: Hit tolerance of a click, in screen pixels.
 CLICK_TOLERANCE_PX = 6
 
@@ -80,7 +82,9 @@ class PlanView(pg.PlotWidget):
         self._image = pg.ImageItem(autoDownsample=True)   # thin walls stay visible when zoomed out
         self._image.setZValue(-10)
         self.addItem(self._image)
-        self._overlay: list = []
+        self._layers: dict[str, list] = {}      # layer name -> its items (see redraw_overlay)
+        self._layer_keys: dict[str, object] = {}
+        self._building_layer: list = []
         self._handles: list = []
         self._message = pg.TextItem("", color=(220, 220, 220), anchor=(0.5, 0.5))
         self.addItem(self._message, ignoreBounds=True)
@@ -97,6 +101,7 @@ class PlanView(pg.PlotWidget):
         self.add_wall_mode = False
         self._first_click = None
         self._drawn_key = None
+        self._image_cache: dict = {}
         self.scene().sigMouseClicked.connect(self._on_click)
         self.scene().sigMouseMoved.connect(self._on_move)
 
@@ -164,50 +169,91 @@ class PlanView(pg.PlotWidget):
             return
         self._image.setVisible(True)
         self._message.setText("")
-        if self.show_mask:
-            data = np.asarray(image, dtype=np.float32).T
-            self._image.setColorMap(MASK_COLOURS)
-            self._image.setImage(data, levels=(0, 1), autoLevels=False)
-        else:
-            data = style.log_density(image).T
-            top = float(np.percentile(data[data > 0], 98)) if np.any(data > 0) else 1.0
-            self._image.setColorMap(style.density_colormap())
-            self._image.setImage(data, levels=(0.0, max(top, 1e-6)), autoLevels=False)
+        data, levels, colours = self._display_image(raster, image)
+        self._image.setColorMap(colours)
+        self._image.setImage(data, levels=levels, autoLevels=False)
         x0, y0, x1, y1 = raster.grid.extent
         self._image.setRect(QRectF(x0, y0, x1 - x0, y1 - y0))
 
+    def _display_image(self, raster, image):
+        """(data, levels, colour map) to show; cached per raster, so stepping back to a storey does
+        not recompute a many-million-pixel log image."""
+        key = (id(raster), id(image), self.show_mask)
+        cached = self._image_cache.get(key)
+        if cached is not None and cached[3] is raster:
+            return cached[:3]
+        if self.show_mask:
+            cached = (np.asarray(image, dtype=np.float32).T, (0, 1), MASK_COLOURS)
+        else:
+            data = style.log_density(image).T
+            cached = (data, (0.0, max(style.display_top(data, 98.0), 1e-6)), style.density_colormap())
+        # a large plan's display copy is ~100 MB: keep only the last few (storey back and forth)
+        while len(self._image_cache) >= IMAGE_CACHE_SIZE:
+            self._image_cache.pop(next(iter(self._image_cache)))
+        self._image_cache[key] = (*cached, raster)     # holding the raster keeps its id unique
+        return cached
+
     # -- overlay -------------------------------------------------------------------------
+    @property
+    def _overlay(self) -> list:
+        """Every overlay item, all layers."""
+        return [item for items in self._layers.values() for item in items]
+
     def redraw_overlay(self) -> None:
-        for item in self._overlay + self._handles:
-            self.removeItem(item)
-        self._overlay, self._handles = [], []
+        """Draw slabs, spaces, walls and openings of the storey. Each is a layer with a signature of
+        what it shows; a layer whose signature is unchanged (e.g. the walls after a re-run of the
+        openings stage) keeps its items, since adding many items to the plot is what takes time."""
         building, storey = self.building, self.storey
+        for item in self._handles:
+            self.removeItem(item)
+        self._handles = []
         if building is None or storey is None:
+            for name in list(self._layers):
+                self._set_layer(name, None, lambda: None)
             return
-        for slab in building.slabs:
-            if slab.storey_id == storey.id and slab.kind != "roof" and len(slab.outline) >= 3 \
-                    and slab.id not in self.hidden:
-                self._add_slab(slab)
-        for space in building.spaces_of(storey.id):
-            if space.id not in self.hidden:
-                self._add_space(space)
+        slabs = [s for s in building.slabs if s.storey_id == storey.id and s.kind != "roof"
+                 and len(s.outline) >= 3 and s.id not in self.hidden]
+        spaces = [s for s in building.spaces_of(storey.id) if s.id not in self.hidden]
         walls = [w for w in building.walls_of(storey.id) if w.id not in self.hidden]
-        for wall in walls:
-            self._add_wall(wall)
-        for wall in walls:
-            for opening in building.openings_of(wall.id):
-                if opening.id not in self.hidden:
-                    self._add_opening(wall, opening)
+        openings = [(w, o) for w in walls for o in building.openings_of(w.id) if o.id not in self.hidden]
+        wall_key = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness, w.is_external, w.status, w.confidence)
+                         for w in walls)
+        selected = lambda ids: self.selected_id if self.selected_id in ids else ""  # noqa: E731
+        mode = self.colour_mode
+        self._set_layer("slabs", (mode, tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)),
+                        lambda: [self._add_slab(s) for s in slabs])
+        self._set_layer("spaces", (mode, tuple((s.id, s.name, s.area_m2, s.confidence, tuple(map(tuple, s.outline)))
+                                               for s in spaces)),
+                        lambda: [self._add_space(s) for s in spaces])
+        self._set_layer("walls", (mode, wall_key, selected({w.id for w in walls})),
+                        lambda: [self._add_wall(w) for w in walls])
+        self._set_layer("openings", (mode, wall_key, selected({o.id for _, o in openings}),
+                                     tuple((o.id, o.kind, o.u_start_m, o.width_m, o.status, o.confidence)
+                                           for _, o in openings)),
+                        lambda: [self._add_opening(w, o) for w, o in openings])
+        self._set_layer("marker", self._first_click, self._add_first_click)
         if self.selected_id:
             self._add_selection_handles()
+
+    def _set_layer(self, name: str, key, build) -> None:
+        """Rebuild layer `name` with `build()` unless it already shows `key`."""
+        if name in self._layers and self._layer_keys.get(name) == key:
+            return
+        for item in self._layers.pop(name, []):
+            self.removeItem(item)
+        self._layers[name] = self._building_layer = []
+        self._layer_keys[name] = key
+        if key is not None:
+            build()
+
+    def _add_first_click(self) -> None:
         if self._first_click is not None:
-            marker = pg.ScatterPlotItem([self._first_click[0]], [self._first_click[1]], size=10,
-                                        brush=pg.mkBrush(style.KIND_COLOURS["user"]), symbol="+")
-            self._keep(marker)
+            self._keep(pg.ScatterPlotItem([self._first_click[0]], [self._first_click[1]], size=10,
+                                          brush=pg.mkBrush(style.KIND_COLOURS["user"]), symbol="+"))
 
     def _keep(self, item, bounds: bool = False):
         self.addItem(item, ignoreBounds=not bounds)
-        self._overlay.append(item)
+        self._building_layer.append(item)
         return item
 
     def _element_colour(self, element, kind_key: str) -> QColor:

@@ -46,6 +46,17 @@ def log_density(image: np.ndarray) -> np.ndarray:
     return np.log1p(np.asarray(image, dtype=np.float32).clip(min=0))
 
 
+def display_top(data: np.ndarray, percentile: float, max_samples: int = 1_000_000) -> float:
+    """The `percentile` of the positive values of `data`, from an even sample of at most
+    `max_samples` of them (a 20-million-pixel plan needs no exact percentile for its colour scale);
+    1.0 when nothing is positive."""
+    values = data[data > 0]
+    if not len(values):
+        return 1.0
+    step = max(1, len(values) // max_samples)
+    return float(np.percentile(values[::step], percentile))
+
+
 def status_icon(kind_key: str, status: str, size: int = 14) -> QIcon:
     """A square of the kind's colour with a status dot (proposed blue, accepted green, rejected red)."""
     pixmap = QPixmap(size, size)
