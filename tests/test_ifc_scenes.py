@@ -279,15 +279,7 @@ def duplex_run():
     return _pipeline_scores(DUPLEX, 0.7)
 
 
-FZK_SLAB = ("measured 2026-12-13 19:30 (0.5 deg, 2.01 M points): 1 of 2 storeys; slabs.classify_surfaces "
-            "calls the attic floor (z 2.70, one attic station) 'other': 42 434 points above vs 13 341 below "
-            "in its probe band 2.54-2.66 m (façade outer faces seen from the terrain inside the grown "
-            "footprint, stair-hole edges), ratio 3.2 < dominance 5; the ground storey then gets a 6.07 m "
-            "height and a 1.2-5.77 m wall band")
-
-
 @pytest.mark.slow
-@pytest.mark.xfail(reason=FZK_SLAB, strict=False)
 def test_fzk_pipeline_storeys_exact(fzk_run):
     scored, figures = fzk_run
     s = scored.storeys
@@ -296,17 +288,16 @@ def test_fzk_pipeline_storeys_exact(fzk_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured: wall recall 0.33 (3 of 9), precision 0.60; in the 1.2-5.77 m band the "
-                          "2.5 m interior walls fail min_height_fraction and the façades' two faces become "
-                          "one-sided 0.12 m walls. " + FZK_SLAB, strict=False)
+@pytest.mark.xfail(reason="measured 2026-12-13 20:05 (0.5 deg, 2.01 M points): wall recall 0.89, precision 0.80 "
+                          "(target 0.9): the attic storey has no ceiling (pitched roof), so walls are not "
+                          "required to reach it and knee walls / gable pieces count against precision",
+                   strict=False)
 def test_fzk_pipeline_walls(fzk_run):
     _, figures = fzk_run
     assert figures["wall_recall"] >= 0.85 and figures["wall_precision"] >= 0.9, figures
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured: opening F1 0.43 (precision 0.56, recall 0.36): the openings of the "
-                          "missed walls are missed. " + FZK_SLAB, strict=False)
 def test_fzk_pipeline_openings(fzk_run):
     _, figures = fzk_run
     assert figures["opening_f1"] >= 0.8, figures
@@ -321,8 +312,8 @@ def test_duplex_pipeline_storeys_exact(duplex_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured 2026-12-13 19:30 (0.7 deg, 2.34 M points): wall recall 0.77, precision "
-                          "0.49. (1) The ground floor's masonry party walls (0.493 m) carry a 0.152 m stud lining: "
+@pytest.mark.xfail(reason="measured 2026-12-13 20:05 (0.7 deg, 2.34 M points): wall recall 0.70, precision "
+                          "0.68. (1) The ground floor's masonry party walls (0.493 m) carry a 0.152 m stud lining: "
                           "one 0.645 m solid, thicker than walls.max_thickness_m 0.6, so each face becomes a "
                           "one-sided 0.12 m wall 0.25-0.32 m off the truth axis (2 misses, ~8 false positives). "
                           "(2) The Level-1 end façades are 4.83 m of glass (sill 0.10, 2.42 m high) plus a "
@@ -335,7 +326,7 @@ def test_duplex_pipeline_walls(duplex_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured: opening F1 0.35 (precision 0.53, recall 0.26): openings of missed "
+@pytest.mark.xfail(reason="measured 2026-12-13 20:05: opening F1 0.39 (precision 0.75, recall 0.26): openings of missed "
                           "walls are missed (the glazed façades' 4.83 m windows also exceed openings.max_width_m "
                           "4.0); the 8.4 m Level-2 wall at y 11.81, which joins shorter truth walls across the "
                           "stair well and the party wall, carries 6 unmatched openings",

@@ -85,6 +85,7 @@ class PlanView(pg.PlotWidget):
         self._layers: dict[str, list] = {}      # layer name -> its items (see redraw_overlay)
         self._layer_keys: dict[str, object] = {}
         self._building_layer: list = []
+        self._paths: dict = {}
         self._handles: list = []
         self._message = pg.TextItem("", color=(220, 220, 220), anchor=(0.5, 0.5))
         self.addItem(self._message, ignoreBounds=True)
@@ -244,7 +245,27 @@ class PlanView(pg.PlotWidget):
         self._layers[name] = self._building_layer = []
         self._layer_keys[name] = key
         if key is not None:
+            self._paths = {}
             build()
+            self._flush_paths()
+
+    def _path(self, pen_colour: QColor, width: float, line_style, brush: QColor | None, z: float) -> QPainterPath:
+        """The shared path of the layer being built for one drawing style: elements of one style
+        become one item (hundreds of items are slow to add to a plot)."""
+        key = (pen_colour.rgba(), width, int(line_style.value) if hasattr(line_style, "value") else int(line_style),
+               None if brush is None else brush.rgba(), z)
+        if key not in self._paths:
+            self._paths[key] = (QPainterPath(), pen_colour, width, line_style, brush, z)
+        return self._paths[key][0]
+
+    def _flush_paths(self) -> None:
+        for path, colour, width, line_style, brush, z in self._paths.values():
+            item = QGraphicsPathItem(path)
+            item.setPen(pg.mkPen(colour, width=width, style=line_style))
+            item.setBrush(QBrush(brush) if brush is not None else QBrush(Qt.NoBrush))
+            item.setZValue(z)
+            self._keep(item)
+        self._paths = {}
 
     def _add_first_click(self) -> None:
         if self._first_click is not None:
@@ -266,14 +287,12 @@ class PlanView(pg.PlotWidget):
         rejected = wall.status == "rejected"
         fill = QColor(colour)
         fill.setAlpha(25 if rejected else 55)   # the density must show through
-        outline = pg.mkPen(colour, width=1.5, style=Qt.DotLine if rejected else Qt.SolidLine)
-        face = QGraphicsPolygonItem(_polygon(wall_outline(wall)))
-        face.setPen(outline)
-        face.setBrush(QBrush(fill))
-        self._keep(face)
-        axis = pg.PlotDataItem([wall.start[0], wall.end[0]], [wall.start[1], wall.end[1]],
-                               pen=pg.mkPen(colour.lighter(150), width=1, style=Qt.DashLine))
-        self._keep(axis)
+        face = self._path(colour, 1.5, Qt.DotLine if rejected else Qt.SolidLine, fill, 0)
+        face.addPolygon(_polygon(wall_outline(wall)))
+        face.closeSubpath()
+        axis = self._path(colour.lighter(150), 1, Qt.DashLine, None, 0)
+        axis.moveTo(*wall.start)
+        axis.lineTo(*wall.end)
         if wall.id == self.selected_id:
             halo = QGraphicsPolygonItem(_polygon(wall_outline(wall)))
             halo.setPen(pg.mkPen(style.KIND_COLOURS["selected"], width=3))
@@ -292,14 +311,12 @@ class PlanView(pg.PlotWidget):
         kind_key = "door" if opening.kind == "door" else "window"
         colour = self._element_colour(opening, kind_key)
         selected = opening.id == self.selected_id
-        pen = pg.mkPen(style.KIND_COLOURS["selected"] if selected else colour, width=3 if selected else 2)
         # the opening cuts the wall: paint its footprint in the canvas colour
-        gap = QGraphicsPolygonItem(_polygon([a + n * half, b + n * half, b - n * half, a - n * half]))
-        gap.setBrush(QBrush(QColor(18, 18, 24, 230)))
-        gap.setPen(pg.mkPen(colour, width=1))
-        gap.setZValue(2)
-        self._keep(gap)
-        path = QPainterPath()
+        gap = self._path(colour, 1, Qt.SolidLine, QColor(18, 18, 24, 230), 2)
+        gap.addPolygon(_polygon([a + n * half, b + n * half, b - n * half, a - n * half]))
+        gap.closeSubpath()
+        path = self._path(style.KIND_COLOURS["selected"] if selected else colour, 3 if selected else 2,
+                          Qt.SolidLine, None, 3)
         if opening.kind == "door":
             # leaf drawn open at 90 degrees from the hinge `a`, and the swing arc to `b`
             width = opening.width_m
@@ -320,10 +337,6 @@ class PlanView(pg.PlotWidget):
             path.lineTo(*(a - n * half))
             path.moveTo(*(b + n * half))
             path.lineTo(*(b - n * half))
-        item = QGraphicsPathItem(path)
-        item.setPen(pen)
-        item.setZValue(3)
-        self._keep(item)
         tag = "D" if opening.kind == "door" else "W"
         label = pg.TextItem(f"{tag} {opening.width_m * 100:.0f}", color=colour, anchor=(0.5, 0.0))
         label.setFont(LABEL_FONT)
