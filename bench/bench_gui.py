@@ -12,6 +12,8 @@ import argparse
 import os
 import time
 
+import numpy as np
+
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 
@@ -57,12 +59,14 @@ def main() -> None:
     window.next_storey()
     window.previous_storey()
     print(f"storey step: {window.timings['storey step'] * 1000:.0f} ms")
-    storey_points = window.project.state.diagnostics["plan"][building.storeys[0].id].density.sum()
+    z = window.project.state.cloud.xyz[:, 2]
+    first = building.storeys[0]
+    storey_points = np.count_nonzero((z >= first.elevation) & (z < first.elevation + first.height))
     window.parameters.set_value("openings", "min_width_m", 0.45)
     status, seconds, gap = wait(lambda: window.rerun_from_group("openings"))
     print(f"opening re-run: {seconds:.2f} s to the redrawn views ({status}; openings stage "
           f"{window.project.state.timings['openings']:.2f} s, spaces {window.project.state.timings['spaces']:.2f} s;"
-          f" storey 1 wall band holds {storey_points / 1e6:.1f} M points)")
+          f" the first storey holds {storey_points / 1e6:.1f} M points)")
     window.close()
 
 

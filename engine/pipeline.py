@@ -404,8 +404,9 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
         diag[storey.id] = {"families_deg": fams, "direction_histogram": fam_hist,
                            "family_labels": lab, "faces": [], "pairings": [], "one_sided": []}
     grid = next(iter(plan.values())).grid if plan else None
+    # each family's arrays cover its walls and what a merge or a look behind a face may reach
     acc = wl.FaceAccumulator(grid, slabs_d["histogram"], storeys, labels, families, extents,
-                             top_below_ceiling_m=p.top_below_ceiling_m)
+                             top_below_ceiling_m=p.top_below_ceiling_m, region_reach_m=0.5 * p.merge_gap_m + 1.0)
     for chunk in state.chunks(params.io.chunk_points):
         acc.add(chunk)
         ctx.report(0.5)
@@ -419,46 +420,52 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
         rows, cols = np.nonzero(inside)
         centre = np.array(sgrid.centres(rows, cols)).mean(axis=1) if len(rows) else np.zeros(2)
         per_family = []
-        candidates = []
-        for k, frame in enumerate(acc.frames[s_index]):
-            arr = acc.arrays[s_index][k]
-            min_bins = p.min_face_length_m / frame.u_bin_m
-            lines = wl.face_lines(arr.labelled, min_points=2 * min_bins)
-            candidates.append((lines, wl.extract_faces(arr, frame, k, lines, p.min_face_length_m,
-                                                       p.min_height_fraction, min_top_fraction=0.0)))
+        candidates = []   # per family, per region: (lines, faces)
+        for k, regions in enumerate(acc.regions[s_index]):
+            candidates.append([])
+            for region in regions:
+                arr, frame = region.arrays, region.frame
+                lines = wl.face_lines(arr.labelled, min_points=2 * p.min_face_length_m / frame.u_bin_m)
+                candidates[k].append((lines, wl.extract_faces(arr, frame, k, lines, p.min_face_length_m,
+                                                              p.min_height_fraction, min_top_fraction=0.0)))
         # walls reach the ceiling, furniture does not; a scan whose faces are hardly ever seen just
         # below the ceiling (a sagging or unseen ceiling) cannot tell them apart that way
-        use_top = wl.top_slice_usable([f for _, faces in candidates for f in faces], p.min_top_fraction)
+        use_top = wl.top_slice_usable([f for per_region in candidates for _, faces in per_region for f in faces],
+                                      p.min_top_fraction)
         if not use_top:
             state.building.warnings.append(
                 f"storey {storey.id}: wall faces are rarely seen just below the ceiling: walls were not "
                 f"required to reach it (furniture may be taken for walls)")
         diag[storey.id]["top_slice_used"] = use_top
-        for k, frame in enumerate(acc.frames[s_index]):
-            arr = acc.arrays[s_index][k]
-            lines, faces = candidates[k]
-            if use_top:
-                faces = [f for f in faces if f.top_fraction >= p.min_top_fraction]
-            faces = wl.drop_furniture_faces(faces, arr, frame, lines)
-            pieces, leftovers = wl.pair_faces(faces, p.min_thickness_m, p.max_thickness_m, p.min_face_length_m,
-                                              arr.counts, frame, arr.room)
+        region_of = {}   # id(piece) -> its region index: pieces of different regions never merge
+        for k, regions in enumerate(acc.regions[s_index]):
+            per_family.append([])
+            for r, (region, (lines, faces)) in enumerate(zip(regions, candidates[k])):
+                arr, frame = region.arrays, region.frame
+                if use_top:
+                    faces = [f for f in faces if f.top_fraction >= p.min_top_fraction]
+                faces = wl.drop_furniture_faces(faces, arr, frame, lines)
+                pieces, leftovers = wl.pair_faces(faces, p.min_thickness_m, p.max_thickness_m, p.min_face_length_m,
+                                                  arr.counts, frame, arr.room)
 
-            def thickness_of(face, u0, u1, body_sign, frame=frame):
-                exterior = _beyond_is_outside(frame, 0.5 * (u0 + u1), face.v, body_sign, inside, sgrid)
-                return p.default_exterior_thickness_m if exterior else p.default_interior_thickness_m
+                def thickness_of(face, u0, u1, body_sign, frame=frame):
+                    exterior = _beyond_is_outside(frame, 0.5 * (u0 + u1), face.v, body_sign, inside, sgrid)
+                    return p.default_exterior_thickness_m if exterior else p.default_interior_thickness_m
 
-            def side_of(face, u0, u1, frame=frame):
-                normal = frame.xy(0.0, 1.0) - frame.xy(0.0, 0.0)
-                towards_centre = float(np.dot(centre - frame.xy(0.5 * (u0 + u1), face.v), normal))
-                return (-1 if towards_centre > 0 else 1), "side not seen: wall placed towards the building centre"
+                def side_of(face, u0, u1, frame=frame):
+                    normal = frame.xy(0.0, 1.0) - frame.xy(0.0, 0.0)
+                    towards_centre = float(np.dot(centre - frame.xy(0.5 * (u0 + u1), face.v), normal))
+                    return (-1 if towards_centre > 0 else 1), "side not seen: wall placed towards the building centre"
 
-            one_sided = wl.one_sided_pieces(leftovers, thickness_of, p.min_length_m, side_of)
-            per_family.append(pieces + one_sided)
-            d = diag[storey.id]
-            d["faces"] += [f.as_dict(frame) for f in faces]
-            d["pairings"] += [{"family": k, "v_lo": q.v_lo, "v_hi": q.v_hi, "u0": q.u0, "u1": q.u1} for q in pieces]
-            d["one_sided"] += [{"family": k, "v_lo": q.v_lo, "v_hi": q.v_hi, "u0": q.u0, "u1": q.u1,
-                                "evidence": q.side_evidence} for q in one_sided]
+                one_sided = wl.one_sided_pieces(leftovers, thickness_of, p.min_length_m, side_of)
+                per_family[k] += pieces + one_sided
+                region_of.update((id(q), r) for q in pieces + one_sided)
+                d = diag[storey.id]
+                d["faces"] += [f.as_dict(frame) for f in faces]
+                d["pairings"] += [{"family": k, "v_lo": q.v_lo, "v_hi": q.v_hi, "u0": q.u0, "u1": q.u1}
+                                  for q in pieces]
+                d["one_sided"] += [{"family": k, "v_lo": q.v_lo, "v_hi": q.v_hi, "u0": q.u0, "u1": q.u1,
+                                    "evidence": q.side_evidence} for q in one_sided]
         drafts = []
         frames = acc.frames[s_index]
         per_family = wl.drop_reveals(per_family, frames, p.merge_gap_m)
@@ -466,13 +473,14 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
         for k, pieces in enumerate(per_family):
             crossing = [q.body(frames[j]) for j, other in enumerate(per_family) if j != k for q in other]
             blocked = _crossing_test(frames[k], crossing)
-
-            def gap_is_wall(a, b, arr=acc.arrays[s_index][k], frame=frames[k]):
-                return wl.gap_shows_wall(arr, frame, a, b, p.min_top_fraction)
-            merged = wl.drop_enclosed(wl.merge_collinear(pieces, p.merge_gap_m, blocked=blocked,
-                                                         gap_is_wall=gap_is_wall if use_top else None,
-                                                         thickness_range_m=(p.min_thickness_m, p.max_thickness_m)))
-            drafts += wl.to_drafts(wl.drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
+            for r, region in enumerate(acc.regions[s_index][k]):
+                def gap_is_wall(a, b, arr=region.arrays, frame=region.frame):
+                    return wl.gap_shows_wall(arr, frame, a, b, p.min_top_fraction)
+                mine = [q for q in pieces if region_of[id(q)] == r]
+                merged = wl.drop_enclosed(wl.merge_collinear(mine, p.merge_gap_m, blocked=blocked,
+                                                             gap_is_wall=gap_is_wall if use_top else None,
+                                                             thickness_range_m=(p.min_thickness_m, p.max_thickness_m)))
+                drafts += wl.to_drafts(wl.drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
         wl.join_walls(drafts, p.join_tolerance_m)
         footprint = wl.footprint_polygon(drafts, room_polygon)
         for w in drafts:

@@ -3,7 +3,8 @@
 The band is cut into `n_slices` z slices; a cell's *coverage* is the number of slices holding points
 in it or its 8 neighbours. A wall is occupied through the whole band, furniture only low down and
 a lamp only near the ceiling, so the mask keeps the cells covered in at least `min_height_fraction`
-of the slices. Counting is one bincount per slice per chunk, so chunks add up.
+of the slices. Each chunk is counted over its occupied cells only, so chunks add up and the
+cost follows the points, not the site's extent.
 """
 from __future__ import annotations
 
@@ -36,20 +37,16 @@ class BandAccumulator:
         pick = np.nonzero((label >= 0) & inside)[0]
         if len(pick) == 0:
             return
-        label = label[pick]
-        flat = _cell_of(self.grid, xyz[pick, 0], xyz[pick, 1])
         cells = self.grid.rows * self.grid.cols
-        order = np.argsort(label, kind="stable")
-        label, flat = label[order], flat[order]
-        bounds = np.searchsorted(label, np.arange(len(self.storeys) * self.n_slices + 1))
-        for k in range(len(self.storeys) * self.n_slices):
-            lo, hi = bounds[k], bounds[k + 1]
-            if hi == lo:
-                continue
-            storey, slice_ = divmod(k, self.n_slices)
-            counts = np.bincount(flat[lo:hi], minlength=cells).reshape(self.grid.rows, self.grid.cols)
-            self.density[storey] += counts.astype(np.int32)
-            self.bits[storey] |= (counts > 0).astype(np.uint8) << slice_
+        # (storey, slice, cell) keys of the chunk's occupied cells: the grid spans the site, a
+        # chunk holds a small part of it, so nothing is done per grid cell
+        key = label[pick].astype(np.int64) * cells + _cell_of(self.grid, xyz[pick, 0], xyz[pick, 1])
+        key, count = np.unique(key, return_counts=True)
+        storey_slice, cell = np.divmod(key, cells)
+        storey, slice_ = np.divmod(storey_slice, self.n_slices)
+        target = storey * cells + cell   # repeats over slices: ufunc.at sums them
+        np.add.at(self.density.reshape(-1), target, count.astype(np.int32))
+        np.bitwise_or.at(self.bits.reshape(-1), target, (1 << slice_).astype(np.uint8))
 
     def _inside(self, xyz: np.ndarray) -> np.ndarray:
         x0, y0, x1, y1 = self.grid.extent
@@ -72,13 +69,25 @@ def wall_mask(density: np.ndarray, covered: np.ndarray, n_slices: int, min_heigh
               min_points: int = 2, close_px: int = 1) -> np.ndarray:
     """Cells of full-height vertical surfaces: covered in at least `min_height_fraction` of the slices,
     holding at least `min_points` points (in the cell and its 8 neighbours), closed by `close_px`."""
-    kernel = np.ones((3, 3), np.float32)
-    local = cv2.filter2D(density.astype(np.float32), -1, kernel, borderType=cv2.BORDER_CONSTANT)
-    mask = (covered >= np.ceil(min_height_fraction * n_slices - 1e-9)) & (local >= min_points) & (density > 0)
+    mask = (covered >= np.ceil(min_height_fraction * n_slices - 1e-9)) & (density > 0)
+    rows, cols = np.nonzero(mask)
+    mask[rows, cols] = _neighbourhood_sum(density, rows, cols) >= min_points
     if close_px > 0:
         k = np.ones((2 * close_px + 1,) * 2, np.uint8)
         mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, k).astype(bool) | mask
     return mask
+
+
+def _neighbourhood_sum(image: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Sum of `image` over the 3 x 3 neighbourhood (zero outside the image) of the pixels (rows,
+    cols): only candidate pixels are summed, a site's raster is mostly empty."""
+    total = np.zeros(len(rows), np.int64)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            r, c = rows + dr, cols + dc
+            ok = (r >= 0) & (r < image.shape[0]) & (c >= 0) & (c < image.shape[1])
+            total[ok] += image[r[ok], c[ok]]
+    return total
 
 
 def plan_rasters(acc: BandAccumulator, min_height_fraction: float = 0.6, close_px: int = 1) -> dict[str, PlanRaster]:

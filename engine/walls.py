@@ -36,11 +36,41 @@ from engine.slabs import ZHistogram, _cell_of, bin_labels
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], np.uint8)
 
 
-def orientations(mask: np.ndarray, sigma_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+def orientations(mask: np.ndarray, sigma_px: float = 2.0, tile_px: int = 256) -> tuple[np.ndarray, np.ndarray]:
     """Per pixel: (line direction in degrees [0, 180), coherence in [0, 1]) of the mask's structure.
 
     The structure tensor of the smoothed mask gives the gradient direction; the line runs across
-    it. Coherence near 1 means one clear direction, near 0 a corner or a blob."""
+    it. Coherence near 1 means one clear direction, near 0 a corner or a blob. Only the
+    `tile_px`-square tiles holding mask pixels are filtered (each with a border as wide as the
+    filters reach, so the values are those of the whole image): a site of scattered buildings
+    costs its occupied area, not its extent. Elsewhere direction is 90 and coherence 0."""
+    line_deg = np.full(mask.shape, 90.0, np.float32)
+    coherence = np.zeros(mask.shape, np.float32)
+    # reach of GaussianBlur(sigma) + Sobel + GaussianBlur(2 sigma): OpenCV's float kernels span 4 sigma
+    pad = int(np.ceil(4 * sigma_px)) + 1 + int(np.ceil(8 * sigma_px)) + 1
+    rows, cols = mask.shape
+    occupied = _occupied_tiles(mask, tile_px)
+    for tr, tc in zip(*np.nonzero(occupied)):
+        r0, c0 = tr * tile_px, tc * tile_px
+        r1, c1 = min(rows, r0 + tile_px), min(cols, c0 + tile_px)
+        pr0, pc0, pr1, pc1 = max(0, r0 - pad), max(0, c0 - pad), min(rows, r1 + pad), min(cols, c1 + pad)
+        deg, coh = _structure_tensor(mask[pr0:pr1, pc0:pc1], sigma_px)
+        inner = (slice(r0 - pr0, r1 - pr0), slice(c0 - pc0, c1 - pc0))
+        line_deg[r0:r1, c0:c1], coherence[r0:r1, c0:c1] = deg[inner], coh[inner]
+    return line_deg, coherence
+
+
+def _occupied_tiles(mask: np.ndarray, tile_px: int) -> np.ndarray:
+    """(tile rows, tile cols) bool: the `tile_px`-square tiles of `mask` holding a True pixel."""
+    rows, cols = mask.shape
+    tr, tc = -(-rows // tile_px), -(-cols // tile_px)
+    padded = np.zeros((tr * tile_px, tc * tile_px), bool)
+    padded[:rows, :cols] = mask
+    return padded.reshape(tr, tile_px, tc, tile_px).any(axis=(1, 3))
+
+
+def _structure_tensor(mask: np.ndarray, sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """(line direction deg, coherence) of one image (see `orientations`)."""
     img = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), sigma_px)
     gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
@@ -100,12 +130,15 @@ def family_labels(line_deg: np.ndarray, coherence: np.ndarray, mask: np.ndarray,
     """(rows, cols) int8: the family index of each mask pixel whose direction is within
     `tolerance_deg` of it, -1 elsewhere (corners, blobs, other directions)."""
     labels = np.full(mask.shape, -1, np.int8)
-    best = np.full(mask.shape, np.inf, np.float32)
-    usable = mask & (coherence >= min_coherence)
+    usable = np.flatnonzero(mask & (coherence >= min_coherence))   # wall pixels only: a site is mostly empty
+    angles = line_deg.reshape(-1)[usable]
+    mine = np.full(len(usable), -1, np.int8)
+    best = np.full(len(usable), np.inf, np.float32)
     for k, f in enumerate(families):
-        d = _angle_diff(line_deg, f)
-        take = usable & (d <= tolerance_deg) & (d < best)
-        labels[take], best[take] = k, d[take]
+        d = _angle_diff(angles, f)
+        take = (d <= tolerance_deg) & (d < best)
+        mine[take], best[take] = k, d[take]
+    labels.reshape(-1)[usable] = mine
     return labels
 
 
@@ -169,6 +202,22 @@ class FamilyArrays:
     top: np.ndarray | None = None   # points of the slice just below the ceiling (walls reach it, furniture not)
 
 
+@dataclass
+class FamilyRegion:
+    """One part of a family's frame that holds its walls (a building of a site, a wing): its
+    histogram cells are rows r0..r0+nv, columns c0..c0+nu of the family frame, stored at `offset`
+    in the accumulator's flat buffers. `frame` is the region's own frame (same bins), `arrays`
+    views of the buffers."""
+
+    r0: int
+    c0: int
+    nv: int
+    nu: int
+    offset: int
+    frame: FamilyFrame
+    arrays: FamilyArrays
+
+
 class FaceAccumulator:
     """Per storey and family: `FamilyArrays` of the points in the family's frame, summed over chunks.
 
@@ -178,13 +227,19 @@ class FaceAccumulator:
     reaches its ceiling, furniture does not; the storey's other points from its floor (or
     `below_floor_m` lower on the lowest storey: terrain beside a façade) to just above its ceiling
     count as "room" evidence, within `near_wall_m` of a wall pixel; labels: per storey, the family
-    index of each plan pixel (-1 for none); families: per storey, the family angles (deg)."""
+    index of each plan pixel (-1 for none); families: per storey, the family angles (deg).
+
+    The arrays only cover the family's regions (`regions[storey][family]`): the family's labelled
+    plan pixels grown by `region_reach_m` (at least half the longest gap merged across, plus the
+    deepest look behind a face) in squares of `region_block_m`, overlapping boxes joined. A site of
+    scattered buildings, or a direction found in one corner only, thus costs its walls' area, not
+    the site's. `frames[storey][family]` is the family's whole frame (u0, v0 anchor every region's bins)."""
 
     def __init__(self, grid: Grid, hist: ZHistogram, storeys: list[Storey], labels: list[np.ndarray],
                  families: list[list[float]], extents: list[tuple[np.ndarray, np.ndarray]],
                  n_slices: int = 8, u_bin_m: float = 0.1, v_bin_m: float = 0.01, margin_m: float = 0.5,
                  below_floor_m: float = 0.6, near_wall_m: float = 0.6, top_below_ceiling_m: float = 0.15,
-                 top_clear_m: float = 0.04):
+                 top_clear_m: float = 0.04, region_reach_m: float = 3.0, region_block_m: float = 1.0):
         if not 1 <= n_slices <= 8:
             raise ValueError(f"n_slices must be 1..8, got {n_slices}")
         self.grid, self.hist, self.n_slices = grid, hist, n_slices
@@ -208,29 +263,52 @@ class FaceAccumulator:
         near_px = int(np.ceil(near_wall_m / grid.cell_m))
         kernel = np.ones((2 * near_px + 1,) * 2, np.uint8)
         self.near_walls = [cv2.dilate((lab >= 0).astype(np.uint8), kernel).astype(bool).ravel() for lab in labels]
+        self.block = (max(1, int(round(region_block_m / v_bin_m))), max(1, int(round(region_block_m / u_bin_m))))
         self.frames: list[list[FamilyFrame]] = []
-        self.arrays: list[list[FamilyArrays]] = []
-        for fams, (x, y) in zip(families, extents):
-            frames, arrays = [], []
-            for angle in fams:
+        self.regions: list[list[list[FamilyRegion]]] = []
+        self._lookup: list[list[np.ndarray]] = []     # per family: region index of each block (-1: none)
+        self._buffers: list[list[FamilyArrays]] = []  # per family: flat buffers of all its regions
+        for lab, fams, (x, y) in zip(labels, families, extents):
+            rows, cols = np.nonzero(lab >= 0)
+            px, py = grid.centres(rows, cols)
+            which = lab[rows, cols]
+            frames, regions, lookups, buffers = [], [], [], []
+            for k, angle in enumerate(fams):
                 frame = FamilyFrame(angle, 0, 0, 1, 1, u_bin_m, v_bin_m)
                 if len(x):
                     u, v = frame.uv(x.astype(np.float32), y.astype(np.float32))
                     frame.u0, frame.v0 = float(u.min()) - margin_m, float(v.min()) - margin_m
                     frame.nu = int((u.max() - frame.u0 + margin_m) / u_bin_m) + 1
                     frame.nv = int((v.max() - frame.v0 + margin_m) / v_bin_m) + 1
-                shape = (frame.nv, frame.nu)
                 frames.append(frame)
-                arrays.append(FamilyArrays(np.zeros(shape, np.int32), np.zeros(shape, np.int32),
-                                           np.zeros(shape, np.float64), np.zeros(shape, np.uint8),
-                                           np.zeros(shape, np.int32), n_slices, np.zeros(shape, np.int32)))
+                boxes, lookup = _region_boxes(frame, px[which == k], py[which == k], self.block,
+                                              region_reach_m + grid.cell_m)
+                size = sum(nv * nu for _, _, nv, nu in boxes)
+                buf = FamilyArrays(np.zeros(size, np.int32), np.zeros(size, np.int32), np.zeros(size, np.float64),
+                                   np.zeros(size, np.uint8), np.zeros(size, np.int32), n_slices, np.zeros(size, np.int32))
+                fam_regions, offset = [], 0
+                for r0, c0, nv, nu in boxes:
+                    part = slice(offset, offset + nv * nu)
+                    arrays = FamilyArrays(*(getattr(buf, name)[part].reshape(nv, nu) for name in
+                                            ("labelled", "counts", "sum_v", "bits", "room")), n_slices,
+                                          buf.top[part].reshape(nv, nu))
+                    region_frame = FamilyFrame(angle, frame.u0 + c0 * u_bin_m, frame.v0 + r0 * v_bin_m, nu, nv,
+                                               u_bin_m, v_bin_m)
+                    fam_regions.append(FamilyRegion(r0, c0, nv, nu, offset, region_frame, arrays))
+                    offset += nv * nu
+                regions.append(fam_regions)
+                lookups.append(lookup)
+                buffers.append(buf)
             self.frames.append(frames)
-            self.arrays.append(arrays)
+            self.regions.append(regions)
+            self._lookup.append(lookups)
+            self._buffers.append(buffers)
 
     def add(self, xyz: np.ndarray) -> None:
         """Add a chunk of (n, 3) points."""
         label = bin_labels(xyz[:, 2], self.hist.z0, self.hist.bin_m, self.table)
         stride = self.stride
+        bv, bu = self.block
         for s in range(len(self.storeys)):
             pick = np.nonzero((label >= s * stride) & (label < (s + 1) * stride))[0]
             if len(pick) == 0 or not self.frames[s]:
@@ -243,27 +321,107 @@ class FaceAccumulator:
             x, y = xyz[pick, 0], xyz[pick, 1]
             band = slice_ < self.n_slices
             fam = np.where(band, self.labels[s][cell], -1)
-            for k, (frame, arr) in enumerate(zip(self.frames[s], self.arrays[s])):
+            for k, frame in enumerate(self.frames[s]):
+                regions, lookup, buf = self.regions[s][k], self._lookup[s][k], self._buffers[s][k]
+                if not regions:
+                    continue
                 u, v = frame.uv(x, y)
                 iu = ((u - np.float32(frame.u0)) * np.float32(1.0 / frame.u_bin_m)).astype(np.intp)
                 fv = (v - np.float32(frame.v0)) * np.float32(1.0 / frame.v_bin_m)
                 iv = fv.astype(np.intp)
-                ok = (iu >= 0) & (iu < frame.nu) & (iv >= 0) & (iv < frame.nv) & (fv >= 0)
-                size = frame.nv * frame.nu
-                flat = iv[ok] * frame.nu + iu[ok]
+                ok = np.nonzero((iu >= 0) & (iu < frame.nu) & (iv >= 0) & (iv < frame.nv) & (fv >= 0))[0]
+                region = lookup[iv[ok] // bv, iu[ok] // bu]
+                ok, region = ok[region >= 0], region[region >= 0]
+                if len(ok) == 0:
+                    continue
+                r0, c0, nu, offset = (np.array([getattr(g, name) for g in regions], np.intp)[region]
+                                      for name in ("r0", "c0", "nu", "offset"))
+                flat = offset + (iv[ok] - r0) * nu + (iu[ok] - c0)
+                cells, point_cell = _occupied_cells(flat, len(buf.counts))
+                n_cells = len(cells)
                 sl = slice_[ok]
                 inband = sl < self.n_slices
-                flat_band = flat[inband]
-                arr.counts += np.bincount(flat_band, minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
-                arr.room += np.bincount(flat[sl == self.n_slices], minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
-                arr.top += np.bincount(flat[sl == self.n_slices + 1], minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
+                band_cell = point_cell[inband]
+                _add_at(buf.counts, cells, np.bincount(band_cell, minlength=n_cells))
+                _add_at(buf.room, cells, np.bincount(point_cell[sl == self.n_slices], minlength=n_cells))
+                _add_at(buf.top, cells, np.bincount(point_cell[sl == self.n_slices + 1], minlength=n_cells))
+                _add_at(buf.labelled, cells, np.bincount(point_cell[fam[ok] == k], minlength=n_cells))
                 # which slices hold points, per cell: one bincount over (cell, slice), packed into bits
-                held = np.bincount(flat_band * self.n_slices + sl[inband], minlength=size * self.n_slices) > 0
-                arr.bits |= np.packbits(held.reshape(size, self.n_slices), axis=1, bitorder="little")[:, 0].reshape(frame.nv, frame.nu)
+                held = np.bincount(band_cell * self.n_slices + sl[inband], minlength=n_cells * self.n_slices) > 0
+                packed = np.packbits(held.reshape(n_cells, self.n_slices), axis=1, bitorder="little")[:, 0]
+                _or_at(buf.bits, cells, packed)
                 frac = (fv[ok][inband] - iv[ok][inband]).astype(np.float64) * frame.v_bin_m
-                arr.sum_v += np.bincount(flat_band, frac, size).reshape(frame.nv, frame.nu)
-                mine = fam[ok] == k
-                arr.labelled += np.bincount(flat[mine], minlength=size).reshape(frame.nv, frame.nu).astype(np.int32)
+                _add_at(buf.sum_v, cells, np.bincount(band_cell, frac, n_cells))
+
+
+def _region_boxes(frame: FamilyFrame, x: np.ndarray, y: np.ndarray, block: tuple[int, int],
+                  reach_m: float) -> tuple[list[tuple[int, int, int, int]], np.ndarray]:
+    """Boxes (r0, c0, nv, nu) of histogram cells of `frame` holding the plan points (x, y) (one
+    family's labelled pixels) and everything within `reach_m` of them, in whole blocks of
+    `block` = (v bins, u bins), overlapping boxes joined; and the region index of every block
+    ((frame.nv / block rows, frame.nu / block cols) int32, -1 outside every region)."""
+    bv, bu = block
+    shape = (-(-frame.nv // bv), -(-frame.nu // bu))
+    lookup = np.full(shape, -1, np.int32)
+    if len(x) == 0:
+        return [], lookup
+    u, v = frame.uv(x.astype(np.float32), y.astype(np.float32))
+    occupied = np.zeros(shape, np.uint8)
+    br = np.clip(((v - frame.v0) / (frame.v_bin_m * bv)).astype(np.intp), 0, shape[0] - 1)
+    bc = np.clip(((u - frame.u0) / (frame.u_bin_m * bu)).astype(np.intp), 0, shape[1] - 1)
+    occupied[br, bc] = 1
+    grow_r = int(np.ceil(reach_m / (frame.v_bin_m * bv)))
+    grow_c = int(np.ceil(reach_m / (frame.u_bin_m * bu)))
+    occupied = cv2.dilate(occupied, np.ones((2 * grow_r + 1, 2 * grow_c + 1), np.uint8))
+    n, _, stats, _ = cv2.connectedComponentsWithStats(occupied, connectivity=8)
+    boxes = [[int(t), int(l), int(t + h), int(l + w)] for l, t, w, h in stats[1:n, :4]]
+    merged = True
+    while merged:   # join overlapping boxes: every block belongs to one region
+        merged = False
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                a, b = boxes[i], boxes[j]
+                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                    boxes[i] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
+                    del boxes[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    out = []
+    for i, (t, l, bottom, right) in enumerate(sorted(boxes)):
+        lookup[t:bottom, l:right] = i
+        r0, c0 = t * bv, l * bu
+        out.append((r0, c0, min(frame.nv, bottom * bv) - r0, min(frame.nu, right * bu) - c0))
+    return out, lookup
+
+
+def _occupied_cells(flat: np.ndarray, size: int, dense_ratio: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
+    """(cells, index of each point's cell in `cells`) of flat cell indices into an image of `size`
+    cells. The arrays span the whole storey and a chunk covers a small part of it, so counting is
+    done over the occupied cells only, unless the image is at most `dense_ratio` times the number
+    of points (then `cells` is every cell: no sort needed)."""
+    if size <= dense_ratio * len(flat):
+        return np.arange(size), flat
+    return np.unique(flat, return_inverse=True)
+
+
+def _add_at(image: np.ndarray, cells: np.ndarray, values: np.ndarray) -> None:
+    """image.flat[cells] += values (cells distinct), in the image's own dtype."""
+    flat = image.reshape(-1)
+    if len(cells) == len(flat):
+        np.add(flat, values, out=flat, casting="unsafe")
+    else:
+        np.add.at(flat, cells, values.astype(image.dtype, copy=False))   # faster than flat[cells] += ...
+
+
+def _or_at(image: np.ndarray, cells: np.ndarray, values: np.ndarray) -> None:
+    """image.flat[cells] |= values (cells distinct)."""
+    flat = image.reshape(-1)
+    if len(cells) == len(flat):
+        flat |= values
+    else:
+        np.bitwise_or.at(flat, cells, values)
 
 
 @dataclass

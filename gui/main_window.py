@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from PySide6.QtCore import QSettings, Qt, Signal
-from PySide6.QtGui import QAction, QKeySequence, QUndoStack
+from PySide6.QtGui import QAction, QFontMetrics, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QDockWidget, QFileDialog,
                                QFormLayout, QLabel, QLineEdit, QDoubleSpinBox, QMainWindow, QMessageBox,
                                QProgressBar, QSplitter, QToolButton, QVBoxLayout, QWidget)
@@ -228,6 +228,10 @@ class MainWindow(QMainWindow):
         self.storey_label = QLabel("No storey")
         self.storey_label.setObjectName("storeyLabel")
         self.storey_label.setStyleSheet("QLabel { font-weight: bold; padding: 0 10px; }")
+        bold = self.storey_label.font()
+        bold.setBold(True)
+        # never clipped by the toolbar: wide enough for "Storey 12 of 12, +1234.56 m"
+        self.storey_label.setMinimumWidth(QFontMetrics(bold).horizontalAdvance("Storey 12 of 12, +1234.56 m") + 24)
         bar.addWidget(self.storey_label)
         bar.addSeparator()
         for action in (self.actionAccept, self.actionReject, self.actionToggleKind, self.actionAddWall, None,

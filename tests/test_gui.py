@@ -367,6 +367,7 @@ def test_real_pcd_scan_opens_and_shows_its_plan(qtbot, window, scan):
     storeys_item = window.tree.topLevelItem(0)
     assert storeys_item.text(0) == "Storeys (1)" and storeys_item.childCount() == 1
     assert window.storey_label.text().endswith("Storey 1 of 1, " + f"{window.current_storey().elevation:+.2f} m")
+    save_shot(window, f"7_{os.path.basename(scan)[:-4]}")
     print(f"\n{os.path.basename(scan)}: {seconds:.2f} s, {len(window.project.building.walls)} walls")
 
 

@@ -50,7 +50,7 @@ class BuildingTree(QTreeWidget):
                 slabs = [s for s in building.slabs if s.storey_id == storey.id]
                 spaces = building.spaces_of(storey.id)
                 s_item = self._element(root, storey, "storey",
-                                       f"{storey.name or storey.id}  +{storey.elevation:.2f} m", hidden)
+                                       f"{storey.name or storey.id}  {storey.elevation:+.2f} m", hidden)
                 w_group = self._group(s_item, f"Walls ({len(walls)})", f"#walls:{storey.id}", hidden)
                 for wall in walls:
                     openings = building.openings_of(wall.id)

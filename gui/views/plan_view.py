@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
-from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPolygonF
-from PySide6.QtWidgets import QGraphicsPathItem, QGraphicsPolygonItem
+from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPolygonF, QTransform
+from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem, QGraphicsSimpleTextItem
 
 from gui.views import style
 
@@ -86,6 +86,7 @@ class PlanView(pg.PlotWidget):
         self._layer_keys: dict[str, object] = {}
         self._building_layer: list = []
         self._paths: dict = {}
+        self._label_parent = None
         self._handles: list = []
         self._message = pg.TextItem("", color=(220, 220, 220), anchor=(0.5, 0.5))
         self.addItem(self._message, ignoreBounds=True)
@@ -246,6 +247,7 @@ class PlanView(pg.PlotWidget):
         self._layer_keys[name] = key
         if key is not None:
             self._paths = {}
+            self._label_parent = None
             build()
             self._flush_paths()
 
@@ -257,6 +259,22 @@ class PlanView(pg.PlotWidget):
         if key not in self._paths:
             self._paths[key] = (QPainterPath(), pen_colour, width, line_style, brush, z)
         return self._paths[key][0]
+
+    def _label(self, text: str, colour, pos, anchor: tuple[float, float]) -> None:
+        """A small fixed-size label at world point `pos`; `anchor` (0..1, 0..1) is the point of the
+        text placed there, (0.5, 0) = top centre. A plain QGraphicsSimpleTextItem under one
+        container per layer: far cheaper than a pyqtgraph TextItem when there are hundreds."""
+        if self._label_parent is None:
+            self._label_parent = QGraphicsPathItem()        # an empty item that only carries labels
+            self._label_parent.setZValue(6)
+            self._keep(self._label_parent)
+        item = QGraphicsSimpleTextItem(text, self._label_parent)
+        item.setFont(LABEL_FONT)
+        item.setBrush(QBrush(QColor(*colour) if isinstance(colour, tuple) else QColor(colour)))
+        item.setFlag(QGraphicsItem.ItemIgnoresTransformations)
+        box = item.boundingRect()
+        item.setTransform(QTransform.fromTranslate(-anchor[0] * box.width(), -anchor[1] * box.height()))
+        item.setPos(float(pos[0]), float(pos[1]))
 
     def _flush_paths(self) -> None:
         for path, colour, width, line_style, brush, z in self._paths.values():
@@ -299,11 +317,7 @@ class PlanView(pg.PlotWidget):
             halo.setZValue(5)
             self._keep(halo)
         mid = (np.asarray(wall.start) + np.asarray(wall.end)) / 2 + wall.normal * (wall.thickness / 2 + 0.05)
-        label = pg.TextItem(wall.id, color=(225, 225, 225, 190), anchor=(0.5, 1.0))
-        label.setFont(LABEL_FONT)
-        label.setPos(*mid)
-        label.setZValue(6)
-        self._keep(label)
+        self._label(wall.id, (225, 225, 225, 190), mid, (0.5, 1.0))
 
     def _add_opening(self, wall, opening) -> None:
         a, b = opening_span(wall, opening)
@@ -338,11 +352,7 @@ class PlanView(pg.PlotWidget):
             path.moveTo(*(b + n * half))
             path.lineTo(*(b - n * half))
         tag = "D" if opening.kind == "door" else "W"
-        label = pg.TextItem(f"{tag} {opening.width_m * 100:.0f}", color=colour, anchor=(0.5, 0.0))
-        label.setFont(LABEL_FONT)
-        label.setPos(*((a + b) / 2 - n * (half + 0.05)))
-        label.setZValue(6)
-        self._keep(label)
+        self._label(f"{tag} {opening.width_m * 100:.0f}", colour, (a + b) / 2 - n * (half + 0.05), (0.5, 0.0))
 
     def _add_slab(self, slab) -> None:
         colour = self._element_colour(slab, "slab")

@@ -36,9 +36,14 @@ def wall_colour_key(is_external) -> str:
     return {True: "wall_external", False: "wall_internal"}.get(is_external, "wall_unknown")
 
 
-def density_colormap() -> pg.ColorMap:
-    """A perceptual colour map for densities (dark = empty)."""
-    return pg.colormap.get("inferno")
+def density_colormap(first_visible: float = 0.3) -> pg.ColorMap:
+    """A perceptual colour map for densities: empty cells black, and the part of "inferno" from
+    `first_visible` (0..1) up for the densities, so that cells holding one or two points of a
+    sparse scan still show instead of vanishing in inferno's near-black start."""
+    stops = np.linspace(first_visible, 1.0, 32)
+    colours = pg.colormap.get("inferno").map(stops, mode="byte")
+    positions = np.concatenate([[0.0], 1e-3 + (1 - 1e-3) * np.linspace(0.0, 1.0, len(stops))])
+    return pg.ColorMap(positions, np.vstack([[0, 0, 0, 255], colours]))
 
 
 def log_density(image: np.ndarray) -> np.ndarray:
