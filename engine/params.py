@@ -103,6 +103,8 @@ class PlanParams:
                                   0.0, 10.0)
     close_px: int = _p(1, "px", "Morphological closing radius applied to the plan mask", 0, 50)
     n_slices: int = _p(6, "slices", "The wall band is cut into this many z slices to measure height coverage", 2, 8)
+    min_full_height_share: float = _p(0.5, "ratio", "Sparse scans: the plan cell grows (whole multiples, up to max_cell_m) until this share of the wall band points lies in cells seen over the band's height", 0, 1)
+    max_cell_m: float = _p(0.1, "m", "Largest plan cell a sparse scan may get (see min_full_height_share)", 0.005, 0.5)
 
 
 @dataclass

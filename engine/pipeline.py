@@ -347,7 +347,7 @@ def _stage_storeys(state: PipelineState, params: Params, ctx: _Context) -> None:
 
 
 def _stage_plan(state: PipelineState, params: Params, ctx: _Context) -> None:
-    from engine.plan import BandAccumulator, plan_rasters
+    from engine.plan import BandAccumulator, full_height_share, plan_rasters
     from engine.rasters import Grid
     d = state.diagnostics["slabs"]
     if not d["levels"]:  # no storeys: nothing to rasterise (the slabs stage said why)
@@ -359,12 +359,29 @@ def _stage_plan(state: PipelineState, params: Params, ctx: _Context) -> None:
     margin = 1.0  # exterior faces lie outside the scanned floors by up to a wall thickness
     x0, y0 = sgrid.centres(rows.min(), cols.min())
     x1, y1 = sgrid.centres(rows.max(), cols.max())
-    grid = Grid.covering(x0 - margin, y0 - margin, x1 + margin, y1 + margin, params.plan.cell_m)
-    acc = BandAccumulator(state.building.storeys, grid, d["histogram"], params.plan.n_slices)
+    pp = params.plan
+    grid = Grid.covering(x0 - margin, y0 - margin, x1 + margin, y1 + margin, pp.cell_m)
+    acc = BandAccumulator(state.building.storeys, grid, d["histogram"], pp.n_slices)
     for chunk in state.chunks(params.io.chunk_points):
         acc.add(chunk)
         ctx.report(0.5)
-    state.diagnostics["plan"] = plan_rasters(acc, params.walls.min_height_fraction, params.plan.close_px)
+    # a sparse scan's walls scatter over small cells that each see a slice or two of the band:
+    # the cell grows (whole multiples: the counts just add up) until most band points lie on
+    # cells seen over the band's height
+    share = full_height_share(acc, params.walls.min_height_fraction)
+    best, best_share = acc, share
+    for factor in range(2, int(pp.max_cell_m / pp.cell_m + 1e-9) + 1):
+        if best_share >= pp.min_full_height_share:
+            break
+        coarse = acc.coarsened(factor)
+        coarse_share = full_height_share(coarse, params.walls.min_height_fraction)
+        if coarse_share > best_share:
+            best, best_share = coarse, coarse_share
+    if best is not acc:
+        state.building.warnings.append(
+            f"plan: {100 * share:.0f}% of the wall band points lie on {100 * pp.cell_m:.0f} cm cells seen over the "
+            f"band's height (a sparse scan): plan cell raised to {100 * best.grid.cell_m:.0f} cm ({100 * best_share:.0f}%)")
+    state.diagnostics["plan"] = plan_rasters(best, params.walls.min_height_fraction, pp.close_px)
 
 
 def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
@@ -379,7 +396,7 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
     slabs_d = state.diagnostics["slabs"]
     dominant = float(state.diagnostics.get("preprocess", {}).get("dominant_direction_deg", 0.0))
     storeys = state.building.storeys
-    labels, families, extents, diag = [], [], [], {}
+    labels, families, extents, occupied, diag = [], [], [], [], {}
     for storey in storeys:
         raster = plan[storey.id]
         line_deg, coherence = wl.orientations(raster.mask)
@@ -401,12 +418,16 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
         labels.append(lab)
         families.append(fams)
         extents.append((bx, by))
+        occupied.append(wl.occupied_points(raster.density > 0, raster.grid))
         diag[storey.id] = {"families_deg": fams, "direction_histogram": fam_hist,
                            "family_labels": lab, "faces": [], "pairings": [], "one_sided": []}
     grid = next(iter(plan.values())).grid if plan else None
-    # each family's arrays cover its walls and what a merge or a look behind a face may reach
+    # each family's arrays cover its walls and what a merge or a look behind a face may reach; a
+    # sparse scan's coarser plan cell (see _stage_plan) coarsens the bins along the faces alike
+    sparse_factor = max(1, int(round(grid.cell_m / params.plan.cell_m)))
     acc = wl.FaceAccumulator(grid, slabs_d["histogram"], storeys, labels, families, extents,
-                             top_below_ceiling_m=p.top_below_ceiling_m, region_reach_m=0.5 * p.merge_gap_m + 1.0)
+                             u_bin_m=0.1 * sparse_factor, top_below_ceiling_m=p.top_below_ceiling_m,
+                             region_reach_m=0.5 * p.merge_gap_m + 1.0, occupied=occupied)
     for chunk in state.chunks(params.io.chunk_points):
         acc.add(chunk)
         ctx.report(0.5)
@@ -437,6 +458,7 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
                 f"storey {storey.id}: wall faces are rarely seen just below the ceiling: walls were not "
                 f"required to reach it (furniture may be taken for walls)")
         diag[storey.id]["top_slice_used"] = use_top
+        diag[storey.id]["histogram_cells"] = int(sum(g.nv * g.nu for regions in acc.regions[s_index] for g in regions))
         region_of = {}   # id(piece) -> its region index: pieces of different regions never merge
         for k, regions in enumerate(acc.regions[s_index]):
             per_family.append([])

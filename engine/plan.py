@@ -48,6 +48,22 @@ class BandAccumulator:
         np.add.at(self.density.reshape(-1), target, count.astype(np.int32))
         np.bitwise_or.at(self.bits.reshape(-1), target, (1 << slice_).astype(np.uint8))
 
+    def coarsened(self, factor: int) -> "BandAccumulator":
+        """The same counts on a grid of `factor` x `factor` cells per cell (same corner): counts
+        add up, slice bits are or-ed."""
+        out = BandAccumulator.__new__(BandAccumulator)
+        out.storeys, out.hist, out.n_slices, out.table = self.storeys, self.hist, self.n_slices, self.table
+        g = self.grid
+        rows, cols = -(-g.rows // factor), -(-g.cols // factor)
+        out.grid = Grid(g.x0, g.y0, g.cell_m * factor, rows, cols)
+        shape = (len(self.storeys), rows * factor, cols * factor)
+        density, bits = np.zeros(shape, np.int32), np.zeros(shape, np.uint8)
+        density[:, :g.rows, :g.cols], bits[:, :g.rows, :g.cols] = self.density, self.bits
+        blocks = (len(self.storeys), rows, factor, cols, factor)
+        out.density = density.reshape(blocks).sum(axis=(2, 4), dtype=np.int32)
+        out.bits = np.bitwise_or.reduce(np.bitwise_or.reduce(bits.reshape(blocks), axis=4), axis=2)
+        return out
+
     def _inside(self, xyz: np.ndarray) -> np.ndarray:
         x0, y0, x1, y1 = self.grid.extent
         x, y = xyz[:, 0], xyz[:, 1]
@@ -56,13 +72,25 @@ class BandAccumulator:
 
 def coverage(bits: np.ndarray, n_slices: int, neighbourhood_px: int = 1) -> np.ndarray:
     """Number of slices (0..n_slices) with points in each cell or its neighbours within
-    `neighbourhood_px` (noise spreads one face over neighbouring cells)."""
-    kernel = np.ones((2 * neighbourhood_px + 1,) * 2, np.uint8)
-    grown = cv2.dilate(bits, kernel) if neighbourhood_px > 0 else bits
+    `neighbourhood_px` (noise spreads one face over neighbouring cells), on the cells holding
+    points (0 elsewhere: only those can be wall)."""
+    rows, cols = np.nonzero(bits)
     out = np.zeros(bits.shape, np.uint8)
-    for k in range(n_slices):
-        out += (grown >> k) & 1
+    out[rows, cols] = _slices_seen_around(bits, rows, cols, n_slices, neighbourhood_px)
     return out
+
+
+def _slices_seen_around(bits: np.ndarray, rows: np.ndarray, cols: np.ndarray, n_slices: int,
+                        neighbourhood_px: int = 1) -> np.ndarray:
+    """Per pixel (rows, cols): the number of slices set in the union of its neighbourhood's bits."""
+    grown = np.zeros(len(rows), np.uint8)
+    for dr in range(-neighbourhood_px, neighbourhood_px + 1):
+        for dc in range(-neighbourhood_px, neighbourhood_px + 1):
+            r, c = rows + dr, cols + dc
+            ok = (r >= 0) & (r < bits.shape[0]) & (c >= 0) & (c < bits.shape[1])
+            grown[ok] |= bits[r[ok], c[ok]]
+    mask = np.uint8((1 << n_slices) - 1)
+    return np.unpackbits((grown & mask)[:, None], axis=1).sum(axis=1).astype(np.uint8)
 
 
 def wall_mask(density: np.ndarray, covered: np.ndarray, n_slices: int, min_height_fraction: float = 0.6,
@@ -90,6 +118,21 @@ def _neighbourhood_sum(image: np.ndarray, rows: np.ndarray, cols: np.ndarray) ->
     return total
 
 
+def full_height_share(acc: BandAccumulator, min_height_fraction: float = 0.6) -> float:
+    """Share of the wall band points (all storeys) lying in cells that are covered, with their 8
+    neighbours, in at least `min_height_fraction` of the slices (1.0 when there are none). Most
+    band points lie on walls, so a low share means the cells are too small for the scan's point
+    spacing: a wall's points then scatter over cells that each see a slice or two."""
+    need = np.ceil(min_height_fraction * acc.n_slices - 1e-9)
+    covered_points = total = 0
+    for density, bits in zip(acc.density, acc.bits):
+        rows, cols = np.nonzero(density)
+        weight = density[rows, cols].astype(np.int64)
+        covered_points += int(weight[_slices_seen_around(bits, rows, cols, acc.n_slices) >= need].sum())
+        total += int(weight.sum())
+    return covered_points / total if total else 1.0
+
+
 def plan_rasters(acc: BandAccumulator, min_height_fraction: float = 0.6, close_px: int = 1) -> dict[str, PlanRaster]:
     """{storey id: PlanRaster} from a filled accumulator. PlanRaster.extra holds the per-cell
     `coverage` (slices occupied) and `n_slices`; `threshold` is the minimum number of slices."""
@@ -102,3 +145,4 @@ def plan_rasters(acc: BandAccumulator, min_height_fraction: float = 0.6, close_p
                                     extra={"coverage": covered, "n_slices": acc.n_slices,
                                            "band_m": (storey.wall_band_bottom_m, storey.wall_band_top_m)})
     return out
+

@@ -6,7 +6,8 @@
 3. `FaceAccumulator`: per storey and family, the points in the family's own frame (u along, v across),
    binned finely across (1 cm) and coarsely along: counts, summed v (a face's position is the mean of
    its points, sub-centimetre), which z slices of the wall band hold points, and the points outside
-   the band (floor, ceiling, terrain) that show which side of a face is open space. Chunks add up.
+   the band (floor, ceiling, terrain) that show which side of a face is open space. Chunks add up;
+   the arrays only cover the regions around the family's walls, so cost follows the walls' area.
 4. `face_lines` + `extract_faces`: peaks of the across profile, then along each line the stretches
    covered over most of the band's height (a wall; furniture and openings are not), with the side
    the face was seen from. `drop_furniture_faces`: a face with something seen behind it from the
@@ -62,11 +63,10 @@ def orientations(mask: np.ndarray, sigma_px: float = 2.0, tile_px: int = 256) ->
 
 def _occupied_tiles(mask: np.ndarray, tile_px: int) -> np.ndarray:
     """(tile rows, tile cols) bool: the `tile_px`-square tiles of `mask` holding a True pixel."""
-    rows, cols = mask.shape
-    tr, tc = -(-rows // tile_px), -(-cols // tile_px)
-    padded = np.zeros((tr * tile_px, tc * tile_px), bool)
-    padded[:rows, :cols] = mask
-    return padded.reshape(tr, tile_px, tc, tile_px).any(axis=(1, 3))
+    occupied = np.zeros((-(-mask.shape[0] // tile_px), -(-mask.shape[1] // tile_px)), bool)
+    rows, cols = np.nonzero(mask)
+    occupied[rows // tile_px, cols // tile_px] = True
+    return occupied
 
 
 def _structure_tensor(mask: np.ndarray, sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
@@ -233,13 +233,16 @@ class FaceAccumulator:
     plan pixels grown by `region_reach_m` (at least half the longest gap merged across, plus the
     deepest look behind a face) in squares of `region_block_m`, overlapping boxes joined. A site of
     scattered buildings, or a direction found in one corner only, thus costs its walls' area, not
-    the site's. `frames[storey][family]` is the family's whole frame (u0, v0 anchor every region's bins)."""
+    the site's; `occupied` (per storey, x and y of the plan cells holding band points) trims each
+    region to one block around them. `frames[storey][family]` is the family's whole frame (u0, v0
+    anchor every region's bins)."""
 
     def __init__(self, grid: Grid, hist: ZHistogram, storeys: list[Storey], labels: list[np.ndarray],
                  families: list[list[float]], extents: list[tuple[np.ndarray, np.ndarray]],
                  n_slices: int = 8, u_bin_m: float = 0.1, v_bin_m: float = 0.01, margin_m: float = 0.5,
                  below_floor_m: float = 0.6, near_wall_m: float = 0.6, top_below_ceiling_m: float = 0.15,
-                 top_clear_m: float = 0.04, region_reach_m: float = 3.0, region_block_m: float = 1.0):
+                 top_clear_m: float = 0.04, region_reach_m: float = 3.0, region_block_m: float = 1.0,
+                 occupied: list[tuple[np.ndarray, np.ndarray]] | None = None):
         if not 1 <= n_slices <= 8:
             raise ValueError(f"n_slices must be 1..8, got {n_slices}")
         self.grid, self.hist, self.n_slices = grid, hist, n_slices
@@ -268,7 +271,8 @@ class FaceAccumulator:
         self.regions: list[list[list[FamilyRegion]]] = []
         self._lookup: list[list[np.ndarray]] = []     # per family: region index of each block (-1: none)
         self._buffers: list[list[FamilyArrays]] = []  # per family: flat buffers of all its regions
-        for lab, fams, (x, y) in zip(labels, families, extents):
+        occupied = occupied if occupied is not None else [None] * len(labels)
+        for lab, fams, (x, y), held in zip(labels, families, extents, occupied):
             rows, cols = np.nonzero(lab >= 0)
             px, py = grid.centres(rows, cols)
             which = lab[rows, cols]
@@ -282,7 +286,7 @@ class FaceAccumulator:
                     frame.nv = int((v.max() - frame.v0 + margin_m) / v_bin_m) + 1
                 frames.append(frame)
                 boxes, lookup = _region_boxes(frame, px[which == k], py[which == k], self.block,
-                                              region_reach_m + grid.cell_m)
+                                              region_reach_m + grid.cell_m, held)
                 size = sum(nv * nu for _, _, nv, nu in boxes)
                 buf = FamilyArrays(np.zeros(size, np.int32), np.zeros(size, np.int32), np.zeros(size, np.float64),
                                    np.zeros(size, np.uint8), np.zeros(size, np.int32), n_slices, np.zeros(size, np.int32))
@@ -354,27 +358,43 @@ class FaceAccumulator:
                 _add_at(buf.sum_v, cells, np.bincount(band_cell, frac, n_cells))
 
 
-def _region_boxes(frame: FamilyFrame, x: np.ndarray, y: np.ndarray, block: tuple[int, int],
-                  reach_m: float) -> tuple[list[tuple[int, int, int, int]], np.ndarray]:
+def occupied_points(occupied: np.ndarray, grid: Grid, block_m: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) centres of the `block_m` squares of `grid` holding a True pixel of `occupied`: where
+    points were seen, at a resolution fine enough to trim FaceAccumulator's regions."""
+    step = max(1, int(round(block_m / grid.cell_m)))
+    rows, cols = np.nonzero(occupied)
+    held = np.zeros((-(-grid.rows // step), -(-grid.cols // step)), bool)
+    held[rows // step, cols // step] = True
+    r, c = np.nonzero(held)
+    return grid.centres(np.minimum(r * step + step // 2, grid.rows - 1), np.minimum(c * step + step // 2, grid.cols - 1))
+
+
+def _region_boxes(frame: FamilyFrame, x: np.ndarray, y: np.ndarray, block: tuple[int, int], reach_m: float,
+                  occupied: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[list[tuple[int, int, int, int]], np.ndarray]:
     """Boxes (r0, c0, nv, nu) of histogram cells of `frame` holding the plan points (x, y) (one
     family's labelled pixels) and everything within `reach_m` of them, in whole blocks of
-    `block` = (v bins, u bins), overlapping boxes joined; and the region index of every block
-    ((frame.nv / block rows, frame.nu / block cols) int32, -1 outside every region)."""
+    `block` = (v bins, u bins), trimmed to the blocks within one block of the `occupied` plan
+    points (x, y: where any point was seen), overlapping boxes joined; and the region index of
+    every block ((frame.nv / block rows, frame.nu / block cols) int32, -1 outside every region)."""
     bv, bu = block
     shape = (-(-frame.nv // bv), -(-frame.nu // bu))
     lookup = np.full(shape, -1, np.int32)
     if len(x) == 0:
         return [], lookup
-    u, v = frame.uv(x.astype(np.float32), y.astype(np.float32))
-    occupied = np.zeros(shape, np.uint8)
-    br = np.clip(((v - frame.v0) / (frame.v_bin_m * bv)).astype(np.intp), 0, shape[0] - 1)
-    bc = np.clip(((u - frame.u0) / (frame.u_bin_m * bu)).astype(np.intp), 0, shape[1] - 1)
-    occupied[br, bc] = 1
+
+    def blocks_of(px, py):
+        u, v = frame.uv(px.astype(np.float32), py.astype(np.float32))
+        image = np.zeros(shape, np.uint8)
+        image[np.clip(((v - frame.v0) / (frame.v_bin_m * bv)).astype(np.intp), 0, shape[0] - 1),
+              np.clip(((u - frame.u0) / (frame.u_bin_m * bu)).astype(np.intp), 0, shape[1] - 1)] = 1
+        return image
     grow_r = int(np.ceil(reach_m / (frame.v_bin_m * bv)))
     grow_c = int(np.ceil(reach_m / (frame.u_bin_m * bu)))
-    occupied = cv2.dilate(occupied, np.ones((2 * grow_r + 1, 2 * grow_c + 1), np.uint8))
-    n, _, stats, _ = cv2.connectedComponentsWithStats(occupied, connectivity=8)
-    boxes = [[int(t), int(l), int(t + h), int(l + w)] for l, t, w, h in stats[1:n, :4]]
+    reached = cv2.dilate(blocks_of(x, y), np.ones((2 * grow_r + 1, 2 * grow_c + 1), np.uint8))
+    n, components = cv2.connectedComponents(reached, connectivity=8)
+    if occupied is not None:
+        components *= cv2.dilate(blocks_of(*occupied), np.ones((3, 3), np.uint8)) > 0
+    boxes = [[s[0].start, s[1].start, s[0].stop, s[1].stop] for s in ndimage.find_objects(components) if s is not None]
     merged = True
     while merged:   # join overlapping boxes: every block belongs to one region
         merged = False
@@ -398,9 +418,9 @@ def _region_boxes(frame: FamilyFrame, x: np.ndarray, y: np.ndarray, block: tuple
 
 def _occupied_cells(flat: np.ndarray, size: int, dense_ratio: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
     """(cells, index of each point's cell in `cells`) of flat cell indices into an image of `size`
-    cells. The arrays span the whole storey and a chunk covers a small part of it, so counting is
-    done over the occupied cells only, unless the image is at most `dense_ratio` times the number
-    of points (then `cells` is every cell: no sort needed)."""
+    cells. A chunk covers a small part of a storey, so counting is done over its occupied cells
+    only, unless the image is at most `dense_ratio` times the number of points (then `cells` is
+    every cell: no sort needed)."""
     if size <= dense_ratio * len(flat):
         return np.arange(size), flat
     return np.unique(flat, return_inverse=True)

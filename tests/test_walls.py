@@ -158,3 +158,78 @@ def test_collinear_pieces_merge_across_a_lintel_but_not_across_open_space_or_a_c
     ending = wl.WallPiece(0, -3.1, -2.9, 1.1, 3.0, True, True, 100).body(wl.FamilyFrame(90.0, 0, 0, 1, 1))
     assert len(wl.merge_collinear([a, b], blocked=_crossing_test(frame, [through]), gap_is_wall=lintel)) == 2
     assert len(wl.merge_collinear([a, b], blocked=_crossing_test(frame, [ending]), gap_is_wall=lintel)) == 1
+
+
+def test_structure_tensor_on_occupied_tiles_equals_the_whole_image():
+    """Filtering only the tiles that hold mask pixels gives the whole image's directions there."""
+    from engine import walls as wl
+    rng = np.random.default_rng(3)
+    mask = np.zeros((700, 500), bool)
+    for _ in range(40):
+        r, c = rng.integers(0, 700), rng.integers(0, 500)
+        mask[r:r + rng.integers(3, 150), c:c + 4] = True
+        mask[r:r + 4, c:c + rng.integers(3, 150)] = True
+    mask[450:, :] = False
+    whole_deg, whole_coh = wl._structure_tensor(mask, 2.0)
+    deg, coh = wl.orientations(mask, 2.0, tile_px=64)
+    assert np.abs(deg - whole_deg)[mask].max() < 1e-3
+    assert np.abs(coh - whole_coh)[mask].max() < 1e-4
+
+
+@pytest.fixture(scope="module")
+def two_distant_copies(request):
+    """simple0 alone and beside a copy of itself 150 m away (a site of two buildings)."""
+    cloud, _ = _simulated(request, "simple", 0)
+    from engine.model import PointCloud
+    params = Params()
+    params.preprocess.outlier_removal = False
+    alone = run(cloud, params, stop_after="walls")
+    shift = np.array([150.0, 0.0, 0.0], np.float32)
+    pair = run(PointCloud(np.concatenate([cloud.xyz, cloud.xyz + shift])), params, stop_after="walls")
+    return alone, pair
+
+
+def test_a_distant_second_building_doubles_the_walls_not_the_arrays(two_distant_copies):
+    alone, pair = two_distant_copies
+    assert len(pair.building.walls) == 2 * len(alone.building.walls)
+    # every wall of the building alone is found again, within 1 cm, in both copies
+    origin_shift = alone.origin - pair.origin
+    ends = lambda w: np.array([w.start, w.end])
+    found = [ends(w) for w in pair.building.walls]
+    for w in alone.building.walls:
+        for dx in (0.0, 150.0):
+            e = ends(w) + origin_shift[:2] + [dx, 0.0]
+            assert min(min(np.abs(f - e).max(), np.abs(f[::-1] - e).max()) for f in found) < 0.01, (w.id, dx)
+    # the face histograms cover the two buildings, not the 170 m site between them
+    for sid in (s.id for s in alone.building.storeys):
+        assert pair.diagnostics["walls"][sid]["histogram_cells"] <= 2.5 * alone.diagnostics["walls"][sid]["histogram_cells"]
+
+
+def test_coverage_counts_the_slices_seen_in_a_cell_or_its_neighbours():
+    """A sparse wall: each cell holds points of a slice or two, its neighbours the others."""
+    from engine.plan import coverage
+    bits = np.zeros((5, 7), np.uint8)
+    bits[2, 2], bits[2, 3], bits[2, 4] = 0b000011, 0b001100, 0b110000
+    assert coverage(bits, 6)[2, 3] == 6      # the union of the three cells' slices
+    assert coverage(bits, 6)[2, 2] == 4 and coverage(bits, 6)[2, 1] == 0   # an empty cell is no wall
+
+
+def test_a_sparse_scan_gets_a_coarser_plan_cell():
+    """A wall sampled every 4 cm along and in a different slice per column is seen over the
+    band's height only on cells of several 2 cm cells; counts add up when coarsened."""
+    from engine.model import Storey
+    from engine.plan import BandAccumulator, full_height_share
+    from engine.rasters import Grid
+    from engine.slabs import ZHistogram
+    xs = np.arange(0.0, 4.0, 0.04)
+    z = 0.2 + (np.arange(len(xs)) % 6) * (2.4 / 6) + 0.1        # one slice per column, cycling
+    pts = np.column_stack([xs, np.full(len(xs), 1.0), z]).astype(np.float32)
+    hist = ZHistogram(0.01)
+    hist.add(np.vstack([pts, [[0, 0, 0.0], [0, 0, 3.0]]]).astype(np.float32))
+    storey = Storey(id="S0", name="S0", elevation=0.0, height=3.0, wall_band_bottom_m=0.2, wall_band_top_m=2.6)
+    acc = BandAccumulator([storey], Grid(-0.5, -0.5, 0.02, 150, 300), hist, 6)
+    acc.add(pts)
+    assert full_height_share(acc) == 0.0
+    coarse = acc.coarsened(4)
+    assert coarse.grid.cell_m == pytest.approx(0.08) and coarse.density.sum() == acc.density.sum()
+    assert full_height_share(coarse) > 0.9
