@@ -6,6 +6,10 @@ The cloud is a simulated building (truth walls are used, so wall detection is no
 with jittered copies of its own points until it holds the requested number of points. The stage
 modules are imported before the clock starts (an application has them loaded already); the load
 average is printed because the machine is shared.
+
+Then the openings stage is re-run from the rasters, as the desktop app does when an opening param
+changes: once with a param that leaves the per-wall evidence as it is (min_width_m: the evidence
+kept in the rasters is reused) and once with one that changes it (empty_fraction).
 """
 from __future__ import annotations
 
@@ -54,6 +58,14 @@ def main() -> None:
     print(f"elevation + openings + spaces: {total:.2f} s ({len(big) / total / 1e6:.1f} M points/s), "
           f"peak RSS {peak_mb:.0f} MB ({before_mb:.0f} MB before the stages), "
           f"load average {os.getloadavg()[0]:.2f}")
+    for name, value in (("min_width_m", Params().openings.min_width_m + 0.1),
+                        ("empty_fraction", Params().openings.empty_fraction + 0.05)):
+        changed = Params()
+        setattr(changed.openings, name, value)
+        cpu = time.process_time()
+        again = pipeline.run(state=out, params=changed, start_stage="openings")
+        print(f"re-run openings with {name}={value:g}: openings stage {again.timings['openings']:.2f} s, "
+              f"openings + spaces {time.process_time() - cpu:.2f} s CPU, {len(again.building.openings)} openings")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,8 @@ Per wall:
 """
 from __future__ import annotations
 
+import copy
+
 import cv2
 import numpy as np
 import shapely
@@ -47,10 +49,30 @@ def box_mean(counts: np.ndarray, window_cells: int) -> np.ndarray:
 
 def open_rectangle(mask: np.ndarray, rows: int, cols: int) -> np.ndarray:
     """Binary opening of `mask` by a rows x cols rectangle (same result as
-    ndimage.binary_opening with np.ones((rows, cols))), as separable min / max filters."""
-    even = (-1 if rows % 2 == 0 else 0, -1 if cols % 2 == 0 else 0)
-    eroded = ndimage.minimum_filter(mask.view(np.uint8), (rows, cols), mode="constant", cval=0)
-    return ndimage.maximum_filter(eroded, (rows, cols), mode="constant", cval=0, origin=even).view(bool)
+    ndimage.binary_opening with np.ones((rows, cols))), with OpenCV's erode / dilate (outside = 0)."""
+    kernel = np.ones((rows, cols), np.uint8)
+    # the dilation's anchor mirrors the erosion's for even sizes, so the opening stays in place
+    anchor = (cols // 2 - (cols % 2 == 0), rows // 2 - (rows % 2 == 0))
+    eroded = cv2.erode(mask.view(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return cv2.dilate(eroded, kernel, anchor=anchor, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
+
+
+def grow_mask(mask: np.ndarray, radius_cells: int) -> np.ndarray:
+    """`mask` dilated by a square of 2 * radius_cells + 1 cells (outside = False)."""
+    kernel = np.ones((2 * radius_cells + 1, 2 * radius_cells + 1), np.uint8)
+    return cv2.dilate(mask.view(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
+
+
+def median_count(counts: np.ndarray, zeros_left_out: int = 0) -> float:
+    """np.median of non-negative whole-number counts, from their histogram (no sort), leaving out
+    `zeros_left_out` of their zeros."""
+    hist = np.bincount(counts.ravel())
+    hist[0] -= zeros_left_out
+    hist = np.cumsum(hist)
+    n = int(hist[-1])
+    lower = int(np.searchsorted(hist, (n - 1) // 2, side="right"))
+    upper = int(np.searchsorted(hist, n // 2, side="right"))
+    return (lower + upper) / 2
 
 
 def face_density(counts: np.ndarray, window_cells: int) -> np.ndarray:
@@ -63,12 +85,55 @@ def reference_density(counts: np.ndarray, occupied: np.ndarray, window_cells: in
     """Local density of a face's solid parts: mean count of the occupied cells in a window of
     `window_cells` cells (normalised box filter), `fallback` where the window holds (almost) none
     or none of them holds a point."""
-    total = box_mean(counts.astype(np.float32) * occupied, window_cells)
-    share = box_mean(occupied, window_cells)
+    total = box_mean(np.where(occupied, counts, np.float32(0)), window_cells)
+    share = box_mean(occupied.view(np.uint8), window_cells)
     # a window whose occupied cells hold no point (they are occupied through the smoothing of points
     # just outside it) says nothing about the solid level either
-    known = (share > 0.05) & (total > 0)
-    return np.where(known, total / np.maximum(share, 1e-6), fallback).astype(np.float32)
+    unknown = (share <= 0.05) | (total <= 0)
+    np.maximum(share, np.float32(1e-6), out=share)
+    np.divide(total, share, out=total)
+    total[unknown] = fallback
+    return total
+
+
+def face_levels(raster: ElevationRaster) -> dict[str, dict[str, float]]:
+    """Per face ("left", "right"): the share of cells with a point within 10 cm ("occupied_fraction"),
+    and the mean and median points per such cell ("mean_level", "median_level").
+
+    They depend on the raster only, so they are kept in raster.extra["face_levels"] for re-runs."""
+    if "face_levels" in raster.extra:
+        return raster.extra["face_levels"]
+    cell = raster.grid.cell_m
+    out = {}
+    for name in ("left", "right"):
+        counts = raster.faces[name]
+        occupied = face_density(counts, max(3, int(round(0.1 / cell)) | 1)) > 0
+        n_occupied = int(np.count_nonzero(occupied))
+        # every cell holding a point is occupied: the cells left out hold zeros only
+        out[name] = {"occupied_fraction": n_occupied / occupied.size,
+                     "mean_level": float(counts.sum() / max(n_occupied, 1)),
+                     "median_level": median_count(counts, occupied.size - n_occupied) if n_occupied else 0.0}
+    raster.extra["face_levels"] = out
+    return out
+
+
+#: The OpeningParams that opening_evidence depends on (a re-run with only others changed reuses it).
+EVIDENCE_PARAMS = ("reference_window_m", "min_points_per_window", "seen_min_fraction", "empty_fraction",
+                   "occluder_margin_m")
+
+
+def cached_opening_evidence(raster: ElevationRaster, params: OpeningParams,
+                            covered_u: list[tuple[float, float]] = ()) -> tuple[np.ndarray, dict]:
+    """opening_evidence, reused from raster.extra["opening_evidence"] when it was last computed with
+    the same EVIDENCE_PARAMS and covered_u (the rasters outlive a re-run of the openings stage).
+    The evidence image is shared: do not modify it."""
+    key = (tuple(getattr(params, name) for name in EVIDENCE_PARAMS),
+           tuple((float(a), float(b)) for a, b in covered_u))
+    cached = raster.extra.get("opening_evidence")
+    if cached is None or cached[0] != key:
+        cached = (key, *opening_evidence(raster, params, covered_u))
+        raster.extra["opening_evidence"] = cached
+    return cached[1], copy.deepcopy(cached[2])
 
 
 def opening_evidence(raster: ElevationRaster, params: OpeningParams,
@@ -80,16 +145,13 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
     cell = raster.grid.cell_m
     ref_window = max(3, int(round(params.reference_window_m / cell)) | 1)
     faces = {}
-    for name in ("left", "right"):
-        counts = raster.faces[name]
-        coarse = face_density(counts, max(3, int(round(0.1 / cell)) | 1))
-        occupied_fraction = float((coarse > 0).mean())
-        level = float(np.median(counts[coarse > 0])) if occupied_fraction > 0 else 0.0
-        mean_level = float(counts.sum() / max((coarse > 0).sum(), 1))
+    for name, level in face_levels(raster).items():
         # window holding about `params.min_points_per_window` points on this face's solid parts
-        window = int(np.clip(np.ceil(np.sqrt(params.min_points_per_window / max(mean_level, 1e-6))), 3, 25)) | 1
-        faces[name] = {"seen": occupied_fraction >= params.seen_min_fraction, "occupied_fraction": occupied_fraction,
-                       "window_cells": window, "mean_level": mean_level, "median_level": level}
+        window = int(np.clip(np.ceil(np.sqrt(params.min_points_per_window / max(level["mean_level"], 1e-6))),
+                             3, 25)) | 1
+        faces[name] = {"seen": level["occupied_fraction"] >= params.seen_min_fraction,
+                       "occupied_fraction": level["occupied_fraction"], "window_cells": window,
+                       "mean_level": level["mean_level"], "median_level": level["median_level"]}
     seen = [n for n in faces if faces[n]["seen"]]
     info = {"faces": faces, "seen_faces": seen, "reference_window_cells": ref_window}
     if not seen:
@@ -97,7 +159,7 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
     evidence = np.ones(raster.faces["left"].shape, dtype=bool)
     floor_rows = int(np.ceil(_FLOOR_BAND_M / cell))
     for name in seen:
-        counts = raster.faces[name]
+        counts = raster.faces[name].astype(np.float32)
         f = faces[name]
         density = face_density(counts, f["window_cells"])
         ref = reference_density(counts, density > 0, ref_window, f["mean_level"])
@@ -109,7 +171,7 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
             occluded = face_density(front, f["window_cells"]) * f["window_cells"] ** 2 >= 0.5
             grow = int(round(params.occluder_margin_m / cell))
             if grow > 0:
-                occluded = ndimage.maximum_filter(occluded.view(np.uint8), 2 * grow + 1, mode="constant").view(bool)
+                occluded = grow_mask(occluded, grow)
             evidence &= ~occluded
     for u0, u1 in covered_u:
         evidence[:, max(int(np.floor(u0 / cell)), 0):max(int(np.ceil(u1 / cell)), 0)] = False
@@ -194,15 +256,14 @@ def refine_rectangle(raster: ElevationRaster, seen: list[str], box: tuple[int, i
     Returns {"u0", "u1", "z0", "z1", "sources": which evidence set each edge ("reveal" / "face")}."""
     cell = raster.grid.cell_m
     c0, c1, r0, r1 = box
-    inside = raster.faces["inside"].astype(np.float64)
-    face = sum(raster.faces[n].astype(np.float64) for n in seen)
-    # inner part of the candidate, clear of the corners
+    inside = raster.faces["inside"]
+    # inner part of the candidate, clear of the corners; whole-number sums, as float for the edges
     rm0, rm1 = r0 + (r1 - r0) // 5, r1 - (r1 - r0) // 5
     cm0, cm1 = c0 + (c1 - c0) // 5, c1 - (c1 - c0) // 5
-    col_inside = inside[rm0:rm1].sum(axis=0)
-    col_face = face[rm0:rm1].sum(axis=0)
-    row_inside = inside[:, cm0:cm1].sum(axis=1)
-    row_face = face[:, cm0:cm1].sum(axis=1)
+    col_inside = inside[rm0:rm1].sum(axis=0, dtype=np.int64).astype(np.float64)
+    col_face = sum(raster.faces[n][rm0:rm1].sum(axis=0, dtype=np.int64) for n in seen).astype(np.float64)
+    row_inside = inside[:, cm0:cm1].sum(axis=1, dtype=np.int64).astype(np.float64)
+    row_face = sum(raster.faces[n][:, cm0:cm1].sum(axis=1, dtype=np.int64) for n in seen).astype(np.float64)
 
     # sparse returns from glass and frames inside the opening, which a reveal must stand out from
     margin = search_cells
@@ -265,11 +326,12 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
     walls (see junction_intervals).
 
     Returns (openings, diagnostics) where diagnostics holds the thresholds used, the seen faces and
-    "rejected": [{"u_start_m", "width_m", "sill_m", "height_m", "reason"}]. Opening ids are
-    "<wall id>-O<k>" in order along the wall; sill_m is measured from the storey elevation.
+    "rejected": [{"u_start_m", "width_m", "sill_m", "height_m", "reason"}]. Openings come in order
+    along the wall, their ids from their position (see opening_id); sill_m is measured from the
+    storey elevation.
     """
     cell = raster.grid.cell_m
-    evidence, info = opening_evidence(raster, params, covered_u)
+    evidence, info = cached_opening_evidence(raster, params, covered_u)
     diag = {"thresholds": {"empty_fraction": params.empty_fraction, "min_width_m": params.min_width_m,
                            "max_width_m": params.max_width_m, "min_height_m": params.min_height_m,
                            "door_max_sill_m": params.door_max_sill_m,
@@ -285,12 +347,13 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
     kw = max(1, int(params.min_width_m / 2 / cell))
     kh = max(1, int(params.min_height_m / 2 / cell))
     mask = open_rectangle(evidence, kh, kw)
-    labels, n = ndimage.label(mask)
+    # most walls have no empty stretch at all: nothing to label
+    labels, n = ndimage.label(mask) if mask.any() else (None, 0)
     diag["candidates"] = int(n)
     candidates = []
     length = raster.grid.cols * cell
     top = raster.grid.rows * cell
-    pieces = [piece for k, sl in enumerate(ndimage.find_objects(labels))
+    pieces = [piece for k, sl in enumerate(ndimage.find_objects(labels) if n else [])
               for piece in split_at_steps(labels[sl] == k + 1, sl[0].start, sl[1].start, kh, kw)]
     diag["pieces"] = len(pieces)
     for r0, r1, c0, c1, region in pieces:
@@ -344,19 +407,34 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             diag["rejected"].append({**r, "reason": "overlaps a more confident opening"})
             continue
         kept.append(cand)
-    kept.sort(key=lambda c: c[1]["u_start_m"])
-    openings = []
-    for j, (confidence, r, door, e, support) in enumerate(kept):
+    # along the wall, lower first where two share a position (a window above a door): ids collide there
+    kept.sort(key=lambda c: (c[1]["u_start_m"] + c[1]["width_m"] / 2, c[1]["sill_m"]))
+    openings, taken = [], set()
+    for confidence, r, door, e, support in kept:
         sill = 0.0 if door else r["sill_m"]
         height = r["height_m"] + (r["sill_m"] if door else 0.0)
+        oid = opening_id(wall.id, r["u_start_m"] + r["width_m"] / 2, taken)
+        taken.add(oid)
         openings.append(Opening(
-            id=f"{wall.id}-O{j}", wall_id=wall.id, kind="door" if door else "window",
+            id=oid, wall_id=wall.id, kind="door" if door else "window",
             u_start_m=r["u_start_m"], width_m=r["width_m"], height_m=round(height, 4), sill_m=sill,
             confidence=round(confidence, 3), point_support=support,
             assumed=[] if len(info["seen_faces"]) == 2 else ["seen from one side only"]))
     diag["accepted"] = [{"id": o.id, "sources": e["sources"], "reveal_edges": r["reveal_edges"],
                          "occluded_fraction": r["occluded_fraction"]} for o, (_, r, _, e, _) in zip(openings, kept)]
     return openings, diag
+
+
+def opening_id(wall_id: str, u_centre_m: float, taken: set[str] = frozenset()) -> str:
+    """Id of an opening of wall `wall_id` centred `u_centre_m` (m) along it: "<wall id>-O<dddd>", the
+    centre in whole decimetres, so an opening that stays put keeps its id when others appear or
+    disappear (user edits stay on the right element). When the id is in `taken` (two openings
+    within one decimetre, a window above a door), "-2", "-3", ... is appended."""
+    base = f"{wall_id}-O{max(int(round(u_centre_m * 10)), 0):04d}"
+    oid, k = base, 2
+    while oid in taken:
+        oid, k = f"{base}-{k}", k + 1
+    return oid
 
 
 def _occluded_fraction(raster: ElevationRaster, seen: list[str], box: tuple[int, int, int, int]) -> float:

@@ -438,6 +438,10 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
         inside = footprint_mask(room)
         outline = mask_outline(inside, sgrid, 0.05)
         room_polygon = Polygon(outline) if len(outline) >= 3 else None
+        # the building's edge: where the slab above ends (a porch or terrace at floor level has
+        # none); the floor's edge where there is no slab above (an attic under a pitched roof)
+        edge = mask_outline(footprint_mask(level.ceiling.mask), sgrid, 0.05) if level.ceiling is not None else outline
+        edge_polygon = Polygon(edge) if len(edge) >= 3 else None
         rows, cols = np.nonzero(inside)
         centre = np.array(sgrid.centres(rows, cols)).mean(axis=1) if len(rows) else np.zeros(2)
         per_family = []
@@ -502,6 +506,8 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
                 merged = wl.drop_enclosed(wl.merge_collinear(mine, p.merge_gap_m, blocked=blocked,
                                                              gap_is_wall=gap_is_wall if use_top else None,
                                                              thickness_range_m=(p.min_thickness_m, p.max_thickness_m)))
+                # the building's edge carries a façade on across glazing and a gable down to its low ends
+                merged = wl.extend_along_outline(merged, frames[k], edge_polygon)
                 drafts += wl.to_drafts(wl.drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
         wl.join_walls(drafts, p.join_tolerance_m)
         footprint = wl.footprint_polygon(drafts, room_polygon)

@@ -2,6 +2,8 @@
 
 One storey per storey floor: elevation = the floor's top, height = up to the ceiling (the underside of
 the slab above), and the z band used for walls, chosen clear of furniture and of the ceiling.
+Storeys are named "Level 0", "Level 1", ... from the lowest up (the default level names of BIM
+modellers), so the name matches the storey's position whatever the GUI labels say.
 """
 from __future__ import annotations
 
@@ -56,7 +58,7 @@ def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_a
             warnings.append(f"storey {sid}: only {height:.2f} m high: wall band set to {bottom - elevation:.2f}-"
                             f"{top - elevation:.2f} m above the floor")
         support = level.floor.count + (level.ceiling.count if level.ceiling is not None else 0)
-        storeys.append(Storey(id=sid, name=f"Storey {k}", elevation=float(elevation), height=float(height),
+        storeys.append(Storey(id=sid, name=f"Level {k}", elevation=float(elevation), height=float(height),
                               wall_band_bottom_m=float(bottom), wall_band_top_m=float(top),
                               confidence=1.0 if level.ceiling is not None else 0.6,
                               point_support=int(support), assumed=assumed))

@@ -804,7 +804,7 @@ def merge_collinear(pieces: list[WallPiece], merge_gap_m: float = 4.0, face_tole
 def gap_shows_wall(arr: FamilyArrays, frame: FamilyFrame, a: WallPiece, b: WallPiece,
                    min_fraction: float = 0.5, strip_half_bins: int = 2, hidden_m: float = 0.15) -> bool:
     """True when the gap between two collinear pieces is wall, not open space: a measured face line
-    is seen just below the ceiling (the `top` slice) over at least `min_fraction` of the gap (the
+    (of either piece) is seen just below the ceiling (the `top` slice) over at least `min_fraction` of the gap (the
     lintel above a door or a window, the wall above a cabinet), or nothing at all was seen within
     `hidden_m` of the face line there (hidden, e.g. behind a tall cabinet). An opening without a
     wall shows the floor or the ceiling through the gap."""
@@ -814,11 +814,9 @@ def gap_shows_wall(arr: FamilyArrays, frame: FamilyFrame, a: WallPiece, b: WallP
     if c1 <= c0:
         return True
     hidden_bins = int(round(hidden_m / frame.v_bin_m))
-    for v, seen in ((a.v_lo, a.seen_lo and b.seen_lo), (a.v_hi, a.seen_hi and b.seen_hi),
-                    (a.v_lo if a.seen_lo else a.v_hi, a.seen_lo != a.seen_hi),
-                    (b.v_lo if b.seen_lo else b.v_hi, b.seen_lo != b.seen_hi)):
-        if not seen:
-            continue
+    # every measured face of either piece: a pane inside a wall's thickness is one-sided, the
+    # wall's own faces carry the head above the glazing
+    for v in {p.v_lo if lo else p.v_hi for p in (a, b) for lo, seen in ((True, p.seen_lo), (False, p.seen_hi)) if seen}:
         r = frame.row(v)
         rows = slice(max(0, r - strip_half_bins), max(0, r + strip_half_bins + 1))
         if float((arr.top[rows, c0:c1].sum(axis=0) > 0).mean()) >= min_fraction:
@@ -840,11 +838,12 @@ def _same_line(a: WallPiece, b: WallPiece, tol: float, thickness_range_m: tuple[
     if _complementary(a, b, thickness_range_m) or _complementary(b, a, thickness_range_m):
         return True
     for one, two in ((a, b), (b, a)):
-        # a one-sided piece whose seen face lies on either face of a two-sided one is part of it
-        # (its side may have been misjudged where the other face was hidden)
+        # a one-sided piece whose seen face lies on either face of a two-sided one, or between them
+        # (a glazed stretch: frames and panes sit inside the wall's thickness), is part of it (its
+        # side may have been misjudged where the other face was hidden)
         if one.seen_lo != one.seen_hi and two.seen_lo and two.seen_hi:
             seen = one.v_lo if one.seen_lo else one.v_hi
-            return min(abs(seen - two.v_lo), abs(seen - two.v_hi)) <= tol
+            return two.v_lo - tol <= seen <= two.v_hi + tol
     common = False
     if a.seen_lo and b.seen_lo:
         if abs(a.v_lo - b.v_lo) > tol:
@@ -1084,3 +1083,53 @@ def drop_doubtful(pieces: list[WallPiece], min_length_m: float = 0.4, min_unseen
     `min_unseen_side_length_m` long."""
     return [q for q in pieces if q.u1 - q.u0 >= min_length_m
             and (q.side_seen or (q.seen_lo and q.seen_hi) or q.u1 - q.u0 >= min_unseen_side_length_m)]
+
+
+def extend_along_outline(pieces: list[WallPiece], frame: FamilyFrame, outline: Polygon | None,
+                         probe_m: float = 0.2, step_m: float = 0.1, max_extend_m: float = 12.0) -> list[WallPiece]:
+    """Pieces of one family with their ends moved along their line as far as the storey's floor
+    `outline` (plan polygon of the scanned floor and ceiling) keeps running beside them: a point
+    `probe_m` beyond one face inside it, one `probe_m` beyond the other face outside it. The
+    building's edge is a wall even where the wall band shows none (a glazed façade, the low ends
+    of a gable under a pitched roof). Only pieces showing that pattern at their middle are moved,
+    in `step_m` steps, at most `max_extend_m`, never onto another piece of the same line."""
+    if outline is None or outline.is_empty:
+        return pieces
+    from shapely import contains_xy
+
+    def pattern(p: WallPiece, u: np.ndarray) -> np.ndarray:
+        """Per u: +1 when the room lies beyond the high face and the outside beyond the low face, -1 the reverse, 0 neither."""
+        out = np.zeros(len(u), np.int8)
+        for sign, v_in, v_out in ((1, p.v_hi + probe_m, p.v_lo - probe_m), (-1, p.v_lo - probe_m, p.v_hi + probe_m)):
+            a, b = frame.xy(u, np.full(len(u), v_in)), frame.xy(u, np.full(len(u), v_out))
+            out[contains_xy(outline, a[0], a[1]) & ~contains_xy(outline, b[0], b[1])] = sign
+        return out
+
+    out = []
+    for p in pieces:
+        sign = int(pattern(p, np.array([0.5 * (p.u0 + p.u1)]))[0])
+        if sign == 0:
+            out.append(p)
+            continue
+        others = [q for q in pieces if q is not p and q.v_lo < p.v_hi and p.v_lo < q.v_hi]
+        u0, u1 = p.u0, p.u1
+        steps = np.arange(1, int(max_extend_m / step_m) + 1) * step_m
+        for direction in (-1, 1):
+            u = (p.u0 - steps) if direction < 0 else (p.u1 + steps)
+            run = pattern(p, u) == sign
+            n = int(np.argmin(run)) if not run.all() else len(run)
+            if n == 0:
+                continue
+            reach = float(u[n - 1])
+            for q in others:   # stop short of a collinear piece beyond this end
+                if direction > 0 and q.u0 >= p.u1:
+                    reach = min(reach, q.u0)
+                if direction < 0 and q.u1 <= p.u0:
+                    reach = max(reach, q.u1)
+            if direction < 0:
+                u0 = min(u0, reach)
+            else:
+                u1 = max(u1, reach)
+        out.append(WallPiece(p.family, p.v_lo, p.v_hi, u0, u1, p.seen_lo, p.seen_hi, p.support, p.external,
+                             p.side_evidence, p.side_seen))
+    return out

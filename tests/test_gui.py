@@ -19,6 +19,8 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+import shared_data  # noqa: E402
+
 pytest.importorskip("pytestqt")
 
 from PySide6.QtCore import QCoreApplication, QEventLoop, QMimeData, QPoint, QPointF, QSettings, Qt, QTimer, QUrl  # noqa: E402
@@ -27,7 +29,7 @@ from engine import RESOURCES, pipeline  # noqa: E402
 from engine.model import Building  # noqa: E402
 
 DEMO_SCAN = RESOURCES / "demo" / "demo_scan.laz"
-REAL_SCANS = [f"/work/shared/data/real/room_scan{i}.pcd" for i in (1, 2)]
+REAL_SCANS = [str(shared_data.REAL_SCANS / f"room_scan{i}.pcd") for i in (1, 2)]
 RUN_TIMEOUT_MS = 240_000
 
 

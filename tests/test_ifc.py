@@ -770,7 +770,8 @@ def test_bad_paths_raise_input_error(tmp_path):
 
 @pytest.mark.slow
 def test_reads_a_foreign_ifc4_file():
-    path = __import__("pathlib").Path("/work/shared/data/ifc/AC20-FZK-Haus.ifc")
+    from shared_data import IFC_MODELS
+    path = IFC_MODELS / "AC20-FZK-Haus.ifc"
     if not path.exists():
         pytest.skip("sample IFC not available")
     back = read_ifc(path)

@@ -1,8 +1,6 @@
 """Simulated scans of two architect-made IFC models (engine.synthetic_ifc): the truth read from the IFC,
 the scan's occlusion, and the whole pipeline scored against the truth (issue 7, item 1)."""
-import os
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,8 +10,7 @@ from engine.synthetic_ifc import (TAG_LINING, TAG_LOW_WALL, TAG_NO_ROOM, TAG_NOT
                                   render_station, room_stations, scan_ifc, scoring_truth,
                                   terrain_stations)
 
-IFC_DIR = Path(os.environ.get("CLOUD2IFC_IFC_DATA",
-                              Path(__file__).resolve().parents[2] / "shared" / "data" / "ifc"))
+from shared_data import IFC_MODELS as IFC_DIR
 FZK = IFC_DIR / "AC20-FZK-Haus.ifc"
 DUPLEX = IFC_DIR / "webifc_duplex.ifc"
 pytestmark = pytest.mark.skipif(not FZK.exists() or not DUPLEX.exists(),

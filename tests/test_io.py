@@ -11,7 +11,7 @@ from engine.io import count_points, iter_chunks, read_cloud, write_e57, write_la
 from engine.io.lzf import lzf_decompress
 from engine.model import PointCloud
 
-REAL = Path("/work/shared/data/real")
+from shared_data import REAL_SCANS as REAL
 MM = 0.001
 
 

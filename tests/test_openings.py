@@ -242,6 +242,68 @@ def test_openings_rerun_from_rasters_without_touching_points(monkeypatch, truth_
     assert any(o.width_m < 1.05 for o in state.building.openings)
 
 
+def test_rerun_that_drops_an_opening_keeps_the_ids_of_the_others(truth_wall_run):
+    """Ids come from the position along the wall, so a user's edit of an opening stays on it when a
+    re-run with another min_width_m drops a neighbour (numbering them 0, 1, ... would shift it)."""
+    cloud, truth, state = truth_wall_run("simple", 0)
+    before = {o.id: o for o in state.building.openings}
+    widths = sorted({round(o.width_m, 2) for o in before.values()})
+    params = Params()
+    params.openings.min_width_m = (widths[0] + widths[1]) / 2       # drops the narrowest ones only
+    again = pipeline.run(state=state, params=params, start_stage="openings")
+    after = {o.id: o for o in again.building.openings}
+    dropped = set(before) - set(after)
+    assert dropped and len(after) == len(before) - len(dropped)
+    assert set(after) <= set(before)
+    for oid, o in after.items():     # the same opening (a coarser sliver filter moves edges < 1 mm)
+        b = before[oid]
+        assert o.wall_id == b.wall_id and o.kind == b.kind
+        assert np.allclose([o.u_start_m, o.width_m, o.sill_m, o.height_m],
+                           [b.u_start_m, b.width_m, b.sill_m, b.height_m], atol=0.005)
+    # the test can fail: some dropped opening had a neighbour further along its wall
+    assert any(o.wall_id == before[d].wall_id and o.u_start_m > before[d].u_start_m
+               for d in dropped for o in after.values())
+
+
+def test_opening_ids_are_the_centre_in_decimetres_with_a_suffix_on_collision():
+    from engine.openings import opening_id
+    assert opening_id("W1-1", 2.349) == "W1-1-O0023"
+    assert opening_id("W1-1", 12.36) == "W1-1-O0124"
+    assert opening_id("W1-1", 2.31, {"W1-1-O0023"}) == "W1-1-O0023-2"
+    assert opening_id("W1-1", 2.31, {"W1-1-O0023", "W1-1-O0023-2"}) == "W1-1-O0023-3"
+
+
+def test_a_rerun_with_other_evidence_params_recomputes_what_they_change(truth_wall_run):
+    """The evidence kept in the rasters for re-runs is only reused for the same params: a re-run
+    after another empty_fraction / occluder margin gives what a fresh run with those params gives."""
+    cloud, truth, state = truth_wall_run("realistic", 0)
+    rasters, walls = state.diagnostics["elevation"], state.building.walls
+    changed = OpeningParams(empty_fraction=0.3, occluder_margin_m=0.1, min_width_m=0.5)
+    fresh, _ = detect_all_openings(copy.deepcopy(rasters), walls, changed)
+    detect_all_openings(rasters, walls, OpeningParams())
+    again, _ = detect_all_openings(rasters, walls, changed)
+    default, _ = detect_all_openings(rasters, walls, OpeningParams())
+    assert again == fresh
+    assert default == state.building.openings
+    # the test can fail: evidence kept from the default params would give other openings
+    stale, _ = detect_all_openings(copy.deepcopy(rasters), walls, OpeningParams(min_width_m=0.5))
+    assert stale != fresh
+
+
+def test_morphology_and_median_helpers_match_their_scipy_numpy_definitions():
+    from scipy import ndimage
+    from engine.openings import median_count, open_rectangle
+    rng = np.random.default_rng(5)
+    for rows, cols in [(1, 1), (2, 5), (4, 6), (7, 3), (8, 8)]:
+        mask = rng.random((41, 67)) < 0.8
+        assert np.array_equal(open_rectangle(mask, rows, cols),
+                              ndimage.binary_opening(mask, np.ones((rows, cols), bool)))
+    counts = rng.poisson(2.0, (30, 50))
+    for zeros in (0, 3, int((counts == 0).sum())):
+        kept = np.concatenate([np.zeros((counts == 0).sum() - zeros, int), counts[counts > 0]])
+        assert median_count(counts, zeros) == np.median(kept)
+
+
 def test_cancel_during_elevation_leaves_no_partial_result(simulated):
     cloud, truth = simulated("simple", 0)
     start = pipeline.PipelineState(cloud=cloud, building=walls_only(truth), origin=cloud.origin.copy(),

@@ -6,14 +6,13 @@ the floor's above the station; both surfaces sag away from the scanner, the ceil
 at 5.5 m, so the mean height is a little lower). A doorway shows the next room; windows and the
 doorway let the scanner see ceilings and floors beyond the room.
 """
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from engine.pipeline import run
 
-DATA = Path("/work/shared/data/real")
+from shared_data import REAL_SCANS as DATA
 SCANS = ["room_scan1.pcd", "room_scan2.pcd"]
 
 pytestmark = pytest.mark.skipif(not all((DATA / s).exists() for s in SCANS), reason="real scans not available")
@@ -81,10 +80,10 @@ def _room_walls(walls, min_length_m=2.0):
     return long, spacings
 
 
-@pytest.mark.xfail(reason="walls: measured room_scan1: 2 one-sided walls of 3.1 and 1.9 m (the two long walls, "
-                          "4.86 m apart; one direction family only: the 2 cm plan mask holds 339 cells, the band's "
-                          "point spacing is about 4.5 cm and faces are rarely seen just below the sagging ceiling), "
-                          "room_scan2: no walls", strict=False)
+@pytest.mark.xfail(reason="walls: measured 2026-12-13 20:28 room_scan1: 5 walls (6.38, 4.57, 4.57, 4.2, 3.2 m): both end "
+                          "walls found, the long wall hidden behind tall furniture at x 4-4.6 m still in two pieces; "
+                          "room_scan2 passes with 15 walls (some outside the room: ceiling-edge extensions seen "
+                          "through the doorway and windows)", strict=False)
 def test_the_four_walls_of_the_room(real_run):
     name, state = real_run
     long, spacings = _room_walls(state.building.walls)
@@ -94,8 +93,8 @@ def test_the_four_walls_of_the_room(real_run):
     assert any(10.5 <= s <= 11.4 for s in spacings), spacings
 
 
-@pytest.mark.xfail(reason="openings need the room's walls first (see test_the_four_walls_of_the_room); "
-                          "measured: no opening on either scan", strict=False)
+@pytest.mark.xfail(reason="measured 2026-12-13 20:28: room_scan1 finds the doorway (0.95 x 2.53 m); room_scan2: no door "
+                          "(its end walls are not yet found as whole walls)", strict=False)
 def test_the_doorway(real_run):
     name, state = real_run
     doors = [o for o in state.building.openings if o.kind == "door"]

@@ -198,7 +198,7 @@ def test_facades_crossing_a_slab_do_not_hide_the_floor_above_it():
     assert len(intermediate) == 1 and intermediate[0].thickness == pytest.approx(0.2, abs=0.01)
 
 
-IFC_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "ifc"
+from shared_data import IFC_MODELS as IFC_DIR
 FZK = IFC_DIR / "AC20-FZK-Haus.ifc"
 
 

@@ -113,7 +113,8 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
         try:
             for raw in _READERS[fmt](path, chunk_points, with_colour):
                 xyz = raw.xyz * unit_scale if unit_scale != 1.0 else raw.xyz
-                finite = np.isfinite(xyz).all(axis=1)
+                # Beyond 1e15 m a coordinate is garbage (and would overflow float32 after the origin).
+                finite = (np.abs(xyz) < _ABSURD_COORDINATE_M).all(axis=1)
                 n_bad = int(len(xyz) - np.count_nonzero(finite))
                 warnings_pending += raw.warnings
                 if n_bad:
@@ -149,8 +150,11 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
         scan_base += _scans_in(path, fmt)
 
 
+_ABSURD_COORDINATE_M = 1e15
+
+
 def _nan_warning(source: str, dropped: int) -> str:
-    return f"{source}: dropped {dropped} points with NaN/inf coordinates"
+    return f"{source}: dropped {dropped} points with NaN/inf coordinates (or beyond 1e15 m)"
 
 
 def iter_chunks(path, chunk_points: int = 2_000_000, *, unit_scale: float = 1.0,
