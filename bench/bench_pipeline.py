@@ -17,7 +17,6 @@ import argparse
 import json
 import math
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -66,18 +65,19 @@ def make_tiled_laz(path: str, points: int, gap_m: float = 6.0, tile: str = DEMO)
     return written
 
 
-def timed_child(cmd: list[str]) -> tuple[float, float]:
-    """(seconds, peak resident MB) of a child process."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+def timed_child(code: str, *args: str) -> tuple[float, float]:
+    """(seconds, peak resident MB) of a fresh Python process running `code` with `args`."""
+    wrapped = code + "\nimport resource; print('PEAK_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
     start = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    out = subprocess.run([sys.executable, "-c", wrapped, *args], check=True, capture_output=True, text=True).stdout
     seconds = time.perf_counter() - start
-    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return seconds, max(peak_kb, before) / 1024
+    peak_kb = int(out.rsplit("PEAK_KB", 1)[1])
+    return seconds, peak_kb / 1024
 
 
 READ_ONLY = ("import sys; from engine.io import iter_chunks\n"
-             "n = sum(len(c) for c in iter_chunks(sys.argv[1], 2_000_000)); print(n)")
+             "n = sum(len(c) for c in iter_chunks(sys.argv[1], 2_000_000))")
+WHOLE_RUN = "import sys; from engine.cli import main\nassert main(sys.argv[1:]) == 0"
 
 
 def main() -> None:
@@ -92,11 +92,9 @@ def main() -> None:
         if not os.path.exists(laz):
             make_tiled_laz(laz, int(target), tile=dense_tile(folder))
         n = laspy.open(laz).header.point_count
-        read_s, _ = timed_child([sys.executable, "-c", READ_ONLY, laz])
+        read_s, _ = timed_child(READ_ONLY, laz)
         report = os.path.join(folder, f"report_{int(target)}.json")
-        # Each measurement in its own process: ru_maxrss of RUSAGE_CHILDREN is the largest child so far,
-        # so sizes are run in increasing order.
-        run_s, peak_mb = timed_child([sys.executable, "-m", "engine.cli", laz, "--report", report, "--quiet"])
+        run_s, peak_mb = timed_child(WHOLE_RUN, laz, "--report", report, "--quiet")
         stages = json.load(open(report))["summary"]["timings_s"]
         stage_text = " ".join(f"{k}={v:.1f}" for k, v in stages.items())
         print(f"{n:>12,} {read_s:>8.1f} {run_s:>8.1f} {run_s / read_s:>6.2f} {n / run_s / 1e6:>7.2f} "

@@ -82,8 +82,8 @@ def _room_walls(walls, min_length_m=2.0):
 
 @pytest.mark.xfail(reason="walls: measured 2026-12-13 20:28 room_scan1: 5 walls (6.38, 4.57, 4.57, 4.2, 3.2 m): both end "
                           "walls found, the long wall hidden behind tall furniture at x 4-4.6 m still in two pieces; "
-                          "room_scan2 passes with 15 walls (some outside the room: ceiling-edge extensions seen "
-                          "through the doorway and windows)", strict=False)
+                          "room_scan2 passes with 15 walls for a 4-wall room (the extra pieces not yet analysed)"
+                          , strict=False)
 def test_the_four_walls_of_the_room(real_run):
     name, state = real_run
     long, spacings = _room_walls(state.building.walls)
