@@ -15,6 +15,11 @@ Per wall:
    (summed counts over the solid level, which stays unbiased when scan lines are sparser than cells).
 4. Candidates that are too small or too large, too close to the wall's ends, overlapping a better
    one, mostly occluded, or with low doors, are rejected; the reason is kept in the diagnostics.
+
+The desktop app re-runs this stage alone when an opening param changes: each raster keeps its face
+levels and its last evidence image in `extra` (face_levels, cached_opening_evidence), so a re-run
+with only the size / door / rejection params changed redoes steps 3-4 alone. Opening ids come from
+the position along the wall (opening_id), so an opening that stays put keeps its id.
 """
 from __future__ import annotations
 

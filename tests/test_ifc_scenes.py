@@ -285,10 +285,6 @@ def test_fzk_pipeline_storeys_exact(fzk_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured 2026-12-13 20:05 (0.5 deg, 2.01 M points): wall recall 0.89, precision 0.80 "
-                          "(target 0.9): the attic storey has no ceiling (pitched roof), so walls are not "
-                          "required to reach it and knee walls / gable pieces count against precision",
-                   strict=False)
 def test_fzk_pipeline_walls(fzk_run):
     _, figures = fzk_run
     assert figures["wall_recall"] >= 0.85 and figures["wall_precision"] >= 0.9, figures
@@ -309,13 +305,13 @@ def test_duplex_pipeline_storeys_exact(duplex_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured 2026-12-13 20:05 (0.7 deg, 2.34 M points): wall recall 0.70, precision "
-                          "0.68. (1) The ground floor's masonry party walls (0.493 m) carry a 0.152 m stud lining: "
-                          "one 0.645 m solid, thicker than walls.max_thickness_m 0.6, so each face becomes a "
-                          "one-sided 0.12 m wall 0.25-0.32 m off the truth axis (2 misses, ~8 false positives). "
-                          "(2) The Level-1 end façades are 4.83 m of glass (sill 0.10, 2.42 m high) plus a "
-                          "door in 8.4-8.8 m: the wall pieces cover < 50 % of the truth length. (3) Short "
-                          "one-sided pieces (0.5-1.5 m) at stairs and wall ends",
+@pytest.mark.xfail(reason="measured 2026-12-13 20:30 (0.7 deg, 2.34 M points): wall recall 0.83, precision "
+                          "0.82 (glazed façades now found). Left: (1) the ground floor's 0.493 m masonry party walls "
+                          "with a 0.152 m stud lining are one 0.645 m solid, thicker than walls.max_thickness_m 0.6: "
+                          "each face becomes a one-sided 0.12 m wall (2 misses, 2 false positives); 0.7 m would pair "
+                          "them but 0.9 m also pairs the 0.74 m solid of the truth's two 0.152 m walls around the "
+                          "0.55 m Level-2 party wall (R 0.70); (2) that party wall (x 4.4) is found in two 6.5 m "
+                          "pieces of 17 m (each < 50 %); (3) a 2 m one-sided piece at x 7.43 and a 0.4 m stub",
                    strict=False)
 def test_duplex_pipeline_walls(duplex_run):
     _, figures = duplex_run
@@ -323,11 +319,6 @@ def test_duplex_pipeline_walls(duplex_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured 2026-12-13 20:05: opening F1 0.39 (precision 0.75, recall 0.26): openings of missed "
-                          "walls are missed (the glazed façades' 4.83 m windows also exceed openings.max_width_m "
-                          "4.0); the 8.4 m Level-2 wall at y 11.81, which joins shorter truth walls across the "
-                          "stair well and the party wall, carries 6 unmatched openings",
-                   strict=False)
 def test_duplex_pipeline_openings(duplex_run):
     _, figures = duplex_run
     assert figures["opening_f1"] >= 0.8, figures

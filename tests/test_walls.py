@@ -233,3 +233,21 @@ def test_a_sparse_scan_gets_a_coarser_plan_cell():
     coarse = acc.coarsened(4)
     assert coarse.grid.cell_m == pytest.approx(0.08) and coarse.density.sum() == acc.density.sum()
     assert full_height_share(coarse) > 0.9
+
+
+def test_extend_along_outline_carries_a_facade_to_the_building_edge_only():
+    """A façade piece 2 m long on the edge of a 8 x 5 m floor reaches the corners (a glazed stretch
+    shows no wall in the band); an interior piece (floor on both sides) and the outside stay put."""
+    from shapely.geometry import Polygon
+    from engine.walls import FamilyFrame, WallPiece, extend_along_outline
+    frame = FamilyFrame(0.0, 0.0, 0.0, 1, 1)
+    floor = Polygon([(0, 0), (8, 0), (8, 5), (0, 5)])
+    facade = WallPiece(0, -0.3, 0.0, 1.0, 3.0, True, True, 100)     # outer face at y -0.3, room above
+    interior = WallPiece(0, 2.0, 2.12, 1.0, 3.0, True, True, 100)
+    out = extend_along_outline([facade, interior], frame, floor)
+    assert out[0].u0 == pytest.approx(0.0, abs=0.21) and out[0].u1 == pytest.approx(8.0, abs=0.21)
+    assert (out[1].u0, out[1].u1) == (1.0, 3.0)
+    # a collinear piece beyond an end stops the extension before it
+    other = WallPiece(0, -0.3, 0.0, 5.0, 6.0, True, True, 50)
+    out = extend_along_outline([facade, other], frame, floor)
+    assert out[0].u1 == pytest.approx(5.0, abs=0.01) and out[1].u1 == pytest.approx(8.0, abs=0.21)
