@@ -115,7 +115,7 @@ def make_building(spec: BuildingSpec = BuildingSpec()) -> Building:
     for s in range(spec.storeys):
         height = round(float(rng.uniform(*spec.storey_height_range_m)), 2)
         sid = f"S{s}"
-        building.storeys.append(Storey(id=sid, name=f"Storey {s}", elevation=elevation, height=height,
+        building.storeys.append(Storey(id=sid, name=f"Level {s}", elevation=elevation, height=height,
                                        wall_band_bottom_m=elevation, wall_band_top_m=elevation + height))
         building.slabs.append(Slab(id=f"SL{s}", kind="floor" if s == 0 else "intermediate", top_z=elevation,
                                    thickness=slab_t, outline=outer_outline, storey_id=sid))

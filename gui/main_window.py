@@ -590,7 +590,7 @@ class MainWindow(QMainWindow):
         if storey is None:
             return "No storey"
         n = len(self.project.building.storeys)
-        # the engine's names count from 0 ("Storey 0"): the position is what a user steps through
+        # the engine's names count from 0 ("Level 0"): the position is what a user steps through
         return f"Storey {self._storey_index + 1} of {n}, {storey.elevation:+.2f} m"
 
     def _counts_text(self) -> str:

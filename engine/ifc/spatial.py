@@ -104,7 +104,7 @@ def create_spatial_structure(model: ifcopenshell.file, guids, shapes, ifc_projec
     ordered = sorted(storeys, key=lambda s: s.elevation)
     for index, storey in enumerate(ordered):
         ifc_storey = model.create_entity("IfcBuildingStorey", GlobalId=guids(f"IfcBuildingStorey:{storey.id}"),
-                                         Name=storey.name or f"Storey {index}", CompositionType="ELEMENT",
+                                         Name=storey.name or f"Level {index}", CompositionType="ELEMENT",
                                          Elevation=float(storey.elevation))
         by_id[storey.id] = ifc_storey
     ifcopenshell.api.aggregate.assign_object(model, products=list(by_id.values()), relating_object=ifc_building)
