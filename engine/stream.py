@@ -41,8 +41,10 @@ def stream_thinned(chunks: Iterable[PointCloud], voxel_m: float = 0.01,
     whole cloud.
 
     chunks: PointClouds in file order (their origins may differ: all are moved to the first one's).
-    voxel_m: voxel edge in metres. compact_every_points: kept points buffered before merging the
-    buffers (bounds memory to about 40 bytes per buffered point). on_chunk(points_read_so_far) is
+    voxel_m: voxel edge in metres. compact_every_points: kept points buffered before the buffers are
+    first merged; later merges wait until the buffer has doubled since the last one, so the merging
+    costs O(n log n) in all however many chunks there are (memory: about 30 bytes per buffered
+    point, at most twice the thinned cloud plus `compact_every_points`). on_chunk(points_read_so_far) is
     called after every chunk (progress; it may raise to cancel).
     Returns the thinned cloud with the attributes that every chunk carries.
     """
@@ -50,6 +52,7 @@ def stream_thinned(chunks: Iterable[PointCloud], voxel_m: float = 0.01,
     kept: list[PointCloud] = []
     kept_keys: list[np.ndarray] = []
     buffered = read = 0
+    compact_at = compact_every_points
     warnings: list[str] = []
     source = ""
     for chunk in chunks:
@@ -66,9 +69,10 @@ def stream_thinned(chunks: Iterable[PointCloud], voxel_m: float = 0.01,
         kept_keys.append(keys[first])
         buffered += len(first)
         read += len(chunk)
-        if buffered > compact_every_points and len(kept) > 1:
+        if buffered > compact_at and len(kept) > 1:
             kept, kept_keys = _compact(kept, kept_keys)
             buffered = len(kept_keys[0])
+            compact_at = max(compact_every_points, 2 * buffered)
         if on_chunk is not None:
             on_chunk(read)
     if origin is None:
