@@ -1086,16 +1086,13 @@ def drop_doubtful(pieces: list[WallPiece], min_length_m: float = 0.4, min_unseen
 
 
 def extend_along_outline(pieces: list[WallPiece], frame: FamilyFrame, outline: Polygon | None,
-                         probe_m: float = 0.2, step_m: float = 0.1, max_extend_m: float = 12.0,
-                         same_line_m: float = 0.2) -> list[WallPiece]:
+                         probe_m: float = 0.2, step_m: float = 0.1, max_extend_m: float = 12.0) -> list[WallPiece]:
     """Pieces of one family with their ends moved along their line as far as the storey's floor
     `outline` (plan polygon of the scanned floor and ceiling) keeps running beside them: a point
     `probe_m` beyond one face inside it, one `probe_m` beyond the other face outside it. The
     building's edge is a wall even where the wall band shows none (a glazed façade, the low ends
     of a gable under a pitched roof). Only pieces showing that pattern at their middle are moved,
-    in `step_m` steps, at most `max_extend_m`, never onto another piece of the same line (bodies
-    within `same_line_m` across: a long wall measured in pieces whose faces wander by some
-    centimetres must not be laid several times over its own length)."""
+    in `step_m` steps, at most `max_extend_m`, never onto another piece of the same line."""
     if outline is None or outline.is_empty:
         return pieces
     from shapely import contains_xy
@@ -1114,7 +1111,7 @@ def extend_along_outline(pieces: list[WallPiece], frame: FamilyFrame, outline: P
         if sign == 0:
             out.append(p)
             continue
-        others = [q for q in pieces if q is not p and q.v_lo < p.v_hi + same_line_m and p.v_lo - same_line_m < q.v_hi]
+        others = [q for q in pieces if q is not p and q.v_lo < p.v_hi and p.v_lo < q.v_hi]
         u0, u1 = p.u0, p.u1
         steps = np.arange(1, int(max_extend_m / step_m) + 1) * step_m
         for direction in (-1, 1):
