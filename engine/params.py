@@ -126,6 +126,8 @@ class WallParams:
                                     "A wall must be seen over this fraction of the wall band's height; "
                                     "furniture is lower", 0, 1)
     join_tolerance_m: float = _p(0.5, "m", "Wall ends closer than this to another wall are joined to it", 0, 5)
+    doorway_reach_m: float = _p(1.6, "m", "A wall end this close to a crossing wall is carried to it when the "
+                                "wall band shows points over the gap (the lintel of a door beside a junction)", 0, 5)
     min_top_fraction: float = _p(0.5, "ratio", "A wall face must be seen just below the ceiling over this fraction of its length (furniture does not reach it); gaps merged across need it too", 0, 1)
     min_unseen_side_length_m: float = _p(1.0, "m", "Shortest one-sided wall whose open side was never seen (no floor or ceiling beside either face)", 0, 100)
     top_below_ceiling_m: float = _p(0.15, "m", "The slice that shows walls reaching the ceiling starts this far below the ceiling (and ends 4 cm below it)", 0.06, 1)

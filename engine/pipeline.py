@@ -509,6 +509,7 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
                 # the building's edge carries a façade on across glazing and a gable down to its low ends
                 merged = wl.extend_along_outline(merged, frames[k], edge_polygon)
                 drafts += wl.to_drafts(wl.drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
+        wl.reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
         wl.join_walls(drafts, p.join_tolerance_m)
         footprint = wl.footprint_polygon(drafts, room_polygon)
         for w in drafts:

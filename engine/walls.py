@@ -973,6 +973,59 @@ def to_drafts(pieces: list[WallPiece], frame: FamilyFrame) -> list[WallDraft]:
     return [WallDraft(frame.xy(p.u0, p.axis_v), frame.xy(p.u1, p.axis_v), p.thickness, p, frame) for p in pieces]
 
 
+def band_seen_fraction(density: np.ndarray, grid, p0: np.ndarray, p1: np.ndarray, half_width_m: float) -> float:
+    """Fraction of the stretch p0 -> p1 (local metres) over which the plan density (wall-band points
+    per cell, `grid` its Grid) holds points within `half_width_m` across the line."""
+    along = p1 - p0
+    length = float(np.hypot(*along))
+    if length <= 0:
+        return 0.0
+    n = max(int(np.ceil(length / grid.cell_m)), 1)
+    normal = np.array([-along[1], along[0]]) / length
+    across = np.arange(-half_width_m, half_width_m + 1e-9, grid.cell_m)
+    t = (np.arange(n) + 0.5) / n
+    pts = p0[None, None, :] + t[:, None, None] * along[None, None, :] + across[None, :, None] * normal[None, None, :]
+    flat, inside = grid.cell_index(pts[..., 0].ravel(), pts[..., 1].ravel())
+    hit = np.zeros(flat.shape, dtype=bool)
+    hit[inside] = density.ravel()[flat[inside]] > 0
+    return float(hit.reshape(n, len(across)).any(axis=1).mean())
+
+
+def reach_across_doorways(drafts: list[WallDraft], density: np.ndarray, grid, reach_m: float = 1.6,
+                          min_fraction: float = 0.5, parallel_deg: float = 10.0) -> None:
+    """Carry wall ends over a doorway that lies right beside a junction, in place (before join_walls).
+
+    A door next to the wall a partition meets leaves a stub too short to be a face, so the partition
+    seems to stop up to `reach_m` short of that wall. An end is carried to the nearest non-parallel
+    wall ahead of it within `reach_m` (to its near face) when the wall band shows points on the
+    partition's line over at least `min_fraction` of the gap (`band_seen_fraction`): the lintel above
+    a door lies in the band, an open passage leaves it empty."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    for a in drafts:
+        for e in (0, 1):
+            point, outward = (a.start, -a.direction) if e == 0 else (a.end, a.direction)
+            best = None
+            for b in drafts:
+                if b is a or abs(float(a.direction @ b.direction)) > cos_parallel:
+                    continue
+                hit = _line_intersection(a.start, a.direction, b.start, b.direction)
+                if hit is None:
+                    continue
+                sin_angle = abs(a.direction[0] * b.direction[1] - a.direction[1] * b.direction[0])
+                gap = float((hit - point) @ outward) - 0.5 * b.thickness / max(sin_angle, 0.2)
+                tb = float((hit - b.start) @ b.direction)
+                if 0.05 < gap <= reach_m and 0 <= tb <= b.length and (best is None or gap < best[0]):
+                    best = (gap, b)
+            if best is None:
+                continue
+            moved = point + outward * best[0]
+            if band_seen_fraction(density, grid, point, moved, 0.5 * a.thickness) >= min_fraction:
+                if e == 0:
+                    a.start = moved
+                else:
+                    a.end = moved
+
+
 def join_walls(drafts: list[WallDraft], tolerance_m: float = 0.5, parallel_deg: float = 10.0) -> None:
     """Move wall ends onto the axis of the wall they meet (corners and T-junctions), in place.
 

@@ -47,3 +47,17 @@ def test_every_simulated_room_is_found_with_its_area(seed, footprint, oblique):
             best = max(mine, key=lambda s: Polygon(s.outline).intersection(tp).area)
             assert abs(best.area_m2 - t.area_m2) / t.area_m2 < 0.03
             assert best.height_m == pytest.approx(storey.height)
+
+
+def test_demo_scan_end_to_end_finds_every_room_and_opening():
+    """The bundled demo scan (rotated, survey offset, doors beside junctions) through the whole
+    pipeline: every room closed and found with its area, every opening found."""
+    from engine import RESOURCES
+    from engine.evaluate import evaluate
+    from engine.model import Building
+    from engine.pipeline import run
+    truth = Building.from_json((RESOURCES / "demo" / "demo_truth.json").read_text())
+    report = evaluate(run(str(RESOURCES / "demo" / "demo_scan.laz")).building, truth)
+    assert report.walls.f1 == 1.0
+    assert report.spaces.recall == 1.0 and report.spaces.area_error_median_pct < 3.0
+    assert report.openings.f1 >= 0.97 and report.openings.kind_accuracy == 1.0

@@ -251,3 +251,34 @@ def test_extend_along_outline_carries_a_facade_to_the_building_edge_only():
     other = WallPiece(0, -0.3, 0.0, 5.0, 6.0, True, True, 50)
     out = extend_along_outline([facade, other], frame, floor)
     assert out[0].u1 == pytest.approx(5.0, abs=0.01) and out[1].u1 == pytest.approx(8.0, abs=0.21)
+
+
+def test_a_door_beside_a_junction_does_not_cut_the_partition_short():
+    """A partition whose door sits right beside the wall it meets leaves no face there: its end is
+    carried over the doorway when the band shows the lintel, and not over an open passage."""
+    from engine.rasters import Grid
+    from engine.walls import WallDraft, reach_across_doorways
+
+    grid = Grid(-1.0, -1.0, 0.02, 400, 400)
+
+    def drafts():
+        through = WallDraft(np.array([0.0, 0.0]), np.array([6.0, 0.0]), 0.3, None, None)
+        partition = WallDraft(np.array([3.0, 1.25]), np.array([3.0, 5.0]), 0.12, None, None)  # stops 1.1 m short
+        return through, partition
+
+    lintel = np.zeros((grid.rows, grid.cols), dtype=np.int64)
+    ys = np.arange(0.16, 1.25, 0.02)
+    flat, inside = grid.cell_index(np.full(len(ys), 3.0), ys)
+    lintel.ravel()[flat[inside]] = 5
+    through, partition = drafts()
+    reach_across_doorways([through, partition], lintel, grid, reach_m=1.6)
+    assert partition.start[1] == pytest.approx(0.15, abs=0.01)   # on the through wall's face
+    assert partition.end[1] == pytest.approx(5.0)
+
+    through, partition = drafts()
+    reach_across_doorways([through, partition], np.zeros_like(lintel), grid, reach_m=1.6)
+    assert partition.start[1] == pytest.approx(1.25)              # an open passage stays open
+
+    through, partition = drafts()
+    reach_across_doorways([through, partition], lintel, grid, reach_m=0.8)
+    assert partition.start[1] == pytest.approx(1.25)              # beyond the reach
