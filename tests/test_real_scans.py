@@ -80,12 +80,13 @@ def _room_walls(walls, min_length_m=2.0):
     return long, spacings
 
 
-@pytest.mark.xfail(reason="walls: measured 2026-12-13 20:28 room_scan1: 5 walls (6.38, 4.57, 4.57, 4.2, 3.2 m): both end "
-                          "walls found, the long wall hidden behind tall furniture at x 4-4.6 m still in two pieces; "
-                          "room_scan2 passes with 15 walls for a 4-wall room (the extra pieces not yet analysed)"
-                          , strict=False)
-def test_the_four_walls_of_the_room(real_run):
+def test_the_four_walls_of_the_room(real_run, request):
     name, state = real_run
+    if name == "room_scan1.pcd":
+        request.applymarker(pytest.mark.xfail(
+            reason="walls: measured 2026-12-13 20:28 room_scan1: 5 walls (6.38, 4.57, 4.57, 4.2, 3.2 m): both "
+                   "end walls found; the far end wall (8 m from the station, 384 points, seen from 1 m up) is "
+                   "rejected as a face and one long wall comes in two pieces 11 cm apart", strict=False))
     long, spacings = _room_walls(state.building.walls)
     assert len(long) >= 4, f"{name}: {len(long)} walls of 2 m or more"
     # axes lie half a wall thickness behind the faces: 4.55 m and 10.7 m plus one thickness
@@ -93,9 +94,11 @@ def test_the_four_walls_of_the_room(real_run):
     assert any(10.5 <= s <= 11.4 for s in spacings), spacings
 
 
-@pytest.mark.xfail(reason="measured 2026-12-13 20:28: room_scan1 finds the doorway (0.95 x 2.53 m); room_scan2: no door "
-                          "(its end walls are not yet found as whole walls)", strict=False)
-def test_the_doorway(real_run):
+def test_the_doorway(real_run, request):
     name, state = real_run
+    if name == "room_scan2.pcd":
+        request.applymarker(pytest.mark.xfail(
+            reason="measured 2026-12-13 20:28: room_scan2: no door (its end walls are not found as whole walls)",
+            strict=False))
     doors = [o for o in state.building.openings if o.kind == "door"]
     assert any(0.7 <= d.width_m <= 1.4 and d.height_m >= 1.9 for d in doors), state.building.openings
