@@ -888,18 +888,9 @@ def _combine(a: WallPiece, b: WallPiece) -> WallPiece:
 
 def drop_enclosed(pieces: list[WallPiece], tolerance_m: float = 0.03) -> list[WallPiece]:
     """Drop one-sided pieces whose seen face lies inside the body of a two-sided piece of the same
-    family over most of their length: glass panes and reveals inside a wall's window openings."""
-    two_sided = [q for q in pieces if q.seen_lo and q.seen_hi]
-    keep = []
-    for p in pieces:
-        if not (p.seen_lo and p.seen_hi):
-            face = p.v_lo if p.seen_lo else p.v_hi
-            inside = [q for q in two_sided if q.v_lo - tolerance_m <= face <= q.v_hi + tolerance_m
-                      and min(p.u1, q.u1) - max(p.u0, q.u0) >= 0.5 * (p.u1 - p.u0)]
-            if inside:
-                continue
-        keep.append(p)
-    return keep
+    family (within `tolerance_m`) over most of their length: glass panes and reveals inside a wall's
+    window openings. The narrow case of `drop_returns`."""
+    return drop_returns(pieces, tolerance_m, 0.5)
 
 
 def drop_returns(pieces: list[WallPiece], max_thickness_m: float = 0.6, min_overlap: float = 0.5) -> list[WallPiece]:

@@ -1,20 +1,31 @@
-"""Shared fixtures. `simulated(kind, seed, storeys=2)` gives (cloud, truth) of a simulated building,
-each simulated once per test session; treat the returned objects as read-only."""
+"""Shared fixtures. `simulated(kind, seed, storeys=2)` gives (cloud, truth) of a simulated building:
+simulated once per test session, and kept on disk in pytest's cache between sessions under a key
+of the simulator's own source, so a changed simulator never serves a stale scan. Treat the
+returned objects as read-only."""
 from __future__ import annotations
 
 import functools
+import hashlib
+import pickle
+from pathlib import Path
 
 import pytest
 
 
-@functools.lru_cache(maxsize=None)
-def _simulate(kind: str, seed: int, storeys: int = 2):
-    from engine.synthetic import realistic_building, simple_building
-    make = {"simple": simple_building, "realistic": realistic_building}[kind]
-    return make(seed, storeys)
-
-
 @pytest.fixture(scope="session")
-def simulated():
-    """simulated(kind "simple" | "realistic", seed, storeys=2) -> (cloud, truth), cached per session."""
-    return _simulate
+def simulated(request):
+    """simulated(kind "simple" | "realistic", seed, storeys=2) -> (cloud, truth)."""
+    from engine import synthetic
+    version = hashlib.sha1(Path(synthetic.__file__).read_bytes()).hexdigest()[:12]
+    folder = request.config.cache.mkdir("cloud2ifc-sim")
+    make = {"simple": synthetic.simple_building, "realistic": synthetic.realistic_building}
+
+    @functools.lru_cache(maxsize=None)
+    def get(kind: str, seed: int, storeys: int = 2):
+        path = folder / f"{version}-{kind}{seed}-{storeys}.pkl"
+        if path.exists():
+            return pickle.loads(path.read_bytes())
+        data = make[kind](seed, storeys)
+        path.write_bytes(pickle.dumps(data))
+        return data
+    return get

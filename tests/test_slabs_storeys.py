@@ -11,18 +11,6 @@ from engine.params import Params
 from engine.pipeline import run
 
 
-def _simulated(request, kind: str, seed: int):
-    """Simulated (cloud, truth), cached on disk in pytest's cache (simulation takes seconds)."""
-    from engine import synthetic
-    folder = request.config.cache.mkdir("cloud2ifc-sim")
-    path = folder / f"{kind}{seed}.pkl"
-    if path.exists():
-        return pickle.loads(path.read_bytes())
-    data = (synthetic.simple_building if kind == "simple" else synthetic.realistic_building)(seed)
-    path.write_bytes(pickle.dumps(data))
-    return data
-
-
 def _fast_params() -> Params:
     p = Params()
     p.preprocess.outlier_removal = False
@@ -32,7 +20,7 @@ def _fast_params() -> Params:
 @pytest.fixture(scope="session", params=[("simple", 0), ("simple", 1), ("realistic", 0)],
                 ids=lambda k: f"{k[0]}{k[1]}")
 def storeys_run(request):
-    cloud, truth = _simulated(request, *request.param)
+    cloud, truth = request.getfixturevalue("simulated")(*request.param)
     return run(cloud, _fast_params(), stop_after="storeys"), truth
 
 

@@ -4,7 +4,6 @@ Figures reached when this was written (issue-3 targets in brackets): simple seed
 F1 1.00 [0.98], axis offset median 0.01-0.02 cm [1 cm]; realistic seeds 0/1/2 (and 3, 4): F1 1.00
 [0.95], the 60-75 deg wall found on every storey, axis offset median 0.02-0.03 cm [2 cm].
 """
-import pickle
 
 import numpy as np
 import pytest
@@ -14,20 +13,8 @@ from engine.params import Params
 from engine.pipeline import run
 
 
-def _simulated(request, kind: str, seed: int):
-    """Simulated (cloud, truth), cached on disk in pytest's cache (simulation takes 10-20 s)."""
-    from engine import synthetic
-    folder = request.config.cache.mkdir("cloud2ifc-sim-v2")
-    path = folder / f"{kind}{seed}.pkl"
-    if path.exists():
-        return pickle.loads(path.read_bytes())
-    data = (synthetic.simple_building if kind == "simple" else synthetic.realistic_building)(seed)
-    path.write_bytes(pickle.dumps(data))
-    return data
-
-
 def _walls_of(request, kind, seed):
-    cloud, truth = _simulated(request, kind, seed)
+    cloud, truth = request.getfixturevalue("simulated")(kind, seed)
     params = Params()
     params.preprocess.outlier_removal = False
     state = run(cloud, params, stop_after="walls")
@@ -179,7 +166,7 @@ def test_structure_tensor_on_occupied_tiles_equals_the_whole_image():
 @pytest.fixture(scope="module")
 def two_distant_copies(request):
     """simple0 alone and beside a copy of itself 150 m away (a site of two buildings)."""
-    cloud, _ = _simulated(request, "simple", 0)
+    cloud, _ = request.getfixturevalue("simulated")("simple", 0)
     from engine.model import PointCloud
     params = Params()
     params.preprocess.outlier_removal = False

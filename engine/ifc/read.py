@@ -212,13 +212,19 @@ class _Reader:
                     return [(float(p[0]) * self.scale, float(p[1]) * self.scale) for p in (points[0], points[-1])]
         return None
 
-    def vertices(self, product) -> np.ndarray | None:
-        """(N, 3) world vertices (m) of the product's body, or None."""
+    def shape(self, product):
+        """The product's triangulated body in world coordinates, or None."""
         if product.Representation is None:
             return None
         try:
-            shape = ifcopenshell.geom.create_shape(self.settings, product)
+            return ifcopenshell.geom.create_shape(self.settings, product)
         except RuntimeError:
+            return None
+
+    def vertices(self, product) -> np.ndarray | None:
+        """(N, 3) world vertices (m) of the product's body, or None."""
+        shape = self.shape(product)
+        if shape is None:
             return None
         verts = np.asarray(shape.geometry.verts, float).reshape(-1, 3)
         return verts if len(verts) else None
@@ -234,11 +240,8 @@ class _Reader:
 
     def footprint(self, product):
         """(outline [[x, y], ...] counter-clockwise, z_min, z_max) of the product's body, or None."""
-        if product.Representation is None:
-            return None
-        try:
-            shape = ifcopenshell.geom.create_shape(self.settings, product)
-        except RuntimeError:
+        shape = self.shape(product)
+        if shape is None:
             return None
         verts = np.asarray(shape.geometry.verts, float).reshape(-1, 3)
         faces = np.asarray(shape.geometry.faces, int).reshape(-1, 3)
