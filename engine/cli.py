@@ -12,7 +12,7 @@ import traceback
 
 from engine import RESOURCES, __version__
 from engine.errors import InputError
-from engine.params import Params, ParamsError
+from engine.params import Params, ParamsError, set_value
 
 DEMO_SCAN = RESOURCES / "demo" / "demo_scan.laz"
 
@@ -27,6 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--params", help="TOML params file (see resources/default_params.toml)")
     parser.add_argument("--report", help="write the detected Building and a summary as JSON")
     parser.add_argument("--demo", action="store_true", help=f"use the bundled demo scan ({DEMO_SCAN.name})")
+    parser.add_argument("--jobs", type=int, metavar="N",
+                        help="processes that decode and thin a scan too large for memory (io.jobs; same result)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("--version", action="version", version=f"cloud2ifc {__version__}")
     return parser
@@ -82,6 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from engine import pipeline
         params = Params.from_toml(args.params) if args.params else Params()
+        if args.jobs is not None:
+            set_value(params.io, "io", "jobs", args.jobs, source="--jobs")
         state = pipeline.run(inputs, params, progress=_progress_printer(args.quiet))
         if args.output:
             from engine.ifc import write_ifc

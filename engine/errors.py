@@ -13,6 +13,9 @@ class InputError(Exception):
         self.problem = problem
         super().__init__(f"{self.path}: {problem}" if self.path else problem)
 
+    def __reduce__(self):  # so that an error raised in a worker process arrives whole
+        return InputError, (self.path, self.problem)
+
 
 class Cancelled(Exception):
     """Raised inside a stage when the user's cancel flag is set; the pipeline leaves no partial result."""

@@ -179,14 +179,10 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
     total = sum(c for c in counts if c is not None)
     if all(c is not None for c in counts) and total > params.io.max_in_memory_points:
         # Too large for memory: read once, chunk by chunk, keeping one point per voxel.
-        from engine.io import iter_chunks
-        from engine.stream import stream_thinned
-
-        def all_chunks():
-            for path in state.sources:
-                yield from iter_chunks(path, params.io.chunk_points, unit_scale=params.io.unit_scale)
-        cloud = stream_thinned(all_chunks(), params.io.stream_voxel_m,
-                               on_chunk=lambda read: ctx.report(read / max(total, 1)))
+        from engine.stream import stream_thinned_files
+        cloud = stream_thinned_files(state.sources, params.io.stream_voxel_m, chunk_points=params.io.chunk_points,
+                                     unit_scale=params.io.unit_scale, jobs=params.io.jobs,
+                                     on_points=lambda read: ctx.report(read / max(total, 1)))
     else:
         ctx.report(0.1)
         cloud = read_cloud(state.sources if len(state.sources) > 1 else state.sources[0],

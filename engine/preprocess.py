@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.stream import voxel_thin_indices
+from engine.voxels import voxel_groups, voxel_thin_indices
 
 
 def crop_mask(xyz: np.ndarray, box_min: tuple[float, float, float],
@@ -26,35 +26,6 @@ def voxel_thin(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
     if voxel_m <= 0 or len(xyz) == 0:
         return np.arange(len(xyz))
     return voxel_thin_indices(xyz, voxel_m)
-
-
-def voxel_groups(xyz: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The points grouped by voxel of edge `voxel_m` metres, with one sort.
-
-    Returns (order: point indices sorted by voxel, voxel: the sorted voxels' linear indices in the
-    cloud's bounding grid (unique, ascending), counts: points per voxel, dims: (nx, ny, nz) of that
-    grid). The voxel index and the point index are packed into one int64 so that a plain
-    `np.sort` (SIMD, several times faster than `argsort`) orders the points; clouds whose grid is too
-    large to pack fall back to `argsort`.
-    """
-    lo = xyz.min(axis=0)
-    cell = np.floor((xyz - lo) * np.float32(1.0 / voxel_m)).astype(np.int64)
-    dims = cell.max(axis=0) + 1
-    linear = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
-    del cell
-    index_bits = max(1, int(len(xyz) - 1).bit_length())
-    voxel_bits = int(np.prod(dims, dtype=np.float64) - 1).bit_length()
-    if index_bits + voxel_bits <= 63:
-        packed = np.sort((linear << index_bits) | np.arange(len(xyz), dtype=np.int64))
-        order = packed & ((1 << index_bits) - 1)
-        linear = packed >> index_bits
-        del packed
-    else:
-        order = np.argsort(linear, kind="stable")
-        linear = linear[order]
-    starts = np.flatnonzero(np.concatenate([[True], linear[1:] != linear[:-1]]))
-    counts = np.diff(np.append(starts, len(linear)))
-    return order, linear[starts], counts, dims
 
 
 def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: int = 3) -> np.ndarray:

@@ -1,37 +1,88 @@
 """Clouds larger than memory: read the file(s) once, chunk by chunk, keeping one point per voxel.
 
-A building scan of 200 million points holds far fewer distinct 1-2 cm voxels than points (stations
+A building scan of 200 million points holds far fewer distinct 1-3 cm voxels than points (stations
 overlap, and near the scanner the points are much denser than the detection needs). Thinning while
 reading gives an in-memory cloud that every stage then processes as usual. The rule is "the first
-point in file order of each voxel", which does not depend on the chunk size: streaming a file gives
-exactly `voxel_thin_indices` of the whole cloud read at once.
+point in file order of each voxel", which depends neither on the chunk size nor on how the file is
+shared among processes: streaming gives exactly `voxel_thin_indices` of the whole cloud read at once.
 """
 from __future__ import annotations
 
-from typing import Callable, Iterable
+import multiprocessing
+import os
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
 from engine.model import PointCloud
-
-_AXIS_BITS = 21
-_AXIS_OFFSET = 1 << (_AXIS_BITS - 1)
+from engine.voxels import first_per_cell, voxel_cells
 
 
-def voxel_keys(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
-    """One int64 key per point naming its voxel of edge `voxel_m` metres (local coordinates within
-    +-1 048 576 voxels of the origin, i.e. +-10 km at 1 cm)."""
-    idx = np.floor(xyz / np.float32(voxel_m)).astype(np.int64) + _AXIS_OFFSET
-    if idx.size and (idx.min() < 0 or idx.max() >= (1 << _AXIS_BITS)):
-        raise ValueError(f"coordinates span more than {(1 << _AXIS_BITS) * voxel_m:.0f} m at voxel {voxel_m} m")
-    return (idx[:, 0] << (2 * _AXIS_BITS)) | (idx[:, 1] << _AXIS_BITS) | idx[:, 2]
+class _VoxelThinner:
+    """Kept points (one per voxel, first in stream order) of the pieces added so far, in stream order.
 
+    Pieces are buffered and merged when the buffer outgrows `compact_every_points`; later merges wait
+    until the buffer has doubled since the last one, so merging costs O(n log n) in all however many
+    pieces there are (memory: about 33 bytes per buffered point, at most twice the thinned cloud plus
+    `compact_every_points`).
+    """
 
-def voxel_thin_indices(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
-    """Indices (ascending) of the first point of each occupied voxel."""
-    _, first = np.unique(voxel_keys(xyz, voxel_m), return_index=True)
-    first.sort()
-    return first
+    def __init__(self, voxel_m: float, compact_every_points: int):
+        self.voxel_m = voxel_m
+        self.compact_every_points = compact_every_points
+        self.compact_at = compact_every_points
+        self.clouds: list[PointCloud] = []
+        self.cells: list[np.ndarray] = []
+        self.buffered = 0
+        self.points_read = 0
+        self.origin: np.ndarray | None = None
+        self.source = ""
+        self.warnings: list[str] = []
+
+    def add_chunk(self, chunk: PointCloud) -> None:
+        """Thin one chunk of the stream and buffer what it keeps."""
+        if self.origin is None:
+            self.origin, self.source = chunk.origin.copy(), chunk.source
+        if not np.array_equal(chunk.origin, self.origin):
+            shifted = chunk.xyz.astype(np.float64) + (chunk.origin - self.origin)
+            chunk = PointCloud(shifted, self.origin, chunk.rgb, chunk.intensity, chunk.scan_index, chunk.source,
+                               chunk.warnings)
+        cells = voxel_cells(chunk.xyz, self.voxel_m)
+        first = first_per_cell(cells)
+        self.add_thinned(chunk.subset(first), cells[first], len(chunk), chunk.warnings)
+
+    def add_thinned(self, cloud: PointCloud, cells: np.ndarray, points_read: int, warnings: Sequence[str]) -> None:
+        """Buffer a piece already thinned on its own (`cells`: its points' voxels)."""
+        if self.origin is None:
+            self.origin, self.source = cloud.origin.copy(), cloud.source
+        self.warnings.extend(w for w in warnings if w not in self.warnings)
+        self.points_read += points_read
+        if len(cloud) == 0:
+            return
+        self.clouds.append(cloud)
+        self.cells.append(cells)
+        self.buffered += len(cloud)
+        if self.buffered > self.compact_at and len(self.clouds) > 1:
+            self._compact()
+            self.compact_at = max(self.compact_every_points, 2 * self.buffered)
+
+    def _compact(self) -> None:
+        cells = np.concatenate(self.cells) if len(self.cells) > 1 else self.cells[0]
+        first = first_per_cell(cells)
+        self.clouds = [_concatenate(self.clouds).subset(first)]
+        self.cells = [cells[first]]
+        self.buffered = len(first)
+
+    def result(self) -> tuple[PointCloud, np.ndarray]:
+        """(the thinned cloud, its points' voxels); an empty cloud when nothing was added."""
+        if not self.clouds:
+            empty = PointCloud(np.zeros((0, 3), np.float32), self.origin if self.origin is not None else np.zeros(3))
+            empty.source, empty.warnings = self.source, list(self.warnings)
+            return empty, np.zeros((0, 3), np.int32)
+        self._compact()
+        cloud = self.clouds[0]
+        cloud.source, cloud.warnings = self.source, list(self.warnings)
+        return cloud, self.cells[0]
 
 
 def stream_thinned(chunks: Iterable[PointCloud], voxel_m: float = 0.01,
@@ -42,55 +93,87 @@ def stream_thinned(chunks: Iterable[PointCloud], voxel_m: float = 0.01,
 
     chunks: PointClouds in file order (their origins may differ: all are moved to the first one's).
     voxel_m: voxel edge in metres. compact_every_points: kept points buffered before the buffers are
-    first merged; later merges wait until the buffer has doubled since the last one, so the merging
-    costs O(n log n) in all however many chunks there are (memory: about 30 bytes per buffered
-    point, at most twice the thinned cloud plus `compact_every_points`). on_chunk(points_read_so_far) is
-    called after every chunk (progress; it may raise to cancel).
-    Returns the thinned cloud with the attributes that every chunk carries.
+    first merged (see _VoxelThinner). on_chunk(points_read_so_far) is called after every chunk
+    (progress; it may raise to cancel).
+    Returns the thinned cloud with the attributes that every chunk carries; its last warning says
+    how many points were read and kept.
     """
-    origin = None
-    kept: list[PointCloud] = []
-    kept_keys: list[np.ndarray] = []
-    buffered = read = 0
-    compact_at = compact_every_points
-    warnings: list[str] = []
-    source = ""
+    thinner = _VoxelThinner(voxel_m, compact_every_points)
     for chunk in chunks:
-        if origin is None:
-            origin, source = chunk.origin.copy(), chunk.source
-        if not np.array_equal(chunk.origin, origin):
-            shifted = chunk.xyz.astype(np.float64) + (chunk.origin - origin)
-            chunk = PointCloud(shifted, origin, chunk.rgb, chunk.intensity, chunk.scan_index, chunk.source)
-        warnings.extend(w for w in chunk.warnings if w not in warnings)
-        keys = voxel_keys(chunk.xyz, voxel_m)
-        _, first = np.unique(keys, return_index=True)
-        first.sort()
-        kept.append(chunk.subset(first))
-        kept_keys.append(keys[first])
-        buffered += len(first)
-        read += len(chunk)
-        if buffered > compact_at and len(kept) > 1:
-            kept, kept_keys = _compact(kept, kept_keys)
-            buffered = len(kept_keys[0])
-            compact_at = max(compact_every_points, 2 * buffered)
+        thinner.add_chunk(chunk)
         if on_chunk is not None:
-            on_chunk(read)
-    if origin is None:
-        return PointCloud(np.zeros((0, 3), np.float32))
-    kept, _ = _compact(kept, kept_keys)
-    cloud = kept[0]
-    cloud.source, cloud.warnings = source, warnings
-    cloud.warnings.append(f"streamed {read:,} points, thinned to {len(cloud):,} (one per {voxel_m * 100:g} cm voxel)")
+            on_chunk(thinner.points_read)
+    return _finish(thinner)
+
+
+def _finish(thinner: _VoxelThinner) -> PointCloud:
+    cloud, _ = thinner.result()
+    cloud.warnings.append(f"streamed {thinner.points_read:,} points, thinned to {len(cloud):,} "
+                          f"(one per {thinner.voxel_m * 100:g} cm voxel)")
     return cloud
 
 
-def _compact(clouds: list[PointCloud], keys: list[np.ndarray]) -> tuple[list[PointCloud], list[np.ndarray]]:
-    """Merge buffered chunks into one, keeping the first point of each voxel in stream order."""
-    all_keys = np.concatenate(keys)
-    _, first = np.unique(all_keys, return_index=True)
-    first.sort()
-    merged = _concatenate(clouds).subset(first)
-    return [merged], [all_keys[first]]
+def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_points: int = 2_000_000,
+                         unit_scale: float = 1.0, jobs: int = 1, compact_every_points: int = 20_000_000,
+                         on_points: Callable[[int], None] | None = None) -> PointCloud:
+    """Read point-cloud files once and thin them to one point per voxel (first in file order).
+
+    jobs: processes sharing the work. With jobs > 1 and every file of a seekable format (LAS/LAZ),
+    each file is cut into point ranges that worker processes decode and thin on their own; the
+    ranges are merged in file order, so the result is identical to jobs = 1 (which reads in this
+    process). Other formats are read here, chunk by chunk, whatever `jobs` says.
+    voxel_m: voxel edge (m); chunk_points: points decoded at a time; unit_scale: metres per file
+    unit. on_points(points_read_so_far) reports progress and may raise to cancel (the workers are
+    then stopped).
+    Returns the thinned cloud; its last warning says how many points were read and kept.
+    """
+    from engine.io import SEEKABLE_FORMATS, count_points, detect_format, iter_chunks
+    paths = [os.fspath(p) for p in paths]
+    if jobs <= 1 or any(detect_format(p) not in SEEKABLE_FORMATS for p in paths):
+        return stream_thinned(iter_chunks(paths, chunk_points, unit_scale=unit_scale), voxel_m,
+                              compact_every_points, on_points)
+    # every range must use the origin that a sequential read takes from the first valid point
+    origin = next(iter(iter_chunks(paths[0], 65536, unit_scale=unit_scale, with_colour=False))).origin
+    ranges = []
+    for scan_base, path in enumerate(paths):  # a LAS/LAZ file is one scan
+        n = count_points(path)
+        step = max(chunk_points, -(-n // (4 * jobs)))  # 4 ranges per job: an even load and regular progress
+        ranges += [(path, start, min(start + step, n), scan_base) for start in range(0, n, step)]
+    thinner = _VoxelThinner(voxel_m, compact_every_points)
+    worker_compact = max(1, compact_every_points // jobs)
+    context = multiprocessing.get_context("spawn")  # no fork: the GUI calls this from a thread
+    pool = context.Pool(jobs)
+    try:
+        pending = [pool.apply_async(_thin_range, (path, start, stop, scan_base, voxel_m, chunk_points, unit_scale,
+                                                  origin, worker_compact))
+                   for path, start, stop, scan_base in ranges]
+        for result in pending:  # in file order: the first point of a voxel stays the first
+            cloud, cells, points_read = result.get()
+            thinner.add_thinned(cloud, cells, points_read, cloud.warnings)
+            if on_points is not None:
+                on_points(thinner.points_read)
+        pool.close()
+    except BaseException:
+        pool.terminate()  # a cancel or an error must not wait for ranges still being decoded
+        raise
+    finally:
+        pool.join()
+    return _finish(thinner)
+
+
+def _thin_range(path: str, start: int, stop: int, scan_base: int, voxel_m: float, chunk_points: int,
+                unit_scale: float, origin: np.ndarray, compact_every_points: int
+                ) -> tuple[PointCloud, np.ndarray, int]:
+    """Worker: (thinned cloud, its voxels, points read) of points [start, stop) of one file."""
+    from engine.io import iter_chunks
+    thinner = _VoxelThinner(voxel_m, compact_every_points)
+    for chunk in iter_chunks(path, chunk_points, unit_scale=unit_scale, origin=origin,
+                             point_range=(start, stop), scan_base=scan_base):
+        thinner.add_chunk(chunk)
+    cloud, cells = thinner.result()
+    if len(cloud) == 0:
+        cloud.origin = np.asarray(origin, dtype=np.float64)
+    return cloud, cells, thinner.points_read
 
 
 def _concatenate(clouds: list[PointCloud]) -> PointCloud:

@@ -7,7 +7,7 @@ from bench.bench_pipeline import make_tiled_laz
 from engine import pipeline
 from engine.io import read_cloud
 from engine.params import Params
-from engine.stream import voxel_thin_indices
+from engine.voxels import voxel_thin_indices
 
 
 @pytest.fixture(scope="module")

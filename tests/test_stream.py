@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from engine.model import PointCloud
-from engine.stream import stream_thinned, voxel_thin_indices
+from engine.stream import stream_thinned
+from engine.voxels import voxel_thin_indices
 
 
 def _chunks(cloud, n):
@@ -34,3 +35,69 @@ def test_chunks_with_different_origins_are_moved_to_the_first():
 def test_one_point_per_voxel():
     xyz = np.array([[0.01, 0.01, 0.01], [0.02, 0.02, 0.02], [0.11, 0.0, 0.0]])
     assert voxel_thin_indices(xyz, 0.1).tolist() == [0, 2]
+
+
+@pytest.fixture(scope="module")
+def two_laz_files(tmp_path_factory):
+    """Two LAZ files of a scanned room with 16-bit colour, at survey coordinates."""
+    from engine.io import write_las
+    folder = tmp_path_factory.mktemp("ranges")
+    rng = np.random.default_rng(4)
+    paths = []
+    for k in range(2):
+        xyz = rng.uniform(0, 6, (120_000, 3)) * [1, 1, 0.5]
+        rgb = rng.integers(0, 256, (len(xyz), 3)).astype(np.uint8)
+        cloud = PointCloud(xyz, origin=[512000.0 + k, 5412000.0, 250.0], rgb=rgb,
+                           intensity=rng.integers(0, 4000, len(xyz)).astype(np.float32))
+        paths.append(str(folder / f"part{k}.laz"))
+        write_las(paths[-1], cloud)
+    return paths
+
+
+def test_point_ranges_of_a_file_add_up_to_the_file(two_laz_files):
+    from engine.io import iter_chunks, read_cloud
+    path = two_laz_files[0]
+    whole = read_cloud(path)
+    pieces = [c for start, stop in [(0, 50_001), (50_001, 99_999), (99_999, 120_000)]
+              for c in iter_chunks(path, 7_000, origin=whole.origin, point_range=(start, stop))]
+    np.testing.assert_array_equal(np.concatenate([c.xyz for c in pieces]), whole.xyz)
+    np.testing.assert_array_equal(np.concatenate([c.rgb for c in pieces]), whole.rgb)
+
+
+def test_jobs_give_the_same_cloud_as_one_process(two_laz_files):
+    from engine.stream import stream_thinned_files
+    one = stream_thinned_files(two_laz_files, 0.05, chunk_points=20_000, jobs=1)
+    seen = []
+    two = stream_thinned_files(two_laz_files, 0.05, chunk_points=20_000, jobs=2, compact_every_points=30_000,
+                               on_points=seen.append)
+    assert 50_000 < len(one) < 240_000
+    for name in ("xyz", "rgb", "intensity", "scan_index"):
+        np.testing.assert_array_equal(getattr(two, name), getattr(one, name))
+    np.testing.assert_array_equal(two.origin, one.origin)
+    assert set(np.unique(two.scan_index)) == {0, 1}
+    assert seen[-1] == 240_000 and seen == sorted(seen) and len(seen) >= 4
+    assert two.warnings[-1] == one.warnings[-1]
+
+
+def test_cancel_stops_the_worker_processes(two_laz_files):
+    import time
+    from engine.errors import Cancelled
+    from engine.stream import stream_thinned_files
+
+    def cancel(points_read):
+        raise Cancelled()
+    start = time.monotonic()
+    with pytest.raises(Cancelled):
+        stream_thinned_files(two_laz_files * 4, 0.05, chunk_points=20_000, jobs=2, on_points=cancel)
+    assert time.monotonic() - start < 20
+
+
+def test_a_truncated_file_read_by_workers_names_the_file(two_laz_files, tmp_path):
+    from engine.errors import InputError
+    from engine.stream import stream_thinned_files
+    broken = tmp_path / "broken.laz"
+    data = open(two_laz_files[0], "rb").read()
+    broken.write_bytes(data[: len(data) * 2 // 3])
+    with pytest.raises(InputError) as info:
+        stream_thinned_files([str(broken)], 0.05, chunk_points=20_000, jobs=2)
+    assert str(info.value).startswith(str(broken))

@@ -36,7 +36,10 @@ from engine.io.text import write_xyz
 from engine.model import PointCloud
 
 __all__ = ["read_cloud", "iter_chunks", "count_points", "detect_format", "write_las", "write_e57",
-           "write_ply", "write_pcd", "write_xyz", "ORIGIN_THRESHOLD_M"]
+           "write_ply", "write_pcd", "write_xyz", "ORIGIN_THRESHOLD_M", "SEEKABLE_FORMATS"]
+
+#: Formats that `iter_chunks` can read from a point range (start, stop).
+SEEKABLE_FORMATS = ("las",)
 
 #: Coordinates at or beyond this magnitude (m) move into the origin; below it they stay in xyz.
 ORIGIN_THRESHOLD_M = 1000.0
@@ -97,21 +100,26 @@ def _scans_in(path, fmt: str) -> int:
     return _e57.scan_count(path) if fmt == "e57" else 1
 
 
-def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bool
-            ) -> Iterator[tuple[PointCloud, int]]:
+def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bool,
+            origin: np.ndarray | None = None, point_range: tuple[int, int] | None = None,
+            scan_base: int = 0) -> Iterator[tuple[PointCloud, int]]:
     """Yield (chunk, NaN/inf points dropped from it). Chunks are never empty except for a final
     one carrying the count of dropped points."""
     if chunk_points < 1:
         raise ValueError(f"chunk_points must be at least 1, not {chunk_points}")
-    origin = None
-    scan_base = 0
-    for path in _paths(path_or_paths):
+    paths = _paths(path_or_paths)
+    if point_range is not None and (len(paths) != 1 or detect_format(paths[0]) not in SEEKABLE_FORMATS):
+        raise ValueError("a point range needs one file of a seekable format "
+                         f"({', '.join(SEEKABLE_FORMATS)}), not {paths}")
+    origin = None if origin is None else np.asarray(origin, dtype=np.float64)
+    for path in paths:
         fmt = detect_format(path)
         source = os.fspath(path)
         kept = dropped_pending = total_dropped = 0
         warnings_pending: list[str] = []
+        reader_args = (path, chunk_points, with_colour) + ((point_range,) if point_range is not None else ())
         try:
-            for raw in _READERS[fmt](path, chunk_points, with_colour):
+            for raw in _READERS[fmt](*reader_args):
                 xyz = raw.xyz * unit_scale if unit_scale != 1.0 else raw.xyz
                 # Beyond 1e15 m a coordinate is garbage (and would overflow float32 after the origin).
                 finite = (np.abs(xyz) < _ABSURD_COORDINATE_M).all(axis=1)
@@ -140,10 +148,10 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
         except Exception as err:  # a library failed on bad content: name the file, not a traceback
             raise InputError(path, f"cannot read {fmt.upper()} data (truncated or corrupt?): "
                                    f"{one_line(err)}") from None
-        if kept == 0:
+        if kept == 0 and point_range is None:  # a range of a file may hold only invalid points
             detail = f" (all {total_dropped} have NaN/inf coordinates)" if total_dropped else ""
             raise InputError(path, f"contains no points{detail}")
-        if dropped_pending or warnings_pending:
+        if (dropped_pending or warnings_pending) and origin is not None:
             yield PointCloud(np.empty((0, 3), np.float32), origin.copy(), None, None,
                              np.empty(0, np.uint16), source, [f"{source}: {w}" for w in warnings_pending]), \
                 dropped_pending
@@ -158,15 +166,20 @@ def _nan_warning(source: str, dropped: int) -> str:
 
 
 def iter_chunks(path, chunk_points: int = 2_000_000, *, unit_scale: float = 1.0,
-                with_colour: bool = True) -> Iterator[PointCloud]:
+                with_colour: bool = True, origin: Sequence[float] | None = None,
+                point_range: tuple[int, int] | None = None, scan_base: int = 0) -> Iterator[PointCloud]:
     """Stream a point cloud file (or a list of files) as PointClouds of at most `chunk_points` points.
 
-    All chunks share one origin. LAS/LAZ, E57 (per slice of each scan), PLY and PCD binary (memmap)
-    and text are read piece by piece; PCD binary_compressed is decoded whole, then sliced.
-    unit_scale: metres per file unit (0.001 for a file in millimetres). A chunk's warnings say what
-    was dropped from it; a last, empty chunk may carry the count of dropped points at the file's end.
+    All chunks share one origin: `origin` (survey metres) when given, else the one taken from the
+    first valid point. LAS/LAZ, E57 (per slice of each scan), PLY and PCD binary (memmap) and text
+    are read piece by piece; PCD binary_compressed is decoded whole, then sliced.
+    unit_scale: metres per file unit (0.001 for a file in millimetres). point_range: (start, stop)
+    reads only those points of one file of a format in SEEKABLE_FORMATS (several processes can then
+    share a file). scan_base: added to every scan_index (the scans of earlier files). A chunk's
+    warnings say what was dropped from it; a last, empty chunk may carry the count of dropped points
+    at the file's end.
     """
-    for cloud, dropped in _stream(path, chunk_points, unit_scale, with_colour):
+    for cloud, dropped in _stream(path, chunk_points, unit_scale, with_colour, origin, point_range, scan_base):
         if dropped:
             cloud.warnings.append(_nan_warning(cloud.source, dropped))
         yield cloud

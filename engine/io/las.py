@@ -1,7 +1,9 @@
-"""LAS 1.2-1.4 and LAZ through laspy (LAZ with the lazrs backend), streamed with chunk_iterator.
+"""LAS 1.2-1.4 and LAZ through laspy (LAZ with the lazrs backend), read in chunks of points (seeking
+to a point range when asked).
 
-Colours: LAS stores 16-bit channels; the first chunk decides the scale: any value above 255 means
-16-bit colour (divided by 257), otherwise the file holds 8-bit values in 16-bit fields (kept).
+Colours: LAS stores 16-bit channels; the file's first 65 536 points decide the scale: any value
+above 255 means 16-bit colour (divided by 257), otherwise the file holds 8-bit values in 16-bit
+fields (kept).
 Intensity is the raw uint16 value as float32.
 """
 from __future__ import annotations
@@ -34,8 +36,12 @@ def count_las(path) -> int:
         return int(reader.header.point_count)
 
 
-def iter_las(path, chunk_points: int, with_colour: bool) -> Iterator[RawChunk]:
-    """Stream a LAS/LAZ file in chunks of `chunk_points` (never loads the whole file)."""
+def iter_las(path, chunk_points: int, with_colour: bool,
+             point_range: tuple[int, int] | None = None) -> Iterator[RawChunk]:
+    """Stream a LAS/LAZ file in chunks of `chunk_points` (never loads the whole file).
+
+    point_range: (start, stop) reads only those points (a LAZ file seeks to the compressed chunk
+    holding `start`), so that several processes can share one file."""
     size = file_size(path)
     with _open(path) as reader:
         header = reader.header
@@ -49,9 +55,14 @@ def iter_las(path, chunk_points: int, with_colour: bool) -> Iterator[RawChunk]:
         dims = set(header.point_format.dimension_names)
         has_colour = with_colour and {"red", "green", "blue"} <= dims
         scales, offsets = np.asarray(header.scales), np.asarray(header.offsets)
-        full_scale = None
+        full_scale = _colour_full_scale(reader, n) if has_colour else None
+        start, stop = point_range if point_range is not None else (0, n)
+        stop = min(stop, n)
+        if start < stop:
+            reader.seek(start)
         read = 0
-        for points in reader.chunk_iterator(chunk_points):
+        while read < stop - start:
+            points = reader.read_points(min(chunk_points, stop - start - read))
             m = len(points)
             if m == 0:
                 break
@@ -63,13 +74,22 @@ def iter_las(path, chunk_points: int, with_colour: bool) -> Iterator[RawChunk]:
             rgb = None
             if has_colour:
                 channels = np.stack([np.asarray(points.red), np.asarray(points.green), np.asarray(points.blue)], 1)
-                if full_scale is None:
-                    full_scale = 65535.0 if channels.max(initial=0) > 255 else 255.0
                 rgb = colours_to_uint8(channels, full_scale)
             intensity = np.asarray(points.intensity, dtype=np.float32)
             yield RawChunk(xyz, rgb, intensity, 0, [])
-        if read < n:
-            raise InputError(path, f"truncated: header says {n} points, {read} could be read")
+        if read < stop - start:
+            raise InputError(path, f"truncated: header says {n} points, {start + read} could be read")
+
+
+def _colour_full_scale(reader, n: int, sample_points: int = 65536) -> float:
+    """65535 when the file's first `sample_points` points hold a colour value above 255 (16-bit
+    colour), else 255 (8-bit values in 16-bit fields). Judged on the file's start, so every chunk
+    and every point range of one file is scaled alike."""
+    if n == 0:
+        return 255.0
+    sample = reader.read_points(min(sample_points, n))
+    top = max(int(np.max(np.asarray(sample[c]))) for c in ("red", "green", "blue"))
+    return 65535.0 if top > 255 else 255.0
 
 
 def write_las(path, cloud) -> None:
