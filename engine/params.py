@@ -35,6 +35,8 @@ class IoParams:
     stream_voxel_m: float = _p(0.03, "m", "Voxel size of the one-point-per-voxel thinning applied while streaming "
                                "a cloud too large for memory (memory grows with surface area / voxel size^2)",
                                0.002, 0.2)
+    jobs: int = _p(1, "processes", "Processes that decode and thin a streamed LAS/LAZ cloud (results are identical "
+                   "for any value; each process needs its own memory for the points it decodes)", 1, 64)
     detect_millimetres: bool = _p(True, "", "Rescale (and say so) a cloud whose size shows it is in millimetres")
     unit_scale: float = _p(1.0, "m/unit", "Metres per file unit for every input (0.001 for a file in millimetres)",
                                 1e-6, 1e6)
