@@ -7,7 +7,8 @@ A large building is made by tiling one scanned building in a grid with a gap bet
 as LAZ chunk by chunk (never the whole cloud in memory). The tile is the demo scan for the tests
 (`make_tiled_laz`) and, in this script, a densely simulated 2-storey building (0.2 deg step, several
 stations per room: the redundancy of a real survey), cached in the folder. Each run is a fresh process
-(`cloud2ifc-run --report`), so its peak memory (ru_maxrss) is its own.
+(`cloud2ifc-run --report`), so its peak memory (ru_maxrss) is its own; with --jobs N the largest
+worker's peak is printed too (the run's total is at most its own peak plus N times that).
 Prints per size: points, read-only seconds, whole-run seconds and their ratio, seconds per stage,
 points per second and peak memory.
 """
@@ -65,14 +66,16 @@ def make_tiled_laz(path: str, points: int, gap_m: float = 6.0, tile: str = DEMO)
     return written
 
 
-def timed_child(code: str, *args: str) -> tuple[float, float]:
-    """(seconds, peak resident MB) of a fresh Python process running `code` with `args`."""
-    wrapped = code + "\nimport resource; print('PEAK_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+def timed_child(code: str, *args: str) -> tuple[float, float, float]:
+    """(seconds, peak resident MB, peak resident MB of its largest worker process) of a fresh
+    Python process running `code` with `args`."""
+    wrapped = code + ("\nimport resource; print('PEAK_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "
+                      "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
     start = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", wrapped, *args], check=True, capture_output=True, text=True).stdout
     seconds = time.perf_counter() - start
-    peak_kb = int(out.rsplit("PEAK_KB", 1)[1])
-    return seconds, peak_kb / 1024
+    own_kb, worker_kb = out.rsplit("PEAK_KB", 1)[1].split()
+    return seconds, int(own_kb) / 1024, int(worker_kb) / 1024
 
 
 READ_ONLY = ("import sys; from engine.io import iter_chunks\n"
@@ -84,21 +87,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=float, nargs="+", default=[1e6, 10e6, 50e6])
     parser.add_argument("--folder", default=None, help="where to write the LAZ files (default: a temp folder)")
+    parser.add_argument("--jobs", type=int, default=1, help="cloud2ifc-run --jobs (processes for a streamed scan)")
     args = parser.parse_args()
     folder = args.folder or tempfile.mkdtemp(prefix="c2i-bench-")
-    print(f"{'points':>12} {'read s':>8} {'run s':>8} {'ratio':>6} {'Mpts/s':>7} {'peak MB':>8}  stages (s)")
+    print(f"{'points':>12} {'read s':>8} {'run s':>8} {'ratio':>6} {'Mpts/s':>7} {'peak MB':>8} {'worker MB':>9}  "
+          "stages (s)")
     for target in args.points:
         laz = os.path.join(folder, f"tiled_{int(target):d}.laz")
         if not os.path.exists(laz):
             make_tiled_laz(laz, int(target), tile=dense_tile(folder))
         n = laspy.open(laz).header.point_count
-        read_s, _ = timed_child(READ_ONLY, laz)
+        read_s, _, _ = timed_child(READ_ONLY, laz)
         report = os.path.join(folder, f"report_{int(target)}.json")
-        run_s, peak_mb = timed_child(WHOLE_RUN, laz, "--report", report, "--quiet")
+        run_s, peak_mb, worker_mb = timed_child(WHOLE_RUN, laz, "--report", report, "--quiet", "--jobs", str(args.jobs))
         stages = json.load(open(report))["summary"]["timings_s"]
         stage_text = " ".join(f"{k}={v:.1f}" for k, v in stages.items())
         print(f"{n:>12,} {read_s:>8.1f} {run_s:>8.1f} {run_s / read_s:>6.2f} {n / run_s / 1e6:>7.2f} "
-              f"{peak_mb:>8.0f}  {stage_text}", flush=True)
+              f"{peak_mb:>8.0f} {worker_mb:>9.0f}  {stage_text}", flush=True)
 
 
 if __name__ == "__main__":

@@ -29,12 +29,14 @@ def _p(default: Any, unit: str, doc: str, lo: float | None = None, hi: float | N
 @dataclass
 class IoParams:
     chunk_points: int = _p(2_000_000, "points", "Points per chunk when streaming a file", 10_000, 100_000_000)
-    max_in_memory_points: int = _p(60_000_000, "points",
-                                   "Clouds with more points than this are read chunk by chunk and thinned to one point per stream_voxel_m voxel",
-                                   1, 10_000_000_000)
-    stream_voxel_m: float = _p(0.03, "m", "Voxel size of the one-point-per-voxel thinning applied while streaming "
-                               "a cloud too large for memory (memory grows with surface area / voxel size^2)",
-                               0.002, 0.2)
+    thin_above_points: int = _p(5_000_000, "points",
+                                "Clouds with more points than this are read chunk by chunk and thinned while read to "
+                                "one point per thin_voxel_m voxel: such scans are denser than the detection needs, "
+                                "and time and memory then follow the building's surfaces, not the scan's density",
+                                1, 10_000_000_000)
+    thin_voxel_m: float = _p(0.03, "m", "Voxel size of the one-point-per-voxel thinning of a cloud of more than "
+                             "thin_above_points points (memory grows with surface area / voxel size^2)",
+                             0.002, 0.2)
     jobs: int = _p(1, "processes", "Processes that decode and thin a streamed LAS/LAZ cloud (results are identical "
                    "for any value; each process needs its own memory for the points it decodes)", 1, 64)
     detect_millimetres: bool = _p(True, "", "Rescale (and say so) a cloud whose size shows it is in millimetres")
@@ -115,9 +117,9 @@ class WallParams:
     min_face_length_m: float = _p(0.3, "m", "Shortest straight face segment kept", 0.05, 100)
     simplify_m: float = _p(0.03, "m", "Douglas-Peucker tolerance of face contours", 0.001, 1)
     angle_tolerance_deg: float = _p(3.0, "deg", "Faces within this angle are parallel / collinear", 0.1, 20)
-    merge_gap_m: float = _p(4.0, "m", "Collinear pieces closer than this (a door, a window, clutter) become one wall unless a crossing wall lies between", 0, 20)
+    merge_gap_m: float = _p(4.0, "m", "Collinear pieces closer than this (a door, a window, clutter) become one wall unless a crossing wall lies between; farther apart only where the wall runs on enclosed by other walls' faces", 0, 20)
     min_thickness_m: float = _p(0.06, "m", "Thinnest wall when pairing faces", 0.01, 2)
-    max_thickness_m: float = _p(0.6, "m", "Thickest wall when pairing faces", 0.05, 3)
+    max_thickness_m: float = _p(0.6, "m", "Thickest wall when pairing faces (up to 1 m when both faces look onto open space, nothing lies between and no thinner wall shows inside)", 0.05, 3)
     default_exterior_thickness_m: float = _p(0.30, "m",
                                              "Thickness of an exterior wall seen from one side only (assumed)",
                                              0.02, 2)

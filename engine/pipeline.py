@@ -8,8 +8,8 @@
 A stage is a function `_stage_<name>(state, params, ctx)` that reads what earlier stages left in
 `state` and stores its own results there. It never re-reads the file when it is not the first stage
 to need points: the points come from `state.chunks()`, slices of the preprocessed cloud. A file
-larger than `params.io.max_in_memory_points` is read once, chunk by chunk, and thinned to one point
-per `params.io.stream_voxel_m` voxel while reading (engine/stream.py), so every stage after `read`
+larger than `params.io.thin_above_points` is read once, chunk by chunk, and thinned to one point
+per `params.io.thin_voxel_m` voxel while reading (engine/stream.py), so every stage after `read`
 works on a cloud in memory whatever the file's size.
 
 Diagnostics per stage (what the GUI draws):
@@ -177,10 +177,10 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
         raise InputError("", "no input file given")
     counts = [count_points(p) for p in state.sources]
     total = sum(c for c in counts if c is not None)
-    if all(c is not None for c in counts) and total > params.io.max_in_memory_points:
+    if all(c is not None for c in counts) and total > params.io.thin_above_points:
         # Too large for memory: read once, chunk by chunk, keeping one point per voxel.
         from engine.stream import stream_thinned_files
-        cloud = stream_thinned_files(state.sources, params.io.stream_voxel_m, chunk_points=params.io.chunk_points,
+        cloud = stream_thinned_files(state.sources, params.io.thin_voxel_m, chunk_points=params.io.chunk_points,
                                      unit_scale=params.io.unit_scale, jobs=params.io.jobs,
                                      on_points=lambda read: ctx.report(read / max(total, 1)))
     else:

@@ -15,7 +15,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from engine.model import PointCloud
-from engine.voxels import first_per_cell, voxel_cells
+from engine.voxels import voxel_thin_indices
 
 
 class _VoxelThinner:
@@ -23,8 +23,9 @@ class _VoxelThinner:
 
     Pieces are buffered and merged when the buffer outgrows `compact_every_points`; later merges wait
     until the buffer has doubled since the last one, so merging costs O(n log n) in all however many
-    pieces there are (memory: about 33 bytes per buffered point, at most twice the thinned cloud plus
-    `compact_every_points`).
+    pieces there are (memory: about 21 bytes per buffered point, at most twice the thinned cloud plus
+    `compact_every_points`, and 28 bytes per point during a merge). A point's voxel is recomputed
+    from its float32 coordinates whenever needed: the same values give the same voxel.
     """
 
     def __init__(self, voxel_m: float, compact_every_points: int):
@@ -32,7 +33,6 @@ class _VoxelThinner:
         self.compact_every_points = compact_every_points
         self.compact_at = compact_every_points
         self.clouds: list[PointCloud] = []
-        self.cells: list[np.ndarray] = []
         self.buffered = 0
         self.points_read = 0
         self.origin: np.ndarray | None = None
@@ -47,12 +47,10 @@ class _VoxelThinner:
             shifted = chunk.xyz.astype(np.float64) + (chunk.origin - self.origin)
             chunk = PointCloud(shifted, self.origin, chunk.rgb, chunk.intensity, chunk.scan_index, chunk.source,
                                chunk.warnings)
-        cells = voxel_cells(chunk.xyz, self.voxel_m)
-        first = first_per_cell(cells)
-        self.add_thinned(chunk.subset(first), cells[first], len(chunk), chunk.warnings)
+        self.add_thinned(chunk.subset(voxel_thin_indices(chunk.xyz, self.voxel_m)), len(chunk), chunk.warnings)
 
-    def add_thinned(self, cloud: PointCloud, cells: np.ndarray, points_read: int, warnings: Sequence[str]) -> None:
-        """Buffer a piece already thinned on its own (`cells`: its points' voxels)."""
+    def add_thinned(self, cloud: PointCloud, points_read: int, warnings: Sequence[str]) -> None:
+        """Buffer a piece already thinned on its own."""
         if self.origin is None:
             self.origin, self.source = cloud.origin.copy(), cloud.source
         self.warnings.extend(w for w in warnings if w not in self.warnings)
@@ -60,29 +58,26 @@ class _VoxelThinner:
         if len(cloud) == 0:
             return
         self.clouds.append(cloud)
-        self.cells.append(cells)
         self.buffered += len(cloud)
         if self.buffered > self.compact_at and len(self.clouds) > 1:
             self._compact()
             self.compact_at = max(self.compact_every_points, 2 * self.buffered)
 
     def _compact(self) -> None:
-        cells = np.concatenate(self.cells) if len(self.cells) > 1 else self.cells[0]
-        first = first_per_cell(cells)
-        self.clouds = [_concatenate(self.clouds).subset(first)]
-        self.cells = [cells[first]]
-        self.buffered = len(first)
+        merged = _concatenate(self.clouds)
+        self.clouds = []  # the pieces are copied: let them go before the sort's arrays are made
+        merged = merged.subset(voxel_thin_indices(merged.xyz, self.voxel_m))
+        self.clouds, self.buffered = [merged], len(merged)
 
-    def result(self) -> tuple[PointCloud, np.ndarray]:
-        """(the thinned cloud, its points' voxels); an empty cloud when nothing was added."""
+    def result(self) -> PointCloud:
+        """The thinned cloud (empty when nothing was added), with the warnings of every piece."""
         if not self.clouds:
-            empty = PointCloud(np.zeros((0, 3), np.float32), self.origin if self.origin is not None else np.zeros(3))
-            empty.source, empty.warnings = self.source, list(self.warnings)
-            return empty, np.zeros((0, 3), np.int32)
-        self._compact()
-        cloud = self.clouds[0]
+            cloud = PointCloud(np.zeros((0, 3), np.float32), self.origin if self.origin is not None else np.zeros(3))
+        else:
+            self._compact()
+            cloud = self.clouds[0]
         cloud.source, cloud.warnings = self.source, list(self.warnings)
-        return cloud, self.cells[0]
+        return cloud
 
 
 def stream_thinned(chunks: Iterable[PointCloud], voxel_m: float = 0.01,
@@ -107,7 +102,7 @@ def stream_thinned(chunks: Iterable[PointCloud], voxel_m: float = 0.01,
 
 
 def _finish(thinner: _VoxelThinner) -> PointCloud:
-    cloud, _ = thinner.result()
+    cloud = thinner.result()
     cloud.warnings.append(f"streamed {thinner.points_read:,} points, thinned to {len(cloud):,} "
                           f"(one per {thinner.voxel_m * 100:g} cm voxel)")
     return cloud
@@ -148,8 +143,8 @@ def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_p
                                                   origin, worker_compact))
                    for path, start, stop, scan_base in ranges]
         for result in pending:  # in file order: the first point of a voxel stays the first
-            cloud, cells, points_read = result.get()
-            thinner.add_thinned(cloud, cells, points_read, cloud.warnings)
+            cloud, points_read = result.get()
+            thinner.add_thinned(cloud, points_read, cloud.warnings)
             if on_points is not None:
                 on_points(thinner.points_read)
         pool.close()
@@ -163,17 +158,17 @@ def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_p
 
 def _thin_range(path: str, start: int, stop: int, scan_base: int, voxel_m: float, chunk_points: int,
                 unit_scale: float, origin: np.ndarray, compact_every_points: int
-                ) -> tuple[PointCloud, np.ndarray, int]:
-    """Worker: (thinned cloud, its voxels, points read) of points [start, stop) of one file."""
+                ) -> tuple[PointCloud, int]:
+    """Worker: (thinned cloud, points read) of points [start, stop) of one file."""
     from engine.io import iter_chunks
     thinner = _VoxelThinner(voxel_m, compact_every_points)
     for chunk in iter_chunks(path, chunk_points, unit_scale=unit_scale, origin=origin,
                              point_range=(start, stop), scan_base=scan_base):
         thinner.add_chunk(chunk)
-    cloud, cells = thinner.result()
+    cloud = thinner.result()
     if len(cloud) == 0:
         cloud.origin = np.asarray(origin, dtype=np.float64)
-    return cloud, cells, thinner.points_read
+    return cloud, thinner.points_read
 
 
 def _concatenate(clouds: list[PointCloud]) -> PointCloud:

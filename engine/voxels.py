@@ -38,12 +38,22 @@ def sort_by_cell(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     dims = np.array([cells[:, k].max() for k in range(3)], dtype=np.int64) - lo + 1
     if np.prod(dims, dtype=np.float64) >= 2.0**63:
         return np.lexsort((np.arange(n), cells[:, 2], cells[:, 1], cells[:, 0])), None, dims
-    linear = ((cells[:, 0] - lo[0]) * dims[1] + (cells[:, 1] - lo[1])) * dims[2] + (cells[:, 2] - lo[2])
+    # one int64 array, updated in place: at 50 M points every temporary costs 400 MB
+    linear = cells[:, 0].astype(np.int64)
+    linear -= lo[0]
+    for k in (1, 2):
+        linear *= dims[k]
+        linear += cells[:, k]
+        linear -= lo[k]
     index_bits = max(1, int(n - 1).bit_length())
     voxel_bits = int(np.prod(dims, dtype=np.float64) - 1).bit_length()
     if index_bits + voxel_bits <= 63:
-        packed = np.sort((linear << index_bits) | np.arange(n, dtype=np.int64))
-        return packed & ((1 << index_bits) - 1), packed >> index_bits, dims
+        linear <<= index_bits
+        linear |= np.arange(n, dtype=np.int64)
+        linear.sort()
+        order = linear & ((1 << index_bits) - 1)
+        linear >>= index_bits
+        return order, linear, dims
     order = np.argsort(linear, kind="stable")
     return order, linear[order], dims
 
@@ -60,15 +70,13 @@ def group_starts(cells: np.ndarray, order: np.ndarray, linear: np.ndarray | None
     return np.flatnonzero(np.concatenate([[True], change]))
 
 
-def first_per_cell(cells: np.ndarray) -> np.ndarray:
-    """Indices (ascending) of the first row of each distinct cell in `cells` (N, 3) int."""
-    order, linear, _ = sort_by_cell(cells)
-    return np.sort(order[group_starts(cells, order, linear)])
-
-
 def voxel_thin_indices(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
     """Indices (ascending) of the first point of each occupied voxel of edge `voxel_m` metres."""
-    return first_per_cell(voxel_cells(xyz, voxel_m))
+    cells = voxel_cells(xyz, voxel_m)
+    order, linear, _ = sort_by_cell(cells)
+    if linear is not None:
+        cells = None  # 12 bytes per point freed before the group starts are found
+    return np.sort(order[group_starts(cells, order, linear)])
 
 
 def voxel_groups(xyz: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

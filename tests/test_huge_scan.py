@@ -1,4 +1,4 @@
-"""A cloud larger than `io.max_in_memory_points` is read once in chunks, thinned to one point per
+"""A cloud larger than `io.thin_above_points` is read once in chunks, thinned to one point per
 voxel while reading, and gives the same building as the in-memory run on the thinned copy."""
 import numpy as np
 import pytest
@@ -19,13 +19,13 @@ def five_million_point_scan(tmp_path_factory):
 
 def test_streamed_run_equals_in_memory_run_on_thinned_copy(five_million_point_scan):
     params = Params()
-    params.io.max_in_memory_points = 1_000_000
+    params.io.thin_above_points = 1_000_000
     params.io.chunk_points = 500_000
     streamed = pipeline.run(str(five_million_point_scan), params)
     assert any("streamed 5,000,000 points" in w for w in streamed.building.warnings)
 
     whole = read_cloud(str(five_million_point_scan))
-    thinned = whole.subset(voxel_thin_indices(whole.xyz, params.io.stream_voxel_m))
+    thinned = whole.subset(voxel_thin_indices(whole.xyz, params.io.thin_voxel_m))
     del whole
     assert f"thinned to {len(thinned):,} " in " ".join(streamed.building.warnings)
     in_memory = pipeline.run(thinned, params)
@@ -37,3 +37,18 @@ def test_streamed_run_equals_in_memory_run_on_thinned_copy(five_million_point_sc
     for wa, wb in zip(a.walls, b.walls):
         assert np.allclose(wa.start, wb.start, atol=1e-6) and np.allclose(wa.end, wb.end, atol=1e-6)
     assert [(o.kind, round(o.u_start_m, 6)) for o in a.openings] == [(o.kind, round(o.u_start_m, 6)) for o in b.openings]
+
+
+def test_thinning_a_scan_keeps_what_the_detection_finds():
+    """A scan above `io.thin_above_points` is thinned while read; the demo building thinned to the
+    default voxel must still be found whole (what makes thinning every large scan safe)."""
+    from engine import RESOURCES
+    from engine.evaluate import evaluate
+    from engine.model import Building
+    params = Params()
+    params.io.thin_above_points = 1
+    state = pipeline.run(str(RESOURCES / "demo" / "demo_scan.laz"), params)
+    assert any("thinned to" in w for w in state.building.warnings)
+    assert len(state.cloud) < 0.8 * 1_196_404
+    scores = evaluate(state.building, Building.from_json((RESOURCES / "demo" / "demo_truth.json").read_text()))
+    assert scores.storeys.matched == 2 and scores.walls.f1 >= 0.95 and scores.openings.f1 >= 0.95, scores.summary()
