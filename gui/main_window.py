@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import time
+import uuid
 from pathlib import Path
 
 from PySide6.QtCore import QSettings, Qt, Signal
@@ -368,6 +369,9 @@ class MainWindow(QMainWindow):
         self._remember(path)
         self.project = Project()
         self.project.params = self.parameters.params
+        # a new project gets its own identifier: its IFC GlobalIds then survive renames and re-runs
+        self.project.params.project.project_uid = str(uuid.uuid4())
+        self.parameters.set_params(self.project.params)
         self.undo_stack.clear()
         self.selected_id = ""
         self._storey_index = 0

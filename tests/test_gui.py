@@ -65,7 +65,7 @@ def demo_run(qapp, tmp_path_factory):
                                   lambda: (win.open_path(str(DEMO_SCAN)), running.append(win.worker.isRunning())))
     result = {"status": status, "seconds": seconds, "started_in_background": running == [True],
               "state": win.project.state, "image_visible": win.plan_view._image.isVisible(),
-              "log": win.log_panel.text(), "combo": win.storey_combo.count(), "index": win.current_storey_index()}
+              "log": win.log_panel.text(), "uid": win.project.params.project.project_uid, "combo": win.storey_combo.count(), "index": win.current_storey_index()}
     win.close()
     win.deleteLater()
     return result
@@ -131,6 +131,7 @@ def test_open_scan_runs_in_background_and_shows_the_first_storey(demo_run):
     assert building.walls and building.openings
     assert demo_run["image_visible"]
     assert "open done" in demo_run["log"]
+    assert len(demo_run["uid"]) == 36                 # a new project's identifier: its GlobalIds derive from it
     print(f"\nscan open to first plan view: {demo_run['seconds']:.2f} s ({DEMO_SCAN.name})")
 
 
