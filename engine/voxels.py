@@ -17,9 +17,13 @@ def voxel_cells(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
     """(N, 3) int32 voxel coordinates floor(xyz / voxel_m) of each point (xyz in metres, local frame).
 
     Raises ValueError when a coordinate lies more than 2**31 voxels from the origin."""
-    scaled = np.floor(np.asarray(xyz, dtype=np.float32) / np.float32(voxel_m))
-    if scaled.size and np.abs(scaled).max() >= _INT32_LIMIT:
-        raise ValueError(f"coordinates reach {np.abs(xyz).max():.3g} m: more than 2**31 voxels of {voxel_m} m")
+    xyz = np.asarray(xyz, dtype=np.float32)
+    if len(xyz):
+        reach = max(max(-xyz[:, k].min(), xyz[:, k].max()) for k in range(3))  # columns: see sort_by_cell
+        if reach / voxel_m >= _INT32_LIMIT:
+            raise ValueError(f"coordinates reach {reach:.3g} m: more than 2**31 voxels of {voxel_m} m")
+    scaled = xyz / np.float32(voxel_m)
+    np.floor(scaled, out=scaled)
     return scaled.astype(np.int32)
 
 

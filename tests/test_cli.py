@@ -40,6 +40,13 @@ def test_bad_params_exit_2_naming_the_key(tmp_path):
     assert "walls.min_length_m" in result.stderr
 
 
+def test_bad_jobs_exit_2_naming_the_option(tmp_path):
+    result = run_cli("--demo", "-o", str(tmp_path / "out.ifc"), "--jobs", "0")
+    assert result.returncode == 2
+    assert "--jobs" in result.stderr and "io.jobs" in result.stderr
+    assert not (tmp_path / "out.ifc").exists()
+
+
 def test_no_input_or_no_output_exit_2(tmp_path):
     assert run_cli("-o", str(tmp_path / "x.ifc")).returncode == 2
     assert run_cli("--demo").returncode == 2
