@@ -57,8 +57,13 @@ def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: int = 3)
                     hit = valid & (voxel[pos] == shifted)
                     total[hit] += counts[pos[hit]]
         ok[sparse] = total >= min_neighbours
-    keep = np.empty(len(xyz), dtype=bool)
-    keep[order] = np.repeat(ok, counts)
+    keep = np.ones(len(xyz), dtype=bool)
+    dropped = np.flatnonzero(~ok)  # few voxels: touch only their points, not all N
+    if len(dropped):
+        starts = np.cumsum(counts) - counts
+        n = counts[dropped]
+        within = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        keep[order[np.repeat(starts[dropped], n) + within]] = False
     return keep
 
 
