@@ -66,6 +66,18 @@ def make_tiled_laz(path: str, points: int, gap_m: float = 6.0, tile: str = DEMO)
     return written
 
 
+def touch_memory(gigabytes: float) -> None:
+    """Write one byte per page of `gigabytes` of fresh memory, held together (so that every page is
+    a different one), then free it (see --touch-memory-gb)."""
+    start = time.perf_counter()
+    blocks = []
+    for _ in range(int(math.ceil(gigabytes))):
+        blocks.append(np.empty(1 << 30, np.uint8))
+        blocks[-1][::4096] = 1
+    del blocks
+    print(f"touched {gigabytes:g} GB of memory in {time.perf_counter() - start:.1f} s", flush=True)
+
+
 def timed_child(code: str, *args: str) -> tuple[float, float, float]:
     """(seconds, peak resident MB, peak resident MB of its largest worker process) of a fresh
     Python process running `code` with `args`."""
@@ -87,9 +99,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=float, nargs="+", default=[1e6, 10e6, 50e6])
     parser.add_argument("--folder", default=None, help="where to write the LAZ files (default: a temp folder)")
+    parser.add_argument("--touch-memory-gb", type=float, default=0.0,
+                        help="write to this much memory once before timing: on a VM whose memory the host backs "
+                             "lazily, the first touch of each page costs milliseconds per MB (3.6 ms/MB here)")
     parser.add_argument("--jobs", type=int, default=1, help="cloud2ifc-run --jobs (processes for a streamed scan)")
     args = parser.parse_args()
     folder = args.folder or tempfile.mkdtemp(prefix="c2i-bench-")
+    if args.touch_memory_gb > 0:
+        touch_memory(args.touch_memory_gb)
     print(f"{'points':>12} {'read s':>8} {'run s':>8} {'ratio':>6} {'Mpts/s':>7} {'peak MB':>8} {'worker MB':>9}  "
           "stages (s)")
     for target in args.points:
