@@ -12,10 +12,13 @@
    covered over most of the band's height (a wall; furniture and openings are not), with the side
    the face was seen from. `drop_furniture_faces`: a face with something seen behind it from the
    same side does not reach the band's top (a cabinet or shelf), so it is no wall.
+   Face tests are relative to the density the scan shows around the line (a far wall is sparse).
 5. `pair_faces`: a face seen from -v and one seen from +v within the thickness limits, with nothing
-   between them, make a two-sided wall; what is left is one-sided, with the default thickness of its
+   between them, make a two-sided wall (a thicker solid too when both look onto open space and no
+   thinner wall shows inside it); what is left is one-sided, with the default thickness of its
    kind on the unseen side (assumed).
-6. `merge_collinear` (across doors, windows and clutter, never across a crossing wall),
+6. `merge_collinear` (across doors, windows and clutter, never across a crossing wall or a gap
+   seen open; beyond the longest opening only where the wall runs on enclosed by other faces),
    `drop_enclosed`, `join_walls`, `is_exterior`: one wall per straight wall, axes meeting at corners
    and T-junctions.
 """
@@ -226,7 +229,8 @@ class FaceAccumulator:
     `top_below_ceiling_m` to `top_clear_m` below each storey's ceiling is kept apart (`top`): a wall
     reaches its ceiling, furniture does not; the storey's other points from its floor (or
     `below_floor_m` lower on the lowest storey: terrain beside a façade) to just above its ceiling
-    count as "room" evidence, within `near_wall_m` of a wall pixel; labels: per storey, the family
+    count as "room" evidence, within `near_wall_m` of a wall pixel (half the longest gap merged
+    across: a floor seen through a gap shows it open, see gap_shows_wall); labels: per storey, the family
     index of each plan pixel (-1 for none); families: per storey, the family angles (deg).
 
     The arrays only cover the family's regions (`regions[storey][family]`): the family's labelled
@@ -240,7 +244,7 @@ class FaceAccumulator:
     def __init__(self, grid: Grid, hist: ZHistogram, storeys: list[Storey], labels: list[np.ndarray],
                  families: list[list[float]], extents: list[tuple[np.ndarray, np.ndarray]],
                  n_slices: int = 8, u_bin_m: float = 0.1, v_bin_m: float = 0.01, margin_m: float = 0.5,
-                 below_floor_m: float = 0.6, near_wall_m: float = 0.6, top_below_ceiling_m: float = 0.15,
+                 below_floor_m: float = 0.6, near_wall_m: float = 2.0, top_below_ceiling_m: float = 0.15,
                  top_clear_m: float = 0.04, region_reach_m: float = 3.0, region_block_m: float = 1.0,
                  occupied: list[tuple[np.ndarray, np.ndarray]] | None = None):
         if not 1 <= n_slices <= 8:
@@ -492,7 +496,8 @@ def _strip(arr: FamilyArrays, row: int, half_bins: int) -> tuple[slice, np.ndarr
 def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.ndarray,
                   min_face_length_m: float = 0.3, min_height_fraction: float = 0.6, bridge_m: float = 0.2,
                   strip_half_bins: int = 2, probe_bins: tuple[int, int] = (3, 25),
-                  min_top_fraction: float = 0.5, min_solid_fraction: float = 0.7) -> list[Face]:
+                  min_top_fraction: float = 0.5, min_solid_fraction: float = 0.7,
+                  max_strip_half_bins: int = 4, points_per_slice: float = 2.0, max_pool_m: float = 0.6) -> list[Face]:
     """Face segments along the candidate lines `rows`: the stretches of u bins whose strip (the line
     +- `strip_half_bins` v bins) holds points in at least `min_height_fraction` of the band's z
     slices (all band points, so faces run up to the walls they meet), gaps up to `bridge_m`
@@ -501,15 +506,40 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
     ceiling (`arr.top`) over at least `min_top_fraction` of their length: a wall reaches its
     ceiling, a cabinet, a shelf or a window reveal does not. Each face's v is the mean of its points; its side compares the room
     points (floor, ceiling, terrain) `probe_bins` v bins beyond it on both sides: the inside of a
-    wall holds none."""
+    wall holds none.
+
+    The height test is relative to what the scan could show there: density falls with the square
+    of the range and noise grows with it, so a far wall is a wide, sparse peak. A line counts as
+    sparse where its columns hold fewer than `points_per_slice` points per band slice (the median
+    of its occupied columns), and the scan as sparse there where the floor and ceiling within
+    `probe_bins[1]` v bins of the line hold fewer than that per column too, over 1 m (a glass
+    pane or a railing is sparse beside a densely scanned floor, a far wall is not). Where both
+    hold, the strip widens to the rows around the line holding at least half its peak count (at
+    most `max_strip_half_bins`, and short of halfway to the next line), and each sparse column's
+    slices are pooled over as many neighbouring columns as make up that count (at most
+    `max_pool_m` wide): a solid face seen that sparsely still fills the band's slices."""
     need = int(np.ceil(min_height_fraction * arr.n_slices - 1e-9))
     bridge = int(round(bridge_m / frame.u_bin_m))
     min_bins = int(np.ceil(min_face_length_m / frame.u_bin_m - 1e-9))
+    profile = arr.counts.sum(axis=1)
+    rows = np.asarray(rows, np.intp)
     faces = []
+    points_needed = points_per_slice * arr.n_slices
+    neighbourhood = max(1, int(round(1.0 / frame.u_bin_m)))
+    kernel = np.ones(neighbourhood) / neighbourhood
     for row in rows:
         rsl, bits, along = _strip(arr, int(row), strip_half_bins)
+        # how densely the scan sampled this spot: floor and ceiling beside the line (a glass pane
+        # or a railing is sparse where the floor beside it is dense; a far wall is not)
+        beside = arr.room[max(0, row - probe_bins[1]):row + probe_bins[1] + 1].sum(axis=0)
+        sparse_scan = np.convolve(beside, kernel, mode="same") < points_needed
+        if along.any() and np.median(along[along > 0]) < points_needed and sparse_scan[along > 0].mean() > 0.5:
+            half = _strip_half_width(profile, int(row), rows, strip_half_bins, max_strip_half_bins)
+            rsl, bits, along = _strip(arr, int(row), half)
+        top = arr.top[rsl].sum(axis=0) > 0 if arr.top is not None else np.ones(len(bits), bool)
+        bits, top = _pool_sparse_columns(bits, top, along, points_needed,
+                                         max(1, int(max_pool_m / frame.u_bin_m)), neighbourhood, sparse_scan)
         solid = _POPCOUNT[bits] >= need
-        top = arr.top[rsl].sum(axis=0) > 0 if arr.top is not None else np.ones(len(solid), bool)
         for a, b in _runs(solid, bridge):
             if b - a < min_bins:
                 continue
@@ -524,6 +554,54 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
             faces.append(Face(family, v, frame.u0 + a * frame.u_bin_m, frame.u0 + b * frame.u_bin_m, n, side,
                               top_slice, frame.row(v), top_fraction))
     return faces
+
+
+def _strip_half_width(profile: np.ndarray, row: int, rows: np.ndarray, min_half: int, max_half: int) -> int:
+    """Half width (v bins) of the strip of the line at `row`: the run of rows around it whose
+    `profile` count is at least half the line's, between `min_half` and `max_half`, and short of
+    half the distance to the nearest other line of `rows`."""
+    others = np.abs(rows[rows != row] - row)
+    cap = max_half if len(others) == 0 else min(max_half, int(others.min()) // 2 - 1)
+    if cap <= min_half:
+        return min_half
+    lo, hi = max(0, row - cap), min(len(profile), row + cap + 1)
+    strong = profile[lo:hi] >= 0.5 * profile[row]
+    centre = row - lo
+    left = strong[:centre][::-1]
+    right = strong[centre + 1:]
+    reach_left = len(left) if left.all() else int(np.argmin(left))
+    reach_right = len(right) if right.all() else int(np.argmin(right))
+    return int(np.clip(max(reach_left, reach_right), min_half, cap))
+
+
+def _pool_sparse_columns(bits: np.ndarray, top: np.ndarray, along: np.ndarray, points_needed: float,
+                         max_pool: int, neighbourhood: int, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(bits, top) of a strip with each column's slice bits and top flag OR-ed over its
+    neighbours where the columns near it (`neighbourhood` columns) hold fewer than `points_needed`
+    points per occupied column and `allowed` (the scan is sparse there): an odd window of as many
+    columns as make that up, at most `max_pool` (see extract_faces). Other columns keep their own."""
+    if max_pool < 3 or len(along) == 0 or not allowed.any():
+        return bits, top
+    kernel = np.ones(neighbourhood)
+    occupied = np.convolve(along > 0, kernel, mode="same")
+    per_column = np.convolve(along, kernel, mode="same") / np.maximum(occupied, 1)
+    if (per_column[along > 0] >= points_needed).all():
+        return bits, top
+    want = np.ceil(points_needed / np.maximum(per_column, 1e-9))
+    out_bits, out_top = bits.copy(), top.copy()
+    pooled_bits, pooled_top = bits.copy(), top.copy()
+    n = len(bits)
+    for k in range(3, max_pool + 1, 2):
+        r = k // 2
+        # widen the window by one column on each side
+        for shift in (-r, r):
+            src = slice(max(0, -shift), n - max(0, shift))
+            dst = slice(max(0, shift), n - max(0, -shift))
+            pooled_bits[dst] |= bits[src]
+            pooled_top[dst] |= top[src]
+        take = (want > k - 2) & allowed
+        out_bits[take], out_top[take] = pooled_bits[take], pooled_top[take]
+    return out_bits, out_top
 
 
 def top_slice_usable(faces: list[Face], min_top_fraction: float = 0.5) -> bool:
@@ -659,7 +737,8 @@ class WallPiece:
 
 def pair_faces(faces: list[Face], min_thickness_m: float = 0.06, max_thickness_m: float = 0.6,
                min_overlap_m: float = 0.3, counts: np.ndarray | None = None,
-               frame: FamilyFrame | None = None, room: np.ndarray | None = None) -> tuple[list[WallPiece], list[tuple[Face, float, float]]]:
+               frame: FamilyFrame | None = None, room: np.ndarray | None = None,
+               max_solid_thickness_m: float = 1.0, inner_reach_m: float = 1.0) -> tuple[list[WallPiece], list[tuple[Face, float, float]]]:
     """Pair faces of one family into two-sided wall pieces, nearest partners first.
 
     A wall's low face is seen from -v and its high face from +v (faces of unknown side pair either
@@ -667,20 +746,44 @@ def pair_faces(faces: list[Face], min_thickness_m: float = 0.06, max_thickness_m
     and (when `counts`, the family's band point histogram, and `room`, its histogram of floor,
     ceiling and terrain points, are given) the space between them holds almost no points: a wall's
     inside is never scanned, while a cabinet's front and the wall behind it enclose a ceiling. Each face's u range is claimed piece by
-    piece, so one long face can pair with several shorter ones. Returns (two-sided pieces, the
-    unclaimed parts of faces as (face, u0, u1))."""
+    piece, so one long face can pair with several shorter ones.
+
+    Old masonry, or a wall with a lining, is thicker than `max_thickness_m`: after the ordinary
+    pairs, faces up to `max_solid_thickness_m` apart pair too when both were seen from outside
+    (open space seen beyond each), the space between them is empty as above (`counts` and `room`
+    needed), and no ordinary pair lies strictly inside that span within `inner_reach_m` along u:
+    a thinner wall seen along the same line (a party wall with stud walls against both its faces
+    on one stretch) shows the span holds several walls. Returns (two-sided pieces, the unclaimed
+    parts of faces as (face, u0, u1))."""
     free = {id(f): [(f.u0, f.u1)] for f in faces}
-    candidates = []
+    ordinary, solid = [], []
     for i, a in enumerate(faces):
         for b in faces[i + 1:]:
             lo, hi = (a, b) if a.v < b.v else (b, a)
             gap = hi.v - lo.v
-            if lo.side > 0 or hi.side < 0:
+            if lo.side > 0 or hi.side < 0 or min(a.u1, b.u1) - max(a.u0, b.u0) < min_overlap_m:
                 continue
-            if min_thickness_m <= gap <= max_thickness_m and min(a.u1, b.u1) - max(a.u0, b.u0) >= min_overlap_m:
-                candidates.append((gap, lo, hi))
-    candidates.sort(key=lambda c: c[0])
+            if min_thickness_m <= gap <= max_thickness_m:
+                ordinary.append((gap, lo, hi))
+            elif max_thickness_m < gap <= max_solid_thickness_m and lo.side < 0 and hi.side > 0:
+                solid.append((gap, lo, hi))
     pieces = []
+    _claim_pairs(sorted(ordinary, key=lambda c: c[0]), free, pieces, min_overlap_m, counts, frame, room)
+    if solid and counts is not None and room is not None and frame is not None:
+        inner = list(pieces)
+
+        def holds_inner_wall(lo, hi, u0, u1):
+            return any(lo.v + min_thickness_m < q.v_lo and q.v_hi < hi.v - min_thickness_m
+                       and q.u0 - inner_reach_m < u1 and u0 < q.u1 + inner_reach_m for q in inner)
+        _claim_pairs(sorted(solid, key=lambda c: c[0]), free, pieces, min_overlap_m, counts, frame, room,
+                     holds_inner_wall)
+    leftovers = [(f, a, b) for f in faces for a, b in free[id(f)]]
+    return pieces, leftovers
+
+
+def _claim_pairs(candidates, free, pieces, min_overlap_m, counts, frame, room, refuse=None) -> None:
+    """Claim the free u ranges of each candidate (gap, lo face, hi face) in order, appending a
+    two-sided piece per claim to `pieces` (see pair_faces); `refuse(lo, hi, u0, u1)` vetoes a claim."""
     for gap, lo, hi in candidates:
         for a0, a1 in list(free[id(lo)]):
             for b0, b1 in list(free[id(hi)]):
@@ -692,14 +795,14 @@ def pair_faces(faces: list[Face], min_thickness_m: float = 0.06, max_thickness_m
                     continue
                 if room is not None and frame is not None and _room_between(room, frame, lo, hi, u0, u1):
                     continue
+                if refuse is not None and refuse(lo, hi, u0, u1):
+                    continue
                 share = u1 - u0
                 support = int(lo.support * share / max(lo.u1 - lo.u0, 1e-6) + hi.support * share / max(hi.u1 - hi.u0, 1e-6))
                 pieces.append(WallPiece(lo.family, lo.v, hi.v, u0, u1, True, True, support))
                 free[id(lo)] = _subtract(free[id(lo)], u0, u1)
                 free[id(hi)] = _subtract(free[id(hi)], u0, u1)
                 break
-    leftovers = [(f, a, b) for f in faces for a, b in free[id(f)]]
-    return pieces, leftovers
 
 
 def _empty_between(counts: np.ndarray, frame: FamilyFrame, lo: Face, hi: Face, u0: float, u1: float,
@@ -774,9 +877,13 @@ def merge_collinear(pieces: list[WallPiece], merge_gap_m: float = 4.0, face_tole
     `face_tolerance_m` of the same face of the other) and are at most `merge_gap_m` apart along u
     (a door, a window, clutter), unless `blocked(piece_a, piece_b)` says a crossing wall lies in the
     gap; a gap wider than `free_gap_m` also needs `gap_is_wall(piece_a, piece_b)` (the wall seen
-    above the opening) or, without that test, to be no longer than the longer piece.
+    above the opening; see gap_shows_wall) or, without that test, to be no longer than the longer
+    piece. A gap longer than `merge_gap_m` is no opening: it is merged only when gap_is_wall
+    answers ENCLOSED (the wall runs on inside other walls' faces, as a party wall behind linings).
     Two one-sided pieces seen from opposite sides, whose faces lie `thickness_range_m` apart with
-    both bodies between them, are the two faces of one wall seen on different stretches. Measured faces are averaged weighted by support; unmeasured ones keep the thickness measured."""
+    both bodies between them, are the two faces of one wall seen on different stretches; a
+    one-sided piece whose open side was guessed, on the face line of one whose side was seen,
+    takes that side (the face was seen on both stretches from the same room). Measured faces are averaged weighted by support; unmeasured ones keep the thickness measured."""
     pieces = sorted(pieces, key=lambda p: p.u0)
     merged = True
     while merged:
@@ -785,14 +892,16 @@ def merge_collinear(pieces: list[WallPiece], merge_gap_m: float = 4.0, face_tole
             for j in range(i + 1, len(pieces)):
                 a, b = pieces[i], pieces[j]
                 gap = max(a.u0, b.u0) - min(a.u1, b.u1)
-                if not (_same_line(a, b, face_tolerance_m, thickness_range_m) and gap <= merge_gap_m):
+                if not _same_line(a, b, face_tolerance_m, thickness_range_m):
+                    continue
+                if gap > merge_gap_m and (gap_is_wall is None or gap_is_wall(a, b) != ENCLOSED):
                     continue
                 if gap > 0 and blocked is not None and blocked(a, b):
                     continue
-                if gap > free_gap_m and not (gap_is_wall(a, b) if gap_is_wall is not None
-                                             else gap <= max(a.u1 - a.u0, b.u1 - b.u0)):
+                if merge_gap_m >= gap > free_gap_m and not (gap_is_wall(a, b) if gap_is_wall is not None
+                                                            else gap <= max(a.u1 - a.u0, b.u1 - b.u0)):
                     continue
-                pieces[i] = _combine(a, b)
+                pieces[i] = _combine(a, b, face_tolerance_m)
                 del pieces[j]
                 merged = True
                 break
@@ -801,31 +910,48 @@ def merge_collinear(pieces: list[WallPiece], merge_gap_m: float = 4.0, face_tole
     return pieces
 
 
+#: gap_shows_wall's answer when the gap lies inside a solid bounded by other faces
+ENCLOSED = "enclosed by faces"
+
+
 def gap_shows_wall(arr: FamilyArrays, frame: FamilyFrame, a: WallPiece, b: WallPiece,
-                   min_fraction: float = 0.5, strip_half_bins: int = 2, hidden_m: float = 0.15) -> bool:
-    """True when the gap between two collinear pieces is wall, not open space: a measured face line
-    (of either piece) is seen just below the ceiling (the `top` slice) over at least `min_fraction` of the gap (the
-    lintel above a door or a window, the wall above a cabinet), or nothing at all was seen within
-    `hidden_m` of the face line there (hidden, e.g. behind a tall cabinet). An opening without a
-    wall shows the floor or the ceiling through the gap."""
+                   min_fraction: float = 0.5, strip_half_bins: int = 2, hidden_m: float = 0.15,
+                   clear_bins: int = 3, bound_reach_m: float = 0.3, min_enclosed_fraction: float = 0.9) -> str:
+    """Why the gap between two collinear pieces is wall, not open space ("" when it is open):
+    "head seen" when a measured face line (of either piece) is seen just below the ceiling (the
+    `top` slice) over at least `min_fraction` of the gap (the lintel above a door or a window, the
+    wall above a cabinet); "hidden" when nothing at all (band, floor, ceiling) was seen within
+    `hidden_m` of the face line there (behind a tall cabinet); ENCLOSED when nothing was seen inside the pieces' common body
+    (`clear_bins` in from its faces) over `min_enclosed_fraction` of the gap while band points lie
+    within `bound_reach_m` beyond both faces over `min_fraction` of it: the wall runs on inside a
+    solid whose faces were seen (a party wall with linings against both faces). An opening
+    without a wall shows the floor or the ceiling through the gap."""
     if arr.top is None:
-        return True
+        return "no ceiling slice"
     c0, c1 = frame.col(min(a.u1, b.u1)), frame.col(max(a.u0, b.u0))
     if c1 <= c0:
-        return True
+        return "no gap"
     hidden_bins = int(round(hidden_m / frame.v_bin_m))
+    seen = arr.counts + arr.room + arr.top
     # every measured face of either piece: a pane inside a wall's thickness is one-sided, the
     # wall's own faces carry the head above the glazing
-    for v in {p.v_lo if lo else p.v_hi for p in (a, b) for lo, seen in ((True, p.seen_lo), (False, p.seen_hi)) if seen}:
+    for v in {p.v_lo if lo else p.v_hi for p in (a, b) for lo, seen_ in ((True, p.seen_lo), (False, p.seen_hi)) if seen_}:
         r = frame.row(v)
         rows = slice(max(0, r - strip_half_bins), max(0, r + strip_half_bins + 1))
         if float((arr.top[rows, c0:c1].sum(axis=0) > 0).mean()) >= min_fraction:
-            return True
+            return "head seen"
         near = slice(max(0, r - hidden_bins), max(0, r + hidden_bins + 1))
-        seen_anything = (arr.counts[near, c0:c1] + arr.room[near, c0:c1] + arr.top[near, c0:c1]).sum(axis=0) > 0
-        if seen_anything.mean() <= 1 - min_fraction:
-            return True
-    return False
+        if (seen[near, c0:c1].sum(axis=0) > 0).mean() <= 1 - min_fraction:
+            return "hidden"
+    r_lo, r_hi = frame.row(max(a.v_lo, b.v_lo)), frame.row(min(a.v_hi, b.v_hi))
+    if r_hi - r_lo > 2 * clear_bins and r_lo - clear_bins >= 0:
+        inside = seen[r_lo + clear_bins:r_hi - clear_bins + 1, c0:c1].sum(axis=0) > 0
+        reach = int(round(bound_reach_m / frame.v_bin_m))
+        below = arr.counts[max(0, r_lo - reach):r_lo + 1, c0:c1].sum(axis=0) > 0
+        above = arr.counts[r_hi:r_hi + reach + 1, c0:c1].sum(axis=0) > 0
+        if inside.mean() <= 1 - min_enclosed_fraction and below.mean() >= min_fraction and above.mean() >= min_fraction:
+            return ENCLOSED
+    return ""
 
 
 def _complementary(a: WallPiece, b: WallPiece, thickness_range_m: tuple[float, float]) -> bool:
@@ -834,7 +960,17 @@ def _complementary(a: WallPiece, b: WallPiece, thickness_range_m: tuple[float, f
             and thickness_range_m[0] <= b.v_hi - a.v_lo <= thickness_range_m[1])
 
 
+def _guessed_on_face_of(one: WallPiece, two: WallPiece, tol: float) -> bool:
+    """`one` is one-sided with its open side guessed, `two` one-sided with its side seen, and
+    one's face lies within `tol` of two's: the same face, seen from where two says."""
+    if one.side_seen or one.seen_lo == one.seen_hi or not two.side_seen or two.seen_lo == two.seen_hi:
+        return False
+    return abs((one.v_lo if one.seen_lo else one.v_hi) - (two.v_lo if two.seen_lo else two.v_hi)) <= tol
+
+
 def _same_line(a: WallPiece, b: WallPiece, tol: float, thickness_range_m: tuple[float, float] = (0.06, 0.6)) -> bool:
+    if _guessed_on_face_of(a, b, tol) or _guessed_on_face_of(b, a, tol):
+        return True
     if _complementary(a, b, thickness_range_m) or _complementary(b, a, thickness_range_m):
         return True
     for one, two in ((a, b), (b, a)):
@@ -856,7 +992,11 @@ def _same_line(a: WallPiece, b: WallPiece, tol: float, thickness_range_m: tuple[
     return common
 
 
-def _combine(a: WallPiece, b: WallPiece) -> WallPiece:
+def _combine(a: WallPiece, b: WallPiece, tol: float = 0.03) -> WallPiece:
+    for one, two in ((a, b), (b, a)):
+        if _guessed_on_face_of(one, two, tol):   # a guessed side yields to a seen one
+            return WallPiece(two.family, two.v_lo, two.v_hi, min(a.u0, b.u0), max(a.u1, b.u1), two.seen_lo,
+                             two.seen_hi, a.support + b.support, two.external, two.side_evidence, True)
     for one, two in ((a, b), (b, a)):
         if one.seen_lo and not one.seen_hi and two.seen_hi and not two.seen_lo and two.v_hi > one.v_lo:
             return WallPiece(a.family, one.v_lo, two.v_hi, min(a.u0, b.u0), max(a.u1, b.u1), True, True,
@@ -1136,7 +1276,8 @@ def extend_along_outline(pieces: list[WallPiece], frame: FamilyFrame, outline: P
     `probe_m` beyond one face inside it, one `probe_m` beyond the other face outside it. The
     building's edge is a wall even where the wall band shows none (a glazed façade, the low ends
     of a gable under a pitched roof). Only pieces showing that pattern at their middle are moved,
-    in `step_m` steps, at most `max_extend_m`, never onto another piece of the same line."""
+    in `step_m` steps, at most `max_extend_m`, never onto another piece of the same line (bodies
+    overlapping across it), and only halfway to one that moves towards it too."""
     if outline is None or outline.is_empty:
         return pieces
     from shapely import contains_xy
@@ -1150,12 +1291,14 @@ def extend_along_outline(pieces: list[WallPiece], frame: FamilyFrame, outline: P
         return out
 
     out = []
-    for p in pieces:
-        sign = int(pattern(p, np.array([0.5 * (p.u0 + p.u1)]))[0])
+    signs = [int(pattern(p, np.array([0.5 * (p.u0 + p.u1)]))[0]) for p in pieces]
+    for p, sign in zip(pieces, signs):
         if sign == 0:
             out.append(p)
             continue
-        others = [q for q in pieces if q is not p and q.v_lo < p.v_hi and p.v_lo < q.v_hi]
+        # pieces on this line (their bodies overlap across it); one that also moves towards this
+        # piece takes half the gap
+        others = [(q, s) for q, s in zip(pieces, signs) if q is not p and q.v_lo < p.v_hi and p.v_lo < q.v_hi]
         u0, u1 = p.u0, p.u1
         steps = np.arange(1, int(max_extend_m / step_m) + 1) * step_m
         for direction in (-1, 1):
@@ -1165,11 +1308,11 @@ def extend_along_outline(pieces: list[WallPiece], frame: FamilyFrame, outline: P
             if n == 0:
                 continue
             reach = float(u[n - 1])
-            for q in others:   # stop short of a collinear piece beyond this end
-                if direction > 0 and q.u0 >= p.u1:
-                    reach = min(reach, q.u0)
-                if direction < 0 and q.u1 <= p.u0:
-                    reach = max(reach, q.u1)
+            for q, q_sign in others:   # stop short of a piece beyond (or over) this end
+                if direction > 0 and q.u1 > p.u1:
+                    reach = min(reach, max(p.u1, 0.5 * (p.u1 + q.u0) if q_sign and q.u0 > p.u1 else q.u0))
+                if direction < 0 and q.u0 < p.u0:
+                    reach = max(reach, min(p.u0, 0.5 * (p.u0 + q.u1) if q_sign and q.u1 < p.u0 else q.u1))
             if direction < 0:
                 u0 = min(u0, reach)
             else:

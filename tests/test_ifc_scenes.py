@@ -305,15 +305,12 @@ def test_duplex_pipeline_storeys_exact(duplex_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="measured 2026-12-13 20:30 (0.7 deg, 2.34 M points): wall recall 0.83, precision "
-                          "0.82 (glazed façades now found). Left: (1) the ground floor's 0.493 m masonry party walls "
-                          "with a 0.152 m stud lining are one 0.645 m solid, thicker than walls.max_thickness_m 0.6: "
-                          "each face becomes a one-sided 0.12 m wall (2 misses, 2 false positives); 0.7 m would pair "
-                          "them but 0.9 m also pairs the 0.74 m solid of the truth's two 0.152 m walls around the "
-                          "0.55 m Level-2 party wall (R 0.70); (2) that party wall (x 4.4) is found in two 6.5 m "
-                          "pieces of 17 m (each < 50 %); (3) a 2 m one-sided piece at x 7.43 and a 0.4 m stub",
-                   strict=False)
 def test_duplex_pipeline_walls(duplex_run):
+    """The ground floor's 0.493 m masonry party walls with a 0.152 m lining are one 0.645 m solid
+    (paired beyond walls.max_thickness_m because both faces look onto rooms, nothing lies between
+    them and no thinner wall shows inside that span); the 17 m Level-2 party wall runs on behind
+    the stud walls covering both its faces over 4.3 m (the gap is enclosed by faces, not open).
+    Measured 2026-12-13: recall 0.93, precision 0.97 (was 0.83 / 0.82)."""
     _, figures = duplex_run
     assert figures["wall_recall"] >= 0.85 and figures["wall_precision"] >= 0.9, figures
 

@@ -80,13 +80,10 @@ def _room_walls(walls, min_length_m=2.0):
     return long, spacings
 
 
-def test_the_four_walls_of_the_room(real_run, request):
+def test_the_four_walls_of_the_room(real_run):
+    """Both end walls, the far one 8 m from the station (a sparse, noisy face: faces are judged
+    against the density the scan shows around them), and both long walls."""
     name, state = real_run
-    if name == "room_scan1.pcd":
-        request.applymarker(pytest.mark.xfail(
-            reason="walls: measured 2026-12-13 20:28 room_scan1: 5 walls (6.38, 4.57, 4.57, 4.2, 3.2 m): both "
-                   "end walls found; the far end wall (8 m from the station, 384 points, seen from 1 m up) is "
-                   "rejected as a face and one long wall comes in two pieces 11 cm apart", strict=False))
     long, spacings = _room_walls(state.building.walls)
     assert len(long) >= 4, f"{name}: {len(long)} walls of 2 m or more"
     # axes lie half a wall thickness behind the faces: 4.55 m and 10.7 m plus one thickness
@@ -98,7 +95,12 @@ def test_the_doorway(real_run, request):
     name, state = real_run
     if name == "room_scan2.pcd":
         request.applymarker(pytest.mark.xfail(
-            reason="measured 2026-12-13 20:28: room_scan2: no door (its end walls are not found as whole walls)",
-            strict=False))
+            reason="measured 2026-12-13 21:50: room_scan2: no door; 11 walls (was 15: pieces no longer extend "
+                   "over each other along the floor outline); the end wall with the doorway (4.5 m from the "
+                   "station) is two one-sided pieces 5 cm apart (4.76 m, 3.7 m), and its faces hold a point "
+                   "within 10 cm over 18 % and 24.8 % of their area, under openings.seen_min_fraction 0.25: no "
+                   "opening is searched; judged at the density's own window they count as seen, but the "
+                   "doorway's empty stretch (2.1 m, floor to 2.8 m, furniture shadows below 0.7 m with no "
+                   "occluder in the front band) merges into one 1.95 m door", strict=False))
     doors = [o for o in state.building.openings if o.kind == "door"]
     assert any(0.7 <= d.width_m <= 1.4 and d.height_m >= 1.9 for d in doors), state.building.openings

@@ -147,6 +147,105 @@ def test_collinear_pieces_merge_across_a_lintel_but_not_across_open_space_or_a_c
     assert len(wl.merge_collinear([a, b], blocked=_crossing_test(frame, [ending]), gap_is_wall=lintel)) == 1
 
 
+def _face(wl, v, u0, u1, side, support=1000):
+    return wl.Face(0, v, u0, u1, support, side)
+
+
+def test_a_thick_solid_pairs_unless_a_thinner_wall_shows_inside_it():
+    """Two faces 0.645 m apart (masonry and its lining) that both look onto rooms, with nothing seen
+    between them, are one wall; the same span beside a 0.55 m wall seen on the next stretch (a
+    party wall with stud walls against both faces) stays two one-sided walls."""
+    from engine import walls as wl
+    frame, arr = _tiny_arrays(nv=300, nu=120)
+    lo, hi = _face(wl, 1.00, 0.0, 4.0, -1), _face(wl, 1.645, 0.0, 4.0, 1)
+    pieces, leftovers = wl.pair_faces([lo, hi], counts=arr.counts, frame=frame, room=arr.room)
+    assert len(pieces) == 1 and pieces[0].thickness == pytest.approx(0.645) and not leftovers
+    # thicker than a wall can be: no pair
+    far = _face(wl, 2.2, 0.0, 4.0, 1)
+    assert wl.pair_faces([lo, far], counts=arr.counts, frame=frame, room=arr.room)[0] == []
+    # unknown sides are not enough beyond the ordinary limit
+    assert wl.pair_faces([_face(wl, 1.0, 0.0, 4.0, 0), hi], counts=arr.counts, frame=frame, room=arr.room)[0] == []
+    # stud walls (0.09 m here) against both faces of a 0.55 m wall seen bare on the next stretch
+    studs = [_face(wl, 1.0, 0.0, 4.0, -1), _face(wl, 1.73, 0.0, 4.0, 1)]
+    assert len(wl.pair_faces(studs, counts=arr.counts, frame=frame, room=arr.room)[0]) == 1
+    inner = [_face(wl, 1.09, 4.0, 10.0, -1), _face(wl, 1.64, 4.0, 10.0, 1)]
+    pieces, leftovers = wl.pair_faces(studs + inner, counts=arr.counts, frame=frame, room=arr.room)
+    assert [round(p.thickness, 2) for p in pieces] == [0.55]
+    assert len(leftovers) == 2
+    # floor seen between the faces (two walls with a passage between): no pair
+    arr.room[frame.row(1.2):frame.row(1.45), :] = 3
+    arr.room[:frame.row(0.95), :] = 3
+    arr.room[frame.row(1.7):, :] = 3
+    assert wl.pair_faces([lo, hi], counts=arr.counts, frame=frame, room=arr.room)[0] == []
+
+
+def test_a_party_wall_runs_on_behind_linings_but_not_across_an_open_gap():
+    """Two pieces of a 0.55 m wall 4.3 m apart (more than walls.merge_gap_m) merge when stud
+    walls' faces were seen just beyond both its faces over the gap and nothing inside it; with the
+    floor seen through the gap they stay apart."""
+    from engine import walls as wl
+    frame, arr = _tiny_arrays(nv=300, nu=160)
+    a = wl.WallPiece(0, 1.00, 1.55, 0.0, 6.5, True, True, 1000)
+    b = wl.WallPiece(0, 1.00, 1.55, 10.8, 15.0, True, True, 1000)
+    gap = slice(frame.col(6.5), frame.col(10.8))
+    for v in (0.91, 1.64):                                   # the stud walls' faces
+        arr.counts[frame.row(v), gap] = 40
+    test = lambda x, y: wl.gap_shows_wall(arr, frame, x, y)
+    assert test(a, b) == wl.ENCLOSED
+    assert len(wl.merge_collinear([a, b], gap_is_wall=test)) == 1
+    arr.room[frame.row(1.1):frame.row(1.45), gap] = 2        # floor seen where the wall would stand
+    assert test(a, b) == ""
+    assert len(wl.merge_collinear([a, b], gap_is_wall=test)) == 2
+
+
+def test_a_gap_is_hidden_only_when_nothing_was_seen_there():
+    """Nothing seen near the line (behind a tall cabinet) hides the gap; the floor seen right at
+    the line (a void or a passage whose band is empty) shows it open."""
+    from engine import walls as wl
+    frame, arr = _tiny_arrays(nu=100)
+    a = wl.WallPiece(0, 1.00, 1.20, 0.5, 2.5, True, True, 100)
+    b = wl.WallPiece(0, 1.00, 1.20, 5.0, 7.0, True, True, 100)
+    assert wl.gap_shows_wall(arr, frame, a, b) == "hidden"
+    arr.room[frame.row(0.9):frame.row(1.3), :] = 1
+    assert wl.gap_shows_wall(arr, frame, a, b) == ""
+
+
+def test_a_guessed_side_yields_to_a_seen_one_on_the_same_face_line():
+    """A one-sided piece whose open side was guessed, on the face line of one seen from the room,
+    is the same wall: they merge with the seen side, not into a sliver between the two guesses."""
+    from engine import walls as wl
+    seen = wl.WallPiece(0, -3.44, -3.14, 0.0, 2.2, False, True, 900, side_seen=True)
+    guessed = wl.WallPiece(0, -3.142, -3.022, -2.8, -2.2, True, False, 100, side_seen=False)
+    merged = wl.merge_collinear([seen, guessed])
+    assert len(merged) == 1
+    m = merged[0]
+    assert (m.v_lo, m.v_hi, m.seen_lo, m.seen_hi, m.u0, m.u1) == (-3.44, -3.14, False, True, -2.8, 2.2)
+
+
+def test_a_far_sparse_wall_is_a_face_a_sparse_pane_beside_a_dense_floor_is_not():
+    """A wall 8 m from the station holds a few points per column spread over 15 cm, each column
+    covering a few of the band's slices; the floor beside it is as sparse. Its face is found (the
+    coverage is pooled over neighbouring columns and the strip follows the spread). The same
+    points beside a densely scanned floor are a glass pane or a railing: no face."""
+    from engine import walls as wl
+    rng = np.random.default_rng(5)
+    frame, arr = _tiny_arrays(nv=300, nu=80)
+    row = 150
+    cols = np.arange(10, 55)                                 # a 4.5 m wall
+    for c in cols:
+        for _ in range(6):                                   # 6 points per 10 cm column
+            r = row + int(rng.integers(-6, 7))
+            arr.counts[r, c] += 1
+            arr.bits[r, c] |= np.uint8(1 << int(rng.integers(0, 8)))
+    arr.labelled[:] = arr.counts
+    arr.room[row + 5:row + 30, cols] = rng.integers(0, 2, (25, len(cols)))   # sparse floor at 8 m
+    faces = wl.extract_faces(arr, frame, 0, np.array([row]), min_top_fraction=0.0)
+    assert len(faces) == 1 and faces[0].u1 - faces[0].u0 >= 3.5, faces
+    assert abs(faces[0].v - row * frame.v_bin_m) < 0.03
+    arr.room[row + 5:row + 30, :] = 40                       # the floor beside it is dense
+    assert wl.extract_faces(arr, frame, 0, np.array([row]), min_top_fraction=0.0) == []
+
+
 def test_structure_tensor_on_occupied_tiles_equals_the_whole_image():
     """Filtering only the tiles that hold mask pixels gives the whole image's directions there."""
     from engine import walls as wl
@@ -234,10 +333,12 @@ def test_extend_along_outline_carries_a_facade_to_the_building_edge_only():
     out = extend_along_outline([facade, interior], frame, floor)
     assert out[0].u0 == pytest.approx(0.0, abs=0.21) and out[0].u1 == pytest.approx(8.0, abs=0.21)
     assert (out[1].u0, out[1].u1) == (1.0, 3.0)
-    # a collinear piece beyond an end stops the extension before it
+    # a collinear piece beyond an end stops the extension: both move towards each other and meet
+    # halfway (never overlapping), and each still reaches its corner
     other = WallPiece(0, -0.3, 0.0, 5.0, 6.0, True, True, 50)
     out = extend_along_outline([facade, other], frame, floor)
-    assert out[0].u1 == pytest.approx(5.0, abs=0.01) and out[1].u1 == pytest.approx(8.0, abs=0.21)
+    assert out[0].u1 == pytest.approx(4.0, abs=0.01) and out[1].u0 == pytest.approx(4.0, abs=0.01)
+    assert out[0].u0 == pytest.approx(0.0, abs=0.21) and out[1].u1 == pytest.approx(8.0, abs=0.21)
 
 
 def test_a_door_beside_a_junction_does_not_cut_the_partition_short():
