@@ -119,7 +119,8 @@ class WallParams:
     angle_tolerance_deg: float = _p(3.0, "deg", "Faces within this angle are parallel / collinear", 0.1, 20)
     merge_gap_m: float = _p(4.0, "m", "Collinear pieces closer than this (a door, a window, clutter) become one wall unless a crossing wall lies between; farther apart only where the wall runs on enclosed by other walls' faces", 0, 20)
     min_thickness_m: float = _p(0.06, "m", "Thinnest wall when pairing faces", 0.01, 2)
-    max_thickness_m: float = _p(0.6, "m", "Thickest wall when pairing faces (up to 1 m when both faces look onto open space, nothing lies between and no thinner wall shows inside)", 0.05, 3)
+    max_thickness_m: float = _p(0.6, "m", "Thickest wall when pairing faces (up to max_solid_thickness_m when both faces look onto open space, nothing lies between and no thinner wall shows inside)", 0.05, 3)
+    max_solid_thickness_m: float = _p(1.0, "m", "Thickest wall (old masonry, a wall with its lining) whose faces pair when nothing is seen between them and no thinner wall shows inside within 1 m", 0.05, 3)
     default_exterior_thickness_m: float = _p(0.30, "m",
                                              "Thickness of an exterior wall seen from one side only (assumed)",
                                              0.02, 2)

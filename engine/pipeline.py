@@ -468,7 +468,7 @@ def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
                     faces = [f for f in faces if f.top_fraction >= p.min_top_fraction]
                 faces = wl.drop_furniture_faces(faces, arr, frame, lines)
                 pieces, leftovers = wl.pair_faces(faces, p.min_thickness_m, p.max_thickness_m, p.min_face_length_m,
-                                                  arr.counts, frame, arr.room)
+                                                  arr.counts, frame, arr.room, p.max_solid_thickness_m)
 
                 def thickness_of(face, u0, u1, body_sign, frame=frame):
                     exterior = _beyond_is_outside(frame, 0.5 * (u0 + u1), face.v, body_sign, inside, sgrid)

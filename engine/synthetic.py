@@ -426,9 +426,11 @@ def _rectangles_of(poly: Polygon) -> list[tuple[np.ndarray, np.ndarray, float, f
     out = []
     for xa, xb in zip(xs[:-1], xs[1:]):
         strip = local_poly.intersection(shapely_box(xa, local[:, 1].min() - 1, xb, local[:, 1].max() + 1))
-        if strip.area < 1e-9:
+        # only the strip's area counts: an edge on the cut line comes back as a line that would widen the bounds
+        parts = [g for g in getattr(strip, "geoms", [strip]) if g.geom_type == "Polygon" and g.area > 1e-9]
+        if not parts:
             continue
-        x0, y0, x1, y1 = strip.bounds
+        x0, y0, x1, y1 = shapely.union_all(parts).bounds
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
         out.append((cx * direction + cy * normal, direction, x1 - x0, y1 - y0))
     return out

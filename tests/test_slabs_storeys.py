@@ -100,10 +100,8 @@ def _scanned_slab_footprint(truth, slab_id: str):
 
 
 def test_slab_outlines_reach_the_outer_faces_and_keep_an_l_shape(storeys_run):
-    """Every slab outline covers the scanned slab within 5 % of its area, L-shaped ones included.
-    The reference is the slab geometry the simulator scanned (for L footprints the simulator's
-    slab boxes currently fill part of the notch: see engine.synthetic._rectangles_of), which is the
-    truth outline once the two agree."""
+    """Every slab outline covers the scanned slab within 5 % of its area, L-shaped ones included
+    (the scanned slab is the truth outline: see test_synthetic)."""
     from shapely.geometry import Polygon
     state, truth = storeys_run
     for slab in state.building.slabs:

@@ -215,3 +215,19 @@ def test_realistic_building_is_harder():
     assert 0.5e6 <= len(cloud) / 2 <= 4e6
     one_sided = [face_points(cloud, truth, w, -1).sum() < 50 for w in truth.walls_of("S0") if w.is_external]
     assert any(one_sided) and not all(one_sided)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_the_scanned_slabs_are_the_truth_outlines(seed):
+    """The boxes the scanner sees for a slab cover its outline exactly, L-shaped ones included."""
+    from shapely import union_all
+    truth = make_building(BuildingSpec(seed=seed, storeys=1, footprint="L", rotation_deg=20.0 * seed))
+    scene = make_scene(truth)
+    for slab in truth.slabs:
+        boxes = []
+        for c, axes, half, label in zip(scene.centres, scene.axes, scene.half_sizes, scene.labels):
+            if label == f"slab {slab.id}":
+                u, v = axes[0, :2] * half[0], axes[1, :2] * half[1]
+                boxes.append(Polygon([c[:2] - u - v, c[:2] + u - v, c[:2] + u + v, c[:2] - u + v]))
+        outline = Polygon(slab.outline)
+        assert union_all(boxes).symmetric_difference(outline).area < 1e-4 * outline.area, slab.id
