@@ -273,7 +273,7 @@ class FaceAccumulator:
         self.block = (max(1, int(round(region_block_m / v_bin_m))), max(1, int(round(region_block_m / u_bin_m))))
         self.frames: list[list[FamilyFrame]] = []
         self.regions: list[list[list[FamilyRegion]]] = []
-        self._lookup: list[list[np.ndarray]] = []     # per family: region index of each block (-1: none)
+        self._blocks: list[list[tuple[np.ndarray, np.ndarray]]] = []  # per family: _block_tables
         self._buffers: list[list[FamilyArrays]] = []  # per family: flat buffers of all its regions
         occupied = occupied if occupied is not None else [None] * len(labels)
         for lab, fams, (x, y), held in zip(labels, families, extents, occupied):
@@ -305,11 +305,11 @@ class FaceAccumulator:
                     fam_regions.append(FamilyRegion(r0, c0, nv, nu, offset, region_frame, arrays))
                     offset += nv * nu
                 regions.append(fam_regions)
-                lookups.append(lookup)
+                lookups.append(_block_tables(lookup, fam_regions))
                 buffers.append(buf)
             self.frames.append(frames)
             self.regions.append(regions)
-            self._lookup.append(lookups)
+            self._blocks.append(lookups)
             self._buffers.append(buffers)
 
     def add(self, xyz: np.ndarray) -> None:
@@ -330,7 +330,7 @@ class FaceAccumulator:
             band = slice_ < self.n_slices
             fam = np.where(band, self.labels[s][cell], -1)
             for k, frame in enumerate(self.frames[s]):
-                regions, lookup, buf = self.regions[s][k], self._lookup[s][k], self._buffers[s][k]
+                regions, (block_base, block_nu), buf = self.regions[s][k], self._blocks[s][k], self._buffers[s][k]
                 if not regions:
                     continue
                 u, v = frame.uv(x, y)
@@ -338,13 +338,14 @@ class FaceAccumulator:
                 fv = (v - np.float32(frame.v0)) * np.float32(1.0 / frame.v_bin_m)
                 iv = fv.astype(np.intp)
                 ok = np.nonzero((iu >= 0) & (iu < frame.nu) & (iv >= 0) & (iv < frame.nv) & (fv >= 0))[0]
-                region = lookup[iv[ok] // bv, iu[ok] // bu]
-                ok, region = ok[region >= 0], region[region >= 0]
-                if len(ok) == 0:
+                iv_ok, iu_ok = iv[ok], iu[ok]
+                block = (iv_ok // bv) * block_nu.shape[1] + iu_ok // bu
+                nu = block_nu.reshape(-1)[block]
+                inside = np.nonzero(nu)[0]
+                if len(inside) == 0:
                     continue
-                r0, c0, nu, offset = (np.array([getattr(g, name) for g in regions], np.intp)[region]
-                                      for name in ("r0", "c0", "nu", "offset"))
-                flat = offset + (iv[ok] - r0) * nu + (iu[ok] - c0)
+                ok, nu = ok[inside], nu[inside]
+                flat = block_base.reshape(-1)[block[inside]] + iv_ok[inside] * nu + iu_ok[inside]
                 cells, point_cell = _occupied_cells(flat, len(buf.counts))
                 n_cells = len(cells)
                 sl = slice_[ok]
@@ -354,10 +355,8 @@ class FaceAccumulator:
                 _add_at(buf.room, cells, np.bincount(point_cell[sl == self.n_slices], minlength=n_cells))
                 _add_at(buf.top, cells, np.bincount(point_cell[sl == self.n_slices + 1], minlength=n_cells))
                 _add_at(buf.labelled, cells, np.bincount(point_cell[fam[ok] == k], minlength=n_cells))
-                # which slices hold points, per cell: one bincount over (cell, slice), packed into bits
-                held = np.bincount(band_cell * self.n_slices + sl[inband], minlength=n_cells * self.n_slices) > 0
-                packed = np.packbits(held.reshape(n_cells, self.n_slices), axis=1, bitorder="little")[:, 0]
-                _or_at(buf.bits, cells, packed)
+                # which slices hold points, per cell: bit k for slice k (ufunc.at: no pass over every cell)
+                np.bitwise_or.at(buf.bits.reshape(-1), flat[inband], np.left_shift(1, sl[inband]).astype(np.uint8))
                 frac = (fv[ok][inband] - iv[ok][inband]).astype(np.float64) * frame.v_bin_m
                 _add_at(buf.sum_v, cells, np.bincount(band_cell, frac, n_cells))
 
@@ -420,6 +419,16 @@ def _region_boxes(frame: FamilyFrame, x: np.ndarray, y: np.ndarray, block: tuple
     return out, lookup
 
 
+def _block_tables(lookup: np.ndarray, regions: list[FamilyRegion]) -> tuple[np.ndarray, np.ndarray]:
+    """(base, nu) per block of a family frame (`lookup`: region index per block, -1 for none): the
+    histogram bin (iv, iu) of a block inside a region is element base + iv * nu + iu of the family's
+    flat buffer; nu is 0 for blocks outside every region. One gather per point instead of one per
+    region attribute."""
+    base_of = np.array([g.offset - g.r0 * g.nu - g.c0 for g in regions] + [0], np.int64)
+    nu_of = np.array([g.nu for g in regions] + [0], np.int64)
+    return base_of[lookup], nu_of[lookup]
+
+
 def _occupied_cells(flat: np.ndarray, size: int, dense_ratio: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
     """(cells, index of each point's cell in `cells`) of flat cell indices into an image of `size`
     cells. A chunk covers a small part of a storey, so counting is done over its occupied cells
@@ -437,15 +446,6 @@ def _add_at(image: np.ndarray, cells: np.ndarray, values: np.ndarray) -> None:
         np.add(flat, values, out=flat, casting="unsafe")
     else:
         np.add.at(flat, cells, values.astype(image.dtype, copy=False))   # faster than flat[cells] += ...
-
-
-def _or_at(image: np.ndarray, cells: np.ndarray, values: np.ndarray) -> None:
-    """image.flat[cells] |= values (cells distinct)."""
-    flat = image.reshape(-1)
-    if len(cells) == len(flat):
-        flat |= values
-    else:
-        np.bitwise_or.at(flat, cells, values)
 
 
 @dataclass
