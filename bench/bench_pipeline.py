@@ -102,7 +102,7 @@ def main() -> None:
     parser.add_argument("--touch-memory-gb", type=float, default=0.0,
                         help="write to this much memory once before timing: on a VM whose memory the host backs "
                              "lazily, the first touch of each page costs milliseconds per MB (3.6 ms/MB here)")
-    parser.add_argument("--jobs", type=int, default=1, help="cloud2ifc-run --jobs (processes for a streamed scan)")
+    parser.add_argument("--jobs", type=int, default=0, help="cloud2ifc-run --jobs (0: one process per core, at most 4)")
     args = parser.parse_args()
     folder = args.folder or tempfile.mkdtemp(prefix="c2i-bench-")
     if args.touch_memory_gb > 0:

@@ -28,7 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--report", help="write the detected Building and a summary as JSON")
     parser.add_argument("--demo", action="store_true", help=f"use the bundled demo scan ({DEMO_SCAN.name})")
     parser.add_argument("--jobs", type=int, metavar="N",
-                        help="processes that decode and thin a scan too large for memory (io.jobs; same result)")
+                        help="processes that decode and thin a large LAS/LAZ scan (io.jobs; 0: one per core, at most 4; "
+                             "the result is the same for any N)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("--version", action="version", version=f"cloud2ifc {__version__}")
     return parser

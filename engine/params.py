@@ -37,8 +37,9 @@ class IoParams:
     thin_voxel_m: float = _p(0.03, "m", "Voxel size of the one-point-per-voxel thinning of a cloud of more than "
                              "thin_above_points points (memory grows with surface area / voxel size^2)",
                              0.002, 0.2)
-    jobs: int = _p(1, "processes", "Processes that decode and thin a streamed LAS/LAZ cloud (results are identical "
-                   "for any value; each process needs its own memory for the points it decodes)", 1, 64)
+    jobs: int = _p(0, "processes", "Processes that decode and thin a LAS/LAZ cloud of more than thin_above_points "
+                   "points; 0: one per CPU core, at most 4 (results are identical for any value; each process "
+                   "needs its own memory for the points it decodes)", 0, 64)
     detect_millimetres: bool = _p(True, "", "Rescale (and say so) a cloud whose size shows it is in millimetres")
     unit_scale: float = _p(1.0, "m/unit", "Metres per file unit for every input (0.001 for a file in millimetres)",
                                 1e-6, 1e6)

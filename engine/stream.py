@@ -113,17 +113,19 @@ def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_p
                          on_points: Callable[[int], None] | None = None) -> PointCloud:
     """Read point-cloud files once and thin them to one point per voxel (first in file order).
 
-    jobs: processes sharing the work. With jobs > 1 and every file of a seekable format (LAS/LAZ),
+    jobs: processes sharing the work (0: `default_jobs()`). With jobs > 1 and every file of a seekable format (LAS/LAZ),
     each file is cut into point ranges that worker processes decode and thin on their own; the
     ranges are merged in file order, so the result is identical to jobs = 1 (which reads in this
     process). Other formats are read here, chunk by chunk, whatever `jobs` says.
     voxel_m: voxel edge (m); chunk_points: points decoded at a time; unit_scale: metres per file
     unit. on_points(points_read_so_far) reports progress and may raise to cancel (the workers are
-    then stopped).
+    then stopped). The workers are started with "spawn", so a script that calls this (or
+    pipeline.run) with jobs != 1 needs the usual `if __name__ == "__main__":` guard.
     Returns the thinned cloud; its last warning says how many points were read and kept.
     """
     from engine.io import SEEKABLE_FORMATS, count_points, detect_format, iter_chunks
     paths = [os.fspath(p) for p in paths]
+    jobs = jobs or default_jobs()
     if jobs <= 1 or any(detect_format(p) not in SEEKABLE_FORMATS for p in paths):
         return stream_thinned(iter_chunks(paths, chunk_points, unit_scale=unit_scale), voxel_m,
                               compact_every_points, on_points)
@@ -154,6 +156,16 @@ def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_p
     finally:
         pool.join()
     return _finish(thinner)
+
+
+def default_jobs(max_jobs: int = 4) -> int:
+    """One process per CPU core this process may use, at most `max_jobs` (LAZ decoding already
+    keeps about 1.2 cores busy per process; more processes mostly cost memory)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(max_jobs, cores))
 
 
 def _thin_range(path: str, start: int, stop: int, scan_base: int, voxel_m: float, chunk_points: int,

@@ -41,7 +41,7 @@ def test_bad_params_exit_2_naming_the_key(tmp_path):
 
 
 def test_bad_jobs_exit_2_naming_the_option(tmp_path):
-    result = run_cli("--demo", "-o", str(tmp_path / "out.ifc"), "--jobs", "0")
+    result = run_cli("--demo", "-o", str(tmp_path / "out.ifc"), "--jobs", "-1")
     assert result.returncode == 2
     assert "--jobs" in result.stderr and "io.jobs" in result.stderr
     assert not (tmp_path / "out.ifc").exists()
