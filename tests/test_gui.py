@@ -370,6 +370,12 @@ def test_real_pcd_scan_opens_and_shows_its_plan(qtbot, window, scan):
     storeys_item = window.tree.topLevelItem(0)
     assert storeys_item.text(0) == "Storeys (1)" and storeys_item.childCount() == 1
     assert window.storey_label.text().endswith("Storey 1 of 1, " + f"{window.current_storey().elevation:+.2f} m")
+    # the view shows the room, not the far points seen through its windows
+    (x0, x1), (y0, y1) = window.plan_view.getViewBox().viewRange()
+    walls = np.array([p for w in window.project.building.walls for p in (w.start, w.end)])
+    assert (x0 <= walls[:, 0].min() and walls[:, 0].max() <= x1 and y0 <= walls[:, 1].min()
+            and walls[:, 1].max() <= y1)
+    assert max(x1 - x0, y1 - y0) < 2.0 * max(np.ptp(walls[:, 0]), np.ptp(walls[:, 1])) + 3.0
     save_shot(window, f"7_{os.path.basename(scan)[:-4]}")
     print(f"\n{os.path.basename(scan)}: {seconds:.2f} s, {len(window.project.building.walls)} walls")
 

@@ -144,15 +144,17 @@ class PlanView(pg.PlotWidget):
             x0, y0, x1, y1 = box
             self.getViewBox().setRange(QRectF(x0, y0, x1 - x0, y1 - y0), padding=0.04)
 
-    def _extent(self):
-        if self.raster is not None and getattr(self.raster, "grid", None) is not None:
-            return self.raster.grid.extent
+    def _extent(self, margin_m: float = 1.0):
+        """(x0, y0, x1, y1) to show: the storey's walls and slab outline with `margin_m` around them
+        (points seen through windows can lie far outside), else the whole plan raster."""
         if self.building is not None and self.storey is not None:
             pts = [p for w in self.building.walls_of(self.storey.id) for p in (w.start, w.end)]
             pts += [p for s in self.building.slabs if s.storey_id == self.storey.id for p in s.outline]
             if pts:
                 arr = np.asarray(pts, float)
-                return (*arr.min(axis=0), *arr.max(axis=0))
+                return (*(arr.min(axis=0) - margin_m), *(arr.max(axis=0) + margin_m))
+        if self.raster is not None and getattr(self.raster, "grid", None) is not None:
+            return self.raster.grid.extent
         return None
 
     def _draw_image(self) -> None:
