@@ -121,9 +121,7 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
         try:
             for raw in _READERS[fmt](*reader_args):
                 xyz = raw.xyz * unit_scale if unit_scale != 1.0 else raw.xyz
-                # Beyond 1e15 m a coordinate is garbage (and would overflow float32 after the origin).
-                finite = (np.abs(xyz) < _ABSURD_COORDINATE_M).all(axis=1)
-                n_bad = int(len(xyz) - np.count_nonzero(finite))
+                finite, n_bad = _valid_rows(xyz)
                 warnings_pending += raw.warnings
                 if n_bad:
                     dropped_pending += n_bad
@@ -134,8 +132,13 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
                 pick = (lambda a: a if a is None or not n_bad else a[finite])  # noqa: E731
                 if origin is None:
                     origin = _origin_for(xyz[0])
+                if xyz.base is None and xyz.flags.writeable:  # the reader's own fresh array: no temporary
+                    xyz -= origin
+                    local = xyz.astype(np.float32)
+                else:
+                    local = (xyz - origin).astype(np.float32)
                 cloud = PointCloud(
-                    (xyz - origin).astype(np.float32), origin.copy(), pick(raw.rgb), pick(raw.intensity),
+                    local, origin.copy(), pick(raw.rgb), pick(raw.intensity),
                     np.full(len(xyz), scan_base + raw.scan, dtype=np.uint16), source,
                     [f"{source}: {w}" for w in warnings_pending])
                 yield cloud, dropped_pending
@@ -159,6 +162,18 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
 
 
 _ABSURD_COORDINATE_M = 1e15
+
+
+def _valid_rows(xyz: np.ndarray) -> tuple[np.ndarray | None, int]:
+    """(mask of the rows whose coordinates are finite and below 1e15 m, or None when all are; the
+    number of other rows). Beyond 1e15 m a coordinate is garbage (and would overflow float32 after
+    the origin). Two whole-array reductions settle the usual chunk (a NaN fails them too)."""
+    if len(xyz) == 0 or (-_ABSURD_COORDINATE_M < xyz.min() and xyz.max() < _ABSURD_COORDINATE_M):
+        return None, 0
+    finite = np.abs(xyz[:, 0]) < _ABSURD_COORDINATE_M
+    for k in (1, 2):   # column by column: a reduction along axis 1 of an (N, 3) array is slow
+        finite &= np.abs(xyz[:, k]) < _ABSURD_COORDINATE_M
+    return finite, int(len(xyz) - np.count_nonzero(finite))
 
 
 def _nan_warning(source: str, dropped: int) -> str:

@@ -68,9 +68,9 @@ def iter_las(path, chunk_points: int, with_colour: bool,
                 break
             read += m
             xyz = np.empty((m, 3), dtype=np.float64)
-            xyz[:, 0] = points.X * scales[0] + offsets[0]
-            xyz[:, 1] = points.Y * scales[1] + offsets[1]
-            xyz[:, 2] = points.Z * scales[2] + offsets[2]
+            for k, name in enumerate("XYZ"):  # into the column: no temporaries
+                np.multiply(points[name], scales[k], out=xyz[:, k])
+                xyz[:, k] += offsets[k]
             rgb = None
             if has_colour:
                 channels = np.stack([np.asarray(points.red), np.asarray(points.green), np.asarray(points.blue)], 1)
