@@ -95,12 +95,12 @@ def test_the_doorway(real_run, request):
     name, state = real_run
     if name == "room_scan2.pcd":
         request.applymarker(pytest.mark.xfail(
-            reason="measured 2026-12-13 21:50: room_scan2: no door; 11 walls (was 15: pieces no longer extend "
-                   "over each other along the floor outline); the end wall with the doorway (4.5 m from the "
-                   "station) is two one-sided pieces 5 cm apart (4.76 m, 3.7 m), and its faces hold a point "
-                   "within 10 cm over 18 % and 24.8 % of their area, under openings.seen_min_fraction 0.25: no "
-                   "opening is searched; judged at the density's own window they count as seen, but the "
-                   "doorway's empty stretch (2.1 m, floor to 2.8 m, furniture shadows below 0.7 m with no "
-                   "occluder in the front band) merges into one 1.95 m door", strict=False))
+            reason="measured 2026-12-13 22:40 (scan2 registered onto scan1): the end-wall doorway is closed in "
+                   "both scans: a 1.0 x 2.5 m leaf stands 0-25 cm proud of the face, a desk hides the wall below "
+                   "0.8 m, and no floor is seen beyond it. scan1 finds it only because a guessed-side thin piece "
+                   "takes the leaf's points; in scan2 the (5-7 cm bent) face splits between two pieces 5 cm apart "
+                   "(18 % and 24.8 % seen, under openings.seen_min_fraction 0.25), and seen or merged the leaf is "
+                   "an occluder. The real open gap (floor beyond, lintel at 2.2-2.45 m) is 1.8-2.2 m wide in the "
+                   "north long wall and is missed in both scans for the same split-face reason", strict=False))
     doors = [o for o in state.building.openings if o.kind == "door"]
     assert any(0.7 <= d.width_m <= 1.4 and d.height_m >= 1.9 for d in doors), state.building.openings
