@@ -14,6 +14,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from engine.errors import InputError
 from engine.model import PointCloud
 from engine.voxels import voxel_thin_indices
 
@@ -134,6 +135,8 @@ def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_p
     ranges = []
     for scan_base, path in enumerate(paths):  # a LAS/LAZ file is one scan
         n = count_points(path)
+        if n == 0:  # as a sequential read says
+            raise InputError(path, "contains no points")
         step = max(chunk_points, -(-n // (4 * jobs)))  # 4 ranges per job: an even load and regular progress
         ranges += [(path, start, min(start + step, n), scan_base) for start in range(0, n, step)]
     thinner = _VoxelThinner(voxel_m, compact_every_points)

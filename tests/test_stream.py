@@ -101,3 +101,16 @@ def test_a_truncated_file_read_by_workers_names_the_file(two_laz_files, tmp_path
     with pytest.raises(InputError) as info:
         stream_thinned_files([str(broken)], 0.05, chunk_points=20_000, jobs=2)
     assert str(info.value).startswith(str(broken))
+
+
+def test_an_empty_file_among_several_is_named_with_jobs_as_without(two_laz_files, tmp_path):
+    import laspy
+    from engine.errors import InputError
+    from engine.stream import stream_thinned_files
+    empty = tmp_path / "empty.laz"
+    with laspy.open(str(empty), mode="w", header=laspy.LasHeader(point_format=6, version="1.4")):
+        pass
+    for jobs in (1, 2):
+        with pytest.raises(InputError) as info:
+            stream_thinned_files([two_laz_files[0], str(empty)], 0.05, chunk_points=20_000, jobs=jobs)
+        assert str(info.value).startswith(str(empty)) and "no points" in str(info.value)
