@@ -148,6 +148,9 @@ def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_p
                                                   origin, worker_compact))
                    for path, start, stop, scan_base in ranges]
         for result in pending:  # in file order: the first point of a voxel stays the first
+            while on_points is not None and not result.ready():
+                result.wait(0.25)
+                on_points(thinner.points_read)  # a cancel is seen within a quarter second
             cloud, points_read = result.get()
             thinner.add_thinned(cloud, points_read, cloud.warnings)
             if on_points is not None:

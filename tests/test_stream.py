@@ -84,12 +84,17 @@ def test_cancel_stops_the_worker_processes(two_laz_files):
     from engine.errors import Cancelled
     from engine.stream import stream_thinned_files
 
+    calls = []
+
     def cancel(points_read):
-        raise Cancelled()
+        calls.append(points_read)
+        if len(calls) > 2:
+            raise Cancelled()
     start = time.monotonic()
     with pytest.raises(Cancelled):
         stream_thinned_files(two_laz_files * 4, 0.05, chunk_points=20_000, jobs=2, on_points=cancel)
     assert time.monotonic() - start < 20
+    assert calls[-1] < 8 * 120_000          # stopped before the workers had read everything
 
 
 def test_a_truncated_file_read_by_workers_names_the_file(two_laz_files, tmp_path):
