@@ -114,10 +114,10 @@ def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_p
                          on_points: Callable[[int], None] | None = None) -> PointCloud:
     """Read point-cloud files once and thin them to one point per voxel (first in file order).
 
-    jobs: processes sharing the work (0: `default_jobs()`). With jobs > 1 and every file of a seekable format (LAS/LAZ),
-    each file is cut into point ranges that worker processes decode and thin on their own; the
-    ranges are merged in file order, so the result is identical to jobs = 1 (which reads in this
-    process). Other formats are read here, chunk by chunk, whatever `jobs` says.
+    jobs: processes sharing the work (0: `default_jobs()`). With jobs > 1 and every file of a
+    seekable format (LAS/LAZ), each file is cut into point ranges that worker processes decode and
+    thin on their own; the ranges are merged in file order, so the result is identical to jobs = 1
+    (which reads in this process). Other formats are read here, chunk by chunk, whatever `jobs` says.
     voxel_m: voxel edge (m); chunk_points: points decoded at a time; unit_scale: metres per file
     unit. on_points(points_read_so_far) reports progress and may raise to cancel (the workers are
     then stopped). The workers are started with "spawn", so a script that calls this (or
