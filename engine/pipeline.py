@@ -187,6 +187,12 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
         ctx.report(0.1)
         cloud = read_cloud(state.sources if len(state.sources) > 1 else state.sources[0],
                            unit_scale=params.io.unit_scale)
+        if len(cloud) > params.io.thin_above_points:  # a text file: its size was unknown before reading
+            from engine.stream import thinning_warning
+            from engine.voxels import voxel_thin_indices
+            n_read = len(cloud)
+            cloud = cloud.subset(voxel_thin_indices(cloud.xyz, params.io.thin_voxel_m))
+            cloud.warnings.append(thinning_warning(n_read, len(cloud), params.io.thin_voxel_m))
     if len(cloud) == 0:
         raise InputError(cloud.source or state.sources[0], "the file holds no valid points")
     if params.io.detect_millimetres and params.io.unit_scale == 1.0:

@@ -102,10 +102,14 @@ def stream_thinned(chunks: Iterable[PointCloud], voxel_m: float = 0.01,
     return _finish(thinner)
 
 
+def thinning_warning(points_read: int, points_kept: int, voxel_m: float) -> str:
+    """What a thinned cloud's warnings say about it."""
+    return f"read {points_read:,} points, thinned to {points_kept:,} (one per {voxel_m * 100:g} cm voxel)"
+
+
 def _finish(thinner: _VoxelThinner) -> PointCloud:
     cloud = thinner.result()
-    cloud.warnings.append(f"streamed {thinner.points_read:,} points, thinned to {len(cloud):,} "
-                          f"(one per {thinner.voxel_m * 100:g} cm voxel)")
+    cloud.warnings.append(thinning_warning(thinner.points_read, len(cloud), thinner.voxel_m))
     return cloud
 
 

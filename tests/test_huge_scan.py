@@ -22,7 +22,7 @@ def test_streamed_run_equals_in_memory_run_on_thinned_copy(five_million_point_sc
     params.io.thin_above_points = 1_000_000
     params.io.chunk_points = 500_000
     streamed = pipeline.run(str(five_million_point_scan), params)
-    assert any("streamed 5,000,000 points" in w for w in streamed.building.warnings)
+    assert any("read 5,000,000 points, thinned" in w for w in streamed.building.warnings)
 
     whole = read_cloud(str(five_million_point_scan))
     thinned = whole.subset(voxel_thin_indices(whole.xyz, params.io.thin_voxel_m))
@@ -52,3 +52,22 @@ def test_thinning_a_scan_keeps_what_the_detection_finds():
     assert len(state.cloud) < 0.8 * 1_196_404
     scores = evaluate(state.building, Building.from_json((RESOURCES / "demo" / "demo_truth.json").read_text()))
     assert scores.storeys.matched == 2 and scores.walls.f1 >= 0.95 and scores.openings.f1 >= 0.95, scores.summary()
+
+
+def test_a_large_text_scan_is_thinned_like_any_other(tmp_path):
+    """A text file's point count is unknown before reading: above `io.thin_above_points` it is
+    thinned after reading, to the same cloud a streamed format would give."""
+    from engine.io import write_xyz
+    from engine.model import PointCloud
+    rng = np.random.default_rng(3)
+    xyz = rng.uniform(0, 4, (60_000, 3)) * [1, 1, 0.02]
+    path = tmp_path / "floor.xyz"
+    write_xyz(str(path), PointCloud(xyz))
+    params = Params()
+    params.io.thin_above_points = 50_000
+    state = pipeline.run(str(path), params, stop_after="read")
+    whole = read_cloud(str(path))
+    expected = whole.subset(voxel_thin_indices(whole.xyz, params.io.thin_voxel_m))
+    np.testing.assert_array_equal(state.cloud.xyz, expected.xyz)
+    assert len(expected) < 0.8 * len(whole)
+    assert f"read 60,000 points, thinned to {len(expected):,}" in " ".join(state.building.warnings)
