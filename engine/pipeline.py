@@ -179,10 +179,18 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
     total = sum(c for c in counts if c is not None)
     if all(c is not None for c in counts) and total > params.io.thin_above_points:
         # Too large for memory: read once, chunk by chunk, keeping one point per voxel.
+        from engine.io import header_bounds
         from engine.stream import stream_thinned_files
+        unit_scale, unit_warning = params.io.unit_scale, None
+        bounds = header_bounds(state.sources) if params.io.detect_millimetres and unit_scale == 1.0 else None
+        if bounds is not None and _looks_like_millimetres(bounds[1] - bounds[0]):
+            # the voxel is in metres: a file in millimetres must be scaled while it is read
+            unit_scale, unit_warning = 1e-3, _millimetre_warning(state.sources[0], bounds[1] - bounds[0])
         cloud = stream_thinned_files(state.sources, params.io.thin_voxel_m, chunk_points=params.io.chunk_points,
-                                     unit_scale=params.io.unit_scale, jobs=params.io.jobs,
+                                     unit_scale=unit_scale, jobs=params.io.jobs,
                                      on_points=lambda read: ctx.report(read / max(total, 1)))
+        if unit_warning:
+            cloud.warnings.append(unit_warning)
     else:
         ctx.report(0.1)
         cloud = read_cloud(state.sources if len(state.sources) > 1 else state.sources[0],
@@ -208,14 +216,23 @@ def _rescale_if_millimetres(cloud: PointCloud, max_building_height_m: float = 30
     written in millimetres: scale it to metres and say so in its warnings."""
     lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
     span = hi - lo
-    if span[2] <= max_building_height_m or span[:2].min() <= max_building_height_m:
+    if not _looks_like_millimetres(span, max_building_height_m):
         return cloud
     scaled = PointCloud((cloud.xyz.astype(np.float64) - lo) * 1e-3, (cloud.origin + lo) * 1e-3, cloud.rgb,
                         cloud.intensity, cloud.scan_index, cloud.source, list(cloud.warnings))
-    scaled.warnings.append(f"{cloud.source or 'input'}: the cloud spans {span[0]:.0f} x {span[1]:.0f} x {span[2]:.0f} "
-                           "units, which looks like millimetres: scaled by 0.001 "
-                           "(set io.unit_scale to override)")
+    scaled.warnings.append(_millimetre_warning(cloud.source, span))
     return scaled
+
+
+def _looks_like_millimetres(span: np.ndarray, max_building_height_m: float = 300.0) -> bool:
+    """True for a cloud that spans (x, y, z file units) more than a building can in metres, both
+    in height and across."""
+    return bool(span[2] > max_building_height_m and min(span[0], span[1]) > max_building_height_m)
+
+
+def _millimetre_warning(source: str, span: np.ndarray) -> str:
+    return (f"{source or 'input'}: the cloud spans {span[0]:.0f} x {span[1]:.0f} x {span[2]:.0f} units, which "
+            "looks like millimetres: scaled by 0.001 (set io.unit_scale to override)")
 
 
 def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> None:

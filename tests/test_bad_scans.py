@@ -7,6 +7,7 @@ from engine import pipeline
 from engine.errors import InputError
 from engine.io import write_las, write_xyz
 from engine.model import PointCloud
+from engine.params import Params
 from engine.synthetic import simple_building
 
 
@@ -95,3 +96,19 @@ def test_duplicated_points_give_the_same_storeys_and_walls(tmp_path, small_build
     assert len(twice.walls) == len(once.walls)
     for a, b in zip(once.walls, twice.walls):
         assert np.allclose(a.start, b.start, atol=0.02) and np.allclose(a.end, b.end, atol=0.02)
+
+
+def test_a_large_millimetre_file_is_scaled_before_it_is_thinned(tmp_path, small_building):
+    """Thinning works in metres: a file in millimetres above io.thin_above_points is recognised
+    from its header and scaled while read, so the 3 cm voxels still thin it."""
+    cloud, truth = small_building
+    path = tmp_path / "mm_large.las"
+    write_las(str(path), PointCloud(cloud.xyz.astype(np.float64) * 1000.0, cloud.origin * 1000.0))
+    params = Params()
+    params.io.thin_above_points = len(cloud) // 2
+    state = pipeline.run(str(path), params)
+    warnings = " ".join(state.building.warnings)
+    assert "millimetres" in warnings and "thinned to" in warnings
+    assert len(state.raw_cloud) < 0.9 * len(cloud)
+    assert len(state.building.storeys) == len(truth.storeys)
+    assert state.building.storeys[0].height == pytest.approx(truth.storeys[0].height, abs=0.05)

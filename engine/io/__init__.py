@@ -36,7 +36,7 @@ from engine.io.text import write_xyz
 from engine.model import PointCloud
 
 __all__ = ["read_cloud", "iter_chunks", "count_points", "detect_format", "write_las", "write_e57",
-           "write_ply", "write_pcd", "write_xyz", "ORIGIN_THRESHOLD_M", "SEEKABLE_FORMATS"]
+           "write_ply", "write_pcd", "write_xyz", "header_bounds", "ORIGIN_THRESHOLD_M", "SEEKABLE_FORMATS"]
 
 #: Formats that `iter_chunks` can read from a point range (start, stop).
 SEEKABLE_FORMATS = ("las",)
@@ -82,6 +82,16 @@ def count_points(path) -> int | None:
     fmt = detect_format(path)
     counters = {"las": _las.count_las, "e57": _e57.count_e57, "ply": _ply.count_ply, "pcd": _pcd.count_pcd}
     return counters[fmt](path) if fmt in counters else None
+
+
+def header_bounds(path) -> tuple[np.ndarray, np.ndarray] | None:
+    """(min xyz, max xyz) in file units as the file's header states them (LAS/LAZ), over all files
+    of a list; None when a file's format has no such header."""
+    paths = _paths(path)
+    if any(detect_format(p) != "las" for p in paths):
+        return None
+    bounds = [_las.bounds_las(p) for p in paths]
+    return np.min([b[0] for b in bounds], axis=0), np.max([b[1] for b in bounds], axis=0)
 
 
 def _origin_for(point: np.ndarray) -> np.ndarray:

@@ -36,6 +36,12 @@ def count_las(path) -> int:
         return int(reader.header.point_count)
 
 
+def bounds_las(path) -> tuple[np.ndarray, np.ndarray]:
+    """(min xyz, max xyz) in file units, as the header states them."""
+    with _open(path) as reader:
+        return np.asarray(reader.header.mins, float), np.asarray(reader.header.maxs, float)
+
+
 def iter_las(path, chunk_points: int, with_colour: bool,
              point_range: tuple[int, int] | None = None) -> Iterator[RawChunk]:
     """Stream a LAS/LAZ file in chunks of `chunk_points` (never loads the whole file).
