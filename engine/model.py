@@ -61,6 +61,19 @@ class PointCloud:
         """(N, 3) float64 survey coordinates."""
         return self.xyz.astype(np.float64) + self.origin
 
+    @classmethod
+    def concatenate(cls, parts: "list[PointCloud]") -> "PointCloud":
+        """One cloud of the non-empty `parts` in order (all in the first part's origin and source);
+        an attribute missing from any part is dropped."""
+        parts = [p for p in parts if len(p)] or list(parts[:1])
+        if len(parts) == 1:
+            return parts[0]
+
+        def join(name):
+            values = [getattr(p, name) for p in parts]
+            return None if any(v is None for v in values) else np.concatenate(values)
+        return cls(join("xyz"), parts[0].origin, join("rgb"), join("intensity"), join("scan_index"), parts[0].source)
+
     def subset(self, index: np.ndarray | slice) -> "PointCloud":
         """A new cloud with the selected rows (boolean mask, indices or slice)."""
         pick = lambda a: None if a is None else a[index]  # noqa: E731

@@ -65,7 +65,7 @@ class _VoxelThinner:
             self.compact_at = max(self.compact_every_points, 2 * self.buffered)
 
     def _compact(self) -> None:
-        merged = _concatenate(self.clouds)
+        merged = PointCloud.concatenate(self.clouds)
         self.clouds = []  # the pieces are copied: let them go before the sort's arrays are made
         merged = merged.subset(voxel_thin_indices(merged.xyz, self.voxel_m))
         self.clouds, self.buffered = [merged], len(merged)
@@ -191,14 +191,3 @@ def _thin_range(path: str, start: int, stop: int, scan_base: int, voxel_m: float
     if len(cloud) == 0:
         cloud.origin = np.asarray(origin, dtype=np.float64)
     return cloud, thinner.points_read
-
-
-def _concatenate(clouds: list[PointCloud]) -> PointCloud:
-    if len(clouds) == 1:
-        return clouds[0]
-
-    def cat(name):
-        parts = [getattr(c, name) for c in clouds]
-        return None if any(p is None for p in parts) else np.concatenate(parts)
-    return PointCloud(np.concatenate([c.xyz for c in clouds]), clouds[0].origin, cat("rgb"), cat("intensity"),
-                      cat("scan_index"), clouds[0].source)

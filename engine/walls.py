@@ -1136,12 +1136,7 @@ def reach_across_doorways(drafts: list[WallDraft], density: np.ndarray, grid, re
         for e in (0, 1):
             point, outward = (a.start, -a.direction) if e == 0 else (a.end, a.direction)
             best = None
-            for b in drafts:
-                if b is a or abs(float(a.direction @ b.direction)) > cos_parallel:
-                    continue
-                hit = _line_intersection(a.start, a.direction, b.start, b.direction)
-                if hit is None:
-                    continue
+            for b, hit in _crossing_axes(a, drafts, cos_parallel):
                 sin_angle = abs(a.direction[0] * b.direction[1] - a.direction[1] * b.direction[0])
                 gap = float((hit - point) @ outward) - 0.5 * b.thickness / max(sin_angle, 0.2)
                 tb = float((hit - b.start) @ b.direction)
@@ -1169,12 +1164,7 @@ def join_walls(drafts: list[WallDraft], tolerance_m: float = 0.5, parallel_deg: 
         ends = [a.start.copy(), a.end.copy()]
         for e, point in enumerate((a.start, a.end)):
             best, best_d = None, np.inf
-            for b in drafts:
-                if b is a or abs(float(a.direction @ b.direction)) > cos_parallel:
-                    continue
-                hit = _line_intersection(a.start, a.direction, b.start, b.direction)
-                if hit is None:
-                    continue
+            for b, hit in _crossing_axes(a, drafts, cos_parallel):
                 margin = tolerance_m + 0.5 * (a.thickness + b.thickness)
                 d = float(np.hypot(*(hit - point)))
                 tb = float((hit - b.start) @ b.direction)
@@ -1188,6 +1178,16 @@ def join_walls(drafts: list[WallDraft], tolerance_m: float = 0.5, parallel_deg: 
         new_ends.append(ends)
     for a, (s, e) in zip(drafts, new_ends):
         a.start, a.end = s, e
+
+
+def _crossing_axes(a: WallDraft, drafts: list[WallDraft], cos_parallel: float):
+    """(b, intersection point of a's and b's axis lines) for every other draft b not parallel to a."""
+    for b in drafts:
+        if b is a or abs(float(a.direction @ b.direction)) > cos_parallel:
+            continue
+        hit = _line_intersection(a.start, a.direction, b.start, b.direction)
+        if hit is not None:
+            yield b, hit
 
 
 def _line_intersection(p, d, q, e):

@@ -9,6 +9,7 @@ measure what the detected walls allow.
 from __future__ import annotations
 
 import copy
+import functools
 
 import numpy as np
 import pytest
@@ -46,17 +47,13 @@ def bottom_z_errors_cm(detected: Building, truth: Building, pairs) -> dict[str, 
     return {t: abs(detected.opening_bottom_z(det[d]) - truth.opening_bottom_z(tru[t])) * 100 for d, t in pairs}
 
 
-_RUNS: dict = {}
-
-
 @pytest.fixture(scope="session")
 def truth_wall_run(simulated):
     """truth_wall_run(kind, seed) -> (cloud, truth, state of elevation..spaces on the truth walls)."""
+    @functools.lru_cache(maxsize=None)
     def get(kind: str, seed: int):
-        if (kind, seed) not in _RUNS:
-            cloud, truth = simulated(kind, seed)
-            _RUNS[kind, seed] = (cloud, truth, run_openings(cloud, truth))
-        return _RUNS[kind, seed]
+        cloud, truth = simulated(kind, seed)
+        return cloud, truth, run_openings(cloud, truth)
     return get
 
 
@@ -360,21 +357,17 @@ def test_a_rectangle_hole_in_a_synthetic_face_is_found_to_the_centimetre():
 # ------------------------------------------------------------------------------------------
 # end to end: the whole pipeline from the point cloud, openings on the DETECTED walls
 # ------------------------------------------------------------------------------------------
-_FULL: dict = {}
-
-
 @pytest.fixture(scope="session")
 def full_run(simulated):
     """full_run(kind, seed) -> (truth, state, evaluation report) of pipeline.run(cloud, Params())."""
+    @functools.lru_cache(maxsize=None)
     def get(kind: str, seed: int):
-        if (kind, seed) not in _FULL:
-            cloud, truth = simulated(kind, seed)
-            state = pipeline.run(cloud, Params())
-            report = evaluate(state.building, truth)
-            print(f"end to end {kind} seed {seed}: walls F1 {report.walls.f1:.2f}; openings F1 "
-                  f"{report.openings.f1:.3f} P {report.openings.precision:.2f} R {report.openings.recall:.2f}")
-            _FULL[kind, seed] = (truth, state, report)
-        return _FULL[kind, seed]
+        cloud, truth = simulated(kind, seed)
+        state = pipeline.run(cloud, Params())
+        report = evaluate(state.building, truth)
+        print(f"end to end {kind} seed {seed}: walls F1 {report.walls.f1:.2f}; openings F1 "
+              f"{report.openings.f1:.3f} P {report.openings.precision:.2f} R {report.openings.recall:.2f}")
+        return truth, state, report
     return get
 
 

@@ -238,7 +238,7 @@ def read_cloud(path, *, unit_scale: float = 1.0, with_colour: bool = True,
             parts.append(cloud)
     if out is not None:
         parts.insert(0, _truncate(out, filled))
-    result = _concatenate(parts)
+    result = PointCloud.concatenate(parts)
     result.source = ";".join(os.fspath(p) for p in paths)
     result.warnings = warnings + [_nan_warning(s, n) for s, n in dropped.items()]
     return result
@@ -268,15 +268,3 @@ def _truncate(out: dict, n: int) -> PointCloud:
     cut = lambda a: None if a is None else (a[:n] if len(a) != n else a)  # noqa: E731
     return PointCloud(cut(out["xyz"]), out["origin"], cut(out["rgb"]), cut(out["intensity"]),
                       cut(out["scan_index"]))
-
-
-def _concatenate(parts: Sequence[PointCloud]) -> PointCloud:
-    parts = [p for p in parts if len(p)] or list(parts[:1])
-    if len(parts) == 1:
-        return parts[0]
-
-    def join(name):
-        values = [getattr(p, name) for p in parts]
-        return None if any(v is None for v in values) else np.concatenate(values)
-
-    return PointCloud(join("xyz"), parts[0].origin, join("rgb"), join("intensity"), join("scan_index"))
