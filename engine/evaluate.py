@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+import shapely
 from shapely.geometry import Polygon
 
 from engine.model import Building, Opening, Wall, _to_jsonable
@@ -327,6 +328,16 @@ def _space_z(building: Building, space, dz) -> tuple[float, float]:
     return z0, z0 + space.height_m
 
 
+def plan_iou(a: Polygon, b: Polygon, grid_m: float = 1e-6) -> float:
+    """Intersection over union of two plan polygons, both snapped to a `grid_m` (m) grid first.
+
+    GEOS (3.14) returns an empty intersection for some pairs of valid, nearly identical polygons
+    (a room found within a millimetre of its truth); snapping to a micrometre grid makes the
+    overlay robust without moving anything measurably."""
+    inter = shapely.intersection(a, b, grid_size=grid_m).area
+    return inter / max(shapely.union(a, b, grid_size=grid_m).area, 1e-12)
+
+
 def _score_spaces(det: Building, truth: Building, shift, min_iou):
     dp = [Polygon(np.asarray(s.outline) + shift[:2]) if len(s.outline) >= 3 else Polygon() for s in det.spaces]
     tp = [Polygon(s.outline) for s in truth.spaces]
@@ -339,7 +350,7 @@ def _score_spaces(det: Building, truth: Building, shift, min_iou):
         for j, b in enumerate(tp):
             if _z_overlap(*za, *_space_z(truth, truth.spaces[j], 0.0)) < 0.5 or not a.intersects(b):
                 continue
-            iou = a.intersection(b).area / max(a.union(b).area, 1e-12)
+            iou = plan_iou(a, b)
             if iou >= min_iou:
                 cost[i, j] = 1.0 - iou
                 ious[i, j] = iou

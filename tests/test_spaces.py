@@ -4,6 +4,7 @@ from __future__ import annotations
 import pytest
 from shapely.geometry import Polygon
 
+from engine.evaluate import plan_iou
 from engine.model import Storey, Wall
 from engine.spaces import detect_spaces, room_polygons
 from engine.synthetic import make_building, BuildingSpec
@@ -31,8 +32,7 @@ def test_no_rooms_without_enclosure():
     assert room_polygons(walls) == []
 
 
-@pytest.mark.parametrize("seed,footprint,oblique", [(0, "rect", False), (1, "L", True), pytest.param(2, "L", False, marks=pytest.mark.xfail(
-                                                        reason="known: one L-shaped room split differently, see report")),
+@pytest.mark.parametrize("seed,footprint,oblique", [(0, "rect", False), (1, "L", True), (2, "L", False),
                                                     (3, "rect", True)])
 def test_every_simulated_room_is_found_with_its_area(seed, footprint, oblique):
     truth = make_building(BuildingSpec(seed=seed, storeys=2, footprint=footprint, non_orthogonal_wall=oblique,
@@ -44,7 +44,7 @@ def test_every_simulated_room_is_found_with_its_area(seed, footprint, oblique):
         assert len(mine) == len(theirs)
         for t in theirs:
             tp = Polygon(t.outline)
-            best = max(mine, key=lambda s: Polygon(s.outline).intersection(tp).area)
+            best = max(mine, key=lambda s: plan_iou(Polygon(s.outline), tp))
             assert abs(best.area_m2 - t.area_m2) / t.area_m2 < 0.03
             assert best.height_m == pytest.approx(storey.height)
 
