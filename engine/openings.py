@@ -325,6 +325,115 @@ def split_at_steps(region: np.ndarray, row0: int, col0: int, step_cells: int,
     return out
 
 
+def _slice_presence(counts: np.ndarray, slice_rows: int, slice_cols: int = 1) -> np.ndarray:
+    """(row slices, column slices) boolean: each block of slice_rows x slice_cols cells holds a
+    point (cells left over at the top and right are dropped)."""
+    rows = counts.shape[0] // slice_rows * slice_rows
+    cols = counts.shape[1] // slice_cols * slice_cols
+    blocks = counts[:rows, :cols].reshape(rows // slice_rows, slice_rows, cols // slice_cols, slice_cols)
+    return blocks.any(axis=(1, 3))
+
+
+def _line_runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) index ranges of the runs of True in a 1D boolean array."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags.view(np.int8), [0]])))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def _widest_gap(occupied: np.ndarray) -> int:
+    """Longest run of False in a 1D boolean array, the runs at both ends included (cells)."""
+    idx = np.flatnonzero(occupied)
+    if len(idx) == 0:
+        return len(occupied)
+    return int(max(idx[0], len(occupied) - 1 - idx[-1], (np.diff(idx) - 1).max(initial=0)))
+
+
+def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: float = 1.8,
+                jamb_band_m: tuple[float, float] = (1.0, 1.8), head_band_m: tuple[float, float] = (1.8, 2.6),
+                slice_m: float = 0.1, min_line_fraction: float = 0.7, max_face_fraction: float = 0.1,
+                min_line_points: float = 8.0, line_contrast: float = 3.0) -> list[dict]:
+    """Doorways outlined by their frame inside the wall's thickness, found from the frame alone.
+
+    A door seen through, or a closed leaf set back in its frame, leaves the faces of the wall
+    empty over the doorway while the frame (the jambs, the head) stands in the "inside" band. A
+    jamb is a column line of inside points (one column either side pooled) holding points in
+    `min_line_fraction` of the `slice_m` (m) slices of `jamb_band_m` (m above the storey floor, a
+    band every door's jambs span, above desks) and `line_contrast` times the median count of the
+    columns within 1 m; two neighbouring jambs `min_width_m` ..
+    `max_width_m` (m) apart are a doorway when a row of `head_band_m` between them holds inside
+    points with no gap wider than two slices, `line_contrast` times the median row below it (the
+    head), both faces hold points in at most
+    `max_face_fraction` of the slice_m x slice_m cells between them from the floor up to the head,
+    and nothing stands within the front bands before the part below the jambs (so that its
+    emptiness was seen, not hidden: a window whose sill is hidden stays a window). Each jamb and
+    the head hold at least `min_line_points` points (mullions seen through glass hold a few).
+
+    Returns one record per pair of neighbouring jambs: {"u_start_m", "width_m"} (m, between the jambs'
+    outer lines, the reveals, at their cells' centres; frame and leaf details lie inside them) and either "reason" (why it is
+    no doorway) or "height_m" (floor to the head's underside: its row's centre), "jamb_points" and
+    "head_points"."""
+    cell = raster.grid.cell_m
+    step = max(1, int(round(slice_m / cell)))
+    inside = raster.faces["inside"]
+    pooled = inside.copy()
+    pooled[:, 1:] += inside[:, :-1]
+    pooled[:, :-1] += inside[:, 1:]
+    rows = slice(int(jamb_band_m[0] / cell), int(np.ceil(jamb_band_m[1] / cell)))
+    jamb_strength = _slice_presence(pooled[rows], step).mean(axis=0)
+    # a reveal spans the wall's depth, so face-on its points pile up in one column: a jamb stands
+    # out from the columns around it (a leaf or glass seen behind the face does not)
+    column_points = pooled[rows].sum(axis=0).astype(np.float64)
+    around = ndimage.median_filter(column_points, size=max(3, int(round(1.0 / cell)) | 1), mode="constant")
+    is_jamb = (jamb_strength >= min_line_fraction) & (column_points >= line_contrast * around)
+    # a run of pooled columns is one column wider on each side than the line of points itself
+    jambs = [(a + 1, b - 1) if b - a >= 3 else (a, b) for a, b in _line_runs(is_jamb)]
+    floor_rows = int(np.ceil(_FLOOR_BAND_M / cell))
+    head_lo, head_hi = int(head_band_m[0] / cell), min(int(np.ceil(head_band_m[1] / cell)), inside.shape[0])
+    out = []
+    for (c0, left_end), (right_start, c1) in zip(jambs, jambs[1:]):
+        # a reveal's points pile up in one cell: the line lies at the centre of the outermost cells
+        record = {"u_start_m": round((c0 + 0.5) * cell, 3), "width_m": round((c1 - c0 - 1) * cell, 3)}
+        out.append(record)
+        if not min_width_m <= record["width_m"] <= max_width_m:
+            record["reason"] = f"jambs not {min_width_m}-{max_width_m} m apart"
+            continue
+        # head: the lowest row (two rows pooled) of the head band whose inside points cross the doorway
+        # with no gap over two slices (the points of a sparse scan's line may fall in every other
+        # slice) and stand out from the rows of the doorway below it (a soffit spans the depth too)
+        doorway = inside[rows.start:head_hi + 1, left_end:right_start]
+        pooled_rows = doorway[:-1] + doorway[1:]
+        row_points = pooled_rows.sum(axis=1)
+        head_rows = np.arange(head_lo - 1 - rows.start, len(pooled_rows))
+        is_head = np.array([_widest_gap(pooled_rows[k] > 0) <= 2 * step
+                            and row_points[k] >= line_contrast * np.median(row_points[:k]) for k in head_rows], bool)
+        if not is_head.any():
+            record["reason"] = "no head line across the jambs"
+            continue
+        k = int(head_rows[np.argmax(is_head)])
+        head_row = rows.start + k + int(doorway[k + 1].sum() > doorway[k].sum())   # the denser of the pair
+        inner = slice(left_end + 1, right_start - 1)      # clear of the jambs' own returns on the faces
+        if right_start - left_end - 2 < step or head_row - floor_rows < step:
+            record["reason"] = "no room between the jambs"
+            continue
+        faces_hit = max(_slice_presence(raster.faces[f][floor_rows:head_row, inner], step, step).mean()
+                        for f in ("left", "right"))
+        below = slice(floor_rows, rows.start)
+        if faces_hit > max_face_fraction:
+            record["reason"] = f"a face holds points between the jambs ({faces_hit:.0%} of cells)"
+        elif any(raster.faces[f"{f}_front"][below, c0:c1].any() for f in ("left", "right")):
+            record["reason"] = "something stands before its lower part: a hidden sill cannot be ruled out"
+        else:
+            jamb_points = (int(inside[rows, c0:left_end].sum()), int(inside[rows, right_start:c1].sum()))
+            head_points = int(inside[head_row:head_row + 2, c0:c1].sum())
+            if min(*jamb_points, head_points) < min_line_points:
+                record["reason"] = (f"jambs / head hold {jamb_points[0]}, {jamb_points[1]} / {head_points} points "
+                                    f"(each needs {min_line_points:g})")
+            else:
+                record.update(height_m=round((head_row + 0.5) * cell, 3), jamb_points=sum(jamb_points),
+                              head_points=head_points)
+    return out
+
+
 def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams = OpeningParams(),
                     covered_u: list[tuple[float, float]] = ()) -> tuple[list[Opening], dict]:
     """Openings of one wall from its elevation raster; covered_u: u intervals (m) hidden by abutting
@@ -346,8 +455,7 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
                            "min_reveal_edges_one_sided": params.min_reveal_edges_one_sided},
             **info, "rejected": [], "candidates": 0}
     if not info["seen_faces"]:
-        diag["note"] = "no face of this wall was scanned: openings cannot be detected"
-        return [], diag
+        diag["note"] = "no face of this wall was scanned: openings cannot be found from empty faces, only doors from their frames"
     # drop slivers narrower than half the smallest opening, then fill specks of noise inside openings
     kw = max(1, int(params.min_width_m / 2 / cell))
     kh = max(1, int(params.min_height_m / 2 / cell))
@@ -401,6 +509,23 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
         two_faces = len(info["seen_faces"]) == 2
         confidence = min(1.0, 0.4 + 0.15 * reveal_edges + (0.2 if two_faces else 0.0)) * (1 - occluded)
         candidates.append((confidence, record, door, e, int(raster.faces["inside"][r0:r1, c0:c1][region].sum())))
+    diag["frames"] = door_frames(raster, params.min_width_m, params.frame_max_width_m,
+                                 min_line_points=params.min_reveal_points)
+    for frame in diag["frames"]:
+        if "reason" in frame:
+            continue
+        u0, u1 = frame["u_start_m"], frame["u_start_m"] + frame["width_m"]
+        if u0 < params.min_edge_distance_m or u1 > length - params.min_edge_distance_m:
+            frame["reason"] = f"closer than {params.min_edge_distance_m} m to the wall's end"
+        elif any(a < u1 and u0 < b for a, b in covered_u):
+            frame["reason"] = "where another wall abuts this one"
+        else:
+            record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": 0.0,
+                      "height_m": frame["height_m"], "occluded_fraction": 0.0, "reveal_edges": 3, "frame": True}
+            edges = {"u0": u0, "u1": u1, "z0": 0.0, "z1": frame["height_m"],
+                     "sources": {"u0": "reveal", "u1": "reveal", "z0": "floor", "z1": "reveal"}}
+            confidence = min(1.0, 0.85 + (0.2 if len(info["seen_faces"]) == 2 else 0.0))
+            candidates.append((confidence, record, True, edges, frame["jamb_points"] + frame["head_points"]))
     # overlapping candidates: keep the more confident one
     candidates.sort(key=lambda c: -c[0])
     kept = []
@@ -424,7 +549,8 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             id=oid, wall_id=wall.id, kind="door" if door else "window",
             u_start_m=r["u_start_m"], width_m=r["width_m"], height_m=round(height, 4), sill_m=sill,
             confidence=round(confidence, 3), point_support=support,
-            assumed=[] if len(info["seen_faces"]) == 2 else ["seen from one side only"]))
+            assumed=([] if len(info["seen_faces"]) == 2 else ["seen from one side only"])
+            + (["found from its frame: sill taken at the floor"] if r.get("frame") else [])))
     diag["accepted"] = [{"id": o.id, "sources": e["sources"], "reveal_edges": r["reveal_edges"],
                          "occluded_fraction": r["occluded_fraction"]} for o, (_, r, _, e, _) in zip(openings, kept)]
     return openings, diag

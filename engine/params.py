@@ -165,6 +165,7 @@ class OpeningParams:
     occluder_margin_m: float = _p(0.1, "m", "On a one-sided wall, cells this close to something in front of the face are no opening evidence", 0, 2)
     occluder_max_fraction: float = _p(0.3, "ratio", "An empty region with something in front of this fraction of it is a shadow", 0, 1)
     min_reveal_points: float = _p(8.0, "points", "Points on a reveal/sill/head line needed to place an edge from it", 1, 10000)
+    frame_max_width_m: float = _p(1.8, "m", "Widest door found from its frame alone (jambs and head inside the wall, faces empty between them)", 0.1, 10)
     min_reveal_edges_one_sided: int = _p(1, "edges", "On a wall scanned from one side, an opening needs this many edges seen as reveal/sill/head (a shadow has none)", 0, 4)
 
 

@@ -440,3 +440,47 @@ def test_a_region_is_cut_where_its_vertical_extent_jumps():
     pieces = split_at_steps(region, row0=5, col0=100, step_cells=7, min_cols=10)
     assert [(r0, r1, c0, c1) for r0, r1, c0, c1, _ in pieces] == [(5, 85, 100, 130), (5, 105, 130, 160)]
     assert pieces[1][4].all()
+
+
+def _recessed_door_scene(face_below_door: bool = False, points_per_metre: float = 50.0):
+    """A one-sided 0.3 m wall, 4 m long, whose room face (y = +0.15) was scanned only on
+    u 2.6-3.4 (20 % of it: a desk and a cupboard hid the rest), with a closed leaf set back in
+    its frame at u 1.5-2.3: the leaf at y = -0.05 and the frame (jambs at u 1.5 and 2.3, head
+    at z 2.1) inside the wall's thickness, seen from 0.8 m up. face_below_door: the face is
+    solid between the jambs below 0.9 m (a window whose sill is hidden instead of a door)."""
+    step = 1 / points_per_metre
+    grid_u, grid_z = np.meshgrid(np.arange(0, 4, step), np.arange(0, 3, step))
+    u, z = grid_u.ravel(), grid_z.ravel()
+    face = (u > 2.6) & (u < 3.4) | (face_below_door & (u > 1.5) & (u < 2.3) & (z < 0.9))
+    parts = [np.c_[u[face], np.full(face.sum(), 0.15), z[face]]]
+    leaf = (u > 1.5) & (u < 2.3) & (z > 0.8) & (z < 2.1)
+    parts.append(np.c_[u[leaf], np.full(leaf.sum(), -0.05), z[leaf]])
+    depth = np.arange(-0.05, 0.15, step)      # reveals span the leaf's setback: a line face-on
+    for jamb_u in (1.5, 2.3):
+        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(0.8, 2.1, step), depth))
+        parts.append(np.c_[np.full(len(zz), jamb_u), dd, zz])
+    uu, dd = (a.ravel() for a in np.meshgrid(np.arange(1.5, 2.3, step), depth))
+    parts.append(np.c_[uu, dd, np.full(len(uu), 2.1)])
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[4, 0], thickness=0.3, height=3)
+    rasters = elevation_rasters([np.vstack(parts).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    return detect_all_openings(rasters, [wall])
+
+
+def test_a_closed_door_set_back_in_its_frame_is_found_from_the_frame():
+    """The room face is too little seen for empty-face evidence (as in the real office scans);
+    the frame inside the wall still shows the door, to the centimetre."""
+    openings, diag = _recessed_door_scene()
+    assert diag["W"]["seen_faces"] == []
+    assert [o.kind for o in openings] == ["door"]
+    door = openings[0]
+    assert abs(door.u_start_m - 1.5) < 0.03 and abs(door.width_m - 0.8) < 0.04
+    assert abs(door.height_m - 2.1) < 0.04 and door.sill_m == 0.0
+    assert any("frame" in a for a in door.assumed)
+
+
+def test_a_frame_over_a_solid_lower_face_or_of_a_few_points_is_no_door():
+    openings, diag = _recessed_door_scene(face_below_door=True)
+    assert openings == [] and "face holds points" in diag["W"]["frames"][0]["reason"]
+    # mullions seen through glass: lines of a few points each
+    openings, diag = _recessed_door_scene(points_per_metre=4.0)
+    assert openings == []

@@ -92,14 +92,15 @@ def test_the_four_walls_of_the_room(real_run):
 
 
 #: The room's door, measured by hand in each levelled scan (x, y of its centre in the scan's own frame,
-#: m): a closed leaf set 25 cm back in the end wall, its frame (jambs and head at 2.35-2.45 m) seen
-#: in the wall's thickness over 0.5-0.7 m; a desk hides it below 0.75 m. The north long wall also
-#: has a 2.1 m wide passage under a lintel (floor of the next room seen through it), which is not
-#: asserted: its edges are hidden by furniture in both scans.
+#: m): a closed leaf set 25 cm back in the end wall, its frame (the jambs, the head at about 2.3 m)
+#: seen inside the wall's thickness; a desk hides it below 0.75 m, and the room face around it is
+#: little seen (in scan2 on 24.8 % of the wall: too little for empty-face evidence), so it is found
+#: from its frame. The north long wall also has a 2.1 m wide passage under a lintel (the next room's
+#: floor seen through it), which is not asserted: furniture hides its edges in both scans.
 DOOR_CENTRE = {"room_scan1.pcd": (-2.62, -0.17), "room_scan2.pcd": (-3.73, 2.90)}
 
 
-def test_the_doorway(real_run, request):
+def test_the_doorway(real_run):
     name, state = real_run
     b = state.building
     walls = {w.id: w for w in b.walls}
@@ -110,12 +111,7 @@ def test_the_doorway(real_run, request):
         w = walls[o.wall_id]
         centre = np.asarray(w.start) + np.asarray(w.direction) * o.u_center_m
         found.append((float(np.hypot(*(centre - DOOR_CENTRE[name]))), round(o.width_m, 2), round(o.height_m, 2)))
-    if not any(d <= 0.3 for d, _, _ in found):
-        request.applymarker(pytest.mark.xfail(
-            reason="measured 2026-12-14 00:30: the closed, recessed door is not found. scan1's end wall "
-                   "is empty on its room face from the corner to the door's far jamb (a desk shadow up "
-                   "to 2.2 m next to the door), one region whose edges are the corner and the door's "
-                   "near jamb: the door found there is centred 0.75 m off. scan2's end wall face holds "
-                   "points on 24.8 % of it (openings.seen_min_fraction 0.25), so no opening is searched",
-            strict=False))
-    assert any(d <= 0.3 and 0.5 <= wid <= 1.2 and h >= 1.9 for d, wid, h in found), found
+    # scan2 sees the leaf obliquely: its near jamb hides part of it (0.48 m against scan1's 0.64 m)
+    assert any(d <= 0.3 and 0.4 <= wid <= 1.2 and 1.9 <= h <= 2.6 for d, wid, h in found), found
+    # the desk shadow beside it (empty up to 2.2 m, 0.75 m off) is no door
+    assert all(d <= 0.3 or d > 3.0 for d, _, _ in found), found
