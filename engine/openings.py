@@ -163,12 +163,19 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
         return np.zeros(raster.faces["left"].shape, dtype=bool), info
     evidence = np.ones(raster.faces["left"].shape, dtype=bool)
     floor_rows = int(np.ceil(_FLOOR_BAND_M / cell))
+    inside = raster.faces["inside"].astype(np.float32)
+    recess = np.zeros_like(evidence)
     for name in seen:
         counts = raster.faces[name].astype(np.float32)
         f = faces[name]
         density = face_density(counts, f["window_cells"])
         ref = reference_density(counts, density > 0, ref_window, f["mean_level"])
-        evidence &= density < params.empty_fraction * ref
+        empty = density < params.empty_fraction * ref
+        evidence &= empty
+        if len(seen) == 2:
+            # seen behind this face's plane where the face is missing: a recess (a door closed flush
+            # with the other face, glass): no shadow shows what lies behind the face
+            recess |= empty & (face_density(inside, f["window_cells"]) * f["window_cells"] ** 2 >= 0.5)
         if len(seen) == 1:
             front = raster.faces[f"{name}_front"].astype(np.float32)
             front[:floor_rows] = 0
@@ -178,6 +185,7 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
             if grow > 0:
                 occluded = grow_mask(occluded, grow)
             evidence &= ~occluded
+    evidence |= recess
     for u0, u1 in covered_u:
         evidence[:, max(int(np.floor(u0 / cell)), 0):max(int(np.ceil(u1 / cell)), 0)] = False
     info["covered_u_m"] = [[round(a, 3), round(b, 3)] for a, b in covered_u]
@@ -354,24 +362,26 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
                 min_line_points: float = 8.0, line_contrast: float = 3.0) -> list[dict]:
     """Doorways outlined by their frame inside the wall's thickness, found from the frame alone.
 
-    A door seen through, or a closed leaf set back in its frame, leaves the faces of the wall
-    empty over the doorway while the frame (the jambs, the head) stands in the "inside" band. A
-    jamb is a column line of inside points (one column either side pooled) holding points in
-    `min_line_fraction` of the `slice_m` (m) slices of `jamb_band_m` (m above the storey floor, a
-    band every door's jambs span, above desks) and `line_contrast` times the median count of the
-    columns within 1 m; two neighbouring jambs `min_width_m` ..
-    `max_width_m` (m) apart are a doorway when a row of `head_band_m` between them holds inside
-    points with no gap wider than two slices, `line_contrast` times the median row below it (the
-    head), both faces hold points in at most
-    `max_face_fraction` of the slice_m x slice_m cells between them from the floor up to the head,
-    and nothing stands within the front bands before the part below the jambs (so that its
-    emptiness was seen, not hidden: a window whose sill is hidden stays a window). Each jamb and
-    the head hold at least `min_line_points` points (mullions seen through glass hold a few).
+    A door seen through, or a closed leaf set back in its frame, leaves a face of the wall empty
+    over the doorway while the frame (the jambs, the head) stands in the "inside" band.
+    - A jamb is a column line of inside points (one column either side pooled) holding points in
+      `min_line_fraction` of the `slice_m` (m) slices of `jamb_band_m` (m above the storey floor: a
+      band every door's jambs span, above desks), and `line_contrast` times the median count of
+      the columns within 1 m (a reveal spans the wall's depth; a leaf or glass behind the face
+      does not pile up like that).
+    - Two neighbouring jambs `min_width_m` .. `max_width_m` (m) apart are a doorway when a row of
+      `head_band_m` between them holds inside points with no gap wider than two slices and
+      `line_contrast` times the median row below it (the head); one face at least holds points
+      in at most `max_face_fraction` of the slice_m x slice_m cells between them from the floor
+      up to the head, and `min_line_points` within 1 m beside the jambs (it was scanned there; a
+      leaf closed flush with the other face fills that one); nothing stands in the front bands before the part below the jambs (its emptiness was seen, not hidden: a
+      window whose sill is hidden stays a window); and each jamb and the head hold at least
+      `min_line_points` points (mullions seen through glass hold a few).
 
-    Returns one record per pair of neighbouring jambs: {"u_start_m", "width_m"} (m, between the jambs'
-    outer lines, the reveals, at their cells' centres; frame and leaf details lie inside them) and either "reason" (why it is
-    no doorway) or "height_m" (floor to the head's underside: its row's centre), "jamb_points" and
-    "head_points"."""
+    Returns one record per pair of neighbouring jambs: {"u_start_m", "width_m"} (m, between the
+    jambs' outer lines, the reveals, at their cells' centres; frame and leaf details lie inside
+    them) and either "reason" (why it is no doorway) or "height_m" (floor to the head's
+    underside: its row's centre), "jamb_points" and "head_points"."""
     cell = raster.grid.cell_m
     step = max(1, int(round(slice_m / cell)))
     inside = raster.faces["inside"]
@@ -415,11 +425,17 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
         if right_start - left_end - 2 < step or head_row - floor_rows < step:
             record["reason"] = "no room between the jambs"
             continue
-        faces_hit = max(_slice_presence(raster.faces[f][floor_rows:head_row, inner], step, step).mean()
-                        for f in ("left", "right"))
+        # a leaf closed flush with one face fills that face: the other shows the recess. A face
+        # counts when it was scanned beside the doorway (a face never scanned is empty everywhere)
+        beside = max(1, int(round(1.0 / cell)))
+        faces_hit = min((_slice_presence(raster.faces[f][floor_rows:head_row, inner], step, step).mean()
+                         for f in ("left", "right")
+                         if raster.faces[f][:, max(c0 - beside, 0):c0].sum()
+                         + raster.faces[f][:, c1:c1 + beside].sum() >= min_line_points), default=1.0)
         below = slice(floor_rows, rows.start)
         if faces_hit > max_face_fraction:
-            record["reason"] = f"a face holds points between the jambs ({faces_hit:.0%} of cells)"
+            record["reason"] = (f"no face scanned beside the jambs is empty between them (at least "
+                                f"{faces_hit:.0%} of cells hold points)")
         elif any(raster.faces[f"{f}_front"][below, c0:c1].any() for f in ("left", "right")):
             record["reason"] = "something stands before its lower part: a hidden sill cannot be ruled out"
         else:
@@ -472,7 +488,8 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
     for r0, r1, c0, c1, region in pieces:
         search = max(info["faces"][f]["window_cells"] for f in info["seen_faces"]) // 2 + 3
         shrink = int(round(params.occluder_margin_m / cell)) if len(info["seen_faces"]) == 1 else 0
-        e = refine_rectangle(raster, info["seen_faces"], (c0, c1, r0, r1), params.min_reveal_points, search, shrink)
+        open_faces = _open_faces(raster, info, (c0, c1, r0, r1), region)
+        e = refine_rectangle(raster, open_faces, (c0, c1, r0, r1), params.min_reveal_points, search, shrink)
         u0, u1, z0, z1 = e["u0"], e["u1"], e["z0"], e["z1"]
         record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": round(z0, 4),
                   "height_m": round(z1 - z0, 4)}
@@ -493,7 +510,7 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
         door = z0 <= params.door_max_sill_m
         if reason is None and door and z1 - z0 < params.door_min_height_m:
             reason = f"at floor level but lower than a door ({params.door_min_height_m} m)"
-        occluded = _occluded_fraction(raster, info["seen_faces"], (c0, c1, r0, r1))
+        occluded = _occluded_fraction(raster, open_faces, (c0, c1, r0, r1))
         record["occluded_fraction"] = round(occluded, 3)
         reveal_edges = sum(s == "reveal" for s in e["sources"].values())
         record["reveal_edges"] = reveal_edges
@@ -566,6 +583,25 @@ def opening_id(wall_id: str, u_centre_m: float, taken: set[str] = frozenset()) -
     while oid in taken:
         oid, k = f"{base}-{k}", k + 1
     return oid
+
+
+def _open_faces(raster: ElevationRaster, info: dict, box: tuple[int, int, int, int], region: np.ndarray) -> list[str]:
+    """The seen faces that are missing over a candidate (cell bounds `box`, its cells `region`):
+    all of them, except in a recess (a door closed flush with one face), where exactly one face
+    holds points there at half the density it has beside the candidate (over its rows, half its
+    width on each side) or more: only the other face has the opening's edges."""
+    seen = info["seen_faces"]
+    if len(seen) < 2:
+        return seen
+    c0, c1, r0, r1 = box
+    reach = max((c1 - c0) // 2, 1)
+    solid = []
+    for f in seen:
+        counts = raster.faces[f][r0:r1]
+        beside = np.concatenate([counts[:, max(c0 - reach, 0):c0], counts[:, c1:c1 + reach]], axis=1)
+        if beside.size and counts[:, c0:c1][region].mean() >= 0.5 * beside.mean() > 0:
+            solid.append(f)
+    return [f for f in seen if f not in solid] if len(solid) == 1 else seen
 
 
 def _occluded_fraction(raster: ElevationRaster, seen: list[str], box: tuple[int, int, int, int]) -> float:

@@ -25,11 +25,12 @@ ray of the tile has a hit nearer than the next box can be.
 What is realistic: occlusion and shadows behind furniture, one-sided exterior walls where no
 outside station looks at them, range-dependent density (points thin out with distance and at
 grazing angles), window reveals, door and window openings that show what lies beyond them, sparse
-returns from glass (a fraction of the rays return, the rest pass through), slab edges on the façade,
-one point cloud per station (`scan_index`), survey coordinates with float32 local offsets.
-What is not: every surface is a perfect plane (no plaster bumps, skirting boards, radiators,
-window frames or door leaves), no mixed pixels at edges, no registration error between stations,
-no people or moving objects, no stairs, intensity is only a function of the incidence angle and
+returns from glass (a fraction of the rays return, the rest pass through), closed doors (optional:
+a leaf flush with one face), slab edges on the façade, one point cloud per station (`scan_index`),
+survey coordinates with float32 local offsets.
+What is not: every surface is a perfect plane (no plaster bumps, skirting boards, radiators or
+window frames; a closed door's leaf is a plain box), no mixed pixels at edges, no registration
+error between stations, no people or moving objects, no stairs, intensity is only a function of the incidence angle and
 no colour is simulated.
 """
 from __future__ import annotations
@@ -59,7 +60,9 @@ class BuildingSpec:
     wall per storey at 60-75 deg to the façade; furniture: tables, cabinets, shelves (scene only,
     not truth); ceiling_lamps: lamps under the ceilings (scene only); footprint: "rect" or "L";
     entrance_door: an exterior door on the ground storey; terrain_drop_m: how far the terrain lies
-    below the ground-floor top (m); size ranges are (min, max) in metres.
+    below the ground-floor top (m); closed_door_fraction: share of the doors closed (scene only): a
+    4 cm leaf flush with one face, the side drawn at random, so that from the other side the door
+    is a recess with its reveals and head; size ranges are (min, max) in metres.
     """
 
     storeys: int = 2
@@ -72,6 +75,7 @@ class BuildingSpec:
     footprint: str = "rect"
     entrance_door: bool = True
     terrain_drop_m: float = 0.3
+    closed_door_fraction: float = 0.0
     length_range_m: tuple[float, float] = (10.0, 20.0)
     depth_range_m: tuple[float, float] = (8.0, 15.0)
     storey_height_range_m: tuple[float, float] = (2.6, 3.4)
@@ -367,8 +371,14 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
     furniture and lamps if spec asks for them (placed from spec.seed). spec None: no clutter."""
     spec = spec or BuildingSpec(furniture=False, ceiling_lamps=False)
     sb = _SceneBuilder()
+    closing = np.random.default_rng([spec.seed, 11])
     for wall in truth.walls:
-        _add_wall_pieces(sb, wall, truth.openings_of(wall.id))
+        openings = truth.openings_of(wall.id)
+        # per opening, so the draw for one door does not depend on which doors come before it
+        draws = [closing.random(2) for _ in openings]
+        closed = {o.id: (1.0 if side < 0.5 else -1.0) for o, (shut, side) in zip(openings, draws)
+                  if o.kind == "door" and shut < spec.closed_door_fraction}
+        _add_wall_pieces(sb, wall, openings, closed)
     for slab in truth.slabs:
         poly = Polygon(slab.outline)
         for piece in _rectangles_of(poly):
@@ -388,17 +398,22 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
     return sb.scene()
 
 
-def _add_wall_pieces(sb: _SceneBuilder, wall: Wall, openings: list[Opening]) -> None:
-    """Solid pieces of a wall around its openings, and a glass pane in each window."""
+def _add_wall_pieces(sb: _SceneBuilder, wall: Wall, openings: list[Opening],
+                     closed_doors: dict[str, float] | None = None, leaf_thickness_m: float = 0.04) -> None:
+    """Solid pieces of a wall around its openings, a glass pane in each window, and a leaf in each
+    door of `closed_doors` (opening id -> +1 / -1: flush with the face on the side of +normal /
+    -normal), `leaf_thickness_m` thick."""
+    closed_doors = closed_doors or {}
     d = wall.direction
     ext = wall.thickness / 2 if wall.is_external else 0.0  # façade walls fill their corners
     u_lo, u_hi = -ext, wall.length + ext
     z0, z1 = wall.base_z, wall.base_z + wall.height
     start = np.asarray(wall.start, float)
 
-    def piece(ua, ub, za, zb, label=f"wall {wall.id}", material=SOLID, depth=wall.thickness):
+    def piece(ua, ub, za, zb, label=f"wall {wall.id}", material=SOLID, depth=wall.thickness, across_m=0.0):
         if ub - ua > 1e-6 and zb - za > 1e-6:
-            sb.add_plan_box(start + d * (ua + ub) / 2, d, ub - ua, depth, za, zb, label, material)
+            sb.add_plan_box(start + d * (ua + ub) / 2 + wall.normal * across_m, d, ub - ua, depth, za, zb,
+                            label, material)
 
     cursor = u_lo
     for o in sorted(openings, key=lambda o: o.u_start_m):
@@ -409,6 +424,9 @@ def _add_wall_pieces(sb: _SceneBuilder, wall: Wall, openings: list[Opening]) -> 
         piece(oa, ob, top, z1)
         if o.kind == "window":
             piece(oa, ob, bottom, top, f"glass {o.id}", GLASS, depth=0.02)
+        elif o.id in closed_doors:
+            piece(oa, ob, bottom, top, f"leaf {o.id}", depth=leaf_thickness_m,
+                  across_m=closed_doors[o.id] * (wall.thickness - leaf_thickness_m) / 2)
         cursor = ob
     piece(cursor, u_hi, z0, z1)
 
@@ -802,15 +820,17 @@ def simple_building(seed: int = 0, storeys: int = 2) -> tuple[PointCloud, Buildi
                     ScanSpec(seed=seed, stations_per_room=1, outside_stations=True))
 
 
-def realistic_building(seed: int = 0, storeys: int = 2) -> tuple[PointCloud, Building]:
+def realistic_building(seed: int = 0, storeys: int = 2, closed_door_fraction: float = 0.0
+                       ) -> tuple[PointCloud, Building]:
     """A harder survey: rotated 15-40 deg, survey coordinates, furniture, lamps, one wall per storey
-    at 60-75 deg, 1-2 stations per room and some façade sides never scanned from outside."""
+    at 60-75 deg, 1-2 stations per room, some façade sides never scanned from outside, and
+    `closed_door_fraction` of the doors closed (see BuildingSpec)."""
     rng = np.random.default_rng([seed, 1])
     spec = BuildingSpec(storeys=storeys, seed=seed, rotation_deg=float(rng.uniform(15, 40)),
                         survey_offset=(512000.0 + float(rng.uniform(0, 500)), 5412000.0 + float(rng.uniform(0, 500)),
                                        250.0 + float(rng.uniform(0, 50))),
                         non_orthogonal_wall=True, furniture=True, ceiling_lamps=True,
-                        footprint="L" if rng.random() < 0.4 else "rect")
+                        footprint="L" if rng.random() < 0.4 else "rect", closed_door_fraction=closed_door_fraction)
     scan = ScanSpec(seed=seed, stations_per_room=int(rng.integers(1, 3)), outside_stations=True,
                     inside_only_rooms_fraction=float(rng.uniform(0.25, 0.5)))
     return simulate(spec, scan)

@@ -14,11 +14,13 @@ import pytest
 
 @pytest.fixture(scope="session")
 def simulated(request):
-    """simulated(kind "simple" | "realistic", seed, storeys=2) -> (cloud, truth)."""
+    """simulated(kind "simple" | "realistic" | "closed doors", seed, storeys=2) -> (cloud, truth);
+    "closed doors" is the realistic survey with half the doors closed."""
     from engine import synthetic
     version = hashlib.sha1(Path(synthetic.__file__).read_bytes()).hexdigest()[:12]
     folder = request.config.cache.mkdir("cloud2ifc-sim")
-    make = {"simple": synthetic.simple_building, "realistic": synthetic.realistic_building}
+    make = {"simple": synthetic.simple_building, "realistic": synthetic.realistic_building,
+            "closed doors": functools.partial(synthetic.realistic_building, closed_door_fraction=0.5)}
 
     @functools.lru_cache(maxsize=None)
     def get(kind: str, seed: int, storeys: int = 2):

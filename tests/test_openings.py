@@ -401,6 +401,39 @@ def test_end_to_end_openings_on_detected_walls_more_seeds(kind, target_f1, seed,
     check_end_to_end(kind, seed, full_run, target_f1)
 
 
+# Half the doors closed, a leaf flush with one face (measured 2026-12-14: openings F1 0.986, 0.988,
+# 0.958, 1.000 on seeds 0-3, kind accuracy 1.00; 0.941, 0.935, 0.862, 0.945 before doors closed
+# flush were found from their recess)
+def test_end_to_end_closed_doors_are_found_from_their_recess(full_run):
+    check_end_to_end("closed doors", 0, full_run, 0.95)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_end_to_end_closed_doors_more_seeds(seed, full_run):
+    check_end_to_end("closed doors", seed, full_run, 0.93)
+
+
+def test_a_door_closed_flush_with_one_face_is_found_from_the_other():
+    """A hand-made wall scanned from both rooms: a leaf flush with its left face fills that face,
+    the right face shows the recess (and the leaf behind its plane): a door, to the centimetre."""
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
+    rng = np.random.default_rng(3)
+    u, z = rng.uniform(0, 5, 400_000), rng.uniform(0, 3, 400_000)
+    door = (u > 1.734) & (u < 2.646) & (z < 2.083)
+    left = np.c_[u, np.full(len(u), 0.1), z][rng.random(len(u)) < 0.5]          # leaf flush with it
+    right = np.c_[u, np.full(len(u), -0.1), z][~door & (rng.random(len(u)) < 0.5)]
+    leaf = np.c_[u, np.full(len(u), 0.06), z][door & (rng.random(len(u)) < 0.5)]  # seen through the recess
+    rasters = elevation_rasters([np.vstack([left, right, leaf]).astype(np.float32)], [wall],
+                                [Storey(id="S", height=3)])
+    openings, diag = detect_all_openings(rasters, [wall])
+    assert diag["W"]["seen_faces"] == ["left", "right"]
+    assert [o.kind for o in openings] == ["door"]
+    o = openings[0]
+    assert abs(o.u_start_m - 1.734) < 0.015 and abs(o.width_m - 0.912) < 0.02
+    assert abs(o.height_m - 2.083) < 0.02
+
+
 def test_end_to_end_rooms_on_detected_walls(full_run):
     """Rooms come from the detected axes: on the simple building nearly every room is found."""
     truth, state, report = full_run("simple", 0)
@@ -480,7 +513,7 @@ def test_a_closed_door_set_back_in_its_frame_is_found_from_the_frame():
 
 def test_a_frame_over_a_solid_lower_face_or_of_a_few_points_is_no_door():
     openings, diag = _recessed_door_scene(face_below_door=True)
-    assert openings == [] and "face holds points" in diag["W"]["frames"][0]["reason"]
+    assert openings == [] and "is empty between them" in diag["W"]["frames"][0]["reason"]
     # mullions seen through glass: lines of a few points each
     openings, diag = _recessed_door_scene(points_per_metre=4.0)
     assert openings == []
