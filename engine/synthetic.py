@@ -525,7 +525,7 @@ def _opening_zones(truth: Building, storey_id: str):
     """Plan areas to keep free: 1 m in front of doors on both sides; 0.7 m in front of windows."""
     doors, windows = [], []
     for wall in truth.walls_of(storey_id):
-        d, n = wall.direction, wall.normal
+        d = wall.direction
         for o in truth.openings_of(wall.id):
             centre = np.asarray(wall.start) + d * o.u_center_m
             reach = 1.0 if o.kind == "door" else 0.7
