@@ -401,7 +401,7 @@ def test_end_to_end_openings_on_detected_walls_more_seeds(kind, target_f1, seed,
     check_end_to_end(kind, seed, full_run, target_f1)
 
 
-# Half the doors closed, a leaf flush with one face (measured 2026-12-14: openings F1 0.986, 0.988,
+# Half the doors closed, a leaf flush with one face (measured 2026-12-13: openings F1 0.986, 0.988,
 # 0.958, 1.000 on seeds 0-3, kind accuracy 1.00; 0.941, 0.935, 0.862, 0.945 before doors closed
 # flush were found from their recess)
 def test_end_to_end_closed_doors_are_found_from_their_recess(full_run):
