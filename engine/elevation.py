@@ -12,9 +12,9 @@ Points are assigned to walls in one vectorised float32 pass per chunk: the store
 (floors, ceilings and slabs drop out), then a plan label raster (one image per storey) that holds,
 for every plan cell, the wall whose surface is nearest (within the face margin plus
 `front_depth_m`), then the wall's own frame from per-wall affine coefficients. Counts of the flat
-(wall, band, row, col) indices are accumulated with one np.bincount per chunk (per group of walls
-when a huge building's accumulator would make the temporary too large), so rasters add up across
-chunks.
+(wall, band, row, col) indices of many chunks are held (int32) and counted with one np.bincount
+(per group of walls when a huge building's accumulator would make the temporary too large), so
+rasters add up across chunks.
 """
 from __future__ import annotations
 
@@ -24,13 +24,16 @@ from typing import Callable, Iterable
 import numpy as np
 
 from engine.model import Storey, Wall
-from engine.rasters import ElevationRaster, Grid
+from engine.rasters import ElevationRaster, Grid, add_counts
 
 #: Band names, in the order of their codes in the accumulated rasters.
 BANDS = ("left", "right", "inside", "left_front", "right_front")
 
 #: Largest number of raster cells counted by one np.bincount (bounds the temporary memory).
 _MAX_CELLS_PER_BINCOUNT = 8_000_000
+
+#: Accumulator indices held before they are counted (4 bytes each: bounds the memory they take).
+_MAX_HELD_INDICES = 32_000_000
 
 
 @dataclass
@@ -190,13 +193,14 @@ _BAND_CODE = np.array([2, 2, 0, 1, 3, 4, -1, -1], dtype=np.int32)
 def elevation_rasters(chunks: Iterable[np.ndarray], walls: list[Wall], storeys: list[Storey],
                       cell_m: float = 0.02, face_margin_m: float = 0.08, inside_margin_m: float = 0.02,
                       front_depth_m: float = 0.8, label_cell_m: float = 0.05,
-                      report: Callable[[int], None] | None = None) -> dict[str, ElevationRaster]:
+                      report: Callable[[int], None] | None = None, threads: int = 0) -> dict[str, ElevationRaster]:
     """Elevation rasters of every wall from a stream of (n, 3) float32 point chunks (local frame).
 
     cell_m: raster pixel (m); face_margin_m: points up to this far outside a face count for it (m);
     inside_margin_m: points this close inside a face still count for the face (m); front_depth_m:
     depth of the "front" bands beyond each face (m); label_cell_m: plan label raster pixel (m).
-    report(points_done) is called after each chunk (it may raise Cancelled).
+    report(points_done) is called after each chunk (it may raise Cancelled). threads: threads
+    sorting the chunks' points into bands, chunks in order (0: one per core, at most 2).
     Returns {wall_id: ElevationRaster} with int32 count images in `faces` (keys BANDS).
     """
     if not walls:
@@ -209,14 +213,28 @@ def elevation_rasters(chunks: Iterable[np.ndarray], walls: list[Wall], storeys: 
     total = int(frames.offset[-1])
     bounds = _cell_groups(frames.offset)
     acc = np.zeros(total, dtype=np.int32)
-    done = 0
-    for chunk in chunks:
+    # the indices of many chunks are counted at once: a chunk reaches parts of many long walls, so
+    # each count spans most of the accumulator, whatever the number of points
+    pending: list[np.ndarray] = []
+    held = done = 0
+
+    def bands_of(chunk: np.ndarray) -> np.ndarray:
         flat = point_bands(chunk, frames, grid, labels, elevations, cell_m, face_margin_m,
                            inside_margin_m, front_depth_m)
-        _accumulate(acc, flat, bounds)
+        return flat.astype(np.int32) if total < 2**31 else flat
+
+    from engine.stream import default_jobs, in_order
+    for chunk, flat in in_order(bands_of, chunks, threads or default_jobs(max_jobs=2)):
+        pending.append(flat)
+        held += len(flat)
+        if held >= _MAX_HELD_INDICES:
+            _accumulate(acc, np.concatenate(pending), bounds)
+            pending, held = [], 0
         done += len(chunk)
         if report is not None:
             report(done)
+    if pending:
+        _accumulate(acc, np.concatenate(pending), bounds)
     out = {}
     for k, wall in enumerate(walls):
         rows, cols = int(frames.rows[k]), int(frames.cols[k])
@@ -235,12 +253,13 @@ def elevation_rasters(chunks: Iterable[np.ndarray], walls: list[Wall], storeys: 
 
 
 def _accumulate(acc: np.ndarray, flat: np.ndarray, bounds: list[tuple[int, int]]) -> None:
-    """Add the counts of the flat indices to `acc`, one np.bincount per group of cells `bounds`.
+    """Add the counts of the flat indices to `acc`, one np.bincount (over the span of cells the
+    chunk reaches) per group of cells `bounds`.
 
     With several groups the indices are split by group with a stable radix sort of the (small)
     group numbers, so the cost does not grow with the number of groups."""
     if len(bounds) == 1:
-        np.add(acc, np.bincount(flat, minlength=len(acc)), out=acc, casting="unsafe")
+        add_counts(acc, flat)
         return
     starts = np.array([a for a, _ in bounds], dtype=np.int64)
     group = (np.searchsorted(starts, flat, side="right") - 1).astype(np.uint16)
@@ -249,8 +268,7 @@ def _accumulate(acc: np.ndarray, flat: np.ndarray, bounds: list[tuple[int, int]]
     flat = flat[order]
     first = 0
     for (a, b), last in zip(bounds, ends):
-        part = acc[a:b]
-        np.add(part, np.bincount(flat[first:last] - a, minlength=b - a), out=part, casting="unsafe")
+        add_counts(acc[a:b], flat[first:last] - a)
         first = last
 
 

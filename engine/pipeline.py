@@ -120,15 +120,17 @@ def run(source: str | list[str] | PointCloud | None = None, params: Params | Non
     todo = STAGES[first:last + 1]
     total_weight = sum(_STAGE_WEIGHT[s] for s in todo)
     done_weight = 0.0
-    for stage in todo:
-        ctx.stage, ctx.base = stage, done_weight / total_weight
-        ctx.span = _STAGE_WEIGHT[stage] / total_weight
-        ctx.report(0.0)
-        started = time.perf_counter()
-        _STAGE_FUNCTIONS[stage](new, params, ctx)
-        new.timings[stage] = time.perf_counter() - started
-        new.completed.append(stage)
-        done_weight += _STAGE_WEIGHT[stage]
+    from engine.stream import small_pages
+    with small_pages():   # every stage allocates large short-lived arrays
+        for stage in todo:
+            ctx.stage, ctx.base = stage, done_weight / total_weight
+            ctx.span = _STAGE_WEIGHT[stage] / total_weight
+            ctx.report(0.0)
+            started = time.perf_counter()
+            _STAGE_FUNCTIONS[stage](new, params, ctx)
+            new.timings[stage] = time.perf_counter() - started
+            new.completed.append(stage)
+            done_weight += _STAGE_WEIGHT[stage]
     progress(1.0, "done")
     return new
 
@@ -214,7 +216,9 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
 def _rescale_if_millimetres(cloud: PointCloud, max_building_height_m: float = 300.0) -> PointCloud:
     """A building is not 300 m tall and 300 m wide; a cloud that is, with millimetre-like spans, was
     written in millimetres: scale it to metres and say so in its warnings."""
-    lo, hi = cloud.xyz.min(axis=0), cloud.xyz.max(axis=0)
+    # column by column: a reduction along axis 0 of an (N, 3) array is several times slower
+    lo = np.array([cloud.xyz[:, k].min() for k in range(3)])
+    hi = np.array([cloud.xyz[:, k].max() for k in range(3)])
     span = hi - lo
     if not _looks_like_millimetres(span, max_building_height_m):
         return cloud
@@ -317,8 +321,9 @@ def _stage_slabs(state: PipelineState, params: Params, ctx: _Context) -> None:
                                            p.max_surface_half_width_m)
     grid = Grid.covering(*hist.xy_min, *hist.xy_max, p.plan_cell_m)
     rasters = sl.SurfaceRasters.empty(surfaces, hist, grid, p.probe_m)
-    for chunk in state.chunks(n):
-        rasters.add(chunk)
+    from engine.stream import default_jobs, in_order
+    for _, prepared in in_order(rasters.indices, state.chunks(n), default_jobs(max_jobs=2)):
+        rasters.hold(prepared)
         ctx.report(0.6)
     rasters.refine(surfaces)
     sl.classify_surfaces(surfaces, rasters, p.min_surface_area_m2)

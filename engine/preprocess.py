@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.voxels import voxel_groups, voxel_thin_indices
+from engine.voxels import voxel_groups, voxel_keys, voxel_thin_indices
 
 
 def crop_mask(xyz: np.ndarray, box_min: tuple[float, float, float],
@@ -28,42 +28,68 @@ def voxel_thin(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
     return voxel_thin_indices(xyz, voxel_m)
 
 
-def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: int = 3) -> np.ndarray:
+def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: int = 3,
+                 chunk_points: int = 262_144) -> np.ndarray:
     """(N,) bool: True for points kept, i.e. whose 3x3x3 voxel neighbourhood (voxels of `voxel_m`
     metres) holds at least `min_neighbours` points, the point itself included.
 
-    One sort of the points by voxel (`voxel_groups`); only the voxels holding fewer than
+    One sort of the points' voxel keys (`voxel_keys`: 4 bytes a point on a building-sized grid)
+    gives the occupied voxels and their counts; only the voxels holding fewer than
     `min_neighbours` points look at their 26 neighbours (searchsorted among the occupied voxels),
-    so memory is O(N) however large the bounding box.
+    so memory is O(N) however large the bounding box. The few voxels that fail are then looked up
+    for every point, `chunk_points` at a time (a block that stays in the CPU cache).
     """
-    if len(xyz) == 0:
+    n = len(xyz)
+    if n == 0:
         return np.zeros(0, dtype=bool)
-    order, voxel, counts, dims = voxel_groups(xyz, voxel_m)
+    keys, dims = voxel_keys(xyz, voxel_m, chunk_points)
+    ordered = np.sort(keys)
+    starts = np.flatnonzero(np.concatenate([[True], ordered[1:] != ordered[:-1]]))
+    voxel = ordered[starts]
+    del ordered
+    counts = np.diff(np.append(starts, n))
     ok = counts >= min_neighbours
     sparse = np.flatnonzero(~ok)
     if len(sparse):
-        total = np.zeros(len(sparse), dtype=np.int64)
-        key = voxel[sparse]
+        key = voxel[sparse].astype(np.int64)
         cz = key % dims[2]
         cy = (key // dims[2]) % dims[1]
         cx = key // (dims[1] * dims[2])
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                for dz in (-1, 0, 1):
-                    nx, ny, nz = cx + dx, cy + dy, cz + dz
-                    valid = (nx >= 0) & (nx < dims[0]) & (ny >= 0) & (ny < dims[1]) & (nz >= 0) & (nz < dims[2])
-                    shifted = (nx * dims[1] + ny) * dims[2] + nz
-                    pos = np.minimum(np.searchsorted(voxel, shifted), len(voxel) - 1)
-                    hit = valid & (voxel[pos] == shifted)
-                    total[hit] += counts[pos[hit]]
+        below, above = (cz > 0).astype(np.int64), (cz < dims[2] - 1).astype(np.int64)
+        # the voxel's own column first: the voxels just below and above it are its neighbours in
+        # the sorted list, no search needed
+        total = counts[sparse].copy()
+        prev, after = np.maximum(sparse - 1, 0), np.minimum(sparse + 1, len(voxel) - 1)
+        total += np.where((below == 1) & (voxel[prev] == key - 1), counts[prev], 0)
+        total += np.where((above == 1) & (voxel[after] == key + 1), counts[after], 0)
+        # then the 8 other columns, for the voxels still short of neighbours: a column (dx, dy) is
+        # the key range [key - 1, key + 1] shifted by a constant, at most 3 voxels from where
+        # its lowest key would be (one search; the shifted keys stay ascending: a fast searchsorted)
+        todo = np.flatnonzero(total < min_neighbours)
+        for dx, dy in ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)):
+            if len(todo) == 0:
+                break
+            x, y = cx[todo] + dx, cy[todo] + dy
+            valid = (x >= 0) & (x < dims[0]) & (y >= 0) & (y < dims[1])
+            centre = key[todo] + (dx * dims[1] + dy) * dims[2]
+            lo, hi = centre - below[todo], centre + above[todo]
+            first = np.searchsorted(voxel, np.clip(lo, 0, None).astype(voxel.dtype))
+            for j in range(3):
+                at = np.minimum(first + j, len(voxel) - 1)
+                total[todo] += np.where(valid & (first + j < len(voxel)) & (voxel[at] <= hi), counts[at], 0)
+            todo = todo[total[todo] < min_neighbours]   # enough already: the answer cannot change
         ok[sparse] = total >= min_neighbours
-    keep = np.ones(len(xyz), dtype=bool)
-    dropped = np.flatnonzero(~ok)  # few voxels: touch only their points, not all N
+    dropped = voxel[~ok]   # ascending, and few: every point is looked up among them
+    keep = np.ones(n, dtype=bool)
     if len(dropped):
-        starts = np.cumsum(counts) - counts
-        n = counts[dropped]
-        within = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-        keep[order[np.repeat(starts[dropped], n) + within]] = False
+        # a 2**16-entry table of the dropped keys' low bits sends only a few points to the search
+        candidate = np.zeros(1 << 16, dtype=bool)
+        candidate[(dropped & 0xFFFF).astype(np.intp)] = True
+        for start in range(0, n, chunk_points):
+            part = keys[start:start + chunk_points]
+            maybe = np.flatnonzero(candidate[part & 0xFFFF])
+            pos = np.minimum(np.searchsorted(dropped, part[maybe]), len(dropped) - 1)
+            keep[start + maybe] = dropped[pos] != part[maybe]
     return keep
 
 
@@ -78,7 +104,8 @@ def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_points: int = 10,
     voxels holding at least `min_points` points.
     """
     if len(xyz) > max_points:
-        pick = np.random.default_rng(seed).choice(len(xyz), max_points, replace=False)
+        # the picks are sorted below, so they need not be shuffled (the same set, 3x faster)
+        pick = np.random.default_rng(seed).choice(len(xyz), max_points, replace=False, shuffle=False)
         xyz = xyz[np.sort(pick)]
     if len(xyz) == 0:
         return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 3))

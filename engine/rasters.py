@@ -57,6 +57,18 @@ class Grid:
         return self.x0 + (cols + 0.5) * self.cell_m, self.y0 + (rows + 0.5) * self.cell_m
 
 
+def add_counts(out: np.ndarray, index: np.ndarray, weights: np.ndarray | None = None) -> None:
+    """out.flat[index] += 1 (or += weights), in place and in out's own dtype (out: C-contiguous).
+
+    One np.bincount over the span [index.min(), index.max()] only: a chunk of a scan usually covers
+    a small part of a site's raster, so the cost follows the chunk, not the raster."""
+    if len(index) == 0:
+        return
+    lo, hi = int(index.min()), int(index.max()) + 1
+    part = out.reshape(-1)[lo:hi]
+    np.add(part, np.bincount(index - lo if lo else index, weights, hi - lo), out=part, casting="unsafe")
+
+
 @dataclass
 class PlanRaster:
     """A storey's plan: point density of its wall band and the binary wall mask (both (rows, cols))."""

@@ -24,7 +24,7 @@ import shapely
 from scipy import ndimage, signal
 from shapely.geometry import Polygon
 
-from engine.rasters import Grid
+from engine.rasters import Grid, add_counts
 
 FLOOR, CEILING, OTHER = "floor", "ceiling", "other"
 
@@ -34,10 +34,21 @@ def bin_labels(z: np.ndarray, z0: float, bin_m: float, table: np.ndarray) -> np.
 
     The z bins are the common currency of every pass: a label table built once per stage turns
     "is this point in band k" into one integer look-up per point."""
-    b = ((z - np.float32(z0)) * np.float32(1.0 / bin_m)).astype(np.intp)
-    np.clip(b, -1, len(table), out=b)
-    padded = np.concatenate([[-1], table, [-1]]).astype(table.dtype)
-    return padded[b + 1]
+    return padded_table(table)[z_bins(z, z0, bin_m, len(table))]
+
+
+def z_bins(z: np.ndarray, z0: float, bin_m: float, n_bins: int) -> np.ndarray:
+    """(n,) int32 z bin of each point (bins of `bin_m` from `z0`) plus one, clipped to [0, n_bins + 1]:
+    an index into a `padded_table`, so that one bin computation serves several tables."""
+    b = ((z - np.float32(z0)) * np.float32(1.0 / bin_m)).astype(np.int32)
+    np.clip(b, -1, n_bins, out=b)
+    b += 1
+    return b
+
+
+def padded_table(table: np.ndarray) -> np.ndarray:
+    """A `bin_labels` table with a -1 label on both sides, for indices from `z_bins`."""
+    return np.concatenate([[-1], table, [-1]]).astype(table.dtype)
 
 
 @dataclass
@@ -183,7 +194,11 @@ def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: fl
 class SurfaceRasters:
     """Per surface i: plan counts of its own points (`on[i]`), of the points in the probe band just
     above (`above[i]`) and just below (`below[i]`), all (n_surfaces, rows, cols) on `grid`, and the
-    summed z of its own points (`sum_z[i]`, for its mean height)."""
+    summed z of its own points (`sum_z[i]`, for its mean height).
+
+    `add` holds the raster indices of up to `max_held_indices` points and counts them together
+    (a chunk reaches rows across the whole site, so a count per chunk would cost the site's area
+    each time): call `flush` (or `refine`, which does) after the last chunk."""
 
     grid: Grid
     hist: ZHistogram
@@ -193,6 +208,8 @@ class SurfaceRasters:
     below: np.ndarray
     sum_z: np.ndarray
     bands: list[list[tuple[float, float]]]
+    max_held_indices: int = 32_000_000
+    held: list[list[np.ndarray]] = field(default_factory=lambda: [[], [], []])
 
     @classmethod
     def empty(cls, surfaces: list[Surface], hist: ZHistogram, grid: Grid, probe_m: float = 0.5,
@@ -207,29 +224,66 @@ class SurfaceRasters:
             bands[0].append((s.z_lo, s.z_hi))
             bands[1].append((s.z_hi + margin_m, min(s.z_hi + probe_m, top)))
             bands[2].append((max(s.z_lo - probe_m, bottom), s.z_lo - margin_m))
-        shape = (n, grid.rows, grid.cols)
-        return cls(grid, hist, [hist.table(b) for b in bands], np.zeros(shape, np.int64),
-                   np.zeros(shape, np.int64), np.zeros(shape, np.int64), np.zeros(n), bands)
+        shape = (n, grid.rows, grid.cols)   # int32 counts: half the memory traffic of every sum
+        return cls(grid, hist, [hist.table(b) for b in bands], np.zeros(shape, np.int32),
+                   np.zeros(shape, np.int32), np.zeros(shape, np.int32), np.zeros(n), bands)
 
     def add(self, xyz: np.ndarray) -> None:
         """Add a chunk of (n, 3) points."""
+        self.hold(self.indices(xyz))
+
+    def indices(self, xyz: np.ndarray) -> tuple[list[np.ndarray], np.ndarray] | None:
+        """What a chunk of (n, 3) points adds, for `hold`: (per role (own, above, below), the flat
+        raster index of each point in that role's bands; summed z per surface), None for nothing.
+        Reads only the rasters' constants: chunks can be prepared on several threads."""
         n = len(self.bands[0])
         if n == 0 or len(xyz) == 0:
-            return
-        any_band = np.max(self.tables, axis=0)
-        near = np.nonzero(bin_labels(xyz[:, 2], self.hist.z0, self.hist.bin_m, any_band) >= 0)[0]
-        z = xyz[near, 2]
+            return None
+        tables = [padded_table(t) for t in self.tables]
+        bins = z_bins(xyz[:, 2], self.hist.z0, self.hist.bin_m, len(self.hist.counts))
+        near = np.flatnonzero(np.max(tables, axis=0)[bins] >= 0)
+        if len(near) == 0:
+            return None
+        bins, z = bins[near], xyz[near, 2]
         flat = _cell_of(self.grid, xyz[near, 0], xyz[near, 1])
         cells = self.grid.rows * self.grid.cols
-        for role, out in enumerate((self.on, self.above, self.below)):
-            label = bin_labels(z, self.hist.z0, self.hist.bin_m, self.tables[role]).astype(np.intp)
-            hit = label >= 0
-            out += np.bincount(label[hit] * cells + flat[hit], minlength=n * cells).reshape(out.shape)
+        index_type = np.int32 if n * cells < 2**31 else np.int64
+        flat = flat.astype(index_type)
+        per_role, sum_z = [], None
+        for role in range(3):
+            label = tables[role][bins]
+            hit = np.flatnonzero(label >= 0)
+            index = label[hit].astype(index_type)
+            index *= cells
+            index += flat[hit]
+            per_role.append(index)
             if role == 0:
-                self.sum_z += np.bincount(label[hit], z[hit].astype(np.float64), n)
+                sum_z = np.bincount(label[hit], z[hit], n)
+        return per_role, sum_z
+
+    def hold(self, prepared: tuple[list[np.ndarray], np.ndarray] | None) -> None:
+        """Take what `indices` computed for a chunk (chunks in order: the sums of z then do not
+        depend on the threads)."""
+        if prepared is None:
+            return
+        per_role, sum_z = prepared
+        for held, index in zip(self.held, per_role):
+            held.append(index)
+        self.sum_z += sum_z
+        if sum(len(i) for held in self.held for i in held) >= self.max_held_indices:
+            self.flush()
+
+    def flush(self) -> None:
+        """Count the raster indices held by `add`."""
+        for role, out in enumerate((self.on, self.above, self.below)):
+            if self.held[role]:
+                add_counts(out, np.concatenate(self.held[role]))
+                self.held[role] = []
 
     def refine(self, surfaces: list[Surface]) -> None:
-        """Set each surface's z to the mean z of its points and its count to their number."""
+        """Count what `add` holds, then set each surface's z to the mean z of its points and its
+        count to their number."""
+        self.flush()
         counts = self.on.reshape(len(surfaces), -1).sum(axis=1)
         for s, n, total in zip(surfaces, counts, self.sum_z):
             if n:
@@ -239,11 +293,15 @@ class SurfaceRasters:
 def _cell_of(grid: Grid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Flat cell index of coordinates inside `grid` (clipped to its border)."""
     inv = np.float32(1.0 / grid.cell_m)
-    col = ((x - np.float32(grid.x0)) * inv).astype(np.intp)
-    row = ((y - np.float32(grid.y0)) * inv).astype(np.intp)
+    # int32 until the last step: half the memory traffic (local coordinates are far from 2**31 cells)
+    col = ((x - np.float32(grid.x0)) * inv).astype(np.int32)
+    row = ((y - np.float32(grid.y0)) * inv).astype(np.int32)
     np.clip(col, 0, grid.cols - 1, out=col)
     np.clip(row, 0, grid.rows - 1, out=row)
-    return row * grid.cols + col
+    flat = row.astype(np.intp)
+    flat *= grid.cols
+    flat += col
+    return flat
 
 
 def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area_m2: float = 4.0,

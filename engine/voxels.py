@@ -27,6 +27,60 @@ def voxel_cells(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
     return scaled.astype(np.int32)
 
 
+def voxel_grid(xyz: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, dims): the lowest voxel (3,) int64 and the shape (3,) int64 of the bounding grid of the
+    voxels of edge `voxel_m` metres that hold points of `xyz` (N >= 1 points).
+
+    Raises ValueError when a coordinate lies more than 2**31 voxels from the origin."""
+    xyz = np.asarray(xyz, dtype=np.float32)
+    scale = np.float32(voxel_m)
+    mins = np.array([xyz[:, k].min() for k in range(3)], np.float32)   # column by column: see sort_by_cell
+    maxs = np.array([xyz[:, k].max() for k in range(3)], np.float32)
+    reach = float(max(-mins.min(), maxs.max()))
+    if reach / voxel_m >= _INT32_LIMIT:
+        raise ValueError(f"coordinates reach {reach:.3g} m: more than 2**31 voxels of {voxel_m} m")
+    # floor(x / voxel) is monotonic in x: the extreme points give the extreme voxels
+    lo = np.floor(mins / scale).astype(np.int64)
+    return lo, np.floor(maxs / scale).astype(np.int64) - lo + 1
+
+
+def voxel_keys(xyz: np.ndarray, voxel_m: float, chunk_points: int = 262_144, narrow: bool = True,
+               grid: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's voxel of edge `voxel_m` metres (the voxel of `voxel_cells`) as one linear index
+    into the bounding grid of the occupied voxels (`voxel_grid`; pass it as `grid` when known).
+
+    Returns (keys (N,): uint32 when `narrow` and that grid has fewer than 2**32 cells, else int64;
+    dims (nx, ny, nz) int64 of the grid; key = (ix * ny + iy) * nz + iz from the grid's lowest
+    corner). Computed `chunk_points` at a time into one array: no (N, 3) temporaries, and each
+    block's stay in the CPU cache (several times faster than blocks of millions of points).
+    Raises ValueError when a coordinate lies more than 2**31 voxels from the origin or the grid
+    has 2**63 cells or more.
+    """
+    xyz = np.asarray(xyz, dtype=np.float32)   # the voxel of a point is that of its float32 coordinates
+    n = len(xyz)
+    if n == 0:
+        return np.zeros(0, np.uint32 if narrow else np.int64), np.ones(3, np.int64)
+    lo, dims = grid if grid is not None else voxel_grid(xyz, voxel_m)
+    size = np.prod(dims, dtype=np.float64)
+    if size >= 2.0**63:
+        raise ValueError(f"the cloud spans more than 2**63 voxels of {voxel_m} m")
+    scale = np.float32(voxel_m)
+    keys = np.empty(n, np.uint32 if narrow and size < 2.0**32 else np.int64)
+    # the key is linear in the voxel: the grid's corner comes off as one constant
+    corner = int((lo[0] * dims[1] + lo[1]) * dims[2] + lo[2])
+    for start in range(0, n, chunk_points):
+        scaled = xyz[start:start + chunk_points] / scale
+        np.floor(scaled, out=scaled)
+        cells = scaled.astype(np.int64)
+        key = cells[:, 0] * dims[1]
+        key += cells[:, 1]
+        key *= dims[2]
+        key += cells[:, 2]
+        key -= corner
+        keys[start:start + chunk_points] = key
+    return keys, dims
+
+
 def sort_by_cell(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Order the rows of `cells` (N, 3) int by cell, and by row index within a cell.
 
@@ -74,8 +128,30 @@ def group_starts(cells: np.ndarray, order: np.ndarray, linear: np.ndarray | None
     return np.flatnonzero(np.concatenate([[True], change]))
 
 
-def voxel_thin_indices(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
-    """Indices (ascending) of the first point of each occupied voxel of edge `voxel_m` metres."""
+def voxel_thin_indices(xyz: np.ndarray, voxel_m: float, chunk_points: int = 262_144) -> np.ndarray:
+    """Indices (ascending) of the first point of each occupied voxel of edge `voxel_m` metres.
+
+    One int64 per point: the voxel key (`voxel_keys`) with the point index in the low bits,
+    sorted; a grid too large for that falls back to `sort_by_cell`."""
+    n = len(xyz)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    grid = voxel_grid(xyz, voxel_m)
+    index_bits = max(1, int(n - 1).bit_length())
+    if int(np.prod(grid[1], dtype=np.float64) - 1).bit_length() + index_bits <= 63:
+        keys, _ = voxel_keys(xyz, voxel_m, chunk_points, narrow=False, grid=grid)
+        keys <<= index_bits
+        for start in range(0, n, chunk_points):
+            keys[start:start + chunk_points] |= np.arange(start, min(start + chunk_points, n), dtype=np.int64)
+        keys.sort()
+        first = [np.zeros(1, np.int64)]   # where a voxel begins, found block by block (in cache)
+        for start in range(1, n, chunk_points):
+            voxel = keys[start - 1:start + chunk_points] >> index_bits
+            first.append(np.flatnonzero(voxel[1:] != voxel[:-1]) + start)
+        heads = keys[np.concatenate(first)]
+        heads &= (1 << index_bits) - 1
+        heads.sort()
+        return heads
     cells = voxel_cells(xyz, voxel_m)
     order, linear, _ = sort_by_cell(cells)
     if linear is not None:

@@ -81,7 +81,8 @@ def _structure_tensor(mask: np.ndarray, sigma_px: float) -> tuple[np.ndarray, np
     jyy = cv2.GaussianBlur(gy * gy, (0, 0), 2 * sigma_px)
     jxy = cv2.GaussianBlur(gx * gy, (0, 0), 2 * sigma_px)
     gradient_deg = 0.5 * np.degrees(np.arctan2(2 * jxy, jxx - jyy))
-    line_deg = (gradient_deg + 90.0) % 180.0
+    line_deg = gradient_deg + np.float32(90.0)   # in [0, 180]: a compare folds 180 to 0, cheaper than %
+    line_deg[line_deg >= 180.0] -= 180.0
     trace = jxx + jyy
     coherence = np.sqrt((jxx - jyy) ** 2 + 4 * jxy ** 2) / np.maximum(trace, 1e-12)
     return line_deg, coherence
@@ -239,16 +240,18 @@ class FaceAccumulator:
     scattered buildings, or a direction found in one corner only, thus costs its walls' area, not
     the site's; `occupied` (per storey, x and y of the plan cells holding band points) trims each
     region to one block around them. `frames[storey][family]` is the family's whole frame (u0, v0
-    anchor every region's bins)."""
+    anchor every region's bins). threads: threads sharing `add` (0: one per core, at most 2)."""
 
     def __init__(self, grid: Grid, hist: ZHistogram, storeys: list[Storey], labels: list[np.ndarray],
                  families: list[list[float]], extents: list[tuple[np.ndarray, np.ndarray]],
                  n_slices: int = 8, u_bin_m: float = 0.1, v_bin_m: float = 0.01, margin_m: float = 0.5,
                  below_floor_m: float = 0.6, near_wall_m: float = 2.0, top_below_ceiling_m: float = 0.15,
                  top_clear_m: float = 0.04, region_reach_m: float = 3.0, region_block_m: float = 1.0,
-                 occupied: list[tuple[np.ndarray, np.ndarray]] | None = None):
+                 occupied: list[tuple[np.ndarray, np.ndarray]] | None = None, threads: int = 0):
         if not 1 <= n_slices <= 8:
             raise ValueError(f"n_slices must be 1..8, got {n_slices}")
+        from engine.stream import default_jobs
+        self.threads = threads or default_jobs(max_jobs=2)
         self.grid, self.hist, self.n_slices = grid, hist, n_slices
         self.storeys = storeys
         lowest = min((s.elevation for s in storeys), default=0.0)
@@ -313,52 +316,98 @@ class FaceAccumulator:
             self._buffers.append(buffers)
 
     def add(self, xyz: np.ndarray) -> None:
-        """Add a chunk of (n, 3) points."""
+        """Add a chunk of (n, 3) points.
+
+        Storeys, then families, are independent (each family has its own arrays): they are
+        processed on `threads` threads (numpy releases the GIL in most of the work)."""
         label = bin_labels(xyz[:, 2], self.hist.z0, self.hist.bin_m, self.table)
+        storeys = [s for s in range(len(self.storeys)) if self.frames[s]]
+        with _thread_pool(self.threads) as pool:
+            points = dict(zip(storeys, pool.map(lambda s: self._storey_points(xyz, label, s), storeys)))
+            work = [(s, k) for s in storeys if points[s] is not None
+                    for k in range(len(self.frames[s])) if self.regions[s][k]]
+            # longest first (the most points in the frame), so that the threads finish together
+            work.sort(key=lambda sk: -len(points[sk[0]][0]))
+            for _ in pool.map(lambda sk: self._add_family(*sk, *points[sk[0]]), work):
+                pass
+
+    def _storey_points(self, xyz: np.ndarray, label: np.ndarray, s: int) -> tuple[np.ndarray, ...] | None:
+        """(x, y, kind, family label, slice bit, in-band flag) of the chunk's points of storey s
+        (`label`: z-bin labels of `self.table`), as `_add_family` takes them; None when it has none."""
         stride = self.stride
+        pick = np.flatnonzero((label >= s * stride) & (label < (s + 1) * stride))
+        if len(pick) == 0:
+            return None
+        cell = _cell_of(self.grid, xyz[pick, 0], xyz[pick, 1])
+        slice_ = (label[pick] - s * stride).astype(np.int8)
+        # points outside the band only matter beside walls: the rest of the floor and ceiling is skipped
+        band = slice_ < self.n_slices
+        keep = np.flatnonzero(band | self.near_walls[s][cell])
+        pick, cell, slice_, band = pick[keep], cell[keep], slice_[keep], band[keep]
+        x, y = xyz[pick, 0], xyz[pick, 1]
+        fam = np.where(band, self.labels[s][cell], -1).astype(np.int8)
+        # what each point adds to (see _add_family): its kind (0 band, 2 room, 3 top; a band point
+        # of the family's own direction adds 1) and its slice bit
+        kind = np.where(band, 0, slice_ - (self.n_slices - 2)).astype(np.int8)
+        bit = np.left_shift(1, np.where(band, slice_, 0)).astype(np.uint8)
+        return x, y, kind, fam, bit, band
+
+    def _add_family(self, s: int, k: int, x: np.ndarray, y: np.ndarray, kind: np.ndarray, fam: np.ndarray,
+                    bit: np.ndarray, band: np.ndarray) -> None:
+        """Add the points (x, y) of storey s (kind, family label, slice bit, in-band flag per point,
+        see `add`) to the arrays of its family k."""
+        frame, (block_base, block_nu), buf = self.frames[s][k], self._blocks[s][k], self._buffers[s][k]
         bv, bu = self.block
-        for s in range(len(self.storeys)):
-            pick = np.nonzero((label >= s * stride) & (label < (s + 1) * stride))[0]
-            if len(pick) == 0 or not self.frames[s]:
-                continue
-            cell = _cell_of(self.grid, xyz[pick, 0], xyz[pick, 1])
-            slice_ = (label[pick] - s * stride).astype(np.intp)
-            # points outside the band only matter beside walls: the rest of the floor and ceiling is skipped
-            keep = (slice_ < self.n_slices) | self.near_walls[s][cell]
-            pick, cell, slice_ = pick[keep], cell[keep], slice_[keep]
-            x, y = xyz[pick, 0], xyz[pick, 1]
-            band = slice_ < self.n_slices
-            fam = np.where(band, self.labels[s][cell], -1)
-            for k, frame in enumerate(self.frames[s]):
-                regions, (block_base, block_nu), buf = self.regions[s][k], self._blocks[s][k], self._buffers[s][k]
-                if not regions:
-                    continue
-                u, v = frame.uv(x, y)
-                iu = ((u - np.float32(frame.u0)) * np.float32(1.0 / frame.u_bin_m)).astype(np.intp)
-                fv = (v - np.float32(frame.v0)) * np.float32(1.0 / frame.v_bin_m)
-                iv = fv.astype(np.intp)
-                ok = np.nonzero((iu >= 0) & (iu < frame.nu) & (iv >= 0) & (iv < frame.nv) & (fv >= 0))[0]
-                iv_ok, iu_ok = iv[ok], iu[ok]
-                block = (iv_ok // bv) * block_nu.shape[1] + iu_ok // bu
-                nu = block_nu.reshape(-1)[block]
-                inside = np.nonzero(nu)[0]
-                if len(inside) == 0:
-                    continue
-                ok, nu = ok[inside], nu[inside]
-                flat = block_base.reshape(-1)[block[inside]] + iv_ok[inside] * nu + iu_ok[inside]
-                cells, point_cell = _occupied_cells(flat, len(buf.counts))
-                n_cells = len(cells)
-                sl = slice_[ok]
-                inband = sl < self.n_slices
-                band_cell = point_cell[inband]
-                _add_at(buf.counts, cells, np.bincount(band_cell, minlength=n_cells))
-                _add_at(buf.room, cells, np.bincount(point_cell[sl == self.n_slices], minlength=n_cells))
-                _add_at(buf.top, cells, np.bincount(point_cell[sl == self.n_slices + 1], minlength=n_cells))
-                _add_at(buf.labelled, cells, np.bincount(point_cell[fam[ok] == k], minlength=n_cells))
-                # which slices hold points, per cell: bit k for slice k (ufunc.at: no pass over every cell)
-                np.bitwise_or.at(buf.bits.reshape(-1), flat[inband], np.left_shift(1, sl[inband]).astype(np.uint8))
-                frac = (fv[ok][inband] - iv[ok][inband]).astype(np.float64) * frame.v_bin_m
-                _add_at(buf.sum_v, cells, np.bincount(band_cell, frac, n_cells))
+        u, v = frame.uv(x, y)
+        # int32 bins (a frame has far fewer than 2**31 bins each way): half the memory traffic;
+        # viewed unsigned, one compare tests both ends of a range
+        iu = ((u - np.float32(frame.u0)) * np.float32(1.0 / frame.u_bin_m)).astype(np.int32)
+        fv = (v - np.float32(frame.v0)) * np.float32(1.0 / frame.v_bin_m)
+        iv = fv.astype(np.int32)
+        take = np.flatnonzero((iu.view(np.uint32) < frame.nu) & (iv.view(np.uint32) < frame.nv) & (fv >= 0))
+        if len(take) < len(iu):   # most points of a storey lie in every family's frame: no copies then
+            iu, iv = iu[take], iv[take]
+        block = (iv // bv) * block_nu.shape[1] + iu // bu
+        nu = block_nu.reshape(-1)[block]
+        inside = np.flatnonzero(nu)
+        if len(inside) == 0:
+            return
+        if len(inside) < len(nu):
+            take, iu, iv, nu, block = take[inside], iu[inside], iv[inside], nu[inside], block[inside]
+        flat = block_base.reshape(-1)[block] + iv * nu + iu
+        cells, point_cell = _occupied_cells(flat)
+        n_cells = _cell_count(cells)
+        selected = len(take) < len(x)
+        code = kind[take] if selected else kind.copy()
+        code += (fam[take] if selected else fam) == k
+        # one bincount for the four kinds: band, band on this family's pixels, room, top slice
+        per_kind = np.bincount(code.astype(np.intp) * n_cells + point_cell, minlength=4 * n_cells).reshape(4, n_cells)
+        _add_at(buf.counts, cells, per_kind[0] + per_kind[1])
+        for image, counts in zip((buf.labelled, buf.room, buf.top), per_kind[1:]):
+            _add_at(image, cells, counts)
+        inband = np.flatnonzero(band[take] if selected else band)
+        # which slices hold points, per cell: bit k for slice k (ufunc.at: no pass over every cell)
+        band_points = take[inband]
+        np.bitwise_or.at(buf.bits.reshape(-1), flat[inband], bit[band_points])
+        frac = (fv[band_points] - iv[inband]) * frame.v_bin_m
+        _add_at(buf.sum_v, cells, np.bincount(point_cell[inband], frac, n_cells))
+
+
+def _thread_pool(threads: int):
+    """A pool of `threads` threads (a context manager), or one that runs the work in this thread."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    class _Serial:
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        @staticmethod
+        def map(fn, items):
+            return map(fn, items)
+    return ThreadPoolExecutor(threads) if threads > 1 else _Serial()
 
 
 def occupied_points(occupied: np.ndarray, grid: Grid, block_m: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
@@ -429,21 +478,28 @@ def _block_tables(lookup: np.ndarray, regions: list[FamilyRegion]) -> tuple[np.n
     return base_of[lookup], nu_of[lookup]
 
 
-def _occupied_cells(flat: np.ndarray, size: int, dense_ratio: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
-    """(cells, index of each point's cell in `cells`) of flat cell indices into an image of `size`
-    cells. A chunk covers a small part of a storey, so counting is done over its occupied cells
-    only, unless the image is at most `dense_ratio` times the number of points (then `cells` is
-    every cell: no sort needed)."""
-    if size <= dense_ratio * len(flat):
-        return np.arange(size), flat
+def _occupied_cells(flat: np.ndarray, dense_ratio: float = 4.0) -> tuple[slice | np.ndarray, np.ndarray]:
+    """(cells, index of each point's cell in `cells`) of flat cell indices into an image. A chunk
+    covers a small part of a storey, so counting is done over the span of cells it reaches (a
+    slice: no sort needed) when that span is at most `dense_ratio` times the number of points, else
+    over its occupied cells only (an array of distinct cells)."""
+    lo, hi = int(flat.min()), int(flat.max()) + 1
+    if hi - lo <= dense_ratio * len(flat):
+        return slice(lo, hi), flat - lo
     return np.unique(flat, return_inverse=True)
 
 
-def _add_at(image: np.ndarray, cells: np.ndarray, values: np.ndarray) -> None:
-    """image.flat[cells] += values (cells distinct), in the image's own dtype."""
+def _cell_count(cells: slice | np.ndarray) -> int:
+    """Number of cells of an `_occupied_cells` result."""
+    return cells.stop - cells.start if isinstance(cells, slice) else len(cells)
+
+
+def _add_at(image: np.ndarray, cells: slice | np.ndarray, values: np.ndarray) -> None:
+    """image.flat[cells] += values (cells from `_occupied_cells`), in the image's own dtype."""
     flat = image.reshape(-1)
-    if len(cells) == len(flat):
-        np.add(flat, values, out=flat, casting="unsafe")
+    if isinstance(cells, slice):
+        part = flat[cells]
+        np.add(part, values, out=part, casting="unsafe")
     else:
         np.add.at(flat, cells, values.astype(image.dtype, copy=False))   # faster than flat[cells] += ...
 

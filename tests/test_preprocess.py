@@ -50,6 +50,25 @@ def test_outliers_removed_and_surfaces_kept():
     assert keep[len(xyz):].mean() < 0.05
 
 
+@pytest.mark.parametrize("min_neighbours", [2, 3, 6])
+def test_outliers_match_a_direct_neighbour_count(min_neighbours):
+    # sparse clumps, some at the grid's edges (lowest/highest voxel in x, y, z), in blocks of work
+    # smaller than the cloud: every kept point has min_neighbours points in its 3x3x3 voxels
+    rng = np.random.default_rng(4)
+    xyz = (rng.random((3000, 3)) * [4, 3, 2]).astype(np.float32)
+    xyz = np.concatenate([xyz, xyz[:500] + np.float32(0.01), [[0, 0, 0], [4, 3, 2], [4, 0, 2]]]).astype(np.float32)
+    cells = np.floor(xyz / np.float32(0.1)).astype(np.int64)
+    count: dict = {}
+    for c in map(tuple, cells):
+        count[c] = count.get(c, 0) + 1
+    offsets = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]
+    expected = np.array([sum(count.get((x + dx, y + dy, z + dz), 0) for dx, dy, dz in offsets) >= min_neighbours
+                         for x, y, z in cells])
+    keep = pre.outlier_mask(xyz, 0.1, min_neighbours, chunk_points=1000)
+    assert 0 < (~expected).sum() < len(xyz)   # the case tests both answers
+    assert np.array_equal(keep, expected)
+
+
 def test_crop_and_thin():
     xyz = _room()
     inside = pre.crop_mask(xyz, (0, 0, -1), (3, 4, 5))
