@@ -1,6 +1,7 @@
 """Base quantities computed from the model geometry (metres, m2, m3)."""
 from __future__ import annotations
 
+import numpy as np
 import shapely
 
 from engine.model import Opening, Slab, Space, Wall

@@ -71,7 +71,7 @@ class ZHistogramView(pg.PlotWidget):
         threshold = diag.get("threshold")
         title = "points per bin (log)"
         if isinstance(threshold, numbers.Real) and threshold > 0:
-            title += f", <span style='color:#ff8080'>dashed: threshold</span>"
+            title += ", <span style='color:#ff8080'>dashed: threshold</span>"
         self.setLabel("bottom", title)
         log_top = 1.0
         z_range = [0.0, 1.0]
