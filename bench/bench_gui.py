@@ -1,7 +1,7 @@
 """Times a user sees in the desktop app (offscreen): scan open to the first plan view, one storey
 step, and the re-run after changing an opening param, on a tiled copy of the demo building.
 
-    QT_QPA_PLATFORM=offscreen /work/venv/bin/python bench/bench_gui.py [--points 10000000]
+    QT_QPA_PLATFORM=offscreen /work/venv/bin/python -m bench.bench_gui [--points 10000000]
 
 The LAZ is written once to /tmp (bench.bench_pipeline.make_tiled_laz). The load average is printed
 because the machine may be shared.

@@ -582,3 +582,17 @@ def test_screenshots_of_each_step(qtbot, review):
         image = pixmap.toImage()
         colours = {image.pixel(x, y) for x in range(0, image.width(), 17) for y in range(0, image.height(), 17)}
         assert len(colours) > 8, f"{name} looks blank"
+
+
+def test_density_display_keeps_every_scanned_cell_visible_and_scales_by_log():
+    from gui.views.style import density_display
+    counts = np.zeros((50, 40), np.int32)
+    counts[0, :20] = np.arange(1, 21)          # 20 filled cells: 1..20 points
+    counts[1, 0] = 10_000                      # one very dense cell
+    shown = density_display(counts, percentile=95.0)
+    assert shown.dtype == np.uint8
+    assert (shown[counts == 0] == 0).all() and (shown[counts > 0] >= 1).all()
+    assert shown[1, 0] == 255 and shown[0, 19] == 255      # 20 is the 95th percentile of 21 cells
+    assert np.all(np.diff(shown[0, :20].astype(int)) >= 0)  # brighter with more points
+    assert abs(int(shown[0, 4]) - round(255 * np.log1p(5) / np.log1p(20))) <= 1
+    assert density_display(np.zeros((3, 3))).max() == 0

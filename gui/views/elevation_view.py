@@ -180,10 +180,8 @@ class ElevationView(QWidget):
             self._add(self.image_plot, outline, bounds=True)
         else:
             self.message.setText("")
-            data = style.log_density(image).T
-            top = float(np.percentile(data[data > 0], 99.5)) if np.any(data > 0) else 1.0
             self.image.setColorMap(style.density_colormap())
-            self.image.setImage(data, levels=(0.0, max(top, 1e-6)), autoLevels=False)
+            self.image.setImage(style.density_display(image, 99.5).T, levels=(0, 255), autoLevels=False)
             x0, y0, x1, y1 = grid.extent
             self.image.setRect(QRectF(x0, y0, x1 - x0, y1 - y0))
         self._draw_openings()

@@ -189,8 +189,7 @@ class PlanView(pg.PlotWidget):
         if self.show_mask:
             cached = (np.asarray(image, dtype=np.float32).T, (0, 1), MASK_COLOURS)
         else:
-            data = style.log_density(image).T
-            cached = (data, (0.0, max(style.display_top(data, 98.0), 1e-6)), style.density_colormap())
+            cached = (style.density_display(image, 98.0).T, (0, 255), style.density_colormap())
         # a large plan's display copy is ~100 MB: keep only the last few (storey back and forth)
         while len(self._image_cache) >= IMAGE_CACHE_SIZE:
             self._image_cache.pop(next(iter(self._image_cache)))

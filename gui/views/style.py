@@ -46,20 +46,28 @@ def density_colormap(first_visible: float = 0.3) -> pg.ColorMap:
     return pg.ColorMap(positions, np.vstack([[0, 0, 0, 255], colours]))
 
 
-def log_density(image: np.ndarray) -> np.ndarray:
-    """log(1 + density) as float32, for display."""
-    return np.log1p(np.asarray(image, dtype=np.float32).clip(min=0))
+def density_display(counts: np.ndarray, percentile: float = 98.0) -> np.ndarray:
+    """A density image of whole-number counts for display: uint8, 0 for empty cells, log(1 + count)
+    scaled so that the `percentile` of the non-empty cells' counts is 255 (brighter ones saturate).
 
-
-def display_top(data: np.ndarray, percentile: float, max_samples: int = 1_000_000) -> float:
-    """The `percentile` of the positive values of `data`, from an even sample of at most
-    `max_samples` of them (a 20-million-pixel plan needs no exact percentile for its colour scale);
-    1.0 when nothing is positive."""
-    values = data[data > 0]
-    if not len(values):
-        return 1.0
-    step = max(1, len(values) // max_samples)
-    return float(np.percentile(values[::step], percentile))
+    Through a lookup table of the counts and their histogram: a 70-million-pixel plan takes a
+    fraction of a second this way, where a float log image and a sorted percentile took seconds
+    of the window's time."""
+    counts = np.asarray(counts)
+    if not np.issubdtype(counts.dtype, np.integer):
+        counts = np.rint(counts).astype(np.int64)
+    out = np.zeros(counts.shape, np.uint8)
+    # a plan is mostly empty: only its filled cells are counted and looked up
+    filled = counts > 0
+    values = counts[filled]
+    if len(values) == 0:
+        return out
+    histogram = np.cumsum(np.bincount(values))
+    top = int(np.searchsorted(histogram, percentile / 100.0 * histogram[-1]))
+    table = np.log1p(np.arange(len(histogram), dtype=np.float64)) * (255.0 / np.log1p(max(top, 1)))
+    table = np.clip(table, 1.0, 255.0).astype(np.uint8)     # a filled cell never shows as empty
+    out[filled] = table[values]
+    return out
 
 
 def status_icon(kind_key: str, status: str, size: int = 14) -> QIcon:
