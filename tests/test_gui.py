@@ -529,10 +529,10 @@ def test_space_labels_show_name_and_area(review):
 
 def test_walls_lie_on_the_dense_lines_of_the_plan_image(review):
     """The drawn walls and the displayed density image line up: the image (read through the image
-    item's mapping, as on screen) is much denser on each wall's faces than half a metre off them."""
+    item's mapping, as on screen) is much brighter on each wall's faces than half a metre off them."""
     window = review
     image = window.plan_view._image
-    density = np.expm1(image.image)                  # the view shows log(1 + points per cell)
+    density = image.image.astype(np.float32)         # 0 empty, 1..255: log(1 + points per cell)
 
     def densest_near(p) -> float:
         local = image.mapFromView(QPointF(*p))
@@ -548,6 +548,7 @@ def test_walls_lie_on_the_dense_lines_of_the_plan_image(review):
                     + side * wall.normal * wall.thickness / 2
                 on.append(densest_near(face))
                 off.append(densest_near(face + side * wall.normal * 0.5))
+    print(f"\nbrightness on faces {np.median(on):.0f}, half a metre off {np.median(off):.0f}")
     assert np.median(on) > 4 * max(np.median(off), 1.0), (np.median(on), np.median(off))
 
 
