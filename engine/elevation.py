@@ -24,7 +24,8 @@ from typing import Callable, Iterable
 import numpy as np
 
 from engine.model import Storey, Wall
-from engine.rasters import ElevationRaster, Grid, add_counts
+from engine.rasters import ElevationRaster, Grid, HeldCounts, add_counts
+from engine.stream import default_jobs, in_order
 
 #: Band names, in the order of their codes in the accumulated rasters.
 BANDS = ("left", "right", "inside", "left_front", "right_front")
@@ -213,28 +214,21 @@ def elevation_rasters(chunks: Iterable[np.ndarray], walls: list[Wall], storeys: 
     total = int(frames.offset[-1])
     bounds = _cell_groups(frames.offset)
     acc = np.zeros(total, dtype=np.int32)
-    # the indices of many chunks are counted at once: a chunk reaches parts of many long walls, so
-    # each count spans most of the accumulator, whatever the number of points
-    pending: list[np.ndarray] = []
-    held = done = 0
+    # a chunk reaches parts of many long walls: each count spans most of the accumulator
+    held = HeldCounts(acc, _MAX_HELD_INDICES, lambda out, flat: _accumulate(out, flat, bounds))
+    done = 0
 
     def bands_of(chunk: np.ndarray) -> np.ndarray:
         flat = point_bands(chunk, frames, grid, labels, elevations, cell_m, face_margin_m,
                            inside_margin_m, front_depth_m)
         return flat.astype(np.int32) if total < 2**31 else flat
 
-    from engine.stream import default_jobs, in_order
     for chunk, flat in in_order(bands_of, chunks, threads or default_jobs(max_jobs=2)):
-        pending.append(flat)
-        held += len(flat)
-        if held >= _MAX_HELD_INDICES:
-            _accumulate(acc, np.concatenate(pending), bounds)
-            pending, held = [], 0
+        held.add(flat)
         done += len(chunk)
         if report is not None:
             report(done)
-    if pending:
-        _accumulate(acc, np.concatenate(pending), bounds)
+    held.flush()
     out = {}
     for k, wall in enumerate(walls):
         rows, cols = int(frames.rows[k]), int(frames.cols[k])

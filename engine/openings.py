@@ -32,7 +32,7 @@ from scipy import ndimage
 
 from engine.model import Opening, Wall
 from engine.params import OpeningParams
-from engine.rasters import ElevationRaster
+from engine.rasters import ElevationRaster, true_runs
 
 #: Rows at the bottom of an elevation (floor returns) ignored when looking for occluders (m).
 _FLOOR_BAND_M = 0.06
@@ -175,12 +175,12 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
         if len(seen) == 2:
             # seen behind this face's plane where the face is missing: a recess (a door closed flush
             # with the other face, glass): no shadow shows what lies behind the face
-            recess |= empty & (face_density(inside, f["window_cells"]) * f["window_cells"] ** 2 >= 0.5)
+            recess |= empty & (face_density(inside, f["window_cells"]) > 0)
         if len(seen) == 1:
             front = raster.faces[f"{name}_front"].astype(np.float32)
             front[:floor_rows] = 0
-            # at least one point in the window (the window sum is a whole number: >= 0.5 is >= 1)
-            occluded = face_density(front, f["window_cells"]) * f["window_cells"] ** 2 >= 0.5
+            # at least one point in the window (box_mean reads an empty window as exactly 0)
+            occluded = face_density(front, f["window_cells"]) > 0
             grow = int(round(params.occluder_margin_m / cell))
             if grow > 0:
                 occluded = grow_mask(occluded, grow)
@@ -342,12 +342,6 @@ def _slice_presence(counts: np.ndarray, slice_rows: int, slice_cols: int = 1) ->
     return blocks.any(axis=(1, 3))
 
 
-def _line_runs(flags: np.ndarray) -> list[tuple[int, int]]:
-    """[start, end) index ranges of the runs of True in a 1D boolean array."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags.view(np.int8), [0]])))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
-
-
 def _widest_gap(occupied: np.ndarray) -> int:
     """Longest run of False in a 1D boolean array, the runs at both ends included (cells)."""
     idx = np.flatnonzero(occupied)
@@ -374,9 +368,10 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
       `line_contrast` times the median row below it (the head); one face at least holds points
       in at most `max_face_fraction` of the slice_m x slice_m cells between them from the floor
       up to the head, and `min_line_points` within 1 m beside the jambs (it was scanned there; a
-      leaf closed flush with the other face fills that one); nothing stands in the front bands before the part below the jambs (its emptiness was seen, not hidden: a
-      window whose sill is hidden stays a window); and each jamb and the head hold at least
-      `min_line_points` points (mullions seen through glass hold a few).
+      leaf closed flush with the other face fills that one); nothing stands in the front bands
+      before the part below the jambs (its emptiness was seen, not hidden: a window whose sill is
+      hidden stays a window); and each jamb and the head hold at least `min_line_points` points
+      (mullions seen through glass hold a few).
 
     Returns one record per pair of neighbouring jambs: {"u_start_m", "width_m"} (m, between the
     jambs' outer lines, the reveals, at their cells' centres; frame and leaf details lie inside
@@ -396,7 +391,7 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
     around = ndimage.median_filter(column_points, size=max(3, int(round(1.0 / cell)) | 1), mode="constant")
     is_jamb = (jamb_strength >= min_line_fraction) & (column_points >= line_contrast * around)
     # a run of pooled columns is one column wider on each side than the line of points itself
-    jambs = [(a + 1, b - 1) if b - a >= 3 else (a, b) for a, b in _line_runs(is_jamb)]
+    jambs = [(a + 1, b - 1) if b - a >= 3 else (a, b) for a, b in true_runs(is_jamb)]
     floor_rows = int(np.ceil(_FLOOR_BAND_M / cell))
     head_lo, head_hi = int(head_band_m[0] / cell), min(int(np.ceil(head_band_m[1] / cell)), inside.shape[0])
     out = []

@@ -39,6 +39,7 @@ from engine import __version__
 from engine.errors import Cancelled, InputError
 from engine.model import Building, PointCloud
 from engine.params import Params
+from engine.voxels import column_bounds
 
 STAGES = ("read", "preprocess", "slabs", "storeys", "plan", "walls", "elevation", "openings", "spaces")
 
@@ -216,9 +217,7 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
 def _rescale_if_millimetres(cloud: PointCloud, max_building_height_m: float = 300.0) -> PointCloud:
     """A building is not 300 m tall and 300 m wide; a cloud that is, with millimetre-like spans, was
     written in millimetres: scale it to metres and say so in its warnings."""
-    # column by column: a reduction along axis 0 of an (N, 3) array is several times slower
-    lo = np.array([cloud.xyz[:, k].min() for k in range(3)])
-    hi = np.array([cloud.xyz[:, k].max() for k in range(3)])
+    lo, hi = column_bounds(cloud.xyz)
     span = hi - lo
     if not _looks_like_millimetres(span, max_building_height_m):
         return cloud

@@ -7,6 +7,7 @@ Cell (row, col) covers [x0 + col*cell_m, x0 + (col+1)*cell_m) x [y0 + row*cell_m
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -67,6 +68,42 @@ def add_counts(out: np.ndarray, index: np.ndarray, weights: np.ndarray | None = 
     lo, hi = int(index.min()), int(index.max()) + 1
     part = out.reshape(-1)[lo:hi]
     np.add(part, np.bincount(index - lo if lo else index, weights, hi - lo), out=part, casting="unsafe")
+
+
+def true_runs(flags: np.ndarray, bridge: int = 0) -> list[tuple[int, int]]:
+    """[start, end) index runs of True in a 1D array, joining runs separated by at most `bridge`
+    False entries."""
+    idx = np.flatnonzero(flags)
+    if len(idx) == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) > bridge + 1)
+    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
+    ends = np.concatenate([idx[breaks], [idx[-1]]]) + 1
+    return list(zip(starts.tolist(), ends.tolist()))
+
+
+class HeldCounts:
+    """Flat raster indices held, then counted into `out` all at once: when `max_held` are held, and
+    on `flush`. A chunk of a scan reaches rows across a whole site, so counting each chunk alone
+    costs the site's span every time; counting many together costs it once.
+    count(out, index): how indices are counted (default `add_counts`)."""
+
+    def __init__(self, out: np.ndarray, max_held: int = 32_000_000,
+                 count: Callable[[np.ndarray, np.ndarray], None] | None = None):
+        self.out, self.max_held, self.count = out, max_held, count or add_counts
+        self.parts: list[np.ndarray] = []
+        self.held = 0
+
+    def add(self, index: np.ndarray) -> None:
+        self.parts.append(index)
+        self.held += len(index)
+        if self.held >= self.max_held:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.parts:
+            self.count(self.out, np.concatenate(self.parts))
+            self.parts, self.held = [], 0
 
 
 @dataclass

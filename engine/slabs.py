@@ -24,7 +24,7 @@ import shapely
 from scipy import ndimage, signal
 from shapely.geometry import Polygon
 
-from engine.rasters import Grid, add_counts
+from engine.rasters import Grid, HeldCounts
 
 FLOOR, CEILING, OTHER = "floor", "ceiling", "other"
 
@@ -209,7 +209,10 @@ class SurfaceRasters:
     sum_z: np.ndarray
     bands: list[list[tuple[float, float]]]
     max_held_indices: int = 32_000_000
-    held: list[list[np.ndarray]] = field(default_factory=lambda: [[], [], []])
+    held: list[HeldCounts] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.held = [HeldCounts(out, self.max_held_indices // 3) for out in (self.on, self.above, self.below)]
 
     @classmethod
     def empty(cls, surfaces: list[Surface], hist: ZHistogram, grid: Grid, probe_m: float = 0.5,
@@ -268,17 +271,13 @@ class SurfaceRasters:
             return
         per_role, sum_z = prepared
         for held, index in zip(self.held, per_role):
-            held.append(index)
+            held.add(index)
         self.sum_z += sum_z
-        if sum(len(i) for held in self.held for i in held) >= self.max_held_indices:
-            self.flush()
 
     def flush(self) -> None:
         """Count the raster indices held by `add`."""
-        for role, out in enumerate((self.on, self.above, self.below)):
-            if self.held[role]:
-                add_counts(out, np.concatenate(self.held[role]))
-                self.held[role] = []
+        for held in self.held:
+            held.flush()
 
     def refine(self, surfaces: list[Surface]) -> None:
         """Count what `add` holds, then set each surface's z to the mean z of its points and its

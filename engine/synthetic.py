@@ -30,8 +30,8 @@ a leaf flush with one face), slab edges on the façade, one point cloud per stat
 survey coordinates with float32 local offsets.
 What is not: every surface is a perfect plane (no plaster bumps, skirting boards, radiators or
 window frames; a closed door's leaf is a plain box), no mixed pixels at edges, no registration
-error between stations, no people or moving objects, no stairs, intensity is only a function of the incidence angle and
-no colour is simulated.
+error between stations, no people or moving objects, no stairs, intensity is only a function of
+the incidence angle and no colour is simulated.
 """
 from __future__ import annotations
 
@@ -374,7 +374,7 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
     closing = np.random.default_rng([spec.seed, 11])
     for wall in truth.walls:
         openings = truth.openings_of(wall.id)
-        # per opening, so the draw for one door does not depend on which doors come before it
+        # two draws for every opening whatever its kind: a larger fraction closes the same doors and more
         draws = [closing.random(2) for _ in openings]
         closed = {o.id: (1.0 if side < 0.5 else -1.0) for o, (shut, side) in zip(openings, draws)
                   if o.kind == "door" and shut < spec.closed_door_fraction}

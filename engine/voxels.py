@@ -13,13 +13,22 @@ import numpy as np
 _INT32_LIMIT = 2**31 - 1
 
 
+def column_bounds(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(min, max) of each column of an (N, k) array with N >= 1, in its dtype. Column by column:
+    a reduction along axis 0 of an (N, 3) array is several times slower than three of a column."""
+    columns = range(a.shape[1])
+    return (np.array([a[:, k].min() for k in columns], a.dtype),
+            np.array([a[:, k].max() for k in columns], a.dtype))
+
+
 def voxel_cells(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
     """(N, 3) int32 voxel coordinates floor(xyz / voxel_m) of each point (xyz in metres, local frame).
 
     Raises ValueError when a coordinate lies more than 2**31 voxels from the origin."""
     xyz = np.asarray(xyz, dtype=np.float32)
     if len(xyz):
-        reach = max(max(-xyz[:, k].min(), xyz[:, k].max()) for k in range(3))  # columns: see sort_by_cell
+        mins, maxs = column_bounds(xyz)
+        reach = max(-mins.min(), maxs.max())
         if reach / voxel_m >= _INT32_LIMIT:
             raise ValueError(f"coordinates reach {reach:.3g} m: more than 2**31 voxels of {voxel_m} m")
     scaled = xyz / np.float32(voxel_m)
@@ -34,8 +43,7 @@ def voxel_grid(xyz: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]
     Raises ValueError when a coordinate lies more than 2**31 voxels from the origin."""
     xyz = np.asarray(xyz, dtype=np.float32)
     scale = np.float32(voxel_m)
-    mins = np.array([xyz[:, k].min() for k in range(3)], np.float32)   # column by column: see sort_by_cell
-    maxs = np.array([xyz[:, k].max() for k in range(3)], np.float32)
+    mins, maxs = column_bounds(xyz)
     reach = float(max(-mins.min(), maxs.max()))
     if reach / voxel_m >= _INT32_LIMIT:
         raise ValueError(f"coordinates reach {reach:.3g} m: more than 2**31 voxels of {voxel_m} m")
@@ -91,9 +99,8 @@ def sort_by_cell(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     n = len(cells)
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.ones(3, np.int64)
-    # column by column: a reduction along axis 0 of an (N, 3) array is several times slower
-    lo = np.array([cells[:, k].min() for k in range(3)], dtype=np.int64)
-    dims = np.array([cells[:, k].max() for k in range(3)], dtype=np.int64) - lo + 1
+    lo, hi = (b.astype(np.int64) for b in column_bounds(cells))
+    dims = hi - lo + 1
     if np.prod(dims, dtype=np.float64) >= 2.0**63:
         return np.lexsort((np.arange(n), cells[:, 2], cells[:, 1], cells[:, 0])), None, dims
     # one int64 array, updated in place: at 50 M points every temporary costs 400 MB

@@ -33,8 +33,9 @@ from shapely.geometry import LineString, Point, Polygon
 from shapely.ops import unary_union
 
 from engine.model import Storey, Wall
-from engine.rasters import Grid
+from engine.rasters import Grid, true_runs
 from engine.slabs import ZHistogram, _cell_of, bin_labels
+from engine.stream import default_jobs, in_order
 
 #: number of set bits of every uint8 value (slice coverage counts)
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], np.uint8)
@@ -250,7 +251,6 @@ class FaceAccumulator:
                  occupied: list[tuple[np.ndarray, np.ndarray]] | None = None, threads: int = 0):
         if not 1 <= n_slices <= 8:
             raise ValueError(f"n_slices must be 1..8, got {n_slices}")
-        from engine.stream import default_jobs
         self.threads = threads or default_jobs(max_jobs=2)
         self.grid, self.hist, self.n_slices = grid, hist, n_slices
         self.storeys = storeys
@@ -322,14 +322,13 @@ class FaceAccumulator:
         processed on `threads` threads (numpy releases the GIL in most of the work)."""
         label = bin_labels(xyz[:, 2], self.hist.z0, self.hist.bin_m, self.table)
         storeys = [s for s in range(len(self.storeys)) if self.frames[s]]
-        with _thread_pool(self.threads) as pool:
-            points = dict(zip(storeys, pool.map(lambda s: self._storey_points(xyz, label, s), storeys)))
-            work = [(s, k) for s in storeys if points[s] is not None
-                    for k in range(len(self.frames[s])) if self.regions[s][k]]
-            # longest first (the most points in the frame), so that the threads finish together
-            work.sort(key=lambda sk: -len(points[sk[0]][0]))
-            for _ in pool.map(lambda sk: self._add_family(*sk, *points[sk[0]]), work):
-                pass
+        points = dict(in_order(lambda s: self._storey_points(xyz, label, s), storeys, self.threads))
+        work = [(s, k) for s in storeys if points[s] is not None
+                for k in range(len(self.frames[s])) if self.regions[s][k]]
+        # longest first (the most points in the frame), so that the threads finish together
+        work.sort(key=lambda sk: -len(points[sk[0]][0]))
+        for _ in in_order(lambda sk: self._add_family(*sk, *points[sk[0]]), work, self.threads):
+            pass
 
     def _storey_points(self, xyz: np.ndarray, label: np.ndarray, s: int) -> tuple[np.ndarray, ...] | None:
         """(x, y, kind, family label, slice bit, in-band flag) of the chunk's points of storey s
@@ -391,23 +390,6 @@ class FaceAccumulator:
         np.bitwise_or.at(buf.bits.reshape(-1), flat[inband], bit[band_points])
         frac = (fv[band_points] - iv[inband]) * frame.v_bin_m
         _add_at(buf.sum_v, cells, np.bincount(point_cell[inband], frac, n_cells))
-
-
-def _thread_pool(threads: int):
-    """A pool of `threads` threads (a context manager), or one that runs the work in this thread."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    class _Serial:
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-
-        @staticmethod
-        def map(fn, items):
-            return map(fn, items)
-    return ThreadPoolExecutor(threads) if threads > 1 else _Serial()
 
 
 def occupied_points(occupied: np.ndarray, grid: Grid, block_m: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
@@ -596,7 +578,7 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
         bits, top = _pool_sparse_columns(bits, top, along, points_needed,
                                          max(1, int(max_pool_m / frame.u_bin_m)), neighbourhood, sparse_scan)
         solid = _POPCOUNT[bits] >= need
-        for a, b in _runs(solid, bridge):
+        for a, b in true_runs(solid, bridge):
             if b - a < min_bins:
                 continue
             n = int(arr.counts[rsl, a:b].sum())
@@ -747,17 +729,6 @@ def drop_furniture_faces(faces: list[Face], arr: FamilyArrays, frame: FamilyFram
         if not furniture:
             keep.append(f)
     return keep
-
-
-def _runs(occupied: np.ndarray, bridge: int) -> list[tuple[int, int]]:
-    """[start, end) index runs of True, joining runs separated by at most `bridge` False entries."""
-    idx = np.nonzero(occupied)[0]
-    if len(idx) == 0:
-        return []
-    breaks = np.nonzero(np.diff(idx) > bridge + 1)[0]
-    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
-    ends = np.concatenate([idx[breaks], [idx[-1]]]) + 1
-    return list(zip(starts.tolist(), ends.tolist()))
 
 
 @dataclass
