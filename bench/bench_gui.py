@@ -27,7 +27,7 @@ def main() -> None:
     if not os.path.isfile(path):
         make_tiled_laz(path, points)
     from PySide6.QtCore import QEventLoop, QSettings, QTimer
-    from gui.app import create_main_window
+    from cloud2ifc.gui.app import create_main_window
     window = create_main_window(QSettings("/tmp/cloud2ifc_gui_bench.ini", QSettings.IniFormat))
     window._ask_save_changes = lambda: "discard"
     window.resize(1800, 1100)

@@ -11,8 +11,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from engine.ifc import read_ifc, validate_ifc, write_ifc
-from engine.model import Building, Opening, Slab, Storey, Wall
+from cloud2ifc.engine.ifc import read_ifc, validate_ifc, write_ifc
+from cloud2ifc.engine.model import Building, Opening, Slab, Storey, Wall
 
 
 def grid_building(n_walls: int = 500, room_m: float = 4.0, height_m: float = 3.0) -> Building:

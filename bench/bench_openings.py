@@ -22,13 +22,13 @@ import os
 
 import numpy as np
 
-import engine.elevation  # noqa: F401  (imported before timing, see above)
-import engine.openings  # noqa: F401
-import engine.spaces  # noqa: F401
-from engine import pipeline
-from engine.model import PointCloud
-from engine.params import Params
-from engine.synthetic import simple_building
+import cloud2ifc.engine.stages.elevation  # noqa: F401  (imported before timing, see above)
+import cloud2ifc.engine.stages.openings  # noqa: F401
+import cloud2ifc.engine.stages.spaces  # noqa: F401
+from cloud2ifc.engine import pipeline
+from cloud2ifc.engine.model import PointCloud
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.sim.scanner import simple_building
 
 
 def main() -> None:

@@ -34,8 +34,8 @@ def dense_tile(folder: str) -> str:
     """A densely scanned 2-storey simulator building as LAS (made once, then cached in `folder`)."""
     path = os.path.join(folder, "dense_tile.las")
     if not os.path.exists(path):
-        from engine.io import write_las
-        from engine.synthetic import BuildingSpec, ScanSpec, simulate
+        from cloud2ifc.engine.io import write_las
+        from cloud2ifc.engine.sim.scanner import BuildingSpec, ScanSpec, simulate
         cloud, _ = simulate(BuildingSpec(storeys=2, seed=5, furniture=True),
                             ScanSpec(seed=5, stations_per_room=2, angular_step_deg=0.2))
         write_las(path, cloud)

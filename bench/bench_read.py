@@ -29,7 +29,7 @@ WRITERS = {
 
 def make_cloud(n: int):
     """A survey-coordinate cloud of n points with colour and intensity."""
-    from engine.model import PointCloud
+    from cloud2ifc.engine.model import PointCloud
 
     rng = np.random.default_rng(0)
     xyz = rng.uniform(0, 1, (n, 3)).astype(np.float32) * np.float32([40, 30, 9])
@@ -48,7 +48,7 @@ def peak_rss_mib() -> float:
 
 def measure(path: str, mode: str) -> None:
     """Child process: read `path` once with `mode` and print seconds, points and peak RSS (MiB)."""
-    import engine.io as io
+    import cloud2ifc.engine.io as io
 
     base = peak_rss_mib()
     start = time.perf_counter()
@@ -70,7 +70,7 @@ def main() -> None:
     if args.measure:
         measure(*args.measure)
         return
-    import engine.io as io
+    import cloud2ifc.engine.io as io
 
     cloud = make_cloud(args.points)
     print(f"{args.points:,} points; peak RSS of a bare reader process is in the 'base' column")

@@ -12,16 +12,16 @@ import tracemalloc
 
 import numpy as np
 
-from engine.model import PointCloud
-from engine.params import Params
-from engine.pipeline import run
+from cloud2ifc.engine.model import PointCloud
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.pipeline import run
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--points", type=int, default=10_000_000)
     args = parser.parse_args()
-    from engine.synthetic import simple_building
+    from cloud2ifc.engine.sim.scanner import simple_building
     base, _ = simple_building(0)
     reps = int(np.ceil(args.points / len(base)))
     rng = np.random.default_rng(0)

@@ -10,9 +10,9 @@ import sys
 import time
 import traceback
 
-from engine import RESOURCES, __version__
-from engine.errors import InputError
-from engine.params import Params, ParamsError, set_value
+from cloud2ifc.engine import RESOURCES, __version__
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.params import Params, ParamsError, set_value
 
 DEMO_SCAN = RESOURCES / "demo" / "demo_scan.laz"
 
@@ -83,16 +83,16 @@ def main(argv: list[str] | None = None) -> int:
         print("cloud2ifc-run: nothing to write: give -o OUT.ifc and/or --report R.json", file=sys.stderr)
         return 2
     try:
-        from engine import pipeline
+        from cloud2ifc.engine import pipeline
         params = Params.from_toml(args.params) if args.params else Params()
         if args.jobs is not None:
             set_value(params.io, "io", "jobs", args.jobs, source="--jobs")
         state = pipeline.run(inputs, params, progress=_progress_printer(args.quiet))
         if args.output:
-            from engine.ifc import write_ifc
+            from cloud2ifc.engine.ifc import write_ifc
             write_ifc(state.building, args.output, params)
         if args.report:
-            from engine.model import write_atomically
+            from cloud2ifc.engine.model import write_atomically
             report = {"summary": summary(state), "building": state.building.to_dict()}
             write_atomically(args.report, json.dumps(report, indent=1))
     except (InputError, ParamsError) as exc:

@@ -22,7 +22,7 @@ from scipy.optimize import linear_sum_assignment
 import shapely
 from shapely.geometry import Polygon
 
-from engine.model import Building, Opening, Wall, _to_jsonable
+from cloud2ifc.engine.model import Building, Opening, Wall, _to_jsonable
 
 _INADMISSIBLE = 1e6
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from engine import __version__
+from cloud2ifc.engine import __version__
 
 #: Review states of an element. Rejected elements are not exported.
 STATUSES = ("proposed", "accepted", "rejected")

@@ -269,7 +269,7 @@ class Params:
             lines.append("")
         text = "\n".join(lines)
         if path is not None:
-            from engine.model import write_atomically
+            from cloud2ifc.engine.model import write_atomically
             write_atomically(path, text)
         return text
 

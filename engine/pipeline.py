@@ -35,11 +35,11 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from engine import __version__
-from engine.errors import Cancelled, InputError
-from engine.model import Building, PointCloud
-from engine.params import Params
-from engine.voxels import column_bounds
+from cloud2ifc.engine import __version__
+from cloud2ifc.engine.errors import Cancelled, InputError
+from cloud2ifc.engine.model import Building, PointCloud
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.core.voxels import column_bounds
 
 STAGES = ("read", "preprocess", "slabs", "storeys", "plan", "walls", "elevation", "openings", "spaces")
 
@@ -121,7 +121,7 @@ def run(source: str | list[str] | PointCloud | None = None, params: Params | Non
     todo = STAGES[first:last + 1]
     total_weight = sum(_STAGE_WEIGHT[s] for s in todo)
     done_weight = 0.0
-    from engine.stream import small_pages
+    from cloud2ifc.engine.io.stream import small_pages
     with small_pages():   # every stage allocates large short-lived arrays
         for stage in todo:
             ctx.stage, ctx.base = stage, done_weight / total_weight
@@ -175,15 +175,15 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
         state.origin = state.cloud.origin.copy()
         state.building.origin = [float(v) for v in state.origin]
         return
-    from engine.io import count_points, read_cloud
+    from cloud2ifc.engine.io import count_points, read_cloud
     if not state.sources:
         raise InputError("", "no input file given")
     counts = [count_points(p) for p in state.sources]
     total = sum(c for c in counts if c is not None)
     if all(c is not None for c in counts) and total > params.io.thin_above_points:
         # Too large for memory: read once, chunk by chunk, keeping one point per voxel.
-        from engine.io import header_bounds
-        from engine.stream import stream_thinned_files
+        from cloud2ifc.engine.io import header_bounds
+        from cloud2ifc.engine.io.stream import stream_thinned_files
         unit_scale, unit_warning = params.io.unit_scale, None
         bounds = header_bounds(state.sources) if params.io.detect_millimetres and unit_scale == 1.0 else None
         if bounds is not None and _looks_like_millimetres(bounds[1] - bounds[0]):
@@ -199,8 +199,8 @@ def _stage_read(state: PipelineState, params: Params, ctx: _Context) -> None:
         cloud = read_cloud(state.sources if len(state.sources) > 1 else state.sources[0],
                            unit_scale=params.io.unit_scale)
         if len(cloud) > params.io.thin_above_points:  # a text file: its size was unknown before reading
-            from engine.stream import thinning_warning
-            from engine.voxels import voxel_thin_indices
+            from cloud2ifc.engine.io.stream import thinning_warning
+            from cloud2ifc.engine.core.voxels import voxel_thin_indices
             n_read = len(cloud)
             cloud = cloud.subset(voxel_thin_indices(cloud.xyz, params.io.thin_voxel_m))
             cloud.warnings.append(thinning_warning(n_read, len(cloud), params.io.thin_voxel_m))
@@ -241,7 +241,7 @@ def _millimetre_warning(source: str, span: np.ndarray) -> str:
 def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> None:
     """Crop, thin, drop outliers, level and find the dominant direction, always starting from the
     cloud as read (`state.raw_cloud`), so that re-running this stage never applies it twice."""
-    from engine import preprocess as pre
+    from cloud2ifc.engine.stages import preprocess as pre
     p = params.preprocess
     diag: dict = {"points_in": None, "removed_by_crop": 0, "removed_by_thinning": 0,
                   "removed_as_outliers": 0, "levelling_rotation": np.eye(3).tolist(), "tilt_deg": 0.0}
@@ -304,9 +304,9 @@ def _stage_preprocess(state: PipelineState, params: Params, ctx: _Context) -> No
 
 
 def _stage_slabs(state: PipelineState, params: Params, ctx: _Context) -> None:
-    from engine import slabs as sl
-    from engine.rasters import Grid
-    from engine.storeys import build_storeys
+    from cloud2ifc.engine.stages import slabs as sl
+    from cloud2ifc.engine.core.rasters import Grid
+    from cloud2ifc.engine.stages.storeys import build_storeys
     p = params.slabs
     n = params.io.chunk_points
     source = state.sources[0] if state.sources else ""
@@ -320,7 +320,7 @@ def _stage_slabs(state: PipelineState, params: Params, ctx: _Context) -> None:
                                            p.max_surface_half_width_m)
     grid = Grid.covering(*hist.xy_min, *hist.xy_max, p.plan_cell_m)
     rasters = sl.SurfaceRasters.empty(surfaces, hist, grid, p.probe_m)
-    from engine.stream import default_jobs, in_order
+    from cloud2ifc.engine.io.stream import default_jobs, in_order
     for _, prepared in in_order(rasters.indices, state.chunks(n), default_jobs(max_jobs=2)):
         rasters.hold(prepared)
         ctx.report(0.6)
@@ -353,7 +353,7 @@ def _stage_slabs(state: PipelineState, params: Params, ctx: _Context) -> None:
 
 
 def _stage_storeys(state: PipelineState, params: Params, ctx: _Context) -> None:
-    from engine.storeys import build_storeys
+    from cloud2ifc.engine.stages.storeys import build_storeys
     d = state.diagnostics["slabs"]
     p = params.storeys
     storeys, _, warnings = build_storeys(d["levels"], d["histogram"], d["surface_grid"],
@@ -370,8 +370,8 @@ def _stage_storeys(state: PipelineState, params: Params, ctx: _Context) -> None:
 
 
 def _stage_plan(state: PipelineState, params: Params, ctx: _Context) -> None:
-    from engine.plan import BandAccumulator, full_height_share, plan_rasters
-    from engine.rasters import Grid
+    from cloud2ifc.engine.stages.plan import BandAccumulator, full_height_share, plan_rasters
+    from cloud2ifc.engine.core.rasters import Grid
     d = state.diagnostics["slabs"]
     if not d["levels"]:  # no storeys: nothing to rasterise (the slabs stage said why)
         state.diagnostics["plan"] = {}
@@ -409,8 +409,8 @@ def _stage_plan(state: PipelineState, params: Params, ctx: _Context) -> None:
 
 def _stage_walls(state: PipelineState, params: Params, ctx: _Context) -> None:
     from shapely.geometry import Polygon
-    from engine import walls as wl
-    from engine.slabs import footprint_mask, mask_outline
+    from cloud2ifc.engine.stages import walls as wl
+    from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline
     p = params.walls
     plan = state.diagnostics["plan"]
     if not plan:  # no storeys (the slabs stage said why): no walls
@@ -581,7 +581,7 @@ def _beyond_is_outside(frame, u: float, v: float, sign: int, inside: np.ndarray,
 
 def _stage_elevation(state: PipelineState, params: Params, ctx: _Context) -> None:
     """Per-wall elevation rasters from one pass over the points (chunks add up)."""
-    from engine.elevation import elevation_rasters
+    from cloud2ifc.engine.stages.elevation import elevation_rasters
     walls = [w for w in state.building.walls if w.status != "rejected"]
     total = max(len(state.cloud), 1)
 
@@ -598,7 +598,7 @@ def _stage_elevation(state: PipelineState, params: Params, ctx: _Context) -> Non
 
 def _stage_openings(state: PipelineState, params: Params, ctx: _Context) -> None:
     """Doors and windows from the elevation rasters only (never touches points, so it re-runs fast)."""
-    from engine.openings import detect_all_openings
+    from cloud2ifc.engine.stages.openings import detect_all_openings
     rasters = state.diagnostics.get("elevation")
     if rasters is None:
         raise ValueError("the openings stage needs the elevation stage's rasters")
@@ -610,7 +610,7 @@ def _stage_openings(state: PipelineState, params: Params, ctx: _Context) -> None
 
 def _stage_spaces(state: PipelineState, params: Params, ctx: _Context) -> None:
     """Rooms per storey from the wall axes."""
-    from engine.spaces import detect_spaces
+    from cloud2ifc.engine.stages.spaces import detect_spaces
     if not params.spaces.enabled:
         state.building.spaces = []
         state.diagnostics["spaces"] = {"skipped": "spaces.enabled is false"}

@@ -10,7 +10,7 @@ from PySide6.QtWidgets import QApplication
 
 import pyqtgraph as pg
 
-from engine import __version__
+from cloud2ifc.engine import __version__
 
 
 def _application(argv: list[str] | None = None) -> QApplication:
@@ -29,8 +29,8 @@ def create_main_window(settings: QSettings | None = None):
 
     settings: where the window keeps its layout and recent files (default: the user's QSettings)."""
     _application()
-    from gui.main_window import MainWindow
-    from gui.panels.log import QtLogHandler
+    from cloud2ifc.gui.main_window import MainWindow
+    from cloud2ifc.gui.panels.log import QtLogHandler
     window = MainWindow(settings)
     handler = QtLogHandler(window.log_panel)
     engine_log = logging.getLogger("engine")

@@ -6,7 +6,7 @@ from typing import Any, Callable
 
 from PySide6.QtGui import QUndoCommand
 
-from gui.project import Project
+from cloud2ifc.engine.project import Project
 
 
 class SetFieldsCommand(QUndoCommand):

@@ -14,10 +14,10 @@ import traceback
 
 def export_in_child(building_dict: dict, params_dict: dict, path: str, messages) -> None:
     try:
-        from engine.errors import InputError
-        from engine.ifc import validate_ifc, write_ifc
-        from engine.model import Building
-        from engine.params import Params
+        from cloud2ifc.engine.errors import InputError
+        from cloud2ifc.engine.ifc import validate_ifc, write_ifc
+        from cloud2ifc.engine.model import Building
+        from cloud2ifc.engine.params import Params
         building, params = Building.from_dict(building_dict), Params.from_dict(params_dict)
         messages.put(("progress", 0.1, "writing IFC"))
         started = time.perf_counter()

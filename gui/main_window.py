@@ -18,20 +18,20 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, 
                                QFormLayout, QLabel, QLineEdit, QDoubleSpinBox, QMainWindow, QMessageBox,
                                QProgressBar, QSplitter, QToolButton, QVBoxLayout, QWidget)
 
-from engine import __version__
-from engine.errors import InputError
-from engine.model import Opening, Storey, Wall
-from engine.params import ParamsError, describe, set_value
-from gui.commands import AddElementCommand, DeleteElementCommand, SetFieldsCommand
-from gui.panels.building_tree import BuildingTree
-from gui.panels.log import LogPanel
-from gui.panels.parameters import ParametersPanel
-from gui.panels.properties import PropertiesPanel
-from gui.project import GROUP_START_STAGE, Project, exportable_building
-from gui.views.elevation_view import ElevationView
-from gui.views.histogram_view import ZHistogramView
-from gui.views.plan_view import PlanView
-from gui.worker import BackgroundTask, ExportWorker, PipelineWorker
+from cloud2ifc.engine import __version__
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.model import Opening, Storey, Wall
+from cloud2ifc.engine.params import ParamsError, describe, set_value
+from cloud2ifc.gui.commands import AddElementCommand, DeleteElementCommand, SetFieldsCommand
+from cloud2ifc.gui.panels.building_tree import BuildingTree
+from cloud2ifc.gui.panels.log import LogPanel
+from cloud2ifc.gui.panels.parameters import ParametersPanel
+from cloud2ifc.gui.panels.properties import PropertiesPanel
+from cloud2ifc.engine.project import GROUP_START_STAGE, Project, exportable_building
+from cloud2ifc.gui.views.elevation_view import ElevationView
+from cloud2ifc.gui.views.histogram_view import ZHistogramView
+from cloud2ifc.gui.views.plan_view import PlanView
+from cloud2ifc.gui.worker import BackgroundTask, ExportWorker, PipelineWorker
 
 SCAN_FILTER = "Point clouds (*.e57 *.las *.laz *.ply *.pcd *.xyz *.pts *.txt *.csv);;All files (*)"
 PROJECT_FILTER = "cloud2ifc project (*.c2i)"

@@ -15,9 +15,9 @@ import traceback
 
 from PySide6.QtCore import QThread, Signal
 
-from engine import pipeline
-from engine.errors import Cancelled, InputError
-from engine.params import Params, ParamsError
+from cloud2ifc.engine import pipeline
+from cloud2ifc.engine.errors import Cancelled, InputError
+from cloud2ifc.engine.params import Params, ParamsError
 
 
 class BackgroundTask(QThread):
@@ -168,7 +168,7 @@ class ExportWorker(BackgroundTask):
     def _run_child(self, draft: str) -> dict:
         import multiprocessing
         import queue
-        from gui.export_process import export_in_child
+        from cloud2ifc.gui.export_process import export_in_child
         context = multiprocessing.get_context("spawn")     # never fork a process that runs Qt
         messages = context.Queue()
         child = context.Process(target=export_in_child, name="cloud2ifc-export", daemon=True,

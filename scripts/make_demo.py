@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from engine import RESOURCES
-from engine.io import write_las
-from engine.model import write_atomically
-from engine.synthetic import BuildingSpec, ScanSpec, simulate
+from cloud2ifc.engine import RESOURCES
+from cloud2ifc.engine.io import write_las
+from cloud2ifc.engine.model import write_atomically
+from cloud2ifc.engine.sim.scanner import BuildingSpec, ScanSpec, simulate
 
 MAX_BYTES = 5 * 1024 * 1024
 

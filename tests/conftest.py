@@ -16,7 +16,7 @@ import pytest
 def simulated(request):
     """simulated(kind "simple" | "realistic" | "closed doors", seed, storeys=2) -> (cloud, truth);
     "closed doors" is the realistic survey with half the doors closed."""
-    from engine import synthetic
+    from cloud2ifc.engine.sim import scanner as synthetic
     version = hashlib.sha1(Path(synthetic.__file__).read_bytes()).hexdigest()[:12]
     folder = request.config.cache.mkdir("cloud2ifc-sim")
     make = {"simple": synthetic.simple_building, "realistic": synthetic.realistic_building,

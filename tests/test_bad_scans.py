@@ -3,12 +3,12 @@ says what is wrong. Never a crash, never a hang."""
 import numpy as np
 import pytest
 
-from engine import pipeline
-from engine.errors import InputError
-from engine.io import write_las, write_xyz
-from engine.model import PointCloud
-from engine.params import Params
-from engine.synthetic import simple_building
+from cloud2ifc.engine import pipeline
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.io import write_las, write_xyz
+from cloud2ifc.engine.model import PointCloud
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.sim.scanner import simple_building
 
 
 def run_file(path):

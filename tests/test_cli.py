@@ -6,12 +6,12 @@ import sys
 import numpy as np
 import pytest
 
-from engine import cli
-from engine.model import PointCloud
+from cloud2ifc.engine import cli
+from cloud2ifc.engine.model import PointCloud
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "engine.cli", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "cloud2ifc.engine.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_missing_file_exits_2_naming_the_file(tmp_path):
@@ -53,7 +53,7 @@ def test_no_input_or_no_output_exit_2(tmp_path):
 
 
 def test_internal_error_exits_1(monkeypatch, tmp_path, capsys):
-    from engine import pipeline
+    from cloud2ifc.engine import pipeline
 
     def explode(*args, **kwargs):
         raise RuntimeError("boom")
@@ -64,8 +64,8 @@ def test_internal_error_exits_1(monkeypatch, tmp_path, capsys):
 
 
 def test_report_summarises_the_run(tmp_path, monkeypatch):
-    from engine import pipeline
-    from engine.io import write_las
+    from cloud2ifc.engine import pipeline
+    from cloud2ifc.engine.io import write_las
     rng = np.random.default_rng(0)
     cloud = PointCloud(rng.uniform(0, 5, (20000, 3)), origin=[512000.0, 5412000.0, 250.0])
     scan = tmp_path / "box.las"

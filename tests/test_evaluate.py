@@ -4,9 +4,9 @@ import copy
 import numpy as np
 import pytest
 
-from engine.evaluate import evaluate
-from engine.model import Building, Wall
-from engine.synthetic import BuildingSpec, make_building
+from cloud2ifc.engine.evaluate import evaluate
+from cloud2ifc.engine.model import Building, Wall
+from cloud2ifc.engine.sim.scanner import BuildingSpec, make_building
 
 
 @pytest.fixture(scope="module")

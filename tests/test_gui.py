@@ -25,8 +25,8 @@ pytest.importorskip("pytestqt")
 
 from PySide6.QtCore import QCoreApplication, QEventLoop, QMimeData, QPoint, QPointF, QSettings, Qt, QTimer, QUrl  # noqa: E402
 
-from engine import RESOURCES, pipeline  # noqa: E402
-from engine.model import Building  # noqa: E402
+from cloud2ifc.engine import RESOURCES, pipeline  # noqa: E402
+from cloud2ifc.engine.model import Building  # noqa: E402
 
 DEMO_SCAN = RESOURCES / "demo" / "demo_scan.laz"
 REAL_SCANS = [str(shared_data.REAL_SCANS / f"room_scan{i}.pcd") for i in (1, 2)]
@@ -34,7 +34,7 @@ RUN_TIMEOUT_MS = 240_000
 
 
 def _new_window(settings_path):
-    from gui.app import create_main_window
+    from cloud2ifc.gui.app import create_main_window
     win = create_main_window(QSettings(str(settings_path), QSettings.IniFormat))
     win._ask_save_changes = lambda: "discard"      # no modal question when a test closes it
     win.resize(1800, 1100)
@@ -218,7 +218,7 @@ def test_reject_wall_undo_and_export_ifc_without_it(qtbot, review, tmp_path):
     window.actionRedo.trigger()
     assert building.wall(wall.id).status == "rejected"
     assert window.windowTitle().split(" - ")[0].endswith("*")
-    from gui.main_window import ProjectPropertiesDialog
+    from cloud2ifc.gui.main_window import ProjectPropertiesDialog
     dialog = ProjectPropertiesDialog(window.project.params.project, window)
     dialog.editors["project_name"].setText("Survey of Demo House")
     dialog.editors["organisation"].setText("Example Surveys Ltd")
@@ -295,7 +295,7 @@ def test_save_and_reopen_project_shows_the_same_state(qtbot, review, tmp_path):
     assert path.is_file() and (tmp_path / "project.c2i.npz").is_file()
     assert not window.windowTitle().split(" - ")[0].endswith("*")
 
-    from gui.app import create_main_window
+    from cloud2ifc.gui.app import create_main_window
     other = create_main_window(QSettings(str(tmp_path / "other.ini"), QSettings.IniFormat))
     other._ask_save_changes = lambda: "discard"
     qtbot.addWidget(other)
@@ -327,8 +327,8 @@ def test_cancel_a_run_keeps_the_window_usable(qtbot, window):
 def _bad_files(folder):
     """(path, words the message must contain): a truncated LAS, a LAS with no points, random bytes
     named .xyz."""
-    from engine.io.las import write_las
-    from engine.model import PointCloud
+    from cloud2ifc.engine.io.las import write_las
+    from cloud2ifc.engine.model import PointCloud
     rng = np.random.default_rng(0)
     full = folder / "full.las"
     write_las(full, PointCloud(rng.random((20_000, 3)).astype(np.float32)))
@@ -472,7 +472,7 @@ def test_edits_follow_renumbered_openings_and_report_lost_ones(qtbot, review, mo
 
 
 def test_wall_edits_are_matched_by_geometry_not_by_id(reference_state):
-    from gui.project import Project
+    from cloud2ifc.engine.project import Project
     project = Project()
     project.adopt_state(fresh_copy(reference_state))
     walls = project.building.walls
@@ -586,7 +586,7 @@ def test_screenshots_of_each_step(qtbot, review):
 
 
 def test_density_display_keeps_every_scanned_cell_visible_and_scales_by_log():
-    from gui.views.style import density_display
+    from cloud2ifc.gui.views.style import density_display
     counts = np.zeros((50, 40), np.int32)
     counts[0, :20] = np.arange(1, 21)          # 20 filled cells: 1..20 points
     counts[1, 0] = 10_000                      # one very dense cell

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from bench.bench_pipeline import make_tiled_laz
-from engine import pipeline
-from engine.io import read_cloud
-from engine.params import Params
-from engine.voxels import voxel_thin_indices
+from cloud2ifc.engine import pipeline
+from cloud2ifc.engine.io import read_cloud
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.core.voxels import voxel_thin_indices
 
 
 @pytest.fixture(scope="module")
@@ -42,9 +42,9 @@ def test_streamed_run_equals_in_memory_run_on_thinned_copy(five_million_point_sc
 def test_thinning_a_scan_keeps_what_the_detection_finds():
     """A scan above `io.thin_above_points` is thinned while read; the demo building thinned to the
     default voxel must still be found whole (what makes thinning every large scan safe)."""
-    from engine import RESOURCES
-    from engine.evaluate import evaluate
-    from engine.model import Building
+    from cloud2ifc.engine import RESOURCES
+    from cloud2ifc.engine.evaluate import evaluate
+    from cloud2ifc.engine.model import Building
     params = Params()
     params.io.thin_above_points = 1
     state = pipeline.run(str(RESOURCES / "demo" / "demo_scan.laz"), params)
@@ -57,8 +57,8 @@ def test_thinning_a_scan_keeps_what_the_detection_finds():
 def test_a_large_text_scan_is_thinned_like_any_other(tmp_path):
     """A text file's point count is unknown before reading: above `io.thin_above_points` it is
     thinned after reading, to the same cloud a streamed format would give."""
-    from engine.io import write_xyz
-    from engine.model import PointCloud
+    from cloud2ifc.engine.io import write_xyz
+    from cloud2ifc.engine.model import PointCloud
     rng = np.random.default_rng(3)
     xyz = rng.uniform(0, 4, (60_000, 3)) * [1, 1, 0.02]
     path = tmp_path / "floor.xyz"

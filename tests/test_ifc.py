@@ -15,10 +15,10 @@ import ifcopenshell.util.element
 import ifcopenshell.util.placement
 import ifcopenshell.util.shape
 
-from engine import RESOURCES
-from engine.ifc import read_ifc, validate_ifc, write_ifc
-from engine.model import Building, Opening, Slab, Space, Storey, Wall
-from engine.params import Params
+from cloud2ifc.engine import RESOURCES
+from cloud2ifc.engine.ifc import read_ifc, validate_ifc, write_ifc
+from cloud2ifc.engine.model import Building, Opening, Slab, Space, Storey, Wall
+from cloud2ifc.engine.params import Params
 
 
 # -- hand-made buildings ----------------------------------------------------------------------
@@ -143,7 +143,7 @@ def grid_building(n_walls=500, storey_height_m=3.0) -> Building:
 
 def synthetic_truth(**spec) -> Building:
     """The scanner simulator's truth building (no scan needed)."""
-    synthetic = pytest.importorskip("engine.synthetic")
+    synthetic = pytest.importorskip("cloud2ifc.engine.sim.scanner")
     return synthetic.make_building(synthetic.BuildingSpec(**spec))
 
 
@@ -172,7 +172,7 @@ def project_params(crs_name="EPSG:25832") -> Params:
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     """name -> (written building, exported part of it, path, opened model); written once per module."""
-    from engine.ifc.write import exportable
+    from cloud2ifc.engine.ifc.write import exportable
     folder = tmp_path_factory.mktemp("ifc")
     result = {}
     for name, make in BUILDINGS.items():
@@ -380,13 +380,13 @@ def test_t_junction_stems_end_on_the_through_walls_face(exported):
 def test_acute_and_multiway_junctions():
     """An L corner at 67 degrees is mitred (both bodies end on one line, no overlap, outer corner
     closed); four walls meeting at a cross: the thicker pair runs through, the others stop on its faces."""
-    from engine.ifc.walls import find_joins, wall_body_ends
+    from cloud2ifc.engine.ifc.walls import find_joins, wall_body_ends
     d67 = [math.cos(math.radians(67)), math.sin(math.radians(67))]
     walls = [Wall(id="a", start=[0, 0], end=[8, 0], thickness=0.24),
              Wall(id="b", start=[0, 0], end=[5 * d67[0], 5 * d67[1]], thickness=0.175)]
     ends, notes = wall_body_ends(walls, find_joins(walls))
     assert notes == []
-    from engine.ifc.quantities import body_outline
+    from cloud2ifc.engine.ifc.quantities import body_outline
     plans = [shapely.Polygon(np.array(body_outline(w, e)) @ np.array([w.direction, w.normal]) + w.start)
              for w, e in zip(walls, ends)]
     assert plans[0].intersection(plans[1]).area < 1e-12
@@ -463,13 +463,13 @@ def test_spatial_structure_units_header_owner(exported):
     # owner history and header identify cloud2ifc and the author
     history = wall.OwnerHistory
     assert history.OwningApplication.ApplicationIdentifier == "cloud2ifc"
-    assert history.OwningApplication.Version == __import__("engine").__version__
+    assert history.OwningApplication.Version == __import__("cloud2ifc.engine").engine.__version__
     assert history.OwningUser.ThePerson.FamilyName == "Lovelace"
     assert history.OwningUser.TheOrganization.Name == "Survey Ltd"
     assert all(r.OwnerHistory == history for r in model.by_type("IfcRoot"))
     text = path.read_text()
     assert "FILE_DESCRIPTION(('ViewDefinition [DesignTransferView]')" in text
-    assert "cloud2ifc " + __import__("engine").__version__ in text
+    assert "cloud2ifc " + __import__("cloud2ifc.engine").engine.__version__ in text
 
 
 @pytest.mark.parametrize("name", ["rotated", "synthetic", "edge"])
@@ -636,7 +636,7 @@ def test_read_back_matches_what_was_written(exported, name):
     assert back.warnings == []
     _compare(kept, back)
     try:
-        from engine.evaluate import evaluate
+        from cloud2ifc.engine.evaluate import evaluate
     except ImportError:
         return
     report = evaluate(back, kept)
@@ -691,7 +691,7 @@ def test_same_input_same_bytes_and_stable_guids(tmp_path):
 
 
 def _product_guids(building, params):
-    from engine.ifc.write import build_model
+    from cloud2ifc.engine.ifc.write import build_model
     return {e.Name: e.GlobalId for e in build_model(building, params).by_type("IfcProduct")}
 
 
@@ -720,7 +720,7 @@ def test_validator_works_without_the_rule_cache_internals(exported, monkeypatch)
     """After an ifcopenshell upgrade that removes the rule executor internals the cache hooks into,
     validation still runs (plain ifcopenshell.validate call) and still finds errors."""
     import types
-    import engine.ifc.validate as validate_module
+    import cloud2ifc.engine.ifc.validate as validate_module
     assert validate_module.rules_cache_supported()  # this ifcopenshell: the cache is used
     monkeypatch.setattr(validate_module, "rule_executor", types.SimpleNamespace(run=None))  # no `ast`
     assert not validate_module.rules_cache_supported()
@@ -756,7 +756,7 @@ def test_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
 
 
 def test_bad_paths_raise_input_error(tmp_path):
-    from engine.errors import InputError
+    from cloud2ifc.engine.errors import InputError
     with pytest.raises(InputError, match="unknown extension"):
         write_ifc(box_building(n_storeys=1), tmp_path / "model.txt")
     with pytest.raises(InputError, match="folder does not exist"):

@@ -5,8 +5,8 @@ import time
 import numpy as np
 import pytest
 
-from engine.synthetic import GLASS
-from engine.synthetic_ifc import (TAG_LINING, TAG_LOW_WALL, TAG_NO_ROOM, TAG_NOT_PRISMATIC, ifc_scene, ifc_truth,
+from cloud2ifc.engine.sim.scanner import GLASS
+from cloud2ifc.engine.sim.ifc_scenes import (TAG_LINING, TAG_LOW_WALL, TAG_NO_ROOM, TAG_NOT_PRISMATIC, ifc_scene, ifc_truth,
                                   render_station, room_stations, scan_ifc, scoring_truth,
                                   terrain_stations)
 
@@ -109,7 +109,7 @@ def test_duplex_truth_counts_and_storeys(duplex):
 
 
 def test_missing_file_names_it(tmp_path):
-    from engine.errors import InputError
+    from cloud2ifc.engine.errors import InputError
     with pytest.raises(InputError, match="nothing.ifc"):
         ifc_truth(tmp_path / "nothing.ifc")
     bad = tmp_path / "bad.ifc"
@@ -243,9 +243,9 @@ def _pipeline_scores(path, angular_step_deg):
     """Scan `path`, run the pipeline, score it. Walls and openings: recall against the scored truth
     (straight prismatic walls spanning the wall band, in storeys with rooms), precision against the
     whole truth (a detected gable is a wall, not a false positive)."""
-    from engine.evaluate import evaluate
-    from engine.params import Params
-    from engine.pipeline import run
+    from cloud2ifc.engine.evaluate import evaluate
+    from cloud2ifc.engine.params import Params
+    from cloud2ifc.engine.pipeline import run
     started = time.perf_counter()
     cloud, truth = scan_ifc(path, seed=0, angular_step_deg=angular_step_deg)
     scan_s = time.perf_counter() - started

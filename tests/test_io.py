@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.io import count_points, iter_chunks, read_cloud, write_e57, write_las, write_pcd, write_ply, write_xyz
-from engine.io.lzf import lzf_decompress
-from engine.model import PointCloud
+from cloud2ifc.engine.io import count_points, iter_chunks, read_cloud, write_e57, write_las, write_pcd, write_ply, write_xyz
+from cloud2ifc.engine.io.lzf import lzf_decompress
+from cloud2ifc.engine.model import PointCloud
 
 from shared_data import REAL_SCANS as REAL
 MM = 0.001

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from engine.errors import InputError
-from engine.io import iter_chunks, read_cloud, write_e57, write_las, write_pcd, write_ply, write_xyz
-from engine.model import PointCloud
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.io import iter_chunks, read_cloud, write_e57, write_las, write_pcd, write_ply, write_xyz
+from cloud2ifc.engine.model import PointCloud
 
 
 def _cloud(n=5000):

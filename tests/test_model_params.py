@@ -4,8 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall, write_atomically
-from engine.params import GROUPS, Params, ParamsError, describe
+from cloud2ifc.engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall, write_atomically
+from cloud2ifc.engine.params import GROUPS, Params, ParamsError, describe
 
 
 def _building() -> Building:
@@ -42,7 +42,7 @@ def test_point_cloud_keeps_survey_millimetres_via_origin():
 
 
 def test_params_toml_round_trip_and_defaults_file(tmp_path):
-    from engine import RESOURCES
+    from cloud2ifc.engine import RESOURCES
     p = Params()
     p.walls.min_length_m = 0.75
     path = tmp_path / "p.toml"

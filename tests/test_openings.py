@@ -14,13 +14,13 @@ import functools
 import numpy as np
 import pytest
 
-from engine import pipeline
-from engine.elevation import BANDS, elevation_rasters, wall_label_raster
-from engine.errors import Cancelled
-from engine.model import Building, Storey, Wall
-from engine.openings import detect_all_openings
-from engine.params import OpeningParams, Params
-from engine.evaluate import evaluate
+from cloud2ifc.engine import pipeline
+from cloud2ifc.engine.stages.elevation import BANDS, elevation_rasters, wall_label_raster
+from cloud2ifc.engine.errors import Cancelled
+from cloud2ifc.engine.model import Building, Storey, Wall
+from cloud2ifc.engine.stages.openings import detect_all_openings
+from cloud2ifc.engine.params import OpeningParams, Params
+from cloud2ifc.engine.evaluate import evaluate
 
 
 # ------------------------------------------------------------------------------------------
@@ -102,7 +102,7 @@ def test_rasters_add_up_across_chunks_and_bands_are_right():
 
 def test_rasters_are_the_same_when_the_accumulator_is_split_into_groups(monkeypatch):
     """Large buildings count their cells in several np.bincount groups: same images as one group."""
-    from engine import elevation
+    from cloud2ifc.engine.stages import elevation
     walls = [Wall(id=f"W{k}", storey_id="S", start=[0, 2.0 * k], end=[6, 2.0 * k], thickness=0.2, height=3)
              for k in range(4)]
     storey = Storey(id="S", elevation=0.0, height=3)
@@ -272,7 +272,7 @@ def test_rerun_that_drops_an_opening_keeps_the_ids_of_the_others(truth_wall_run)
 
 
 def test_opening_ids_are_the_centre_in_decimetres_with_a_suffix_on_collision():
-    from engine.openings import opening_id
+    from cloud2ifc.engine.stages.openings import opening_id
     assert opening_id("W1-1", 2.349) == "W1-1-O0023"
     assert opening_id("W1-1", 12.36) == "W1-1-O0124"
     assert opening_id("W1-1", 2.31, {"W1-1-O0023"}) == "W1-1-O0023-2"
@@ -298,7 +298,7 @@ def test_a_rerun_with_other_evidence_params_recomputes_what_they_change(truth_wa
 
 def test_morphology_and_median_helpers_match_their_scipy_numpy_definitions():
     from scipy import ndimage
-    from engine.openings import median_count, open_rectangle
+    from cloud2ifc.engine.stages.openings import median_count, open_rectangle
     rng = np.random.default_rng(5)
     for rows, cols in [(1, 1), (2, 5), (4, 6), (7, 3), (8, 8)]:
         mask = rng.random((41, 67)) < 0.8
@@ -465,7 +465,7 @@ def test_window_edges_are_unbiased_when_scan_lines_are_sparser_than_cells():
 
 
 def test_a_region_is_cut_where_its_vertical_extent_jumps():
-    from engine.openings import split_at_steps
+    from cloud2ifc.engine.stages.openings import split_at_steps
     region = np.zeros((100, 60), dtype=bool)
     region[40:80, 0:30] = True        # a window: sill row 40, head row 80
     region[0:100, 30:60] = True       # an unscanned stretch from floor to top beside it

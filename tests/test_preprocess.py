@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from engine import preprocess as pre
+from cloud2ifc.engine.stages import preprocess as pre
 
 
 def _room(angle_deg=0.0, tilt_deg=0.0, seed=0):

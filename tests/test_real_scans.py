@@ -10,7 +10,7 @@ doorway let the scanner see ceilings and floors beyond the room.
 import numpy as np
 import pytest
 
-from engine.pipeline import run
+from cloud2ifc.engine.pipeline import run
 
 from shared_data import REAL_SCANS as DATA
 SCANS = ["room_scan1.pcd", "room_scan2.pcd"]

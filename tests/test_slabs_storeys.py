@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.evaluate import evaluate
-from engine.model import PointCloud
-from engine.params import Params
-from engine.pipeline import run
+from cloud2ifc.engine.evaluate import evaluate
+from cloud2ifc.engine.model import PointCloud
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.pipeline import run
 
 
 def _fast_params() -> Params:
@@ -89,7 +89,7 @@ def _scanned_slab_footprint(truth, slab_id: str):
     """The plan footprint of the slab boxes the simulator put in the scanned scene for `slab_id`."""
     from shapely import union_all
     from shapely.geometry import Polygon
-    from engine.synthetic import make_scene
+    from cloud2ifc.engine.sim.scanner import make_scene
     scene = make_scene(truth)
     boxes = []
     for c, axes, half, label in zip(scene.centres, scene.axes, scene.half_sizes, scene.labels):
@@ -191,7 +191,7 @@ FZK = IFC_DIR / "AC20-FZK-Haus.ifc"
 def _ifc_scan(request, path: Path, angular_step_deg: float):
     """scan_ifc(path, seed=0) cached on disk in pytest's cache (loading and scanning take 15-30 s),
     keyed by the file's size and modification time."""
-    from engine.synthetic_ifc import scan_ifc
+    from cloud2ifc.engine.sim.ifc_scenes import scan_ifc
     stat = path.stat()
     folder = request.config.cache.mkdir("cloud2ifc-ifc-scans")
     cached = folder / f"{path.stem}-{stat.st_size}-{int(stat.st_mtime)}-{angular_step_deg}.pkl"
@@ -203,7 +203,7 @@ def _ifc_scan(request, path: Path, angular_step_deg: float):
 
 
 def _check_fzk_storeys(cloud, truth):
-    from engine.synthetic_ifc import scoring_truth
+    from cloud2ifc.engine.sim.ifc_scenes import scoring_truth
     state = run(cloud, Params(), stop_after="storeys")
     b = state.building
     surfaces = state.diagnostics["slabs"]["surfaces"]

@@ -4,10 +4,10 @@ from __future__ import annotations
 import pytest
 from shapely.geometry import Polygon
 
-from engine.evaluate import plan_iou
-from engine.model import Storey, Wall
-from engine.spaces import detect_spaces, room_polygons
-from engine.synthetic import make_building, BuildingSpec
+from cloud2ifc.engine.evaluate import plan_iou
+from cloud2ifc.engine.model import Storey, Wall
+from cloud2ifc.engine.stages.spaces import detect_spaces, room_polygons
+from cloud2ifc.engine.sim.scanner import make_building, BuildingSpec
 
 
 def test_two_rooms_with_walls_of_different_thickness_and_a_t_junction_gap():
@@ -52,10 +52,10 @@ def test_every_simulated_room_is_found_with_its_area(seed, footprint, oblique):
 def test_demo_scan_end_to_end_finds_every_room_and_opening():
     """The bundled demo scan (rotated, survey offset, doors beside junctions) through the whole
     pipeline: every room closed and found with its area, every opening found."""
-    from engine import RESOURCES
-    from engine.evaluate import evaluate
-    from engine.model import Building
-    from engine.pipeline import run
+    from cloud2ifc.engine import RESOURCES
+    from cloud2ifc.engine.evaluate import evaluate
+    from cloud2ifc.engine.model import Building
+    from cloud2ifc.engine.pipeline import run
     truth = Building.from_json((RESOURCES / "demo" / "demo_truth.json").read_text())
     report = evaluate(run(str(RESOURCES / "demo" / "demo_scan.laz")).building, truth)
     assert report.walls.f1 == 1.0

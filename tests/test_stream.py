@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from engine.model import PointCloud
-from engine.stream import stream_thinned
-from engine.voxels import voxel_thin_indices
+from cloud2ifc.engine.model import PointCloud
+from cloud2ifc.engine.io.stream import stream_thinned
+from cloud2ifc.engine.core.voxels import voxel_thin_indices
 
 
 def _chunks(cloud, n):
@@ -40,7 +40,7 @@ def test_one_point_per_voxel():
 @pytest.fixture(scope="module")
 def two_laz_files(tmp_path_factory):
     """Two LAZ files of a scanned room with 16-bit colour, at survey coordinates."""
-    from engine.io import write_las
+    from cloud2ifc.engine.io import write_las
     folder = tmp_path_factory.mktemp("ranges")
     rng = np.random.default_rng(4)
     paths = []
@@ -55,7 +55,7 @@ def two_laz_files(tmp_path_factory):
 
 
 def test_point_ranges_of_a_file_add_up_to_the_file(two_laz_files):
-    from engine.io import iter_chunks, read_cloud
+    from cloud2ifc.engine.io import iter_chunks, read_cloud
     path = two_laz_files[0]
     whole = read_cloud(path)
     pieces = [c for start, stop in [(0, 50_001), (50_001, 99_999), (99_999, 120_000)]
@@ -65,7 +65,7 @@ def test_point_ranges_of_a_file_add_up_to_the_file(two_laz_files):
 
 
 def test_jobs_give_the_same_cloud_as_one_process(two_laz_files):
-    from engine.stream import stream_thinned_files
+    from cloud2ifc.engine.io.stream import stream_thinned_files
     one = stream_thinned_files(two_laz_files, 0.05, chunk_points=20_000, jobs=1)
     seen = []
     two = stream_thinned_files(two_laz_files, 0.05, chunk_points=20_000, jobs=2, compact_every_points=30_000,
@@ -81,8 +81,8 @@ def test_jobs_give_the_same_cloud_as_one_process(two_laz_files):
 
 def test_cancel_stops_the_worker_processes(two_laz_files):
     import time
-    from engine.errors import Cancelled
-    from engine.stream import stream_thinned_files
+    from cloud2ifc.engine.errors import Cancelled
+    from cloud2ifc.engine.io.stream import stream_thinned_files
 
     calls = []
 
@@ -98,8 +98,8 @@ def test_cancel_stops_the_worker_processes(two_laz_files):
 
 
 def test_a_truncated_file_read_by_workers_names_the_file(two_laz_files, tmp_path):
-    from engine.errors import InputError
-    from engine.stream import stream_thinned_files
+    from cloud2ifc.engine.errors import InputError
+    from cloud2ifc.engine.io.stream import stream_thinned_files
     broken = tmp_path / "broken.laz"
     data = open(two_laz_files[0], "rb").read()
     broken.write_bytes(data[: len(data) * 2 // 3])
@@ -110,8 +110,8 @@ def test_a_truncated_file_read_by_workers_names_the_file(two_laz_files, tmp_path
 
 def test_an_empty_file_among_several_is_named_with_jobs_as_without(two_laz_files, tmp_path):
     import laspy
-    from engine.errors import InputError
-    from engine.stream import stream_thinned_files
+    from cloud2ifc.engine.errors import InputError
+    from cloud2ifc.engine.io.stream import stream_thinned_files
     empty = tmp_path / "empty.laz"
     with laspy.open(str(empty), mode="w", header=laspy.LasHeader(point_format=6, version="1.4")):
         pass

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Point, Polygon
 
-from engine.synthetic import (GLASS, BuildingSpec, Scene, ScanSpec, make_building, make_scene,
+from cloud2ifc.engine.sim.scanner import (GLASS, BuildingSpec, Scene, ScanSpec, make_building, make_scene,
                               realistic_building, scan_building, scanner_stations, simple_building,
                               simulate)
 

@@ -8,9 +8,9 @@ F1 1.00 [0.98], axis offset median 0.01-0.02 cm [1 cm]; realistic seeds 0/1/2 (a
 import numpy as np
 import pytest
 
-from engine.evaluate import evaluate
-from engine.params import Params
-from engine.pipeline import run
+from cloud2ifc.engine.evaluate import evaluate
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.pipeline import run
 
 
 def _walls_of(request, kind, seed):
@@ -86,7 +86,7 @@ def test_one_sided_walls_are_flagged_assumed(realistic):
 def test_seen_side_and_furniture_rules_on_a_tiny_frame():
     """A face with floor points on one side only is seen from that side; a low face with a line
     seen above it from the same side is furniture (no wall)."""
-    from engine import walls as wl
+    from cloud2ifc.engine.stages import walls as wl
     nv, nu, n_slices = 200, 40, 8
     frame = wl.FamilyFrame(0.0, 0.0, 0.0, nu, nv)
     arr = wl.FamilyArrays(*(np.zeros((nv, nu), np.int32) for _ in range(2)), np.zeros((nv, nu)),
@@ -107,7 +107,7 @@ def test_seen_side_and_furniture_rules_on_a_tiny_frame():
 
 
 def _tiny_arrays(nv=200, nu=40, n_slices=8):
-    from engine import walls as wl
+    from cloud2ifc.engine.stages import walls as wl
     frame = wl.FamilyFrame(0.0, 0.0, 0.0, nu, nv)
     z = lambda dtype=np.int32: np.zeros((nv, nu), dtype)
     return frame, wl.FamilyArrays(z(), z(), z(np.float64), z(np.uint8), z(), n_slices, z())
@@ -116,7 +116,7 @@ def _tiny_arrays(nv=200, nu=40, n_slices=8):
 def test_a_face_that_does_not_reach_the_ceiling_is_no_wall():
     """A shelf's front covers the whole band of a low storey but is never seen just below the
     ceiling; the wall is."""
-    from engine import walls as wl
+    from cloud2ifc.engine.stages import walls as wl
     frame, arr = _tiny_arrays()
     shelf_row, wall_row = 100, 150
     for row, reach in ((shelf_row, False), (wall_row, True)):
@@ -130,8 +130,8 @@ def test_a_face_that_does_not_reach_the_ceiling_is_no_wall():
 
 
 def test_collinear_pieces_merge_across_a_lintel_but_not_across_open_space_or_a_crossing_wall():
-    from engine import walls as wl
-    from engine.pipeline import _crossing_test
+    from cloud2ifc.engine.stages import walls as wl
+    from cloud2ifc.engine.pipeline import _crossing_test
     frame, arr = _tiny_arrays(nu=100)
     a = wl.WallPiece(0, 1.00, 1.20, 0.5, 2.5, True, True, 100)
     b = wl.WallPiece(0, 1.00, 1.20, 3.5, 5.5, True, True, 100)
@@ -155,7 +155,7 @@ def test_a_thick_solid_pairs_unless_a_thinner_wall_shows_inside_it():
     """Two faces 0.645 m apart (masonry and its lining) that both look onto rooms, with nothing seen
     between them, are one wall; the same span beside a 0.55 m wall seen on the next stretch (a
     party wall with stud walls against both faces) stays two one-sided walls."""
-    from engine import walls as wl
+    from cloud2ifc.engine.stages import walls as wl
     frame, arr = _tiny_arrays(nv=300, nu=120)
     lo, hi = _face(wl, 1.00, 0.0, 4.0, -1), _face(wl, 1.645, 0.0, 4.0, 1)
     pieces, leftovers = wl.pair_faces([lo, hi], counts=arr.counts, frame=frame, room=arr.room)
@@ -183,7 +183,7 @@ def test_a_party_wall_runs_on_behind_linings_but_not_across_an_open_gap():
     """Two pieces of a 0.55 m wall 4.3 m apart (more than walls.merge_gap_m) merge when stud
     walls' faces were seen just beyond both its faces over the gap and nothing inside it; with the
     floor seen through the gap they stay apart."""
-    from engine import walls as wl
+    from cloud2ifc.engine.stages import walls as wl
     frame, arr = _tiny_arrays(nv=300, nu=160)
     a = wl.WallPiece(0, 1.00, 1.55, 0.0, 6.5, True, True, 1000)
     b = wl.WallPiece(0, 1.00, 1.55, 10.8, 15.0, True, True, 1000)
@@ -201,7 +201,7 @@ def test_a_party_wall_runs_on_behind_linings_but_not_across_an_open_gap():
 def test_a_gap_is_hidden_only_when_nothing_was_seen_there():
     """Nothing seen near the line (behind a tall cabinet) hides the gap; the floor seen right at
     the line (a void or a passage whose band is empty) shows it open."""
-    from engine import walls as wl
+    from cloud2ifc.engine.stages import walls as wl
     frame, arr = _tiny_arrays(nu=100)
     a = wl.WallPiece(0, 1.00, 1.20, 0.5, 2.5, True, True, 100)
     b = wl.WallPiece(0, 1.00, 1.20, 5.0, 7.0, True, True, 100)
@@ -213,7 +213,7 @@ def test_a_gap_is_hidden_only_when_nothing_was_seen_there():
 def test_a_guessed_side_yields_to_a_seen_one_on_the_same_face_line():
     """A one-sided piece whose open side was guessed, on the face line of one seen from the room,
     is the same wall: they merge with the seen side, not into a sliver between the two guesses."""
-    from engine import walls as wl
+    from cloud2ifc.engine.stages import walls as wl
     seen = wl.WallPiece(0, -3.44, -3.14, 0.0, 2.2, False, True, 900, side_seen=True)
     guessed = wl.WallPiece(0, -3.142, -3.022, -2.8, -2.2, True, False, 100, side_seen=False)
     merged = wl.merge_collinear([seen, guessed])
@@ -227,7 +227,7 @@ def test_a_far_sparse_wall_is_a_face_a_sparse_pane_beside_a_dense_floor_is_not()
     covering a few of the band's slices; the floor beside it is as sparse. Its face is found (the
     coverage is pooled over neighbouring columns and the strip follows the spread). The same
     points beside a densely scanned floor are a glass pane or a railing: no face."""
-    from engine import walls as wl
+    from cloud2ifc.engine.stages import walls as wl
     rng = np.random.default_rng(5)
     frame, arr = _tiny_arrays(nv=300, nu=80)
     row = 150
@@ -248,7 +248,7 @@ def test_a_far_sparse_wall_is_a_face_a_sparse_pane_beside_a_dense_floor_is_not()
 
 def test_structure_tensor_on_occupied_tiles_equals_the_whole_image():
     """Filtering only the tiles that hold mask pixels gives the whole image's directions there."""
-    from engine import walls as wl
+    from cloud2ifc.engine.stages import walls as wl
     rng = np.random.default_rng(3)
     mask = np.zeros((700, 500), bool)
     for _ in range(40):
@@ -266,7 +266,7 @@ def test_structure_tensor_on_occupied_tiles_equals_the_whole_image():
 def two_distant_copies(request):
     """simple0 alone and beside a copy of itself 150 m away (a site of two buildings)."""
     cloud, _ = request.getfixturevalue("simulated")("simple", 0)
-    from engine.model import PointCloud
+    from cloud2ifc.engine.model import PointCloud
     params = Params()
     params.preprocess.outlier_removal = False
     alone = run(cloud, params, stop_after="walls")
@@ -293,7 +293,7 @@ def test_a_distant_second_building_doubles_the_walls_not_the_arrays(two_distant_
 
 def test_coverage_counts_the_slices_seen_in_a_cell_or_its_neighbours():
     """A sparse wall: each cell holds points of a slice or two, its neighbours the others."""
-    from engine.plan import coverage
+    from cloud2ifc.engine.stages.plan import coverage
     bits = np.zeros((5, 7), np.uint8)
     bits[2, 2], bits[2, 3], bits[2, 4] = 0b000011, 0b001100, 0b110000
     assert coverage(bits, 6)[2, 3] == 6      # the union of the three cells' slices
@@ -303,10 +303,10 @@ def test_coverage_counts_the_slices_seen_in_a_cell_or_its_neighbours():
 def test_a_sparse_scan_gets_a_coarser_plan_cell():
     """A wall sampled every 4 cm along and in a different slice per column is seen over the
     band's height only on cells of several 2 cm cells; counts add up when coarsened."""
-    from engine.model import Storey
-    from engine.plan import BandAccumulator, full_height_share
-    from engine.rasters import Grid
-    from engine.slabs import ZHistogram
+    from cloud2ifc.engine.model import Storey
+    from cloud2ifc.engine.stages.plan import BandAccumulator, full_height_share
+    from cloud2ifc.engine.core.rasters import Grid
+    from cloud2ifc.engine.stages.slabs import ZHistogram
     xs = np.arange(0.0, 4.0, 0.04)
     z = 0.2 + (np.arange(len(xs)) % 6) * (2.4 / 6) + 0.1        # one slice per column, cycling
     pts = np.column_stack([xs, np.full(len(xs), 1.0), z]).astype(np.float32)
@@ -325,7 +325,7 @@ def test_extend_along_outline_carries_a_facade_to_the_building_edge_only():
     """A façade piece 2 m long on the edge of a 8 x 5 m floor reaches the corners (a glazed stretch
     shows no wall in the band); an interior piece (floor on both sides) and the outside stay put."""
     from shapely.geometry import Polygon
-    from engine.walls import FamilyFrame, WallPiece, extend_along_outline
+    from cloud2ifc.engine.stages.walls import FamilyFrame, WallPiece, extend_along_outline
     frame = FamilyFrame(0.0, 0.0, 0.0, 1, 1)
     floor = Polygon([(0, 0), (8, 0), (8, 5), (0, 5)])
     facade = WallPiece(0, -0.3, 0.0, 1.0, 3.0, True, True, 100)     # outer face at y -0.3, room above
@@ -344,8 +344,8 @@ def test_extend_along_outline_carries_a_facade_to_the_building_edge_only():
 def test_a_door_beside_a_junction_does_not_cut_the_partition_short():
     """A partition whose door sits right beside the wall it meets leaves no face there: its end is
     carried over the doorway when the band shows the lintel, and not over an open passage."""
-    from engine.rasters import Grid
-    from engine.walls import WallDraft, reach_across_doorways
+    from cloud2ifc.engine.core.rasters import Grid
+    from cloud2ifc.engine.stages.walls import WallDraft, reach_across_doorways
 
     grid = Grid(-1.0, -1.0, 0.02, 400, 400)
 

@@ -14,9 +14,9 @@ import ifcopenshell.api.context
 import ifcopenshell.api.project
 import ifcopenshell.api.unit
 
-from engine.ifc.properties import add_detection_properties, add_quantity_set
-from engine.ifc.quantities import opening_quantities
-from engine.model import Opening, Wall
+from cloud2ifc.engine.ifc.properties import add_detection_properties, add_quantity_set
+from cloud2ifc.engine.ifc.quantities import opening_quantities
+from cloud2ifc.engine.model import Opening, Wall
 
 #: How far the void body sticks out of each wall face, so it cuts cleanly in every viewer (m).
 OPENING_MARGIN_M = 0.05

@@ -6,8 +6,8 @@ from typing import Any
 
 import ifcopenshell
 
-from engine.ifc.guids import derived_guid
-from engine.model import Element
+from cloud2ifc.engine.ifc.guids import derived_guid
+from cloud2ifc.engine.model import Element
 
 #: Name of the property set carrying each element's detection provenance.
 DETECTION_PSET = "Cloud2IFC_Detection"

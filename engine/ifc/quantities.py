@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from engine.model import Opening, Slab, Space, Wall
+from cloud2ifc.engine.model import Opening, Slab, Space, Wall
 
 
 def body_outline(wall: Wall, face_ends_m: np.ndarray) -> list[list[float]]:

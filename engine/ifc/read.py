@@ -15,9 +15,9 @@ import ifcopenshell.util.unit
 import shapely
 from shapely.geometry.polygon import orient
 
-from engine.errors import InputError
-from engine.ifc.properties import DETECTION_PSET
-from engine.model import Building, Element, Opening, Slab, Space, Storey, Wall
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.ifc.properties import DETECTION_PSET
+from cloud2ifc.engine.model import Building, Element, Opening, Slab, Space, Storey, Wall
 
 
 def read_ifc(path) -> Building:

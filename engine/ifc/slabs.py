@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import ifcopenshell
 
-from engine.ifc.properties import add_detection_properties, add_quantity_set
-from engine.ifc.quantities import slab_quantities
-from engine.model import Slab
+from cloud2ifc.engine.ifc.properties import add_detection_properties, add_quantity_set
+from cloud2ifc.engine.ifc.quantities import slab_quantities
+from cloud2ifc.engine.model import Slab
 
 PREDEFINED_TYPE = {"floor": "FLOOR", "intermediate": "FLOOR", "roof": "ROOF"}
 

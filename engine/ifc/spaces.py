@@ -4,9 +4,9 @@ from __future__ import annotations
 import ifcopenshell
 import ifcopenshell.api.aggregate
 
-from engine.ifc.properties import add_detection_properties, add_quantity_set
-from engine.ifc.quantities import space_quantities
-from engine.model import Space
+from cloud2ifc.engine.ifc.properties import add_detection_properties, add_quantity_set
+from cloud2ifc.engine.ifc.quantities import space_quantities
+from cloud2ifc.engine.model import Space
 
 
 def create_space(model: ifcopenshell.file, guids, shapes, space: Space, ifc_storey, index: int):

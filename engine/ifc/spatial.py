@@ -10,10 +10,10 @@ import ifcopenshell.api.context
 import ifcopenshell.api.project
 import ifcopenshell.api.unit
 
-from engine import __version__
-from engine.ifc.properties import add_detection_properties, add_quantity_set
-from engine.model import Building, Storey
-from engine.params import ProjectParams
+from cloud2ifc.engine import __version__
+from cloud2ifc.engine.ifc.properties import add_detection_properties, add_quantity_set
+from cloud2ifc.engine.model import Building, Storey
+from cloud2ifc.engine.params import ProjectParams
 
 APPLICATION_NAME = "cloud2ifc"
 VIEW_DEFINITION = "ViewDefinition [DesignTransferView]"

@@ -15,7 +15,7 @@ try:  # an ifcopenshell internal: the cache below is only an optimisation
 except ImportError:
     rule_executor = None
 
-from engine.errors import InputError
+from cloud2ifc.engine.errors import InputError
 
 # ifcopenshell re-parses and assert-rewrites the whole schema's rule module on every call (about 7 s
 # per file); the compiled rules do not depend on the file, so keep them per schema for the process.

@@ -9,9 +9,9 @@ import ifcopenshell.api.material
 import ifcopenshell.api.type
 import shapely
 
-from engine.ifc.properties import add_property_set, add_quantity_set
-from engine.ifc.quantities import body_outline, wall_quantities
-from engine.model import Opening, Wall
+from cloud2ifc.engine.ifc.properties import add_property_set, add_quantity_set
+from cloud2ifc.engine.ifc.quantities import body_outline, wall_quantities
+from cloud2ifc.engine.model import Opening, Wall
 
 
 def wall_type_name(thickness_m: float) -> str:

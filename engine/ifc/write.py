@@ -8,18 +8,18 @@ from pathlib import Path
 import ifcopenshell
 import shapely
 
-from engine.errors import InputError
-from engine.ifc.georef import UNKNOWN_CRS_NAME, add_map_conversion
-from engine.ifc.guids import GuidSource, project_identity, stabilise_relationship_guids
-from engine.ifc.openings import create_filling_types, create_openings
-from engine.ifc.properties import add_detection_properties, add_property_set
-from engine.ifc.shapes import ShapeBuilder
-from engine.ifc.slabs import create_slab
-from engine.ifc.spaces import create_space
-from engine.ifc.spatial import create_model, create_owner_history, create_spatial_structure
-from engine.ifc.walls import create_wall_types, create_walls, infer_external
-from engine.model import Building, write_atomically
-from engine.params import Params
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.ifc.georef import UNKNOWN_CRS_NAME, add_map_conversion
+from cloud2ifc.engine.ifc.guids import GuidSource, project_identity, stabilise_relationship_guids
+from cloud2ifc.engine.ifc.openings import create_filling_types, create_openings
+from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set
+from cloud2ifc.engine.ifc.shapes import ShapeBuilder
+from cloud2ifc.engine.ifc.slabs import create_slab
+from cloud2ifc.engine.ifc.spaces import create_space
+from cloud2ifc.engine.ifc.spatial import create_model, create_owner_history, create_spatial_structure
+from cloud2ifc.engine.ifc.walls import create_wall_types, create_walls, infer_external
+from cloud2ifc.engine.model import Building, write_atomically
+from cloud2ifc.engine.params import Params
 
 log = logging.getLogger(__name__)
 

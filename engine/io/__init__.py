@@ -21,19 +21,19 @@ from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.io import e57 as _e57
-from engine.io import las as _las
-from engine.io import pcd as _pcd
-from engine.io import ply as _ply
-from engine.io import text as _text
-from engine.io._common import RawChunk, file_size, one_line
-from engine.io.e57 import write_e57
-from engine.io.las import write_las
-from engine.io.pcd import write_pcd
-from engine.io.ply import write_ply
-from engine.io.text import write_xyz
-from engine.model import PointCloud
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.io import e57 as _e57
+from cloud2ifc.engine.io import las as _las
+from cloud2ifc.engine.io import pcd as _pcd
+from cloud2ifc.engine.io import ply as _ply
+from cloud2ifc.engine.io import text as _text
+from cloud2ifc.engine.io._common import RawChunk, file_size, one_line
+from cloud2ifc.engine.io.e57 import write_e57
+from cloud2ifc.engine.io.las import write_las
+from cloud2ifc.engine.io.pcd import write_pcd
+from cloud2ifc.engine.io.ply import write_ply
+from cloud2ifc.engine.io.text import write_xyz
+from cloud2ifc.engine.model import PointCloud
 
 __all__ = ["read_cloud", "iter_chunks", "count_points", "detect_format", "write_las", "write_e57",
            "write_ply", "write_pcd", "write_xyz", "header_bounds", "ORIGIN_THRESHOLD_M", "SEEKABLE_FORMATS"]

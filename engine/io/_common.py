@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from engine.errors import InputError
+from cloud2ifc.engine.errors import InputError
 
 
 @dataclass

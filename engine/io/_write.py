@@ -5,7 +5,7 @@ import contextlib
 import os
 import tempfile
 
-from engine.errors import InputError
+from cloud2ifc.engine.errors import InputError
 
 
 @contextlib.contextmanager

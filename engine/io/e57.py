@@ -17,9 +17,9 @@ from typing import Iterator, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from engine.errors import InputError
-from engine.io._write import atomic_output
-from engine.io._common import RawChunk, colours_to_uint8, file_size, one_line
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.io._write import atomic_output
+from cloud2ifc.engine.io._common import RawChunk, colours_to_uint8, file_size, one_line
 
 _CARTESIAN = ("cartesianX", "cartesianY", "cartesianZ")
 _SPHERICAL = ("sphericalRange", "sphericalAzimuth", "sphericalElevation")

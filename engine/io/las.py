@@ -14,9 +14,9 @@ from typing import Iterator
 import laspy
 import numpy as np
 
-from engine.errors import InputError
-from engine.io._write import atomic_output
-from engine.io._common import RawChunk, colours_to_uint8, file_size, one_line
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.io._write import atomic_output
+from cloud2ifc.engine.io._common import RawChunk, colours_to_uint8, file_size, one_line
 
 
 def looks_like_las(head: bytes) -> bool:

@@ -12,11 +12,11 @@ from typing import Iterator
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.io._write import atomic_output
-from engine.io._common import RawChunk, file_size
-from engine.io.lzf import LzfError, lzf_compress_literal, lzf_decompress
-from engine.io.text import parse_numeric_lines
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.io._write import atomic_output
+from cloud2ifc.engine.io._common import RawChunk, file_size
+from cloud2ifc.engine.io.lzf import LzfError, lzf_compress_literal, lzf_decompress
+from cloud2ifc.engine.io.text import parse_numeric_lines
 
 _MAX_HEADER_BYTES = 65536
 _TYPES = {("F", 4): "f4", ("F", 8): "f8", ("I", 1): "i1", ("I", 2): "i2", ("I", 4): "i4", ("I", 8): "i8",

@@ -13,10 +13,10 @@ from typing import Iterator
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.io._write import atomic_output
-from engine.io._common import RawChunk, colour_full_scale, colours_to_uint8, file_size
-from engine.io.text import parse_numeric_lines
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.io._write import atomic_output
+from cloud2ifc.engine.io._common import RawChunk, colour_full_scale, colours_to_uint8, file_size
+from cloud2ifc.engine.io.text import parse_numeric_lines
 
 _MAX_HEADER_BYTES = 65536
 _TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",

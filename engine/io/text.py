@@ -18,9 +18,9 @@ from typing import Iterator
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.io._write import atomic_output
-from engine.io._common import RawChunk, colour_full_scale, colours_to_uint8, file_size
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.io._write import atomic_output
+from cloud2ifc.engine.io._common import RawChunk, colour_full_scale, colours_to_uint8, file_size
 
 TEXT_EXTENSIONS = (".xyz", ".pts", ".txt", ".csv", ".asc")
 _MAX_HEADER_LINES = 100

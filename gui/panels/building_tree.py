@@ -5,7 +5,7 @@ from __future__ import annotations
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTreeWidget, QTreeWidgetItem
 
-from gui.views import style
+from cloud2ifc.gui.views import style
 
 ID_ROLE = Qt.UserRole
 COLUMNS = ("Element", "Status", "Conf.", "Points")

@@ -11,7 +11,7 @@ from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QFileDialog, QFormLayo
                                QLabel, QLineEdit, QPushButton, QScrollArea, QSpinBox, QToolBox, QVBoxLayout,
                                QWidget)
 
-from engine.params import GROUPS, Params, ParamsError, describe, set_value
+from cloud2ifc.engine.params import GROUPS, Params, ParamsError, describe, set_value
 
 #: Stage groups shown in the dock, in pipeline order.
 STAGE_GROUPS = [g for g in GROUPS if g != "project"]

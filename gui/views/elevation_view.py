@@ -13,7 +13,7 @@ from PySide6.QtGui import QBrush, QColor, QFont
 from PySide6.QtWidgets import (QComboBox, QGraphicsRectItem, QHBoxLayout, QLabel, QStackedWidget, QVBoxLayout,
                                QWidget)
 
-from gui.views import style
+from cloud2ifc.gui.views import style
 
 SMALL_FONT = QFont()
 SMALL_FONT.setPointSize(7)

@@ -10,7 +10,7 @@ import pyqtgraph as pg
 from PySide6.QtCore import Qt
 from PySide6.QtGui import QColor, QFont
 
-from gui.views import style
+from cloud2ifc.gui.views import style
 
 LABEL_FONT = QFont()
 LABEL_FONT.setPointSize(8)

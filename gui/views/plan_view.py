@@ -11,7 +11,7 @@ from PySide6.QtCore import QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPolygonF, QTransform
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem, QGraphicsSimpleTextItem
 
-from gui.views import style
+from cloud2ifc.gui.views import style
 
 MASK_COLOURS = pg.ColorMap([0.0, 1.0], [(10, 10, 14), (225, 225, 225)])
 LABEL_FONT = QFont()

@@ -43,7 +43,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon, box as shapely_box
 from shapely.ops import unary_union
 
-from engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall
+from cloud2ifc.engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall
 
 SOLID, GLASS = 0, 1
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from engine.model import Storey
-from engine.rasters import Grid, PlanRaster
-from engine.slabs import ZHistogram, _cell_of, bin_labels
+from cloud2ifc.engine.model import Storey
+from cloud2ifc.engine.core.rasters import Grid, PlanRaster
+from cloud2ifc.engine.stages.slabs import ZHistogram, _cell_of, bin_labels
 
 
 class BandAccumulator:

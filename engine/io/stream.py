@@ -15,9 +15,9 @@ from typing import Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.model import PointCloud
-from engine.voxels import voxel_thin_indices
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.model import PointCloud
+from cloud2ifc.engine.core.voxels import voxel_thin_indices
 
 
 class _VoxelThinner:
@@ -129,7 +129,7 @@ def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_p
     pipeline.run) with jobs != 1 needs the usual `if __name__ == "__main__":` guard.
     Returns the thinned cloud; its last warning says how many points were read and kept.
     """
-    from engine.io import SEEKABLE_FORMATS, count_points, detect_format, iter_chunks
+    from cloud2ifc.engine.io import SEEKABLE_FORMATS, count_points, detect_format, iter_chunks
     paths = [os.fspath(p) for p in paths]
     jobs = jobs or default_jobs()
     if jobs <= 1 or any(detect_format(p) not in SEEKABLE_FORMATS for p in paths):
@@ -240,7 +240,7 @@ def _thin_range(path: str, start: int, stop: int, scan_base: int, voxel_m: float
                 unit_scale: float, origin: np.ndarray, compact_every_points: int
                 ) -> tuple[PointCloud, int]:
     """Worker: (thinned cloud, points read) of points [start, stop) of one file."""
-    from engine.io import iter_chunks
+    from cloud2ifc.engine.io import iter_chunks
     thinner = _VoxelThinner(voxel_m, compact_every_points)
     with small_pages():
         for chunk in iter_chunks(path, chunk_points, unit_scale=unit_scale, origin=origin,

@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from engine import __version__
-from engine.errors import InputError
-from engine.model import Building, Element, Opening, Slab, Space, Storey, Wall, write_atomically
-from engine.params import Params
-from engine.rasters import ElevationRaster, Grid, PlanRaster
+from cloud2ifc.engine import __version__
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.model import Building, Element, Opening, Slab, Space, Storey, Wall, write_atomically
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.core.rasters import ElevationRaster, Grid, PlanRaster
 
 FORMAT = "cloud2ifc-project"
 FORMAT_VERSION = 1
@@ -526,7 +526,7 @@ class Project:
     @classmethod
     def load(cls, path: str) -> "Project":
         """Read a .c2i project (and its sidecar); the scan itself is not read."""
-        from engine.pipeline import PipelineState
+        from cloud2ifc.engine.pipeline import PipelineState
         path = os.fspath(path)
         try:
             with open(path, encoding="utf-8") as f:

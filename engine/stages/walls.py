@@ -32,10 +32,10 @@ from scipy import ndimage, signal
 from shapely.geometry import LineString, Point, Polygon
 from shapely.ops import unary_union
 
-from engine.model import Storey, Wall
-from engine.rasters import Grid, true_runs
-from engine.slabs import ZHistogram, _cell_of, bin_labels
-from engine.stream import default_jobs, in_order
+from cloud2ifc.engine.model import Storey, Wall
+from cloud2ifc.engine.core.rasters import Grid, true_runs
+from cloud2ifc.engine.stages.slabs import ZHistogram, _cell_of, bin_labels
+from cloud2ifc.engine.io.stream import default_jobs, in_order
 
 #: number of set bits of every uint8 value (slice coverage counts)
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], np.uint8)

@@ -7,9 +7,9 @@ modellers), so the name matches the storey's position whatever the GUI labels sa
 """
 from __future__ import annotations
 
-from engine.model import Slab, Storey
-from engine.rasters import Grid
-from engine.slabs import Level, ZHistogram, footprint_mask, mask_outline, wall_top_z
+from cloud2ifc.engine.model import Slab, Storey
+from cloud2ifc.engine.core.rasters import Grid
+from cloud2ifc.engine.stages.slabs import Level, ZHistogram, footprint_mask, mask_outline, wall_top_z
 
 
 def wall_band(elevation: float, height: float, bottom_above_floor_m: float = 1.2,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.voxels import voxel_groups, voxel_keys, voxel_thin_indices
+from cloud2ifc.engine.core.voxels import voxel_groups, voxel_keys, voxel_thin_indices
 
 
 def crop_mask(xyz: np.ndarray, box_min: tuple[float, float, float],

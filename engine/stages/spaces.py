@@ -12,7 +12,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from engine.model import Space, Storey, Wall
+from cloud2ifc.engine.model import Space, Storey, Wall
 
 
 def wall_footprint(wall: Wall, extend_m: float = 0.0) -> Polygon:

@@ -24,7 +24,7 @@ import shapely
 from scipy import ndimage, signal
 from shapely.geometry import Polygon
 
-from engine.rasters import Grid, HeldCounts
+from cloud2ifc.engine.core.rasters import Grid, HeldCounts
 
 FLOOR, CEILING, OTHER = "floor", "ceiling", "other"
 

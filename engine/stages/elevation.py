@@ -23,9 +23,9 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from engine.model import Storey, Wall
-from engine.rasters import ElevationRaster, Grid, HeldCounts, add_counts
-from engine.stream import default_jobs, in_order
+from cloud2ifc.engine.model import Storey, Wall
+from cloud2ifc.engine.core.rasters import ElevationRaster, Grid, HeldCounts, add_counts
+from cloud2ifc.engine.io.stream import default_jobs, in_order
 
 #: Band names, in the order of their codes in the accumulated rasters.
 BANDS = ("left", "right", "inside", "left_front", "right_front")

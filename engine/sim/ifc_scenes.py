@@ -49,9 +49,9 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiPoint, Polygon
 
-from engine.errors import InputError
-from engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall
-from engine.synthetic import GLASS, SOLID, ScanSpec
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall
+from cloud2ifc.engine.sim.scanner import GLASS, SOLID, ScanSpec
 
 #: IFC classes left out of the scanned scene: voids, rooms, open doors and non-physical objects.
 SCENE_EXCLUDED = ("IfcOpeningElement", "IfcSpace", "IfcDoor", "IfcAnnotation", "IfcVirtualElement",

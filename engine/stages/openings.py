@@ -30,9 +30,9 @@ import numpy as np
 import shapely
 from scipy import ndimage
 
-from engine.model import Opening, Wall
-from engine.params import OpeningParams
-from engine.rasters import ElevationRaster, true_runs
+from cloud2ifc.engine.model import Opening, Wall
+from cloud2ifc.engine.params import OpeningParams
+from cloud2ifc.engine.core.rasters import ElevationRaster, true_runs
 
 #: Rows at the bottom of an elevation (floor returns) ignored when looking for occluders (m).
 _FLOOR_BAND_M = 0.06
@@ -638,7 +638,7 @@ def junction_intervals(walls: list[Wall], margin_m: float = 0.02) -> dict[str, l
     """For each wall, the u intervals (m, along its axis) that other walls of its storey cover where
     they abut or cross it: the other wall's footprint (widened by `margin_m`) inside this wall's
     footprint widened by `margin_m`."""
-    from engine.spaces import wall_footprint
+    from cloud2ifc.engine.stages.spaces import wall_footprint
     out: dict[str, list[tuple[float, float]]] = {w.id: [] for w in walls}
     by_storey: dict[str, list[Wall]] = {}
     for w in walls:
