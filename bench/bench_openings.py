@@ -44,7 +44,7 @@ def main() -> None:
     big = PointCloud(xyz, origin=cloud.origin)
     building = copy.deepcopy(truth)
     building.openings, building.spaces = [], []
-    state = pipeline.PipelineState(cloud=big, building=building, origin=big.origin.copy(),
+    state = pipeline.PipelineState(products={"points": big}, building=building, origin=big.origin.copy(),
                                    completed=list(pipeline.STAGES[:pipeline.STAGES.index("elevation")]))
     before_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # cloud and its copies
     started = time.perf_counter()

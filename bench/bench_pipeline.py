@@ -102,7 +102,7 @@ def main() -> None:
     parser.add_argument("--touch-memory-gb", type=float, default=0.0,
                         help="write to this much memory once before timing: where the kernel compacts memory "
                              "for transparent huge pages, a first touch costs milliseconds per MB (4.8 ms/MB "
-                             "here; a run itself avoids it, see engine.stream.small_pages)")
+                             "here; a run itself avoids it, see engine.core.parallel.small_pages)")
     parser.add_argument("--jobs", type=int, default=0, help="cloud2ifc-run --jobs (0: one process per core, at most 4)")
     args = parser.parse_args()
     folder = args.folder or tempfile.mkdtemp(prefix="c2i-bench-")

@@ -16,7 +16,7 @@ import json
 import os
 import tempfile
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -79,6 +79,12 @@ class PointCloud:
         pick = lambda a: None if a is None else a[index]  # noqa: E731
         return PointCloud(self.xyz[index], self.origin.copy(), pick(self.rgb), pick(self.intensity),
                           pick(self.scan_index), self.source, list(self.warnings))
+
+    def chunks(self, chunk_points: int = 2_000_000) -> "Iterator[np.ndarray]":
+        """The points as (n, 3) float32 views of at most `chunk_points` rows, in order: every pass
+        over the points is a sum over chunks, so a stage never needs them all at once."""
+        for start in range(0, len(self), chunk_points):
+            yield self.xyz[start:start + chunk_points]
 
 
 @dataclass

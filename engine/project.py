@@ -8,12 +8,13 @@ element at that id is still at its anchor, otherwise to the element found at the
 may renumber a wall's openings), so corrections survive re-running later stages and never land on
 a different element.
 
-Files: `name.c2i` is JSON (format "cloud2ifc-project", version 1): sources, params, the Building
-(with the edits applied), the edits themselves, completed stages and timings. The diagnostics the
-views draw (z histogram, plan rasters, elevation rasters, opening thresholds) hold large arrays:
-they go to a compressed sidecar `name.c2i.npz` (np.savez_compressed); the JSON references its arrays
-by key. Both files are written atomically. Reopening a project restores the views without reading
-the scan; the scan is read again only when a re-run needs the points.
+Files: `name.c2i` is JSON (format "cloud2ifc-project", version 2): sources, params, the Building
+(with the edits applied), the edits themselves, completed stages, timings, and every stage's
+products except the point clouds, with their types (engine/products.py), so that a reopened project
+re-runs from any stage. Products and diagnostics hold large arrays: they go to a compressed sidecar
+`name.c2i.npz` (np.savez_compressed); the JSON references its arrays by key. Both files are written
+atomically. Reopening a project restores the views without reading the scan; the scan is read again
+only when a re-run needs the points.
 """
 from __future__ import annotations
 
@@ -32,19 +33,15 @@ from cloud2ifc.engine import __version__
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import Building, Element, Opening, Slab, Space, Storey, Wall, write_atomically
 from cloud2ifc.engine.params import Params
-from cloud2ifc.engine.core.rasters import ElevationRaster, Grid, PlanRaster
+from cloud2ifc.engine.products import POINT_PRODUCTS, decode, encode
 
 FORMAT = "cloud2ifc-project"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2   # 2: stage products saved with their types
 
 #: Building list attribute per element class, for delete/add.
 _LISTS = {Storey: "storeys", Slab: "slabs", Wall: "walls", Opening: "openings", Space: "spaces"}
 _KINDS = {"storey": Storey, "slab": Slab, "wall": Wall, "opening": Opening, "space": Space}
 
-#: Which pipeline stage to start from when a params group changes.
-GROUP_START_STAGE = {"io": "read", "preprocess": "preprocess", "slabs": "slabs", "storeys": "storeys",
-                     "plan": "plan", "walls": "walls", "elevation": "elevation", "openings": "openings",
-                     "spaces": "spaces"}
 
 
 def element_kind(element: Element) -> str:
@@ -368,6 +365,10 @@ class Project:
         return self.state.building if self.state is not None else None
 
     @property
+    def products(self) -> dict[str, Any]:
+        return self.state.products if self.state is not None else {}
+
+    @property
     def diagnostics(self) -> dict[str, Any]:
         return self.state.diagnostics if self.state is not None else {}
 
@@ -390,6 +391,16 @@ class Project:
         for renames in self._renames[generation:]:
             element_id = renames.get(element_id, element_id)
         return element_id
+
+    def restart_stage(self, group: str) -> str:
+        """Where "Re-run from here" on parameter `group` must start so that the result equals a full
+        run with the current parameters: the first stage that reads `group`, or an earlier one that
+        reads a group changed since the last run (`pipeline.first_stage_for`)."""
+        from cloud2ifc.engine import pipeline
+        candidates = [pipeline.first_stage_reading(group)]
+        if self.state is not None and self.state.building.params:
+            candidates.append(pipeline.first_stage_for(Params.from_dict(self.state.building.params), self.params))
+        return min((s for s in candidates if s is not None), key=pipeline.STAGES.index)
 
     def needs_points(self) -> bool:
         """True when a re-run must read the scan first (a reopened project holds no points)."""
@@ -501,8 +512,10 @@ class Project:
         path = os.fspath(path)
         arrays: dict[str, np.ndarray] = {}
         skipped: list[str] = []
-        diagnostics = _encode(self.diagnostics, "d", arrays, skipped)
+        diagnostics = encode(self.diagnostics, "d", arrays, skipped)
         state = self.state
+        products = {} if state is None else encode(
+            {k: v for k, v in state.products.items() if k not in POINT_PRODUCTS}, "p", arrays, skipped)
         doc = {
             "format": FORMAT, "version": FORMAT_VERSION, "software_version": __version__,
             "sources": self.sources,
@@ -511,7 +524,9 @@ class Project:
             "origin": [float(v) for v in state.origin] if state is not None else [0.0, 0.0, 0.0],
             "completed": list(state.completed) if state is not None else [],
             "timings": dict(state.timings) if state is not None else {},
+            "stage_warnings": dict(state.stage_warnings) if state is not None else {},
             "edits": self.edits.to_dict(),
+            "products": products,
             "diagnostics": diagnostics,
             "diagnostics_file": os.path.basename(path) + ".npz",
             "diagnostics_not_saved": skipped,
@@ -547,61 +562,35 @@ class Project:
         if doc.get("building") is not None:
             arrays = {}
             sidecar = os.path.join(os.path.dirname(os.path.abspath(path)), doc.get("diagnostics_file", ""))
-            if doc.get("diagnostics") and os.path.isfile(sidecar):
+            if (doc.get("diagnostics") or doc.get("products")) and os.path.isfile(sidecar):
                 with np.load(sidecar, allow_pickle=False) as npz:
                     arrays = {k: npz[k] for k in npz.files}
             state = PipelineState(sources=list(doc.get("sources", [])))
             state.building = Building.from_dict(doc["building"])
             state.origin = np.asarray(doc.get("origin", state.building.origin), dtype=np.float64)
-            state.completed = list(doc.get("completed", []))
             state.timings = dict(doc.get("timings", {}))
+            state.stage_warnings = {k: list(v) for k, v in doc.get("stage_warnings", {}).items()}
             # a missing sidecar leaves the arrays None: the views then say "not available"
-            state.diagnostics = _decode(doc.get("diagnostics", {}), arrays)
+            state.diagnostics = decode(doc.get("diagnostics", {}), arrays)
+            state.products = decode(doc.get("products", {}), arrays)
+            state.completed = _restartable(list(doc.get("completed", [])), state.products)
             project.state = state
         return project
 
 
-# -- diagnostics <-> JSON + arrays --------------------------------------------------------------
-_RASTER_TYPES = {"Grid": Grid, "PlanRaster": PlanRaster, "ElevationRaster": ElevationRaster}
-
-
-def _encode(value: Any, key: str, arrays: dict[str, np.ndarray], skipped: list[str]) -> Any:
-    """JSON-able form of a diagnostics value; arrays go into `arrays` under a key path."""
-    if isinstance(value, np.ndarray):
-        if value.dtype == object:
-            skipped.append(key)
-            return None
-        arrays[key] = value
-        return {"__array__": key}
-    if isinstance(value, (np.integer, np.floating, np.bool_)):
-        return value.item()
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        name = type(value).__name__
-        fields = {f.name: _encode(getattr(value, f.name), f"{key}.{f.name}", arrays, skipped)
-                  for f in dataclasses.fields(value)}
-        return {"__type__": name if name in _RASTER_TYPES else "dict", **fields}
-    if isinstance(value, dict):
-        return {str(k): _encode(v, f"{key}.{k}", arrays, skipped) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_encode(v, f"{key}.{i}", arrays, skipped) for i, v in enumerate(value)]
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    skipped.append(key)
-    return None
-
-
-def _decode(value: Any, arrays: dict[str, np.ndarray]) -> Any:
-    if isinstance(value, dict):
-        if "__array__" in value:
-            return arrays.get(value["__array__"])
-        kind = value.get("__type__")
-        items = {k: _decode(v, arrays) for k, v in value.items() if k != "__type__"}
-        if kind in _RASTER_TYPES:
-            return _RASTER_TYPES[kind](**items)
-        return items
-    if isinstance(value, list):
-        return [_decode(v, arrays) for v in value]
-    return value
+def _restartable(completed: list[str], products: dict[str, Any]) -> list[str]:
+    """The completed stages a re-run can start after: every product they make is in `products`
+    (point clouds come back by reading the scan again, element lists from the Building). A project
+    saved before products were kept (format 1) has only the stages up to preprocess."""
+    from cloud2ifc.engine import pipeline
+    kept = []
+    for stage in pipeline.STAGE_TABLE:
+        available = all(name in products or name in POINT_PRODUCTS or name in pipeline.BUILDING_PRODUCTS
+                        for name in stage.makes)
+        if stage.name not in completed or not available:
+            break
+        kept.append(stage.name)
+    return kept
 
 
 def _plain(value: Any) -> Any:

@@ -27,7 +27,7 @@ from cloud2ifc.gui.panels.building_tree import BuildingTree
 from cloud2ifc.gui.panels.log import LogPanel
 from cloud2ifc.gui.panels.parameters import ParametersPanel
 from cloud2ifc.gui.panels.properties import PropertiesPanel
-from cloud2ifc.engine.project import GROUP_START_STAGE, Project, exportable_building
+from cloud2ifc.engine.project import Project, exportable_building
 from cloud2ifc.gui.views.elevation_view import ElevationView
 from cloud2ifc.gui.views.histogram_view import ZHistogramView
 from cloud2ifc.gui.views.plan_view import PlanView
@@ -406,20 +406,19 @@ class MainWindow(QMainWindow):
         self._start(PipelineWorker(self.project.params, source=self.project.sources), "run all")
 
     def rerun_from_group(self, group: str) -> None:
-        """Re-run the stage of params `group` and the stages after it from the cached results."""
-        stage = GROUP_START_STAGE.get(group, "read")
+        """Re-run the stage of params `group` and the stages after it from the cached results (from an
+        earlier stage when that one reads a parameter changed since the last run)."""
         state = self.project.state
         if state is None:
             self.log_panel.log("nothing to re-run: open a scan first", "warning")
             return
+        stage = self.project.restart_stage(group)
         if stage == "read" or not state.completed:
             self.run_all()
             return
-        reload_points = self.project.needs_points()
-        if reload_points:
+        if self.project.needs_points():
             self.log_panel.log("this project holds no points: reading the scan again first")
-        self._start(PipelineWorker(self.project.params, state=state, start_stage=stage,
-                                   reload_points=reload_points), f"re-run from {stage}")
+        self._start(PipelineWorker(self.project.params, state=state, start_stage=stage), f"re-run from {stage}")
 
     def _start(self, worker: BackgroundTask, kind: str) -> bool:
         """Start a background task (pipeline run or export); progress and Cancel in the status bar."""
@@ -616,8 +615,8 @@ class MainWindow(QMainWindow):
             self.tree.set_building(building, hidden, self.selected_id)
         else:
             self.tree.select_id(self.selected_id)
-        plans = diagnostics.get("plan")
-        raster = plans.get(storey.id) if isinstance(plans, dict) and storey is not None else None
+        plans = self.project.products.get("plan_rasters") or {}
+        raster = plans.get(storey.id) if storey is not None else None
         self.plan_view.selected_id = self.selected_id
         self.plan_view.set_content(building, storey, raster, hidden, zoom=zoom)
         self.histogram_view.set_content(building, diagnostics.get("slabs"), storey.id if storey else "")
@@ -635,10 +634,10 @@ class MainWindow(QMainWindow):
             wall = element
         elif isinstance(element, Opening):
             wall = self._element_or_none(element.wall_id)
-        elevations = self.project.diagnostics.get("elevation")
-        openings = self.project.diagnostics.get("openings")
-        raster = elevations.get(wall.id) if isinstance(elevations, dict) and wall is not None else None
-        diag = openings.get(wall.id) if isinstance(openings, dict) and wall is not None else None
+        elevations = self.project.products.get("elevation_rasters") or {}
+        openings = self.project.diagnostics.get("openings") or {}
+        raster = elevations.get(wall.id) if wall is not None else None
+        diag = openings.get(wall.id) if wall is not None else None
         self.elevation_view.set_wall(building, wall, raster, diag, self.selected_id)
 
     def _element_or_none(self, element_id: str):

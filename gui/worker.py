@@ -81,49 +81,26 @@ class BackgroundTask(QThread):
 class PipelineWorker(BackgroundTask):
     """One run of the pipeline; succeeded carries the new PipelineState.
 
-    source: path(s) for a fresh run; state: a previous PipelineState for a re-run from `start_stage`.
-    When `reload_points` is True (a reopened project has results but no points) the scan is read and
-    preprocessed first, and the saved results of the stages before `start_stage` are kept.
+    source: path(s) for a fresh run; state: a previous PipelineState for a re-run from `start_stage`
+    (a reopened project's state has no points: the pipeline reads the scan again when it needs them).
     """
 
     kind = "pipeline"
 
-    def __init__(self, params: Params, source=None, state=None, start_stage: str = "read",
-                 reload_points: bool = False, parent=None) -> None:
+    def __init__(self, params: Params, source=None, state=None, start_stage: str = "read", parent=None) -> None:
         super().__init__(parent)
         self.params = params.copy()
         self.source = source
         self.state = state
         self.start_stage = start_stage
-        self.reload_points = reload_points
 
     def work(self):
         cancel = self._cancel.is_set
-        first = pipeline.STAGES.index(self.start_stage)
-        if self.state is None or (self.reload_points and first <= pipeline.STAGES.index("preprocess")):
+        if self.state is None or self.start_stage == "read":
             source = self.source if self.state is None else self.state.sources
             return pipeline.run(source, self.params, self.report, cancel)
-        if self.reload_points:
-            return self._reload_then(first)
         return pipeline.run(params=self.params, progress=self.report, cancel=cancel,
                             state=self.state, start_stage=self.start_stage)
-
-    def _reload_then(self, first: int):
-        """Read + preprocess the scan again, graft the saved results before `start_stage`, run the rest."""
-        cancel = self._cancel.is_set
-        points = pipeline.run(self.state.sources, self.params, self.report, cancel,
-                              stop_after="preprocess")
-        saved, keep = self.state, pipeline.STAGES[:first]
-        missing = [s for s in keep if s not in saved.completed and s not in points.completed]
-        if missing:
-            raise ValueError(f"the project has no results for stages {missing}: run all (F5)")
-        points.building = saved.building
-        points.building.origin = [float(v) for v in points.origin]
-        points.diagnostics.update({k: v for k, v in saved.diagnostics.items()
-                                   if k in keep and k not in ("read", "preprocess")})
-        points.completed = list(keep)
-        return pipeline.run(params=self.params, progress=self.report, cancel=cancel, state=points,
-                            start_stage=self.start_stage)
 
 
 class ExportWorker(BackgroundTask):

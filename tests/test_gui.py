@@ -80,6 +80,7 @@ def reference_state(demo_run):
 def fresh_copy(state):
     """A copy a test may edit (the point cloud is shared: nothing changes it)."""
     return dataclasses.replace(state, building=copy.deepcopy(state.building), diagnostics=dict(state.diagnostics),
+                               products=dict(state.products),
                                timings=dict(state.timings), completed=list(state.completed))
 
 
@@ -181,8 +182,7 @@ def test_select_wall_in_tree_shows_its_elevation_and_properties(qtbot, review):
     rects = [i for p, i in window.elevation_view._items if type(i).__name__ == "QGraphicsRectItem"
              and p is window.elevation_view.image_plot]
     assert len(rects) >= len(building.openings_of(wall.id))
-    if isinstance(window.project.diagnostics.get("elevation"), dict) and \
-            wall.id in window.project.diagnostics["elevation"]:
+    if wall.id in window.project.products.get("elevation_rasters", {}):
         assert window.elevation_view.image.image is not None
     row = window.properties.value_row("thickness")
     assert float(window.properties.item(row, 1).text()) == pytest.approx(wall.thickness, abs=1e-3)
@@ -261,7 +261,7 @@ def test_change_an_opening_param_reruns_only_openings_and_keeps_edits(qtbot, rev
     rejected_wall = building.walls[0]
     window.select_element(rejected_wall.id)
     window.actionReject.trigger()
-    plan_before = window.project.diagnostics.get("plan")
+    plan_before = window.project.products.get("plan_rasters")
     narrow = min(before, key=lambda o: o.width_m)
     new_min = round(narrow.width_m + 0.02, 3)
     window.parameters.set_value("openings", "min_width_m", new_min)
@@ -273,7 +273,7 @@ def test_change_an_opening_param_reruns_only_openings_and_keeps_edits(qtbot, rev
     after = window.project.building.openings
     assert all(o.width_m >= new_min - 1e-9 for o in after)
     assert not any(o.wall_id == narrow.wall_id and abs(o.u_start_m - narrow.u_start_m) < 0.05 for o in after)
-    assert window.project.diagnostics.get("plan") is plan_before          # earlier stages not re-run
+    assert window.project.products.get("plan_rasters") is plan_before          # earlier stages not re-run
     assert window.project.building.wall(rejected_wall.id).status == "rejected"   # edit survived
     print(f"\nopening re-run: {window.timings['re-run from openings']:.2f} s to the redrawn views, "
           f"{seconds:.2f} s to the signal ({len(before)} -> {len(after)} openings)")
@@ -307,7 +307,7 @@ def test_save_and_reopen_project_shows_the_same_state(qtbot, review, tmp_path):
     assert reopened.element(opening.id).kind == toggled_kind
     assert other.project.edits.to_dict() == window.project.edits.to_dict()
     assert other.project.state.cloud is None            # the scan was not read
-    plans, plans_back = window.project.diagnostics.get("plan"), other.project.diagnostics.get("plan")
+    plans, plans_back = window.project.products.get("plan_rasters"), other.project.products.get("plan_rasters")
     for storey_id, raster in plans.items():
         np.testing.assert_array_equal(plans_back[storey_id].density, raster.density)
     assert other.storey_combo.count() == window.storey_combo.count()

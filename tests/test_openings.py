@@ -35,7 +35,7 @@ def walls_only(truth: Building) -> Building:
 
 def run_openings(cloud, truth: Building, params: Params | None = None) -> pipeline.PipelineState:
     """elevation -> openings -> spaces on the truth walls, through the pipeline."""
-    state = pipeline.PipelineState(cloud=cloud, building=walls_only(truth), origin=cloud.origin.copy(),
+    state = pipeline.PipelineState(products={"points": cloud}, building=walls_only(truth), origin=cloud.origin.copy(),
                                    completed=list(pipeline.STAGES[:pipeline.STAGES.index("elevation")]))
     return pipeline.run(state=state, params=params or Params(), start_stage="elevation")
 
@@ -121,7 +121,7 @@ def test_rasters_are_the_same_when_the_accumulator_is_split_into_groups(monkeypa
 
 def test_rasters_are_stored_per_wall_in_the_diagnostics(truth_wall_run):
     cloud, truth, state = truth_wall_run("simple", 0)
-    rasters = state.diagnostics["elevation"]
+    rasters = state.products["elevation_rasters"]
     assert set(rasters) == {w.id for w in truth.walls}
     w = truth.walls[0]
     r = rasters[w.id]
@@ -242,7 +242,7 @@ def test_openings_rerun_from_rasters_without_touching_points(monkeypatch, truth_
     assert len(again.building.openings) < len(state.building.openings)
     assert any("narrower" in r["reason"] for d in again.diagnostics["openings"].values()
                for r in d["rejected"])
-    assert again.diagnostics["elevation"] is state.diagnostics["elevation"]
+    assert again.products["elevation_rasters"] is state.products["elevation_rasters"]
     assert again.building.spaces                  # later stages re-ran too
     # the earlier state is untouched
     assert any(o.width_m < 1.05 for o in state.building.openings)
@@ -283,7 +283,7 @@ def test_a_rerun_with_other_evidence_params_recomputes_what_they_change(truth_wa
     """The evidence kept in the rasters for re-runs is only reused for the same params: a re-run
     after another empty_fraction / occluder margin gives what a fresh run with those params gives."""
     cloud, truth, state = truth_wall_run("realistic", 0)
-    rasters, walls = state.diagnostics["elevation"], state.building.walls
+    rasters, walls = state.products["elevation_rasters"], state.building.walls
     changed = OpeningParams(empty_fraction=0.3, occluder_margin_m=0.1, min_width_m=0.5)
     fresh, _ = detect_all_openings(copy.deepcopy(rasters), walls, changed)
     detect_all_openings(rasters, walls, OpeningParams())
@@ -312,7 +312,7 @@ def test_morphology_and_median_helpers_match_their_scipy_numpy_definitions():
 
 def test_cancel_during_elevation_leaves_no_partial_result(simulated):
     cloud, truth = simulated("simple", 0)
-    start = pipeline.PipelineState(cloud=cloud, building=walls_only(truth), origin=cloud.origin.copy(),
+    start = pipeline.PipelineState(products={"points": cloud}, building=walls_only(truth), origin=cloud.origin.copy(),
                                    completed=list(pipeline.STAGES[:pipeline.STAGES.index("elevation")]))
     calls = []
     params = Params()
@@ -324,7 +324,7 @@ def test_cancel_during_elevation_leaves_no_partial_result(simulated):
 
     with pytest.raises(Cancelled):
         pipeline.run(state=start, params=params, start_stage="elevation", cancel=cancel)
-    assert "elevation" not in start.diagnostics and not start.building.openings
+    assert "elevation_rasters" not in start.products and not start.building.openings
 
 
 def test_detect_all_openings_reports_progress_and_handles_unseen_walls():

@@ -306,7 +306,7 @@ def test_a_sparse_scan_gets_a_coarser_plan_cell():
     from cloud2ifc.engine.model import Storey
     from cloud2ifc.engine.stages.plan import BandAccumulator, full_height_share
     from cloud2ifc.engine.core.rasters import Grid
-    from cloud2ifc.engine.stages.slabs import ZHistogram
+    from cloud2ifc.engine.core.zhist import ZHistogram
     xs = np.arange(0.0, 4.0, 0.04)
     z = 0.2 + (np.arange(len(xs)) % 6) * (2.4 / 6) + 0.1        # one slice per column, cycling
     pts = np.column_stack([xs, np.full(len(xs), 1.0), z]).astype(np.float32)

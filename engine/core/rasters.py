@@ -58,6 +58,20 @@ class Grid:
         return self.x0 + (cols + 0.5) * self.cell_m, self.y0 + (rows + 0.5) * self.cell_m
 
 
+def clipped_cell_index(grid: Grid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Flat cell index of coordinates inside `grid` (clipped to its border)."""
+    inv = np.float32(1.0 / grid.cell_m)
+    # int32 until the last step: half the memory traffic (local coordinates are far from 2**31 cells)
+    col = ((x - np.float32(grid.x0)) * inv).astype(np.int32)
+    row = ((y - np.float32(grid.y0)) * inv).astype(np.int32)
+    np.clip(col, 0, grid.cols - 1, out=col)
+    np.clip(row, 0, grid.rows - 1, out=row)
+    flat = row.astype(np.intp)
+    flat *= grid.cols
+    flat += col
+    return flat
+
+
 def add_counts(out: np.ndarray, index: np.ndarray, weights: np.ndarray | None = None) -> None:
     """out.flat[index] += 1 (or += weights), in place and in out's own dtype (out: C-contiguous).
 

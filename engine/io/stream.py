@@ -8,13 +8,13 @@ shared among processes: streaming gives exactly `voxel_thin_indices` of the whol
 """
 from __future__ import annotations
 
-import contextlib
 import multiprocessing
 import os
-from typing import Callable, Iterable, Iterator, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from cloud2ifc.engine.core.parallel import default_jobs, small_pages
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.core.voxels import voxel_thin_indices
@@ -167,73 +167,6 @@ def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_p
     finally:
         pool.join()
     return _finish(thinner)
-
-
-def hugepage_faults_stall(sysfs: str = "/sys/kernel/mm/transparent_hugepage") -> bool:
-    """True when the kernel serves transparent huge pages to memory marked MADV_HUGEPAGE (THP
-    `enabled` is always or madvise) and compacts memory synchronously to do so (`defrag` is
-    always, madvise or defer+madvise). numpy marks every large array so; on such a kernel the
-    first touch of fresh memory then costs several ms per MB (4.8 ms/MB measured on a 2-core VM,
-    0.3 ms/MB with small pages). False when the settings cannot be read (not Linux)."""
-    try:
-        with open(os.path.join(sysfs, "enabled")) as f:
-            enabled = f.read()
-        with open(os.path.join(sysfs, "defrag")) as f:
-            defrag = f.read()
-    except OSError:
-        return False
-    chosen = lambda text: text[text.index("[") + 1:text.index("]")] if "[" in text else ""   # noqa: E731
-    return chosen(enabled) in ("always", "madvise") and chosen(defrag) in ("always", "madvise", "defer+madvise")
-
-
-@contextlib.contextmanager
-def small_pages() -> Iterator[None]:
-    """Within the block, numpy's large arrays use ordinary pages when huge pages would stall each
-    first touch (`hugepage_faults_stall`): a run allocates gigabytes of short-lived arrays, and
-    their page faults then cost a fraction. The previous setting is restored after the block."""
-    setter = getattr(getattr(getattr(np, "_core", None), "multiarray", None), "_set_madvise_hugepage", None)
-    if setter is None or not hugepage_faults_stall():
-        yield
-        return
-    previous = setter(False)
-    try:
-        yield
-    finally:
-        setter(previous)
-
-
-def in_order(fn: Callable, items: Iterable, threads: int):
-    """(item, fn(item)) for each item in order, fn running on `threads` threads with at most
-    `threads` + 1 items in flight (numpy releases the GIL in most of the work)."""
-    if threads <= 1:
-        yield from ((item, fn(item)) for item in items)
-        return
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
-    with ThreadPoolExecutor(threads) as pool:
-        pending: deque = deque()
-        try:
-            for item in items:
-                pending.append((item, pool.submit(fn, item)))
-                if len(pending) > threads:
-                    item, future = pending.popleft()
-                    yield item, future.result()
-            while pending:
-                item, future = pending.popleft()
-                yield item, future.result()
-        finally:   # stopped early (a cancel): drop what has not started
-            for _, future in pending:
-                future.cancel()
-
-
-def default_jobs(max_jobs: int = 4) -> int:
-    """One process per CPU core this process may use, at most `max_jobs` (LAZ decoding already
-    keeps about 1.2 cores busy per process; more processes mostly cost memory)."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return max(1, min(max_jobs, cores))
 
 
 def _thin_range(path: str, start: int, stop: int, scan_base: int, voxel_m: float, chunk_points: int,

@@ -23,9 +23,12 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from cloud2ifc.engine.model import Storey, Wall
+from cloud2ifc.engine.core.progress import StageContext
+from cloud2ifc.engine.model import PointCloud, Storey, Wall
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.products import StageResult
 from cloud2ifc.engine.core.rasters import ElevationRaster, Grid, HeldCounts, add_counts
-from cloud2ifc.engine.io.stream import default_jobs, in_order
+from cloud2ifc.engine.core.parallel import default_jobs, in_order
 
 #: Band names, in the order of their codes in the accumulated rasters.
 BANDS = ("left", "right", "inside", "left_front", "right_front")
@@ -275,3 +278,16 @@ def _cell_groups(offset: np.ndarray) -> list[tuple[int, int]]:
             a = k - 1
     groups.append((int(offset[a]), int(offset[-1])))
     return groups
+
+
+def run(points: PointCloud, walls: list[Wall], storeys: list[Storey], params: Params,
+        ctx: StageContext) -> StageResult:
+    """Per-wall elevation rasters of the walls not rejected, from one pass over the points
+    (parameters `elevation`). Returns products {"elevation_rasters": {wall id: ElevationRaster}}."""
+    total = max(len(points), 1)
+    p = params.elevation
+    rasters = elevation_rasters(points.chunks(params.io.chunk_points), [w for w in walls if w.status != "rejected"],
+                                storeys, cell_m=p.cell_m, face_margin_m=p.face_margin_m,
+                                inside_margin_m=p.inside_margin_m, front_depth_m=p.front_depth_m,
+                                label_cell_m=p.label_cell_m, report=lambda done: ctx.report(done / total))
+    return StageResult({"elevation_rasters": rasters}, {}, [])

@@ -30,8 +30,10 @@ import numpy as np
 import shapely
 from scipy import ndimage
 
+from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.model import Opening, Wall
-from cloud2ifc.engine.params import OpeningParams
+from cloud2ifc.engine.params import OpeningParams, Params
+from cloud2ifc.engine.products import StageResult
 from cloud2ifc.engine.core.rasters import ElevationRaster, true_runs
 
 #: Rows at the bottom of an elevation (floor returns) ignored when looking for occluders (m).
@@ -657,3 +659,15 @@ def junction_intervals(walls: list[Wall], margin_m: float = 0.02) -> dict[str, l
                 u = xy @ wall.direction
                 out[wall.id].append((float(u.min()), float(u.max())))
     return out
+
+
+def run(elevation_rasters: dict[str, ElevationRaster], walls: list[Wall], params: Params,
+        ctx: StageContext) -> StageResult:
+    """Doors and windows of the walls not rejected, from their elevation rasters only (never the
+    points, so it re-runs fast; parameters `openings`).
+
+    Returns products {"openings": [Opening]}; diagnostics {wall id: thresholds, rejected candidates
+    with their reasons}."""
+    openings, diagnostics = detect_all_openings(elevation_rasters, [w for w in walls if w.status != "rejected"],
+                                                params.openings, report=ctx.report)
+    return StageResult({"openings": openings}, diagnostics, [])

@@ -11,9 +11,12 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from cloud2ifc.engine.model import Storey
-from cloud2ifc.engine.core.rasters import Grid, PlanRaster
-from cloud2ifc.engine.stages.slabs import ZHistogram, _cell_of, bin_labels
+from cloud2ifc.engine.core.progress import StageContext
+from cloud2ifc.engine.core.rasters import Grid, PlanRaster, clipped_cell_index
+from cloud2ifc.engine.model import PointCloud, Storey
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.products import SlabSurfaces, StageResult
+from cloud2ifc.engine.core.zhist import ZHistogram, bin_labels
 
 
 class BandAccumulator:
@@ -40,7 +43,7 @@ class BandAccumulator:
         cells = self.grid.rows * self.grid.cols
         # (storey, slice, cell) keys of the chunk's occupied cells: the grid spans the site, a
         # chunk holds a small part of it, so nothing is done per grid cell
-        key = label[pick].astype(np.int64) * cells + _cell_of(self.grid, xyz[pick, 0], xyz[pick, 1])
+        key = label[pick].astype(np.int64) * cells + clipped_cell_index(self.grid, xyz[pick, 0], xyz[pick, 1])
         key, count = np.unique(key, return_counts=True)
         storey_slice, cell = np.divmod(key, cells)
         storey, slice_ = np.divmod(storey_slice, self.n_slices)
@@ -146,3 +149,47 @@ def plan_rasters(acc: BandAccumulator, min_height_fraction: float = 0.6, close_p
                                            "band_m": (storey.wall_band_bottom_m, storey.wall_band_top_m)})
     return out
 
+
+#: Exterior faces lie outside the scanned floors by up to a wall thickness (m).
+PLAN_MARGIN_M = 1.0
+
+
+def run(points: PointCloud, surfaces: SlabSurfaces, storeys: list[Storey], params: Params,
+        ctx: StageContext) -> StageResult:
+    """Per storey, the density of its wall band and the wall mask (parameters `plan`, and
+    `walls.min_height_fraction`: how much of the band a wall cell must be seen over).
+
+    Returns products {"plan_rasters": {storey id: PlanRaster}} (no diagnostics: the rasters are what
+    the plan view shows); warnings when a sparse scan made the cell coarser."""
+    if not surfaces.levels:  # no storeys (the slabs stage said why): nothing to rasterise
+        return StageResult({"plan_rasters": {}}, {}, [])
+    sgrid = surfaces.grid
+    footprint = np.any([level.footprint for level in surfaces.levels], axis=0)
+    rows, cols = np.nonzero(footprint)
+    x0, y0 = sgrid.centres(rows.min(), cols.min())
+    x1, y1 = sgrid.centres(rows.max(), cols.max())
+    pp = params.plan
+    min_height_fraction = params.walls.min_height_fraction
+    grid = Grid.covering(x0 - PLAN_MARGIN_M, y0 - PLAN_MARGIN_M, x1 + PLAN_MARGIN_M, y1 + PLAN_MARGIN_M, pp.cell_m)
+    acc = BandAccumulator(storeys, grid, surfaces.histogram, pp.n_slices)
+    for chunk in points.chunks(params.io.chunk_points):
+        acc.add(chunk)
+        ctx.report(0.5)
+    # a sparse scan's walls scatter over small cells that each see a slice or two of the band:
+    # the cell grows (whole multiples: the counts just add up) until most band points lie on
+    # cells seen over the band's height
+    share = full_height_share(acc, min_height_fraction)
+    best, best_share = acc, share
+    for factor in range(2, int(pp.max_cell_m / pp.cell_m + 1e-9) + 1):
+        if best_share >= pp.min_full_height_share:
+            break
+        coarse = acc.coarsened(factor)
+        coarse_share = full_height_share(coarse, min_height_fraction)
+        if coarse_share > best_share:
+            best, best_share = coarse, coarse_share
+    warnings = []
+    if best is not acc:
+        warnings.append(
+            f"plan: {100 * share:.0f}% of the wall band points lie on {100 * pp.cell_m:.0f} cm cells seen over the "
+            f"band's height (a sparse scan): plan cell raised to {100 * best.grid.cell_m:.0f} cm ({100 * best_share:.0f}%)")
+    return StageResult({"plan_rasters": plan_rasters(best, min_height_fraction, pp.close_px)}, {}, warnings)

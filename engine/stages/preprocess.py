@@ -9,7 +9,74 @@ from __future__ import annotations
 
 import numpy as np
 
+from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.core.voxels import voxel_groups, voxel_keys, voxel_thin_indices
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.model import PointCloud
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.products import ScanFrame, StageResult
+
+
+def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
+    """Crop, thin, drop outliers, level and find the dominant direction (the `preprocess` parameters),
+    always from the cloud as read, so that re-running this stage never applies it twice.
+
+    Returns products {"points": the preprocessed cloud, "frame": ScanFrame}; diagnostics: points_in,
+    points_out, removed_by_crop/_thinning, removed_as_outliers, tilt_deg, floor_z_m,
+    levelling_rotation, dominant_direction_deg, direction_histogram, direction_bin_deg."""
+    p = params.preprocess
+    warnings: list[str] = []
+    diag: dict = {"points_in": len(cloud), "removed_by_crop": 0, "removed_by_thinning": 0,
+                  "removed_as_outliers": 0, "tilt_deg": 0.0}
+    if p.crop_enabled:
+        keep = crop_mask(cloud.xyz, (p.crop_min_x, p.crop_min_y, p.crop_min_z), (p.crop_max_x, p.crop_max_y, p.crop_max_z))
+        diag["removed_by_crop"] = int(len(cloud) - keep.sum())
+        cloud = cloud.subset(keep)
+    ctx.report(0.1)
+    if p.voxel_m > 0:
+        keep = voxel_thin(cloud.xyz, p.voxel_m)
+        diag["removed_by_thinning"] = int(len(cloud) - len(keep))
+        cloud = cloud.subset(keep)
+    ctx.report(0.3)
+    if p.outlier_removal:
+        keep = outlier_mask(cloud.xyz, p.outlier_voxel_m, p.outlier_min_neighbours)
+        diag["removed_as_outliers"] = int(len(cloud) - keep.sum())
+        if not keep.all():
+            cloud = cloud.subset(keep)
+    ctx.report(0.6)
+    if len(cloud) == 0:
+        raise InputError(cloud.source, f"no points left after preprocessing: {diag['points_in']} read, "
+                                       f"{diag['removed_by_crop']} outside the crop box, {diag['removed_as_outliers']} "
+                                       f"isolated (fewer than {p.outlier_min_neighbours} points in their 3x3x3 "
+                                       f"neighbourhood of {p.outlier_voxel_m} m voxels)")
+    normals, planarity, _, centres = voxel_normals(cloud.xyz, p.normal_voxel_m)
+    rotation = np.eye(3)
+    if p.level_frame:
+        try:
+            rotation, tilt, floor_z = levelling_rotation(normals, planarity, centres)
+        except ValueError:
+            tilt, floor_z = 0.0, None
+            warnings.append("no horizontal surface found to level the scan: frame left as read")
+        diag["tilt_deg"], diag["floor_z_m"] = tilt, floor_z
+        if tilt < p.level_min_tilt_deg:
+            rotation = np.eye(3)
+        else:
+            normals = normals @ rotation.T
+            warnings.append(f"scan levelled: its floor was tilted by {tilt:.3f} deg")
+    diag["levelling_rotation"] = rotation.tolist()
+    try:
+        angle, direction_hist = dominant_direction(normals, planarity, p.direction_bin_deg)
+    except ValueError:
+        angle, direction_hist = 0.0, np.zeros(int(round(90 / p.direction_bin_deg)))
+        warnings.append("no walls seen by the direction estimate: building frame = local axes")
+    diag["dominant_direction_deg"] = angle
+    diag["direction_histogram"] = direction_hist
+    diag["direction_bin_deg"] = p.direction_bin_deg
+    if not np.allclose(rotation, np.eye(3)):
+        cloud = PointCloud(cloud.xyz @ rotation.T.astype(np.float32), cloud.origin, cloud.rgb, cloud.intensity,
+                           cloud.scan_index, cloud.source, list(cloud.warnings))
+    diag["points_out"] = len(cloud)
+    return StageResult({"points": cloud, "frame": ScanFrame(rotation, float(angle))}, diag, warnings)
 
 
 def crop_mask(xyz: np.ndarray, box_min: tuple[float, float, float],

@@ -24,113 +24,16 @@ import shapely
 from scipy import ndimage, signal
 from shapely.geometry import Polygon
 
-from cloud2ifc.engine.core.rasters import Grid, HeldCounts
+from cloud2ifc.engine.core.rasters import Grid, HeldCounts, clipped_cell_index
+from cloud2ifc.engine.core.zhist import ZHistogram, padded_table, z_bins
+from cloud2ifc.engine.core.parallel import default_jobs, in_order
+from cloud2ifc.engine.core.progress import StageContext
+from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.model import PointCloud
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.products import Level, SlabSurfaces, StageResult, Surface
 
 FLOOR, CEILING, OTHER = "floor", "ceiling", "other"
-
-
-def bin_labels(z: np.ndarray, z0: float, bin_m: float, table: np.ndarray) -> np.ndarray:
-    """Per point, `table[z bin]` (bins of `bin_m` from `z0`; points outside the table get -1).
-
-    The z bins are the common currency of every pass: a label table built once per stage turns
-    "is this point in band k" into one integer look-up per point."""
-    return padded_table(table)[z_bins(z, z0, bin_m, len(table))]
-
-
-def z_bins(z: np.ndarray, z0: float, bin_m: float, n_bins: int) -> np.ndarray:
-    """(n,) int32 z bin of each point (bins of `bin_m` from `z0`) plus one, clipped to [0, n_bins + 1]:
-    an index into a `padded_table`, so that one bin computation serves several tables."""
-    b = ((z - np.float32(z0)) * np.float32(1.0 / bin_m)).astype(np.int32)
-    np.clip(b, -1, n_bins, out=b)
-    b += 1
-    return b
-
-
-def padded_table(table: np.ndarray) -> np.ndarray:
-    """A `bin_labels` table with a -1 label on both sides, for indices from `z_bins`."""
-    return np.concatenate([[-1], table, [-1]]).astype(table.dtype)
-
-
-@dataclass
-class ZHistogram:
-    """Point counts per z bin of `bin_m` metres starting at `z0`, and the plan bounds of the points;
-    grows as chunks are added."""
-
-    bin_m: float
-    z0: float = 0.0
-    counts: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    xy_min: np.ndarray = field(default_factory=lambda: np.full(2, np.inf))
-    xy_max: np.ndarray = field(default_factory=lambda: np.full(2, -np.inf))
-
-    def add(self, xyz: np.ndarray) -> None:
-        """Add a chunk of (n, 3) points."""
-        if len(xyz) == 0:
-            return
-        z = xyz[:, 2]
-        lo, hi = float(z.min()), float(z.max())
-        if len(self.counts) == 0:
-            self.z0 = float(np.floor(lo / self.bin_m) * self.bin_m)
-        first = int(np.floor((lo - self.z0) / self.bin_m))
-        if first < 0:  # grow downwards
-            self.z0 += first * self.bin_m
-            self.counts = np.concatenate([np.zeros(-first, np.int64), self.counts])
-        idx = ((z - np.float32(self.z0)) * np.float32(1.0 / self.bin_m)).astype(np.intp)
-        np.maximum(idx, 0, out=idx)
-        n = max(int(np.floor((hi - self.z0) / self.bin_m)) + 2, len(self.counts))
-        self.counts = np.pad(self.counts, (0, n - len(self.counts))) + np.bincount(idx, minlength=n)[:n]
-        for axis in (0, 1):
-            col = xyz[:, axis]
-            self.xy_min[axis] = min(self.xy_min[axis], float(col.min()))
-            self.xy_max[axis] = max(self.xy_max[axis], float(col.max()))
-
-    @property
-    def centres(self) -> np.ndarray:
-        return self.z0 + (np.arange(len(self.counts)) + 0.5) * self.bin_m
-
-    def table(self, ranges: list[tuple[float, float]], dtype=np.int16) -> np.ndarray:
-        """A `bin_labels` table: label k for the bins whose centre lies in ranges[k] = (z_lo, z_hi),
-        -1 elsewhere (later ranges win where ranges overlap)."""
-        table = np.full(len(self.counts), -1, dtype=dtype)
-        c = self.centres
-        for k, (lo, hi) in enumerate(ranges):
-            table[(c >= lo) & (c <= hi)] = k
-        return table
-
-
-@dataclass
-class Surface:
-    """A horizontal surface: a peak of the z histogram.
-
-    z: mean z of its points (m); z_lo, z_hi: the z band counted as the surface (m);
-    half_width_m: the larger distance from the peak to the band's ends;
-    count: points in the band; role: floor / ceiling / other after `classify_surfaces`;
-    area_m2, above, below (points in the cells voting for each side), cells_above, cells_below,
-    cells_through (cells with points on both sides, left out), reason: filled by
-    `classify_surfaces`; mask: its plan occupancy (bool).
-    """
-
-    z: float
-    half_width_m: float
-    count: int
-    prominence: float
-    z_lo: float = np.nan
-    z_hi: float = np.nan
-    role: str = OTHER
-    area_m2: float = 0.0
-    above: int = 0
-    below: int = 0
-    cells_above: int = 0
-    cells_below: int = 0
-    cells_through: int = 0
-    reason: str = ""
-    mask: np.ndarray | None = None
-
-    def summary(self) -> dict:
-        return {"z": self.z, "z_lo": self.z_lo, "z_hi": self.z_hi, "half_width_m": self.half_width_m,
-                "count": self.count, "role": self.role,
-                "area_m2": self.area_m2, "points_above": self.above, "points_below": self.below,
-                "cells_above": self.cells_above, "cells_below": self.cells_below,
-                "cells_through": self.cells_through, "reason": self.reason}
 
 
 def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: float = 0.03,
@@ -248,7 +151,7 @@ class SurfaceRasters:
         if len(near) == 0:
             return None
         bins, z = bins[near], xyz[near, 2]
-        flat = _cell_of(self.grid, xyz[near, 0], xyz[near, 1])
+        flat = clipped_cell_index(self.grid, xyz[near, 0], xyz[near, 1])
         cells = self.grid.rows * self.grid.cols
         index_type = np.int32 if n * cells < 2**31 else np.int64
         flat = flat.astype(index_type)
@@ -287,20 +190,6 @@ class SurfaceRasters:
         for s, n, total in zip(surfaces, counts, self.sum_z):
             if n:
                 s.z, s.count = float(total / n), int(n)
-
-
-def _cell_of(grid: Grid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Flat cell index of coordinates inside `grid` (clipped to its border)."""
-    inv = np.float32(1.0 / grid.cell_m)
-    # int32 until the last step: half the memory traffic (local coordinates are far from 2**31 cells)
-    col = ((x - np.float32(grid.x0)) * inv).astype(np.int32)
-    row = ((y - np.float32(grid.y0)) * inv).astype(np.int32)
-    np.clip(col, 0, grid.cols - 1, out=col)
-    np.clip(row, 0, grid.rows - 1, out=row)
-    flat = row.astype(np.intp)
-    flat *= grid.cols
-    flat += col
-    return flat
 
 
 def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area_m2: float = 4.0,
@@ -420,18 +309,6 @@ def mask_outline(mask: np.ndarray, grid: Grid, simplify_m: float = 0.1) -> list[
     return [[float(x), float(y)] for x, y in np.asarray(poly.exterior.coords)[:-1]]
 
 
-@dataclass
-class Level:
-    """A storey found from the surfaces: its floor, the ceiling above it (or None) and the slab pairing."""
-
-    floor: Surface
-    ceiling: Surface | None
-    floor_underside: Surface | None     # the ceiling of the storey below, paired with this floor
-    footprint: np.ndarray               # plan mask of floor (and ceiling)
-    extent: np.ndarray | None = None    # floor grown to the outer face of the walls (`building_extent`)
-    ceiling_extent: np.ndarray | None = None  # ceiling grown likewise (the roof's outline on the top level)
-
-
 def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_storey_height_m: float = 8.0,
                 min_thickness_m: float = 0.08, max_thickness_m: float = 0.8,
                 min_overlap: float = 0.5) -> tuple[list[Level], list[str]]:
@@ -504,3 +381,50 @@ def wall_top_z(hist: ZHistogram, floor_z: float, top_limit_z: float | None = Non
         return floor_z
     level = min_fraction * np.median(counts[counts > 0])
     return float(c[sel][np.nonzero(counts >= level)[0].max()] + hist.bin_m / 2)
+
+
+def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
+    """Horizontal surfaces -> floors and ceilings -> levels and slabs (parameters `slabs`, and the storey
+    height limits of `storeys` that decide which floor pairs with which ceiling).
+
+    Returns products {"surfaces": SlabSurfaces, "slabs": [Slab]}; diagnostics for the z-histogram view:
+    z_hist_counts, z_hist_z0_m, z_bin_m, threshold (peak prominence), surfaces (summaries), notes
+    (rejected surfaces)."""
+    from cloud2ifc.engine.stages.storeys import build_storeys
+    p = params.slabs
+    n = params.io.chunk_points
+    hist = ZHistogram(p.z_bin_m)
+    for chunk in points.chunks(n):
+        hist.add(chunk)
+        ctx.report(0.2)
+    if hist.counts.sum() == 0:
+        raise InputError(points.source, "the cloud has no points")
+    surfaces, threshold = find_surfaces(hist, p.min_surface_fraction, p.surface_half_width_m,
+                                        p.max_surface_half_width_m)
+    grid = Grid.covering(*hist.xy_min, *hist.xy_max, p.plan_cell_m)
+    rasters = SurfaceRasters.empty(surfaces, hist, grid, p.probe_m)
+    for _, prepared in in_order(rasters.indices, points.chunks(n), default_jobs(max_jobs=2)):
+        rasters.hold(prepared)
+        ctx.report(0.6)
+    rasters.refine(surfaces)
+    classify_surfaces(surfaces, rasters, p.min_surface_area_m2)
+    levels, notes = pair_levels(surfaces, params.storeys.min_height_m, params.storeys.max_height_m,
+                                p.min_thickness_m, p.max_thickness_m)
+    reach = max(1, int(round(p.outline_reach_m / grid.cell_m)))
+    index = {id(s): i for i, s in enumerate(surfaces)}
+    for level in levels:
+        level.extent = building_extent(storey_cover(level), rasters.above[index[id(level.floor)]] > 0, reach)
+        if level.ceiling is not None:
+            level.ceiling_extent = building_extent(level.ceiling.mask, rasters.below[index[id(level.ceiling)]] > 0,
+                                                   reach)
+    warnings = []
+    if not levels:
+        largest = sorted(surfaces, key=lambda s: -s.count)[:5]
+        found = "; ".join(f"z={s.z:.2f} m: {s.reason}" for s in largest) or "none"
+        more = f" and {len(surfaces) - len(largest)} smaller ones" if len(surfaces) > len(largest) else ""
+        warnings.append(f"{points.source or 'input'}: no floor found: no storeys (horizontal surfaces: {found}{more})")
+    slabs = build_storeys(levels, hist, grid, default_slab_thickness_m=p.default_thickness_m,
+                          outline_simplify_m=p.outline_simplify_m)[1] if levels else []
+    diagnostics = {"z_hist_counts": hist.counts, "z_hist_z0_m": hist.z0, "z_bin_m": hist.bin_m,
+                   "threshold": threshold, "surfaces": [s.summary() for s in surfaces], "notes": notes}
+    return StageResult({"surfaces": SlabSurfaces(hist, grid, surfaces, levels), "slabs": slabs}, diagnostics, warnings)

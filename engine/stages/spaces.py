@@ -12,7 +12,10 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
+from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.model import Space, Storey, Wall
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.products import StageResult
 
 
 def wall_footprint(wall: Wall, extend_m: float = 0.0) -> Polygon:
@@ -76,3 +79,13 @@ def detect_spaces(walls: list[Wall], storeys: list[Storey], axis_extension_m: fl
                                   "axis_extension_m": axis_extension_m, "min_area_m2": min_area_m2,
                                   "areas_m2": [float(r.area) for r in rooms]}
     return spaces, diagnostics
+
+
+def run(walls: list[Wall], storeys: list[Storey], params: Params, ctx: StageContext) -> StageResult:
+    """Rooms per storey from the wall axes (parameters `spaces`). Returns products {"spaces": [Space]};
+    diagnostics per storey id."""
+    if not params.spaces.enabled:
+        return StageResult({"spaces": []}, {"skipped": "spaces.enabled is false"}, [])
+    spaces, diagnostics = detect_spaces(walls, storeys, axis_extension_m=params.spaces.axis_extension_m,
+                                        min_area_m2=params.spaces.min_area_m2)
+    return StageResult({"spaces": spaces}, diagnostics, [])

@@ -9,7 +9,11 @@ from __future__ import annotations
 
 from cloud2ifc.engine.model import Slab, Storey
 from cloud2ifc.engine.core.rasters import Grid
-from cloud2ifc.engine.stages.slabs import Level, ZHistogram, footprint_mask, mask_outline, wall_top_z
+from cloud2ifc.engine.core.zhist import ZHistogram
+from cloud2ifc.engine.core.progress import StageContext
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.products import Level, SlabSurfaces, StageResult
+from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline, wall_top_z
 
 
 def wall_band(elevation: float, height: float, bottom_above_floor_m: float = 1.2,
@@ -82,3 +86,20 @@ def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_a
                           storey_id=storeys[-1].id, confidence=0.7, point_support=int(ceiling.count),
                           assumed=["thickness", "top_z"]))
     return storeys, slabs, warnings
+
+
+def run(surfaces: SlabSurfaces, params: Params, ctx: StageContext) -> StageResult:
+    """Storeys from the levels (parameters `storeys`; the slab thickness and outline of `slabs`).
+
+    Returns products {"storeys": [Storey]}; diagnostics: each storey's id, elevation, height,
+    wall band and assumed values."""
+    p = params.storeys
+    storeys, _, warnings = build_storeys(surfaces.levels, surfaces.histogram, surfaces.grid,
+                                         bottom_above_floor_m=p.wall_band_bottom_m,
+                                         below_ceiling_m=p.wall_band_below_ceiling_m,
+                                         default_slab_thickness_m=params.slabs.default_thickness_m,
+                                         outline_simplify_m=params.slabs.outline_simplify_m)
+    diagnostics = {"storeys": [{"id": s.id, "elevation": s.elevation, "height": s.height,
+                                "wall_band": (s.wall_band_bottom_m, s.wall_band_top_m), "assumed": list(s.assumed)}
+                               for s in storeys]}
+    return StageResult({"storeys": storeys}, diagnostics, warnings)
