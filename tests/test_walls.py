@@ -11,6 +11,8 @@ import pytest
 from cloud2ifc.engine.evaluate import evaluate
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.pipeline import run
+from cloud2ifc.engine.stages.walls import accumulate, directions, merging, pairing
+from cloud2ifc.engine.stages.walls import faces as wall_faces
 
 
 def _walls_of(request, kind, seed):
@@ -86,10 +88,9 @@ def test_one_sided_walls_are_flagged_assumed(realistic):
 def test_seen_side_and_furniture_rules_on_a_tiny_frame():
     """A face with floor points on one side only is seen from that side; a low face with a line
     seen above it from the same side is furniture (no wall)."""
-    from cloud2ifc.engine.stages import walls as wl
     nv, nu, n_slices = 200, 40, 8
-    frame = wl.FamilyFrame(0.0, 0.0, 0.0, nu, nv)
-    arr = wl.FamilyArrays(*(np.zeros((nv, nu), np.int32) for _ in range(2)), np.zeros((nv, nu)),
+    frame = accumulate.FamilyFrame(0.0, 0.0, 0.0, nu, nv)
+    arr = accumulate.FamilyArrays(*(np.zeros((nv, nu), np.int32) for _ in range(2)), np.zeros((nv, nu)),
                           np.zeros((nv, nu), np.uint8), np.zeros((nv, nu), np.int32), n_slices)
     wall_row, cabinet_row = 150, 100           # room at low v: the cabinet stands in front of the wall
     arr.counts[wall_row, :] = 50
@@ -99,24 +100,22 @@ def test_seen_side_and_furniture_rules_on_a_tiny_frame():
     arr.labelled[:] = arr.counts
     arr.room[:95, :] = 2                        # floor and ceiling seen in the room
     arr.room[101:148, :] = 1                    # ceiling above the cabinet
-    faces = wl.extract_faces(arr, frame, 0, np.array([cabinet_row]), min_face_length_m=0.3,
+    faces = wall_faces.extract_faces(arr, frame, 0, np.array([cabinet_row]), min_face_length_m=0.3,
                              min_height_fraction=0.6)
     assert len(faces) == 1 and faces[0].side in (-1, 0)   # ceiling seen above the cabinet: 2:1 at best
     assert abs(faces[0].u0 - 0.5) < 0.11 and abs(faces[0].u1 - 2.5) < 0.11
-    assert wl.drop_furniture_faces(faces, arr, frame, np.array([cabinet_row, wall_row])) == []
+    assert wall_faces.drop_furniture_faces(faces, arr, frame, np.array([cabinet_row, wall_row])) == []
 
 
 def _tiny_arrays(nv=200, nu=40, n_slices=8):
-    from cloud2ifc.engine.stages import walls as wl
-    frame = wl.FamilyFrame(0.0, 0.0, 0.0, nu, nv)
+    frame = accumulate.FamilyFrame(0.0, 0.0, 0.0, nu, nv)
     z = lambda dtype=np.int32: np.zeros((nv, nu), dtype)
-    return frame, wl.FamilyArrays(z(), z(), z(np.float64), z(np.uint8), z(), n_slices, z())
+    return frame, accumulate.FamilyArrays(z(), z(), z(np.float64), z(np.uint8), z(), n_slices, z())
 
 
 def test_a_face_that_does_not_reach_the_ceiling_is_no_wall():
     """A shelf's front covers the whole band of a low storey but is never seen just below the
     ceiling; the wall is."""
-    from cloud2ifc.engine.stages import walls as wl
     frame, arr = _tiny_arrays()
     shelf_row, wall_row = 100, 150
     for row, reach in ((shelf_row, False), (wall_row, True)):
@@ -125,98 +124,93 @@ def test_a_face_that_does_not_reach_the_ceiling_is_no_wall():
         if reach:
             arr.top[row, 5:35] = 3
     arr.room[:95, :] = 2
-    faces = wl.extract_faces(arr, frame, 0, np.array([shelf_row, wall_row]), min_top_fraction=0.5)
+    faces = wall_faces.extract_faces(arr, frame, 0, np.array([shelf_row, wall_row]), min_top_fraction=0.5)
     assert [f.row for f in faces] == [wall_row]
 
 
 def test_collinear_pieces_merge_across_a_lintel_but_not_across_open_space_or_a_crossing_wall():
-    from cloud2ifc.engine.stages import walls as wl
     from cloud2ifc.engine.pipeline import _crossing_test
     frame, arr = _tiny_arrays(nu=100)
-    a = wl.WallPiece(0, 1.00, 1.20, 0.5, 2.5, True, True, 100)
-    b = wl.WallPiece(0, 1.00, 1.20, 3.5, 5.5, True, True, 100)
-    lintel = lambda x, y: wl.gap_shows_wall(arr, frame, x, y)
+    a = pairing.WallPiece(0, 1.00, 1.20, 0.5, 2.5, True, True, 100)
+    b = pairing.WallPiece(0, 1.00, 1.20, 3.5, 5.5, True, True, 100)
+    lintel = lambda x, y: merging.gap_shows_wall(arr, frame, x, y)
     arr.room[80:140, :] = 1                        # floor and ceiling seen all along the line
-    assert len(wl.merge_collinear([a, b], gap_is_wall=lintel)) == 2      # open space in the gap
+    assert len(merging.merge_collinear([a, b], gap_is_wall=lintel)) == 2      # open space in the gap
     arr.top[frame.row(1.0), 20:40] = 2                                    # the lintel above a door
-    assert len(wl.merge_collinear([a, b], gap_is_wall=lintel)) == 1
+    assert len(merging.merge_collinear([a, b], gap_is_wall=lintel)) == 1
     # a wall of the other direction passing through the gap splits them; one ending on the line does not
-    through = wl.WallPiece(0, -3.1, -2.9, -3.0, 3.0, True, True, 100).body(wl.FamilyFrame(90.0, 0, 0, 1, 1))
-    ending = wl.WallPiece(0, -3.1, -2.9, 1.1, 3.0, True, True, 100).body(wl.FamilyFrame(90.0, 0, 0, 1, 1))
-    assert len(wl.merge_collinear([a, b], blocked=_crossing_test(frame, [through]), gap_is_wall=lintel)) == 2
-    assert len(wl.merge_collinear([a, b], blocked=_crossing_test(frame, [ending]), gap_is_wall=lintel)) == 1
+    through = pairing.WallPiece(0, -3.1, -2.9, -3.0, 3.0, True, True, 100).body(accumulate.FamilyFrame(90.0, 0, 0, 1, 1))
+    ending = pairing.WallPiece(0, -3.1, -2.9, 1.1, 3.0, True, True, 100).body(accumulate.FamilyFrame(90.0, 0, 0, 1, 1))
+    assert len(merging.merge_collinear([a, b], blocked=_crossing_test(frame, [through]), gap_is_wall=lintel)) == 2
+    assert len(merging.merge_collinear([a, b], blocked=_crossing_test(frame, [ending]), gap_is_wall=lintel)) == 1
 
 
-def _face(wl, v, u0, u1, side, support=1000):
-    return wl.Face(0, v, u0, u1, support, side)
+def _face(v, u0, u1, side, support=1000):
+    return wall_faces.Face(0, v, u0, u1, support, side)
 
 
 def test_a_thick_solid_pairs_unless_a_thinner_wall_shows_inside_it():
     """Two faces 0.645 m apart (masonry and its lining) that both look onto rooms, with nothing seen
     between them, are one wall; the same span beside a 0.55 m wall seen on the next stretch (a
     party wall with stud walls against both faces) stays two one-sided walls."""
-    from cloud2ifc.engine.stages import walls as wl
     frame, arr = _tiny_arrays(nv=300, nu=120)
-    lo, hi = _face(wl, 1.00, 0.0, 4.0, -1), _face(wl, 1.645, 0.0, 4.0, 1)
-    pieces, leftovers = wl.pair_faces([lo, hi], counts=arr.counts, frame=frame, room=arr.room)
+    lo, hi = _face(1.00, 0.0, 4.0, -1), _face(1.645, 0.0, 4.0, 1)
+    pieces, leftovers = pairing.pair_faces([lo, hi], counts=arr.counts, frame=frame, room=arr.room)
     assert len(pieces) == 1 and pieces[0].thickness == pytest.approx(0.645) and not leftovers
     # thicker than a wall can be: no pair
-    far = _face(wl, 2.2, 0.0, 4.0, 1)
-    assert wl.pair_faces([lo, far], counts=arr.counts, frame=frame, room=arr.room)[0] == []
+    far = _face(2.2, 0.0, 4.0, 1)
+    assert pairing.pair_faces([lo, far], counts=arr.counts, frame=frame, room=arr.room)[0] == []
     # unknown sides are not enough beyond the ordinary limit
-    assert wl.pair_faces([_face(wl, 1.0, 0.0, 4.0, 0), hi], counts=arr.counts, frame=frame, room=arr.room)[0] == []
+    assert pairing.pair_faces([_face(1.0, 0.0, 4.0, 0), hi], counts=arr.counts, frame=frame, room=arr.room)[0] == []
     # stud walls (0.09 m here) against both faces of a 0.55 m wall seen bare on the next stretch
-    studs = [_face(wl, 1.0, 0.0, 4.0, -1), _face(wl, 1.73, 0.0, 4.0, 1)]
-    assert len(wl.pair_faces(studs, counts=arr.counts, frame=frame, room=arr.room)[0]) == 1
-    inner = [_face(wl, 1.09, 4.0, 10.0, -1), _face(wl, 1.64, 4.0, 10.0, 1)]
-    pieces, leftovers = wl.pair_faces(studs + inner, counts=arr.counts, frame=frame, room=arr.room)
+    studs = [_face(1.0, 0.0, 4.0, -1), _face(1.73, 0.0, 4.0, 1)]
+    assert len(pairing.pair_faces(studs, counts=arr.counts, frame=frame, room=arr.room)[0]) == 1
+    inner = [_face(1.09, 4.0, 10.0, -1), _face(1.64, 4.0, 10.0, 1)]
+    pieces, leftovers = pairing.pair_faces(studs + inner, counts=arr.counts, frame=frame, room=arr.room)
     assert [round(p.thickness, 2) for p in pieces] == [0.55]
     assert len(leftovers) == 2
     # floor seen between the faces (two walls with a passage between): no pair
     arr.room[frame.row(1.2):frame.row(1.45), :] = 3
     arr.room[:frame.row(0.95), :] = 3
     arr.room[frame.row(1.7):, :] = 3
-    assert wl.pair_faces([lo, hi], counts=arr.counts, frame=frame, room=arr.room)[0] == []
+    assert pairing.pair_faces([lo, hi], counts=arr.counts, frame=frame, room=arr.room)[0] == []
 
 
 def test_a_party_wall_runs_on_behind_linings_but_not_across_an_open_gap():
     """Two pieces of a 0.55 m wall 4.3 m apart (more than walls.merge_gap_m) merge when stud
     walls' faces were seen just beyond both its faces over the gap and nothing inside it; with the
     floor seen through the gap they stay apart."""
-    from cloud2ifc.engine.stages import walls as wl
     frame, arr = _tiny_arrays(nv=300, nu=160)
-    a = wl.WallPiece(0, 1.00, 1.55, 0.0, 6.5, True, True, 1000)
-    b = wl.WallPiece(0, 1.00, 1.55, 10.8, 15.0, True, True, 1000)
+    a = pairing.WallPiece(0, 1.00, 1.55, 0.0, 6.5, True, True, 1000)
+    b = pairing.WallPiece(0, 1.00, 1.55, 10.8, 15.0, True, True, 1000)
     gap = slice(frame.col(6.5), frame.col(10.8))
     for v in (0.91, 1.64):                                   # the stud walls' faces
         arr.counts[frame.row(v), gap] = 40
-    test = lambda x, y: wl.gap_shows_wall(arr, frame, x, y)
-    assert test(a, b) == wl.ENCLOSED
-    assert len(wl.merge_collinear([a, b], gap_is_wall=test)) == 1
+    test = lambda x, y: merging.gap_shows_wall(arr, frame, x, y)
+    assert test(a, b) == merging.ENCLOSED
+    assert len(merging.merge_collinear([a, b], gap_is_wall=test)) == 1
     arr.room[frame.row(1.1):frame.row(1.45), gap] = 2        # floor seen where the wall would stand
     assert test(a, b) == ""
-    assert len(wl.merge_collinear([a, b], gap_is_wall=test)) == 2
+    assert len(merging.merge_collinear([a, b], gap_is_wall=test)) == 2
 
 
 def test_a_gap_is_hidden_only_when_nothing_was_seen_there():
     """Nothing seen near the line (behind a tall cabinet) hides the gap; the floor seen right at
     the line (a void or a passage whose band is empty) shows it open."""
-    from cloud2ifc.engine.stages import walls as wl
     frame, arr = _tiny_arrays(nu=100)
-    a = wl.WallPiece(0, 1.00, 1.20, 0.5, 2.5, True, True, 100)
-    b = wl.WallPiece(0, 1.00, 1.20, 5.0, 7.0, True, True, 100)
-    assert wl.gap_shows_wall(arr, frame, a, b) == "hidden"
+    a = pairing.WallPiece(0, 1.00, 1.20, 0.5, 2.5, True, True, 100)
+    b = pairing.WallPiece(0, 1.00, 1.20, 5.0, 7.0, True, True, 100)
+    assert merging.gap_shows_wall(arr, frame, a, b) == "hidden"
     arr.room[frame.row(0.9):frame.row(1.3), :] = 1
-    assert wl.gap_shows_wall(arr, frame, a, b) == ""
+    assert merging.gap_shows_wall(arr, frame, a, b) == ""
 
 
 def test_a_guessed_side_yields_to_a_seen_one_on_the_same_face_line():
     """A one-sided piece whose open side was guessed, on the face line of one seen from the room,
     is the same wall: they merge with the seen side, not into a sliver between the two guesses."""
-    from cloud2ifc.engine.stages import walls as wl
-    seen = wl.WallPiece(0, -3.44, -3.14, 0.0, 2.2, False, True, 900, side_seen=True)
-    guessed = wl.WallPiece(0, -3.142, -3.022, -2.8, -2.2, True, False, 100, side_seen=False)
-    merged = wl.merge_collinear([seen, guessed])
+    seen = pairing.WallPiece(0, -3.44, -3.14, 0.0, 2.2, False, True, 900, side_seen=True)
+    guessed = pairing.WallPiece(0, -3.142, -3.022, -2.8, -2.2, True, False, 100, side_seen=False)
+    merged = merging.merge_collinear([seen, guessed])
     assert len(merged) == 1
     m = merged[0]
     assert (m.v_lo, m.v_hi, m.seen_lo, m.seen_hi, m.u0, m.u1) == (-3.44, -3.14, False, True, -2.8, 2.2)
@@ -227,7 +221,6 @@ def test_a_far_sparse_wall_is_a_face_a_sparse_pane_beside_a_dense_floor_is_not()
     covering a few of the band's slices; the floor beside it is as sparse. Its face is found (the
     coverage is pooled over neighbouring columns and the strip follows the spread). The same
     points beside a densely scanned floor are a glass pane or a railing: no face."""
-    from cloud2ifc.engine.stages import walls as wl
     rng = np.random.default_rng(5)
     frame, arr = _tiny_arrays(nv=300, nu=80)
     row = 150
@@ -239,16 +232,15 @@ def test_a_far_sparse_wall_is_a_face_a_sparse_pane_beside_a_dense_floor_is_not()
             arr.bits[r, c] |= np.uint8(1 << int(rng.integers(0, 8)))
     arr.labelled[:] = arr.counts
     arr.room[row + 5:row + 30, cols] = rng.integers(0, 2, (25, len(cols)))   # sparse floor at 8 m
-    faces = wl.extract_faces(arr, frame, 0, np.array([row]), min_top_fraction=0.0)
+    faces = wall_faces.extract_faces(arr, frame, 0, np.array([row]), min_top_fraction=0.0)
     assert len(faces) == 1 and faces[0].u1 - faces[0].u0 >= 3.5, faces
     assert abs(faces[0].v - row * frame.v_bin_m) < 0.03
     arr.room[row + 5:row + 30, :] = 40                       # the floor beside it is dense
-    assert wl.extract_faces(arr, frame, 0, np.array([row]), min_top_fraction=0.0) == []
+    assert wall_faces.extract_faces(arr, frame, 0, np.array([row]), min_top_fraction=0.0) == []
 
 
 def test_structure_tensor_on_occupied_tiles_equals_the_whole_image():
     """Filtering only the tiles that hold mask pixels gives the whole image's directions there."""
-    from cloud2ifc.engine.stages import walls as wl
     rng = np.random.default_rng(3)
     mask = np.zeros((700, 500), bool)
     for _ in range(40):
@@ -256,8 +248,8 @@ def test_structure_tensor_on_occupied_tiles_equals_the_whole_image():
         mask[r:r + rng.integers(3, 150), c:c + 4] = True
         mask[r:r + 4, c:c + rng.integers(3, 150)] = True
     mask[450:, :] = False
-    whole_deg, whole_coh = wl._structure_tensor(mask, 2.0)
-    deg, coh = wl.orientations(mask, 2.0, tile_px=64)
+    whole_deg, whole_coh = directions._structure_tensor(mask, 2.0)
+    deg, coh = directions.orientations(mask, 2.0, tile_px=64)
     assert np.abs(deg - whole_deg)[mask].max() < 1e-3
     assert np.abs(coh - whole_coh)[mask].max() < 1e-4
 

@@ -1,0 +1,30 @@
+"""The walls stage: plan mask -> direction families -> face lines from the points -> paired faces -> wall axes.
+
+1. `orientations`: the line direction of every mask pixel (structure tensor) and how clear it is.
+2. `direction_families`: the building's two dominant directions plus every other direction with
+   enough face length (a wall at 65 deg is a family of its own); `refine_angle` sharpens each one.
+3. `FaceAccumulator`: per storey and family, the points in the family's own frame (u along, v across),
+   binned finely across (1 cm) and coarsely along: counts, summed v (a face's position is the mean of
+   its points, sub-centimetre), which z slices of the wall band hold points, and the points outside
+   the band (floor, ceiling, terrain) that show which side of a face is open space. Chunks add up;
+   the arrays only cover the regions around the family's walls, so cost follows the walls' area.
+4. `face_lines` + `extract_faces`: peaks of the across profile, then along each line the stretches
+   covered over most of the band's height (a wall; furniture and openings are not), with the side
+   the face was seen from. `drop_furniture_faces`: a face with something seen behind it from the
+   same side does not reach the band's top (a cabinet or shelf), so it is no wall.
+   Face tests are relative to the density the scan shows around the line (a far wall is sparse).
+5. `pair_faces`: a face seen from -v and one seen from +v within the thickness limits, with nothing
+   between them, make a two-sided wall (a thicker solid too when both look onto open space and no
+   thinner wall shows inside it); what is left is one-sided, with the default thickness of its
+   kind on the unseen side (assumed).
+6. `merge_collinear` (across doors, windows and clutter, never across a crossing wall or a gap
+   seen open; beyond the longest opening only where the wall runs on enclosed by other faces),
+   `drop_enclosed`, `join_walls`, `is_exterior`: one wall per straight wall, axes meeting at corners
+   and T-junctions.
+
+Modules, in the order the stage uses them: directions (1-2), accumulate (3), faces (4), pairing (5),
+merging and joining (6); building holds the stage's entry point `run`, which applies them storey by storey.
+"""
+from cloud2ifc.engine.stages.walls.building import run
+
+__all__ = ["run"]

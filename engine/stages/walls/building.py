@@ -1,0 +1,216 @@
+"""The walls stage: for every storey, the steps of the package in order (directions -> accumulate ->
+faces -> pairing -> merging -> joining).
+"""
+from __future__ import annotations
+
+import numpy as np
+from cloud2ifc.engine.core.progress import StageContext
+from cloud2ifc.engine.core.rasters import PlanRaster
+from cloud2ifc.engine.model import PointCloud, Storey
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.products import ScanFrame, SlabSurfaces, StageResult
+from cloud2ifc.engine.stages.walls.accumulate import FaceAccumulator, occupied_points
+from cloud2ifc.engine.stages.walls.directions import (
+    direction_families,
+    family_labels,
+    orientations,
+    refine_angle,
+)
+from cloud2ifc.engine.stages.walls.faces import (
+    drop_furniture_faces,
+    extract_faces,
+    face_lines,
+    top_slice_usable,
+)
+from cloud2ifc.engine.stages.walls.joining import (
+    footprint_polygon,
+    is_exterior,
+    join_walls,
+    make_walls,
+    reach_across_doorways,
+    to_drafts,
+)
+from cloud2ifc.engine.stages.walls.merging import (
+    drop_doubtful,
+    drop_enclosed,
+    drop_returns,
+    drop_reveals,
+    extend_along_outline,
+    gap_shows_wall,
+    merge_collinear,
+)
+from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
+from shapely.geometry import Polygon
+
+
+def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: list[Storey],
+        plan_rasters: dict[str, PlanRaster], params: Params, ctx: StageContext) -> StageResult:
+    """Every storey's walls: direction families, faces, pairs, one-sided walls, merges and joins
+    (parameters `walls`; `plan.cell_m` to follow a sparse scan's coarser plan cell).
+
+    Returns products {"walls": [Wall]}; diagnostics {storey id: families_deg, direction_histogram,
+    family_labels image, faces, pairings, one_sided (with side evidence), top_slice_used,
+    histogram_cells, footprint polygon}."""
+    from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline
+    p = params.walls
+    plan = plan_rasters
+    warnings: list[str] = []
+    if not plan:  # no storeys (the slabs stage said why): no walls
+        return StageResult({"walls": []}, {}, warnings)
+    dominant = frame.dominant_direction_deg
+    labels, families, extents, occupied, diag = [], [], [], [], {}
+    for storey in storeys:
+        raster = plan[storey.id]
+        line_deg, coherence = orientations(raster.mask)
+        fams, fam_hist = direction_families(line_deg, coherence, raster.mask, raster.grid.cell_m, dominant,
+                                               min_support_m=2 * p.min_length_m,
+                                               tolerance_deg=p.angle_tolerance_deg)
+        lab = family_labels(line_deg, coherence, raster.mask, fams)
+        rows, cols = np.nonzero(lab >= 0)
+        x, y = raster.grid.centres(rows, cols)
+        weight = raster.density[rows, cols].astype(np.float64)
+        which = lab[rows, cols]
+        fams = [refine_angle(x[which == k], y[which == k], weight[which == k], f) for k, f in enumerate(fams)]
+        rows, cols = np.nonzero(raster.density > 0)
+        if len(rows):
+            bx = np.array([cols.min(), cols.max() + 1, cols.max() + 1, cols.min()]) * raster.grid.cell_m + raster.grid.x0
+            by = np.array([rows.min(), rows.min(), rows.max() + 1, rows.max() + 1]) * raster.grid.cell_m + raster.grid.y0
+        else:
+            bx = by = np.zeros(0)
+        labels.append(lab)
+        families.append(fams)
+        extents.append((bx, by))
+        occupied.append(occupied_points(raster.density > 0, raster.grid))
+        diag[storey.id] = {"families_deg": fams, "direction_histogram": fam_hist,
+                           "family_labels": lab, "faces": [], "pairings": [], "one_sided": []}
+    grid = next(iter(plan.values())).grid if plan else None
+    # each family's arrays cover its walls and what a merge or a look behind a face may reach; a
+    # sparse scan's coarser plan cell (see the plan stage) coarsens the bins along the faces alike
+    sparse_factor = max(1, int(round(grid.cell_m / params.plan.cell_m)))
+    acc = FaceAccumulator(grid, surfaces.histogram, storeys, labels, families, extents,
+                             u_bin_m=0.1 * sparse_factor, top_below_ceiling_m=p.top_below_ceiling_m,
+                             region_reach_m=0.5 * p.merge_gap_m + 1.0, occupied=occupied)
+    for chunk in points.chunks(params.io.chunk_points):
+        acc.add(chunk)
+        ctx.report(0.5)
+    sgrid = surfaces.grid
+    walls = []
+    for s_index, (storey, level) in enumerate(zip(storeys, surfaces.levels)):
+        room = level.floor.mask | (level.ceiling.mask if level.ceiling is not None else False)
+        inside = footprint_mask(room)
+        outline = mask_outline(inside, sgrid, 0.05)
+        room_polygon = Polygon(outline) if len(outline) >= 3 else None
+        # the building's edge: where the slab above ends (a porch or terrace at floor level has
+        # none); the floor's edge where there is no slab above (an attic under a pitched roof)
+        edge = mask_outline(footprint_mask(level.ceiling.mask), sgrid, 0.05) if level.ceiling is not None else outline
+        edge_polygon = Polygon(edge) if len(edge) >= 3 else None
+        rows, cols = np.nonzero(inside)
+        centre = np.array(sgrid.centres(rows, cols)).mean(axis=1) if len(rows) else np.zeros(2)
+        per_family = []
+        candidates = []   # per family, per region: (lines, faces)
+        for k, regions in enumerate(acc.regions[s_index]):
+            candidates.append([])
+            for region in regions:
+                arr, frame = region.arrays, region.frame
+                lines = face_lines(arr.labelled, min_points=2 * p.min_face_length_m / frame.u_bin_m)
+                candidates[k].append((lines, extract_faces(arr, frame, k, lines, p.min_face_length_m,
+                                                              p.min_height_fraction, min_top_fraction=0.0)))
+        # walls reach the ceiling, furniture does not; a scan whose faces are hardly ever seen just
+        # below the ceiling (a sagging or unseen ceiling) cannot tell them apart that way
+        use_top = top_slice_usable([f for per_region in candidates for _, faces in per_region for f in faces],
+                                      p.min_top_fraction)
+        if not use_top:
+            warnings.append(
+                f"storey {storey.id}: wall faces are rarely seen just below the ceiling: walls were not "
+                f"required to reach it (furniture may be taken for walls)")
+        diag[storey.id]["top_slice_used"] = use_top
+        diag[storey.id]["histogram_cells"] = int(sum(g.nv * g.nu for regions in acc.regions[s_index] for g in regions))
+        region_of = {}   # id(piece) -> its region index: pieces of different regions never merge
+        for k, regions in enumerate(acc.regions[s_index]):
+            per_family.append([])
+            for r, (region, (lines, faces)) in enumerate(zip(regions, candidates[k])):
+                arr, frame = region.arrays, region.frame
+                if use_top:
+                    faces = [f for f in faces if f.top_fraction >= p.min_top_fraction]
+                faces = drop_furniture_faces(faces, arr, frame, lines)
+                pieces, leftovers = pair_faces(faces, p.min_thickness_m, p.max_thickness_m, p.min_face_length_m,
+                                                  arr.counts, frame, arr.room, p.max_solid_thickness_m)
+
+                def thickness_of(face, u0, u1, body_sign, frame=frame):
+                    exterior = _beyond_is_outside(frame, 0.5 * (u0 + u1), face.v, body_sign, inside, sgrid)
+                    return p.default_exterior_thickness_m if exterior else p.default_interior_thickness_m
+
+                def side_of(face, u0, u1, frame=frame):
+                    normal = frame.xy(0.0, 1.0) - frame.xy(0.0, 0.0)
+                    towards_centre = float(np.dot(centre - frame.xy(0.5 * (u0 + u1), face.v), normal))
+                    return (-1 if towards_centre > 0 else 1), "side not seen: wall placed towards the building centre"
+
+                one_sided = one_sided_pieces(leftovers, thickness_of, p.min_length_m, side_of)
+                per_family[k] += pieces + one_sided
+                region_of.update((id(q), r) for q in pieces + one_sided)
+                d = diag[storey.id]
+                d["faces"] += [f.as_dict(frame) for f in faces]
+                d["pairings"] += [{"family": k, "v_lo": q.v_lo, "v_hi": q.v_hi, "u0": q.u0, "u1": q.u1}
+                                  for q in pieces]
+                d["one_sided"] += [{"family": k, "v_lo": q.v_lo, "v_hi": q.v_hi, "u0": q.u0, "u1": q.u1,
+                                    "evidence": q.side_evidence} for q in one_sided]
+        drafts = []
+        frames = acc.frames[s_index]
+        per_family = drop_reveals(per_family, frames, p.merge_gap_m)
+        per_family = [drop_returns(pieces, p.max_thickness_m) for pieces in per_family]
+        for k, pieces in enumerate(per_family):
+            crossing = [q.body(frames[j]) for j, other in enumerate(per_family) if j != k for q in other]
+            blocked = _crossing_test(frames[k], crossing)
+            for r, region in enumerate(acc.regions[s_index][k]):
+                def gap_is_wall(a, b, arr=region.arrays, frame=region.frame):
+                    return gap_shows_wall(arr, frame, a, b, p.min_top_fraction)
+                mine = [q for q in pieces if region_of[id(q)] == r]
+                merged = drop_enclosed(merge_collinear(mine, p.merge_gap_m, blocked=blocked,
+                                                             gap_is_wall=gap_is_wall if use_top else None,
+                                                             thickness_range_m=(p.min_thickness_m, p.max_thickness_m)))
+                # the building's edge carries a façade on across glazing and a gable down to its low ends
+                merged = extend_along_outline(merged, frames[k], edge_polygon)
+                drafts += to_drafts(drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
+        reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
+        join_walls(drafts, p.join_tolerance_m)
+        footprint = footprint_polygon(drafts, room_polygon)
+        for w in drafts:
+            w.external = is_exterior(w, footprint)
+        diag[storey.id]["footprint"] = [list(c) for c in footprint.exterior.coords] if not footprint.is_empty else []
+        walls += make_walls(drafts, storey.id, storey.elevation, storey.height, 0, p.min_length_m)
+    return StageResult({"walls": walls}, diag, warnings)
+
+
+def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0.1):
+    """blocked(a, b) for walls.merge_collinear: True when one of `bodies` (plan polygons of walls of
+    other directions) runs across the gap between pieces a and b: it enters the gap (`clearance_m`
+    inside their faces) and reaches `beyond_m` past both faces (a wall that passes through the line;
+    a wall ending on it from one side, as at a T-junction, or a reveal does not split it)."""
+    from shapely.strtree import STRtree
+    tree = STRtree(bodies) if bodies else None
+
+    def rect(u0, u1, v0, v1):
+        return Polygon([frame.xy(u0, v0), frame.xy(u1, v0), frame.xy(u1, v1), frame.xy(u0, v1)])
+
+    def blocked(a, b) -> bool:
+        if tree is None:
+            return False
+        u0, u1 = min(a.u1, b.u1), max(a.u0, b.u0)
+        lo, hi = max(a.v_lo, b.v_lo), min(a.v_hi, b.v_hi)
+        v0, v1 = lo + clearance_m, hi - clearance_m
+        if v1 <= v0:
+            v0 = v1 = 0.5 * (lo + hi)
+            v1 += 1e-3
+        gap = rect(u0, u1, v0, v1)
+        below, above = rect(u0, u1, lo - beyond_m - 1e-3, lo - beyond_m), rect(u0, u1, hi + beyond_m, hi + beyond_m + 1e-3)
+        return any(bodies[i].intersects(below) and bodies[i].intersects(above)
+                   for i in tree.query(gap, predicate="intersects"))
+    return blocked
+
+
+def _beyond_is_outside(frame, u: float, v: float, sign: int, inside: np.ndarray, grid, probe_m: float = 0.45) -> bool:
+    """True when `probe_m` beyond a face on side `sign` (+1 towards +v) lies outside the scanned
+    storey (`inside`: its floor and ceiling area on `grid`): the face's wall is exterior."""
+    x, y = frame.xy(u, v + sign * probe_m)
+    col, row = int((x - grid.x0) / grid.cell_m), int((y - grid.y0) / grid.cell_m)
+    return not (0 <= row < grid.rows and 0 <= col < grid.cols) or not inside[row, col]

@@ -1,0 +1,196 @@
+"""Wall drafts joined at corners and T-junctions, carried across doorways, told exterior from
+interior, and turned into Building walls.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from cloud2ifc.engine.model import Wall
+from cloud2ifc.engine.stages.walls.accumulate import FamilyFrame
+from cloud2ifc.engine.stages.walls.pairing import WallPiece
+from shapely.geometry import LineString, Point, Polygon
+from shapely.ops import unary_union
+
+
+@dataclass
+class WallDraft:
+    """A wall axis in the local frame before it becomes a model Wall."""
+
+    start: np.ndarray
+    end: np.ndarray
+    thickness: float
+    piece: WallPiece
+    frame: FamilyFrame
+    external: bool | None = None
+    joins: list = field(default_factory=list)
+
+    @property
+    def direction(self) -> np.ndarray:
+        d = self.end - self.start
+        return d / max(np.hypot(*d), 1e-12)
+
+    @property
+    def length(self) -> float:
+        return float(np.hypot(*(self.end - self.start)))
+
+
+def to_drafts(pieces: list[WallPiece], frame: FamilyFrame) -> list[WallDraft]:
+    return [WallDraft(frame.xy(p.u0, p.axis_v), frame.xy(p.u1, p.axis_v), p.thickness, p, frame) for p in pieces]
+
+
+def band_seen_fraction(density: np.ndarray, grid, p0: np.ndarray, p1: np.ndarray, half_width_m: float) -> float:
+    """Fraction of the stretch p0 -> p1 (local metres) over which the plan density (wall-band points
+    per cell, `grid` its Grid) holds points within `half_width_m` across the line."""
+    along = p1 - p0
+    length = float(np.hypot(*along))
+    if length <= 0:
+        return 0.0
+    n = max(int(np.ceil(length / grid.cell_m)), 1)
+    normal = np.array([-along[1], along[0]]) / length
+    across = np.arange(-half_width_m, half_width_m + 1e-9, grid.cell_m)
+    t = (np.arange(n) + 0.5) / n
+    pts = p0[None, None, :] + t[:, None, None] * along[None, None, :] + across[None, :, None] * normal[None, None, :]
+    flat, inside = grid.cell_index(pts[..., 0].ravel(), pts[..., 1].ravel())
+    hit = np.zeros(flat.shape, dtype=bool)
+    hit[inside] = density.ravel()[flat[inside]] > 0
+    return float(hit.reshape(n, len(across)).any(axis=1).mean())
+
+
+def reach_across_doorways(drafts: list[WallDraft], density: np.ndarray, grid, reach_m: float = 1.6,
+                          min_fraction: float = 0.5, parallel_deg: float = 10.0) -> None:
+    """Carry wall ends over a doorway that lies right beside a junction, in place (before join_walls).
+
+    A door next to the wall a partition meets leaves a stub too short to be a face, so the partition
+    seems to stop up to `reach_m` short of that wall. An end is carried to the nearest non-parallel
+    wall ahead of it within `reach_m` (to its near face) when the wall band shows points on the
+    partition's line over at least `min_fraction` of the gap (`band_seen_fraction`): the lintel above
+    a door lies in the band, an open passage leaves it empty."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    for a in drafts:
+        for e in (0, 1):
+            point, outward = (a.start, -a.direction) if e == 0 else (a.end, a.direction)
+            best = None
+            for b, hit in _crossing_axes(a, drafts, cos_parallel):
+                sin_angle = abs(a.direction[0] * b.direction[1] - a.direction[1] * b.direction[0])
+                gap = float((hit - point) @ outward) - 0.5 * b.thickness / max(sin_angle, 0.2)
+                tb = float((hit - b.start) @ b.direction)
+                if 0.05 < gap <= reach_m and 0 <= tb <= b.length and (best is None or gap < best[0]):
+                    best = (gap, b)
+            if best is None:
+                continue
+            moved = point + outward * best[0]
+            if band_seen_fraction(density, grid, point, moved, 0.5 * a.thickness) >= min_fraction:
+                if e == 0:
+                    a.start = moved
+                else:
+                    a.end = moved
+
+
+def join_walls(drafts: list[WallDraft], tolerance_m: float = 0.5, parallel_deg: float = 10.0) -> None:
+    """Move wall ends onto the axis of the wall they meet (corners and T-junctions), in place.
+
+    An end within `tolerance_m` (plus both half thicknesses) of another, non-parallel wall's axis
+    line, at a point within that wall's extent (same margin), moves to the intersection of the two
+    axis lines; the nearest such wall wins. Corners thus close without overlap or gap."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    new_ends = []
+    for a in drafts:
+        ends = [a.start.copy(), a.end.copy()]
+        for e, point in enumerate((a.start, a.end)):
+            best, best_d = None, np.inf
+            for b, hit in _crossing_axes(a, drafts, cos_parallel):
+                margin = tolerance_m + 0.5 * (a.thickness + b.thickness)
+                d = float(np.hypot(*(hit - point)))
+                tb = float((hit - b.start) @ b.direction)
+                if d <= margin and -margin <= tb <= b.length + margin and d < best_d:
+                    # the move must keep the wall's direction (not flip it)
+                    other = a.end if e == 0 else a.start
+                    if float((other - hit) @ (other - point)) > 0:
+                        best, best_d = hit, d
+            if best is not None:
+                ends[e] = best
+        new_ends.append(ends)
+    for a, (s, e) in zip(drafts, new_ends):
+        a.start, a.end = s, e
+
+
+def _crossing_axes(a: WallDraft, drafts: list[WallDraft], cos_parallel: float):
+    """(b, intersection point of a's and b's axis lines) for every other draft b not parallel to a."""
+    for b in drafts:
+        if b is a or abs(float(a.direction @ b.direction)) > cos_parallel:
+            continue
+        hit = _line_intersection(a.start, a.direction, b.start, b.direction)
+        if hit is not None:
+            yield b, hit
+
+
+def _line_intersection(p, d, q, e):
+    den = d[0] * e[1] - d[1] * e[0]
+    if abs(den) < 1e-9:
+        return None
+    t = ((q[0] - p[0]) * e[1] - (q[1] - p[1]) * e[0]) / den
+    return p + t * d
+
+
+def footprint_polygon(drafts: list[WallDraft], room_polygon: Polygon | None, close_m: float = 0.8) -> Polygon:
+    """The storey's outline: the union of the wall bodies and the scanned rooms, closed over
+    openings by `close_m`, holes filled."""
+    shapes = [LineString([w.start, w.end]).buffer(w.thickness / 2, cap_style="flat") for w in drafts if w.length > 0]
+    if room_polygon is not None:
+        shapes.append(room_polygon)
+    union = unary_union(shapes).buffer(close_m, join_style="mitre").buffer(-close_m, join_style="mitre")
+    if union.is_empty:
+        return Polygon()
+    if union.geom_type != "Polygon":
+        union = max(union.geoms, key=lambda g: g.area)
+    return Polygon(union.exterior)
+
+
+def is_exterior(draft: WallDraft, footprint: Polygon, probe_m: float = 0.25) -> bool:
+    """True when the outside of the building (outside `footprint`) lies just beyond one face of the wall."""
+    n = np.array([-draft.direction[1], draft.direction[0]])
+    samples = [draft.start + (draft.end - draft.start) * f for f in (0.25, 0.5, 0.75)]
+    outside = 0
+    for p in samples:
+        for sign in (1, -1):
+            q = p + sign * n * (draft.thickness / 2 + probe_m)
+            if not footprint.contains(Point(q)):
+                outside += 1
+                break
+    return outside >= 2
+
+
+def _canonical(drafts: list[WallDraft], position_step_m: float = 0.05):
+    """(draft, start, end) sorted by direction (whole degrees in [0, 180)), offset across it and
+    position along it, each pointing along its rounded direction."""
+    out = []
+    for w in drafts:
+        angle = int(round(float(np.degrees(np.arctan2(w.direction[1], w.direction[0]))))) % 180
+        axis = np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
+        start, end = (w.start, w.end) if float(w.direction @ axis) >= 0 else (w.end, w.start)
+        offset = float(start[1] * axis[0] - start[0] * axis[1])
+        out.append(((angle, int(round(offset / position_step_m)), float(start @ axis)), w, start, end))
+    out.sort(key=lambda t: t[0])
+    return [(w, start, end) for _, w, start, end in out]
+
+
+def make_walls(drafts: list[WallDraft], storey_id: str, base_z: float, height: float, start_index: int = 0,
+               min_length_m: float = 0.4) -> list[Wall]:
+    """Model walls from joined drafts at least `min_length_m` long; confidence grows with the seen faces
+    and the point support per metre. Walls are ordered and oriented the same way whatever the order
+    the directions were found in (by direction to the degree, then position across and along), so a
+    denser or re-run scan numbers its walls alike."""
+    walls = []
+    for w, start, end in _canonical(drafts):
+        if w.length < min_length_m:
+            continue
+        p = w.piece
+        assumed = [] if (p.seen_lo and p.seen_hi) else ["thickness"]
+        confidence = (0.9 if not assumed else 0.6) * min(1.0, p.support / max(w.length, 1e-6) / 500.0) ** 0.25
+        walls.append(Wall(id=f"W{storey_id[1:] if storey_id.startswith('S') else storey_id}-{start_index + len(walls)}",
+                          storey_id=storey_id, start=[float(v) for v in start], end=[float(v) for v in end],
+                          thickness=float(w.thickness), base_z=float(base_z), height=float(height),
+                          is_external=w.external, confidence=float(round(confidence, 3)),
+                          point_support=int(p.support), assumed=assumed))
+    return walls
