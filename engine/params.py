@@ -103,9 +103,6 @@ class StoreyParams:
 @dataclass
 class PlanParams:
     cell_m: float = _p(0.02, "m", "Pixel size of the plan density raster", 0.005, 0.5)
-    density_threshold: float = _p(0.5, "ratio",
-                                  "Mask threshold as a fraction of a full-height wall's expected cell count",
-                                  0.0, 10.0)
     close_px: int = _p(1, "px", "Morphological closing radius applied to the plan mask", 0, 50)
     n_slices: int = _p(6, "slices", "The wall band is cut into this many z slices to measure height coverage", 2, 8)
     min_full_height_share: float = _p(0.5, "ratio", "Sparse scans: the plan cell grows (whole multiples, up to max_cell_m) until this share of the wall band points lies in cells seen over the band's height", 0, 1)
@@ -116,7 +113,6 @@ class PlanParams:
 class WallParams:
     min_length_m: float = _p(0.4, "m", "Shortest wall kept", 0.05, 100)
     min_face_length_m: float = _p(0.3, "m", "Shortest straight face segment kept", 0.05, 100)
-    simplify_m: float = _p(0.03, "m", "Douglas-Peucker tolerance of face contours", 0.001, 1)
     angle_tolerance_deg: float = _p(3.0, "deg", "Faces within this angle are parallel / collinear", 0.1, 20)
     merge_gap_m: float = _p(4.0, "m", "Collinear pieces closer than this (a door, a window, clutter) become one wall unless a crossing wall lies between; farther apart only where the wall runs on enclosed by other walls' faces", 0, 20)
     min_thickness_m: float = _p(0.06, "m", "Thinnest wall when pairing faces", 0.01, 2)

@@ -27,7 +27,8 @@ from cloud2ifc.gui.panels.building_tree import BuildingTree
 from cloud2ifc.gui.panels.log import LogPanel
 from cloud2ifc.gui.panels.parameters import ParametersPanel
 from cloud2ifc.gui.panels.properties import PropertiesPanel
-from cloud2ifc.engine.project import Project, exportable_building
+from cloud2ifc.engine.edits import exportable_building
+from cloud2ifc.engine.project import Project
 from cloud2ifc.gui.views.elevation_view import ElevationView
 from cloud2ifc.gui.views.histogram_view import ZHistogramView
 from cloud2ifc.gui.views.plan_view import PlanView

@@ -428,19 +428,20 @@ def test_export_errors_and_cancel_leave_the_window_usable(qtbot, review, tmp_pat
 
 
 def _renumbering_openings_stage(wall_id):
-    """The real openings stage, then the wall's first opening lost and the others renumbered, as a
-    re-run with other params can do."""
-    real = pipeline._STAGE_FUNCTIONS["openings"]
+    """The stage table with the real openings stage followed by the wall's first opening lost and the
+    others renumbered, as a re-run with other params can do."""
+    real = next(s for s in pipeline.STAGE_TABLE if s.name == "openings")
 
-    def stage(state, params, ctx):
-        real(state, params, ctx)
-        openings = state.building.openings
+    def stage(**inputs):
+        result = real.function(**inputs)
+        openings = result.products["openings"]
         own = [o for o in openings if o.wall_id == wall_id]
         ids = [o.id for o in own]
         openings.remove(own[0])
         for opening, new_id in zip(own[1:], ids):
             opening.id = new_id
-    return stage
+        return result
+    return tuple(dataclasses.replace(s, function=stage) if s is real else s for s in pipeline.STAGE_TABLE)
 
 
 def test_edits_follow_renumbered_openings_and_report_lost_ones(qtbot, review, monkeypatch):
@@ -454,7 +455,7 @@ def test_edits_follow_renumbered_openings_and_report_lost_ones(qtbot, review, mo
     window.select_element(second.id)
     window.actionToggleKind.trigger()                  # it is renumbered to the first one's id
     centre_before = second.u_center_m
-    monkeypatch.setitem(pipeline._STAGE_FUNCTIONS, "openings", _renumbering_openings_stage(wall.id))
+    monkeypatch.setattr(pipeline, "STAGE_TABLE", _renumbering_openings_stage(wall.id))
     status, _ = run_and_wait(qtbot, window, lambda: window.rerun_from_group("openings"))
     assert status == "finished", window.log_panel.text()
     after = window.project.building

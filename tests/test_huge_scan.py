@@ -68,6 +68,6 @@ def test_a_large_text_scan_is_thinned_like_any_other(tmp_path):
     state = pipeline.run(str(path), params, stop_after="read")
     whole = read_cloud(str(path))
     expected = whole.subset(voxel_thin_indices(whole.xyz, params.io.thin_voxel_m))
-    np.testing.assert_array_equal(state.cloud.xyz, expected.xyz)
+    np.testing.assert_array_equal(state.raw_cloud.xyz, expected.xyz)
     assert len(expected) < 0.8 * len(whole)
     assert f"read 60,000 points, thinned to {len(expected):,}" in " ".join(state.building.warnings)

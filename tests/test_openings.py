@@ -17,7 +17,7 @@ import pytest
 from cloud2ifc.engine import pipeline
 from cloud2ifc.engine.stages.elevation import BANDS, elevation_rasters, wall_label_raster
 from cloud2ifc.engine.errors import Cancelled
-from cloud2ifc.engine.model import Building, Storey, Wall
+from cloud2ifc.engine.model import Building, PointCloud, Storey, Wall
 from cloud2ifc.engine.stages.openings import detect_all_openings
 from cloud2ifc.engine.params import OpeningParams, Params
 from cloud2ifc.engine.evaluate import evaluate
@@ -234,7 +234,7 @@ def test_openings_rerun_from_rasters_without_touching_points(monkeypatch, truth_
     def no_points(self, *args, **kwargs):
         raise AssertionError("the openings stage must not read points")
 
-    monkeypatch.setattr(pipeline.PipelineState, "chunks", no_points)
+    monkeypatch.setattr(PointCloud, "chunks", no_points)
     strict = Params()
     strict.openings.min_width_m = 1.05          # only the wide openings remain
     again = pipeline.run(state=state, params=strict, start_stage="openings")

@@ -9,6 +9,7 @@ from cloud2ifc.engine.evaluate import evaluate
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.pipeline import run
+from shared_data import IFC_MODELS as IFC_DIR
 
 
 def _fast_params() -> Params:
@@ -184,7 +185,6 @@ def test_facades_crossing_a_slab_do_not_hide_the_floor_above_it():
     assert len(intermediate) == 1 and intermediate[0].thickness == pytest.approx(0.2, abs=0.01)
 
 
-from shared_data import IFC_MODELS as IFC_DIR
 FZK = IFC_DIR / "AC20-FZK-Haus.ifc"
 
 

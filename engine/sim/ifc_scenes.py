@@ -89,7 +89,7 @@ class IfcScene:
 # ------------------------------------------------------------------------------------------
 # Reading and triangulating
 # ------------------------------------------------------------------------------------------
-def _open(path) -> "ifcopenshell.file":
+def _open(path):
     import ifcopenshell
     path = os.fspath(path)
     if not os.path.isfile(path):

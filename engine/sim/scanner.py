@@ -351,8 +351,11 @@ class _SceneBuilder:
         self.c, self.a, self.h, self.m, self.labels = [], [], [], [], []
 
     def add(self, centre, axes, half, label, material=SOLID):
-        self.c.append(np.asarray(centre, float)); self.a.append(np.asarray(axes, float))
-        self.h.append(np.asarray(half, float)); self.m.append(material); self.labels.append(label)
+        self.c.append(np.asarray(centre, float))
+        self.a.append(np.asarray(axes, float))
+        self.h.append(np.asarray(half, float))
+        self.m.append(material)
+        self.labels.append(label)
 
     def add_plan_box(self, centre_xy, direction_xy, length, depth, z0, z1, label, material=SOLID):
         """A box standing on the floor: length along direction_xy, depth across, from z0 to z1."""

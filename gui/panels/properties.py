@@ -7,7 +7,7 @@ from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtGui import QColor
 from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTableWidget, QTableWidgetItem
 
-from cloud2ifc.engine.project import element_kind
+from cloud2ifc.engine.edits import element_kind
 
 #: Editable numeric fields per kind: (label, field, index into a list field or None, unit).
 EDITABLE = {

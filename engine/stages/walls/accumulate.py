@@ -293,9 +293,9 @@ def _region_boxes(frame: FamilyFrame, x: np.ndarray, y: np.ndarray, block: tuple
             if merged:
                 break
     out = []
-    for i, (t, l, bottom, right) in enumerate(sorted(boxes)):
-        lookup[t:bottom, l:right] = i
-        r0, c0 = t * bv, l * bu
+    for i, (top, left, bottom, right) in enumerate(sorted(boxes)):
+        lookup[top:bottom, left:right] = i
+        r0, c0 = top * bv, left * bu
         out.append((r0, c0, min(frame.nv, bottom * bv) - r0, min(frame.nu, right * bu) - c0))
     return out, lookup
 
