@@ -1,19 +1,22 @@
-"""Entry point of the desktop app: `cloud2ifc [scan-or-project]`."""
+"""Entry point of the desktop app: `cloud2ifc [scan-or-project]`.
+
+Qt's widget modules are imported only once the command line is read and the platform check passed,
+so `cloud2ifc --version` and `--help` work without a display or Qt's system libraries."""
 from __future__ import annotations
 
 import argparse
 import logging
 import sys
 
-from PySide6.QtCore import QSettings
-from PySide6.QtWidgets import QApplication
+from cloud2ifc.engine import RESOURCES, __version__
 
-import pyqtgraph as pg
-
-from cloud2ifc.engine import __version__
+#: Exit code when the window cannot open (a missing system library, no display), as for bad input.
+EXIT_CANNOT_START = 2
 
 
-def _application(argv: list[str] | None = None) -> QApplication:
+def _application(argv: list[str] | None = None):
+    from PySide6.QtWidgets import QApplication
+    import pyqtgraph as pg
     app = QApplication.instance()
     if app is None:
         app = QApplication(argv if argv is not None else sys.argv[:1])
@@ -24,10 +27,10 @@ def _application(argv: list[str] | None = None) -> QApplication:
     return app
 
 
-def create_main_window(settings: QSettings | None = None):
+def create_main_window(settings=None):
     """The main window (created, not shown), without entering the event loop.
 
-    settings: where the window keeps its layout and recent files (default: the user's QSettings)."""
+    settings: a QSettings where the window keeps its layout and recent files (default: the user's)."""
     _application()
     from cloud2ifc.gui.main_window import MainWindow
     from cloud2ifc.gui.panels.log import QtLogHandler
@@ -40,16 +43,29 @@ def create_main_window(settings: QSettings | None = None):
     return window
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="cloud2ifc", description="cloud2ifc desktop app: scan to IFC4")
+def main(argv: list[str] | None = None, on_shown=None) -> int:
+    """Run the app; returns its exit code. on_shown(window), when given, is called once the window
+    is shown and the path given is opening (a script driving the real app, such as CI's smoke test)."""
+    parser = argparse.ArgumentParser(prog="cloud2ifc", description="cloud2ifc desktop app: laser scan to IFC4")
     parser.add_argument("path", nargs="?", help="a scan (E57, LAS/LAZ, PLY, PCD, XYZ...) or a .c2i project")
+    parser.add_argument("--demo", action="store_true", help="open the bundled demo scan")
     parser.add_argument("--version", action="version", version=f"cloud2ifc {__version__}")
     args = parser.parse_args(argv)
+    if args.demo and args.path:
+        parser.error("give a path or --demo, not both")
+    from cloud2ifc.gui.platform_check import startup_problem
+    problem = startup_problem()
+    if problem:
+        print(problem, file=sys.stderr)
+        return EXIT_CANNOT_START
     app = _application(sys.argv[:1])
     window = create_main_window()
     window.show()
-    if args.path:
-        window.open_path(args.path)
+    path = str(RESOURCES / "demo" / "demo_scan.laz") if args.demo else args.path
+    if path:
+        window.open_path(path)
+    if on_shown is not None:
+        on_shown(window)
     return app.exec()
 
 
