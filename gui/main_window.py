@@ -15,7 +15,7 @@ from pathlib import Path
 from PySide6.QtCore import QSettings, Qt, Signal
 from PySide6.QtGui import QAction, QFontMetrics, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QDockWidget, QFileDialog,
-                               QFormLayout, QLabel, QLineEdit, QDoubleSpinBox, QMainWindow, QMessageBox,
+                               QFormLayout, QLabel, QLineEdit, QDoubleSpinBox, QMainWindow, QMenu, QMessageBox,
                                QProgressBar, QSplitter, QToolButton, QVBoxLayout, QWidget)
 
 from cloud2ifc.engine import __version__
@@ -23,11 +23,12 @@ from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import Opening, Storey, Wall
 from cloud2ifc.engine.params import ParamsError, describe, set_value
 from cloud2ifc.gui.commands import AddElementCommand, DeleteElementCommand, SetFieldsCommand
+from cloud2ifc.gui.export_process import export_summary
 from cloud2ifc.gui.panels.building_tree import BuildingTree
 from cloud2ifc.gui.panels.log import LogPanel
 from cloud2ifc.gui.panels.parameters import ParametersPanel
 from cloud2ifc.gui.panels.properties import PropertiesPanel
-from cloud2ifc.engine.project import GROUP_START_STAGE, Project, exportable_building
+from cloud2ifc.engine.project import GROUP_START_STAGE, Project, element_kind, exportable_building
 from cloud2ifc.gui.views.elevation_view import ElevationView
 from cloud2ifc.gui.views.histogram_view import ZHistogramView
 from cloud2ifc.gui.views.plan_view import PlanView
@@ -55,6 +56,7 @@ class MainWindow(QMainWindow):
         self._storey_index = 0
         self.selected_id = ""
         self.last_message: QMessageBox | None = None
+        self.last_menu: QMenu | None = None
         self.last_export: dict | None = None
         self.timings: dict[str, float] = {}
         self._run_started = 0.0
@@ -148,13 +150,15 @@ class MainWindow(QMainWindow):
                                  "Write the accepted and proposed elements as IFC4")
         self.actionProjectProperties = a("actionProjectProperties", "Project P&roperties...",
                                          self.edit_project_properties)
-        self.actionQuit = a("actionQuit", "&Quit", self.close, QKeySequence.Quit)
+        # explicit keys, not QKeySequence.Quit / .Redo: those are empty or Ctrl+Y on some platforms,
+        # and [Redo, "Ctrl+Y"] gave Ctrl+Y twice ("Ambiguous shortcut overload") and no Ctrl+Shift+Z
+        self.actionQuit = a("actionQuit", "&Quit", self.close, "Ctrl+Q")
         self.actionUndo = self.undo_stack.createUndoAction(self, "&Undo")
         self.actionUndo.setObjectName("actionUndo")
-        self.actionUndo.setShortcut(QKeySequence.Undo)
+        self.actionUndo.setShortcut(QKeySequence("Ctrl+Z"))
         self.actionRedo = self.undo_stack.createRedoAction(self, "&Redo")
         self.actionRedo.setObjectName("actionRedo")
-        self.actionRedo.setShortcuts([QKeySequence.Redo, QKeySequence("Ctrl+Y")])
+        self.actionRedo.setShortcuts([QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")])
         self.addAction(self.actionUndo)
         self.addAction(self.actionRedo)
         self.actionDelete = a("actionDelete", "&Delete Element", self.delete_selected, QKeySequence.Delete)
@@ -164,15 +168,23 @@ class MainWindow(QMainWindow):
                               "Reject the selected element: it is not exported (R)")
         self.actionToggleKind = a("actionToggleKind", "Door \u2194 &Window", self.toggle_opening_kind, "K",
                                   "Change the selected opening from door to window or back (K)")
-        self.actionAddWall = a("actionAddWall", "Add &Wall", self.plan_view.set_add_wall_mode, "W",
+        self.actionAddWall = a("actionAddWall", "Add &Wall", self._on_add_wall_tool, "W",
                                "Add a wall: click its two end points in the plan (W)", checkable=True)
         self.actionRunAll = a("actionRunAll", "&Run All", self.run_all, "F5", "Run every stage on the scan (F5)")
-        self.actionCancel = a("actionCancel", "&Cancel", self.cancel_run, "Esc", "Cancel the running stage (Esc)")
-        self.actionNextStorey = a("actionNextStorey", "Next Storey", self.next_storey, QKeySequence.MoveToNextPage,
-                                  "Next storey up (Page Down)")
-        self.actionPreviousStorey = a("actionPreviousStorey", "Previous Storey", self.previous_storey,
-                                      QKeySequence.MoveToPreviousPage, "Previous storey down (Page Up)")
+        self.actionCancel = a("actionCancel", "&Cancel", self.cancel_run, tip="Cancel the running stage (Esc)")
+        # Esc ends whatever is going on: a drawing tool first, else a running task (one action: two
+        # actions on one key would be ambiguous)
+        self.actionEscape = a("actionEscape", "End Tool or Cancel", self.escape, "Esc",
+                              "End the drawing tool, or cancel the running task (Esc)")
+        self.actionNextStorey = a("actionNextStorey", "Storey Up", self.next_storey, "PgUp",
+                                  "Next storey up (Page Up)")
+        self.actionPreviousStorey = a("actionPreviousStorey", "Storey Down", self.previous_storey, "PgDown",
+                                      "Previous storey down (Page Down)")
         self.actionZoomExtent = a("actionZoomExtent", "Zoom to &Extent", self.plan_view.zoom_to_extent, "Home")
+        self.actionZoomSelected = a("actionZoomSelected", "&Zoom to Element", self.zoom_to_selected, "Z",
+                                    "Zoom the plan to the selected element (Z)")
+        self.actionShortcuts = a("actionShortcuts", "&Keyboard Shortcuts", self.show_shortcuts, "F1",
+                                 "List the keyboard shortcuts (F1)")
         self.actionShowMask = a("actionShowMask", "Show &Mask", self.plan_view.set_show_mask, "M",
                                 "Show the binary wall mask instead of the density image (M)", checkable=True)
         self.actionColourConfidence = a("actionColourConfidence", "Colour by &Confidence",
@@ -204,14 +216,16 @@ class MainWindow(QMainWindow):
             view.addAction(dock.toggleViewAction())
         view.addSeparator()
         for action in (self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent,
-                       self.actionPreviousStorey, self.actionNextStorey, None, self.actionResetLayout):
+                       self.actionZoomSelected, self.actionNextStorey, self.actionPreviousStorey, None,
+                       self.actionResetLayout):
             view.addSeparator() if action is None else view.addAction(action)
         process = bar.addMenu("&Process")
         process.addAction(self.actionRunAll)
         process.addAction(self.actionCancel)
         help_menu = bar.addMenu("&Help")
+        help_menu.addAction(self.actionShortcuts)
         help_menu.addAction(self.actionAbout)
-        for action in (self.actionAccept, self.actionReject, self.actionDelete, self.actionToggleKind):
+        for action in self.element_actions():
             self.tree.addAction(action)
 
     def _build_toolbar(self) -> None:
@@ -267,7 +281,9 @@ class MainWindow(QMainWindow):
             lambda x, y: self.coords_label.setText(f"x {x:.3f} m, y {y:.3f} m"))
         self.plan_view.wallEndMoved.connect(self._on_wall_end_moved)
         self.plan_view.wallDrawn.connect(self._on_wall_drawn)
+        self.plan_view.elementMenuRequested.connect(self.show_element_menu)
         self.properties.editRequested.connect(self._on_property_edit)
+        self.properties.editRefused.connect(lambda text: self.log_panel.log(text, "warning"))
         self.parameters.rerunRequested.connect(self.rerun_from_group)
         self.parameters.message.connect(lambda text: self.log_panel.log(text, "warning"))
         self.storey_combo.currentIndexChanged.connect(self._on_storey_combo)
@@ -629,7 +645,7 @@ class MainWindow(QMainWindow):
     def _show_selection_details(self) -> None:
         building = self.project.building
         element = self._element_or_none(self.selected_id)
-        self.properties.show_element(building, element)
+        self.properties.show_element(building, element, self.project.params, self._scanned_area(element))
         wall = None
         if isinstance(element, Wall):
             wall = element
@@ -640,6 +656,14 @@ class MainWindow(QMainWindow):
         raster = elevations.get(wall.id) if isinstance(elevations, dict) and wall is not None else None
         diag = openings.get(wall.id) if isinstance(openings, dict) and wall is not None else None
         self.elevation_view.set_wall(building, wall, raster, diag, self.selected_id)
+
+    def _scanned_area(self, element):
+        """(x0, y0, x1, y1) of the plan raster of `element`'s storey: where its points were, so where
+        a wall end may be typed; None when there is no raster."""
+        plans = self.project.diagnostics.get("plan")
+        raster = plans.get(self._storey_of(element)) if isinstance(plans, dict) and element is not None else None
+        grid = getattr(raster, "grid", None)
+        return tuple(grid.extent) if grid is not None else None
 
     def _element_or_none(self, element_id: str):
         if not element_id or self.project.building is None:
@@ -691,6 +715,66 @@ class MainWindow(QMainWindow):
         if element.status != status:
             self._edit(element.id, {"status": status}, f"{status.capitalize()} {element.id}")
 
+    def element_actions(self) -> list[QAction]:
+        """What can be done to the selected element (the tree's and the plan's context menu)."""
+        return [self.actionAccept, self.actionReject, self.actionDelete, self.actionToggleKind,
+                self.actionZoomSelected]
+
+    def show_element_menu(self, element_id: str, screen_pos) -> None:
+        """Select `element_id` and pop up its menu at `screen_pos` (global pixels)."""
+        self.select_element(element_id)
+        element = self._element_or_none(element_id)
+        if element is None:
+            return
+        menu = QMenu(self)
+        menu.setObjectName("elementMenu")
+        menu.setAttribute(Qt.WA_DeleteOnClose)
+        title = menu.addAction(f"{element_kind(element).capitalize()} {element.id}")
+        title.setEnabled(False)
+        menu.addSeparator()
+        for action in self.element_actions():
+            if action is not self.actionToggleKind or isinstance(element, Opening):
+                menu.addAction(action)
+        self.last_menu = menu
+        menu.popup(screen_pos)
+
+    def zoom_to_selected(self) -> None:
+        if not self.plan_view.zoom_to_element(self.selected_id):
+            self.log_panel.log("select a wall or an opening to zoom to", "warning")
+
+    def escape(self) -> None:
+        """Esc: end the drawing tool if one is active, else cancel the running task."""
+        if self.actionAddWall.isChecked():
+            self.actionAddWall.setChecked(False)
+        elif self.worker is not None:
+            self.cancel_run()
+
+    def _on_add_wall_tool(self, on: bool) -> None:
+        self.plan_view.set_add_wall_mode(on)
+        self.stage_label.setText("Add wall: click its first end point in the plan (Esc ends the tool)" if on
+                                 else "Ready")
+
+    def shortcut_list(self) -> list[tuple[str, str]]:
+        """(keys, what they do) of every action with a shortcut, in menu order."""
+        rows = []
+        for action in self.findChildren(QAction):
+            keys = ", ".join(k.toString(QKeySequence.NativeText) for k in action.shortcuts())
+            if keys:
+                rows.append((keys, (action.toolTip() or action.text()).split(" (")[0].replace("&", "")))
+        return rows
+
+    def show_shortcuts(self) -> None:
+        rows = "".join(f"<tr><td><b>{keys}</b></td><td>&nbsp;&nbsp;{what}</td></tr>"
+                       for keys, what in self.shortcut_list())
+        box = QMessageBox(QMessageBox.NoIcon, "Keyboard shortcuts", "", QMessageBox.Ok, self)
+        box.setTextFormat(Qt.RichText)
+        box.setText("<table>" + rows + "</table><p>In the plan: click to select, drag a selected wall's end "
+                    "points, right-click an element for its menu, wheel to zoom, drag to pan.</p>")
+        box.setWindowModality(Qt.NonModal)
+        box.setAttribute(Qt.WA_DeleteOnClose)
+        box.show()
+        self.last_message = box
+
     def delete_selected(self) -> None:
         element = self._element_or_none(self.selected_id)
         if element is None:
@@ -703,15 +787,22 @@ class MainWindow(QMainWindow):
         if not isinstance(element, Opening):
             self.log_panel.log("select a door or window first", "warning")
             return
-        if element.kind == "door":
-            self._edit(element.id, {"kind": "window"}, f"{element.id}: door to window")
+        self._set_opening_kind(element, "window" if element.kind == "door" else "door")
+
+    def _set_opening_kind(self, opening: Opening, kind: str) -> None:
+        if kind == "window":
+            self._edit(opening.id, {"kind": "window"}, f"{opening.id}: door to window")
         else:
             # a door stands on the floor: keep its top where the window's top was
-            self._edit(element.id, {"kind": "door", "sill_m": 0.0, "height_m": element.height_m + element.sill_m},
-                       f"{element.id}: window to door")
+            self._edit(opening.id, {"kind": "door", "sill_m": 0.0, "height_m": opening.height_m + opening.sill_m},
+                       f"{opening.id}: window to door")
 
     def _on_property_edit(self, element_id: str, field: str, value) -> None:
-        self._edit(element_id, {field: value}, f"Edit {element_id}.{field}")
+        element = self._element_or_none(element_id)
+        if field == "kind" and isinstance(element, Opening):
+            self._set_opening_kind(element, value)
+        else:
+            self._edit(element_id, {field: value}, f"Edit {element_id}.{field}")
 
     def _on_wall_end_moved(self, wall_id: str, which: str, x: float, y: float) -> None:
         self._edit(wall_id, {which: [x, y]}, f"Move {wall_id} {which}")
@@ -764,7 +855,8 @@ class MainWindow(QMainWindow):
         """Start writing the reviewed building (rejected elements left out) as IFC4 to `path` and
         validating it, in the background (progress and Cancel in the status bar). When it ends,
         `exportFinished` is emitted ("finished", "error" or "cancelled"), `last_export` holds the
-        summary {"path", "per_storey", "errors", "seconds"} (None unless finished) and the summary is
+        summary {"path", "per_storey", "errors", "seconds", "left_out"} (None unless finished), counted
+        in the written file and the summary is
         shown in a non-modal message and the Log. Returns False when nothing was started."""
         path = os.path.abspath(os.fspath(path))
         if self.project.building is None:
@@ -793,31 +885,29 @@ class MainWindow(QMainWindow):
             return
         result = outcome[1]
         building, rejected = self._export_context
-        per_storey = {}
-        for storey in building.storeys:
-            walls = building.walls_of(storey.id)
-            openings = [o for w in walls for o in building.openings_of(w.id)]
-            per_storey[storey.name or storey.id] = {
-                "walls": len(walls), "doors": sum(o.kind == "door" for o in openings),
-                "windows": sum(o.kind == "window" for o in openings),
-                "slabs": sum(s.storey_id == storey.id for s in building.slabs),
-                "spaces": len(building.spaces_of(storey.id))}
+        # counted in the file the writer wrote, not in the window: what it left out is named
+        per_storey, left_out = export_summary(building, result["written"], result["notes"])
         errors = result["errors"]
         lines = [f"{name}: {c['walls']} walls, {c['doors']} doors, {c['windows']} windows, {c['slabs']} slabs, "
                  f"{c['spaces']} spaces" for name, c in per_storey.items()]
         validity = "valid (no schema or rule errors)" if not errors else f"{len(errors)} validation error(s), see the Log"
         seconds = result["write_s"] + result["validate_s"]
-        text = (f"Wrote {result['path']}\n(written in {result['write_s']:.1f} s, validated in "
-                f"{result['validate_s']:.1f} s)\n\n" + "\n".join(lines)
-                + f"\n\n{rejected} rejected element(s) left out.\nValidation: {validity}")
-        self.log_panel.log(text.replace("\n\n", "\n"), "ok" if not errors else "warning")
+        summary = (f"Wrote {result['path']}\n(written in {result['write_s']:.1f} s, validated in "
+                   f"{result['validate_s']:.1f} s)\n\n" + "\n".join(lines)
+                   + f"\n\n{rejected} rejected element(s) left out.\nValidation: {validity}")
+        text = summary if not left_out else summary + f"\n\nNot written ({len(left_out)}):\n" + "\n".join(
+            left_out[:12]) + (f"\n... and {len(left_out) - 12} more, see the Log" if len(left_out) > 12 else "")
+        self.log_panel.log(summary.replace("\n\n", "\n"), "ok" if not errors and not left_out else "warning")
+        for line in left_out:
+            self.log_panel.log(line, "warning")
         for error in errors[:20]:
             self.log_panel.log(error, "error")
         self._info("IFC exported", text)
         self._remember_folder(result["path"])
         self.timings["export"] = seconds
         self.stage_label.setText(f"exported {os.path.basename(result['path'])}")
-        self.last_export = {"path": result["path"], "per_storey": per_storey, "errors": errors, "seconds": seconds}
+        self.last_export = {"path": result["path"], "per_storey": per_storey, "errors": errors, "seconds": seconds,
+                            "left_out": left_out}
 
     def _remember_folder(self, path: str) -> None:
         self.settings.setValue("lastFolder", os.path.dirname(os.path.abspath(path)))

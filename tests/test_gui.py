@@ -154,9 +154,9 @@ def test_step_through_storeys_with_actions_and_keys(qtbot, review):
     assert f"{elevations[-1]:+.2f} m" in labels[-1]
     window.activateWindow()
     window.plan_view.setFocus()
-    qtbot.keyClick(window.plan_view, Qt.Key_PageUp)
+    qtbot.keyClick(window.plan_view, Qt.Key_PageDown)             # Page Down goes down a storey
     assert window.current_storey_index() == n - 2
-    qtbot.keyClick(window.plan_view, Qt.Key_PageDown)
+    qtbot.keyClick(window.plan_view, Qt.Key_PageUp)               # and Page Up up
     assert window.current_storey_index() == n - 1
     window.storey_combo.setCurrentIndex(0)
     assert window.current_storey_index() == 0
@@ -597,3 +597,156 @@ def test_density_display_keeps_every_scanned_cell_visible_and_scales_by_log():
     assert np.all(np.diff(shown[0, :20].astype(int)) >= 0)  # brighter with more points
     assert abs(int(shown[0, 4]) - round(255 * np.log1p(5) / np.log1p(20))) <= 1
     assert density_display(np.zeros((3, 3))).max() == 0
+
+
+# -- review like a professional (issue 16) ----------------------------------------------------
+def test_shortcuts_are_unique_and_follow_cad_conventions(qtbot, review):
+    from PySide6.QtGui import QAction, QKeySequence
+    window = review
+    owners = {}
+    for action in window.findChildren(QAction):
+        for keys in action.shortcuts():
+            owners.setdefault(keys.toString(), []).append(action.objectName() or action.text())
+    assert {k: v for k, v in owners.items() if len(v) > 1} == {}     # no "Ambiguous shortcut overload"
+    redo = {k.toString() for k in window.actionRedo.shortcuts()}
+    assert redo == {"Ctrl+Shift+Z", "Ctrl+Y"}
+    assert window.actionUndo.shortcut() == QKeySequence("Ctrl+Z")
+    assert window.actionQuit.shortcut() == QKeySequence("Ctrl+Q")
+    building = window.project.building
+    wall = wall_with_most_openings(building)
+    window.select_element(wall.id)
+    window.activateWindow()
+    window.plan_view.setFocus()
+    qtbot.keyClick(window.plan_view, Qt.Key_R)
+    assert building.wall(wall.id).status == "rejected"
+    qtbot.keyClick(window.plan_view, Qt.Key_Z, Qt.ControlModifier)
+    assert building.wall(wall.id).status == "proposed"
+    qtbot.keyClick(window.plan_view, Qt.Key_Z, Qt.ControlModifier | Qt.ShiftModifier)
+    assert building.wall(wall.id).status == "rejected"
+    qtbot.keyClick(window.plan_view, Qt.Key_Z, Qt.ControlModifier)
+    qtbot.keyClick(window.plan_view, Qt.Key_Y, Qt.ControlModifier)
+    assert building.wall(wall.id).status == "rejected"
+    # Esc ends the drawing tool
+    qtbot.keyClick(window.plan_view, Qt.Key_W)
+    assert window.actionAddWall.isChecked() and window.plan_view.add_wall_mode
+    assert "Esc" in window.stage_label.text()
+    qtbot.keyClick(window.plan_view, Qt.Key_Escape)
+    assert not window.actionAddWall.isChecked() and not window.plan_view.add_wall_mode
+    # F1: the shortcut list, built from the actions themselves
+    qtbot.keyClick(window.plan_view, Qt.Key_F1)
+    text = window.last_message.text()
+    assert window.last_message.windowTitle() == "Keyboard shortcuts" and window.last_message.isVisible()
+    for keys in ("Ctrl+Shift+Z, Ctrl+Y", "Ctrl+Z", "PgUp", "Esc", "Ctrl+Q", "F1"):
+        assert f"<b>{keys}</b>" in text, keys
+    save_shot(window.last_message, "8_shortcuts")
+
+
+def test_properties_refuse_impossible_values_and_read_a_decimal_comma(qtbot, review):
+    from PySide6.QtCore import QLocale
+    window = review
+    building = window.project.building
+    wall = wall_with_most_openings(building)
+    opening = max(building.openings_of(wall.id), key=lambda o: o.u_start_m)
+    window.select_element(wall.id)
+    panel = window.properties
+
+    def type_value(label: str, text: str) -> None:
+        panel.item(panel.value_row(label), 1).setText(text)
+        qtbot.wait(10)                                   # the accepted edit is applied on the next turn
+
+    measured = wall.thickness
+    limits = window.project.params.walls
+    for text in ("0", "-0.2", f"{limits.max_solid_thickness_m + 0.5:.2f}", "thick"):
+        type_value("thickness", text)
+        assert building.wall(wall.id).thickness == measured, text
+        assert panel.message.isVisible() and "thickness" in panel.message.text(), text
+        assert float(panel.item(panel.value_row("thickness"), 1).text()) == pytest.approx(measured, abs=1e-3)
+    assert "between" in panel.message.text() or "not a number" in panel.message.text()
+    assert "refused" in window.log_panel.text()
+    type_value("start x", "1000")
+    assert building.wall(wall.id).start[0] != 1000 and "scanned area" in panel.message.text()
+    save_shot(window.properties_dock, "9_property_refused")
+    assert window.undo_stack.count() == 0                # nothing refused reached the project
+    type_value("thickness", "0,29")                      # a decimal comma, as most of Europe types it
+    qtbot.waitUntil(lambda: building.wall(wall.id).thickness == pytest.approx(0.29), timeout=2000)
+    assert not panel.message.isVisible()
+    # an opening stays inside its wall
+    window.select_element(opening.id)
+    type_value("width", f"{wall.length:.2f}")
+    assert building.element(opening.id).width_m == pytest.approx(opening.width_m)
+    assert "along its wall" in panel.message.text()
+    type_value("distance from wall start", f"{wall.length + 4.6:.2f}")
+    assert building.element(opening.id).u_start_m == pytest.approx(opening.u_start_m)
+    # the kind in any case; a window made a door stands on the floor
+    before_kind = opening.kind
+    type_value("kind", "Door" if before_kind == "window" else "WINDOW")
+    qtbot.waitUntil(lambda: building.element(opening.id).kind != before_kind, timeout=2000)
+    if before_kind == "window":
+        assert building.element(opening.id).sill_m == 0.0
+    # in a German locale the panel shows and reads commas, and still reads points
+    QLocale.setDefault(QLocale(QLocale.German, QLocale.Germany))
+    try:
+        window.select_element(wall.id)
+        assert panel.item(panel.value_row("thickness"), 1).text() == "0,290"
+        type_value("thickness", "0.31")
+        qtbot.waitUntil(lambda: building.wall(wall.id).thickness == pytest.approx(0.31), timeout=2000)
+    finally:
+        QLocale.setDefault(QLocale.c())
+
+
+def test_export_summary_counts_what_the_writer_wrote_and_names_what_it_left_out(qtbot, review, tmp_path):
+    window = review
+    building = window.project.building
+    wall = wall_with_most_openings(building)
+    storey = next(s for s in building.storeys if s.id == wall.storey_id)
+    own = building.openings_of(wall.id)
+    # a thickness of 0 (as the panel refuses, but a project may hold): the writer leaves the wall out
+    window.project.set_field(wall.id, "thickness", 0.0)
+    status, _ = run_and_wait(qtbot, window, lambda: window.export_ifc(tmp_path / "m.ifc"), signal=window.exportFinished)
+    assert status == "finished", window.log_panel.text()
+    counts = window.last_export["per_storey"][storey.name or storey.id]
+    walls = building.walls_of(storey.id)
+    openings = [o for w in walls for o in building.openings_of(w.id)]
+    assert counts["walls"] == len(walls) - 1
+    assert counts["doors"] + counts["windows"] == len(openings) - len(own)
+    left_out = window.last_export["left_out"]
+    assert f"wall {wall.id} left out: degenerate" in left_out[0]
+    assert all(any(f"opening {o.id} left out: its wall {wall.id} was left out" == line for line in left_out)
+               for o in own)
+    message = window.last_message.text()
+    assert f"wall {wall.id} left out" in message and f"Not written ({1 + len(own)})" in message
+    assert f"{storey.name or storey.id}: {len(walls) - 1} walls" in message
+    assert f"wall {wall.id} left out" in window.log_panel.text()
+    save_shot(window.last_message, "10_export_left_out")
+
+
+def test_right_click_on_an_element_opens_its_menu(qtbot, review):
+    window = review
+    building = window.project.building
+    wall = wall_with_most_openings(building)
+    window.select_element(wall.id)
+    window.plan_view.zoom_to_extent()
+    qtbot.wait(50)
+    free = next(u for u in np.linspace(0.05, 0.95, 37) * wall.length
+                if not any(o.u_start_m - 0.1 <= u <= o.u_start_m + o.width_m + 0.1 for o in building.openings_of(wall.id)))
+    point = np.asarray(wall.start) + wall.direction * free
+    view = window.plan_view
+    pos = view.mapFromScene(view.getViewBox().mapViewToScene(QPointF(*point)))
+    qtbot.mouseClick(view.viewport(), Qt.RightButton, pos=pos)
+    qtbot.waitUntil(lambda: window.last_menu is not None and window.last_menu.isVisible(), timeout=2000)
+    texts = [a.text().replace("&", "") for a in window.last_menu.actions() if not a.isSeparator()]
+    assert texts[0] == f"Wall {wall.id}" and window.selected_id == wall.id
+    assert {"Accept", "Reject", "Delete Element", "Zoom to Element"} <= set(texts)
+    assert "Door \u2194 Window" not in texts                 # a wall has no kind to change
+    save_shot(window, "11_context_menu")
+    window.last_menu.close()
+    window.actionZoomSelected.trigger()
+    (x0, x1), (y0, y1) = view.getViewBox().viewRange()
+    for p in (wall.start, wall.end):
+        assert x0 <= p[0] <= x1 and y0 <= p[1] <= y1
+    width, height = np.abs(np.asarray(wall.end) - wall.start)
+    assert min(x1 - x0 - width, y1 - y0 - height) < 2.5        # fitted to the wall (1 m margin) one way
+    opening = building.openings_of(wall.id)[0]
+    window.show_element_menu(opening.id, view.mapToGlobal(pos))
+    assert "Door \u2194 Window" in [a.text().replace("&", "") for a in window.last_menu.actions()]
+    window.last_menu.close()

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtCore import QPoint, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPolygonF, QTransform
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem, QGraphicsSimpleTextItem
 
@@ -63,6 +63,21 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[floa
     return float(np.hypot(*(p - closest))), u
 
 
+class _PlanViewBox(pg.ViewBox):
+    """The plan's view box: a right-click on an element asks `element_menu(event)` for the element's
+    own menu (Accept, Reject, ...); elsewhere it opens pyqtgraph's view menu."""
+
+    def __init__(self, element_menu) -> None:
+        super().__init__()
+        self._element_menu = element_menu
+
+    def mouseClickEvent(self, ev) -> None:
+        if ev.button() == Qt.RightButton and self._element_menu(ev):
+            ev.accept()
+            return
+        super().mouseClickEvent(ev)
+
+
 class PlanView(pg.PlotWidget):
     """The storey plan. Signals carry element ids and world coordinates in metres."""
 
@@ -70,9 +85,10 @@ class PlanView(pg.PlotWidget):
     cursorMoved = Signal(float, float)
     wallEndMoved = Signal(str, str, float, float)     # wall id, "start" | "end", x, y
     wallDrawn = Signal(float, float, float, float)    # x0, y0, x1, y1
+    elementMenuRequested = Signal(str, QPoint)        # element id, global screen position
 
     def __init__(self, parent=None) -> None:
-        super().__init__(parent, background=QColor(18, 18, 24))
+        super().__init__(parent, background=QColor(18, 18, 24), viewBox=_PlanViewBox(self._element_menu))
         self.setObjectName("planView")
         self.setAspectLocked(True)
         self.showGrid(x=False, y=False)
@@ -143,6 +159,33 @@ class PlanView(pg.PlotWidget):
         if box is not None:
             x0, y0, x1, y1 = box
             self.getViewBox().setRange(QRectF(x0, y0, x1 - x0, y1 - y0), padding=0.04)
+
+    def zoom_to_element(self, element_id: str, margin_m: float = 1.0) -> bool:
+        """Show a wall, or an opening with its wall's thickness around it, with `margin_m` around;
+        False when `element_id` is neither on this storey."""
+        if self.building is None or not element_id:
+            return False
+        try:
+            element = self.building.element(element_id)
+        except KeyError:
+            return False
+        wall_id = getattr(element, "wall_id", None)
+        try:
+            wall = self.building.wall(wall_id or element_id)
+        except KeyError:
+            return False
+        points = wall_outline(wall) if wall_id is None else np.vstack(opening_span(wall, element))
+        x0, y0 = points.min(axis=0) - margin_m
+        x1, y1 = points.max(axis=0) + margin_m
+        self.getViewBox().setRange(QRectF(x0, y0, x1 - x0, y1 - y0), padding=0.0)
+        return True
+
+    def _element_menu(self, event) -> bool:
+        """Right-click: ask for the menu of the element under the cursor; False over nothing."""
+        element_id = self.element_at(*self.world_pos(event.scenePos()))
+        if element_id:
+            self.elementMenuRequested.emit(element_id, event.screenPos().toPoint())
+        return bool(element_id)
 
     def _extent(self, margin_m: float = 1.0):
         """(x0, y0, x1, y1) to show: the storey's walls and slab outline with `margin_m` around them
