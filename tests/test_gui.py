@@ -750,3 +750,38 @@ def test_right_click_on_an_element_opens_its_menu(qtbot, review):
     window.show_element_menu(opening.id, view.mapToGlobal(pos))
     assert "Door \u2194 Window" in [a.text().replace("&", "") for a in window.last_menu.actions()]
     window.last_menu.close()
+
+
+def test_elevation_is_fitted_to_the_wall_with_labels_apart_and_rejected_candidates_on_request(qtbot, review):
+    window = review
+    building = window.project.building
+    view = window.elevation_view
+    diagnostics = window.project.diagnostics["openings"]
+    wall = max(building.walls, key=lambda w: (len(diagnostics.get(w.id, {}).get("rejected", [])),
+                                              len(building.openings_of(w.id))))
+    candidates = diagnostics[wall.id]["rejected"]
+    assert candidates, "the demo has walls with rejected opening candidates"
+    window.select_element(wall.id)
+    qtbot.wait(100)                                       # the fit once laid out
+    box = view.image_plot.getViewBox()
+    (u0, u1), (z0, z1) = box.viewRange()
+    top = view.wall_top()
+    assert u0 <= 0 and u1 >= wall.length and u1 - u0 < 1.2 * wall.length + 0.3
+    assert z0 <= 0 and z1 >= top
+    # the wall fills the pane, not a strip of it
+    assert top / (z1 - z0) * box.height() > 0.45 * box.height()
+    assert wall.length / (u1 - u0) * box.width() > 0.85 * box.width()
+    labels = [label.sceneBoundingRect() for label, *_ in view._labels]
+    assert len(labels) == len(building.openings_of(wall.id))
+    inside = box.sceneBoundingRect()
+    for i, a in enumerate(labels):
+        assert inside.contains(a), "a label is cut off"
+        for b in labels[i + 1:]:
+            assert not a.intersects(b), "two labels overlap"
+    rejected = lambda: [i for _, i in view._items if i.toolTip().startswith("rejected candidate")]  # noqa: E731
+    assert rejected() == []
+    save_shot(view, "12_elevation_fitted")
+    view.rejected_box.setChecked(True)
+    assert len(rejected()) == len(candidates)
+    assert len(view._labels) == len(building.openings_of(wall.id))          # their reasons are on hover only
+    save_shot(view, "12_elevation_rejected_shown")

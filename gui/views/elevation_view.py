@@ -1,6 +1,11 @@
 """Elevation view of one wall: its face density image in the wall's frame (u along the axis from its
 start, z up from the storey elevation) with the opening rectangles, the density along the wall
 below and the density in height at the side, each with the thresholds the openings stage used.
+
+The view is fitted to the wall (not to a locked aspect, which made a long wall a strip); the
+openings' labels are set in rows above the wall so that none covers another at the current zoom,
+and the candidates the openings stage rejected are drawn (with their reason on hover) only when
+asked.
 """
 from __future__ import annotations
 
@@ -10,14 +15,17 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import QBrush, QColor, QFont
-from PySide6.QtWidgets import (QComboBox, QGraphicsRectItem, QHBoxLayout, QLabel, QStackedWidget, QVBoxLayout,
-                               QWidget)
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QGraphicsRectItem, QHBoxLayout, QLabel, QStackedWidget,
+                               QVBoxLayout, QWidget)
 
 from cloud2ifc.gui.views import style
 
 SMALL_FONT = QFont()
 SMALL_FONT.setPointSize(7)
-
+#: Empty space around the wall when the view is fitted, as a fraction of its length and height.
+FIT_MARGIN = 0.04
+#: Screen pixels between two labels of one row, and between the wall's top and the first row.
+LABEL_GAP_PX = 6
 
 
 def empty_fraction_of(openings_diag, default: float | None = None) -> float | None:
@@ -57,8 +65,17 @@ class ElevationView(QWidget):
         self.face_box.setToolTip("Which face's points the image shows: left is the side of the wall's normal; "
                                  "all = left + right + inside")
         self.face_box.currentTextChanged.connect(lambda _: self._draw())
+        self.rejected_box = QCheckBox("Rejected")
+        self.rejected_box.setObjectName("showRejectedCandidates")
+        self.rejected_box.setToolTip("Also draw the candidates the openings stage rejected (the reason on hover)")
+        self.rejected_box.toggled.connect(lambda _: self._draw())
+        self.aspect_box = QCheckBox("1:1")
+        self.aspect_box.setToolTip("Keep metres equal in both directions (off: the wall fills the pane)")
+        self.aspect_box.toggled.connect(lambda _: self.fit())
         head = QHBoxLayout()
         head.addWidget(self.title, 1)
+        head.addWidget(self.rejected_box)
+        head.addWidget(self.aspect_box)
         head.addWidget(QLabel("Face:"))
         head.addWidget(self.face_box)
         self.graphics = pg.GraphicsLayoutWidget()
@@ -81,7 +98,6 @@ class ElevationView(QWidget):
         layout.addWidget(self.legend)
 
         self.image_plot = self.graphics.addPlot(row=0, col=0)
-        self.image_plot.setAspectLocked(True)
         self.image_plot.setLabel("left", "z above storey", units="m")
         self.image_plot.hideButtons()
         self.z_plot = self.graphics.addPlot(row=0, col=1)
@@ -107,6 +123,9 @@ class ElevationView(QWidget):
         self.message = pg.TextItem("", color=(220, 220, 220), anchor=(0.5, 0.5))
         self.image_plot.addItem(self.message, ignoreBounds=True)
         self._items: list = []
+        self._labels: list = []     # (TextItem, u centre in m, width and height in px) of the openings
+        self._label_rows = 0
+        self.image_plot.getViewBox().sigRangeChanged.connect(lambda *_: self._place_labels())
         self.building = self.wall = self.raster = None
         self.openings_diag: dict = {}
         self.selected_id = ""
@@ -126,10 +145,31 @@ class ElevationView(QWidget):
             self.face_box.setCurrentIndex(max(names.index(current) if current in names else 0, 0))
             self.face_box.blockSignals(False)
         self._draw()
-        self.image_plot.autoRange(padding=0.03)
+        self.fit()
         # the plots may have just been shown (placeholder before): fit again once laid out
-        QTimer.singleShot(0, lambda: self.image_plot.autoRange(padding=0.03))
+        QTimer.singleShot(0, self.fit)
 
+    def wall_top(self) -> float:
+        """Top of the wall in the view's z (above its storey's elevation), m."""
+        storey = next((s for s in self.building.storeys if s.id == self.wall.storey_id), None) \
+            if self.building is not None else None
+        return self.wall.base_z + self.wall.height - (storey.elevation if storey is not None else self.wall.base_z)
+
+    def fit(self) -> None:
+        """Show the whole wall with a small margin, and room above it for the label rows."""
+        if self.wall is None:
+            return
+        box = self.image_plot.getViewBox()
+        box.setAspectLocked(self.aspect_box.isChecked())
+        length, top = self.wall.length, self.wall_top()
+        margin_u, margin_z = FIT_MARGIN * length + 0.1, FIT_MARGIN * top + 0.1
+        rows = self._rows(length + 2 * margin_u, -margin_u)
+        # z range: the wall, its margins and `rows` label lines of the pane's height
+        height_px = max(box.height(), 1.0)
+        share = min((rows * self._line_px() + LABEL_GAP_PX) / height_px, 0.5)
+        span = (top + 2 * margin_z) / (1.0 - share)
+        box.setRange(xRange=(-margin_u, length + margin_u), yRange=(-margin_z, -margin_z + span), padding=0)
+        self._place_labels()
     def current_face_image(self) -> np.ndarray | None:
         faces = getattr(self.raster, "faces", None)
         if not isinstance(faces, dict) or not faces:
@@ -147,6 +187,7 @@ class ElevationView(QWidget):
         for plot, item in self._items:
             plot.removeItem(item)
         self._items = []
+        self._labels = []
 
     def _add(self, plot, item, bounds: bool = False):
         plot.addItem(item, ignoreBounds=not bounds)
@@ -186,12 +227,13 @@ class ElevationView(QWidget):
             self.image.setRect(QRectF(x0, y0, x1 - x0, y1 - y0))
         self._draw_openings()
         self._draw_profiles(grid)
+        self._place_labels()
 
     def _draw_openings(self) -> None:
         if self.building is None:
             return
         ordered = sorted(self.building.openings_of(self.wall.id), key=lambda o: o.u_start_m)
-        for index, opening in enumerate(ordered):
+        for opening in ordered:
             colour = QColor(style.KIND_COLOURS["door" if opening.kind == "door" else "window"])
             selected = opening.id == self.selected_id
             rect = QGraphicsRectItem(QRectF(opening.u_start_m, opening.sill_m, opening.width_m, opening.height_m))
@@ -202,13 +244,16 @@ class ElevationView(QWidget):
             fill.setAlpha(35)
             rect.setBrush(QBrush(fill))
             self._add(self.image_plot, rect, bounds=True)
-            # neighbours' labels alternate above and below their openings, so they never overlap
-            above = index % 2 == 0
+            rect.setToolTip(f"{opening.id}: {opening.kind} {opening.width_m:.2f} \u00d7 {opening.height_m:.2f} m, "
+                            f"sill {opening.sill_m:.2f} m, confidence {opening.confidence:.2f}, {opening.status}")
             label = pg.TextItem(f"{'D' if opening.kind == 'door' else 'W'} {opening.width_m * 100:.0f}\u00d7"
-                                f"{opening.height_m * 100:.0f}", color=colour, anchor=(0.5, 1.0 if above else 0.0))
+                                f"{opening.height_m * 100:.0f}", color=colour, anchor=(0.5, 1.0))
             label.setFont(SMALL_FONT)
-            label.setPos(opening.u_center_m, opening.sill_m + opening.height_m if above else opening.sill_m)
             self._add(self.image_plot, label)
+            size = label.textItem.boundingRect()
+            self._labels.append((label, opening.u_center_m, size.width(), size.height()))
+        if not self.rejected_box.isChecked():
+            return
         for candidate in self.openings_diag.get("rejected", []) or []:
             box = _rectangle(candidate)
             if box is None:
@@ -218,10 +263,44 @@ class ElevationView(QWidget):
             reason = candidate.get("reason", "") if isinstance(candidate, dict) else ""
             rect.setToolTip(f"rejected candidate: {reason}")
             self._add(self.image_plot, rect)
-            label = pg.TextItem(f"rejected: {reason}", color=(170, 170, 170), anchor=(0.0, 0.0))
-            label.setFont(SMALL_FONT)
-            label.setPos(box[0], box[1] + box[3])
-            self._add(self.image_plot, label)
+
+    def _rows(self, span_m: float, left_m: float) -> int:
+        """Label rows needed when `span_m` metres of wall from `left_m` fill the pane's width."""
+        return max((row for row, _ in self._label_layout(span_m, left_m).values()), default=-1) + 1
+
+    def _label_layout(self, span_m: float, left_m: float) -> dict[int, tuple[int, float]]:
+        """{label index: (row, centre u in m)} for a pane showing `span_m` metres from `left_m`: each
+        label over its opening, kept inside the pane, in the lowest row where it overlaps no other."""
+        pane = max(self.image_plot.getViewBox().width(), 1.0)
+        scale = pane / max(span_m, 1e-6)                      # px per m
+        ends: list[float] = []                                # per row: right end (px) of its last label
+        layout = {}
+        for index in sorted(range(len(self._labels)), key=lambda k: self._labels[k][1]):
+            _, centre, width, _ = self._labels[index]
+            middle = min(max((centre - left_m) * scale, width / 2), max(pane - width / 2, width / 2))
+            left = middle - width / 2
+            row = next((r for r, end in enumerate(ends) if left >= end + LABEL_GAP_PX), len(ends))
+            if row == len(ends):
+                ends.append(-np.inf)
+            ends[row] = left + width
+            layout[index] = (row, left_m + middle / scale)
+        return layout
+
+    def _line_px(self) -> float:
+        """Height of one label row in pixels."""
+        return max((height for *_, height in self._labels), default=0.0) + 1.0
+
+    def _place_labels(self) -> None:
+        """Put the opening labels in their rows above the wall, for the current zoom."""
+        if not self._labels or self.wall is None:
+            return
+        box = self.image_plot.getViewBox()
+        (u0, u1), (z0, z1) = box.viewRange()
+        metres_per_px = (z1 - z0) / max(box.height(), 1.0)
+        line = self._line_px() * metres_per_px
+        base = self.wall_top() + LABEL_GAP_PX * metres_per_px
+        for index, (row, centre) in self._label_layout(u1 - u0, u0).items():
+            self._labels[index][0].setPos(centre, base + row * line)       # the label's bottom centre
 
     def _draw_profiles(self, grid) -> None:
         u_profile = getattr(self.raster, "u_profile", None)
