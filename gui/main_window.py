@@ -16,7 +16,7 @@ from PySide6.QtCore import QSettings, Qt, Signal
 from PySide6.QtGui import QAction, QFontMetrics, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QDockWidget, QFileDialog,
                                QFormLayout, QLabel, QLineEdit, QDoubleSpinBox, QMainWindow, QMenu, QMessageBox,
-                               QProgressBar, QSplitter, QToolButton, QVBoxLayout, QWidget)
+                               QProgressBar, QStyle, QToolButton, QVBoxLayout, QWidget)
 
 from cloud2ifc.engine import __version__
 from cloud2ifc.engine.errors import InputError
@@ -38,6 +38,8 @@ SCAN_FILTER = "Point clouds (*.e57 *.las *.laz *.ply *.pcd *.xyz *.pts *.txt *.c
 PROJECT_FILTER = "cloud2ifc project (*.c2i)"
 PROJECT_SUFFIX = ".c2i"
 MAX_RECENT = 10
+#: Version of the dock layout kept in the settings: a layout saved by another version is not restored.
+LAYOUT_VERSION = 2
 
 
 class MainWindow(QMainWindow):
@@ -71,7 +73,7 @@ class MainWindow(QMainWindow):
         self._build_status_bar()
         self._connect()
         self.parameters.set_params(self.project.params)
-        self._default_state = self.saveState()
+        self._default_state = self.saveState(LAYOUT_VERSION)
         self._restore_settings()
         self._update_title()
         self._update_enabled()
@@ -83,15 +85,9 @@ class MainWindow(QMainWindow):
         self.plan_view = PlanView()
         self.elevation_view = ElevationView()
         self.histogram_view = ZHistogramView()
-        right = QSplitter(Qt.Vertical)
-        right.addWidget(self.elevation_view)
-        right.addWidget(self.histogram_view)
-        right.setSizes([600, 400])
-        self.central_splitter = QSplitter(Qt.Horizontal)
-        self.central_splitter.addWidget(self.plan_view)
-        self.central_splitter.addWidget(right)
-        self.central_splitter.setSizes([820, 480])
-        self.setCentralWidget(self.central_splitter)
+        # the plan gets the centre; the elevation (walls are long and low) a wide dock below it
+        self.plan_view.setMinimumSize(320, 220)
+        self.setCentralWidget(self.plan_view)
 
     def _dock(self, title: str, name: str, widget: QWidget, area) -> QDockWidget:
         dock = QDockWidget(title, self)
@@ -112,13 +108,23 @@ class MainWindow(QMainWindow):
         self.properties = PropertiesPanel()
         self.parameters = ParametersPanel()
         self.log_panel = LogPanel()
+        # the side columns run to the bottom; the bottom area sits under the plan only
+        self.setCorner(Qt.BottomLeftCorner, Qt.LeftDockWidgetArea)
+        self.setCorner(Qt.BottomRightCorner, Qt.RightDockWidgetArea)
+        self.setDockOptions(QMainWindow.AnimatedDocks | QMainWindow.AllowTabbedDocks | QMainWindow.AllowNestedDocks)
         self.tree_dock = self._dock("Building", "buildingDock", tree_box, Qt.LeftDockWidgetArea)
         self.properties_dock = self._dock("Properties", "propertiesDock", self.properties, Qt.LeftDockWidgetArea)
+        self.histogram_dock = self._dock("Z Histogram", "histogramDock", self.histogram_view, Qt.RightDockWidgetArea)
         self.parameters_dock = self._dock("Parameters", "parametersDock", self.parameters, Qt.RightDockWidgetArea)
+        self.tabifyDockWidget(self.histogram_dock, self.parameters_dock)
+        self.elevation_dock = self._dock("Elevation", "elevationDock", self.elevation_view, Qt.BottomDockWidgetArea)
         self.log_dock = self._dock("Log", "logDock", self.log_panel, Qt.BottomDockWidgetArea)
-        self.resizeDocks([self.tree_dock, self.parameters_dock], [430, 290], Qt.Horizontal)
-        self.resizeDocks([self.tree_dock, self.properties_dock], [520, 330], Qt.Vertical)
-        self.resizeDocks([self.log_dock], [130], Qt.Vertical)
+        self.tabifyDockWidget(self.elevation_dock, self.log_dock)
+        self.histogram_dock.raise_()
+        self.elevation_dock.raise_()
+        self.resizeDocks([self.tree_dock, self.histogram_dock], [340, 330], Qt.Horizontal)
+        self.resizeDocks([self.tree_dock, self.properties_dock], [560, 300], Qt.Vertical)
+        self.resizeDocks([self.elevation_dock], [320], Qt.Vertical)
 
     def _action(self, name: str, text: str, slot=None, shortcut=None, tip: str = "",
                 checkable: bool = False) -> QAction:
@@ -212,7 +218,7 @@ class MainWindow(QMainWindow):
                        self.actionDelete, self.actionToggleKind, self.actionAddWall):
             edit.addSeparator() if action is None else edit.addAction(action)
         view = bar.addMenu("&View")
-        for dock in (self.tree_dock, self.properties_dock, self.parameters_dock, self.log_dock):
+        for dock in self.docks():
             view.addAction(dock.toggleViewAction())
         view.addSeparator()
         for action in (self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent,
@@ -231,6 +237,21 @@ class MainWindow(QMainWindow):
     def _build_toolbar(self) -> None:
         bar = self.addToolBar("Main")
         bar.setObjectName("mainToolBar")
+        # icons where the style has a fitting one, short words elsewhere (an action without an icon
+        # shows its icon text): the whole bar fits a 1366-pixel screen; the tooltips say the rest
+        bar.setToolButtonStyle(Qt.ToolButtonIconOnly)
+        standard = {self.actionOpenScan: QStyle.SP_DialogOpenButton, self.actionSaveProject: QStyle.SP_DialogSaveButton,
+                    self.actionRunAll: QStyle.SP_MediaPlay, self.actionCancel: QStyle.SP_MediaStop,
+                    self.actionPreviousStorey: QStyle.SP_ArrowDown, self.actionNextStorey: QStyle.SP_ArrowUp,
+                    self.actionAccept: QStyle.SP_DialogApplyButton, self.actionReject: QStyle.SP_DialogCancelButton,
+                    self.actionUndo: QStyle.SP_ArrowBack, self.actionRedo: QStyle.SP_ArrowForward}
+        for action, pixmap in standard.items():
+            action.setIcon(self.style().standardIcon(pixmap))
+        for action, words in ((self.actionExportIfc, "Export IFC"), (self.actionToggleKind, "Door\u2194Window"),
+                              (self.actionAddWall, "+ Wall"), (self.actionShowMask, "Mask"),
+                              (self.actionColourConfidence, "Confidence"), (self.actionZoomExtent, "Extent"),
+                              (self.actionZoomSelected, "Zoom to"), (self.actionShortcuts, "?")):
+            action.setIconText(words)
         for action in (self.actionOpenScan, self.actionSaveProject, self.actionExportIfc, None,
                        self.actionRunAll, self.actionCancel, None, self.actionPreviousStorey):
             bar.addSeparator() if action is None else bar.addAction(action)
@@ -250,8 +271,8 @@ class MainWindow(QMainWindow):
         bar.addWidget(self.storey_label)
         bar.addSeparator()
         for action in (self.actionAccept, self.actionReject, self.actionToggleKind, self.actionAddWall, None,
-                       self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent, None,
-                       self.actionUndo, self.actionRedo):
+                       self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent, self.actionZoomSelected,
+                       None, self.actionUndo, self.actionRedo, self.actionShortcuts):
             bar.addSeparator() if action is None else bar.addAction(action)
 
     def _build_status_bar(self) -> None:
@@ -299,18 +320,22 @@ class MainWindow(QMainWindow):
         if geometry is not None:
             self.restoreGeometry(geometry)
         if state is not None:
-            self.restoreState(state)
+            self.restoreState(state, LAYOUT_VERSION)
         self._fill_recent_menu()
 
     def _save_settings(self) -> None:
         self.settings.setValue("window/geometry", self.saveGeometry())
-        self.settings.setValue("window/state", self.saveState())
+        self.settings.setValue("window/state", self.saveState(LAYOUT_VERSION))
         self.settings.sync()
 
+    def docks(self) -> list[QDockWidget]:
+        return [self.tree_dock, self.properties_dock, self.histogram_dock, self.parameters_dock,
+                self.elevation_dock, self.log_dock]
+
     def reset_layout(self) -> None:
-        for dock in (self.tree_dock, self.properties_dock, self.parameters_dock, self.log_dock):
+        for dock in self.docks():
             dock.setVisible(True)
-        self.restoreState(self._default_state)
+        self.restoreState(self._default_state, LAYOUT_VERSION)
 
     def recent_files(self) -> list[str]:
         value = self.settings.value("recent", [])
@@ -655,6 +680,8 @@ class MainWindow(QMainWindow):
         openings = self.project.diagnostics.get("openings")
         raster = elevations.get(wall.id) if isinstance(elevations, dict) and wall is not None else None
         diag = openings.get(wall.id) if isinstance(openings, dict) and wall is not None else None
+        if wall is not None and wall is not self.elevation_view.wall and self.elevation_dock.isVisible():
+            self.elevation_dock.raise_()            # the elevation tab, in front of the Log, shows the wall
         self.elevation_view.set_wall(building, wall, raster, diag, self.selected_id)
 
     def _scanned_area(self, element):

@@ -785,3 +785,25 @@ def test_elevation_is_fitted_to_the_wall_with_labels_apart_and_rejected_candidat
     assert len(rejected()) == len(candidates)
     assert len(view._labels) == len(building.openings_of(wall.id))          # their reasons are on hover only
     save_shot(view, "12_elevation_rejected_shown")
+
+
+@pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)], ids=["1366x768", "1920x1080"])
+def test_layout_fits_a_laptop_screen(qtbot, review, size):
+    from PySide6.QtWidgets import QToolBar, QToolButton
+    window = review
+    window.resize(*size)
+    wall = wall_with_most_openings(window.project.building)
+    window.select_element(wall.id)
+    qtbot.wait(100)
+    assert (window.width(), window.height()) == size
+    toolbar = window.findChild(QToolBar, "mainToolBar")
+    extension = toolbar.findChild(QToolButton, "qt_toolbar_ext_button")
+    assert extension is None or not extension.isVisible(), "the toolbar hides some of its buttons"
+    plan, elevation = window.plan_view, window.elevation_view
+    assert plan.width() >= 0.45 * size[0] and plan.height() >= 0.4 * size[1], plan.size()
+    assert elevation.isVisible() and elevation.width() >= 0.45 * size[0], elevation.size()
+    # the element names first: as wide as they need, the numbers after them
+    assert window.tree.columnWidth(0) >= window.tree.sizeHintForColumn(0)
+    assert window.log_dock in window.tabifiedDockWidgets(window.elevation_dock)
+    assert window.parameters_dock in window.tabifiedDockWidgets(window.histogram_dock)
+    save_shot(window, f"13_layout_{size[0]}x{size[1]}")

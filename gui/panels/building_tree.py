@@ -20,9 +20,9 @@ class BuildingTree(QTreeWidget):
         self.setObjectName("buildingTree")
         self.setHeaderLabels(COLUMNS)
         header = self.header()
+        # the names first: as wide as they need, and the numbers after them (scrolled to when narrow)
         header.setStretchLastSection(False)
-        header.setSectionResizeMode(0, QHeaderView.Stretch)       # the names get what the numbers leave
-        for column in range(1, len(COLUMNS)):
+        for column in range(len(COLUMNS)):
             header.setSectionResizeMode(column, QHeaderView.ResizeToContents)
         self.setSelectionMode(QAbstractItemView.SingleSelection)
         self.setContextMenuPolicy(Qt.ActionsContextMenu)

@@ -111,6 +111,10 @@ class ElevationView(QWidget):
         self.u_plot.setLabel("left", "density")
         self.u_plot.setXLink(self.image_plot)
         self.u_plot.hideButtons()
+        # a low pane (the elevation dock under the plan) goes to the image: the profile below stays
+        # small, and its u axis serves the image too
+        self.u_plot.setMaximumHeight(90)
+        self.image_plot.hideAxis("bottom")
         for plot in (self.image_plot, self.z_plot, self.u_plot):
             for axis in ("left", "bottom"):
                 plot.getAxis(axis).enableAutoSIPrefix(False)     # metres stay metres
