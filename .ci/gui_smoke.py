@@ -41,7 +41,8 @@ def main(folder: str) -> int:
         if platform != "xcb":
             fail(f"the app runs on {platform!r}, not on the X server (xcb)", window)
             return
-        QTimer.singleShot(RUN_TIMEOUT_S * 1000, lambda: fail(f"the demo run did not end within {RUN_TIMEOUT_S} s", window))
+        QTimer.singleShot(RUN_TIMEOUT_S * 1000,
+                          lambda: fail(f"the demo run did not end within {RUN_TIMEOUT_S} s", window))
         window.pipelineFinished.connect(lambda status: finished(window, status))
 
     def finished(window, status: str) -> None:

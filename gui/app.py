@@ -54,7 +54,11 @@ def main(argv: list[str] | None = None, on_shown=None) -> int:
     if args.demo and args.path:
         parser.error("give a path or --demo, not both")
     from cloud2ifc.gui.platform_check import startup_problem
-    problem = startup_problem()
+    try:
+        problem = startup_problem()
+    except (OSError, ValueError, ImportError) as exc:      # an unreadable plugin: Qt will say more
+        print(f"cloud2ifc: could not check Qt's platform plugin ({exc}); starting anyway", file=sys.stderr)
+        problem = ""
     if problem:
         print(problem, file=sys.stderr)
         return EXIT_CANNOT_START

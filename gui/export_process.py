@@ -81,7 +81,8 @@ def export_summary(building, written: dict[str, str], notes: list[str]) -> tuple
             if element.id in written:
                 continue
             wall_id = getattr(element, "wall_id", "")
-            reason = reasons.get(element.id) or (f"its wall {wall_id} was left out" if wall_id and wall_id not in written
+            lost_wall = bool(wall_id) and wall_id not in written
+            reason = reasons.get(element.id) or (f"its wall {wall_id} was left out" if lost_wall
                                                  else "the writer gave no reason")
             left_out.append(f"{what} {element.id} left out: {reason}")
     return per_storey, left_out

@@ -185,8 +185,8 @@ class PlatformProblem:
 def platform_problem(platform: str, plugin_folders: list[str], environ=os.environ,
                      system_problem=_system_library_problem) -> PlatformProblem | None:
     """None when the plugin `platform` can load and has its display server, else what is wrong."""
-    plugin = next((p for folder in plugin_folders for p in sorted(glob.glob(os.path.join(folder, f"libq{platform}.so")))),
-                  None)
+    plugins = (os.path.join(folder, f"libq{platform}.so") for folder in plugin_folders)
+    plugin = next((p for p in plugins if os.path.isfile(p)), None)
     if plugin is None:
         names = sorted({os.path.basename(p)[4:-3] for folder in plugin_folders
                         for p in glob.glob(os.path.join(folder, "libq*.so"))})

@@ -114,6 +114,18 @@ def wall_with_most_openings(building):
     return max(building.walls, key=lambda w: (len(building.openings_of(w.id)), w.length))
 
 
+def reject_with_key(qtbot, window):
+    """Select the wall with most openings and press R in the plan; returns (building, wall)."""
+    building = window.project.building
+    wall = wall_with_most_openings(building)
+    window.select_element(wall.id)
+    window.activateWindow()
+    window.plan_view.setFocus()
+    qtbot.keyClick(window.plan_view, Qt.Key_R)
+    assert building.wall(wall.id).status == "rejected"
+    return building, wall
+
+
 def save_shot(widget, name: str) -> None:
     folder = os.environ.get("CLOUD2IFC_SCREENSHOTS")
     if folder:
@@ -205,13 +217,7 @@ def test_select_wall_in_tree_shows_its_elevation_and_properties(qtbot, review):
 def test_reject_wall_undo_and_export_ifc_without_it(qtbot, review, tmp_path):
     ifcopenshell = pytest.importorskip("ifcopenshell")
     window = review
-    building = window.project.building
-    wall = wall_with_most_openings(building)
-    window.select_element(wall.id)
-    window.activateWindow()
-    window.plan_view.setFocus()
-    qtbot.keyClick(window.plan_view, Qt.Key_R)
-    assert building.wall(wall.id).status == "rejected"
+    building, wall = reject_with_key(qtbot, window)
     assert window.tree.item_for(wall.id).text(1) == "rejected"
     window.actionUndo.trigger()
     assert building.wall(wall.id).status == "proposed"
@@ -612,13 +618,7 @@ def test_shortcuts_are_unique_and_follow_cad_conventions(qtbot, review):
     assert redo == {"Ctrl+Shift+Z", "Ctrl+Y"}
     assert window.actionUndo.shortcut() == QKeySequence("Ctrl+Z")
     assert window.actionQuit.shortcut() == QKeySequence("Ctrl+Q")
-    building = window.project.building
-    wall = wall_with_most_openings(building)
-    window.select_element(wall.id)
-    window.activateWindow()
-    window.plan_view.setFocus()
-    qtbot.keyClick(window.plan_view, Qt.Key_R)
-    assert building.wall(wall.id).status == "rejected"
+    building, wall = reject_with_key(qtbot, window)
     qtbot.keyClick(window.plan_view, Qt.Key_Z, Qt.ControlModifier)
     assert building.wall(wall.id).status == "proposed"
     qtbot.keyClick(window.plan_view, Qt.Key_Z, Qt.ControlModifier | Qt.ShiftModifier)
@@ -727,8 +727,9 @@ def test_right_click_on_an_element_opens_its_menu(qtbot, review):
     window.select_element(wall.id)
     window.plan_view.zoom_to_extent()
     qtbot.wait(50)
+    openings = building.openings_of(wall.id)
     free = next(u for u in np.linspace(0.05, 0.95, 37) * wall.length
-                if not any(o.u_start_m - 0.1 <= u <= o.u_start_m + o.width_m + 0.1 for o in building.openings_of(wall.id)))
+                if not any(o.u_start_m - 0.1 <= u <= o.u_start_m + o.width_m + 0.1 for o in openings))
     point = np.asarray(wall.start) + wall.direction * free
     view = window.plan_view
     pos = view.mapFromScene(view.getViewBox().mapViewToScene(QPointF(*point)))
