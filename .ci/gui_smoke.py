@@ -2,7 +2,8 @@
 under an X server (Xvfb) with QT_QPA_PLATFORM=xcb.
 
 Runs the app's own entry point (`cloud2ifc --demo`: command line, platform check, QApplication,
-main window, event loop), waits for the demo scan's run, steps up a storey, saves a capture of the
+main window, event loop), waits for the demo scan's run, steps up a storey, selects the wall with
+most openings, saves a capture of the
 whole X screen and of the window to OUT_FOLDER, closes the window and checks that the app ended
 with exit code 0. Prints one line per step; exits 1 on the first failure.
 """
@@ -57,6 +58,9 @@ def main(folder: str) -> int:
             fail(f"stepping up from the first of {n} storeys gave storey index {window.current_storey_index()}", window)
             return
         print(f"stepped to {window.storey_label.text()!r}", flush=True)
+        building = window.project.building
+        wall = max(building.walls_of(window.current_storey().id), key=lambda w: len(building.openings_of(w.id)))
+        window.select_element(wall.id)                     # its elevation in the capture too
         QTimer.singleShot(500, lambda: capture(window))      # let the X server show the repaint
 
     def capture(window) -> None:

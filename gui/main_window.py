@@ -7,6 +7,7 @@ through the QUndoStack (gui.commands).
 """
 from __future__ import annotations
 
+import html
 import os
 import time
 import uuid
@@ -782,7 +783,7 @@ class MainWindow(QMainWindow):
                                  else "Ready")
 
     def shortcut_list(self) -> list[tuple[str, str]]:
-        """(keys, what they do) of every action with a shortcut, in menu order."""
+        """(keys, what they do) of every action with a shortcut, in the order they were made."""
         rows = []
         for action in self.findChildren(QAction):
             keys = ", ".join(k.toString(QKeySequence.NativeText) for k in action.shortcuts())
@@ -791,7 +792,7 @@ class MainWindow(QMainWindow):
         return rows
 
     def show_shortcuts(self) -> None:
-        rows = "".join(f"<tr><td><b>{keys}</b></td><td>&nbsp;&nbsp;{what}</td></tr>"
+        rows = "".join(f"<tr><td><b>{html.escape(keys)}</b></td><td>&nbsp;&nbsp;{html.escape(what)}</td></tr>"
                        for keys, what in self.shortcut_list())
         box = QMessageBox(QMessageBox.NoIcon, "Keyboard shortcuts", "", QMessageBox.Ok, self)
         box.setTextFormat(Qt.RichText)
@@ -883,8 +884,8 @@ class MainWindow(QMainWindow):
         validating it, in the background (progress and Cancel in the status bar). When it ends,
         `exportFinished` is emitted ("finished", "error" or "cancelled"), `last_export` holds the
         summary {"path", "per_storey", "errors", "seconds", "left_out"} (None unless finished), counted
-        in the written file and the summary is
-        shown in a non-modal message and the Log. Returns False when nothing was started."""
+        in the written file, and the summary is shown in a non-modal message and the Log. Returns
+        False when nothing was started."""
         path = os.path.abspath(os.fspath(path))
         if self.project.building is None:
             self.show_error("Nothing to export", "open a scan or a project first", "")

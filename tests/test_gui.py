@@ -808,3 +808,14 @@ def test_layout_fits_a_laptop_screen(qtbot, review, size):
     assert window.log_dock in window.tabifiedDockWidgets(window.elevation_dock)
     assert window.parameters_dock in window.tabifiedDockWidgets(window.histogram_dock)
     save_shot(window, f"13_layout_{size[0]}x{size[1]}")
+
+
+def test_parameter_labels_say_their_unit_once():
+    from cloud2ifc.engine.params import GROUPS, describe
+    from cloud2ifc.gui.panels.parameters import parameter_label
+    assert parameter_label("min_width_m", "m") == "min width [m]"
+    assert parameter_label("empty_fraction", "ratio") == "empty fraction [ratio]"
+    for group in GROUPS:
+        for info in describe(group):
+            label = parameter_label(info["name"], info["unit"])
+            assert not info["unit"] or f" {info['unit']} [{info['unit']}]" not in label, label

@@ -5,6 +5,7 @@ The project group is edited in the Project properties dialog instead (it does no
 from __future__ import annotations
 
 import dataclasses
+import html
 
 from PySide6.QtCore import Signal
 from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QFileDialog, QFormLayout, QGroupBox, QHBoxLayout,
@@ -25,6 +26,14 @@ def _decimals(info: dict) -> int:
     if isinstance(default, float) and default != 0 and abs(default) < 0.01:
         return 4
     return 3
+
+
+def parameter_label(name: str, unit: str) -> str:
+    """"min width [m]" for min_width_m in m: the name's unit suffix is not said twice."""
+    words = name.split("_")
+    if unit and len(words) > 1 and words[-1] == unit:
+        words = words[:-1]
+    return " ".join(words) + (f" [{unit}]" if unit else "")
 
 
 class ParametersPanel(QWidget):
@@ -61,9 +70,8 @@ class ParametersPanel(QWidget):
         form.setRowWrapPolicy(QFormLayout.DontWrapRows)
         for info in describe(group):
             editor = self._editor(group, info)
-            unit = f" [{info['unit']}]" if info["unit"] else ""
-            label = QLabel(info["name"].replace("_", " ") + unit)
-            tip = f"<b>{group}.{info['name']}</b><br>{info['doc']}"
+            label = QLabel(parameter_label(info["name"], info["unit"]))
+            tip = f"<b>{group}.{info['name']}</b><br>{html.escape(info['doc'])}"
             if info["min"] is not None or info["max"] is not None:
                 tip += f"<br>range {info['min']} .. {info['max']} {info['unit']}"
             tip += f"<br>default {info['default']}"
