@@ -64,6 +64,9 @@ def main(folder: str) -> int:
         QTimer.singleShot(500, lambda: capture(window))      # let the X server show the repaint
 
     def capture(window) -> None:
+        from PySide6.QtWidgets import QApplication
+        window.repaint()                                     # every pending paint sent to the X server
+        QApplication.processEvents()
         screen = window.screen().grabWindow(0)               # what the X server shows, not a widget render
         shots = {"gui_xvfb_screen.png": screen, "gui_xvfb_window.png": window.grab()}
         for name, pixmap in shots.items():
