@@ -7,6 +7,7 @@ through the QUndoStack (gui.commands).
 """
 from __future__ import annotations
 
+import html
 import os
 import time
 import uuid
@@ -15,19 +16,20 @@ from pathlib import Path
 from PySide6.QtCore import QSettings, Qt, Signal
 from PySide6.QtGui import QAction, QFontMetrics, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QDockWidget, QFileDialog,
-                               QFormLayout, QLabel, QLineEdit, QDoubleSpinBox, QMainWindow, QMessageBox,
-                               QProgressBar, QSplitter, QToolButton, QVBoxLayout, QWidget)
+                               QFormLayout, QLabel, QLineEdit, QDoubleSpinBox, QMainWindow, QMenu, QMessageBox,
+                               QProgressBar, QStyle, QToolButton, QVBoxLayout, QWidget)
 
 from cloud2ifc.engine import __version__
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import Opening, Storey, Wall
 from cloud2ifc.engine.params import ParamsError, describe, set_value
 from cloud2ifc.gui.commands import AddElementCommand, DeleteElementCommand, SetFieldsCommand
+from cloud2ifc.gui.export_process import export_summary
 from cloud2ifc.gui.panels.building_tree import BuildingTree
 from cloud2ifc.gui.panels.log import LogPanel
 from cloud2ifc.gui.panels.parameters import ParametersPanel
 from cloud2ifc.gui.panels.properties import PropertiesPanel
-from cloud2ifc.engine.edits import exportable_building
+from cloud2ifc.engine.edits import element_kind, exportable_building
 from cloud2ifc.engine.project import Project
 from cloud2ifc.gui.views.elevation_view import ElevationView
 from cloud2ifc.gui.views.histogram_view import ZHistogramView
@@ -38,6 +40,8 @@ SCAN_FILTER = "Point clouds (*.e57 *.las *.laz *.ply *.pcd *.xyz *.pts *.txt *.c
 PROJECT_FILTER = "cloud2ifc project (*.c2i)"
 PROJECT_SUFFIX = ".c2i"
 MAX_RECENT = 10
+#: Version of the dock layout kept in the settings: a layout saved by another version is not restored.
+LAYOUT_VERSION = 2
 
 
 class MainWindow(QMainWindow):
@@ -56,6 +60,7 @@ class MainWindow(QMainWindow):
         self._storey_index = 0
         self.selected_id = ""
         self.last_message: QMessageBox | None = None
+        self.last_menu: QMenu | None = None
         self.last_export: dict | None = None
         self.timings: dict[str, float] = {}
         self._run_started = 0.0
@@ -70,7 +75,7 @@ class MainWindow(QMainWindow):
         self._build_status_bar()
         self._connect()
         self.parameters.set_params(self.project.params)
-        self._default_state = self.saveState()
+        self._default_state = self.saveState(LAYOUT_VERSION)
         self._restore_settings()
         self._update_title()
         self._update_enabled()
@@ -82,15 +87,9 @@ class MainWindow(QMainWindow):
         self.plan_view = PlanView()
         self.elevation_view = ElevationView()
         self.histogram_view = ZHistogramView()
-        right = QSplitter(Qt.Vertical)
-        right.addWidget(self.elevation_view)
-        right.addWidget(self.histogram_view)
-        right.setSizes([600, 400])
-        self.central_splitter = QSplitter(Qt.Horizontal)
-        self.central_splitter.addWidget(self.plan_view)
-        self.central_splitter.addWidget(right)
-        self.central_splitter.setSizes([820, 480])
-        self.setCentralWidget(self.central_splitter)
+        # the plan gets the centre; the elevation (walls are long and low) a wide dock below it
+        self.plan_view.setMinimumSize(320, 220)
+        self.setCentralWidget(self.plan_view)
 
     def _dock(self, title: str, name: str, widget: QWidget, area) -> QDockWidget:
         dock = QDockWidget(title, self)
@@ -111,13 +110,23 @@ class MainWindow(QMainWindow):
         self.properties = PropertiesPanel()
         self.parameters = ParametersPanel()
         self.log_panel = LogPanel()
+        # the side columns run to the bottom; the bottom area sits under the plan only
+        self.setCorner(Qt.BottomLeftCorner, Qt.LeftDockWidgetArea)
+        self.setCorner(Qt.BottomRightCorner, Qt.RightDockWidgetArea)
+        self.setDockOptions(QMainWindow.AnimatedDocks | QMainWindow.AllowTabbedDocks | QMainWindow.AllowNestedDocks)
         self.tree_dock = self._dock("Building", "buildingDock", tree_box, Qt.LeftDockWidgetArea)
         self.properties_dock = self._dock("Properties", "propertiesDock", self.properties, Qt.LeftDockWidgetArea)
+        self.histogram_dock = self._dock("Z Histogram", "histogramDock", self.histogram_view, Qt.RightDockWidgetArea)
         self.parameters_dock = self._dock("Parameters", "parametersDock", self.parameters, Qt.RightDockWidgetArea)
+        self.tabifyDockWidget(self.histogram_dock, self.parameters_dock)
+        self.elevation_dock = self._dock("Elevation", "elevationDock", self.elevation_view, Qt.BottomDockWidgetArea)
         self.log_dock = self._dock("Log", "logDock", self.log_panel, Qt.BottomDockWidgetArea)
-        self.resizeDocks([self.tree_dock, self.parameters_dock], [430, 290], Qt.Horizontal)
-        self.resizeDocks([self.tree_dock, self.properties_dock], [520, 330], Qt.Vertical)
-        self.resizeDocks([self.log_dock], [130], Qt.Vertical)
+        self.tabifyDockWidget(self.elevation_dock, self.log_dock)
+        self.histogram_dock.raise_()
+        self.elevation_dock.raise_()
+        self.resizeDocks([self.tree_dock, self.histogram_dock], [340, 330], Qt.Horizontal)
+        self.resizeDocks([self.tree_dock, self.properties_dock], [560, 300], Qt.Vertical)
+        self.resizeDocks([self.elevation_dock], [320], Qt.Vertical)
 
     def _action(self, name: str, text: str, slot=None, shortcut=None, tip: str = "",
                 checkable: bool = False) -> QAction:
@@ -149,13 +158,15 @@ class MainWindow(QMainWindow):
                                  "Write the accepted and proposed elements as IFC4")
         self.actionProjectProperties = a("actionProjectProperties", "Project P&roperties...",
                                          self.edit_project_properties)
-        self.actionQuit = a("actionQuit", "&Quit", self.close, QKeySequence.Quit)
+        # explicit keys, not QKeySequence.Quit / .Redo: those are empty or Ctrl+Y on some platforms,
+        # and [Redo, "Ctrl+Y"] gave Ctrl+Y twice ("Ambiguous shortcut overload") and no Ctrl+Shift+Z
+        self.actionQuit = a("actionQuit", "&Quit", self.close, "Ctrl+Q")
         self.actionUndo = self.undo_stack.createUndoAction(self, "&Undo")
         self.actionUndo.setObjectName("actionUndo")
-        self.actionUndo.setShortcut(QKeySequence.Undo)
+        self.actionUndo.setShortcut(QKeySequence("Ctrl+Z"))
         self.actionRedo = self.undo_stack.createRedoAction(self, "&Redo")
         self.actionRedo.setObjectName("actionRedo")
-        self.actionRedo.setShortcuts([QKeySequence.Redo, QKeySequence("Ctrl+Y")])
+        self.actionRedo.setShortcuts([QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")])
         self.addAction(self.actionUndo)
         self.addAction(self.actionRedo)
         self.actionDelete = a("actionDelete", "&Delete Element", self.delete_selected, QKeySequence.Delete)
@@ -165,15 +176,23 @@ class MainWindow(QMainWindow):
                               "Reject the selected element: it is not exported (R)")
         self.actionToggleKind = a("actionToggleKind", "Door \u2194 &Window", self.toggle_opening_kind, "K",
                                   "Change the selected opening from door to window or back (K)")
-        self.actionAddWall = a("actionAddWall", "Add &Wall", self.plan_view.set_add_wall_mode, "W",
+        self.actionAddWall = a("actionAddWall", "Add &Wall", self._on_add_wall_tool, "W",
                                "Add a wall: click its two end points in the plan (W)", checkable=True)
         self.actionRunAll = a("actionRunAll", "&Run All", self.run_all, "F5", "Run every stage on the scan (F5)")
-        self.actionCancel = a("actionCancel", "&Cancel", self.cancel_run, "Esc", "Cancel the running stage (Esc)")
-        self.actionNextStorey = a("actionNextStorey", "Next Storey", self.next_storey, QKeySequence.MoveToNextPage,
-                                  "Next storey up (Page Down)")
-        self.actionPreviousStorey = a("actionPreviousStorey", "Previous Storey", self.previous_storey,
-                                      QKeySequence.MoveToPreviousPage, "Previous storey down (Page Up)")
+        self.actionCancel = a("actionCancel", "&Cancel", self.cancel_run, tip="Cancel the running stage (Esc)")
+        # Esc ends whatever is going on: a drawing tool first, else a running task (one action: two
+        # actions on one key would be ambiguous)
+        self.actionEscape = a("actionEscape", "End Tool or Cancel", self.escape, "Esc",
+                              "End the drawing tool, or cancel the running task (Esc)")
+        self.actionNextStorey = a("actionNextStorey", "Storey Up", self.next_storey, "PgUp",
+                                  "Next storey up (Page Up)")
+        self.actionPreviousStorey = a("actionPreviousStorey", "Storey Down", self.previous_storey, "PgDown",
+                                      "Previous storey down (Page Down)")
         self.actionZoomExtent = a("actionZoomExtent", "Zoom to &Extent", self.plan_view.zoom_to_extent, "Home")
+        self.actionZoomSelected = a("actionZoomSelected", "&Zoom to Element", self.zoom_to_selected, "Z",
+                                    "Zoom the plan to the selected element (Z)")
+        self.actionShortcuts = a("actionShortcuts", "&Keyboard Shortcuts", self.show_shortcuts, "F1",
+                                 "List the keyboard shortcuts (F1)")
         self.actionShowMask = a("actionShowMask", "Show &Mask", self.plan_view.set_show_mask, "M",
                                 "Show the binary wall mask instead of the density image (M)", checkable=True)
         self.actionColourConfidence = a("actionColourConfidence", "Colour by &Confidence",
@@ -201,23 +220,40 @@ class MainWindow(QMainWindow):
                        self.actionDelete, self.actionToggleKind, self.actionAddWall):
             edit.addSeparator() if action is None else edit.addAction(action)
         view = bar.addMenu("&View")
-        for dock in (self.tree_dock, self.properties_dock, self.parameters_dock, self.log_dock):
+        for dock in self.docks():
             view.addAction(dock.toggleViewAction())
         view.addSeparator()
         for action in (self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent,
-                       self.actionPreviousStorey, self.actionNextStorey, None, self.actionResetLayout):
+                       self.actionZoomSelected, self.actionNextStorey, self.actionPreviousStorey, None,
+                       self.actionResetLayout):
             view.addSeparator() if action is None else view.addAction(action)
         process = bar.addMenu("&Process")
         process.addAction(self.actionRunAll)
         process.addAction(self.actionCancel)
         help_menu = bar.addMenu("&Help")
+        help_menu.addAction(self.actionShortcuts)
         help_menu.addAction(self.actionAbout)
-        for action in (self.actionAccept, self.actionReject, self.actionDelete, self.actionToggleKind):
+        for action in self.element_actions():
             self.tree.addAction(action)
 
     def _build_toolbar(self) -> None:
         bar = self.addToolBar("Main")
         bar.setObjectName("mainToolBar")
+        # icons where the style has a fitting one, short words elsewhere (an action without an icon
+        # shows its icon text): the whole bar fits a 1366-pixel screen; the tooltips say the rest
+        bar.setToolButtonStyle(Qt.ToolButtonIconOnly)
+        standard = {self.actionOpenScan: QStyle.SP_DialogOpenButton, self.actionSaveProject: QStyle.SP_DialogSaveButton,
+                    self.actionRunAll: QStyle.SP_MediaPlay, self.actionCancel: QStyle.SP_MediaStop,
+                    self.actionPreviousStorey: QStyle.SP_ArrowDown, self.actionNextStorey: QStyle.SP_ArrowUp,
+                    self.actionAccept: QStyle.SP_DialogApplyButton, self.actionReject: QStyle.SP_DialogCancelButton,
+                    self.actionUndo: QStyle.SP_ArrowBack, self.actionRedo: QStyle.SP_ArrowForward}
+        for action, pixmap in standard.items():
+            action.setIcon(self.style().standardIcon(pixmap))
+        for action, words in ((self.actionExportIfc, "Export IFC"), (self.actionToggleKind, "Door\u2194Window"),
+                              (self.actionAddWall, "+ Wall"), (self.actionShowMask, "Mask"),
+                              (self.actionColourConfidence, "Confidence"), (self.actionZoomExtent, "Extent"),
+                              (self.actionZoomSelected, "Zoom to"), (self.actionShortcuts, "?")):
+            action.setIconText(words)
         for action in (self.actionOpenScan, self.actionSaveProject, self.actionExportIfc, None,
                        self.actionRunAll, self.actionCancel, None, self.actionPreviousStorey):
             bar.addSeparator() if action is None else bar.addAction(action)
@@ -237,8 +273,8 @@ class MainWindow(QMainWindow):
         bar.addWidget(self.storey_label)
         bar.addSeparator()
         for action in (self.actionAccept, self.actionReject, self.actionToggleKind, self.actionAddWall, None,
-                       self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent, None,
-                       self.actionUndo, self.actionRedo):
+                       self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent, self.actionZoomSelected,
+                       None, self.actionUndo, self.actionRedo, self.actionShortcuts):
             bar.addSeparator() if action is None else bar.addAction(action)
 
     def _build_status_bar(self) -> None:
@@ -268,7 +304,9 @@ class MainWindow(QMainWindow):
             lambda x, y: self.coords_label.setText(f"x {x:.3f} m, y {y:.3f} m"))
         self.plan_view.wallEndMoved.connect(self._on_wall_end_moved)
         self.plan_view.wallDrawn.connect(self._on_wall_drawn)
+        self.plan_view.elementMenuRequested.connect(self.show_element_menu)
         self.properties.editRequested.connect(self._on_property_edit)
+        self.properties.editRefused.connect(lambda text: self.log_panel.log(text, "warning"))
         self.parameters.rerunRequested.connect(self.rerun_from_group)
         self.parameters.message.connect(lambda text: self.log_panel.log(text, "warning"))
         self.storey_combo.currentIndexChanged.connect(self._on_storey_combo)
@@ -284,18 +322,22 @@ class MainWindow(QMainWindow):
         if geometry is not None:
             self.restoreGeometry(geometry)
         if state is not None:
-            self.restoreState(state)
+            self.restoreState(state, LAYOUT_VERSION)
         self._fill_recent_menu()
 
     def _save_settings(self) -> None:
         self.settings.setValue("window/geometry", self.saveGeometry())
-        self.settings.setValue("window/state", self.saveState())
+        self.settings.setValue("window/state", self.saveState(LAYOUT_VERSION))
         self.settings.sync()
 
+    def docks(self) -> list[QDockWidget]:
+        return [self.tree_dock, self.properties_dock, self.histogram_dock, self.parameters_dock,
+                self.elevation_dock, self.log_dock]
+
     def reset_layout(self) -> None:
-        for dock in (self.tree_dock, self.properties_dock, self.parameters_dock, self.log_dock):
+        for dock in self.docks():
             dock.setVisible(True)
-        self.restoreState(self._default_state)
+        self.restoreState(self._default_state, LAYOUT_VERSION)
 
     def recent_files(self) -> list[str]:
         value = self.settings.value("recent", [])
@@ -629,7 +671,7 @@ class MainWindow(QMainWindow):
     def _show_selection_details(self) -> None:
         building = self.project.building
         element = self._element_or_none(self.selected_id)
-        self.properties.show_element(building, element)
+        self.properties.show_element(building, element, self.project.params, self._scanned_area(element))
         wall = None
         if isinstance(element, Wall):
             wall = element
@@ -639,7 +681,17 @@ class MainWindow(QMainWindow):
         openings = self.project.diagnostics.get("openings") or {}
         raster = elevations.get(wall.id) if wall is not None else None
         diag = openings.get(wall.id) if wall is not None else None
+        if wall is not None and wall is not self.elevation_view.wall and self.elevation_dock.isVisible():
+            self.elevation_dock.raise_()            # the elevation tab, in front of the Log, shows the wall
         self.elevation_view.set_wall(building, wall, raster, diag, self.selected_id)
+
+    def _scanned_area(self, element):
+        """(x0, y0, x1, y1) of the plan raster of `element`'s storey: where its points were, so where
+        a wall end may be typed; None when there is no raster."""
+        plans = self.project.products.get("plan_rasters") or {}
+        raster = plans.get(self._storey_of(element)) if element is not None else None
+        grid = getattr(raster, "grid", None)
+        return tuple(grid.extent) if grid is not None else None
 
     def _element_or_none(self, element_id: str):
         if not element_id or self.project.building is None:
@@ -691,6 +743,66 @@ class MainWindow(QMainWindow):
         if element.status != status:
             self._edit(element.id, {"status": status}, f"{status.capitalize()} {element.id}")
 
+    def element_actions(self) -> list[QAction]:
+        """What can be done to the selected element (the tree's and the plan's context menu)."""
+        return [self.actionAccept, self.actionReject, self.actionDelete, self.actionToggleKind,
+                self.actionZoomSelected]
+
+    def show_element_menu(self, element_id: str, screen_pos) -> None:
+        """Select `element_id` and pop up its menu at `screen_pos` (global pixels)."""
+        self.select_element(element_id)
+        element = self._element_or_none(element_id)
+        if element is None:
+            return
+        menu = QMenu(self)
+        menu.setObjectName("elementMenu")
+        menu.setAttribute(Qt.WA_DeleteOnClose)
+        title = menu.addAction(f"{element_kind(element).capitalize()} {element.id}")
+        title.setEnabled(False)
+        menu.addSeparator()
+        for action in self.element_actions():
+            if action is not self.actionToggleKind or isinstance(element, Opening):
+                menu.addAction(action)
+        self.last_menu = menu
+        menu.popup(screen_pos)
+
+    def zoom_to_selected(self) -> None:
+        if not self.plan_view.zoom_to_element(self.selected_id):
+            self.log_panel.log("select a wall or an opening to zoom to", "warning")
+
+    def escape(self) -> None:
+        """Esc: end the drawing tool if one is active, else cancel the running task."""
+        if self.actionAddWall.isChecked():
+            self.actionAddWall.setChecked(False)
+        elif self.worker is not None:
+            self.cancel_run()
+
+    def _on_add_wall_tool(self, on: bool) -> None:
+        self.plan_view.set_add_wall_mode(on)
+        self.stage_label.setText("Add wall: click its first end point in the plan (Esc ends the tool)" if on
+                                 else "Ready")
+
+    def shortcut_list(self) -> list[tuple[str, str]]:
+        """(keys, what they do) of every action with a shortcut, in the order they were made."""
+        rows = []
+        for action in self.findChildren(QAction):
+            keys = ", ".join(k.toString(QKeySequence.NativeText) for k in action.shortcuts())
+            if keys:
+                rows.append((keys, (action.toolTip() or action.text()).split(" (")[0].replace("&", "")))
+        return rows
+
+    def show_shortcuts(self) -> None:
+        rows = "".join(f"<tr><td><b>{html.escape(keys)}</b></td><td>&nbsp;&nbsp;{html.escape(what)}</td></tr>"
+                       for keys, what in self.shortcut_list())
+        box = QMessageBox(QMessageBox.NoIcon, "Keyboard shortcuts", "", QMessageBox.Ok, self)
+        box.setTextFormat(Qt.RichText)
+        box.setText("<table>" + rows + "</table><p>In the plan: click to select, drag a selected wall's end "
+                    "points, right-click an element for its menu, wheel to zoom, drag to pan.</p>")
+        box.setWindowModality(Qt.NonModal)
+        box.setAttribute(Qt.WA_DeleteOnClose)
+        box.show()
+        self.last_message = box
+
     def delete_selected(self) -> None:
         element = self._element_or_none(self.selected_id)
         if element is None:
@@ -703,15 +815,22 @@ class MainWindow(QMainWindow):
         if not isinstance(element, Opening):
             self.log_panel.log("select a door or window first", "warning")
             return
-        if element.kind == "door":
-            self._edit(element.id, {"kind": "window"}, f"{element.id}: door to window")
+        self._set_opening_kind(element, "window" if element.kind == "door" else "door")
+
+    def _set_opening_kind(self, opening: Opening, kind: str) -> None:
+        if kind == "window":
+            self._edit(opening.id, {"kind": "window"}, f"{opening.id}: door to window")
         else:
             # a door stands on the floor: keep its top where the window's top was
-            self._edit(element.id, {"kind": "door", "sill_m": 0.0, "height_m": element.height_m + element.sill_m},
-                       f"{element.id}: window to door")
+            self._edit(opening.id, {"kind": "door", "sill_m": 0.0, "height_m": opening.height_m + opening.sill_m},
+                       f"{opening.id}: window to door")
 
     def _on_property_edit(self, element_id: str, field: str, value) -> None:
-        self._edit(element_id, {field: value}, f"Edit {element_id}.{field}")
+        element = self._element_or_none(element_id)
+        if field == "kind" and isinstance(element, Opening):
+            self._set_opening_kind(element, value)
+        else:
+            self._edit(element_id, {field: value}, f"Edit {element_id}.{field}")
 
     def _on_wall_end_moved(self, wall_id: str, which: str, x: float, y: float) -> None:
         self._edit(wall_id, {which: [x, y]}, f"Move {wall_id} {which}")
@@ -764,8 +883,9 @@ class MainWindow(QMainWindow):
         """Start writing the reviewed building (rejected elements left out) as IFC4 to `path` and
         validating it, in the background (progress and Cancel in the status bar). When it ends,
         `exportFinished` is emitted ("finished", "error" or "cancelled"), `last_export` holds the
-        summary {"path", "per_storey", "errors", "seconds"} (None unless finished) and the summary is
-        shown in a non-modal message and the Log. Returns False when nothing was started."""
+        summary {"path", "per_storey", "errors", "seconds", "left_out"} (None unless finished), counted
+        in the written file, and the summary is shown in a non-modal message and the Log. Returns
+        False when nothing was started."""
         path = os.path.abspath(os.fspath(path))
         if self.project.building is None:
             self.show_error("Nothing to export", "open a scan or a project first", "")
@@ -793,31 +913,29 @@ class MainWindow(QMainWindow):
             return
         result = outcome[1]
         building, rejected = self._export_context
-        per_storey = {}
-        for storey in building.storeys:
-            walls = building.walls_of(storey.id)
-            openings = [o for w in walls for o in building.openings_of(w.id)]
-            per_storey[storey.name or storey.id] = {
-                "walls": len(walls), "doors": sum(o.kind == "door" for o in openings),
-                "windows": sum(o.kind == "window" for o in openings),
-                "slabs": sum(s.storey_id == storey.id for s in building.slabs),
-                "spaces": len(building.spaces_of(storey.id))}
+        # counted in the file the writer wrote, not in the window: what it left out is named
+        per_storey, left_out = export_summary(building, result["written"], result["notes"])
         errors = result["errors"]
         lines = [f"{name}: {c['walls']} walls, {c['doors']} doors, {c['windows']} windows, {c['slabs']} slabs, "
                  f"{c['spaces']} spaces" for name, c in per_storey.items()]
         validity = "valid (no schema or rule errors)" if not errors else f"{len(errors)} validation error(s), see the Log"
         seconds = result["write_s"] + result["validate_s"]
-        text = (f"Wrote {result['path']}\n(written in {result['write_s']:.1f} s, validated in "
-                f"{result['validate_s']:.1f} s)\n\n" + "\n".join(lines)
-                + f"\n\n{rejected} rejected element(s) left out.\nValidation: {validity}")
-        self.log_panel.log(text.replace("\n\n", "\n"), "ok" if not errors else "warning")
+        summary = (f"Wrote {result['path']}\n(written in {result['write_s']:.1f} s, validated in "
+                   f"{result['validate_s']:.1f} s)\n\n" + "\n".join(lines)
+                   + f"\n\n{rejected} rejected element(s) left out.\nValidation: {validity}")
+        text = summary if not left_out else summary + f"\n\nNot written ({len(left_out)}):\n" + "\n".join(
+            left_out[:12]) + (f"\n... and {len(left_out) - 12} more, see the Log" if len(left_out) > 12 else "")
+        self.log_panel.log(summary.replace("\n\n", "\n"), "ok" if not errors and not left_out else "warning")
+        for line in left_out:
+            self.log_panel.log(line, "warning")
         for error in errors[:20]:
             self.log_panel.log(error, "error")
         self._info("IFC exported", text)
         self._remember_folder(result["path"])
         self.timings["export"] = seconds
         self.stage_label.setText(f"exported {os.path.basename(result['path'])}")
-        self.last_export = {"path": result["path"], "per_storey": per_storey, "errors": errors, "seconds": seconds}
+        self.last_export = {"path": result["path"], "per_storey": per_storey, "errors": errors, "seconds": seconds,
+                            "left_out": left_out}
 
     def _remember_folder(self, path: str) -> None:
         self.settings.setValue("lastFolder", os.path.dirname(os.path.abspath(path)))
