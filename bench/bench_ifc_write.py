@@ -1,11 +1,14 @@
-"""Seconds to write (and validate, read back) an IFC4 file of a many-wall building.
+"""Seconds to write (and validate, read back) an IFC4 file of a many-wall building or of the demo.
 
-Usage: python bench/bench_ifc_write.py [n_walls=500]
-Every wall gets a door or a window; rooms of 4 x 4 m on a grid, one storey.
+Usage: python bench/bench_ifc_write.py [n_walls=500 | demo] [repeats=3]
+n_walls: every wall gets a door or a window; rooms of 4 x 4 m on a grid, one storey.
+demo: the building the pipeline finds in the bundled demo scan (the pipeline run is not timed).
+The write time printed is the median of `repeats` writes.
 """
 from __future__ import annotations
 
 import math
+import statistics
 import sys
 import tempfile
 import time
@@ -39,22 +42,33 @@ def grid_building(n_walls: int = 500, room_m: float = 4.0, height_m: float = 3.0
     return b
 
 
-def main(n_walls: int = 500) -> None:
-    building = grid_building(n_walls)
+def demo_building() -> Building:
+    """What the pipeline finds in the bundled demo scan, with default params."""
+    from cloud2ifc.engine import pipeline
+    from cloud2ifc.engine.cli import DEMO_SCAN
+    return pipeline.run([str(DEMO_SCAN)]).building
+
+
+def main(target: str = "500", repeats: int = 3) -> None:
+    building = demo_building() if target == "demo" else grid_building(int(target))
     with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "grid.ifc"
-        t0 = time.perf_counter()
-        write_ifc(building, path)
+        path = Path(folder) / "model.ifc"
+        seconds = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            write_ifc(building, path)
+            seconds.append(time.perf_counter() - t0)
         t1 = time.perf_counter()
         errors = validate_ifc(path)
         t2 = time.perf_counter()
         back = read_ifc(path)
         t3 = time.perf_counter()
         size_mb = path.stat().st_size / 1e6
-    print(f"{len(building.walls)} walls, {len(building.openings)} openings: write {t1 - t0:.2f} s "
-          f"({size_mb:.1f} MB), validate {t2 - t1:.2f} s ({len(errors)} errors), "
+    print(f"{building.name}: {len(building.walls)} walls, {len(building.openings)} openings: write "
+          f"{statistics.median(seconds):.2f} s (median of {repeats}: {', '.join(f'{s:.2f}' for s in seconds)}; "
+          f"{size_mb:.1f} MB), validate {t2 - t1:.2f} s ({len(errors)} errors), "
           f"read back {t3 - t2:.2f} s ({len(back.walls)} walls, {len(back.openings)} openings)")
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 500)
+    main(sys.argv[1] if len(sys.argv) > 1 else "500", int(sys.argv[2]) if len(sys.argv) > 2 else 3)

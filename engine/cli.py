@@ -30,6 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--jobs", type=int, metavar="N",
                         help="processes that decode and thin a large LAS/LAZ scan (io.jobs; 0: one per core, at most 4; "
                              "the result is the same for any N)")
+    parser.add_argument("--project-uid", metavar="UID",
+                        help="identifier of the project, from which every IFC GlobalId is derived "
+                             "(default: params.project.project_uid, else derived from the input files' content)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("--version", action="version", version=f"cloud2ifc {__version__}")
     return parser
@@ -90,7 +93,12 @@ def main(argv: list[str] | None = None) -> int:
         state = pipeline.run(inputs, params, progress=_progress_printer(args.quiet))
         if args.output:
             from cloud2ifc.engine.ifc import write_ifc
-            write_ifc(state.building, args.output, params)
+            from cloud2ifc.engine.ifc.guids import content_uid
+            from cloud2ifc.engine.ifc.write import newest_mtime_s
+            if args.project_uid or not params.project.project_uid.strip():
+                set_value(params.project, "project", "project_uid", args.project_uid or content_uid(inputs),
+                          source="--project-uid" if args.project_uid else "input files' content")
+            write_ifc(state.building, args.output, params, timestamp_s=newest_mtime_s(inputs))
         if args.report:
             from cloud2ifc.engine.model import write_atomically
             report = {"summary": summary(state), "building": state.building.to_dict()}

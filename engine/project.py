@@ -23,6 +23,7 @@ import io
 import json
 import math
 import os
+import uuid
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -353,6 +354,9 @@ class Project:
     def __init__(self) -> None:
         self.path: str | None = None
         self.params = Params()
+        # the project's own identifier, kept in its .c2i: its IFC GlobalIds derive from it, so they
+        # survive renames, re-runs and re-exports, and no other project shares them
+        self.params.project.project_uid = str(uuid.uuid4())
         self.state = None              # engine.pipeline.PipelineState of the last run (or a restored one)
         self.edits = Edits()
         self.dirty = False
@@ -543,6 +547,9 @@ class Project:
         project = cls()
         project.path = path
         project.params = Params.from_dict(doc.get("params", {}), source=path)
+        if not project.params.project.project_uid.strip():  # written before projects had one
+            project.params.project.project_uid = str(uuid.uuid4())
+            project.dirty = True
         project.edits = Edits.from_dict(doc.get("edits", {}))
         if doc.get("building") is not None:
             arrays = {}

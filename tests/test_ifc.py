@@ -171,8 +171,9 @@ def project_params(crs_name="EPSG:25832") -> Params:
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    """name -> (written building, exported part of it, path, opened model); written once per module."""
-    from cloud2ifc.engine.ifc.write import exportable
+    """name -> (written building, exported part of it as the IFC models it (in the model frame, sizes
+    rounded to their types'), path, opened model); written once per module."""
+    from cloud2ifc.engine.ifc.write import as_modelled, exportable
     folder = tmp_path_factory.mktemp("ifc")
     result = {}
     for name, make in BUILDINGS.items():
@@ -182,7 +183,7 @@ def exported(tmp_path_factory):
             continue
         path = folder / f"{name}.ifc"
         write_ifc(building, path, project_params("" if name == "edge" else "EPSG:25832"))
-        result[name] = (building, exportable(building)[0], path, ifcopenshell.open(str(path)))
+        result[name] = (building, as_modelled(exportable(building)[0])[0], path, ifcopenshell.open(str(path)))
     return result
 
 
@@ -289,12 +290,16 @@ def test_openings_at_their_true_absolute_height(exported, name):
         assert fillings[opening.id].is_a() == ("IfcDoor" if opening.kind == "door" else "IfcWindow")
 
 
-def test_raised_ground_floor_openings_not_shifted(exported):
-    """The reference implementation put ground-floor openings 0.30 m too low: check absolute z."""
-    _, kept, _, model = _model(exported, "rotated")
-    assert kept.storeys[0].elevation == pytest.approx(0.30)
+def test_raised_ground_floor_is_the_datum_and_openings_not_shifted(exported):
+    """The scan's ground floor is 0.30 m above its local zero: in the IFC it is +-0.000 (its absolute
+    height in the map conversion), and its openings stay at their sill above it (the reference
+    implementation put ground-floor openings 0.30 m too low)."""
+    building, kept, _, model = _model(exported, "rotated")
+    assert building.storeys[0].elevation == pytest.approx(0.30) and kept.storeys[0].elevation == 0.0
+    assert [s.Elevation for s in model.by_type("IfcBuildingStorey")] == [0.0, 3.2]
+    assert model.by_type("IfcMapConversion")[0].OrthogonalHeight == pytest.approx(SURVEY_ORIGIN[2] + 0.30)
     verts, _ = _verts(_by_name(model, "IfcOpeningElement")["Opening s0-w0"], _world_settings())
-    assert verts[:, 2].min() == pytest.approx(0.30 + 0.9, abs=1e-6)
+    assert verts[:, 2].min() == pytest.approx(0.9, abs=1e-6)
 
 
 @pytest.mark.parametrize("name", ["box", "edge", "synthetic"])
@@ -337,16 +342,17 @@ def _wall_plans(model, walls):
     return result
 
 
-@pytest.mark.parametrize("name, angle_deg", [("box", 0.0), ("rotated", 30.0)])
-def test_exterior_corners_are_closed_without_overlap(exported, name, angle_deg):
+@pytest.mark.parametrize("name", ["box", "rotated"])
+def test_exterior_corners_are_closed_without_overlap(exported, name):
     """The four exterior walls of the 10 x 8 m box (0.3 m) tile the exact ring between the outer and
-    inner face rectangles: no t/2 x t/2 notch outside a corner, no overlap inside."""
+    inner face rectangles: no t/2 x t/2 notch outside a corner, no overlap inside. The box scanned
+    30 degrees rotated is square to the IFC's axes, like the unrotated one."""
     _, kept, _, model = _model(exported, name)
     for storey in kept.storeys:
         ext = [w for w in kept.walls_of(storey.id) if "-ext" in w.id]
         plans = _wall_plans(model, ext)
-        outer = shapely.Polygon(_rotate([[-0.15, -0.15], [10.15, -0.15], [10.15, 8.15], [-0.15, 8.15]], angle_deg))
-        inner = shapely.Polygon(_rotate([[0.15, 0.15], [9.85, 0.15], [9.85, 7.85], [0.15, 7.85]], angle_deg))
+        outer = shapely.box(-0.15, -0.15, 10.15, 8.15)
+        inner = shapely.box(0.15, 0.15, 9.85, 7.85)
         ring = outer.difference(inner)
         union = shapely.union_all([plan for plan, _ in plans.values()])
         assert union.area == pytest.approx(ring.area, rel=1e-6)
@@ -476,7 +482,9 @@ def test_spatial_structure_units_header_owner(exported):
 def test_map_conversion_holds_the_survey_origin(exported, name):
     building, _, _, model = _model(exported, name)
     conversion = model.by_type("IfcMapConversion")[0]
-    assert (conversion.Eastings, conversion.Northings, conversion.OrthogonalHeight) == tuple(building.origin)
+    datum = round(min(s.elevation for s in building.storeys if s.status != "rejected"), 3)  # ground floor top
+    assert (conversion.Eastings, conversion.Northings) == tuple(building.origin[:2])
+    assert conversion.OrthogonalHeight == pytest.approx(building.origin[2] + datum, abs=1e-9)
     assert conversion.SourceCRS.ContextType == "Model"
     expected_crs = "Unknown survey CRS" if name == "edge" else "EPSG:25832"
     assert conversion.TargetCRS.Name == expected_crs
@@ -503,8 +511,7 @@ def test_wall_and_opening_types_and_materials(exported):
         assert representations["Axis"].ContextOfItems.ContextIdentifier == "Axis"
         assert representations["Body"].ContextOfItems.ContextIdentifier == "Body"
     door_types = sorted(t.Name for t in model.by_type("IfcDoorType"))
-    assert door_types == ["Door 1000 x 2200 mm, 300 mm deep", "Door 800 x 2000 mm, 120 mm deep",
-                          "Door 900 x 2100 mm, 120 mm deep"]
+    assert door_types == ["Door 1000 x 2200", "Door 800 x 2000", "Door 900 x 2100"]
     assert len(model.by_type("IfcWindowType")) == 2
 
 
@@ -542,7 +549,7 @@ def test_spaces_slabs_and_pset_wall_common(exported):
         elevation = kept.storey(space.storey_id).elevation
         assert (verts[:, 2].min(), verts[:, 2].max()) == pytest.approx((elevation, elevation + space.height_m))
     slabs = _by_name(model, "IfcSlab")
-    assert [slabs[s].PredefinedType for s in ("slab0", "slab1", "roof")] == ["FLOOR", "FLOOR", "ROOF"]
+    assert [slabs[s].PredefinedType for s in ("slab0", "slab1", "roof")] == ["BASESLAB", "FLOOR", "ROOF"]
     for slab in kept.slabs:
         verts, _ = _verts(slabs[slab.id], _world_settings())
         assert verts[:, 2].max() == pytest.approx(slab.top_z, abs=1e-9)  # storey elevation = top of floor
@@ -617,7 +624,8 @@ def _compare(written: Building, back: Building) -> None:
         for attr in ("u_start_m", "width_m", "height_m", "sill_m"):
             assert abs(getattr(got, attr) - getattr(opening, attr)) < 1e-4, (opening.id, attr)
         assert abs(back.opening_bottom_z(got) - written.opening_bottom_z(opening)) < 1e-4
-        assert got.assumed == opening.assumed
+        # the IFC adds the door's operation / the window's partitioning, which no scan shows
+        assert got.assumed == opening.assumed + ["operation_type" if opening.kind == "door" else "partitioning_type"]
     for slab in written.slabs:
         got = next(s for s in back.slabs if s.id == slab.id)
         assert (got.kind, got.storey_id) == (slab.kind, slab.storey_id)

@@ -6,6 +6,8 @@
   (a model federated from both in a BIM tool has no clashes)."""
 from __future__ import annotations
 
+import hashlib
+import os
 import uuid
 
 import ifcopenshell
@@ -24,6 +26,31 @@ def project_identity(project_uid: str, project_name: str, origin_m, origin_step_
         return f"uid:{project_uid.strip()}"
     rounded = ",".join(str(int(round(float(v) / origin_step_m))) for v in origin_m)
     return f"name:{project_name.strip()}|origin:{rounded}|step:{origin_step_m:g}"
+
+
+#: Bytes read from each end of an input file for its content identity (content_uid).
+CONTENT_SAMPLE_BYTES = 1 << 20
+
+
+def content_uid(paths, sample_bytes: int = CONTENT_SAMPLE_BYTES) -> str:
+    """A project identifier derived from the input files' content (a UUID string): the SHA-256 of
+    each file's size and its first and last `sample_bytes` bytes, over the files in any order.
+    The same scan gives the same identifier wherever it is copied to; a different scan (or one
+    edited anywhere in its first or last megabyte, or of another size) gives another. Reads at most
+    2 * sample_bytes per file. OSError for a file that cannot be read."""
+    digests = []
+    for path in paths:
+        digest = hashlib.sha256()
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            digest.update(size.to_bytes(8, "little"))
+            digest.update(f.read(sample_bytes))
+            if size > sample_bytes:
+                f.seek(max(size - sample_bytes, sample_bytes))
+                digest.update(f.read(sample_bytes))
+        digests.append(digest.digest())
+    combined = hashlib.sha256(b"".join(sorted(digests))).digest()
+    return str(uuid.UUID(bytes=combined[:16], version=4))
 
 
 class GuidSource:

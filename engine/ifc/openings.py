@@ -1,5 +1,6 @@
 """Openings: IfcOpeningElement (deeper than its wall) voiding the wall, filled by an IfcDoor or
-IfcWindow whose body comes from its IfcDoorType / IfcWindowType (one per distinct size and host wall depth)."""
+IfcWindow of an IfcDoorType / IfcWindowType per kind and size (sizes within SIZE_TOLERANCE_M share
+one), whose bodies are the type's representation maps, one per host wall depth."""
 from __future__ import annotations
 
 import functools
@@ -8,13 +9,12 @@ import numpy as np
 import ifcopenshell
 import ifcopenshell.api.feature
 import ifcopenshell.api.geometry
-import ifcopenshell.api.type
 import ifcopenshell.geom
 import ifcopenshell.api.context
 import ifcopenshell.api.project
 import ifcopenshell.api.unit
 
-from cloud2ifc.engine.ifc.properties import add_detection_properties, add_quantity_set
+from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set, add_quantity_set
 from cloud2ifc.engine.ifc.quantities import opening_quantities
 from cloud2ifc.engine.model import Opening, Wall
 
@@ -36,21 +36,58 @@ LEAF_DEPTH_M = 0.035
 MIN_LEAF_DEPTH_M = 0.01
 
 
-def size_name(opening: Opening) -> str:
-    """Name of a door/window of this clear size, rounded to 1 cm: "Door 900 x 2100 mm"."""
-    return (f"{opening.kind.capitalize()} {round(opening.width_m * 100) * 10} x "
-            f"{round(opening.height_m * 100) * 10} mm")
+#: Doors (windows) whose widths and heights differ by at most this share a type (m).
+SIZE_TOLERANCE_M = 0.05
+#: A type's width and height are rounded to this step (m).
+TYPE_SIZE_STEP_M = 0.01
+
+
+def size_name(kind: str, width_m: float, height_m: float) -> str:
+    """Name of a door/window type of this size: "Door 900 x 2100" (millimetres)."""
+    return f"{kind.capitalize()} {round(width_m * 1000)} x {round(height_m * 1000)}"
+
+
+def _groups_within(values: np.ndarray, tolerance: float) -> list[np.ndarray]:
+    """Indices of `values` in groups of consecutive sorted values spanning at most `tolerance`."""
+    order = np.argsort(values, kind="stable")
+    groups, first = [[]], None
+    for index in order:
+        if first is not None and values[index] - first > tolerance + 1e-9:
+            groups.append([])
+            first = None
+        if first is None:
+            first = values[index]
+        groups[-1].append(index)
+    return [np.array(g, int) for g in groups if g]
+
+
+def type_sizes(openings: list[Opening], tolerance_m: float = SIZE_TOLERANCE_M,
+               step_m: float = TYPE_SIZE_STEP_M) -> dict[str, tuple[float, float]]:
+    """The (width, height) in m of each opening's type, by opening id: per kind, the openings are
+    grouped by width (sorted, each group spanning at most tolerance_m), each width group by height
+    the same way; a group's size is its median rounded to step_m. So there are only as many types
+    as distinct sizes, and a door measured 0.89 m and one measured 0.91 m are both "Door 900 x ...". """
+    result = {}
+    for kind in ("door", "window"):
+        members = [o for o in openings if o.kind == kind]
+        if not members:
+            continue
+        widths = np.array([o.width_m for o in members])
+        heights = np.array([o.height_m for o in members])
+        for by_width in _groups_within(widths, tolerance_m):
+            width = round(round(float(np.median(widths[by_width])) / step_m) * step_m, 6)
+            for by_height in _groups_within(heights[by_width], tolerance_m):
+                chosen = by_width[by_height]
+                height = round(round(float(np.median(heights[chosen])) / step_m) * step_m, 6)
+                for k in chosen:
+                    result[members[k].id] = (width, height)
+    return result
 
 
 def filling_depth_m(wall_thickness_m: float, step_m: float = FILLING_DEPTH_STEP_M) -> float:
     """Depth (m) of the door/window body in a wall of this thickness: the thickness rounded down
     to step_m (never more than the wall, at least one step)."""
-    return max(np.floor(wall_thickness_m / step_m + 1e-9), 1.0) * step_m
-
-
-def type_name(opening: Opening, wall_thickness_m: float) -> str:
-    """Type name of a door/window of this size in a wall of this thickness: "Door 900 x 2100 mm, 120 mm deep"."""
-    return f"{size_name(opening)}, {round(filling_depth_m(wall_thickness_m) * 1000)} mm deep"
+    return round(max(np.floor(wall_thickness_m / step_m + 1e-9), 1.0) * step_m, 6)
 
 
 def filling_body(model: ifcopenshell.file, body_context, kind: str, width_m: float, height_m: float,
@@ -100,38 +137,64 @@ def _scratch_model():
 
 
 def create_filling_types(model: ifcopenshell.file, guids, body_context, openings: list[Opening],
-                         wall_thickness_m: dict[str, float]) -> tuple[dict[str, object], list[str]]:
-    """One IfcDoorType / IfcWindowType per distinct size (rounded to 1 cm) and host wall depth
-    (filling_depth_m), each with a body from filling_body stored as a representation map that every
-    occurrence uses. wall_thickness_m: {wall id: thickness}. Returns ({type name: (type entity,
-    y centre of its body in m)}, notes); the y centre lets each occurrence sit in the middle of its wall."""
-    types, notes = {}, []
-    keyed = sorted(((type_name(o, wall_thickness_m[o.wall_id]), o) for o in openings), key=lambda x: x[0])
-    for name, opening in keyed:
-        if name in types:
-            continue
+                         wall_thickness_m: dict[str, float], materials: dict) -> tuple[dict, dict, list[str]]:
+    """One IfcDoorType / IfcWindowType per kind and size (the openings carry their type's size, see
+    type_sizes), with an IfcRepresentationMap per host wall depth (filling_depth_m) holding a body from
+    filling_body, and the door or window material of `materials` (engine.ifc.materials).
+    wall_thickness_m: {wall id: thickness}. Returns ({type name: type entity},
+    {(type name, depth m): (IfcRepresentationMap, y centre of its body in m)}, notes); the y centre
+    lets each occurrence sit in the middle of its wall."""
+    types, bodies, notes = {}, {}, []
+    keyed = sorted(((size_name(o.kind, o.width_m, o.height_m), filling_depth_m(wall_thickness_m[o.wall_id]), o)
+                    for o in openings), key=lambda x: (x[0], x[1]))
+    by_kind: dict[str, list] = {}
+    for name, depth, opening in keyed:
         _, type_class, predefined, _ = _KIND[opening.kind]
-        attributes = ({"OperationType": "SINGLE_SWING_LEFT"} if opening.kind == "door"
-                      else {"PartitioningType": "SINGLE_PANEL"})
-        filling_type = model.create_entity(type_class, GlobalId=guids(f"{type_class}:{name}"), Name=name,
-                                           PredefinedType=predefined, **attributes)
-        body, (y_min, y_max), note = filling_body(model, body_context, opening.kind, round(opening.width_m, 2),
-                                                  round(opening.height_m, 2),
-                                                  filling_depth_m(wall_thickness_m[opening.wall_id]))
+        if name not in types:
+            attributes = ({"OperationType": "SINGLE_SWING_LEFT"} if opening.kind == "door"
+                          else {"PartitioningType": "SINGLE_PANEL"})
+            types[name] = model.create_entity(type_class, GlobalId=guids(f"{type_class}:{name}"), Name=name,
+                                              PredefinedType=predefined, **attributes)
+            by_kind.setdefault(opening.kind, []).append(types[name])
+        if (name, depth) in bodies:
+            continue
+        body, (y_min, y_max), note = filling_body(model, body_context, opening.kind, opening.width_m,
+                                                  opening.height_m, depth)
         if note:
             notes.append(note)
-        ifcopenshell.api.geometry.assign_representation(model, product=filling_type, representation=body)
-        types[name] = (filling_type, (y_min + y_max) / 2)
-    return types, notes
+        origin = model.createIfcAxis2Placement3D(model.createIfcCartesianPoint((0.0, 0.0, 0.0)))
+        representation_map = model.createIfcRepresentationMap(origin, body)
+        types[name].RepresentationMaps = list(types[name].RepresentationMaps or ()) + [representation_map]
+        bodies[(name, depth)] = (representation_map, (y_min + y_max) / 2)
+    for kind, kind_types in by_kind.items():
+        model.create_entity("IfcRelAssociatesMaterial", GlobalId=guids(f"material|{kind}"),
+                            RelatedObjects=kind_types, RelatingMaterial=materials[kind][0])
+    return types, bodies, notes
+
+
+def _mapped_body(model: ifcopenshell.file, shapes, representation_map):
+    """The occurrence's Body: its type's representation map, placed at the occurrence's origin."""
+    operator = model.createIfcCartesianTransformationOperator3D(
+        None, None, model.createIfcCartesianPoint((0.0, 0.0, 0.0)), None, None)
+    item = model.createIfcMappedItem(representation_map, operator)
+    return shapes.product_shape(model.createIfcShapeRepresentation(shapes.body, "Body", "MappedRepresentation",
+                                                                   [item]))
 
 
 def create_openings(model: ifcopenshell.file, guids, shapes, wall: Wall, ifc_wall, openings: list[Opening],
-                    storey_elevation: float, filling_types: dict, containing_storey_products: list) -> None:
+                    storey_elevation: float, filling_types: tuple[dict, dict], is_external: bool,
+                    measured: dict[str, dict[str, float]], containing_storey_products: list,
+                    typed: dict[str, list]) -> None:
     """For each opening of `wall`: an IfcOpeningElement placed relative to the wall (u along the
     axis, z = storey elevation + sill, absolute), its body wall thickness + 2 * OPENING_MARGIN_M
     deep, IfcRelVoidsElement; an IfcDoor/IfcWindow placed in the opening, centred in the wall,
-    with OverallWidth/OverallHeight, its type, quantities and detection properties, filling the
-    opening (IfcRelFillsElement). The fillings are appended to `containing_storey_products`."""
+    with OverallWidth/OverallHeight, its type's body for this wall depth, Pset_DoorCommon /
+    Pset_WindowCommon (IsExternal from the host wall), quantities and detection properties (the
+    type's operation / partitioning marked as assumed), filling the opening (IfcRelFillsElement).
+    filling_types: (types, bodies) from create_filling_types; measured: the measured sizes that
+    were rounded to the type's, by opening id (engine.ifc.write.as_modelled). The fillings are appended to
+    `containing_storey_products` and to `typed[type name]` (for one IfcRelDefinesByType per type)."""
+    types, bodies = filling_types
     depth = wall.thickness + 2 * OPENING_MARGIN_M
     for opening in openings:
         ifc_class, _, predefined, qto_name = _KIND[opening.kind]
@@ -146,16 +209,31 @@ def create_openings(model: ifcopenshell.file, guids, shapes, wall: Wall, ifc_wal
         add_quantity_set(model, void, "Qto_OpeningElementBaseQuantities", {
             k: ("area" if k == "Area" else "length", v) for k, v in opening_quantities(opening, depth).items()})
 
+        name = size_name(opening.kind, opening.width_m, opening.height_m)
+        representation_map, body_y_centre = bodies[(name, filling_depth_m(wall.thickness))]
         filling = model.create_entity(ifc_class, GlobalId=guids(f"{ifc_class}:{opening.id}"), Name=opening.id,
-                                      PredefinedType=predefined, OverallWidth=float(opening.width_m),
-                                      OverallHeight=float(opening.height_m))
-        filling_type, body_y_centre = filling_types[type_name(opening, wall.thickness)]
-        ifcopenshell.api.type.assign_type(model, related_objects=[filling], relating_type=filling_type)
+                                      ObjectType=name, PredefinedType=predefined,
+                                      OverallWidth=float(opening.width_m), OverallHeight=float(opening.height_m))
+        filling.Representation = _mapped_body(model, shapes, representation_map)
+        typed.setdefault(name, []).append(filling)
         ifcopenshell.api.feature.add_filling(model, opening=void, element=filling)
         filling.ObjectPlacement = shapes.placement(
             void.ObjectPlacement, (0.0, OPENING_MARGIN_M + wall.thickness / 2 - body_y_centre, 0.0))
+        add_property_set(model, filling, "Pset_DoorCommon" if opening.kind == "door" else "Pset_WindowCommon", {
+            "Reference": ("IfcIdentifier", name),
+            "IsExternal": ("IfcBoolean", bool(is_external)),
+        })
         add_quantity_set(model, filling, qto_name, {"Width": ("length", opening.width_m),
                                                     "Height": ("length", opening.height_m),
                                                     "Area": ("area", opening.width_m * opening.height_m)})
-        add_detection_properties(model, filling, opening)
+        add_detection_properties(model, filling, opening,
+                                 ["operation_type" if opening.kind == "door" else "partitioning_type"],
+                                 measured.get(opening.id))
         containing_storey_products.append(filling)
+
+
+def assign_filling_types(model: ifcopenshell.file, guids, types: dict, typed: dict[str, list]) -> None:
+    """One IfcRelDefinesByType per door/window type with all its occurrences."""
+    for name in sorted(typed):
+        model.create_entity("IfcRelDefinesByType", GlobalId=guids(f"type|{name}"), RelatedObjects=typed[name],
+                            RelatingType=types[name])

@@ -48,17 +48,22 @@ def add_quantity_set(model: ifcopenshell.file, product: ifcopenshell.entity_inst
 
 
 def add_detection_properties(model: ifcopenshell.file, product: ifcopenshell.entity_instance,
-                             element: Element, extra_assumed: list[str] | None = None) -> ifcopenshell.entity_instance:
+                             element: Element, extra_assumed: list[str] | None = None,
+                             measured: dict[str, float] | None = None) -> ifcopenshell.entity_instance:
     """The Cloud2IFC_Detection property set: the element's id, detection confidence, supporting
-    point count, review status and the values that were assumed rather than measured."""
+    point count, review status, the values that were assumed rather than measured, and the
+    measured sizes (m) that the model rounded to its type's, e.g. {"MeasuredThickness": 0.238}."""
     assumed = list(element.assumed) + [a for a in (extra_assumed or []) if a not in element.assumed]
-    return add_property_set(model, product, DETECTION_PSET, {
+    values = {
         "ElementId": ("IfcIdentifier", element.id),
         "Confidence": ("IfcNormalisedRatioMeasure", float(min(max(element.confidence, 0.0), 1.0))),
         "PointSupport": ("IfcCountMeasure", int(element.point_support)),
         "ReviewStatus": ("IfcLabel", element.status),
         "AssumedValues": ("IfcText", ", ".join(assumed)),
-    })
+    }
+    for name, value in sorted((measured or {}).items()):
+        values[name] = ("IfcPositiveLengthMeasure", float(value))
+    return add_property_set(model, product, DETECTION_PSET, values)
 
 
 def _define_by(model, product, definition) -> None:

@@ -85,13 +85,15 @@ def compound_angle(degrees: float) -> list[int]:
 
 def create_spatial_structure(model: ifcopenshell.file, guids, shapes, ifc_project, building: Building,
                              project: ProjectParams, storeys: list[Storey]):
-    """IfcSite (RefLatitude/RefLongitude/RefElevation), IfcBuilding and one
-    IfcBuildingStorey per storey (Elevation, placement relative to the building).
+    """IfcSite (RefLatitude/RefLongitude/RefElevation only when the project gives a latitude or
+    longitude: 0, 0 is "not given", never a site), IfcBuilding and one IfcBuildingStorey per storey
+    (Elevation, placement relative to the building).
     Returns (site, ifc_building, {storey id: (IfcBuildingStorey, its IfcLocalPlacement)})."""
+    located = project.site_latitude_deg != 0.0 or project.site_longitude_deg != 0.0
     site = model.create_entity("IfcSite", GlobalId=guids("IfcSite"), Name="Site", CompositionType="ELEMENT",
-                               RefLatitude=compound_angle(project.site_latitude_deg),
-                               RefLongitude=compound_angle(project.site_longitude_deg),
-                               RefElevation=float(project.site_elevation_m))
+                               RefLatitude=compound_angle(project.site_latitude_deg) if located else None,
+                               RefLongitude=compound_angle(project.site_longitude_deg) if located else None,
+                               RefElevation=float(project.site_elevation_m) if located else None)
     ifc_building = model.create_entity("IfcBuilding", GlobalId=guids("IfcBuilding"),
                                        Name=project.building_name or building.name,
                                        ObjectType=project.building_type or None, CompositionType="ELEMENT")

@@ -14,21 +14,27 @@ from cloud2ifc.engine.ifc.quantities import body_outline, wall_quantities
 from cloud2ifc.engine.model import Opening, Wall
 
 
+#: Wall thicknesses are modelled in steps of this size (m): one wall type per step.
+WALL_THICKNESS_STEP_M = 0.005
+
+
+def modelled_thickness_m(thickness_m: float, step_m: float = WALL_THICKNESS_STEP_M) -> float:
+    """The thickness a wall is modelled with: the measured one rounded to the nearest step_m
+    (at least one step). The body, the layer set and the type name all use this one value."""
+    return round(max(round(thickness_m / step_m), 1) * step_m, 6)
+
+
 def wall_type_name(thickness_m: float) -> str:
-    """Type name of walls of this thickness, rounded to 1 cm: 0.238 -> "Wall 240 mm"."""
-    return f"Wall {round(thickness_m * 100) * 10} mm"
+    """Type name of walls of this (modelled) thickness: 0.24 -> "Wall 240 mm"."""
+    return f"Wall {round(modelled_thickness_m(thickness_m) * 1000)} mm"
 
 
-def create_wall_types(model: ifcopenshell.file, guids, walls: list[Wall]) -> dict[str, ifcopenshell.entity_instance]:
-    """One IfcWallType per distinct thickness (rounded to 1 cm), each with a one-layer
-    IfcMaterialLayerSet of that thickness. Returns {type name: IfcWallType}."""
+def create_wall_types(model: ifcopenshell.file, guids, walls: list[Wall], material) -> dict[str, ifcopenshell.entity_instance]:
+    """One IfcWallType per distinct modelled thickness, each with a one-layer IfcMaterialLayerSet of
+    exactly that thickness in `material`. Returns {type name: IfcWallType}."""
     types = {}
-    material = None
-    for name in sorted({wall_type_name(w.thickness) for w in walls}, key=lambda n: int(n.split()[1])):
-        if material is None:
-            material = ifcopenshell.api.material.add_material(model, name="Unidentified wall material",
-                                                              category="not classified")
-        thickness = int(name.split()[1]) / 1000
+    for thickness in sorted({modelled_thickness_m(w.thickness) for w in walls}):
+        name = wall_type_name(thickness)
         wall_type = model.create_entity("IfcWallType", GlobalId=guids(f"IfcWallType:{name}"), Name=name,
                                         PredefinedType="STANDARD")
         layer_set = ifcopenshell.api.material.add_material_set(model, name=name, set_type="IfcMaterialLayerSet")

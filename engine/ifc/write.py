@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import zipfile
 from pathlib import Path
 
@@ -9,21 +10,24 @@ import ifcopenshell
 import shapely
 
 from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.ifc.frame import ModelFrame, in_model_frame, model_frame
 from cloud2ifc.engine.ifc.georef import UNKNOWN_CRS_NAME, add_map_conversion
 from cloud2ifc.engine.ifc.guids import GuidSource, project_identity, stabilise_relationship_guids
-from cloud2ifc.engine.ifc.openings import create_filling_types, create_openings
+from cloud2ifc.engine.ifc.materials import SPACE_STYLE, create_materials, create_style
+from cloud2ifc.engine.ifc.openings import assign_filling_types, create_filling_types, create_openings, type_sizes
 from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set
 from cloud2ifc.engine.ifc.shapes import ShapeBuilder
-from cloud2ifc.engine.ifc.slabs import create_slab
+from cloud2ifc.engine.ifc.slabs import create_slab, create_slab_types
 from cloud2ifc.engine.ifc.spaces import create_space
 from cloud2ifc.engine.ifc.spatial import create_model, create_owner_history, create_spatial_structure
-from cloud2ifc.engine.ifc.walls import create_wall_types, create_walls, infer_external
+from cloud2ifc.engine.ifc.walls import create_wall_types, create_walls, infer_external, modelled_thickness_m
 from cloud2ifc.engine.model import Building, write_atomically
 from cloud2ifc.engine.params import Params
 
 log = logging.getLogger(__name__)
 
-#: Default file timestamp (seconds since 1970, UTC): fixed so that the same input gives the same bytes.
+#: File timestamp (seconds since 1970, UTC) when the caller gives none and SOURCE_DATE_EPOCH is
+#: not set: fixed so that the same input gives the same bytes.
 DEFAULT_TIMESTAMP_S = 0
 #: Walls shorter than this cannot be modelled (m).
 MIN_WALL_LENGTH_M = 0.001
@@ -80,7 +84,7 @@ def export_notes(building: Building, params: Params | None = None) -> list[str]:
     leaving them out is what the user asked for)."""
     params = params or Params()
     notes = exportable(building)[1]
-    if not params.project.crs_name.strip():
+    if any(v != 0.0 for v in building.origin) and not params.project.crs_name.strip():
         notes.append(f"no CRS given (params.project.crs_name): IfcProjectedCRS named {UNKNOWN_CRS_NAME!r}")
     if not params.project.project_uid.strip():
         notes.append("no project identifier (params.project.project_uid): GlobalIds derived from the project "
@@ -91,6 +95,53 @@ def export_notes(building: Building, params: Params | None = None) -> list[str]:
     return notes
 
 
+def as_modelled(building: Building) -> tuple[Building, ModelFrame, dict[str, dict[str, float]]]:
+    """`building` (already exportable) as the IFC models it: in its model frame (engine.ifc.frame:
+    walls square to x/y, the ground floor at +-0.00), wall and slab thicknesses rounded to their
+    types' (modelled_thickness_m), doors and windows at their type's size (type_sizes; centred
+    where they were measured, on the same sill). Returns (the modelled copy, its frame,
+    {element id: {"MeasuredThickness" | "MeasuredWidth" | "MeasuredHeight": measured m}} for every
+    size that was rounded)."""
+    frame = model_frame(building)
+    out = in_model_frame(building, frame)
+    measured: dict[str, dict[str, float]] = {}
+    for element in out.walls + out.slabs:
+        thickness = modelled_thickness_m(element.thickness)
+        if abs(thickness - element.thickness) > 1e-9:
+            measured[element.id] = {"MeasuredThickness": element.thickness}
+            element.thickness = thickness
+    sizes = type_sizes(out.openings)
+    for opening in out.openings:
+        width, height = sizes[opening.id]
+        rounded = {name: value for name, value, new in (("MeasuredWidth", opening.width_m, width),
+                                                        ("MeasuredHeight", opening.height_m, height))
+                   if abs(new - value) > 1e-9}
+        if rounded:
+            measured[opening.id] = rounded
+        opening.u_start_m += (opening.width_m - width) / 2
+        opening.width_m, opening.height_m = width, height
+    return out, frame, measured
+
+
+def newest_mtime_s(paths) -> int:
+    """Modification time (whole seconds since 1970) of the newest of `paths`: the date of an
+    export from these inputs, the same on every re-run."""
+    return max(int(os.stat(p).st_mtime) for p in paths)
+
+
+def file_timestamp_s(timestamp_s: int | None) -> int:
+    """The timestamp written to the header and the owner history: SOURCE_DATE_EPOCH when set (the
+    reproducible-builds convention: it overrides), else `timestamp_s`, else DEFAULT_TIMESTAMP_S.
+    InputError for a SOURCE_DATE_EPOCH that is not a whole number of seconds."""
+    override = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    if override:
+        try:
+            return int(override)
+        except ValueError:
+            raise InputError("SOURCE_DATE_EPOCH", f"not a whole number of seconds: {override!r}") from None
+    return DEFAULT_TIMESTAMP_S if timestamp_s is None else int(timestamp_s)
+
+
 def project_guids(building: Building, params: Params) -> GuidSource:
     """The GlobalId source of this project: from params.project.project_uid, else from the project
     name and building.origin (see engine.ifc.guids.project_identity)."""
@@ -99,9 +150,9 @@ def project_guids(building: Building, params: Params) -> GuidSource:
 
 
 def build_model(building: Building, params: Params | None = None, file_name: str = "model.ifc",
-                timestamp_s: int = DEFAULT_TIMESTAMP_S) -> ifcopenshell.file:
+                timestamp_s: int | None = None) -> ifcopenshell.file:
     """The IFC4 model of `building` in memory (see write_ifc)."""
-    return _build(building, params or Params(), file_name, timestamp_s)[0]
+    return _build(building, params or Params(), file_name, file_timestamp_s(timestamp_s))[0]
 
 
 def _build(building: Building, params: Params, file_name: str, timestamp_s: int) -> tuple[ifcopenshell.file, list[str]]:
@@ -109,21 +160,25 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
     project = params.project
     notes = export_notes(building, params)
     guids = project_guids(building, params)
-    building, _ = exportable(building)
+    building, frame, measured = as_modelled(exportable(building)[0])
     model, ifc_project, body, axis, model_context = create_model(file_name, project, timestamp_s, guids)
     shapes = ShapeBuilder(model, body, axis)
     site, ifc_building, storeys = create_spatial_structure(model, guids, shapes, ifc_project, building, project,
                                                            building.storeys)
-    add_map_conversion(model, model_context, building.origin, project.crs_name)
+    add_map_conversion(model, model_context, frame, project.crs_name)
 
-    wall_types = create_wall_types(model, guids, building.walls)
-    filling_types, filling_notes = create_filling_types(model, guids, body, building.openings,
-                                                        {w.id: w.thickness for w in building.walls})
+    materials = create_materials(model, body)
+    space_style = create_style(model, *SPACE_STYLE)
+    wall_types = create_wall_types(model, guids, building.walls, materials["wall"][0])
+    slab_types = create_slab_types(model, guids, building.slabs, materials["slab"][0])
+    filling_types, filling_bodies, filling_notes = create_filling_types(
+        model, guids, body, building.openings, {w.id: w.thickness for w in building.walls}, materials)
     notes += filling_notes
     openings_by_wall: dict[str, list] = {}
     for opening in building.openings:
         openings_by_wall.setdefault(opening.wall_id, []).append(opening)
 
+    typed_fillings: dict[str, list] = {}
     for storey in sorted(building.storeys, key=lambda s: s.elevation):
         ifc_storey, placement = storeys[storey.id]
         contained = []
@@ -135,24 +190,31 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
         ifc_walls, wall_notes = create_walls(model, guids, shapes, walls, openings_by_wall, placement,
                                              storey.elevation, wall_types, external, JOIN_TOLERANCE_M)
         notes += wall_notes
-        for wall, ifc_wall in zip(walls, ifc_walls):
-            add_detection_properties(model, ifc_wall, wall,
-                                     ["is_external"] if wall.is_external is None else None)
+        for wall, ifc_wall, is_external in zip(walls, ifc_walls, external):
+            add_detection_properties(model, ifc_wall, wall, ["is_external"] if wall.is_external is None else None,
+                                     measured.get(wall.id))
             contained.append(ifc_wall)
             create_openings(model, guids, shapes, wall, ifc_wall, openings_by_wall.get(wall.id, []),
-                            storey.elevation, filling_types, contained)
+                            storey.elevation, (filling_types, filling_bodies), bool(is_external), measured,
+                            contained, typed_fillings)
         for slab in building.slabs:
             if slab.storey_id == storey.id:
-                contained.append(create_slab(model, guids, shapes, slab, placement, storey.elevation))
+                contained.append(create_slab(model, guids, shapes, slab, placement, storey.elevation, slab_types,
+                                             measured.get(slab.id)))
         if contained:  # created directly: the api helper re-computes every placement (3 s for 500 walls)
             model.create_entity("IfcRelContainedInSpatialStructure", GlobalId=guids(f"contains|{storey.id}"),
                                 RelatedElements=contained, RelatingStructure=ifc_storey)
         for index, space in enumerate(building.spaces_of(storey.id)):
-            create_space(model, guids, shapes, space, ifc_storey, index)
+            create_space(model, guids, shapes, space, ifc_storey, index, space_style)
+    assign_filling_types(model, guids, filling_types, typed_fillings)
 
     add_property_set(model, ifc_project, "Cloud2IFC_Export", {
         "SoftwareVersion": ("IfcLabel", building.software_version),
         "Warnings": ("IfcText", "; ".join(building.warnings + notes) or None),
+        # how the model frame lies in the scan's frame: rotate the model by this about the scan's
+        # local zero and lift it by the datum to lay it over the scan (also without a map conversion)
+        "ScanFrameRotation": ("IfcPlaneAngleMeasure", frame.rotation_rad),
+        "ScanFrameDatum": ("IfcLengthMeasure", frame.datum_z_m),
     })
     owner_history = create_owner_history(model, project, timestamp_s)
     for root in model.by_type("IfcRoot"):
@@ -172,12 +234,12 @@ def _sort_related_objects(model: ifcopenshell.file) -> None:
 
 
 def write_ifc(building: Building, path, params: Params | None = None,
-              timestamp_s: int = DEFAULT_TIMESTAMP_S) -> ifcopenshell.file:
+              timestamp_s: int | None = None) -> ifcopenshell.file:
     """Write `building` as IFC4 to `path` (.ifc, or .ifczip: a zip holding the .ifc), through a
     temporary file and a rename so a failure never leaves a half-written file. The same input
     gives the same bytes: GlobalIds come from the project's identity (project_guids) and the
-    element ids, the file's timestamps from
-    `timestamp_s` (seconds since 1970 UTC, default fixed). Returns the ifcopenshell file."""
+    element ids, the file's timestamps from file_timestamp_s(timestamp_s) (seconds since 1970 UTC;
+    SOURCE_DATE_EPOCH overrides; default fixed). Returns the ifcopenshell file."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".ifc", ".ifczip"):
@@ -185,7 +247,7 @@ def write_ifc(building: Building, path, params: Params | None = None,
     if not path.parent.is_dir():
         raise InputError(path, "cannot write IFC: the folder does not exist")
     inner_name = path.with_suffix(".ifc").name
-    model, notes = _build(building, params or Params(), inner_name, timestamp_s)
+    model, notes = _build(building, params or Params(), inner_name, file_timestamp_s(timestamp_s))
     text = model.to_string()
     if suffix == ".ifczip":
         write_atomically(path, _zip_bytes(inner_name, text))

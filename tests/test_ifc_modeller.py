@@ -1,0 +1,240 @@
+"""The IFC a modeller keeps (issue 13): project identity, levels at +-0.00, plans square to the
+axes, types by size, standard property sets, materials with colours, real dates, readable files."""
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import stat
+
+import numpy as np
+import pytest
+
+import ifcopenshell
+import ifcopenshell.geom
+import ifcopenshell.util.element
+
+from cloud2ifc.engine import cli
+from cloud2ifc.engine.ifc import validate_ifc, write_ifc
+from cloud2ifc.engine.ifc.write import build_model
+from cloud2ifc.engine.model import Building, Opening, Storey, Wall
+from cloud2ifc.engine.params import Params
+
+from shared_data import REAL_SCANS
+from test_ifc import SURVEY_ORIGIN, box_building, project_params, synthetic_truth
+
+ROOM_SCANS = [REAL_SCANS / "room_scan1.pcd", REAL_SCANS / "room_scan2.pcd"]
+needs_real_scans = pytest.mark.skipif(not all(p.exists() for p in ROOM_SCANS), reason="real scans not available")
+STAMP = 1_765_000_000  # 2025-12-06
+
+
+def _guids(path) -> set[str]:
+    return {e.GlobalId for e in ifcopenshell.open(str(path)).by_type("IfcRoot")}
+
+
+@pytest.fixture(scope="module")
+def room_exports(tmp_path_factory):
+    """Each real room scan copied (mtime STAMP) and exported by the command line; scan 1 twice,
+    from two folders, to two file names of the same name."""
+    folder = tmp_path_factory.mktemp("rooms")
+    paths = []
+    for scan, run, stamp in [(ROOM_SCANS[0], "a", STAMP), (ROOM_SCANS[1], "a", STAMP + 60), (ROOM_SCANS[0], "b", STAMP)]:
+        (folder / run).mkdir(exist_ok=True)
+        copy = folder / run / scan.name
+        shutil.copyfile(scan, copy)
+        os.utime(copy, (stamp, stamp))
+        out = folder / run / f"{scan.stem}.ifc"
+        assert cli.main([str(copy), "-o", str(out), "--quiet"]) == 0
+        paths.append(out)
+    return paths
+
+
+@needs_real_scans
+def test_two_real_scans_share_no_globalid_and_a_rerun_keeps_every_byte(room_exports):
+    first, second, again = room_exports
+    assert not _guids(first) & _guids(second)  # federated in one BIM tool: nothing merges
+    assert first.read_bytes() == again.read_bytes()  # the same scan elsewhere: same GlobalIds, same bytes
+
+
+@needs_real_scans
+def test_scanner_frame_scan_has_no_map_conversion_no_null_island_and_a_real_date(room_exports):
+    model = ifcopenshell.open(str(room_exports[0]))
+    assert len(model.by_type("IfcMapConversion")) == 0 and len(model.by_type("IfcProjectedCRS")) == 0
+    site = model.by_type("IfcSite")[0]
+    assert site.RefLatitude is None and site.RefLongitude is None
+    assert [s.Elevation for s in model.by_type("IfcBuildingStorey")] == [0.0]
+    assert model.header.file_name.time_stamp == "2025-12-06T05:46:40"  # the input's modification time
+    history = model.by_type("IfcOwnerHistory")[0]
+    assert history.CreationDate == history.LastModifiedDate == STAMP
+    assert validate_ifc(model) == []
+    mode = stat.S_IMODE(room_exports[0].stat().st_mode)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert mode == 0o666 & ~umask
+
+
+def test_cli_project_uid_flag_and_source_date_epoch(tmp_path, monkeypatch):
+    """--project-uid names the identity; SOURCE_DATE_EPOCH overrides the inputs' date."""
+    from cloud2ifc.engine.ifc.guids import GuidSource, project_identity
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    out = tmp_path / "demo.ifc"
+    assert cli.main(["--demo", "-o", str(out), "--quiet", "--project-uid", "site-42"]) == 0
+    model = ifcopenshell.open(str(out))
+    assert model.by_type("IfcProject")[0].GlobalId == GuidSource(project_identity("site-42", "", (0, 0, 0)))("IfcProject")
+    assert model.header.file_name.time_stamp == "2023-11-14T22:13:20"
+    assert model.by_type("IfcOwnerHistory")[0].CreationDate == 1700000000
+
+
+def test_content_uid_follows_the_content_not_the_name_or_order(tmp_path):
+    from cloud2ifc.engine.ifc.guids import content_uid
+    big = np.random.default_rng(0).bytes(3 << 20)
+    (tmp_path / "a.bin").write_bytes(big)
+    (tmp_path / "copy.bin").write_bytes(big)
+    (tmp_path / "b.bin").write_bytes(big[:-1] + b"x")  # differs in the last byte only
+    (tmp_path / "c.bin").write_bytes(b"small")
+    assert content_uid([tmp_path / "a.bin"]) == content_uid([tmp_path / "copy.bin"])
+    assert content_uid([tmp_path / "a.bin"]) != content_uid([tmp_path / "b.bin"])
+    assert content_uid([tmp_path / "a.bin", tmp_path / "c.bin"]) == content_uid([tmp_path / "c.bin", tmp_path / "a.bin"])
+    assert content_uid([tmp_path / "a.bin", tmp_path / "c.bin"]) != content_uid([tmp_path / "a.bin"])
+
+
+def test_a_project_keeps_its_own_uid(tmp_path):
+    from cloud2ifc.engine.project import Project
+    one, two = Project(), Project()
+    assert one.params.project.project_uid and one.params.project.project_uid != two.params.project.project_uid
+    one.save(str(tmp_path / "p.c2i"))
+    assert Project.load(str(tmp_path / "p.c2i")).params.project.project_uid == one.params.project.project_uid
+
+
+def test_files_are_written_with_the_users_umask(tmp_path):
+    from cloud2ifc.engine.model import write_atomically
+    path = tmp_path / "m.ifc"
+    old = os.umask(0o022)
+    try:
+        write_ifc(box_building(n_storeys=1), path)
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644
+        write_atomically(path, "replaced")  # a replaced file too
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644
+        os.umask(0o077)
+        write_atomically(path, "private")
+        assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    finally:
+        os.umask(old)
+
+
+# -- levels and axes ------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def rotated_survey():
+    """The simulator's building, rotated 23 degrees, with a non-orthogonal wall, at survey coordinates."""
+    building = synthetic_truth(seed=1, rotation_deg=23.0, survey_offset=SURVEY_ORIGIN, non_orthogonal_wall=True)
+    return building, build_model(building, project_params())
+
+
+def _axis_direction(ifc_wall):
+    x_axis = ifc_wall.ObjectPlacement.RelativePlacement.RefDirection
+    return (1.0, 0.0) if x_axis is None else x_axis.DirectionRatios[:2]
+
+
+def test_rotated_building_is_square_to_the_axes_and_the_map_keeps_its_orientation(rotated_survey):
+    building, model = rotated_survey
+    ifc_walls = {w.Name: w for w in model.by_type("IfcWall")}
+    for wall in building.walls:  # along x or along y, but for the non-orthogonal walls
+        angle = math.degrees(math.atan2(wall.direction[1], wall.direction[0]))
+        orthogonal = abs((angle - 23.0 + 45.0) % 90.0 - 45.0) < 1e-6
+        assert (np.abs(_axis_direction(ifc_walls[wall.id])).min() < 1e-9) == orthogonal, wall.id
+    assert sum(np.abs(_axis_direction(w)).min() >= 1e-9 for w in ifc_walls.values()) == 2
+    conversion = model.by_type("IfcMapConversion")[0]
+    angle = math.degrees(math.atan2(conversion.XAxisOrdinate, conversion.XAxisAbscissa))
+    assert angle % 90 == pytest.approx(23.0, abs=1e-6)
+    north = conversion.SourceCRS.TrueNorth.DirectionRatios
+    assert north == pytest.approx((math.sin(math.radians(angle)), math.cos(math.radians(angle))))
+    # a wall corner lands at its survey coordinates through the map conversion
+    wall = building.walls[0]
+    ifc_wall = next(w for w in model.by_type("IfcWall") if w.Name == wall.id)
+    start = ifc_wall.ObjectPlacement.RelativePlacement.Location.Coordinates[:2]  # storeys sit at x = y = 0
+    c, s = conversion.XAxisAbscissa, conversion.XAxisOrdinate
+    east_north = (conversion.Eastings + c * start[0] - s * start[1], conversion.Northings + s * start[0] + c * start[1])
+    assert east_north == pytest.approx((SURVEY_ORIGIN[0] + wall.start[0], SURVEY_ORIGIN[1] + wall.start[1]), abs=1e-6)
+
+
+def test_levels_start_at_zero_in_whole_millimetres(rotated_survey):
+    building, model = rotated_survey
+    elevations = sorted(s.Elevation for s in model.by_type("IfcBuildingStorey"))
+    assert elevations[0] == 0.0
+    assert all(e == round(e, 3) for e in elevations)
+    truth = sorted(s.elevation for s in building.storeys)
+    assert np.allclose(np.array(elevations), np.array(truth) - truth[0], atol=0.0005)
+    conversion = model.by_type("IfcMapConversion")[0]
+    assert conversion.OrthogonalHeight == pytest.approx(SURVEY_ORIGIN[2] + truth[0], abs=0.0005)
+    assert model.by_type("IfcSite")[0].RefLatitude is not None  # given in the project properties
+
+
+# -- types, property sets, materials ---------------------------------------------------------------
+
+def _mixed_sizes() -> Building:
+    """One storey, 0.238 and 0.242 m walls (one 240 mm type) and a 0.113 m one, doors of 0.89 and
+    0.91 m in the thick walls, of 0.80 and 0.90 m in the thin one."""
+    b = Building(name="Sizes")
+    b.storeys = [Storey(id="s", elevation=0.0, height=2.8)]
+    b.walls = [Wall(id="a", storey_id="s", start=[0, 0], end=[6, 0], thickness=0.238, height=2.8),
+               Wall(id="b", storey_id="s", start=[6, 0], end=[6, 5], thickness=0.242, height=2.8),
+               Wall(id="c", storey_id="s", start=[0, 2], end=[5.8, 2], thickness=0.113, height=2.8)]
+    b.openings = [Opening(id="d1", wall_id="a", kind="door", u_start_m=0.5, width_m=0.89, height_m=2.09),
+                  Opening(id="d2", wall_id="b", kind="door", u_start_m=0.5, width_m=0.91, height_m=2.11),
+                  Opening(id="d3", wall_id="c", kind="door", u_start_m=2.0, width_m=0.80, height_m=2.10),
+                  Opening(id="d4", wall_id="c", kind="door", u_start_m=4.0, width_m=0.90, height_m=2.10),
+                  Opening(id="w1", wall_id="a", kind="window", u_start_m=3.0, width_m=1.2, height_m=1.2, sill_m=0.9)]
+    return b
+
+
+def test_types_per_rounded_thickness_and_per_size(tmp_path):
+    model = write_ifc(_mixed_sizes(), tmp_path / "sizes.ifc")
+    assert validate_ifc(model) == []
+    assert sorted(t.Name for t in model.by_type("IfcWallType")) == ["Wall 115 mm", "Wall 240 mm"]
+    for ifc_wall in model.by_type("IfcWall"):
+        usage = ifcopenshell.util.element.get_material(ifc_wall, should_skip_usage=False)
+        layers = sum(layer.LayerThickness for layer in usage.ForLayerSet.MaterialLayers)
+        qto = ifcopenshell.util.element.get_pset(ifc_wall, "Qto_WallBaseQuantities")
+        body = next(r for r in ifc_wall.Representation.Representations if r.RepresentationIdentifier == "Body")
+        ys = [p.Coordinates[1] for p in body.Items[0].SweptArea.OuterCurve.Points]
+        assert layers == qto["Width"] == max(ys) - min(ys)  # exactly: one rounding everywhere
+        assert ifc_wall.IsTypedBy[0].RelatingType.Name == f"Wall {round(layers * 1000)} mm"
+    doors = {d.Name: d for d in model.by_type("IfcDoor")}
+    assert sorted(t.Name for t in model.by_type("IfcDoorType")) == ["Door 800 x 2100", "Door 900 x 2100"]
+    assert doors["d1"].IsTypedBy[0].RelatingType == doors["d2"].IsTypedBy[0].RelatingType
+    assert (doors["d1"].OverallWidth, doors["d2"].OverallWidth) == (0.9, 0.9)
+    detection = ifcopenshell.util.element.get_pset(doors["d1"], "Cloud2IFC_Detection")
+    assert detection["MeasuredWidth"] == pytest.approx(0.89)  # what the scan showed is kept
+    assert "operation_type" in detection["AssumedValues"]
+    door_type = doors["d1"].IsTypedBy[0].RelatingType
+    assert len(door_type.RepresentationMaps) == 2  # one body per host wall depth: 240 and 115 mm
+    assert doors["d4"].IsTypedBy[0].RelatingType == door_type
+
+
+def test_standard_property_sets_and_styled_materials():
+    building = box_building()
+    model = build_model(building, project_params())
+    get = ifcopenshell.util.element.get_pset
+    for ifc_class, pset in (("IfcWall", "Pset_WallCommon"), ("IfcDoor", "Pset_DoorCommon"),
+                            ("IfcWindow", "Pset_WindowCommon"), ("IfcSpace", "Pset_SpaceCommon"),
+                            ("IfcSlab", "Pset_SlabCommon")):
+        for element in model.by_type(ifc_class):
+            assert isinstance((get(element, pset) or {}).get("IsExternal"), bool), (ifc_class, element.Name)
+    doors = {d.Name: d for d in model.by_type("IfcDoor")}
+    assert get(doors["s0-front"], "Pset_DoorCommon")["IsExternal"] is True
+    assert get(doors["s0-d0"], "Pset_DoorCommon")["IsExternal"] is False
+    slabs = {s.Name: s for s in model.by_type("IfcSlab")}
+    assert [slabs[n].PredefinedType for n in ("slab0", "slab1", "roof")] == ["BASESLAB", "FLOOR", "ROOF"]
+    assert [get(slabs[n], "Pset_SlabCommon")["IsExternal"] for n in ("slab0", "slab1", "roof")] == [True, False, True]
+    for element in model.by_type("IfcWall") + model.by_type("IfcSlab") + model.by_type("IfcDoor") + \
+            model.by_type("IfcWindow"):
+        material = ifcopenshell.util.element.get_material(element, should_skip_usage=True)
+        materials = [material] if material.is_a("IfcMaterial") else \
+            [layer.Material for layer in material.MaterialLayers]
+        for m in materials:
+            styled = [item for rep in m.HasRepresentation for r in rep.Representations for item in r.Items]
+            assert styled and styled[0].Styles[0].is_a("IfcSurfaceStyle"), (element.Name, m.Name)
+    for space in model.by_type("IfcSpace"):
+        body = space.Representation.Representations[0]
+        assert body.Items[0].StyledByItem, space.Name
