@@ -73,16 +73,38 @@ def test_scanner_frame_scan_has_no_map_conversion_no_null_island_and_a_real_date
     assert mode == 0o666 & ~umask
 
 
-def test_cli_project_uid_flag_and_source_date_epoch(tmp_path, monkeypatch):
+@pytest.fixture(scope="module")
+def demo_export(tmp_path_factory):
+    """The demo scan exported by the command line with --project-uid and SOURCE_DATE_EPOCH set."""
+    out = tmp_path_factory.mktemp("demo") / "demo.ifc"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+        assert cli.main(["--demo", "-o", str(out), "--quiet", "--project-uid", "site-42"]) == 0
+    return ifcopenshell.open(str(out))
+
+
+def test_cli_project_uid_flag_and_source_date_epoch(demo_export):
     """--project-uid names the identity; SOURCE_DATE_EPOCH overrides the inputs' date."""
     from cloud2ifc.engine.ifc.guids import GuidSource, project_identity
-    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
-    out = tmp_path / "demo.ifc"
-    assert cli.main(["--demo", "-o", str(out), "--quiet", "--project-uid", "site-42"]) == 0
-    model = ifcopenshell.open(str(out))
+    model = demo_export
     assert model.by_type("IfcProject")[0].GlobalId == GuidSource(project_identity("site-42", "", (0, 0, 0)))("IfcProject")
     assert model.header.file_name.time_stamp == "2023-11-14T22:13:20"
     assert model.by_type("IfcOwnerHistory")[0].CreationDate == 1700000000
+
+
+def test_demo_passes_the_stricter_ids_with_types_no_more_than_sizes(demo_export):
+    ids_module = pytest.importorskip("ifctester.ids")
+    from cloud2ifc.engine import RESOURCES
+    model = demo_export
+    ids = ids_module.open(str(RESOURCES / "cloud2ifc.ids"), validate=True)
+    ids.validate(model)
+    assert [s.name for s in ids.specifications if not s.status] == []
+    assert validate_ifc(model) == []
+    for ifc_class, type_class in (("IfcDoor", "IfcDoorType"), ("IfcWindow", "IfcWindowType")):
+        sizes = {(round(e.OverallWidth, 3), round(e.OverallHeight, 3)) for e in model.by_type(ifc_class)}
+        assert len(model.by_type(type_class)) == len(sizes)
+        assert all(e.IsTypedBy[0].RelatingType.Name == e.ObjectType for e in model.by_type(ifc_class))
+    assert min(s.Elevation for s in model.by_type("IfcBuildingStorey")) == 0.0
 
 
 def test_content_uid_follows_the_content_not_the_name_or_order(tmp_path):
