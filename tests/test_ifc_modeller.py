@@ -260,3 +260,26 @@ def test_standard_property_sets_and_styled_materials():
     for space in model.by_type("IfcSpace"):
         body = space.Representation.Representations[0]
         assert body.Items[0].StyledByItem, space.Name
+
+
+def test_space_boundaries_to_walls_and_slabs():
+    """Each room of the box is bounded by the four walls around it (their surfaces run the room's
+    whole perimeter, floor to ceiling), by its floor slab and by the slab or roof above it."""
+    import shapely
+    building = box_building()
+    model = build_model(building, project_params())
+    spaces = {ifcopenshell.util.element.get_pset(s, "Cloud2IFC_Detection")["ElementId"]: s
+              for s in model.by_type("IfcSpace")}
+    expected = {"s0-r0": {"s0-ext0", "s0-int0", "s0-ext2", "s0-ext3", "slab0", "slab1"},
+                "s0-r1": {"s0-ext0", "s0-ext1", "s0-int1", "s0-int0", "slab0", "slab1"},
+                "s1-r0": {"s1-ext0", "s1-int0", "s1-ext2", "s1-ext3", "slab1", "roof"}}
+    for space_id, names in expected.items():
+        space = building.spaces[[s.id for s in building.spaces].index(space_id)]
+        bounds = [b for b in model.by_type("IfcRelSpaceBoundary1stLevel") if b.RelatingSpace == spaces[space_id]]
+        assert {b.RelatedBuildingElement.Name for b in bounds} == names
+        walls = [b for b in bounds if b.RelatedBuildingElement.is_a("IfcWall")]
+        run = sum(b.ConnectionGeometry.SurfaceOnRelatingElement.OuterBoundary.Points[1].Coordinates[0] for b in walls)
+        assert run == pytest.approx(shapely.Polygon(space.outline).length, abs=1e-6)
+        sides = {b.RelatedBuildingElement.Name: b.InternalOrExternalBoundary for b in bounds}
+        assert sides[space_id[:2] + "-ext0"] == "EXTERNAL" and sides[space_id[:2] + "-int0"] == "INTERNAL"
+        assert sides.get("slab0", "EXTERNAL_EARTH") == "EXTERNAL_EARTH" and sides.get("roof", "EXTERNAL") == "EXTERNAL"

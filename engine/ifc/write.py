@@ -10,6 +10,7 @@ import ifcopenshell
 import shapely
 
 from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.ifc.boundaries import create_space_boundaries
 from cloud2ifc.engine.ifc.frame import ModelFrame, in_model_frame, model_frame
 from cloud2ifc.engine.ifc.georef import UNKNOWN_CRS_NAME, add_map_conversion
 from cloud2ifc.engine.ifc.guids import GuidSource, project_identity, stabilise_relationship_guids
@@ -123,6 +124,24 @@ def as_modelled(building: Building) -> tuple[Building, ModelFrame, dict[str, dic
     return out, frame, measured
 
 
+def storey_slabs(building: Building) -> dict[str, tuple]:
+    """{storey id: ((slab below, boundary side), (slab above, boundary side))} with a None slab
+    where there is none: below, the storey's own floor slab (the base slab on the earth); above, the
+    next storey's floor slab, else a roof slab of this storey."""
+    ordered = sorted(building.storeys, key=lambda s: s.elevation)
+    floors = {s.storey_id: s for s in building.slabs if s.kind != "roof"}
+    roofs = {s.storey_id: s for s in building.slabs if s.kind == "roof"}
+    result = {}
+    for k, storey in enumerate(ordered):
+        below = floors.get(storey.id)
+        above = floors.get(ordered[k + 1].id) if k + 1 < len(ordered) else None
+        above = above or roofs.get(storey.id)
+        result[storey.id] = (
+            (below, "EXTERNAL_EARTH" if below is not None and below.kind == "floor" else "INTERNAL"),
+            (above, "EXTERNAL" if above is not None and above.kind == "roof" else "INTERNAL"))
+    return result
+
+
 def newest_mtime_s(paths) -> int:
     """Modification time (whole seconds since 1970) of the newest of `paths`: the date of an
     export from these inputs, the same on every re-run."""
@@ -179,6 +198,7 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
         openings_by_wall.setdefault(opening.wall_id, []).append(opening)
 
     typed_fillings: dict[str, list] = {}
+    storey_walls, ifc_slabs, ifc_spaces = {}, {}, []
     for storey in sorted(building.storeys, key=lambda s: s.elevation):
         ifc_storey, placement = storeys[storey.id]
         contained = []
@@ -190,6 +210,7 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
         ifc_walls, wall_notes = create_walls(model, guids, shapes, walls, openings_by_wall, placement,
                                              storey.elevation, wall_types, external, JOIN_TOLERANCE_M)
         notes += wall_notes
+        storey_walls[storey.id] = (walls, ifc_walls, external)
         for wall, ifc_wall, is_external in zip(walls, ifc_walls, external):
             add_detection_properties(model, ifc_wall, wall, ["is_external"] if wall.is_external is None else None,
                                      measured.get(wall.id))
@@ -199,14 +220,20 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
                             contained, typed_fillings)
         for slab in building.slabs:
             if slab.storey_id == storey.id:
-                contained.append(create_slab(model, guids, shapes, slab, placement, storey.elevation, slab_types,
-                                             measured.get(slab.id)))
+                ifc_slabs[slab.id] = create_slab(model, guids, shapes, slab, placement, storey.elevation, slab_types,
+                                                 measured.get(slab.id))
+                contained.append(ifc_slabs[slab.id])
         if contained:  # created directly: the api helper re-computes every placement (3 s for 500 walls)
             model.create_entity("IfcRelContainedInSpatialStructure", GlobalId=guids(f"contains|{storey.id}"),
                                 RelatedElements=contained, RelatingStructure=ifc_storey)
         for index, space in enumerate(building.spaces_of(storey.id)):
-            create_space(model, guids, shapes, space, ifc_storey, index, space_style)
+            ifc_spaces.append((space, create_space(model, guids, shapes, space, ifc_storey, index, space_style)))
     assign_filling_types(model, guids, filling_types, typed_fillings)
+    below_above = storey_slabs(building)
+    for space, ifc_space in ifc_spaces:
+        floor, ceiling = (None if slab is None else (ifc_slabs[slab.id], side)
+                          for slab, side in below_above[space.storey_id])
+        create_space_boundaries(model, guids, space, ifc_space, *storey_walls[space.storey_id], floor, ceiling)
 
     add_property_set(model, ifc_project, "Cloud2IFC_Export", {
         "SoftwareVersion": ("IfcLabel", building.software_version),
