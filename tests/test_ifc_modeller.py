@@ -105,6 +105,7 @@ def test_demo_passes_the_stricter_ids_with_types_no_more_than_sizes(demo_export)
         assert len(model.by_type(type_class)) == len(sizes)
         assert all(e.IsTypedBy[0].RelatingType.Name == e.ObjectType for e in model.by_type(ifc_class))
     assert min(s.Elevation for s in model.by_type("IfcBuildingStorey")) == 0.0
+    assert all(len(outline) == 4 for outline in _slab_outlines(model).values())  # the demo is rectangular
 
 
 def test_content_uid_follows_the_content_not_the_name_or_order(tmp_path):
@@ -283,3 +284,28 @@ def test_space_boundaries_to_walls_and_slabs():
         sides = {b.RelatedBuildingElement.Name: b.InternalOrExternalBoundary for b in bounds}
         assert sides[space_id[:2] + "-ext0"] == "EXTERNAL" and sides[space_id[:2] + "-int0"] == "INTERNAL"
         assert sides.get("slab0", "EXTERNAL_EARTH") == "EXTERNAL_EARTH" and sides.get("roof", "EXTERNAL") == "EXTERNAL"
+
+
+def _slab_outlines(model):
+    return {s.Name: [p.Coordinates for p in s.Representation.Representations[0].Items[0].SweptArea.OuterCurve.Points][:-1]
+            for s in model.by_type("IfcSlab")}
+
+
+def test_slab_outlines_on_the_outer_wall_faces():
+    """A rectangle for a rectangular building (the traced outline bulges 20 cm out of the front
+    door here), an L for an L; a storey whose walls leave a gap keeps its traced outline, and says so."""
+    import shapely
+    building = box_building(n_storeys=1)
+    building.slabs[0].outline = [[-0.15, -0.15], [10.15, -0.15], [10.15, 8.15], [6.0, 8.15], [5.5, 8.35],
+                                 [5.0, 8.15], [-0.15, 8.15]]
+    outlines = _slab_outlines(build_model(building, project_params()))
+    for name in ("slab0", "roof"):
+        assert len(outlines[name]) == 4
+        assert shapely.Polygon(outlines[name]).symmetric_difference(shapely.box(-0.15, -0.15, 10.15, 8.15)).area < 1e-9
+    l_model = build_model(synthetic_truth(seed=2, storeys=3, footprint="L"), project_params())
+    assert all(len(o) == 6 for o in _slab_outlines(l_model).values())
+    building.walls = [w for w in building.walls if w.id != "s0-ext1"]  # a gap in the ring of walls
+    model = build_model(building, project_params())
+    assert len(_slab_outlines(model)["slab0"]) == 7
+    warnings = ifcopenshell.util.element.get_pset(model.by_type("IfcProject")[0], "Cloud2IFC_Export")["Warnings"]
+    assert "slab slab0: its storey's walls do not enclose it" in warnings

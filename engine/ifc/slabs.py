@@ -3,19 +3,56 @@ downwards from the slab's top face, so a storey's floor slab has its top at the 
 an IfcSlabType with a one-layer IfcMaterialLayerSet per kind and modelled thickness."""
 from __future__ import annotations
 
+import numpy as np
 import ifcopenshell
 import ifcopenshell.api.material
+import shapely
+from shapely.geometry.polygon import orient
 
 from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set, add_quantity_set
-from cloud2ifc.engine.ifc.quantities import slab_quantities
-from cloud2ifc.engine.ifc.walls import modelled_thickness_m
-from cloud2ifc.engine.model import Slab
+from cloud2ifc.engine.ifc.quantities import body_outline, slab_quantities
+from cloud2ifc.engine.ifc.walls import find_joins, modelled_thickness_m, wall_body_ends
+from cloud2ifc.engine.model import Slab, Wall
 
 PREDEFINED_TYPE = {"floor": "BASESLAB", "intermediate": "FLOOR", "roof": "ROOF"}
 #: Pset_SlabCommon.IsExternal per kind: the base slab and the roof separate the inside from the
 #: ground and the sky; a floor between storeys is inside.
 IS_EXTERNAL = {"floor": True, "intermediate": False, "roof": True}
 _TYPE_LABEL = {"floor": "Base slab", "intermediate": "Floor", "roof": "Roof"}
+
+
+#: The walls enclose the storey when the holes inside their bodies (the rooms) are at least this
+#: share of the area they enclose with them (a ring of walls with a gap has no hole at all) ...
+MIN_ENCLOSED_SHARE = 0.5
+#: ... and what they enclose covers at least this share of the slab's traced outline.
+MIN_TRACED_COVER = 0.9
+
+
+def outline_on_wall_faces(walls: list[Wall], traced_outline, join_tolerance_m: float = 0.05,
+                          min_enclosed_share: float = MIN_ENCLOSED_SHARE,
+                          min_traced_cover: float = MIN_TRACED_COVER) -> list[list[float]] | None:
+    """The plan outline [[x, y], ...] (counter-clockwise, straight edges, no collinear vertices) on
+    the outer faces of `walls` (one storey's, with their junctions as the IFC models them) for a slab
+    traced as `traced_outline`, or None when the walls do not enclose the storey (no walls, or a gap
+    in their ring: then they enclose nothing, or only a part of the traced slab)."""
+    if len(walls) < 3:
+        return None
+    ends, _ = wall_body_ends(walls, find_joins(walls, join_tolerance_m))
+    bodies = []
+    for wall, wall_ends in zip(walls, ends):
+        local = np.asarray(body_outline(wall, wall_ends))
+        bodies.append(shapely.Polygon(wall.start + local @ np.array([wall.direction, wall.normal])))
+    union = shapely.union_all(bodies, grid_size=1e-6)
+    parts = list(union.geoms) if union.geom_type == "MultiPolygon" else [union]
+    ring = max(parts, key=lambda p: shapely.Polygon(p.exterior).area)
+    filled = shapely.Polygon(ring.exterior)
+    if sum(shapely.Polygon(h).area for h in ring.interiors) < min_enclosed_share * filled.area:
+        return None
+    if filled.intersection(shapely.Polygon(traced_outline).buffer(0)).area < min_traced_cover * \
+            shapely.Polygon(traced_outline).buffer(0).area:
+        return None
+    outline = orient(filled.simplify(1e-4), 1.0)
+    return [[float(x), float(y)] for x, y in outline.exterior.coords[:-1]]
 
 
 def slab_type_name(slab: Slab) -> str:

@@ -18,7 +18,7 @@ from cloud2ifc.engine.ifc.materials import SPACE_STYLE, create_materials, create
 from cloud2ifc.engine.ifc.openings import assign_filling_types, create_filling_types, create_openings, type_sizes
 from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set
 from cloud2ifc.engine.ifc.shapes import ShapeBuilder
-from cloud2ifc.engine.ifc.slabs import create_slab, create_slab_types
+from cloud2ifc.engine.ifc.slabs import create_slab, create_slab_types, outline_on_wall_faces
 from cloud2ifc.engine.ifc.spaces import create_space
 from cloud2ifc.engine.ifc.spatial import create_model, create_owner_history, create_spatial_structure
 from cloud2ifc.engine.ifc.walls import create_wall_types, create_walls, infer_external, modelled_thickness_m
@@ -96,13 +96,14 @@ def export_notes(building: Building, params: Params | None = None) -> list[str]:
     return notes
 
 
-def as_modelled(building: Building) -> tuple[Building, ModelFrame, dict[str, dict[str, float]]]:
+def as_modelled(building: Building) -> tuple[Building, ModelFrame, dict[str, dict[str, float]], list[str]]:
     """`building` (already exportable) as the IFC models it: in its model frame (engine.ifc.frame:
     walls square to x/y, the ground floor at +-0.00), wall and slab thicknesses rounded to their
     types' (modelled_thickness_m), doors and windows at their type's size (type_sizes; centred
-    where they were measured, on the same sill). Returns (the modelled copy, its frame,
+    where they were measured, on the same sill), slab outlines on the outer faces of their storey's
+    walls where those enclose it (outline_on_wall_faces). Returns (the modelled copy, its frame,
     {element id: {"MeasuredThickness" | "MeasuredWidth" | "MeasuredHeight": measured m}} for every
-    size that was rounded)."""
+    size that was rounded, notes on the slabs that kept their traced outline)."""
     frame = model_frame(building)
     out = in_model_frame(building, frame)
     measured: dict[str, dict[str, float]] = {}
@@ -121,7 +122,14 @@ def as_modelled(building: Building) -> tuple[Building, ModelFrame, dict[str, dic
             measured[opening.id] = rounded
         opening.u_start_m += (opening.width_m - width) / 2
         opening.width_m, opening.height_m = width, height
-    return out, frame, measured
+    notes = []
+    for slab in out.slabs:
+        on_faces = outline_on_wall_faces(out.walls_of(slab.storey_id), slab.outline, JOIN_TOLERANCE_M)
+        if on_faces is not None:
+            slab.outline = on_faces
+        else:
+            notes.append(f"slab {slab.id}: its storey's walls do not enclose it: outline as traced from the scan")
+    return out, frame, measured, notes
 
 
 def storey_slabs(building: Building) -> dict[str, tuple]:
@@ -179,7 +187,8 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
     project = params.project
     notes = export_notes(building, params)
     guids = project_guids(building, params)
-    building, frame, measured = as_modelled(exportable(building)[0])
+    building, frame, measured, slab_notes = as_modelled(exportable(building)[0])
+    notes += slab_notes
     model, ifc_project, body, axis, model_context = create_model(file_name, project, timestamp_s, guids)
     shapes = ShapeBuilder(model, body, axis)
     site, ifc_building, storeys = create_spatial_structure(model, guids, shapes, ifc_project, building, project,
