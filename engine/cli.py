@@ -92,13 +92,8 @@ def main(argv: list[str] | None = None) -> int:
             set_value(params.io, "io", "jobs", args.jobs, source="--jobs")
         state = pipeline.run(inputs, params, progress=_progress_printer(args.quiet))
         if args.output:
-            from cloud2ifc.engine.ifc import write_ifc
-            from cloud2ifc.engine.ifc.guids import content_uid
-            from cloud2ifc.engine.ifc.write import newest_mtime_s
-            if args.project_uid or not params.project.project_uid.strip():
-                set_value(params.project, "project", "project_uid", args.project_uid or content_uid(inputs),
-                          source="--project-uid" if args.project_uid else "input files' content")
-            write_ifc(state.building, args.output, params, timestamp_s=newest_mtime_s(inputs))
+            from cloud2ifc.engine.ifc.write import write_ifc_of_inputs
+            write_ifc_of_inputs(state.building, args.output, params, inputs, args.project_uid or "")
         if args.report:
             from cloud2ifc.engine.model import write_atomically
             report = {"summary": summary(state), "building": state.building.to_dict()}

@@ -181,9 +181,9 @@ class ProjectParams:
     """What the IFC says about the project; edited in the GUI's Project properties."""
 
     project_name: str = _p("cloud2ifc project", "", "IfcProject Name")
-    project_uid: str = _p("", "", "Stable identifier of the project (e.g. a UUID made once when the project is "
-                          "created); IFC GlobalIds derive from it. Empty: from the project name and the "
-                          "survey origin rounded to 1 m")
+    project_uid: str = _p("", "", "Stable identifier of the project (a UUID made once when the project is "
+                          "created); IFC GlobalIds derive from it. Empty: the command line derives one from the "
+                          "input files' content; elsewhere from the project name and the survey origin rounded to 1 m")
     long_name: str = _p("", "", "IfcProject LongName")
     description: str = _p("", "", "IfcProject Description")
     phase: str = _p("As-built survey", "", "IfcProject Phase")

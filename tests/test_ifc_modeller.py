@@ -18,7 +18,6 @@ from cloud2ifc.engine import cli
 from cloud2ifc.engine.ifc import validate_ifc, write_ifc
 from cloud2ifc.engine.ifc.write import build_model
 from cloud2ifc.engine.model import Building, Opening, Storey, Wall
-from cloud2ifc.engine.params import Params
 
 from shared_data import REAL_SCANS
 from test_ifc import SURVEY_ORIGIN, box_building, project_params, synthetic_truth

@@ -13,7 +13,7 @@ from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.ifc.boundaries import create_space_boundaries
 from cloud2ifc.engine.ifc.frame import ModelFrame, in_model_frame, model_frame
 from cloud2ifc.engine.ifc.georef import UNKNOWN_CRS_NAME, add_map_conversion
-from cloud2ifc.engine.ifc.guids import GuidSource, project_identity, stabilise_relationship_guids
+from cloud2ifc.engine.ifc.guids import GuidSource, content_uid, project_identity, stabilise_relationship_guids
 from cloud2ifc.engine.ifc.materials import SPACE_STYLE, create_materials, create_style
 from cloud2ifc.engine.ifc.openings import assign_filling_types, create_filling_types, create_openings, type_sizes
 from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set
@@ -23,7 +23,7 @@ from cloud2ifc.engine.ifc.spaces import create_space
 from cloud2ifc.engine.ifc.spatial import create_model, create_owner_history, create_spatial_structure
 from cloud2ifc.engine.ifc.walls import create_wall_types, create_walls, infer_external, modelled_thickness_m
 from cloud2ifc.engine.model import Building, write_atomically
-from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.params import Params, set_value
 
 log = logging.getLogger(__name__)
 
@@ -292,6 +292,18 @@ def write_ifc(building: Building, path, params: Params | None = None,
     for note in notes:
         log.info("%s: %s", path, note)
     return model
+
+
+def write_ifc_of_inputs(building: Building, path, params: Params, input_paths, project_uid: str = "") -> ifcopenshell.file:
+    """write_ifc for a building detected in `input_paths` (the command line): the project's
+    identifier is `project_uid` when given, else params.project.project_uid, else one derived from
+    the inputs' content (content_uid), so re-runs on the same scan keep every GlobalId and another
+    scan shares none; the file's date is the newest input's modification time (SOURCE_DATE_EPOCH
+    overrides it). Sets params.project.project_uid."""
+    if project_uid or not params.project.project_uid.strip():
+        set_value(params.project, "project", "project_uid", project_uid or content_uid(input_paths),
+                  source="--project-uid" if project_uid else "the input files' content")
+    return write_ifc(building, path, params, timestamp_s=newest_mtime_s(input_paths))
 
 
 def _zip_bytes(inner_name: str, text: str) -> bytes:
