@@ -260,6 +260,10 @@ def test_standard_property_sets_and_styled_materials():
     for space in model.by_type("IfcSpace"):
         body = space.Representation.Representations[0]
         assert body.Items[0].StyledByItem, space.Name
+    layers = {layer.Name: layer for layer in model.by_type("IfcPresentationLayerAssignment")}
+    assert sorted(layers) == ["Doors", "Openings", "Slabs", "Spaces", "Walls", "Windows"]
+    for wall in model.by_type("IfcWall"):
+        assert all(r.LayerAssignments[0] == layers["Walls"] for r in wall.Representation.Representations)
 
 
 def test_space_boundaries_to_walls_and_slabs():

@@ -1,6 +1,6 @@
-"""Materials with surface styles: what the scan cannot tell (the wall's build-up, the slab's
-concrete) stays "unidentified", but every element gets a material and a colour, so BIM tools
-draw and schedule it like a modelled one."""
+"""Presentation: materials with surface styles (what the scan cannot tell, the wall's build-up or
+the slab's concrete, stays "unidentified", but every element gets a material and a colour, so BIM
+tools draw and schedule it like a modelled one) and presentation layers per element class."""
 from __future__ import annotations
 
 import ifcopenshell
@@ -37,3 +37,18 @@ def create_materials(model: ifcopenshell.file, body_context) -> dict[str, ifcope
         ifcopenshell.api.style.assign_material_style(model, material=material, style=style, context=body_context)
         result[use] = (material, style)
     return result
+
+
+#: Presentation layer per element class (what a modeller switches on and off in a view).
+LAYERS = {"IfcWall": "Walls", "IfcSlab": "Slabs", "IfcDoor": "Doors", "IfcWindow": "Windows",
+          "IfcSpace": "Spaces", "IfcOpeningElement": "Openings"}
+
+
+def assign_presentation_layers(model: ifcopenshell.file) -> None:
+    """One IfcPresentationLayerAssignment per entry of LAYERS holding every representation of
+    the products of that class (none for a class without products)."""
+    for ifc_class, name in LAYERS.items():
+        representations = [r for p in model.by_type(ifc_class, include_subtypes=False) if p.Representation
+                            for r in p.Representation.Representations]
+        if representations:
+            model.create_entity("IfcPresentationLayerAssignment", Name=name, AssignedItems=representations)

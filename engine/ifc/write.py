@@ -14,7 +14,7 @@ from cloud2ifc.engine.ifc.boundaries import create_space_boundaries
 from cloud2ifc.engine.ifc.frame import ModelFrame, in_model_frame, model_frame
 from cloud2ifc.engine.ifc.georef import UNKNOWN_CRS_NAME, add_map_conversion
 from cloud2ifc.engine.ifc.guids import GuidSource, content_uid, project_identity, stabilise_relationship_guids
-from cloud2ifc.engine.ifc.materials import SPACE_STYLE, create_materials, create_style
+from cloud2ifc.engine.ifc.materials import SPACE_STYLE, assign_presentation_layers, create_materials, create_style
 from cloud2ifc.engine.ifc.openings import assign_filling_types, create_filling_types, create_openings, type_sizes
 from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set
 from cloud2ifc.engine.ifc.shapes import ShapeBuilder
@@ -252,6 +252,7 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
         "ScanFrameRotation": ("IfcPlaneAngleMeasure", frame.rotation_rad),
         "ScanFrameDatum": ("IfcLengthMeasure", frame.datum_z_m),
     })
+    assign_presentation_layers(model)
     owner_history = create_owner_history(model, project, timestamp_s)
     for root in model.by_type("IfcRoot"):
         root.OwnerHistory = owner_history
