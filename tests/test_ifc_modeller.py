@@ -266,9 +266,10 @@ def test_standard_property_sets_and_styled_materials():
         assert all(r.LayerAssignments[0] == layers["Walls"] for r in wall.Representation.Representations)
 
 
-def test_space_boundaries_to_walls_and_slabs():
+def test_space_boundaries_to_walls_slabs_doors_and_windows():
     """Each room of the box is bounded by the four walls around it (their surfaces run the room's
-    whole perimeter, floor to ceiling), by its floor slab and by the slab or roof above it."""
+    whole perimeter, floor to ceiling), by its floor slab and by the slab or roof above it, and by
+    the doors and windows in those walls (inside their wall's boundary, on the room's side)."""
     import shapely
     building = box_building()
     model = build_model(building, project_params())
@@ -279,7 +280,8 @@ def test_space_boundaries_to_walls_and_slabs():
                 "s1-r0": {"s1-ext0", "s1-int0", "s1-ext2", "s1-ext3", "slab1", "roof"}}
     for space_id, names in expected.items():
         space = building.spaces[[s.id for s in building.spaces].index(space_id)]
-        bounds = [b for b in model.by_type("IfcRelSpaceBoundary1stLevel") if b.RelatingSpace == spaces[space_id]]
+        bounds = [b for b in model.by_type("IfcRelSpaceBoundary1stLevel") if b.RelatingSpace == spaces[space_id]
+                  and b.ParentBoundary is None]
         assert {b.RelatedBuildingElement.Name for b in bounds} == names
         walls = [b for b in bounds if b.RelatedBuildingElement.is_a("IfcWall")]
         run = sum(b.ConnectionGeometry.SurfaceOnRelatingElement.OuterBoundary.Points[1].Coordinates[0] for b in walls)
@@ -312,3 +314,16 @@ def test_slab_outlines_on_the_outer_wall_faces():
     assert len(_slab_outlines(model)["slab0"]) == 7
     warnings = ifcopenshell.util.element.get_pset(model.by_type("IfcProject")[0], "Cloud2IFC_Export")["Warnings"]
     assert "slab slab0: its storey's walls do not enclose it" in warnings
+    children = {(b.RelatingSpace.Name, b.RelatedBuildingElement.Name): b
+                for b in model.by_type("IfcRelSpaceBoundary1stLevel") if b.ParentBoundary is not None
+                and b.RelatedBuildingElement.Name.startswith("s0-")}
+    assert sorted(children) == [("Room 2", "s0-d0"), ("Room 2", "s0-d1"), ("Room 2", "s0-w1"),
+                                ("Room A", "s0-d0"), ("Room A", "s0-w0")]  # the front door opens on no room
+    window = children[("Room A", "s0-w0")]
+    assert window.ParentBoundary.RelatedBuildingElement.Name == "s0-ext0"
+    corners = [p.Coordinates for p in window.ConnectionGeometry.SurfaceOnRelatingElement.OuterBoundary.Points]
+    assert shapely.Polygon(corners).area == pytest.approx(1.2 * 1.3)  # the window's clear opening
+    assert min(c[1] for c in corners) == pytest.approx(0.9)  # on its sill
+    clipped = [p.Coordinates for p in children[("Room 2", "s0-w1")].ConnectionGeometry.SurfaceOnRelatingElement
+               .OuterBoundary.Points]
+    assert shapely.Polygon(clipped).area == pytest.approx((3.94 - 3.0) * 1.2)  # only where it opens on Room 2

@@ -1,12 +1,13 @@
-"""Space boundaries (first level): IfcRelSpaceBoundary1stLevel between each space and the walls
-and slabs that bound it, each with its surface (IfcConnectionSurfaceGeometry on an
+"""Space boundaries (first level): IfcRelSpaceBoundary1stLevel between each space and the walls,
+slabs, doors and windows that bound it (a door's or window's boundary has its wall's as parent),
+each with its surface (IfcConnectionSurfaceGeometry on an
 IfcCurveBoundedPlane, in the space's coordinates), as energy and facility tools read them."""
 from __future__ import annotations
 
 import numpy as np
 import ifcopenshell
 
-from cloud2ifc.engine.model import Space, Wall
+from cloud2ifc.engine.model import Opening, Space, Wall
 
 #: A space edge bounds a wall when it runs within this angle of the wall's axis (degrees) ...
 BOUNDARY_ANGLE_DEG = 5.0
@@ -73,30 +74,49 @@ def _surface(model, plane, polygon_2d):
 
 
 def create_space_boundaries(model: ifcopenshell.file, guids, space: Space, ifc_space, walls: list[Wall],
-                            ifc_walls: list, wall_external, floor=None, ceiling=None) -> int:
+                            ifc_walls: list, wall_external, floor=None, ceiling=None,
+                            openings_by_wall: dict[str, list[Opening]] | None = None,
+                            fillings: dict | None = None) -> int:
     """IfcRelSpaceBoundary1stLevel (PHYSICAL) from `ifc_space` to each bounding wall of its storey
     (wall_boundaries; a vertical rectangle from the floor to the space's height, EXTERNAL where the
-    wall is external) and to the slabs below and above it: floor, ceiling = (IfcSlab, "INTERNAL" |
+    wall is external), to the doors and windows in that part of the wall (their clear opening,
+    clipped to the wall's boundary; parent: the wall's boundary; fillings: {opening id: IfcDoor or
+    IfcWindow}) and to the slabs below and above it: floor, ceiling = (IfcSlab, "INTERNAL" |
     "EXTERNAL" | "EXTERNAL_EARTH") or None, each bounding the space's outline at its floor / its
     height. Coordinates are the space's own (its placement is the storey's). Returns the count."""
     count = 0
+    openings_by_wall, fillings = openings_by_wall or {}, fillings or {}
 
-    def relate(element, geometry, side, key):
+    def relate(element, geometry, side, key, parent=None):
         nonlocal count
-        model.create_entity("IfcRelSpaceBoundary1stLevel", GlobalId=guids(f"boundary|{space.id}|{key}"),
-                            Name="1stLevel", RelatingSpace=ifc_space, RelatedBuildingElement=element,
-                            ConnectionGeometry=geometry, PhysicalOrVirtualBoundary="PHYSICAL",
-                            InternalOrExternalBoundary=side)
         count += 1
+        return model.create_entity("IfcRelSpaceBoundary1stLevel", GlobalId=guids(f"boundary|{space.id}|{key}"),
+                                   Name="1stLevel", RelatingSpace=ifc_space, RelatedBuildingElement=element,
+                                   ConnectionGeometry=geometry, PhysicalOrVirtualBoundary="PHYSICAL",
+                                   InternalOrExternalBoundary=side, ParentBoundary=parent)
+
+    def rectangle(x0, x1, z0, z1):
+        return [(x0, z0), (x1, z0), (x1, z1), (x0, z1)]
 
     for k, (w, p0, p1) in enumerate(wall_boundaries(space, walls)):
+        wall = walls[w]
         d = np.subtract(p1, p0)
         run = float(np.hypot(*d))
         d /= run
+        side = "EXTERNAL" if wall_external[w] else "INTERNAL"
         # x along the edge, y up, so the plane's normal (x cross y) points out of the space
-        plane = _plane(model, (p0[0], p0[1], 0.0), (d[1], -d[0], 0.0), (d[0], d[1], 0.0))
-        relate(ifc_walls[w], _surface(model, plane, [(0.0, 0.0), (run, 0.0), (run, space.height_m), (0.0, space.height_m)]),
-               "EXTERNAL" if wall_external[w] else "INTERNAL", f"{walls[w].id}#{k}")
+        location, axis, ref = (p0[0], p0[1], 0.0), (d[1], -d[0], 0.0), (d[0], d[1], 0.0)
+        parent = relate(ifc_walls[w], _surface(model, _plane(model, location, axis, ref),
+                                               rectangle(0.0, run, 0.0, space.height_m)), side, f"{wall.id}#{k}")
+        for opening in openings_by_wall.get(wall.id, []):
+            ends = [(np.asarray(wall.start) + wall.direction * u - p0) @ d
+                    for u in (opening.u_start_m, opening.u_start_m + opening.width_m)]
+            x0, x1 = max(min(ends), 0.0), min(max(ends), run)
+            z0, z1 = opening.sill_m, min(opening.sill_m + opening.height_m, space.height_m)
+            if x1 - x0 > 1e-6 and z1 - z0 > 1e-6 and opening.id in fillings:
+                relate(fillings[opening.id], _surface(model, _plane(model, location, axis, ref),
+                                                      rectangle(float(x0), float(x1), z0, z1)),
+                       side, f"{opening.id}#{k}", parent)
     for name, bound, z in (("floor", floor, 0.0), ("ceiling", ceiling, space.height_m)):
         if bound is not None:
             relate(bound[0], _surface(model, _plane(model, (0.0, 0.0, z)), space.outline), bound[1], name)

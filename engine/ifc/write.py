@@ -239,10 +239,12 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
             ifc_spaces.append((space, create_space(model, guids, shapes, space, ifc_storey, index, space_style)))
     assign_filling_types(model, guids, filling_types, typed_fillings)
     below_above = storey_slabs(building)
+    fillings = {f.Name: f for f in model.by_type("IfcDoor") + model.by_type("IfcWindow")}
     for space, ifc_space in ifc_spaces:
         floor, ceiling = (None if slab is None else (ifc_slabs[slab.id], side)
                           for slab, side in below_above[space.storey_id])
-        create_space_boundaries(model, guids, space, ifc_space, *storey_walls[space.storey_id], floor, ceiling)
+        create_space_boundaries(model, guids, space, ifc_space, *storey_walls[space.storey_id], floor, ceiling,
+                                openings_by_wall, fillings)
 
     add_property_set(model, ifc_project, "Cloud2IFC_Export", {
         "SoftwareVersion": ("IfcLabel", building.software_version),
