@@ -289,6 +289,19 @@ def test_space_boundaries_to_walls_slabs_doors_and_windows():
         sides = {b.RelatedBuildingElement.Name: b.InternalOrExternalBoundary for b in bounds}
         assert sides[space_id[:2] + "-ext0"] == "EXTERNAL" and sides[space_id[:2] + "-int0"] == "INTERNAL"
         assert sides.get("slab0", "EXTERNAL_EARTH") == "EXTERNAL_EARTH" and sides.get("roof", "EXTERNAL") == "EXTERNAL"
+    children = {(b.RelatingSpace.Name, b.RelatedBuildingElement.Name): b
+                for b in model.by_type("IfcRelSpaceBoundary1stLevel") if b.ParentBoundary is not None
+                and b.RelatedBuildingElement.Name.startswith("s0-")}
+    assert sorted(children) == [("Room 2", "s0-d0"), ("Room 2", "s0-d1"), ("Room 2", "s0-w1"),
+                                ("Room A", "s0-d0"), ("Room A", "s0-w0")]  # the front door opens on no room
+    window = children[("Room A", "s0-w0")]
+    assert window.ParentBoundary.RelatedBuildingElement.Name == "s0-ext0"
+    corners = [p.Coordinates for p in window.ConnectionGeometry.SurfaceOnRelatingElement.OuterBoundary.Points]
+    assert shapely.Polygon(corners).area == pytest.approx(1.2 * 1.3)  # the window's clear opening
+    assert min(c[1] for c in corners) == pytest.approx(0.9)  # on its sill
+    clipped = [p.Coordinates for p in children[("Room 2", "s0-w1")].ConnectionGeometry.SurfaceOnRelatingElement
+               .OuterBoundary.Points]
+    assert shapely.Polygon(clipped).area == pytest.approx((3.94 - 3.0) * 1.2)  # only where it opens on Room 2
 
 
 def _slab_outlines(model):
@@ -314,16 +327,3 @@ def test_slab_outlines_on_the_outer_wall_faces():
     assert len(_slab_outlines(model)["slab0"]) == 7
     warnings = ifcopenshell.util.element.get_pset(model.by_type("IfcProject")[0], "Cloud2IFC_Export")["Warnings"]
     assert "slab slab0: its storey's walls do not enclose it" in warnings
-    children = {(b.RelatingSpace.Name, b.RelatedBuildingElement.Name): b
-                for b in model.by_type("IfcRelSpaceBoundary1stLevel") if b.ParentBoundary is not None
-                and b.RelatedBuildingElement.Name.startswith("s0-")}
-    assert sorted(children) == [("Room 2", "s0-d0"), ("Room 2", "s0-d1"), ("Room 2", "s0-w1"),
-                                ("Room A", "s0-d0"), ("Room A", "s0-w0")]  # the front door opens on no room
-    window = children[("Room A", "s0-w0")]
-    assert window.ParentBoundary.RelatedBuildingElement.Name == "s0-ext0"
-    corners = [p.Coordinates for p in window.ConnectionGeometry.SurfaceOnRelatingElement.OuterBoundary.Points]
-    assert shapely.Polygon(corners).area == pytest.approx(1.2 * 1.3)  # the window's clear opening
-    assert min(c[1] for c in corners) == pytest.approx(0.9)  # on its sill
-    clipped = [p.Coordinates for p in children[("Room 2", "s0-w1")].ConnectionGeometry.SurfaceOnRelatingElement
-               .OuterBoundary.Points]
-    assert shapely.Polygon(clipped).area == pytest.approx((3.94 - 3.0) * 1.2)  # only where it opens on Room 2
