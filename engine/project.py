@@ -19,6 +19,7 @@ import dataclasses
 import io
 import json
 import os
+import uuid
 from typing import Any
 
 import numpy as np
@@ -41,6 +42,9 @@ class Project:
     def __init__(self) -> None:
         self.path: str | None = None
         self.params = Params()
+        # the project's own identifier, kept in its .c2i: its IFC GlobalIds derive from it, so they
+        # survive renames, re-runs and re-exports, and no other project shares them
+        self.params.project.project_uid = str(uuid.uuid4())
         self.state = None              # engine.pipeline.PipelineState of the last run (or a restored one)
         self.edits = Edits()
         self.dirty = False
@@ -249,6 +253,9 @@ class Project:
         project = cls()
         project.path = path
         project.params = Params.from_dict(doc.get("params", {}), source=path)
+        if not project.params.project.project_uid.strip():  # written before projects had one
+            project.params.project.project_uid = str(uuid.uuid4())
+            project.dirty = True
         project.edits = Edits.from_dict(doc.get("edits", {}))
         if doc.get("building") is not None:
             arrays = {}

@@ -16,8 +16,11 @@ from cloud2ifc.engine.project import Project
 
 
 def _result(state) -> dict:
-    """What a user gets from a run: the Building as saved (params included), warnings included."""
-    return state.building.to_dict()
+    """What a user gets from a run: the Building as saved, warnings and the stages' params included
+    (the project group is the IFC's identity, which no stage reads: a new Project draws its own uid)."""
+    result = state.building.to_dict()
+    result["params"].pop("project")
+    return result
 
 
 @pytest.fixture(scope="module")

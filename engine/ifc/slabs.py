@@ -1,26 +1,109 @@
-"""Slabs: IfcSlab FLOOR (lowest and intermediate) or ROOF, the outline extruded downwards from the
-slab's top face, so a storey's floor slab has its top at the storey elevation."""
+"""Slabs: IfcSlab BASESLAB (the lowest floor), FLOOR (between storeys) or ROOF, the outline extruded
+downwards from the slab's top face, so a storey's floor slab has its top at the storey elevation;
+an IfcSlabType with a one-layer IfcMaterialLayerSet per kind and modelled thickness."""
 from __future__ import annotations
 
+import numpy as np
 import ifcopenshell
+import ifcopenshell.api.material
+import shapely
+from shapely.geometry.polygon import orient
 
-from cloud2ifc.engine.ifc.properties import add_detection_properties, add_quantity_set
-from cloud2ifc.engine.ifc.quantities import slab_quantities
-from cloud2ifc.engine.model import Slab
+from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set, add_quantity_set
+from cloud2ifc.engine.ifc.quantities import body_outline, slab_quantities
+from cloud2ifc.engine.ifc.walls import find_joins, modelled_thickness_m, wall_body_ends
+from cloud2ifc.engine.model import Slab, Wall
 
-PREDEFINED_TYPE = {"floor": "FLOOR", "intermediate": "FLOOR", "roof": "ROOF"}
+PREDEFINED_TYPE = {"floor": "BASESLAB", "intermediate": "FLOOR", "roof": "ROOF"}
+#: Pset_SlabCommon.IsExternal per kind: the base slab and the roof separate the inside from the
+#: ground and the sky; a floor between storeys is inside.
+IS_EXTERNAL = {"floor": True, "intermediate": False, "roof": True}
+_TYPE_LABEL = {"floor": "Base slab", "intermediate": "Floor", "roof": "Roof"}
 
 
-def create_slab(model: ifcopenshell.file, guids, shapes, slab: Slab, storey_placement, storey_elevation: float):
+#: The walls enclose the storey when the holes inside their bodies (the rooms) are at least this
+#: share of the area they enclose with them (a ring of walls with a gap has no hole at all) ...
+MIN_ENCLOSED_SHARE = 0.5
+#: ... and what they enclose covers at least this share of the slab's traced outline.
+MIN_TRACED_COVER = 0.9
+
+
+def outline_on_wall_faces(walls: list[Wall], traced_outline, join_tolerance_m: float = 0.05,
+                          min_enclosed_share: float = MIN_ENCLOSED_SHARE,
+                          min_traced_cover: float = MIN_TRACED_COVER) -> list[list[float]] | None:
+    """The plan outline [[x, y], ...] (counter-clockwise, straight edges, no collinear vertices) on
+    the outer faces of `walls` (one storey's, with their junctions as the IFC models them) for a slab
+    traced as `traced_outline`, or None when the walls do not enclose the storey (no walls, or a gap
+    in their ring: then they enclose nothing, or only a part of the traced slab)."""
+    if len(walls) < 3:
+        return None
+    ends, _ = wall_body_ends(walls, find_joins(walls, join_tolerance_m))
+    bodies = []
+    for wall, wall_ends in zip(walls, ends):
+        local = np.asarray(body_outline(wall, wall_ends))
+        bodies.append(shapely.Polygon(wall.start + local @ np.array([wall.direction, wall.normal])))
+    union = shapely.union_all(bodies, grid_size=1e-6)
+    parts = list(union.geoms) if union.geom_type == "MultiPolygon" else [union]
+    ring = max(parts, key=lambda p: shapely.Polygon(p.exterior).area)
+    filled = shapely.Polygon(ring.exterior)
+    if sum(shapely.Polygon(h).area for h in ring.interiors) < min_enclosed_share * filled.area:
+        return None
+    if filled.intersection(shapely.Polygon(traced_outline).buffer(0)).area < min_traced_cover * \
+            shapely.Polygon(traced_outline).buffer(0).area:
+        return None
+    outline = orient(filled.simplify(1e-4), 1.0)
+    return [[float(x), float(y)] for x, y in outline.exterior.coords[:-1]]
+
+
+def slab_type_name(slab: Slab) -> str:
+    """ "Floor 300 mm": the kind and the modelled thickness."""
+    return f"{_TYPE_LABEL[slab.kind]} {round(modelled_thickness_m(slab.thickness) * 1000)} mm"
+
+
+def create_slab_types(model: ifcopenshell.file, guids, slabs: list[Slab], material) -> dict[str, object]:
+    """One IfcSlabType per kind and modelled thickness, each with a one-layer IfcMaterialLayerSet of
+    that thickness in `material`. Returns {type name: IfcSlabType}."""
+    types = {}
+    for slab in sorted(slabs, key=lambda s: (s.kind, modelled_thickness_m(s.thickness))):
+        name = slab_type_name(slab)
+        if name in types:
+            continue
+        slab_type = model.create_entity("IfcSlabType", GlobalId=guids(f"IfcSlabType:{name}"), Name=name,
+                                        PredefinedType=PREDEFINED_TYPE[slab.kind])
+        layer_set = ifcopenshell.api.material.add_material_set(model, name=name, set_type="IfcMaterialLayerSet")
+        layer = ifcopenshell.api.material.add_layer(model, layer_set=layer_set, material=material)
+        ifcopenshell.api.material.edit_layer(model, layer=layer,
+                                             attributes={"LayerThickness": modelled_thickness_m(slab.thickness)})
+        ifcopenshell.api.material.assign_material(model, products=[slab_type], material=layer_set)
+        types[name] = slab_type
+    return types
+
+
+def create_slab(model: ifcopenshell.file, guids, shapes, slab: Slab, storey_placement, storey_elevation: float,
+                slab_types: dict, measured: dict[str, float] | None = None):
     """IfcSlab placed relative to its storey at z = top_z (outline in local x, y), extruded down by
-    its thickness, with Qto_SlabBaseQuantities and detection properties. Returns the IfcSlab."""
+    its thickness, with its type, a layer set usage (the layer runs down from the top face),
+    Pset_SlabCommon, Qto_SlabBaseQuantities and detection properties (with the `measured`
+    thickness when it was rounded). Returns the IfcSlab."""
     ifc_slab = model.create_entity("IfcSlab", GlobalId=guids(f"IfcSlab:{slab.id}"), Name=slab.id,
                                    ObjectType=slab.kind, PredefinedType=PREDEFINED_TYPE[slab.kind])
     ifc_slab.Representation = shapes.product_shape(
         shapes.outline_representation(slab.outline, slab.thickness, downwards=True))
     ifc_slab.ObjectPlacement = shapes.placement(storey_placement, (0.0, 0.0, slab.top_z - storey_elevation))
+    slab_type = slab_types[slab_type_name(slab)]
+    model.create_entity("IfcRelDefinesByType", GlobalId=guids(f"type|{slab.id}"), RelatedObjects=[ifc_slab],
+                        RelatingType=slab_type)
+    usage = model.create_entity("IfcMaterialLayerSetUsage",
+                                ForLayerSet=slab_type.HasAssociations[0].RelatingMaterial,
+                                LayerSetDirection="AXIS3", DirectionSense="NEGATIVE", OffsetFromReferenceLine=0.0)
+    model.create_entity("IfcRelAssociatesMaterial", GlobalId=guids(f"material|{slab.id}"),
+                        RelatedObjects=[ifc_slab], RelatingMaterial=usage)
+    add_property_set(model, ifc_slab, "Pset_SlabCommon", {
+        "Reference": ("IfcIdentifier", slab_type_name(slab)),
+        "IsExternal": ("IfcBoolean", IS_EXTERNAL[slab.kind]),
+    })
     add_quantity_set(model, ifc_slab, "Qto_SlabBaseQuantities", {
         k: ("length" if k in ("Width", "Perimeter") else "area" if "Area" in k else "volume", v)
         for k, v in slab_quantities(slab).items()})
-    add_detection_properties(model, ifc_slab, slab)
+    add_detection_properties(model, ifc_slab, slab, measured=measured)
     return ifc_slab
