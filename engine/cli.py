@@ -11,6 +11,7 @@ import time
 import traceback
 
 from cloud2ifc.engine import RESOURCES, __version__
+from cloud2ifc.engine.core.memory import MemoryBudget
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.params import Params, ParamsError, set_value
 
@@ -56,6 +57,8 @@ def summary(state) -> dict:
             "points_read": None if state.raw_cloud is None else len(state.raw_cloud),
             "points_after_preprocessing": None if state.cloud is None else len(state.cloud),
             "storeys": per_storey, "slabs": len(b.slabs), "assumed": assumed, "warnings": b.warnings,
+            "memory_budget_gb": round(MemoryBudget.of(b.params.get("io", {}).get("memory_budget_gb", 0.0)).limit_bytes
+                                      / 2**30, 2),
             "timings_s": {k: round(v, 3) for k, v in state.timings.items()}}
 
 

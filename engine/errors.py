@@ -13,8 +13,18 @@ class InputError(Exception):
         self.problem = problem
         super().__init__(f"{self.path}: {problem}" if self.path else problem)
 
-    def __reduce__(self):  # so that an error raised in a worker process arrives whole
-        return InputError, (self.path, self.problem)
+    def __reduce__(self):  # so that an error raised in a worker process arrives whole, as its own type
+        return type(self), (self.path, self.problem)
+
+
+class NoBuildingError(InputError):
+    """The scan shows no building: no storey with walls (an airborne tile, a terrain, one object).
+    The message says what was found instead: extent, point spacing, levels."""
+
+
+class MemoryBudgetError(InputError):
+    """A stage would need more memory than io.memory_budget_gb leaves, even at the coarsest cell it
+    may use; the message gives the extent, the cell, the memory needed and the budget."""
 
 
 class Cancelled(Exception):

@@ -43,6 +43,9 @@ class IoParams:
     detect_millimetres: bool = _p(True, "", "Rescale (and say so) a cloud whose size shows it is in millimetres")
     unit_scale: float = _p(1.0, "m/unit", "Metres per file unit for every input (0.001 for a file in millimetres)",
                                 1e-6, 1e6)
+    memory_budget_gb: float = _p(0.0, "GB", "Most memory a run may use: every large raster is planned against it "
+                                 "and coarsened (said in the warnings) or the run stops with a message; 0: half the "
+                                 "machine's RAM", 0, 1e5)
 
 
 @dataclass
@@ -55,6 +58,17 @@ class PreprocessParams:
     crop_max_y: float = _p(1e9, "m", "Crop box maximum y (local frame)")
     crop_max_z: float = _p(1e9, "m", "Crop box maximum z (local frame)")
     voxel_m: float = _p(0.0, "m", "Voxel size for thinning (one point kept per voxel); 0 keeps every point", 0, 1)
+    far_points_removal: bool = _p(True, "", "Ignore (and report) far points: parts of the cloud apart from the "
+                                  "scanned building, such as reflections, distant trees and glitch returns")
+    far_points_gap_m: float = _p(10.0, "m", "A part of the cloud separated from the rest by more than this much empty "
+                                 "space (in plan or in height) holds far points", 0.5, 1000)
+    far_points_min_share: float = _p(0.05, "ratio", "A separate part holding at least this share of the largest part's "
+                                     "points is kept (a second building, not stray points)", 0, 1)
+    far_points_cell_m: float = _p(1.0, "m", "Cell of the occupancy raster that finds the cloud's connected parts",
+                                  0.1, 10)
+    min_scan_density_m2: float = _p(25.0, "points/m2", "A building scan is dense where the building is: a part of "
+                                    "the cloud with no 1 m cell holding this many points per m2 of plan (spacing over "
+                                    "20 cm, too sparse for walls) is no building", 0, 1e6)
     outlier_removal: bool = _p(True, "", "Drop isolated points (few neighbours in their voxel neighbourhood)")
     outlier_voxel_m: float = _p(0.1, "m", "Voxel size used to count neighbours for outlier removal", 0.01, 1)
     outlier_min_neighbours: int = _p(3, "points",
@@ -77,6 +91,8 @@ class SlabParams:
     min_surface_area_m2: float = _p(4.0, "m2", "Smallest horizontal surface counted as floor or ceiling", 0.1, 1e6)
     plan_cell_m: float = _p(0.1, "m", "Cell size of the occupancy raster used for surface areas and outlines",
                             0.01, 1.0)
+    max_plan_cell_m: float = _p(0.5, "m", "Coarsest cell the surface rasters may get when the memory budget "
+                                "(io.memory_budget_gb) is short at plan_cell_m", 0.01, 5.0)
     min_thickness_m: float = _p(0.08, "m", "Thinnest slab (ceiling below to floor above)", 0.01, 2.0)
     max_thickness_m: float = _p(0.8, "m", "Thickest slab (ceiling below to floor above)", 0.05, 3.0)
     default_thickness_m: float = _p(0.25, "m", "Thickness of a slab whose underside is not seen (flagged as assumed)",
@@ -142,6 +158,8 @@ class WallParams:
 @dataclass
 class ElevationParams:
     cell_m: float = _p(0.02, "m", "Pixel size of the wall elevation rasters (u along the wall, z up)", 0.005, 0.5)
+    max_cell_m: float = _p(0.04, "m", "Coarsest elevation pixel when the memory budget (io.memory_budget_gb) is "
+                           "short at cell_m", 0.005, 0.5)
     face_margin_m: float = _p(0.08, "m", "Points up to this far outside a wall face count for that face", 0.0, 1)
     inside_margin_m: float = _p(0.02, "m", "Points closer than this to a face (inside the wall) count for the face, not the inside", 0.0, 0.5)
     front_depth_m: float = _p(0.8, "m", "Depth of the space in front of each face kept to see occluders (furniture) and points beyond openings", 0.0, 5)

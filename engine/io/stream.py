@@ -8,6 +8,8 @@ shared among processes: streaming gives exactly `voxel_thin_indices` of the whol
 """
 from __future__ import annotations
 
+import collections
+import itertools
 import multiprocessing
 import os
 from typing import Callable, Iterable, Sequence
@@ -148,15 +150,20 @@ def stream_thinned_files(paths: Sequence[str], voxel_m: float = 0.01, *, chunk_p
     worker_compact = max(1, compact_every_points // jobs)
     context = multiprocessing.get_context("spawn")  # no fork: the GUI calls this from a thread
     pool = context.Pool(jobs)
+    submit = lambda path, start, stop, scan_base: pool.apply_async(   # noqa: E731
+        _thin_range, (path, start, stop, scan_base, voxel_m, chunk_points, unit_scale, origin, worker_compact))
     try:
-        pending = [pool.apply_async(_thin_range, (path, start, stop, scan_base, voxel_m, chunk_points, unit_scale,
-                                                  origin, worker_compact))
-                   for path, start, stop, scan_base in ranges]
-        for result in pending:  # in file order: the first point of a voxel stays the first
+        # at most jobs + 1 ranges in flight: when this process merges slowly (a busy machine), the
+        # workers' results must wait in the workers, not pile up here
+        todo = iter(ranges)
+        pending = collections.deque(submit(*r) for r in itertools.islice(todo, jobs + 1))
+        while pending:  # in file order: the first point of a voxel stays the first
+            result = pending.popleft()
             while on_points is not None and not result.ready():
                 result.wait(0.25)
                 on_points(thinner.points_read)  # a cancel is seen within a quarter second
             cloud, points_read = result.get()
+            pending.extend(submit(*r) for r in itertools.islice(todo, 1))
             thinner.add_thinned(cloud, points_read, cloud.warnings)
             if on_points is not None:
                 on_points(thinner.points_read)

@@ -23,7 +23,10 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from cloud2ifc.engine.core.extent import extent_summary
+from cloud2ifc.engine.core.memory import MemoryBudget, fit_cell
 from cloud2ifc.engine.core.progress import StageContext
+from cloud2ifc.engine.errors import NoBuildingError
 from cloud2ifc.engine.model import PointCloud, Storey, Wall
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import StageResult
@@ -283,11 +286,51 @@ def _cell_groups(offset: np.ndarray) -> list[tuple[int, int]]:
 def run(points: PointCloud, walls: list[Wall], storeys: list[Storey], params: Params,
         ctx: StageContext) -> StageResult:
     """Per-wall elevation rasters of the walls not rejected, from one pass over the points
-    (parameters `elevation`). Returns products {"elevation_rasters": {wall id: ElevationRaster}}."""
+    (parameters `elevation`; io.memory_budget_gb may coarsen the cell, said in the warnings).
+    Returns products {"elevation_rasters": {wall id: ElevationRaster}}. A scan with no walls at
+    all is no building: NoBuildingError."""
+    if not walls:
+        levels = ", ".join(f"{s.elevation:+.2f} m" for s in storeys)
+        raise NoBuildingError(points.source, f"no building here: {extent_summary(points.xyz)}; no storey with walls "
+                                             f"({len(storeys)} levels{f' at {levels}' if levels else ''})")
     total = max(len(points), 1)
     p = params.elevation
-    rasters = elevation_rasters(points.chunks(params.io.chunk_points), [w for w in walls if w.status != "rejected"],
-                                storeys, cell_m=p.cell_m, face_margin_m=p.face_margin_m,
+    kept = [w for w in walls if w.status != "rejected"]
+    cell, budget_note = elevation_cell(kept, storeys, p.cell_m, p.max_cell_m, p.label_cell_m,
+                                       MemoryBudget.of(params.io.memory_budget_gb), params.io.chunk_points,
+                                       points.source)
+    rasters = elevation_rasters(points.chunks(params.io.chunk_points), kept,
+                                storeys, cell_m=cell, face_margin_m=p.face_margin_m,
                                 inside_margin_m=p.inside_margin_m, front_depth_m=p.front_depth_m,
                                 label_cell_m=p.label_cell_m, report=lambda done: ctx.report(done / total))
-    return StageResult({"elevation_rasters": rasters}, {}, [])
+    return StageResult({"elevation_rasters": rasters}, {}, [budget_note] if budget_note else [])
+
+
+#: Bytes per elevation cell: the int32 accumulator and the per-wall images copied out of it.
+ELEVATION_BYTES_PER_CELL = 4 + 4
+#: Bytes per plan label cell and storey: the int32 labels and the float32 nearest distances.
+LABEL_BYTES_PER_CELL = 4 + 4
+#: Bytes per point of a chunk being sorted into bands (float32 frame coordinates, indices), per
+#: chunk in flight.
+ELEVATION_BYTES_PER_POINT = 48
+
+
+def elevation_cell(walls: list[Wall], storeys: list[Storey], cell_m: float, max_cell_m: float, label_cell_m: float,
+                   budget: MemoryBudget, chunk_points: int, source: str = "") -> tuple[float, str | None]:
+    """The elevation cell for the rasters of `walls`: `cell_m`, or the finest whole multiple up to
+    `max_cell_m` whose accumulator, label raster, held indices and chunks in flight fit in the
+    memory `budget`. Returns (cell, the warning when it was raised); MemoryBudgetError when nothing fits."""
+    if not walls:
+        return cell_m, None
+    ends = np.array([[w.start, w.end] for w in walls], dtype=np.float64).reshape(-1, 2)
+    width, height = ends.max(axis=0) - ends.min(axis=0) + 2
+    labels = len(storeys) * (width / label_cell_m + 3) * (height / label_cell_m + 3) * LABEL_BYTES_PER_CELL
+    elevations = {s.id: s.elevation for s in storeys}
+    in_flight = (default_jobs(max_jobs=2) + 1) * chunk_points * ELEVATION_BYTES_PER_POINT
+
+    def need(cell: float) -> int:
+        cells = int(wall_frames(walls, elevations, cell).offset[-1])
+        return int(cells * ELEVATION_BYTES_PER_CELL + labels + 2 * 4 * _MAX_HELD_INDICES + in_flight)
+
+    return fit_cell(budget, f"elevation: rasters of {len(walls)} walls", need, cell_m, max(cell_m, max_cell_m),
+                    (width, height), source, "elevation.max_cell_m")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from cloud2ifc.engine.core.memory import MemoryBudget, fit_cell
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.core.rasters import Grid, PlanRaster, clipped_cell_index
 from cloud2ifc.engine.model import PointCloud, Storey
@@ -153,6 +154,29 @@ def plan_rasters(acc: BandAccumulator, min_height_fraction: float = 0.6, close_p
 #: Exterior faces lie outside the scanned floors by up to a wall thickness (m).
 PLAN_MARGIN_M = 1.0
 
+#: Bytes per plan cell and storey held from the plan stage through the walls stage: the density
+#: (int32), the slice bits, the wall mask and the coverage.
+PLAN_BYTES_PER_CELL_STOREY = 4 + 1 + 1 + 1
+#: Bytes per plan cell of one storey's work at a time: the coverage and mask temporaries here, the
+#: structure tensor, line directions and labels of the walls stage.
+PLAN_WORK_BYTES_PER_CELL = 48
+#: Bytes per point of a chunk being counted (band labels, cell keys, their unique counts).
+PLAN_BYTES_PER_POINT = 40
+
+
+def plan_cell(box: tuple[float, float, float, float], n_storeys: int, cell_m: float, max_cell_m: float,
+              budget: MemoryBudget, chunk_points: int, source: str = "") -> tuple[float, str | None]:
+    """The plan cell for rasters over `box` (xmin, ymin, xmax, ymax in m) of `n_storeys` storeys:
+    `cell_m`, or the finest whole multiple up to `max_cell_m` that fits in the memory `budget`.
+    Returns (cell, the warning when it was raised); MemoryBudgetError when nothing fits."""
+    def need(cell: float) -> int:
+        g = Grid.covering(*box, cell)
+        return g.rows * g.cols * (n_storeys * PLAN_BYTES_PER_CELL_STOREY + PLAN_WORK_BYTES_PER_CELL) + \
+            chunk_points * PLAN_BYTES_PER_POINT
+
+    return fit_cell(budget, "plan: wall band rasters", need, cell_m, max(cell_m, max_cell_m),
+                    (box[2] - box[0], box[3] - box[1]), source, "plan.max_cell_m")
+
 
 def run(points: PointCloud, surfaces: SlabSurfaces, storeys: list[Storey], params: Params,
         ctx: StageContext) -> StageResult:
@@ -170,8 +194,10 @@ def run(points: PointCloud, surfaces: SlabSurfaces, storeys: list[Storey], param
     x1, y1 = sgrid.centres(rows.max(), cols.max())
     pp = params.plan
     min_height_fraction = params.walls.min_height_fraction
-    grid = Grid.covering(x0 - PLAN_MARGIN_M, y0 - PLAN_MARGIN_M, x1 + PLAN_MARGIN_M, y1 + PLAN_MARGIN_M, pp.cell_m)
-    acc = BandAccumulator(storeys, grid, surfaces.histogram, pp.n_slices)
+    box = (x0 - PLAN_MARGIN_M, y0 - PLAN_MARGIN_M, x1 + PLAN_MARGIN_M, y1 + PLAN_MARGIN_M)
+    cell, budget_note = plan_cell(box, len(storeys), pp.cell_m, pp.max_cell_m, MemoryBudget.of(params.io.memory_budget_gb),
+                                  params.io.chunk_points, points.source)
+    acc = BandAccumulator(storeys, Grid.covering(*box, cell), surfaces.histogram, pp.n_slices)
     for chunk in points.chunks(params.io.chunk_points):
         acc.add(chunk)
         ctx.report(0.5)
@@ -180,16 +206,16 @@ def run(points: PointCloud, surfaces: SlabSurfaces, storeys: list[Storey], param
     # cells seen over the band's height
     share = full_height_share(acc, min_height_fraction)
     best, best_share = acc, share
-    for factor in range(2, int(pp.max_cell_m / pp.cell_m + 1e-9) + 1):
+    for factor in range(2, int(pp.max_cell_m / cell + 1e-9) + 1):
         if best_share >= pp.min_full_height_share:
             break
         coarse = acc.coarsened(factor)
         coarse_share = full_height_share(coarse, min_height_fraction)
         if coarse_share > best_share:
             best, best_share = coarse, coarse_share
-    warnings = []
+    warnings = [budget_note] if budget_note else []
     if best is not acc:
         warnings.append(
-            f"plan: {100 * share:.0f}% of the wall band points lie on {100 * pp.cell_m:.0f} cm cells seen over the "
+            f"plan: {100 * share:.0f}% of the wall band points lie on {100 * cell:.0f} cm cells seen over the "
             f"band's height (a sparse scan): plan cell raised to {100 * best.grid.cell_m:.0f} cm ({100 * best_share:.0f}%)")
     return StageResult({"plan_rasters": plan_rasters(best, min_height_fraction, pp.close_px)}, {}, warnings)

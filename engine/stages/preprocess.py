@@ -9,29 +9,42 @@ from __future__ import annotations
 
 import numpy as np
 
+from cloud2ifc.engine.core.extent import dense_part, extent_summary
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.core.voxels import voxel_groups, voxel_keys, voxel_thin_indices
-from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.errors import InputError, NoBuildingError
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import ScanFrame, StageResult
 
 
 def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
-    """Crop, thin, drop outliers, level and find the dominant direction (the `preprocess` parameters),
+    """Crop, drop far points, thin, drop outliers, level and find the dominant direction (the `preprocess` parameters),
     always from the cloud as read, so that re-running this stage never applies it twice.
 
     Returns products {"points": the preprocessed cloud, "frame": ScanFrame}; diagnostics: points_in,
-    points_out, removed_by_crop/_thinning, removed_as_outliers, tilt_deg, floor_z_m,
+    points_out, removed_by_crop/_thinning, removed_as_far/_outliers, tilt_deg, floor_z_m,
     levelling_rotation, dominant_direction_deg, direction_histogram, direction_bin_deg."""
     p = params.preprocess
     warnings: list[str] = []
-    diag: dict = {"points_in": len(cloud), "removed_by_crop": 0, "removed_by_thinning": 0,
+    diag: dict = {"points_in": len(cloud), "removed_by_crop": 0, "removed_as_far": 0, "removed_by_thinning": 0,
                   "removed_as_outliers": 0, "tilt_deg": 0.0}
     if p.crop_enabled:
         keep = crop_mask(cloud.xyz, (p.crop_min_x, p.crop_min_y, p.crop_min_z), (p.crop_max_x, p.crop_max_y, p.crop_max_z))
         diag["removed_by_crop"] = int(len(cloud) - keep.sum())
         cloud = cloud.subset(keep)
+    if p.far_points_removal:
+        try:
+            keep, far = dense_part(cloud.xyz, p.far_points_cell_m, p.far_points_gap_m, p.far_points_min_share,
+                                   p.min_scan_density_m2)
+        except ValueError:
+            raise NoBuildingError(cloud.source, f"no building here: {extent_summary(cloud.xyz)}; no {p.far_points_cell_m:g} m "
+                                                f"cell holds {p.min_scan_density_m2:g} points per m2 of plan, far too "
+                                                "sparse for walls (an airborne or terrain scan?)") from None
+        diag["removed_as_far"] = far.count
+        if far.count:
+            warnings.append(far.warning(p.far_points_gap_m))
+            cloud = cloud.subset(keep)
     ctx.report(0.1)
     if p.voxel_m > 0:
         keep = voxel_thin(cloud.xyz, p.voxel_m)

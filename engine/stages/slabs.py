@@ -24,11 +24,13 @@ import shapely
 from scipy import ndimage, signal
 from shapely.geometry import Polygon
 
+from cloud2ifc.engine.core.memory import MemoryBudget, fit_cell
 from cloud2ifc.engine.core.rasters import Grid, HeldCounts, clipped_cell_index
 from cloud2ifc.engine.core.zhist import ZHistogram, padded_table, z_bins
 from cloud2ifc.engine.core.parallel import default_jobs, in_order
 from cloud2ifc.engine.core.progress import StageContext
-from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.core.extent import extent_summary
+from cloud2ifc.engine.errors import InputError, NoBuildingError
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import Level, SlabSurfaces, StageResult, Surface
@@ -383,6 +385,31 @@ def wall_top_z(hist: ZHistogram, floor_z: float, top_limit_z: float | None = Non
     return float(c[sel][np.nonzero(counts >= level)[0].max()] + hist.bin_m / 2)
 
 
+#: Peak bytes per plan cell and surface of `SurfaceRasters`: three int32 counts, the int64 counts of
+#: held indices, the surface's mask and the masks classify_surfaces grows from it.
+SURFACE_BYTES_PER_CELL = 3 * 4 + 8 + 4
+#: Bytes per point of a chunk being binned (z bins, plan index, three roles' indices, temporaries).
+SURFACE_BYTES_PER_POINT = 48
+
+
+def surface_grid(hist: ZHistogram, n_surfaces: int, cell_m: float, max_cell_m: float, budget: MemoryBudget,
+                 points_in_flight: int, source: str = "") -> tuple[Grid, str | None]:
+    """The plan grid of the surface rasters over the points' plan bounds (far points are out by
+    now): cells of `cell_m`, or the finest whole multiple up to `max_cell_m` that fits in the
+    memory `budget` with `points_in_flight` points being binned. Returns (grid, the warning when
+    the cell was raised); MemoryBudgetError when not even `max_cell_m` fits."""
+    held = SurfaceRasters.max_held_indices * 8   # 4-byte indices, joined once to be counted
+
+    def need(cell: float) -> int:
+        g = Grid.covering(*hist.xy_min, *hist.xy_max, cell)
+        return g.rows * g.cols * max(n_surfaces, 1) * SURFACE_BYTES_PER_CELL + held + \
+            points_in_flight * SURFACE_BYTES_PER_POINT
+
+    cell, note = fit_cell(budget, "slabs: surface rasters", need, cell_m, max(cell_m, max_cell_m),
+                          tuple(hist.xy_max - hist.xy_min), source, "slabs.max_plan_cell_m")
+    return Grid.covering(*hist.xy_min, *hist.xy_max, cell), note
+
+
 def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     """Horizontal surfaces -> floors and ceilings -> levels and slabs (parameters `slabs`, and the storey
     height limits of `storeys` that decide which floor pairs with which ceiling).
@@ -401,9 +428,11 @@ def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         raise InputError(points.source, "the cloud has no points")
     surfaces, threshold = find_surfaces(hist, p.min_surface_fraction, p.surface_half_width_m,
                                         p.max_surface_half_width_m)
-    grid = Grid.covering(*hist.xy_min, *hist.xy_max, p.plan_cell_m)
+    threads = default_jobs(max_jobs=2)
+    grid, budget_note = surface_grid(hist, len(surfaces), p.plan_cell_m, p.max_plan_cell_m,
+                                     MemoryBudget.of(params.io.memory_budget_gb), n * (threads + 1), points.source)
     rasters = SurfaceRasters.empty(surfaces, hist, grid, p.probe_m)
-    for _, prepared in in_order(rasters.indices, points.chunks(n), default_jobs(max_jobs=2)):
+    for _, prepared in in_order(rasters.indices, points.chunks(n), threads):
         rasters.hold(prepared)
         ctx.report(0.6)
     rasters.refine(surfaces)
@@ -417,14 +446,15 @@ def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         if level.ceiling is not None:
             level.ceiling_extent = building_extent(level.ceiling.mask, rasters.below[index[id(level.ceiling)]] > 0,
                                                    reach)
-    warnings = []
+    warnings = [budget_note] if budget_note else []
     if not levels:
         largest = sorted(surfaces, key=lambda s: -s.count)[:5]
         found = "; ".join(f"z={s.z:.2f} m: {s.reason}" for s in largest) or "none"
         more = f" and {len(surfaces) - len(largest)} smaller ones" if len(surfaces) > len(largest) else ""
-        warnings.append(f"{points.source or 'input'}: no floor found: no storeys (horizontal surfaces: {found}{more})")
+        raise NoBuildingError(points.source, f"no building here: {extent_summary(points.xyz)}; no floor found, "
+                                             f"0 levels (horizontal surfaces: {found}{more})")
     slabs = build_storeys(levels, hist, grid, default_slab_thickness_m=p.default_thickness_m,
-                          outline_simplify_m=p.outline_simplify_m)[1] if levels else []
+                          outline_simplify_m=p.outline_simplify_m)[1]
     diagnostics = {"z_hist_counts": hist.counts, "z_hist_z0_m": hist.z0, "z_bin_m": hist.bin_m,
                    "threshold": threshold, "surfaces": [s.summary() for s in surfaces], "notes": notes}
     return StageResult({"surfaces": SlabSurfaces(hist, grid, surfaces, levels), "slabs": slabs}, diagnostics, warnings)
