@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cloud2ifc.engine import pipeline
-from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.errors import InputError, NoBuildingError
 from cloud2ifc.engine.io import write_las, write_xyz
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.params import Params
@@ -47,10 +47,9 @@ def test_all_points_on_one_plane(tmp_path):
     xyz = np.column_stack([rng.uniform(0, 10, 200_000), rng.uniform(0, 8, 200_000), np.zeros(200_000)])
     path = tmp_path / "plane.las"
     write_las(str(path), PointCloud(xyz))
-    building = run_file(path)
-    assert building.walls == []
-    assert len(building.storeys) <= 1
-    assert building.warnings
+    with pytest.raises(NoBuildingError, match=f"{path}: no building here: 200000 points over 10 x 8 x 0 m.*"
+                                              "no floor found, 0 levels"):
+        run_file(path)
 
 
 def test_nan_and_inf_rows_are_dropped_and_counted(tmp_path, small_building):

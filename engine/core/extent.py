@@ -170,7 +170,8 @@ def extent_summary(xyz: np.ndarray, cell_m: float = 10.0, chunk_points: int = 1 
         cells = np.union1d(cells, index)
     density = n / (len(cells) * cell_m ** 2)
     size = hi - lo
-    return (f"{n} points over {size[0]:.0f} x {size[1]:.0f} x {size[2]:.0f} m, {density:.3g} points per m2 of plan "
+    per_m2 = f"{density:.0f}" if density >= 10 else f"{density:.2g}"
+    return (f"{n} points over {size[0]:.0f} x {size[1]:.0f} x {size[2]:.0f} m, {per_m2} points per m2 of plan "
             f"(spacing {1 / np.sqrt(density):.2g} m)")
 
 

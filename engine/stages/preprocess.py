@@ -33,6 +33,7 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         keep = crop_mask(cloud.xyz, (p.crop_min_x, p.crop_min_y, p.crop_min_z), (p.crop_max_x, p.crop_max_y, p.crop_max_z))
         diag["removed_by_crop"] = int(len(cloud) - keep.sum())
         cloud = cloud.subset(keep)
+    near = None   # indices of the points that are not far, when not yet taken
     if p.far_points_removal:
         try:
             keep, far = dense_part(cloud.xyz, p.far_points_cell_m, p.far_points_gap_m, p.far_points_min_share,
@@ -44,7 +45,10 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         diag["removed_as_far"] = far.count
         if far.count:
             warnings.append(far.warning(p.far_points_gap_m))
-            cloud = cloud.subset(keep)
+            # taken with the outlier subset when there is one: one copy of the cloud, not two
+            near = np.flatnonzero(keep)
+            if p.voxel_m > 0 or not p.outlier_removal:
+                cloud, near = cloud.subset(near), None
     ctx.report(0.1)
     if p.voxel_m > 0:
         keep = voxel_thin(cloud.xyz, p.voxel_m)
@@ -52,9 +56,11 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         cloud = cloud.subset(keep)
     ctx.report(0.3)
     if p.outlier_removal:
-        keep = outlier_mask(cloud.xyz, p.outlier_voxel_m, p.outlier_min_neighbours)
-        diag["removed_as_outliers"] = int(len(cloud) - keep.sum())
-        if not keep.all():
+        keep = outlier_mask(cloud.xyz if near is None else cloud.xyz[near], p.outlier_voxel_m, p.outlier_min_neighbours)
+        diag["removed_as_outliers"] = int(len(keep) - keep.sum())
+        if near is not None:
+            cloud = cloud.subset(near[keep])
+        elif not keep.all():
             cloud = cloud.subset(keep)
     ctx.report(0.6)
     if len(cloud) == 0:
