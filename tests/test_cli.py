@@ -67,7 +67,12 @@ def test_report_summarises_the_run(tmp_path, monkeypatch):
     from cloud2ifc.engine import pipeline
     from cloud2ifc.engine.io import write_las
     rng = np.random.default_rng(0)
-    cloud = PointCloud(rng.uniform(0, 5, (20000, 3)), origin=[512000.0, 5412000.0, 250.0])
+    # a closed 6 x 4 x 2.7 m room: 20 000 points on its floor, ceiling and four walls (face 0-5)
+    face, u, v = rng.integers(0, 6, 20000), rng.uniform(0, 1, 20000), rng.uniform(0, 1, 20000)
+    x = np.select([face == 2, face == 3, face < 2], [0.0, 6.0, 6 * u], 6 * u)
+    y = np.select([face == 4, face == 5, face < 2], [0.0, 4.0, 4 * v], 4 * u)
+    z = np.select([face == 0, face == 1], [0.0, 2.7], 2.7 * v)
+    cloud = PointCloud(np.column_stack([x, y, z]), origin=[512000.0, 5412000.0, 250.0])
     scan = tmp_path / "box.las"
     write_las(str(scan), cloud)
     report = tmp_path / "r.json"
