@@ -134,7 +134,8 @@ def test_dense_part_keeps_a_second_building_and_drops_a_tree():
     tree = rng.normal([300, 40, 5], 1.5, (500, 3))               # 300 m away, dense but small
     keep, far = dense_part(np.vstack([main, second, tree]).astype(np.float32), min_density_m2=25)
     assert keep[:90_000].all() and not keep[90_000:].any()
-    assert far.count == 500 and far.groups == 1 and 210 < far.distance_m[0] < far.distance_m[1] < 230   # from the kept box (x <= 80 m)
+    # distances from the kept box, which reaches x = 80 m
+    assert far.count == 500 and far.groups == 1 and 210 < far.distance_m[0] < far.distance_m[1] < 230
 
 
 def test_fit_cell_coarsens_within_the_budget_and_says_so_or_stops():
@@ -191,3 +192,17 @@ def test_peak_memory_does_not_grow_when_the_machine_is_busy(building, tmp_path):
 
     quiet, busy = peak(False), peak(True)
     assert busy <= 1.1 * quiet, f"{busy / 2**20:.0f} MB busy, {quiet / 2**20:.0f} MB quiet"
+
+
+def test_a_survey_las_with_glitches_at_the_origin_is_read_in_metres(building, tmp_path):
+    """A building 400 m above sea level in survey coordinates, with ten glitch returns at (0, 0, 0)
+    at the end of the file: the span of all points looks like millimetres, the building's does not."""
+    cloud, truth = building
+    origin = cloud.origin + np.array([512_000.0, 430_000.0, 400.0])
+    path = tmp_path / "survey.las"
+    write_las(str(path), PointCloud(np.vstack([cloud.xyz, np.tile(-origin, (10, 1))]), origin))
+    b = pipeline.run(str(path)).building
+    assert not any("millimetres" in w for w in b.warnings), b.warnings
+    assert any(w.startswith("10 far points ignored") for w in b.warnings), b.warnings
+    assert len(b.storeys) == len(truth.storeys)
+    assert b.storeys[0].elevation + b.origin[2] == pytest.approx(truth.storeys[0].elevation + origin[2], abs=0.02)

@@ -34,7 +34,8 @@ class FarPoints:
         """One line for the run's warnings."""
         near, far = self.distance_m
         x0, y0, z0, x1, y1, z1 = self.kept_box
-        return (f"{self.count} far points ignored ({self.groups} groups more than {gap_m:g} m from the rest, "
+        groups = f"{self.groups} group{'s' if self.groups != 1 else ''}"
+        return (f"{self.count} far points ignored ({groups} more than {gap_m:g} m from the rest, "
                 f"{_metres(near)} to {_metres(far)} from the scanned part of {x1 - x0:.0f} x {y1 - y0:.0f} x "
                 f"{z1 - z0:.0f} m): reflections, stray returns or distant objects")
 
@@ -61,9 +62,8 @@ def dense_part(xyz: np.ndarray, cell_m: float = 1.0, gap_m: float = 10.0, min_sh
     if len(xyz) == 0:
         return keep, report
     lo, hi = _bounds(xyz, keep, chunk_points)
-    for axes in ([0, 1], [2]):
+    for axes, density in (([0, 1], min_density_m2), ([2], 0.0)):
         while True:
-            density = min_density_m2 if len(axes) == 2 else 0.0
             cell, dropped, groups = _keep_connected(xyz, keep, axes, lo[axes], hi[axes], cell_m, gap_m, min_share,
                                                     density, chunk_points, max_cells)
             report.groups += groups
@@ -102,7 +102,7 @@ def _keep_connected(xyz: np.ndarray, keep: np.ndarray, axes: list[int], lo: np.n
     grown = ndimage.maximum_filter(occupied, size=2 * reach + 1, mode="constant") if reach else occupied
     labels, n = ndimage.label(grown, structure=np.ones((3,) * len(axes), bool))
     labels = labels.reshape(-1)
-    # a coarse cell (a cloud spanning kilometres) is dense when its points would be on `cell_m` cells
+    # a coarse cell (a cloud spanning kilometres) is dense when it holds what one dense `cell_m` cell does
     dense_counts = np.where(counts >= min_density_m2 * cell_m ** len(axes), counts, 0)
     per_part = np.bincount(labels, dense_counts, n + 1)
     per_part[0] = 0

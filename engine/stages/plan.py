@@ -195,8 +195,9 @@ def run(points: PointCloud, surfaces: SlabSurfaces, storeys: list[Storey], param
     pp = params.plan
     min_height_fraction = params.walls.min_height_fraction
     box = (x0 - PLAN_MARGIN_M, y0 - PLAN_MARGIN_M, x1 + PLAN_MARGIN_M, y1 + PLAN_MARGIN_M)
-    cell, budget_note = plan_cell(box, len(storeys), pp.cell_m, pp.max_cell_m, MemoryBudget.of(params.io.memory_budget_gb),
-                                  params.io.chunk_points, points.source)
+    budget = MemoryBudget.of(params.io.memory_budget_gb)
+    cell, budget_note = plan_cell(box, len(storeys), pp.cell_m, pp.max_cell_m, budget, params.io.chunk_points,
+                                  points.source)
     acc = BandAccumulator(storeys, Grid.covering(*box, cell), surfaces.histogram, pp.n_slices)
     for chunk in points.chunks(params.io.chunk_points):
         acc.add(chunk)

@@ -39,9 +39,10 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
             keep, far = dense_part(cloud.xyz, p.far_points_cell_m, p.far_points_gap_m, p.far_points_min_share,
                                    p.min_scan_density_m2)
         except ValueError:
-            raise NoBuildingError(cloud.source, f"no building here: {extent_summary(cloud.xyz)}; no {p.far_points_cell_m:g} m "
-                                                f"cell holds {p.min_scan_density_m2:g} points per m2 of plan, far too "
-                                                "sparse for walls (an airborne or terrain scan?)") from None
+            raise NoBuildingError(cloud.source, f"no building here: {extent_summary(cloud.xyz)}; no "
+                                                f"{p.far_points_cell_m:g} m cell holds {p.min_scan_density_m2:g} points "
+                                                "per m2 of plan, far too sparse for walls (an airborne or terrain "
+                                                "scan?)") from None
         diag["removed_as_far"] = far.count
         if far.count:
             warnings.append(far.warning(p.far_points_gap_m))

@@ -64,9 +64,13 @@ def rescale_if_millimetres(cloud: PointCloud) -> PointCloud:
     """The cloud in metres: scaled by 0.001 (and the scaling added to its warnings) when its spans
     look like millimetres (`looks_like_millimetres`), else `cloud` itself."""
     lo, hi = column_bounds(cloud.xyz)
-    span = hi - lo
-    if not looks_like_millimetres(span):
+    # the span of all but the outermost 0.1 % of the points: a few glitch returns at the survey
+    # origin must not make a building in metres look like millimetres
+    sample = cloud.xyz[::max(1, len(cloud) // 1_000_000)]
+    inner = np.quantile(sample, [0.001, 0.999], axis=0)
+    if not looks_like_millimetres(inner[1] - inner[0]):
         return cloud
+    span = hi - lo
     scaled = PointCloud((cloud.xyz.astype(np.float64) - lo) * 1e-3, (cloud.origin + lo) * 1e-3, cloud.rgb,
                         cloud.intensity, cloud.scan_index, cloud.source, list(cloud.warnings))
     scaled.warnings.append(millimetre_warning(cloud.source, span))
