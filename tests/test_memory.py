@@ -41,15 +41,18 @@ def airborne_tile(n: int = 37_805, seed: int = 0) -> np.ndarray:
 def cli_in_child(args: list[str]) -> tuple[subprocess.CompletedProcess, float, float]:
     """cloud2ifc-run `args` in a fresh interpreter: (the process, the run's seconds once the
     modules are imported (their import alone takes seconds on a loaded machine), its peak resident MB)."""
+    # the peak is VmHWM, the high-water mark of this program's memory: ru_maxrss would start at the
+    # size of the pytest process the child was forked from
     code = textwrap.dedent("""
-        import resource, sys, time
-        from cloud2ifc.engine import cli, pipeline
+        import re, sys, time
+        from cloud2ifc.engine import cli, io, pipeline
         started = time.perf_counter()
         try:
             code = cli.main(sys.argv[1:])
         finally:
-            print(f"RUN_S {time.perf_counter() - started:.2f} "
-                  f"PEAK_MB {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f}", file=sys.stderr)
+            with open("/proc/self/status") as f:
+                peak_kb = int(re.search(r"VmHWM:\\s+(\\d+)", f.read()).group(1))
+            print(f"RUN_S {time.perf_counter() - started:.2f} PEAK_MB {peak_kb / 1024:.0f}", file=sys.stderr)
         sys.exit(code)
     """)
     done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300)
@@ -57,6 +60,7 @@ def cli_in_child(args: list[str]) -> tuple[subprocess.CompletedProcess, float, f
     return done, float(figures[0]), float(figures[2])
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the peak from /proc/self/status")
 def test_a_sparse_kilometre_tile_says_no_building_within_seconds_and_little_memory(tmp_path):
     path = tmp_path / "tile.las"
     write_las(str(path), PointCloud(airborne_tile(), np.array([512_000.0, 5_430_000.0, 0.0])))
