@@ -1,9 +1,13 @@
 """The main window: menus, toolbar, docks (building tree, properties, parameters, log), the plan /
 elevation / z-histogram views, the status bar with progress and cancel, review and editing.
 
-The window owns a gui.project.Project. Engine work runs in gui.worker.PipelineWorker; when a run
-ends the window adopts its state (re-applying the user's edits) and redraws. Every edit goes
-through the QUndoStack (gui.commands).
+The window owns a cloud2ifc.engine.project.Project. Engine work runs in gui.worker.PipelineWorker;
+when a run ends the window adopts its state (re-applying the user's edits) and redraws. Every edit
+goes through the QUndoStack (gui.commands).
+
+Why this file is over 600 lines: it wires every menu action, dock and view to the project, and Qt
+wants those slots on the window. The views, panels, workers and commands already live in their own
+modules; the action table and the dialogs are the next to move out (gui/actions.py, gui/dialogs.py).
 """
 from __future__ import annotations
 

@@ -5,6 +5,9 @@ the window (`demo_run`); tests that review, edit or export start from a copy of 
 
 Screenshots: set CLOUD2IFC_SCREENSHOTS=/some/folder to keep PNGs of each step (after open, a
 selected wall's elevation, the z histogram, storey 2, confidence colouring, the mask).
+
+Why this file is over 600 lines: the GUI tests share one demo run and one review window (module
+fixtures), which is what keeps them fast; splitting the file would run the demo once per file.
 """
 from __future__ import annotations
 

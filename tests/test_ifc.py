@@ -1,4 +1,9 @@
-"""IFC4 export: validity, geometry, georeferencing, round trip, IDS, determinism, speed."""
+"""IFC4 export: validity, geometry, georeferencing, round trip, IDS, determinism, speed.
+
+Why this file is over 600 lines: the IFC writer's whole contract (spatial tree, walls, openings,
+slabs, spaces, quantities, georeferencing, validation) is tested against one set of small hand-made
+buildings.
+"""
 from __future__ import annotations
 
 import math

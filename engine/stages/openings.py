@@ -20,6 +20,10 @@ The desktop app re-runs this stage alone when an opening param changes: each ras
 levels and its last evidence image in `extra` (face_levels, cached_opening_evidence), so a re-run
 with only the size / door / rejection params changed redoes steps 3-4 alone. Opening ids come from
 the position along the wall (opening_id), so an opening that stays put keeps its id.
+
+Why this file is over 600 lines: it is one algorithm. The face tests, the runs along u and z and the
+door-frame search all read the same normalised densities, computed once per wall; split into modules
+they would pass those arrays between files for no reader's benefit.
 """
 from __future__ import annotations
 
