@@ -29,30 +29,33 @@ import sys
 import tempfile
 import time
 
+
 def _simulator_version() -> str:
     from cloud2ifc.engine.sim import scanner
     return hashlib.sha1(open(scanner.__file__, "rb").read()).hexdigest()[:12]
 
 
 def simulate_case(seed: int, site: str | None, storeys: int, far_points: bool, cache: str):
-    """(cloud, truth, seconds to simulate; 0 when cached) of one case. The stray and glitch points
-    are the cloud's last rows (drawn apart from everything else), so the case without them is the
-    same simulation with those rows left out."""
+    """(cloud, truth, seconds it took to simulate) of one case, simulated once and then cached.
+    The stray and glitch points are the cloud's last rows (drawn apart from everything else), so
+    the case without them is the same simulation with those rows left out."""
     from cloud2ifc.engine.sim.scanner import realistic_spec, simulate
     spec, scan = realistic_spec(seed, storeys=storeys, site=site)
     os.makedirs(cache, exist_ok=True)
     path = os.path.join(cache, f"{_simulator_version()}-{seed}-{site or 'drawn'}-{storeys}.pkl")
-    seconds = 0.0
+    timing = path + ".seconds"
     if os.path.exists(path):
         with open(path, "rb") as f:
             cloud, truth = pickle.load(f)
     else:
         t0 = time.perf_counter()
         cloud, truth = simulate(spec, scan)
-        seconds = time.perf_counter() - t0
+        with open(timing, "w") as f:
+            f.write(f"{time.perf_counter() - t0:.1f}")
         with open(path + ".tmp", "wb") as f:
             pickle.dump((cloud, truth), f)
         os.replace(path + ".tmp", path)
+    seconds = float(open(timing).read()) if os.path.exists(timing) else float("nan")
     if not far_points:
         cloud = cloud.subset(slice(0, len(cloud) - scan.stray_points - scan.origin_glitch_points))
     return cloud, truth, seconds
@@ -72,7 +75,8 @@ def space_coverage(detected, truth, storey_max_elevation_m: float = 0.5) -> tupl
             continue
         found = [Polygon(np.asarray(s.outline) + shift[:2]).buffer(0) for s in detected.spaces
                  if len(s.outline) >= 3 and s.status != "rejected"
-                 and abs(detected.storey(s.storey_id).elevation + shift[2] - storey.elevation) <= storey_max_elevation_m]
+                 and abs(detected.storey(s.storey_id).elevation + shift[2] - storey.elevation)
+                 <= storey_max_elevation_m]
         covered = rooms.intersection(unary_union(found)).area if found else 0.0
         worst = min(worst, covered / rooms.area)
         covered_total += covered
@@ -183,7 +187,8 @@ def main() -> None:
         mean = {k: float(np.mean([r[k] for r in rows])) for k in ("wall_p", "wall_r", "wall_f1", "openings_f1",
                                                                  "spaces_worst", "spaces_all", "run_s")}
         exact = sum(r["storeys_matched"] == r["storeys_true"] == r["storeys_detected"] for r in rows)
-        print(f"mean of {len(rows)} cases: walls P {mean['wall_p']:.2f} R {mean['wall_r']:.2f} F1 {mean['wall_f1']:.2f}; "
+        print(f"mean of {len(rows)} cases: walls P {mean['wall_p']:.2f} R {mean['wall_r']:.2f} "
+              f"F1 {mean['wall_f1']:.2f}; "
               f"openings F1 {mean['openings_f1']:.2f}; spaces worst {mean['spaces_worst']:.2f} all "
               f"{mean['spaces_all']:.2f}; storeys exact in {exact}/{len(rows)}; run {mean['run_s']:.0f} s")
     if args.json:

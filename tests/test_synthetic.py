@@ -305,6 +305,11 @@ def test_mixed_pixels_put_points_between_foreground_and_background(plain):
     assert off_clean.mean() < 0.001
     assert off_mixed.mean() > 0.005
     assert len(mixed) == len(clean)
+    # a floor seen at a grazing angle is no depth edge: nothing is pushed through it
+    rooms = shapely.union_all([Polygon(s.outline).buffer(-0.2) for s in truth.spaces])
+    xyz = mixed.xyz.astype(np.float64)
+    under = shapely.contains_xy(rooms, xyz[:, 0], xyz[:, 1]) & (xyz[:, 2] < truth.storeys[0].elevation - 0.02)
+    assert under.sum() < 1e-4 * len(mixed)
 
 
 def test_range_noise_grows_with_distance(plain):
@@ -464,7 +469,8 @@ def test_sunken_and_sloping_terrain(drop, slope):
     centre = np.asarray(plan.centroid.coords[0])
     assert fit[:2] @ centre + fit[2] == pytest.approx(-drop, abs=0.01)
     assert 100 * np.hypot(*fit[:2]) == pytest.approx(slope, abs=0.1)
-    below_slab = (xyz[:, 2] < truth.slabs[0].bottom_z - 0.05) & shapely.contains_xy(plan.buffer(-0.5), xyz[:, 0], xyz[:, 1])
+    under = shapely.contains_xy(plan.buffer(-0.5), xyz[:, 0], xyz[:, 1])
+    below_slab = (xyz[:, 2] < truth.slabs[0].bottom_z - 0.05) & under
     assert below_slab.sum() == 0   # the building stands on its foundations, nothing seen under it
 
 

@@ -799,16 +799,20 @@ def scan_ifc(path, *, seed: int = 0, stations_per_room: int = 1, angular_step_de
     if len(stations) == 0:
         raise InputError(path, "no room with a ceiling to put a scanner station in, and no outside station")
     effects = np.random.default_rng([spec.seed, 19])
+    normals = np.cross(scene.triangles[:, 1] - scene.triangles[:, 0], scene.triangles[:, 2] - scene.triangles[:, 0])
+    normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-300)[:, None]
     steps = station_steps(spec, len(stations))
     rotations, translations = registration_errors(spec, len(stations))
     chunks, index = [], []
     for s_i, station in enumerate(stations):
         step = float(steps[s_i])
-        t, _, dirs = render_station(scene.triangles, scene.material, station,
+        t, k, dirs = render_station(scene.triangles, scene.material, station,
                                     angular_step_deg=step, elevation_min_deg=spec.elevation_min_deg,
                                     azimuth_offset_deg=float(rng.uniform(0, step)),
                                     glass_return_fraction=spec.glass_return_fraction, rng=rng)
-        points, _ = scanner_returns(station, dirs.reshape(-1, 3), t.reshape(-1), np.arange(t.size), t.shape, spec,
+        dirs, k = dirs.reshape(-1, 3), k.reshape(-1)
+        cos = np.where(k >= 0, np.abs(np.einsum("ij,ij->i", dirs, normals[np.maximum(k, 0)])), 0.0)
+        points, _ = scanner_returns(station, dirs, t.reshape(-1), cos, np.arange(t.size), t.shape, step, spec,
                                     rng, effects, rotations[s_i], translations[s_i])
         chunks.append(points.astype(np.float32))
         index.append(np.full(len(points), s_i, np.uint16))

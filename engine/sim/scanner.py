@@ -1241,7 +1241,7 @@ def scan_building(truth: Building, scan: ScanSpec = ScanSpec(), scene: Scene | N
         t, k, cos = cast_rays(scene, origin, dirs, max_range_m=scan.max_range_m,
                               glass_return_fraction=scan.glass_return_fraction, ray_keys=keys,
                               tile_rays=tile * tile)
-        points, ok = scanner_returns(origin, dirs, t, order, (n_el, n_az), scan, rng, effects,
+        points, ok = scanner_returns(origin, dirs, t, cos, order, (n_el, n_az), step, scan, rng, effects,
                                      rotations[s_i], translations[s_i])
         chunks.append(points.astype(np.float32))
         stations_idx.append(np.full(len(points), s_i, dtype=np.uint16))
@@ -1291,21 +1291,23 @@ def _rotation_xyz(ax: float, ay: float, az: float) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def scanner_returns(origin: np.ndarray, dirs: np.ndarray, t: np.ndarray, grid_index: np.ndarray,
-                    grid_shape: tuple[int, int], scan: ScanSpec, noise_rng: np.random.Generator,
-                    effect_rng: np.random.Generator, rotation: np.ndarray | None = None,
+def scanner_returns(origin: np.ndarray, dirs: np.ndarray, t: np.ndarray, cos_incidence: np.ndarray,
+                    grid_index: np.ndarray, grid_shape: tuple[int, int], step_deg: float, scan: ScanSpec,
+                    noise_rng: np.random.Generator, effect_rng: np.random.Generator,
+                    rotation: np.ndarray | None = None,
                     translation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The points one station records from its rays' exact ranges.
 
-    dirs (M, 3) unit rays, t (M,) exact range (inf: no hit); grid_index (M,): each ray's flat index
-    in its (n_elevation, n_azimuth) sweep grid_shape (to find its neighbours). Applies, as `scan`
-    says: mixed pixels at depth edges, range-dependent loss of returns, the min/max range, Gaussian
-    range noise (range_noise_m + range_noise_per_m * range), then the station's registration error
+    dirs (M, 3) unit rays, t (M,) exact range (inf: no hit), cos_incidence (M,) |cos| of the angle
+    between ray and surface normal; grid_index (M,): each ray's flat index in its (n_elevation,
+    n_azimuth) sweep grid_shape of step_deg (to find its neighbours). Applies, as `scan` says:
+    mixed pixels at depth edges, range-dependent loss of returns, the min/max range, Gaussian range
+    noise (range_noise_m + range_noise_per_m * range), then the station's registration error
     (rotation about the station, translation). Returns (points (m, 3) float64, kept mask (M,)).
     """
     if scan.mixed_pixel_probability > 0:
-        t = _mixed_pixels(t, grid_index, grid_shape, scan.mixed_pixel_probability, scan.mixed_pixel_min_gap_m,
-                          effect_rng)
+        t = _mixed_pixels(t, cos_incidence, grid_index, grid_shape, math.radians(step_deg),
+                          scan.mixed_pixel_probability, scan.mixed_pixel_min_gap_m, effect_rng)
     ok = np.isfinite(t) & (t >= scan.min_range_m) & (t <= scan.max_range_m)
     if scan.range_half_return_m is not None:
         share = 0.5 ** ((np.where(ok, t, 0.0) / scan.range_half_return_m) ** 2)
@@ -1322,11 +1324,13 @@ def scanner_returns(origin: np.ndarray, dirs: np.ndarray, t: np.ndarray, grid_in
     return points, ok
 
 
-def _mixed_pixels(t: np.ndarray, grid_index: np.ndarray, grid_shape: tuple[int, int], probability: float,
-                  min_gap_m: float, rng: np.random.Generator) -> np.ndarray:
-    """Ranges with mixed pixels: a ray whose farthest sweep neighbour (4-neighbourhood, azimuth
-    wrapping) lies at least min_gap_m beyond it returns, with `probability`, a range drawn
-    uniformly between its own and that neighbour's (the beam's footprint straddles the edge)."""
+def _mixed_pixels(t: np.ndarray, cos_incidence: np.ndarray, grid_index: np.ndarray, grid_shape: tuple[int, int],
+                  step_rad: float, probability: float, min_gap_m: float, rng: np.random.Generator) -> np.ndarray:
+    """Ranges with mixed pixels: a ray at a depth edge returns, with `probability`, a range drawn
+    uniformly between its own and its farthest sweep neighbour's (4-neighbourhood, azimuth
+    wrapping): the beam's footprint straddles the edge. A depth edge is a jump to that neighbour of
+    min_gap_m more than three times what a continuous surface gives at the ray's incidence
+    (t * step * tan(incidence)), so that a floor seen at a grazing angle has none."""
     n_el, n_az = grid_shape
     position = np.full(n_el * n_az, -1, np.int64)
     position[grid_index] = np.arange(len(grid_index))
@@ -1340,7 +1344,9 @@ def _mixed_pixels(t: np.ndarray, grid_index: np.ndarray, grid_shape: tuple[int, 
         valid = (nb >= 0) & finite
         valid[valid] &= np.isfinite(t[nb[valid]])
         far[valid] = np.maximum(far[valid], t[nb[valid]])
-    edge = finite & (far - t >= min_gap_m)
+    c = np.clip(cos_incidence, 1e-3, 1.0)
+    continuous = 3.0 * np.where(finite, t, 0.0) * step_rad * np.sqrt(1.0 - c * c) / c
+    edge = finite & (far - t >= min_gap_m + continuous)
     mixed = edge & (rng.random(len(t)) < probability)
     out = t.copy()
     out[mixed] += rng.random(int(mixed.sum())) * (far[mixed] - t[mixed])
