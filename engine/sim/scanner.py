@@ -480,7 +480,9 @@ class _SceneBuilder:
 
 def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
     """The boxes a scanner sees for `truth`: walls cut around openings, glass, slabs, terrain, plus
-    furniture and lamps if spec asks for them (placed from spec.seed). spec None: no clutter."""
+    what spec asks for (placed from spec.seed): closed and open door leaves, furniture, lamps,
+    clutter, outdoor objects and a neighbour's facade, a sloping or raised terrain that stops at
+    foundation walls, parapets. spec None: none of those."""
     spec = spec or BuildingSpec(furniture=False, ceiling_lamps=False)
     sb = _SceneBuilder()
     closing = np.random.default_rng([spec.seed, 11])
@@ -497,7 +499,8 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
                 # three draws for every door: whether it is open, its angle and its hinge and swing sides
                 shut, angle, sides = leaves.random(), leaves.uniform(5.0, 175.0), leaves.integers(0, 4)
                 if o.kind == "door" and o.id not in closed and shut < spec.open_door_fraction:
-                    _add_open_leaf(sb, wall, o, float(angle), hinge_at_end=bool(sides & 1), side=1.0 - 2.0 * (sides >> 1))
+                    _add_open_leaf(sb, wall, o, float(angle), hinge_at_end=bool(sides & 1),
+                                   side=1.0 - 2.0 * (sides >> 1))
     for slab in truth.slabs:
         poly = Polygon(slab.outline)
         for piece in _rectangles_of(poly):
