@@ -1,20 +1,27 @@
 """cloud2ifc-run: the headless job. Scan file(s) in, IFC4 (and optionally a JSON report) out.
 
-Exit codes: 0 success, 2 bad input (one line on stderr naming the file), 1 internal error.
+Exit codes: 0 success, 2 bad input, a bad output path or bad params (one line on stderr naming the
+file or key), 1 internal error or Ctrl-C, 128 + the signal number after SIGTERM or SIGHUP. Output
+paths and params are checked before any work; an interrupted write leaves no temporary file.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import signal
 import sys
 import time
 import traceback
 
 from cloud2ifc.engine import RESOURCES, __version__
 from cloud2ifc.engine.errors import InputError
-from cloud2ifc.engine.params import Params, ParamsError, set_value
+from cloud2ifc.engine.outputs import check_outputs
+from cloud2ifc.engine.params import Params, ParamsError, check_params, check_params_for_extent, set_value
 
 DEMO_SCAN = RESOURCES / "demo" / "demo_scan.laz"
+#: Accepted extensions of each output option.
+OUTPUT_EXTENSIONS = {"-o": (".ifc", ".ifczip"), "--report": (".json",)}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -71,6 +78,26 @@ def _progress_printer(quiet: bool):
     return progress
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised like Ctrl-C so that a write in progress removes its temporary file."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _terminate_like_interrupt():
+    def raise_terminated(signum, frame):
+        raise Terminated(signum)
+    previous = {sig: signal.signal(sig, raise_terminated) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     inputs = list(args.inputs)
@@ -82,22 +109,45 @@ def main(argv: list[str] | None = None) -> int:
     if not args.output and not args.report:
         print("cloud2ifc-run: nothing to write: give -o OUT.ifc and/or --report R.json", file=sys.stderr)
         return 2
+    with _terminate_like_interrupt():
+        return _run(args, inputs)
+
+
+def _run(args, inputs: list[str]) -> int:
     try:
-        from cloud2ifc.engine import pipeline
+        targets, notes = check_outputs({"-o": args.output, "--report": args.report}, inputs, OUTPUT_EXTENSIONS)
+        for note in notes:
+            print(f"cloud2ifc-run: note: {note}", file=sys.stderr)
         params = Params.from_toml(args.params) if args.params else Params()
         if args.jobs is not None:
             set_value(params.io, "io", "jobs", args.jobs, source="--jobs")
-        state = pipeline.run(inputs, params, progress=_progress_printer(args.quiet))
-        if args.output:
+        check_params(params, args.params or "params")
+        from cloud2ifc.engine import pipeline
+        from cloud2ifc.engine.core.voxels import column_bounds
+        # read first: cells and voxels too small for the cloud's extent are refused before any raster
+        progress = _progress_printer(args.quiet)
+        read_share = pipeline.STAGE_TABLE[0].weight / sum(stage.weight for stage in pipeline.STAGE_TABLE)
+        state = pipeline.run(inputs, params, stop_after="read",
+                             progress=lambda f, stage: stage != "done" and progress(f * read_share, stage))
+        lo, hi = column_bounds(state.raw_cloud.xyz)
+        check_params_for_extent(params, hi - lo, args.params or "params")
+        state = pipeline.run(state=state, params=params, start_stage="preprocess",
+                             progress=lambda f, stage: progress(read_share + f * (1 - read_share), stage))
+        if "-o" in targets:
             from cloud2ifc.engine.ifc import write_ifc
-            write_ifc(state.building, args.output, params)
-        if args.report:
+            with _output_errors(args.output):
+                write_ifc(state.building, targets["-o"], params)
+        if "--report" in targets:
             from cloud2ifc.engine.model import write_atomically
             report = {"summary": summary(state), "building": state.building.to_dict()}
-            write_atomically(args.report, json.dumps(report, indent=1))
+            with _output_errors(args.report):
+                write_atomically(targets["--report"], json.dumps(report, indent=1))
     except (InputError, ParamsError) as exc:
         print(f"cloud2ifc-run: {exc}", file=sys.stderr)
         return 2
+    except Terminated as exc:
+        print(f"cloud2ifc-run: terminated by {signal.Signals(exc.signum).name}", file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         print("cloud2ifc-run: interrupted", file=sys.stderr)
         return 1
@@ -116,6 +166,16 @@ def main(argv: list[str] | None = None) -> int:
             if path:
                 print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+@contextlib.contextmanager
+def _output_errors(path: str):
+    """Any OSError while writing an output (disk full, permissions changed during the run) is bad
+    output, reported in one line naming the path."""
+    try:
+        yield
+    except OSError as err:
+        raise InputError(path, f"cannot write: {err.strerror or err}") from None
 
 
 if __name__ == "__main__":

@@ -291,10 +291,12 @@ def _to_jsonable(value: Any) -> Any:
 
 def write_atomically(path: str | os.PathLike, data: bytes | str) -> None:
     """Write `data` to `path` through a temporary file in the same folder and a rename, so a
-    failure never leaves a half-written file behind."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.basename(path), dir=folder)
+    failure never leaves a half-written file behind. A symbolic link keeps pointing at the new file
+    (its target is replaced); the temporary name fits the file-name limit."""
+    from cloud2ifc.engine.outputs import TEMPORARY_PREFIX, temporary_suffix
+    path = os.path.realpath(path)
+    folder = os.path.dirname(path)
+    fd, tmp = tempfile.mkstemp(prefix=TEMPORARY_PREFIX, suffix=temporary_suffix(path), dir=folder)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data.encode("utf-8") if isinstance(data, str) else data)

@@ -11,6 +11,7 @@ To add a param: add one `_p(...)` line to its stage's group below. Nothing else 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from typing import Any
@@ -246,14 +247,25 @@ class Params:
 
     @classmethod
     def from_toml(cls, path: str) -> "Params":
+        """Read a params file; every problem (missing, a folder, not UTF-8 TOML, a bad key or value,
+        values that contradict each other: `check_params`) raises one ParamsError naming the file.
+        The GUI's Load parameters calls this."""
         try:
             with open(path, "rb") as f:
                 data = tomllib.load(f)
         except FileNotFoundError:
             raise ParamsError(f"{path}: params file not found") from None
-        except tomllib.TOMLDecodeError as exc:
+        except IsADirectoryError:
+            raise ParamsError(f"{path}: is a folder, not a params file") from None
+        except OSError as exc:
+            raise ParamsError(f"{path}: cannot read the params file ({exc.strerror or exc})") from None
+        except UnicodeDecodeError:
+            raise ParamsError(f"{path}: not a params file (TOML must be UTF-8 text)") from None
+        except (tomllib.TOMLDecodeError, RecursionError) as exc:
             raise ParamsError(f"{path}: not a valid TOML file ({exc})") from None
-        return cls.from_dict(data, source=path)
+        params = cls.from_dict(data, source=path)
+        check_params(params, path)
+        return params
 
     def to_toml(self, path: str | None = None) -> str:
         """The params as TOML text, with each value's unit and meaning as a comment; written to
@@ -298,6 +310,8 @@ def set_value(group: Any, group_name: str, key: str, value: Any, source: str = "
     elif kind in (int, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParamsError(f"{source}: {group_name}.{key} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ParamsError(f"{source}: {group_name}.{key} = {value} is not a finite number")
         if kind is int and float(value) != int(value):
             raise ParamsError(f"{source}: {group_name}.{key} must be a whole number, got {value!r}")
         value = kind(value)
@@ -310,6 +324,79 @@ def set_value(group: Any, group_name: str, key: str, value: Any, source: str = "
     if choices and value not in choices:
         raise ParamsError(f"{source}: {group_name}.{key} must be one of {choices}, got {value!r}")
     setattr(group, key, value)
+
+
+#: Pairs (group, smaller key, larger key) that must not cross: a lower limit above its upper limit
+#: leaves nothing to find.
+ORDERED_PAIRS = (
+    ("storeys", "min_height_m", "max_height_m"),
+    ("slabs", "min_thickness_m", "max_thickness_m"),
+    ("walls", "min_thickness_m", "max_thickness_m"),
+    ("walls", "max_thickness_m", "max_solid_thickness_m"),
+    ("openings", "min_width_m", "max_width_m"),
+    ("preprocess", "crop_min_x", "crop_max_x"),
+    ("preprocess", "crop_min_y", "crop_max_y"),
+    ("preprocess", "crop_min_z", "crop_max_z"),
+)
+#: Finest thinning voxel (m) other than 0 (keep every point): finer than any scanner's noise, so it
+#: would thin nothing, while its voxel index overflows on clouds wider than a few metres.
+MIN_THINNING_VOXEL_M = 0.001
+
+
+def check_params(params: "Params", source: str = "params") -> None:
+    """Rules between values, which `set_value` cannot check one at a time: ORDERED_PAIRS, and a
+    preprocess.voxel_m of 0 or at least MIN_THINNING_VOXEL_M. Raises ParamsError naming the keys,
+    the values and the reason. Call it before a run (the CLI does; the GUI before running and on
+    Load parameters, through `Params.from_toml`)."""
+    for group_name, low, high in ORDERED_PAIRS:
+        group = getattr(params, group_name)
+        if getattr(group, low) > getattr(group, high):
+            raise ParamsError(f"{source}: {group_name}.{low} = {getattr(group, low)} is above "
+                              f"{group_name}.{high} = {getattr(group, high)}: the lower limit must not "
+                              "exceed the upper one")
+    voxel = params.preprocess.voxel_m
+    if 0 < voxel < MIN_THINNING_VOXEL_M:
+        raise ParamsError(f"{source}: preprocess.voxel_m = {voxel} is below {MIN_THINNING_VOXEL_M} m: use 0 to "
+                          "keep every point (a finer voxel thins nothing and its index overflows)")
+
+
+#: Bytes per cell assumed for a raster (int64 counts or float64 values; several rasters of a kind
+#: exist at once, so this is a lower bound of the real need).
+_RASTER_CELL_BYTES = 8
+#: The voxel grids of the preprocess stage index each axis with int32 and a cell with int64.
+_MAX_VOXELS_PER_AXIS = 2**31 - 1
+
+
+def check_params_for_extent(params: "Params", span_m, source: str = "params",
+                            memory_bytes: int | None = None) -> None:
+    """Refuse, before the stages run, a cell or voxel too small for a cloud spanning `span_m`
+    (x, y, z in metres): a plan or elevation raster larger than the memory available
+    (`memory_bytes`, default: what the system has now), or a voxel grid whose index overflows.
+    ParamsError names the key, the value and the raster size it would need."""
+    from cloud2ifc.engine.core.memory import available_memory_bytes
+    memory = available_memory_bytes() if memory_bytes is None else memory_bytes
+    sx, sy, sz = (max(float(v), 0.0) for v in span_m)
+    diagonal = math.hypot(sx, sy)
+    rasters = (("slabs", "plan_cell_m", sx, sy), ("plan", "cell_m", sx, sy),
+               ("elevation", "label_cell_m", sx, sy), ("elevation", "cell_m", diagonal, sz))
+    for group_name, key, width, height in rasters:
+        cell = getattr(getattr(params, group_name), key)
+        cells = (width / cell + 1) * (height / cell + 1)
+        if cells * _RASTER_CELL_BYTES > memory:
+            raise ParamsError(
+                f"{source}: {group_name}.{key} = {cell} m is too small for a cloud spanning "
+                f"{sx:.4g} x {sy:.4g} x {sz:.4g} m: one raster would need "
+                f"{cells * _RASTER_CELL_BYTES / 1e9:.3g} GB, {memory / 1e9:.3g} GB are available "
+                "(check io.unit_scale, or use a larger cell)")
+    for key in ("voxel_m", "outlier_voxel_m", "normal_voxel_m"):
+        voxel = getattr(params.preprocess, key)
+        if voxel <= 0:
+            continue
+        per_axis = [span / voxel + 1 for span in (sx, sy, sz)]
+        if max(per_axis) > _MAX_VOXELS_PER_AXIS or math.prod(per_axis) >= 2.0**63:
+            raise ParamsError(f"{source}: preprocess.{key} = {voxel} m is too small for a cloud spanning "
+                              f"{sx:.4g} x {sy:.4g} x {sz:.4g} m: more than 2**31 voxels along one axis "
+                              "or 2**63 in all")
 
 
 def _toml_value(value: Any) -> str:

@@ -24,6 +24,8 @@ import io
 import json
 import math
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,16 +33,18 @@ import numpy as np
 
 from cloud2ifc.engine import __version__
 from cloud2ifc.engine.errors import InputError
+from cloud2ifc.engine.io._common import check_fits_in_memory, one_line
 from cloud2ifc.engine.model import Building, Element, Opening, Slab, Space, Storey, Wall, write_atomically
-from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.params import Params, ParamsError, check_params
 from cloud2ifc.engine.products import POINT_PRODUCTS, decode, encode
+from cloud2ifc.engine.project_check import KINDS as _KINDS
+from cloud2ifc.engine.project_check import check_document
 
 FORMAT = "cloud2ifc-project"
 FORMAT_VERSION = 2   # 2: stage products saved with their types
 
 #: Building list attribute per element class, for delete/add.
 _LISTS = {Storey: "storeys", Slab: "slabs", Wall: "walls", Opening: "openings", Space: "spaces"}
-_KINDS = {"storey": Storey, "slab": Slab, "wall": Wall, "opening": Opening, "space": Space}
 
 
 
@@ -518,7 +522,9 @@ class Project:
             {k: v for k, v in state.products.items() if k not in POINT_PRODUCTS}, "p", arrays, skipped)
         doc = {
             "format": FORMAT, "version": FORMAT_VERSION, "software_version": __version__,
-            "sources": self.sources,
+            "sources": [os.path.abspath(source) for source in self.sources],
+            "sources_relative": [os.path.relpath(os.path.abspath(source), os.path.dirname(os.path.abspath(path)))
+                                 for source in self.sources],
             "params": self.params.to_dict(),
             "building": state.building.to_dict() if state is not None else None,
             "origin": [float(v) for v in state.origin] if state is not None else [0.0, 0.0, 0.0],
@@ -540,42 +546,125 @@ class Project:
 
     @classmethod
     def load(cls, path: str) -> "Project":
-        """Read a .c2i project (and its sidecar); the scan itself is not read."""
-        from cloud2ifc.engine.pipeline import PipelineState
+        """Read a .c2i project (and its sidecar); the scan itself is not read. Any problem with the
+        file raises one InputError naming the file and the field (`engine.project_check`)."""
         path = os.fspath(path)
-        try:
-            with open(path, encoding="utf-8") as f:
-                doc = json.load(f)
-        except FileNotFoundError:
-            raise InputError(path, "project file not found") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputError(path, f"not a cloud2ifc project (invalid JSON: {exc})") from None
-        if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-            raise InputError(path, "not a cloud2ifc project (missing format 'cloud2ifc-project')")
-        if doc.get("version", 0) > FORMAT_VERSION:
-            raise InputError(path, f"project format version {doc['version']} is newer than this "
-                                   f"software reads ({FORMAT_VERSION})")
+        doc = _read_document(path)
+        check_document(doc, path)
         project = cls()
         project.path = path
-        project.params = Params.from_dict(doc.get("params", {}), source=path)
+        try:
+            project.params = Params.from_dict(doc.get("params", {}), source="params")
+            check_params(project.params, "params")
+        except ParamsError as exc:
+            raise InputError(path, f"field {exc}") from None
         project.edits = Edits.from_dict(doc.get("edits", {}))
         if doc.get("building") is not None:
-            arrays = {}
-            sidecar = os.path.join(os.path.dirname(os.path.abspath(path)), doc.get("diagnostics_file", ""))
-            if (doc.get("diagnostics") or doc.get("products")) and os.path.isfile(sidecar):
-                with np.load(sidecar, allow_pickle=False) as npz:
-                    arrays = {k: npz[k] for k in npz.files}
-            state = PipelineState(sources=list(doc.get("sources", [])))
-            state.building = Building.from_dict(doc["building"])
-            state.origin = np.asarray(doc.get("origin", state.building.origin), dtype=np.float64)
-            state.timings = dict(doc.get("timings", {}))
-            state.stage_warnings = {k: list(v) for k, v in doc.get("stage_warnings", {}).items()}
-            # a missing sidecar leaves the arrays None: the views then say "not available"
-            state.diagnostics = decode(doc.get("diagnostics", {}), arrays)
-            state.products = decode(doc.get("products", {}), arrays)
-            state.completed = _restartable(list(doc.get("completed", [])), state.products)
-            project.state = state
+            project.state = _restore_state(doc, path)
         return project
+
+
+def _read_document(path: str) -> dict:
+    """The project's JSON document; InputError for a file that is missing, unreadable, not JSON or
+    not a project of a version this software reads."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = json.load(f)
+    except FileNotFoundError:
+        raise InputError(path, "project file not found") from None
+    except IsADirectoryError:
+        raise InputError(path, "is a folder, not a project file") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read the project file ({exc.strerror or exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(path, f"not a cloud2ifc project (invalid JSON: {exc})") from None
+    except RecursionError:
+        raise InputError(path, "not a cloud2ifc project (JSON nested too deeply)") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise InputError(path, "not a cloud2ifc project (missing format 'cloud2ifc-project')")
+    version = doc.get("version", 0)
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise InputError(path, f"field version: {version!r} is not a whole number")
+    if version > FORMAT_VERSION:
+        raise InputError(path, f"project format version {version} is newer than this "
+                               f"software reads ({FORMAT_VERSION})")
+    return doc
+
+
+def _restore_state(doc: dict, path: str):
+    """The PipelineState a checked project document describes (arrays from its sidecar)."""
+    from cloud2ifc.engine.pipeline import PipelineState
+    state = PipelineState(sources=resolve_sources(doc.get("sources", []), doc.get("sources_relative", []), path))
+    state.building = Building.from_dict(doc["building"])
+    state.origin = np.asarray(doc.get("origin", state.building.origin), dtype=np.float64)
+    state.timings = dict(doc.get("timings", {}))
+    state.stage_warnings = {k: list(v) for k, v in doc.get("stage_warnings", {}).items()}
+    sidecar = os.path.join(os.path.dirname(os.path.abspath(path)), doc.get("diagnostics_file", ""))
+    where = "diagnostics, products"
+    try:
+        referenced = _array_keys(doc.get("diagnostics", {})) | _array_keys(doc.get("products", {}))
+        # a missing sidecar leaves the arrays None: the views then say "not available"
+        arrays = read_sidecar(sidecar, referenced) if referenced and os.path.isfile(sidecar) else {}
+        for where in ("diagnostics", "products"):
+            setattr(state, where, decode(doc.get(where, {}), arrays))
+    except (TypeError, ValueError, KeyError, AttributeError, RecursionError) as exc:
+        raise InputError(path, f"field {where}: {one_line(exc)}") from None
+    if not isinstance(state.products, dict) or not isinstance(state.diagnostics, dict):
+        raise InputError(path, "field products/diagnostics: must be objects")
+    state.completed = _restartable(list(doc.get("completed", [])), state.products)
+    return state
+
+
+def resolve_sources(absolute: list[str], relative: list[str], project_path: str) -> list[str]:
+    """The scan files of a project, in this order of preference: the recorded absolute path, the
+    path relative to the project's folder (a project moved together with its scans), and for a
+    project that recorded a relative path only, that path from the project's folder. The first that
+    exists is taken, else the first candidate (a re-run then says the file is not found)."""
+    folder = os.path.dirname(os.path.abspath(project_path))
+    out = []
+    for index, source in enumerate(absolute):
+        candidates = [source] if os.path.isabs(source) else []
+        if index < len(relative):
+            candidates.append(os.path.normpath(os.path.join(folder, relative[index])))
+        if not os.path.isabs(source):
+            candidates.append(os.path.normpath(os.path.join(folder, source)))
+        out.append(next((c for c in candidates if os.path.exists(c)), candidates[0]))
+    return out
+
+
+def _array_keys(value: Any) -> set[str]:
+    """The sidecar keys an encoded product or diagnostic refers to."""
+    if isinstance(value, dict):
+        if isinstance(value.get("__array__"), str):
+            return {value["__array__"]}
+        return set().union(*(_array_keys(v) for v in value.values())) if value else set()
+    if isinstance(value, list):
+        return set().union(*(_array_keys(v) for v in value)) if value else set()
+    return set()
+
+
+def read_sidecar(sidecar: str, keys: set[str], memory_bytes: int | None = None) -> dict[str, np.ndarray]:
+    """The arrays `keys` of a project's .npz sidecar (others are not decompressed). The sizes the
+    sidecar states must fit in memory together (`check_fits_in_memory`, `memory_bytes` default: the
+    memory available now), and each array is decompressed to no more than its stated size.
+    InputError naming the sidecar for a damaged file or one too large."""
+    try:
+        with zipfile.ZipFile(sidecar) as archive:
+            members = {name[:-4]: info for info in archive.infolist()
+                       for name in [info.filename] if name.endswith(".npy") and name[:-4] in keys}
+            check_fits_in_memory(sidecar, sum(info.file_size for info in members.values()),
+                                 "the project's arrays", memory_bytes=memory_bytes)
+            arrays = {}
+            for key, info in members.items():
+                with archive.open(info) as member:   # reads at most info.file_size bytes
+                    arrays[key] = np.lib.format.read_array(member, allow_pickle=False)
+                if arrays[key].nbytes > info.file_size:
+                    raise InputError(sidecar, f"array {key} is larger than the sidecar states")
+            return arrays
+    except InputError:
+        raise
+    except (OSError, zipfile.BadZipFile, ValueError, EOFError, zlib.error, NotImplementedError) as exc:
+        raise InputError(sidecar, f"damaged project sidecar: {one_line(exc)}") from None
 
 
 def _restartable(completed: list[str], products: dict[str, Any]) -> list[str]:

@@ -162,7 +162,7 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
             raise InputError(path, f"cannot read {fmt.upper()} data (truncated or corrupt?): "
                                    f"{one_line(err)}") from None
         if kept == 0 and point_range is None:  # a range of a file may hold only invalid points
-            detail = f" (all {total_dropped} have NaN/inf coordinates)" if total_dropped else ""
+            detail = f" (all {total_dropped} have NaN/inf coordinates or lie beyond 1e15 m)" if total_dropped else ""
             raise InputError(path, f"contains no points{detail}")
         if (dropped_pending or warnings_pending) and origin is not None:
             yield PointCloud(np.empty((0, 3), np.float32), origin.copy(), None, None,
@@ -241,7 +241,51 @@ def read_cloud(path, *, unit_scale: float = 1.0, with_colour: bool = True,
     result = PointCloud.concatenate(parts)
     result.source = ";".join(os.fspath(p) for p in paths)
     result.warnings = warnings + [_nan_warning(s, n) for s, n in dropped.items()]
+    repeated = exact_duplicates(result.xyz)
+    if repeated is not None:
+        n_repeated = int(np.count_nonzero(repeated))
+        result = result.subset(~repeated)
+        result.source = ";".join(os.fspath(p) for p in paths)
+        result.warnings = warnings + [_nan_warning(s, n) for s, n in dropped.items()] + [
+            f"{result.source}: dropped {n_repeated} exact duplicate points (the same point read twice: "
+            "a file given twice, or overlapping exports)"]
     return result
+
+
+def exact_duplicates(xyz: np.ndarray) -> np.ndarray | None:
+    """Mask of the rows of (N, 3) float32 `xyz` that repeat an earlier row bit for bit (the first
+    of each kept), or None when no row repeats. Each row's hash, in the high bits of one uint64 with
+    the row index in the low bits, is sorted (np.sort of one array: several times faster than an
+    argsort); rows whose hashes are equal then lie side by side in index order and only they are
+    compared exactly, so a hash collision can only hide a duplicate, never drop a distinct point."""
+    n = len(xyz)
+    if n < 2:
+        return None
+    index_bits = max(int(n - 1).bit_length(), 1)
+    bits = np.ascontiguousarray(xyz, dtype=np.float32).view(np.uint32).astype(np.uint64)
+    keys = bits[:, 0] * np.uint64(0x9E3779B97F4A7C15)
+    keys ^= bits[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
+    keys ^= bits[:, 2] * np.uint64(0x165667B19E3779F9)
+    del bits
+    keys >>= np.uint64(index_bits)
+    keys <<= np.uint64(index_bits)
+    keys |= np.arange(n, dtype=np.uint64)
+    keys.sort()
+    mask = np.uint64((1 << index_bits) - 1)
+    candidates = np.flatnonzero((keys[1:] >> np.uint64(index_bits)) == (keys[:-1] >> np.uint64(index_bits)))
+    if len(candidates) == 0:
+        return None
+    later = (keys[candidates + 1] & mask).astype(np.int64)
+    earlier = (keys[candidates] & mask).astype(np.int64)
+    same = np.all(xyz[later] == xyz[earlier], axis=1)
+    repeated = np.zeros(n, dtype=bool)
+    repeated[later[same]] = True
+    if not same.all():   # hash collisions: compare the rows of those few runs exactly
+        collided = np.union1d(candidates[~same], candidates[~same] + 1)
+        rows = np.sort((keys[collided] & mask).astype(np.int64))
+        _, first = np.unique(np.ascontiguousarray(xyz[rows]).view(np.dtype((np.void, 12))), return_index=True)
+        repeated[np.setdiff1d(rows, rows[first])] = True
+    return repeated if repeated.any() else None
 
 
 def _allocate(n: int, like: PointCloud) -> dict:

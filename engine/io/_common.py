@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import stat
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,11 +28,17 @@ class RawChunk:
 
 def file_size(path) -> int:
     """Size in bytes of an existing, readable, non-empty regular file, else InputError."""
-    if not os.path.exists(path):
-        raise InputError(path, "file not found")
-    if os.path.isdir(path):
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise InputError(path, "file not found") from None
+    except OSError as err:
+        raise InputError(path, f"cannot read: {err.strerror or err}") from None
+    if stat.S_ISDIR(st.st_mode):
         raise InputError(path, "is a folder, not a point cloud file")
-    size = os.path.getsize(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(path, "is not a regular file (a FIFO, device or socket): give a point cloud file")
+    size = st.st_size
     if size == 0:
         raise InputError(path, "file is empty (0 bytes)")
     return size
@@ -75,3 +82,15 @@ def one_line(err: BaseException) -> str:
     multi-line debug dumps)."""
     text = str(err).strip().splitlines()
     return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def check_fits_in_memory(path, n_bytes: int, what: str, share: float = 0.5,
+                         memory_bytes: int | None = None) -> None:
+    """InputError when `n_bytes` (what a header says `what` expands to) exceed `share` of the memory
+    available (`memory_bytes`, default: what the system has now): a decompression bomb, or a file
+    too large to decode whole, is refused before any memory is taken."""
+    from cloud2ifc.engine.core.memory import available_memory_bytes
+    memory = available_memory_bytes() if memory_bytes is None else memory_bytes
+    if n_bytes > share * memory:
+        raise InputError(path, f"{what} expands to {n_bytes / 1e9:.3g} GB, more than {share:.0%} of the "
+                               f"{memory / 1e9:.3g} GB of memory available")

@@ -94,6 +94,9 @@ def iter_e57(path, chunk_points: int, with_colour: bool) -> Iterator[RawChunk]:
         for scan in range(e57.scan_count):
             node = e57.data3d[scan]
             points = node["points"]
+            if points.childCount() == 0:   # a station that recorded nothing: the other scans still count
+                yield RawChunk(np.empty((0, 3)), scan=scan, warnings=[f"scan {scan} holds no points: skipped"])
+                continue
             prototype = libe57.StructureNode(points.prototype())
             fields = set(get_fields(prototype))
             if set(_CARTESIAN) <= fields:

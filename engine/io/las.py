@@ -54,13 +54,13 @@ def iter_las(path, chunk_points: int, with_colour: bool,
         n = int(header.point_count)
         compressed = header.point_format.id >= 128 or str(path).lower().endswith(".laz") or \
             getattr(header, "are_points_compressed", False)
-        if not compressed:
-            needed = header.offset_to_point_data + n * header.point_format.size
-            if size < needed:
-                raise InputError(path, f"truncated: header says {n} points ({needed} bytes), file has {size} bytes")
+        warnings = [] if compressed else _check_point_data(path, header, n, size)
         dims = set(header.point_format.dimension_names)
         has_colour = with_colour and {"red", "green", "blue"} <= dims
-        scales, offsets = np.asarray(header.scales), np.asarray(header.offsets)
+        scales, offsets = np.asarray(header.scales, np.float64), np.asarray(header.offsets, np.float64)
+        if not (np.all(np.isfinite(scales)) and np.all(scales != 0) and np.all(np.isfinite(offsets))):
+            raise InputError(path, f"LAS header scale {scales.tolist()} / offset {offsets.tolist()}: a scale of 0 "
+                                   "or a NaN/inf value leaves the coordinates unknown")
         full_scale = _colour_full_scale(reader, n) if has_colour else None
         start, stop = point_range if point_range is not None else (0, n)
         stop = min(stop, n)
@@ -82,9 +82,27 @@ def iter_las(path, chunk_points: int, with_colour: bool,
                 channels = np.stack([np.asarray(points.red), np.asarray(points.green), np.asarray(points.blue)], 1)
                 rgb = colours_to_uint8(channels, full_scale)
             intensity = np.asarray(points.intensity, dtype=np.float32)
-            yield RawChunk(xyz, rgb, intensity, 0, [])
+            yield RawChunk(xyz, rgb, intensity, 0, warnings if start == 0 and read == m else [])
         if read < stop - start:
             raise InputError(path, f"truncated: header says {n} points, {start + read} could be read")
+
+
+def _check_point_data(path, header, n: int, size: int) -> list[str]:
+    """For an uncompressed LAS: InputError when the file is shorter than the `n` points its header
+    states; a warning when its point data holds more records than that (only `n` are read)."""
+    record = header.point_format.size
+    needed = header.offset_to_point_data + n * record
+    if size < needed:
+        raise InputError(path, f"truncated: header says {n} points ({needed} bytes), file has {size} bytes")
+    data_end = size
+    evlr_start = int(getattr(header, "start_of_first_evlr", 0) or 0)
+    if getattr(header, "number_of_evlrs", 0) and evlr_start >= header.offset_to_point_data:
+        data_end = evlr_start
+    held = (data_end - header.offset_to_point_data) // record
+    if held > n:
+        return [f"the header says {n} points but the point data holds {held} records: read {n} "
+                "(a damaged header? the rest is ignored)"]
+    return []
 
 
 def _colour_full_scale(reader, n: int, sample_points: int = 65536) -> float:

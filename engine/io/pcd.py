@@ -14,7 +14,7 @@ import numpy as np
 
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.io._write import atomic_output
-from cloud2ifc.engine.io._common import RawChunk, file_size
+from cloud2ifc.engine.io._common import RawChunk, check_fits_in_memory, file_size
 from cloud2ifc.engine.io.lzf import LzfError, lzf_compress_literal, lzf_decompress
 from cloud2ifc.engine.io.text import parse_numeric_lines
 
@@ -84,15 +84,18 @@ def read_header(path) -> PcdHeader:
     try:
         dtypes = [_TYPES[(t.upper(), int(s))] for t, s in zip(types, sizes)]
         counts_i = [int(c) for c in counts]
-        if "POINTS" in entries:
-            points = int(entries["POINTS"][0])
-        else:
-            points = int(entries["WIDTH"][0]) * int(entries.get("HEIGHT", ["1"])[0])
+        organised = int(entries["WIDTH"][0]) * int(entries.get("HEIGHT", ["1"])[0]) if "WIDTH" in entries else None
+        points = int(entries["POINTS"][0]) if "POINTS" in entries else organised
         viewpoint = [float(v) for v in entries.get("VIEWPOINT", "0 0 0 1 0 0 0".split())]
     except (KeyError, ValueError, IndexError):
         raise InputError(path, "PCD header: unreadable SIZE/TYPE/COUNT/POINTS/VIEWPOINT values") from None
+    if points is None:
+        raise InputError(path, "PCD header has neither POINTS nor WIDTH")
     if points < 0 or min(counts_i) < 1:
         raise InputError(path, "PCD header: negative POINTS or COUNT below 1")
+    if organised is not None and organised != points:
+        raise InputError(path, f"PCD header: WIDTH x HEIGHT = {organised} but POINTS = {points} "
+                               "(damaged header: the point count is unknown)")
     data = entries["DATA"][0].lower() if entries["DATA"] else ""
     if data not in ("ascii", "binary", "binary_compressed"):
         raise InputError(path, f"PCD DATA {data!r} is not ascii, binary or binary_compressed")
@@ -165,6 +168,7 @@ def _decompress_columns(path, header: PcdHeader, size: int) -> dict[str, np.ndar
         if raw_size != header.points * dtype.itemsize:
             raise InputError(path, f"binary_compressed block expands to {raw_size} bytes, "
                                    f"{header.points} points need {header.points * dtype.itemsize}")
+        check_fits_in_memory(path, raw_size, "the binary_compressed block")
         if raw_size > 88 * compressed_size + 8:  # one 3-byte LZF token expands to at most 264 bytes
             raise InputError(path, f"corrupt binary_compressed data: {compressed_size} bytes cannot expand "
                                    f"to {raw_size}")

@@ -82,6 +82,10 @@ def read_header(path) -> PlyHeader:
     if vertex is None:
         raise InputError(path, "PLY file has no vertex element")
     names = [p[0] for p in vertex.properties]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise InputError(path, f"PLY vertex property {', '.join(repeated)} is declared twice: "
+                               "which one holds the values is unknown")
     if not all(c in names for c in "xyz"):
         raise InputError(path, f"PLY vertex properties {names} lack x, y or z")
     if vertex.count < 0 or any(e.count < 0 for e in elements):

@@ -96,7 +96,7 @@ def _open_text(path):
         head = f.read(_SNIFF_BYTES)
     if not looks_like_text(head):
         raise InputError(path, "binary content, not a text point cloud (x y z per line)")
-    return open(path, "r", encoding="utf-8", errors="strict", newline=None)
+    return open(path, "r", encoding="utf-8-sig", errors="strict", newline=None)   # -sig: drops a BOM
 
 
 def _header(f, path) -> tuple[int, str, str | None, bool, int]:
