@@ -2,13 +2,15 @@
 traceback or a hang; a fuzz test feeds the text, PLY and PCD readers random and mutated bytes."""
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cloud2ifc.engine.errors import InputError
-from cloud2ifc.engine.io import iter_chunks, read_cloud, write_e57, write_las, write_pcd, write_ply, write_xyz
+from cloud2ifc.engine.io import exact_duplicates, iter_chunks, read_cloud, write_e57, write_las, write_pcd, write_ply, write_xyz
 from cloud2ifc.engine.model import PointCloud
 
 
@@ -178,3 +180,96 @@ def test_fuzz_mutated_valid_files(tmp_path, valid_files, fmt, cut, flips):
     path = tmp_path / valid_files[fmt].name
     path.write_bytes(bytes(data))
     _outcome(path)
+
+
+# -- headers that disagree with their data, and data read twice -------------------------------------
+def _las_with_count(path, cloud, count):
+    """A LAS 1.4 file whose header states `count` points (legacy and 64-bit counts)."""
+    write_las(path, cloud)
+    data = bytearray(path.read_bytes())
+    data[107:111] = count.to_bytes(4, "little")
+    data[247:255] = count.to_bytes(8, "little")
+    path.write_bytes(bytes(data))
+
+
+def test_a_las_header_count_smaller_than_its_data_is_reported(tmp_path):
+    path = tmp_path / "short-count.las"
+    _las_with_count(path, _cloud(1000), 100)
+    cloud = read_cloud(path)
+    assert len(cloud) == 100
+    assert any("header says 100 points but the point data holds 1000" in w for w in cloud.warnings), cloud.warnings
+
+
+def test_a_las_scale_of_zero_is_refused(tmp_path):
+    path = tmp_path / "scale0.las"
+    write_las(path, _cloud(100))
+    data = bytearray(path.read_bytes())
+    data[131:139] = np.float64(0.0).tobytes()   # the x scale factor
+    path.write_bytes(bytes(data))
+    _raises(path, "a scale of 0")
+
+
+def test_a_pcd_whose_width_times_height_is_not_points_is_refused(tmp_path, valid_files):
+    data = valid_files["pcd"].read_bytes().replace(b"HEIGHT 1\n", b"HEIGHT 2\n", 1)
+    path = tmp_path / "organised.pcd"
+    path.write_bytes(data)
+    _raises(path, "WIDTH x HEIGHT = 10000 but POINTS = 5000")
+
+
+def test_a_ply_with_a_duplicate_property_is_refused(tmp_path):
+    path = tmp_path / "twice.ply"
+    path.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float x\n"
+                     b"property float y\nproperty float z\nend_header\n1 2 3 4\n5 6 7 8\n")
+    _raises(path, "property x is declared twice")
+
+
+def test_a_byte_order_mark_does_not_eat_the_first_point(tmp_path):
+    path = tmp_path / "bom.xyz"
+    path.write_bytes("\ufeff1.5 2.5 3.5\n4 5 6\n".encode("utf-8"))
+    cloud = read_cloud(path)
+    assert len(cloud) == 2 and cloud.xyz[0].tolist() == [1.5, 2.5, 3.5]
+
+
+def test_an_e57_with_an_empty_scan_reads_its_other_scans(tmp_path):
+    path = tmp_path / "stations.e57"
+    write_e57(path, [PointCloud(np.empty((0, 3))), _cloud(1000)])
+    cloud = read_cloud(path)
+    assert len(cloud) == 1000 and set(cloud.scan_index.tolist()) == {1}
+    assert any("scan 0 holds no points: skipped" in w for w in cloud.warnings)
+
+
+def test_a_compressed_pcd_larger_than_memory_is_refused_before_decoding(tmp_path, valid_files, monkeypatch):
+    from cloud2ifc.engine.core import memory
+    monkeypatch.setattr(memory, "available_memory_bytes", lambda: 100_000)   # the block needs 140 kB
+    _raises(valid_files["pcd-compressed"], "binary_compressed block would take", "memory available")
+
+
+def test_a_fifo_is_not_a_point_cloud(tmp_path):
+    path = tmp_path / "pipe.xyz"
+    os.mkfifo(path)
+    _raises(path, "not a regular file")
+
+
+def test_coordinates_beyond_1e15_m_are_not_called_nan(tmp_path):
+    path = tmp_path / "far.xyz"
+    path.write_text("1e16 0 0\n2e16 0 0\n")
+    _raises(path, "beyond 1e15 m")
+
+
+def test_the_same_scan_given_twice_reads_as_the_scan_once(valid_files):
+    once = read_cloud(valid_files["las"])
+    twice = read_cloud([valid_files["las"], valid_files["las"]])
+    assert np.array_equal(twice.xyz, once.xyz) and np.array_equal(twice.rgb, once.rgb)
+    assert np.array_equal(twice.intensity, once.intensity) and np.array_equal(twice.scan_index, once.scan_index)
+    assert any("dropped 5000 exact duplicate points" in w for w in twice.warnings), twice.warnings
+
+
+def test_exact_duplicates_keep_the_first_of_each_and_nothing_else():
+    rng = np.random.default_rng(5)
+    xyz = rng.integers(0, 4, (20000, 3)).astype(np.float32)   # 64 distinct points, each many times
+    repeated = exact_duplicates(xyz)
+    kept = xyz[~repeated]
+    assert len(np.unique(kept, axis=0)) == len(kept) == 64
+    first = np.unique(xyz, axis=0, return_index=True)[1]
+    assert sorted(np.flatnonzero(~repeated)) == sorted(first)
+    assert exact_duplicates(rng.uniform(0, 1, (1000, 3)).astype(np.float32)) is None

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from cloud2ifc.engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall, write_atomically
-from cloud2ifc.engine.params import GROUPS, Params, ParamsError, describe
+from cloud2ifc.engine.params import (GROUPS, ORDERED_PAIRS, Params, ParamsError, check_params,
+                                     check_params_for_extent, describe)
 
 
 def _building() -> Building:
@@ -99,3 +100,81 @@ def test_write_atomically_leaves_old_file_on_failure(tmp_path):
     assert path.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
     json.loads(Building().to_json())
+
+
+@pytest.mark.parametrize("group, key, value", [
+    ("plan", "cell_m", float("nan")), ("slabs", "z_bin_m", float("nan")), ("elevation", "cell_m", float("nan")),
+    ("project", "site_elevation_m", float("inf")), ("preprocess", "voxel_m", float("nan")),
+    ("io", "jobs", float("nan")), ("io", "chunk_points", float("-inf")),
+])
+def test_nan_and_inf_are_refused_with_key_and_value(group, key, value):
+    with pytest.raises(ParamsError) as err:
+        Params.from_dict({group: {key: value}})
+    message = str(err.value)
+    assert f"{group}.{key} = {value}" in message and "finite" in message
+
+
+@pytest.mark.parametrize("group, low, high", ORDERED_PAIRS)
+def test_a_lower_limit_above_its_upper_limit_is_refused(group, low, high):
+    params = Params()
+    defaults = getattr(params, group)
+    setattr(defaults, low, getattr(defaults, high) + 0.01)
+    with pytest.raises(ParamsError) as err:
+        check_params(params, "p.toml")
+    assert f"{group}.{low}" in str(err.value) and f"{group}.{high}" in str(err.value)
+    check_params(Params())   # the defaults are consistent
+
+
+def test_crossed_limits_in_a_file_name_the_file(tmp_path):
+    path = tmp_path / "p.toml"
+    path.write_text("[storeys]\nmin_height_m = 6.0\nmax_height_m = 3.0\n")
+    with pytest.raises(ParamsError, match=r"p.toml: storeys.min_height_m = 6.0 is above storeys.max_height_m = 3.0"):
+        Params.from_toml(str(path))
+
+
+def test_a_thinning_voxel_finer_than_a_millimetre_is_refused():
+    params = Params()
+    params.preprocess.voxel_m = 1e-12
+    with pytest.raises(ParamsError, match="preprocess.voxel_m = 1e-12"):
+        check_params(params)
+    params.preprocess.voxel_m = 0.0    # 0: keep every point
+    check_params(params)
+
+
+def test_rasters_too_large_for_the_clouds_extent_are_refused():
+    params = Params()
+    check_params_for_extent(params, [60.0, 40.0, 12.0], memory_bytes=2**33)   # a building: fine
+    with pytest.raises(ParamsError, match=r"plan_cell_m = 0.1 m is too small .* 1e\+07 x 1e\+07"):
+        check_params_for_extent(params, [1e7, 1e7, 10.0], memory_bytes=2**33)  # unit_scale 1e6 on a 10 m scan
+    params.elevation.cell_m = 0.005
+    with pytest.raises(ParamsError, match="elevation.cell_m = 0.005"):
+        check_params_for_extent(params, [3000.0, 1.0, 3000.0], memory_bytes=2**33)
+    params = Params()
+    params.preprocess.voxel_m = 0.001
+    with pytest.raises(ParamsError, match="preprocess.voxel_m"):
+        check_params_for_extent(params, [1e4, 1e4, 1e4], memory_bytes=2**60)
+
+
+def test_params_file_that_is_a_folder_or_not_utf8(tmp_path):
+    with pytest.raises(ParamsError, match="is a folder"):
+        Params.from_toml(str(tmp_path))
+    path = tmp_path / "latin1.toml"
+    path.write_bytes("[project]\nproject_name = \"Müller\"\n".encode("latin-1"))
+    with pytest.raises(ParamsError, match="latin1.toml: .*UTF-8"):
+        Params.from_toml(str(path))
+
+
+def test_write_atomically_writes_through_a_symlink(tmp_path):
+    target = tmp_path / "target.json"
+    target.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    write_atomically(link, "new")
+    assert link.is_symlink() and target.read_text() == "new"
+
+
+def test_write_atomically_fits_the_temporary_name_in_255_bytes(tmp_path):
+    path = tmp_path / ("é" * 120 + ".json")     # 244 bytes in UTF-8: legal
+    write_atomically(path, "data")
+    assert path.read_text() == "data"
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]

@@ -92,5 +92,5 @@ def check_fits_in_memory(path, n_bytes: int, what: str, share: float = 0.5,
     from cloud2ifc.engine.core.memory import available_memory_bytes
     memory = available_memory_bytes() if memory_bytes is None else memory_bytes
     if n_bytes > share * memory:
-        raise InputError(path, f"{what} expands to {n_bytes / 1e9:.3g} GB, more than {share:.0%} of the "
-                               f"{memory / 1e9:.3g} GB of memory available")
+        raise InputError(path, f"{what} would take {n_bytes / 1e9:.3g} GB once decompressed, more than "
+                               f"{share:.0%} of the {memory / 1e9:.3g} GB of memory available")
