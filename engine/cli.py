@@ -127,12 +127,17 @@ def _run(args, inputs: list[str]) -> int:
         # read first: cells and voxels too small for the cloud's extent are refused before any raster
         progress = _progress_printer(args.quiet)
         read_share = pipeline.STAGE_TABLE[0].weight / sum(stage.weight for stage in pipeline.STAGE_TABLE)
-        state = pipeline.run(inputs, params, stop_after="read",
-                             progress=lambda f, stage: stage != "done" and progress(f * read_share, stage))
+
+        def reading(fraction: float, stage: str) -> None:
+            if stage != "done":   # the run goes on
+                progress(fraction * read_share, stage)
+
+        def detecting(fraction: float, stage: str) -> None:
+            progress(read_share + fraction * (1 - read_share), stage)
+        state = pipeline.run(inputs, params, progress=reading, stop_after="read")
         lo, hi = column_bounds(state.raw_cloud.xyz)
         check_params_for_extent(params, hi - lo, args.params or "params")
-        state = pipeline.run(state=state, params=params, start_stage="preprocess",
-                             progress=lambda f, stage: progress(read_share + f * (1 - read_share), stage))
+        state = pipeline.run(state=state, params=params, progress=detecting, start_stage="preprocess")
         if "-o" in targets:
             from cloud2ifc.engine.ifc import write_ifc
             with _output_errors(args.output):

@@ -21,6 +21,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from cloud2ifc.engine import __version__
+from cloud2ifc.engine.outputs import TEMPORARY_PREFIX, temporary_suffix
 
 #: Review states of an element. Rejected elements are not exported.
 STATUSES = ("proposed", "accepted", "rejected")
@@ -293,7 +294,6 @@ def write_atomically(path: str | os.PathLike, data: bytes | str) -> None:
     """Write `data` to `path` through a temporary file in the same folder and a rename, so a
     failure never leaves a half-written file behind. A symbolic link keeps pointing at the new file
     (its target is replaced); the temporary name fits the file-name limit."""
-    from cloud2ifc.engine.outputs import TEMPORARY_PREFIX, temporary_suffix
     path = os.path.realpath(path)
     folder = os.path.dirname(path)
     fd, tmp = tempfile.mkstemp(prefix=TEMPORARY_PREFIX, suffix=temporary_suffix(path), dir=folder)

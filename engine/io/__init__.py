@@ -239,16 +239,14 @@ def read_cloud(path, *, unit_scale: float = 1.0, with_colour: bool = True,
     if out is not None:
         parts.insert(0, _truncate(out, filled))
     result = PointCloud.concatenate(parts)
-    result.source = ";".join(os.fspath(p) for p in paths)
-    result.warnings = warnings + [_nan_warning(s, n) for s, n in dropped.items()]
+    source = ";".join(os.fspath(p) for p in paths)
+    warnings += [_nan_warning(s, n) for s, n in dropped.items()]
     repeated = exact_duplicates(result.xyz)
-    if repeated is not None:
-        n_repeated = int(np.count_nonzero(repeated))
+    if repeated is not None:   # a point read twice would count twice in every density the stages measure
         result = result.subset(~repeated)
-        result.source = ";".join(os.fspath(p) for p in paths)
-        result.warnings = warnings + [_nan_warning(s, n) for s, n in dropped.items()] + [
-            f"{result.source}: dropped {n_repeated} exact duplicate points (the same point read twice: "
-            "a file given twice, or overlapping exports)"]
+        warnings.append(f"{source}: dropped {int(np.count_nonzero(repeated))} exact duplicate points (the same "
+                        "point read twice: a file given twice, or overlapping exports)")
+    result.source, result.warnings = source, warnings
     return result
 
 
