@@ -558,6 +558,10 @@ class Project:
             check_params(project.params, "params")
         except ParamsError as exc:
             raise InputError(path, f"field {exc}") from None
+        try:   # the values of the last run: the GUI compares them with the current ones
+            Params.from_dict((doc.get("building") or {}).get("params") or {}, source="building.params")
+        except ParamsError as exc:
+            raise InputError(path, f"field {exc}") from None
         project.edits = Edits.from_dict(doc.get("edits", {}))
         if doc.get("building") is not None:
             project.state = _restore_state(doc, path)
@@ -657,14 +661,27 @@ def read_sidecar(sidecar: str, keys: set[str], memory_bytes: int | None = None) 
             arrays = {}
             for key, info in members.items():
                 with archive.open(info) as member:   # reads at most info.file_size bytes
-                    arrays[key] = np.lib.format.read_array(member, allow_pickle=False)
-                if arrays[key].nbytes > info.file_size:
-                    raise InputError(sidecar, f"array {key} is larger than the sidecar states")
+                    arrays[key] = _read_npy(member, info.file_size, sidecar, key)
             return arrays
     except InputError:
         raise
     except (OSError, zipfile.BadZipFile, ValueError, EOFError, zlib.error, NotImplementedError) as exc:
         raise InputError(sidecar, f"damaged project sidecar: {one_line(exc)}") from None
+
+
+def _read_npy(member, stated_size: int, sidecar: str, key: str) -> np.ndarray:
+    """One .npy member of the sidecar, its header checked before any memory is taken: the shape must
+    fit in the size the zip directory states for the member, the dtype must hold no objects."""
+    version = np.lib.format.read_magic(member)
+    read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+    shape, fortran_order, dtype = read_header(member)
+    n_bytes = math.prod(shape) * dtype.itemsize
+    if dtype.hasobject or n_bytes > stated_size:
+        raise InputError(sidecar, f"array {key}: its header ({shape}, {dtype}) does not match its stored size")
+    data = member.read(n_bytes)
+    if len(data) != n_bytes:
+        raise InputError(sidecar, f"array {key} is truncated")
+    return np.frombuffer(data, dtype).reshape(shape, order="F" if fortran_order else "C").copy()
 
 
 def _restartable(completed: list[str], products: dict[str, Any]) -> list[str]:

@@ -152,7 +152,7 @@ _ANCHOR_FIELDS = {
 def _check_anchor(anchor: Any, where: str, kind: str | None = None) -> None:
     _dict(anchor, where)
     kind = kind or anchor.get("kind")
-    if anchor.get("kind") != kind or kind not in _ANCHOR_FIELDS:
+    if anchor.get("kind") != kind or not isinstance(kind, str) or kind not in _ANCHOR_FIELDS:
         raise _Bad(f"{where}.kind", f"{anchor.get('kind')!r} is not one of {sorted(_ANCHOR_FIELDS)}")
     for name, what in _ANCHOR_FIELDS[kind].items():
         if name not in anchor:
@@ -179,7 +179,7 @@ def _check_edits(edits: Any, building: dict) -> None:
     for element_id, entry in added.items():
         where = f"edits.added[{element_id!r}]"
         _dict(entry, where)
-        if entry.get("kind") not in KINDS:
+        if not isinstance(entry.get("kind"), str) or entry["kind"] not in KINDS:
             raise _Bad(f"{where}.kind", f"{entry.get('kind')!r} is not one of {sorted(KINDS)}")
         check_element(KINDS[entry["kind"]], entry.get("data"), f"{where}.data")
     anchors = edits.get("anchors", {})

@@ -253,3 +253,20 @@ def test_fuzz_project_files_with_mutated_bytes(tmp_path, seed, cut, flips, in_si
     path.write_bytes(bytes(text))
     (tmp_path / "house.c2i.npz").write_bytes(bytes(sidecar))
     _outcome(path)
+
+
+def test_a_sidecar_array_whose_header_claims_more_than_it_stores_is_refused(saved):
+    sidecar = saved.parent / (saved.name + ".npz")
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (10**12,)})
+    with zipfile.ZipFile(sidecar, "w") as archive:
+        archive.writestr("d.plan.density.npy", header.getvalue() + b"\0" * 64)
+    with pytest.raises(InputError, match=f"^{sidecar}: array d.plan.density: its header"):
+        Project.load(str(saved))
+
+
+def test_the_last_runs_params_are_checked_too(saved):
+    doc = _doc(saved)
+    doc["building"]["params"] = {"plan": {"cell_m": "fine"}}
+    _write(saved, doc)
+    _refused(saved, "field building.params", "plan.cell_m")
