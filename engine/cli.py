@@ -115,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args, inputs: list[str]) -> int:
     try:
-        targets, notes = check_outputs({"-o": args.output, "--report": args.report}, inputs, OUTPUT_EXTENSIONS)
+        targets, notes = check_outputs({"-o": args.output, "--report": args.report},
+                                       inputs + ([args.params] if args.params else []), OUTPUT_EXTENSIONS)
         for note in notes:
             print(f"cloud2ifc-run: note: {note}", file=sys.stderr)
         params = Params.from_toml(args.params) if args.params else Params()

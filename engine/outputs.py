@@ -52,7 +52,7 @@ def check_outputs(outputs: dict[str, str | None], inputs: list[str],
         if os.path.islink(path):
             notes.append(f"{path} is a symbolic link: writing to its target {target}")
         if target in input_paths or _file_id(target) in input_ids:
-            raise InputError(path, f"{option} names an input file: refusing to overwrite the scan")
+            raise InputError(path, f"{option} names an input file: refusing to overwrite it")
         for other, other_target in targets.items():
             if other_target == target or _file_id(target) in {_file_id(other_target)} - {None}:
                 raise InputError(path, f"{option} and {other} name the same file: give each its own path")

@@ -119,6 +119,13 @@ def test_report_onto_the_input_is_refused(tmp_path, scan, capsys, no_run):
     assert scan.read_bytes() == before
 
 
+def test_the_params_file_is_an_input_too(tmp_path, scan, capsys, no_run):
+    params = tmp_path / "p.json"
+    params.write_text("[walls]\n")
+    _refused(capsys, [str(scan), "--params", str(params), "--report", str(params)], "input")
+    assert params.read_text() == "[walls]\n"
+
+
 def test_an_input_named_like_the_output_is_refused(tmp_path, capsys, no_run):
     same = tmp_path / "same.ifc"
     same.write_bytes(b"ply\n...")
