@@ -38,7 +38,7 @@ from cloud2ifc.engine.model import Building, Element, Opening, Slab, Space, Stor
 from cloud2ifc.engine.params import Params, ParamsError, check_params
 from cloud2ifc.engine.products import POINT_PRODUCTS, decode, encode
 from cloud2ifc.engine.project_check import KINDS as _KINDS
-from cloud2ifc.engine.project_check import check_document
+from cloud2ifc.engine.project_check import check_document, check_products
 
 FORMAT = "cloud2ifc-project"
 FORMAT_VERSION = 2   # 2: stage products saved with their types
@@ -613,8 +613,9 @@ def _restore_state(doc: dict, path: str):
             setattr(state, where, decode(doc.get(where, {}), arrays))
     except (TypeError, ValueError, KeyError, AttributeError, RecursionError) as exc:
         raise InputError(path, f"field {where}: {one_line(exc)}") from None
-    if not isinstance(state.products, dict) or not isinstance(state.diagnostics, dict):
-        raise InputError(path, "field products/diagnostics: must be objects")
+    if not isinstance(state.diagnostics, dict):
+        raise InputError(path, "field diagnostics: must be an object")
+    check_products(state.products, path)
     state.completed = _restartable(list(doc.get("completed", [])), state.products)
     return state
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import types
 import typing
 from typing import Any
 
@@ -198,6 +199,71 @@ def _check_edits(edits: Any, building: dict) -> None:
             if owner is None or name == "id":
                 raise _Bad(f"{where}.{name}", "not a field an edit can change")
             check_field(owner, name, typing.get_type_hints(owner)[name], value, f"{where}.{name}")
+
+
+#: The type of each saved product (engine/products.py); a dict type maps ids to values of the second.
+_PRODUCT_TYPES = {"frame": "ScanFrame", "surfaces": "SlabSurfaces", "plan_rasters": ("dict", "PlanRaster"),
+                  "elevation_rasters": ("dict", "ElevationRaster")}
+
+
+def check_products(products: Any, path: str) -> None:
+    """Decoded products: each known product of its type, every typed value's fields of their declared
+    types (an array may be None: its sidecar is missing), grids with a positive cell and rasters of
+    their grid's shape. InputError(path, "field products...: ...") otherwise."""
+    from cloud2ifc.engine.products import TYPES
+    try:
+        _dict(products, "products")
+        for name, value in products.items():
+            expected = _PRODUCT_TYPES.get(name)
+            if isinstance(expected, tuple):
+                _dict_of(value, f"products.{name}", lambda v, w, t=TYPES[expected[1]]: _instance(v, w, t))
+            elif expected is not None:
+                _instance(value, f"products.{name}", TYPES[expected])
+            _typed_fields(value, f"products.{name}", TYPES)
+    except _Bad as bad:
+        raise InputError(path, str(bad)) from None
+
+
+def _members(hint: Any) -> tuple[type, ...]:
+    """The classes a field annotation admits: the members of a union, the origin of a generic
+    (dict[str, X] -> dict)."""
+    members = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+    return tuple(typing.get_origin(m) or m for m in members)
+
+
+def _instance(value: Any, where: str, kind: type) -> None:
+    if not isinstance(value, kind):
+        raise _Bad(where, f"must be a {kind.__name__}, not {type(value).__name__}")
+
+
+def _typed_fields(value: Any, where: str, types: dict[str, type]) -> None:
+    """Walk a decoded value; check the fields of every dataclass of `types` in it."""
+    import numpy as np
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _typed_fields(item, f"{where}.{key}", types)
+    elif isinstance(value, list):
+        for index, item in enumerate(value):
+            _typed_fields(item, f"{where}[{index}]", types)
+    elif type(value).__name__ in types and dataclasses.is_dataclass(value):
+        hints = typing.get_type_hints(type(value))
+        for f in dataclasses.fields(value):
+            item, at = getattr(value, f.name), f"{where}.{f.name}"
+            allowed = _members(hints[f.name])
+            if float in allowed:
+                allowed += (int,)
+            if np.ndarray in allowed:   # an array whose sidecar is missing comes back as None
+                allowed += (type(None),)
+            if not isinstance(item, allowed) or (isinstance(item, bool) and bool not in allowed):
+                raise _Bad(at, f"{type(item).__name__} where a {hints[f.name]} belongs")
+            _typed_fields(item, at, types)
+        grid = getattr(value, "grid", None)
+        if type(value).__name__ == "Grid" and not (value.cell_m > 0 and value.rows >= 0 and value.cols >= 0):
+            raise _Bad(where, "a grid needs a positive cell and no negative size")
+        for name in ("density", "mask"):
+            array = getattr(value, name, None)
+            if grid is not None and isinstance(array, np.ndarray) and array.shape != (grid.rows, grid.cols):
+                raise _Bad(f"{where}.{name}", f"shape {array.shape} is not its grid's ({grid.rows}, {grid.cols})")
 
 
 # -- value checks -------------------------------------------------------------------------------

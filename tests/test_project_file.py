@@ -270,3 +270,18 @@ def test_the_last_runs_params_are_checked_too(saved):
     doc["building"]["params"] = {"plan": {"cell_m": "fine"}}
     _write(saved, doc)
     _refused(saved, "field building.params", "plan.cell_m")
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda d: d["products"].update(frame={"levelling_rotation": 1}), ["field products.frame", "ScanFrame"]),
+    (lambda d: d["products"]["frame"].update(dominant_direction_deg="north"), ["products.frame.dominant_direction_deg"]),
+    (lambda d: d["products"].update(plan_rasters={"S0": {"__type__": "PlanRaster", "storey_id": "S0", "density": None,
+                                                       "mask": None, "grid": {"__type__": "Grid", "x0": 0, "y0": 0,
+                                                                              "cell_m": 0.0, "rows": 2, "cols": 2}}}),
+     ["products.plan_rasters.S0.grid", "positive cell"]),
+])
+def test_products_of_the_wrong_type_or_shape_are_refused(saved, edit, words):
+    doc = _doc(saved)
+    edit(doc)
+    _write(saved, doc)
+    _refused(saved, *words)

@@ -260,11 +260,10 @@ def exact_duplicates(xyz: np.ndarray) -> np.ndarray | None:
     if n < 2:
         return None
     index_bits = max(int(n - 1).bit_length(), 1)
-    bits = np.ascontiguousarray(xyz, dtype=np.float32).view(np.uint32).astype(np.uint64)
-    keys = bits[:, 0] * np.uint64(0x9E3779B97F4A7C15)
-    keys ^= bits[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
-    keys ^= bits[:, 2] * np.uint64(0x165667B19E3779F9)
-    del bits
+    bits = np.ascontiguousarray(xyz, dtype=np.float32).view(np.uint32)
+    keys = np.zeros(n, np.uint64)
+    for k, odd in enumerate((0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9)):
+        keys ^= bits[:, k].astype(np.uint64) * np.uint64(odd)   # column by column: 8 bytes a point at a time
     keys >>= np.uint64(index_bits)
     keys <<= np.uint64(index_bits)
     keys |= np.arange(n, dtype=np.uint64)
