@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cloud2ifc.engine.errors import InputError
-from cloud2ifc.engine.io import exact_duplicates, iter_chunks, read_cloud, write_e57, write_las, write_pcd, write_ply, write_xyz
+from cloud2ifc.engine.io import iter_chunks, read_cloud, write_e57, write_las, write_pcd, write_ply, write_xyz
 from cloud2ifc.engine.model import PointCloud
 
 
@@ -256,20 +256,17 @@ def test_coordinates_beyond_1e15_m_are_not_called_nan(tmp_path):
     _raises(path, "beyond 1e15 m")
 
 
-def test_the_same_scan_given_twice_reads_as_the_scan_once(valid_files):
-    once = read_cloud(valid_files["las"])
-    twice = read_cloud([valid_files["las"], valid_files["las"]])
-    assert np.array_equal(twice.xyz, once.xyz) and np.array_equal(twice.rgb, once.rgb)
-    assert np.array_equal(twice.intensity, once.intensity) and np.array_equal(twice.scan_index, once.scan_index)
-    assert any("dropped 5000 exact duplicate points" in w for w in twice.warnings), twice.warnings
-
-
-def test_exact_duplicates_keep_the_first_of_each_and_nothing_else():
-    rng = np.random.default_rng(5)
-    xyz = rng.integers(0, 4, (20000, 3)).astype(np.float32)   # 64 distinct points, each many times
-    repeated = exact_duplicates(xyz)
-    kept = xyz[~repeated]
-    assert len(np.unique(kept, axis=0)) == len(kept) == 64
-    first = np.unique(xyz, axis=0, return_index=True)[1]
-    assert sorted(np.flatnonzero(~repeated)) == sorted(first)
-    assert exact_duplicates(rng.uniform(0, 1, (1000, 3)).astype(np.float32)) is None
+def test_the_same_scan_given_twice_reads_as_the_scan_once(valid_files, tmp_path):
+    from cloud2ifc.engine import pipeline
+    scan = valid_files["las"]
+    copy = tmp_path / "copy-of-scan.las"
+    copy.write_bytes(scan.read_bytes())
+    link = tmp_path / "hard-link.las"
+    os.link(scan, link)
+    once = pipeline.run(str(scan), stop_after="read").raw_cloud
+    for twice in ([scan, scan], [scan, copy], [scan, link]):
+        state = pipeline.run([str(p) for p in twice], stop_after="read")
+        again = state.raw_cloud
+        assert np.array_equal(again.xyz, once.xyz) and np.array_equal(again.rgb, once.rgb)
+        assert np.array_equal(again.intensity, once.intensity) and np.array_equal(again.scan_index, once.scan_index)
+        assert f"{twice[1]}: the same data as {scan}: read once" in state.building.warnings

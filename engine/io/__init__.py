@@ -35,7 +35,7 @@ from cloud2ifc.engine.io.ply import write_ply
 from cloud2ifc.engine.io.text import write_xyz
 from cloud2ifc.engine.model import PointCloud
 
-__all__ = ["read_cloud", "iter_chunks", "count_points", "detect_format", "write_las", "write_e57",
+__all__ = ["read_cloud", "iter_chunks", "count_points", "detect_format", "distinct_files", "write_las", "write_e57",
            "write_ply", "write_pcd", "write_xyz", "header_bounds", "ORIGIN_THRESHOLD_M", "SEEKABLE_FORMATS"]
 
 #: Formats that `iter_chunks` can read from a point range (start, stop).
@@ -239,50 +239,42 @@ def read_cloud(path, *, unit_scale: float = 1.0, with_colour: bool = True,
     if out is not None:
         parts.insert(0, _truncate(out, filled))
     result = PointCloud.concatenate(parts)
-    source = ";".join(os.fspath(p) for p in paths)
-    warnings += [_nan_warning(s, n) for s, n in dropped.items()]
-    repeated = exact_duplicates(result.xyz)
-    if repeated is not None:   # a point read twice would count twice in every density the stages measure
-        result = result.subset(~repeated)
-        warnings.append(f"{source}: dropped {int(np.count_nonzero(repeated))} exact duplicate points (the same "
-                        "point read twice: a file given twice, or overlapping exports)")
-    result.source, result.warnings = source, warnings
+    result.source = ";".join(os.fspath(p) for p in paths)
+    result.warnings = warnings + [_nan_warning(s, n) for s, n in dropped.items()]
     return result
 
 
-def exact_duplicates(xyz: np.ndarray) -> np.ndarray | None:
-    """Mask of the rows of (N, 3) float32 `xyz` that repeat an earlier row bit for bit (the first
-    of each kept), or None when no row repeats. Each row's hash, in the high bits of one uint64 with
-    the row index in the low bits, is sorted (np.sort of one array: several times faster than an
-    argsort); rows whose hashes are equal then lie side by side in index order and only they are
-    compared exactly, so a hash collision can only hide a duplicate, never drop a distinct point."""
-    n = len(xyz)
-    if n < 2:
-        return None
-    index_bits = max(int(n - 1).bit_length(), 1)
-    bits = np.ascontiguousarray(xyz, dtype=np.float32).view(np.uint32)
-    keys = np.zeros(n, np.uint64)
-    for k, odd in enumerate((0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9)):
-        keys ^= bits[:, k].astype(np.uint64) * np.uint64(odd)   # column by column: 8 bytes a point at a time
-    keys >>= np.uint64(index_bits)
-    keys <<= np.uint64(index_bits)
-    keys |= np.arange(n, dtype=np.uint64)
-    keys.sort()
-    mask = np.uint64((1 << index_bits) - 1)
-    candidates = np.flatnonzero((keys[1:] >> np.uint64(index_bits)) == (keys[:-1] >> np.uint64(index_bits)))
-    if len(candidates) == 0:
-        return None
-    later = (keys[candidates + 1] & mask).astype(np.int64)
-    earlier = (keys[candidates] & mask).astype(np.int64)
-    same = np.all(xyz[later] == xyz[earlier], axis=1)
-    repeated = np.zeros(n, dtype=bool)
-    repeated[later[same]] = True
-    if not same.all():   # hash collisions: compare the rows of those few runs exactly
-        collided = np.union1d(candidates[~same], candidates[~same] + 1)
-        rows = np.sort((keys[collided] & mask).astype(np.int64))
-        _, first = np.unique(np.ascontiguousarray(xyz[rows]).view(np.dtype((np.void, 12))), return_index=True)
-        repeated[np.setdiff1d(rows, rows[first])] = True
-    return repeated if repeated.any() else None
+def distinct_files(paths: Sequence) -> tuple[list, list[str]]:
+    """`paths` without the files given more than once: the same file under any name (hard link,
+    symbolic link, another spelling) or a copy with the same bytes. Read twice, every point would
+    count twice in the densities the stages measure. Returns (the first of each file, in order;
+    a warning for each one left out). Only files of equal size are compared byte by byte."""
+    kept: list = []
+    warnings: list[str] = []
+    seen: dict[tuple[int, int], object] = {}
+    by_size: dict[int, list] = {}
+    for path in paths:
+        st = os.stat(path)
+        same = seen.get((st.st_dev, st.st_ino))
+        if same is None:
+            same = next((other for other in by_size.get(st.st_size, []) if _same_bytes(path, other)), None)
+        if same is not None:
+            warnings.append(f"{os.fspath(path)}: the same data as {os.fspath(same)}: read once")
+            continue
+        seen[st.st_dev, st.st_ino] = path
+        by_size.setdefault(st.st_size, []).append(path)
+        kept.append(path)
+    return kept, warnings
+
+
+def _same_bytes(a, b, block: int = 1 << 22) -> bool:
+    with open(a, "rb") as fa, open(b, "rb") as fb:
+        while True:
+            x, y = fa.read(block), fb.read(block)
+            if x != y:
+                return False
+            if not x:
+                return True
 
 
 def _allocate(n: int, like: PointCloud) -> dict:

@@ -25,9 +25,13 @@ def run(sources: list[str], given_cloud: PointCloud | None, params: Params, ctx:
     Returns products {"cloud": PointCloud}; warnings carry the reader's warnings (thinning, units)."""
     if given_cloud is not None:
         return StageResult({"cloud": given_cloud}, {}, [])
-    from cloud2ifc.engine.io import count_points, read_cloud
+    from cloud2ifc.engine.io import count_points, distinct_files, read_cloud
+    from cloud2ifc.engine.io._common import file_size
     if not sources:
         raise InputError("", "no input file given")
+    for path in sources:
+        file_size(path)   # a missing or empty file is named before anything is compared
+    sources, repeated = distinct_files(sources)   # the same scan given twice counts once
     io = params.io
     counts = [count_points(p) for p in sources]
     total = sum(c for c in counts if c is not None)
@@ -57,7 +61,7 @@ def run(sources: list[str], given_cloud: PointCloud | None, params: Params, ctx:
         raise InputError(cloud.source or sources[0], "the file holds no valid points")
     if io.detect_millimetres and io.unit_scale == 1.0:
         cloud = rescale_if_millimetres(cloud)
-    return StageResult({"cloud": cloud}, {}, list(cloud.warnings))
+    return StageResult({"cloud": cloud}, {}, repeated + list(cloud.warnings))
 
 
 def rescale_if_millimetres(cloud: PointCloud) -> PointCloud:
