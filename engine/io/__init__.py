@@ -248,12 +248,14 @@ def distinct_files(paths: Sequence) -> tuple[list, list[str]]:
     """`paths` without the files given more than once: the same file under any name (hard link,
     symbolic link, another spelling) or a copy with the same bytes. Read twice, every point would
     count twice in the densities the stages measure. Returns (the first of each file, in order;
-    a warning for each one left out). Only files of equal size are compared byte by byte."""
+    a warning for each one left out). Only files of equal size are compared byte by byte.
+    InputError for a missing, empty or special file."""
     kept: list = []
     warnings: list[str] = []
     seen: dict[tuple[int, int], object] = {}
     by_size: dict[int, list] = {}
     for path in paths:
+        file_size(path)
         st = os.stat(path)
         same = seen.get((st.st_dev, st.st_ino))
         if same is None:

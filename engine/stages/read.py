@@ -26,11 +26,8 @@ def run(sources: list[str], given_cloud: PointCloud | None, params: Params, ctx:
     if given_cloud is not None:
         return StageResult({"cloud": given_cloud}, {}, [])
     from cloud2ifc.engine.io import count_points, distinct_files, read_cloud
-    from cloud2ifc.engine.io._common import file_size
     if not sources:
         raise InputError("", "no input file given")
-    for path in sources:
-        file_size(path)   # a missing or empty file is named before anything is compared
     sources, repeated = distinct_files(sources)   # the same scan given twice counts once
     io = params.io
     counts = [count_points(p) for p in sources]
