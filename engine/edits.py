@@ -21,13 +21,13 @@ from cloud2ifc.engine.model import Building, Element, Opening, Slab, Space, Stor
 
 #: Building list attribute per element class, for delete/add.
 ELEMENT_LISTS = {Storey: "storeys", Slab: "slabs", Wall: "walls", Opening: "openings", Space: "spaces"}
-_KINDS = {"storey": Storey, "slab": Slab, "wall": Wall, "opening": Opening, "space": Space}
+KINDS = {"storey": Storey, "slab": Slab, "wall": Wall, "opening": Opening, "space": Space}
 
 
 
 def element_kind(element: Element) -> str:
     """"wall", "opening", ... for an element instance."""
-    for name, cls in _KINDS.items():
+    for name, cls in KINDS.items():
         if isinstance(element, cls):
             return name
     raise TypeError(f"not a Building element: {element!r}")
@@ -208,7 +208,7 @@ def apply_edits(building: Building, edits: Edits) -> tuple[list[str], dict[str, 
     report: list[str] = []
     for element_id, data in edits.added.items():
         if not element_exists(building, element_id):
-            element = _KINDS[data["kind"]](**copy.deepcopy(data["data"]))
+            element = KINDS[data["kind"]](**copy.deepcopy(data["data"]))
             getattr(building, ELEMENT_LISTS[type(element)]).append(element)
     edited = [i for i in dict.fromkeys(list(edits.overrides) + list(edits.deleted)) if i not in edits.added]
     target: dict[str, str] = {}

@@ -21,6 +21,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from cloud2ifc.engine import __version__
+from cloud2ifc.engine.outputs import TEMPORARY_PREFIX, temporary_suffix
 
 #: Review states of an element. Rejected elements are not exported.
 STATUSES = ("proposed", "accepted", "rejected")
@@ -292,10 +293,11 @@ def _to_jsonable(value: Any) -> Any:
 def write_atomically(path: str | os.PathLike, data: bytes | str) -> None:
     """Write `data` to `path` through a temporary file in the same folder and a rename, so a
     failure never leaves a half-written file behind. The file gets the mode a plain open() would
-    give it (0666 less the user's umask: 0644 normally), also when it replaces one."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.basename(path), dir=folder)
+    give it (0666 less the user's umask: 0644 normally), also when it replaces one. A symbolic link
+    keeps pointing at the new file (its target is replaced); the temporary name fits the file-name limit."""
+    path = os.path.realpath(path)
+    folder = os.path.dirname(path)
+    fd, tmp = tempfile.mkstemp(prefix=TEMPORARY_PREFIX, suffix=temporary_suffix(path), dir=folder)
     try:
         os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it 0600
         with os.fdopen(fd, "wb") as f:

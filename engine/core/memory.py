@@ -102,3 +102,21 @@ def fit_cell(budget: MemoryBudget, what: str, need_bytes: Callable[[float], int]
 
 def _extent(extent_m: tuple[float, float]) -> str:
     return f"{extent_m[0]:.0f} x {extent_m[1]:.0f} m"
+
+
+def available_memory_bytes() -> int:
+    """Memory the system can give this process now (Linux MemAvailable; elsewhere the free physical
+    pages, or the physical memory when neither is known)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    for name in ("SC_AVPHYS_PAGES", "SC_PHYS_PAGES"):
+        try:
+            return os.sysconf(name) * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            continue
+    return 2**34   # unknown: 16 GB, a usual workstation

@@ -35,7 +35,7 @@ from cloud2ifc.engine.io.ply import write_ply
 from cloud2ifc.engine.io.text import write_xyz
 from cloud2ifc.engine.model import PointCloud
 
-__all__ = ["read_cloud", "iter_chunks", "count_points", "detect_format", "write_las", "write_e57",
+__all__ = ["read_cloud", "iter_chunks", "count_points", "detect_format", "distinct_files", "write_las", "write_e57",
            "write_ply", "write_pcd", "write_xyz", "header_bounds", "ORIGIN_THRESHOLD_M", "SEEKABLE_FORMATS"]
 
 #: Formats that `iter_chunks` can read from a point range (start, stop).
@@ -162,7 +162,7 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
             raise InputError(path, f"cannot read {fmt.upper()} data (truncated or corrupt?): "
                                    f"{one_line(err)}") from None
         if kept == 0 and point_range is None:  # a range of a file may hold only invalid points
-            detail = f" (all {total_dropped} have NaN/inf coordinates)" if total_dropped else ""
+            detail = f" (all {total_dropped} have NaN/inf coordinates or lie beyond 1e15 m)" if total_dropped else ""
             raise InputError(path, f"contains no points{detail}")
         if (dropped_pending or warnings_pending) and origin is not None:
             yield PointCloud(np.empty((0, 3), np.float32), origin.copy(), None, None,
@@ -242,6 +242,41 @@ def read_cloud(path, *, unit_scale: float = 1.0, with_colour: bool = True,
     result.source = ";".join(os.fspath(p) for p in paths)
     result.warnings = warnings + [_nan_warning(s, n) for s, n in dropped.items()]
     return result
+
+
+def distinct_files(paths: Sequence) -> tuple[list, list[str]]:
+    """`paths` without the files given more than once: the same file under any name (hard link,
+    symbolic link, another spelling) or a copy with the same bytes. Read twice, every point would
+    count twice in the densities the stages measure. Returns (the first of each file, in order;
+    a warning for each one left out). Only files of equal size are compared byte by byte.
+    InputError for a missing, empty or special file."""
+    kept: list = []
+    warnings: list[str] = []
+    seen: dict[tuple[int, int], object] = {}
+    by_size: dict[int, list] = {}
+    for path in paths:
+        file_size(path)
+        st = os.stat(path)
+        same = seen.get((st.st_dev, st.st_ino))
+        if same is None:
+            same = next((other for other in by_size.get(st.st_size, []) if _same_bytes(path, other)), None)
+        if same is not None:
+            warnings.append(f"{os.fspath(path)}: the same data as {os.fspath(same)}: read once")
+            continue
+        seen[st.st_dev, st.st_ino] = path
+        by_size.setdefault(st.st_size, []).append(path)
+        kept.append(path)
+    return kept, warnings
+
+
+def _same_bytes(a, b, block: int = 1 << 22) -> bool:
+    with open(a, "rb") as fa, open(b, "rb") as fb:
+        while True:
+            x, y = fa.read(block), fb.read(block)
+            if x != y:
+                return False
+            if not x:
+                return True
 
 
 def _allocate(n: int, like: PointCloud) -> dict:
