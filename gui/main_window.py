@@ -14,6 +14,7 @@ from __future__ import annotations
 import html
 import os
 import time
+import traceback
 import uuid
 from pathlib import Path
 
@@ -433,13 +434,22 @@ class MainWindow(QMainWindow):
         except (InputError, ParamsError, OSError, ValueError, KeyError, TypeError) as exc:
             self.show_error("Cannot open project", str(exc), "")
             return False
-        self._remember(path)
+        previous = self.project, self.selected_id, self._storey_index
         self.project = project
-        self.parameters.set_params(project.params)
-        self.undo_stack.clear()
         self.selected_id = ""
         self._storey_index = 0
-        self.show_state(project.state, zoom=True)
+        try:
+            self.parameters.set_params(project.params)
+            self.show_state(project.state, zoom=True)
+        except Exception as exc:  # a project the views cannot show: the open project stays as it was
+            self.project, self.selected_id, self._storey_index = previous
+            self.parameters.set_params(self.project.params)
+            self.show_state(self.project.state, zoom=True)
+            self.show_error("Cannot open project", f"{path}: cannot be shown ({type(exc).__name__}: {exc})",
+                            traceback.format_exc())
+            return False
+        self._remember(path)
+        self.undo_stack.clear()
         self.log_panel.log(f"project {path} opened ({self._counts_text()}); the scan is read again only "
                            "when a re-run needs it", "ok")
         self._update_title()

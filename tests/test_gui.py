@@ -323,6 +323,26 @@ def test_save_and_reopen_project_shows_the_same_state(qtbot, review, tmp_path):
     assert other.tree.item_for(wall.id).text(1) == "rejected"
 
 
+def test_a_project_the_views_cannot_show_leaves_the_open_project_as_it_was(qtbot, review, tmp_path,
+                                                                           monkeypatch):
+    window = review
+    before = window.project
+    path = tmp_path / "project.c2i"
+    assert window.save_project(str(path))
+    shown = window.plan_view.set_content
+
+    def refuse_other_projects(building, *args, **kwargs):
+        if window.project is not before:
+            raise ValueError("a storey the plan cannot draw")
+        return shown(building, *args, **kwargs)
+
+    monkeypatch.setattr(window.plan_view, "set_content", refuse_other_projects)
+    assert not window.open_project(str(path))
+    assert window.project is before and window.project.building is before.building
+    assert f"Cannot open project: {path}: cannot be shown (ValueError" in window.log_panel.text()
+    window.refresh()                                   # later redraws work on the project kept
+
+
 def test_cancel_a_run_keeps_the_window_usable(qtbot, window):
     status, seconds = run_and_wait(qtbot, window, lambda: (window.open_path(str(DEMO_SCAN)), window.cancel_run()))
     assert status == "cancelled"
