@@ -17,7 +17,8 @@ from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import Building, Opening, Slab, Space, Storey, Wall
 from cloud2ifc.engine.pipeline import PipelineState
 from cloud2ifc.engine.products import ScanFrame
-from cloud2ifc.engine.project import Project, exportable_building
+from cloud2ifc.engine.edits import exportable_building
+from cloud2ifc.engine.project import Project
 
 
 def _project(source: str = "/scans/house.las") -> Project:
