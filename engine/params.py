@@ -66,6 +66,9 @@ class PreprocessParams:
                                0.02, 2)
     level_min_tilt_deg: float = _p(0.02, "deg", "Tilts smaller than this are left alone (no levelling rotation)",
                                    0, 10)
+    level_max_floor_to_walls_deg: float = _p(1.0, "deg", "A level whose plane leans more than this from square to the "
+                                             "walls (sloping terrain, a ramp) is not the floor that levels the scan",
+                                             0.05, 15)
 
 
 @dataclass

@@ -47,7 +47,8 @@ class Surface:
     half_width_m: the larger distance from the peak to the band's ends;
     count: points in the band; role: floor / ceiling / other after classification;
     area_m2, above, below (points in the cells voting for each side), cells_above, cells_below,
-    cells_through (cells with points on both sides, left out), reason: why it has its role;
+    cells_through (cells with points on both sides, left out), walled: the fraction of its outer
+    edge with walls standing along it, reason: why it has its role;
     mask: its plan occupancy (bool, on SlabSurfaces.grid).
     """
 
@@ -64,6 +65,7 @@ class Surface:
     cells_above: int = 0
     cells_below: int = 0
     cells_through: int = 0
+    walled: float = 0.0
     reason: str = ""
     mask: np.ndarray | None = None
 
@@ -72,7 +74,7 @@ class Surface:
                 "count": self.count, "role": self.role,
                 "area_m2": self.area_m2, "points_above": self.above, "points_below": self.below,
                 "cells_above": self.cells_above, "cells_below": self.cells_below,
-                "cells_through": self.cells_through, "reason": self.reason}
+                "cells_through": self.cells_through, "walled": self.walled, "reason": self.reason}
 
 
 @dataclass

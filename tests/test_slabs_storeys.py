@@ -232,3 +232,109 @@ def test_fzk_haus_has_two_storeys_and_its_attic_floor_is_a_floor(request):
 def test_fzk_haus_storeys_at_full_resolution(request):
     """The same at the scanner resolution of tests/test_ifc_scenes.py (0.5 deg, about 2 M points)."""
     _check_fzk_storeys(*_ifc_scan(request, FZK, 0.5))
+
+
+# ------------------------------------------------------------------------------------------
+# Real sites (issue 19): terrain off the ground floor's level, a crawl space, no ceiling at all
+# ------------------------------------------------------------------------------------------
+class _Faces:
+    """Points on rectangles (2 mm noise), for small hand-made scenes."""
+
+    def __init__(self, seed: int):
+        self.rng, self.parts = np.random.default_rng(seed), []
+
+    def plane(self, n, fx, fy, fz):
+        u, v = self.rng.random(n), self.rng.random(n)
+        self.parts.append(np.column_stack([fx(u, v), fy(u, v), fz(u, v)]) + self.rng.normal(0, 0.002, (n, 3)))
+
+    def cloud(self) -> PointCloud:
+        return PointCloud(np.concatenate(self.parts).astype(np.float32))
+
+
+def _house_on_site(terrain_z=0.0, slope=0.0, crawl_space=False, ceilings=True, terrain_points=900_000, seed=0):
+    """A 10 x 8 m house scanned inside and out: ground floor 0.0 (its ceiling 2.5), a 0.2 m slab,
+    upper floor 2.7 (its ceiling 5.2), rooms' inner wall faces; without `ceilings`, one open room
+    whose walls stop at 2.6 m. Outside: facade outer faces 0.3 m out from the terrain up to the
+    top, and the terrain out to 12 m around at terrain_z + slope * x, densely seen (more points
+    than any floor, as from stations on it). crawl_space: a 0.75 m crawl space under the ground
+    slab (its floor at -1.0, its ceiling the slab's underside at -0.25), scanned from inside."""
+    f = _Faces(seed)
+    rooms = [(0.0, 2.5), (2.7, 5.2)] if ceilings else [(0.0, 2.6)]
+    if crawl_space:
+        rooms = [(-1.0, -0.25)] + rooms
+    for z0, z1 in rooms:
+        f.plane(200_000, lambda u, v: 10 * u, lambda u, v: 8 * v, lambda u, v: 0 * u + z0)
+        if ceilings:
+            f.plane(200_000, lambda u, v: 10 * u, lambda u, v: 8 * v, lambda u, v: 0 * u + z1)
+        for x in (0.0, 10.0):
+            f.plane(40_000, lambda u, v: 0 * u + x, lambda u, v: 8 * u, lambda u, v: z0 + (z1 - z0) * v)
+        for y in (0.0, 8.0):
+            f.plane(50_000, lambda u, v: 10 * u, lambda u, v: 0 * u + y, lambda u, v: z0 + (z1 - z0) * v)
+    top = rooms[-1][1] + (0.3 if ceilings else 0.0)   # the roof slab on the walls
+
+    def ground(x):
+        return terrain_z + slope * x
+
+    for x in (-0.3, 10.3):   # facade outer faces, from the terrain up
+        f.plane(100_000, lambda u, v: 0 * u + x, lambda u, v: -0.3 + 8.6 * u,
+                lambda u, v: ground(x) + (top - ground(x)) * v)
+    for y in (-0.3, 8.3):
+        f.plane(100_000, lambda u, v: -0.3 + 10.6 * u, lambda u, v: 0 * u + y,
+                lambda u, v: ground(-0.3 + 10.6 * u) + (top - ground(-0.3 + 10.6 * u)) * v)
+    xy = f.rng.random((terrain_points, 2)) * [34.6, 32.6] - [12.3, 12.3]
+    xy = xy[~((xy[:, 0] > -0.3) & (xy[:, 0] < 10.3) & (xy[:, 1] > -0.3) & (xy[:, 1] < 8.3))]
+    f.parts.append(np.column_stack([xy, ground(xy[:, 0])]) + f.rng.normal(0, 0.002, (len(xy), 3)))
+    return f.cloud()
+
+
+@pytest.mark.parametrize("terrain_z", [-1.25, 0.8], ids=["terrain 1.25 m below", "terrain 0.8 m above"])
+def test_terrain_off_the_ground_floor_is_never_a_storey(terrain_z):
+    state = run(_house_on_site(terrain_z), _fast_params(), stop_after="storeys")
+    b = state.building
+    assert [round(s.elevation, 2) for s in b.storeys] == [0.0, 2.7], b.warnings
+    assert [round(s.height, 2) for s in b.storeys] == [2.5, 2.5]
+    assert any(f"level at z={terrain_z:.2f} m left out: terrain" in w for w in b.warnings), b.warnings
+
+
+def test_a_sloping_site_neither_tilts_the_building_nor_makes_a_storey():
+    """Terrain rising 8 % along x, seen densely from outside, is the largest and lowest horizontal-ish
+    surface; it is not square to the walls, so it does not level the scan (it used to tilt the
+    whole building by 4.6 deg and leave no storey)."""
+    state = run(_house_on_site(-0.6, slope=0.08), _fast_params(), stop_after="storeys")
+    assert state.diagnostics["preprocess"]["tilt_deg"] < 0.05
+    b = state.building
+    assert [round(s.elevation, 2) for s in b.storeys] == [0.0, 2.7], b.warnings
+    assert [round(s.height, 2) for s in b.storeys] == [2.5, 2.5]
+
+
+def test_a_tilted_scan_of_a_sloping_site_is_levelled_by_its_floor():
+    xyz = _house_on_site(-0.6, slope=0.08).xyz.astype(np.float64)
+    t = np.radians(1.5)
+    tilt = np.array([[np.cos(t), 0, -np.sin(t)], [0, 1, 0], [np.sin(t), 0, np.cos(t)]])
+    state = run(PointCloud((xyz @ tilt.T).astype(np.float32)), _fast_params(), stop_after="storeys")
+    assert state.diagnostics["preprocess"]["tilt_deg"] == pytest.approx(1.5, abs=0.05)
+    assert [round(s.height, 2) for s in state.building.storeys] == [2.5, 2.5]
+
+
+def test_a_crawl_space_is_reported_not_a_storey():
+    """A 0.75 m crawl space under the ground floor: its floor's ceiling is the ground slab's
+    underside, too low for a storey; it must neither become a storey nor take the ground floor's
+    ceiling from it."""
+    state = run(_house_on_site(-1.25, crawl_space=True), _fast_params(), stop_after="storeys")
+    b = state.building
+    assert [round(s.elevation, 2) for s in b.storeys] == [0.0, 2.7], b.warnings
+    assert any("level at z=-1.00 m left out: only 0.75 m under its ceiling" in w and "crawl space" in w
+               for w in b.warnings), b.warnings
+    ground = [s for s in b.slabs if s.kind == "floor"][0]
+    assert ground.top_z == pytest.approx(0.0, abs=0.01)
+
+
+def test_terrain_below_an_open_room_without_ceiling_is_not_its_floor():
+    """No ceiling anywhere (an open room) and the terrain 1 m below it, larger than the room and
+    with the facade standing on it: the room's floor, bounded by its walls, is the storey, not the
+    terrain (which used to become the one storey, as the largest open floor)."""
+    state = run(_house_on_site(-1.0, ceilings=False), _fast_params(), stop_after="storeys")
+    b = state.building
+    assert [round(s.elevation, 2) for s in b.storeys] == [0.0], b.warnings
+    assert b.storeys[0].height == pytest.approx(2.6, abs=0.05)
+    assert any("level at z=-1.00 m left out: terrain" in w for w in b.warnings), b.warnings

@@ -156,13 +156,14 @@ def _local_origin(model, meshes) -> np.ndarray:
     return np.array([math.floor(lo[0]), math.floor(lo[1]), 0.0])
 
 
-def ifc_scene(path) -> IfcScene:
+def ifc_scene(path, ground_z: float | None = None) -> IfcScene:
     """Triangles of every physical product of the IFC file `path` (walls with their openings cut out,
     no doors, no spaces, no opening elements), in the local frame of `ifc_truth(path)`.
 
     Returns an IfcScene; glass faces (surface style transparency > 0.5) are marked GLASS.
-    When the site has no body, a ground plane is added at the lowest storey elevation - 0.15 m and
-    the scene's warnings say so.
+    When the site has no body, a ground plane is added at `ground_z` (m; None: the lowest elevation
+    of a storey with rooms - 0.15 m, a site level with the ground floor) and the scene's warnings
+    say so. The plane passes under the whole building: keep it below the lowest floor's slab.
     """
     model, meshes = _load(path)
     origin = _local_origin(model, meshes)
@@ -178,7 +179,7 @@ def ifc_scene(path) -> IfcScene:
     if not any(c == "IfcSite" for c in classes):
         elevations = [s.Elevation or 0.0 for s in model.by_type("IfcBuildingStorey")
                       if _storey_has_spaces(model, s)] or [0.0]
-        ground_z = min(elevations) - 0.15
+        ground_z = min(elevations) - 0.15 if ground_z is None else float(ground_z)
         allpts = np.concatenate([t.reshape(-1, 3) for t in tris])
         x0, y0 = allpts[:, :2].min(0) - 15.0
         x1, y1 = allpts[:, :2].max(0) + 15.0
@@ -767,14 +768,15 @@ def terrain_stations(truth: Building, scene: IfcScene, *, distance_m: float = 6.
 
 def scan_ifc(path, *, seed: int = 0, stations_per_room: int = 1, angular_step_deg: float = 0.5,
              range_noise_m: float = 0.002, glass_return_fraction: float = 0.03, outside_stations: bool = True,
-             scan: ScanSpec | None = None) -> tuple[PointCloud, Building]:
+             scan: ScanSpec | None = None, ground_z: float | None = None) -> tuple[PointCloud, Building]:
     """Simulated terrestrial laser scan of the IFC model `path`; returns (cloud, truth).
 
     Stations: `stations_per_room` per room and, when outside_stations, around the building.
     angular_step_deg: the scanner's constant angular step; range_noise_m: standard deviation of the
     Gaussian range noise; glass_return_fraction: chance that glass stops a ray. The other scanner
     values (min/max range, scanner height, lowest elevation, outside distance and spacing) come from
-    `scan` (engine.synthetic.ScanSpec defaults when None). Deterministic for a seed.
+    `scan` (engine.synthetic.ScanSpec defaults when None); ground_z: the assumed terrain's z when
+    the site has no body (see `ifc_scene`). Deterministic for a seed.
     The cloud is in the truth's local frame (cloud.origin = truth.origin), scan_index = station.
     """
     base = scan or ScanSpec()
@@ -784,7 +786,7 @@ def scan_ifc(path, *, seed: int = 0, stations_per_room: int = 1, angular_step_de
     if stations_per_room < 1:
         raise ValueError(f"stations_per_room must be at least 1, got {stations_per_room}")
     truth = ifc_truth(path, scanner_height_m=spec.scanner_height_m)
-    scene = ifc_scene(path)
+    scene = ifc_scene(path, ground_z)
     rng = np.random.default_rng([spec.seed, 17])
     stations = room_stations(truth, scene, stations_per_room=spec.stations_per_room,
                              scanner_height_m=spec.scanner_height_m, rng=rng)

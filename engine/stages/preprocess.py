@@ -53,7 +53,8 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     rotation = np.eye(3)
     if p.level_frame:
         try:
-            rotation, tilt, floor_z = levelling_rotation(normals, planarity, centres)
+            rotation, tilt, floor_z = levelling_rotation(normals, planarity, centres,
+                                                         max_floor_to_walls_deg=p.level_max_floor_to_walls_deg)
         except ValueError:
             tilt, floor_z = 0.0, None
             warnings.append("no horizontal surface found to level the scan: frame left as read")
@@ -196,7 +197,8 @@ def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_points: int = 10,
 
 def levelling_rotation(normals: np.ndarray, planarity: np.ndarray, centres: np.ndarray,
                        max_tilt_deg: float = 15.0, min_planarity: float = 0.9, level_bin_m: float = 0.05,
-                       min_floor_share: float = 0.25, inlier_m: float = 0.04) -> tuple[np.ndarray, float, float]:
+                       min_floor_share: float = 0.25, inlier_m: float = 0.04,
+                       max_floor_to_walls_deg: float = 1.0) -> tuple[np.ndarray, float, float]:
     """The rotation that makes the floor horizontal, from a plane fitted to the floor.
 
     normals/planarity/centres: from `voxel_normals`. Planar voxels (planarity >= `min_planarity`)
@@ -207,10 +209,16 @@ def levelling_rotation(normals: np.ndarray, planarity: np.ndarray, centres: np.n
     half hidden by furniture, so the strongest level can be the ceiling). A plane is then fitted
     to the floor voxels' centres (total least squares, refitted on the centres within `inlier_m`
     of it): its normal spans the whole floor, so it is not biased by noisy local normals.
+    A floor stands square to the walls: when the plane's normal leans more than
+    `max_floor_to_walls_deg` from the walls' up direction (`walls_up`), that level is sloping
+    terrain or a ramp, and the floor is sought again along the walls' up direction, from the
+    lowest level up, among the levels that do stand square to the walls (the walls' up itself
+    when none does).
     Returns (R (3, 3) so that levelled = xyz @ R.T, tilt_deg of the floor normal from z,
     floor_z_m: the floor's height along the normal). Raises ValueError when no horizontal
     surface is seen.
     """
+    walls = walls_up(normals, planarity, min_planarity=min_planarity, max_lean_deg=max_tilt_deg)
     nz = np.abs(normals[:, 2])
     use = (nz >= np.cos(np.radians(max_tilt_deg))) & (planarity >= min_planarity)
     if use.sum() < 3:
@@ -223,26 +231,63 @@ def levelling_rotation(normals: np.ndarray, planarity: np.ndarray, centres: np.n
     if close.sum() >= 3:
         up = normals[close].sum(axis=0)
         up /= np.linalg.norm(up)
+    square = np.cos(np.radians(max_floor_to_walls_deg))
+    floor_up, on_floor = _floor_plane(centres, up, level_bin_m, min_floor_share, inlier_m, max_tilt_deg)[0]
+    if walls is not None and floor_up @ walls < square:
+        levels = _floor_plane(centres, walls, level_bin_m, min_floor_share, inlier_m, max_tilt_deg, max_levels=20)
+        floor_up, on_floor = next(((u, f) for u, f in levels if u @ walls >= square), (walls, levels[0][1]))
+    up = floor_up
+    tilt = float(np.degrees(np.arccos(np.clip(up[2], -1, 1))))
+    floor_z = float(np.median(centres[on_floor] @ up)) if on_floor.any() else float((centres @ up).min())
+    return _rotation_onto_z(up), tilt, floor_z
+
+
+def _floor_plane(centres: np.ndarray, up: np.ndarray, level_bin_m: float, min_floor_share: float,
+                 inlier_m: float, max_tilt_deg: float, max_levels: int = 1) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For each of the lowest `max_levels` levels along `up` holding at least `min_floor_share` of
+    the strongest level's voxels: (the normal of the plane fitted to it, the mask of its voxels)."""
     height = centres @ up
     bins = np.floor((height - height.min()) / level_bin_m).astype(np.int64)
     votes = np.bincount(bins)
     smooth = votes + np.concatenate([[0], votes[:-1]]) + np.concatenate([votes[1:], [0]])
-    floor_bin = int(np.nonzero(smooth >= min_floor_share * smooth.max())[0][0])
-    floor_bin += int(np.argmax(smooth[floor_bin:floor_bin + 3]))  # the top of that level's peak
-    on_floor = np.abs(bins - floor_bin) <= 1
-    for _ in range(3):
-        if on_floor.sum() < 3:
-            break
-        centre = centres[on_floor].mean(axis=0)
-        _, spread, vt = np.linalg.svd(centres[on_floor] - centre, full_matrices=False)
-        normal = vt[2] * np.sign(vt[2, 2])
-        if spread[1] < 5 * spread[2] or normal @ up < np.cos(np.radians(max_tilt_deg)):
-            break  # a floor too small or too narrow to define a plane: keep the mean normal
-        up = normal
-        on_floor = np.abs((centres - centre) @ up) <= inlier_m
-    tilt = float(np.degrees(np.arccos(np.clip(up[2], -1, 1))))
-    floor_z = float(np.median(centres[on_floor] @ up)) if on_floor.any() else float(height.min())
-    return _rotation_onto_z(up), tilt, floor_z
+    strong = np.nonzero(smooth >= min_floor_share * smooth.max())[0]
+    # each level once: the first bin of each run of strong bins, moved to the top of its peak
+    starts = strong[np.r_[True, np.diff(strong) > 1]][:max_levels]
+    out = []
+    for start in starts:
+        floor_bin = int(start + np.argmax(smooth[start:start + 3]))
+        on_floor = np.abs(bins - floor_bin) <= 1
+        normal = up
+        for _ in range(3):
+            if on_floor.sum() < 3:
+                break
+            centre = centres[on_floor].mean(axis=0)
+            _, spread, vt = np.linalg.svd(centres[on_floor] - centre, full_matrices=False)
+            fitted = vt[2] * np.sign(vt[2, 2])
+            if spread[1] < 5 * spread[2] or fitted @ up < np.cos(np.radians(max_tilt_deg)):
+                break  # a floor too small or too narrow to define a plane: keep the mean normal
+            normal = fitted
+            on_floor = np.abs((centres - centre) @ normal) <= inlier_m
+        out.append((normal, on_floor))
+    return out
+
+
+def walls_up(normals: np.ndarray, planarity: np.ndarray, min_planarity: float = 0.9, max_lean_deg: float = 15.0,
+             min_voxels: int = 50, min_second_share: float = 0.05) -> np.ndarray | None:
+    """The up direction the walls agree on: the unit vector most nearly perpendicular to the normals
+    of the planar voxels leaning less than `max_lean_deg` from vertical (the eigenvector of the
+    smallest eigenvalue of their scatter), +z side up. None when fewer than `min_voxels` such voxels
+    are seen or they face one direction only (the lesser direction's share of the scatter below
+    `min_second_share`): walls in one direction do not fix a tilt along them."""
+    vertical = (np.abs(normals[:, 2]) <= np.sin(np.radians(max_lean_deg))) & (planarity >= min_planarity)
+    n = normals[vertical].astype(np.float64)
+    if len(n) < min_voxels:
+        return None
+    values, vectors = np.linalg.eigh(n.T @ n / len(n))
+    if values[1] < min_second_share:
+        return None
+    up = vectors[:, 0]
+    return up * np.sign(up[2])
 
 
 def _rotation_onto_z(up: np.ndarray) -> np.ndarray:

@@ -119,17 +119,19 @@ class SurfaceRasters:
 
     @classmethod
     def empty(cls, surfaces: list[Surface], hist: ZHistogram, grid: Grid, probe_m: float = 0.5,
-              margin_m: float = 0.01) -> "SurfaceRasters":
-        """Rasters for `surfaces` (ordered by z); the probe bands reach `probe_m` from a surface but
-        stop `margin_m` short of the neighbouring surface's band."""
+              margin_m: float = 0.01, gap_m: float = 0.05) -> "SurfaceRasters":
+        """Rasters for `surfaces` (ordered by z); the probe bands start `gap_m` beyond a surface's
+        band (sloping ground crossing the band goes on just past it in the next cells: no sign of a
+        room on either side) and reach `probe_m` from it, but stop `margin_m` short of the
+        neighbouring surface's band."""
         n = len(surfaces)
         bands: list[list[tuple[float, float]]] = [[], [], []]
         for i, s in enumerate(surfaces):
             top = surfaces[i + 1].z_lo - margin_m if i + 1 < n else np.inf
             bottom = surfaces[i - 1].z_hi + margin_m if i > 0 else -np.inf
             bands[0].append((s.z_lo, s.z_hi))
-            bands[1].append((s.z_hi + margin_m, min(s.z_hi + probe_m, top)))
-            bands[2].append((max(s.z_lo - probe_m, bottom), s.z_lo - margin_m))
+            bands[1].append((s.z_hi + gap_m, min(s.z_hi + probe_m, top)))
+            bands[2].append((max(s.z_lo - probe_m, bottom), s.z_lo - gap_m))
         shape = (n, grid.rows, grid.cols)   # int32 counts: half the memory traffic of every sum
         return cls(grid, hist, [hist.table(b) for b in bands], np.zeros(shape, np.int32),
                    np.zeros(shape, np.int32), np.zeros(shape, np.int32), np.zeros(n), bands)
@@ -193,7 +195,7 @@ class SurfaceRasters:
 
 
 def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area_m2: float = 4.0,
-                      min_side_ratio: float = 0.01, dominance: float = 5.0) -> None:
+                      min_side_ratio: float = 0.01, dominance: float = 5.0, wall_reach_cells: int = 2) -> None:
     """Set each surface's role (floor / ceiling / other), area and evidence, in place.
 
     The evidence is judged per plan cell over the cells a surface covers (grown by one cell, to
@@ -206,7 +208,9 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
     (a lone plane with a few stray points is not a room); a ceiling the opposite. Surfaces smaller
     than `min_area_m2`, counted over the cells not passed through by vertical structure, are "other".
     Sets Surface.area_m2 (that area), above / below (points in the voting cells),
-    cells_above / cells_below (the votes) and cells_through (the cells left out).
+    cells_above / cells_below (the votes), cells_through (the cells left out) and walled: the
+    fraction of the outer edge of its footprint (`footprint_mask`) with points above it within
+    `wall_reach_cells` (walls standing along it; the terrain's outer edge is where the scan ends).
     """
     cell_area = rasters.grid.cell_m ** 2
     for i, s in enumerate(surfaces):
@@ -221,6 +225,9 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
         s.area_m2 = float((occupied & ~through).sum() * cell_area)
         s.above, s.below = int(above[up].sum()), int(below[down].sum())
         s.cells_above, s.cells_below, s.cells_through = int(up.sum()), int(down.sum()), int(through.sum())
+        edge = _outer_edge(footprint_mask(occupied))
+        standing = _dilate(cover & (above > 0), wall_reach_cells)
+        s.walled = float((edge & standing).sum() / edge.sum()) if edge.any() else 0.0
         room_above = s.above >= min_side_ratio * s.count
         room_below = s.below >= min_side_ratio * s.count
         votes = f"{s.cells_above} cells with points above only, {s.cells_below} below only"
@@ -282,6 +289,12 @@ def building_extent(footprint: np.ndarray, wall_cells: np.ndarray, reach_cells: 
     return footprint_mask(base | near, close_cells)
 
 
+def _outer_edge(mask: np.ndarray) -> np.ndarray:
+    """The cells of `mask` next to a cell outside it (the raster's border counts as outside)."""
+    outside = np.pad(~mask, 1, constant_values=True)
+    return mask & _dilate(outside, 1)[1:-1, 1:-1]
+
+
 def _dilate(mask: np.ndarray, cells: int) -> np.ndarray:
     """Binary dilation by a (2 cells + 1) square."""
     if cells <= 0:
@@ -311,15 +324,24 @@ def mask_outline(mask: np.ndarray, grid: Grid, simplify_m: float = 0.1) -> list[
 
 def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_storey_height_m: float = 8.0,
                 min_thickness_m: float = 0.08, max_thickness_m: float = 0.8,
-                min_overlap: float = 0.5) -> tuple[list[Level], list[str]]:
-    """Group floors and ceilings into storeys by geometry (never by index parity).
+                min_overlap: float = 0.5, min_walled: float = 0.5) -> tuple[list[Level], list[str]]:
+    """Group floors and ceilings into storeys by geometry (never by index parity), each level by what
+    it is, so that one odd level never takes the others with it.
 
-    Each floor takes the lowest ceiling above it within [min, max] storey height that overlaps it in
-    plan (`shared_overlap`: at least `min_overlap` of the smaller of the two lies over the other). When several floors share one ceiling (a table level, a raised platform), the lowest one
-    is the storey's floor. A floor without any ceiling above is a storey when it lies inside the
-    building (overlaps another storey's footprint) or when it is the only candidate (an open room);
-    otherwise it is terrain. A ceiling pairs with the floor above it within the thickness limits
-    (the two faces of one slab). Returns (levels ordered by elevation, notes on rejected surfaces).
+    The ceiling over a floor is the lowest ceiling above it that overlaps it in plan
+    (`shared_overlap`: at least `min_overlap` of the smaller of the two lies over the other) and is
+    not more than `max_storey_height_m` above it. Nearer than `min_storey_height_m`, that ceiling
+    makes the floor a low level (a crawl space under the ground floor) when it covers most of the
+    floor (`overlap_fraction` >= `min_overlap`): reported, not a storey; a low ceiling over a small
+    part of the floor (a bulkhead) is passed over. When several floors share one ceiling (a table
+    level, a raised platform, terrain seen beside the building), the one with the most area under
+    it is the storey's floor. A floor without a ceiling is a storey when it lies inside the building
+    (overlaps a storey's footprint), not within a storey's height above a storey floor; with no
+    ceiling anywhere, the largest floor bounded by walls (`Surface.walled` >= `min_walled`: walls
+    stand along its outer edge) is the one open storey. Every other floor (the terrain outside the
+    walls, a crawl space, a level inside a storey) is left out with a note saying which and why.
+    A ceiling pairs with the floor above it within the thickness limits (the two faces of one
+    slab). Returns (levels ordered by elevation, notes on the floors left out).
     """
     notes: list[str] = []
     floors = [s for s in surfaces if s.role == FLOOR]
@@ -327,37 +349,48 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     chosen: dict[int, Surface] = {}     # id(ceiling) -> its floor
     no_ceiling: list[Surface] = []
     for f in floors:
-        above = [c for c in ceilings if min_storey_height_m <= c.z - f.z <= max_storey_height_m
-                 and shared_overlap(f.mask, c.mask) >= min_overlap]
-        if not above:
+        ceiling = _ceiling_over(f, ceilings, min_storey_height_m, max_storey_height_m, min_overlap)
+        if ceiling is None:
             no_ceiling.append(f)
-            continue
-        c = min(above, key=lambda c: c.z)
-        if id(c) not in chosen or f.z < chosen[id(c)].z:
-            if id(c) in chosen:
-                notes.append(f"surface at z={chosen[id(c)].z:.3f} m ignored: a higher level under the same ceiling")
-            chosen[id(c)] = f
+        elif ceiling.z - f.z < min_storey_height_m:
+            notes.append(f"level at z={f.z:.2f} m left out: only {ceiling.z - f.z:.2f} m under its ceiling at "
+                         f"z={ceiling.z:.2f} m, less than a storey's {min_storey_height_m} m (a crawl space)")
         else:
-            notes.append(f"surface at z={f.z:.3f} m ignored: a higher level under the same ceiling")
+            rival = chosen.get(id(ceiling))
+            if rival is None or _area_under(f, ceiling) > _area_under(rival, ceiling):
+                chosen[id(ceiling)], f = f, rival
+            if f is not None:
+                winner = chosen[id(ceiling)]
+                notes.append(f"level at z={f.z:.2f} m left out: under the ceiling at z={ceiling.z:.2f} m, which "
+                             f"lies more over the floor at z={winner.z:.2f} m")
     ceiling_of = {id(f): c for c in ceilings for f in [chosen.get(id(c))] if f is not None}
     storey_floors = sorted(chosen.values(), key=lambda f: f.z)
     footprints = [footprint_mask(f.mask | ceiling_of[id(f)].mask) for f in storey_floors]
     building = np.any(footprints, axis=0) if footprints else None
+    open_floors = []
     for f in no_ceiling:
-        if any(0 < f.z - g.z < min_storey_height_m for g in storey_floors):
-            notes.append(f"surface at z={f.z:.3f} m ignored: no ceiling above, less than a storey above a floor")
-        elif building is None or overlap_fraction(f.mask, building) >= min_overlap:
+        below = [g for g in storey_floors if 0 < f.z - g.z < min_storey_height_m]
+        if building is not None and overlap_fraction(f.mask, building) < min_overlap:
+            notes.append(f"level at z={f.z:.2f} m left out: terrain (no ceiling over it, outside the building's "
+                         f"walls)")
+        elif below:
+            notes.append(f"level at z={f.z:.2f} m left out: no ceiling over it, {f.z - below[-1].z:.2f} m above the "
+                         f"floor at z={below[-1].z:.2f} m, less than a storey (furniture or a platform)")
+        elif building is not None:
             storey_floors.append(f)
             footprints.append(footprint_mask(f.mask))
+        elif f.walled >= min_walled:
+            open_floors.append(f)
         else:
-            notes.append(f"surface at z={f.z:.3f} m ignored: no ceiling above and outside the building (terrain)")
-    if building is None and len(storey_floors) > 1:
-        # no ceiling anywhere: keep the largest open floor, the others are outside or furniture
-        keep = max(range(len(storey_floors)), key=lambda k: storey_floors[k].area_m2)
-        for k, f in enumerate(storey_floors):
-            if k != keep:
-                notes.append(f"surface at z={f.z:.3f} m ignored: smaller than the main open floor")
-        storey_floors, footprints = [storey_floors[keep]], [footprints[keep]]
+            notes.append(f"level at z={f.z:.2f} m left out: terrain (no ceiling over it and no walls along "
+                         f"{1 - f.walled:.0%} of its edge)")
+    if open_floors:
+        # no ceiling anywhere: the largest floor bounded by walls is the one open storey
+        keep = max(open_floors, key=lambda f: f.area_m2)
+        storey_floors.append(keep)
+        footprints.append(footprint_mask(keep.mask))
+        notes += [f"level at z={f.z:.2f} m left out: no ceiling anywhere, and smaller than the open floor at "
+                  f"z={keep.z:.2f} m" for f in open_floors if f is not keep]
     order = np.argsort([f.z for f in storey_floors])
     levels = []
     for k in order:
@@ -368,6 +401,25 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
                             floor_underside=max(underside, key=lambda c: c.z) if underside else None,
                             footprint=footprints[k]))
     return levels, notes
+
+
+def _ceiling_over(floor: Surface, ceilings: list[Surface], min_storey_height_m: float, max_storey_height_m: float,
+                  min_overlap: float) -> Surface | None:
+    """The lowest ceiling above `floor`, at most `max_storey_height_m` above it, overlapping it in
+    plan (`shared_overlap` >= `min_overlap`), passing over a ceiling lower than
+    `min_storey_height_m` that covers less than `min_overlap` of the floor (a bulkhead); None when
+    there is none."""
+    above = sorted((c for c in ceilings if 0 < c.z - floor.z <= max_storey_height_m
+                    and shared_overlap(floor.mask, c.mask) >= min_overlap), key=lambda c: c.z)
+    for c in above:
+        if c.z - floor.z >= min_storey_height_m or overlap_fraction(floor.mask, c.mask) >= min_overlap:
+            return c
+    return None
+
+
+def _area_under(floor: Surface, ceiling: Surface, grow_cells: int = 3) -> float:
+    """How many plan cells of `floor` lie under `ceiling` (grown by `grow_cells`)."""
+    return float((floor.mask & _dilate(ceiling.mask, grow_cells)).sum())
 
 
 def wall_top_z(hist: ZHistogram, floor_z: float, top_limit_z: float | None = None,
@@ -417,7 +469,7 @@ def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         if level.ceiling is not None:
             level.ceiling_extent = building_extent(level.ceiling.mask, rasters.below[index[id(level.ceiling)]] > 0,
                                                    reach)
-    warnings = []
+    warnings = list(notes)   # the floors left out, and why
     if not levels:
         largest = sorted(surfaces, key=lambda s: -s.count)[:5]
         found = "; ".join(f"z={s.z:.2f} m: {s.reason}" for s in largest) or "none"
