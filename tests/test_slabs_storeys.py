@@ -188,16 +188,17 @@ from shared_data import IFC_MODELS as IFC_DIR
 FZK = IFC_DIR / "AC20-FZK-Haus.ifc"
 
 
-def _ifc_scan(request, path: Path, angular_step_deg: float):
-    """scan_ifc(path, seed=0) cached on disk in pytest's cache (loading and scanning take 15-30 s),
-    keyed by the file's size and modification time."""
+def _ifc_scan(request, path: Path, angular_step_deg: float, ground_z: float | None = None):
+    """scan_ifc(path, seed=0, ground_z=) cached on disk in pytest's cache (loading and scanning take
+    15-30 s), keyed by the file's size and modification time."""
     from cloud2ifc.engine.sim.ifc_scenes import scan_ifc
     stat = path.stat()
     folder = request.config.cache.mkdir("cloud2ifc-ifc-scans")
-    cached = folder / f"{path.stem}-{stat.st_size}-{int(stat.st_mtime)}-{angular_step_deg}.pkl"
+    site = "" if ground_z is None else f"-ground{ground_z}"
+    cached = folder / f"{path.stem}-{stat.st_size}-{int(stat.st_mtime)}-{angular_step_deg}{site}.pkl"
     if cached.exists():
         return pickle.loads(cached.read_bytes())
-    data = scan_ifc(path, seed=0, angular_step_deg=angular_step_deg)
+    data = scan_ifc(path, seed=0, angular_step_deg=angular_step_deg, ground_z=ground_z)
     cached.write_bytes(pickle.dumps(data))
     return data
 
@@ -338,3 +339,22 @@ def test_terrain_below_an_open_room_without_ceiling_is_not_its_floor():
     assert [round(s.elevation, 2) for s in b.storeys] == [0.0], b.warnings
     assert b.storeys[0].height == pytest.approx(2.6, abs=0.05)
     assert any("level at z=-1.00 m left out: terrain" in w for w in b.warnings), b.warnings
+
+
+DUPLEX = IFC_DIR / "webifc_duplex.ifc"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not DUPLEX.exists(), reason=f"the shared IFC sample is not in {IFC_DIR}")
+def test_duplex_on_terrain_below_its_ground_floor_keeps_its_two_storeys(request):
+    """The Duplex scanned coarsely (1.5 deg) from its rooms and from its terrain 1.30 m below the
+    ground floor, where the foundation walls stand out of the ground: two storeys at the floors
+    with rooms (0.02, 3.12 m), the terrain reported as left out."""
+    from cloud2ifc.engine.sim.ifc_scenes import scoring_truth
+    cloud, truth = _ifc_scan(request, DUPLEX, 1.5, ground_z=-1.30)
+    state = run(cloud, Params(), stop_after="storeys")
+    b = state.building
+    report = evaluate(b, scoring_truth(truth))
+    assert report.storeys.count_detected == report.storeys.matched == 2, b.warnings
+    assert report.storeys.max_elevation_error_m < 0.03
+    assert all(s.elevation > -0.1 for s in b.storeys)
