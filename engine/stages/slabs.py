@@ -361,8 +361,10 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
                 chosen[id(ceiling)], f = f, rival
             if f is not None:
                 winner = chosen[id(ceiling)]
-                notes.append(f"level at z={f.z:.2f} m left out: under the ceiling at z={ceiling.z:.2f} m, which "
-                             f"lies more over the floor at z={winner.z:.2f} m")
+                what = (f"{f.z - winner.z:.2f} m above that floor (a platform or furniture level)" if f.z > winner.z
+                        else f"{winner.z - f.z:.2f} m below that floor, with less of its plan under that ceiling")
+                notes.append(f"level at z={f.z:.2f} m left out: under the ceiling at z={ceiling.z:.2f} m of the floor "
+                             f"at z={winner.z:.2f} m, {what}")
     ceiling_of = {id(f): c for c in ceilings for f in [chosen.get(id(c))] if f is not None}
     storey_floors = sorted(chosen.values(), key=lambda f: f.z)
     footprints = [footprint_mask(f.mask | ceiling_of[id(f)].mask) for f in storey_floors]
