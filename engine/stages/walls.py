@@ -1360,7 +1360,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     Returns products {"walls": [Wall]}; diagnostics {storey id: families_deg, direction_histogram,
     family_labels image, faces, pairings, one_sided (with side evidence), top_slice_used,
     histogram_cells, footprint polygon}."""
-    from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline
+    from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline, storey_cover
     p = params.walls
     plan = plan_rasters
     warnings: list[str] = []
@@ -1405,7 +1405,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     sgrid = surfaces.grid
     walls = []
     for s_index, (storey, level) in enumerate(zip(storeys, surfaces.levels)):
-        room = level.floor.mask | (level.ceiling.mask if level.ceiling is not None else False)
+        room = storey_cover(level)   # the floor under its ceiling: not the terrain or a terrace beside it
         inside = footprint_mask(room)
         outline = mask_outline(inside, sgrid, 0.05)
         room_polygon = Polygon(outline) if len(outline) >= 3 else None
