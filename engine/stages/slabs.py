@@ -332,8 +332,8 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     (`shared_overlap`: at least `min_overlap` of the smaller of the two lies over the other) and is
     not more than `max_storey_height_m` above it. Nearer than `min_storey_height_m`, that ceiling
     makes the floor a low level (a crawl space under the ground floor) when it covers most of the
-    floor (`overlap_fraction` >= `min_overlap`): reported, not a storey; a low ceiling over a small
-    part of the floor (a bulkhead) is passed over. When several floors share one ceiling (a table
+    floor and is about as large (see `_ceiling_over`): reported, not a storey; a low ceiling over
+    a small part of the floor (a bulkhead, a table) is passed over. When several floors share one ceiling (a table
     level, a raised platform, terrain seen beside the building), the one with the most area under
     it is the storey's floor. A floor without a ceiling is a storey when it lies inside the building
     (overlaps a storey's footprint), not within a storey's height above a storey floor; with no
@@ -409,12 +409,14 @@ def _ceiling_over(floor: Surface, ceilings: list[Surface], min_storey_height_m: 
                   min_overlap: float) -> Surface | None:
     """The lowest ceiling above `floor`, at most `max_storey_height_m` above it, overlapping it in
     plan (`shared_overlap` >= `min_overlap`), passing over a ceiling lower than
-    `min_storey_height_m` that covers less than `min_overlap` of the floor (a bulkhead); None when
-    there is none."""
+    `min_storey_height_m` unless it covers at least `min_overlap` of the floor and is at least
+    `min_overlap` of its area (a bulkhead, a table or a worktop is not the ceiling of a crawl
+    space); None when there is none."""
     above = sorted((c for c in ceilings if 0 < c.z - floor.z <= max_storey_height_m
                     and shared_overlap(floor.mask, c.mask) >= min_overlap), key=lambda c: c.z)
     for c in above:
-        if c.z - floor.z >= min_storey_height_m or overlap_fraction(floor.mask, c.mask) >= min_overlap:
+        if c.z - floor.z >= min_storey_height_m or (overlap_fraction(floor.mask, c.mask) >= min_overlap
+                                                    and c.area_m2 >= min_overlap * floor.area_m2):
             return c
     return None
 
