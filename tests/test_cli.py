@@ -205,7 +205,7 @@ def _fake_run(monkeypatch):
 
     def fake(source=None, params=None, progress=None, cancel=None, *, state=None, **kwargs):
         state = state or pipeline.PipelineState(sources=["scan.las"])
-        state.products["cloud"] = PointCloud(np.eye(3))
+        state.products["cloud"] = state.products["points"] = PointCloud(np.eye(3))
         return state
     monkeypatch.setattr(pipeline, "run", fake)
 
