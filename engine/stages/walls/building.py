@@ -40,6 +40,13 @@ from cloud2ifc.engine.stages.walls.merging import (
     merge_collinear,
 )
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
+from cloud2ifc.engine.stages.walls.selection import (
+    close_rooms,
+    drop_crossing,
+    label_rooms,
+    merge_duplicates,
+    select_walls,
+)
 from shapely.geometry import Polygon
 
 
@@ -173,12 +180,37 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 drafts += to_drafts(drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
         reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
         join_walls(drafts, p.join_tolerance_m)
+        if p.select_by_rooms:
+            drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, sgrid, p)
         footprint = footprint_polygon(drafts, room_polygon)
         for w in drafts:
             w.external = is_exterior(w, footprint)
         diag[storey.id]["footprint"] = [list(c) for c in footprint.exterior.coords] if not footprint.is_empty else []
         walls += make_walls(drafts, storey.id, storey.elevation, storey.height, 0, p.min_length_m)
     return StageResult({"walls": walls}, diag, warnings)
+
+
+def _select_by_rooms(drafts, level, grid, p) -> tuple[list, dict]:
+    """The storey's walls decided at once (walls.selection): the candidates that bound its rooms,
+    duplicates made one, the rooms closed, corners joined again. A storey without a ceiling keeps
+    its candidates: its floor mask cannot tell rooms from the terrain around them."""
+    from cloud2ifc.engine.stages.slabs import footprint_mask, storey_cover
+    if level.ceiling is None:
+        return drafts, {"skipped": "no ceiling: floor points alone do not tell rooms from terrain"}
+    # closed over the gaps between a far floor's scan lines and over furniture shadows
+    free = footprint_mask(storey_cover(level))
+    arrangement = label_rooms(drafts, free, grid, min_free_fraction=p.room_free_fraction)
+    kept, decisions = select_walls(drafts, arrangement)
+    dropped = [d for d in drafts if not any(d is k for k in kept)]   # may come back to close a room
+    kept = drop_crossing(kept)
+    walls = merge_duplicates(kept, (p.min_thickness_m, p.max_thickness_m))
+    region = arrangement.region()
+    walls = close_rooms(walls, dropped, region)
+    walls = merge_duplicates(walls, (p.min_thickness_m, p.max_thickness_m))   # walls run on onto each other
+    join_walls(walls, p.join_tolerance_m)
+    return walls, {"cells": len(arrangement.cells), "room_cells": int(arrangement.room.sum()),
+                   "room_area_m2": float(region.area), "candidates": decisions,
+                   "evidence": "floor and ceiling points under the storey's ceiling (scanner stations not used)"}
 
 
 def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0.1):

@@ -1,0 +1,64 @@
+"""How clean and closed the model is: walls P/R, spaces and model-check findings per building.
+
+    python -m bench.bench_clean_model [--kinds realistic "closed doors"] [--seeds 5 6 7] [--real]
+
+For each simulated building (engine.sim.scanner, `kind` and seed) it prints the wall precision and
+recall, the walls found and true, the spaces found and true, and the model-check findings (no truth
+needed) as a share of the walls; --real adds the real office scans (../shared/data/real: walls,
+spaces and findings only, they have no truth). Use seeds you did not tune on.
+"""
+from __future__ import annotations
+
+import argparse
+import functools
+import time
+from pathlib import Path
+
+from cloud2ifc.engine.checks import check_model
+from cloud2ifc.engine.evaluate import evaluate
+from cloud2ifc.engine.pipeline import run
+from cloud2ifc.engine.sim import scanner
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+KINDS = {"simple": scanner.simple_building, "realistic": scanner.realistic_building,
+         "closed doors": functools.partial(scanner.realistic_building, closed_door_fraction=0.5)}
+
+
+def line(name: str, state, seconds: float, truth=None) -> str:
+    b = state.building
+    walls = [w for w in b.walls if w.status != "rejected"]
+    checks = check_model(b)
+    counts = ", ".join(f"{k} {v}" for k, v in checks.counts.items() if v)
+    share = len(checks.findings) / max(len(walls), 1)
+    text = f"{name:18s} walls {len(walls):3d}"
+    if truth is not None:
+        report = evaluate(b, truth)
+        w, s = report.walls, report.spaces
+        text += (f"/{w.count_truth:3d} P {w.precision:.3f} R {w.recall:.3f}  spaces {len(b.spaces)}/{s.count_truth}"
+                 f" R {s.recall:.2f}  thick {w.thickness_error_median_cm:.1f} cm offset {w.axis_offset_median_cm:.1f} cm")
+    else:
+        text += f"  spaces {len(b.spaces)}"
+    return text + f"  findings {len(checks.findings)} ({100 * share:.1f} %) {counts}  {seconds:.0f} s"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--kinds", nargs="*", default=["realistic", "closed doors"], choices=sorted(KINDS))
+    parser.add_argument("--seeds", nargs="*", type=int, default=[5, 6, 7])
+    parser.add_argument("--real", action="store_true", help="also the real scans in ../shared/data/real")
+    args = parser.parse_args()
+    for kind in args.kinds:
+        for seed in args.seeds:
+            cloud, truth = KINDS[kind](seed)
+            started = time.perf_counter()
+            state = run(cloud)
+            print(line(f"{kind} {seed}", state, time.perf_counter() - started, truth), flush=True)
+    if args.real:
+        for path in sorted(REAL.glob("*.pcd")):
+            started = time.perf_counter()
+            state = run(str(path))
+            print(line(path.name, state, time.perf_counter() - started), flush=True)
+
+
+if __name__ == "__main__":
+    main()

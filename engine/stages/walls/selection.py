@@ -1,0 +1,384 @@
+"""The storey decided at once: which of the candidate walls make the building, and rooms closed by them.
+
+The faces, pairs and merges before this step judge each wall on its own, so clutter, a neighbour's
+facade or a hedge seen from outside, and a duplicate copy of a wall beside it all come through as
+candidates. Here, as in the arrangement methods of the literature (walls as the boundaries between
+labelled cells of a plan arrangement), the storey is decided as a whole:
+
+1. `arrangement_cells`: every candidate's axis line, extended across the storey, noded and
+   polygonised: the cells of the plan that the candidates can bound.
+2. `label_rooms`: a cell is room when free-space evidence covers most of it: floor or ceiling points
+   seen over it (the slabs stage's masks of the storey, under its ceiling: terrain beside the
+   building has open sky above it).
+3. `select_walls`: a candidate is kept where it separates a room cell from an outside one over most
+   of its length, or two room cells when both its faces were seen (a partition); a candidate with
+   the same label on both sides is clutter in a room or something standing outside (a hedge, a
+   vehicle, a fence, a neighbour's facade).
+4. `drop_crossing`: of two kept candidates running through each other or meeting at a sliver of an
+   angle, the weaker goes (a rotated desk's face across or beside a wall). `merge_duplicates`: of two parallel kept candidates lying on one another, the inner and outer
+   face of one wall seen from opposite sides become one wall of the measured thickness; otherwise
+   the one with less support (a stub of the same partition, a copy) goes.
+5. `close_rooms`: the room region's boundary is walled: every kept wall runs on along its line as
+   far as the boundary does, and a boundary stretch with no kept wall on it gets back the dropped
+   candidate on that line, so the rooms close by construction.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon, box
+from shapely.strtree import STRtree
+
+from cloud2ifc.engine.stages.walls.joining import WallDraft
+from cloud2ifc.engine.stages.walls.pairing import WallPiece
+
+
+@dataclass
+class Arrangement:
+    """The cells of the candidates' axis lines (shapely polygons) and whether each one is room."""
+
+    cells: list[Polygon]
+    room: np.ndarray          # bool per cell
+    free_fraction: np.ndarray  # share of each cell covered by free-space evidence
+
+    def region(self) -> Polygon:
+        """The union of the room cells (empty when there is none)."""
+        rooms = [c for c, r in zip(self.cells, self.room) if r]
+        return shapely.union_all(rooms) if rooms else Polygon()
+
+
+def _full_line(draft: WallDraft, bounds: Polygon) -> LineString | None:
+    """The draft's axis line across `bounds` (None when it misses it)."""
+    minx, miny, maxx, maxy = bounds.bounds
+    reach = float(np.hypot(maxx - minx, maxy - miny)) + 1.0
+    line = LineString([draft.start - draft.direction * reach, draft.end + draft.direction * reach])
+    clipped = line.intersection(bounds)
+    return clipped if not clipped.is_empty and clipped.length > 0 else None
+
+
+def arrangement_cells(drafts: list[WallDraft], bounds: Polygon) -> list[Polygon]:
+    """The cells of the arrangement of the drafts' axis lines inside `bounds` (its outline closes them)."""
+    lines = [line for line in (_full_line(d, bounds) for d in drafts) if line is not None]
+    noded = shapely.unary_union(lines + [bounds.exterior])
+    return [c for c in shapely.get_parts(shapely.polygonize(shapely.get_parts(noded))) if c.area > 1e-6]
+
+
+def cell_free_fractions(cells: list[Polygon], free: np.ndarray, grid, sample_m: float = 0.05) -> np.ndarray:
+    """The share of each cell's area over which `free` (bool on `grid`) is set, from a lattice of
+    `sample_m` spacing (at least one sample per cell: its representative point)."""
+    out = np.zeros(len(cells))
+    for i, cell in enumerate(cells):
+        minx, miny, maxx, maxy = cell.bounds
+        xs = np.arange(minx + sample_m / 2, maxx, sample_m)
+        ys = np.arange(miny + sample_m / 2, maxy, sample_m)
+        x, y = (a.ravel() for a in np.meshgrid(xs, ys))
+        inside = shapely.contains_xy(cell, x, y)
+        x, y = x[inside], y[inside]
+        if not len(x):
+            x, y = np.array(cell.representative_point().coords[0])[:, None]
+        flat, ok = grid.cell_index(x, y)
+        hit = np.zeros(len(x), bool)
+        hit[ok] = free.ravel()[flat[ok]]
+        out[i] = hit.mean()
+    return out
+
+
+def label_rooms(drafts: list[WallDraft], free: np.ndarray, grid, margin_m: float = 1.0,
+                min_free_fraction: float = 0.5, weak_free_fraction: float = 0.2,
+                max_edge_support: float = 0.5) -> Arrangement:
+    """The arrangement of `drafts` over the box of the free-space mask `free` (bool on `grid`) and
+    the drafts grown by `margin_m`, its cells labelled room with hysteresis: a cell is room when at
+    least `min_free_fraction` of it is free, or at least `weak_free_fraction` and it shares an edge
+    with a room cell along which no candidate stands (at most `max_edge_support` of the edge lies in
+    a candidate's body): the far end of a room, thinly scanned, cut off from the rest only by a
+    clutter candidate's extended line."""
+    rows, cols = np.nonzero(free)
+    xs, ys = grid.centres(rows, cols)
+    ends = np.array([p for d in drafts for p in (d.start, d.end)]).reshape(-1, 2)
+    allx, ally = np.concatenate([xs, ends[:, 0]]), np.concatenate([ys, ends[:, 1]])
+    if not len(allx):
+        return Arrangement([], np.zeros(0, bool), np.zeros(0))
+    bounds = box(allx.min() - margin_m, ally.min() - margin_m, allx.max() + margin_m, ally.max() + margin_m)
+    cells = arrangement_cells(drafts, bounds)
+    fractions = cell_free_fractions(cells, free, grid)
+    room = fractions >= min_free_fraction
+    weak = np.nonzero((fractions >= weak_free_fraction) & ~room)[0]
+    if len(weak):
+        open_edges = _open_neighbours(cells, weak, drafts, max_edge_support)
+        grown = True
+        while grown:
+            grown = False
+            for i in weak:
+                if not room[i] and any(room[j] for j in open_edges[i]):
+                    room[i] = grown = True
+    return Arrangement(cells, room, fractions)
+
+
+def _open_neighbours(cells: list[Polygon], which: np.ndarray, drafts: list[WallDraft],
+                     max_support: float, min_edge_m: float = 0.05) -> dict[int, list[int]]:
+    """For each cell index in `which`, the cells it shares an edge of at least `min_edge_m` with,
+    along which at most `max_support` of the edge lies in a candidate's body."""
+    bodies = shapely.union_all([LineString([d.start, d.end]).buffer(0.5 * d.thickness + 0.05, cap_style="flat")
+                                for d in drafts if d.length > 0])
+    tree = STRtree(cells)
+    out = {}
+    for i in which:
+        out[i] = []
+        for j in tree.query(cells[i], predicate="touches"):
+            edge = cells[i].boundary.intersection(cells[j].boundary)
+            if edge.length >= min_edge_m and edge.intersection(bodies).length <= max_support * edge.length:
+                out[i].append(int(j))
+    return out
+
+
+def side_labels(drafts: list[WallDraft], arrangement: Arrangement, probe_m: float = 0.15,
+                step_m: float = 0.2) -> list[np.ndarray]:
+    """For every draft, (samples, 2) labels of the cells just beyond its two faces (`probe_m` past
+    half its thickness), at samples every `step_m` along its middle: 1 room, 0 outside, -1 no cell."""
+    tree = STRtree(arrangement.cells) if arrangement.cells else None
+    out = []
+    for d in drafts:
+        n = np.array([-d.direction[1], d.direction[0]])
+        count = max(int(d.length / step_m), 1)
+        t = (np.arange(count) + 0.5) / count
+        along = d.start[None, :] + t[:, None] * (d.end - d.start)[None, :]
+        reach = d.thickness / 2 + probe_m
+        probes = np.concatenate([along + n * reach, along - n * reach])
+        labels = np.full(len(probes), -1)
+        if tree is not None:
+            which, cell = tree.query(shapely.points(probes), predicate="within")
+            labels[which] = arrangement.room[cell].astype(int)
+        out.append(labels.reshape(2, count).T)
+    return out
+
+
+def select_walls(drafts: list[WallDraft], arrangement: Arrangement, min_bounding: float = 0.5
+                 ) -> tuple[list[WallDraft], list[dict]]:
+    """The drafts that bound a room: room on one side and outside on the other over at least
+    `min_bounding` of their length, or room on both sides there with both faces seen (a partition).
+    Returns (kept drafts, one decision per draft: its labels' shares and the reason)."""
+    kept, decisions = [], []
+    for d, labels in zip(drafts, side_labels(drafts, arrangement)):
+        room_out = float(np.mean((labels.max(axis=1) == 1) & (labels.min(axis=1) <= 0)))
+        room_room = float(np.mean(labels.min(axis=1) == 1))
+        two_sided = d.piece.seen_lo and d.piece.seen_hi
+        if room_out >= min_bounding:
+            reason = "bounds a room"
+        elif two_sided and room_out + room_room >= min_bounding:
+            reason = "partition between rooms, both faces seen"
+        elif room_room > room_out:
+            reason = "dropped: inside a room, one face seen (clutter)"
+        else:
+            reason = "dropped: no room beside it (outside the building)"
+        if not reason.startswith("dropped"):
+            kept.append(d)
+        decisions.append({"start": d.start.tolist(), "end": d.end.tolist(), "room_outside": room_out,
+                          "room_room": room_room, "reason": reason})
+    return kept, decisions
+
+
+def _strength(d: WallDraft) -> tuple:
+    """How sure a draft is, for choosing between two that cannot both stand: both faces seen first,
+    then the points that support it."""
+    return (d.piece.seen_lo and d.piece.seen_hi, d.piece.support)
+
+
+def drop_crossing(drafts: list[WallDraft], clear_m: float = 0.3, parallel_deg: float = 5.0,
+                  acute_deg: float = 20.0) -> list[WallDraft]:
+    """Of two drafts that cannot both be walls, the weaker goes (`_strength`): axes that cross each
+    other's middle (farther than `clear_m` plus half the other's thickness from every end: not a
+    corner or a T-junction), or that meet or nearly meet (within `clear_m` beyond their bodies) at
+    less than `acute_deg` but more than `parallel_deg`. Walls do not run through walls nor meet at a
+    sliver of an angle, while a rotated desk's or shelf's face lies across or beside one."""
+    cos_parallel, cos_acute = np.cos(np.radians(parallel_deg)), np.cos(np.radians(acute_deg))
+    out = []
+    for d in sorted(drafts, key=_strength, reverse=True):
+        if not any(_conflict(d, k, clear_m, cos_parallel, cos_acute) for k in out):
+            out.append(d)
+    return out
+
+
+def _conflict(d: WallDraft, k: WallDraft, clear_m: float, cos_parallel: float, cos_acute: float) -> bool:
+    cos = abs(float(d.direction @ k.direction))
+    if cos >= cos_parallel:
+        return False
+    axis_d, axis_k = LineString([d.start, d.end]), LineString([k.start, k.end])
+    if cos > cos_acute:
+        return axis_d.distance(axis_k) <= clear_m + 0.5 * (d.thickness + k.thickness)
+    hit = axis_d.intersection(axis_k)
+    if hit.is_empty or hit.geom_type != "Point":
+        return False
+    p = np.array(hit.coords[0])
+    td, tk = float((p - d.start) @ d.direction), float((p - k.start) @ k.direction)
+    md, mk = clear_m + 0.5 * k.thickness, clear_m + 0.5 * d.thickness
+    return md < td < d.length - md and mk < tk < k.length - mk
+
+
+def _seen_face(d: WallDraft) -> tuple[np.ndarray, int] | None:
+    """(a point on the draft's one seen face, the side it was seen from along the draft's normal:
+    +1 left, -1 right), or None for a two-sided draft."""
+    p = d.piece
+    if p.seen_lo == p.seen_hi:
+        return None
+    n_frame = d.frame.xy(0.0, 1.0)
+    n = np.array([-d.direction[1], d.direction[0]])
+    sign_v = 1 if float(n_frame @ n) > 0 else -1     # +v along the draft's normal?
+    v, open_v = (p.v_lo, -1) if p.seen_lo else (p.v_hi, 1)
+    mid = 0.5 * (d.start + d.end)
+    return mid + n * sign_v * (v - p.axis_v), open_v * sign_v
+
+
+def _on_one_another(a: WallDraft, b: WallDraft, gap_m: float, max_thickness_m: float) -> bool:
+    """True when parallel drafts a and b stand for one wall across: their bodies closer than `gap_m`,
+    or, both one-sided, their seen faces closer than `max_thickness_m` (the two faces of one wall, or
+    a cabinet's, a panel's or a recess's face beside the wall's: an assumed thickness says nothing
+    about where the body ends)."""
+    n = np.array([-a.direction[1], a.direction[0]])
+    fa, fb = _seen_face(a), _seen_face(b)
+    if fa is not None and fb is not None:
+        return abs(float((fb[0] - fa[0]) @ n)) <= max_thickness_m
+    across = abs(float((0.5 * (b.start + b.end) - a.start) @ n))
+    return across - 0.5 * (a.thickness + b.thickness) <= gap_m
+
+
+def _overlap_along(a: WallDraft, b: WallDraft) -> float:
+    ta = sorted(float((q - a.start) @ a.direction) for q in (b.start, b.end))
+    return min(a.length, ta[1]) - max(0.0, ta[0])
+
+
+def merge_duplicates(drafts: list[WallDraft], thickness_range_m: tuple[float, float] = (0.06, 0.6),
+                     parallel_deg: float = 5.0, min_overlap: float = 0.5, gap_m: float = 0.1) -> list[WallDraft]:
+    """One wall where two parallel drafts lie on one another (their bodies closer than `gap_m` across,
+    overlapping along by at least `min_overlap` of the shorter): two one-sided drafts seen from
+    opposite sides, their seen faces within `thickness_range_m` apart with the bodies between, are
+    the two faces of one wall (the longer takes the measured thickness and the union of their
+    lengths); otherwise the draft with the lower point support goes."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    alive = sorted(drafts, key=_strength, reverse=True)
+    changed = True
+    while changed:
+        changed = False
+        for i, a in enumerate(alive):
+            for b in alive[i + 1:]:
+                if abs(float(a.direction @ b.direction)) < cos_parallel:
+                    continue
+                if not _on_one_another(a, b, gap_m, thickness_range_m[1]):
+                    continue
+                if _overlap_along(a, b) < min_overlap * min(a.length, b.length):
+                    continue
+                joined = _two_faces(a, b, thickness_range_m) if a.length >= b.length else _two_faces(b, a, thickness_range_m)
+                if joined is not None:
+                    alive = [d for d in alive if d is not a and d is not b] + [joined]
+                else:   # the stronger one stands for both, over both their lengths
+                    _cover(a, b)
+                    alive = [d for d in alive if d is not b]
+                changed = True
+                break
+            if changed:
+                break
+    return alive
+
+
+def _cover(a: WallDraft, b: WallDraft) -> None:
+    """Lengthen a along its axis, in place, over b's extent projected onto it."""
+    ta = sorted(float((q - a.start) @ a.direction) for q in (b.start, b.end))
+    lo, hi = min(0.0, ta[0]), max(a.length, ta[1])
+    start = a.start + a.direction * lo
+    a.start, a.end = start, start + a.direction * (hi - lo)
+
+
+def _two_faces(a: WallDraft, b: WallDraft, thickness_range_m: tuple[float, float]) -> WallDraft | None:
+    """a's draft made two-sided with b's seen face as its other face, when a and b are one-sided,
+    seen from opposite sides, and their faces lie `thickness_range_m` apart with both bodies between."""
+    fa, fb = _seen_face(a), _seen_face(b)
+    if fa is None or fb is None:
+        return None
+    n = np.array([-a.direction[1], a.direction[0]])
+    (pa, side_a), (pb, side_b) = fa, fb
+    if float(np.array([-b.direction[1], b.direction[0]]) @ n) < 0:
+        side_b = -side_b
+    if side_a == side_b:
+        return None
+    offset = float((pb - pa) @ n)     # b's face from a's, along a's normal
+    thickness = abs(offset)
+    if not (thickness_range_m[0] <= thickness <= thickness_range_m[1]) or np.sign(offset) != -side_a:
+        return None
+    ta = sorted(float((q - a.start) @ a.direction) for q in (b.start, b.end))
+    lo, hi = min(0.0, ta[0]), max(a.length, ta[1])
+    axis = pa + n * offset / 2
+    start = axis + a.direction * (lo - float((axis - a.start) @ a.direction))
+    end = start + a.direction * (hi - lo)
+    p = a.piece
+    piece = WallPiece(p.family, 0.0, thickness, 0.0, hi - lo, True, True, p.support + b.piece.support, p.external,
+                      "inner and outer face seen from opposite sides", True)
+    return WallDraft(start, end, thickness, _piece_in_frame(piece, a, start), a.frame, a.external)
+
+
+def _piece_in_frame(piece: WallPiece, a: WallDraft, start: np.ndarray) -> WallPiece:
+    """`piece` (u from 0 and v_lo 0 along the draft) placed in a's family frame."""
+    u, v = a.frame.uv(np.float64(start[0]), np.float64(start[1]))
+    sign = 1 if float(a.direction @ (a.frame.xy(1.0, 0.0) - a.frame.xy(0.0, 0.0))) > 0 else -1
+    u0 = float(u) if sign > 0 else float(u) - piece.u1
+    v_mid = float(v)
+    t = piece.v_hi
+    return WallPiece(piece.family, v_mid - t / 2, v_mid + t / 2, u0, u0 + piece.u1, True, True, piece.support,
+                     piece.external, piece.side_evidence, True)
+
+
+def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon,
+                tolerance_m: float = 1e-3) -> list[WallDraft]:
+    """Walls around the room `region`: every stretch of its boundary lying on the axis line of a kept
+    draft (or, where none is, of a dropped one, which comes back) and reaching that draft's extent
+    becomes part of it, so the draft runs on to the corners of the room. Returns the walls."""
+    if region.is_empty:
+        return kept
+    boundary = region.boundary
+    walls = list(kept)
+    uncovered = boundary
+    for d in kept + dropped:
+        if uncovered.is_empty:
+            break
+        is_kept = any(d is k for k in kept)
+        line = _full_line(d, region.envelope.buffer(1.0))
+        if line is None:
+            continue
+        on_line = (boundary if is_kept else uncovered).intersection(line.buffer(tolerance_m))
+        intervals = _intervals_along(d, on_line)
+        if not intervals:
+            continue
+        lo, hi = 0.0, d.length
+        touched = False
+        for a, b in intervals:
+            if b >= lo - tolerance_m and a <= hi + tolerance_m and b - a > 10 * tolerance_m:
+                lo, hi, touched = min(lo, a), max(hi, b), True
+        if not is_kept:
+            if not touched:
+                continue
+            walls.append(d)
+        if touched:
+            start = d.start + d.direction * lo
+            d.start, d.end = start, start + d.direction * (hi - lo)
+        covered = LineString([d.start, d.end]).buffer(10 * tolerance_m + 0.5 * d.thickness, cap_style="flat")
+        uncovered = uncovered.difference(covered)
+    return walls
+
+
+def _intervals_along(d: WallDraft, geometry) -> list[tuple[float, float]]:
+    """The positions along d's axis (m from its start) that the parts of `geometry` span, merged."""
+    spans = []
+    for part in shapely.get_parts(geometry):
+        if part.is_empty:
+            continue
+        coords = np.array(part.exterior.coords if part.geom_type == "Polygon" else part.coords)
+        t = (coords - d.start) @ d.direction
+        spans.append((float(t.min()), float(t.max())))
+    spans.sort()
+    merged = []
+    for a, b in spans:
+        if merged and a <= merged[-1][1] + 1e-3:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
+        else:
+            merged.append((a, b))
+    return merged
