@@ -63,6 +63,23 @@ class BuildingSpec:
     below the ground-floor top (m); closed_door_fraction: share of the doors closed (scene only): a
     4 cm leaf flush with one face, the side drawn at random, so that from the other side the door
     is a recess with its reveals and head; size ranges are (min, max) in metres.
+
+    Clutter and site (all off by default; scene only unless said):
+    clutter_per_room: that many more pieces per room at any angle (desks, chairs, free-standing
+    shelves, cabinets) plus 1-2 more shelves or cabinets against walls; open_door_fraction: share
+    of the doors that are not closed whose 4 cm leaf stands open at 5-175 deg on its hinge;
+    outdoor_objects: hedges, parked vehicles and fences 1.2-12 m from the building;
+    neighbour_distance_m: a neighbour's facade (no windows, 6-10 m high) this far from one side
+    (None: none); terrain_slope_pct: the terrain rises this much (%) along one of the building's
+    axes, drawn from the seed (terrain_drop_m then holds at the building's centre; negative:
+    the terrain lies above the ground floor); foundation_walls: the façade continues down into the
+    terrain and the terrain stops at the building instead of passing under it (implied by a
+    slope, raised terrain, a basement or a split level); parapet_height_m: a 0.2 m parapet this
+    high around every roof (0: none; not a storey, not a wall in the truth).
+    In the truth: basement: a storey "Level -1" (id S-1) under the ground floor, same footprint,
+    doors but no windows, 2.3-2.7 m high; split_level: a wing on one side whose one storey
+    "Level 0.5" (id S0.5) lies half a storey above the ground floor (its own floor and roof slab,
+    three exterior walls with windows, one room; the façade windows it covers are left out).
     """
 
     storeys: int = 2
@@ -82,6 +99,15 @@ class BuildingSpec:
     slab_thickness_range_m: tuple[float, float] = (0.2, 0.35)
     exterior_thickness_range_m: tuple[float, float] = (0.25, 0.5)
     interior_thickness_range_m: tuple[float, float] = (0.08, 0.25)
+    clutter_per_room: int = 0
+    open_door_fraction: float = 0.0
+    outdoor_objects: bool = False
+    neighbour_distance_m: float | None = None
+    terrain_slope_pct: float = 0.0
+    foundation_walls: bool = False
+    parapet_height_m: float = 0.0
+    basement: bool = False
+    split_level: bool = False
 
 
 @dataclass
@@ -123,25 +149,104 @@ def make_building(spec: BuildingSpec = BuildingSpec()) -> Building:
                                        wall_band_bottom_m=elevation, wall_band_top_m=elevation + height))
         building.slabs.append(Slab(id=f"SL{s}", kind="floor" if s == 0 else "intermediate", top_z=elevation,
                                    thickness=slab_t, outline=outer_outline, storey_id=sid))
-        drafts = [_WallDraft(np.array(corners[i]), np.array(corners[(i + 1) % len(corners)]), t_ext, True)
-                  for i in range(len(corners))]
-        drafts += _interior_layout(corners, length, depth, spec, rng)
-        walls = []
-        for i, d in enumerate(drafts):
-            walls.append(Wall(id=f"W{s}-{i}", storey_id=sid, start=[float(v) for v in d.start],
-                              end=[float(v) for v in d.end], thickness=d.thickness, base_z=elevation,
-                              height=height, is_external=d.external))
-        building.walls += walls
-        building.openings += _place_openings(walls, s, spec, rng)
-        building.spaces += _spaces(walls, inner, sid, s, height)
+        _add_storey_layout(building, str(s), sid, elevation, height, corners, length, depth, t_ext, inner, spec,
+                           rng, entrance=s == 0 and spec.entrance_door)
         slab_t = round(float(rng.uniform(*spec.slab_thickness_range_m)), 2)
         elevation = round(elevation + height + slab_t, 3)
     top = building.storeys[-1]
     building.slabs.append(Slab(id=f"SL{spec.storeys}", kind="roof", top_z=top.elevation + top.height + slab_t,
                                thickness=slab_t, outline=outer_outline, storey_id=top.id))
+    if spec.basement:
+        _add_basement(building, corners, length, depth, t_ext, inner, outer_outline, spec, rng)
+    if spec.split_level:
+        _add_split_level(building, corners, t_ext, spec, rng)
     if spec.rotation_deg:
         rotate_building(building, spec.rotation_deg)
     return building
+
+
+def _add_storey_layout(building: Building, label: str, sid: str, elevation: float, height: float, corners,
+                       length: float, depth: float, t_ext: float, inner: Polygon, spec: BuildingSpec, rng, *,
+                       entrance: bool, windows: bool = True) -> None:
+    """One storey's walls (façade on the footprint axes, interior layout), openings and rooms."""
+    drafts = [_WallDraft(np.array(corners[i]), np.array(corners[(i + 1) % len(corners)]), t_ext, True)
+              for i in range(len(corners))]
+    drafts += _interior_layout(corners, length, depth, spec, rng)
+    walls = []
+    for i, d in enumerate(drafts):
+        walls.append(Wall(id=f"W{label}-{i}", storey_id=sid, start=[float(v) for v in d.start],
+                          end=[float(v) for v in d.end], thickness=d.thickness, base_z=elevation,
+                          height=height, is_external=d.external))
+    building.walls += walls
+    building.openings += _place_openings(walls, label, rng, entrance=entrance, windows=windows)
+    building.spaces += _spaces(walls, inner, sid, label, height)
+
+
+def _add_basement(building: Building, corners, length, depth, t_ext, inner, outer_outline, spec, rng) -> None:
+    """Storey "Level -1" under the ground floor's slab: the same footprint, its own interior layout,
+    doors but no windows; the ground floor's slab becomes an intermediate one."""
+    ground_slab = building.slabs[0]
+    height = round(float(rng.uniform(2.3, 2.7)), 2)
+    elevation = round(ground_slab.bottom_z - height, 3)
+    slab_t = round(float(rng.uniform(*spec.slab_thickness_range_m)), 2)
+    ground_slab.kind = "intermediate"
+    building.storeys.insert(0, Storey(id="S-1", name="Level -1", elevation=elevation, height=height,
+                                      wall_band_bottom_m=elevation, wall_band_top_m=elevation + height))
+    building.slabs.insert(0, Slab(id="SL-1", kind="floor", top_z=elevation, thickness=slab_t, outline=outer_outline,
+                                  storey_id="S-1"))
+    _add_storey_layout(building, "-1", "S-1", elevation, height, corners, length, depth, t_ext, inner, spec, rng,
+                       entrance=False, windows=False)
+
+
+def _add_split_level(building: Building, corners, t_ext: float, spec: BuildingSpec, rng) -> None:
+    """A wing against the façade side corners[1] -> corners[2] whose one storey ("Level 0.5") has its
+    floor half way between the ground floor and the floor above (or the roof): its floor and roof
+    slabs, three exterior walls ending on the façade axis, windows, one room. Façade windows behind
+    the wing are left out."""
+    a, b = np.asarray(corners[1], float), np.asarray(corners[2], float)
+    side = float(np.hypot(*(b - a)))
+    d = (b - a) / side
+    out = np.array([d[1], -d[0]])  # CCW axes: right of the side is outside
+    span = round(float(rng.uniform(3.5, min(7.0, side - 1.0))), 2)
+    u0 = round(float(rng.uniform(0.5, side - span - 0.5)), 2)
+    reach = round(float(rng.uniform(3.0, 5.0)), 2)
+    ground = next(st for st in building.storeys if st.id == "S0")
+    above = min((sl for sl in building.slabs if sl.top_z > ground.elevation + 1e-6), key=lambda sl: sl.top_z)
+    elevation = round(ground.elevation + (above.top_z - ground.elevation) / 2, 2)
+    height = round(float(rng.uniform(2.4, 2.8)), 2)
+    floor_t = round(float(rng.uniform(*spec.slab_thickness_range_m)), 2)
+    roof_t = round(float(rng.uniform(*spec.slab_thickness_range_m)), 2)
+
+    def rect(ua, ub, oa, ob):  # plan rectangle in the side's frame: along d from a, across outwards
+        return Polygon([a + d * ua + out * oa, a + d * ub + out * oa, a + d * ub + out * ob, a + d * ua + out * ob])
+
+    sid, label = "S0.5", "0.5"
+    building.storeys.append(Storey(id=sid, name="Level 0.5", elevation=elevation, height=height,
+                                   wall_band_bottom_m=elevation, wall_band_top_m=elevation + height))
+    # the wing's slabs reach from the façade's outer face to the wing walls' outer faces
+    outline = _ccw_outline(rect(u0 - t_ext / 2, u0 + span + t_ext / 2, t_ext / 2, reach + t_ext / 2))
+    building.slabs.append(Slab(id="SL0.5", kind="floor", top_z=elevation, thickness=floor_t, outline=outline,
+                               storey_id=sid))
+    building.slabs.append(Slab(id="SL0.5R", kind="roof", top_z=round(elevation + height + roof_t, 3),
+                               thickness=roof_t, outline=outline, storey_id=sid))
+    # three walls with the wing on their left, the first starting and the last ending on the façade axis
+    p0, p1 = a + d * u0, a + d * (u0 + span)
+    ends = [p0, p0 + out * reach, p1 + out * reach, p1]
+    walls = [Wall(id=f"W{label}-{i}", storey_id=sid, start=[float(v) for v in ends[i]],
+                  end=[float(v) for v in ends[i + 1]], thickness=t_ext, base_z=elevation, height=height,
+                  is_external=True) for i in range(3)]
+    building.walls += walls
+    building.openings += _place_openings(walls, label, rng, entrance=False)
+    room = rect(u0 + t_ext / 2, u0 + span - t_ext / 2, t_ext / 2, reach - t_ext / 2)
+    building.spaces += _spaces(walls, room, sid, label, height)
+    # the façade windows the wing covers (any storey the wing's height reaches) are walled up
+    z0, z1 = elevation - floor_t, elevation + height + roof_t
+    facade = {w.id: w for w in building.walls if w.is_external and w.storey_id != sid
+              and np.allclose(w.start, a) and np.allclose(w.end, b)}
+    building.openings = [o for o in building.openings if not (
+        o.wall_id in facade and o.u_start_m < u0 + span + 0.3 and o.u_start_m + o.width_m > u0 - 0.3
+        and building.opening_bottom_z(o) < z1 and building.opening_bottom_z(o) + o.height_m > z0)]
+    building.storeys.sort(key=lambda st: st.elevation)
 
 
 def rotate_building(building: Building, angle_deg: float) -> None:
@@ -257,14 +362,15 @@ def _free_intervals(wall: Wall, walls: list[Wall], clearance: float) -> list[tup
     return [(max(a, 0.0), b) for a, b in free if b > a]
 
 
-def _place_openings(walls: list[Wall], s: int, spec: BuildingSpec, rng) -> list[Opening]:
-    """Windows in every façade span between junctions, one door per interior wall span pair."""
+def _place_openings(walls: list[Wall], label: str, rng, *, entrance: bool, windows: bool = True) -> list[Opening]:
+    """Windows in every façade span between junctions (if `windows`), an entrance door in the first
+    façade wall (if `entrance`), one door per interior wall span pair."""
     openings = []
-    main = next(w for w in walls if not w.is_external)
+    main = next((w for w in walls if not w.is_external), None)
     for wi, wall in enumerate(walls):
         rects = []
         if wall.is_external:
-            for u0, u1 in _free_intervals(wall, walls, 0.3):
+            for u0, u1 in (_free_intervals(wall, walls, 0.3) if windows else []):
                 span = u1 - u0
                 n = 0 if span < 1.2 else (1 if span < 5.0 else 2)
                 for k in range(n):
@@ -275,7 +381,7 @@ def _place_openings(walls: list[Wall], s: int, spec: BuildingSpec, rng) -> list[
                     start = slot0 + float(rng.uniform(0.1, max(0.1, span / n - w - 0.1)))
                     rects.append(("window", start, w, round(float(rng.uniform(1.2, 1.5)), 2),
                                   round(float(rng.uniform(0.8, 1.0)), 2)))
-            if s == 0 and spec.entrance_door and wi == 0:
+            if entrance and wi == 0:
                 rects = _add_door_replacing(rects, wall, walls, rng, width_range=(1.0, 1.2))
         elif wall is main:
             # one door in every span between cross walls
@@ -289,7 +395,7 @@ def _place_openings(walls: list[Wall], s: int, spec: BuildingSpec, rng) -> list[
         rects.sort(key=lambda r: r[1])
         for j, (kind, u, w, h, sill) in enumerate(rects):
             h = min(h, wall.height - sill - 0.15)
-            openings.append(Opening(id=f"O{s}-{wi}-{j}", wall_id=wall.id, kind=kind, u_start_m=round(u, 3),
+            openings.append(Opening(id=f"O{label}-{wi}-{j}", wall_id=wall.id, kind=kind, u_start_m=round(u, 3),
                                     width_m=w, height_m=round(h, 2), sill_m=sill))
     return openings
 
@@ -311,7 +417,7 @@ def _add_door_replacing(rects, wall, walls, rng, width_range):
     return kept + [("door", centre - w / 2, w, round(float(rng.uniform(2.1, 2.3)), 2), 0.0)]
 
 
-def _spaces(walls: list[Wall], inner: Polygon, sid: str, s: int, height: float) -> list[Space]:
+def _spaces(walls: list[Wall], inner: Polygon, sid: str, s: str, height: float) -> list[Space]:
     """Rooms: the footprint's clear interior minus the interior walls' bodies."""
     bodies = [LineString([w.start, w.end]).buffer(w.thickness / 2, cap_style="flat")
               for w in walls if not w.is_external]
@@ -372,6 +478,7 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
     spec = spec or BuildingSpec(furniture=False, ceiling_lamps=False)
     sb = _SceneBuilder()
     closing = np.random.default_rng([spec.seed, 11])
+    leaves = np.random.default_rng([spec.seed, 43])
     for wall in truth.walls:
         openings = truth.openings_of(wall.id)
         # two draws for every opening whatever its kind: a larger fraction closes the same doors and more
@@ -379,23 +486,145 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
         closed = {o.id: (1.0 if side < 0.5 else -1.0) for o, (shut, side) in zip(openings, draws)
                   if o.kind == "door" and shut < spec.closed_door_fraction}
         _add_wall_pieces(sb, wall, openings, closed)
+        if spec.open_door_fraction > 0:
+            for o in openings:
+                # three draws for every door: whether it is open, its angle and its hinge and swing sides
+                shut, angle, sides = leaves.random(), leaves.uniform(5.0, 175.0), leaves.integers(0, 4)
+                if o.kind == "door" and o.id not in closed and shut < spec.open_door_fraction:
+                    _add_open_leaf(sb, wall, o, float(angle), hinge_at_end=bool(sides & 1), side=1.0 - 2.0 * (sides >> 1))
     for slab in truth.slabs:
         poly = Polygon(slab.outline)
         for piece in _rectangles_of(poly):
             centre, direction, length, width = piece
             sb.add_plan_box(centre, direction, length, width, slab.bottom_z, slab.top_z, f"slab {slab.id}")
-    ground = truth.slabs[0] if truth.slabs else None
-    if ground is not None:
-        poly = Polygon(ground.outline)
+    site = np.random.default_rng([spec.seed, 41])
+    plane = _terrain_plane(truth, spec, site)
+    if plane is not None and not _stands_in_terrain(spec):
+        poly = Polygon(truth.slabs[0].outline)
         centre, direction, length, width = _rectangles_of(shapely.oriented_envelope(poly))[0]
-        z_top = ground.top_z - spec.terrain_drop_m
+        z_top = plane[0]
         sb.add_plan_box(centre, direction, length + 40, width + 40, z_top - 0.5, z_top, "terrain")
+    elif plane is not None:
+        _add_terrain_around(sb, truth, plane)
+        _add_foundations(sb, truth, plane)
+    if spec.parapet_height_m > 0:
+        for slab in truth.slabs:
+            if slab.kind == "roof":
+                _add_outline_band(sb, slab.outline, 0.2, slab.top_z, slab.top_z + spec.parapet_height_m, "parapet")
     rng = np.random.default_rng([spec.seed, 7])
     if spec.furniture:
         _add_furniture(sb, truth, rng)
     if spec.ceiling_lamps:
         _add_lamps(sb, truth, rng)
+    clutter = np.random.default_rng([spec.seed, 47])
+    if spec.clutter_per_room > 0:
+        _add_clutter(sb, truth, spec.clutter_per_room, clutter)
+    if plane is not None and (spec.outdoor_objects or spec.neighbour_distance_m is not None):
+        _add_outdoor(sb, truth, spec, plane, clutter)
     return sb.scene()
+
+
+def _stands_in_terrain(spec: BuildingSpec) -> bool:
+    """True when the terrain must stop at the building (it would otherwise cut through it)."""
+    return (spec.foundation_walls or spec.basement or spec.split_level or spec.terrain_slope_pct != 0
+            or spec.terrain_drop_m < 0)
+
+
+def _terrain_plane(truth: Building, spec: BuildingSpec, rng) -> tuple[float, np.ndarray, np.ndarray] | None:
+    """The terrain as a plane: (z at the building's centre, that centre (2,), gradient (2,) in m/m)
+    spec.terrain_drop_m below the ground floor's top, rising spec.terrain_slope_pct along one of the
+    building's axes (drawn from rng); None for a building without slabs."""
+    if not truth.slabs:
+        return None
+    ground = next((sl for sl in truth.slabs if sl.storey_id == "S0"), truth.slabs[0])
+    outline = np.asarray(ground.outline, float)
+    centre = np.asarray(Polygon(outline).centroid.coords[0])
+    gradient = np.zeros(2)
+    if spec.terrain_slope_pct:
+        edge = outline[1] - outline[0]
+        axis = edge / np.hypot(*edge)
+        axis = [axis, np.array([-axis[1], axis[0]])][int(rng.integers(0, 2))] * (1.0 if rng.random() < 0.5 else -1.0)
+        gradient = axis * spec.terrain_slope_pct / 100.0
+    return ground.top_z - spec.terrain_drop_m, centre, gradient
+
+
+def _plane_z(plane, xy) -> np.ndarray:
+    z0, centre, gradient = plane
+    return z0 + (np.asarray(xy, float) - centre) @ gradient
+
+
+def _add_terrain_around(sb: _SceneBuilder, truth: Building, plane, reach_m: float = 20.0,
+                        thickness_m: float = 0.5) -> None:
+    """The terrain plane from the building's slab outlines out to reach_m beyond them, as tilted boxes
+    on the grid of the outlines' corner lines (in the frame of the first slab's first edge)."""
+    edge = np.asarray(truth.slabs[0].outline[1], float) - np.asarray(truth.slabs[0].outline[0], float)
+    d = edge / np.hypot(*edge)
+    n = np.array([-d[1], d[0]])
+    plan = unary_union([Polygon(sl.outline) for sl in truth.slabs])
+    corners = np.concatenate([np.asarray(sl.outline, float) for sl in truth.slabs])
+    xs, ys = np.unique(np.round(corners @ d, 6)), np.unique(np.round(corners @ n, 6))
+    xs = np.r_[xs[0] - reach_m, xs, xs[-1] + reach_m]
+    ys = np.r_[ys[0] - reach_m, ys, ys[-1] + reach_m]
+    _, _, gradient = plane
+    normal = np.array([-gradient[0], -gradient[1], 1.0])
+    normal /= np.linalg.norm(normal)
+    axes = []
+    for plan_axis in (d, n):  # each plan axis lifted into the plane
+        v = np.array([plan_axis[0], plan_axis[1], 0.0])
+        v -= (v @ normal) * normal
+        axes.append(v / np.linalg.norm(v))
+    box_axes = np.array([axes[0], np.cross(normal, axes[0]), normal])
+    plan_scale = [np.hypot(*box_axes[j, :2]) for j in (0, 1)]
+    for xa, xb in zip(xs[:-1], xs[1:]):
+        for ya, yb in zip(ys[:-1], ys[1:]):
+            mid = d * (xa + xb) / 2 + n * (ya + yb) / 2
+            if plan.contains(Point(mid)):
+                continue
+            top = np.array([mid[0], mid[1], float(_plane_z(plane, mid))])
+            half = [(xb - xa) / 2 / plan_scale[0], (yb - ya) / 2 / plan_scale[1], thickness_m / 2]
+            sb.add(top - normal * thickness_m / 2, box_axes, half, "terrain")
+
+
+def _add_foundations(sb: _SceneBuilder, truth: Building, plane, depth_m: float = 0.3) -> None:
+    """Foundation walls under every lowest floor slab ("floor") down to 0.3 m below the lowest
+    terrain along its outline, flush with the slab's edge, where the terrain lies below the slab."""
+    for slab in truth.slabs:
+        if slab.kind != "floor":
+            continue
+        low = float(np.min(_plane_z(plane, np.asarray(slab.outline, float)))) - 0.3
+        if low < slab.bottom_z:
+            _add_outline_band(sb, slab.outline, depth_m, low, slab.bottom_z, "foundation")
+
+
+def _add_outline_band(sb: _SceneBuilder, outline, depth_m: float, z0: float, z1: float, label: str) -> None:
+    """Boxes depth_m wide inside every edge of a counter-clockwise outline, from z0 to z1 (a parapet,
+    a foundation wall), their outer faces on the outline."""
+    pts = np.asarray(outline, float)
+    for a, b in zip(pts, np.roll(pts, -1, axis=0)):
+        length = float(np.hypot(*(b - a)))
+        if length < 1e-6:
+            continue
+        d = (b - a) / length
+        inward = np.array([-d[1], d[0]])
+        sb.add_plan_box((a + b) / 2 + inward * depth_m / 2, d, length, depth_m, z0, z1, label)
+
+
+def _add_open_leaf(sb: _SceneBuilder, wall: Wall, o: Opening, angle_deg: float, *, hinge_at_end: bool,
+                   side: float, leaf_thickness_m: float = 0.04) -> None:
+    """A door leaf standing open by angle_deg (0 = shut flush with the face) on its hinge at the
+    opening's start or end jamb, on the face of `side` (+1: +normal, -1: -normal)."""
+    d, normal = wall.direction, wall.normal
+    u_hinge = o.u_start_m + o.width_m if hinge_at_end else o.u_start_m
+    hinge = np.asarray(wall.start, float) + d * u_hinge + normal * side * wall.thickness / 2
+    towards = -d if hinge_at_end else d  # from the hinge across the opening
+    a = math.radians(angle_deg)
+    leaf_dir = towards * math.cos(a) + normal * side * math.sin(a)
+    width = o.width_m - 0.02
+    across = np.array([-leaf_dir[1], leaf_dir[0]])
+    offset = leaf_thickness_m / 2 if across @ (normal * side) > 0 else -leaf_thickness_m / 2
+    centre = hinge + leaf_dir * width / 2 + across * offset  # the leaf lies on the face's side of its hinge line
+    z0 = wall.base_z + o.sill_m
+    sb.add_plan_box(centre, leaf_dir, width, leaf_thickness_m, z0 + 0.01, z0 + o.height_m - 0.01, f"leaf {o.id}")
 
 
 def _add_wall_pieces(sb: _SceneBuilder, wall: Wall, openings: list[Opening],
@@ -463,38 +692,174 @@ def _add_furniture(sb: _SceneBuilder, truth: Building, rng) -> None:
         room = Polygon(space.outline)
         keep_clear_door, keep_clear_window = _opening_zones(truth, storey.id)
         taken = [keep_clear_door]
-        edges = np.asarray(space.outline + space.outline[:1])
-        order = rng.permutation(len(edges) - 1)
-        n_against = int(rng.integers(1, 4))
-        placed = 0
-        for i in order:
-            if placed >= n_against:
-                break
-            a, b = edges[i], edges[i + 1]
-            seg = b - a
-            seg_len = float(np.hypot(*seg))
-            if seg_len < 1.5:
-                continue
-            kind = ["cabinet", "shelf", "sideboard"][int(rng.integers(0, 3))]
-            width = float(rng.uniform(0.8, min(2.0, seg_len - 0.4)))
-            depth, height = {"cabinet": (0.6, float(rng.uniform(1.8, 2.1))),
-                             "shelf": (0.4, float(rng.uniform(1.8, 2.2))),
-                             "sideboard": (0.5, float(rng.uniform(0.7, 0.9)))}[kind]
-            direction = seg / seg_len
-            inward = np.array([-direction[1], direction[0]])  # outline is CCW: left is inside
-            for _ in range(10):
-                u = float(rng.uniform(0.2 + width / 2, seg_len - 0.2 - width / 2))
-                centre = a + direction * u + inward * (depth / 2 + 0.02)
-                foot = _plan_rect(centre, direction, width, depth)
-                blocked = any(foot.intersects(t) for t in taken)
-                if height > 1.0 and foot.intersects(keep_clear_window):
-                    blocked = True
-                if not blocked and room.buffer(1e-6).contains(foot):
-                    sb.add_plan_box(centre, direction, width, depth, z, z + height, kind)
-                    taken.append(foot.buffer(0.3))
-                    placed += 1
-                    break
+        _add_against_walls(sb, space, taken, keep_clear_window, z, rng, (1, 4))
         _add_table(sb, room, taken, z, rng)
+
+
+def _add_against_walls(sb: _SceneBuilder, space: Space, taken: list, keep_clear_window, z: float, rng,
+                       count_range: tuple[int, int]) -> None:
+    """Cabinets, shelves and sideboards against the room's edges, rng.integers(*count_range) of them,
+    each off the `taken` areas (extended by what it occupies) and, if tall, off the windows' zone."""
+    room = Polygon(space.outline)
+    edges = np.asarray(space.outline + space.outline[:1])
+    order = rng.permutation(len(edges) - 1)
+    n_against = int(rng.integers(*count_range))
+    placed = 0
+    for i in order:
+        if placed >= n_against:
+            break
+        a, b = edges[i], edges[i + 1]
+        seg = b - a
+        seg_len = float(np.hypot(*seg))
+        if seg_len < 1.5:
+            continue
+        kind = ["cabinet", "shelf", "sideboard"][int(rng.integers(0, 3))]
+        width = float(rng.uniform(0.8, min(2.0, seg_len - 0.4)))
+        depth, height = {"cabinet": (0.6, float(rng.uniform(1.8, 2.1))),
+                         "shelf": (0.4, float(rng.uniform(1.8, 2.2))),
+                         "sideboard": (0.5, float(rng.uniform(0.7, 0.9)))}[kind]
+        direction = seg / seg_len
+        inward = np.array([-direction[1], direction[0]])  # outline is CCW: left is inside
+        for _ in range(10):
+            u = float(rng.uniform(0.2 + width / 2, seg_len - 0.2 - width / 2))
+            centre = a + direction * u + inward * (depth / 2 + 0.02)
+            foot = _plan_rect(centre, direction, width, depth)
+            blocked = any(foot.intersects(t) for t in taken)
+            if height > 1.0 and foot.intersects(keep_clear_window):
+                blocked = True
+            if not blocked and room.buffer(1e-6).contains(foot):
+                sb.add_plan_box(centre, direction, width, depth, z, z + height, kind)
+                taken.append(foot.buffer(0.3))
+                placed += 1
+                break
+
+
+def _add_clutter(sb: _SceneBuilder, truth: Building, per_room: int, rng) -> None:
+    """Per room: 1-2 more shelves or cabinets against walls and `per_room` pieces at any angle
+    (desks with side panels, chairs, free-standing shelves, cabinets), off the door zones and the
+    furniture already there; tall pieces off the windows' zone."""
+    for space in truth.spaces:
+        storey = truth.storey(space.storey_id)
+        z = storey.elevation
+        room = Polygon(space.outline)
+        keep_clear_door, keep_clear_window = _opening_zones(truth, storey.id)
+        taken = [keep_clear_door] + _footprints_between(sb, z, z + storey.height)
+        _add_against_walls(sb, space, taken, keep_clear_window, z, rng, (1, 3))
+        inside = room.buffer(-0.05)
+        x0, y0, x1, y1 = room.bounds
+        for _ in range(per_room):
+            kind = ["desk", "chair", "chair", "shelf", "cabinet"][int(rng.integers(0, 5))]
+            length, depth, height = {"desk": (rng.uniform(1.2, 1.8), rng.uniform(0.6, 0.8), rng.uniform(0.72, 0.76)),
+                                     "chair": (0.45, 0.45, rng.uniform(0.8, 0.95)),
+                                     "shelf": (rng.uniform(0.8, 2.0), rng.uniform(0.3, 0.4), rng.uniform(1.5, 2.2)),
+                                     "cabinet": (rng.uniform(0.8, 1.2), rng.uniform(0.5, 0.6), rng.uniform(0.8, 2.0))
+                                     }[kind]
+            angle = float(rng.uniform(0, np.pi))
+            direction = np.array([np.cos(angle), np.sin(angle)])
+            for _ in range(15):
+                centre = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+                foot = _plan_rect(centre, direction, length, depth)
+                if not inside.contains(foot) or any(foot.intersects(t) for t in taken):
+                    continue
+                if height > 1.0 and foot.intersects(keep_clear_window):
+                    continue
+                _add_piece(sb, kind, centre, direction, float(length), float(depth), z, float(height))
+                taken.append(foot.buffer(0.1))
+                break
+
+
+def _add_piece(sb: _SceneBuilder, kind: str, centre, direction, length: float, depth: float, z: float,
+               height: float) -> None:
+    """One piece of furniture standing on the floor at z: a desk (top on two side panels), a chair
+    (seat on a post, back), or a solid shelf or cabinet."""
+    normal = np.array([-direction[1], direction[0]])
+    if kind == "desk":
+        sb.add_plan_box(centre, direction, length, depth, z + height - 0.03, z + height, "desk")
+        for sx in (-1, 1):
+            sb.add_plan_box(centre + direction * sx * (length / 2 - 0.015), direction, 0.03, depth, z,
+                            z + height - 0.03, "desk side")
+    elif kind == "chair":
+        seat = z + 0.45
+        sb.add_plan_box(centre, direction, length, depth, seat - 0.05, seat, "chair")
+        sb.add_plan_box(centre, direction, 0.05, 0.05, z, seat - 0.05, "chair post")
+        sb.add_plan_box(centre - normal * (depth / 2 - 0.02), direction, length, 0.04, seat, z + height, "chair back")
+    else:
+        sb.add_plan_box(centre, direction, length, depth, z, z + height, kind)
+
+
+def _footprints_between(sb: _SceneBuilder, z0: float, z1: float) -> list[Polygon]:
+    """Plan rectangles of the upright furniture boxes built so far that stand between z0 and z1."""
+    out = []
+    for c, axes, half, label in zip(sb.c, sb.a, sb.h, sb.labels):
+        if label in FURNITURE_LABELS and z0 - 1e-6 <= c[2] - half[2] and c[2] + half[2] <= z1 + 1e-6:
+            out.append(_plan_rect(c[:2], axes[0, :2], 2 * half[0], 2 * half[1]))
+    return out
+
+
+#: Labels of the furniture boxes (make_scene's furniture and clutter).
+FURNITURE_LABELS = frozenset({"cabinet", "shelf", "sideboard", "table", "table leg", "desk", "desk side", "chair",
+                              "chair post", "chair back"})
+
+
+def _add_outdoor(sb: _SceneBuilder, truth: Building, spec: BuildingSpec, plane, rng) -> None:
+    """Outdoor objects standing on the terrain plane: if spec.outdoor_objects 1-3 hedges, 1-3 parked
+    vehicles and 1-2 fences 1.2-12 m from the building's plan, at any angle (hedges and fences mostly
+    parallel to a side); and a neighbour's facade spec.neighbour_distance_m from one side."""
+    plan = unary_union([Polygon(sl.outline) for sl in truth.slabs])
+    edge = np.asarray(truth.slabs[0].outline[1], float) - np.asarray(truth.slabs[0].outline[0], float)
+    d = edge / np.hypot(*edge)
+    n = np.array([-d[1], d[0]])
+    taken = [plan.buffer(1.2)]
+    reach = plan.buffer(12.0)
+
+    def place(length, depth, height, label, parallel):
+        for _ in range(30):
+            if parallel:
+                direction = [d, n][int(rng.integers(0, 2))]
+            else:
+                a = rng.uniform(0, np.pi)
+                direction = np.array([np.cos(a), np.sin(a)])
+            x0, y0, x1, y1 = reach.bounds
+            centre = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+            foot = _plan_rect(centre, direction, length, depth)
+            if reach.contains(foot) and not any(foot.intersects(t) for t in taken):
+                corners = np.asarray(foot.exterior.coords)[:-1]
+                ground = _plane_z(plane, corners)
+                # sunk to the lowest corner's ground, so that no corner floats on a slope
+                _add_outdoor_box(sb, label, centre, direction, length, depth, float(ground.min()), height)
+                taken.append(foot.buffer(0.5))
+                return
+
+    if spec.outdoor_objects:
+        for _ in range(int(rng.integers(1, 4))):
+            place(rng.uniform(3.0, 10.0), rng.uniform(0.6, 1.2), rng.uniform(0.8, 2.0), "hedge", rng.random() < 0.7)
+        for _ in range(int(rng.integers(1, 4))):
+            place(rng.uniform(4.2, 4.8), rng.uniform(1.7, 1.9), rng.uniform(1.4, 1.6), "vehicle", False)
+        for _ in range(int(rng.integers(1, 3))):
+            place(rng.uniform(5.0, 15.0), 0.03, rng.uniform(1.0, 1.8), "fence", rng.random() < 0.7)
+    if spec.neighbour_distance_m is not None:
+        outline = np.asarray(truth.slabs[0].outline, float)
+        local = np.c_[outline @ d, outline @ n]
+        k = int(rng.integers(0, 4))  # which side of the building's bounding rectangle
+        across, along, col = (n, d, 1) if k < 2 else (d, n, 0)
+        sign = 1.0 if k % 2 == 0 else -1.0
+        # the facade's near face spec.neighbour_distance_m from the building's outermost point
+        offset = (local[:, col].max() if sign > 0 else local[:, col].min()) + sign * (spec.neighbour_distance_m + 0.2)
+        span = local[:, 1 - col]
+        length = float(span.max() - span.min()) + float(rng.uniform(2.0, 10.0))
+        centre = along * (span.max() + span.min()) / 2 + across * offset
+        ground = float(_plane_z(plane, centre)) - 0.5
+        _add_outdoor_box(sb, "neighbour facade", centre, along, length, 0.4, ground, float(rng.uniform(6.0, 10.0)))
+
+
+def _add_outdoor_box(sb: _SceneBuilder, label: str, centre, direction, length, depth, ground_z, height) -> None:
+    """An outdoor object on the ground at ground_z; a vehicle is a body with a narrower cabin on top."""
+    if label == "vehicle":
+        sb.add_plan_box(centre, direction, length, depth, ground_z + 0.3, ground_z + 0.95, "vehicle")
+        sb.add_plan_box(centre - direction * 0.2, direction, length * 0.55, depth - 0.1, ground_z + 0.95,
+                        ground_z + height, "vehicle cabin")
+    else:
+        sb.add_plan_box(centre, direction, length, depth, ground_z, ground_z + height, label)
 
 
 def _add_table(sb, room: Polygon, taken, z, rng) -> None:
@@ -579,6 +944,22 @@ class ScanSpec:
     floor (or terrain); elevation_min_deg: lowest ray (the tripod hides the rest);
     outside_distance_m: (min, max) distance of outside stations from the façade;
     outside_spacing_m: one outside station per this much façade length.
+
+    Survey realism (all off by default):
+    outside_raised_fraction: share of the outside stations on a mast or a neighbour's balcony,
+    outside_raised_height_m (min, max) above the terrain instead of scanner_height_m, so that they
+    look at the upper storeys' façades; range_noise_per_m: range noise standard deviation added per
+    metre of range (m/m); range_half_return_m: range (m) at which half of the returns are lost
+    (dark or distant surfaces; None: every return kept), the kept share is 0.5 ** ((r / R) ** 2);
+    coarse_station_fraction: share of the stations swept at coarse_step_factor times the angular
+    step (quick scans); mixed_pixel_probability: chance that a ray at a depth edge (a neighbour in
+    the sweep lies mixed_pixel_min_gap_m or more farther) returns a range between foreground and
+    background; registration_error_m: standard deviation (m) of each station's translation error in
+    plan (half of it vertically), registration_error_deg: of its rotation about z (a third of it as
+    tilt), station 0 being the reference (see `registration_errors`); stray_points: returns at
+    stray_range_m (min, max) from a station (reflections, a tree, a distant building);
+    origin_glitch_points: points at the survey coordinates (0, 0, 0), i.e. at -origin in the local
+    frame (a converter writing a failed return as zero).
     """
 
     seed: int = 0
@@ -594,6 +975,19 @@ class ScanSpec:
     elevation_min_deg: float = -60.0
     outside_distance_m: tuple[float, float] = (5.0, 10.0)
     outside_spacing_m: float = 9.0
+    outside_raised_fraction: float = 0.0
+    outside_raised_height_m: tuple[float, float] = (3.0, 6.0)
+    range_noise_per_m: float = 0.0
+    range_half_return_m: float | None = None
+    coarse_station_fraction: float = 0.0
+    coarse_step_factor: float = 2.0
+    mixed_pixel_probability: float = 0.0
+    mixed_pixel_min_gap_m: float = 0.05
+    registration_error_m: float = 0.0
+    registration_error_deg: float = 0.0
+    stray_points: int = 0
+    stray_range_m: tuple[float, float] = (200.0, 2000.0)
+    origin_glitch_points: int = 0
 
 
 def scanner_stations(truth: Building, scan: ScanSpec, scene: Scene | None = None) -> np.ndarray:
@@ -641,16 +1035,14 @@ def _inside_any(scene: Scene, p, margin) -> bool:
 
 
 def _outside_stations(truth: Building, scan: ScanSpec, scene: Scene | None, rng) -> list[list[float]]:
-    """Stations in front of each façade side (outer outline edge), on the terrain."""
+    """Stations in front of each façade side (outer outline edge), on the terrain; a station that
+    would stand in an object or not see its façade side is moved nearer (up to 4 tries) or dropped."""
     outline = np.asarray(truth.slabs[0].outline)
-    terrain = [k for k, label in enumerate(scene.labels) if label == "terrain"] if scene is not None else []
-    ground_z = (scene.centres[terrain[0], 2] + scene.half_sizes[terrain[0], 2] if terrain
-                else truth.slabs[0].bottom_z)
-    z = ground_z + scan.scanner_height_m
+    raise_rng = np.random.default_rng([scan.seed, 37])
     n_sides = len(outline)
     n_skip = int(round(scan.inside_only_rooms_fraction * n_sides))
     skipped = set(rng.permutation(n_sides)[:n_skip].tolist())
-    footprint = Polygon(outline)
+    footprint = unary_union([Polygon(slab.outline) for slab in truth.slabs])
     out = []
     for i in range(n_sides):
         a, b = outline[i], outline[(i + 1) % n_sides]
@@ -664,10 +1056,50 @@ def _outside_stations(truth: Building, scan: ScanSpec, scene: Scene | None, rng)
         for k in range(n):
             u = (k + 0.5) / n * length + rng.uniform(-0.1, 0.1) * length / n
             dist = rng.uniform(*scan.outside_distance_m)
-            p = a + d * u + outward * dist
-            if footprint.distance(Point(p)) >= scan.outside_distance_m[0] * 0.8:
-                out.append([p[0], p[1], z])
+            height = (raise_rng.uniform(*scan.outside_raised_height_m)
+                      if raise_rng.random() < scan.outside_raised_fraction else scan.scanner_height_m)
+            foot = a + d * u
+            for shrink in (1.0, 0.85, 0.7, 0.55):
+                p = foot + outward * dist * shrink
+                if footprint.distance(Point(p)) < scan.outside_distance_m[0] * 0.8:
+                    break
+                ground = _terrain_top(truth, scene, p)
+                if ground is None:
+                    break
+                station = np.array([p[0], p[1], ground + height])
+                if scene is None or (not _inside_any(scene, station, margin=0.3)
+                                     and _sees(scene, station, foot, dist * shrink)):
+                    out.append(list(station))
+                    break
     return out
+
+
+def _terrain_top(truth: Building, scene: Scene | None, xy) -> float | None:
+    """Highest top face of the scene's "terrain" boxes above plan point xy (None: no terrain there);
+    the ground slab's underside when the scene is unknown or has no terrain."""
+    terrain = [k for k, label in enumerate(scene.labels) if label == "terrain"] if scene is not None else []
+    if not terrain:
+        return truth.slabs[0].bottom_z
+    best = None
+    for k in terrain:
+        axes, half = scene.axes[k], scene.half_sizes[k]
+        rel = np.asarray(xy, np.float64)[:2] - scene.centres[k, :2]
+        plan = [np.hypot(*axes[j, :2]) for j in (0, 1)]  # a tilted box's axes shorten in plan
+        if any(abs(rel @ axes[j, :2]) / plan[j] > half[j] * plan[j] for j in (0, 1)):
+            continue
+        top = scene.centres[k] + axes[2] * half[2]  # a point of the top face, whose normal is axes[2]
+        z = top[2] - (axes[2, 0] * (xy[0] - top[0]) + axes[2, 1] * (xy[1] - top[1])) / axes[2, 2]
+        best = z if best is None else max(best, z)
+    return best
+
+
+def _sees(scene: Scene, station: np.ndarray, target_xy, distance_m: float) -> bool:
+    """True when a level ray from `station` towards plan point target_xy meets nothing nearer than
+    distance_m - 0.5 m (no object or rising ground between the station and its façade)."""
+    d = np.array([target_xy[0] - station[0], target_xy[1] - station[1], 0.0])
+    d /= max(np.linalg.norm(d), 1e-9)
+    t, _, _ = cast_rays(scene, station, d[None], max_range_m=distance_m + 1.0, glass_return_fraction=0.0)
+    return not t[0] < distance_m - 0.5
 
 
 def ray_directions(angular_step_deg: float, elevation_min_deg: float = -60.0,
@@ -777,16 +1209,21 @@ def scan_building(truth: Building, scan: ScanSpec = ScanSpec(), scene: Scene | N
 
     scene: the boxes to scan (make_scene(truth, spec) for furniture and lamps); None scans the bare
     building. Returns a PointCloud: float32 xyz in the local frame, origin = truth.origin,
-    scan_index = station number, intensity in 0.2-1 from the incidence angle (1 = head-on).
+    scan_index = station number, intensity in 0.2-1 from the incidence angle (1 = head-on; 0.2 for
+    stray and glitch points).
     """
     if scene is None:
         scene = make_scene(truth)
     stations = scanner_stations(truth, scan, scene)
     rng = np.random.default_rng([scan.seed, 13])
+    effects = np.random.default_rng([scan.seed, 19])
+    steps = station_steps(scan, len(stations))
+    rotations, translations = registration_errors(scan, len(stations))
     chunks, stations_idx, intensity = [], [], []
     tile = 48
     for s_i, origin in enumerate(stations):
-        grid = ray_directions(scan.angular_step_deg, scan.elevation_min_deg, float(rng.uniform(0, scan.angular_step_deg)))
+        step = float(steps[s_i])
+        grid = ray_directions(step, scan.elevation_min_deg, float(rng.uniform(0, step)))
         n_el, n_az = grid.shape[:2]
         order = _tile_order(n_el, n_az, tile)
         dirs = grid.reshape(-1, 3)[order]
@@ -794,17 +1231,128 @@ def scan_building(truth: Building, scan: ScanSpec = ScanSpec(), scene: Scene | N
         t, k, cos = cast_rays(scene, origin, dirs, max_range_m=scan.max_range_m,
                               glass_return_fraction=scan.glass_return_fraction, ray_keys=keys,
                               tile_rays=tile * tile)
-        ok = np.isfinite(t) & (t >= scan.min_range_m) & (t <= scan.max_range_m)
-        r = t[ok] + rng.normal(0.0, scan.range_noise_m, int(ok.sum()))
-        chunks.append((origin + dirs[ok] * r[:, None]).astype(np.float32))
-        stations_idx.append(np.full(len(r), s_i, dtype=np.uint16))
+        points, ok = scanner_returns(origin, dirs, t, order, (n_el, n_az), scan, rng, effects,
+                                     rotations[s_i], translations[s_i])
+        chunks.append(points.astype(np.float32))
+        stations_idx.append(np.full(len(points), s_i, dtype=np.uint16))
         intensity.append((0.2 + 0.8 * cos[ok]).astype(np.float32))
+    stray, stray_station = stray_points(stations, np.asarray(truth.origin, np.float64), scan)
+    chunks.append(stray.astype(np.float32))
+    stations_idx.append(stray_station)
+    intensity.append(np.full(len(stray), 0.2, np.float32))
     xyz = np.concatenate(chunks) if chunks else np.zeros((0, 3), np.float32)
     cloud = PointCloud(xyz, origin=np.asarray(truth.origin, np.float64),
                        intensity=np.concatenate(intensity) if intensity else None,
                        scan_index=np.concatenate(stations_idx) if stations_idx else None,
                        source=f"synthetic: {truth.name}, {len(stations)} stations")
     return cloud
+
+
+def station_steps(scan: ScanSpec, n_stations: int) -> np.ndarray:
+    """(S,) angular step (deg) of every station: scan.angular_step_deg, times coarse_step_factor for
+    the coarse_station_fraction of them (drawn from scan.seed)."""
+    steps = np.full(n_stations, float(scan.angular_step_deg))
+    if scan.coarse_station_fraction > 0 and n_stations:
+        coarse = np.random.default_rng([scan.seed, 29]).random(n_stations) < scan.coarse_station_fraction
+        steps[coarse] *= scan.coarse_step_factor
+    return steps
+
+
+def registration_errors(scan: ScanSpec, n_stations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each station's registration error: (rotations (S, 3, 3), translations (S, 3) m), drawn from
+    scan.seed. A station's points are rotated about the station by its rotation, then shifted by its
+    translation. Station 0 is the reference: identity and zero."""
+    rng = np.random.default_rng([scan.seed, 23])
+    translations = rng.normal(0.0, 1.0, (n_stations, 3)) * scan.registration_error_m * np.array([1.0, 1.0, 0.5])
+    angles = np.radians(rng.normal(0.0, 1.0, (n_stations, 3)) * scan.registration_error_deg
+                        * np.array([1 / 3, 1 / 3, 1.0]))
+    if n_stations:
+        translations[0], angles[0] = 0.0, 0.0
+    rotations = np.array([_rotation_xyz(*a) for a in angles]).reshape(-1, 3, 3)
+    return rotations, translations
+
+
+def _rotation_xyz(ax: float, ay: float, az: float) -> np.ndarray:
+    """Rotation matrix of angles (rad) about x, then y, then z."""
+    cx, sx, cy, sy, cz, sz = math.cos(ax), math.sin(ax), math.cos(ay), math.sin(ay), math.cos(az), math.sin(az)
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def scanner_returns(origin: np.ndarray, dirs: np.ndarray, t: np.ndarray, grid_index: np.ndarray,
+                    grid_shape: tuple[int, int], scan: ScanSpec, noise_rng: np.random.Generator,
+                    effect_rng: np.random.Generator, rotation: np.ndarray | None = None,
+                    translation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The points one station records from its rays' exact ranges.
+
+    dirs (M, 3) unit rays, t (M,) exact range (inf: no hit); grid_index (M,): each ray's flat index
+    in its (n_elevation, n_azimuth) sweep grid_shape (to find its neighbours). Applies, as `scan`
+    says: mixed pixels at depth edges, range-dependent loss of returns, the min/max range, Gaussian
+    range noise (range_noise_m + range_noise_per_m * range), then the station's registration error
+    (rotation about the station, translation). Returns (points (m, 3) float64, kept mask (M,)).
+    """
+    if scan.mixed_pixel_probability > 0:
+        t = _mixed_pixels(t, grid_index, grid_shape, scan.mixed_pixel_probability, scan.mixed_pixel_min_gap_m,
+                          effect_rng)
+    ok = np.isfinite(t) & (t >= scan.min_range_m) & (t <= scan.max_range_m)
+    if scan.range_half_return_m is not None:
+        share = 0.5 ** ((np.where(ok, t, 0.0) / scan.range_half_return_m) ** 2)
+        ok &= effect_rng.random(len(t)) < share
+    r = t[ok]
+    sigma = scan.range_noise_m + scan.range_noise_per_m * r if scan.range_noise_per_m else scan.range_noise_m
+    r = r + noise_rng.normal(0.0, sigma, len(r))
+    local = dirs[ok] * r[:, None]
+    if rotation is not None:
+        local = local @ np.asarray(rotation).T
+    points = np.asarray(origin, np.float64) + local
+    if translation is not None:
+        points = points + translation
+    return points, ok
+
+
+def _mixed_pixels(t: np.ndarray, grid_index: np.ndarray, grid_shape: tuple[int, int], probability: float,
+                  min_gap_m: float, rng: np.random.Generator) -> np.ndarray:
+    """Ranges with mixed pixels: a ray whose farthest sweep neighbour (4-neighbourhood, azimuth
+    wrapping) lies at least min_gap_m beyond it returns, with `probability`, a range drawn
+    uniformly between its own and that neighbour's (the beam's footprint straddles the edge)."""
+    n_el, n_az = grid_shape
+    position = np.full(n_el * n_az, -1, np.int64)
+    position[grid_index] = np.arange(len(grid_index))
+    e, a = np.divmod(grid_index, n_az)
+    finite = np.isfinite(t)
+    far = np.full(len(t), -np.inf)
+    for de, da in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        ne, na = e + de, (a + da) % n_az
+        inside = (ne >= 0) & (ne < n_el)
+        nb = np.where(inside, position[np.clip(ne, 0, n_el - 1) * n_az + na], -1)
+        valid = (nb >= 0) & finite
+        valid[valid] &= np.isfinite(t[nb[valid]])
+        far[valid] = np.maximum(far[valid], t[nb[valid]])
+    edge = finite & (far - t >= min_gap_m)
+    mixed = edge & (rng.random(len(t)) < probability)
+    out = t.copy()
+    out[mixed] += rng.random(int(mixed.sum())) * (far[mixed] - t[mixed])
+    return out
+
+
+def stray_points(stations: np.ndarray, origin: np.ndarray, scan: ScanSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Far and glitch returns in the local frame: scan.stray_points at scan.stray_range_m from random
+    stations (elevation -10..60 deg), and scan.origin_glitch_points at the survey zero (-origin).
+    Returns (points (n, 3) float64, station index (n,) uint16)."""
+    rng = np.random.default_rng([scan.seed, 31])
+    n_far, n_glitch = int(scan.stray_points), int(scan.origin_glitch_points)
+    if len(stations) == 0 or n_far + n_glitch == 0:
+        return np.zeros((0, 3)), np.zeros(0, np.uint16)
+    which = rng.integers(0, len(stations), n_far + n_glitch)
+    az = rng.uniform(0, 2 * np.pi, n_far)
+    el = np.radians(rng.uniform(-10.0, 60.0, n_far))
+    r = rng.uniform(*scan.stray_range_m, n_far)
+    d = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    far = stations[which[:n_far]] + d * r[:, None]
+    glitch = np.broadcast_to(-np.asarray(origin, np.float64), (n_glitch, 3))
+    return np.concatenate([far, glitch]), which.astype(np.uint16)
 
 
 def simulate(spec: BuildingSpec = BuildingSpec(), scan: ScanSpec = ScanSpec()) -> tuple[PointCloud, Building]:
@@ -834,3 +1382,58 @@ def realistic_building(seed: int = 0, storeys: int = 2, closed_door_fraction: fl
     scan = ScanSpec(seed=seed, stations_per_room=int(rng.integers(1, 3)), outside_stations=True,
                     inside_only_rooms_fraction=float(rng.uniform(0.25, 0.5)))
     return simulate(spec, scan)
+
+
+#: Sites of `realistic_spec` (issue 19): terrain at the ground floor's level, 0.8 m above it,
+#: 1.25 m below it, sloping 6-12 %, with a basement, with a split-level wing.
+SITES = ("level", "raised", "sunken", "sloping", "basement", "split level")
+
+
+def realistic_spec(seed: int, storeys: int = 2, site: str | None = None) -> tuple[BuildingSpec, ScanSpec]:
+    """A survey as hard as the scans users bring, every effect on at a level drawn from `seed`.
+
+    The building: rotated 15-40 deg in survey coordinates, L or rectangular, one wall per storey at
+    60-75 deg, furniture, lamps and 2-5 more pieces per room at any angle, 10-30 % of the doors
+    closed and most others open at any angle, hedges, vehicles and fences around it, a neighbour's
+    facade 3-8 m away (half of the seeds), a parapet (half of the seeds), on `site` (one of SITES;
+    None: drawn from the seed; the terrain stops at the foundation walls).
+    The scan: 1-2 stations per room, 25-50 % of the façade sides never scanned from outside, outside
+    stations 5-15 m out and a fifth to a half of them raised 3-6 m, 20-40 % of the stations swept
+    at twice the 0.5 deg step, range noise 2-4 mm plus 0.1-0.4 mm per metre, half the returns lost
+    at 30-60 m, max range 60-120 m, mixed pixels at 30-80 % of the depth edges, registration errors
+    of 3-15 mm and 0.01-0.05 deg (standard deviations), 20-200 stray points at 100-3000 m and 0-20
+    glitch points at the survey zero. Returns (BuildingSpec, ScanSpec) for simulate().
+    """
+    rng = np.random.default_rng([seed, 101])
+    if site is None:
+        site = SITES[int(rng.integers(0, len(SITES)))]
+    if site not in SITES:
+        raise ValueError(f"site must be one of {SITES}, got {site!r}")
+    terrain = {"level": dict(terrain_drop_m=float(rng.uniform(0.05, 0.3))),
+               "raised": dict(terrain_drop_m=-0.8),
+               "sunken": dict(terrain_drop_m=1.25),
+               "sloping": dict(terrain_drop_m=float(rng.uniform(0.1, 0.5)), terrain_slope_pct=float(rng.uniform(6, 12))),
+               "basement": dict(terrain_drop_m=float(rng.uniform(0.1, 0.3)), basement=True),
+               "split level": dict(terrain_drop_m=float(rng.uniform(0.05, 0.3)), split_level=True)}[site]
+    spec = BuildingSpec(
+        storeys=storeys, seed=seed, rotation_deg=float(rng.uniform(15, 40)),
+        survey_offset=(512000.0 + float(rng.uniform(0, 500)), 5412000.0 + float(rng.uniform(0, 500)),
+                       250.0 + float(rng.uniform(0, 50))),
+        non_orthogonal_wall=True, furniture=True, ceiling_lamps=True,
+        footprint="L" if rng.random() < 0.4 else "rect",
+        closed_door_fraction=float(rng.uniform(0.1, 0.3)), open_door_fraction=float(rng.uniform(0.6, 1.0)),
+        clutter_per_room=int(rng.integers(2, 6)), outdoor_objects=True,
+        neighbour_distance_m=float(rng.uniform(3.0, 8.0)) if rng.random() < 0.5 else None,
+        parapet_height_m=float(rng.uniform(0.4, 1.1)) if rng.random() < 0.5 else 0.0,
+        foundation_walls=True, **terrain)
+    scan = ScanSpec(
+        seed=seed, stations_per_room=int(rng.integers(1, 3)), outside_stations=True,
+        inside_only_rooms_fraction=float(rng.uniform(0.25, 0.5)), outside_distance_m=(5.0, 15.0),
+        outside_raised_fraction=float(rng.uniform(0.2, 0.5)), coarse_station_fraction=float(rng.uniform(0.2, 0.4)),
+        range_noise_m=float(rng.uniform(0.002, 0.004)), range_noise_per_m=float(rng.uniform(0.0001, 0.0004)),
+        range_half_return_m=float(rng.uniform(30, 60)), max_range_m=float(rng.uniform(60, 120)),
+        mixed_pixel_probability=float(rng.uniform(0.3, 0.8)),
+        registration_error_m=float(rng.uniform(0.003, 0.015)), registration_error_deg=float(rng.uniform(0.01, 0.05)),
+        stray_points=int(rng.integers(20, 201)), stray_range_m=(100.0, 3000.0),
+        origin_glitch_points=int(rng.integers(0, 21)))
+    return spec, scan
