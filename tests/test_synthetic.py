@@ -1,6 +1,7 @@
 """The scanner simulator: deterministic, consistent truth, and the effects a real survey shows."""
 import numpy as np
 import pytest
+import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 from cloud2ifc.engine.sim.scanner import (GLASS, BuildingSpec, Scene, ScanSpec, make_building, make_scene,
@@ -231,3 +232,259 @@ def test_the_scanned_slabs_are_the_truth_outlines(seed):
                 boxes.append(Polygon([c[:2] - u - v, c[:2] + u - v, c[:2] + u + v, c[:2] - u + v]))
         outline = Polygon(slab.outline)
         assert union_all(boxes).symmetric_difference(outline).area < 1e-4 * outline.area, slab.id
+
+
+# ------------------------------------------------------------------------------------------
+# Survey realism, clutter and sites (all off by default)
+# ------------------------------------------------------------------------------------------
+def distance_to_scene(scene, xyz, labels=None):
+    """(N,) distance of every point to the nearest surface of the scene's boxes (or of those whose
+    label starts with one of `labels`)."""
+    keep = [k for k, lab in enumerate(scene.labels) if labels is None or lab.startswith(tuple(labels))]
+    best = np.full(len(xyz), np.inf)
+    for k0 in range(0, len(keep), 32):
+        ks = keep[k0:k0 + 32]
+        local = np.einsum("kji,nki->nkj", scene.axes[ks], xyz[:, None, :] - scene.centres[ks][None])
+        q = np.abs(local) - scene.half_sizes[ks][None]
+        outside = np.linalg.norm(np.maximum(q, 0.0), axis=2)
+        inside = np.minimum(q.max(axis=2), 0.0)
+        best = np.minimum(best, np.abs(outside + inside).min(axis=1))
+    return best
+
+
+@pytest.fixture(scope="module")
+def plain():
+    """A 1-storey building scanned coarsely from inside only, and its scene."""
+    truth = make_building(BuildingSpec(storeys=1, seed=8, survey_offset=(512000.0, 5412000.0, 250.0)))
+    return truth, make_scene(truth)
+
+
+def _scan_plain(plain, **options):
+    truth, scene = plain
+    return scan_building(truth, ScanSpec(seed=8, angular_step_deg=2.0, outside_stations=False, **options), scene)
+
+
+def test_stray_points_lie_at_the_distance_asked_and_glitches_at_the_survey_zero(plain):
+    truth, scene = plain
+    cloud = _scan_plain(plain, stray_points=30, stray_range_m=(500.0, 900.0), origin_glitch_points=7)
+    world = cloud.world_xyz()
+    at_zero = np.linalg.norm(world, axis=1) < 1.0
+    assert at_zero.sum() == 7
+    stations = scanner_stations(truth, ScanSpec(seed=8, outside_stations=False), scene) + cloud.origin
+    nearest = np.min(np.linalg.norm(world[~at_zero, None] - stations[None], axis=2), axis=1)
+    assert ((nearest > 450) & (nearest < 950)).sum() == 30
+    assert (nearest > 100).sum() == 30  # and no others far away
+
+
+def test_registration_error_moves_each_station_by_its_own_pose(plain):
+    from cloud2ifc.engine.sim.scanner import registration_errors
+    truth, scene = plain
+    exact = _scan_plain(plain)
+    scan = ScanSpec(seed=8, angular_step_deg=2.0, outside_stations=False, registration_error_m=0.02,
+                    registration_error_deg=0.1)
+    moved = scan_building(truth, scan, scene)
+    stations = scanner_stations(truth, scan, scene)
+    rotations, translations = registration_errors(scan, len(stations))
+    assert len(stations) >= 3 and np.allclose(translations[0], 0) and np.allclose(rotations[0], np.eye(3))
+    assert np.median(np.linalg.norm(translations[1:, :2], axis=1)) > 0.01
+    for s, origin in enumerate(stations):
+        a = exact.xyz[exact.scan_index == s].astype(np.float64)
+        b = moved.xyz[moved.scan_index == s].astype(np.float64)
+        expected = (a - origin) @ rotations[s].T + origin + translations[s]
+        assert np.abs(b - expected).max() < 1e-4, s
+        if s:
+            assert np.median(np.linalg.norm(b - a, axis=1)) > 0.002, s
+
+
+def test_mixed_pixels_put_points_between_foreground_and_background(plain):
+    truth, scene = plain
+    clean = _scan_plain(plain, range_noise_m=0.0)
+    mixed = _scan_plain(plain, range_noise_m=0.0, mixed_pixel_probability=1.0)
+    off_clean = distance_to_scene(scene, clean.xyz.astype(np.float64)) > 0.03
+    off_mixed = distance_to_scene(scene, mixed.xyz.astype(np.float64)) > 0.03
+    assert off_clean.mean() < 0.001
+    assert off_mixed.mean() > 0.005
+    assert len(mixed) == len(clean)
+
+
+def test_range_noise_grows_with_distance(plain):
+    from cloud2ifc.engine.sim.scanner import cast_rays
+    truth, scene = plain
+    cloud = _scan_plain(plain, range_noise_m=0.0, range_noise_per_m=0.002)
+    stations = scanner_stations(truth, ScanSpec(seed=8, outside_stations=False), scene)
+    ranges, errors = [], []
+    for s, origin in enumerate(stations):
+        rel = cloud.xyz[cloud.scan_index == s].astype(np.float64) - origin
+        r = np.linalg.norm(rel, axis=1)
+        exact, _, _ = cast_rays(scene, origin, rel / r[:, None], glass_return_fraction=0.0)
+        ranges.append(r)
+        errors.append(r - exact)
+    r, err = np.concatenate(ranges), np.abs(np.concatenate(errors))
+    near, far = r < 3.0, r > 7.0
+    assert near.sum() > 500 and far.sum() > 500
+    assert np.median(err[far]) > 2.0 * np.median(err[near])
+    # |N(0, 0.002 r)| has the median 0.6745 * 0.002 r
+    assert np.median(err[far] / r[far]) == pytest.approx(0.6745 * 0.002, rel=0.15)
+    assert np.median(err[near] / r[near]) == pytest.approx(0.6745 * 0.002, rel=0.15)
+
+
+def test_far_returns_are_lost_and_coarse_stations_are_thin(plain):
+    truth, scene = plain
+    stations = scanner_stations(truth, ScanSpec(seed=8, outside_stations=False), scene)
+
+    def ranges(cloud):
+        return np.linalg.norm(cloud.xyz.astype(np.float64) - stations[cloud.scan_index], axis=1)
+
+    full, lossy = ranges(_scan_plain(plain)), ranges(_scan_plain(plain, range_half_return_m=6.0))
+    assert (lossy < 2.0).sum() > 0.9 * (full < 2.0).sum()
+    assert (lossy > 8.0).sum() < 0.45 * (full > 8.0).sum()
+    coarse = _scan_plain(plain, coarse_station_fraction=1.0, coarse_step_factor=2.0)
+    assert 0.2 < len(coarse) / len(full) < 0.3
+
+
+@pytest.fixture(scope="module")
+def site():
+    """One storey with a basement, a split-level wing and a parapet on terrain 0.8 m above the ground
+    floor, with clutter, open doors, outdoor objects and a neighbour's facade; scanned coarsely with
+    raised outside stations."""
+    spec = BuildingSpec(storeys=1, seed=21, basement=True, split_level=True, parapet_height_m=0.8,
+                        terrain_drop_m=-0.8, furniture=True, clutter_per_room=3, open_door_fraction=1.0,
+                        outdoor_objects=True, neighbour_distance_m=5.0, rotation_deg=15.0)
+    scan = ScanSpec(seed=21, angular_step_deg=2.0, outside_raised_fraction=0.5)
+    truth = make_building(spec)
+    scene = make_scene(truth, spec)
+    return spec, scan, truth, scene, scan_building(truth, scan, scene)
+
+
+def test_site_truth_names_the_storeys(site):
+    spec, scan, truth, scene, cloud = site
+    assert [(s.id, s.name) for s in truth.storeys] == [("S-1", "Level -1"), ("S0", "Level 0"),
+                                                        ("S0.5", "Level 0.5")]
+    basement, ground, split = truth.storeys
+    assert basement.elevation + basement.height == pytest.approx(truth.slabs[1].bottom_z)
+    above = next(s for s in truth.slabs if s.kind == "roof" and s.storey_id == "S0")
+    assert split.elevation == pytest.approx(above.top_z / 2, abs=0.01)
+    assert not [o for o in truth.openings if o.kind == "window" and truth.wall(o.wall_id).storey_id == "S-1"]
+    wing = Polygon(next(s for s in truth.slabs if s.id == "SL0.5").outline)
+    assert len(truth.walls_of("S0.5")) == 3 and len(truth.spaces_of("S0.5")) == 1
+    assert wing.buffer(1e-6).contains(Polygon(truth.spaces_of("S0.5")[0].outline))
+    assert not any(lab.startswith(("parapet", "terrain", "foundation")) for lab in
+                   [w.id for w in truth.walls] + [s.name for s in truth.storeys])
+
+
+def _floor_points(cloud, truth, storey_id):
+    storey = truth.storey(storey_id)
+    rooms = shapely.union_all([Polygon(s.outline).buffer(-0.3) for s in truth.spaces_of(storey_id)])
+    xyz = cloud.xyz.astype(np.float64)
+    band = np.abs(xyz[:, 2] - storey.elevation) < 0.03
+    return int(shapely.contains_xy(rooms, xyz[band, 0], xyz[band, 1]).sum())
+
+
+def test_split_level_and_basement_floors_are_scanned_at_their_heights(site):
+    spec, scan, truth, scene, cloud = site
+    for sid in ("S-1", "S0", "S0.5"):
+        assert _floor_points(cloud, truth, sid) > 300, sid
+
+
+def test_raised_terrain_lies_at_its_offset_and_stops_at_the_building(site):
+    spec, scan, truth, scene, cloud = site
+    plan = shapely.union_all([Polygon(s.outline) for s in truth.slabs])
+    xyz = cloud.xyz.astype(np.float64)
+    ring = shapely.contains_xy(plan.buffer(8.0), xyz[:, 0], xyz[:, 1]) & \
+        ~shapely.contains_xy(plan.buffer(1.0), xyz[:, 0], xyz[:, 1])
+    z = xyz[ring, 2]
+    assert np.abs(z - 0.8).min() < 0.01
+    ground = np.abs(z - 0.8) < 0.02
+    assert ground.sum() > 0.3 * ring.sum()
+    assert (np.abs(z) < 0.02).sum() < 0.01 * ground.sum()   # no ground at the floor's level outside
+
+
+def test_parapet_stands_on_the_roof(site):
+    spec, scan, truth, scene, cloud = site
+    roof = next(s for s in truth.slabs if s.kind == "roof" and s.storey_id == "S0")
+    outline = Polygon(roof.outline)
+    xyz = cloud.xyz.astype(np.float64)
+    band = (xyz[:, 2] > roof.top_z + 0.1) & (xyz[:, 2] < roof.top_z + spec.parapet_height_m - 0.05)
+    near_edge = shapely.distance(outline.exterior, shapely.points(xyz[band, :2])) < 0.25
+    assert near_edge.sum() > 100
+
+
+def test_clutter_leaves_and_outdoor_objects_are_in_the_scene_and_the_cloud(site):
+    spec, scan, truth, scene, cloud = site
+    labels = np.array([lab.split()[0] for lab in scene.labels])
+    frame = np.arctan2(truth.walls[0].direction[1], truth.walls[0].direction[0])
+    angle = np.degrees(np.arctan2(scene.axes[:, 0, 1], scene.axes[:, 0, 0]) - frame) % 90
+    oblique = (angle > 5) & (angle < 85)
+    assert oblique[np.isin(labels, ["desk", "chair", "shelf", "cabinet"])].sum() >= 3
+    assert oblique[labels == "leaf"].sum() >= 2
+    plan = shapely.union_all([Polygon(s.outline) for s in truth.slabs])
+    xyz = cloud.xyz.astype(np.float64)
+    for kind in ("hedge", "vehicle", "fence", "neighbour"):
+        ks = np.flatnonzero(labels == kind)
+        assert len(ks), kind
+        for k in ks:
+            u, v = scene.axes[k, 0, :2] * scene.half_sizes[k, 0], scene.axes[k, 1, :2] * scene.half_sizes[k, 1]
+            c = scene.centres[k, :2]
+            foot = Polygon([c - u - v, c + u - v, c + u + v, c - u + v])
+            gap = foot.distance(Polygon(truth.slabs[0].outline))
+            if kind == "neighbour":
+                assert gap == pytest.approx(spec.neighbour_distance_m, abs=0.01)
+            else:
+                assert gap > 1.0 and foot.distance(plan) > 1.0, kind
+        on = distance_to_scene(Scene(scene.centres[ks], scene.axes[ks], scene.half_sizes[ks], scene.material[ks],
+                                     [scene.labels[k] for k in ks]), xyz) < 0.01
+        assert on.sum() > 50, kind
+
+
+def test_raised_outside_stations_look_at_the_upper_storeys(site):
+    spec, scan, truth, scene, cloud = site
+    stations = scanner_stations(truth, scan, scene)
+    outside = stations[~shapely.contains_xy(shapely.union_all([Polygon(s.outline) for s in truth.slabs]),
+                                            stations[:, 0], stations[:, 1])]
+    height = outside[:, 2] - 0.8   # above the raised terrain
+    assert np.any(np.abs(height - 1.5) < 1e-6)
+    raised = height[np.abs(height - 1.5) > 1e-6]
+    assert len(raised) and np.all((raised >= 3.0) & (raised <= 6.0))
+
+
+@pytest.mark.parametrize("drop,slope", [(1.25, 0.0), (0.3, 10.0)])
+def test_sunken_and_sloping_terrain(drop, slope):
+    spec = BuildingSpec(storeys=1, seed=9, terrain_drop_m=drop, terrain_slope_pct=slope, foundation_walls=True)
+    truth = make_building(spec)
+    scene = make_scene(truth, spec)
+    cloud = scan_building(truth, ScanSpec(seed=9, angular_step_deg=2.0), scene)
+    plan = Polygon(truth.slabs[0].outline)
+    xyz = cloud.xyz.astype(np.float64)
+    ring = shapely.contains_xy(plan.buffer(10.0), xyz[:, 0], xyz[:, 1]) & \
+        ~shapely.contains_xy(plan.buffer(0.5), xyz[:, 0], xyz[:, 1])
+    ground = xyz[ring & (distance_to_scene(scene, xyz, ["terrain"]) < 0.01)]
+    assert len(ground) > 1000
+    # least-squares plane z = a x + b y + c through the terrain points, compared at the centre
+    fit, *_ = np.linalg.lstsq(np.c_[ground[:, :2], np.ones(len(ground))], ground[:, 2], rcond=None)
+    centre = np.asarray(plan.centroid.coords[0])
+    assert fit[:2] @ centre + fit[2] == pytest.approx(-drop, abs=0.01)
+    assert 100 * np.hypot(*fit[:2]) == pytest.approx(slope, abs=0.1)
+    below_slab = (xyz[:, 2] < truth.slabs[0].bottom_z - 0.05) & shapely.contains_xy(plan.buffer(-0.5), xyz[:, 0], xyz[:, 1])
+    assert below_slab.sum() == 0   # the building stands on its foundations, nothing seen under it
+
+
+def test_realistic_spec_turns_everything_on_and_is_deterministic():
+    from cloud2ifc.engine.sim.scanner import SITES, realistic_spec
+    spec, scan = realistic_spec(5)
+    assert realistic_spec(5) == (spec, scan)
+    assert spec.clutter_per_room >= 2 and spec.outdoor_objects and spec.open_door_fraction > 0
+    assert scan.registration_error_m > 0 and scan.mixed_pixel_probability > 0 and scan.stray_points > 0
+    assert scan.range_noise_per_m > 0 and scan.range_half_return_m and scan.outside_raised_fraction > 0
+    by_site = {s: realistic_spec(5, site=s)[0] for s in SITES}
+    assert by_site["raised"].terrain_drop_m == -0.8 and by_site["sunken"].terrain_drop_m == 1.25
+    assert by_site["sloping"].terrain_slope_pct > 0 and by_site["basement"].basement
+    assert by_site["split level"].split_level
+    with pytest.raises(ValueError, match="site"):
+        realistic_spec(5, site="moon")
+
+
+def test_default_spec_adds_none_of_the_new_objects():
+    truth = make_building(BuildingSpec(storeys=2, seed=3))
+    scene = make_scene(truth, BuildingSpec(storeys=2, seed=3))
+    assert {lab.split()[0] for lab in scene.labels} == {"wall", "glass", "slab", "terrain"}
+    assert scene.labels.count("terrain") == 1 and [s.id for s in truth.storeys] == ["S0", "S1"]

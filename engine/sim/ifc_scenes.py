@@ -51,7 +51,8 @@ from shapely.geometry import LineString, MultiPoint, Polygon
 
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall
-from cloud2ifc.engine.sim.scanner import GLASS, SOLID, ScanSpec
+from cloud2ifc.engine.sim.scanner import (GLASS, SOLID, ScanSpec, registration_errors, scanner_returns, station_steps,
+                                          stray_points)
 
 #: IFC classes left out of the scanned scene: voids, rooms, open doors and non-physical objects.
 SCENE_EXCLUDED = ("IfcOpeningElement", "IfcSpace", "IfcDoor", "IfcAnnotation", "IfcVirtualElement",
@@ -773,8 +774,10 @@ def scan_ifc(path, *, seed: int = 0, stations_per_room: int = 1, angular_step_de
     Stations: `stations_per_room` per room and, when outside_stations, around the building.
     angular_step_deg: the scanner's constant angular step; range_noise_m: standard deviation of the
     Gaussian range noise; glass_return_fraction: chance that glass stops a ray. The other scanner
-    values (min/max range, scanner height, lowest elevation, outside distance and spacing) come from
-    `scan` (engine.synthetic.ScanSpec defaults when None). Deterministic for a seed.
+    values (min/max range, scanner height, lowest elevation, outside distance and spacing, and the
+    survey realism: range-dependent noise and loss, coarse stations, mixed pixels, registration
+    errors, stray and glitch points) come from `scan` (ScanSpec defaults when None; its raised
+    outside stations are not used here). Deterministic for a seed.
     The cloud is in the truth's local frame (cloud.origin = truth.origin), scan_index = station.
     """
     base = scan or ScanSpec()
@@ -795,17 +798,23 @@ def scan_ifc(path, *, seed: int = 0, stations_per_room: int = 1, angular_step_de
         stations = np.concatenate([stations, outside])
     if len(stations) == 0:
         raise InputError(path, "no room with a ceiling to put a scanner station in, and no outside station")
+    effects = np.random.default_rng([spec.seed, 19])
+    steps = station_steps(spec, len(stations))
+    rotations, translations = registration_errors(spec, len(stations))
     chunks, index = [], []
     for s_i, station in enumerate(stations):
+        step = float(steps[s_i])
         t, _, dirs = render_station(scene.triangles, scene.material, station,
-                                    angular_step_deg=spec.angular_step_deg,
-                                    elevation_min_deg=spec.elevation_min_deg,
-                                    azimuth_offset_deg=float(rng.uniform(0, spec.angular_step_deg)),
+                                    angular_step_deg=step, elevation_min_deg=spec.elevation_min_deg,
+                                    azimuth_offset_deg=float(rng.uniform(0, step)),
                                     glass_return_fraction=spec.glass_return_fraction, rng=rng)
-        ok = np.isfinite(t) & (t >= spec.min_range_m) & (t <= spec.max_range_m)
-        r = t[ok] + rng.normal(0.0, spec.range_noise_m, int(ok.sum()))
-        chunks.append((station + dirs[ok] * r[:, None]).astype(np.float32))
-        index.append(np.full(len(r), s_i, np.uint16))
+        points, _ = scanner_returns(station, dirs.reshape(-1, 3), t.reshape(-1), np.arange(t.size), t.shape, spec,
+                                    rng, effects, rotations[s_i], translations[s_i])
+        chunks.append(points.astype(np.float32))
+        index.append(np.full(len(points), s_i, np.uint16))
+    stray, stray_station = stray_points(stations, np.asarray(truth.origin, np.float64), spec)
+    chunks.append(stray.astype(np.float32))
+    index.append(stray_station)
     cloud = PointCloud(np.concatenate(chunks), origin=np.asarray(truth.origin, np.float64),
                        scan_index=np.concatenate(index),
                        source=f"simulated scan of {os.path.basename(os.fspath(path))}, {len(stations)} stations",

@@ -830,13 +830,6 @@ def _add_outdoor(sb: _SceneBuilder, truth: Building, spec: BuildingSpec, plane, 
                 taken.append(foot.buffer(0.5))
                 return
 
-    if spec.outdoor_objects:
-        for _ in range(int(rng.integers(1, 4))):
-            place(rng.uniform(3.0, 10.0), rng.uniform(0.6, 1.2), rng.uniform(0.8, 2.0), "hedge", rng.random() < 0.7)
-        for _ in range(int(rng.integers(1, 4))):
-            place(rng.uniform(4.2, 4.8), rng.uniform(1.7, 1.9), rng.uniform(1.4, 1.6), "vehicle", False)
-        for _ in range(int(rng.integers(1, 3))):
-            place(rng.uniform(5.0, 15.0), 0.03, rng.uniform(1.0, 1.8), "fence", rng.random() < 0.7)
     if spec.neighbour_distance_m is not None:
         outline = np.asarray(truth.slabs[0].outline, float)
         local = np.c_[outline @ d, outline @ n]
@@ -848,8 +841,19 @@ def _add_outdoor(sb: _SceneBuilder, truth: Building, spec: BuildingSpec, plane, 
         span = local[:, 1 - col]
         length = float(span.max() - span.min()) + float(rng.uniform(2.0, 10.0))
         centre = along * (span.max() + span.min()) / 2 + across * offset
-        ground = float(_plane_z(plane, centre)) - 0.5
+        corners = np.asarray(_plan_rect(centre, along, length, 0.4).exterior.coords)[:-1]
+        ground = float(_plane_z(plane, corners).min()) - 0.3
         _add_outdoor_box(sb, "neighbour facade", centre, along, length, 0.4, ground, float(rng.uniform(6.0, 10.0)))
+        # the other objects stand between the building and the facade
+        near_side = _plan_rect(centre - across * sign * 500.2, along, 2000.0, 1000.0)
+        reach = reach.intersection(near_side)
+    if spec.outdoor_objects:
+        for _ in range(int(rng.integers(1, 4))):
+            place(rng.uniform(3.0, 10.0), rng.uniform(0.6, 1.2), rng.uniform(0.8, 2.0), "hedge", rng.random() < 0.7)
+        for _ in range(int(rng.integers(1, 4))):
+            place(rng.uniform(4.2, 4.8), rng.uniform(1.7, 1.9), rng.uniform(1.4, 1.6), "vehicle", False)
+        for _ in range(int(rng.integers(1, 3))):
+            place(rng.uniform(5.0, 15.0), 0.03, rng.uniform(1.0, 1.8), "fence", rng.random() < 0.7)
 
 
 def _add_outdoor_box(sb: _SceneBuilder, label: str, centre, direction, length, depth, ground_z, height) -> None:

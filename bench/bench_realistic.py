@@ -1,0 +1,194 @@
+"""Baseline on realistic simulated surveys: unseen seeds of the realistic preset and of every site.
+
+    python bench/bench_realistic.py                  # 4 realistic seeds + one seed per site (SITES)
+    python bench/bench_realistic.py --seeds 8 --sites ""   # 8 realistic seeds, no site variants
+    python bench/bench_realistic.py --without-far-points   # stray and glitch points left out
+
+Every case is `realistic_spec(seed, storeys, site)` (engine/sim/scanner.py): clutter at any angle,
+open and closed doors, outdoor objects, a neighbour's facade (some seeds), raised outside stations,
+registration errors, mixed pixels, range-dependent noise and loss, coarse stations, far stray points
+and glitch points at the survey zero. The seeds (7000 + k for the preset's own site draw, 8000 + k
+for the site variants) were never used to tune anything: keep it so, pick new ones if you tune.
+Each case runs in its own process under a memory limit (--memory-gb, RLIMIT_AS), simulated once and
+cached in --cache (keyed by the simulator's source), then `pipeline.run` with default Params, scored
+with engine.evaluate. A case that fails (a MemoryError from the far points, a crash) is reported and,
+unless --no-retry, run again without its stray and glitch points (marked "far removed").
+Prints per case: storeys found/true (and detected), wall precision/recall/F1, openings F1, spaces
+coverage of the truth's room area (worst storey and all), seconds to simulate and to run, peak MB.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import pickle
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+def _simulator_version() -> str:
+    from cloud2ifc.engine.sim import scanner
+    return hashlib.sha1(open(scanner.__file__, "rb").read()).hexdigest()[:12]
+
+
+def simulate_case(seed: int, site: str | None, storeys: int, far_points: bool, cache: str):
+    """(cloud, truth, seconds to simulate; 0 when cached) of one case."""
+    from cloud2ifc.engine.sim.scanner import realistic_spec, simulate
+    spec, scan = realistic_spec(seed, storeys=storeys, site=site)
+    if not far_points:
+        scan = dataclasses.replace(scan, stray_points=0, origin_glitch_points=0)
+    os.makedirs(cache, exist_ok=True)
+    key = f"{_simulator_version()}-{seed}-{site or 'drawn'}-{storeys}-{int(far_points)}.pkl"
+    path = os.path.join(cache, key)
+    if os.path.exists(path):
+        with open(path, "rb") as f:
+            cloud, truth = pickle.load(f)
+        return cloud, truth, 0.0, spec
+    t0 = time.perf_counter()
+    cloud, truth = simulate(spec, scan)
+    seconds = time.perf_counter() - t0
+    with open(path + ".tmp", "wb") as f:
+        pickle.dump((cloud, truth), f)
+    os.replace(path + ".tmp", path)
+    return cloud, truth, seconds, spec
+
+
+def space_coverage(detected, truth, storey_max_elevation_m: float = 0.5) -> tuple[float, float]:
+    """(worst storey, whole building) share of the truth rooms' plan area covered by detected spaces
+    of a storey within storey_max_elevation_m of the truth storey's elevation."""
+    import numpy as np
+    from shapely.geometry import Polygon
+    from shapely.ops import unary_union
+    shift = np.subtract(detected.origin, truth.origin, dtype=np.float64)
+    covered_total, area_total, worst = 0.0, 0.0, 1.0
+    for storey in truth.storeys:
+        rooms = unary_union([Polygon(s.outline) for s in truth.spaces_of(storey.id)])
+        if rooms.area <= 0:
+            continue
+        found = [Polygon(np.asarray(s.outline) + shift[:2]).buffer(0) for s in detected.spaces
+                 if len(s.outline) >= 3 and s.status != "rejected"
+                 and abs(detected.storey(s.storey_id).elevation + shift[2] - storey.elevation) <= storey_max_elevation_m]
+        covered = rooms.intersection(unary_union(found)).area if found else 0.0
+        worst = min(worst, covered / rooms.area)
+        covered_total += covered
+        area_total += rooms.area
+    return worst, covered_total / max(area_total, 1e-12)
+
+
+def run_case(seed: int, site: str | None, storeys: int, far_points: bool, cache: str) -> dict:
+    """Simulate, run and score one case; returns the figures as a dict."""
+    from cloud2ifc.engine.evaluate import evaluate
+    from cloud2ifc.engine.params import Params
+    from cloud2ifc.engine.pipeline import run
+    cloud, truth, sim_s, spec = simulate_case(seed, site, storeys, far_points, cache)
+    t0 = time.perf_counter()
+    state = run(cloud, Params())
+    run_s = time.perf_counter() - t0
+    report = evaluate(state.building, truth)
+    worst, overall = space_coverage(state.building, truth)
+    st, w, o = report.storeys, report.walls, report.openings
+    return dict(seed=seed, site=site or _drawn_site(seed, storeys), far_points=far_points, points=len(cloud),
+                storeys_matched=st.matched, storeys_true=st.count_truth, storeys_detected=st.count_detected,
+                wall_p=w.precision, wall_r=w.recall, wall_f1=w.f1, walls_detected=w.count_detected,
+                walls_true=w.count_truth, openings_f1=o.f1, spaces_worst=worst, spaces_all=overall,
+                sim_s=sim_s, run_s=run_s, peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                warnings=list(state.building.warnings))
+
+
+def _drawn_site(seed: int, storeys: int) -> str:
+    """The site realistic_spec draws for `seed` (its terrain options, read back from the spec)."""
+    from cloud2ifc.engine.sim.scanner import realistic_spec
+    spec, _ = realistic_spec(seed, storeys=storeys)
+    if spec.basement:
+        return "basement"
+    if spec.split_level:
+        return "split level"
+    if spec.terrain_slope_pct:
+        return "sloping"
+    return {-0.8: "raised", 1.25: "sunken"}.get(spec.terrain_drop_m, "level")
+
+
+def _child(args) -> None:
+    limit = int(args.memory_gb * 2 ** 30)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    site = args.site or None
+    print(json.dumps(run_case(args.seed, site, args.storeys, not args.without_far_points, args.cache)))
+
+
+def _row(r: dict) -> str:
+    far = "" if r["far_points"] else " (far removed)"
+    return (f"{r['seed']:>5} {r['site'] + far:<26} {r['points'] / 1e6:5.2f}M  "
+            f"{r['storeys_matched']}/{r['storeys_true']} ({r['storeys_detected']:>2})  "
+            f"{r['wall_p']:.2f} {r['wall_r']:.2f} {r['wall_f1']:.2f} ({r['walls_detected']:>3}/{r['walls_true']:>3})  "
+            f"{r['openings_f1']:.2f}   {r['spaces_worst']:.2f} {r['spaces_all']:.2f}  "
+            f"{r['sim_s']:6.1f} {r['run_s']:6.1f} {r['peak_mb']:6.0f}")
+
+
+HEADER = (" seed site                       points  storeys      walls P    R   F1 (det/true)  open  spaces     sim s"
+          "  run s peakMB\n"
+          "                                         ok/true (det)                             F1   worst all")
+
+
+def main() -> None:
+    from cloud2ifc.engine.sim.scanner import SITES
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=4, help="realistic preset seeds (their site drawn), 7000 + k")
+    ap.add_argument("--sites", default=",".join(SITES), help="comma-separated sites, one seed (8000 + k) each")
+    ap.add_argument("--storeys", type=int, default=2)
+    ap.add_argument("--without-far-points", action="store_true", help="leave out stray and glitch points")
+    ap.add_argument("--no-retry", action="store_true", help="do not re-run a failed case without far points")
+    ap.add_argument("--memory-gb", type=float, default=8.0, help="address-space limit of each case's process")
+    ap.add_argument("--timeout-s", type=float, default=1800.0)
+    ap.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "cloud2ifc-bench-realistic"))
+    ap.add_argument("--json", help="write every case's figures to this file")
+    ap.add_argument("--case", type=int, help=argparse.SUPPRESS)   # child process: this seed
+    ap.add_argument("--site", default="", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.case is not None:
+        args.seed = args.case
+        _child(args)
+        return
+    sites = [s for s in args.sites.split(",") if s]
+    unknown = [s for s in sites if s not in SITES]
+    if unknown:
+        ap.error(f"unknown sites {unknown}; sites are {', '.join(SITES)}")
+    cases = [(7000 + k, "") for k in range(args.seeds)] + [(8000 + k, s) for k, s in enumerate(sites)]
+    print(HEADER, flush=True)
+    rows = []
+    for seed, site in cases:
+        far = not args.without_far_points
+        for attempt in (far, False) if far and not args.no_retry else (far,):
+            cmd = [sys.executable, os.path.abspath(__file__), "--case", str(seed), "--site", site,
+                   "--storeys", str(args.storeys), "--memory-gb", str(args.memory_gb), "--cache", args.cache]
+            if not attempt:
+                cmd.append("--without-far-points")
+            try:
+                done = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout_s)
+                failure = None if done.returncode == 0 else (done.stderr.strip().splitlines() or ["?"])[-1]
+            except subprocess.TimeoutExpired:
+                failure = f"timed out after {args.timeout_s:.0f} s"
+            if failure is None:
+                rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
+                print(_row(rows[-1]), flush=True)
+                break
+            print(f"{seed:>5} {site or 'drawn':<26} FAILED{'' if attempt else ' (far removed)'}: {failure}",
+                  flush=True)
+    if rows:
+        import numpy as np
+        mean = {k: float(np.mean([r[k] for r in rows])) for k in ("wall_p", "wall_r", "wall_f1", "openings_f1",
+                                                                 "spaces_worst", "spaces_all", "run_s")}
+        exact = sum(r["storeys_matched"] == r["storeys_true"] == r["storeys_detected"] for r in rows)
+        print(f"mean of {len(rows)} cases: walls P {mean['wall_p']:.2f} R {mean['wall_r']:.2f} F1 {mean['wall_f1']:.2f}; "
+              f"openings F1 {mean['openings_f1']:.2f}; spaces worst {mean['spaces_worst']:.2f} all "
+              f"{mean['spaces_all']:.2f}; storeys exact in {exact}/{len(rows)}; run {mean['run_s']:.0f} s")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
