@@ -19,7 +19,6 @@ coverage of the truth's room area (worst storey and all), seconds to simulate an
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import hashlib
 import json
 import os
@@ -36,25 +35,27 @@ def _simulator_version() -> str:
 
 
 def simulate_case(seed: int, site: str | None, storeys: int, far_points: bool, cache: str):
-    """(cloud, truth, seconds to simulate; 0 when cached) of one case."""
+    """(cloud, truth, seconds to simulate; 0 when cached) of one case. The stray and glitch points
+    are the cloud's last rows (drawn apart from everything else), so the case without them is the
+    same simulation with those rows left out."""
     from cloud2ifc.engine.sim.scanner import realistic_spec, simulate
     spec, scan = realistic_spec(seed, storeys=storeys, site=site)
-    if not far_points:
-        scan = dataclasses.replace(scan, stray_points=0, origin_glitch_points=0)
     os.makedirs(cache, exist_ok=True)
-    key = f"{_simulator_version()}-{seed}-{site or 'drawn'}-{storeys}-{int(far_points)}.pkl"
-    path = os.path.join(cache, key)
+    path = os.path.join(cache, f"{_simulator_version()}-{seed}-{site or 'drawn'}-{storeys}.pkl")
+    seconds = 0.0
     if os.path.exists(path):
         with open(path, "rb") as f:
             cloud, truth = pickle.load(f)
-        return cloud, truth, 0.0, spec
-    t0 = time.perf_counter()
-    cloud, truth = simulate(spec, scan)
-    seconds = time.perf_counter() - t0
-    with open(path + ".tmp", "wb") as f:
-        pickle.dump((cloud, truth), f)
-    os.replace(path + ".tmp", path)
-    return cloud, truth, seconds, spec
+    else:
+        t0 = time.perf_counter()
+        cloud, truth = simulate(spec, scan)
+        seconds = time.perf_counter() - t0
+        with open(path + ".tmp", "wb") as f:
+            pickle.dump((cloud, truth), f)
+        os.replace(path + ".tmp", path)
+    if not far_points:
+        cloud = cloud.subset(slice(0, len(cloud) - scan.stray_points - scan.origin_glitch_points))
+    return cloud, truth, seconds
 
 
 def space_coverage(detected, truth, storey_max_elevation_m: float = 0.5) -> tuple[float, float]:
@@ -84,7 +85,7 @@ def run_case(seed: int, site: str | None, storeys: int, far_points: bool, cache:
     from cloud2ifc.engine.evaluate import evaluate
     from cloud2ifc.engine.params import Params
     from cloud2ifc.engine.pipeline import run
-    cloud, truth, sim_s, spec = simulate_case(seed, site, storeys, far_points, cache)
+    cloud, truth, sim_s = simulate_case(seed, site, storeys, far_points, cache)
     t0 = time.perf_counter()
     state = run(cloud, Params())
     run_s = time.perf_counter() - t0

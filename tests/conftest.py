@@ -14,13 +14,15 @@ import pytest
 
 @pytest.fixture(scope="session")
 def simulated(request):
-    """simulated(kind "simple" | "realistic" | "closed doors", seed, storeys=2) -> (cloud, truth);
-    "closed doors" is the realistic survey with half the doors closed."""
+    """simulated(kind "simple" | "realistic" | "closed doors" | "survey", seed, storeys=2) -> (cloud, truth);
+    "closed doors" is the realistic survey with half the doors closed; "survey" is
+    `realistic_spec(seed, storeys)`: every clutter, site and scanner effect on (its site drawn from the seed)."""
     from cloud2ifc.engine.sim import scanner as synthetic
     version = hashlib.sha1(Path(synthetic.__file__).read_bytes()).hexdigest()[:12]
     folder = request.config.cache.mkdir("cloud2ifc-sim")
     make = {"simple": synthetic.simple_building, "realistic": synthetic.realistic_building,
-            "closed doors": functools.partial(synthetic.realistic_building, closed_door_fraction=0.5)}
+            "closed doors": functools.partial(synthetic.realistic_building, closed_door_fraction=0.5),
+            "survey": lambda seed, storeys: synthetic.simulate(*synthetic.realistic_spec(seed, storeys))}
 
     @functools.lru_cache(maxsize=None)
     def get(kind: str, seed: int, storeys: int = 2):

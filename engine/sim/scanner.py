@@ -28,10 +28,16 @@ grazing angles), window reveals, door and window openings that show what lies be
 returns from glass (a fraction of the rays return, the rest pass through), closed doors (optional:
 a leaf flush with one face), slab edges on the façade, one point cloud per station (`scan_index`),
 survey coordinates with float32 local offsets.
+Optional, as real surveys have them (BuildingSpec / ScanSpec options, all off by default so that
+the default buildings stay byte for byte what they were; `realistic_spec` turns them all on):
+clutter at any angle, door leaves open at any angle, hedges, vehicles, fences and a neighbour's
+facade; raised outside stations; terrain above, below or sloping past the ground floor on
+foundation walls, a basement, a split-level wing, parapets; registration error per station,
+mixed pixels at depth edges, range noise growing with range, far returns lost, coarse stations,
+far stray points and glitch points at the survey zero.
 What is not: every surface is a perfect plane (no plaster bumps, skirting boards, radiators or
-window frames; a closed door's leaf is a plain box), no mixed pixels at edges, no registration
-error between stations, no people or moving objects, no stairs, intensity is only a function of
-the incidence angle and no colour is simulated.
+window frames; a door leaf is a plain box), no people or moving objects, no stairs, intensity is
+only a function of the incidence angle and no colour is simulated.
 """
 from __future__ import annotations
 
