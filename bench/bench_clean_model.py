@@ -1,11 +1,14 @@
 """How clean and closed the model is: walls P/R, spaces and model-check findings per building.
 
-    python -m bench.bench_clean_model [--kinds realistic "closed doors"] [--seeds 5 6 7] [--real]
+    python -m bench.bench_clean_model [--kinds realistic "closed doors"] [--seeds 5 6 7]
+                                      [--surveys 7000 7001] [--real] [--before]
 
-For each simulated building (engine.sim.scanner, `kind` and seed) it prints the wall precision and
-recall, the walls found and true, the spaces found and true, and the model-check findings (no truth
-needed) as a share of the walls; --real adds the real office scans (../shared/data/real: walls,
-spaces and findings only, they have no truth). Use seeds you did not tune on.
+For each simulated building (engine.sim.scanner: `kind` and seed, or a realistic survey of
+`realistic_spec(seed)` as bench_realistic simulates it, without its far points) it prints the wall
+precision and recall, the walls found and true, the spaces found and true, and the model-check
+findings (no truth needed) as a share of the walls; --real adds the real office scans
+(../shared/data/real: walls, spaces and findings only, they have no truth). --before runs without
+the storey-wide wall selection (walls.select_by_rooms false). Use seeds you did not tune on.
 """
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ from pathlib import Path
 
 from cloud2ifc.engine.checks import check_model
 from cloud2ifc.engine.evaluate import evaluate
+from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.pipeline import run
 from cloud2ifc.engine.sim import scanner
 
@@ -41,22 +45,35 @@ def line(name: str, state, seconds: float, truth=None) -> str:
     return text + f"  findings {len(checks.findings)} ({100 * share:.1f} %) {counts}  {seconds:.0f} s"
 
 
+def _survey(seed: int):
+    """(cloud, truth) of bench_realistic's case `seed` (its drawn site), simulated once and cached."""
+    import tempfile
+    from bench.bench_realistic import simulate_case
+    cloud, truth, _ = simulate_case(seed, None, 2, False, f"{tempfile.gettempdir()}/cloud2ifc-bench-realistic")
+    return cloud, truth
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--kinds", nargs="*", default=["realistic", "closed doors"], choices=sorted(KINDS))
     parser.add_argument("--seeds", nargs="*", type=int, default=[5, 6, 7])
+    parser.add_argument("--surveys", nargs="*", type=int, default=[], help="realistic_spec seeds (7000 + k are unseen)")
     parser.add_argument("--real", action="store_true", help="also the real scans in ../shared/data/real")
+    parser.add_argument("--before", action="store_true", help="without the storey-wide selection")
     args = parser.parse_args()
-    for kind in args.kinds:
-        for seed in args.seeds:
-            cloud, truth = KINDS[kind](seed)
-            started = time.perf_counter()
-            state = run(cloud)
-            print(line(f"{kind} {seed}", state, time.perf_counter() - started, truth), flush=True)
+    params = Params()
+    params.walls.select_by_rooms = not args.before
+    cases = [(f"{kind} {seed}", functools.partial(KINDS[kind], seed)) for kind in args.kinds for seed in args.seeds]
+    cases += [(f"survey {seed}", functools.partial(_survey, seed)) for seed in args.surveys]
+    for name, make in cases:
+        cloud, truth = make()
+        started = time.perf_counter()
+        state = run(cloud, params)
+        print(line(name, state, time.perf_counter() - started, truth), flush=True)
     if args.real:
         for path in sorted(REAL.glob("*.pcd")):
             started = time.perf_counter()
-            state = run(str(path))
+            state = run(str(path), params)
             print(line(path.name, state, time.perf_counter() - started), flush=True)
 
 
