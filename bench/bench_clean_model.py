@@ -28,6 +28,10 @@ KINDS = {"simple": scanner.simple_building, "realistic": scanner.realistic_build
          "closed doors": functools.partial(scanner.realistic_building, closed_door_fraction=0.5)}
 
 
+def _cm(value) -> str:
+    return "n/a" if value is None else f"{value:.1f} cm"
+
+
 def line(name: str, state, seconds: float, truth=None) -> str:
     b = state.building
     walls = [w for w in b.walls if w.status != "rejected"]
@@ -39,7 +43,7 @@ def line(name: str, state, seconds: float, truth=None) -> str:
         report = evaluate(b, truth)
         w, s = report.walls, report.spaces
         text += (f"/{w.count_truth:3d} P {w.precision:.3f} R {w.recall:.3f}  spaces {len(b.spaces)}/{s.count_truth}"
-                 f" R {s.recall:.2f}  thick {w.thickness_error_median_cm:.1f} cm offset {w.axis_offset_median_cm:.1f} cm")
+                 f" R {s.recall:.2f}  thick {_cm(w.thickness_error_median_cm)} offset {_cm(w.axis_offset_median_cm)}")
     else:
         text += f"  spaces {len(b.spaces)}"
     return text + f"  findings {len(checks.findings)} ({100 * share:.1f} %) {counts}  {seconds:.0f} s"

@@ -11,6 +11,7 @@ import time
 import traceback
 
 from cloud2ifc.engine import RESOURCES, __version__
+from cloud2ifc.engine.checks import check_model
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.params import Params, ParamsError, set_value
 
@@ -36,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def summary(state) -> dict:
-    """Counts per storey, assumed values and timings per stage, for the JSON report."""
+    """Counts per storey, assumed values, the model checks (engine.checks, on the model as it is) and
+    timings per stage, for the JSON report."""
     b = state.building
     per_storey = []
     for storey in b.storeys:
@@ -56,6 +58,7 @@ def summary(state) -> dict:
             "points_read": None if state.raw_cloud is None else len(state.raw_cloud),
             "points_after_preprocessing": None if state.cloud is None else len(state.cloud),
             "storeys": per_storey, "slabs": len(b.slabs), "assumed": assumed, "warnings": b.warnings,
+            "checks": check_model(b).to_dict(),
             "timings_s": {k: round(v, 3) for k, v in state.timings.items()}}
 
 

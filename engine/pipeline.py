@@ -56,7 +56,7 @@ STAGE_TABLE: tuple[Stage, ...] = (
     Stage("elevation", elevation.run, ("elevation", "io"), ("points", "walls", "storeys"), ("elevation_rasters",),
           0.15),
     Stage("openings", openings.run, ("openings",), ("elevation_rasters", "walls"), ("openings",), 0.1),
-    Stage("spaces", spaces.run, ("spaces",), ("walls", "storeys"), ("spaces",), 0.04),
+    Stage("spaces", spaces.run, ("spaces",), ("walls", "storeys", "slabs", "openings"), ("spaces",), 0.04),
 )
 STAGES = tuple(s.name for s in STAGE_TABLE)
 #: Parameter groups no stage reads: the IFC writer's (a change needs a new export, not a re-run).

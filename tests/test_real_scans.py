@@ -91,6 +91,21 @@ def test_the_four_walls_of_the_room(real_run):
     assert any(10.5 <= s <= 11.4 for s in spacings), spacings
 
 
+def test_one_closed_room_of_four_walls_and_nothing_outside_it(real_run):
+    """The room is closed by its four walls (the far end, thinly scanned, too), one IfcSpace fills it
+    (about 10.7 m x 4.55 m between the faces), and no wall stands outside it (the next room seen
+    through the doorway, furniture and a recess are no walls)."""
+    from shapely.geometry import LineString, Polygon
+    name, state = real_run
+    b = state.building
+    assert len(b.walls) == 4, [(w.id, w.start, w.end) for w in b.walls]
+    assert len(b.spaces) == 1, f"{name}: {len(b.spaces)} spaces"
+    room = Polygon(b.spaces[0].outline)
+    assert 44.0 <= room.area <= 50.0, room.area
+    for w in b.walls:
+        assert room.buffer(w.thickness + 0.1).contains(LineString([w.start, w.end])), w.id
+
+
 #: The room's door, measured by hand in each levelled scan (x, y of its centre in the scan's own frame,
 #: m): a closed leaf set 25 cm back in the end wall, its frame (the jambs, the head at about 2.3 m)
 #: seen inside the wall's thickness; a desk hides it below 0.75 m, and the room face around it is

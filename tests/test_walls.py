@@ -129,7 +129,7 @@ def test_a_face_that_does_not_reach_the_ceiling_is_no_wall():
 
 
 def test_collinear_pieces_merge_across_a_lintel_but_not_across_open_space_or_a_crossing_wall():
-    from cloud2ifc.engine.pipeline import _crossing_test
+    from cloud2ifc.engine.stages.walls.building import _crossing_test
     frame, arr = _tiny_arrays(nu=100)
     a = pairing.WallPiece(0, 1.00, 1.20, 0.5, 2.5, True, True, 100)
     b = pairing.WallPiece(0, 1.00, 1.20, 3.5, 5.5, True, True, 100)

@@ -12,8 +12,9 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
+from cloud2ifc.engine.checks import check_model
 from cloud2ifc.engine.core.progress import StageContext
-from cloud2ifc.engine.model import Space, Storey, Wall
+from cloud2ifc.engine.model import Building, Opening, Slab, Space, Storey, Wall
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import StageResult
 
@@ -81,11 +82,16 @@ def detect_spaces(walls: list[Wall], storeys: list[Storey], axis_extension_m: fl
     return spaces, diagnostics
 
 
-def run(walls: list[Wall], storeys: list[Storey], params: Params, ctx: StageContext) -> StageResult:
-    """Rooms per storey from the wall axes (parameters `spaces`). Returns products {"spaces": [Space]};
-    diagnostics per storey id."""
+def run(walls: list[Wall], storeys: list[Storey], slabs: list[Slab], openings: list[Opening], params: Params,
+        ctx: StageContext) -> StageResult:
+    """Rooms per storey from the wall axes (parameters `spaces`), then the model checks of the whole
+    result (engine.checks). Returns products {"spaces": [Space]}; diagnostics per storey id, and
+    "checks": the CheckReport as a dict (what a modeller should look at)."""
     if not params.spaces.enabled:
-        return StageResult({"spaces": []}, {"skipped": "spaces.enabled is false"}, [])
-    spaces, diagnostics = detect_spaces(walls, storeys, axis_extension_m=params.spaces.axis_extension_m,
-                                        min_area_m2=params.spaces.min_area_m2)
+        spaces, diagnostics = [], {"skipped": "spaces.enabled is false"}
+    else:
+        spaces, diagnostics = detect_spaces(walls, storeys, axis_extension_m=params.spaces.axis_extension_m,
+                                            min_area_m2=params.spaces.min_area_m2)
+    model = Building(storeys=storeys, slabs=slabs, walls=walls, openings=openings, spaces=spaces)
+    diagnostics["checks"] = check_model(model).to_dict()
     return StageResult({"spaces": spaces}, diagnostics, [])

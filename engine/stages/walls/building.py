@@ -40,13 +40,7 @@ from cloud2ifc.engine.stages.walls.merging import (
     merge_collinear,
 )
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
-from cloud2ifc.engine.stages.walls.selection import (
-    close_rooms,
-    drop_crossing,
-    label_rooms,
-    merge_duplicates,
-    select_walls,
-)
+from cloud2ifc.engine.stages.walls.selection import decide_walls
 from shapely.geometry import Polygon
 
 
@@ -181,7 +175,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
         join_walls(drafts, p.join_tolerance_m)
         if p.select_by_rooms:
-            drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, sgrid, p)
+            below = surfaces.levels[s_index - 1] if s_index > 0 else None
+            drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, below, sgrid, p)
         footprint = footprint_polygon(drafts, room_polygon)
         for w in drafts:
             w.external = is_exterior(w, footprint)
@@ -190,27 +185,23 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     return StageResult({"walls": walls}, diag, warnings)
 
 
-def _select_by_rooms(drafts, level, grid, p) -> tuple[list, dict]:
-    """The storey's walls decided at once (walls.selection): the candidates that bound its rooms,
-    duplicates made one, the rooms closed, corners joined again. A storey without a ceiling keeps
-    its candidates: its floor mask cannot tell rooms from the terrain around them."""
+def _select_by_rooms(drafts, level, below, grid, p) -> tuple[list, dict]:
+    """The storey's walls decided at once (`decide_walls`) on the free space its floor and ceiling
+    points show: under its ceiling (terrain beside the building has open sky above), or, with no
+    ceiling seen, its floor where it lies over the storey below (`below`, a Level, or None): terrain
+    does not lie above a storey. A ground storey without a ceiling keeps its candidates: its floor
+    alone cannot tell rooms from the terrain around them."""
     from cloud2ifc.engine.stages.slabs import footprint_mask, storey_cover
-    if level.ceiling is None:
-        return drafts, {"skipped": "no ceiling: floor points alone do not tell rooms from terrain"}
+    if level.ceiling is not None:
+        cover = storey_cover(level)
+    elif below is not None:
+        cover = level.floor.mask & footprint_mask(below.extent if below.extent is not None else below.footprint)
+    else:
+        return drafts, {"skipped": "no ceiling and no storey below: floor points alone do not tell rooms from terrain"}
     # closed over the gaps between a far floor's scan lines and over furniture shadows
-    free = footprint_mask(storey_cover(level))
-    arrangement = label_rooms(drafts, free, grid, min_free_fraction=p.room_free_fraction)
-    kept, decisions = select_walls(drafts, arrangement)
-    dropped = [d for d in drafts if not any(d is k for k in kept)]   # may come back to close a room
-    kept = drop_crossing(kept)
-    walls = merge_duplicates(kept, (p.min_thickness_m, p.max_thickness_m))
-    region = arrangement.region()
-    walls = close_rooms(walls, dropped, region)
-    walls = merge_duplicates(walls, (p.min_thickness_m, p.max_thickness_m))   # walls run on onto each other
-    join_walls(walls, p.join_tolerance_m)
-    return walls, {"cells": len(arrangement.cells), "room_cells": int(arrangement.room.sum()),
-                   "room_area_m2": float(region.area), "candidates": decisions,
-                   "evidence": "floor and ceiling points under the storey's ceiling (scanner stations not used)"}
+    free = footprint_mask(cover)
+    return decide_walls(drafts, free, grid, p.room_free_fraction, (p.min_thickness_m, p.max_thickness_m),
+                        p.join_tolerance_m)
 
 
 def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0.1):

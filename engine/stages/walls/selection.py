@@ -31,7 +31,7 @@ import shapely
 from shapely.geometry import LineString, Polygon, box
 from shapely.strtree import STRtree
 
-from cloud2ifc.engine.stages.walls.joining import WallDraft
+from cloud2ifc.engine.stages.walls.joining import WallDraft, join_walls
 from cloud2ifc.engine.stages.walls.pairing import WallPiece
 
 
@@ -327,16 +327,21 @@ def _piece_in_frame(piece: WallPiece, a: WallDraft, start: np.ndarray) -> WallPi
                      piece.external, piece.side_evidence, True)
 
 
-def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon,
-                tolerance_m: float = 1e-3) -> list[WallDraft]:
+def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon, reach_m: float = 0.6,
+                min_revived: float = 0.5, tolerance_m: float = 1e-3) -> list[WallDraft]:
     """Walls around the room `region`: every stretch of its boundary lying on the axis line of a kept
-    draft (or, where none is, of a dropped one, which comes back) and reaching that draft's extent
-    becomes part of it, so the draft runs on to the corners of the room. Returns the walls."""
+    draft and reaching that draft's extent becomes part of it, so the draft runs on to the corners
+    of the room. A boundary stretch farther than `reach_m` from every kept wall's body brings back a
+    dropped draft on its line when it covers at least `min_revived` of that draft's length (the
+    draft bounds the room after all). Returns the walls."""
     if region.is_empty:
         return kept
     boundary = region.boundary
     walls = list(kept)
     uncovered = boundary
+
+    def cover(d):
+        return LineString([d.start, d.end]).buffer(0.5 * d.thickness + reach_m, cap_style="flat")
     for d in kept + dropped:
         if uncovered.is_empty:
             break
@@ -344,24 +349,19 @@ def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon
         line = _full_line(d, region.envelope.buffer(1.0))
         if line is None:
             continue
-        on_line = (boundary if is_kept else uncovered).intersection(line.buffer(tolerance_m))
-        intervals = _intervals_along(d, on_line)
-        if not intervals:
-            continue
-        lo, hi = 0.0, d.length
-        touched = False
+        intervals = _intervals_along(d, (boundary if is_kept else uncovered).intersection(line.buffer(tolerance_m)))
+        lo, hi, own = 0.0, d.length, 0.0
         for a, b in intervals:
             if b >= lo - tolerance_m and a <= hi + tolerance_m and b - a > 10 * tolerance_m:
-                lo, hi, touched = min(lo, a), max(hi, b), True
+                own += max(0.0, min(b, d.length) - max(a, 0.0))
+                lo, hi = min(lo, a), max(hi, b)
         if not is_kept:
-            if not touched:
+            if own < min_revived * d.length:
                 continue
             walls.append(d)
-        if touched:
-            start = d.start + d.direction * lo
-            d.start, d.end = start, start + d.direction * (hi - lo)
-        covered = LineString([d.start, d.end]).buffer(10 * tolerance_m + 0.5 * d.thickness, cap_style="flat")
-        uncovered = uncovered.difference(covered)
+        start = d.start + d.direction * lo
+        d.start, d.end = start, start + d.direction * (hi - lo)
+        uncovered = uncovered.difference(cover(d))
     return walls
 
 
@@ -382,3 +382,22 @@ def _intervals_along(d: WallDraft, geometry) -> list[tuple[float, float]]:
         else:
             merged.append((a, b))
     return merged
+
+
+def decide_walls(drafts: list[WallDraft], free: np.ndarray, grid, min_free_fraction: float = 0.5,
+                 thickness_range_m: tuple[float, float] = (0.06, 0.6), join_tolerance_m: float = 0.5
+                 ) -> tuple[list[WallDraft], dict]:
+    """The storey's walls from its candidate `drafts` (joined) and its free-space mask `free` (bool
+    on `grid`): the steps 1-5 above, corners joined again at the end. Returns (walls, diagnostics:
+    cells, room cells, room area, one decision per candidate, the evidence used)."""
+    arrangement = label_rooms(drafts, free, grid, min_free_fraction=min_free_fraction)
+    kept, decisions = select_walls(drafts, arrangement)
+    dropped = [d for d in drafts if not any(d is k for k in kept)]   # may come back to close a room
+    walls = merge_duplicates(drop_crossing(kept), thickness_range_m)
+    region = arrangement.region()
+    walls = close_rooms(walls, dropped, region)
+    walls = merge_duplicates(walls, thickness_range_m)   # walls run on onto each other
+    join_walls(walls, join_tolerance_m)
+    return walls, {"cells": len(arrangement.cells), "room_cells": int(arrangement.room.sum()),
+                   "room_area_m2": float(region.area), "candidates": decisions,
+                   "evidence": "floor and ceiling points under the storey's ceiling (scanner stations not used)"}

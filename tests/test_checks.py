@@ -1,0 +1,81 @@
+"""Model checks (engine/checks.py) on small hand-made models: each check finds its fault, with the
+elements' ids, and a clean closed room has no finding."""
+import pytest
+
+from cloud2ifc.engine.checks import check_model
+from cloud2ifc.engine.model import Building, Opening, Slab, Space, Storey, Wall
+from cloud2ifc.engine.stages.spaces import detect_spaces
+
+
+def _room(extra_walls=(), openings=(), slab_outline=None, spaces=True) -> Building:
+    """A 6 m x 4 m room of 0.2 m walls (axes on the rectangle), its floor slab out to the outer faces."""
+    storey = Storey(id="S0", name="Level 0", elevation=0.0, height=2.8)
+    corners = [(0, 0), (6, 0), (6, 4), (0, 4)]
+    walls = [Wall(id=f"W{k}", storey_id="S0", start=list(corners[k]), end=list(corners[(k + 1) % 4]), thickness=0.2)
+             for k in range(4)] + list(extra_walls)
+    slab = Slab(id="SL0", kind="floor", storey_id="S0", top_z=0.0,
+                outline=slab_outline or [[-0.1, -0.1], [6.1, -0.1], [6.1, 4.1], [-0.1, 4.1]])
+    b = Building(storeys=[storey], slabs=[slab], walls=walls, openings=list(openings))
+    if spaces:
+        b.spaces = detect_spaces(b.walls, b.storeys)[0]
+    return b
+
+
+def _found(b: Building, check: str) -> list[list[str]]:
+    return [sorted(f.element_ids) for f in check_model(b).findings if f.check == check]
+
+
+def test_a_clean_closed_room_has_no_finding():
+    report = check_model(_room())
+    assert report.findings == []
+    assert report.walls_checked == 4
+    assert set(report.to_dict()["counts"]) == {"short_walls", "close_parallel_walls", "overlapping_walls",
+                                                "walls_outside_slab", "overlapping_openings", "uncovered_floor"}
+
+
+def test_a_stub_is_a_short_wall():
+    stub = Wall(id="X", storey_id="S0", start=[2.0, 0.0], end=[2.0, 0.45], thickness=0.1)
+    assert _found(_room([stub]), "short_walls") == [["X"]]
+
+
+def test_a_copy_beside_a_wall_is_a_close_parallel_pair():
+    copy = Wall(id="X", storey_id="S0", start=[0.5, 0.35], end=[5.5, 0.35], thickness=0.2)
+    assert _found(_room([copy]), "close_parallel_walls") == [["W0", "X"]]
+    # a partition 1 m inside is a room's width away: no finding
+    far = Wall(id="Y", storey_id="S0", start=[0.0, 1.0], end=[6.0, 1.0], thickness=0.1)
+    assert _found(_room([far]), "close_parallel_walls") == []
+
+
+def test_a_wall_through_another_overlaps_beyond_the_joins_a_t_junction_does_not():
+    through = Wall(id="X", storey_id="S0", start=[3.0, -1.0], end=[3.0, 2.0], thickness=0.2)
+    assert _found(_room([through]), "overlapping_walls") == [["W0", "X"]]
+    tee = Wall(id="T", storey_id="S0", start=[3.0, 0.0], end=[3.0, 4.0], thickness=0.1)
+    assert _found(_room([tee]), "overlapping_walls") == []
+
+
+def test_a_hedge_outside_the_slab_is_flagged():
+    hedge = Wall(id="H", storey_id="S0", start=[8.0, 0.0], end=[8.0, 3.0], thickness=0.3)
+    assert _found(_room([hedge]), "walls_outside_slab") == [["H"]]
+
+
+def test_the_same_door_in_two_walls_overlaps():
+    copy = Wall(id="X", storey_id="S0", start=[0.0, 0.05], end=[6.0, 0.05], thickness=0.2)
+    doors = [Opening(id="D1", wall_id="W0", kind="door", u_start_m=2.0, width_m=0.9, height_m=2.0),
+             Opening(id="D2", wall_id="X", kind="door", u_start_m=2.3, width_m=0.9, height_m=2.0),
+             Opening(id="D3", wall_id="W2", kind="window", u_start_m=1.0, width_m=1.0, height_m=1.0, sill_m=1.0)]
+    assert _found(_room([copy], doors), "overlapping_openings") == [["D1", "D2"]]
+
+
+def test_floor_in_no_space_is_flagged_with_its_area():
+    b = _room(spaces=False)
+    findings = [f for f in check_model(b).findings if f.check == "uncovered_floor"]
+    assert [f.element_ids for f in findings] == [["S0"]]
+    assert findings[0].value == pytest.approx(5.8 * 3.8, rel=0.02)
+    b.spaces = [Space(id="R", storey_id="S0", outline=[[0.1, 0.1], [3.0, 0.1], [3.0, 3.9], [0.1, 3.9]])]
+    left = [f.value for f in check_model(b).findings if f.check == "uncovered_floor"]
+    assert left == [pytest.approx(2.9 * 3.8, rel=0.03)]
+
+
+def test_rejected_elements_are_not_checked():
+    stub = Wall(id="X", storey_id="S0", start=[2.0, 0.0], end=[2.0, 0.45], thickness=0.1, status="rejected")
+    assert check_model(_room([stub])).findings == []

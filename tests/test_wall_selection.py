@@ -1,0 +1,68 @@
+"""The storey-wide wall decision (engine/stages/walls/selection.py) on a hand-made storey: a 6 m x 4 m
+room whose floor was seen, candidate walls as the earlier steps hand them over, with the junk the
+scans of users show: a hedge outside, a rotated desk's face in the room, a cabinet's face in front
+of a wall, a far wall found only in part, an exterior wall's outer face unpaired."""
+import numpy as np
+import pytest
+
+from cloud2ifc.engine.core.rasters import Grid
+from cloud2ifc.engine.stages.walls.accumulate import FamilyFrame
+from cloud2ifc.engine.stages.walls.joining import WallDraft
+from cloud2ifc.engine.stages.walls.pairing import WallPiece
+from cloud2ifc.engine.stages.walls.selection import decide_walls
+
+GRID = Grid(-3.0, -3.0, 0.1, 100, 120)
+
+
+def _free(x0=0.0, y0=0.0, x1=6.0, y1=4.0) -> np.ndarray:
+    rows, cols = np.mgrid[0:GRID.rows, 0:GRID.cols]
+    x, y = GRID.centres(rows.ravel(), cols.ravel())
+    return ((x > x0) & (x < x1) & (y > y0) & (y < y1)).reshape(GRID.rows, GRID.cols)
+
+
+def _draft(angle_deg, u0, u1, v_lo, v_hi, seen_lo=True, seen_hi=True, support=1000) -> WallDraft:
+    """A draft of the family at `angle_deg`: u along it, v across (FamilyFrame's frame)."""
+    frame = FamilyFrame(angle_deg, 0.0, 0.0, 1, 1)
+    piece = WallPiece(0, v_lo, v_hi, u0, u1, seen_lo, seen_hi, support)
+    return WallDraft(frame.xy(u0, piece.axis_v), frame.xy(u1, piece.axis_v), piece.thickness, piece, frame)
+
+
+def _room_walls():
+    """The room's four walls, one-sided (seen from inside), 0.2 m assumed; at x = 6 only 1-3 m found."""
+    return [_draft(0, 0, 6, -0.2, 0.0, False, True),      # y = 0, seen from +y
+            _draft(0, 0, 6, 4.0, 4.2, True, False),       # y = 4, seen from -y
+            _draft(90, 0, 4, 0.0, 0.2, False, True),      # x = 0 (v = -x), seen from -v = +x
+            _draft(90, 1, 3, -6.2, -6.0, True, False, 200)]  # x = 6, the thinly scanned far end
+
+
+def _ends(walls):
+    return sorted((tuple(np.round(w.start, 2)), tuple(np.round(w.end, 2))) for w in walls)
+
+
+def test_the_rooms_walls_stay_and_the_far_one_runs_on_to_the_corners():
+    walls, diag = decide_walls(_room_walls(), _free(), GRID)
+    assert len(walls) == 4
+    far = [w for w in walls if abs(w.start[0] - 6.1) < 0.05 and abs(w.end[0] - 6.1) < 0.05]
+    assert len(far) == 1 and sorted([far[0].start[1], far[0].end[1]]) == pytest.approx([-0.1, 4.1], abs=0.02)
+    assert diag["room_cells"] >= 1 and diag["room_area_m2"] == pytest.approx(6.2 * 4.2, rel=0.05)
+
+
+def test_junk_goes_a_hedge_a_rotated_desk_and_a_cabinet_in_front_of_a_wall():
+    hedge = _draft(0, 1, 5, -2.5, -2.2, True, False)                   # 2.5 m outside, seen from outside
+    desk = _draft(10, 2.0, 3.5, 1.0, 1.05, False, True, 300)           # a face at 10 deg in the room
+    cabinet = _draft(0, 1, 3, 3.4, 3.6, True, False, 300)              # 0.4 m in front of the y = 4 wall
+    walls, diag = decide_walls(_room_walls() + [hedge, desk, cabinet], _free(), GRID)
+    assert len(walls) == 4, _ends(walls)
+    reasons = [c["reason"] for c in diag["candidates"]]
+    assert reasons[4].startswith("dropped: no room") and reasons[5].startswith("dropped: inside a room")
+
+
+def test_inner_and_outer_face_of_an_exterior_wall_become_one_wall_of_the_measured_thickness():
+    outer = _draft(0, 0.5, 5.5, -0.35, -0.05, True, False, 800)      # its outer face at y = -0.35, seen from -y
+    walls, _ = decide_walls(_room_walls() + [outer], _free(), GRID)
+    assert len(walls) == 4
+    south = [w for w in walls if abs(w.direction[1]) < 0.1 and max(w.start[1], w.end[1]) < 1]
+    assert len(south) == 1
+    assert south[0].thickness == pytest.approx(0.35, abs=0.01)
+    assert south[0].piece.seen_lo and south[0].piece.seen_hi
+    assert south[0].start[1] == pytest.approx(-0.175, abs=0.01)
