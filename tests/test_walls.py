@@ -317,7 +317,9 @@ def test_extend_along_outline_carries_a_facade_to_the_building_edge_only():
     """A façade piece 2 m long on the edge of a 8 x 5 m floor reaches the corners (a glazed stretch
     shows no wall in the band); an interior piece (floor on both sides) and the outside stay put."""
     from shapely.geometry import Polygon
-    from cloud2ifc.engine.stages.walls import FamilyFrame, WallPiece, extend_along_outline
+    from cloud2ifc.engine.stages.walls.accumulate import FamilyFrame
+    from cloud2ifc.engine.stages.walls.merging import extend_along_outline
+    from cloud2ifc.engine.stages.walls.pairing import WallPiece
     frame = FamilyFrame(0.0, 0.0, 0.0, 1, 1)
     floor = Polygon([(0, 0), (8, 0), (8, 5), (0, 5)])
     facade = WallPiece(0, -0.3, 0.0, 1.0, 3.0, True, True, 100)     # outer face at y -0.3, room above
@@ -337,7 +339,7 @@ def test_a_door_beside_a_junction_does_not_cut_the_partition_short():
     """A partition whose door sits right beside the wall it meets leaves no face there: its end is
     carried over the doorway when the band shows the lintel, and not over an open passage."""
     from cloud2ifc.engine.core.rasters import Grid
-    from cloud2ifc.engine.stages.walls import WallDraft, reach_across_doorways
+    from cloud2ifc.engine.stages.walls.joining import WallDraft, reach_across_doorways
 
     grid = Grid(-1.0, -1.0, 0.02, 400, 400)
 
