@@ -1,7 +1,7 @@
 """How clean and closed the model is: walls P/R, spaces and model-check findings per building.
 
     python -m bench.bench_clean_model [--kinds realistic "closed doors"] [--seeds 5 6 7]
-                                      [--surveys 7000 7001] [--real] [--before]
+                                      [--surveys 7000 7001] [--sites level raised] [--real] [--before]
 
 For each simulated building (engine.sim.scanner: `kind` and seed, or a realistic survey of
 `realistic_spec(seed)` as bench_realistic simulates it, without its far points) it prints the wall
@@ -49,11 +49,12 @@ def line(name: str, state, seconds: float, truth=None) -> str:
     return text + f"  findings {len(checks.findings)} ({100 * share:.1f} %) {counts}  {seconds:.0f} s"
 
 
-def _survey(seed: int):
-    """(cloud, truth) of bench_realistic's case `seed` (its drawn site), simulated once and cached."""
+def _survey(seed: int, site: str | None = None):
+    """(cloud, truth) of bench_realistic's case `seed` (`site`, or the one it draws), simulated once
+    and cached where bench_realistic keeps it."""
     import tempfile
     from bench.bench_realistic import simulate_case
-    cloud, truth, _ = simulate_case(seed, None, 2, False, f"{tempfile.gettempdir()}/cloud2ifc-bench-realistic")
+    cloud, truth, _ = simulate_case(seed, site, 2, False, f"{tempfile.gettempdir()}/cloud2ifc-bench-realistic")
     return cloud, truth
 
 
@@ -62,6 +63,7 @@ def main() -> None:
     parser.add_argument("--kinds", nargs="*", default=["realistic", "closed doors"], choices=sorted(KINDS))
     parser.add_argument("--seeds", nargs="*", type=int, default=[5, 6, 7])
     parser.add_argument("--surveys", nargs="*", type=int, default=[], help="realistic_spec seeds (7000 + k are unseen)")
+    parser.add_argument("--sites", nargs="*", default=[], help="bench_realistic's site cases (seed 8000 + k for SITES[k])")
     parser.add_argument("--real", action="store_true", help="also the real scans in ../shared/data/real")
     parser.add_argument("--before", action="store_true", help="without the storey-wide selection")
     args = parser.parse_args()
@@ -69,6 +71,8 @@ def main() -> None:
     params.walls.select_by_rooms = not args.before
     cases = [(f"{kind} {seed}", functools.partial(KINDS[kind], seed)) for kind in args.kinds for seed in args.seeds]
     cases += [(f"survey {seed}", functools.partial(_survey, seed)) for seed in args.surveys]
+    cases += [(f"{site} {8000 + scanner.SITES.index(site)}", functools.partial(_survey, 8000 + scanner.SITES.index(site), site))
+              for site in args.sites]
     for name, make in cases:
         cloud, truth = make()
         started = time.perf_counter()
