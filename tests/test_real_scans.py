@@ -91,13 +91,25 @@ def test_the_four_walls_of_the_room(real_run):
     assert any(10.5 <= s <= 11.4 for s in spacings), spacings
 
 
-def test_one_closed_room_of_four_walls_and_nothing_outside_it(real_run):
-    """The room is closed by its four walls (the far end, thinly scanned, too), one IfcSpace fills it
-    (about 10.7 m x 4.55 m between the faces), and no wall stands outside it (the next room seen
-    through the doorway, furniture and a recess are no walls)."""
-    from shapely.geometry import LineString, Polygon
+@pytest.fixture(scope="module")
+def selected_run(real_run):
+    """The scan re-run from the walls stage with the storey-wide selection (walls.select_by_rooms)."""
+    from cloud2ifc.engine.params import Params
     name, state = real_run
+    params = Params()
+    params.walls.select_by_rooms = True
+    return name, run(state=state, params=params, start_stage="walls")
+
+
+def test_one_closed_room_of_four_walls_and_nothing_outside_it(selected_run):
+    """With walls.select_by_rooms the room is closed by its four walls (the far end, thinly scanned,
+    too), one IfcSpace fills it (about 10.7 m x 4.55 m between the faces), no wall stands outside it
+    (the next room seen through the doorway, furniture and a recess are no walls), and the door
+    stays found."""
+    from shapely.geometry import LineString, Polygon
+    name, state = selected_run
     b = state.building
+    assert any(o.kind == "door" for o in b.openings), [(o.kind, o.wall_id) for o in b.openings]
     assert len(b.walls) == 4, [(w.id, w.start, w.end) for w in b.walls]
     assert len(b.spaces) == 1, f"{name}: {len(b.spaces)} spaces"
     room = Polygon(b.spaces[0].outline)

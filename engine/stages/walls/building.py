@@ -40,7 +40,7 @@ from cloud2ifc.engine.stages.walls.merging import (
     merge_collinear,
 )
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
-from cloud2ifc.engine.stages.walls.selection import decide_walls
+from cloud2ifc.engine.stages.walls.selection import closed_mask, decide_walls
 from shapely.geometry import Polygon
 
 
@@ -198,8 +198,9 @@ def _select_by_rooms(drafts, level, below, grid, p) -> tuple[list, dict]:
         cover = level.floor.mask & footprint_mask(below.extent if below.extent is not None else below.footprint)
     else:
         return drafts, {"skipped": "no ceiling and no storey below: floor points alone do not tell rooms from terrain"}
-    # closed over the gaps between a far floor's scan lines and over furniture shadows
-    free = footprint_mask(cover)
+    # closed over the gaps between a far floor's scan lines, never filled: a closet or a stair core
+    # that no station saw is a hole in it, not a room
+    free = closed_mask(cover)
     return decide_walls(drafts, free, grid, p.room_free_fraction, (p.min_thickness_m, p.max_thickness_m),
                         p.join_tolerance_m)
 

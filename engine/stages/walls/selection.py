@@ -11,7 +11,8 @@ labelled cells of a plan arrangement), the storey is decided as a whole:
    seen over it (the slabs stage's masks of the storey, under its ceiling: terrain beside the
    building has open sky above it).
 3. `select_walls`: a candidate is kept where it separates a room cell from an outside one over most
-   of its length, or two room cells when both its faces were seen (a partition); a candidate with
+   of its length, or two room cells when both its faces were seen or both its ends stand on walls
+   (a partition, a closet's wall); a candidate with
    the same label on both sides is clutter in a room or something standing outside (a hedge, a
    vehicle, a fence, a neighbour's facade).
 4. `drop_crossing`: of two kept candidates running through each other or meeting at a sliver of an
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon, box
@@ -47,6 +49,13 @@ class Arrangement:
         """The union of the room cells (empty when there is none)."""
         rooms = [c for c, r in zip(self.cells, self.room) if r]
         return shapely.union_all(rooms) if rooms else Polygon()
+
+
+def closed_mask(mask: np.ndarray, close_cells: int = 3) -> np.ndarray:
+    """`mask` closed by a (2 close_cells + 1) square: gaps narrower than about twice `close_cells`
+    filled, holes wider than that (an unscanned closet) kept."""
+    kernel = np.ones((2 * close_cells + 1, 2 * close_cells + 1), np.uint8)
+    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, kernel, borderValue=0).astype(bool)
 
 
 def _full_line(draft: WallDraft, bounds: Polygon) -> LineString | None:
@@ -157,7 +166,9 @@ def side_labels(drafts: list[WallDraft], arrangement: Arrangement, probe_m: floa
 def select_walls(drafts: list[WallDraft], arrangement: Arrangement, min_bounding: float = 0.5
                  ) -> tuple[list[WallDraft], list[dict]]:
     """The drafts that bound a room: room on one side and outside on the other over at least
-    `min_bounding` of their length, or room on both sides there with both faces seen (a partition).
+    `min_bounding` of their length, or room on both sides there with both faces seen, or with one
+    face seen when both its ends stand on walls (a partition beside an unscanned closet; furniture
+    stands free or against one wall).
     Returns (kept drafts, one decision per draft: its labels' shares and the reason)."""
     kept, decisions = [], []
     for d, labels in zip(drafts, side_labels(drafts, arrangement)):
@@ -168,6 +179,8 @@ def select_walls(drafts: list[WallDraft], arrangement: Arrangement, min_bounding
             reason = "bounds a room"
         elif two_sided and room_out + room_room >= min_bounding:
             reason = "partition between rooms, both faces seen"
+        elif room_out + room_room >= min_bounding and _ends_on_walls(d, drafts):
+            reason = "partition between rooms, one face seen, both ends on walls (a closet's, a small room's)"
         elif room_room > room_out:
             reason = "dropped: inside a room, one face seen (clutter)"
         else:
@@ -214,6 +227,13 @@ def _conflict(d: WallDraft, k: WallDraft, clear_m: float, cos_parallel: float, c
     td, tk = float((p - d.start) @ d.direction), float((p - k.start) @ k.direction)
     md, mk = clear_m + 0.5 * k.thickness, clear_m + 0.5 * d.thickness
     return md < td < d.length - md and mk < tk < k.length - mk
+
+
+def _ends_on_walls(d: WallDraft, drafts: list[WallDraft], tolerance_m: float = 0.05) -> bool:
+    """True when both of d's ends lie on another draft's axis (joined there): a partition spanning
+    between walls, unlike a piece of furniture standing free or against one wall."""
+    others = [LineString([o.start, o.end]) for o in drafts if o is not d and o.length > 0]
+    return all(any(line.distance(shapely.Point(end)) <= tolerance_m for line in others) for end in (d.start, d.end))
 
 
 def _seen_face(d: WallDraft) -> tuple[np.ndarray, int] | None:
