@@ -344,31 +344,6 @@ def _slice_presence(counts: np.ndarray, slice_rows: int, slice_cols: int = 1) ->
     return blocks.any(axis=(1, 3))
 
 
-def _hidden_sill_possible(raster: ElevationRaster, below: slice, c0: int, c1: int, inner: slice, step: int,
-                          line_contrast: float, min_share: float = 0.1) -> bool:
-    """Whether something in front of a doorway's lower part (rows `below`, columns c0:c1) may hide a
-    window's sill. The occluder's top is its highest `step`-row slice holding at least `min_share`
-    of its densest slice's points (a desk top; stray points above do not count), plus a slice for
-    its edge. Nothing in front:
-    False. An occluder reaching the top of `below` (the jambs' band): True. A lower one (a desk)
-    hides a sill only when the inside band shows a sill line above it: a row across the doorway
-    (`inner` columns) with no gap over two slices and `line_contrast` times the median row of the
-    doorway up to the jambs' band; without one, the frame runs down to the desk and no sill is hidden."""
-    front = sum(raster.faces[f"{f}_front"][below, c0:c1].sum(axis=1) for f in ("left", "right"))
-    if not front.any():
-        return False
-    slices = np.add.reduceat(front, np.arange(0, len(front), step))
-    # one slice over the occluder's top edge is left out: its mixed pixels fall into every band
-    top = below.start + (int(np.flatnonzero(slices >= min_share * slices.max())[-1]) + 2) * step
-    if top >= below.stop:
-        return True
-    doorway = raster.faces["inside"][top:below.stop, inner]
-    rows = doorway.sum(axis=1)
-    reference = np.median(raster.faces["inside"][below.stop:below.stop + (below.stop - top), inner].sum(axis=1))
-    return any(_widest_gap(doorway[k] > 0) <= 2 * step and rows[k] >= line_contrast * max(reference, 1.0)
-               for k in range(len(rows)))
-
-
 def _widest_gap(occupied: np.ndarray) -> int:
     """Longest run of False in a 1D boolean array, the runs at both ends included (cells)."""
     idx = np.flatnonzero(occupied)
@@ -396,8 +371,8 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
       in at most `max_face_fraction` of the slice_m x slice_m cells between them from the floor
       up to the head, and `min_line_points` within 1 m beside the jambs (it was scanned there; a
       leaf closed flush with the other face fills that one); nothing stands in the front bands
-      before the part below the jambs, or only something lower (a desk) above which no sill line
-      shows (`_hidden_sill_possible`: a window whose sill is hidden stays a window); and each jamb and the head hold at least `min_line_points` points
+      before the part below the jambs (its emptiness was seen, not hidden: a window whose sill is
+      hidden stays a window); and each jamb and the head hold at least `min_line_points` points
       (mullions seen through glass hold a few).
 
     Returns one record per pair of neighbouring jambs: {"u_start_m", "width_m"} (m, between the
@@ -458,9 +433,8 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
         if faces_hit > max_face_fraction:
             record["reason"] = (f"no face scanned beside the jambs is empty between them (at least "
                                 f"{faces_hit:.0%} of cells hold points)")
-        elif _hidden_sill_possible(raster, below, c0, c1, inner, step, line_contrast):
-            record["reason"] = ("something stands before its lower part, reaching the jambs' band or with a "
-                                "sill line above it: a hidden sill cannot be ruled out")
+        elif any(raster.faces[f"{f}_front"][below, c0:c1].any() for f in ("left", "right")):
+            record["reason"] = "something stands before its lower part: a hidden sill cannot be ruled out"
         else:
             jamb_points = (int(inside[rows, c0:left_end].sum()), int(inside[rows, right_start:c1].sum()))
             head_points = int(inside[head_row:head_row + 2, c0:c1].sum())
@@ -566,9 +540,8 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
                      "sources": {"u0": "reveal", "u1": "reveal", "z0": "floor", "z1": "reveal"}}
             confidence = min(1.0, 0.85 + (0.2 if len(info["seen_faces"]) == 2 else 0.0))
             candidates.append((confidence, record, True, edges, frame["jamb_points"] + frame["head_points"]))
-    # overlapping candidates: keep the more confident one; on a tie a frame, which outlines the doorway
-    # down to the floor, beats an empty face whose bottom edge was not seen (3 edges each)
-    candidates.sort(key=lambda c: (-c[0], not c[1].get("frame", False)))
+    # overlapping candidates: keep the more confident one
+    candidates.sort(key=lambda c: -c[0])
     kept = []
     for cand in candidates:
         r = cand[1]

@@ -21,7 +21,7 @@
    seen open; beyond the longest opening only where the wall runs on enclosed by other faces),
    `drop_enclosed`, `join_walls`, `is_exterior`: one wall per straight wall, axes meeting at corners
    and T-junctions.
-7. `decide_walls` (walls.select_by_rooms): the storey decided at once. The candidates' axis lines
+7. `decide_walls` (walls.select_by_rooms, off by default): the storey decided at once. The candidates' axis lines
    cut the plan into cells, a cell is room where the storey's floor or ceiling was seen over it,
    and a candidate stays where it bounds a room (room on one side, outside on the other, or a
    partition seen from both sides between two rooms); of two that cannot both stand (crossing, at
