@@ -15,6 +15,7 @@ import time
 import traceback
 
 from cloud2ifc.engine import RESOURCES, __version__
+from cloud2ifc.engine.checks import check_model
 from cloud2ifc.engine.core.memory import MemoryBudget
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.outputs import check_outputs
@@ -47,7 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def summary(state) -> dict:
-    """Counts per storey, assumed values and timings per stage, for the JSON report."""
+    """Counts per storey, assumed values, the model checks (engine.checks, on the model as it is) and
+    timings per stage, for the JSON report."""
     b = state.building
     per_storey = []
     for storey in b.storeys:
@@ -69,6 +71,7 @@ def summary(state) -> dict:
             "storeys": per_storey, "slabs": len(b.slabs), "assumed": assumed, "warnings": b.warnings,
             "memory_budget_gb": round(MemoryBudget.of(b.params.get("io", {}).get("memory_budget_gb", 0.0)).limit_bytes
                                       / 2**30, 2),
+            "checks": check_model(b).to_dict(),
             "timings_s": {k: round(v, 3) for k, v in state.timings.items()}}
 
 

@@ -40,6 +40,7 @@ from cloud2ifc.engine.stages.walls.merging import (
     merge_collinear,
 )
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
+from cloud2ifc.engine.stages.walls.selection import closed_mask, decide_walls
 from shapely.geometry import Polygon
 
 
@@ -51,7 +52,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     Returns products {"walls": [Wall]}; diagnostics {storey id: families_deg, direction_histogram,
     family_labels image, faces, pairings, one_sided (with side evidence), top_slice_used,
     histogram_cells, footprint polygon}."""
-    from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline
+    from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline, storey_cover
     p = params.walls
     plan = plan_rasters
     warnings: list[str] = []
@@ -96,7 +97,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     sgrid = surfaces.grid
     walls = []
     for s_index, (storey, level) in enumerate(zip(storeys, surfaces.levels)):
-        room = level.floor.mask | (level.ceiling.mask if level.ceiling is not None else False)
+        room = storey_cover(level)   # the floor under its ceiling: not the terrain or a terrace beside it
         inside = footprint_mask(room)
         outline = mask_outline(inside, sgrid, 0.05)
         room_polygon = Polygon(outline) if len(outline) >= 3 else None
@@ -173,12 +174,35 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 drafts += to_drafts(drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
         reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
         join_walls(drafts, p.join_tolerance_m)
+        if p.select_by_rooms:
+            below = surfaces.levels[s_index - 1] if s_index > 0 else None
+            drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, below, sgrid, p)
         footprint = footprint_polygon(drafts, room_polygon)
         for w in drafts:
             w.external = is_exterior(w, footprint)
         diag[storey.id]["footprint"] = [list(c) for c in footprint.exterior.coords] if not footprint.is_empty else []
         walls += make_walls(drafts, storey.id, storey.elevation, storey.height, 0, p.min_length_m)
     return StageResult({"walls": walls}, diag, warnings)
+
+
+def _select_by_rooms(drafts, level, below, grid, p) -> tuple[list, dict]:
+    """The storey's walls decided at once (`decide_walls`) on the free space its floor and ceiling
+    points show: under its ceiling (terrain beside the building has open sky above), or, with no
+    ceiling seen, its floor where it lies over the storey below (`below`, a Level, or None): terrain
+    does not lie above a storey. A ground storey without a ceiling keeps its candidates: its floor
+    alone cannot tell rooms from the terrain around them."""
+    from cloud2ifc.engine.stages.slabs import footprint_mask, storey_cover
+    if level.ceiling is not None:
+        cover = storey_cover(level)
+    elif below is not None:
+        cover = level.floor.mask & footprint_mask(below.extent if below.extent is not None else below.footprint)
+    else:
+        return drafts, {"skipped": "no ceiling and no storey below: floor points alone do not tell rooms from terrain"}
+    # closed over the gaps between a far floor's scan lines, never filled: a closet or a stair core
+    # that no station saw is a hole in it, not a room
+    free = closed_mask(cover)
+    return decide_walls(drafts, free, grid, p.room_free_fraction, (p.min_thickness_m, p.max_thickness_m),
+                        p.join_tolerance_m)
 
 
 def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0.1):
