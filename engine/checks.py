@@ -58,7 +58,7 @@ def _active(items):
 
 def _footprint(wall: Wall) -> Polygon:
     """The wall's plan rectangle: its axis, its thickness about it (no extension at the ends)."""
-    d, n, h = wall.direction, wall.normal, wall.thickness / 2
+    n, h = wall.normal, wall.thickness / 2
     s, e = np.asarray(wall.start, float), np.asarray(wall.end, float)
     return Polygon([s + n * h, e + n * h, e - n * h, s - n * h])
 
