@@ -416,7 +416,7 @@ def check_params_for_extent(params: "Params", span_m, source: str = "params",
         if max(per_axis) > _MAX_VOXELS_PER_AXIS or math.prod(per_axis) >= 2.0**63:
             raise ParamsError(f"{source}: preprocess.{key} = {voxel} m is too small for a cloud spanning "
                               f"{sx:.4g} x {sy:.4g} x {sz:.4g} m: more than 2**31 voxels along one axis "
-                              "or 2**63 in all")
+                              "or 2**63 in all (check io.unit_scale, or use a larger voxel)")
 
 
 def _toml_value(value: Any) -> str:

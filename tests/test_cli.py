@@ -262,10 +262,11 @@ def test_params_naming_a_folder_or_a_non_utf8_file_exit_2(tmp_path, capsys, no_r
     _refused(capsys, ["--demo", "-o", str(tmp_path / "o.ifc"), "--params", str(latin1)], "UTF-8")
 
 
-def test_a_unit_scale_too_large_for_the_rasters_exits_2_after_reading(tmp_path):
+def test_a_unit_scale_too_large_for_the_cloud_s_grids_exits_2_after_reading(tmp_path):
     params = tmp_path / "p.toml"
     params.write_text("[io]\nunit_scale = 1e6\n")
     result = run_cli("--demo", "-o", str(tmp_path / "o.ifc"), "--params", str(params), "--quiet")
     assert result.returncode == 2, result.stderr
-    assert "cell_m" in result.stderr and "io.unit_scale" in result.stderr and "Traceback" not in result.stderr
+    # the first grid too fine for a cloud 1e6 times too large: a voxel (checked on the cloud as read)
+    assert "voxel_m" in result.stderr and "io.unit_scale" in result.stderr and "Traceback" not in result.stderr
     assert not (tmp_path / "o.ifc").exists()
