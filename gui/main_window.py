@@ -314,6 +314,7 @@ class MainWindow(QMainWindow):
         self.properties.editRefused.connect(lambda text: self.log_panel.log(text, "warning"))
         self.parameters.rerunRequested.connect(self.rerun_from_group)
         self.parameters.message.connect(lambda text: self.log_panel.log(text, "warning"))
+        self.parameters.loadFailed.connect(lambda text: self.show_error("Cannot load parameters", text, ""))
         self.storey_combo.currentIndexChanged.connect(self._on_storey_combo)
         self.undo_stack.cleanChanged.connect(self._update_title)
         self.undo_stack.indexChanged.connect(self._update_title)

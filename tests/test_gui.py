@@ -343,6 +343,18 @@ def test_a_project_the_views_cannot_show_leaves_the_open_project_as_it_was(qtbot
     window.refresh()                                   # later redraws work on the project kept
 
 
+def test_a_parameters_file_that_cannot_be_used_is_a_dialog_and_changes_nothing(window, tmp_path):
+    before = window.parameters.params.to_dict()
+    bad = tmp_path / "p.toml"
+    bad.write_text("[storeys]\nmin_height_m = 4.0\nmax_height_m = 3.0\n")   # min above max
+    for path in (bad, tmp_path):                                            # and a folder
+        assert not window.parameters.load_file(str(path))
+        assert window.last_message.windowTitle() == "Cannot load parameters"
+        assert str(path) in window.last_message.text()
+        assert f"Cannot load parameters: {path}" in window.log_panel.text()
+    assert window.parameters.params.to_dict() == before
+
+
 def test_cancel_a_run_keeps_the_window_usable(qtbot, window):
     status, seconds = run_and_wait(qtbot, window, lambda: (window.open_path(str(DEMO_SCAN)), window.cancel_run()))
     assert status == "cancelled"

@@ -1,4 +1,4 @@
-"""IFC4 export: validity, geometry, georeferencing, round trip, IDS, determinism, speed.
+"""IFC4 export: validity, geometry, georeferencing, round trip, IDS, determinism, large models.
 
 Why this file is over 600 lines: the IFC writer's whole contract (spatial tree, walls, openings,
 slabs, spaces, quantities, georeferencing, validation) is tested against one set of small hand-made
@@ -7,7 +7,6 @@ buildings.
 from __future__ import annotations
 
 import math
-import time
 import zipfile
 
 import numpy as np
@@ -794,10 +793,9 @@ def test_reads_a_foreign_ifc4_file():
     assert all(0.05 < w.thickness < 0.5 for w in back.walls)
 
 
-def test_500_walls_write_quickly(tmp_path):
+def test_500_walls_with_openings_are_all_written(tmp_path):
+    """A large model is written whole (its time is measured by bench/bench_ifc_write.py, not here:
+    a timed test fails on a loaded machine)."""
     building = grid_building(500)
-    t0 = time.perf_counter()
     model = write_ifc(building, tmp_path / "grid.ifc")
-    seconds = time.perf_counter() - t0
     assert len(model.by_type("IfcWall")) == 500 and len(model.by_type("IfcOpeningElement")) == 500
-    assert seconds < 15.0  # about 3.5 s on an idle machine; loose bound for the shared CPU

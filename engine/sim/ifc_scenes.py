@@ -36,6 +36,10 @@ probability `glass_return_fraction` per glass triangle it crosses, otherwise the
 Stations: one or more per room (an IfcSpace with a ceiling above it) at the scanner height above its
 floor, at the point farthest from its boundary and from furniture-size objects; optional stations
 around the building on the terrain (the IfcSite body, or an assumed ground plane).
+
+Why this file is over 600 lines: reading an IFC design's truth (storeys, walls with their
+faces, openings, spaces) and triangulating its scene are one job, both read from the same
+ifcopenshell shapes; the scanner itself is shared with scanner.py.
 """
 from __future__ import annotations
 

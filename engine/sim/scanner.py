@@ -38,6 +38,11 @@ far stray points and glitch points at the survey zero.
 What is not: every surface is a perfect plane (no plaster bumps, skirting boards, radiators or
 window frames; a door leaf is a plain box), no people or moving objects, no stairs, intensity is
 only a function of the incidence angle and no colour is simulated.
+
+Why this file is over 600 lines: it is the test buildings' whole generator (the
+procedural building and its truth, its scene of boxes, the scanner), and conftest and the benchmarks
+key their cached simulations on this one file's hash. Splitting it into buildings / scene / scanner
+modules is the next step when it grows again.
 """
 from __future__ import annotations
 

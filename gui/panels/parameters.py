@@ -40,6 +40,7 @@ class ParametersPanel(QWidget):
     rerunRequested = Signal(str)          # params group name
     paramsChanged = Signal()
     message = Signal(str)                 # for the log
+    loadFailed = Signal(str)              # a parameters file refused: the window shows why
 
     def __init__(self, parent=None) -> None:
         super().__init__(parent)
@@ -168,13 +169,20 @@ class ParametersPanel(QWidget):
         self.paramsChanged.emit()
         self.message.emit(f"parameters loaded from {path}")
 
+    def load_file(self, path: str) -> bool:
+        """Load parameters from `path`; a file that cannot be used (missing, not TOML, a bad or
+        contradictory value) is reported by `loadFailed` and leaves the parameters as they were."""
+        try:
+            self.load_toml(path)
+        except ParamsError as exc:
+            self.loadFailed.emit(str(exc))
+            return False
+        return True
+
     def _load_dialog(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Load parameters", "", "TOML (*.toml)")
         if path:
-            try:
-                self.load_toml(path)
-            except ParamsError as exc:
-                self.message.emit(str(exc))
+            self.load_file(path)
 
     def _save_dialog(self) -> None:
         path, _ = QFileDialog.getSaveFileName(self, "Save parameters", "params.toml", "TOML (*.toml)")
