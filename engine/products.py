@@ -39,6 +39,10 @@ class ScanFrame:
     dominant_direction_deg: float
 
 
+#: Surface.role values.
+FLOOR, CEILING, OTHER = "floor", "ceiling", "other"
+
+
 @dataclass
 class Surface:
     """A horizontal surface: a peak of the z histogram.
@@ -58,7 +62,7 @@ class Surface:
     prominence: float
     z_lo: float = np.nan
     z_hi: float = np.nan
-    role: str = "other"
+    role: str = OTHER
     area_m2: float = 0.0
     above: int = 0
     below: int = 0

@@ -33,9 +33,8 @@ from cloud2ifc.engine.core.extent import extent_summary
 from cloud2ifc.engine.errors import InputError, NoBuildingError
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.params import Params
-from cloud2ifc.engine.products import Level, SlabSurfaces, StageResult, Surface
+from cloud2ifc.engine.products import CEILING, FLOOR, OTHER, Level, SlabSurfaces, StageResult, Surface
 
-FLOOR, CEILING, OTHER = "floor", "ceiling", "other"
 
 
 def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: float = 0.03,

@@ -44,6 +44,15 @@ from cloud2ifc.engine.stages.walls.selection import closed_mask, decide_walls
 from shapely.geometry import Polygon
 
 
+#: Bins along a face (m) at the plan stage's own cell; a sparse scan's coarser cell widens them alike.
+FACE_U_BIN_M = 0.1
+#: How far beyond a family's faces its arrays reach (m), on top of half the merge gap: a merge or a
+#: look behind a face must find its points there.
+REGION_REACH_BEYOND_MERGE_M = 1.0
+#: Douglas-Peucker tolerance of the storey's floor and ceiling outlines (m).
+OUTLINE_SIMPLIFY_M = 0.05
+
+
 def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: list[Storey],
         plan_rasters: dict[str, PlanRaster], params: Params, ctx: StageContext) -> StageResult:
     """Every storey's walls: direction families, faces, pairs, one-sided walls, merges and joins
@@ -64,8 +73,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         raster = plan[storey.id]
         line_deg, coherence = orientations(raster.mask)
         fams, fam_hist = direction_families(line_deg, coherence, raster.mask, raster.grid.cell_m, dominant,
-                                               min_support_m=2 * p.min_length_m,
-                                               tolerance_deg=p.angle_tolerance_deg)
+                                            min_support_m=2 * p.min_length_m,
+                                            tolerance_deg=p.angle_tolerance_deg)
         lab = family_labels(line_deg, coherence, raster.mask, fams)
         rows, cols = np.nonzero(lab >= 0)
         x, y = raster.grid.centres(rows, cols)
@@ -89,8 +98,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     # sparse scan's coarser plan cell (see the plan stage) coarsens the bins along the faces alike
     sparse_factor = max(1, int(round(grid.cell_m / params.plan.cell_m)))
     acc = FaceAccumulator(grid, surfaces.histogram, storeys, labels, families, extents,
-                             u_bin_m=0.1 * sparse_factor, top_below_ceiling_m=p.top_below_ceiling_m,
-                             region_reach_m=0.5 * p.merge_gap_m + 1.0, occupied=occupied)
+                          u_bin_m=FACE_U_BIN_M * sparse_factor, top_below_ceiling_m=p.top_below_ceiling_m,
+                          region_reach_m=0.5 * p.merge_gap_m + REGION_REACH_BEYOND_MERGE_M, occupied=occupied)
     for chunk in points.chunks(params.io.chunk_points):
         acc.add(chunk)
         ctx.report(0.5)
@@ -99,11 +108,12 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     for s_index, (storey, level) in enumerate(zip(storeys, surfaces.levels)):
         room = storey_cover(level)   # the floor under its ceiling: not the terrain or a terrace beside it
         inside = footprint_mask(room)
-        outline = mask_outline(inside, sgrid, 0.05)
+        outline = mask_outline(inside, sgrid, OUTLINE_SIMPLIFY_M)
         room_polygon = Polygon(outline) if len(outline) >= 3 else None
         # the building's edge: where the slab above ends (a porch or terrace at floor level has
         # none); the floor's edge where there is no slab above (an attic under a pitched roof)
-        edge = mask_outline(footprint_mask(level.ceiling.mask), sgrid, 0.05) if level.ceiling is not None else outline
+        edge = (mask_outline(footprint_mask(level.ceiling.mask), sgrid, OUTLINE_SIMPLIFY_M)
+                if level.ceiling is not None else outline)
         edge_polygon = Polygon(edge) if len(edge) >= 3 else None
         rows, cols = np.nonzero(inside)
         centre = np.array(sgrid.centres(rows, cols)).mean(axis=1) if len(rows) else np.zeros(2)
@@ -115,11 +125,11 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 arr, frame = region.arrays, region.frame
                 lines = face_lines(arr.labelled, min_points=2 * p.min_face_length_m / frame.u_bin_m)
                 candidates[k].append((lines, extract_faces(arr, frame, k, lines, p.min_face_length_m,
-                                                              p.min_height_fraction, min_top_fraction=0.0)))
+                                                           p.min_height_fraction, min_top_fraction=0.0)))
         # walls reach the ceiling, furniture does not; a scan whose faces are hardly ever seen just
         # below the ceiling (a sagging or unseen ceiling) cannot tell them apart that way
         use_top = top_slice_usable([f for per_region in candidates for _, faces in per_region for f in faces],
-                                      p.min_top_fraction)
+                                   p.min_top_fraction)
         if not use_top:
             warnings.append(
                 f"storey {storey.id}: wall faces are rarely seen just below the ceiling: walls were not "
@@ -135,7 +145,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                     faces = [f for f in faces if f.top_fraction >= p.min_top_fraction]
                 faces = drop_furniture_faces(faces, arr, frame, lines)
                 pieces, leftovers = pair_faces(faces, p.min_thickness_m, p.max_thickness_m, p.min_face_length_m,
-                                                  arr.counts, frame, arr.room, p.max_solid_thickness_m)
+                                               arr.counts, frame, arr.room, p.max_solid_thickness_m)
 
                 def thickness_of(face, u0, u1, body_sign, frame=frame):
                     exterior = _beyond_is_outside(frame, 0.5 * (u0 + u1), face.v, body_sign, inside, sgrid)
@@ -167,8 +177,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                     return gap_shows_wall(arr, frame, a, b, p.min_top_fraction)
                 mine = [q for q in pieces if region_of[id(q)] == r]
                 merged = drop_enclosed(merge_collinear(mine, p.merge_gap_m, blocked=blocked,
-                                                             gap_is_wall=gap_is_wall if use_top else None,
-                                                             thickness_range_m=(p.min_thickness_m, p.max_thickness_m)))
+                                                       gap_is_wall=gap_is_wall if use_top else None,
+                                                       thickness_range_m=(p.min_thickness_m, p.max_thickness_m)))
                 # the building's edge carries a façade on across glazing and a gable down to its low ends
                 merged = extend_along_outline(merged, frames[k], edge_polygon)
                 drafts += to_drafts(drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
