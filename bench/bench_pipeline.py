@@ -2,6 +2,7 @@
 
     python bench/bench_pipeline.py                    # 1 M, 10 M, 50 M points
     python bench/bench_pipeline.py --points 200e6     # the huge case (about 1.2 GB of LAZ, minutes)
+    python bench/bench_pipeline.py --points 200e6 --busy 2   # the same with two cores kept busy
 
 A large building is made by tiling one scanned building in a grid with a gap between copies, written
 as LAZ chunk by chunk (never the whole cloud in memory). The tile is the demo scan for the tests
@@ -78,9 +79,22 @@ def touch_memory(gigabytes: float) -> None:
     print(f"touched {gigabytes:g} GB of memory in {time.perf_counter() - start:.1f} s", flush=True)
 
 
-def timed_child(code: str, *args: str) -> tuple[float, float, float]:
+BURN_CPU = "while True: pass"
+
+
+def timed_child(code: str, *args: str, busy: int = 0) -> tuple[float, float, float]:
     """(seconds, peak resident MB, peak resident MB of its largest worker process) of a fresh
-    Python process running `code` with `args`."""
+    Python process running `code` with `args`, while `busy` other processes burn a core each."""
+    burners = [subprocess.Popen([sys.executable, "-c", BURN_CPU]) for _ in range(busy)]
+    try:
+        return _timed(code, *args)
+    finally:
+        for burner in burners:
+            burner.kill()
+            burner.wait()
+
+
+def _timed(code: str, *args: str) -> tuple[float, float, float]:
     wrapped = code + ("\nimport resource; print('PEAK_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "
                       "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
     start = time.perf_counter()
@@ -90,9 +104,9 @@ def timed_child(code: str, *args: str) -> tuple[float, float, float]:
     return seconds, int(own_kb) / 1024, int(worker_kb) / 1024
 
 
-READ_ONLY = ("import sys; from engine.io import iter_chunks\n"
+READ_ONLY = ("import sys; from cloud2ifc.engine.io import iter_chunks\n"
              "n = sum(len(c) for c in iter_chunks(sys.argv[1], 2_000_000))")
-WHOLE_RUN = "import sys; from engine.cli import main\nassert main(sys.argv[1:]) == 0"
+WHOLE_RUN = "import sys; from cloud2ifc.engine.cli import main\nassert main(sys.argv[1:]) == 0"
 
 
 def main() -> None:
@@ -104,6 +118,9 @@ def main() -> None:
                              "for transparent huge pages, a first touch costs milliseconds per MB (4.8 ms/MB "
                              "here; a run itself avoids it, see engine.core.parallel.small_pages)")
     parser.add_argument("--jobs", type=int, default=0, help="cloud2ifc-run --jobs (0: one process per core, at most 4)")
+    parser.add_argument("--busy", type=int, default=0,
+                        help="run each timed process while this many other processes burn a core each "
+                             "(peak memory must not follow the load)")
     args = parser.parse_args()
     folder = args.folder or tempfile.mkdtemp(prefix="c2i-bench-")
     if args.touch_memory_gb > 0:
@@ -115,9 +132,10 @@ def main() -> None:
         if not os.path.exists(laz):
             make_tiled_laz(laz, int(target), tile=dense_tile(folder))
         n = laspy.open(laz).header.point_count
-        read_s, _, _ = timed_child(READ_ONLY, laz)
+        read_s, _, _ = timed_child(READ_ONLY, laz, busy=args.busy)
         report = os.path.join(folder, f"report_{int(target)}.json")
-        run_s, peak_mb, worker_mb = timed_child(WHOLE_RUN, laz, "--report", report, "--quiet", "--jobs", str(args.jobs))
+        run_s, peak_mb, worker_mb = timed_child(WHOLE_RUN, laz, "--report", report, "--quiet", "--jobs", str(args.jobs),
+                                              busy=args.busy)
         stages = json.load(open(report))["summary"]["timings_s"]
         stage_text = " ".join(f"{k}={v:.1f}" for k, v in stages.items())
         print(f"{n:>12,} {read_s:>8.1f} {run_s:>8.1f} {run_s / read_s:>6.2f} {n / run_s / 1e6:>7.2f} "
