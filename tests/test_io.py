@@ -71,6 +71,20 @@ def test_round_trip_keeps_survey_coordinates_to_1mm(written, survey, fmt):
     assert not cloud.warnings
 
 
+@pytest.mark.parametrize("fmt", ["e57", "ply", "xyz"])  # LAS cannot span 5000 km at 1 mm
+def test_glitch_points_at_the_survey_zero_first_do_not_cost_precision(tmp_path, survey, fmt):
+    """A survey file whose first points are glitches at 0,0,0: the origin still lies at the survey
+    site, so the building's points keep millimetres (float32 about the zero would keep ~3 cm)."""
+    glitch_world = np.zeros((10, 3))
+    world = np.vstack([glitch_world, survey.world_xyz()])
+    with_glitches = PointCloud((world - survey.origin).astype(np.float32), survey.origin.copy())
+    path = _write(fmt, tmp_path, with_glitches)
+    cloud = read_cloud(path)
+    assert np.all(np.abs(cloud.origin[:2]) > 5e5), cloud.origin
+    error = np.abs(cloud.world_xyz()[10:] - survey.world_xyz()).max()
+    assert error < MM, f"{fmt}: {error * 1000:.2f} mm"
+
+
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_iter_chunks_gives_the_points_of_read_cloud(written, fmt):
     whole = read_cloud(written[fmt])

@@ -7,9 +7,10 @@
 
 The format is picked from the file's content (signature bytes) first and its extension second.
 
-Origin: every cloud read from one call shares one float64 origin, taken from the first valid point:
-per axis, 0 when that coordinate is below 1 km in magnitude, else the coordinate rounded to a whole
-metre. xyz is float32 relative to it, so survey coordinates (x = 512 345.678) keep millimetres.
+Origin: every cloud read from one call shares one float64 origin, taken from the first chunk's
+median point (a glitch point at 0,0,0 first in a survey file does not decide it): per axis, 0 when
+that coordinate is below 1 km in magnitude, else the coordinate rounded to a whole metre. xyz is
+float32 relative to it, so survey coordinates (x = 512 345.678) keep millimetres.
 
 Points with NaN/inf coordinates are dropped and counted in `cloud.warnings`. Every problem with the
 input raises engine.errors.InputError whose message starts with the path.
@@ -36,7 +37,8 @@ from cloud2ifc.engine.io.text import write_xyz
 from cloud2ifc.engine.model import PointCloud
 
 __all__ = ["read_cloud", "iter_chunks", "count_points", "detect_format", "distinct_files", "write_las", "write_e57",
-           "write_ply", "write_pcd", "write_xyz", "header_bounds", "ORIGIN_THRESHOLD_M", "SEEKABLE_FORMATS"]
+           "write_ply", "write_pcd", "write_xyz", "header_bounds", "ORIGIN_THRESHOLD_M", "ORIGIN_SAMPLE_POINTS",
+           "SEEKABLE_FORMATS"]
 
 #: Formats that `iter_chunks` can read from a point range (start, stop).
 SEEKABLE_FORMATS = ("las",)
@@ -94,8 +96,31 @@ def header_bounds(path) -> tuple[np.ndarray, np.ndarray] | None:
     return np.min([b[0] for b in bounds], axis=0), np.max([b[1] for b in bounds], axis=0)
 
 
-def _origin_for(point: np.ndarray) -> np.ndarray:
-    return np.where(np.abs(point) >= ORIGIN_THRESHOLD_M, np.round(point), 0.0)
+#: The file's first this many points decide the origin (the median of the valid ones): a fixed
+#: count, so the origin does not depend on the chunk size, and a parallel read takes the same one.
+ORIGIN_SAMPLE_POINTS = 10_000
+
+
+def _origin_for(xyz: np.ndarray) -> np.ndarray:
+    """The origin for points `xyz` (N, 3): their median point, per axis rounded to a metre, or 0
+    below ORIGIN_THRESHOLD_M."""
+    middle = np.median(xyz, axis=0)
+    return np.where(np.abs(middle) >= ORIGIN_THRESHOLD_M, np.round(middle), 0.0)
+
+
+def _sampled_origin(path, fmt: str, unit_scale: float) -> np.ndarray | None:
+    """The origin from the valid points among the first ORIGIN_SAMPLE_POINTS of `path`; None when
+    that first piece holds none or cannot be read (the read proper then says why, or takes the
+    origin from its first valid chunk)."""
+    try:
+        for raw in _READERS[fmt](path, ORIGIN_SAMPLE_POINTS, False):
+            xyz = raw.xyz * unit_scale
+            finite, n_bad = _valid_rows(xyz)
+            valid = xyz[finite] if n_bad else xyz
+            return _origin_for(valid) if len(valid) else None
+    except Exception:   # noqa: BLE001 - the read proper reports a bad file with its name
+        return None
+    return None
 
 
 def _paths(path_or_paths) -> list:
@@ -122,6 +147,8 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
         raise ValueError("a point range needs one file of a seekable format "
                          f"({', '.join(SEEKABLE_FORMATS)}), not {paths}")
     origin = None if origin is None else np.asarray(origin, dtype=np.float64)
+    if origin is None and point_range is None:
+        origin = _sampled_origin(paths[0], detect_format(paths[0]), unit_scale)
     for path in paths:
         fmt = detect_format(path)
         source = os.fspath(path)
@@ -141,7 +168,7 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
                     continue
                 pick = (lambda a: a if a is None or not n_bad else a[finite])  # noqa: E731
                 if origin is None:
-                    origin = _origin_for(xyz[0])
+                    origin = _origin_for(xyz)
                 if xyz.base is None and xyz.flags.writeable:  # the reader's own fresh array: no temporary
                     xyz -= origin
                     local = xyz.astype(np.float32)
@@ -196,7 +223,7 @@ def iter_chunks(path, chunk_points: int = 2_000_000, *, unit_scale: float = 1.0,
     """Stream a point cloud file (or a list of files) as PointClouds of at most `chunk_points` points.
 
     All chunks share one origin: `origin` (survey metres) when given, else the one taken from the
-    first valid point. LAS/LAZ, E57 (per slice of each scan), PLY and PCD binary (memmap) and text
+    first valid points (see the module's docstring). LAS/LAZ, E57 (per slice of each scan), PLY and PCD binary (memmap) and text
     are read piece by piece; PCD binary_compressed is decoded whole, then sliced.
     unit_scale: metres per file unit (0.001 for a file in millimetres). point_range: (start, stop)
     reads only those points of one file of a format in SEEKABLE_FORMATS (several processes can then
