@@ -48,8 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def summary(state) -> dict:
-    """Counts per storey, assumed values, the model checks (engine.checks, on the model as it is) and
-    timings per stage, for the JSON report."""
+    """Counts per storey, assumed values, the model checks (engine.checks, on the model as it is),
+    timings and the process's peak memory at the end of each stage, for the JSON report."""
     b = state.building
     per_storey = []
     for storey in b.storeys:
@@ -66,13 +66,15 @@ def summary(state) -> dict:
     assumed = [{"id": e.id, "assumed": e.assumed}
                for group in (b.storeys, b.slabs, b.walls, b.openings, b.spaces) for e in group if e.assumed]
     return {"software_version": b.software_version, "sources": state.sources,
-            "points_read": None if state.raw_cloud is None else len(state.raw_cloud),
+            "points_read": state.diagnostics.get("read", {}).get("points_in_files"),
+            "points_after_reading": None if state.raw_cloud is None else len(state.raw_cloud),
             "points_after_preprocessing": None if state.cloud is None else len(state.cloud),
             "storeys": per_storey, "slabs": len(b.slabs), "assumed": assumed, "warnings": b.warnings,
             "memory_budget_gb": round(MemoryBudget.of(b.params.get("io", {}).get("memory_budget_gb", 0.0)).limit_bytes
                                       / 2**30, 2),
             "checks": check_model(b).to_dict(),
-            "timings_s": {k: round(v, 3) for k, v in state.timings.items()}}
+            "timings_s": {k: round(v, 3) for k, v in state.timings.items()},
+            "peak_memory_mb": {k: round(v) for k, v in state.peak_memory_mb.items()}}
 
 
 def _progress_printer(quiet: bool):

@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from cloud2ifc.engine import __version__
+from cloud2ifc.engine.core.memory import peak_resident_bytes
 from cloud2ifc.engine.core.parallel import small_pages
 from cloud2ifc.engine.core.progress import CancelFn, ProgressFn, StageContext
 from cloud2ifc.engine.model import Building, PointCloud
@@ -96,6 +97,7 @@ class PipelineState:
     products: dict[str, object] = field(default_factory=dict)
     diagnostics: dict[str, object] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
+    peak_memory_mb: dict[str, float] = field(default_factory=dict)   # the process's peak at each stage's end
     completed: list[str] = field(default_factory=list)
     stage_warnings: dict[str, list[str]] = field(default_factory=dict)   # Building.warnings, by stage
 
@@ -201,6 +203,9 @@ def run(source: str | list[str] | PointCloud | None = None, params: Params | Non
                 new.origin = new.raw_cloud.origin.copy()
                 new.building.origin = [float(v) for v in new.origin]
             new.timings[stage.name] = time.perf_counter() - started
+            peak = peak_resident_bytes()
+            if peak is not None:
+                new.peak_memory_mb[stage.name] = peak / 2**20
             new.completed.append(stage.name)
             new.building.warnings = [w for name in new.completed for w in new.stage_warnings.get(name, [])]
             done_weight += stage.weight
@@ -226,6 +231,7 @@ def _copy_state(state: PipelineState, keep: tuple[str, ...]) -> PipelineState:
     new.products = {k: v for k, v in state.products.items() if k in kept}
     new.diagnostics = {k: v for k, v in state.diagnostics.items() if k in keep}
     new.timings = {k: v for k, v in state.timings.items() if k in keep}
+    new.peak_memory_mb = {k: v for k, v in state.peak_memory_mb.items() if k in keep}
     new.stage_warnings = {k: list(v) for k, v in state.stage_warnings.items() if k in keep}
     new.completed = [s for s in state.completed if s in keep]
     for stage in STAGE_TABLE[len(keep):]:

@@ -86,6 +86,17 @@ def test_report_summarises_the_run(tmp_path, monkeypatch):
     assert set(data["summary"]["timings_s"]) == set(pipeline.STAGES)
     assert data["summary"]["points_read"] == 20000
     assert 0 < data["summary"]["points_after_preprocessing"] <= 20000
+    peaks = data["summary"]["peak_memory_mb"]
+    assert list(peaks) == list(pipeline.STAGES) and all(later >= earlier for earlier, later
+                                                        in zip(peaks.values(), list(peaks.values())[1:]))
+    # a scan larger than io.thin_above_points is thinned while read: the report still says what the
+    # file held, and what was kept
+    params = tmp_path / "thin.toml"
+    params.write_text("[io]\nthin_above_points = 5000\nthin_voxel_m = 0.05\n")
+    assert cli.main([str(scan), "--params", str(params), "--report", str(report), "--quiet"]) == 0
+    thinned = json.loads(report.read_text())["summary"]
+    assert thinned["points_read"] == 20000
+    assert 0 < thinned["points_after_reading"] < 20000
 
 
 # -- output paths: checked before any work, never an input, another output or a device ---------------
@@ -195,7 +206,7 @@ def test_a_symlink_output_writes_to_its_target_and_says_so(tmp_path, monkeypatch
     os.symlink(target, link)
     _fake_run(monkeypatch)
     assert cli.main(["--demo", "--report", str(link), "--quiet"]) == 0
-    assert os.path.islink(link) and json.loads(target.read_text())["summary"]["points_read"] == 3
+    assert os.path.islink(link) and json.loads(target.read_text())["summary"]["points_after_reading"] == 3
     assert f"writing to its target {target}" in capsys.readouterr().err
 
 

@@ -40,16 +40,25 @@ def machine_ram_bytes() -> int:
     return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
+def peak_resident_bytes() -> int | None:
+    """The most memory this process has held so far (peak resident set, bytes); None where the
+    system does not say (Windows)."""
+    try:
+        import resource
+    except ImportError:
+        return None
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(peak if sys.platform == "darwin" else peak * 1024)
+
+
 def resident_bytes() -> int:
     """Memory this process holds now (resident set, bytes); its peak so far where the current
-    value cannot be read (not Linux)."""
+    value cannot be read (not Linux), 0 where neither can."""
     try:
         with open("/proc/self/statm") as f:
             return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
     except OSError:
-        import resource
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        return int(peak if sys.platform == "darwin" else peak * 1024)
+        return peak_resident_bytes() or 0
 
 
 @dataclass(frozen=True)

@@ -22,9 +22,11 @@ MAX_BUILDING_SPAN_M = 300.0
 def run(sources: list[str], given_cloud: PointCloud | None, params: Params, ctx: StageContext) -> StageResult:
     """Read `sources` (or take `given_cloud`, a cloud already in memory) with the `io` parameters.
 
-    Returns products {"cloud": PointCloud}; warnings carry the reader's warnings (thinning, units)."""
+    Returns products {"cloud": PointCloud}, diagnostics {"points_in_files": points the files hold
+    (their headers' counts; for text, the valid points read) before any thinning}; warnings carry the
+    reader's warnings (thinning, units)."""
     if given_cloud is not None:
-        return StageResult({"cloud": given_cloud}, {}, [])
+        return StageResult({"cloud": given_cloud}, {"points_in_files": len(given_cloud)}, [])
     from cloud2ifc.engine.io import count_points, distinct_files, read_cloud
     if not sources:
         raise InputError("", "no input file given")
@@ -46,9 +48,11 @@ def run(sources: list[str], given_cloud: PointCloud | None, params: Params, ctx:
                                      on_points=lambda read: ctx.report(read / max(total, 1)))
         if unit_warning:
             cloud.warnings.append(unit_warning)
+        points_in_files = total
     else:
         ctx.report(0.1)
         cloud = read_cloud(sources if len(sources) > 1 else sources[0], unit_scale=io.unit_scale)
+        points_in_files = len(cloud)
         if len(cloud) > io.thin_above_points:  # a text file: its size was unknown before reading
             from cloud2ifc.engine.io.stream import thinning_warning
             n_read = len(cloud)
@@ -58,7 +62,7 @@ def run(sources: list[str], given_cloud: PointCloud | None, params: Params, ctx:
         raise InputError(cloud.source or sources[0], "the file holds no valid points")
     if io.detect_millimetres and io.unit_scale == 1.0:
         cloud = rescale_if_millimetres(cloud)
-    return StageResult({"cloud": cloud}, {}, repeated + list(cloud.warnings))
+    return StageResult({"cloud": cloud}, {"points_in_files": points_in_files}, repeated + list(cloud.warnings))
 
 
 def rescale_if_millimetres(cloud: PointCloud) -> PointCloud:
