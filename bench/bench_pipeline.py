@@ -8,7 +8,7 @@ A large building is made by tiling one scanned building in a grid with a gap bet
 as LAZ chunk by chunk (never the whole cloud in memory). The tile is the demo scan for the tests
 (`make_tiled_laz`) and, in this script, a densely simulated 2-storey building (0.2 deg step, several
 stations per room: the redundancy of a real survey), cached in the folder. Each run is a fresh process
-(`cloud2ifc-run --report`), so its peak memory (ru_maxrss) is its own; with --jobs N the largest
+(`cloud2ifc-run --report`), so its peak memory (VmHWM) is its own; with --jobs N the largest
 worker's peak is printed too (the run's total is at most its own peak plus N times that).
 Prints per size: points, read-only seconds, whole-run seconds and their ratio, seconds per stage,
 points per second and peak memory.
@@ -95,7 +95,10 @@ def timed_child(code: str, *args: str, busy: int = 0) -> tuple[float, float, flo
 
 
 def _timed(code: str, *args: str) -> tuple[float, float, float]:
-    wrapped = code + ("\nimport resource; print('PEAK_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "
+    # the process's own peak from VmHWM: ru_maxrss would keep this script's peak (it forked the child
+    # after making the LAZ); the workers are started by the child while it is small
+    wrapped = code + ("\nimport resource; from cloud2ifc.engine.core.memory import peak_resident_bytes\n"
+                      "print('PEAK_KB', peak_resident_bytes() // 1024, "
                       "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
     start = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", wrapped, *args], check=True, capture_output=True, text=True).stdout

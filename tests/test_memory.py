@@ -41,18 +41,18 @@ def airborne_tile(n: int = 37_805, seed: int = 0) -> np.ndarray:
 def cli_in_child(args: list[str]) -> tuple[subprocess.CompletedProcess, float, float]:
     """cloud2ifc-run `args` in a fresh interpreter: (the process, the run's seconds once the
     modules are imported (their import alone takes seconds on a loaded machine), its peak resident MB)."""
-    # the peak is VmHWM, the high-water mark of this program's memory: ru_maxrss would start at the
-    # size of the pytest process the child was forked from
+    # the peak is the program's own (VmHWM): ru_maxrss would start at the size of the pytest process
+    # the child was forked from
     code = textwrap.dedent("""
-        import re, sys, time
+        import sys, time
         from cloud2ifc.engine import cli, io, pipeline
+        from cloud2ifc.engine.core.memory import peak_resident_bytes
         started = time.perf_counter()
         try:
             code = cli.main(sys.argv[1:])
         finally:
-            with open("/proc/self/status") as f:
-                peak_kb = int(re.search(r"VmHWM:\\s+(\\d+)", f.read()).group(1))
-            print(f"RUN_S {time.perf_counter() - started:.2f} PEAK_MB {peak_kb / 1024:.0f}", file=sys.stderr)
+            peak_mb = peak_resident_bytes() / 2**20
+            print(f"RUN_S {time.perf_counter() - started:.2f} PEAK_MB {peak_mb:.0f}", file=sys.stderr)
         sys.exit(code)
     """)
     done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300)

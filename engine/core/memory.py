@@ -42,7 +42,15 @@ def machine_ram_bytes() -> int:
 
 def peak_resident_bytes() -> int | None:
     """The most memory this process has held so far (peak resident set, bytes); None where the
-    system does not say (Windows)."""
+    system does not say (Windows). On Linux from VmHWM, which starts afresh with the program:
+    getrusage's ru_maxrss keeps the peak of the parent the process was forked from."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
     try:
         import resource
     except ImportError:
