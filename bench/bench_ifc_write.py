@@ -1,8 +1,10 @@
 """Seconds to write (and validate, read back) an IFC4 file of a many-wall building or of the demo.
 
-Usage: python bench/bench_ifc_write.py [n_walls=500 | demo] [repeats=3]
+Usage: python bench/bench_ifc_write.py [n_walls=500 | demo | office] [repeats=3]
 n_walls: every wall gets a door or a window; rooms of 4 x 4 m on a grid, one storey.
 demo: the building the pipeline finds in the bundled demo scan (the pipeline run is not timed).
+office: the georeferenced 4-storey building of issue 16 (realistic_spec(16, storeys=4), 9 M points
+when scanned) as the simulator's truth: the walls, openings, slabs and spaces the IFC gets from it.
 The write time printed is the median of `repeats` writes.
 """
 from __future__ import annotations
@@ -49,8 +51,16 @@ def demo_building() -> Building:
     return pipeline.run([str(DEMO_SCAN)]).building
 
 
+def office_building(seed: int = 16, storeys: int = 4) -> Building:
+    """The truth of the 4-storey georeferenced office (engine.sim.scanner.realistic_spec)."""
+    from cloud2ifc.engine.sim.scanner import make_building, realistic_spec
+    building = make_building(realistic_spec(seed, storeys)[0])
+    building.name = f"Office ({storeys} storeys, seed {seed})"
+    return building
+
+
 def main(target: str = "500", repeats: int = 3) -> None:
-    building = demo_building() if target == "demo" else grid_building(int(target))
+    building = {"demo": demo_building, "office": office_building}.get(target, lambda: grid_building(int(target)))()
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "model.ifc"
         seconds = []

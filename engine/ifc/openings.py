@@ -1,18 +1,12 @@
 """Openings: IfcOpeningElement (deeper than its wall) voiding the wall, filled by an IfcDoor or
 IfcWindow of an IfcDoorType / IfcWindowType per kind and size (sizes within SIZE_TOLERANCE_M share
-one), whose bodies are the type's representation maps, one per host wall depth."""
+one), whose bodies (a lining and a leaf or glazing) are the type's representation maps, one per host
+wall depth."""
 from __future__ import annotations
-
-import functools
 
 import numpy as np
 import ifcopenshell
 import ifcopenshell.api.feature
-import ifcopenshell.api.geometry
-import ifcopenshell.geom
-import ifcopenshell.api.context
-import ifcopenshell.api.project
-import ifcopenshell.api.unit
 
 from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set, add_quantity_set
 from cloud2ifc.engine.ifc.quantities import opening_quantities
@@ -21,8 +15,6 @@ from cloud2ifc.engine.model import Opening, Wall
 #: How far the void body sticks out of each wall face, so it cuts cleanly in every viewer (m).
 OPENING_MARGIN_M = 0.05
 
-_GEOMETRY_SETTINGS = ifcopenshell.geom.settings()
-
 _KIND = {"door": ("IfcDoor", "IfcDoorType", "DOOR", "Qto_DoorBaseQuantities"),
          "window": ("IfcWindow", "IfcWindowType", "WINDOW", "Qto_WindowBaseQuantities")}
 
@@ -30,10 +22,12 @@ _KIND = {"door": ("IfcDoor", "IfcDoorType", "DOOR", "Qto_DoorBaseQuantities"),
 #: Door/window bodies are as deep as their host wall, rounded down to this step (m), so that one
 #: type serves walls of nearly the same thickness and no body sticks out of its wall.
 FILLING_DEPTH_STEP_M = 0.005
-#: Door leaf and window frame depth where the wall is deep enough (m): the helpers' defaults.
-LEAF_DEPTH_M = 0.035
-#: Thinnest door leaf / window frame (m), used in walls too thin for LEAF_DEPTH_M and the handles.
-MIN_LEAF_DEPTH_M = 0.01
+#: Door lining (the jambs' width and the head's height) and window frame width, in the wall's plane (m).
+LINING_WIDTH_M = 0.05
+#: Door leaf depth, centred in the lining (m; the wall's depth where that is less).
+LEAF_DEPTH_M = 0.04
+#: Window glazing depth, centred in the frame (m; the wall's depth where that is less).
+GLAZING_DEPTH_M = 0.024
 
 
 #: Doors (windows) whose widths and heights differ by at most this share a type (m).
@@ -90,61 +84,38 @@ def filling_depth_m(wall_thickness_m: float, step_m: float = FILLING_DEPTH_STEP_
     return round(max(np.floor(wall_thickness_m / step_m + 1e-9), 1.0) * step_m, 6)
 
 
-def filling_body(model: ifcopenshell.file, body_context, kind: str, width_m: float, height_m: float,
-                 depth_m: float):
-    """Body of a door or window (ifcopenshell's representation helpers) whose lining fills the
-    reveal of a wall depth_m thick: lining depth = depth_m, no casings (they would stand proud of
-    the wall faces), the leaf / frame centred in the lining and made thinner (down to
-    MIN_LEAF_DEPTH_M) where the door handles would otherwise stick out of the wall.
-    Returns (representation, (y min, y max) of the body in m, note or None)."""
-    def build(target_model, context, leaf):
-        if kind == "door":
-            body = ifcopenshell.api.geometry.add_door_representation(
-                target_model, context=context, overall_width=width_m, overall_height=height_m, unit_scale=1.0,
-                lining_properties={"LiningDepth": depth_m, "CasingThickness": 0.0, "LiningOffset": 0.0,
-                                   "LiningToPanelOffsetY": (depth_m - leaf) / 2},
-                panel_properties={"PanelDepth": leaf})
-        else:
-            body = ifcopenshell.api.geometry.add_window_representation(
-                target_model, context=context, overall_width=width_m, overall_height=height_m, unit_scale=1.0,
-                lining_properties={"LiningDepth": depth_m, "LiningOffset": 0.0,  # frame at depth + offset - leaf
-                                   "LiningToPanelOffsetY": (leaf - depth_m) / 2},
-                panel_properties=[{"FrameDepth": leaf}])
-        y = np.asarray(ifcopenshell.geom.create_shape(_GEOMETRY_SETTINGS, body).verts).reshape(-1, 3)[:, 1]
-        return body, y, float(np.ptp(y)) - depth_m
-
-    leaf = min(LEAF_DEPTH_M, depth_m)
-    _, _, excess = build(*_scratch_model(), leaf)  # try the default leaf in a scratch file first
-    if excess > 1e-6:  # thinner leaf so that the handles fit in the wall
-        leaf = max(leaf - excess, MIN_LEAF_DEPTH_M)
-    body, y, excess = build(model, body_context, leaf)
-    note = None
-    if excess > 1e-6:
-        note = (f"{kind} {width_m:.2f} x {height_m:.2f} m: its body is {excess * 1000:.0f} mm deeper than "
-                f"its {depth_m * 1000:.0f} mm wall (handles)")
-    return body, (float(y.min()), float(y.max())), note
+def filling_body(shapes, kind: str, width_m: float, height_m: float, depth_m: float):
+    """Body of a door or window in a reveal width_m x height_m and depth_m deep, in x (along the wall)
+    0..width_m, y (across) 0..depth_m, z 0..height_m: a lining (door: two jambs and a head; window:
+    a frame all round) LINING_WIDTH_M wide filling the reveal's depth, and a leaf (LEAF_DEPTH_M) or
+    glazing (GLAZING_DEPTH_M) centred in it. Plain boxes: nothing stands proud of the wall faces, and
+    a body is 4-5 extrusions (ifcopenshell's parametric door and window helpers took 20-40 ms each,
+    most of an export's time). Returns the Body representation."""
+    lining = min(LINING_WIDTH_M, width_m / 4, height_m / 4)
+    inner_w, inner_h = width_m - 2 * lining, height_m - lining
+    solids = [shapes.box_solid(0.0, 0.0, lining, depth_m, height_m),                    # jambs
+              shapes.box_solid(width_m - lining, 0.0, lining, depth_m, height_m),
+              shapes.box_solid(lining, 0.0, inner_w, depth_m, lining, height_m - lining)]  # head
+    if kind == "door":
+        leaf = min(LEAF_DEPTH_M, depth_m)
+        solids.append(shapes.box_solid(lining, (depth_m - leaf) / 2, inner_w, leaf, inner_h))
+    else:
+        inner_h -= lining
+        solids.append(shapes.box_solid(lining, 0.0, inner_w, depth_m, lining))            # sill
+        glazing = min(GLAZING_DEPTH_M, depth_m)
+        solids.append(shapes.box_solid(lining, (depth_m - glazing) / 2, inner_w, glazing, inner_h, lining))
+    return shapes.solids_representation(solids)
 
 
-@functools.lru_cache(maxsize=1)
-def _scratch_model():
-    """(an IFC4 file in metres, its Body context) for trying out door/window bodies."""
-    model = ifcopenshell.api.project.create_file(version="IFC4")
-    model.createIfcProject(GlobalId="0" * 22)
-    ifcopenshell.api.unit.assign_unit(model, units=[ifcopenshell.api.unit.add_si_unit(model, unit_type="LENGTHUNIT")])
-    parent = ifcopenshell.api.context.add_context(model, context_type="Model")
-    return model, ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Body",
-                                                       target_view="MODEL_VIEW", parent=parent)
-
-
-def create_filling_types(model: ifcopenshell.file, guids, body_context, openings: list[Opening],
-                         wall_thickness_m: dict[str, float], materials: dict) -> tuple[dict, dict, list[str]]:
+def create_filling_types(model: ifcopenshell.file, guids, shapes, openings: list[Opening],
+                         wall_thickness_m: dict[str, float], materials: dict) -> tuple[dict, dict]:
     """One IfcDoorType / IfcWindowType per kind and size (the openings carry their type's size, see
     type_sizes), with an IfcRepresentationMap per host wall depth (filling_depth_m) holding a body from
     filling_body, and the door or window material of `materials` (engine.ifc.materials).
     wall_thickness_m: {wall id: thickness}. Returns ({type name: type entity},
-    {(type name, depth m): (IfcRepresentationMap, y centre of its body in m)}, notes); the y centre
+    {(type name, depth m): (IfcRepresentationMap, y centre of its body in m)}); the y centre
     lets each occurrence sit in the middle of its wall."""
-    types, bodies, notes = {}, {}, []
+    types, bodies = {}, {}
     keyed = sorted(((size_name(o.kind, o.width_m, o.height_m), filling_depth_m(wall_thickness_m[o.wall_id]), o)
                     for o in openings), key=lambda x: (x[0], x[1]))
     by_kind: dict[str, list] = {}
@@ -158,18 +129,15 @@ def create_filling_types(model: ifcopenshell.file, guids, body_context, openings
             by_kind.setdefault(opening.kind, []).append(types[name])
         if (name, depth) in bodies:
             continue
-        body, (y_min, y_max), note = filling_body(model, body_context, opening.kind, opening.width_m,
-                                                  opening.height_m, depth)
-        if note:
-            notes.append(note)
+        body = filling_body(shapes, opening.kind, opening.width_m, opening.height_m, depth)
         origin = model.createIfcAxis2Placement3D(model.createIfcCartesianPoint((0.0, 0.0, 0.0)))
         representation_map = model.createIfcRepresentationMap(origin, body)
         types[name].RepresentationMaps = list(types[name].RepresentationMaps or ()) + [representation_map]
-        bodies[(name, depth)] = (representation_map, (y_min + y_max) / 2)
+        bodies[(name, depth)] = (representation_map, depth / 2)
     for kind, kind_types in by_kind.items():
         model.create_entity("IfcRelAssociatesMaterial", GlobalId=guids(f"material|{kind}"),
                             RelatedObjects=kind_types, RelatingMaterial=materials[kind][0])
-    return types, bodies, notes
+    return types, bodies
 
 
 def _mapped_body(model: ifcopenshell.file, shapes, representation_map):

@@ -42,15 +42,23 @@ class ShapeBuilder:
                            z0: float = 0.0):
         """Body/SweptSolid: the rectangle [x0, x0+x_size] x [y0, y0+y_size] extruded up by height_m
         from z0."""
+        return self.solids_representation([self.box_solid(x0, y0, x_size, y_size, height_m, z0)])
+
+    def box_solid(self, x0: float, y0: float, x_size: float, y_size: float, height_m: float, z0: float = 0.0):
+        """IfcExtrudedAreaSolid: the rectangle [x0, x0+x_size] x [y0, y0+y_size] extruded up by
+        height_m from z0."""
         m = self.model
         profile = m.createIfcRectangleProfileDef(
             "AREA", None,
-            m.createIfcAxis2Placement2D(m.createIfcCartesianPoint((x0 + x_size / 2, y0 + y_size / 2))),
+            m.createIfcAxis2Placement2D(m.createIfcCartesianPoint((float(x0 + x_size / 2), float(y0 + y_size / 2)))),
             float(x_size), float(y_size))
         position = self.origin_3d if z0 == 0 else m.createIfcAxis2Placement3D(
             m.createIfcCartesianPoint((0.0, 0.0, float(z0))))
-        solid = m.createIfcExtrudedAreaSolid(profile, position, self.up, float(height_m))
-        return m.createIfcShapeRepresentation(self.body, "Body", "SweptSolid", [solid])
+        return m.createIfcExtrudedAreaSolid(profile, position, self.up, float(height_m))
+
+    def solids_representation(self, solids: list):
+        """Body/SweptSolid of these extruded solids."""
+        return self.model.createIfcShapeRepresentation(self.body, "Body", "SweptSolid", list(solids))
 
     def outline_representation(self, outline: Sequence[Sequence[float]], depth_m: float, downwards: bool = False):
         """Body/SweptSolid: the closed polygon `outline` [[x, y], ...] (first vertex not repeated)
