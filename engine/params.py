@@ -108,6 +108,9 @@ class SlabParams:
                         0.05, 3.0)
     outline_reach_m: float = _p(0.6, "m", "Wall points up to this far outside a scanned floor extend its slab outline to the walls' outer face", 0.0, 3.0)
     max_surface_half_width_m: float = _p(0.15, "m", "A horizontal surface spread in z (sag, scanner range error) is counted up to this far from its peak", 0.005, 1.0)
+    void_min_width_m: float = _p(0.8, "m", "Narrowest hole through a floor (stairwell, shaft: neither the floor nor the "
+                                 "ceiling below it seen, the ceiling above seen) that its slab gets as a void", 0.1, 20.0)
+    void_min_area_m2: float = _p(1.5, "m2", "Smallest hole through a floor that its slab gets as a void", 0.01, 1e4)
 
 
 @dataclass
@@ -209,9 +212,15 @@ class ProjectParams:
     phase: str = _p("As-built survey", "", "IfcProject Phase")
     building_name: str = _p("Building", "", "IfcBuilding Name")
     building_type: str = _p("", "", "IfcBuilding ObjectType (e.g. Office)")
-    author_given_name: str = _p("", "", "Author's given name (IfcPerson)")
+    author_given_name: str = _p("", "", "Author's given name (IfcPerson); with the family name empty too, the "
+                                "author is the user logged in (their full name from the system, else their login)")
     author_family_name: str = _p("", "", "Author's family name (IfcPerson)")
-    organisation: str = _p("", "", "Author's organisation (IfcOrganization)")
+    organisation: str = _p("", "", "Author's organisation (IfcOrganization); empty: the author's name")
+    datum: str = _p("ground floor", "", "What becomes the model's +-0.00: the ground floor's top (the lowest "
+                    "storey's floor) or the height datum_height_m", choices=("ground floor", "height"))
+    datum_height_m: float = _p(0.0, "m", "The height that becomes +-0.00 when datum is \"height\", in the scan's "
+                               "heights plus its survey origin (so an absolute height for a georeferenced scan, "
+                               "e.g. 251.50), rounded to the millimetre", -1e5, 1e5)
     site_latitude_deg: float = _p(0.0, "deg", "IfcSite RefLatitude", -90, 90)
     site_longitude_deg: float = _p(0.0, "deg", "IfcSite RefLongitude", -180, 180)
     site_elevation_m: float = _p(0.0, "m", "IfcSite RefElevation")

@@ -20,6 +20,7 @@ import io
 import json
 import math
 import os
+import time
 import uuid
 import zipfile
 import zlib
@@ -52,6 +53,7 @@ class Project:
         self.state = None              # engine.pipeline.PipelineState of the last run (or a restored one)
         self.edits = Edits()
         self.dirty = False
+        self.edited_s: int | None = None   # when the user last edited the building (s since 1970), kept in the .c2i
         self._renames: list[dict[str, str]] = []     # one {old id: new id} per adopted result
 
     # -- state ----------------------------------------------------------------------------
@@ -114,6 +116,19 @@ class Project:
         if element_id not in self.edits.overrides and element_id not in self.edits.deleted:
             self.edits.anchors.pop(element_id, None)
 
+    def export_timestamp_s(self) -> int:
+        """The date of this project's IFC (s since 1970): the newest of its scans' modification times,
+        as on the command line, or the user's last edit when that is newer. So re-exporting an unchanged
+        project gives the same bytes, and an edited one carries the day it was edited. Now when
+        neither is known (no edit, the scans gone or never read)."""
+        times = [int(os.stat(source).st_mtime) for source in self.sources if os.path.exists(source)]
+        times += [self.edited_s] if self.edited_s is not None else []
+        return max(times) if times else int(time.time())
+
+    def _edited(self) -> None:
+        self.dirty = True
+        self.edited_s = int(time.time())
+
     # -- edits (each returns what its undo needs) ----------------------------------------
     def set_field(self, element_id: str, name: str, value: Any) -> tuple:
         """Set one field of one element and record it; returns a token for `restore_field`."""
@@ -127,7 +142,7 @@ class Project:
         setattr(element, name, copy.deepcopy(value))
         self.edits.overrides.setdefault(element_id, {})[name] = copy.deepcopy(value)
         self._update_added(element_id)
-        self.dirty = True
+        self._edited()
         return token
 
     def restore_field(self, token: tuple) -> None:
@@ -147,7 +162,7 @@ class Project:
             self._drop_anchor_if_unedited(element_id)
         if element is not None:
             self._update_added(element_id)
-        self.dirty = True
+        self._edited()
 
     def delete_element(self, element_id: str) -> tuple[int, list[tuple[str, int, Element]]]:
         element = find_element(self.building, element_id)
@@ -157,7 +172,7 @@ class Project:
         removed = remove_element(self.building, element_id)
         if element_id not in self.edits.deleted:
             self.edits.deleted.append(element_id)
-        self.dirty = True
+        self._edited()
         return self.generation, removed
 
     def undelete(self, token: tuple[int, list[tuple[str, int, Element]]]) -> None:
@@ -177,18 +192,18 @@ class Project:
         if element_id in self.edits.deleted:
             self.edits.deleted.remove(element_id)
         self._drop_anchor_if_unedited(element_id)
-        self.dirty = True
+        self._edited()
 
     def add_element(self, element: Element) -> None:
         getattr(self.building, ELEMENT_LISTS[type(element)]).append(element)
         self.edits.added[element.id] = {"kind": element_kind(element),
                                         "data": _plain(dataclasses.asdict(element))}
-        self.dirty = True
+        self._edited()
 
     def remove_added(self, element_id: str) -> None:
         remove_element(self.building, element_id)
         self.edits.added.pop(element_id, None)
-        self.dirty = True
+        self._edited()
 
     def new_element_id(self, prefix: str) -> str:
         """An id not used in the building, e.g. "user-wall-3"."""
@@ -227,6 +242,7 @@ class Project:
             "timings": dict(state.timings) if state is not None else {},
             "stage_warnings": dict(state.stage_warnings) if state is not None else {},
             "edits": self.edits.to_dict(),
+            "edited_s": self.edited_s,
             "products": products,
             "diagnostics": diagnostics,
             "diagnostics_file": os.path.basename(path) + ".npz",
@@ -261,6 +277,7 @@ class Project:
         except ParamsError as exc:
             raise InputError(path, f"field {exc}") from None
         project.edits = Edits.from_dict(doc.get("edits", {}))
+        project.edited_s = doc.get("edited_s")
         if doc.get("building") is not None:
             project.state = _restore_state(doc, path)
         return project

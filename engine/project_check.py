@@ -56,6 +56,8 @@ def _check(doc: dict) -> None:
     _dict_of(doc.get("stage_warnings", {}), "stage_warnings",
              lambda v, where: _list_of(v, where, _text))
     _dict(doc.get("params", {}), "params")
+    if doc.get("edited_s") is not None:
+        _number(doc["edited_s"], "edited_s")
     name = doc.get("diagnostics_file", "")
     _text(name, "diagnostics_file")
     if name and (os.path.basename(name) != name or name in (".", "..") or "\\" in name):
@@ -136,6 +138,8 @@ def check_field(kind: type, name: str, hint: Any, value: Any, where: str) -> Non
         _list_of(value, where, _text)
     elif hint == list[list[float]]:
         _list_of(value, where, lambda v, w: _point(v, w, 2))
+    elif hint == list[list[list[float]]]:
+        _list_of(value, where, lambda v, w: _list_of(v, w, lambda p, x: _point(p, x, 2)))
     else:   # a field type this check does not know: a new field must be added here
         raise _Bad(where, f"no check for fields of type {hint}")
 

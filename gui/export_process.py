@@ -2,9 +2,10 @@
 GIL for seconds at a time, which would freeze the window even from a worker thread; a process
 also makes Cancel immediate (it is terminated).
 
-`export_in_child(building_dict, params_dict, path, messages)` is the process target: it writes
-the IFC to `path`, validates it and puts ("progress", fraction, step), then ("done", summary) or
-("failed", message, details) on the `messages` queue. The summary says what the file holds, read
+`export_in_child(building_dict, params_dict, path, messages, timestamp_s)` is the process target: it
+writes the IFC to `path` (dated timestamp_s, see engine.ifc.write.file_timestamp_s), validates it
+and puts ("progress", fraction, step), then ("done", summary) or ("failed", message, details) on the
+`messages` queue. The summary says what the file holds, read
 back from the written model, and the writer's notes on what it left out.
 """
 from __future__ import annotations
@@ -31,7 +32,7 @@ def written_elements(model) -> dict[str, str]:
     return written
 
 
-def export_in_child(building_dict: dict, params_dict: dict, path: str, messages) -> None:
+def export_in_child(building_dict: dict, params_dict: dict, path: str, messages, timestamp_s: int | None = None) -> None:
     try:
         from cloud2ifc.engine.errors import InputError
         from cloud2ifc.engine.ifc import validate_ifc, write_ifc
@@ -41,7 +42,7 @@ def export_in_child(building_dict: dict, params_dict: dict, path: str, messages)
         building, params = Building.from_dict(building_dict), Params.from_dict(params_dict)
         messages.put(("progress", 0.1, "writing IFC"))
         started = time.perf_counter()
-        model = write_ifc(building, path, params)
+        model = write_ifc(building, path, params, timestamp_s=timestamp_s)
         write_s = time.perf_counter() - started
         written, notes = written_elements(model), export_notes(building, params)
         messages.put(("progress", 0.5, "validating IFC"))

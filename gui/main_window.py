@@ -911,7 +911,7 @@ class MainWindow(QMainWindow):
         rejected = sum(e.status == "rejected" for g in (self.project.building.walls, self.project.building.openings,
                                                          self.project.building.slabs, self.project.building.spaces)
                        for e in g)
-        worker = ExportWorker(building, path, self.project.params)
+        worker = ExportWorker(building, path, self.project.params, self.project.export_timestamp_s())
         self._export_context = (building, rejected)
         self.log_panel.log(f"exporting IFC to {path}")
         return self._start(worker, "export")
@@ -1019,7 +1019,11 @@ class ProjectPropertiesDialog(QDialog):
         form = QFormLayout(self)
         for info in describe("project"):
             value = getattr(project_params, info["name"])
-            if info["type"] is float:
+            if info["choices"]:
+                editor = QComboBox()
+                editor.addItems(list(info["choices"]))
+                editor.setCurrentText(value)
+            elif info["type"] is float:
                 editor = QDoubleSpinBox()
                 editor.setDecimals(6 if info["unit"] == "deg" else 3)
                 editor.setRange(info["min"] if info["min"] is not None else -1e9,
@@ -1040,7 +1044,8 @@ class ProjectPropertiesDialog(QDialog):
         """Copy the editors into the params; returns True when something changed."""
         changed = False
         for name, editor in self.editors.items():
-            value = editor.value() if isinstance(editor, QDoubleSpinBox) else editor.text()
+            value = (editor.value() if isinstance(editor, QDoubleSpinBox) else
+                     editor.currentText() if isinstance(editor, QComboBox) else editor.text())
             if getattr(self.project_params, name) != value:
                 set_value(self.project_params, "project", name, value, source="Project properties")
                 changed = True

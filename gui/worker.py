@@ -116,10 +116,11 @@ class ExportWorker(BackgroundTask):
     #: How often the worker looks at the child and the cancel flag.
     POLL_S = 0.05
 
-    def __init__(self, building, path: str, params: Params, parent=None) -> None:
+    def __init__(self, building, path: str, params: Params, timestamp_s: int | None = None, parent=None) -> None:
         super().__init__(parent)
         self.building_dict = building.to_dict()
         self.params_dict = params.to_dict()
+        self.timestamp_s = timestamp_s     # the file's date (engine.project.Project.export_timestamp_s)
         self.path = os.path.abspath(os.fspath(path))
 
     def work(self):
@@ -149,7 +150,7 @@ class ExportWorker(BackgroundTask):
         context = multiprocessing.get_context("spawn")     # never fork a process that runs Qt
         messages = context.Queue()
         child = context.Process(target=export_in_child, name="cloud2ifc-export", daemon=True,
-                                args=(self.building_dict, self.params_dict, draft, messages))
+                                args=(self.building_dict, self.params_dict, draft, messages, self.timestamp_s))
         child.start()
         try:
             while True:

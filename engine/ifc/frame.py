@@ -3,7 +3,8 @@
 - Plan axes square to the building: the dominant wall direction becomes local +x (a rotation about
   the local zero), so every plan view in a BIM tool shows the walls horizontal and vertical.
 - Level datum: the ground floor's top (the lowest storey's elevation, rounded to the millimetre) is
-  +-0.00; storey elevations are rounded to the millimetre.
+  +-0.00, or a height the user chose (params.project.datum); storey elevations are rounded to the
+  millimetre.
 - The real position stays in IfcMapConversion: Eastings/Northings = Building.origin x/y,
   OrthogonalHeight = Building.origin z + the datum, XAxisAbscissa/XAxisOrdinate = the direction of
   local +x in the survey grid, and the Model context's TrueNorth.
@@ -87,14 +88,16 @@ def dominant_direction_rad(walls: list[Wall], tolerance_deg: float = AXIS_TOLERA
     return 0.0 if abs(angle) < 1e-12 else angle
 
 
-def model_frame(building: Building) -> ModelFrame:
-    """The model frame of `building` (see the module doc): rotation from its walls, datum at its
-    lowest storey's elevation rounded to ELEVATION_STEP_M (0 without storeys)."""
-    datum = 0.0
-    if building.storeys:
-        lowest = min(s.elevation for s in building.storeys)
-        datum = round(round(lowest / ELEVATION_STEP_M) * ELEVATION_STEP_M, 6)
-    return ModelFrame(dominant_direction_rad(building.walls), datum,
+def model_frame(building: Building, datum_height_m: float | None = None) -> ModelFrame:
+    """The model frame of `building` (see the module doc): rotation from its walls; datum at
+    `datum_height_m` (a height in the survey's frame: Building.origin z + local z) when given, else
+    at its lowest storey's elevation (0 without storeys), rounded to ELEVATION_STEP_M."""
+    if datum_height_m is not None:
+        datum = datum_height_m - float(building.origin[2])
+    else:
+        datum = min((s.elevation for s in building.storeys), default=0.0)
+    return ModelFrame(dominant_direction_rad(building.walls),
+                      round(round(datum / ELEVATION_STEP_M) * ELEVATION_STEP_M, 6),
                       tuple(float(v) for v in building.origin))
 
 

@@ -3,6 +3,7 @@ IfcProject > IfcSite > IfcBuilding > IfcBuildingStorey."""
 from __future__ import annotations
 
 import datetime
+import getpass
 
 import ifcopenshell
 import ifcopenshell.api.aggregate
@@ -29,11 +30,12 @@ def create_model(file_name: str, project: ProjectParams, timestamp_s: int, guids
     header.file_description.description = (VIEW_DEFINITION,)
     header.file_name.name = file_name
     header.file_name.time_stamp = stamp
-    header.file_name.author = (_author_text(project),)
-    header.file_name.organization = (project.organisation or "",)
+    author = author_name(project)
+    header.file_name.author = (author,)
+    header.file_name.organization = (project.organisation or author,)
     header.file_name.preprocessor_version = f"IfcOpenShell {ifcopenshell.version}"
     header.file_name.originating_system = f"{APPLICATION_NAME} {__version__}"
-    header.file_name.authorization = _author_text(project)
+    header.file_name.authorization = author
 
     ifc_project = model.create_entity("IfcProject", GlobalId=guids("IfcProject"), Name=project.project_name,
                                       LongName=project.long_name or None,
@@ -48,12 +50,13 @@ def create_model(file_name: str, project: ProjectParams, timestamp_s: int, guids
 
 
 def create_owner_history(model: ifcopenshell.file, project: ProjectParams, timestamp_s: int):
-    """One IfcOwnerHistory naming the author, their organisation and cloud2ifc with its version."""
+    """One IfcOwnerHistory naming the author (author_name), their organisation (params, else the
+    author's name) and cloud2ifc with its version."""
+    named = bool(project.author_given_name or project.author_family_name)
     person = model.create_entity("IfcPerson", GivenName=project.author_given_name or None,
                                  FamilyName=project.author_family_name or None,
-                                 Identification=None if (project.author_given_name or project.author_family_name)
-                                 else "unknown author")
-    organisation = model.create_entity("IfcOrganization", Name=project.organisation or "unknown organisation")
+                                 Identification=None if named else author_name(project))
+    organisation = model.create_entity("IfcOrganization", Name=project.organisation or author_name(project))
     developer = model.create_entity("IfcOrganization", Name="cloud2ifc developers")
     application = model.create_entity("IfcApplication", ApplicationDeveloper=developer, Version=__version__,
                                       ApplicationFullName="cloud2ifc Scan-to-BIM",
@@ -123,6 +126,28 @@ def create_spatial_structure(model: ifcopenshell.file, guids, shapes, ifc_projec
     return site, ifc_building, placements
 
 
-def _author_text(project: ProjectParams) -> str:
-    return " ".join(p for p in (project.author_given_name, project.author_family_name) if p)
+#: The author when neither the parameters nor the system name one.
+UNKNOWN_AUTHOR = "unknown author"
+
+
+def author_name(project: ProjectParams) -> str:
+    """The author as the file names them, never empty: the given and family names of the project's
+    parameters, else the system's user (system_user_name), else UNKNOWN_AUTHOR."""
+    given = " ".join(p for p in (project.author_given_name, project.author_family_name) if p)
+    return given or system_user_name() or UNKNOWN_AUTHOR
+
+
+def system_user_name() -> str:
+    """The logged-in user's full name from the system's account database, else their login name,
+    else "" (no login name in the environment or the account database, as in some containers)."""
+    try:
+        login = getpass.getuser()
+    except (KeyError, OSError, ImportError):  # no USER/LOGNAME and no account entry
+        return ""
+    try:
+        import pwd  # not on Windows: the login name then
+        full_name = pwd.getpwnam(login).pw_gecos.split(",")[0].strip()
+    except (ImportError, KeyError):
+        full_name = ""
+    return full_name or login
 

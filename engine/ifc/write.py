@@ -20,10 +20,10 @@ from cloud2ifc.engine.ifc.properties import add_detection_properties, add_proper
 from cloud2ifc.engine.ifc.shapes import ShapeBuilder
 from cloud2ifc.engine.ifc.slabs import create_slab, create_slab_types, outline_on_wall_faces
 from cloud2ifc.engine.ifc.spaces import create_space
-from cloud2ifc.engine.ifc.spatial import create_model, create_owner_history, create_spatial_structure
+from cloud2ifc.engine.ifc.spatial import author_name, create_model, create_owner_history, create_spatial_structure
 from cloud2ifc.engine.ifc.walls import create_wall_types, create_walls, infer_external, modelled_thickness_m
 from cloud2ifc.engine.model import Building, write_atomically
-from cloud2ifc.engine.params import Params, set_value
+from cloud2ifc.engine.params import Params, ProjectParams, set_value
 
 log = logging.getLogger(__name__)
 
@@ -90,21 +90,25 @@ def export_notes(building: Building, params: Params | None = None) -> list[str]:
     if not params.project.project_uid.strip():
         notes.append("no project identifier (params.project.project_uid): GlobalIds derived from the project "
                      "name and the survey origin rounded to 1 m")
+    if not (params.project.author_given_name or params.project.author_family_name):
+        notes.append(f"no author given (params.project.author_given_name, author_family_name): "
+                     f"{author_name(params.project)!r} from the system's user")
     unknown = [w.id for w in building.walls if w.is_external is None and w.status != "rejected"]
     if unknown:
         notes.append(f"{len(unknown)} walls of unknown IsExternal: inferred from the storey footprint")
     return notes
 
 
-def as_modelled(building: Building) -> tuple[Building, ModelFrame, dict[str, dict[str, float]], list[str]]:
+def as_modelled(building: Building, datum_height_m: float | None = None
+                ) -> tuple[Building, ModelFrame, dict[str, dict[str, float]], list[str]]:
     """`building` (already exportable) as the IFC models it: in its model frame (engine.ifc.frame:
-    walls square to x/y, the ground floor at +-0.00), wall and slab thicknesses rounded to their
+    walls square to x/y, the ground floor or `datum_height_m` at +-0.00), wall and slab thicknesses rounded to their
     types' (modelled_thickness_m), doors and windows at their type's size (type_sizes; centred
     where they were measured, on the same sill), slab outlines on the outer faces of their storey's
     walls where those enclose it (outline_on_wall_faces). Returns (the modelled copy, its frame,
     {element id: {"MeasuredThickness" | "MeasuredWidth" | "MeasuredHeight": measured m}} for every
     size that was rounded, notes on the slabs that kept their traced outline)."""
-    frame = model_frame(building)
+    frame = model_frame(building, datum_height_m)
     out = in_model_frame(building, frame)
     measured: dict[str, dict[str, float]] = {}
     for element in out.walls + out.slabs:
@@ -150,6 +154,11 @@ def storey_slabs(building: Building) -> dict[str, tuple]:
     return result
 
 
+def datum_height_m(project: ProjectParams) -> float | None:
+    """The height (survey frame) the user chose as +-0.00, or None for the ground floor."""
+    return project.datum_height_m if project.datum == "height" else None
+
+
 def newest_mtime_s(paths) -> int:
     """Modification time (whole seconds since 1970) of the newest of `paths`: the date of an
     export from these inputs, the same on every re-run."""
@@ -187,7 +196,7 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
     project = params.project
     notes = export_notes(building, params)
     guids = project_guids(building, params)
-    building, frame, measured, slab_notes = as_modelled(exportable(building)[0])
+    building, frame, measured, slab_notes = as_modelled(exportable(building)[0], datum_height_m(project))
     notes += slab_notes
     model, ifc_project, body, axis, model_context = create_model(file_name, project, timestamp_s, guids)
     shapes = ShapeBuilder(model, body, axis)
@@ -199,9 +208,8 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
     space_style = create_style(model, *SPACE_STYLE)
     wall_types = create_wall_types(model, guids, building.walls, materials["wall"][0])
     slab_types = create_slab_types(model, guids, building.slabs, materials["slab"][0])
-    filling_types, filling_bodies, filling_notes = create_filling_types(
-        model, guids, body, building.openings, {w.id: w.thickness for w in building.walls}, materials)
-    notes += filling_notes
+    filling_types, filling_bodies = create_filling_types(
+        model, guids, shapes, building.openings, {w.id: w.thickness for w in building.walls}, materials)
     openings_by_wall: dict[str, list] = {}
     for opening in building.openings:
         openings_by_wall.setdefault(opening.wall_id, []).append(opening)
