@@ -210,3 +210,34 @@ def test_a_survey_las_with_glitches_at_the_origin_is_read_in_metres(building, tm
     assert any(w.startswith("10 far points ignored") for w in b.warnings), b.warnings
     assert len(b.storeys) == len(truth.storeys)
     assert b.storeys[0].elevation + b.origin[2] == pytest.approx(truth.storeys[0].elevation + origin[2], abs=0.02)
+
+
+def test_wall_face_arrays_are_planned_against_the_budget_before_they_are_made():
+    """A ring of wall pixels round a 90 m square: the face arrays would take about 50 MB."""
+    from cloud2ifc.engine.core.rasters import Grid
+    from cloud2ifc.engine.core.zhist import ZHistogram
+    from cloud2ifc.engine.model import Storey
+    from cloud2ifc.engine.stages.walls.accumulate import FaceAccumulator
+    grid = Grid(0.0, 0.0, 0.1, 1000, 1000)
+    labels = np.full((1000, 1000), -1, np.int8)
+    labels[50:950, 50:950] = 0
+    labels[60:940, 60:940] = -1
+    hist = ZHistogram(0.01)
+    hist.add(np.array([[0.0, 0.0, 0.0], [100.0, 100.0, 3.0]], np.float32))
+    storeys = [Storey(id="S0", elevation=0.0, height=3.0, wall_band_bottom_m=1.2, wall_band_top_m=2.7)]
+    extent = (np.array([5.0, 95.0]), np.array([5.0, 95.0]))
+    args = (grid, hist, storeys, [labels], [[0.0]], [extent])
+    with pytest.raises(MemoryBudgetError, match=r"scan.las: wall face arrays \(1 storeys over 100 x 100 m at "
+                                                 r"10 x 1 cm bins\) need 0\.\d GB.*io.memory_budget_gb"):
+        FaceAccumulator(*args, budget=MemoryBudget(resident_bytes() + 10 * 2**20), source="scan.las")
+    FaceAccumulator(*args, budget=MemoryBudget(resident_bytes() + 2**30))
+
+
+def test_chunks_of_a_large_file_shrink_to_fit_the_budget_or_stop():
+    from cloud2ifc.engine.core.memory import fit_chunk_points
+    assert fit_chunk_points(MemoryBudget(resident_bytes() + 2**34), 2_000_000, 3) == (2_000_000, None)
+    chunk, note = fit_chunk_points(MemoryBudget(resident_bytes() + 2**30), 2_000_000, 3, "big.laz")
+    assert 400_000 < chunk < 600_000 and "3 chunks of 2,000,000 points (io.chunk_points)" in note
+    assert fit_chunk_points(MemoryBudget(resident_bytes() + 100 * 2**20), 2_000_000, 3)[0] == 65_536
+    with pytest.raises(MemoryBudgetError, match="big.laz: reading big.laz in 3 chunks of 65,536 points need"):
+        fit_chunk_points(MemoryBudget(resident_bytes() + 10 * 2**20), 2_000_000, 3, "big.laz")

@@ -72,6 +72,14 @@ class MemoryBudget:
     def describe(self) -> str:
         return f"{self.limit_bytes / GB:.1f} GB"
 
+    def require(self, what: str, need_bytes: int, source: str = "") -> None:
+        """Stop the run (MemoryBudgetError naming `source`: exit 2, one line) when an allocation of
+        need_bytes for `what` would not fit in what the budget leaves."""
+        available = self.available()
+        if need_bytes > available:
+            raise MemoryBudgetError(source, f"{what} need {need_bytes / GB:.1f} GB, more than the memory budget "
+                                            f"leaves ({available / GB:.1f} GB of {self.describe()}, io.memory_budget_gb)")
+
 
 def fit_cell(budget: MemoryBudget, what: str, need_bytes: Callable[[float], int], cell_m: float,
              max_cell_m: float, extent_m: tuple[float, float], source: str = "",
@@ -98,6 +106,33 @@ def fit_cell(budget: MemoryBudget, what: str, need_bytes: Callable[[float], int]
                                     f"{f' (the coarsest {allowed} allows)' if allowed else ''} need "
                                     f"{need_bytes(coarsest) / GB:.1f} GB, more than the memory budget leaves "
                                     f"({available / GB:.1f} GB of {budget.describe()}, io.memory_budget_gb)")
+
+
+#: Memory a point takes while a chunk of a large file is decoded and thinned (bytes, an upper
+#: estimate): the file's record (up to 67 bytes), x, y, z in float64 and float32, its voxel key and
+#: the keys' sort order.
+DECODE_BYTES_PER_POINT = 160
+#: Share of what the budget leaves that the chunks being decoded may take (the stages keep the rest).
+CHUNK_SHARE = 0.25
+
+
+def fit_chunk_points(budget: MemoryBudget, chunk_points: int, in_flight: int, source: str = "",
+                     bytes_per_point: int = DECODE_BYTES_PER_POINT, share: float = CHUNK_SHARE,
+                     min_points: int = 65_536) -> tuple[int, str | None]:
+    """(points per chunk, a warning when fewer than chunk_points) for reading a file chunk by chunk
+    with `in_flight` chunks decoded at once (one per worker process and the merging one): as many
+    as fit in `share` of what `budget` leaves, at most chunk_points. Results do not depend on the
+    chunk size, only time and memory do. MemoryBudgetError when not even min_points fit."""
+    fits = int(share * budget.available() / (in_flight * bytes_per_point))
+    if fits >= chunk_points:
+        return chunk_points, None
+    if fits < min_points:
+        budget.require(f"reading {source or 'the scan'} in {in_flight} chunks of {min_points:,} points",
+                       in_flight * min_points * bytes_per_point, source)
+        fits = min_points   # beyond the chunks' share, yet within the budget: the smallest chunk
+    return fits, (f"{in_flight} chunks of {chunk_points:,} points (io.chunk_points) would take "
+                  f"{in_flight * chunk_points * bytes_per_point / GB:.1f} GB while read: chunks of {fits:,} points "
+                  f"fit in the memory budget ({budget.describe()})")
 
 
 def _extent(extent_m: tuple[float, float]) -> str:

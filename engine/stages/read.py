@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from cloud2ifc.engine.core.memory import MemoryBudget, fit_chunk_points
+from cloud2ifc.engine.core.parallel import default_jobs
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.core.voxels import column_bounds, voxel_thin_indices
 from cloud2ifc.engine.errors import InputError
@@ -41,11 +43,13 @@ def run(sources: list[str], given_cloud: PointCloud | None, params: Params, ctx:
         if bounds is not None and looks_like_millimetres(bounds[1] - bounds[0]):
             # the voxel is in metres: a file in millimetres must be scaled while it is read
             unit_scale, unit_warning = 1e-3, millimetre_warning(sources[0], bounds[1] - bounds[0])
-        cloud = stream_thinned_files(sources, io.thin_voxel_m, chunk_points=io.chunk_points,
-                                     unit_scale=unit_scale, jobs=io.jobs,
+        jobs = io.jobs or default_jobs()
+        chunk_points, chunk_warning = fit_chunk_points(MemoryBudget.of(io.memory_budget_gb), io.chunk_points,
+                                                       jobs + 1, sources[0])
+        cloud = stream_thinned_files(sources, io.thin_voxel_m, chunk_points=chunk_points,
+                                     unit_scale=unit_scale, jobs=jobs,
                                      on_points=lambda read: ctx.report(read / max(total, 1)))
-        if unit_warning:
-            cloud.warnings.append(unit_warning)
+        cloud.warnings += [w for w in (unit_warning, chunk_warning) if w]
     else:
         ctx.report(0.1)
         cloud = read_cloud(sources if len(sources) > 1 else sources[0], unit_scale=io.unit_scale)

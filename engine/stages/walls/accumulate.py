@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from cloud2ifc.engine.core.memory import MemoryBudget
 from cloud2ifc.engine.core.parallel import default_jobs, in_order
 from cloud2ifc.engine.core.rasters import Grid, clipped_cell_index
 from cloud2ifc.engine.core.zhist import ZHistogram, bin_labels
@@ -73,6 +74,15 @@ class FamilyRegion:
     arrays: FamilyArrays
 
 
+#: Memory of one FamilyArrays bin: labelled, counts, room, top (int32), sum_v (float64), bits (uint8).
+BYTES_PER_BIN = 4 + 4 + 4 + 4 + 8 + 1
+
+
+def _extent_text(grid: Grid) -> str:
+    x0, y0, x1, y1 = grid.extent
+    return f"{x1 - x0:.0f} x {y1 - y0:.0f} m"
+
+
 class FaceAccumulator:
     """Per storey and family: `FamilyArrays` of the points in the family's frame, summed over chunks.
 
@@ -91,14 +101,17 @@ class FaceAccumulator:
     scattered buildings, or a direction found in one corner only, thus costs its walls' area, not
     the site's; `occupied` (per storey, x and y of the plan cells holding band points) trims each
     region to one block around them. `frames[storey][family]` is the family's whole frame (u0, v0
-    anchor every region's bins). threads: threads sharing `add` (0: one per core, at most 2)."""
+    anchor every region's bins). threads: threads sharing `add` (0: one per core, at most 2).
+    budget: the arrays (BYTES_PER_BIN a bin) are planned against it before they are made, and
+    MemoryBudgetError (naming `source`) stops the run when they would not fit."""
 
     def __init__(self, grid: Grid, hist: ZHistogram, storeys: list[Storey], labels: list[np.ndarray],
                  families: list[list[float]], extents: list[tuple[np.ndarray, np.ndarray]],
                  n_slices: int = 8, u_bin_m: float = 0.1, v_bin_m: float = 0.01, margin_m: float = 0.5,
                  below_floor_m: float = 0.6, near_wall_m: float = 2.0, top_below_ceiling_m: float = 0.15,
                  top_clear_m: float = 0.04, region_reach_m: float = 3.0, region_block_m: float = 1.0,
-                 occupied: list[tuple[np.ndarray, np.ndarray]] | None = None, threads: int = 0):
+                 occupied: list[tuple[np.ndarray, np.ndarray]] | None = None, threads: int = 0,
+                 budget: MemoryBudget | None = None, source: str = ""):
         if not 1 <= n_slices <= 8:
             raise ValueError(f"n_slices must be 1..8, got {n_slices}")
         self.threads = threads or default_jobs(max_jobs=2)
@@ -129,11 +142,12 @@ class FaceAccumulator:
         self._blocks: list[list[tuple[np.ndarray, np.ndarray]]] = []  # per family: _block_tables
         self._buffers: list[list[FamilyArrays]] = []  # per family: flat buffers of all its regions
         occupied = occupied if occupied is not None else [None] * len(labels)
+        planned = []   # per storey, per family: (frame, its region boxes, their block lookup)
         for lab, fams, (x, y), held in zip(labels, families, extents, occupied):
             rows, cols = np.nonzero(lab >= 0)
             px, py = grid.centres(rows, cols)
             which = lab[rows, cols]
-            frames, regions, lookups, buffers = [], [], [], []
+            planned.append([])
             for k, angle in enumerate(fams):
                 frame = FamilyFrame(angle, 0, 0, 1, 1, u_bin_m, v_bin_m)
                 if len(x):
@@ -141,9 +155,17 @@ class FaceAccumulator:
                     frame.u0, frame.v0 = float(u.min()) - margin_m, float(v.min()) - margin_m
                     frame.nu = int((u.max() - frame.u0 + margin_m) / u_bin_m) + 1
                     frame.nv = int((v.max() - frame.v0 + margin_m) / v_bin_m) + 1
+                planned[-1].append((frame, *_region_boxes(frame, px[which == k], py[which == k], self.block,
+                                                          region_reach_m + grid.cell_m, held)))
+        if budget is not None:   # planned before any of it is allocated
+            bins = sum(nv * nu for family in planned for _, boxes, _ in family for _, _, nv, nu in boxes)
+            budget.require(f"wall face arrays ({len(planned)} storeys over {_extent_text(grid)} at "
+                           f"{100 * u_bin_m:g} x {100 * v_bin_m:g} cm bins)", bins * BYTES_PER_BIN, source)
+        for family_plans in planned:
+            frames, regions, lookups, buffers = [], [], [], []
+            for frame, boxes, lookup in family_plans:
+                angle = frame.angle_deg
                 frames.append(frame)
-                boxes, lookup = _region_boxes(frame, px[which == k], py[which == k], self.block,
-                                              region_reach_m + grid.cell_m, held)
                 size = sum(nv * nu for _, _, nv, nu in boxes)
                 buf = FamilyArrays(np.zeros(size, np.int32), np.zeros(size, np.int32), np.zeros(size, np.float64),
                                    np.zeros(size, np.uint8), np.zeros(size, np.int32), n_slices, np.zeros(size, np.int32))

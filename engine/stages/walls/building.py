@@ -4,6 +4,7 @@ faces -> pairing -> merging -> joining).
 from __future__ import annotations
 
 import numpy as np
+from cloud2ifc.engine.core.memory import MemoryBudget
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.core.rasters import PlanRaster
 from cloud2ifc.engine.model import PointCloud, Storey
@@ -99,7 +100,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     sparse_factor = max(1, int(round(grid.cell_m / params.plan.cell_m)))
     acc = FaceAccumulator(grid, surfaces.histogram, storeys, labels, families, extents,
                           u_bin_m=FACE_U_BIN_M * sparse_factor, top_below_ceiling_m=p.top_below_ceiling_m,
-                          region_reach_m=0.5 * p.merge_gap_m + REGION_REACH_BEYOND_MERGE_M, occupied=occupied)
+                          region_reach_m=0.5 * p.merge_gap_m + REGION_REACH_BEYOND_MERGE_M, occupied=occupied,
+                          budget=MemoryBudget.of(params.io.memory_budget_gb), source=points.source)
     for chunk in points.chunks(params.io.chunk_points):
         acc.add(chunk)
         ctx.report(0.5)
