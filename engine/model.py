@@ -106,6 +106,7 @@ class Slab(Element):
     top_z: local z of the upper face (m); thickness: m (downwards from top_z);
     outline: closed polygon [[x, y], ...] in local metres, counter-clockwise, first vertex not repeated.
     storey_id: the storey whose floor this slab is (the roof has the top storey's id).
+    voids: holes through the slab (stairwells, shafts), each a polygon like `outline`.
     """
 
     kind: str = "floor"
@@ -113,6 +114,7 @@ class Slab(Element):
     thickness: float = 0.2
     outline: list[list[float]] = field(default_factory=list)
     storey_id: str = ""
+    voids: list[list[list[float]]] = field(default_factory=list)
 
     @property
     def bottom_z(self) -> float:

@@ -111,6 +111,8 @@ class SlabParams:
     void_min_width_m: float = _p(0.8, "m", "Narrowest hole through a floor (stairwell, shaft: neither the floor nor the "
                                  "ceiling below it seen, the ceiling above seen) that its slab gets as a void", 0.1, 20.0)
     void_min_area_m2: float = _p(1.5, "m2", "Smallest hole through a floor that its slab gets as a void", 0.01, 1e4)
+    void_max_area_m2: float = _p(15.0, "m2", "Largest hole through a floor that its slab gets as a void (a larger "
+                                 "unseen part of a floor is more likely rooms nobody scanned)", 0.01, 1e5)
 
 
 @dataclass

@@ -327,3 +327,81 @@ def test_slab_outlines_on_the_outer_wall_faces():
     assert len(_slab_outlines(model)["slab0"]) == 7
     warnings = ifcopenshell.util.element.get_pset(model.by_type("IfcProject")[0], "Cloud2IFC_Export")["Warnings"]
     assert "slab slab0: its storey's walls do not enclose it" in warnings
+
+
+# -- stairwells, datum, author, the GUI's date (issue 13, second round) ----------------------------
+
+def test_a_stairwell_voids_its_slab_and_leaves_its_net_area():
+    building = box_building()
+    slab = next(s for s in building.slabs if s.storey_id == "s1")
+    slab.voids = [[[5.0, 1.0], [6.2, 1.0], [6.2, 3.8], [5.0, 3.8]]]
+    model = build_model(building, project_params())
+    assert validate_ifc(model) == []
+    ifc_slab = next(s for s in model.by_type("IfcSlab") if s.Name == slab.id)
+    voids = [rel.RelatedOpeningElement for rel in ifc_slab.HasOpenings]
+    assert len(voids) == 1 and voids[0].PredefinedType == "OPENING"
+    assert all(not s.HasOpenings for s in model.by_type("IfcSlab") if s != ifc_slab)
+    quantities = ifcopenshell.util.element.get_psets(ifc_slab)["Qto_SlabBaseQuantities"]
+    assert quantities["GrossArea"] - quantities["NetArea"] == pytest.approx(1.2 * 2.8, abs=1e-6)
+    settings = ifcopenshell.geom.settings()
+    volume = ifcopenshell.util.shape.get_volume(ifcopenshell.geom.create_shape(settings, ifc_slab).geometry)
+    assert volume == pytest.approx(quantities["NetVolume"], rel=1e-4)  # the void is cut from the body
+
+
+def test_a_chosen_datum_is_the_zero_level_and_the_map_keeps_the_real_height():
+    building = box_building(origin=SURVEY_ORIGIN, ground_elevation_m=0.30)
+    params = project_params()
+    ground = build_model(building, params)
+    assert sorted(s.Elevation for s in ground.by_type("IfcBuildingStorey")) == [0.0, 3.2]
+    params.project.datum, params.project.datum_height_m = "height", SURVEY_ORIGIN[2] + 1.0004
+    model = build_model(building, params)
+    assert sorted(s.Elevation for s in model.by_type("IfcBuildingStorey")) == [-0.7, 2.5]
+    assert model.by_type("IfcMapConversion")[0].OrthogonalHeight == pytest.approx(SURVEY_ORIGIN[2] + 1.0)
+    assert validate_ifc(model) == []
+
+
+def test_the_author_is_the_system_user_unless_the_project_names_one(monkeypatch):
+    import getpass
+    from cloud2ifc.engine.ifc.write import export_notes
+    from cloud2ifc.engine.params import Params
+    monkeypatch.setattr(getpass, "getuser", lambda: "surveyor-without-account")
+    model = build_model(box_building(), Params())
+    assert model.header.file_name.author == ("surveyor-without-account",)
+    user = model.by_type("IfcOwnerHistory")[0].OwningUser
+    assert user.ThePerson.Identification == "surveyor-without-account"
+    assert user.TheOrganization.Name == "surveyor-without-account"
+    assert any("surveyor-without-account" in n for n in export_notes(box_building(), Params()))
+    named = build_model(box_building(), project_params())
+    assert named.header.file_name.author == ("Ada Lovelace",)
+    assert named.by_type("IfcOwnerHistory")[0].OwningUser.TheOrganization.Name == "Survey Ltd"
+
+    def no_user():
+        raise OSError("no user name")
+    monkeypatch.setattr(getpass, "getuser", no_user)
+    assert build_model(box_building(), Params()).header.file_name.author == ("unknown author",)
+
+
+def test_the_gui_export_is_dated_by_the_scan_or_the_last_edit(tmp_path, monkeypatch):
+    import queue
+    import time
+    from cloud2ifc.engine.pipeline import PipelineState
+    from cloud2ifc.engine.project import Project
+    from cloud2ifc.gui.export_process import export_in_child
+    monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
+    scan = tmp_path / "scan.xyz"
+    scan.write_text("0 0 0\n")
+    os.utime(scan, (STAMP, STAMP))
+    project = Project()
+    project.state = PipelineState(sources=[str(scan)], building=box_building())
+    assert project.export_timestamp_s() == STAMP  # an unedited result: the command line's date
+    path, messages = tmp_path / "gui.ifc", queue.Queue()
+    export_in_child(project.building.to_dict(), project.params.to_dict(), str(path), messages,
+                    project.export_timestamp_s())
+    while (message := messages.get(timeout=60))[0] == "progress":
+        pass
+    assert message[0] == "done", message
+    assert ifcopenshell.open(str(path)).header.file_name.time_stamp == "2025-12-06T05:46:40"
+    project.set_field("s0-ext0", "thickness", 0.35)
+    assert abs(project.export_timestamp_s() - time.time()) < 60  # edited: the day of the edit
+    project.save(str(tmp_path / "p.c2i"))
+    assert Project.load(str(tmp_path / "p.c2i")).export_timestamp_s() == project.export_timestamp_s()

@@ -121,6 +121,7 @@ def in_model_frame(building: Building, frame: ModelFrame) -> Building:
         wall.base_z += shift.get(wall.storey_id, -dz)
     for slab in out.slabs:
         slab.outline = frame.to_model_xy(slab.outline)
+        slab.voids = [frame.to_model_xy(void) for void in slab.voids]
         slab.top_z += shift.get(slab.storey_id, -dz)
     for space in out.spaces:
         space.outline = frame.to_model_xy(space.outline)

@@ -62,11 +62,13 @@ def opening_quantities(opening: Opening, depth_m: float) -> dict[str, float]:
 
 
 def slab_quantities(slab: Slab) -> dict[str, float]:
-    """Qto_SlabBaseQuantities: Width (thickness), Perimeter, GrossArea, NetArea, GrossVolume, NetVolume."""
+    """Qto_SlabBaseQuantities: Width (thickness), Perimeter, GrossArea, NetArea, GrossVolume, NetVolume
+    (net: less the voids, the parts of them inside the outline)."""
     polygon = shapely.Polygon(slab.outline)
+    net = polygon.difference(shapely.union_all([shapely.Polygon(v) for v in slab.voids])).area if slab.voids \
+        else polygon.area
     return {"Width": slab.thickness, "Perimeter": polygon.length, "GrossArea": polygon.area,
-            "NetArea": polygon.area, "GrossVolume": polygon.area * slab.thickness,
-            "NetVolume": polygon.area * slab.thickness}
+            "NetArea": net, "GrossVolume": polygon.area * slab.thickness, "NetVolume": net * slab.thickness}
 
 
 def space_quantities(space: Space) -> dict[str, float]:

@@ -1,10 +1,12 @@
 """Slabs: IfcSlab BASESLAB (the lowest floor), FLOOR (between storeys) or ROOF, the outline extruded
 downwards from the slab's top face, so a storey's floor slab has its top at the storey elevation;
-an IfcSlabType with a one-layer IfcMaterialLayerSet per kind and modelled thickness."""
+an IfcSlabType with a one-layer IfcMaterialLayerSet per kind and modelled thickness; stairwells and
+shafts (Slab.voids) as IfcOpeningElements voiding their slab."""
 from __future__ import annotations
 
 import numpy as np
 import ifcopenshell
+import ifcopenshell.api.feature
 import ifcopenshell.api.material
 import shapely
 from shapely.geometry.polygon import orient
@@ -106,4 +108,22 @@ def create_slab(model: ifcopenshell.file, guids, shapes, slab: Slab, storey_plac
         k: ("length" if k in ("Width", "Perimeter") else "area" if "Area" in k else "volume", v)
         for k, v in slab_quantities(slab).items()})
     add_detection_properties(model, ifc_slab, slab, measured=measured)
+    create_slab_voids(model, guids, shapes, slab, ifc_slab)
     return ifc_slab
+
+
+#: How far a slab void's body sticks out of the slab's top and bottom faces, so it cuts cleanly (m).
+VOID_MARGIN_M = 0.05
+
+
+def create_slab_voids(model: ifcopenshell.file, guids, shapes, slab: Slab, ifc_slab) -> None:
+    """An IfcOpeningElement (OPENING) per void of `slab` (a stairwell or shaft), its outline extruded
+    down through the slab with VOID_MARGIN_M to spare on both faces, voiding it (IfcRelVoidsElement)."""
+    for index, void in enumerate(slab.voids):
+        opening = model.create_entity("IfcOpeningElement", GlobalId=guids(f"IfcOpeningElement:{slab.id}:void{index}"),
+                                      Name=f"Void {slab.id}-{index + 1}", ObjectType="stairwell or shaft",
+                                      PredefinedType="OPENING")
+        opening.Representation = shapes.product_shape(
+            shapes.outline_representation(void, slab.thickness + 2 * VOID_MARGIN_M, downwards=True))
+        opening.ObjectPlacement = shapes.placement(ifc_slab.ObjectPlacement, (0.0, 0.0, VOID_MARGIN_M))
+        ifcopenshell.api.feature.add_feature(model, feature=opening, element=ifc_slab)

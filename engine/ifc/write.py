@@ -128,6 +128,10 @@ def as_modelled(building: Building, datum_height_m: float | None = None
         opening.width_m, opening.height_m = width, height
     notes = []
     for slab in out.slabs:
+        voids = [void for void in slab.voids if len(void) >= 3 and shapely.Polygon(void).area > 0]
+        if len(voids) < len(slab.voids):
+            notes.append(f"slab {slab.id}: {len(slab.voids) - len(voids)} of its voids have no area: left out")
+        slab.voids = voids
         on_faces = outline_on_wall_faces(out.walls_of(slab.storey_id), slab.outline, JOIN_TOLERANCE_M)
         if on_faces is not None:
             slab.outline = on_faces

@@ -91,6 +91,10 @@ class BuildingSpec:
     doors but no windows, 2.3-2.7 m high; split_level: a wing on one side whose one storey
     "Level 0.5" (id S0.5) lies half a storey above the ground floor (its own floor and roof slab,
     three exterior walls with windows, one room; the façade windows it covers are left out).
+    stairwell: a stair void 1.1-1.3 m x 2.6-3.2 m through each floor above the ground floor, in a
+    room of that storey over a room of the storey below (the slab's `voids`), drawn from its own
+    random stream (the rest of the building is the same with or without); in the scene a flight of
+    solid steps rises through it from the floor below, and a 1 m balustrade guards its other sides.
     """
 
     storeys: int = 2
@@ -119,6 +123,7 @@ class BuildingSpec:
     parapet_height_m: float = 0.0
     basement: bool = False
     split_level: bool = False
+    stairwell: bool = False
 
 
 @dataclass
@@ -167,6 +172,8 @@ def make_building(spec: BuildingSpec = BuildingSpec()) -> Building:
     top = building.storeys[-1]
     building.slabs.append(Slab(id=f"SL{spec.storeys}", kind="roof", top_z=top.elevation + top.height + slab_t,
                                thickness=slab_t, outline=outer_outline, storey_id=top.id))
+    if spec.stairwell:
+        _add_stairwells(building, np.random.default_rng([spec.seed, 67]))
     if spec.basement:
         _add_basement(building, corners, length, depth, t_ext, inner, outer_outline, spec, rng)
     if spec.split_level:
@@ -191,6 +198,39 @@ def _add_storey_layout(building: Building, label: str, sid: str, elevation: floa
     building.walls += walls
     building.openings += _place_openings(walls, label, rng, entrance=entrance, windows=windows)
     building.spaces += _spaces(walls, inner, sid, label, height)
+
+
+#: Stairwell voids: width and length ranges (m) and the clearance kept from the rooms' walls (m).
+STAIRWELL_WIDTH_M = (1.1, 1.3)
+STAIRWELL_LENGTH_M = (2.6, 3.2)
+STAIRWELL_CLEARANCE_M = 0.15
+
+
+def _add_stairwells(building: Building, rng) -> None:
+    """A stairwell void (axis-parallel: the building is not rotated yet) in the floor slab of every
+    storey above the ground floor, where a room of that storey lies over a room of the storey below:
+    at a random place where it fits in the largest such overlap (either way round). ValueError when
+    it fits nowhere."""
+    storeys = sorted(building.storeys, key=lambda st: st.elevation)
+    for below, above in zip(storeys, storeys[1:]):
+        size = (float(rng.uniform(*STAIRWELL_LENGTH_M)), float(rng.uniform(*STAIRWELL_WIDTH_M)))
+        overlaps = sorted((Polygon(a.outline).intersection(Polygon(b.outline)).buffer(-STAIRWELL_CLEARANCE_M)
+                           for a in building.spaces_of(above.id) for b in building.spaces_of(below.id)),
+                          key=lambda g: -g.area)
+        void = None
+        for region in (g for g in overlaps if not g.is_empty):
+            x0, y0, x1, y1 = region.bounds
+            cx, cy = (a.ravel() for a in np.meshgrid(np.arange(x0, x1, 0.1), np.arange(y0, y1, 0.1)))
+            options = [shapely.box(cx - lx / 2, cy - ly / 2, cx + lx / 2, cy + ly / 2) for lx, ly in (size, size[::-1])]
+            fits = np.concatenate([o[shapely.contains(region, o)] for o in options])
+            if len(fits):
+                void = fits[int(rng.integers(0, len(fits)))]
+                break
+        if void is None:
+            raise ValueError(f"no room of {above.id} over a room of {below.id} fits a "
+                             f"{size[0]:.2f} x {size[1]:.2f} m stairwell")
+        slab = next(sl for sl in building.slabs if sl.storey_id == above.id and sl.kind != "roof")
+        slab.voids.append(_ccw_outline(void))
 
 
 def _add_basement(building: Building, corners, length, depth, t_ext, inner, outer_outline, spec, rng) -> None:
@@ -271,6 +311,7 @@ def rotate_building(building: Building, angle_deg: float) -> None:
         w.start, w.end = rot(w.start), rot(w.end)
     for slab in building.slabs:
         slab.outline = [rot(p) for p in slab.outline]
+        slab.voids = [[rot(p) for p in void] for void in slab.voids]
     for sp in building.spaces:
         sp.outline = [rot(p) for p in sp.outline]
 
@@ -510,10 +551,12 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
                     _add_open_leaf(sb, wall, o, float(angle), hinge_at_end=bool(sides & 1),
                                    side=1.0 - 2.0 * (sides >> 1))
     for slab in truth.slabs:
-        poly = Polygon(slab.outline)
+        poly = Polygon(slab.outline, slab.voids)
         for piece in _rectangles_of(poly):
             centre, direction, length, width = piece
             sb.add_plan_box(centre, direction, length, width, slab.bottom_z, slab.top_z, f"slab {slab.id}")
+        if slab.voids:
+            _add_stairs(sb, truth, slab)
     site = np.random.default_rng([spec.seed, 41])
     plane = _terrain_plane(truth, spec, site)
     if plane is not None and not _stands_in_terrain(spec):
@@ -539,6 +582,34 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
     if plane is not None and (spec.outdoor_objects or spec.neighbour_distance_m is not None):
         _add_outdoor(sb, truth, spec, plane, clutter)
     return sb.scene()
+
+
+#: Stairs in a stairwell: the most a step rises (m); the balustrade's height and thickness (m).
+STEP_RISE_M = 0.18
+BALUSTRADE_M = (1.0, 0.05)
+
+
+def _add_stairs(sb: _SceneBuilder, truth: Building, slab: Slab) -> None:
+    """In each (rectangular) void of `slab`: a flight of solid steps along the void's long side from
+    the floor of the storey below up to the slab's top, and a balustrade on the slab round the
+    void's other three sides."""
+    storey = truth.storey(slab.storey_id)
+    floor_below = max(st.elevation for st in truth.storeys if st.elevation < storey.elevation)
+    for void in slab.voids:
+        centre, direction, length, width = _rectangles_of(shapely.oriented_envelope(Polygon(void)))[0]
+        if width > length:
+            direction, length, width = np.array([-direction[1], direction[0]]), width, length
+        normal = np.array([-direction[1], direction[0]])
+        risers = int(math.ceil((slab.top_z - floor_below) / STEP_RISE_M))
+        run = length / (risers - 1)  # the last riser climbs onto the slab at the void's edge
+        for k in range(risers - 1):
+            along = -length / 2 + (k + 0.5) * run
+            sb.add_plan_box(centre + along * direction, direction, run, width, floor_below,
+                            floor_below + (k + 1) * (slab.top_z - floor_below) / risers, "stair")
+        height, thick = BALUSTRADE_M
+        for at, side, side_length in ((-length / 2 * direction, normal, width),     # over the flight's foot
+                                      (width / 2 * normal, direction, length), (-width / 2 * normal, direction, length)):
+            sb.add_plan_box(centre + at, side, side_length, thick, slab.top_z, slab.top_z + height, "balustrade")
 
 
 def _stands_in_terrain(spec: BuildingSpec) -> bool:
@@ -678,25 +749,34 @@ def _add_wall_pieces(sb: _SceneBuilder, wall: Wall, openings: list[Opening],
 
 
 def _rectangles_of(poly: Polygon) -> list[tuple[np.ndarray, np.ndarray, float, float]]:
-    """Cover an orthogonal polygon (rectangle or L in any rotation) by rectangles:
-    (centre_xy, direction_xy, length, width) each."""
+    """Cover an orthogonal polygon (rectangle or L in any rotation, with orthogonal holes parallel
+    to it) by rectangles: (centre_xy, direction_xy, length, width) each."""
     coords = np.asarray(poly.exterior.coords)[:-1]
     edge = coords[1] - coords[0]
     direction = edge / np.hypot(*edge)
     normal = np.array([-direction[1], direction[0]])
     local = np.c_[coords @ direction, coords @ normal]
-    local_poly = Polygon(local)
-    xs = np.unique(np.round(local[:, 0], 6))
+    holes = [np.c_[ring @ direction, ring @ normal] for ring in (np.asarray(r.coords)[:-1] for r in poly.interiors)]
+    local_poly = Polygon(local, holes)
+    xs = np.unique(np.round(np.concatenate([local[:, 0]] + [h[:, 0] for h in holes]), 6))
+    # with holes, each strip is cut a little inside its (rounded) edges, so that no sliver joins the
+    # parts either side of a hole; the parts then take the strip's own edges
+    inset = 1e-6 if holes else 0.0
     out = []
     for xa, xb in zip(xs[:-1], xs[1:]):
-        strip = local_poly.intersection(shapely_box(xa, local[:, 1].min() - 1, xb, local[:, 1].max() + 1))
+        strip = local_poly.intersection(shapely_box(xa + inset, local[:, 1].min() - 1, xb - inset,
+                                                    local[:, 1].max() + 1))
         # only the strip's area counts: an edge on the cut line comes back as a line that would widen the bounds
         parts = [g for g in getattr(strip, "geoms", [strip]) if g.geom_type == "Polygon" and g.area > 1e-9]
         if not parts:
             continue
-        x0, y0, x1, y1 = shapely.union_all(parts).bounds
-        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-        out.append((cx * direction + cy * normal, direction, x1 - x0, y1 - y0))
+        merged = shapely.union_all(parts)
+        for piece in getattr(merged, "geoms", [merged]):  # a strip across a hole: the parts either side
+            x0, y0, x1, y1 = piece.bounds
+            if holes:
+                x0, x1 = xa, xb
+            cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+            out.append((cx * direction + cy * normal, direction, x1 - x0, y1 - y0))
     return out
 
 
@@ -1019,7 +1099,11 @@ def scanner_stations(truth: Building, scan: ScanSpec, scene: Scene | None = None
     stations = []
     for space in truth.spaces:
         z = truth.storey(space.storey_id).elevation + scan.scanner_height_m
-        stations += _room_stations(Polygon(space.outline), z, scan.stations_per_room, scene, rng)
+        room = Polygon(space.outline)
+        voids = [v for sl in truth.slabs if sl.storey_id == space.storey_id for v in sl.voids]
+        if voids:  # no station over a stairwell
+            room = room.difference(unary_union([Polygon(v) for v in voids]))
+        stations += _room_stations(room, z, scan.stations_per_room, scene, rng)
     if scan.outside_stations and truth.slabs:
         stations += _outside_stations(truth, scan, scene, rng)
     return np.array(stations, dtype=np.float64).reshape(-1, 3)

@@ -472,6 +472,7 @@ def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     Returns products {"surfaces": SlabSurfaces, "slabs": [Slab]}; diagnostics for the z-histogram view:
     z_hist_counts, z_hist_z0_m, z_bin_m, threshold (peak prominence), surfaces (summaries), notes
     (rejected surfaces)."""
+    from cloud2ifc.engine.stages.stairwells import add_floor_voids
     from cloud2ifc.engine.stages.storeys import build_storeys
     p = params.slabs
     n = params.io.chunk_points
@@ -510,6 +511,8 @@ def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
                                              f"0 levels (horizontal surfaces: {found}{more})")
     slabs = build_storeys(levels, hist, grid, default_slab_thickness_m=p.default_thickness_m,
                           outline_simplify_m=p.outline_simplify_m)[1]
+    warnings += add_floor_voids(slabs, levels, [rasters.below[index[id(level.floor)]] > 0 for level in levels], grid,
+                                p.void_min_width_m, p.void_min_area_m2, p.void_max_area_m2, p.outline_simplify_m)
     diagnostics = {"z_hist_counts": hist.counts, "z_hist_z0_m": hist.z0, "z_bin_m": hist.bin_m,
                    "threshold": threshold, "surfaces": [s.summary() for s in surfaces], "notes": notes}
     return StageResult({"surfaces": SlabSurfaces(hist, grid, surfaces, levels), "slabs": slabs}, diagnostics, warnings)
