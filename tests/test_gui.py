@@ -258,6 +258,8 @@ def test_reject_wall_undo_and_export_ifc_without_it(qtbot, review, tmp_path):
     assert exported_openings == len(building.openings) - len(building.openings_of(wall.id))
     assert len(model.by_type("IfcBuildingStorey")) == len(building.storeys)
     assert model.by_type("IfcProject")[0].Name == "Survey of Demo House"
+    # dated like the command line, or by the edit (the rejection) when newer: never 1970
+    assert model.by_type("IfcOwnerHistory")[0].CreationDate == window.project.export_timestamp_s()
     assert "Example Surveys Ltd" in {o.Name for o in model.by_type("IfcOrganization")}
     assert window.last_message is not None and "model.ifc" in window.last_message.text()
 
