@@ -27,6 +27,19 @@ from cloud2ifc.engine.outputs import TEMPORARY_PREFIX, temporary_suffix
 STATUSES = ("proposed", "accepted", "rejected")
 
 
+def merged_stations(tables: "list[np.ndarray | None]") -> np.ndarray | None:
+    """One station table (S, 3) from several (None when none is given): row k from the first table
+    that knows scan k (a chunk's table covers the scans read so far)."""
+    tables = [t for t in tables if t is not None and len(t)]
+    if not tables:
+        return None
+    out = np.full((max(len(t) for t in tables), 3), np.nan)
+    for t in tables:
+        fill = np.isnan(out[:len(t), 0]) & ~np.isnan(t[:, 0])
+        out[:len(t)][fill] = t[fill]
+    return out
+
+
 @dataclass
 class PointCloud:
     """A point cloud in a local frame.
@@ -36,6 +49,9 @@ class PointCloud:
     rgb: optional (N, 3) uint8; intensity: optional (N,) float32; scan_index: optional (N,) uint16
     (which station/scan each point came from).
     source: the file(s) it was read from; warnings: what the reader dropped or assumed.
+    stations: optional (S, 3) float64 scanner positions in the local frame, row k for scan_index k
+    (NaN rows for scans whose position the file does not give), as the file records them (E57 scan
+    poses, a PCD VIEWPOINT, the simulator's stations).
     """
 
     xyz: np.ndarray
@@ -45,10 +61,13 @@ class PointCloud:
     scan_index: np.ndarray | None = None
     source: str = ""
     warnings: list[str] = field(default_factory=list)
+    stations: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.xyz = np.ascontiguousarray(self.xyz, dtype=np.float32).reshape(-1, 3)
         self.origin = np.asarray(self.origin, dtype=np.float64).reshape(3)
+        if self.stations is not None:
+            self.stations = np.asarray(self.stations, dtype=np.float64).reshape(-1, 3)
         n = len(self.xyz)
         for name in ("rgb", "intensity", "scan_index"):
             arr = getattr(self, name)
@@ -73,13 +92,15 @@ class PointCloud:
         def join(name):
             values = [getattr(p, name) for p in parts]
             return None if any(v is None for v in values) else np.concatenate(values)
-        return cls(join("xyz"), parts[0].origin, join("rgb"), join("intensity"), join("scan_index"), parts[0].source)
+        return cls(join("xyz"), parts[0].origin, join("rgb"), join("intensity"), join("scan_index"), parts[0].source,
+                   stations=merged_stations([p.stations for p in parts]))
 
     def subset(self, index: np.ndarray | slice) -> "PointCloud":
         """A new cloud with the selected rows (boolean mask, indices or slice)."""
         pick = lambda a: None if a is None else a[index]  # noqa: E731
         return PointCloud(self.xyz[index], self.origin.copy(), pick(self.rgb), pick(self.intensity),
-                          pick(self.scan_index), self.source, list(self.warnings))
+                          pick(self.scan_index), self.source, list(self.warnings),
+                          None if self.stations is None else self.stations.copy())
 
     def chunks(self, chunk_points: int = 2_000_000) -> "Iterator[np.ndarray]":
         """The points as (n, 3) float32 views of at most `chunk_points` rows, in order: every pass

@@ -34,7 +34,7 @@ from cloud2ifc.engine.io.las import write_las
 from cloud2ifc.engine.io.pcd import write_pcd
 from cloud2ifc.engine.io.ply import write_ply
 from cloud2ifc.engine.io.text import write_xyz
-from cloud2ifc.engine.model import PointCloud
+from cloud2ifc.engine.model import PointCloud, merged_stations
 
 __all__ = ["read_cloud", "iter_chunks", "count_points", "detect_format", "distinct_files", "write_las", "write_e57",
            "write_ply", "write_pcd", "write_xyz", "header_bounds", "ORIGIN_THRESHOLD_M", "ORIGIN_SAMPLE_POINTS",
@@ -149,6 +149,7 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
     origin = None if origin is None else np.asarray(origin, dtype=np.float64)
     if origin is None and point_range is None:
         origin = _sampled_origin(paths[0], detect_format(paths[0]), unit_scale)
+    stations: dict[int, np.ndarray] = {}   # scan number -> world position (file unit) the file gives
     for path in paths:
         fmt = detect_format(path)
         source = os.fspath(path)
@@ -169,6 +170,8 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
                 pick = (lambda a: a if a is None or not n_bad else a[finite])  # noqa: E731
                 if origin is None:
                     origin = _origin_for(xyz)
+                if raw.station is not None:
+                    stations[scan_base + raw.scan] = raw.station * unit_scale
                 if xyz.base is None and xyz.flags.writeable:  # the reader's own fresh array: no temporary
                     xyz -= origin
                     local = xyz.astype(np.float32)
@@ -177,7 +180,7 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
                 cloud = PointCloud(
                     local, origin.copy(), pick(raw.rgb), pick(raw.intensity),
                     np.full(len(xyz), scan_base + raw.scan, dtype=np.uint16), source,
-                    [f"{source}: {w}" for w in warnings_pending])
+                    [f"{source}: {w}" for w in warnings_pending], _station_table(stations, origin))
                 yield cloud, dropped_pending
                 kept += len(xyz)
                 dropped_pending, warnings_pending = 0, []
@@ -196,6 +199,16 @@ def _stream(path_or_paths, chunk_points: int, unit_scale: float, with_colour: bo
                              np.empty(0, np.uint16), source, [f"{source}: {w}" for w in warnings_pending]), \
                 dropped_pending
         scan_base += _scans_in(path, fmt)
+
+
+def _station_table(stations: dict[int, np.ndarray], origin: np.ndarray) -> np.ndarray | None:
+    """PointCloud.stations (local frame, NaN for a scan without one) of the scans read so far."""
+    if not stations:
+        return None
+    table = np.full((max(stations) + 1, 3), np.nan)
+    for k, position in stations.items():
+        table[k] = position - origin
+    return table
 
 
 _ABSURD_COORDINATE_M = 1e15
@@ -311,13 +324,14 @@ def _allocate(n: int, like: PointCloud) -> dict:
     return {"xyz": np.empty((n, 3), np.float32), "origin": like.origin,
             "rgb": np.empty((n, 3), np.uint8) if like.rgb is not None else None,
             "intensity": np.empty(n, np.float32) if like.intensity is not None else None,
-            "scan_index": np.empty(n, np.uint16)}
+            "scan_index": np.empty(n, np.uint16), "stations": None}
 
 
 def _fill(out: dict, start: int, cloud: PointCloud) -> None:
     stop = start + len(cloud)
     out["xyz"][start:stop] = cloud.xyz
     out["scan_index"][start:stop] = cloud.scan_index
+    out["stations"] = merged_stations([out["stations"], cloud.stations])
     for name in ("rgb", "intensity"):
         value = getattr(cloud, name)
         if out[name] is not None and value is not None:
@@ -329,4 +343,4 @@ def _fill(out: dict, start: int, cloud: PointCloud) -> None:
 def _truncate(out: dict, n: int) -> PointCloud:
     cut = lambda a: None if a is None else (a[:n] if len(a) != n else a)  # noqa: E731
     return PointCloud(cut(out["xyz"]), out["origin"], cut(out["rgb"]), cut(out["intensity"]),
-                      cut(out["scan_index"]))
+                      cut(out["scan_index"]), stations=out["stations"])

@@ -16,7 +16,9 @@ class RawChunk:
 
     xyz: (N, 3) float64 world coordinates in the file's unit; rgb: (N, 3) uint8 or None;
     intensity: (N,) float32 or None; scan: scan number inside the file (E57 station) for every
-    point of the chunk; warnings: notes about this chunk (skipped invalid points, ignored columns).
+    point of the chunk; warnings: notes about this chunk (skipped invalid points, ignored columns);
+    station: (3,) float64 world position (file unit) of the scanner that recorded the scan, when the
+    file gives it (an E57 scan pose's translation, a PCD VIEWPOINT), else None.
     """
 
     xyz: np.ndarray
@@ -24,6 +26,7 @@ class RawChunk:
     intensity: np.ndarray | None = None
     scan: int = 0
     warnings: list[str] = field(default_factory=list)
+    station: np.ndarray | None = None
 
 
 def file_size(path) -> int:

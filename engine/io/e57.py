@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.io._write import atomic_output
 from cloud2ifc.engine.io._common import RawChunk, colours_to_uint8, file_size, one_line
+from cloud2ifc.engine.model import PointCloud
 
 _CARTESIAN = ("cartesianX", "cartesianY", "cartesianZ")
 _SPHERICAL = ("sphericalRange", "sphericalAzimuth", "sphericalElevation")
@@ -56,9 +57,10 @@ def scan_count(path) -> int:
         e57.close()
 
 
-def _pose(node) -> tuple[np.ndarray, np.ndarray]:
-    """(3x3 rotation, translation) of a scan node; identity when it has no pose."""
-    rotation, translation = np.eye(3), np.zeros(3)
+def _pose(node) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(3x3 rotation, translation, whether the pose gives a translation: the scanner's position) of a
+    scan node; identity when it has no pose."""
+    rotation, translation, placed = np.eye(3), np.zeros(3), False
     if node.isDefined("pose"):
         pose = node["pose"]
         if pose.isDefined("rotation"):
@@ -69,7 +71,8 @@ def _pose(node) -> tuple[np.ndarray, np.ndarray]:
         if pose.isDefined("translation"):
             t = pose["translation"]
             translation = np.array([t[k].value() for k in ("x", "y", "z")], dtype=np.float64)
-    return rotation, translation
+            placed = True
+    return rotation, translation, placed
 
 
 def _field_maximum(prototype, node, name: str) -> float:
@@ -106,7 +109,7 @@ def iter_e57(path, chunk_points: int, with_colour: bool) -> Iterator[RawChunk]:
             else:
                 raise InputError(path, f"scan {scan} has neither cartesian nor spherical coordinates "
                                        f"({sorted(fields)})")
-            rotation, translation = _pose(node)
+            rotation, translation, placed = _pose(node)
             wanted = {c: np.float64 for c in coords}
             if invalid_field in fields:
                 wanted[invalid_field] = np.int8
@@ -126,8 +129,10 @@ def iter_e57(path, chunk_points: int, with_colour: bool) -> Iterator[RawChunk]:
                     m = reader.read()
                     if m == 0:
                         break
-                    yield _slice(arrays, m, coords, invalid_field, rotation, translation,
-                                 colour_max if colour else None, scan)
+                    chunk = _slice(arrays, m, coords, invalid_field, rotation, translation,
+                                   colour_max if colour else None, scan)
+                    chunk.station = translation.copy() if placed else None   # the scan's own zero, in world
+                    yield chunk
             finally:
                 reader.close()
     except InputError:
@@ -179,7 +184,9 @@ def write_e57(path, clouds_or_scans, poses: Sequence | None = None, *, storage: 
     list of PointClouds, one per scan. poses: None, or one pose per scan mapping that scan's own
     coordinates (xyz + origin) to world: a 4x4 matrix or (quaternion w x y z, translation).
     Each scan stores the cloud's float32 local coordinates and a pose that includes the origin, so
-    survey coordinates keep their precision. storage: "scaled" (ScaledInteger, 0.1 mm steps; what
+    survey coordinates keep their precision; without `poses`, a scan whose station the cloud knows
+    (PointCloud.stations) is stored about its station, the pose's translation placing the scanner,
+    as a scanner writes it. storage: "scaled" (ScaledInteger, 0.1 mm steps; what
     scanners usually write), "float" (single precision of local coordinates) or "spherical"
     (range/azimuth/elevation about the local zero, doubles).
     """
@@ -196,11 +203,25 @@ def write_e57(path, clouds_or_scans, poses: Sequence | None = None, *, storage: 
         try:
             for k, cloud in enumerate(scans):
                 rotation, translation = _to_pose(poses[k]) if poses is not None else (np.eye(3), np.zeros(3))
+                station = _station_of(cloud) if poses is None else None
+                if station is not None:   # the scan about its scanner: the pose places the station
+                    cloud = PointCloud(cloud.xyz.astype(np.float64) - station, cloud.origin + station, cloud.rgb,
+                                       cloud.intensity)
                 # world = R (xyz + origin) + t = R xyz + (R origin + t)
                 _write_scan(e57.image_file, e57.data3d, cloud, rotation, rotation @ cloud.origin + translation,
                             f"scan {k}", storage, libe57)
         finally:
             e57.close()
+
+
+def _station_of(scan) -> np.ndarray | None:
+    """The local position of the station that recorded `scan` (a PointCloud of one scan), None when
+    its cloud does not know it."""
+    if scan.stations is None or scan.scan_index is None or not len(scan.scan_index):
+        return None
+    k = int(scan.scan_index[0])
+    station = scan.stations[k] if k < len(scan.stations) else np.full(3, np.nan)
+    return None if np.isnan(station).any() else station
 
 
 def _as_scans(clouds_or_scans) -> list:

@@ -119,13 +119,22 @@ def _chunk(header: PcdHeader, columns: dict[str, np.ndarray], with_colour: bool,
             packed = packed.view(np.uint32)
             rgb = np.stack([(packed >> 16) & 255, (packed >> 8) & 255, packed & 255], axis=1).astype(np.uint8)
     intensity = None if "intensity" not in columns else np.asarray(columns["intensity"], dtype=np.float32)
-    return RawChunk(xyz, rgb, intensity, 0, warnings)
+    return RawChunk(xyz, rgb, intensity, 0, warnings, _station(header))
+
+
+def _station(header: PcdHeader) -> np.ndarray | None:
+    """The sensor position the VIEWPOINT gives (its translation), None for the default viewpoint:
+    a writer that leaves it at 0 0 0 1 0 0 0 records no position."""
+    if np.allclose(header.viewpoint, [0, 0, 0, 1, 0, 0, 0]):
+        return None
+    return np.array(header.viewpoint[:3], dtype=np.float64)
 
 
 def _first_warnings(header: PcdHeader) -> list[str]:
     if np.allclose(header.viewpoint, [0, 0, 0, 1, 0, 0, 0]):
         return []
-    return [f"PCD VIEWPOINT {header.viewpoint} not applied (points taken as stored)"]
+    return [f"PCD VIEWPOINT {header.viewpoint} not applied to the points (taken as stored); its translation "
+            "is taken as the scanner's position"]
 
 
 def iter_pcd(path, chunk_points: int, with_colour: bool) -> Iterator[RawChunk]:

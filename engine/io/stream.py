@@ -50,7 +50,8 @@ class _VoxelThinner:
         if not np.array_equal(chunk.origin, self.origin):
             shifted = chunk.xyz.astype(np.float64) + (chunk.origin - self.origin)
             chunk = PointCloud(shifted, self.origin, chunk.rgb, chunk.intensity, chunk.scan_index, chunk.source,
-                               chunk.warnings)
+                               chunk.warnings,
+                               None if chunk.stations is None else chunk.stations + (chunk.origin - self.origin))
         self.add_thinned(chunk.subset(voxel_thin_indices(chunk.xyz, self.voxel_m)), len(chunk), chunk.warnings)
 
     def add_thinned(self, cloud: PointCloud, points_read: int, warnings: Sequence[str]) -> None:

@@ -55,8 +55,8 @@ from shapely.geometry import LineString, MultiPoint, Polygon
 
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import Building, Opening, PointCloud, Slab, Space, Storey, Wall
-from cloud2ifc.engine.sim.scanner import (GLASS, SOLID, ScanSpec, registration_errors, scanner_returns, station_steps,
-                                          stray_points)
+from cloud2ifc.engine.sim.scanner import (GLASS, SOLID, ScanSpec, registered_stations, registration_errors,
+                                          scanner_returns, station_steps, stray_points)
 
 #: IFC classes left out of the scanned scene: voids, rooms, open doors and non-physical objects.
 SCENE_EXCLUDED = ("IfcOpeningElement", "IfcSpace", "IfcDoor", "IfcAnnotation", "IfcVirtualElement",
@@ -828,5 +828,5 @@ def scan_ifc(path, *, seed: int = 0, stations_per_room: int = 1, angular_step_de
     cloud = PointCloud(np.concatenate(chunks), origin=np.asarray(truth.origin, np.float64),
                        scan_index=np.concatenate(index),
                        source=f"simulated scan of {os.path.basename(os.fspath(path))}, {len(stations)} stations",
-                       warnings=list(scene.warnings))
+                       warnings=list(scene.warnings), stations=registered_stations(stations, translations))
     return cloud, truth

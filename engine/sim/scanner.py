@@ -1231,7 +1231,7 @@ def scan_building(truth: Building, scan: ScanSpec = ScanSpec(), scene: Scene | N
     scene: the boxes to scan (make_scene(truth, spec) for furniture and lamps); None scans the bare
     building. Returns a PointCloud: float32 xyz in the local frame, origin = truth.origin,
     scan_index = station number, intensity in 0.2-1 from the incidence angle (1 = head-on; 0.2 for
-    stray and glitch points).
+    stray and glitch points), stations = the registered station positions.
     """
     if scene is None:
         scene = make_scene(truth)
@@ -1265,8 +1265,15 @@ def scan_building(truth: Building, scan: ScanSpec = ScanSpec(), scene: Scene | N
     cloud = PointCloud(xyz, origin=np.asarray(truth.origin, np.float64),
                        intensity=np.concatenate(intensity) if intensity else None,
                        scan_index=np.concatenate(stations_idx) if stations_idx else None,
-                       source=f"synthetic: {truth.name}, {len(stations)} stations")
+                       source=f"synthetic: {truth.name}, {len(stations)} stations",
+                       stations=registered_stations(stations, translations))
     return cloud
+
+
+def registered_stations(stations: np.ndarray, translations: np.ndarray) -> np.ndarray:
+    """(S, 3) the stations where the registration placed them (each one shifted by its translation
+    error, as its points are): the positions a scanner's file records."""
+    return np.asarray(stations, np.float64).reshape(-1, 3) + np.asarray(translations, np.float64).reshape(-1, 3)
 
 
 def station_steps(scan: ScanSpec, n_stations: int) -> np.ndarray:

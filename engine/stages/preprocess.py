@@ -95,7 +95,8 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     diag["direction_bin_deg"] = p.direction_bin_deg
     if not np.allclose(rotation, np.eye(3)):
         cloud = PointCloud(cloud.xyz @ rotation.T.astype(np.float32), cloud.origin, cloud.rgb, cloud.intensity,
-                           cloud.scan_index, cloud.source, list(cloud.warnings))
+                           cloud.scan_index, cloud.source, list(cloud.warnings),
+                           None if cloud.stations is None else cloud.stations @ rotation.T)
     diag["points_out"] = len(cloud)
     return StageResult({"points": cloud, "frame": ScanFrame(rotation, float(angle))}, diag, warnings)
 

@@ -77,7 +77,8 @@ def rescale_if_millimetres(cloud: PointCloud) -> PointCloud:
         return cloud
     span = hi - lo
     scaled = PointCloud((cloud.xyz.astype(np.float64) - lo) * 1e-3, (cloud.origin + lo) * 1e-3, cloud.rgb,
-                        cloud.intensity, cloud.scan_index, cloud.source, list(cloud.warnings))
+                        cloud.intensity, cloud.scan_index, cloud.source, list(cloud.warnings),
+                        None if cloud.stations is None else (cloud.stations - lo) * 1e-3)
     scaled.warnings.append(millimetre_warning(cloud.source, span))
     return scaled
 

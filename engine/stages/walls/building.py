@@ -40,7 +40,8 @@ from cloud2ifc.engine.stages.walls.merging import (
     merge_collinear,
 )
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
-from cloud2ifc.engine.stages.walls.selection import closed_mask, decide_walls
+from cloud2ifc.engine.stages.walls.evidence import ray_free_space, scan_stations
+from cloud2ifc.engine.stages.walls.selection import Evidence, closed_mask, decide_walls
 from shapely.geometry import Polygon
 
 
@@ -104,6 +105,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         acc.add(chunk)
         ctx.report(0.5)
     sgrid = surfaces.grid
+    rays = _station_rays(points, storeys, surfaces, warnings, diag) if p.select_by_rooms else None
     walls = []
     for s_index, (storey, level) in enumerate(zip(storeys, surfaces.levels)):
         room = storey_cover(level)   # the floor under its ceiling: not the terrain or a terrace beside it
@@ -186,7 +188,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         join_walls(drafts, p.join_tolerance_m)
         if p.select_by_rooms:
             below = surfaces.levels[s_index - 1] if s_index > 0 else None
-            drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, below, sgrid, p)
+            drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, below, sgrid, p,
+                                                                    rays.storey(s_index, sgrid))
         footprint = footprint_polygon(drafts, room_polygon)
         for w in drafts:
             w.external = is_exterior(w, footprint)
@@ -195,12 +198,50 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     return StageResult({"walls": walls}, diag, warnings)
 
 
-def _select_by_rooms(drafts, level, below, grid, p) -> tuple[list, dict]:
+class _StationRays:
+    """The scanner stations and their rays' counts (evidence.py), handed to each storey's selection."""
+
+    def __init__(self, stations, counts, inside, building, storeys_z, min_rays: int = 2):
+        self.stations, self.counts, self.inside, self.building = stations, counts, inside, building
+        self.storeys_z, self.min_rays = storeys_z, min_rays
+
+    def storey(self, s: int, grid) -> tuple[Evidence, np.ndarray]:
+        """(the storey's Evidence, bool on `grid`: cells its own stations' rays crossed at wall height
+        within the building's footprint; rays through a window light the garden, not a room)."""
+        xy, z = self.stations.seeds[:, :2], self.stations.seeds[:, 2]
+        flat, ok = grid.cell_index(xy[:, 0], xy[:, 1])
+        on = np.zeros(len(xy), bool)
+        on[ok] = self.inside[s].ravel()[flat[ok]]
+        in_building = np.zeros(len(xy), bool)
+        in_building[ok] = self.building.ravel()[flat[ok]]
+        storey = self.storeys_z[s]
+        inside = on & (z > storey[0]) & (z < storey[1])
+        evidence = Evidence(xy[inside], xy[~in_building], self.counts.low[s], self.counts.top[s])
+        return evidence, (self.counts.band_room[s] >= self.min_rays) & self.building
+
+
+def _station_rays(points, storeys, surfaces, warnings, diag) -> _StationRays:
+    """The stations (the file's, else estimated: said in the warnings) and their rays counted per
+    storey on the slabs grid; a station stands in a storey on its footprint (floor and ceiling
+    cover, holes filled)."""
+    from cloud2ifc.engine.stages.slabs import footprint_mask, storey_cover
+    stations = scan_stations(points, storeys)
+    warnings += stations.warnings
+    inside = [footprint_mask(storey_cover(level)) for level in surfaces.levels]
+    building = np.logical_or.reduce(inside) if inside else np.zeros((surfaces.grid.rows, surfaces.grid.cols), bool)
+    counts = ray_free_space(points, stations, storeys, surfaces.grid, inside)
+    diag["stations"] = {"positions": stations.seeds.tolist(), "estimated": stations.estimated.tolist(),
+                        "rays": counts.rays}
+    return _StationRays(stations, counts, inside, building, [(s.elevation, s.elevation + s.height) for s in storeys])
+
+
+def _select_by_rooms(drafts, level, below, grid, p, evidence) -> tuple[list, dict]:
     """The storey's walls decided at once (`decide_walls`) on the free space its floor and ceiling
-    points show: under its ceiling (terrain beside the building has open sky above), or, with no
+    points show, under its ceiling (terrain beside the building has open sky above), or, with no
     ceiling seen, its floor where it lies over the storey below (`below`, a Level, or None): terrain
-    does not lie above a storey. A ground storey without a ceiling keeps its candidates: its floor
-    alone cannot tell rooms from the terrain around them."""
+    does not lie above a storey; and on the space its stations' rays crossed (`evidence`: the
+    storey's Evidence and ray free-space mask). A ground storey without a ceiling keeps its
+    candidates: its floor alone cannot tell rooms from the terrain around them."""
     from cloud2ifc.engine.stages.slabs import footprint_mask, storey_cover
     if level.ceiling is not None:
         cover = storey_cover(level)
@@ -210,9 +251,10 @@ def _select_by_rooms(drafts, level, below, grid, p) -> tuple[list, dict]:
         return drafts, {"skipped": "no ceiling and no storey below: floor points alone do not tell rooms from terrain"}
     # closed over the gaps between a far floor's scan lines, never filled: a closet or a stair core
     # that no station saw is a hole in it, not a room
-    free = closed_mask(cover)
+    stations, ray_free = evidence
+    free = closed_mask(cover) | ray_free
     return decide_walls(drafts, free, grid, p.room_free_fraction, (p.min_thickness_m, p.max_thickness_m),
-                        p.join_tolerance_m)
+                        p.join_tolerance_m, stations)
 
 
 def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0.1):

@@ -94,51 +94,134 @@ def cell_free_fractions(cells: list[Polygon], free: np.ndarray, grid, sample_m: 
     return out
 
 
-def label_rooms(drafts: list[WallDraft], free: np.ndarray, grid, margin_m: float = 1.0,
-                min_free_fraction: float = 0.5, weak_free_fraction: float = 0.2,
-                max_edge_support: float = 0.5) -> Arrangement:
-    """The arrangement of `drafts` over the box of the free-space mask `free` (bool on `grid`) and
-    the drafts grown by `margin_m`, its cells labelled room with hysteresis: a cell is room when at
-    least `min_free_fraction` of it is free, or at least `weak_free_fraction` and it shares an edge
-    with a room cell along which no candidate stands (at most `max_edge_support` of the edge lies in
-    a candidate's body): the far end of a room, thinly scanned, cut off from the rest only by a
-    clutter candidate's extended line."""
+@dataclass
+class Evidence:
+    """What a storey's scan says beyond its floor and ceiling (engine/stages/walls/evidence.py): the
+    plan positions (k, 2) of the stations standing in its rooms and of those outside the building,
+    and the counts (on the plan grid) of ray samples that crossed each cell just above the floor
+    and just below the ceiling."""
+
+    inside_stations: np.ndarray
+    outside_stations: np.ndarray
+    low_rays: np.ndarray | None = None
+    top_rays: np.ndarray | None = None
+
+
+NO_EVIDENCE = Evidence(np.zeros((0, 2)), np.zeros((0, 2)))
+
+
+def label_rooms(drafts: list[WallDraft], free: np.ndarray, grid, evidence: Evidence = NO_EVIDENCE,
+                margin_m: float = 1.0, min_free_fraction: float = 0.5, open_cost_per_m: float = 1.0,
+                wall_cost_per_m: float = 0.02) -> Arrangement:
+    """The arrangement of `drafts` over the box of the free-space mask `free` (bool on `grid`), the
+    drafts and the stations, grown by `margin_m`, its cells labelled room / outside by a minimum cut
+    (`min_cut_labels`): a cell's data cost is its area times the share of it that is free (labelled
+    outside) or not free (labelled room, weighted so that both cost the same at `min_free_fraction`);
+    two neighbours labelled differently cost `wall_cost_per_m` per metre of their common edge lying in a
+    candidate's body and `open_cost_per_m` per metre elsewhere (a room does not end in open space:
+    the far end of a room, thinly scanned, joins the room it opens onto). A cell holding a station
+    in the storey is room, one holding a station outside or touching the box is outside."""
     rows, cols = np.nonzero(free)
     xs, ys = grid.centres(rows, cols)
     ends = np.array([p for d in drafts for p in (d.start, d.end)]).reshape(-1, 2)
-    allx, ally = np.concatenate([xs, ends[:, 0]]), np.concatenate([ys, ends[:, 1]])
-    if not len(allx):
+    seeds = np.concatenate([evidence.inside_stations, evidence.outside_stations]).reshape(-1, 2)
+    allx = np.concatenate([xs, ends[:, 0], seeds[:, 0]])
+    ally = np.concatenate([ys, ends[:, 1], seeds[:, 1]])
+    if not len(xs) and not len(evidence.inside_stations):
         return Arrangement([], np.zeros(0, bool), np.zeros(0))
     bounds = box(allx.min() - margin_m, ally.min() - margin_m, allx.max() + margin_m, ally.max() + margin_m)
     cells = arrangement_cells(drafts, bounds)
     fractions = cell_free_fractions(cells, free, grid)
-    room = fractions >= min_free_fraction
-    weak = np.nonzero((fractions >= weak_free_fraction) & ~room)[0]
-    if len(weak):
-        open_edges = _open_neighbours(cells, weak, drafts, max_edge_support)
-        grown = True
-        while grown:
-            grown = False
-            for i in weak:
-                if not room[i] and any(room[j] for j in open_edges[i]):
-                    room[i] = grown = True
+    areas = np.array([c.area for c in cells])
+    weight = min_free_fraction / max(1.0 - min_free_fraction, 1e-6)
+    cost_outside, cost_room = areas * fractions, areas * (1.0 - fractions) * weight
+    pairs, open_m, wall_m = _cell_edges(cells, drafts)
+    pair_cost = open_cost_per_m * open_m + wall_cost_per_m * wall_m
+    tree = STRtree(cells)
+    room_seed = np.zeros(len(cells), bool)
+    out_seed = shapely.intersects(np.array(cells, dtype=object), bounds.exterior)
+    for points, seed in ((evidence.inside_stations, room_seed), (evidence.outside_stations, out_seed)):
+        if len(points):
+            _, hit = tree.query(shapely.points(points), predicate="within")
+            seed[hit] = True
+    room_seed &= ~out_seed   # a station in a cell open to the box's edge stands in no closed room
+    room = min_cut_labels(cost_outside, cost_room, pairs, pair_cost, room_seed, out_seed)
     return Arrangement(cells, room, fractions)
 
 
-def _open_neighbours(cells: list[Polygon], which: np.ndarray, drafts: list[WallDraft],
-                     max_support: float, min_edge_m: float = 0.05) -> dict[int, list[int]]:
-    """For each cell index in `which`, the cells it shares an edge of at least `min_edge_m` with,
-    along which at most `max_support` of the edge lies in a candidate's body."""
-    bodies = shapely.union_all([LineString([d.start, d.end]).buffer(0.5 * d.thickness + 0.05, cap_style="flat")
-                                for d in drafts if d.length > 0])
-    tree = STRtree(cells)
-    out = {}
-    for i in which:
-        out[i] = []
-        for j in tree.query(cells[i], predicate="touches"):
-            edge = cells[i].boundary.intersection(cells[j].boundary)
-            if edge.length >= min_edge_m and edge.intersection(bodies).length <= max_support * edge.length:
-                out[i].append(int(j))
+def _cell_edges(cells: list[Polygon], drafts: list[WallDraft], min_edge_m: float = 0.02
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pairs (m, 2) of cells sharing an edge of at least `min_edge_m`, and each edge's length
+    (m) outside and inside the candidates' bodies."""
+    if not cells:
+        return np.zeros((0, 2), int), np.zeros(0), np.zeros(0)
+    polygons = np.array(cells, dtype=object)
+    i, j = STRtree(cells).query(polygons, predicate="touches")
+    keep = i < j
+    i, j = i[keep], j[keep]
+    edges = shapely.intersection(shapely.boundary(polygons[i]), shapely.boundary(polygons[j]))
+    length = shapely.length(edges)
+    bodies = [LineString([d.start, d.end]).buffer(0.5 * d.thickness + 0.05, cap_style="flat")
+              for d in drafts if d.length > 0]
+    in_wall = shapely.length(shapely.intersection(edges, shapely.union_all(bodies))) if bodies else np.zeros(len(i))
+    keep = length >= min_edge_m
+    return np.column_stack([i, j])[keep], (length - in_wall)[keep], in_wall[keep]
+
+
+def min_cut_labels(cost_outside: np.ndarray, cost_room: np.ndarray, pairs: np.ndarray, pair_cost: np.ndarray,
+                   room_seed: np.ndarray, outside_seed: np.ndarray, scale: float = 1000.0) -> np.ndarray:
+    """(n,) bool room labels minimising the sum of each cell's cost for its label plus `pair_cost` for
+    every pair labelled differently, seeds fixed: the minimum s-t cut of the graph with the source
+    (room) linked to every cell by its cost_outside and every cell to the sink by its cost_room
+    (scipy's maximum flow on integer capacities, costs times `scale`; the room side is what the
+    source still reaches in the residual graph)."""
+    from scipy.sparse import csr_array
+    from scipy.sparse.csgraph import breadth_first_order, maximum_flow
+    n = len(cost_outside)
+    if n == 0:
+        return np.zeros(0, bool)
+    source, sink = n, n + 1
+    hard = int(4 * scale * (cost_outside.sum() + cost_room.sum() + pair_cost.sum()) + 1)
+    hard = min(hard, 2 ** 30)
+    to_source = np.where(room_seed, hard, np.rint(cost_outside * scale)).astype(np.int64)
+    to_sink = np.where(outside_seed, hard, np.rint(cost_room * scale)).astype(np.int64)
+    cells = np.arange(n)
+    pc = np.rint(pair_cost * scale).astype(np.int64)
+    rows = np.concatenate([np.full(n, source), cells, pairs[:, 0], pairs[:, 1]])
+    cols = np.concatenate([cells, np.full(n, sink), pairs[:, 1], pairs[:, 0]])
+    caps = np.minimum(np.concatenate([to_source, to_sink, pc, pc]), 2 ** 30).astype(np.int32)
+    capacity = csr_array((caps, (rows, cols)), shape=(n + 2, n + 2))
+    capacity.sum_duplicates()
+    flow = maximum_flow(capacity, source, sink).flow
+    residual = (capacity - flow).tocsr()
+    residual.data[residual.data < 0] = 0
+    residual.eliminate_zeros()
+    reached = breadth_first_order(residual, source, directed=True, return_predecessors=False)
+    room = np.zeros(n + 2, bool)
+    room[reached] = True
+    return room[:n]
+
+
+def ray_crossings(drafts: list[WallDraft], evidence: Evidence, grid, min_rays: int = 3,
+                  step_m: float = 0.1, beyond_m: float = 0.1) -> np.ndarray:
+    """(n, 2): for every draft, the share of its axis (sampled every `step_m`) that rays crossed just
+    above the floor and just below the ceiling (the evidence's counts on `grid`, at least `min_rays`
+    samples in the cell on its axis and in the cells `beyond_m` outside both its faces: a ray that
+    grazes one face is not through it); zeros without ray counts."""
+    out = np.zeros((len(drafts), 2))
+    if evidence.low_rays is None or evidence.top_rays is None:
+        return out
+    for k, d in enumerate(drafts):
+        count = max(int(d.length / step_m), 1)
+        t = (np.arange(count) + 0.5) / count
+        along = d.start[None, :] + t[:, None] * (d.end - d.start)[None, :]
+        n = np.array([-d.direction[1], d.direction[0]]) * (0.5 * d.thickness + beyond_m)
+        probes = np.concatenate([along - n, along, along + n])
+        flat, ok = grid.cell_index(probes[:, 0], probes[:, 1])
+        for j, rays in enumerate((evidence.low_rays, evidence.top_rays)):
+            hit = np.zeros(len(probes), bool)
+            hit[ok] = rays.ravel()[flat[ok]] >= min_rays
+            out[k, j] = hit.reshape(3, count).all(axis=0).mean()
     return out
 
 
@@ -163,24 +246,30 @@ def side_labels(drafts: list[WallDraft], arrangement: Arrangement, probe_m: floa
     return out
 
 
-def select_walls(drafts: list[WallDraft], arrangement: Arrangement, min_bounding: float = 0.5
-                 ) -> tuple[list[WallDraft], list[dict]]:
+def select_walls(drafts: list[WallDraft], arrangement: Arrangement, crossings: np.ndarray | None = None,
+                 min_bounding: float = 0.5, max_over_top: float = 0.2) -> tuple[list[WallDraft], list[dict]]:
     """The drafts that bound a room: room on one side and outside on the other over at least
     `min_bounding` of their length, or room on both sides there with both faces seen, or with one
     face seen when both its ends stand on walls (a partition beside an unscanned closet; furniture
-    stands free or against one wall).
-    Returns (kept drafts, one decision per draft: its labels' shares and the reason)."""
+    stands free or against one wall) or no ray passed over it below the ceiling (`crossings`, from
+    `ray_crossings`: at most `max_over_top` of it; light passes over a cabinet, not over a wall).
+    Returns (kept drafts, one decision per draft: its labels' shares, its ray crossings and the reason)."""
+    if crossings is None:
+        crossings = np.zeros((len(drafts), 2))
     kept, decisions = [], []
-    for d, labels in zip(drafts, side_labels(drafts, arrangement)):
+    for d, labels, (low, top) in zip(drafts, side_labels(drafts, arrangement), crossings):
         room_out = float(np.mean((labels.max(axis=1) == 1) & (labels.min(axis=1) <= 0)))
         room_room = float(np.mean(labels.min(axis=1) == 1))
-        two_sided = d.piece.seen_lo and d.piece.seen_hi
+        two_sided = _measured(d)
+        has_rays = bool(crossings.any())
         if room_out >= min_bounding:
             reason = "bounds a room"
         elif two_sided and room_out + room_room >= min_bounding:
             reason = "partition between rooms, both faces seen"
         elif room_out + room_room >= min_bounding and _ends_on_walls(d, drafts):
             reason = "partition between rooms, one face seen, both ends on walls (a closet's, a small room's)"
+        elif room_out + room_room >= min_bounding and has_rays and top <= max_over_top:
+            reason = "partition between rooms, one face seen, no ray passed over it (it reaches the ceiling)"
         elif room_room > room_out:
             reason = "dropped: inside a room, one face seen (clutter)"
         else:
@@ -188,14 +277,15 @@ def select_walls(drafts: list[WallDraft], arrangement: Arrangement, min_bounding
         if not reason.startswith("dropped"):
             kept.append(d)
         decisions.append({"start": d.start.tolist(), "end": d.end.tolist(), "room_outside": room_out,
-                          "room_room": room_room, "reason": reason})
+                          "room_room": room_room, "rays_low": float(low), "rays_top": float(top),
+                          "reason": reason})
     return kept, decisions
 
 
 def _strength(d: WallDraft) -> tuple:
     """How sure a draft is, for choosing between two that cannot both stand: both faces seen first,
     then the points that support it."""
-    return (d.piece.seen_lo and d.piece.seen_hi, d.piece.support)
+    return (_measured(d), d.piece.support)
 
 
 def drop_crossing(drafts: list[WallDraft], clear_m: float = 0.3, parallel_deg: float = 5.0,
@@ -260,7 +350,13 @@ def _on_one_another(a: WallDraft, b: WallDraft, gap_m: float, max_thickness_m: f
     if fa is not None and fb is not None:
         return abs(float((fb[0] - fa[0]) @ n)) <= max_thickness_m
     across = abs(float((0.5 * (b.start + b.end) - a.start) @ n))
+    if _measured(a) and _measured(b) and across > 0.5 * min(a.thickness, b.thickness):
+        return False   # two walls whose faces were all measured: a lining beside a masonry wall
     return across - 0.5 * (a.thickness + b.thickness) <= gap_m
+
+
+def _measured(d: WallDraft) -> bool:
+    return d.piece.seen_lo and d.piece.seen_hi
 
 
 def _overlap_along(a: WallDraft, b: WallDraft) -> float:
@@ -405,14 +501,19 @@ def _intervals_along(d: WallDraft, geometry) -> list[tuple[float, float]]:
 
 
 def decide_walls(drafts: list[WallDraft], free: np.ndarray, grid, min_free_fraction: float = 0.5,
-                 thickness_range_m: tuple[float, float] = (0.06, 0.6), join_tolerance_m: float = 0.5
-                 ) -> tuple[list[WallDraft], dict]:
-    """The storey's walls from its candidate `drafts` (joined) and its free-space mask `free` (bool
-    on `grid`): the steps 1-5 above, corners joined again at the end. Returns (walls, diagnostics:
-    cells, room cells, room area, one decision per candidate, the evidence used)."""
-    arrangement = label_rooms(drafts, free, grid, min_free_fraction=min_free_fraction)
-    kept, decisions = select_walls(drafts, arrangement)
-    dropped = [d for d in drafts if not any(d is k for k in kept)]   # may come back to close a room
+                 thickness_range_m: tuple[float, float] = (0.06, 0.6), join_tolerance_m: float = 0.5,
+                 evidence: Evidence = NO_EVIDENCE, max_crossed: float = 0.9) -> tuple[list[WallDraft], dict]:
+    """The storey's walls from its candidate `drafts` (joined), its free-space mask `free` (bool on
+    `grid`) and the stations' `evidence`: drafts the rays crossed both low and high over more than
+    `max_crossed` of their length go (no door or window lets light through a wall so), then the steps 1-5 above,
+    corners joined again at the end. Returns (walls, diagnostics: cells, room cells, room area, the
+    drafts the rays crossed, one decision per candidate, the evidence used)."""
+    crossings = ray_crossings(drafts, evidence, grid)
+    crossed = (crossings > max_crossed).all(axis=1)
+    solid = [d for d, c in zip(drafts, crossed) if not c]
+    arrangement = label_rooms(solid, free, grid, evidence, min_free_fraction=min_free_fraction)
+    kept, decisions = select_walls(solid, arrangement, crossings[~crossed])
+    dropped = [d for d in solid if not any(d is k for k in kept)]   # may come back to close a room
     walls = merge_duplicates(drop_crossing(kept), thickness_range_m)
     region = arrangement.region()
     walls = close_rooms(walls, dropped, region)
@@ -420,4 +521,7 @@ def decide_walls(drafts: list[WallDraft], free: np.ndarray, grid, min_free_fract
     join_walls(walls, join_tolerance_m)
     return walls, {"cells": len(arrangement.cells), "room_cells": int(arrangement.room.sum()),
                    "room_area_m2": float(region.area), "candidates": decisions,
-                   "evidence": "floor and ceiling points under the storey's ceiling (scanner stations not used)"}
+                   "crossed_by_rays": [{"start": d.start.tolist(), "end": d.end.tolist()}
+                                       for d, c in zip(drafts, crossed) if c],
+                   "evidence": f"floor, ceiling and ray free space; {len(evidence.inside_stations)} station(s) "
+                               f"in the storey, {len(evidence.outside_stations)} outside"}
