@@ -84,14 +84,28 @@ def space_coverage(detected, truth, storey_max_elevation_m: float = 0.5) -> tupl
     return worst, covered_total / max(area_total, 1e-12)
 
 
-def run_case(seed: int, site: str | None, storeys: int, far_points: bool, cache: str) -> dict:
-    """Simulate, run and score one case; returns the figures as a dict."""
-    from cloud2ifc.engine.evaluate import evaluate
+def params_with(settings: list[str]):
+    """Default Params with `settings` ("group.name=value", the value read as the default's type) applied."""
     from cloud2ifc.engine.params import Params
+    params = Params()
+    for setting in settings:
+        key, _, value = setting.partition("=")
+        group, _, name = key.partition(".")
+        default = getattr(getattr(params, group), name)
+        typed = value.lower() in ("1", "true", "on", "yes") if isinstance(default, bool) else type(default)(value)
+        setattr(getattr(params, group), name, typed)
+    return params
+
+
+def run_case(seed: int, site: str | None, storeys: int, far_points: bool, cache: str,
+             settings: list[str] = ()) -> dict:
+    """Simulate, run and score one case; returns the figures as a dict."""
+    from cloud2ifc.engine.checks import check_model
+    from cloud2ifc.engine.evaluate import evaluate
     from cloud2ifc.engine.pipeline import run
     cloud, truth, sim_s = simulate_case(seed, site, storeys, far_points, cache)
     t0 = time.perf_counter()
-    state = run(cloud, Params())
+    state = run(cloud, params_with(list(settings)))
     run_s = time.perf_counter() - t0
     report = evaluate(state.building, truth)
     worst, overall = space_coverage(state.building, truth)
@@ -100,6 +114,7 @@ def run_case(seed: int, site: str | None, storeys: int, far_points: bool, cache:
                 storeys_matched=st.matched, storeys_true=st.count_truth, storeys_detected=st.count_detected,
                 wall_p=w.precision, wall_r=w.recall, wall_f1=w.f1, walls_detected=w.count_detected,
                 walls_true=w.count_truth, openings_f1=o.f1, spaces_worst=worst, spaces_all=overall,
+                check_findings=len(check_model(state.building).findings),
                 sim_s=sim_s, run_s=run_s, peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                 warnings=list(state.building.warnings))
 
@@ -121,7 +136,7 @@ def _child(args) -> None:
     limit = int(args.memory_gb * 2 ** 30)
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     site = args.site or None
-    print(json.dumps(run_case(args.seed, site, args.storeys, not args.without_far_points, args.cache)))
+    print(json.dumps(run_case(args.seed, site, args.storeys, not args.without_far_points, args.cache, args.param)))
 
 
 def _row(r: dict) -> str:
@@ -129,12 +144,12 @@ def _row(r: dict) -> str:
     return (f"{r['seed']:>5} {r['site'] + far:<26} {r['points'] / 1e6:5.2f}M  "
             f"{r['storeys_matched']}/{r['storeys_true']} ({r['storeys_detected']:>2})  "
             f"{r['wall_p']:.2f} {r['wall_r']:.2f} {r['wall_f1']:.2f} ({r['walls_detected']:>3}/{r['walls_true']:>3})  "
-            f"{r['openings_f1']:.2f}   {r['spaces_worst']:.2f} {r['spaces_all']:.2f}  "
+            f"{r['openings_f1']:.2f}   {r['spaces_worst']:.2f} {r['spaces_all']:.2f} {r.get('check_findings', -1):>4}  "
             f"{r['sim_s']:6.1f} {r['run_s']:6.1f} {r['peak_mb']:6.0f}")
 
 
-HEADER = (" seed site                       points  storeys      walls P    R   F1 (det/true)  open  spaces     sim s"
-          "  run s peakMB\n"
+HEADER = (" seed site                       points  storeys      walls P    R   F1 (det/true)  open  spaces   checks"
+          "   sim s  run s peakMB\n"
           "                                         ok/true (det)                             F1   worst all")
 
 
@@ -150,6 +165,8 @@ def main() -> None:
     ap.add_argument("--timeout-s", type=float, default=1800.0)
     ap.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "cloud2ifc-bench-realistic"))
     ap.add_argument("--json", help="write every case's figures to this file")
+    ap.add_argument("--param", action="append", default=[], metavar="GROUP.NAME=VALUE",
+                    help="a parameter other than its default (repeatable), e.g. walls.select_by_rooms=off")
     ap.add_argument("--case", type=int, help=argparse.SUPPRESS)   # child process: this seed
     ap.add_argument("--site", default="", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -169,6 +186,7 @@ def main() -> None:
         for attempt in (far, False) if far and not args.no_retry else (far,):
             cmd = [sys.executable, os.path.abspath(__file__), "--case", str(seed), "--site", site,
                    "--storeys", str(args.storeys), "--memory-gb", str(args.memory_gb), "--cache", args.cache]
+            cmd += [f"--param={setting}" for setting in args.param]
             if not attempt:
                 cmd.append("--without-far-points")
             try:

@@ -37,9 +37,9 @@ class Stations:
 
 
 def scan_stations(points: PointCloud, storeys: list[Storey], sample_points: int = 400_000,
-                  cell_m: float = 0.1, blur_m: float = 0.75, floor_band_m: float = 0.1,
-                  scanner_height_m: float = 1.5, min_floor_points: int = 200, min_peak: float = 0.25,
-                  peak_spacing_m: float = 2.5) -> Stations:
+                  cell_m: float = 0.1, blur_m: float = 1.0, floor_band_m: float = 0.1,
+                  scanner_height_m: float = 1.5, min_floor_points: int = 200, min_peak: float = 0.5,
+                  peak_spacing_m: float = 3.0) -> Stations:
     """Each scan's station: the file's (PointCloud.stations) when it lies inside the 2-98 % plan box
     of the scan's own points, else the peaks of the scan's floor-point density (points within
     `floor_band_m` of the elevation of the storey holding most of them) on a `cell_m` grid blurred
@@ -71,7 +71,10 @@ def scan_stations(points: PointCloud, storeys: list[Storey], sample_points: int 
         near = np.abs(own[:, 2][:, None] - elevations[None, :]) <= floor_band_m
         found = []   # (x, y, z, peak density) on every storey's floor
         for floor in np.flatnonzero(near.sum(axis=0) >= min_floor_points):
-            peaks, heights = density_peaks(own[near[:, floor], :2], cell_m, blur_m, min_peak, peak_spacing_m)
+            # the feet of walls and furniture are no floor: dense, but not round the scanner
+            upright = own[(own[:, 2] > elevations[floor] + 2 * floor_band_m) & (own[:, 2] < elevations[floor] + 1.0), :2]
+            peaks, heights = density_peaks(own[near[:, floor], :2], cell_m, blur_m, min_peak, peak_spacing_m,
+                                           upright)
             found += [[x, y, elevations[floor] + scanner_height_m, h] for (x, y), h in zip(peaks, heights)]
         if not found:
             continue
@@ -95,13 +98,19 @@ def scan_stations(points: PointCloud, storeys: list[Storey], sample_points: int 
     return Stations(positions, estimated, np.array(seeds, dtype=np.float64).reshape(-1, 3), warnings)
 
 
-def density_peaks(xy: np.ndarray, cell_m: float, blur_m: float, min_peak: float, spacing_m: float) -> np.ndarray:
-    """((k, 2) plan positions, (k,) densities) where the points' density, blurred by a Gaussian of
-    `blur_m`, has a local maximum over `spacing_m` of at least `min_peak` of the highest."""
+def density_peaks(xy: np.ndarray, cell_m: float, blur_m: float, min_peak: float, spacing_m: float,
+                  masked: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """((k, 2) plan positions, (k,) densities) where the points' density (the cells holding any of
+    `masked`, (m, 2), left out), blurred by a Gaussian of `blur_m`, has a local maximum over
+    `spacing_m` of at least `min_peak` of the highest."""
     lo = xy.min(axis=0) - 3 * blur_m
     ij = np.floor((xy - lo) / cell_m).astype(np.int64)
     shape = ij.max(axis=0) + int(np.ceil(3 * blur_m / cell_m)) + 1
     counts = np.bincount(ij[:, 1] * shape[0] + ij[:, 0], minlength=int(shape[0] * shape[1]))
+    if masked is not None and len(masked):
+        mij = np.floor((masked - lo) / cell_m).astype(np.int64)
+        ok = (mij >= 0).all(axis=1) & (mij[:, 0] < shape[0]) & (mij[:, 1] < shape[1])
+        counts[mij[ok, 1] * shape[0] + mij[ok, 0]] = 0
     image = counts.reshape(shape[1], shape[0]).astype(np.float32)
     blurred = cv2.GaussianBlur(image, (0, 0), blur_m / cell_m)
     size = 2 * int(spacing_m / (2 * cell_m)) + 1
