@@ -241,8 +241,15 @@ def _select_by_rooms(drafts, level, below, grid, p, evidence) -> tuple[list, dic
     ceiling seen, its floor where it lies over the storey below (`below`, a Level, or None): terrain
     does not lie above a storey; and on the space its stations' rays crossed (`evidence`: the
     storey's Evidence and ray free-space mask). A ground storey without a ceiling keeps its
-    candidates: its floor alone cannot tell rooms from the terrain around them."""
+    candidates: its floor alone cannot tell rooms from the terrain around them. A storey without a
+    ceiling that no station stood on, in a survey with stations outside, is a roof seen from
+    outside: no walls (its parapets and chimneys are none)."""
     from cloud2ifc.engine.stages.slabs import footprint_mask, storey_cover
+    stations, ray_free = evidence
+    if level.ceiling is None and below is not None and not len(stations.inside_stations) \
+            and len(stations.outside_stations):
+        return [], {"skipped": "no ceiling and no station on it, stations outside: a roof seen from outside, "
+                               f"its {len(drafts)} candidate(s) dropped"}
     if level.ceiling is not None:
         cover = storey_cover(level)
     elif below is not None:
@@ -251,7 +258,6 @@ def _select_by_rooms(drafts, level, below, grid, p, evidence) -> tuple[list, dic
         return drafts, {"skipped": "no ceiling and no storey below: floor points alone do not tell rooms from terrain"}
     # closed over the gaps between a far floor's scan lines, never filled: a closet or a stair core
     # that no station saw is a hole in it, not a room
-    stations, ray_free = evidence
     free = closed_mask(cover) | ray_free
     return decide_walls(drafts, free, grid, p.room_free_fraction, (p.min_thickness_m, p.max_thickness_m),
                         p.join_tolerance_m, stations)
