@@ -21,15 +21,16 @@
    seen open; beyond the longest opening only where the wall runs on enclosed by other faces),
    `drop_enclosed`, `join_walls`, `is_exterior`: one wall per straight wall, axes meeting at corners
    and T-junctions.
-7. `decide_walls` (walls.select_by_rooms, off by default): the storey decided at once. The candidates' axis lines
-   cut the plan into cells, a cell is room where the storey's floor or ceiling was seen over it,
-   and a candidate stays where it bounds a room (room on one side, outside on the other, or a
-   partition seen from both sides between two rooms); of two that cannot both stand (crossing, at
-   a sliver of an angle, on one another) the weaker goes or both faces make one wall; the kept
+7. `decide_walls` (walls.select_by_rooms): the storey decided at once. The scanner stations (the
+   file's, else estimated from the floor density) and their rays (evidence.py) tell free space;
+   the candidates' axis lines cut the plan into cells, labelled room / outside by a minimum cut
+   on that evidence, and a candidate stays where it bounds a room (room on one side, outside on
+   the other, or a partition between two rooms); of two that cannot both stand (crossing, at a
+   sliver of an angle, on one another) the weaker goes or both faces make one wall; the kept
    walls run on along the rooms' boundary, so every scanned room is closed.
 
 Modules, in the order the stage uses them: directions (1-2), accumulate (3), faces (4), pairing (5),
-merging and joining (6), selection (7); building holds the stage's entry point `run`, which applies
+merging and joining (6), evidence and selection (7); building holds the stage's entry point `run`, which applies
 them storey by storey.
 """
 from cloud2ifc.engine.stages.walls.building import run

@@ -6,13 +6,21 @@ candidates. Here, as in the arrangement methods of the literature (walls as the 
 labelled cells of a plan arrangement), the storey is decided as a whole:
 
 1. `arrangement_cells`: every candidate's axis line, extended across the storey, noded and
-   polygonised: the cells of the plan that the candidates can bound.
-2. `label_rooms`: a cell is room when free-space evidence covers most of it: floor or ceiling points
-   seen over it (the slabs stage's masks of the storey, under its ceiling: terrain beside the
-   building has open sky above it).
+   polygonised: the cells of the plan that the candidates can bound. Before that, a candidate the
+   stations' rays went through both just above the floor and just below the ceiling goes
+   (`ray_crossings`: light passes a door low and a window in the middle, never a wall at both).
+2. `label_rooms`: cells labelled room / outside by a minimum cut (`min_cut_labels`, in the spirit
+   of the energy-minimising arrangements of Ochmann et al. and Mura et al.): a cell costs its
+   area times the share of it that free-space evidence covers when labelled outside (floor or
+   ceiling points seen over it, under the storey's ceiling: terrain beside the building has open
+   sky above it; cells the storey's own stations' rays crossed at wall height inside the
+   building's footprint) and times the rest when labelled room; neighbours labelled differently
+   cost little per metre of their common edge lying in a candidate and much elsewhere. A cell
+   holding a station of the storey is room, one holding a station outside the building (which
+   sees the facade, not a room) or touching the arrangement's box is outside.
 3. `select_walls`: a candidate is kept where it separates a room cell from an outside one over most
-   of its length, or two room cells when both its faces were seen or both its ends stand on walls
-   (a partition, a closet's wall); a candidate with
+   of its length, or two room cells when both its faces were seen, both its ends stand on walls
+   or no ray passed over it just below the ceiling (a partition, a closet's wall); a candidate with
    the same label on both sides is clutter in a room or something standing outside (a hedge, a
    vehicle, a fence, a neighbour's facade).
 4. `drop_crossing`: of two kept candidates running through each other or meeting at a sliver of an
@@ -289,15 +297,17 @@ def _strength(d: WallDraft) -> tuple:
 
 
 def drop_crossing(drafts: list[WallDraft], clear_m: float = 0.3, parallel_deg: float = 5.0,
-                  acute_deg: float = 20.0) -> list[WallDraft]:
+                  acute_deg: float = 15.0, short_acute_deg: float = 20.0, short_m: float = 2.5) -> list[WallDraft]:
     """Of two drafts that cannot both be walls, the weaker goes (`_strength`): axes that cross each
     other's middle (farther than `clear_m` plus half the other's thickness from every end: not a
     corner or a T-junction), or that meet or nearly meet (within `clear_m` beyond their bodies) at
-    less than `acute_deg` but more than `parallel_deg`. Walls do not run through walls nor meet at a
-    sliver of an angle, while a rotated desk's or shelf's face lies across or beside one."""
-    cos_parallel, cos_acute = np.cos(np.radians(parallel_deg)), np.cos(np.radians(acute_deg))
+    less than `acute_deg` (`short_acute_deg` when the weaker is shorter than `short_m`) but more
+    than `parallel_deg`. Walls do not run through walls nor meet at a sliver of an angle, while a
+    rotated desk's or shelf's face, short, lies across or beside one."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
     out = []
     for d in sorted(drafts, key=_strength, reverse=True):
+        cos_acute = np.cos(np.radians(short_acute_deg if d.length < short_m else acute_deg))
         if not any(_conflict(d, k, clear_m, cos_parallel, cos_acute) for k in out):
             out.append(d)
     return out
@@ -365,9 +375,10 @@ def _overlap_along(a: WallDraft, b: WallDraft) -> float:
 
 
 def merge_duplicates(drafts: list[WallDraft], thickness_range_m: tuple[float, float] = (0.06, 0.6),
-                     parallel_deg: float = 5.0, min_overlap: float = 0.5, gap_m: float = 0.1) -> list[WallDraft]:
+                     parallel_deg: float = 5.0, touch_m: float = 0.05, gap_m: float = 0.1) -> list[WallDraft]:
     """One wall where two parallel drafts lie on one another (their bodies closer than `gap_m` across,
-    overlapping along by at least `min_overlap` of the shorter): two one-sided drafts seen from
+    overlapping along or their ends within `touch_m`: stubs of one wall, and two pieces of a façade
+    that a room's closing ran on until they met): two one-sided drafts seen from
     opposite sides, their seen faces within `thickness_range_m` apart with the bodies between, are
     the two faces of one wall (the longer takes the measured thickness and the union of their
     lengths); otherwise the draft with the lower point support goes."""
@@ -382,7 +393,7 @@ def merge_duplicates(drafts: list[WallDraft], thickness_range_m: tuple[float, fl
                     continue
                 if not _on_one_another(a, b, gap_m, thickness_range_m[1]):
                     continue
-                if _overlap_along(a, b) < min_overlap * min(a.length, b.length):
+                if _overlap_along(a, b) < -touch_m:
                     continue
                 joined = _two_faces(a, b, thickness_range_m) if a.length >= b.length else _two_faces(b, a, thickness_range_m)
                 if joined is not None:
