@@ -66,3 +66,24 @@ def test_inner_and_outer_face_of_an_exterior_wall_become_one_wall_of_the_measure
     assert south[0].thickness == pytest.approx(0.35, abs=0.01)
     assert south[0].piece.seen_lo and south[0].piece.seen_hi
     assert south[0].start[1] == pytest.approx(-0.175, abs=0.01)
+
+
+def test_a_station_makes_a_room_of_an_unseen_floor_and_rays_through_a_candidate_drop_it():
+    """A second room at x = 6..9 whose floor no one saw: without evidence its far wall (x = 9) stands
+    outside the building and goes; with a station in it, it is a room, closed by its walls. A
+    candidate at x = 3 that the rays crossed low and high along its whole length is no wall."""
+    from cloud2ifc.engine.stages.walls.selection import Evidence
+    east = [_draft(0, 6, 9, -0.2, 0.0, False, True), _draft(0, 6, 9, 4.0, 4.2, True, False),
+            _draft(90, 0, 4, -9.2, -9.0, True, False)]
+    ghost = _draft(90, 0.5, 3.5, -3.05, -2.95, True, True, 500)
+    walls, _ = decide_walls(_room_walls() + east, _free(), GRID)
+    assert not any(abs(w.start[0] - 9.1) < 0.05 and abs(w.end[0] - 9.1) < 0.05 for w in walls), _ends(walls)
+    crossed = np.zeros((GRID.rows, GRID.cols), np.int64)
+    rows, cols = np.mgrid[0:GRID.rows, 0:GRID.cols]
+    x, y = GRID.centres(rows.ravel(), cols.ravel())
+    crossed.ravel()[(x > 1) & (x < 5) & (y > 0.2) & (y < 3.8)] = 10
+    evidence = Evidence(np.array([[7.5, 2.0], [2.0, 2.0]]), np.zeros((0, 2)), crossed, crossed)
+    walls, diag = decide_walls(_room_walls() + east + [ghost], _free(), GRID, evidence=evidence)
+    assert any(abs(w.start[0] - 9.1) < 0.05 and abs(w.end[0] - 9.1) < 0.05 for w in walls), _ends(walls)
+    assert not any(abs(w.start[0] - 3.0) < 0.1 and abs(w.end[0] - 3.0) < 0.1 for w in walls), _ends(walls)
+    assert len(diag["crossed_by_rays"]) == 1
