@@ -134,7 +134,7 @@ class RayCounts:
 def ray_free_space(points: PointCloud, stations: Stations, storeys: list[Storey], grid,
                    inside: list[np.ndarray], max_rays: int = 300_000, step_m: float = 0.1,
                    stop_short_m: float = 0.2, band_margin_m: float = 0.3, low_band_m: tuple[float, float] = (0.15, 0.8),
-                   top_band_m: tuple[float, float] = (0.1, 0.35), batch_samples: int = 4_000_000) -> RayCounts:
+                   top_band_m: tuple[float, float] = (0.1, 0.35), batch_samples: int = 2_000_000) -> RayCounts:
     """Ray samples counted on `grid` per storey: every `step_m` along up to `max_rays` station-to-point
     rays (an even subsample), ending `stop_short_m` before the point (its own surface and range
     noise are not free space). A sample is in a storey's band when it lies `band_margin_m` above the
@@ -162,19 +162,19 @@ def ray_free_space(points: PointCloud, stations: Stations, storeys: list[Storey]
     pick = pick[known[np.minimum(scans[pick], len(known) - 1)] & (scans[pick] < len(known))]
     floors = np.array([s.elevation for s in storeys])
     tops = floors + np.array([s.height for s in storeys])
-    rays = 0
+    origin_all = stations.positions[scans[pick]]
+    length_all = np.linalg.norm(points.xyz[pick].astype(np.float64) - origin_all, axis=1)
+    count_all = np.maximum(np.floor((length_all - stop_short_m) / step_m).astype(np.int64), 0)
+    # batches of rays holding about `batch_samples` samples each: memory bounded however long the rays
+    bounds = np.searchsorted(np.cumsum(count_all), np.arange(batch_samples, count_all.sum() + batch_samples,
+                                                              batch_samples), side="right")
+    rays = int(np.count_nonzero(count_all))
     start = 0
-    while start < len(pick):
-        # a batch of rays whose samples fit `batch_samples`
-        end = min(len(pick), start + max(1, batch_samples // 200))
-        idx = pick[start:end]
+    for end in np.unique(np.maximum(bounds, 1)):
+        idx, count, length = pick[start:end], count_all[start:end], length_all[start:end]
+        origin = origin_all[start:end]
         start = end
-        origin = stations.positions[scans[idx]]
-        target = points.xyz[idx].astype(np.float64)
-        d = target - origin
-        length = np.linalg.norm(d, axis=1)
-        count = np.maximum(np.floor((length - stop_short_m) / step_m).astype(np.int64), 0)
-        rays += int(np.count_nonzero(count))
+        d = points.xyz[idx].astype(np.float64) - origin
         ray = np.repeat(np.arange(len(idx)), count)
         if not len(ray):
             continue
