@@ -27,7 +27,7 @@ from cloud2ifc.engine.core.progress import CancelFn, ProgressFn, StageContext
 from cloud2ifc.engine.model import Building, PointCloud
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import POINT_PRODUCTS
-from cloud2ifc.engine.stages import elevation, openings, plan, preprocess, read, slabs, spaces, storeys, walls
+from cloud2ifc.engine.stages import elevation, openings, plan, preprocess, read, reveals, slabs, spaces, storeys, walls
 
 
 @dataclass(frozen=True)
@@ -56,6 +56,8 @@ STAGE_TABLE: tuple[Stage, ...] = (
     Stage("elevation", elevation.run, ("elevation", "io"), ("points", "walls", "storeys"), ("elevation_rasters",),
           0.15),
     Stage("openings", openings.run, ("openings",), ("elevation_rasters", "walls"), ("openings",), 0.1),
+    Stage("reveals", reveals.run, ("openings", "io"), ("points", "walls", "openings", "elevation_rasters"), ("walls",),
+          0.05),
     Stage("spaces", spaces.run, ("spaces",), ("walls", "storeys", "slabs", "openings"), ("spaces",), 0.04),
 )
 STAGES = tuple(s.name for s in STAGE_TABLE)
@@ -230,6 +232,7 @@ def _copy_state(state: PipelineState, keep: tuple[str, ...]) -> PipelineState:
     new.completed = [s for s in state.completed if s in keep]
     for stage in STAGE_TABLE[len(keep):]:
         for name in stage.makes:
-            if name in BUILDING_PRODUCTS:
+            # a list a kept stage made (the walls, which the reveals stage refines) stays
+            if name in BUILDING_PRODUCTS and name not in kept:
                 setattr(new.building, name, [])
     return new

@@ -244,7 +244,8 @@ def elevation_rasters(chunks: Iterable[np.ndarray], walls: list[Wall], storeys: 
         out[wall.id] = ElevationRaster(
             wall_id=wall.id, grid=Grid(0.0, 0.0, cell_m, rows, cols), faces=faces,
             u_profile=both.sum(axis=0), z_profile=both.sum(axis=1),
-            extra={"length_m": wall.length, "thickness_m": wall.thickness,
+            extra={"length_m": wall.length, "thickness_m": wall.thickness, "axis_m": [list(wall.start), list(wall.end)],
+                   "thickness_assumed": "thickness" in wall.assumed,
                    "storey_elevation_m": float(frames.z0[k]), "face_margin_m": face_margin_m,
                    "inside_margin_m": inside_margin_m, "front_depth_m": front_depth_m,
                    "point_count": int(images.sum()),
