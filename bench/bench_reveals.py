@@ -12,7 +12,8 @@ The tuning seeds were simple 1-3 and realistic 7100-7101; the default seeds belo
 only to report.
 
 Prints per case: walls F1, axis offset and |thickness error| medians (cm) over every matched wall
-and over the exterior ones, how many exterior walls were measured from reveals / assumed, openings
+and over the exterior ones, how many one-sided walls were measured from reveals / assumed as thick
+as the measured exterior walls / left at the default thickness, openings
 F1 and seconds to run.
 """
 from __future__ import annotations
@@ -89,18 +90,19 @@ def run_case(kind: str, seed: int, cache: str) -> dict:
                 thick_all=w.thickness_error_median_cm,
                 offset_ext=float(np.median(offsets)) if offsets else float("nan"),
                 thick_ext=float(np.median(thick)) if thick else float("nan"),
-                measured=measured.get("measured", 0), assumed=measured.get("assumed", 0),
+                measured=measured.get("measured", 0), borrowed=measured.get("assumed_from_measured", 0),
+                default=measured.get("assumed_default", 0),
                 openings_f1=report.openings.f1, run_s=seconds,
                 reveals_s=state.timings.get("reveals", 0.0))
 
 
-HEADER = ("kind      seed  walls  axis offset cm   |thickness err| cm  exterior walls   open  run s  reveals s\n"
-          "                 F1   all   exterior   all   exterior      measured/assumed  F1")
+HEADER = ("kind      seed  walls  axis offset cm   |thickness err| cm  one-sided walls   open  run s  reveals s\n"
+          "                 F1   all   exterior   all   exterior      measured/as exterior/default  F1")
 
 
 def _row(r: dict) -> str:
     return (f"{r['kind']:<9} {r['seed']:>5}  {r['wall_f1']:.2f}  {r['offset_all']:4.1f}  {r['offset_ext']:6.1f}     "
-            f"{r['thick_all']:4.1f}  {r['thick_ext']:6.1f}        {r['measured']:>3}/{r['assumed']:<3}         "
+            f"{r['thick_all']:4.1f}  {r['thick_ext']:6.1f}        {r['measured']:>3}/{r['borrowed']}/{r['default']:<3}     "
             f"{r['openings_f1']:.2f}  {r['run_s']:5.1f}  {r['reveals_s']:5.2f}")
 
 

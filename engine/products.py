@@ -7,11 +7,11 @@ are display-only: no stage reads another stage's diagnostics.
 
     name               type                            made by      read by
     cloud              engine.model.PointCloud         read         preprocess
-    points             engine.model.PointCloud         preprocess   slabs, plan, walls, elevation
+    points             engine.model.PointCloud         preprocess   slabs, plan, walls, elevation, reveals
     frame              ScanFrame                       preprocess   walls
     surfaces           SlabSurfaces                    slabs        storeys, plan, walls
     plan_rasters       {storey id: PlanRaster}         plan         walls (and the plan view)
-    elevation_rasters  {wall id: ElevationRaster}      elevation    openings (and the elevation view)
+    elevation_rasters  {wall id: ElevationRaster}      elevation    openings, reveals (and the elevation view)
 
 `encode` / `decode` turn products (and diagnostics) into JSON values with the arrays kept aside for a
 compressed sidecar; every dataclass in `TYPES` comes back as itself, so a reopened project can re-run

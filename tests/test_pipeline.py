@@ -53,7 +53,7 @@ def test_the_table_lists_every_stage_once_in_run_order_and_each_product_is_made_
         assert set(stage.needs) <= made, (stage.name, set(stage.needs) - made)
         made |= set(stage.makes)
     assert pipeline.STAGES == ("read", "preprocess", "slabs", "storeys", "plan", "walls", "elevation",
-                               "openings", "spaces")
+                               "openings", "reveals", "spaces")
     read = {group for stage in pipeline.STAGE_TABLE for group in stage.reads}
     assert set(Params().to_dict()) == read | set(pipeline.EXPORT_GROUPS) and not read & set(pipeline.EXPORT_GROUPS)
 

@@ -319,8 +319,9 @@ def measure_walls(chunks, walls: list[Wall], openings: list[Opening], rasters: d
     for t in targets:
         new_t = thickness.get(t.wall.id, borrowed.get(t.wall.id, t.half_thickness * 2))
         # the inner face stays: the axis moves by half the change, away from the seen side
-        shift = t.normal * t.side * (t.wall.thickness - new_t) / 2
-        moved[t.wall.id] = (np.asarray(t.wall.start) + shift, np.asarray(t.wall.end) + shift)
+        if abs(new_t - t.wall.thickness) > 1e-9:    # (a re-run finds the walls as it left them)
+            shift = t.normal * t.side * (t.wall.thickness - new_t) / 2
+            moved[t.wall.id] = (np.asarray(t.wall.start) + shift, np.asarray(t.wall.end) + shift)
         assumed = [a for a in t.wall.assumed if a != "thickness"]
         if t.wall.id not in thickness:
             assumed = ["thickness", *assumed]

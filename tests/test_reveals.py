@@ -1,0 +1,83 @@
+"""One-sided walls measured from their window and door reveals (engine/stages/reveals.py)."""
+import numpy as np
+import pytest
+
+from cloud2ifc.engine import pipeline
+from cloud2ifc.engine.evaluate import _wall_geometry, evaluate
+from cloud2ifc.engine.model import Wall
+from cloud2ifc.engine.params import Params
+from cloud2ifc.engine.stages.reveals import reveal_depth, rejoin_walls, wall_thickness
+
+
+def test_a_reveal_ends_where_its_points_end_and_stray_points_beyond_the_outer_corner_move_nothing():
+    rng = np.random.default_rng(3)
+    surface = rng.uniform(0.0, 0.37, 400) + rng.normal(0, 0.002, 400)
+    strays = rng.uniform(0.45, 0.9, 6)        # mixed pixels between the corner and the outside
+    assert reveal_depth(np.r_[surface, strays], 1.0, 8) == pytest.approx(0.37, abs=0.005)
+
+
+def test_a_sparsely_scanned_reveal_with_its_points_strung_out_beyond_a_gap_is_no_measurement():
+    rng = np.random.default_rng(4)
+    near = rng.uniform(0.0, 0.06, 20)
+    strung = rng.uniform(0.12, 0.35, 15)      # the rest of the surface, seen only here and there
+    assert reveal_depth(np.r_[near, strung], 1.0, 8) is None
+    assert reveal_depth(rng.uniform(0.0, 0.3, 5), 1.0, 8) is None    # too few points
+
+
+def test_the_wall_is_the_deepest_group_of_agreeing_reveals_and_one_surface_alone_is_not_enough():
+    reveals = [{"kind": "window", "surfaces": {"head": 0.349, "sill": 0.351, "left jamb": 0.22}},
+               {"kind": "window", "surfaces": {"head": 0.12}},
+               {"kind": "door", "surfaces": {"head": 0.31}}]
+    thickness, used = wall_thickness(reveals, 2, 0.03)
+    assert thickness == pytest.approx(0.35, abs=0.002) and used["from"] == "windows"
+    alone, why = wall_thickness([{"kind": "window", "surfaces": {"head": 0.40}}], 2, 0.03)
+    assert alone is None and "agree" in why["reason"]
+    doors, used = wall_thickness([{"kind": "door", "surfaces": {"head": 0.30, "left jamb": 0.31}}], 2, 0.03)
+    assert doors == pytest.approx(0.305) and used["from"] == "doors"
+
+
+def test_walls_joined_to_a_moved_axis_follow_it_and_its_own_ends_follow_theirs():
+    # an L corner of two exterior walls and an interior wall ending on the first one's axis
+    a = Wall(id="A", storey_id="S0", start=[0.0, 0.0], end=[10.0, 0.0], thickness=0.3)
+    b = Wall(id="B", storey_id="S0", start=[0.0, 0.0], end=[0.0, 8.0], thickness=0.3)
+    c = Wall(id="C", storey_id="S0", start=[5.0, 0.0], end=[5.0, 8.0], thickness=0.1)
+    moved = {"A": (np.array([0.0, -0.05]), np.array([10.0, -0.05])),
+             "B": (np.array([-0.1, 0.0]), np.array([-0.1, 8.0]))}
+    out = {w.id: w for w in rejoin_walls([a, b, c], moved)}
+    assert out["A"].start == pytest.approx([-0.1, -0.05]) and out["A"].end == pytest.approx([10.0, -0.05])
+    assert out["B"].start == pytest.approx([-0.1, -0.05]) and out["B"].end == pytest.approx([-0.1, 8.0])
+    assert out["C"].start == pytest.approx([5.0, -0.05]) and out["C"].end == pytest.approx([5.0, 8.0])
+
+
+@pytest.fixture(scope="module")
+def indoor_run(simulated):
+    cloud, truth = simulated("indoor", 21, 1)
+    return pipeline.run(cloud), truth
+
+
+def test_exterior_walls_seen_from_inside_only_get_their_thickness_and_axis_from_the_reveals(indoor_run):
+    state, truth = indoor_run
+    b = state.building
+    report = evaluate(b, truth)
+    assert report.walls.f1 == 1.0
+    det, true = {w.id: w for w in b.walls}, {w.id: w for w in truth.walls}
+    exterior = [(det[d], true[t]) for d, t in report.walls.pairs if true[t].is_external]
+    assert exterior
+    measured = [(d, t) for d, t in exterior if "thickness" not in d.assumed]
+    assert len(measured) >= len(exterior) - 1, [d.assumed for d, _ in exterior]
+    errors_cm = [abs(d.thickness - t.thickness) * 100 for d, t in measured]
+    offsets_cm = [_wall_geometry(d, t, np.zeros(3))[1] * 100 for d, t in exterior]
+    assert np.median(errors_cm) <= 1.0 and max(errors_cm) <= 3.0, errors_cm
+    assert np.median(offsets_cm) <= 1.0, offsets_cm
+    # the user is told which walls were measured and which assumed
+    diag = state.diagnostics["reveals"]["walls"]
+    assert all(diag[d.id]["measured"] for d, _ in measured)
+    assert any("measured from their window and door reveals" in w for w in b.warnings)
+
+
+def test_a_rerun_from_openings_measures_the_same_walls(indoor_run):
+    state, _ = indoor_run
+    again = pipeline.run(state=state, params=Params.from_dict(state.building.params),
+                         start_stage="openings")
+    assert [(w.id, w.start, w.end, w.thickness, w.assumed) for w in again.building.walls] == \
+        [(w.id, w.start, w.end, w.thickness, w.assumed) for w in state.building.walls]
