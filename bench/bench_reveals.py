@@ -5,10 +5,11 @@
 
 Every case is scanned from inside only (no outside station), so every exterior wall is one-sided:
 its thickness can only come from the reveals of its windows and doors (engine/stages/reveals.py)
-or be assumed. "simple" is BuildingSpec(seed) (2 storeys, no clutter); "realistic" is
-realistic_spec(seed) (clutter, closed and open doors, noise, registration error) with its outside
-stations taken away. Simulations are cached in --cache, keyed by the simulator's source.
-The tuning seeds were simple 1-3 and realistic 7100-7101; the default seeds below were looked at
+or be assumed. "simple" is BuildingSpec(seed) (2 storeys, no clutter, bare glass on the wall's
+axis); "framed" the same with every window's glass in a frame at a depth drawn per window
+(BuildingSpec.window_frames); "realistic" is realistic_spec(seed) (clutter, closed and open doors,
+noise, registration error) with framed windows and its outside stations taken away. Simulations are cached in --cache, keyed by the simulator's source.
+The tuning seeds were 1-3 (simple, framed) and realistic 7100-7101; the default seeds below were looked at
 only to report.
 
 Prints per case: walls F1, axis offset and |thickness error| medians (cm) over every matched wall
@@ -40,10 +41,11 @@ def _simulator_version() -> str:
 def indoor_case(kind: str, seed: int):
     """(BuildingSpec, ScanSpec) of an indoor-only case."""
     from cloud2ifc.engine.sim.scanner import BuildingSpec, ScanSpec, realistic_spec
-    if kind == "simple":
-        return BuildingSpec(storeys=2, seed=seed), ScanSpec(seed=seed, outside_stations=False)
+    if kind in ("simple", "framed"):
+        return (BuildingSpec(storeys=2, seed=seed, window_frames=kind == "framed"),
+                ScanSpec(seed=seed, outside_stations=False))
     spec, scan = realistic_spec(seed)
-    return spec, dataclasses.replace(scan, outside_stations=False)
+    return dataclasses.replace(spec, window_frames=True), dataclasses.replace(scan, outside_stations=False)
 
 
 def simulate_case(kind: str, seed: int, cache: str):
@@ -109,11 +111,13 @@ def _row(r: dict) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--simple", default=",".join(map(str, REPORT_SIMPLE)), help="simple building seeds")
-    ap.add_argument("--realistic", default=",".join(map(str, REPORT_REALISTIC)), help="realistic_spec seeds")
+    ap.add_argument("--framed", default=",".join(map(str, REPORT_SIMPLE)), help="simple building seeds, windows in frames")
+    ap.add_argument("--realistic", default=",".join(map(str, REPORT_REALISTIC)),
+                    help="realistic_spec seeds (windows in frames)")
     ap.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "cloud2ifc-bench-reveals"))
     args = ap.parse_args()
-    cases = [("simple", int(s)) for s in args.simple.split(",") if s] + \
-            [("realistic", int(s)) for s in args.realistic.split(",") if s]
+    cases = [(kind, int(s)) for kind in ("simple", "framed", "realistic")
+             for s in getattr(args, kind).split(",") if s]
     print(HEADER, flush=True)
     rows = []
     for kind, seed in cases:

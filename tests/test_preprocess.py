@@ -77,3 +77,31 @@ def test_crop_and_thin():
     cells = np.unique(np.floor(xyz[kept] / 0.05).astype(np.int64), axis=0)
     assert len(cells) == len(kept)
     assert len(pre.voxel_thin(xyz, 0)) == len(xyz)
+
+
+def test_exact_duplicates_are_the_later_copies_of_repeated_points_and_nothing_else():
+    rng = np.random.default_rng(5)
+    xyz = rng.random((50_000, 3)).astype(np.float32)
+    xyz[40_000:41_000] = xyz[:1000]          # a station read twice
+    xyz[45_000] = xyz[44_999]                # a repeat right after its original
+    xyz[46_000] = np.nextafter(xyz[1], np.float32(2))   # one bit apart: no duplicate
+    found = pre.exact_duplicates(xyz)
+    assert found.tolist() == list(range(40_000, 41_000)) + [45_000]
+    assert len(pre.exact_duplicates(xyz[:1])) == 0
+
+
+def test_duplicates_are_counted_in_the_warnings_and_dropped_when_asked():
+    from cloud2ifc.engine.core.progress import StageContext
+    from cloud2ifc.engine.model import PointCloud
+    from cloud2ifc.engine.params import Params
+    xyz = _room()
+    cloud = PointCloud(np.concatenate([xyz, xyz[:20_000]]))
+    params = Params()
+    kept = pre.run(cloud, params, StageContext(lambda f, s: None, lambda: False))
+    assert kept.diagnostics["duplicates"] == 20_000 and len(kept.products["points"]) >= len(cloud) - 100
+    assert any("20,000 points are exact duplicates" in w and "kept" in w for w in kept.warnings)
+    params.preprocess.drop_duplicates = True
+    dropped = pre.run(cloud, params, StageContext(lambda f, s: None, lambda: False))
+    assert dropped.diagnostics["removed_as_duplicates"] == 20_000
+    assert len(dropped.products["points"]) <= len(xyz)
+    assert any("20,000 points are exact duplicates" in w and "dropped" in w for w in dropped.warnings)

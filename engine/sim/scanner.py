@@ -91,6 +91,9 @@ class BuildingSpec:
     doors but no windows, 2.3-2.7 m high; split_level: a wing on one side whose one storey
     "Level 0.5" (id S0.5) lies half a storey above the ground floor (its own floor and roof slab,
     three exterior walls with windows, one room; the façade windows it covers are left out).
+    window_frames (scene only): every window gets a frame (FRAME_WIDTH_M wide, FRAME_DEPTH_M deep)
+    holding its glass, at a depth in the wall drawn per window (anywhere from flush with one face to
+    flush with the other), so the reveal is seen in front of the frame and, through the glass, behind it.
     """
 
     storeys: int = 2
@@ -119,6 +122,11 @@ class BuildingSpec:
     parapet_height_m: float = 0.0
     basement: bool = False
     split_level: bool = False
+    window_frames: bool = False
+
+
+#: A window frame's profile (m): its width in the opening's plane and its depth across the wall.
+FRAME_WIDTH_M, FRAME_DEPTH_M = 0.06, 0.07
 
 
 @dataclass
@@ -495,13 +503,18 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
     sb = _SceneBuilder()
     closing = np.random.default_rng([spec.seed, 11])
     leaves = np.random.default_rng([spec.seed, 43])
+    framing = np.random.default_rng([spec.seed, 53])
     for wall in truth.walls:
         openings = truth.openings_of(wall.id)
         # two draws for every opening whatever its kind: a larger fraction closes the same doors and more
         draws = [closing.random(2) for _ in openings]
         closed = {o.id: (1.0 if side < 0.5 else -1.0) for o, (shut, side) in zip(openings, draws)
                   if o.kind == "door" and shut < spec.closed_door_fraction}
-        _add_wall_pieces(sb, wall, openings, closed)
+        frames = None
+        if spec.window_frames:
+            reach = max(wall.thickness / 2 - FRAME_DEPTH_M / 2, 0.0)
+            frames = {o.id: float(framing.uniform(-reach, reach)) for o in openings if o.kind == "window"}
+        _add_wall_pieces(sb, wall, openings, closed, frames=frames)
         if spec.open_door_fraction > 0:
             for o in openings:
                 # three draws for every door: whether it is open, its angle and its hinge and swing sides
@@ -645,10 +658,14 @@ def _add_open_leaf(sb: _SceneBuilder, wall: Wall, o: Opening, angle_deg: float, 
 
 
 def _add_wall_pieces(sb: _SceneBuilder, wall: Wall, openings: list[Opening],
-                     closed_doors: dict[str, float] | None = None, leaf_thickness_m: float = 0.04) -> None:
+                     closed_doors: dict[str, float] | None = None, leaf_thickness_m: float = 0.04,
+                     frames: dict[str, float] | None = None) -> None:
     """Solid pieces of a wall around its openings, a glass pane in each window, and a leaf in each
     door of `closed_doors` (opening id -> +1 / -1: flush with the face on the side of +normal /
-    -normal), `leaf_thickness_m` thick."""
+    -normal), `leaf_thickness_m` thick. A window in `frames` (opening id -> offset of the frame's
+    centre from the axis along +normal, m) has its glass in a frame there; the others a bare pane
+    on the axis."""
+    frames = frames or {}
     closed_doors = closed_doors or {}
     d = wall.direction
     ext = wall.thickness / 2 if wall.is_external else 0.0  # façade walls fill their corners
@@ -668,7 +685,13 @@ def _add_wall_pieces(sb: _SceneBuilder, wall: Wall, openings: list[Opening],
         piece(cursor, oa, z0, z1)
         piece(oa, ob, z0, bottom)
         piece(oa, ob, top, z1)
-        if o.kind == "window":
+        if o.kind == "window" and o.id in frames:
+            across, w = frames[o.id], FRAME_WIDTH_M
+            for ua, ub, za, zb in ((oa, oa + w, bottom, top), (ob - w, ob, bottom, top),
+                                   (oa + w, ob - w, bottom, bottom + w), (oa + w, ob - w, top - w, top)):
+                piece(ua, ub, za, zb, f"frame {o.id}", depth=FRAME_DEPTH_M, across_m=across)
+            piece(oa + w, ob - w, bottom + w, top - w, f"glass {o.id}", GLASS, depth=0.02, across_m=across)
+        elif o.kind == "window":
             piece(oa, ob, bottom, top, f"glass {o.id}", GLASS, depth=0.02)
         elif o.id in closed_doors:
             piece(oa, ob, bottom, top, f"leaf {o.id}", depth=leaf_thickness_m,

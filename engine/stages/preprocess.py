@@ -23,16 +23,31 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     always from the cloud as read, so that re-running this stage never applies it twice.
 
     Returns products {"points": the preprocessed cloud, "frame": ScanFrame}; diagnostics: points_in,
-    points_out, removed_by_crop/_thinning, removed_as_far/_outliers, tilt_deg, floor_z_m,
+    points_out, duplicates (exact repeats found), removed_by_crop/_thinning,
+    removed_as_duplicates/_far/_outliers, tilt_deg, floor_z_m,
     levelling_rotation, dominant_direction_deg, direction_histogram, direction_bin_deg."""
     p = params.preprocess
     warnings: list[str] = []
-    diag: dict = {"points_in": len(cloud), "removed_by_crop": 0, "removed_as_far": 0, "removed_by_thinning": 0,
+    diag: dict = {"points_in": len(cloud), "removed_by_crop": 0, "removed_as_duplicates": 0, "removed_as_far": 0,
+                  "removed_by_thinning": 0,
                   "removed_as_outliers": 0, "tilt_deg": 0.0}
     if p.crop_enabled:
         keep = crop_mask(cloud.xyz, (p.crop_min_x, p.crop_min_y, p.crop_min_z), (p.crop_max_x, p.crop_max_y, p.crop_max_z))
         diag["removed_by_crop"] = int(len(cloud) - keep.sum())
         cloud = cloud.subset(keep)
+    repeated = exact_duplicates(cloud.xyz)
+    diag["duplicates"] = len(repeated)
+    if len(repeated):
+        said = (f"{len(repeated):,} points are exact duplicates of others (the same scan or station read twice, or "
+                f"overlapping exports?)")
+        if p.drop_duplicates:
+            warnings.append(f"{said}: dropped, {len(cloud) - len(repeated):,} kept")
+            diag["removed_as_duplicates"] = len(repeated)
+            keep = np.ones(len(cloud), dtype=bool)
+            keep[repeated] = False
+            cloud = cloud.subset(keep)
+        else:
+            warnings.append(f"{said}: kept, so point counts weigh them twice (preprocess.drop_duplicates drops them)")
     near = None   # indices of the points that are not far, when not yet taken
     if p.far_points_removal:
         try:
@@ -106,6 +121,51 @@ def crop_mask(xyz: np.ndarray, box_min: tuple[float, float, float],
     lo = np.asarray(box_min, dtype=np.float32)
     hi = np.asarray(box_max, dtype=np.float32)
     return np.all((xyz >= lo) & (xyz <= hi), axis=1)
+
+
+def exact_duplicates(xyz: np.ndarray) -> np.ndarray:
+    """Indices (ascending) of the points that repeat an earlier point exactly (the same float32 x, y
+    and z bits); the first of each repeated point is not among them.
+
+    A 64-bit hash of each point's bits, its low bits replaced by the point's index, is sorted (a
+    plain sort: several times faster than an argsort), so repeats lie next to each other in file
+    order. A run of equal hashes is compared bit for bit with its first point; the few runs that
+    mix different points (hash collisions) are sorted out exactly. Memory: about 20 bytes a point."""
+    n = len(xyz)
+    if n < 2:
+        return np.zeros(0, dtype=np.int64)
+    bits = np.ascontiguousarray(xyz, dtype=np.float32).view(np.uint32).reshape(-1, 3)
+    shift = np.uint64(max(int(n - 1).bit_length(), 1))
+    key = bits[:, 0].astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+    key ^= bits[:, 1].astype(np.uint64) * np.uint64(0xC2B2AE3D27D4EB4F)
+    key ^= bits[:, 2].astype(np.uint64) * np.uint64(0x165667B19E3779F9)
+    key >>= shift
+    key <<= shift
+    key |= np.arange(n, dtype=np.uint64)
+    key.sort()
+    index = (key & ((np.uint64(1) << shift) - np.uint64(1))).astype(np.int64)
+    key >>= shift
+    repeat = np.flatnonzero(key[1:] == key[:-1]) + 1     # sorted positions whose hash equals the previous one
+    del key
+    if len(repeat) == 0:
+        return np.zeros(0, dtype=np.int64)
+    run_start = np.flatnonzero(np.r_[True, np.diff(repeat) > 1])
+    lengths = np.diff(np.r_[run_start, len(repeat)]) + 1
+    offsets = np.cumsum(lengths) - lengths
+    positions = np.repeat(repeat[run_start] - 1, lengths) + np.arange(lengths.sum()) - np.repeat(offsets, lengths)
+    members = index[positions]                       # ascending within each run: its first point leads
+    run_of = np.repeat(np.arange(len(lengths)), lengths)
+    leader = members[offsets][run_of]
+    same = np.all(bits[members] == bits[leader], axis=1)
+    duplicate = same & (members != leader)
+    mixed = np.unique(run_of[~same])                 # runs with a collision in them
+    if len(mixed):
+        pick = np.flatnonzero(np.isin(run_of, mixed))
+        rows = np.c_[run_of[pick].astype(np.int64), bits[members[pick]].astype(np.int64)]
+        _, first = np.unique(rows, axis=0, return_index=True)
+        duplicate[pick] = True
+        duplicate[pick[first]] = False
+    return np.sort(members[duplicate])
 
 
 def voxel_thin(xyz: np.ndarray, voxel_m: float) -> np.ndarray:

@@ -9,9 +9,13 @@ nothing, so the reveal's depth is the wall's thickness. Per opening of such a wa
    the wall, depth t beyond the seen (inner) face, z above the storey (a plan label raster finds the
    few points near openings first, as the elevation stage does for walls).
 2. Each reveal surface (left and right jamb, the sill of a window, the head) gives a depth: the end of
-   the run of points that starts at the inner face and continues without a gap; the tail of points
-   beyond it (mixed pixels at the outer corner, something outside) is not part of the run.
-3. A wall's thickness comes from its windows' surfaces (its doors' when it has no window measured:
+   the chain of scan lines on it that starts at the inner face; single points beyond it (mixed
+   pixels at the outer corner, glass, something outside) are not part of it. A window frame hides
+   the part of a sill or head behind it (the surface then ends at the frame); jambs seen obliquely
+   show it through the glass.
+3. A window's glass returns a few points: a surface ending just beyond the glass ended at the frame
+   holding it, and only bounds the thickness from below.
+   A wall's thickness comes from its windows' surfaces (its doors' when it has no window measured:
    a closed leaf can hide the outer part of a door's reveal): a reveal can look shallower than the
    wall but not deeper, so it is the deepest group of `reveal_min_surfaces` surfaces that agree
    within `reveal_agreement_m` (the median of that group); the axis moves to the
@@ -20,7 +24,7 @@ nothing, so the reveal's depth is the wall's thickness. Per opening of such a wa
 4. An exterior wall with no reveal measured takes the median thickness of the measured exterior walls
    (its storey's, else the building's): still assumed ("thickness" stays in Wall.assumed), but from
    the building's own construction rather than the default. Without any measured wall the default
-   stays.
+   stays. An assumed thickness is never less than the frame-ended reveals show.
 
 The stage is idempotent: it measures from the walls as they were when the elevation rasters were made
 (the raster keeps that axis and thickness), so a re-run from openings gives the same walls.
@@ -39,15 +43,15 @@ from cloud2ifc.engine.products import StageResult
 
 #: Points this close before the inner face (noise, registration error) still belong to a reveal (m).
 _BEFORE_FACE_M = 0.03
-#: A reveal's run starts within this depth of the inner face (m).
+#: A reveal's chain of scan lines starts within this depth of the inner face (m).
 _RUN_START_M = 0.04
-#: Histogram bin of the depths (m) and the longest gap inside a reveal's run (bins).
-_DEPTH_BIN_M = 0.005
-_MAX_GAP_BINS = 4
-#: Share of a reveal run's depth bins that hold a point.
-_MIN_FILLED = 0.5
-#: Points beyond a reveal's run, as a share of the run's (mixed pixels at the outer corner).
-_MAX_BEYOND = 0.25
+#: Histogram bin of the depths (m), the points a bin needs to hold a scan line, and the widest gap
+#: between the scan lines of one surface (a jamb seen obliquely from a few metres, 0.5 deg steps) (m).
+_DEPTH_BIN_M = 0.01
+_MIN_BIN_POINTS = 3
+_MAX_GAP_M = 0.12
+#: A window's reveal surface ending less than this beyond its glass ended at the frame (m).
+_PAST_GLASS_M = 0.06
 #: Shallowest reveal taken as a wall's depth (a frame or a leaf flush with the inner face) (m).
 _MIN_DEPTH_M = 0.05
 #: The box kept around each opening reaches this far beyond its outline (m).
@@ -172,30 +176,35 @@ def opening_points(chunks, targets: list[_Target], max_depth_m: float, report=No
 
 
 def reveal_depth(depths: np.ndarray, max_depth_m: float, min_points: int) -> float | None:
-    """Depth (m) of one reveal surface from the depths of its points beyond the inner face: the far end
-    of the run of points that starts within _RUN_START_M of the face and has no gap longer than
-    _MAX_GAP_BINS bins; its end is the second-largest depth in the run (one stray point at the outer
-    corner moves nothing). None when the run holds fewer than `min_points` points, fills less than
-    _MIN_FILLED of its bins or is shallower than _MIN_DEPTH_M."""
+    """Depth (m) of one reveal surface from the depths of its points beyond the inner face.
+
+    The scanner crosses a reveal in scan lines: a sill or head seen from above or below is crossed
+    by many, so its points cover the depth, but a jamb is crossed by one vertical line per azimuth
+    step, each at one depth, several centimetres apart. So the surface is the chain of depth bins
+    holding _MIN_BIN_POINTS points or more (a scan line; single points are mixed pixels, glass or
+    noise) that starts within _RUN_START_M of the face, with gaps of at most _MAX_GAP_M; its end is
+    the second-largest depth in its deepest bin, plus half the gap before that bin (scan lines
+    that far apart stop, on average, that far short of the end). None when the chain holds fewer than `min_points`
+    points, is shallower than _MIN_DEPTH_M, or when such bins lie beyond a longer gap (the surface
+    was scanned too sparsely to show where it ends)."""
     d = depths[(depths >= -_BEFORE_FACE_M) & (depths <= max_depth_m)]
     if len(d) < min_points:
         return None
     bins = np.floor((d + _BEFORE_FACE_M) / _DEPTH_BIN_M).astype(np.int64)
-    occupied = np.unique(bins)
-    if occupied[0] * _DEPTH_BIN_M > _BEFORE_FACE_M + _RUN_START_M:
+    counts = np.bincount(bins)
+    lines = np.flatnonzero(counts >= _MIN_BIN_POINTS)
+    if len(lines) == 0 or lines[0] * _DEPTH_BIN_M > _BEFORE_FACE_M + _RUN_START_M:
         return None
-    gaps = np.flatnonzero(np.diff(occupied) > _MAX_GAP_BINS + 1)
-    last_bin = occupied[gaps[0]] if len(gaps) else occupied[-1]
-    run = np.sort(d[bins <= last_bin])
-    # a surface fills its depth; a few stray points (mixed pixels at the edge, glass) strung along
-    # it with gaps do not
-    filled = np.count_nonzero(occupied <= last_bin) / (last_bin - occupied[0] + 1)
-    if len(run) < min_points or filled < _MIN_FILLED:
+    if np.any(np.diff(lines) * _DEPTH_BIN_M > _MAX_GAP_M):
         return None
-    # many points beyond the gap: the surface was too sparsely scanned to show where it ends
-    if len(d) - len(run) > _MAX_BEYOND * len(run):
+    last = lines[-1]
+    if np.count_nonzero(bins <= last) < min_points:
         return None
-    end = float(run[-2])
+    end = float(np.sort(d[bins == last])[-2])
+    if len(lines) >= 2:
+        # scan lines a gap g apart end on average g / 2 short of the surface's end (nothing on a
+        # surface whose lines fill the bins)
+        end += (lines[-1] - lines[-2] - 1) * _DEPTH_BIN_M / 2
     return end if end >= _MIN_DEPTH_M else None
 
 
@@ -223,21 +232,52 @@ def opening_reveals(points: np.ndarray, opening: Opening, max_depth_m: float, ba
     return out
 
 
+def glass_depth(points: np.ndarray, opening: Opening, max_depth_m: float, min_points: int) -> float | None:
+    """Depth (m) beyond the inner face of a window's glass: the 1 cm depth bin holding the most of the
+    (few) returns from inside its outline, away from its reveals (0.1 m in), when it holds at least
+    `min_points` and half of them lie within 2 cm of it; None otherwise (no glass returned, or
+    something outside seen through it). points: (u, depth, z) rows."""
+    u, depth, z = points[:, 0], points[:, 1], points[:, 2]
+    inside = ((u > opening.u_start_m + 0.1) & (u < opening.u_start_m + opening.width_m - 0.1)
+              & (z > opening.sill_m + 0.1) & (z < opening.sill_m + opening.height_m - 0.1)
+              & (depth > _RUN_START_M) & (depth <= max_depth_m))
+    d = depth[inside]
+    if len(d) < min_points:
+        return None
+    counts = np.bincount(np.floor(d / _DEPTH_BIN_M).astype(np.int64))
+    peak = int(np.argmax(counts))
+    centre = float(np.median(d[np.abs(d - (peak + 0.5) * _DEPTH_BIN_M) <= _DEPTH_BIN_M]))
+    near = np.abs(d - centre) <= 0.02
+    if near.sum() < min_points or near.mean() < 0.5:
+        return None
+    return centre
+
+
 def wall_thickness(reveals: list[dict], min_surfaces: int, agreement_m: float) -> tuple[float | None, dict]:
-    """A wall's thickness (m) from its openings' reveals [{"id", "kind", "surfaces": {name: depth}}]:
-    over the windows' surfaces (the doors' when no window surface was measured), the median of the
-    deepest group of at least `min_surfaces` that lie within `agreement_m` of one of them.
-    Returns (thickness or None, what was used)."""
+    """A wall's thickness (m) from its openings' reveals [{"id", "kind", "surfaces": {name: depth},
+    "glass_m": depth of a window's glass or None}].
+
+    A window's surface that ends within _PAST_GLASS_M beyond its glass ended at the frame holding
+    the glass (the frame hides what lies behind it): it only says the wall is at least that thick.
+    Of the others, the windows' (the doors' when no window surface is left: a closed leaf can hide
+    the outer part of a door's reveal), the thickness is the median of the deepest group of at
+    least `min_surfaces` that lie within `agreement_m` of one of them: a reveal can look shallower
+    than the wall but never deeper. Returns (thickness or None, what was used: "at_least_m" the
+    deepest frame-ended surface, when there is one)."""
+    bounds = [d for r in reveals if r["kind"] == "window" and r.get("glass_m") is not None
+              for d in r["surfaces"].values() if d < r["glass_m"] + _PAST_GLASS_M]
+    used = {"at_least_m": round(max(bounds), 4)} if bounds else {}
     for kind in ("window", "door"):
-        depths = [d for r in reveals if r["kind"] == kind for d in r["surfaces"].values()]
+        depths = [d for r in reveals if r["kind"] == kind for d in r["surfaces"].values()
+                  if r.get("glass_m") is None or d >= r["glass_m"] + _PAST_GLASS_M]
         if depths:
             break
     if not depths:
-        return None, {"reason": "no reveal surface measured" if reveals else "no window or door in it"}
+        reason = ("every reveal seen ends at its window's frame" if bounds else
+                  "no reveal surface measured" if reveals else "no window or door in it")
+        return None, {**used, "reason": reason}
     values = np.sort(np.asarray(depths))[::-1]
-    used = {"from": f"{kind}s", "surfaces": len(depths), "spread_m": round(float(values[0] - values[-1]), 4)}
-    # a reveal can look shallower than the wall (a frame, a leaf, the far end not scanned) but never
-    # deeper: the deepest group of surfaces that agree is the wall
+    used.update({"from": f"{kind}s", "surfaces": len(depths), "spread_m": round(float(values[0] - values[-1]), 4)})
     for v in values:
         group = values[np.abs(values - v) <= agreement_m]
         if len(group) >= min_surfaces:
@@ -293,10 +333,14 @@ def measure_walls(chunks, walls: list[Wall], openings: list[Opening], rasters: d
     samples = opening_points(chunks, with_openings, params.reveal_max_depth_m, report) if with_openings else {}
     thickness: dict[str, float] = {}
     for k, t in enumerate(with_openings):
-        reveals = [{"id": o.id, "kind": o.kind,
-                    "surfaces": opening_reveals(samples[k, j], o, params.reveal_max_depth_m, params.reveal_band_m,
-                                                int(params.min_reveal_points)) if (k, j) in samples else {}}
-                   for j, o in enumerate(t.openings)]
+        reveals = []
+        for j, o in enumerate(t.openings):
+            points = samples.get((k, j), np.zeros((0, 3)))
+            reveals.append({"id": o.id, "kind": o.kind,
+                            "surfaces": opening_reveals(points, o, params.reveal_max_depth_m, params.reveal_band_m,
+                                                        int(params.min_reveal_points)),
+                            "glass_m": glass_depth(points, o, params.reveal_max_depth_m, int(params.min_reveal_points))
+                            if o.kind == "window" else None})
         value, used = wall_thickness(reveals, params.reveal_min_surfaces, params.reveal_agreement_m)
         diag[t.wall.id] = {"measured": value is not None, **used, "openings": reveals}
         if value is not None:
@@ -318,6 +362,8 @@ def measure_walls(chunks, walls: list[Wall], openings: list[Opening], rasters: d
     moved, changed = {}, {}
     for t in targets:
         new_t = thickness.get(t.wall.id, borrowed.get(t.wall.id, t.half_thickness * 2))
+        # an assumed thickness is never less than the frame-ended reveals show
+        new_t = max(new_t, diag[t.wall.id].get("at_least_m", 0.0))
         # the inner face stays: the axis moves by half the change, away from the seen side
         if abs(new_t - t.wall.thickness) > 1e-9:    # (a re-run finds the walls as it left them)
             shift = t.normal * t.side * (t.wall.thickness - new_t) / 2
