@@ -6,7 +6,7 @@
 Every case is scanned from inside only (no outside station), so every exterior wall is one-sided:
 its thickness can only come from the reveals of its windows and doors (engine/stages/reveals.py)
 or be assumed. "simple" is BuildingSpec(seed) (2 storeys, no clutter, bare glass on the wall's
-axis); "framed" the same with every window's glass in a frame at a depth drawn per window
+axis); "framed" the same with every window's glass in a frame at a depth drawn per wall
 (BuildingSpec.window_frames); "realistic" is realistic_spec(seed) (clutter, closed and open doors,
 noise, registration error) with framed windows and its outside stations taken away. Simulations are cached in --cache, keyed by the simulator's source.
 The tuning seeds were 1-3 (simple, framed) and realistic 7100-7101; the default seeds below were looked at

@@ -92,8 +92,8 @@ class BuildingSpec:
     "Level 0.5" (id S0.5) lies half a storey above the ground floor (its own floor and roof slab,
     three exterior walls with windows, one room; the façade windows it covers are left out).
     window_frames (scene only): every window gets a frame (FRAME_WIDTH_M wide, FRAME_DEPTH_M deep)
-    holding its glass, at a depth in the wall drawn per window (anywhere from flush with one face to
-    flush with the other), so the reveal is seen in front of the frame and, through the glass, behind it.
+    holding its glass, at a depth drawn per wall (anywhere from flush with one face to flush with the
+    other), so the reveal is seen in front of the frame and, through the glass, behind it.
     """
 
     storeys: int = 2
@@ -512,8 +512,10 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
                   if o.kind == "door" and shut < spec.closed_door_fraction}
         frames = None
         if spec.window_frames:
+            # one depth for the frames of a wall: they are one product set in one construction
             reach = max(wall.thickness / 2 - FRAME_DEPTH_M / 2, 0.0)
-            frames = {o.id: float(framing.uniform(-reach, reach)) for o in openings if o.kind == "window"}
+            across = float(framing.uniform(-reach, reach))
+            frames = {o.id: across for o in openings if o.kind == "window"}
         _add_wall_pieces(sb, wall, openings, closed, frames=frames)
         if spec.open_door_fraction > 0:
             for o in openings:

@@ -13,8 +13,9 @@ nothing, so the reveal's depth is the wall's thickness. Per opening of such a wa
    pixels at the outer corner, glass, something outside) are not part of it. A window frame hides
    the part of a sill or head behind it (the surface then ends at the frame); jambs seen obliquely
    show it through the glass.
-3. A window's glass returns a few points: a surface ending just beyond the glass ended at the frame
-   holding it, and only bounds the thickness from below.
+3. The glass of a wall's windows returns a few points (pooled over the wall: its windows are set
+   alike): a surface ending just beyond the glass ended at the frame holding it, and only bounds
+   the thickness from below.
    A wall's thickness comes from its windows' surfaces (its doors' when it has no window measured:
    a closed leaf can hide the outer part of a door's reveal): a reveal can look shallower than the
    wall but not deeper, so it is the deepest group of `reveal_min_surfaces` surfaces that agree
@@ -22,8 +23,8 @@ nothing, so the reveal's depth is the wall's thickness. Per opening of such a wa
    middle of the measured wall (the inner face stays where it was seen) and the walls joined to it
    are carried to the new axis.
 4. An exterior wall with no reveal measured takes the median thickness of the measured exterior walls
-   (its storey's, else the building's): still assumed ("thickness" stays in Wall.assumed), but from
-   the building's own construction rather than the default. Without any measured wall the default
+   (its storey's, else the building's) when at least two of them agree: still assumed ("thickness"
+   stays in Wall.assumed), but from the building's own construction rather than the default. Without any measured wall the default
    stays. An assumed thickness is never less than the frame-ended reveals show.
 
 The stage is idempotent: it measures from the walls as they were when the elevation rasters were made
@@ -50,6 +51,12 @@ _RUN_START_M = 0.04
 _DEPTH_BIN_M = 0.01
 _MIN_BIN_POINTS = 3
 _MAX_GAP_M = 0.12
+#: A window frame's reach in depth either side of its glass, and the longest shadow it casts on the
+#: reveal behind it, beyond the gap between scan lines (m).
+_FRAME_REACH_M = 0.06
+_FRAME_SHADOW_M = 0.15
+#: Glass is looked for from this depth on (a frame flush with the inner face holds it there) (m).
+_GLASS_FROM_M = 0.01
 #: A window's reveal surface ending less than this beyond its glass ended at the frame (m).
 _PAST_GLASS_M = 0.06
 #: Shallowest reveal taken as a wall's depth (a frame or a leaf flush with the inner face) (m).
@@ -175,7 +182,8 @@ def opening_points(chunks, targets: list[_Target], max_depth_m: float, report=No
     return {key: np.concatenate(p) for key, p in parts.items()}
 
 
-def reveal_depth(depths: np.ndarray, max_depth_m: float, min_points: int) -> float | None:
+def reveal_depth(depths: np.ndarray, max_depth_m: float, min_points: int, glass_m: float | None = None
+                 ) -> float | None:
     """Depth (m) of one reveal surface from the depths of its points beyond the inner face.
 
     The scanner crosses a reveal in scan lines: a sill or head seen from above or below is crossed
@@ -184,9 +192,11 @@ def reveal_depth(depths: np.ndarray, max_depth_m: float, min_points: int) -> flo
     holding _MIN_BIN_POINTS points or more (a scan line; single points are mixed pixels, glass or
     noise) that starts within _RUN_START_M of the face, with gaps of at most _MAX_GAP_M; its end is
     the second-largest depth in its deepest bin, plus half the gap before that bin (scan lines
-    that far apart stop, on average, that far short of the end). None when the chain holds fewer than `min_points`
-    points, is shallower than _MIN_DEPTH_M, or when such bins lie beyond a longer gap (the surface
-    was scanned too sparsely to show where it ends)."""
+    that far apart stop, on average, that far short of the end). With the window's glass at
+    `glass_m`, the chain also crosses the shadow its frame casts (a gap of up to _FRAME_SHADOW_M
+    more, starting near the glass) to the part of the reveal seen behind the frame. None when the
+    chain holds fewer than `min_points` points, is shallower than _MIN_DEPTH_M, or when such bins
+    lie beyond a longer gap (the surface was scanned too sparsely to show where it ends)."""
     d = depths[(depths >= -_BEFORE_FACE_M) & (depths <= max_depth_m)]
     if len(d) < min_points:
         return None
@@ -195,7 +205,12 @@ def reveal_depth(depths: np.ndarray, max_depth_m: float, min_points: int) -> flo
     lines = np.flatnonzero(counts >= _MIN_BIN_POINTS)
     if len(lines) == 0 or lines[0] * _DEPTH_BIN_M > _BEFORE_FACE_M + _RUN_START_M:
         return None
-    if np.any(np.diff(lines) * _DEPTH_BIN_M > _MAX_GAP_M):
+    gaps = np.diff(lines) * _DEPTH_BIN_M
+    allowed = np.full(len(gaps), _MAX_GAP_M)
+    if glass_m is not None:
+        at_frame = np.abs(lines[:-1] * _DEPTH_BIN_M - _BEFORE_FACE_M - glass_m) <= _FRAME_REACH_M
+        allowed[at_frame] += _FRAME_SHADOW_M
+    if np.any(gaps > allowed):
         return None
     last = lines[-1]
     if np.count_nonzero(bins <= last) < min_points:
@@ -209,10 +224,11 @@ def reveal_depth(depths: np.ndarray, max_depth_m: float, min_points: int) -> flo
 
 
 def opening_reveals(points: np.ndarray, opening: Opening, max_depth_m: float, band_m: float,
-                    min_points: int) -> dict[str, float]:
+                    min_points: int, glass_m: float | None = None) -> dict[str, float]:
     """{surface: depth (m)} of an opening's reveal surfaces that were measured: "left jamb", "right jamb"
     (points within `band_m` of the opening's side, between sill and head), "sill" (windows only) and
-    "head" (within `band_m` of the bottom / top, between the jambs). points: (u, depth, z) rows."""
+    "head" (within `band_m` of the bottom / top, between the jambs). points: (u, depth, z) rows;
+    glass_m: depth of the window's glass (see reveal_depth), None for a door or no glass seen."""
     u, depth, z = points[:, 0], points[:, 1], points[:, 2]
     u0, u1 = opening.u_start_m, opening.u_start_m + opening.width_m
     z0, z1 = opening.sill_m, opening.sill_m + opening.height_m
@@ -226,22 +242,25 @@ def opening_reveals(points: np.ndarray, opening: Opening, max_depth_m: float, ba
         surfaces["sill"] = (np.abs(z - z0) <= band_m) & between_u
     out = {}
     for name, mask in surfaces.items():
-        found = reveal_depth(depth[mask], max_depth_m, min_points)
+        found = reveal_depth(depth[mask], max_depth_m, min_points, glass_m)
         if found is not None:
             out[name] = round(found, 4)
     return out
 
 
-def glass_depth(points: np.ndarray, opening: Opening, max_depth_m: float, min_points: int) -> float | None:
-    """Depth (m) beyond the inner face of a window's glass: the 1 cm depth bin holding the most of the
-    (few) returns from inside its outline, away from its reveals (0.1 m in), when it holds at least
-    `min_points` and half of them lie within 2 cm of it; None otherwise (no glass returned, or
-    something outside seen through it). points: (u, depth, z) rows."""
-    u, depth, z = points[:, 0], points[:, 1], points[:, 2]
-    inside = ((u > opening.u_start_m + 0.1) & (u < opening.u_start_m + opening.width_m - 0.1)
-              & (z > opening.sill_m + 0.1) & (z < opening.sill_m + opening.height_m - 0.1)
-              & (depth > _RUN_START_M) & (depth <= max_depth_m))
-    d = depth[inside]
+def glass_depth(windows: list[tuple[np.ndarray, Opening]], max_depth_m: float, min_points: int) -> float | None:
+    """Depth (m) beyond the inner face of the glass of a wall's windows (one depth: the windows of a
+    wall are set alike): the 1 cm depth bin holding the most of the few returns from inside their
+    outlines, away from the reveals (0.1 m in), when it holds at least `min_points` and half of
+    them lie within 2 cm of it; None otherwise (no glass returned, or something outside seen
+    through it). windows: (points as (u, depth, z) rows, the window) pairs."""
+    found = []
+    for points, opening in windows:
+        u, depth, z = points[:, 0], points[:, 1], points[:, 2]
+        found.append(depth[(u > opening.u_start_m + 0.1) & (u < opening.u_start_m + opening.width_m - 0.1)
+                           & (z > opening.sill_m + 0.1) & (z < opening.sill_m + opening.height_m - 0.1)
+                           & (depth > _GLASS_FROM_M) & (depth <= max_depth_m)])
+    d = np.concatenate(found) if found else np.zeros(0)
     if len(d) < min_points:
         return None
     counts = np.bincount(np.floor(d / _DEPTH_BIN_M).astype(np.int64))
@@ -333,14 +352,14 @@ def measure_walls(chunks, walls: list[Wall], openings: list[Opening], rasters: d
     samples = opening_points(chunks, with_openings, params.reveal_max_depth_m, report) if with_openings else {}
     thickness: dict[str, float] = {}
     for k, t in enumerate(with_openings):
-        reveals = []
-        for j, o in enumerate(t.openings):
-            points = samples.get((k, j), np.zeros((0, 3)))
-            reveals.append({"id": o.id, "kind": o.kind,
-                            "surfaces": opening_reveals(points, o, params.reveal_max_depth_m, params.reveal_band_m,
-                                                        int(params.min_reveal_points)),
-                            "glass_m": glass_depth(points, o, params.reveal_max_depth_m, int(params.min_reveal_points))
-                            if o.kind == "window" else None})
+        points = [samples.get((k, j), np.zeros((0, 3))) for j in range(len(t.openings))]
+        glass = glass_depth([(p, o) for p, o in zip(points, t.openings) if o.kind == "window"],
+                            params.reveal_max_depth_m, int(params.min_reveal_points))
+        reveals = [{"id": o.id, "kind": o.kind,
+                    "surfaces": opening_reveals(p, o, params.reveal_max_depth_m, params.reveal_band_m,
+                                                int(params.min_reveal_points), glass if o.kind == "window" else None),
+                    "glass_m": None if glass is None or o.kind != "window" else round(glass, 4)}
+                   for p, o in zip(points, t.openings)]
         value, used = wall_thickness(reveals, params.reveal_min_surfaces, params.reveal_agreement_m)
         diag[t.wall.id] = {"measured": value is not None, **used, "openings": reveals}
         if value is not None:
@@ -348,17 +367,21 @@ def measure_walls(chunks, walls: list[Wall], openings: list[Opening], rasters: d
     for t in targets:
         if not t.openings:
             diag[t.wall.id] = {"measured": False, "reason": "no window or door in it"}
-    # exterior walls without a measurement: the measured exterior walls' median (storey, else building)
+    # exterior walls without a measurement: as thick as the measured exterior walls of the storey
+    # (else of the building), when at least two of them agree
     measured_ext = [(t.wall.storey_id, thickness[t.wall.id]) for t in targets
                     if t.wall.id in thickness and t.wall.is_external]
     borrowed: dict[str, float] = {}
     for t in targets:
-        if t.wall.id in thickness or not t.wall.is_external or not measured_ext:
+        if t.wall.id in thickness or not t.wall.is_external:
             continue
-        same = [v for s, v in measured_ext if s == t.wall.storey_id]
-        borrowed[t.wall.id] = round(float(np.median(same or [v for _, v in measured_ext])), 4)
-        diag[t.wall.id]["assumed_from"] = (f"median of the {len(same or measured_ext)} exterior walls measured on "
-                                          f"{'its storey' if same else 'the building'}")
+        for where, pool in (("its storey", [v for s, v in measured_ext if s == t.wall.storey_id]),
+                            ("the building", [v for _, v in measured_ext])):
+            agreeing = [v for v in pool if abs(v - np.median(pool)) <= params.reveal_agreement_m] if pool else []
+            if len(agreeing) >= 2:
+                borrowed[t.wall.id] = round(float(np.median(agreeing)), 4)
+                diag[t.wall.id]["assumed_from"] = f"median of {len(agreeing)} agreeing exterior walls measured on {where}"
+                break
     moved, changed = {}, {}
     for t in targets:
         new_t = thickness.get(t.wall.id, borrowed.get(t.wall.id, t.half_thickness * 2))
