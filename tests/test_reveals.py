@@ -24,6 +24,25 @@ def test_a_sparsely_scanned_reveal_with_its_points_strung_out_beyond_a_gap_is_no
     assert reveal_depth(rng.uniform(0.0, 0.3, 5), 1.0, 8) is None    # too few points
 
 
+def test_behind_a_window_frame_the_reveal_is_followed_across_the_frames_shadow_only_when_the_glass_is_known():
+    rng = np.random.default_rng(6)
+    front = rng.uniform(0.0, 0.15, 300)                     # the sill in front of the frame
+    frame = rng.normal(0.15, 0.002, 80)                     # the frame's face, holding glass at 0.185
+    behind = np.repeat([0.31, 0.35, 0.39], 12) + rng.normal(0, 0.002, 36)   # scan lines past the frame
+    depths = np.r_[front, frame, behind]
+    assert reveal_depth(depths, 1.0, 8, glass_m=0.185) == pytest.approx(0.40, abs=0.015)
+    assert reveal_depth(depths, 1.0, 8) is None            # a gap that long, with no frame known: unknown
+
+
+def test_reveals_that_end_at_the_frame_only_bound_the_thickness_from_below():
+    framed = [{"kind": "window", "glass_m": 0.2, "surfaces": {"head": 0.17, "sill": 0.168, "left jamb": 0.40}},
+              {"kind": "window", "glass_m": 0.2, "surfaces": {"right jamb": 0.41}}]
+    thickness, used = wall_thickness(framed, 2, 0.03)
+    assert thickness == pytest.approx(0.405) and used["at_least_m"] == pytest.approx(0.17)
+    hidden, why = wall_thickness([{**framed[0], "surfaces": {"head": 0.17}}], 2, 0.03)
+    assert hidden is None and "frame" in why["reason"] and why["at_least_m"] == pytest.approx(0.17)
+
+
 def test_the_wall_is_the_deepest_group_of_agreeing_reveals_and_one_surface_alone_is_not_enough():
     reveals = [{"kind": "window", "surfaces": {"head": 0.349, "sill": 0.351, "left jamb": 0.22}},
                {"kind": "window", "surfaces": {"head": 0.12}},
