@@ -2,6 +2,7 @@
 
     python bench/bench_reveals.py                        # the report seeds, simple and realistic
     python bench/bench_reveals.py --simple 1,2 --realistic 7100   # chosen seeds
+    python bench/bench_reveals.py --before               # the walls as the walls stage left them
 
 Every case is scanned from inside only (no outside station), so every exterior wall is one-sided:
 its thickness can only come from the reveals of its windows and doors (engine/stages/reveals.py)
@@ -76,13 +77,14 @@ def exterior_errors(building, truth, pairs) -> tuple[list[float], list[float]]:
     return offsets, thick
 
 
-def run_case(kind: str, seed: int, cache: str) -> dict:
+def run_case(kind: str, seed: int, cache: str, before: bool = False) -> dict:
     from cloud2ifc.engine.evaluate import evaluate
     from cloud2ifc.engine.params import Params
     from cloud2ifc.engine.pipeline import run
     cloud, truth = simulate_case(kind, seed, cache)
     t0 = time.perf_counter()
-    state = run(cloud, Params())
+    # before: the walls as the walls stage left them (the stages after openings do not move them)
+    state = run(cloud, Params(), stop_after="openings" if before else "spaces")
     seconds = time.perf_counter() - t0
     report = evaluate(state.building, truth)
     w = report.walls
@@ -114,6 +116,7 @@ def main() -> None:
     ap.add_argument("--framed", default=",".join(map(str, REPORT_SIMPLE)), help="simple building seeds, windows in frames")
     ap.add_argument("--realistic", default=",".join(map(str, REPORT_REALISTIC)),
                     help="realistic_spec seeds (windows in frames)")
+    ap.add_argument("--before", action="store_true", help="score the walls without the reveals stage")
     ap.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "cloud2ifc-bench-reveals"))
     args = ap.parse_args()
     cases = [(kind, int(s)) for kind in ("simple", "framed", "realistic")
@@ -121,7 +124,7 @@ def main() -> None:
     print(HEADER, flush=True)
     rows = []
     for kind, seed in cases:
-        rows.append(run_case(kind, seed, args.cache))
+        rows.append(run_case(kind, seed, args.cache, args.before))
         print(_row(rows[-1]), flush=True)
     if rows:
         keys = ("offset_all", "offset_ext", "thick_all", "thick_ext", "openings_f1")
