@@ -345,11 +345,13 @@ def rejoin_walls(walls: list[Wall], moved: dict[str, tuple[np.ndarray, np.ndarra
 def measure_walls(chunks, walls: list[Wall], openings: list[Opening], rasters: dict[str, ElevationRaster],
                   params: OpeningParams = OpeningParams(), report=None) -> tuple[list[Wall], dict]:
     """The walls with the one-sided ones measured from their reveals (see the module's steps).
-    Returns (walls, {"walls": {wall id: what was measured or why not}, "summary": counts})."""
+    chunks() gives the stream of (n, 3) float32 point chunks (called only when there is something to
+    measure). Returns (walls, {"walls": {wall id: what was measured or why not}, "summary": counts})."""
     diag: dict[str, dict] = {}
     targets = _targets(walls, openings, rasters, diag)
     with_openings = [t for t in targets if t.openings]
-    samples = opening_points(chunks, with_openings, params.reveal_max_depth_m, report) if with_openings else {}
+    # no pass over the points when no one-sided wall has an opening
+    samples = opening_points(chunks(), with_openings, params.reveal_max_depth_m, report) if with_openings else {}
     thickness: dict[str, float] = {}
     for k, t in enumerate(with_openings):
         points = [samples.get((k, j), np.zeros((0, 3))) for j in range(len(t.openings))]
@@ -409,7 +411,7 @@ def run(points: PointCloud, walls: list[Wall], openings: list[Opening],
     `openings`, reveal_*). Returns products {"walls": [Wall]}; diagnostics per wall (measured, the
     reveal depths per opening, or why not); a warning saying how many were measured and assumed."""
     total = max(len(points), 1)
-    out, diag = measure_walls(points.chunks(params.io.chunk_points),
+    out, diag = measure_walls(lambda: points.chunks(params.io.chunk_points),
                               walls, openings, elevation_rasters, params.openings,
                               report=lambda done: ctx.report(done / total))
     s = diag["summary"]
