@@ -13,7 +13,7 @@ def test_a_reveal_ends_where_its_points_end_and_stray_points_beyond_the_outer_co
     rng = np.random.default_rng(3)
     surface = rng.uniform(0.0, 0.37, 400) + rng.normal(0, 0.002, 400)
     strays = rng.uniform(0.45, 0.9, 6)        # mixed pixels between the corner and the outside
-    assert reveal_depth(np.r_[surface, strays], 1.0, 8) == pytest.approx(0.37, abs=0.005)
+    assert reveal_depth(np.r_[surface, strays], 1.0, 8)[0] == pytest.approx(0.37, abs=0.005)
 
 
 def test_a_sparsely_scanned_reveal_with_its_points_strung_out_beyond_a_gap_is_no_measurement():
@@ -30,29 +30,37 @@ def test_behind_a_window_frame_the_reveal_is_followed_across_the_frames_shadow_o
     frame = rng.normal(0.15, 0.002, 80)                     # the frame's face, holding glass at 0.185
     behind = np.repeat([0.31, 0.35, 0.39], 12) + rng.normal(0, 0.002, 36)   # scan lines past the frame
     depths = np.r_[front, frame, behind]
-    assert reveal_depth(depths, 1.0, 8, glass_m=0.185) == pytest.approx(0.40, abs=0.015)
+    depth, uncertainty = reveal_depth(depths, 1.0, 8, glass_m=0.185)
+    assert depth == pytest.approx(0.40, abs=0.015) and 0 < uncertainty <= 0.02
     assert reveal_depth(depths, 1.0, 8) is None            # a gap that long, with no frame known: unknown
 
 
 def test_reveals_that_end_at_the_frame_only_bound_the_thickness_from_below():
-    framed = [{"kind": "window", "glass_m": 0.2, "surfaces": {"head": 0.17, "sill": 0.168, "left jamb": 0.40}},
-              {"kind": "window", "glass_m": 0.2, "surfaces": {"right jamb": 0.41}}]
+    framed = [{"kind": "window", "glass_m": 0.2,
+               "surfaces": {"head": (0.17, 0.0), "sill": (0.168, 0.0), "left jamb": (0.40, 0.02)}},
+              {"kind": "window", "glass_m": 0.2, "surfaces": {"right jamb": (0.41, 0.02)}}]
     thickness, used = wall_thickness(framed, 2, 0.03)
     assert thickness == pytest.approx(0.405) and used["at_least_m"] == pytest.approx(0.17)
-    hidden, why = wall_thickness([{**framed[0], "surfaces": {"head": 0.17}}], 2, 0.03)
+    hidden, why = wall_thickness([{**framed[0], "surfaces": {"head": (0.17, 0.0)}}], 2, 0.03)
     assert hidden is None and "frame" in why["reason"] and why["at_least_m"] == pytest.approx(0.17)
 
 
 def test_the_wall_is_the_deepest_group_of_agreeing_reveals_and_one_surface_alone_is_not_enough():
-    reveals = [{"kind": "window", "surfaces": {"head": 0.349, "sill": 0.351, "left jamb": 0.22}},
-               {"kind": "window", "surfaces": {"head": 0.12}},
-               {"kind": "door", "surfaces": {"head": 0.31}}]
+    reveals = [{"kind": "window", "surfaces": {"head": (0.349, 0.0), "sill": (0.351, 0.0), "left jamb": (0.22, 0.03)}},
+               {"kind": "window", "surfaces": {"head": (0.12, 0.0)}},
+               {"kind": "door", "surfaces": {"head": (0.31, 0.0)}}]
     thickness, used = wall_thickness(reveals, 2, 0.03)
     assert thickness == pytest.approx(0.35, abs=0.002) and used["from"] == "windows"
-    alone, why = wall_thickness([{"kind": "window", "surfaces": {"head": 0.40}}], 2, 0.03)
+    alone, why = wall_thickness([{"kind": "window", "surfaces": {"head": (0.40, 0.0)}}], 2, 0.03)
     assert alone is None and "agree" in why["reason"]
-    doors, used = wall_thickness([{"kind": "door", "surfaces": {"head": 0.30, "left jamb": 0.31}}], 2, 0.03)
+    doors, used = wall_thickness([{"kind": "door", "surfaces": {"head": (0.30, 0.0), "left jamb": (0.31, 0.0)}}],
+                                 2, 0.03)
     assert doors == pytest.approx(0.305) and used["from"] == "doors"
+    # jambs, seen in scan lines far apart, overshoot as often as they fall short: a sill or head
+    # they agree with (within their uncertainty) measures the wall
+    sparse = [{"kind": "window", "surfaces": {"left jamb": (0.478, 0.03), "right jamb": (0.465, 0.03),
+                                              "head": (0.440, 0.0)}}]
+    assert wall_thickness(sparse, 2, 0.03)[0] == pytest.approx(0.44)
 
 
 def test_walls_joined_to_a_moved_axis_follow_it_and_its_own_ends_follow_theirs():

@@ -59,6 +59,9 @@ _FRAME_SHADOW_M = 0.15
 _GLASS_FROM_M = 0.01
 #: A window's reveal surface ending less than this beyond its glass ended at the frame (m).
 _PAST_GLASS_M = 0.06
+#: Members of a group of agreeing reveals this much less certain than its most certain one are not
+#: used for the thickness (m).
+_CERTAINTY_STEP_M = 0.005
 #: Shallowest reveal taken as a wall's depth (a frame or a leaf flush with the inner face) (m).
 _MIN_DEPTH_M = 0.05
 #: The box kept around each opening reaches this far beyond its outline (m).
@@ -183,7 +186,7 @@ def opening_points(chunks, targets: list[_Target], max_depth_m: float, report=No
 
 
 def reveal_depth(depths: np.ndarray, max_depth_m: float, min_points: int, glass_m: float | None = None
-                 ) -> float | None:
+                 ) -> tuple[float, float] | None:
     """Depth (m) of one reveal surface from the depths of its points beyond the inner face.
 
     The scanner crosses a reveal in scan lines: a sill or head seen from above or below is crossed
@@ -196,7 +199,8 @@ def reveal_depth(depths: np.ndarray, max_depth_m: float, min_points: int, glass_
     `glass_m`, the chain also crosses the shadow its frame casts (a gap of up to _FRAME_SHADOW_M
     more, starting near the glass) to the part of the reveal seen behind the frame. None when the
     chain holds fewer than `min_points` points, is shallower than _MIN_DEPTH_M, or when such bins
-    lie beyond a longer gap (the surface was scanned too sparsely to show where it ends)."""
+    lie beyond a longer gap (the surface was scanned too sparsely to show where it ends); else
+    (depth, its uncertainty: the half gap added)."""
     d = depths[(depths >= -_BEFORE_FACE_M) & (depths <= max_depth_m)]
     if len(d) < min_points:
         return None
@@ -216,16 +220,18 @@ def reveal_depth(depths: np.ndarray, max_depth_m: float, min_points: int, glass_
     if np.count_nonzero(bins <= last) < min_points:
         return None
     end = float(np.sort(d[bins == last])[-2])
-    if len(lines) >= 2:
-        # scan lines a gap g apart end on average g / 2 short of the surface's end (nothing on a
-        # surface whose lines fill the bins)
-        end += (lines[-1] - lines[-2] - 1) * _DEPTH_BIN_M / 2
-    return end if end >= _MIN_DEPTH_M else None
+    # scan lines a gap g apart end on average g / 2 short of the surface's end (nothing on a
+    # surface whose lines fill the bins), give or take as much
+    # (a scan line's noise spreads it over neighbouring bins: the gap lies between runs of them)
+    breaks = np.flatnonzero(np.diff(lines) > 1)
+    half_gap = (lines[breaks[-1] + 1] - lines[breaks[-1]] - 1) * _DEPTH_BIN_M / 2 if len(breaks) else 0.0
+    end += half_gap
+    return (end, half_gap) if end >= _MIN_DEPTH_M else None
 
 
 def opening_reveals(points: np.ndarray, opening: Opening, max_depth_m: float, band_m: float,
                     min_points: int, glass_m: float | None = None) -> dict[str, float]:
-    """{surface: depth (m)} of an opening's reveal surfaces that were measured: "left jamb", "right jamb"
+    """{surface: (depth, uncertainty) (m)} of an opening's reveal surfaces that were measured: "left jamb", "right jamb"
     (points within `band_m` of the opening's side, between sill and head), "sill" (windows only) and
     "head" (within `band_m` of the bottom / top, between the jambs). points: (u, depth, z) rows;
     glass_m: depth of the window's glass (see reveal_depth), None for a door or no glass seen."""
@@ -244,7 +250,7 @@ def opening_reveals(points: np.ndarray, opening: Opening, max_depth_m: float, ba
     for name, mask in surfaces.items():
         found = reveal_depth(depth[mask], max_depth_m, min_points, glass_m)
         if found is not None:
-            out[name] = round(found, 4)
+            out[name] = (round(found[0], 4), round(found[1], 4))
     return out
 
 
@@ -273,36 +279,39 @@ def glass_depth(windows: list[tuple[np.ndarray, Opening]], max_depth_m: float, m
 
 
 def wall_thickness(reveals: list[dict], min_surfaces: int, agreement_m: float) -> tuple[float | None, dict]:
-    """A wall's thickness (m) from its openings' reveals [{"id", "kind", "surfaces": {name: depth},
-    "glass_m": depth of a window's glass or None}].
+    """A wall's thickness (m) from its openings' reveals [{"id", "kind", "surfaces": {name: (depth,
+    uncertainty)}, "glass_m": depth of a window's glass or None}].
 
     A window's surface that ends within _PAST_GLASS_M beyond its glass ended at the frame holding
     the glass (the frame hides what lies behind it): it only says the wall is at least that thick.
     Of the others, the windows' (the doors' when no window surface is left: a closed leaf can hide
-    the outer part of a door's reveal), the thickness is the median of the deepest group of at
-    least `min_surfaces` that lie within `agreement_m` of one of them: a reveal can look shallower
-    than the wall but never deeper. Returns (thickness or None, what was used: "at_least_m" the
-    deepest frame-ended surface, when there is one)."""
+    the outer part of a door's reveal), a reveal can look shallower than the wall but never deeper:
+    the deepest group of at least `min_surfaces` surfaces that agree (within `agreement_m` plus both
+    uncertainties) is the wall, measured by its most certain members (their median). Returns
+    (thickness or None, what was used: "at_least_m" the deepest frame-ended surface, if any)."""
     bounds = [d for r in reveals if r["kind"] == "window" and r.get("glass_m") is not None
-              for d in r["surfaces"].values() if d < r["glass_m"] + _PAST_GLASS_M]
+              for d, _ in r["surfaces"].values() if d < r["glass_m"] + _PAST_GLASS_M]
     used = {"at_least_m": round(max(bounds), 4)} if bounds else {}
     for kind in ("window", "door"):
-        depths = [d for r in reveals if r["kind"] == kind for d in r["surfaces"].values()
-                  if r.get("glass_m") is None or d >= r["glass_m"] + _PAST_GLASS_M]
-        if depths:
+        found = [(d, u) for r in reveals if r["kind"] == kind for d, u in r["surfaces"].values()
+                 if r.get("glass_m") is None or d >= r["glass_m"] + _PAST_GLASS_M]
+        if found:
             break
-    if not depths:
+    if not found:
         reason = ("every reveal seen ends at its window's frame" if bounds else
                   "no reveal surface measured" if reveals else "no window or door in it")
         return None, {**used, "reason": reason}
-    values = np.sort(np.asarray(depths))[::-1]
-    used.update({"from": f"{kind}s", "surfaces": len(depths), "spread_m": round(float(values[0] - values[-1]), 4)})
-    for v in values:
-        group = values[np.abs(values - v) <= agreement_m]
-        if len(group) >= min_surfaces:
-            return float(np.median(group)), {**used, "agreeing": len(group)}
+    found.sort(reverse=True)
+    depths, spread = np.array([d for d, _ in found]), np.array([u for _, u in found])
+    used.update({"from": f"{kind}s", "surfaces": len(found), "spread_m": round(float(depths[0] - depths[-1]), 4)})
+    for d, u in found:
+        group = np.abs(depths - d) <= agreement_m + u + spread
+        if group.sum() >= min_surfaces:
+            certain = group & (spread <= spread[group].min() + _CERTAINTY_STEP_M)
+            return float(np.median(depths[certain])), {**used, "agreeing": int(group.sum()),
+                                                       "most_certain": int(certain.sum())}
     return None, {**used, "reason": f"no {min_surfaces} reveal surfaces agree within {agreement_m} m "
-                                    f"(depths {', '.join(f'{v:.3f}' for v in values)} m)"}
+                                    f"(depths {', '.join(f'{v:.3f}' for v in depths)} m)"}
 
 
 def rejoin_walls(walls: list[Wall], moved: dict[str, tuple[np.ndarray, np.ndarray]], tolerance_m: float = 0.01
