@@ -374,7 +374,7 @@ def measure_walls(chunks, walls: list[Wall], openings: list[Opening], rasters: d
         value, used = wall_thickness(reveals, params.reveal_min_surfaces, params.reveal_agreement_m)
         diag[t.wall.id] = {"measured": value is not None, **used, "openings": reveals}
         if value is not None:
-            thickness[t.wall.id] = round(value, 4)
+            thickness[t.wall.id] = round(value, 3)   # mm: what a scan can tell
     for t in targets:
         if not t.openings:
             diag[t.wall.id] = {"measured": False, "reason": "no window or door in it"}
@@ -390,14 +390,14 @@ def measure_walls(chunks, walls: list[Wall], openings: list[Opening], rasters: d
                             ("the building", [v for _, v in measured_ext])):
             agreeing = [v for v in pool if abs(v - np.median(pool)) <= params.reveal_agreement_m] if pool else []
             if len(agreeing) >= 2:
-                borrowed[t.wall.id] = round(float(np.median(agreeing)), 4)
+                borrowed[t.wall.id] = round(float(np.median(agreeing)), 3)
                 diag[t.wall.id]["assumed_from"] = f"median of {len(agreeing)} agreeing exterior walls measured on {where}"
                 break
     moved, changed = {}, {}
     for t in targets:
         new_t = thickness.get(t.wall.id, borrowed.get(t.wall.id, t.half_thickness * 2))
         # an assumed thickness is never less than the frame-ended reveals show
-        new_t = max(new_t, diag[t.wall.id].get("at_least_m", 0.0))
+        new_t = round(max(new_t, diag[t.wall.id].get("at_least_m", 0.0)), 3)
         # the inner face stays: the axis moves by half the change, away from the seen side
         if abs(new_t - t.wall.thickness) > 1e-9:    # (a re-run finds the walls as it left them)
             shift = t.normal * t.side * (t.wall.thickness - new_t) / 2
