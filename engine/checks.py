@@ -121,11 +121,16 @@ def overlapping_walls(building: Building, min_area_m2: float = 0.01, parallel_de
 
 
 def _floor_outlines(building: Building) -> dict[str, Polygon]:
-    """Each storey's floor slab outline (the slab whose storey_id is the storey's, not the roof)."""
+    """Each storey's floor slab outline (the slab whose storey_id is the storey's, not the roof), as
+    the IFC models it: on its storey walls' outer faces where they enclose the traced slab (a far
+    end of a room scanned thinly leaves the traced floor short of its wall)."""
+    from cloud2ifc.engine.ifc.slabs import outline_on_wall_faces
     out = {}
     for slab in _active(building.slabs):
         if slab.kind != "roof" and len(slab.outline) >= 3:
-            poly = shapely.make_valid(Polygon(slab.outline))
+            walls = _active(building.walls_of(slab.storey_id))
+            outline = outline_on_wall_faces(walls, slab.outline) or slab.outline
+            poly = shapely.make_valid(Polygon(outline))
             out[slab.storey_id] = poly if slab.storey_id not in out else out[slab.storey_id].union(poly)
     return out
 

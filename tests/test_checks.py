@@ -58,6 +58,16 @@ def test_a_hedge_outside_the_slab_is_flagged():
     assert _found(_room([hedge]), "walls_outside_slab") == [["H"]]
 
 
+def test_a_room_whose_far_end_was_scanned_thinly_is_not_outside_its_slab():
+    """The floor traced from the points stops 2 m short of the far wall (a thinly scanned end of the
+    room): the slab is modelled on the walls' outer faces, as in the IFC, so no wall is outside it;
+    a hedge beyond the room still is."""
+    short_floor = [[-0.1, -0.1], [4.0, -0.1], [4.0, 4.1], [-0.1, 4.1]]
+    assert _found(_room(slab_outline=short_floor), "walls_outside_slab") == []
+    hedge = Wall(id="H", storey_id="S0", start=[8.0, 0.0], end=[8.0, 3.0], thickness=0.3)
+    assert _found(_room([hedge], slab_outline=short_floor), "walls_outside_slab") == [["H"]]
+
+
 def test_the_same_door_in_two_walls_overlaps():
     copy = Wall(id="X", storey_id="S0", start=[0.0, 0.05], end=[6.0, 0.05], thickness=0.2)
     doors = [Opening(id="D1", wall_id="W0", kind="door", u_start_m=2.0, width_m=0.9, height_m=2.0),
