@@ -323,3 +323,26 @@ def exportable_building(building: Building) -> Building:
     wall_ids = {w.id for w in out.walls}
     out.openings = [o for o in keep(out.openings) if o.wall_id in wall_ids]
     return out
+
+
+#: Element lists a reviewer goes through (storeys are not reviewed one by one).
+REVIEWED_LISTS = ("walls", "openings", "slabs", "spaces")
+
+
+def storey_element_ids(building: Building, storey_id: str) -> list[str]:
+    """Ids of the walls, their openings, the slabs and the spaces of storey `storey_id`, in that order."""
+    walls = building.walls_of(storey_id)
+    return ([w.id for w in walls] + [o.id for w in walls for o in building.openings_of(w.id)]
+            + [s.id for s in building.slabs if s.storey_id == storey_id]
+            + [s.id for s in building.spaces_of(storey_id)])
+
+
+def review_counts(building: Building, storey_id: str | None = None) -> tuple[int, int]:
+    """(reviewed, total): the walls, openings, slabs and spaces (of storey `storey_id`, or of the
+    whole building) and how many of them are accepted or rejected, i.e. no longer "proposed"."""
+    if storey_id is None:
+        elements = [e for attr in REVIEWED_LISTS for e in getattr(building, attr)]
+    else:
+        ids = set(storey_element_ids(building, storey_id))
+        elements = [e for attr in REVIEWED_LISTS for e in getattr(building, attr) if e.id in ids]
+    return sum(e.status != "proposed" for e in elements), len(elements)

@@ -157,6 +157,14 @@ def evaluate(detected: Building, truth: Building, *, wall_max_offset_m: float = 
     return EvaluationReport(storeys, slabs, walls, openings, spaces, tolerances)
 
 
+def matched_walls(detected: Building, truth: Building, *, wall_max_offset_m: float = 0.15,
+                  wall_max_angle_deg: float = 5.0, wall_min_overlap: float = 0.5) -> dict[str, str]:
+    """{detected wall id: truth wall id} of the pairs `evaluate` matches with the same tolerances
+    (rejected walls left out): a detected wall not in it is a false wall."""
+    shift = np.subtract(detected.origin, truth.origin, dtype=np.float64)
+    return _score_walls(_active(detected), truth, shift, wall_max_offset_m, wall_max_angle_deg, wall_min_overlap)[1]
+
+
 def _active(building: Building) -> Building:
     """A shallow copy without rejected elements (and without openings of rejected walls)."""
     keep = lambda items: [e for e in items if e.status != "rejected"]  # noqa: E731

@@ -9,28 +9,6 @@ from PySide6.QtGui import QUndoCommand
 from cloud2ifc.engine.project import Project
 
 
-class SetFieldsCommand(QUndoCommand):
-    """Set one or more fields of one element, e.g. {"status": "rejected"} or {"kind": "door", "sill_m": 0}."""
-
-    def __init__(self, project: Project, element_id: str, values: dict[str, Any], text: str,
-                 refresh: Callable[[], None]) -> None:
-        super().__init__(text)
-        self.project, self.element_id, self.values, self.refresh = project, element_id, dict(values), refresh
-        self.generation = project.generation
-        self._tokens: list[tuple] = []
-
-    def redo(self) -> None:
-        # a re-run since the edit may have renumbered the element
-        element_id = self.project.current_id(self.element_id, self.generation)
-        self._tokens = [self.project.set_field(element_id, name, value) for name, value in self.values.items()]
-        self.refresh()
-
-    def undo(self) -> None:
-        for token in reversed(self._tokens):
-            self.project.restore_field(token)
-        self.refresh()
-
-
 class DeleteElementCommand(QUndoCommand):
     def __init__(self, project: Project, element_id: str, refresh: Callable[[], None]) -> None:
         super().__init__(f"Delete {element_id}")
@@ -59,3 +37,34 @@ class AddElementCommand(QUndoCommand):
     def undo(self) -> None:
         self.project.remove_added(self.element.id)
         self.refresh()
+
+
+class SetManyFieldsCommand(QUndoCommand):
+    """Set the same fields on many elements as one undo step, e.g. {"status": "accepted"} on the
+    selection or on the rest of a storey; the window is refreshed once, not per element."""
+
+    def __init__(self, project: Project, element_ids: list[str], values: dict[str, Any], text: str,
+                 refresh: Callable[[], None]) -> None:
+        super().__init__(text)
+        self.project, self.element_ids, self.values, self.refresh = project, list(element_ids), dict(values), refresh
+        self.generation = project.generation
+        self._tokens: list[tuple] = []
+
+    def redo(self) -> None:
+        # a re-run since the edit may have renumbered the elements
+        self._tokens = [self.project.set_field(self.project.current_id(element_id, self.generation), name, value)
+                        for element_id in self.element_ids for name, value in self.values.items()]
+        self.refresh()
+
+    def undo(self) -> None:
+        for token in reversed(self._tokens):
+            self.project.restore_field(token)
+        self.refresh()
+
+
+class SetFieldsCommand(SetManyFieldsCommand):
+    """Set one or more fields of one element, e.g. {"status": "rejected"} or {"kind": "door", "sill_m": 0}."""
+
+    def __init__(self, project: Project, element_id: str, values: dict[str, Any], text: str,
+                 refresh: Callable[[], None]) -> None:
+        super().__init__(project, [element_id], values, text, refresh)

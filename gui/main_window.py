@@ -34,6 +34,7 @@ from cloud2ifc.gui.panels.building_tree import BuildingTree
 from cloud2ifc.gui.panels.log import LogPanel
 from cloud2ifc.gui.panels.parameters import ParametersPanel
 from cloud2ifc.gui.panels.properties import PropertiesPanel
+from cloud2ifc.gui.review import SELECT_PROMPT, Review
 from cloud2ifc.engine.edits import element_kind, exportable_building
 from cloud2ifc.engine.project import Project
 from cloud2ifc.gui.views.elevation_view import ElevationView
@@ -64,6 +65,7 @@ class MainWindow(QMainWindow):
         self._outcome: tuple = ()
         self._storey_index = 0
         self.selected_id = ""
+        self.selection: list[str] = []      # every selected element, the primary one (selected_id) first
         self.last_message: QMessageBox | None = None
         self.last_menu: QMenu | None = None
         self.last_export: dict | None = None
@@ -111,6 +113,7 @@ class MainWindow(QMainWindow):
         layout = QVBoxLayout(tree_box)
         layout.setContentsMargins(2, 2, 2, 2)
         layout.addWidget(self.low_confidence_box)
+        self.to_check_slot = layout.count()            # the review tools' "Only to check" box goes here
         layout.addWidget(self.tree, 1)
         self.properties = PropertiesPanel()
         self.parameters = ParametersPanel()
@@ -206,6 +209,8 @@ class MainWindow(QMainWindow):
                                         checkable=True)
         self.actionResetLayout = a("actionResetLayout", "&Reset Layout", self.reset_layout)
         self.actionAbout = a("actionAbout", "&About cloud2ifc", self.about)
+        self.review = Review(self)
+        self.tree_dock.widget().layout().insertWidget(self.to_check_slot, self.review.to_check_box)
 
     def _build_menus(self) -> None:
         bar = self.menuBar()
@@ -221,14 +226,15 @@ class MainWindow(QMainWindow):
         file_menu.addSeparator()
         file_menu.addAction(self.actionQuit)
         edit = bar.addMenu("&Edit")
-        for action in (self.actionUndo, self.actionRedo, None, self.actionAccept, self.actionReject, None,
+        for action in (self.actionUndo, self.actionRedo, None, self.actionAccept, self.actionReject,
+                       self.review.actionAcceptRest, self.review.actionSelectStorey, None,
                        self.actionDelete, self.actionToggleKind, self.actionAddWall):
             edit.addSeparator() if action is None else edit.addAction(action)
         view = bar.addMenu("&View")
         for dock in self.docks():
             view.addAction(dock.toggleViewAction())
         view.addSeparator()
-        for action in (self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent,
+        for action in (self.actionShowMask, self.actionColourConfidence, self.review.actionLegend, self.actionZoomExtent,
                        self.actionZoomSelected, self.actionNextStorey, self.actionPreviousStorey, None,
                        self.actionResetLayout):
             view.addSeparator() if action is None else view.addAction(action)
@@ -284,7 +290,7 @@ class MainWindow(QMainWindow):
 
     def _build_status_bar(self) -> None:
         status = self.statusBar()
-        self.stage_label = QLabel("Ready")
+        self.stage_label = QLabel(SELECT_PROMPT)
         self.progress = QProgressBar()
         self.progress.setRange(0, 1000)
         self.progress.setMaximumWidth(240)
@@ -296,6 +302,7 @@ class MainWindow(QMainWindow):
         self.coords_label = QLabel("x -, y - m")
         self.coords_label.setMinimumWidth(200)
         status.addWidget(self.stage_label, 1)
+        status.addPermanentWidget(self.review.counter_label)
         status.addPermanentWidget(self.progress)
         status.addPermanentWidget(self.cancel_button)
         status.addPermanentWidget(self.coords_label)
@@ -551,6 +558,7 @@ class MainWindow(QMainWindow):
                                "ok")
             for warning in state.building.warnings:
                 self.log_panel.log(warning, "warning")
+            self.review.log_findings()
             self.stage_label.setText(f"{self._run_kind} done in {seconds:.2f} s")
         elif status == "cancelled":
             self.log_panel.log(f"{self._run_kind} cancelled after {seconds:.1f} s; the previous result is kept",
@@ -596,8 +604,12 @@ class MainWindow(QMainWindow):
                 self.storey_combo.addItem(f"{storey.name or storey.id}  {storey.elevation:+.2f} m", storey.id)
         self.storey_combo.setCurrentIndex(self._storey_index if n else -1)
         self.storey_combo.blockSignals(False)
+        if building is not None:
+            self.selection = [i for i in self.selection if self._exists(i)]
         if self.selected_id and building is not None and not self._exists(self.selected_id):
             self.selected_id = ""
+        if self.selected_id not in self.selection:
+            self.selection = [self.selected_id] if self.selected_id else []
         self.refresh(zoom=zoom)
         if building is not None:
             self.log_panel.log(f"showing {self._counts_text()}")
@@ -669,16 +681,21 @@ class MainWindow(QMainWindow):
         storey = self.current_storey()
         diagnostics = self.project.diagnostics
         hidden = self.tree.hidden_ids()
+        self.selection = [i for i in self.selection if self._element_or_none(i) is not None]
+        if self.selected_id not in self.selection:
+            self.selection = [self.selected_id] if self.selected_id else []
         if tree:
+            self.review.update_findings()
             self.tree.set_building(building, hidden, self.selected_id)
-        else:
-            self.tree.select_id(self.selected_id)
+        self.tree.select_ids(self.selection)
         plans = self.project.products.get("plan_rasters") or {}
         raster = plans.get(storey.id) if storey is not None else None
         self.plan_view.selected_id = self.selected_id
+        self.plan_view.selected_ids = set(self.selection)
         self.plan_view.set_content(building, storey, raster, hidden, zoom=zoom)
         self.histogram_view.set_content(building, diagnostics.get("slabs"), storey.id if storey else "")
         self.storey_label.setText(self._storey_text())
+        self.review.update_counter()
         self._show_selection_details()
         self._update_enabled()
         self._update_title()
@@ -726,6 +743,7 @@ class MainWindow(QMainWindow):
         """Select an element everywhere (tree, plan, properties, elevation); switches storey if needed."""
         element = self._element_or_none(element_id)
         self.selected_id = element.id if element is not None else ""
+        self.selection = [self.selected_id] if self.selected_id else []
         storey_id = element.id if isinstance(element, Storey) else self._storey_of(element) if element else ""
         building = self.project.building
         if storey_id and building is not None:
@@ -751,6 +769,9 @@ class MainWindow(QMainWindow):
         self.undo_stack.push(SetFieldsCommand(self.project, element_id, values, text, self.refresh))
 
     def set_selected_status(self, status: str) -> None:
+        if len(self.selection) > 1:
+            self.review.set_status(self.selection, status)
+            return
         element = self._element_or_none(self.selected_id)
         if element is None:
             self.log_panel.log("select an element first", "warning")
@@ -795,7 +816,7 @@ class MainWindow(QMainWindow):
     def _on_add_wall_tool(self, on: bool) -> None:
         self.plan_view.set_add_wall_mode(on)
         self.stage_label.setText("Add wall: click its first end point in the plan (Esc ends the tool)" if on
-                                 else "Ready")
+                                 else SELECT_PROMPT)
 
     def shortcut_list(self) -> list[tuple[str, str]]:
         """(keys, what they do) of every action with a shortcut, in the order they were made."""
@@ -819,10 +840,15 @@ class MainWindow(QMainWindow):
         self.last_message = box
 
     def delete_selected(self) -> None:
+        if len(self.selection) > 1:
+            ids, self.selection, self.selected_id = self.selection, [], ""
+            self.review.delete(ids)
+            return
         element = self._element_or_none(self.selected_id)
         if element is None:
             return
         self.selected_id = ""
+        self.selection = []
         self.undo_stack.push(DeleteElementCommand(self.project, element.id, self.refresh))
 
     def toggle_opening_kind(self) -> None:

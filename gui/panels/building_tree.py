@@ -1,5 +1,7 @@
 """Building tree: Storeys > Walls > Openings, Slabs, Spaces, with counts, visibility check boxes and
-an icon per kind and review status. Selecting an element emits its id."""
+an icon per kind and review status. Selecting elements (Ctrl/Shift for several) emits their ids.
+Elements a model check flagged are marked "to check" (with the findings in their tooltip), and the
+tree can show only those, or only low-confidence ones."""
 from __future__ import annotations
 
 from PySide6.QtCore import Qt, Signal
@@ -9,10 +11,13 @@ from cloud2ifc.gui.views import style
 
 ID_ROLE = Qt.UserRole
 COLUMNS = ("Element", "Status", "Conf.", "Points")
+#: Put before the name of an element a model check flagged.
+TO_CHECK_MARK = "\u26a0 "
 
 
 class BuildingTree(QTreeWidget):
     elementSelected = Signal(str)          # element id ("" for a group row)
+    elementsSelected = Signal(list)        # the ids of every selected element row, current first
     visibilityChanged = Signal()
 
     def __init__(self, parent=None) -> None:
@@ -24,10 +29,12 @@ class BuildingTree(QTreeWidget):
         header.setStretchLastSection(False)
         for column in range(len(COLUMNS)):
             header.setSectionResizeMode(column, QHeaderView.ResizeToContents)
-        self.setSelectionMode(QAbstractItemView.SingleSelection)
+        self.setSelectionMode(QAbstractItemView.ExtendedSelection)
         self.setContextMenuPolicy(Qt.ActionsContextMenu)
         self.low_confidence_only = False
         self.low_confidence_below = 0.5
+        self.to_check_only = False
+        self.findings: dict[str, list[str]] = {}     # element id -> the model checks' messages on it
         self._items: dict[str, QTreeWidgetItem] = {}
         self._filling = False
         self.itemSelectionChanged.connect(self._on_selection)
@@ -87,7 +94,8 @@ class BuildingTree(QTreeWidget):
         self.select_id(selected_id)
 
     def _shown(self, element) -> bool:
-        return not self.low_confidence_only or element.confidence < self.low_confidence_below
+        return ((not self.low_confidence_only or element.confidence < self.low_confidence_below)
+                and (not self.to_check_only or element.id in self.findings))
 
     def _group(self, parent, text: str, key: str, hidden: set[str]) -> QTreeWidgetItem:
         item = QTreeWidgetItem(parent, [text])
@@ -105,8 +113,13 @@ class BuildingTree(QTreeWidget):
         item.setFlags(item.flags() | Qt.ItemIsUserCheckable)
         item.setCheckState(0, Qt.Unchecked if element.id in hidden else Qt.Checked)
         item.setForeground(1, style.STATUS_COLOURS.get(element.status, style.STATUS_COLOURS["proposed"]))
-        if element.assumed:
-            item.setToolTip(0, "assumed: " + ", ".join(element.assumed))
+        tips = (["assumed: " + ", ".join(element.assumed)] if element.assumed else [])
+        if element.id in self.findings:
+            item.setText(0, TO_CHECK_MARK + text)
+            item.setForeground(0, style.TO_CHECK_COLOUR)
+            tips += ["to check:"] + self.findings[element.id]
+        if tips:
+            item.setToolTip(0, "\n".join(tips))
         self._items[element.id] = item
         return item
 
@@ -119,29 +132,43 @@ class BuildingTree(QTreeWidget):
 
     # -- selection / visibility ------------------------------------------------------------
     def select_id(self, element_id: str) -> None:
-        item = self._items.get(element_id or "")
+        self.select_ids([element_id] if element_id else [])
+
+    def select_ids(self, element_ids: list[str]) -> None:
+        """Select the rows of `element_ids` (the first one current), without emitting a selection."""
+        items = [self._items[i] for i in element_ids if i in self._items]
         self.blockSignals(True)
         self.clearSelection()
-        if item is not None:
-            item.setSelected(True)
-            self.setCurrentItem(item)
-            self.scrollToItem(item)
+        if items:
+            self.setCurrentItem(items[0])
+            for item in items:
+                item.setSelected(True)
+            self.scrollToItem(items[0])
         self.blockSignals(False)
 
     def item_for(self, element_id: str) -> QTreeWidgetItem | None:
         return self._items.get(element_id)
 
     def selected_id(self) -> str:
-        items = self.selectedItems()
-        key = items[0].data(0, ID_ROLE) if items else ""
-        return "" if not key or key.startswith("#") else key
+        ids = self.selected_ids()
+        return ids[0] if ids else ""
+
+    def selected_ids(self) -> list[str]:
+        """Ids of the selected element rows (not group rows), the current row first."""
+        current = self.currentItem()
+        items = sorted(self.selectedItems(), key=lambda item: item is not current)
+        return [key for key in (item.data(0, ID_ROLE) for item in items) if key and not key.startswith("#")]
 
     def hidden_ids(self) -> set[str]:
         return {key for key, item in self._items.items()
                 if not key.startswith("#") and item.checkState(0) == Qt.Unchecked}
 
     def _on_selection(self) -> None:
-        self.elementSelected.emit(self.selected_id())
+        ids = self.selected_ids()
+        if len(ids) > 1:
+            self.elementsSelected.emit(ids)
+        else:
+            self.elementSelected.emit(ids[0] if ids else "")
 
     def _on_item_changed(self, item: QTreeWidgetItem, column: int) -> None:
         if self._filling or column != 0:

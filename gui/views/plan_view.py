@@ -19,14 +19,18 @@ LABEL_FONT.setPointSize(7)
 
 #: Display images kept for quick storey stepping.
 IMAGE_CACHE_SIZE = 3
+#: How far (m) the "to check" outline stands off an element, so it shows beside the selection's.
+TO_CHECK_MARGIN_M = 0.08
 #: Hit tolerance of a click, in screen pixels.
 CLICK_TOLERANCE_PX = 6
 
 
-def wall_outline(wall) -> np.ndarray:
-    """(4, 2) corners of a wall's footprint: its axis offset by half the thickness on both sides."""
-    start, end = np.asarray(wall.start, float), np.asarray(wall.end, float)
-    offset = wall.normal * wall.thickness / 2
+def wall_outline(wall, margin_m: float = 0.0) -> np.ndarray:
+    """(4, 2) corners of a wall's footprint: its axis offset by half the thickness on both sides,
+    grown by `margin_m` (m) all round."""
+    d = wall.direction * margin_m
+    start, end = np.asarray(wall.start, float) - d, np.asarray(wall.end, float) + d
+    offset = wall.normal * (wall.thickness / 2 + margin_m)
     return np.array([start + offset, end + offset, end - offset, start - offset])
 
 
@@ -65,11 +69,14 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[floa
 
 class _PlanViewBox(pg.ViewBox):
     """The plan's view box: a right-click on an element asks `element_menu(event)` for the element's
-    own menu (Accept, Reject, ...); elsewhere it opens pyqtgraph's view menu."""
+    own menu (Accept, Reject, ...); elsewhere it opens pyqtgraph's view menu. Shift+drag draws a
+    selection box and calls `box_selected(world rect, additive)` when released (Ctrl too: added to
+    the selection); a plain drag pans."""
 
-    def __init__(self, element_menu) -> None:
+    def __init__(self, element_menu, box_selected) -> None:
         super().__init__()
         self._element_menu = element_menu
+        self._box_selected = box_selected
 
     def mouseClickEvent(self, ev) -> None:
         if ev.button() == Qt.RightButton and self._element_menu(ev):
@@ -77,18 +84,31 @@ class _PlanViewBox(pg.ViewBox):
             return
         super().mouseClickEvent(ev)
 
+    def mouseDragEvent(self, ev, axis=None) -> None:
+        if ev.button() != Qt.LeftButton or not ev.modifiers() & Qt.ShiftModifier:
+            super().mouseDragEvent(ev, axis)
+            return
+        ev.accept()
+        self.updateScaleBox(ev.buttonDownPos(), ev.pos())       # pyqtgraph's rubber band, in view coords
+        if ev.isFinish():
+            self.rbScaleBox.hide()
+            rect = self.childGroup.mapRectFromParent(QRectF(ev.buttonDownPos(), ev.pos())).normalized()
+            self._box_selected(rect, bool(ev.modifiers() & Qt.ControlModifier))
+
 
 class PlanView(pg.PlotWidget):
     """The storey plan. Signals carry element ids and world coordinates in metres."""
 
     elementClicked = Signal(str)                      # "" when the click hit nothing
+    elementToggled = Signal(str)                      # Ctrl+click: add to or take from the selection
+    boxSelected = Signal(list, bool)                  # ids inside a Shift+drag box, added (Ctrl) or not
     cursorMoved = Signal(float, float)
     wallEndMoved = Signal(str, str, float, float)     # wall id, "start" | "end", x, y
     wallDrawn = Signal(float, float, float, float)    # x0, y0, x1, y1
     elementMenuRequested = Signal(str, QPoint)        # element id, global screen position
 
     def __init__(self, parent=None) -> None:
-        super().__init__(parent, background=QColor(18, 18, 24), viewBox=_PlanViewBox(self._element_menu))
+        super().__init__(parent, background=QColor(18, 18, 24), viewBox=_PlanViewBox(self._element_menu, self._on_box))
         self.setObjectName("planView")
         self.setAspectLocked(True)
         self.showGrid(x=False, y=False)
@@ -109,11 +129,14 @@ class PlanView(pg.PlotWidget):
         self._scale = pg.ScaleBar(1.0, suffix="m", brush=pg.mkBrush(240, 240, 240), pen=pg.mkPen(None))
         self._scale.setParentItem(self.getViewBox())
         self._scale.anchor((1, 1), (1, 1), offset=(-30, -30))
+        self.legend = self._build_legend()
         self.building = None
         self.storey = None
         self.raster = None
         self.hidden: set[str] = set()
-        self.selected_id = ""
+        self.selected_id = ""                    # the primary selection: handles, properties
+        self.selected_ids: set[str] = set()      # every selected element, the primary one included
+        self.to_check: set[str] = set()          # ids a model check flagged
         self.colour_mode = "kind"
         self.show_mask = False
         self.add_wall_mode = False
@@ -122,6 +145,30 @@ class PlanView(pg.PlotWidget):
         self._image_cache: dict = {}
         self.scene().sigMouseClicked.connect(self._on_click)
         self.scene().sigMouseMoved.connect(self._on_move)
+
+    def _build_legend(self) -> pg.LegendItem:
+        """The key to the plan, in its top-left corner: element kinds by colour, review states and
+        "to check" by line."""
+        legend = pg.LegendItem(offset=(8, 8), labelTextSize="8pt", labelTextColor=(230, 230, 230),
+                               brush=pg.mkBrush(18, 18, 24, 210), pen=pg.mkPen(90, 90, 100))
+        legend.setParentItem(self.getViewBox())
+        for key, name in (("wall_external", "exterior wall"), ("wall_internal", "interior wall"),
+                          ("wall_unknown", "wall, side unknown"), ("door", "door"), ("window", "window"),
+                          ("slab", "slab edge"), ("space", "space")):
+            colour = style.KIND_COLOURS[key]
+            legend.addItem(pg.PlotDataItem([], [], pen=None, symbol="s", symbolSize=9, symbolBrush=colour,
+                                           symbolPen=colour), name)
+        grey = QColor(200, 200, 200)
+        for pen, name in ((pg.mkPen(grey, width=1.2), "proposed"), (pg.mkPen(grey, width=2.5), "accepted"),
+                          (pg.mkPen(style.STATUS_COLOURS["rejected"], width=1.5, style=Qt.DashLine), "rejected (crossed)"),
+                          (pg.mkPen(style.TO_CHECK_COLOUR, width=3, style=Qt.DashLine), "to check"),
+                          (pg.mkPen(style.KIND_COLOURS["selected"], width=3), "selected")):
+            legend.addItem(pg.PlotDataItem([], [], pen=pen), name)
+        return legend
+
+    def legend_entries(self) -> list[str]:
+        """The legend's labels, top to bottom."""
+        return [label.text for _, label in self.legend.items]
 
     # -- content -------------------------------------------------------------------------
     def set_content(self, building, storey, raster, hidden: set[str] | None = None,
@@ -144,8 +191,15 @@ class PlanView(pg.PlotWidget):
         self.show_mask = bool(show)
         self._draw_image()
 
-    def set_selected(self, element_id: str) -> None:
+    def set_selected(self, element_id: str, others=()) -> None:
+        """Select `element_id` (the primary selection, "" for none) and the ids in `others`."""
         self.selected_id = element_id or ""
+        self.selected_ids = ({self.selected_id} if self.selected_id else set()) | set(others)
+        self.redraw_overlay()
+
+    def set_to_check(self, element_ids) -> None:
+        """Mark the elements a model check flagged."""
+        self.to_check = set(element_ids)
         self.redraw_overlay()
 
     def set_add_wall_mode(self, on: bool) -> None:
@@ -264,7 +318,8 @@ class PlanView(pg.PlotWidget):
         openings = [(w, o) for w in walls for o in building.openings_of(w.id) if o.id not in self.hidden]
         wall_key = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness, w.is_external, w.status, w.confidence)
                          for w in walls)
-        selected = lambda ids: self.selected_id if self.selected_id in ids else ""  # noqa: E731
+        selected = lambda ids: tuple(sorted((self.selected_ids | self.to_check) & ids)) + (  # noqa: E731
+            tuple(sorted(self.to_check & ids)), self.selected_id in ids)
         mode = self.colour_mode
         self._set_layer("slabs", (mode, tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)),
                         lambda: [self._add_slab(s) for s in slabs])
@@ -278,7 +333,7 @@ class PlanView(pg.PlotWidget):
                                            for _, o in openings)),
                         lambda: [self._add_opening(w, o) for w, o in openings])
         self._set_layer("marker", self._first_click, self._add_first_click)
-        if self.selected_id:
+        if self.selected_id and len(self.selected_ids) <= 1:
             self._add_selection_handles()
 
     def _set_layer(self, name: str, key, build) -> None:
@@ -346,35 +401,58 @@ class PlanView(pg.PlotWidget):
 
     def _add_wall(self, wall) -> None:
         colour = self._element_colour(wall, style.wall_colour_key(wall.is_external))
-        rejected = wall.status == "rejected"
-        fill = QColor(colour)
-        fill.setAlpha(25 if rejected else 55)   # the density must show through
-        face = self._path(colour, 1.5, Qt.DotLine if rejected else Qt.SolidLine, fill, 0)
-        face.addPolygon(_polygon(wall_outline(wall)))
-        face.closeSubpath()
-        axis = self._path(colour.lighter(150), 1, Qt.DashLine, None, 0)
-        axis.moveTo(*wall.start)
-        axis.lineTo(*wall.end)
-        if wall.id == self.selected_id:
-            halo = QGraphicsPolygonItem(_polygon(wall_outline(wall)))
-            halo.setPen(pg.mkPen(style.KIND_COLOURS["selected"], width=3))
-            halo.setZValue(5)
-            self._keep(halo)
+        outline = wall_outline(wall)
+        if wall.status == "rejected":
+            # rejected: no fill, a dashed outline and a cross in the rejected colour, whatever its length
+            rejected = style.STATUS_COLOURS["rejected"]
+            face = self._path(rejected, 1.5, Qt.DashLine, None, 0)
+            face.addPolygon(_polygon(outline))
+            face.closeSubpath()
+            for a, b in ((0, 2), (1, 3)):
+                face.moveTo(*outline[a])
+                face.lineTo(*outline[b])
+        else:
+            fill = QColor(colour)
+            fill.setAlpha(55)   # the density must show through
+            # accepted walls get a heavier outline than proposed ones
+            face = self._path(colour, 2.5 if wall.status == "accepted" else 1.2, Qt.SolidLine, fill, 0)
+            face.addPolygon(_polygon(outline))
+            face.closeSubpath()
+            axis = self._path(colour.lighter(150), 1, Qt.DashLine, None, 0)
+            axis.moveTo(*wall.start)
+            axis.lineTo(*wall.end)
+        if wall.id in self.to_check:
+            self._halo(wall_outline(wall, TO_CHECK_MARGIN_M), style.TO_CHECK_COLOUR, Qt.DashLine)
+        if wall.id in self.selected_ids:
+            self._halo(outline, style.KIND_COLOURS["selected"], Qt.SolidLine)
         mid = (np.asarray(wall.start) + np.asarray(wall.end)) / 2 + wall.normal * (wall.thickness / 2 + 0.05)
         self._label(wall.id, (225, 225, 225, 190), mid, (0.5, 1.0))
+
+    def _halo(self, outline: np.ndarray, colour: QColor, line_style) -> None:
+        """A 3-pixel outline along the polygon `outline` (world points)."""
+        path = self._path(colour, 3, line_style, None, 5)
+        path.addPolygon(_polygon(outline))
+        path.closeSubpath()
 
     def _add_opening(self, wall, opening) -> None:
         a, b = opening_span(wall, opening)
         n, half = wall.normal, wall.thickness / 2
         kind_key = "door" if opening.kind == "door" else "window"
         colour = self._element_colour(opening, kind_key)
-        selected = opening.id == self.selected_id
+        selected = opening.id in self.selected_ids
         # the opening cuts the wall: paint its footprint in the canvas colour
         gap = self._path(colour, 1, Qt.SolidLine, QColor(18, 18, 24, 230), 2)
         gap.addPolygon(_polygon([a + n * half, b + n * half, b - n * half, a - n * half]))
         gap.closeSubpath()
+        if opening.id in self.to_check:
+            m, d = half + TO_CHECK_MARGIN_M, wall.direction * TO_CHECK_MARGIN_M
+            self._halo(np.array([a - d + n * m, b + d + n * m, b + d - n * m, a - d - n * m]), style.TO_CHECK_COLOUR,
+                       Qt.DashLine)
+        rejected = opening.status == "rejected"
+        if rejected:
+            colour = style.STATUS_COLOURS["rejected"]
         path = self._path(style.KIND_COLOURS["selected"] if selected else colour, 3 if selected else 2,
-                          Qt.SolidLine, None, 3)
+                          Qt.DashLine if rejected and not selected else Qt.SolidLine, None, 3)
         if opening.kind == "door":
             # leaf drawn open at 90 degrees from the hinge `a`, and the swing arc to `b`
             width = opening.width_m
@@ -452,6 +530,11 @@ class PlanView(pg.PlotWidget):
         if not self.getViewBox().sceneBoundingRect().contains(event.scenePos()):
             return
         x, y = self.world_pos(event.scenePos())
+        if not self.add_wall_mode and event.modifiers() & Qt.ControlModifier:
+            element_id = self.element_at(x, y)
+            if element_id:
+                self.elementToggled.emit(element_id)
+            return
         if self.add_wall_mode:
             if self._first_click is None:
                 self._first_click = (x, y)
@@ -461,6 +544,28 @@ class PlanView(pg.PlotWidget):
                 self.wallDrawn.emit(x0, y0, x, y)
             return
         self.elementClicked.emit(self.element_at(x, y))
+
+    def _on_box(self, rect: QRectF, additive: bool) -> None:
+        self.boxSelected.emit(self.elements_in(rect.left(), rect.top(), rect.right(), rect.bottom()), additive)
+
+    def elements_in(self, x0: float, y0: float, x1: float, y1: float) -> list[str]:
+        """Ids of the shown walls with both ends, and of the openings with their centre, inside the
+        world box (x0, y0)-(x1, y1) (CAD's window selection)."""
+        if self.building is None or self.storey is None:
+            return []
+        lo, hi = np.minimum([x0, y0], [x1, y1]), np.maximum([x0, y0], [x1, y1])
+        inside = lambda p: bool(np.all((lo <= p) & (p <= hi)))  # noqa: E731
+        ids = []
+        for wall in self.building.walls_of(self.storey.id):
+            if wall.id in self.hidden:
+                continue
+            if inside(np.asarray(wall.start, float)) and inside(np.asarray(wall.end, float)):
+                ids.append(wall.id)
+            for opening in self.building.openings_of(wall.id):
+                a, b = opening_span(wall, opening)
+                if opening.id not in self.hidden and inside((a + b) / 2):
+                    ids.append(opening.id)
+        return ids
 
     def element_at(self, x: float, y: float) -> str:
         """Id of the opening or wall under the world point (openings win), or ""."""

@@ -19,6 +19,8 @@ KIND_COLOURS = {
     "selected": QColor(255, 40, 40),
     "user": QColor(255, 255, 255),
 }
+#: Elements a model check flagged ("to check"): a colour no element kind uses.
+TO_CHECK_COLOUR = QColor(236, 64, 236)
 STATUS_COLOURS = {"proposed": QColor(120, 160, 255), "accepted": QColor(40, 190, 90),
                   "rejected": QColor(220, 60, 60)}
 

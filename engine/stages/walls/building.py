@@ -4,6 +4,7 @@ faces -> pairing -> merging -> joining).
 from __future__ import annotations
 
 import numpy as np
+from cloud2ifc.engine.confidence import calibrate_wall_confidence
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.core.rasters import PlanRaster
 from cloud2ifc.engine.model import PointCloud, Storey
@@ -191,7 +192,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         for w in drafts:
             w.external = is_exterior(w, footprint)
         diag[storey.id]["footprint"] = [list(c) for c in footprint.exterior.coords] if not footprint.is_empty else []
-        walls += make_walls(drafts, storey.id, storey.elevation, storey.height, 0, p.min_length_m)
+        walls += calibrate_wall_confidence(make_walls(drafts, storey.id, storey.elevation, storey.height, 0,
+                                                      p.min_length_m), room_polygon)
     return StageResult({"walls": walls}, diag, warnings)
 
 

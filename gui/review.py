@@ -1,0 +1,157 @@
+"""Review at scale: several elements selected at once (Ctrl+click, Shift+drag box, Ctrl/Shift in the
+tree), accept/reject/delete on the whole selection as one undo step, "accept the rest of this
+storey", the review counter in the status bar, the model checks' "to check" marks (tree filter, plan
+outline, Log after a run) and the plan's legend.
+
+The window keeps `selection` (every selected id, the primary one first) and `selected_id` (the
+primary one: properties, elevation, end handles); `Review` changes both and redraws what shows them.
+"""
+from __future__ import annotations
+
+from PySide6.QtWidgets import QCheckBox, QLabel
+
+from cloud2ifc.engine.checks import check_model
+from cloud2ifc.engine.edits import review_counts, storey_element_ids
+from cloud2ifc.gui.commands import DeleteElementCommand, SetManyFieldsCommand
+
+#: The prompt of the select tool (the default one), in the status bar.
+SELECT_PROMPT = ("Click selects, Ctrl+click adds or removes, Shift+drag selects a box (Ctrl+Shift adds); "
+                 "A accepts, R rejects, Shift+A accepts the rest of the storey")
+
+
+class Review:
+    """The window's review tools: actions, the counter label and the to-check filter box."""
+
+    def __init__(self, window) -> None:
+        self.window = window
+        self.findings: dict[str, list[str]] = {}
+        a = window._action
+        self.actionAcceptRest = a("actionAcceptRest", "Accept Rest of &Storey", self.accept_rest_of_storey,
+                                  "Shift+A", "Accept every element of this storey still proposed (Shift+A)")
+        self.actionSelectStorey = a("actionSelectStorey", "Select All on Storey", self.select_storey, "Ctrl+A",
+                                    "Select every wall and opening of this storey (Ctrl+A)")
+        self.actionLegend = a("actionLegend", "&Legend", window.plan_view.legend.setVisible, "L",
+                              "Show the plan's legend: element kinds, review states, to check (L)", checkable=True)
+        self.actionLegend.setChecked(True)
+        self.counter_label = QLabel("")
+        self.counter_label.setObjectName("reviewCounter")
+        self.counter_label.setToolTip("Elements accepted or rejected: whole building (this storey)")
+        self.to_check_box = QCheckBox("Only to check")
+        self.to_check_box.setObjectName("toCheckBox")
+        self.to_check_box.setToolTip("Show only elements a model check flagged: short walls, close parallel "
+                                     "walls, overlaps, walls outside the slab, overlapping openings, floor "
+                                     "in no space")
+        self.to_check_box.toggled.connect(self._on_to_check)
+        window.plan_view.elementToggled.connect(self.toggle)
+        window.plan_view.boxSelected.connect(self.box_selected)
+        window.tree.elementsSelected.connect(self.select)
+
+    # -- selection -------------------------------------------------------------------------
+    def select(self, element_ids: list[str]) -> None:
+        """Select `element_ids` (existing ones; the first is the primary selection) everywhere."""
+        w = self.window
+        ids = [i for i in dict.fromkeys(element_ids) if w._element_or_none(i) is not None]
+        if len(ids) <= 1:
+            w.select_element(ids[0] if ids else "")
+            return
+        w.selection, w.selected_id = ids, ids[0]
+        w.tree.select_ids(ids)
+        w.plan_view.set_selected(w.selected_id, ids)
+        w._show_selection_details()
+        w.stage_label.setText(f"{len(ids)} elements selected: A accepts, R rejects, Del deletes them all")
+
+    def toggle(self, element_id: str) -> None:
+        """Ctrl+click: add `element_id` to the selection, or take it out."""
+        ids = list(self.window.selection)
+        self.select([i for i in ids if i != element_id] if element_id in ids else ids + [element_id])
+
+    def box_selected(self, element_ids: list[str], additive: bool) -> None:
+        self.select((list(self.window.selection) if additive else []) + element_ids)
+
+    def select_storey(self) -> None:
+        w = self.window
+        storey = w.current_storey()
+        if storey is not None:
+            building, hidden = w.project.building, w.tree.hidden_ids()
+            walls = [x for x in building.walls_of(storey.id) if x.id not in hidden]
+            self.select([x.id for x in walls] + [o.id for x in walls for o in building.openings_of(x.id)
+                                                  if o.id not in hidden])
+
+    # -- batch edits -----------------------------------------------------------------------
+    def set_status(self, element_ids: list[str], status: str) -> None:
+        """Give every element of `element_ids` `status`, as one undo step."""
+        w = self.window
+        ids = [i for i in element_ids if getattr(w._element_or_none(i), "status", status) != status]
+        if ids:
+            w.undo_stack.push(SetManyFieldsCommand(w.project, ids, {"status": status},
+                                                   f"{status.capitalize()} {len(ids)} elements", w.refresh))
+
+    def accept_rest_of_storey(self) -> None:
+        """Accept every element of the current storey that is still proposed."""
+        w = self.window
+        storey = w.current_storey()
+        if storey is None:
+            return
+        building = w.project.building
+        proposed = [i for i in storey_element_ids(building, storey.id) if building.element(i).status == "proposed"]
+        if not proposed:
+            w.log_panel.log(f"every element of {storey.name or storey.id} is reviewed already")
+            return
+        w.undo_stack.push(SetManyFieldsCommand(w.project, proposed, {"status": "accepted"},
+                                               f"Accept the rest of {storey.name or storey.id} ({len(proposed)})",
+                                               w.refresh))
+        w.log_panel.log(f"accepted the {len(proposed)} proposed elements of {storey.name or storey.id}", "ok")
+
+    def delete(self, element_ids: list[str]) -> None:
+        """Delete every element of `element_ids` as one undo step."""
+        w = self.window
+        w.undo_stack.beginMacro(f"Delete {len(element_ids)} elements")
+        for element_id in element_ids:
+            if w._element_or_none(element_id) is not None:      # a wall took its openings with it
+                w.undo_stack.push(DeleteElementCommand(w.project, element_id, w.refresh))
+        w.undo_stack.endMacro()
+
+    # -- what the window shows -------------------------------------------------------------
+    def update_findings(self) -> None:
+        """Run the model checks on the building as it is now (after the user's edits) and mark what
+        they flag in the tree and the plan."""
+        building = self.window.project.building
+        self.findings = {}
+        for finding in (check_model(building).findings if building is not None else []):
+            for element_id in finding.element_ids:
+                self.findings.setdefault(element_id, []).append(finding.message)
+        self.window.tree.findings = self.findings
+        self.window.plan_view.to_check = set(self.findings)
+
+    def log_findings(self) -> None:
+        """The model checks' findings in the Log (after a run)."""
+        building = self.window.project.building
+        if building is None:
+            return
+        report = check_model(building)
+        log = self.window.log_panel.log
+        if not report.findings:
+            log(f"model checks: nothing to check ({report.walls_checked} walls checked)", "ok")
+            return
+        counts = ", ".join(f"{n} {name.replace('_', ' ')}" for name, n in report.counts.items() if n)
+        log(f"model checks: {len(report.findings)} to check ({counts}); tick 'Only to check' in the "
+            "Building tree to list them", "warning")
+        for finding in report.findings:
+            log(finding.message, "warning")
+
+    def update_counter(self) -> None:
+        w = self.window
+        building, storey = w.project.building, w.current_storey()
+        if building is None:
+            self.counter_label.setText("")
+            return
+        done, total = review_counts(building)
+        text = f"{done} of {total} reviewed"
+        if storey is not None:
+            s_done, s_total = review_counts(building, storey.id)
+            text += f" (this storey {s_done} of {s_total})"
+        self.counter_label.setText(text)
+
+    def _on_to_check(self, on: bool) -> None:
+        self.window.tree.to_check_only = on
+        self.window.refresh()
