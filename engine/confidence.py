@@ -5,7 +5,9 @@ shows, with no truth.
     calibrate_wall_confidence(walls, floor)       # sets wall.confidence from it, returns the walls
 
 The evidence, each mapped to a factor in (0, 1] and multiplied:
-- length: a stub (under about a metre) is usually a piece of clutter or of a split wall;
+- length: a stub (under about a metre) is usually a piece of clutter or of a split wall; a wall seen
+  from one side only must be longer (a few metres) to be believed, since clutter, hedges and
+  facades seen through windows are one-sided;
 - point support per m2 of wall face, relative to the storey's well-supported walls (so the score does
   not depend on the scanner's density or the station count): thinly supported pieces score low;
 - both faces seen, or only one (the thickness then assumed);
@@ -24,10 +26,12 @@ from cloud2ifc.engine.model import Wall
 
 #: Confidence of a wall with every piece of evidence at its best: a detection is never certain.
 TOP_CONFIDENCE = 0.98
-#: A wall shorter than this (m) is a stub; the length factor is 1/2 there and rises to 1 at twice it.
+#: A wall shorter than this (m) is a stub: the length factor is 1/2 there, 0.98 at twice the length.
 STUB_LENGTH_M = 0.8
+#: The same for a wall with one face seen.
+ONE_SIDED_STUB_LENGTH_M = 3.0
 #: Below this share of the storey's typical support per m2 of face, the support factor falls off.
-THIN_SUPPORT_SHARE = 0.35
+THIN_SUPPORT_SHARE = 0.2
 #: Factor of a wall with one face seen (its thickness assumed).
 ONE_SIDED_FACTOR = 0.75
 #: Parallel walls closer than this face to face (m), within PARALLEL_DEG, are one wall found twice.
@@ -95,10 +99,11 @@ def _duplicate_share(walls: list[Wall], length: np.ndarray, gap_m: float, parall
 def confidence_from_evidence(evidence: dict) -> np.ndarray:
     """Map `wall_evidence` to confidences in (0, TOP_CONFIDENCE]: the product of one factor per piece
     of evidence (see the module's docstring)."""
-    length = evidence["length_m"]
-    f_length = 1.0 / (1.0 + np.exp(-(length - STUB_LENGTH_M) / (0.25 * STUB_LENGTH_M)))
+    one_sided = evidence["one_sided"]
+    stub = np.where(one_sided, ONE_SIDED_STUB_LENGTH_M, STUB_LENGTH_M)
+    f_length = 1.0 / (1.0 + np.exp(-(evidence["length_m"] - stub) / (0.25 * stub)))
     f_support = np.clip(evidence["support_share"] / THIN_SUPPORT_SHARE, 0.05, 1.0) ** 0.5
-    f_sides = np.where(evidence["one_sided"], ONE_SIDED_FACTOR, 1.0)
+    f_sides = np.where(one_sided, ONE_SIDED_FACTOR, 1.0)
     f_inside = np.clip(evidence["inside_share"], 0.02, 1.0) ** 2
     f_unique = np.clip(1.0 - evidence["duplicate_share"], 0.05, 1.0)
     return TOP_CONFIDENCE * f_length * f_support * f_sides * f_inside * f_unique

@@ -35,6 +35,7 @@ from cloud2ifc.gui.panels.log import LogPanel
 from cloud2ifc.gui.panels.parameters import ParametersPanel
 from cloud2ifc.gui.panels.properties import PropertiesPanel
 from cloud2ifc.gui.review import SELECT_PROMPT, Review
+from cloud2ifc.gui.session import remember_view, restore_view
 from cloud2ifc.engine.edits import element_kind, exportable_building
 from cloud2ifc.engine.project import Project
 from cloud2ifc.gui.views.elevation_view import ElevationView
@@ -420,6 +421,7 @@ class MainWindow(QMainWindow):
             return False
         if not self._confirm_discard():
             return False
+        remember_view(self)
         if path.lower().endswith(PROJECT_SUFFIX):
             return self.open_project(path)
         self._remember(path)
@@ -442,6 +444,7 @@ class MainWindow(QMainWindow):
         except (InputError, ParamsError, OSError, ValueError, KeyError, TypeError) as exc:
             self.show_error("Cannot open project", str(exc), "")
             return False
+        remember_view(self)
         previous = self.project, self.selected_id, self._storey_index
         self.project = project
         self.selected_id = ""
@@ -458,6 +461,7 @@ class MainWindow(QMainWindow):
             return False
         self._remember(path)
         self.undo_stack.clear()
+        restore_view(self)
         self.log_panel.log(f"project {path} opened ({self._counts_text()}); the scan is read again only "
                            "when a re-run needs it", "ok")
         self._update_title()
@@ -551,6 +555,8 @@ class MainWindow(QMainWindow):
             for line in report:
                 self.log_panel.log(line, "warning")
             self.show_state(state, zoom=self._run_kind in ("open", "run all"))
+            if self._run_kind == "open":
+                restore_view(self)
             seconds = time.perf_counter() - self._run_started
             self.timings[self._run_kind] = seconds
             stage_times = ", ".join(f"{k} {v:.2f}s" for k, v in state.timings.items())
@@ -904,6 +910,7 @@ class MainWindow(QMainWindow):
             self.show_error("Cannot save project", f"{path}: {exc}", "")
             return False
         self.undo_stack.setClean()
+        remember_view(self)
         self._remember(path)
         self.log_panel.log(f"project saved to {path}", "ok")
         self._update_title()
@@ -1020,6 +1027,7 @@ class MainWindow(QMainWindow):
         if self.worker is not None:
             self.worker.cancel()
             self.worker.wait(5000)
+        remember_view(self)
         self._save_settings()
         event.accept()
 

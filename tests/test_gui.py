@@ -855,3 +855,210 @@ def test_parameter_labels_say_their_unit_once():
         for info in describe(group):
             label = parameter_label(info["name"], info["unit"])
             assert not info["unit"] or f" {info['unit']} [{info['unit']}]" not in label, label
+
+
+# -- review at scale (issue 16) ----------------------------------------------------------------
+def _world_to_port(view, point):
+    return view.mapFromScene(view.getViewBox().mapViewToScene(QPointF(*point)))
+
+
+def _drag(view, world_from, world_to, modifiers) -> None:
+    """A left-button drag in the plan from one world point to another, holding `modifiers`."""
+    from PySide6.QtCore import QEvent
+    from PySide6.QtGui import QMouseEvent
+    port = view.viewport()
+    steps = [_world_to_port(view, np.asarray(world_from) + t * np.subtract(world_to, world_from))
+             for t in np.linspace(0, 1, 8)]
+
+    def send(kind, pos, button, buttons):
+        event = QMouseEvent(kind, QPointF(pos), QPointF(port.mapToGlobal(pos)), button, buttons, modifiers)
+        QCoreApplication.sendEvent(port, event)
+    send(QEvent.MouseButtonPress, steps[0], Qt.LeftButton, Qt.LeftButton)
+    for pos in steps[1:]:
+        send(QEvent.MouseMove, pos, Qt.NoButton, Qt.LeftButton)
+    send(QEvent.MouseButtonRelease, steps[-1], Qt.LeftButton, Qt.NoButton)
+
+
+def test_box_select_then_accept_all_is_one_undo_step_and_the_counter_follows(qtbot, review):
+    from cloud2ifc.engine.edits import review_counts
+    window = review
+    building = window.project.building
+    storey = building.storeys[0]
+    walls = building.walls_of(storey.id)
+    expected = {w.id for w in walls} | {o.id for w in walls for o in building.openings_of(w.id)}
+    total = review_counts(building)[1]
+    storey_total = review_counts(building, storey.id)[1]
+    assert total == len(building.walls) + len(building.openings) + len(building.slabs) + len(building.spaces)
+    assert window.review.counter_label.text() == f"0 of {total} reviewed (this storey 0 of {storey_total})"
+    window.plan_view.zoom_to_extent()
+    qtbot.wait(50)
+    ends = np.array([p for w in walls for p in (w.start, w.end)])
+    range_before = window.plan_view.getViewBox().viewRange()
+    _drag(window.plan_view, ends.min(axis=0) - 0.3, ends.max(axis=0) + 0.3, Qt.ShiftModifier)
+    assert set(window.selection) == expected                   # every wall and opening of the storey
+    assert window.plan_view.getViewBox().viewRange() == range_before          # a box, not a pan
+    assert window.plan_view.selected_ids == expected
+    assert len(window.tree.selected_ids()) == len(expected)
+    save_shot(window.plan_view, "14_box_selected")
+    # Ctrl+click takes one wall out of the selection, and puts it back
+    wall = max(walls, key=lambda w: w.length)
+    free = next(u for u in np.linspace(0.05, 0.95, 37) * wall.length
+                if not any(o.u_start_m - 0.1 <= u <= o.u_start_m + o.width_m + 0.1
+                           for o in building.openings_of(wall.id)))
+    pos = _world_to_port(window.plan_view, np.asarray(wall.start) + wall.direction * free)
+    qtbot.mouseClick(window.plan_view.viewport(), Qt.LeftButton, Qt.ControlModifier, pos)
+    assert wall.id not in window.selection and len(window.selection) == len(expected) - 1
+    qtbot.mouseClick(window.plan_view.viewport(), Qt.LeftButton, Qt.ControlModifier, pos)
+    assert set(window.selection) == expected
+    window.activateWindow()
+    window.plan_view.setFocus()
+    started = time.perf_counter()
+    qtbot.keyClick(window.plan_view, Qt.Key_A)
+    seconds = time.perf_counter() - started
+    assert all(building.element(i).status == "accepted" for i in expected)
+    assert window.review.counter_label.text() == (f"{len(expected)} of {total} reviewed "
+                                                 f"(this storey {len(expected)} of {storey_total})")
+    window.undo_stack.undo()                                   # one step undoes the whole batch
+    assert all(building.element(i).status == "proposed" for i in expected)
+    assert window.review.counter_label.text().startswith(f"0 of {total}")
+    print(f"\naccept {len(expected)} selected: {seconds * 1000:.0f} ms")
+
+
+def test_accept_the_rest_of_a_storey_and_review_several_rows_of_the_tree(qtbot, review):
+    from cloud2ifc.engine.edits import review_counts, storey_element_ids
+    window = review
+    building = window.project.building
+    storey = building.storeys[0]
+    walls = building.walls_of(storey.id)
+    window.select_element(walls[0].id)
+    window.actionReject.trigger()
+    window.activateWindow()
+    window.plan_view.setFocus()
+    qtbot.keyClick(window.plan_view, Qt.Key_A, Qt.ShiftModifier)
+    ids = storey_element_ids(building, storey.id)
+    assert building.wall(walls[0].id).status == "rejected"                  # reviewed already: kept
+    assert all(building.element(i).status == "accepted" for i in ids if i != walls[0].id)
+    assert review_counts(building, storey.id) == (len(ids), len(ids))
+    assert f"(this storey {len(ids)} of {len(ids)})" in window.review.counter_label.text()
+    other = building.walls_of(building.storeys[1].id)[:3]
+    window.set_current_storey(1)
+    tree = window.tree
+    first = tree.item_for(other[0].id)
+    tree.scrollToItem(first)
+    qtbot.mouseClick(tree.viewport(), Qt.LeftButton, pos=tree.visualItemRect(first).center())
+    for wall in other[1:]:
+        item = tree.item_for(wall.id)
+        tree.scrollToItem(item)
+        qtbot.mouseClick(tree.viewport(), Qt.LeftButton, Qt.ControlModifier, tree.visualItemRect(item).center())
+    assert set(window.selection) == {w.id for w in other}
+    window.actionReject.trigger()
+    assert [building.wall(w.id).status for w in other] == ["rejected"] * 3
+    window.undo_stack.undo()
+    assert [building.wall(w.id).status for w in other] == ["proposed"] * 3
+
+
+def _with_junk(state):
+    """A copy of the demo's result with a 0.4 m stub and a duplicate 0.1 m off a wall, on storey 0."""
+    from cloud2ifc.engine.model import Wall
+    state = fresh_copy(state)
+    building = state.building
+    wall = max(building.walls_of(building.storeys[0].id), key=lambda w: w.length)
+    offset = wall.normal * (wall.thickness + 0.1)
+    mid = (np.asarray(wall.start) + wall.end) / 2 - wall.normal * 1.5
+    building.walls += [
+        dataclasses.replace(wall, id="W0-stub", start=list(mid), end=list(mid + wall.direction * 0.4)),
+        dataclasses.replace(wall, id="W0-dup", start=list(np.asarray(wall.start) + offset),
+                            end=list(np.asarray(wall.end) + offset), point_support=wall.point_support // 4)]
+    return state, wall
+
+
+def test_to_check_filter_lists_what_the_model_checks_flag_with_a_legend(qtbot, window, reference_state, demo_run):
+    from cloud2ifc.engine.checks import check_model
+    from cloud2ifc.gui.panels.building_tree import ID_ROLE, TO_CHECK_MARK
+    assert "model checks: nothing to check (17 walls checked)" in demo_run["log"]
+    state, wall = _with_junk(reference_state)
+    window.show_state(state)
+    flagged = {i for f in check_model(window.project.building).findings for i in f.element_ids}
+    assert {"W0-stub", "W0-dup", wall.id} <= flagged
+    assert window.plan_view.to_check == flagged
+    assert window.tree.item_for("W0-stub").text(0).startswith(TO_CHECK_MARK)
+    assert "is 0.40 m long" in window.tree.item_for("W0-stub").toolTip(0)
+    window.review.to_check_box.setChecked(True)
+
+    def listed():
+        out, stack = set(), [window.tree.topLevelItem(i) for i in range(window.tree.topLevelItemCount())]
+        while stack:
+            item = stack.pop()
+            key = item.data(0, ID_ROLE)
+            if key and not key.startswith("#") and item.parent() is not None and item.parent().data(0, ID_ROLE) \
+                    not in (None, "#storeys"):
+                out.add(key)
+            stack.extend(item.child(i) for i in range(item.childCount()))
+        return out
+    assert listed() == flagged
+    # the legend names the kinds, the review states and "to check"
+    entries = window.plan_view.legend_entries()
+    assert {"exterior wall", "interior wall", "door", "window", "proposed", "accepted", "rejected (crossed)",
+            "to check"} <= set(entries)
+    assert window.plan_view.legend.isVisible()
+    save_shot(window, "15_to_check")
+    window.activateWindow()
+    window.plan_view.setFocus()
+    qtbot.keyClick(window.plan_view, Qt.Key_L)
+    assert not window.plan_view.legend.isVisible()
+    qtbot.keyClick(window.plan_view, Qt.Key_L)
+    window.review.to_check_box.setChecked(False)
+    assert "W0-stub" in listed() and len(listed()) > len(flagged)
+
+
+def test_a_rejected_stub_is_drawn_clearly(qtbot, review):
+    from PySide6.QtGui import QColor
+    from cloud2ifc.gui.views import style
+    window = review
+    state, _ = _with_junk(window.project.state)
+    window.show_state(state)
+    window.select_element("W0-stub")
+    window.actionReject.trigger()
+    window.select_element("")
+    window.plan_view.zoom_to_element("W0-stub", margin_m=1.0)
+    qtbot.wait(50)
+    image = window.plan_view.grab().toImage()
+    red = style.STATUS_COLOURS["rejected"]
+    target = np.array([red.red(), red.green(), red.blue()])
+    pixels = np.array([[QColor(image.pixel(x, y)).getRgb()[:3] for x in range(0, image.width(), 2)]
+                       for y in range(0, image.height(), 2)])
+    near = np.abs(pixels - target).sum(axis=2) < 60
+    save_shot(window.plan_view, "16_rejected_stub")
+    assert near.sum() >= 20, "the rejected stub is not drawn in the rejected colour"
+
+
+def test_storey_zoom_and_layout_come_back_when_a_project_is_reopened(qtbot, review, tmp_path):
+    from PySide6.QtCore import QRectF
+    window = review
+    path = tmp_path / "view.c2i"
+    assert window.save_project(str(path))
+    window.set_current_storey(1)
+    wall = window.project.building.walls_of(window.project.building.storeys[1].id)[0]
+    window.plan_view.zoom_to_element(wall.id, margin_m=0.5)
+    window.resizeDocks([window.tree_dock], [420], Qt.Horizontal)
+    qtbot.wait(50)
+    view_range = window.plan_view.getViewBox().viewRange()
+    tree_width, geometry = window.tree_dock.width(), window.geometry()
+    window.close()
+    again = _new_window(tmp_path / "settings.ini")
+    qtbot.addWidget(again)
+    again.show()
+    qtbot.waitExposed(again)
+    assert again.tree_dock.width() == tree_width and again.geometry().size() == geometry.size()
+    assert again.open_project(str(path))
+    assert again.current_storey_index() == 1
+    qtbot.wait(50)
+    got = again.plan_view.getViewBox().viewRange()
+    # the same part of the plan (the aspect lock may widen one axis to the new pane)
+    shown = QRectF(got[0][0], got[1][0], got[0][1] - got[0][0], got[1][1] - got[1][0])
+    for x, y in ((view_range[0][0] + view_range[0][1]) / 2, (view_range[1][0] + view_range[1][1]) / 2), \
+            tuple(wall.start), tuple(wall.end):
+        assert shown.contains(QPointF(x, y))
+    w0, h0 = view_range[0][1] - view_range[0][0], view_range[1][1] - view_range[1][0]
+    assert min(abs(shown.width() - w0) / w0, abs(shown.height() - h0) / h0) < 0.05, (shown, view_range)
+    assert shown.width() < 1.5 * w0 and shown.height() < 1.5 * h0
