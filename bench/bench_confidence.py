@@ -71,6 +71,14 @@ def main() -> None:
     scores, labels = np.concatenate(pooled_scores), np.concatenate(pooled_labels)
     print(f"pooled: {len(labels)} walls, {labels.sum()} true, {(~labels).sum()} false; ROC AUC "
           f"{roc_auc(scores, labels):.3f}")
+    # calibration: the share of true walls among those given a confidence in each band
+    edges = (0.0, 0.3, 0.5, 0.7, 0.9, 1.01)
+    bands = np.digitize(scores, edges[1:-1])
+    print("confidence band   walls  share true")
+    for k in range(len(edges) - 1):
+        inside = bands == k
+        share = f"{labels[inside].mean():.2f}" if inside.any() else "  - "
+        print(f"  {edges[k]:.1f} - {min(edges[k + 1], 1.0):.1f}       {inside.sum():>5}  {share}")
 
 
 if __name__ == "__main__":

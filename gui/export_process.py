@@ -1,11 +1,12 @@
-"""The IFC export as a child process (Qt-free): ifcopenshell's writer and validator hold Python's
-GIL for seconds at a time, which would freeze the window even from a worker thread; a process
-also makes Cancel immediate (it is terminated).
+"""The IFC export in a child process kept for the session (Qt-free): ifcopenshell's writer and
+validator hold Python's GIL for seconds at a time, which would freeze the window even from a worker
+thread; a process also makes Cancel immediate (it is terminated, and started again when needed).
 
-`export_in_child(building_dict, params_dict, path, messages)` is the process target: it writes
-the IFC to `path`, validates it and puts ("progress", fraction, step), then ("done", summary) or
-("failed", message, details) on the `messages` queue. The summary says what the file holds, read
-back from the written model, and the writer's notes on what it left out.
+The process (`ExportService`, one per application: `shared_export_service()`) is started before the
+first export is asked for (the window starts it when a result is shown), imports ifcopenshell and compiles the IFC4 rules once: an export then pays
+for writing and for checking, not for imports or the rules' compilation. For each task it writes the
+IFC, puts ("written", {...}) on the messages queue (the window moves the file into place and shows
+what it holds at once), then validates and puts ("validated", {...}); or ("failed", message, details).
 """
 from __future__ import annotations
 
@@ -31,7 +32,26 @@ def written_elements(model) -> dict[str, str]:
     return written
 
 
-def export_in_child(building_dict: dict, params_dict: dict, path: str, messages) -> None:
+def serve_exports(tasks, messages) -> None:
+    """The export process: import the writer, put ("ready",), then run each (building dict, params
+    dict, path) task from `tasks` until None comes. While no task waits, it compiles the schema's
+    rules once (seconds), so that a later validation only checks."""
+    import ifcopenshell
+    from cloud2ifc.engine.ifc import validate_ifc, write_ifc  # noqa: F401 (imported now, not at the export)
+    messages.put(("ready",))
+    warm = False
+    while True:
+        if not warm and tasks.empty():
+            validate_ifc(ifcopenshell.file(schema="IFC4"))
+            warm = True
+        task = tasks.get()
+        if task is None:
+            return
+        export_one(*task, messages)
+
+
+def export_one(building_dict: dict, params_dict: dict, path: str, messages) -> None:
+    """Write the IFC to `path` and validate it, putting the messages the module's docstring lists."""
     try:
         from cloud2ifc.engine.errors import InputError
         from cloud2ifc.engine.ifc import validate_ifc, write_ifc
@@ -42,19 +62,74 @@ def export_in_child(building_dict: dict, params_dict: dict, path: str, messages)
         messages.put(("progress", 0.1, "writing IFC"))
         started = time.perf_counter()
         model = write_ifc(building, path, params)
-        write_s = time.perf_counter() - started
-        written, notes = written_elements(model), export_notes(building, params)
-        messages.put(("progress", 0.5, "validating IFC"))
+        messages.put(("written", {"write_s": time.perf_counter() - started, "written": written_elements(model),
+                                  "notes": export_notes(building, params)}))
+        messages.put(("progress", 0.6, "validating IFC"))
         started = time.perf_counter()
         errors = validate_ifc(model)
-        messages.put(("done", {"errors": errors, "write_s": write_s, "validate_s": time.perf_counter() - started,
-                               "written": written, "notes": notes}))
+        messages.put(("validated", {"errors": errors, "validate_s": time.perf_counter() - started}))
     except InputError as exc:
         messages.put(("failed", str(exc), traceback.format_exc()))
     except OSError as exc:
         messages.put(("failed", f"{path}: cannot write IFC: {exc.strerror or exc}", traceback.format_exc()))
     except Exception as exc:  # an engine bug: report it to the window, never hang it
         messages.put(("failed", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
+
+
+class ExportService:
+    """The session's export process: `start()` (idempotent, returns at once), `submit(task)`,
+    `get(timeout_s)` for its next message, `stop()` (terminates it: Cancel, or the window closing)."""
+
+    def __init__(self) -> None:
+        self._process = None
+        self._tasks = self._messages = None
+
+    def start(self) -> None:
+        if self.alive():
+            return
+        import multiprocessing
+        context = multiprocessing.get_context("spawn")     # never fork a process that runs Qt
+        self._tasks, self._messages = context.Queue(), context.Queue()
+        self._process = context.Process(target=serve_exports, name="cloud2ifc-export", daemon=True,
+                                        args=(self._tasks, self._messages))
+        self._process.start()
+
+    def alive(self) -> bool:
+        return self._process is not None and self._process.is_alive()
+
+    def exit_code(self):
+        return None if self._process is None else self._process.exitcode
+
+    def submit(self, building_dict: dict, params_dict: dict, path: str) -> None:
+        self.start()
+        self._tasks.put((building_dict, params_dict, path))
+
+    def get(self, timeout_s: float):
+        """The process's next message that is not ("ready",); raises queue.Empty after `timeout_s`."""
+        while True:
+            message = self._messages.get(timeout=timeout_s)
+            if message[0] != "ready":
+                return message
+
+    def stop(self) -> None:
+        if self._process is None:
+            return
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join(5)
+        for q in (self._tasks, self._messages):
+            q.close()
+        self._process = self._tasks = self._messages = None
+
+
+_SHARED: list[ExportService] = []
+
+
+def shared_export_service() -> ExportService:
+    """The one export process of the application (every window uses it; it ends with the app)."""
+    if not _SHARED:
+        _SHARED.append(ExportService())
+    return _SHARED[0]
 
 
 def export_summary(building, written: dict[str, str], notes: list[str]) -> tuple[dict, list[str]]:

@@ -29,7 +29,7 @@ from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import Opening, Storey, Wall
 from cloud2ifc.engine.params import ParamsError, describe, set_value
 from cloud2ifc.gui.commands import AddElementCommand, DeleteElementCommand, SetFieldsCommand
-from cloud2ifc.gui.export_process import export_summary
+from cloud2ifc.gui.export_process import export_summary, shared_export_service
 from cloud2ifc.gui.panels.building_tree import BuildingTree
 from cloud2ifc.gui.panels.log import LogPanel
 from cloud2ifc.gui.panels.parameters import ParametersPanel
@@ -54,6 +54,7 @@ LAYOUT_VERSION = 2
 class MainWindow(QMainWindow):
     pipelineFinished = Signal(str)          # "finished", "error" or "cancelled"
     exportFinished = Signal(str)            # the same, for an IFC export
+    exportWritten = Signal(str)             # the IFC's path, once it is in place (validation follows)
 
     def __init__(self, settings: QSettings | None = None) -> None:
         super().__init__()
@@ -61,6 +62,7 @@ class MainWindow(QMainWindow):
         self.settings = settings or QSettings("cloud2ifc", "cloud2ifc")
         self.project = Project()
         self.undo_stack = QUndoStack(self)
+        self.export_service = shared_export_service()
         self.worker: BackgroundTask | None = None
         self._export_context: tuple = ()
         self._outcome: tuple = ()
@@ -462,6 +464,7 @@ class MainWindow(QMainWindow):
         self._remember(path)
         self.undo_stack.clear()
         restore_view(self)
+        self.export_service.start()
         self.log_panel.log(f"project {path} opened ({self._counts_text()}); the scan is read again only "
                            "when a re-run needs it", "ok")
         self._update_title()
@@ -557,6 +560,7 @@ class MainWindow(QMainWindow):
             self.show_state(state, zoom=self._run_kind in ("open", "run all"))
             if self._run_kind == "open":
                 restore_view(self)
+            self.export_service.start()        # ready before the user asks for an export
             seconds = time.perf_counter() - self._run_started
             self.timings[self._run_kind] = seconds
             stage_times = ", ".join(f"{k} {v:.2f}s" for k, v in state.timings.items())
@@ -930,9 +934,10 @@ class MainWindow(QMainWindow):
     def export_ifc(self, path) -> bool:
         """Start writing the reviewed building (rejected elements left out) as IFC4 to `path` and
         validating it, in the background (progress and Cancel in the status bar). When it ends,
-        `exportFinished` is emitted ("finished", "error" or "cancelled"), `last_export` holds the
-        summary {"path", "per_storey", "errors", "seconds", "left_out"} (None unless finished), counted
-        in the written file, and the summary is shown in a non-modal message and the Log. Returns
+        The summary, counted in the written file, is shown in a non-modal message and the Log as soon
+        as the file is in place (`timings["export"]`), the validation's outcome added when it ends.
+        Then `exportFinished` is emitted ("finished", "error" or "cancelled") and `last_export` holds
+        {"path", "per_storey", "errors", "seconds", "validate_s", "left_out"} (None unless finished). Returns
         False when nothing was started."""
         path = os.path.abspath(os.fspath(path))
         if self.project.building is None:
@@ -944,15 +949,43 @@ class MainWindow(QMainWindow):
         rejected = sum(e.status == "rejected" for g in (self.project.building.walls, self.project.building.openings,
                                                          self.project.building.slabs, self.project.building.spaces)
                        for e in g)
-        worker = ExportWorker(building, path, self.project.params)
+        worker = ExportWorker(building, path, self.project.params, self.export_service)
+        worker.written.connect(self._export_written)
         self._export_context = (building, rejected)
         self.log_panel.log(f"exporting IFC to {path}")
         return self._start(worker, "export")
 
+    def _export_written(self, info: dict) -> None:
+        """The IFC is in place: show what it holds (counted in the file, what was left out named),
+        with the validation still running; `_export_finished` adds its result."""
+        building, rejected = self._export_context
+        per_storey, left_out = export_summary(building, info["written"], info["notes"])
+        lines = [f"{name}: {c['walls']} walls, {c['doors']} doors, {c['windows']} windows, {c['slabs']} slabs, "
+                 f"{c['spaces']} spaces" for name, c in per_storey.items()]
+        seconds = time.perf_counter() - self._run_started
+        summary = (f"Wrote {info['path']}\n(in {seconds:.1f} s, {info['write_s']:.1f} s of it writing)\n\n"
+                   + "\n".join(lines) + f"\n\n{rejected} rejected element(s) left out.")
+        if left_out:
+            summary += f"\n\nNot written ({len(left_out)}):\n" + "\n".join(left_out[:12]) + (
+                f"\n... and {len(left_out) - 12} more, see the Log" if len(left_out) > 12 else "")
+        self.log_panel.log(summary.split("\n\nNot written")[0].replace("\n\n", "\n"), "ok" if not left_out else "warning")
+        for line in left_out:
+            self.log_panel.log(line, "warning")
+        self._info("IFC exported", summary + "\n\nValidation: running...")
+        self._export_context = (building, rejected, summary, per_storey, left_out)
+        self.timings["export"] = seconds
+        self.stage_label.setText(f"wrote {os.path.basename(info['path'])}; validating it")
+        self.exportWritten.emit(info["path"])
+
     def _export_finished(self, worker: "ExportWorker", outcome: tuple) -> None:
         status = outcome[0]
         if status == "cancelled":
-            self.log_panel.log(f"IFC export cancelled: {worker.path} was not written", "warning")
+            if worker.written_path:
+                self.log_panel.log(f"IFC validation cancelled: {worker.written_path} was written but not "
+                                   "validated", "warning")
+                self._set_export_message("Validation: cancelled (the file is written, not validated)")
+            else:
+                self.log_panel.log(f"IFC export cancelled: {worker.path} was not written", "warning")
             self.stage_label.setText("Export cancelled")
             return
         if status != "finished":
@@ -960,30 +993,29 @@ class MainWindow(QMainWindow):
             self.stage_label.setText("Export failed")
             return
         result = outcome[1]
-        building, rejected = self._export_context
-        # counted in the file the writer wrote, not in the window: what it left out is named
-        per_storey, left_out = export_summary(building, result["written"], result["notes"])
+        _, _, summary, per_storey, left_out = self._export_context
         errors = result["errors"]
-        lines = [f"{name}: {c['walls']} walls, {c['doors']} doors, {c['windows']} windows, {c['slabs']} slabs, "
-                 f"{c['spaces']} spaces" for name, c in per_storey.items()]
         validity = "valid (no schema or rule errors)" if not errors else f"{len(errors)} validation error(s), see the Log"
-        seconds = result["write_s"] + result["validate_s"]
-        summary = (f"Wrote {result['path']}\n(written in {result['write_s']:.1f} s, validated in "
-                   f"{result['validate_s']:.1f} s)\n\n" + "\n".join(lines)
-                   + f"\n\n{rejected} rejected element(s) left out.\nValidation: {validity}")
-        text = summary if not left_out else summary + f"\n\nNot written ({len(left_out)}):\n" + "\n".join(
-            left_out[:12]) + (f"\n... and {len(left_out) - 12} more, see the Log" if len(left_out) > 12 else "")
-        self.log_panel.log(summary.replace("\n\n", "\n"), "ok" if not errors and not left_out else "warning")
-        for line in left_out:
-            self.log_panel.log(line, "warning")
+        self._set_export_message(f"Validation: {validity} ({result['validate_s']:.1f} s)")
+        self.log_panel.log(f"IFC validation of {result['path']}: {validity}, in {result['validate_s']:.1f} s",
+                           "ok" if not errors else "warning")
         for error in errors[:20]:
             self.log_panel.log(error, "error")
-        self._info("IFC exported", text)
         self._remember_folder(result["path"])
-        self.timings["export"] = seconds
+        self.timings["export validation"] = result["validate_s"]
         self.stage_label.setText(f"exported {os.path.basename(result['path'])}")
-        self.last_export = {"path": result["path"], "per_storey": per_storey, "errors": errors, "seconds": seconds,
+        self.last_export = {"path": result["path"], "per_storey": per_storey, "errors": errors,
+                            "seconds": self.timings["export"], "validate_s": result["validate_s"],
                             "left_out": left_out}
+
+    def _set_export_message(self, validation: str) -> None:
+        """Put the validation's outcome under the export summary, in its message box when still open."""
+        summary = self._export_context[2]
+        box = self.last_message
+        if box is not None and box.windowTitle() == "IFC exported" and box.isVisible():
+            box.setText(summary + "\n\n" + validation)
+        else:
+            self._info("IFC exported", summary + "\n\n" + validation)
 
     def _remember_folder(self, path: str) -> None:
         self.settings.setValue("lastFolder", os.path.dirname(os.path.abspath(path)))

@@ -105,22 +105,28 @@ class PipelineWorker(BackgroundTask):
 
 class ExportWorker(BackgroundTask):
     """Write `building` (already stripped of rejected elements) as IFC4 to `path`, then validate it,
-    in a child process (gui.export_process: the IFC library holds the GIL, and Cancel can stop it).
+    in the session's export process (gui.export_process.ExportService: the IFC library holds the
+    GIL, and Cancel can stop it).
 
-    The file is written into a temporary folder next to `path` and moved over `path` only when
-    writing and validation finished without a cancel, so a cancelled or failed export leaves any
-    earlier file at `path` untouched. succeeded carries {"path", "errors", "write_s", "validate_s"}.
+    The file is written into a temporary folder next to `path` and moved over `path` as soon as it is
+    written, before the validation: `written` is emitted then with {"path", "write_s", "written",
+    "notes"}. A cancel or failure before that leaves any earlier file at `path` untouched; a cancel
+    during the validation leaves the new file, not validated (`written_path` says so).
+    succeeded carries {"path", "errors", "write_s", "validate_s", "written", "notes"}.
     """
 
     kind = "export"
-    #: How often the worker looks at the child and the cancel flag.
+    written = Signal(object)
+    #: How often the worker looks at the process and the cancel flag.
     POLL_S = 0.05
 
-    def __init__(self, building, path: str, params: Params, parent=None) -> None:
+    def __init__(self, building, path: str, params: Params, service, parent=None) -> None:
         super().__init__(parent)
         self.building_dict = building.to_dict()
         self.params_dict = params.to_dict()
         self.path = os.path.abspath(os.fspath(path))
+        self.service = service
+        self.written_path = ""
 
     def work(self):
         folder = os.path.dirname(self.path)
@@ -135,41 +141,39 @@ class ExportWorker(BackgroundTask):
         try:
             # same file name inside the scratch folder: the name written in the IFC header stays right
             draft = os.path.join(scratch, os.path.basename(self.path))
-            result = self._run_child(draft)
-            os.replace(draft, self.path)
+            result = self._run_export(draft)
         finally:
             shutil.rmtree(scratch, ignore_errors=True)
         self.report(1.0, "exported")
         return {"path": self.path, **result}
 
-    def _run_child(self, draft: str) -> dict:
-        import multiprocessing
+    def _run_export(self, draft: str) -> dict:
         import queue
-        from cloud2ifc.gui.export_process import export_in_child
-        context = multiprocessing.get_context("spawn")     # never fork a process that runs Qt
-        messages = context.Queue()
-        child = context.Process(target=export_in_child, name="cloud2ifc-export", daemon=True,
-                                args=(self.building_dict, self.params_dict, draft, messages))
-        child.start()
+        self.service.submit(self.building_dict, self.params_dict, draft)
+        result = {}
         try:
             while True:
                 if self._cancel.is_set():
-                    raise Cancelled("cancelled during IFC export")
+                    raise Cancelled("cancelled during IFC validation" if self.written_path
+                                    else "cancelled during IFC export")
                 try:
-                    message = messages.get(timeout=self.POLL_S)
+                    message = self.service.get(self.POLL_S)
                 except queue.Empty:
-                    if not child.is_alive():
+                    if not self.service.alive():
                         raise RuntimeError(f"the export process ended without a result "
-                                           f"(exit code {child.exitcode})") from None
+                                           f"(exit code {self.service.exit_code()})") from None
                     continue
                 if message[0] == "progress":
                     self.report(message[1], message[2])
-                elif message[0] == "done":
-                    return message[1]
-                else:       # the child's one-line message, naming the file the user chose
+                elif message[0] == "written":
+                    os.replace(draft, self.path)
+                    self.written_path = self.path
+                    result.update(message[1])
+                    self.written.emit({"path": self.path, **message[1]})
+                elif message[0] == "validated":
+                    return {**result, **message[1]}
+                else:       # the process's one-line message, naming the file the user chose
                     raise InputError("", message[1].replace(draft, self.path))
-        finally:
-            if child.is_alive():
-                child.terminate()
-            child.join(5)
-            messages.close()
+        except (Cancelled, RuntimeError):
+            self.service.stop()          # stopped or lost mid-task: a new process serves the next export
+            raise

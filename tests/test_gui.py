@@ -959,7 +959,6 @@ def test_accept_the_rest_of_a_storey_and_review_several_rows_of_the_tree(qtbot, 
 
 def _with_junk(state):
     """A copy of the demo's result with a 0.4 m stub and a duplicate 0.1 m off a wall, on storey 0."""
-    from cloud2ifc.engine.model import Wall
     state = fresh_copy(state)
     building = state.building
     wall = max(building.walls_of(building.storeys[0].id), key=lambda w: w.length)
@@ -1062,3 +1061,25 @@ def test_storey_zoom_and_layout_come_back_when_a_project_is_reopened(qtbot, revi
     w0, h0 = view_range[0][1] - view_range[0][0], view_range[1][1] - view_range[1][0]
     assert min(abs(shown.width() - w0) / w0, abs(shown.height() - h0) / h0) < 0.05, (shown, view_range)
     assert shown.width() < 1.5 * w0 and shown.height() < 1.5 * h0
+
+
+def test_export_puts_the_file_in_place_before_validating_it_and_reports_both(qtbot, review, tmp_path):
+    window = review
+    path = tmp_path / "first.ifc"
+    seen = []
+    window.exportWritten.connect(lambda p: seen.append((os.path.isfile(p), window.last_message.text(),
+                                                        window.worker is not None)))
+    status, seconds = run_and_wait(qtbot, window, lambda: window.export_ifc(path), signal=window.exportFinished)
+    assert status == "finished", window.log_panel.text()
+    in_place, text, validating = seen[0]
+    assert in_place and validating and "Validation: running" in text and "Level 0:" in text
+    assert "Validation: valid" in window.last_message.text()
+    assert "IFC validation of" in window.log_panel.text()
+    first = window.timings["export"]
+    # the second export finds the export process warm (ifcopenshell imported, the rules compiled)
+    status, _ = run_and_wait(qtbot, window, lambda: window.export_ifc(tmp_path / "second.ifc"),
+                             signal=window.exportFinished)
+    assert status == "finished"
+    print(f"\ndemo export, file in place: first {first:.1f} s, second {window.timings['export']:.1f} s; "
+          f"validation {window.last_export['validate_s']:.1f} s")
+    assert window.timings["export"] < seconds
