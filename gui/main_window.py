@@ -28,6 +28,7 @@ from cloud2ifc.engine import __version__
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import Opening, Storey, Wall
 from cloud2ifc.engine.params import ParamsError, describe, set_value
+from cloud2ifc.gui.drafting import joined_ends
 from cloud2ifc.gui.commands import AddElementCommand, DeleteElementCommand, SetFieldsCommand
 from cloud2ifc.gui.export_process import export_summary, shared_export_service
 from cloud2ifc.gui.panels.building_tree import BuildingTree
@@ -320,6 +321,7 @@ class MainWindow(QMainWindow):
         self.plan_view.wallEndMoved.connect(self._on_wall_end_moved)
         self.plan_view.wallDrawn.connect(self._on_wall_drawn)
         self.plan_view.elementMenuRequested.connect(self.show_element_menu)
+        self.plan_view.promptChanged.connect(self.stage_label.setText)
         self.properties.editRequested.connect(self._on_property_edit)
         self.properties.editRefused.connect(lambda text: self.log_panel.log(text, "warning"))
         self.parameters.rerunRequested.connect(self.rerun_from_group)
@@ -824,9 +826,9 @@ class MainWindow(QMainWindow):
             self.cancel_run()
 
     def _on_add_wall_tool(self, on: bool) -> None:
-        self.plan_view.set_add_wall_mode(on)
-        self.stage_label.setText("Add wall: click its first end point in the plan (Esc ends the tool)" if on
-                                 else SELECT_PROMPT)
+        self.plan_view.set_add_wall_mode(on)        # the plan gives the tool's prompts
+        if not on:
+            self.stage_label.setText(SELECT_PROMPT)
 
     def shortcut_list(self) -> list[tuple[str, str]]:
         """(keys, what they do) of every action with a shortcut, in the order they were made."""
@@ -884,7 +886,17 @@ class MainWindow(QMainWindow):
             self._edit(element_id, {field: value}, f"Edit {element_id}.{field}")
 
     def _on_wall_end_moved(self, wall_id: str, which: str, x: float, y: float) -> None:
-        self._edit(wall_id, {which: [x, y]}, f"Move {wall_id} {which}")
+        """A dragged wall end (snapped by the plan): the ends joined to it move with it, in one undo step."""
+        wall = self._element_or_none(wall_id)
+        if wall is None:
+            return
+        joined = joined_ends(self.project.building.walls_of(wall.storey_id), wall_id, which)
+        self.undo_stack.beginMacro(f"Move {wall_id} {which}" + (f" and {len(joined)} joined end(s)" if joined else ""))
+        for element_id, end in [(wall_id, which)] + joined:
+            self._edit(element_id, {end: [x, y]}, f"Move {element_id} {end}")
+        self.undo_stack.endMacro()
+        self.stage_label.setText(f"moved {wall_id} {which}" + (f" and the joined {', '.join(i for i, _ in joined)}"
+                                                               if joined else "") + f" to ({x:.3f}, {y:.3f})")
 
     def _on_wall_drawn(self, x0: float, y0: float, x1: float, y1: float) -> None:
         storey = self.current_storey()

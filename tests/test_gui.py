@@ -873,6 +873,7 @@ def _drag(view, world_from, world_to, modifiers) -> None:
     def send(kind, pos, button, buttons):
         event = QMouseEvent(kind, QPointF(pos), QPointF(port.mapToGlobal(pos)), button, buttons, modifiers)
         QCoreApplication.sendEvent(port, event)
+    send(QEvent.MouseMove, steps[0], Qt.NoButton, Qt.NoButton)            # hover first, as a hand does
     send(QEvent.MouseButtonPress, steps[0], Qt.LeftButton, Qt.LeftButton)
     for pos in steps[1:]:
         send(QEvent.MouseMove, pos, Qt.NoButton, Qt.LeftButton)
@@ -1083,3 +1084,94 @@ def test_export_puts_the_file_in_place_before_validating_it_and_reports_both(qtb
     print(f"\ndemo export, file in place: first {first:.1f} s, second {window.timings['export']:.1f} s; "
           f"validation {window.last_export['validate_s']:.1f} s")
     assert window.timings["export"] < seconds
+
+
+# -- drafting (issue 16) -----------------------------------------------------------------------
+def test_drawing_a_wall_snaps_to_wall_ends_and_faces_and_takes_a_typed_length(qtbot, review):
+    window = review
+    building = window.project.building
+    view = window.plan_view
+    wall = max(building.walls_of(building.storeys[0].id), key=lambda w: w.length)
+    window.select_element(wall.id)
+    window.actionZoomSelected.trigger()
+    qtbot.wait(50)
+    window.activateWindow()
+    view.setFocus()
+    qtbot.keyClick(view, Qt.Key_W)
+    assert "first end" in window.stage_label.text()
+    pixel = abs(view.getViewBox().viewPixelSize()[0])
+    near_start = np.asarray(wall.start) + np.array([4, -3]) * pixel           # 5 pixels off the wall's end
+    pos = _world_to_port(view, near_start)
+    qtbot.mouseMove(view.viewport(), pos)
+    assert "[end]" in window.stage_label.text()
+    qtbot.mouseClick(view.viewport(), Qt.LeftButton, pos=pos)
+    assert view._first_click == pytest.approx(tuple(wall.start), abs=1e-9)
+    qtbot.mouseMove(view.viewport(), _world_to_port(view, np.asarray(wall.start) + [0.7, 2.0]))
+    assert " m at " in window.stage_label.text()
+    before = {w.id for w in building.walls}
+    qtbot.keyClicks(view, "3,5<90")
+    assert "typed: 3,5<90" in window.stage_label.text()
+    qtbot.keyClick(view, Qt.Key_Return)
+    (new,) = [w for w in building.walls if w.id not in before]
+    assert new.start == pytest.approx(list(wall.start), abs=1e-9)
+    assert new.end == pytest.approx([wall.start[0], wall.start[1] + 3.5], abs=1e-9)
+    # a point clicked 3 pixels off a wall's face lands on the face
+    window.actionAddWall.setChecked(True)
+    u = 0.37 * wall.length
+    face = np.asarray(wall.start) + wall.direction * u + wall.normal * wall.thickness / 2
+    pos = _world_to_port(view, face + wall.normal * 3 * pixel)
+    qtbot.mouseClick(view.viewport(), Qt.LeftButton, pos=pos)
+    first = np.asarray(view._first_click)
+    assert abs(float((first - wall.start) @ wall.normal)) == pytest.approx(wall.thickness / 2, abs=1e-6)
+    assert float((first - wall.start) @ wall.direction) == pytest.approx(u, abs=5 * pixel)
+    qtbot.keyClick(view, Qt.Key_Escape)
+    assert not view.add_wall_mode and "Click selects" in window.stage_label.text()
+
+
+def test_dragging_a_wall_end_moves_the_ends_joined_to_it(qtbot, review):
+    from cloud2ifc.gui.drafting import joined_ends
+    window = review
+    building = window.project.building
+    walls = building.walls_of(building.storeys[0].id)
+    wall, which, joined = min(((w, end, joined_ends(walls, w.id, end)) for w in walls for end in ("start", "end")
+                               if joined_ends(walls, w.id, end)), key=lambda t: t[0].length)
+    window.select_element(wall.id)
+    window.plan_view.zoom_to_element(wall.id)
+    qtbot.wait(200)
+    corner = np.asarray(getattr(wall, which), float)
+    outwards = wall.direction * (1 if which == "end" else -1)
+    target = corner - 0.3 * wall.length * outwards + 0.45 * wall.normal
+    # where the plan's snapping puts a point dropped there (it may square the wall up again)
+    expected, _ = window.plan_view.snap(*target, anchor=getattr(wall, "end" if which == "start" else "start"),
+                                        exclude=(wall.id,))
+    _drag(window.plan_view, corner, target, Qt.NoModifier)
+    moved = np.asarray(getattr(wall, which))
+    assert np.hypot(*(moved - expected)) < 0.02 and np.hypot(*(moved - corner)) > 0.2, (moved, expected, corner)
+    for other_id, end in joined:
+        assert getattr(building.wall(other_id), end) == pytest.approx(list(moved), abs=1e-9)
+    assert "joined" in window.stage_label.text()
+    window.undo_stack.undo()                            # one step puts the joint back
+    assert getattr(wall, which) == pytest.approx(list(corner), abs=1e-9)
+    for other_id, end in joined:
+        assert getattr(building.wall(other_id), end) == pytest.approx(list(corner), abs=0.051)
+
+
+def test_snapping_and_typed_lengths_by_themselves():
+    from cloud2ifc.engine.model import Wall
+    from cloud2ifc.gui.drafting import parse_length_angle, snap_point
+    walls = [Wall(id="a", start=[0.0, 0.0], end=[5.0, 0.0], thickness=0.2),
+             Wall(id="b", start=[5.0, 0.0], end=[5.0, 4.0], thickness=0.2)]
+    assert snap_point(walls, (5.03, 0.02), 0.05) == (pytest.approx([5.0, 0.0]), "end")
+    assert snap_point(walls, (2.0, 0.13), 0.05) == (pytest.approx([2.0, 0.1]), "face")
+    assert snap_point(walls, (2.0, 0.02), 0.05) == (pytest.approx([2.0, 0.0]), "axis")
+    point, kind = snap_point(walls, (1.0, 3.1), 0.05, anchor=(1.0, 1.0))          # 0 deg off square: parallel
+    assert kind == "parallel" and point == pytest.approx([1.0, 3.1])
+    point, kind = snap_point(walls, (1.1, 3.0), 0.05, anchor=(1.0, 1.0))          # 2.9 deg off: made square
+    assert kind == "parallel" and point[0] == pytest.approx(1.0)
+    assert snap_point(walls, (2.0, 2.0), 0.05, anchor=(1.0, 1.0))[1] == ""        # 45 deg: left alone
+    assert snap_point(walls, (5.03, 0.02), 0.05, exclude=("a", "b"))[1] == ""
+    assert parse_length_angle("3,20") == (3.2, None) and parse_length_angle("2.5<90") == (2.5, 90.0)
+    assert parse_length_angle("4 -45") == (4.0, -45.0)
+    for bad in ("", "abc", "0", "3<<9"):
+        with pytest.raises(ValueError):
+            parse_length_angle(bad)

@@ -11,6 +11,7 @@ from PySide6.QtCore import QPoint, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPolygonF, QTransform
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem, QGraphicsSimpleTextItem
 
+from cloud2ifc.gui.drafting import parse_length_angle, snap_point
 from cloud2ifc.gui.views import style
 
 MASK_COLOURS = pg.ColorMap([0.0, 1.0], [(10, 10, 14), (225, 225, 225)])
@@ -23,6 +24,13 @@ IMAGE_CACHE_SIZE = 3
 TO_CHECK_MARGIN_M = 0.08
 #: Hit tolerance of a click, in screen pixels.
 CLICK_TOLERANCE_PX = 6
+#: How near (screen pixels) a drawn point must come to a wall end, face or axis to snap to it.
+SNAP_TOLERANCE_PX = 10
+#: The Add Wall tool's prompts in the status bar.
+FIRST_POINT_PROMPT = ("Add wall: click its first end (snaps to wall ends, faces and axes; Shift: no snap; "
+                      "Esc ends the tool)")
+SECOND_POINT_PROMPT = ("Add wall: click its second end, or type its length [<angle] and Enter; "
+                       "now {length:.2f} m at {angle:.0f}\u00b0{snap}{typed}")
 
 
 def wall_outline(wall, margin_m: float = 0.0) -> np.ndarray:
@@ -106,6 +114,7 @@ class PlanView(pg.PlotWidget):
     wallEndMoved = Signal(str, str, float, float)     # wall id, "start" | "end", x, y
     wallDrawn = Signal(float, float, float, float)    # x0, y0, x1, y1
     elementMenuRequested = Signal(str, QPoint)        # element id, global screen position
+    promptChanged = Signal(str)                       # what the active tool asks for, for the status bar
 
     def __init__(self, parent=None) -> None:
         super().__init__(parent, background=QColor(18, 18, 24), viewBox=_PlanViewBox(self._element_menu, self._on_box))
@@ -141,6 +150,14 @@ class PlanView(pg.PlotWidget):
         self.show_mask = False
         self.add_wall_mode = False
         self._first_click = None
+        self._typed = ""                  # a length [<angle] typed while drawing
+        self._cursor = None               # the last snapped cursor point while drawing
+        self._draft = pg.PlotDataItem([], [], pen=pg.mkPen(style.KIND_COLOURS["user"], width=2, style=Qt.DashLine))
+        self._snap_marker = pg.ScatterPlotItem([], [], size=12, symbol="o", pen=pg.mkPen(style.TO_CHECK_COLOUR, width=2),
+                                               brush=pg.mkBrush(None))
+        for item in (self._draft, self._snap_marker):
+            item.setZValue(12)
+            self.addItem(item, ignoreBounds=True)
         self._drawn_key = None
         self._image_cache: dict = {}
         self.scene().sigMouseClicked.connect(self._on_click)
@@ -205,8 +222,74 @@ class PlanView(pg.PlotWidget):
     def set_add_wall_mode(self, on: bool) -> None:
         self.add_wall_mode = bool(on)
         self._first_click = None
+        self._typed = ""
+        self._draft.setData([], [])
+        self._snap_marker.setData([], [])
         self.setCursor(Qt.CrossCursor if on else Qt.ArrowCursor)
         self.redraw_overlay()
+        if on:
+            self.promptChanged.emit(FIRST_POINT_PROMPT)
+
+    def snap(self, x: float, y: float, anchor=None, exclude=()) -> tuple[np.ndarray, str]:
+        """(x, y) snapped to the shown walls of the storey (gui.drafting.snap_point) within
+        SNAP_TOLERANCE_PX on screen."""
+        walls = [w for w in self.building.walls_of(self.storey.id) if w.id not in self.hidden] \
+            if self.building is not None and self.storey is not None else []
+        tolerance = SNAP_TOLERANCE_PX * abs(self.getViewBox().viewPixelSize()[0])
+        return snap_point(walls, (x, y), tolerance, anchor=anchor, exclude=exclude)
+
+    def _update_draft(self, x: float, y: float, snapping: bool = True) -> None:
+        """Move the drawing tool's cursor: snap it, draw the rubber band from the first point, and
+        say the length and angle in the prompt."""
+        point, kind = self.snap(x, y, anchor=self._first_click) if snapping else (np.array([x, y]), "")
+        self._cursor = point
+        self._snap_marker.setData([point[0]], [point[1]]) if kind else self._snap_marker.setData([], [])
+        if self._first_click is None:
+            self.promptChanged.emit(FIRST_POINT_PROMPT + (f" [{kind}]" if kind else ""))
+            return
+        a = np.asarray(self._first_click, float)
+        self._draft.setData([a[0], point[0]], [a[1], point[1]])
+        v = point - a
+        self.promptChanged.emit(SECOND_POINT_PROMPT.format(
+            length=float(np.hypot(*v)), angle=float(np.degrees(np.arctan2(v[1], v[0]))),
+            snap=f" [{kind}]" if kind else "", typed=f"; typed: {self._typed}" if self._typed else ""))
+
+    def keyPressEvent(self, event) -> None:
+        """While drawing a wall from its first point: digits, a decimal point or comma, "<" or a
+        space and an angle, then Enter draw it that long (along the cursor's direction when no angle
+        is typed); Backspace edits what was typed."""
+        text = event.text()
+        if not self.add_wall_mode or self._first_click is None:
+            super().keyPressEvent(event)
+            return
+        if event.key() in (Qt.Key_Return, Qt.Key_Enter) and self._typed:
+            self._finish_typed()
+        elif event.key() == Qt.Key_Backspace:
+            self._typed = self._typed[:-1]
+        elif text and (text.isdigit() or text in ".,< -"):
+            self._typed += text
+        else:
+            super().keyPressEvent(event)
+            return
+        event.accept()
+        if self._cursor is not None:
+            self._update_draft(*self._cursor, snapping=False)
+
+    def _finish_typed(self) -> None:
+        try:
+            length, angle = parse_length_angle(self._typed)
+        except ValueError as exc:
+            self._typed = ""
+            self.promptChanged.emit(f"Add wall: {exc}")
+            return
+        a = np.asarray(self._first_click, float)
+        if angle is None:
+            v = (self._cursor if self._cursor is not None else a + [1.0, 0.0]) - a
+            angle = float(np.degrees(np.arctan2(v[1], v[0]))) if np.hypot(*v) > 1e-9 else 0.0
+        b = a + length * np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
+        self._first_click, self._typed = None, ""
+        self._draft.setData([], [])
+        self.wallDrawn.emit(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
 
     def zoom_to_extent(self) -> None:
         box = self._extent()
@@ -509,9 +592,14 @@ class PlanView(pg.PlotWidget):
                                    pen=pg.mkPen(style.KIND_COLOURS["selected"], width=2),
                                    brush=pg.mkBrush(255, 255, 255, 120))
             handle.setZValue(10)
+            other = getattr(wall, "end" if which == "start" else "start")
+            handle.sigPositionChanged.connect(
+                lambda item, w=wall.id: self.promptChanged.emit(
+                    f"Moving an end of {w}: drop it on a wall end, face or axis to snap; the ends joined "
+                    "to it follow"))
             handle.sigPositionChangeFinished.connect(
-                lambda item, w=wall.id, end=which: self.wallEndMoved.emit(w, end, float(item.pos().x()),
-                                                                          float(item.pos().y())))
+                lambda item, w=wall.id, end=which, other=other: self.wallEndMoved.emit(
+                    w, end, *map(float, self.snap(item.pos().x(), item.pos().y(), anchor=other, exclude=(w,))[0])))
             self.addItem(handle, ignoreBounds=True)
             self._handles.append(handle)
 
@@ -522,7 +610,11 @@ class PlanView(pg.PlotWidget):
 
     def _on_move(self, scene_pos) -> None:
         if self.getViewBox().sceneBoundingRect().contains(scene_pos):
-            self.cursorMoved.emit(*self.world_pos(scene_pos))
+            x, y = self.world_pos(scene_pos)
+            self.cursorMoved.emit(x, y)
+            if self.add_wall_mode:
+                from PySide6.QtWidgets import QApplication
+                self._update_draft(x, y, snapping=not QApplication.keyboardModifiers() & Qt.ShiftModifier)
 
     def _on_click(self, event) -> None:
         if event.button() != Qt.LeftButton:
@@ -536,12 +628,17 @@ class PlanView(pg.PlotWidget):
                 self.elementToggled.emit(element_id)
             return
         if self.add_wall_mode:
+            snapping = not event.modifiers() & Qt.ShiftModifier
+            point = self.snap(x, y, anchor=self._first_click)[0] if snapping else np.array([x, y])
             if self._first_click is None:
-                self._first_click = (x, y)
+                self._first_click = (float(point[0]), float(point[1]))
+                self._typed = ""
                 self.redraw_overlay()
+                self._update_draft(x, y, snapping)
             else:
                 (x0, y0), self._first_click = self._first_click, None
-                self.wallDrawn.emit(x0, y0, x, y)
+                self._draft.setData([], [])
+                self.wallDrawn.emit(x0, y0, float(point[0]), float(point[1]))
             return
         self.elementClicked.emit(self.element_at(x, y))
 
