@@ -331,8 +331,9 @@ REVIEWED_LISTS = ("walls", "openings", "slabs", "spaces")
 
 def storey_element_ids(building: Building, storey_id: str) -> list[str]:
     """Ids of the walls, their openings, the slabs and the spaces of storey `storey_id`, in that order."""
-    walls = building.walls_of(storey_id)
-    return ([w.id for w in walls] + [o.id for w in walls for o in building.openings_of(w.id)]
+    walls = [w.id for w in building.walls_of(storey_id)]
+    on_walls = set(walls)
+    return (walls + [o.id for o in building.openings if o.wall_id in on_walls]
             + [s.id for s in building.slabs if s.storey_id == storey_id]
             + [s.id for s in building.spaces_of(storey_id)])
 

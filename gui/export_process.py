@@ -14,6 +14,9 @@ import re
 import time
 import traceback
 
+#: The export process compiles the rules once no task came for this long (s) after it started or
+#: after its last export (a task waiting for the compilation would wait seconds).
+IDLE_BEFORE_WARMING_S = 2.0
 #: The IFC classes of the elements a summary counts.
 COUNTED_CLASSES = ("IfcBuildingStorey", "IfcWall", "IfcDoor", "IfcWindow", "IfcSlab", "IfcSpace")
 
@@ -34,17 +37,20 @@ def written_elements(model) -> dict[str, str]:
 
 def serve_exports(tasks, messages) -> None:
     """The export process: import the writer, put ("ready",), then run each (building dict, params
-    dict, path) task from `tasks` until None comes. While no task waits, it compiles the schema's
-    rules once (seconds), so that a later validation only checks."""
+    dict, path) task from `tasks` until None comes. Once idle, it compiles the schema's rules (seconds),
+    so that a later validation only checks."""
     import ifcopenshell
     from cloud2ifc.engine.ifc import validate_ifc, write_ifc  # noqa: F401 (imported now, not at the export)
+    import queue
     messages.put(("ready",))
     warm = False
     while True:
-        if not warm and tasks.empty():
+        try:
+            task = tasks.get(timeout=None if warm else IDLE_BEFORE_WARMING_S)
+        except queue.Empty:
             validate_ifc(ifcopenshell.file(schema="IFC4"))
             warm = True
-        task = tasks.get()
+            continue
         if task is None:
             return
         export_one(*task, messages)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from PySide6.QtWidgets import QCheckBox, QLabel
 
 from cloud2ifc.engine.checks import check_model
-from cloud2ifc.engine.edits import review_counts, storey_element_ids
+from cloud2ifc.engine.edits import REVIEWED_LISTS, review_counts, storey_element_ids
 from cloud2ifc.gui.commands import DeleteElementCommand, SetManyFieldsCommand
 
 #: The prompt of the select tool (the default one), in the status bar.
@@ -93,7 +93,8 @@ class Review:
         if storey is None:
             return
         building = w.project.building
-        proposed = [i for i in storey_element_ids(building, storey.id) if building.element(i).status == "proposed"]
+        status = {e.id: e.status for attr in REVIEWED_LISTS for e in getattr(building, attr)}
+        proposed = [i for i in storey_element_ids(building, storey.id) if status[i] == "proposed"]
         if not proposed:
             w.log_panel.log(f"every element of {storey.name or storey.id} is reviewed already")
             return

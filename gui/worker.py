@@ -37,6 +37,7 @@ class BackgroundTask(QThread):
         super().__init__(parent)
         self._cancel = threading.Event()
         self._last_progress = 0.0
+        self._last_step = ""
         self.seconds = 0.0
 
     def cancel(self) -> None:
@@ -47,9 +48,11 @@ class BackgroundTask(QThread):
         return self._cancel.is_set()
 
     def report(self, fraction: float, step: str) -> None:
+        """Emit progress at most every PROGRESS_INTERVAL_S, but always when the step changes (a quick
+        step must not hide the next one's name)."""
         now = time.perf_counter()
-        if now - self._last_progress >= self.PROGRESS_INTERVAL_S or fraction >= 1.0:
-            self._last_progress = now
+        if now - self._last_progress >= self.PROGRESS_INTERVAL_S or fraction >= 1.0 or step != self._last_step:
+            self._last_progress, self._last_step = now, step
             self.progressChanged.emit(float(fraction), step)
 
     def check(self, where: str) -> None:
