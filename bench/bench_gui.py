@@ -1,5 +1,6 @@
 """Times a user sees in the desktop app (offscreen): scan open to the first plan view, one storey
-step, and the re-run after changing an opening param, on a tiled copy of the demo building.
+step, selecting and reviewing (one wall, a whole storey, batch accept and undo), and the re-run after
+changing an opening param, on a tiled copy of the demo building.
 
     QT_QPA_PLATFORM=offscreen /work/venv/bin/python -m bench.bench_gui [--points 10000000]
 
@@ -59,6 +60,16 @@ def main() -> None:
     window.next_storey()
     window.previous_storey()
     print(f"storey step: {window.timings['storey step'] * 1000:.0f} ms")
+    wall = max(building.walls_of(building.storeys[0].id), key=lambda w: w.length)
+    for what, act in (("select a wall", lambda: window.select_element(wall.id)),
+                      ("select the storey's walls and openings", window.review.select_storey),
+                      ("accept the selection (one undo step)", lambda: window.set_selected_status("accepted")),
+                      ("undo it", window.undo_stack.undo),
+                      ("reject one wall (model checks included)", lambda: (window.select_element(wall.id),
+                                                                          window.set_selected_status("rejected")))):
+        t0 = time.perf_counter()
+        act()
+        print(f"{what}: {(time.perf_counter() - t0) * 1000:.0f} ms ({len(window.selection)} selected)")
     z = window.project.state.cloud.xyz[:, 2]
     first = building.storeys[0]
     storey_points = np.count_nonzero((z >= first.elevation) & (z < first.elevation + first.height))

@@ -24,8 +24,10 @@ from shapely.geometry import LineString, Polygon
 
 from cloud2ifc.engine.model import Wall
 
-#: Confidence of a wall with every piece of evidence at its best: a detection is never certain.
+#: Confidence of a wall with every piece of evidence at its best: a detection is never certain; and
+#: the least a detected wall gets (it was detected: never 0).
 TOP_CONFIDENCE = 0.98
+MIN_CONFIDENCE = 0.001
 #: A wall shorter than this (m) is a stub: the length factor is 1/2 there, 0.98 at twice the length.
 STUB_LENGTH_M = 0.8
 #: The same for a wall with one face seen.
@@ -97,7 +99,7 @@ def _duplicate_share(walls: list[Wall], length: np.ndarray, gap_m: float, parall
 
 
 def confidence_from_evidence(evidence: dict) -> np.ndarray:
-    """Map `wall_evidence` to confidences in (0, TOP_CONFIDENCE]: the product of one factor per piece
+    """Map `wall_evidence` to confidences in [0, TOP_CONFIDENCE]: the product of one factor per piece
     of evidence (see the module's docstring)."""
     one_sided = evidence["one_sided"]
     stub = np.where(one_sided, ONE_SIDED_STUB_LENGTH_M, STUB_LENGTH_M)
@@ -114,5 +116,5 @@ def calibrate_wall_confidence(walls: list[Wall], floor: Polygon | None) -> list[
     plan, or None when unknown) from their evidence; returns `walls`."""
     if walls:
         for wall, value in zip(walls, confidence_from_evidence(wall_evidence(walls, floor))):
-            wall.confidence = float(round(value, 3))
+            wall.confidence = max(float(round(value, 3)), MIN_CONFIDENCE)
     return walls

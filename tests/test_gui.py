@@ -866,6 +866,7 @@ def _drag(view, world_from, world_to, modifiers) -> None:
     """A left-button drag in the plan from one world point to another, holding `modifiers`."""
     from PySide6.QtCore import QEvent
     from PySide6.QtGui import QMouseEvent
+    from PySide6.QtTest import QTest
     port = view.viewport()
     steps = [_world_to_port(view, np.asarray(world_from) + t * np.subtract(world_to, world_from))
              for t in np.linspace(0, 1, 8)]
@@ -873,6 +874,7 @@ def _drag(view, world_from, world_to, modifiers) -> None:
     def send(kind, pos, button, buttons):
         event = QMouseEvent(kind, QPointF(pos), QPointF(port.mapToGlobal(pos)), button, buttons, modifiers)
         QCoreApplication.sendEvent(port, event)
+        QTest.qWait(25)                # pyqtgraph drops mouse moves closer than 10 ms apart
     send(QEvent.MouseMove, steps[0], Qt.NoButton, Qt.NoButton)            # hover first, as a hand does
     send(QEvent.MouseButtonPress, steps[0], Qt.LeftButton, Qt.LeftButton)
     for pos in steps[1:]:
@@ -1102,10 +1104,12 @@ def test_drawing_a_wall_snaps_to_wall_ends_and_faces_and_takes_a_typed_length(qt
     pixel = abs(view.getViewBox().viewPixelSize()[0])
     near_start = np.asarray(wall.start) + np.array([4, -3]) * pixel           # 5 pixels off the wall's end
     pos = _world_to_port(view, near_start)
+    qtbot.wait(30)                 # pyqtgraph drops mouse moves closer than 10 ms apart
     qtbot.mouseMove(view.viewport(), pos)
     assert "[end]" in window.stage_label.text()
     qtbot.mouseClick(view.viewport(), Qt.LeftButton, pos=pos)
     assert view._first_click == pytest.approx(tuple(wall.start), abs=1e-9)
+    qtbot.wait(30)                 # pyqtgraph drops mouse moves closer than 10 ms apart
     qtbot.mouseMove(view.viewport(), _world_to_port(view, np.asarray(wall.start) + [0.7, 2.0]))
     assert " m at " in window.stage_label.text()
     before = {w.id for w in building.walls}

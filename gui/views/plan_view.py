@@ -173,8 +173,8 @@ class PlanView(pg.PlotWidget):
                           ("wall_unknown", "wall, side unknown"), ("door", "door"), ("window", "window"),
                           ("slab", "slab edge"), ("space", "space")):
             colour = style.KIND_COLOURS[key]
-            legend.addItem(pg.PlotDataItem([], [], pen=None, symbol="s", symbolSize=9, symbolBrush=colour,
-                                           symbolPen=colour), name)
+            legend.addItem(pg.ScatterPlotItem(symbol="s", size=10, brush=pg.mkBrush(colour), pen=pg.mkPen(colour)),
+                           name)
         grey = QColor(200, 200, 200)
         for pen, name in ((pg.mkPen(grey, width=1.2), "proposed"), (pg.mkPen(grey, width=2.5), "accepted"),
                           (pg.mkPen(style.STATUS_COLOURS["rejected"], width=1.5, style=Qt.DashLine), "rejected (crossed)"),
