@@ -1019,19 +1019,24 @@ def test_a_rejected_stub_is_drawn_clearly(qtbot, review):
     window = review
     state, _ = _with_junk(window.project.state)
     window.show_state(state)
+    window.plan_view.zoom_to_element("W0-stub", margin_m=1.0)
+    red = style.STATUS_COLOURS["rejected"]
+    target = np.array([red.red(), red.green(), red.blue()])
+
+    def rejected_pixels() -> int:
+        qtbot.wait(50)
+        image = window.plan_view.grab().toImage()
+        pixels = np.array([[QColor(image.pixel(x, y)).getRgb()[:3] for x in range(0, image.width(), 2)]
+                           for y in range(0, image.height(), 2)])
+        return int((np.abs(pixels - target).sum(axis=2) < 40).sum())
+    before = rejected_pixels()
     window.select_element("W0-stub")
     window.actionReject.trigger()
     window.select_element("")
     window.plan_view.zoom_to_element("W0-stub", margin_m=1.0)
-    qtbot.wait(50)
-    image = window.plan_view.grab().toImage()
-    red = style.STATUS_COLOURS["rejected"]
-    target = np.array([red.red(), red.green(), red.blue()])
-    pixels = np.array([[QColor(image.pixel(x, y)).getRgb()[:3] for x in range(0, image.width(), 2)]
-                       for y in range(0, image.height(), 2)])
-    near = np.abs(pixels - target).sum(axis=2) < 60
+    after = rejected_pixels()
     save_shot(window.plan_view, "16_rejected_stub")
-    assert near.sum() >= 20, "the rejected stub is not drawn in the rejected colour"
+    assert after - before >= 20, f"the rejected stub is not drawn in the rejected colour ({before} -> {after})"
 
 
 def test_storey_zoom_and_layout_come_back_when_a_project_is_reopened(qtbot, review, tmp_path):
