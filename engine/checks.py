@@ -67,11 +67,18 @@ def _parallel(a: Wall, b: Wall, parallel_deg: float) -> bool:
     return abs(float(a.direction @ b.direction)) >= np.cos(np.radians(parallel_deg))
 
 
-def _pairs_by_storey(walls: list[Wall]):
+def _pairs_by_storey(walls: list[Wall], reach_m: float = np.inf):
+    """Pairs of walls of one storey whose axes' bounding boxes come within `reach_m` (m) of each
+    other (by default every pair)."""
+    if not walls:
+        return
+    lo = np.array([np.minimum(w.start, w.end) for w in walls], float)
+    hi = np.array([np.maximum(w.start, w.end) for w in walls], float)
     for i, a in enumerate(walls):
-        for b in walls[i + 1:]:
-            if a.storey_id == b.storey_id:
-                yield a, b
+        near = np.all((lo[i + 1:] <= hi[i] + reach_m) & (hi[i + 1:] >= lo[i] - reach_m), axis=1)
+        for j in np.nonzero(near)[0] + i + 1:
+            if walls[j].storey_id == a.storey_id:
+                yield a, walls[j]
 
 
 def short_walls(building: Building, min_length_m: float = 0.6) -> list[Finding]:
@@ -104,7 +111,10 @@ def overlapping_walls(building: Building, min_area_m2: float = 0.01, parallel_de
     around every wall end, a square of the two walls' thickness is where a corner or a T-junction
     legitimately overlaps. Parallel overlaps are `close_parallel_walls`' findings."""
     out = []
-    for a, b in _pairs_by_storey(_active(building.walls)):
+    walls = _active(building.walls)
+    # footprints reach half a thickness beyond the axes: farther apart, they cannot overlap
+    reach = max((w.thickness for w in walls), default=0.0)
+    for a, b in _pairs_by_storey(walls, reach):
         if _parallel(a, b, parallel_deg):
             continue
         overlap = _footprint(a).intersection(_footprint(b))

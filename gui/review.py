@@ -25,6 +25,8 @@ class Review:
     def __init__(self, window) -> None:
         self.window = window
         self.findings: dict[str, list[str]] = {}
+        self.report = None                  # the model checks' last CheckReport
+        self._checked = None                # what they were run on (see _checked_content)
         a = window._action
         self.actionAcceptRest = a("actionAcceptRest", "Accept Rest of &Storey", self.accept_rest_of_storey,
                                   "Shift+A", "Accept every element of this storey still proposed (Shift+A)")
@@ -115,21 +117,26 @@ class Review:
     # -- what the window shows -------------------------------------------------------------
     def update_findings(self) -> None:
         """Run the model checks on the building as it is now (after the user's edits) and mark what
-        they flag in the tree and the plan."""
+        they flag in the tree and the plan. The checks look at geometry and at which elements are
+        rejected only, so they run again only when one of those changed (not on an accept)."""
         building = self.window.project.building
-        self.findings = {}
-        for finding in (check_model(building).findings if building is not None else []):
-            for element_id in finding.element_ids:
-                self.findings.setdefault(element_id, []).append(finding.message)
+        key = _checked_content(building)
+        if key != self._checked:
+            self._checked = key
+            self.report = check_model(building) if building is not None else None
+            self.findings = {}
+            for finding in (self.report.findings if self.report is not None else []):
+                for element_id in finding.element_ids:
+                    self.findings.setdefault(element_id, []).append(finding.message)
         self.window.tree.findings = self.findings
         self.window.plan_view.to_check = set(self.findings)
 
     def log_findings(self) -> None:
         """The model checks' findings in the Log (after a run)."""
-        building = self.window.project.building
-        if building is None:
+        self.update_findings()
+        report = self.report
+        if report is None:
             return
-        report = check_model(building)
         log = self.window.log_panel.log
         if not report.findings:
             log(f"model checks: nothing to check ({report.walls_checked} walls checked)", "ok")
@@ -156,3 +163,13 @@ class Review:
     def _on_to_check(self, on: bool) -> None:
         self.window.tree.to_check_only = on
         self.window.refresh()
+
+
+def _checked_content(building) -> tuple | None:
+    """What the model checks depend on: every element's geometry and whether it is rejected (an
+    accept changes nothing they see)."""
+    if building is None:
+        return None
+    return tuple((type(e).__name__, e.id, e.status == "rejected",
+                  repr({k: v for k, v in vars(e).items() if k not in ("status", "confidence", "point_support")}))
+                 for attr in ("storeys", "walls", "openings", "slabs", "spaces") for e in getattr(building, attr))
