@@ -28,12 +28,15 @@ from cloud2ifc.engine import __version__
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import Opening, Storey, Wall
 from cloud2ifc.engine.params import ParamsError, describe, set_value
+from cloud2ifc.gui.drafting import joined_ends
 from cloud2ifc.gui.commands import AddElementCommand, DeleteElementCommand, SetFieldsCommand
-from cloud2ifc.gui.export_process import export_summary
+from cloud2ifc.gui.export_process import export_summary, shared_export_service
 from cloud2ifc.gui.panels.building_tree import BuildingTree
 from cloud2ifc.gui.panels.log import LogPanel
 from cloud2ifc.gui.panels.parameters import ParametersPanel
 from cloud2ifc.gui.panels.properties import PropertiesPanel
+from cloud2ifc.gui.review import SELECT_PROMPT, Review
+from cloud2ifc.gui.session import remember_view, restore_view
 from cloud2ifc.engine.edits import element_kind, exportable_building
 from cloud2ifc.engine.project import Project
 from cloud2ifc.gui.views.elevation_view import ElevationView
@@ -52,6 +55,7 @@ LAYOUT_VERSION = 2
 class MainWindow(QMainWindow):
     pipelineFinished = Signal(str)          # "finished", "error" or "cancelled"
     exportFinished = Signal(str)            # the same, for an IFC export
+    exportWritten = Signal(str)             # the IFC's path, once it is in place (validation follows)
 
     def __init__(self, settings: QSettings | None = None) -> None:
         super().__init__()
@@ -59,11 +63,13 @@ class MainWindow(QMainWindow):
         self.settings = settings or QSettings("cloud2ifc", "cloud2ifc")
         self.project = Project()
         self.undo_stack = QUndoStack(self)
+        self.export_service = shared_export_service()
         self.worker: BackgroundTask | None = None
         self._export_context: tuple = ()
         self._outcome: tuple = ()
         self._storey_index = 0
         self.selected_id = ""
+        self.selection: list[str] = []      # every selected element, the primary one (selected_id) first
         self.last_message: QMessageBox | None = None
         self.last_menu: QMenu | None = None
         self.last_export: dict | None = None
@@ -111,6 +117,7 @@ class MainWindow(QMainWindow):
         layout = QVBoxLayout(tree_box)
         layout.setContentsMargins(2, 2, 2, 2)
         layout.addWidget(self.low_confidence_box)
+        self.to_check_slot = layout.count()            # the review tools' "Only to check" box goes here
         layout.addWidget(self.tree, 1)
         self.properties = PropertiesPanel()
         self.parameters = ParametersPanel()
@@ -206,6 +213,8 @@ class MainWindow(QMainWindow):
                                         checkable=True)
         self.actionResetLayout = a("actionResetLayout", "&Reset Layout", self.reset_layout)
         self.actionAbout = a("actionAbout", "&About cloud2ifc", self.about)
+        self.review = Review(self)
+        self.tree_dock.widget().layout().insertWidget(self.to_check_slot, self.review.to_check_box)
 
     def _build_menus(self) -> None:
         bar = self.menuBar()
@@ -221,14 +230,15 @@ class MainWindow(QMainWindow):
         file_menu.addSeparator()
         file_menu.addAction(self.actionQuit)
         edit = bar.addMenu("&Edit")
-        for action in (self.actionUndo, self.actionRedo, None, self.actionAccept, self.actionReject, None,
+        for action in (self.actionUndo, self.actionRedo, None, self.actionAccept, self.actionReject,
+                       self.review.actionAcceptRest, self.review.actionSelectStorey, None,
                        self.actionDelete, self.actionToggleKind, self.actionAddWall):
             edit.addSeparator() if action is None else edit.addAction(action)
         view = bar.addMenu("&View")
         for dock in self.docks():
             view.addAction(dock.toggleViewAction())
         view.addSeparator()
-        for action in (self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent,
+        for action in (self.actionShowMask, self.actionColourConfidence, self.review.actionLegend, self.actionZoomExtent,
                        self.actionZoomSelected, self.actionNextStorey, self.actionPreviousStorey, None,
                        self.actionResetLayout):
             view.addSeparator() if action is None else view.addAction(action)
@@ -284,7 +294,7 @@ class MainWindow(QMainWindow):
 
     def _build_status_bar(self) -> None:
         status = self.statusBar()
-        self.stage_label = QLabel("Ready")
+        self.stage_label = QLabel(SELECT_PROMPT)
         self.progress = QProgressBar()
         self.progress.setRange(0, 1000)
         self.progress.setMaximumWidth(240)
@@ -296,6 +306,7 @@ class MainWindow(QMainWindow):
         self.coords_label = QLabel("x -, y - m")
         self.coords_label.setMinimumWidth(200)
         status.addWidget(self.stage_label, 1)
+        status.addPermanentWidget(self.review.counter_label)
         status.addPermanentWidget(self.progress)
         status.addPermanentWidget(self.cancel_button)
         status.addPermanentWidget(self.coords_label)
@@ -310,6 +321,7 @@ class MainWindow(QMainWindow):
         self.plan_view.wallEndMoved.connect(self._on_wall_end_moved)
         self.plan_view.wallDrawn.connect(self._on_wall_drawn)
         self.plan_view.elementMenuRequested.connect(self.show_element_menu)
+        self.plan_view.promptChanged.connect(self.stage_label.setText)
         self.properties.editRequested.connect(self._on_property_edit)
         self.properties.editRefused.connect(lambda text: self.log_panel.log(text, "warning"))
         self.parameters.rerunRequested.connect(self.rerun_from_group)
@@ -413,6 +425,7 @@ class MainWindow(QMainWindow):
             return False
         if not self._confirm_discard():
             return False
+        remember_view(self)
         if path.lower().endswith(PROJECT_SUFFIX):
             return self.open_project(path)
         self._remember(path)
@@ -435,6 +448,7 @@ class MainWindow(QMainWindow):
         except (InputError, ParamsError, OSError, ValueError, KeyError, TypeError) as exc:
             self.show_error("Cannot open project", str(exc), "")
             return False
+        remember_view(self)
         previous = self.project, self.selected_id, self._storey_index
         self.project = project
         self.selected_id = ""
@@ -451,6 +465,8 @@ class MainWindow(QMainWindow):
             return False
         self._remember(path)
         self.undo_stack.clear()
+        restore_view(self)
+        self.export_service.start()
         self.log_panel.log(f"project {path} opened ({self._counts_text()}); the scan is read again only "
                            "when a re-run needs it", "ok")
         self._update_title()
@@ -544,6 +560,9 @@ class MainWindow(QMainWindow):
             for line in report:
                 self.log_panel.log(line, "warning")
             self.show_state(state, zoom=self._run_kind in ("open", "run all"))
+            if self._run_kind == "open":
+                restore_view(self)
+            self.export_service.start()        # ready before the user asks for an export
             seconds = time.perf_counter() - self._run_started
             self.timings[self._run_kind] = seconds
             stage_times = ", ".join(f"{k} {v:.2f}s" for k, v in state.timings.items())
@@ -551,6 +570,7 @@ class MainWindow(QMainWindow):
                                "ok")
             for warning in state.building.warnings:
                 self.log_panel.log(warning, "warning")
+            self.review.log_findings()
             self.stage_label.setText(f"{self._run_kind} done in {seconds:.2f} s")
         elif status == "cancelled":
             self.log_panel.log(f"{self._run_kind} cancelled after {seconds:.1f} s; the previous result is kept",
@@ -596,8 +616,12 @@ class MainWindow(QMainWindow):
                 self.storey_combo.addItem(f"{storey.name or storey.id}  {storey.elevation:+.2f} m", storey.id)
         self.storey_combo.setCurrentIndex(self._storey_index if n else -1)
         self.storey_combo.blockSignals(False)
+        if building is not None:
+            self.selection = [i for i in self.selection if self._exists(i)]
         if self.selected_id and building is not None and not self._exists(self.selected_id):
             self.selected_id = ""
+        if self.selected_id not in self.selection:
+            self.selection = [self.selected_id] if self.selected_id else []
         self.refresh(zoom=zoom)
         if building is not None:
             self.log_panel.log(f"showing {self._counts_text()}")
@@ -669,16 +693,21 @@ class MainWindow(QMainWindow):
         storey = self.current_storey()
         diagnostics = self.project.diagnostics
         hidden = self.tree.hidden_ids()
+        self.selection = [i for i in self.selection if self._element_or_none(i) is not None]
+        if self.selected_id not in self.selection:
+            self.selection = [self.selected_id] if self.selected_id else []
         if tree:
+            self.review.update_findings()
             self.tree.set_building(building, hidden, self.selected_id)
-        else:
-            self.tree.select_id(self.selected_id)
+        self.tree.select_ids(self.selection)
         plans = self.project.products.get("plan_rasters") or {}
         raster = plans.get(storey.id) if storey is not None else None
         self.plan_view.selected_id = self.selected_id
+        self.plan_view.selected_ids = set(self.selection)
         self.plan_view.set_content(building, storey, raster, hidden, zoom=zoom)
         self.histogram_view.set_content(building, diagnostics.get("slabs"), storey.id if storey else "")
         self.storey_label.setText(self._storey_text())
+        self.review.update_counter()
         self._show_selection_details()
         self._update_enabled()
         self._update_title()
@@ -726,6 +755,7 @@ class MainWindow(QMainWindow):
         """Select an element everywhere (tree, plan, properties, elevation); switches storey if needed."""
         element = self._element_or_none(element_id)
         self.selected_id = element.id if element is not None else ""
+        self.selection = [self.selected_id] if self.selected_id else []
         storey_id = element.id if isinstance(element, Storey) else self._storey_of(element) if element else ""
         building = self.project.building
         if storey_id and building is not None:
@@ -751,6 +781,9 @@ class MainWindow(QMainWindow):
         self.undo_stack.push(SetFieldsCommand(self.project, element_id, values, text, self.refresh))
 
     def set_selected_status(self, status: str) -> None:
+        if len(self.selection) > 1:
+            self.review.set_status(self.selection, status)
+            return
         element = self._element_or_none(self.selected_id)
         if element is None:
             self.log_panel.log("select an element first", "warning")
@@ -793,9 +826,9 @@ class MainWindow(QMainWindow):
             self.cancel_run()
 
     def _on_add_wall_tool(self, on: bool) -> None:
-        self.plan_view.set_add_wall_mode(on)
-        self.stage_label.setText("Add wall: click its first end point in the plan (Esc ends the tool)" if on
-                                 else "Ready")
+        self.plan_view.set_add_wall_mode(on)        # the plan gives the tool's prompts
+        if not on:
+            self.stage_label.setText(SELECT_PROMPT)
 
     def shortcut_list(self) -> list[tuple[str, str]]:
         """(keys, what they do) of every action with a shortcut, in the order they were made."""
@@ -819,10 +852,15 @@ class MainWindow(QMainWindow):
         self.last_message = box
 
     def delete_selected(self) -> None:
+        if len(self.selection) > 1:
+            ids, self.selection, self.selected_id = self.selection, [], ""
+            self.review.delete(ids)
+            return
         element = self._element_or_none(self.selected_id)
         if element is None:
             return
         self.selected_id = ""
+        self.selection = []
         self.undo_stack.push(DeleteElementCommand(self.project, element.id, self.refresh))
 
     def toggle_opening_kind(self) -> None:
@@ -848,7 +886,17 @@ class MainWindow(QMainWindow):
             self._edit(element_id, {field: value}, f"Edit {element_id}.{field}")
 
     def _on_wall_end_moved(self, wall_id: str, which: str, x: float, y: float) -> None:
-        self._edit(wall_id, {which: [x, y]}, f"Move {wall_id} {which}")
+        """A dragged wall end (snapped by the plan): the ends joined to it move with it, in one undo step."""
+        wall = self._element_or_none(wall_id)
+        if wall is None:
+            return
+        joined = joined_ends(self.project.building.walls_of(wall.storey_id), wall_id, which)
+        self.undo_stack.beginMacro(f"Move {wall_id} {which}" + (f" and {len(joined)} joined end(s)" if joined else ""))
+        for element_id, end in [(wall_id, which)] + joined:
+            self._edit(element_id, {end: [x, y]}, f"Move {element_id} {end}")
+        self.undo_stack.endMacro()
+        self.stage_label.setText(f"moved {wall_id} {which}" + (f" and the joined {', '.join(i for i, _ in joined)}"
+                                                               if joined else "") + f" to ({x:.3f}, {y:.3f})")
 
     def _on_wall_drawn(self, x0: float, y0: float, x1: float, y1: float) -> None:
         storey = self.current_storey()
@@ -878,6 +926,7 @@ class MainWindow(QMainWindow):
             self.show_error("Cannot save project", f"{path}: {exc}", "")
             return False
         self.undo_stack.setClean()
+        remember_view(self)
         self._remember(path)
         self.log_panel.log(f"project saved to {path}", "ok")
         self._update_title()
@@ -897,9 +946,10 @@ class MainWindow(QMainWindow):
     def export_ifc(self, path) -> bool:
         """Start writing the reviewed building (rejected elements left out) as IFC4 to `path` and
         validating it, in the background (progress and Cancel in the status bar). When it ends,
-        `exportFinished` is emitted ("finished", "error" or "cancelled"), `last_export` holds the
-        summary {"path", "per_storey", "errors", "seconds", "left_out"} (None unless finished), counted
-        in the written file, and the summary is shown in a non-modal message and the Log. Returns
+        The summary, counted in the written file, is shown in a non-modal message and the Log as soon
+        as the file is in place (`timings["export"]`), the validation's outcome added when it ends.
+        Then `exportFinished` is emitted ("finished", "error" or "cancelled") and `last_export` holds
+        {"path", "per_storey", "errors", "seconds", "validate_s", "left_out"} (None unless finished). Returns
         False when nothing was started."""
         path = os.path.abspath(os.fspath(path))
         if self.project.building is None:
@@ -911,15 +961,44 @@ class MainWindow(QMainWindow):
         rejected = sum(e.status == "rejected" for g in (self.project.building.walls, self.project.building.openings,
                                                          self.project.building.slabs, self.project.building.spaces)
                        for e in g)
-        worker = ExportWorker(building, path, self.project.params, self.project.export_timestamp_s())
+        worker = ExportWorker(building, path, self.project.params, self.export_service,
+                              self.project.export_timestamp_s())
+        worker.written.connect(self._export_written)
         self._export_context = (building, rejected)
         self.log_panel.log(f"exporting IFC to {path}")
         return self._start(worker, "export")
 
+    def _export_written(self, info: dict) -> None:
+        """The IFC is in place: show what it holds (counted in the file, what was left out named),
+        with the validation still running; `_export_finished` adds its result."""
+        building, rejected = self._export_context
+        per_storey, left_out = export_summary(building, info["written"], info["notes"])
+        lines = [f"{name}: {c['walls']} walls, {c['doors']} doors, {c['windows']} windows, {c['slabs']} slabs, "
+                 f"{c['spaces']} spaces" for name, c in per_storey.items()]
+        seconds = time.perf_counter() - self._run_started
+        summary = (f"Wrote {info['path']}\n(in {seconds:.1f} s, {info['write_s']:.1f} s of it writing)\n\n"
+                   + "\n".join(lines) + f"\n\n{rejected} rejected element(s) left out.")
+        if left_out:
+            summary += f"\n\nNot written ({len(left_out)}):\n" + "\n".join(left_out[:12]) + (
+                f"\n... and {len(left_out) - 12} more, see the Log" if len(left_out) > 12 else "")
+        self.log_panel.log(summary.split("\n\nNot written")[0].replace("\n\n", "\n"), "ok" if not left_out else "warning")
+        for line in left_out:
+            self.log_panel.log(line, "warning")
+        self._info("IFC exported", summary + "\n\nValidation: running...")
+        self._export_context = (building, rejected, summary, per_storey, left_out)
+        self.timings["export"] = seconds
+        self.stage_label.setText(f"wrote {os.path.basename(info['path'])}; validating it")
+        self.exportWritten.emit(info["path"])
+
     def _export_finished(self, worker: "ExportWorker", outcome: tuple) -> None:
         status = outcome[0]
         if status == "cancelled":
-            self.log_panel.log(f"IFC export cancelled: {worker.path} was not written", "warning")
+            if worker.written_path:
+                self.log_panel.log(f"IFC validation cancelled: {worker.written_path} was written but not "
+                                   "validated", "warning")
+                self._set_export_message("Validation: cancelled (the file is written, not validated)")
+            else:
+                self.log_panel.log(f"IFC export cancelled: {worker.path} was not written", "warning")
             self.stage_label.setText("Export cancelled")
             return
         if status != "finished":
@@ -927,30 +1006,29 @@ class MainWindow(QMainWindow):
             self.stage_label.setText("Export failed")
             return
         result = outcome[1]
-        building, rejected = self._export_context
-        # counted in the file the writer wrote, not in the window: what it left out is named
-        per_storey, left_out = export_summary(building, result["written"], result["notes"])
+        _, _, summary, per_storey, left_out = self._export_context
         errors = result["errors"]
-        lines = [f"{name}: {c['walls']} walls, {c['doors']} doors, {c['windows']} windows, {c['slabs']} slabs, "
-                 f"{c['spaces']} spaces" for name, c in per_storey.items()]
         validity = "valid (no schema or rule errors)" if not errors else f"{len(errors)} validation error(s), see the Log"
-        seconds = result["write_s"] + result["validate_s"]
-        summary = (f"Wrote {result['path']}\n(written in {result['write_s']:.1f} s, validated in "
-                   f"{result['validate_s']:.1f} s)\n\n" + "\n".join(lines)
-                   + f"\n\n{rejected} rejected element(s) left out.\nValidation: {validity}")
-        text = summary if not left_out else summary + f"\n\nNot written ({len(left_out)}):\n" + "\n".join(
-            left_out[:12]) + (f"\n... and {len(left_out) - 12} more, see the Log" if len(left_out) > 12 else "")
-        self.log_panel.log(summary.replace("\n\n", "\n"), "ok" if not errors and not left_out else "warning")
-        for line in left_out:
-            self.log_panel.log(line, "warning")
+        self._set_export_message(f"Validation: {validity} ({result['validate_s']:.1f} s)")
+        self.log_panel.log(f"IFC validation of {result['path']}: {validity}, in {result['validate_s']:.1f} s",
+                           "ok" if not errors else "warning")
         for error in errors[:20]:
             self.log_panel.log(error, "error")
-        self._info("IFC exported", text)
         self._remember_folder(result["path"])
-        self.timings["export"] = seconds
+        self.timings["export validation"] = result["validate_s"]
         self.stage_label.setText(f"exported {os.path.basename(result['path'])}")
-        self.last_export = {"path": result["path"], "per_storey": per_storey, "errors": errors, "seconds": seconds,
+        self.last_export = {"path": result["path"], "per_storey": per_storey, "errors": errors,
+                            "seconds": self.timings["export"], "validate_s": result["validate_s"],
                             "left_out": left_out}
+
+    def _set_export_message(self, validation: str) -> None:
+        """Put the validation's outcome under the export summary, in its message box when still open."""
+        summary = self._export_context[2]
+        box = self.last_message
+        if box is not None and box.windowTitle() == "IFC exported" and box.isVisible():
+            box.setText(summary + "\n\n" + validation)
+        else:
+            self._info("IFC exported", summary + "\n\n" + validation)
 
     def _remember_folder(self, path: str) -> None:
         self.settings.setValue("lastFolder", os.path.dirname(os.path.abspath(path)))
@@ -994,6 +1072,7 @@ class MainWindow(QMainWindow):
         if self.worker is not None:
             self.worker.cancel()
             self.worker.wait(5000)
+        remember_view(self)
         self._save_settings()
         event.accept()
 

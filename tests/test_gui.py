@@ -857,3 +857,332 @@ def test_parameter_labels_say_their_unit_once():
         for info in describe(group):
             label = parameter_label(info["name"], info["unit"])
             assert not info["unit"] or f" {info['unit']} [{info['unit']}]" not in label, label
+
+
+# -- review at scale (issue 16) ----------------------------------------------------------------
+def _world_to_port(view, point):
+    return view.mapFromScene(view.getViewBox().mapViewToScene(QPointF(*point)))
+
+
+def _drag(view, world_from, world_to, modifiers) -> None:
+    """A left-button drag in the plan from one world point to another, holding `modifiers`."""
+    from PySide6.QtCore import QEvent
+    from PySide6.QtGui import QMouseEvent
+    from PySide6.QtTest import QTest
+    port = view.viewport()
+    steps = [_world_to_port(view, np.asarray(world_from) + t * np.subtract(world_to, world_from))
+             for t in np.linspace(0, 1, 8)]
+
+    def send(kind, pos, button, buttons):
+        event = QMouseEvent(kind, QPointF(pos), QPointF(port.mapToGlobal(pos)), button, buttons, modifiers)
+        QCoreApplication.sendEvent(port, event)
+        QTest.qWait(25)                # pyqtgraph drops mouse moves closer than 10 ms apart
+    send(QEvent.MouseMove, steps[0], Qt.NoButton, Qt.NoButton)            # hover first, as a hand does
+    send(QEvent.MouseButtonPress, steps[0], Qt.LeftButton, Qt.LeftButton)
+    for pos in steps[1:]:
+        send(QEvent.MouseMove, pos, Qt.NoButton, Qt.LeftButton)
+    send(QEvent.MouseButtonRelease, steps[-1], Qt.LeftButton, Qt.NoButton)
+
+
+def test_box_select_then_accept_all_is_one_undo_step_and_the_counter_follows(qtbot, review):
+    from cloud2ifc.engine.edits import review_counts
+    window = review
+    building = window.project.building
+    storey = building.storeys[0]
+    walls = building.walls_of(storey.id)
+    expected = {w.id for w in walls} | {o.id for w in walls for o in building.openings_of(w.id)}
+    total = review_counts(building)[1]
+    storey_total = review_counts(building, storey.id)[1]
+    assert total == len(building.walls) + len(building.openings) + len(building.slabs) + len(building.spaces)
+    assert window.review.counter_label.text() == f"0 of {total} reviewed (this storey 0 of {storey_total})"
+    window.plan_view.zoom_to_extent()
+    qtbot.wait(50)
+    ends = np.array([p for w in walls for p in (w.start, w.end)])
+    range_before = window.plan_view.getViewBox().viewRange()
+    _drag(window.plan_view, ends.min(axis=0) - 0.3, ends.max(axis=0) + 0.3, Qt.ShiftModifier)
+    assert set(window.selection) == expected                   # every wall and opening of the storey
+    assert window.plan_view.getViewBox().viewRange() == range_before          # a box, not a pan
+    assert window.plan_view.selected_ids == expected
+    assert len(window.tree.selected_ids()) == len(expected)
+    save_shot(window.plan_view, "14_box_selected")
+    # Ctrl+click takes one wall out of the selection, and puts it back
+    wall = max(walls, key=lambda w: w.length)
+    free = next(u for u in np.linspace(0.05, 0.95, 37) * wall.length
+                if not any(o.u_start_m - 0.1 <= u <= o.u_start_m + o.width_m + 0.1
+                           for o in building.openings_of(wall.id)))
+    pos = _world_to_port(window.plan_view, np.asarray(wall.start) + wall.direction * free)
+    qtbot.mouseClick(window.plan_view.viewport(), Qt.LeftButton, Qt.ControlModifier, pos)
+    assert wall.id not in window.selection and len(window.selection) == len(expected) - 1
+    qtbot.mouseClick(window.plan_view.viewport(), Qt.LeftButton, Qt.ControlModifier, pos)
+    assert set(window.selection) == expected
+    window.activateWindow()
+    window.plan_view.setFocus()
+    started = time.perf_counter()
+    qtbot.keyClick(window.plan_view, Qt.Key_A)
+    seconds = time.perf_counter() - started
+    assert all(building.element(i).status == "accepted" for i in expected)
+    assert window.review.counter_label.text() == (f"{len(expected)} of {total} reviewed "
+                                                 f"(this storey {len(expected)} of {storey_total})")
+    window.undo_stack.undo()                                   # one step undoes the whole batch
+    assert all(building.element(i).status == "proposed" for i in expected)
+    assert window.review.counter_label.text().startswith(f"0 of {total}")
+    print(f"\naccept {len(expected)} selected: {seconds * 1000:.0f} ms")
+
+
+def test_accept_the_rest_of_a_storey_and_review_several_rows_of_the_tree(qtbot, review):
+    from cloud2ifc.engine.edits import review_counts, storey_element_ids
+    window = review
+    building = window.project.building
+    storey = building.storeys[0]
+    walls = building.walls_of(storey.id)
+    window.select_element(walls[0].id)
+    window.actionReject.trigger()
+    window.activateWindow()
+    window.plan_view.setFocus()
+    qtbot.keyClick(window.plan_view, Qt.Key_A, Qt.ShiftModifier)
+    ids = storey_element_ids(building, storey.id)
+    assert building.wall(walls[0].id).status == "rejected"                  # reviewed already: kept
+    assert all(building.element(i).status == "accepted" for i in ids if i != walls[0].id)
+    assert review_counts(building, storey.id) == (len(ids), len(ids))
+    assert f"(this storey {len(ids)} of {len(ids)})" in window.review.counter_label.text()
+    other = building.walls_of(building.storeys[1].id)[:3]
+    window.set_current_storey(1)
+    tree = window.tree
+    first = tree.item_for(other[0].id)
+    tree.scrollToItem(first)
+    qtbot.mouseClick(tree.viewport(), Qt.LeftButton, pos=tree.visualItemRect(first).center())
+    for wall in other[1:]:
+        item = tree.item_for(wall.id)
+        tree.scrollToItem(item)
+        qtbot.mouseClick(tree.viewport(), Qt.LeftButton, Qt.ControlModifier, tree.visualItemRect(item).center())
+    assert set(window.selection) == {w.id for w in other}
+    window.actionReject.trigger()
+    assert [building.wall(w.id).status for w in other] == ["rejected"] * 3
+    window.undo_stack.undo()
+    assert [building.wall(w.id).status for w in other] == ["proposed"] * 3
+
+
+def _with_junk(state):
+    """A copy of the demo's result with a 0.4 m stub and a duplicate 0.1 m off a wall, on storey 0."""
+    state = fresh_copy(state)
+    building = state.building
+    wall = max(building.walls_of(building.storeys[0].id), key=lambda w: w.length)
+    offset = wall.normal * (wall.thickness + 0.1)
+    mid = (np.asarray(wall.start) + wall.end) / 2 - wall.normal * 1.5
+    building.walls += [
+        dataclasses.replace(wall, id="W0-stub", start=list(mid), end=list(mid + wall.direction * 0.4)),
+        dataclasses.replace(wall, id="W0-dup", start=list(np.asarray(wall.start) + offset),
+                            end=list(np.asarray(wall.end) + offset), point_support=wall.point_support // 4)]
+    return state, wall
+
+
+def test_to_check_filter_lists_what_the_model_checks_flag_with_a_legend(qtbot, window, reference_state, demo_run):
+    from cloud2ifc.engine.checks import check_model
+    from cloud2ifc.gui.panels.building_tree import ID_ROLE, TO_CHECK_MARK
+    assert "model checks: nothing to check (17 walls checked)" in demo_run["log"]
+    state, wall = _with_junk(reference_state)
+    window.show_state(state)
+    flagged = {i for f in check_model(window.project.building).findings for i in f.element_ids}
+    assert {"W0-stub", "W0-dup", wall.id} <= flagged
+    assert window.plan_view.to_check == flagged
+    assert window.tree.item_for("W0-stub").text(0).startswith(TO_CHECK_MARK)
+    assert "is 0.40 m long" in window.tree.item_for("W0-stub").toolTip(0)
+    window.review.to_check_box.setChecked(True)
+
+    def listed():
+        out, stack = set(), [window.tree.topLevelItem(i) for i in range(window.tree.topLevelItemCount())]
+        while stack:
+            item = stack.pop()
+            key = item.data(0, ID_ROLE)
+            if key and not key.startswith("#") and item.parent() is not None and item.parent().data(0, ID_ROLE) \
+                    not in (None, "#storeys"):
+                out.add(key)
+            stack.extend(item.child(i) for i in range(item.childCount()))
+        return out
+    assert listed() == flagged
+    # the legend names the kinds, the review states and "to check"
+    entries = window.plan_view.legend_entries()
+    assert {"exterior wall", "interior wall", "door", "window", "proposed", "accepted", "rejected (crossed)",
+            "to check"} <= set(entries)
+    assert window.plan_view.legend.isVisible()
+    save_shot(window, "15_to_check")
+    window.activateWindow()
+    window.plan_view.setFocus()
+    qtbot.keyClick(window.plan_view, Qt.Key_L)
+    assert not window.plan_view.legend.isVisible()
+    qtbot.keyClick(window.plan_view, Qt.Key_L)
+    window.review.to_check_box.setChecked(False)
+    assert "W0-stub" in listed() and len(listed()) > len(flagged)
+
+
+def test_a_rejected_stub_is_drawn_clearly(qtbot, review):
+    from PySide6.QtGui import QColor
+    from cloud2ifc.gui.views import style
+    window = review
+    state, _ = _with_junk(window.project.state)
+    window.show_state(state)
+    window.plan_view.zoom_to_element("W0-stub", margin_m=1.0)
+    red = style.STATUS_COLOURS["rejected"]
+    target = np.array([red.red(), red.green(), red.blue()])
+
+    def rejected_pixels() -> int:
+        qtbot.wait(50)
+        image = window.plan_view.grab().toImage()
+        pixels = np.array([[QColor(image.pixel(x, y)).getRgb()[:3] for x in range(0, image.width(), 2)]
+                           for y in range(0, image.height(), 2)])
+        return int((np.abs(pixels - target).sum(axis=2) < 40).sum())
+    before = rejected_pixels()
+    window.select_element("W0-stub")
+    window.actionReject.trigger()
+    window.select_element("")
+    window.plan_view.zoom_to_element("W0-stub", margin_m=1.0)
+    after = rejected_pixels()
+    save_shot(window.plan_view, "16_rejected_stub")
+    assert after - before >= 20, f"the rejected stub is not drawn in the rejected colour ({before} -> {after})"
+
+
+def test_storey_zoom_and_layout_come_back_when_a_project_is_reopened(qtbot, review, tmp_path):
+    from PySide6.QtCore import QRectF
+    window = review
+    path = tmp_path / "view.c2i"
+    assert window.save_project(str(path))
+    window.set_current_storey(1)
+    wall = window.project.building.walls_of(window.project.building.storeys[1].id)[0]
+    window.plan_view.zoom_to_element(wall.id, margin_m=0.5)
+    window.resizeDocks([window.tree_dock], [420], Qt.Horizontal)
+    qtbot.wait(50)
+    view_range = window.plan_view.getViewBox().viewRange()
+    tree_width, geometry = window.tree_dock.width(), window.geometry()
+    window.close()
+    again = _new_window(tmp_path / "settings.ini")
+    qtbot.addWidget(again)
+    again.show()
+    qtbot.waitExposed(again)
+    assert again.tree_dock.width() == tree_width and again.geometry().size() == geometry.size()
+    assert again.open_project(str(path))
+    assert again.current_storey_index() == 1
+    qtbot.wait(50)
+    got = again.plan_view.getViewBox().viewRange()
+    # the same part of the plan (the aspect lock may widen one axis to the new pane)
+    shown = QRectF(got[0][0], got[1][0], got[0][1] - got[0][0], got[1][1] - got[1][0])
+    for x, y in ((view_range[0][0] + view_range[0][1]) / 2, (view_range[1][0] + view_range[1][1]) / 2), \
+            tuple(wall.start), tuple(wall.end):
+        assert shown.contains(QPointF(x, y))
+    w0, h0 = view_range[0][1] - view_range[0][0], view_range[1][1] - view_range[1][0]
+    assert min(abs(shown.width() - w0) / w0, abs(shown.height() - h0) / h0) < 0.05, (shown, view_range)
+    assert shown.width() < 1.5 * w0 and shown.height() < 1.5 * h0
+
+
+def test_export_puts_the_file_in_place_before_validating_it_and_reports_both(qtbot, review, tmp_path):
+    window = review
+    path = tmp_path / "first.ifc"
+    seen = []
+    window.exportWritten.connect(lambda p: seen.append((os.path.isfile(p), window.last_message.text(),
+                                                        window.worker is not None)))
+    status, seconds = run_and_wait(qtbot, window, lambda: window.export_ifc(path), signal=window.exportFinished)
+    assert status == "finished", window.log_panel.text()
+    in_place, text, validating = seen[0]
+    assert in_place and validating and "Validation: running" in text and "Level 0:" in text
+    assert "Validation: valid" in window.last_message.text()
+    assert "IFC validation of" in window.log_panel.text()
+    first = window.timings["export"]
+    # the second export finds the export process warm (ifcopenshell imported, the rules compiled)
+    status, _ = run_and_wait(qtbot, window, lambda: window.export_ifc(tmp_path / "second.ifc"),
+                             signal=window.exportFinished)
+    assert status == "finished"
+    print(f"\ndemo export, file in place: first {first:.1f} s, second {window.timings['export']:.1f} s; "
+          f"validation {window.last_export['validate_s']:.1f} s")
+    assert window.timings["export"] < seconds
+
+
+# -- drafting (issue 16) -----------------------------------------------------------------------
+def test_drawing_a_wall_snaps_to_wall_ends_and_faces_and_takes_a_typed_length(qtbot, review):
+    window = review
+    building = window.project.building
+    view = window.plan_view
+    wall = max(building.walls_of(building.storeys[0].id), key=lambda w: w.length)
+    window.select_element(wall.id)
+    window.actionZoomSelected.trigger()
+    qtbot.wait(50)
+    window.activateWindow()
+    view.setFocus()
+    qtbot.keyClick(view, Qt.Key_W)
+    assert "first end" in window.stage_label.text()
+    pixel = abs(view.getViewBox().viewPixelSize()[0])
+    near_start = np.asarray(wall.start) + np.array([4, -3]) * pixel           # 5 pixels off the wall's end
+    pos = _world_to_port(view, near_start)
+    qtbot.wait(30)                 # pyqtgraph drops mouse moves closer than 10 ms apart
+    qtbot.mouseMove(view.viewport(), pos)
+    assert "[end]" in window.stage_label.text()
+    qtbot.mouseClick(view.viewport(), Qt.LeftButton, pos=pos)
+    assert view._first_click == pytest.approx(tuple(wall.start), abs=1e-9)
+    qtbot.wait(30)                 # pyqtgraph drops mouse moves closer than 10 ms apart
+    qtbot.mouseMove(view.viewport(), _world_to_port(view, np.asarray(wall.start) + [0.7, 2.0]))
+    assert " m at " in window.stage_label.text()
+    before = {w.id for w in building.walls}
+    qtbot.keyClicks(view, "3,5<90")
+    assert "typed: 3,5<90" in window.stage_label.text()
+    qtbot.keyClick(view, Qt.Key_Return)
+    (new,) = [w for w in building.walls if w.id not in before]
+    assert new.start == pytest.approx(list(wall.start), abs=1e-9)
+    assert new.end == pytest.approx([wall.start[0], wall.start[1] + 3.5], abs=1e-9)
+    # a point clicked 3 pixels off a wall's face lands on the face
+    window.actionAddWall.setChecked(True)
+    u = 0.37 * wall.length
+    face = np.asarray(wall.start) + wall.direction * u + wall.normal * wall.thickness / 2
+    pos = _world_to_port(view, face + wall.normal * 3 * pixel)
+    qtbot.mouseClick(view.viewport(), Qt.LeftButton, pos=pos)
+    first = np.asarray(view._first_click)
+    assert abs(float((first - wall.start) @ wall.normal)) == pytest.approx(wall.thickness / 2, abs=1e-6)
+    assert float((first - wall.start) @ wall.direction) == pytest.approx(u, abs=5 * pixel)
+    qtbot.keyClick(view, Qt.Key_Escape)
+    assert not view.add_wall_mode and "Click selects" in window.stage_label.text()
+
+
+def test_dragging_a_wall_end_moves_the_ends_joined_to_it(qtbot, review):
+    from cloud2ifc.gui.drafting import joined_ends
+    window = review
+    building = window.project.building
+    walls = building.walls_of(building.storeys[0].id)
+    wall, which, joined = min(((w, end, joined_ends(walls, w.id, end)) for w in walls for end in ("start", "end")
+                               if joined_ends(walls, w.id, end)), key=lambda t: t[0].length)
+    window.select_element(wall.id)
+    window.plan_view.zoom_to_element(wall.id)
+    qtbot.wait(200)
+    corner = np.asarray(getattr(wall, which), float)
+    outwards = wall.direction * (1 if which == "end" else -1)
+    target = corner - 0.3 * wall.length * outwards + 0.45 * wall.normal
+    # where the plan's snapping puts a point dropped there (it may square the wall up again)
+    expected, _ = window.plan_view.snap(*target, anchor=getattr(wall, "end" if which == "start" else "start"),
+                                        exclude=(wall.id,))
+    _drag(window.plan_view, corner, target, Qt.NoModifier)
+    moved = np.asarray(getattr(wall, which))
+    assert np.hypot(*(moved - expected)) < 0.02 and np.hypot(*(moved - corner)) > 0.2, (moved, expected, corner)
+    for other_id, end in joined:
+        assert getattr(building.wall(other_id), end) == pytest.approx(list(moved), abs=1e-9)
+    assert "joined" in window.stage_label.text()
+    window.undo_stack.undo()                            # one step puts the joint back
+    assert getattr(wall, which) == pytest.approx(list(corner), abs=1e-9)
+    for other_id, end in joined:
+        assert getattr(building.wall(other_id), end) == pytest.approx(list(corner), abs=0.051)
+
+
+def test_snapping_and_typed_lengths_by_themselves():
+    from cloud2ifc.engine.model import Wall
+    from cloud2ifc.gui.drafting import parse_length_angle, snap_point
+    walls = [Wall(id="a", start=[0.0, 0.0], end=[5.0, 0.0], thickness=0.2),
+             Wall(id="b", start=[5.0, 0.0], end=[5.0, 4.0], thickness=0.2)]
+    assert snap_point(walls, (5.03, 0.02), 0.05) == (pytest.approx([5.0, 0.0]), "end")
+    assert snap_point(walls, (2.0, 0.13), 0.05) == (pytest.approx([2.0, 0.1]), "face")
+    assert snap_point(walls, (2.0, 0.02), 0.05) == (pytest.approx([2.0, 0.0]), "axis")
+    point, kind = snap_point(walls, (1.0, 3.1), 0.05, anchor=(1.0, 1.0))          # 0 deg off square: parallel
+    assert kind == "parallel" and point == pytest.approx([1.0, 3.1])
+    point, kind = snap_point(walls, (1.1, 3.0), 0.05, anchor=(1.0, 1.0))          # 2.9 deg off: made square
+    assert kind == "parallel" and point[0] == pytest.approx(1.0)
+    assert snap_point(walls, (2.0, 2.0), 0.05, anchor=(1.0, 1.0))[1] == ""        # 45 deg: left alone
+    assert snap_point(walls, (5.03, 0.02), 0.05, exclude=("a", "b"))[1] == ""
+    assert parse_length_angle("3,20") == (3.2, None) and parse_length_angle("2.5<90") == (2.5, 90.0)
+    assert parse_length_angle("4 -45") == (4.0, -45.0)
+    for bad in ("", "abc", "0", "3<<9"):
+        with pytest.raises(ValueError):
+            parse_length_angle(bad)

@@ -386,7 +386,7 @@ def test_the_gui_export_is_dated_by_the_scan_or_the_last_edit(tmp_path, monkeypa
     import time
     from cloud2ifc.engine.pipeline import PipelineState
     from cloud2ifc.engine.project import Project
-    from cloud2ifc.gui.export_process import export_in_child
+    from cloud2ifc.gui.export_process import export_one
     monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
     scan = tmp_path / "scan.xyz"
     scan.write_text("0 0 0\n")
@@ -395,11 +395,11 @@ def test_the_gui_export_is_dated_by_the_scan_or_the_last_edit(tmp_path, monkeypa
     project.state = PipelineState(sources=[str(scan)], building=box_building())
     assert project.export_timestamp_s() == STAMP  # an unedited result: the command line's date
     path, messages = tmp_path / "gui.ifc", queue.Queue()
-    export_in_child(project.building.to_dict(), project.params.to_dict(), str(path), messages,
-                    project.export_timestamp_s())
+    export_one(project.building.to_dict(), project.params.to_dict(), str(path), project.export_timestamp_s(),
+               messages)
     while (message := messages.get(timeout=60))[0] == "progress":
         pass
-    assert message[0] == "done", message
+    assert message[0] == "written", message
     assert ifcopenshell.open(str(path)).header.file_name.time_stamp == "2025-12-06T05:46:40"
     project.set_field("s0-ext0", "thickness", 0.35)
     assert abs(project.export_timestamp_s() - time.time()) < 60  # edited: the day of the edit

@@ -11,6 +11,7 @@ from PySide6.QtCore import QPoint, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPolygonF, QTransform
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem, QGraphicsSimpleTextItem
 
+from cloud2ifc.gui.drafting import parse_length_angle, snap_point
 from cloud2ifc.gui.views import style
 
 MASK_COLOURS = pg.ColorMap([0.0, 1.0], [(10, 10, 14), (225, 225, 225)])
@@ -19,14 +20,25 @@ LABEL_FONT.setPointSize(7)
 
 #: Display images kept for quick storey stepping.
 IMAGE_CACHE_SIZE = 3
+#: How far (m) the "to check" outline stands off an element, so it shows beside the selection's.
+TO_CHECK_MARGIN_M = 0.08
 #: Hit tolerance of a click, in screen pixels.
 CLICK_TOLERANCE_PX = 6
+#: How near (screen pixels) a drawn point must come to a wall end, face or axis to snap to it.
+SNAP_TOLERANCE_PX = 10
+#: The Add Wall tool's prompts in the status bar.
+FIRST_POINT_PROMPT = ("Add wall: click its first end (snaps to wall ends, faces and axes; Shift: no snap; "
+                      "Esc ends the tool)")
+SECOND_POINT_PROMPT = ("Add wall: click its second end, or type its length [<angle] and Enter; "
+                       "now {length:.2f} m at {angle:.0f}\u00b0{snap}{typed}")
 
 
-def wall_outline(wall) -> np.ndarray:
-    """(4, 2) corners of a wall's footprint: its axis offset by half the thickness on both sides."""
-    start, end = np.asarray(wall.start, float), np.asarray(wall.end, float)
-    offset = wall.normal * wall.thickness / 2
+def wall_outline(wall, margin_m: float = 0.0) -> np.ndarray:
+    """(4, 2) corners of a wall's footprint: its axis offset by half the thickness on both sides,
+    grown by `margin_m` (m) all round."""
+    d = wall.direction * margin_m
+    start, end = np.asarray(wall.start, float) - d, np.asarray(wall.end, float) + d
+    offset = wall.normal * (wall.thickness / 2 + margin_m)
     return np.array([start + offset, end + offset, end - offset, start - offset])
 
 
@@ -65,11 +77,14 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[floa
 
 class _PlanViewBox(pg.ViewBox):
     """The plan's view box: a right-click on an element asks `element_menu(event)` for the element's
-    own menu (Accept, Reject, ...); elsewhere it opens pyqtgraph's view menu."""
+    own menu (Accept, Reject, ...); elsewhere it opens pyqtgraph's view menu. Shift+drag draws a
+    selection box and calls `box_selected(world rect, additive)` when released (Ctrl too: added to
+    the selection); a plain drag pans."""
 
-    def __init__(self, element_menu) -> None:
+    def __init__(self, element_menu, box_selected) -> None:
         super().__init__()
         self._element_menu = element_menu
+        self._box_selected = box_selected
 
     def mouseClickEvent(self, ev) -> None:
         if ev.button() == Qt.RightButton and self._element_menu(ev):
@@ -77,18 +92,32 @@ class _PlanViewBox(pg.ViewBox):
             return
         super().mouseClickEvent(ev)
 
+    def mouseDragEvent(self, ev, axis=None) -> None:
+        if ev.button() != Qt.LeftButton or not ev.modifiers() & Qt.ShiftModifier:
+            super().mouseDragEvent(ev, axis)
+            return
+        ev.accept()
+        self.updateScaleBox(ev.buttonDownPos(), ev.pos())       # pyqtgraph's rubber band, in view coords
+        if ev.isFinish():
+            self.rbScaleBox.hide()
+            rect = self.childGroup.mapRectFromParent(QRectF(ev.buttonDownPos(), ev.pos())).normalized()
+            self._box_selected(rect, bool(ev.modifiers() & Qt.ControlModifier))
+
 
 class PlanView(pg.PlotWidget):
     """The storey plan. Signals carry element ids and world coordinates in metres."""
 
     elementClicked = Signal(str)                      # "" when the click hit nothing
+    elementToggled = Signal(str)                      # Ctrl+click: add to or take from the selection
+    boxSelected = Signal(list, bool)                  # ids inside a Shift+drag box, added (Ctrl) or not
     cursorMoved = Signal(float, float)
     wallEndMoved = Signal(str, str, float, float)     # wall id, "start" | "end", x, y
     wallDrawn = Signal(float, float, float, float)    # x0, y0, x1, y1
     elementMenuRequested = Signal(str, QPoint)        # element id, global screen position
+    promptChanged = Signal(str)                       # what the active tool asks for, for the status bar
 
     def __init__(self, parent=None) -> None:
-        super().__init__(parent, background=QColor(18, 18, 24), viewBox=_PlanViewBox(self._element_menu))
+        super().__init__(parent, background=QColor(18, 18, 24), viewBox=_PlanViewBox(self._element_menu, self._on_box))
         self.setObjectName("planView")
         self.setAspectLocked(True)
         self.showGrid(x=False, y=False)
@@ -109,19 +138,54 @@ class PlanView(pg.PlotWidget):
         self._scale = pg.ScaleBar(1.0, suffix="m", brush=pg.mkBrush(240, 240, 240), pen=pg.mkPen(None))
         self._scale.setParentItem(self.getViewBox())
         self._scale.anchor((1, 1), (1, 1), offset=(-30, -30))
+        self.legend = self._build_legend()
         self.building = None
         self.storey = None
         self.raster = None
         self.hidden: set[str] = set()
-        self.selected_id = ""
+        self.selected_id = ""                    # the primary selection: handles, properties
+        self.selected_ids: set[str] = set()      # every selected element, the primary one included
+        self.to_check: set[str] = set()          # ids a model check flagged
         self.colour_mode = "kind"
         self.show_mask = False
         self.add_wall_mode = False
         self._first_click = None
+        self._typed = ""                  # a length [<angle] typed while drawing
+        self._cursor = None               # the last snapped cursor point while drawing
+        self._draft = pg.PlotDataItem([], [], pen=pg.mkPen(style.KIND_COLOURS["user"], width=2, style=Qt.DashLine))
+        self._snap_marker = pg.ScatterPlotItem([], [], size=12, symbol="o", pen=pg.mkPen(style.TO_CHECK_COLOUR, width=2),
+                                               brush=pg.mkBrush(None))
+        for item in (self._draft, self._snap_marker):
+            item.setZValue(12)
+            self.addItem(item, ignoreBounds=True)
         self._drawn_key = None
         self._image_cache: dict = {}
         self.scene().sigMouseClicked.connect(self._on_click)
         self.scene().sigMouseMoved.connect(self._on_move)
+
+    def _build_legend(self) -> pg.LegendItem:
+        """The key to the plan, in its top-left corner: element kinds by colour, review states and
+        "to check" by line."""
+        legend = pg.LegendItem(offset=(8, 8), labelTextSize="8pt", labelTextColor=(230, 230, 230),
+                               brush=pg.mkBrush(18, 18, 24, 210), pen=pg.mkPen(90, 90, 100))
+        legend.setParentItem(self.getViewBox())
+        for key, name in (("wall_external", "exterior wall"), ("wall_internal", "interior wall"),
+                          ("wall_unknown", "wall, side unknown"), ("door", "door"), ("window", "window"),
+                          ("slab", "slab edge"), ("space", "space")):
+            colour = style.KIND_COLOURS[key]
+            legend.addItem(pg.ScatterPlotItem(symbol="s", size=10, brush=pg.mkBrush(colour), pen=pg.mkPen(colour)),
+                           name)
+        grey = QColor(200, 200, 200)
+        for pen, name in ((pg.mkPen(grey, width=1.2), "proposed"), (pg.mkPen(grey, width=2.5), "accepted"),
+                          (pg.mkPen(style.STATUS_COLOURS["rejected"], width=1.5, style=Qt.DashLine), "rejected (crossed)"),
+                          (pg.mkPen(style.TO_CHECK_COLOUR, width=3, style=Qt.DashLine), "to check"),
+                          (pg.mkPen(style.KIND_COLOURS["selected"], width=3), "selected")):
+            legend.addItem(pg.PlotDataItem([], [], pen=pen), name)
+        return legend
+
+    def legend_entries(self) -> list[str]:
+        """The legend's labels, top to bottom."""
+        return [label.text for _, label in self.legend.items]
 
     # -- content -------------------------------------------------------------------------
     def set_content(self, building, storey, raster, hidden: set[str] | None = None,
@@ -144,15 +208,88 @@ class PlanView(pg.PlotWidget):
         self.show_mask = bool(show)
         self._draw_image()
 
-    def set_selected(self, element_id: str) -> None:
+    def set_selected(self, element_id: str, others=()) -> None:
+        """Select `element_id` (the primary selection, "" for none) and the ids in `others`."""
         self.selected_id = element_id or ""
+        self.selected_ids = ({self.selected_id} if self.selected_id else set()) | set(others)
+        self.redraw_overlay()
+
+    def set_to_check(self, element_ids) -> None:
+        """Mark the elements a model check flagged."""
+        self.to_check = set(element_ids)
         self.redraw_overlay()
 
     def set_add_wall_mode(self, on: bool) -> None:
         self.add_wall_mode = bool(on)
         self._first_click = None
+        self._typed = ""
+        self._draft.setData([], [])
+        self._snap_marker.setData([], [])
         self.setCursor(Qt.CrossCursor if on else Qt.ArrowCursor)
         self.redraw_overlay()
+        if on:
+            self.promptChanged.emit(FIRST_POINT_PROMPT)
+
+    def snap(self, x: float, y: float, anchor=None, exclude=()) -> tuple[np.ndarray, str]:
+        """(x, y) snapped to the shown walls of the storey (gui.drafting.snap_point) within
+        SNAP_TOLERANCE_PX on screen."""
+        walls = [w for w in self.building.walls_of(self.storey.id) if w.id not in self.hidden] \
+            if self.building is not None and self.storey is not None else []
+        tolerance = SNAP_TOLERANCE_PX * abs(self.getViewBox().viewPixelSize()[0])
+        return snap_point(walls, (x, y), tolerance, anchor=anchor, exclude=exclude)
+
+    def _update_draft(self, x: float, y: float, snapping: bool = True) -> None:
+        """Move the drawing tool's cursor: snap it, draw the rubber band from the first point, and
+        say the length and angle in the prompt."""
+        point, kind = self.snap(x, y, anchor=self._first_click) if snapping else (np.array([x, y]), "")
+        self._cursor = point
+        self._snap_marker.setData([point[0]], [point[1]]) if kind else self._snap_marker.setData([], [])
+        if self._first_click is None:
+            self.promptChanged.emit(FIRST_POINT_PROMPT + (f" [{kind}]" if kind else ""))
+            return
+        a = np.asarray(self._first_click, float)
+        self._draft.setData([a[0], point[0]], [a[1], point[1]])
+        v = point - a
+        self.promptChanged.emit(SECOND_POINT_PROMPT.format(
+            length=float(np.hypot(*v)), angle=float(np.degrees(np.arctan2(v[1], v[0]))),
+            snap=f" [{kind}]" if kind else "", typed=f"; typed: {self._typed}" if self._typed else ""))
+
+    def keyPressEvent(self, event) -> None:
+        """While drawing a wall from its first point: digits, a decimal point or comma, "<" or a
+        space and an angle, then Enter draw it that long (along the cursor's direction when no angle
+        is typed); Backspace edits what was typed."""
+        text = event.text()
+        if not self.add_wall_mode or self._first_click is None:
+            super().keyPressEvent(event)
+            return
+        if event.key() in (Qt.Key_Return, Qt.Key_Enter) and self._typed:
+            self._finish_typed()
+        elif event.key() == Qt.Key_Backspace:
+            self._typed = self._typed[:-1]
+        elif text and (text.isdigit() or text in ".,< -"):
+            self._typed += text
+        else:
+            super().keyPressEvent(event)
+            return
+        event.accept()
+        if self._cursor is not None:
+            self._update_draft(*self._cursor, snapping=False)
+
+    def _finish_typed(self) -> None:
+        try:
+            length, angle = parse_length_angle(self._typed)
+        except ValueError as exc:
+            self._typed = ""
+            self.promptChanged.emit(f"Add wall: {exc}")
+            return
+        a = np.asarray(self._first_click, float)
+        if angle is None:
+            v = (self._cursor if self._cursor is not None else a + [1.0, 0.0]) - a
+            angle = float(np.degrees(np.arctan2(v[1], v[0]))) if np.hypot(*v) > 1e-9 else 0.0
+        b = a + length * np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
+        self._first_click, self._typed = None, ""
+        self._draft.setData([], [])
+        self.wallDrawn.emit(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
 
     def zoom_to_extent(self) -> None:
         box = self._extent()
@@ -264,7 +401,8 @@ class PlanView(pg.PlotWidget):
         openings = [(w, o) for w in walls for o in building.openings_of(w.id) if o.id not in self.hidden]
         wall_key = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness, w.is_external, w.status, w.confidence)
                          for w in walls)
-        selected = lambda ids: self.selected_id if self.selected_id in ids else ""  # noqa: E731
+        selected = lambda ids: tuple(sorted((self.selected_ids | self.to_check) & ids)) + (  # noqa: E731
+            tuple(sorted(self.to_check & ids)), self.selected_id in ids)
         mode = self.colour_mode
         self._set_layer("slabs", (mode, tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)),
                         lambda: [self._add_slab(s) for s in slabs])
@@ -278,7 +416,7 @@ class PlanView(pg.PlotWidget):
                                            for _, o in openings)),
                         lambda: [self._add_opening(w, o) for w, o in openings])
         self._set_layer("marker", self._first_click, self._add_first_click)
-        if self.selected_id:
+        if self.selected_id and len(self.selected_ids) <= 1:
             self._add_selection_handles()
 
     def _set_layer(self, name: str, key, build) -> None:
@@ -346,35 +484,58 @@ class PlanView(pg.PlotWidget):
 
     def _add_wall(self, wall) -> None:
         colour = self._element_colour(wall, style.wall_colour_key(wall.is_external))
-        rejected = wall.status == "rejected"
-        fill = QColor(colour)
-        fill.setAlpha(25 if rejected else 55)   # the density must show through
-        face = self._path(colour, 1.5, Qt.DotLine if rejected else Qt.SolidLine, fill, 0)
-        face.addPolygon(_polygon(wall_outline(wall)))
-        face.closeSubpath()
-        axis = self._path(colour.lighter(150), 1, Qt.DashLine, None, 0)
-        axis.moveTo(*wall.start)
-        axis.lineTo(*wall.end)
-        if wall.id == self.selected_id:
-            halo = QGraphicsPolygonItem(_polygon(wall_outline(wall)))
-            halo.setPen(pg.mkPen(style.KIND_COLOURS["selected"], width=3))
-            halo.setZValue(5)
-            self._keep(halo)
+        outline = wall_outline(wall)
+        if wall.status == "rejected":
+            # rejected: no fill, a dashed outline and a cross in the rejected colour, whatever its length
+            rejected = style.STATUS_COLOURS["rejected"]
+            face = self._path(rejected, 1.5, Qt.DashLine, None, 0)
+            face.addPolygon(_polygon(outline))
+            face.closeSubpath()
+            for a, b in ((0, 2), (1, 3)):
+                face.moveTo(*outline[a])
+                face.lineTo(*outline[b])
+        else:
+            fill = QColor(colour)
+            fill.setAlpha(55)   # the density must show through
+            # accepted walls get a heavier outline than proposed ones
+            face = self._path(colour, 2.5 if wall.status == "accepted" else 1.2, Qt.SolidLine, fill, 0)
+            face.addPolygon(_polygon(outline))
+            face.closeSubpath()
+            axis = self._path(colour.lighter(150), 1, Qt.DashLine, None, 0)
+            axis.moveTo(*wall.start)
+            axis.lineTo(*wall.end)
+        if wall.id in self.to_check:
+            self._halo(wall_outline(wall, TO_CHECK_MARGIN_M), style.TO_CHECK_COLOUR, Qt.DashLine)
+        if wall.id in self.selected_ids:
+            self._halo(outline, style.KIND_COLOURS["selected"], Qt.SolidLine)
         mid = (np.asarray(wall.start) + np.asarray(wall.end)) / 2 + wall.normal * (wall.thickness / 2 + 0.05)
         self._label(wall.id, (225, 225, 225, 190), mid, (0.5, 1.0))
+
+    def _halo(self, outline: np.ndarray, colour: QColor, line_style) -> None:
+        """A 3-pixel outline along the polygon `outline` (world points)."""
+        path = self._path(colour, 3, line_style, None, 5)
+        path.addPolygon(_polygon(outline))
+        path.closeSubpath()
 
     def _add_opening(self, wall, opening) -> None:
         a, b = opening_span(wall, opening)
         n, half = wall.normal, wall.thickness / 2
         kind_key = "door" if opening.kind == "door" else "window"
         colour = self._element_colour(opening, kind_key)
-        selected = opening.id == self.selected_id
+        selected = opening.id in self.selected_ids
         # the opening cuts the wall: paint its footprint in the canvas colour
         gap = self._path(colour, 1, Qt.SolidLine, QColor(18, 18, 24, 230), 2)
         gap.addPolygon(_polygon([a + n * half, b + n * half, b - n * half, a - n * half]))
         gap.closeSubpath()
+        if opening.id in self.to_check:
+            m, d = half + TO_CHECK_MARGIN_M, wall.direction * TO_CHECK_MARGIN_M
+            self._halo(np.array([a - d + n * m, b + d + n * m, b + d - n * m, a - d - n * m]), style.TO_CHECK_COLOUR,
+                       Qt.DashLine)
+        rejected = opening.status == "rejected"
+        if rejected:
+            colour = style.STATUS_COLOURS["rejected"]
         path = self._path(style.KIND_COLOURS["selected"] if selected else colour, 3 if selected else 2,
-                          Qt.SolidLine, None, 3)
+                          Qt.DashLine if rejected and not selected else Qt.SolidLine, None, 3)
         if opening.kind == "door":
             # leaf drawn open at 90 degrees from the hinge `a`, and the swing arc to `b`
             width = opening.width_m
@@ -431,9 +592,14 @@ class PlanView(pg.PlotWidget):
                                    pen=pg.mkPen(style.KIND_COLOURS["selected"], width=2),
                                    brush=pg.mkBrush(255, 255, 255, 120))
             handle.setZValue(10)
+            other = getattr(wall, "end" if which == "start" else "start")
+            handle.sigPositionChanged.connect(
+                lambda item, w=wall.id: self.promptChanged.emit(
+                    f"Moving an end of {w}: drop it on a wall end, face or axis to snap; the ends joined "
+                    "to it follow"))
             handle.sigPositionChangeFinished.connect(
-                lambda item, w=wall.id, end=which: self.wallEndMoved.emit(w, end, float(item.pos().x()),
-                                                                          float(item.pos().y())))
+                lambda item, w=wall.id, end=which, other=other: self.wallEndMoved.emit(
+                    w, end, *map(float, self.snap(item.pos().x(), item.pos().y(), anchor=other, exclude=(w,))[0])))
             self.addItem(handle, ignoreBounds=True)
             self._handles.append(handle)
 
@@ -444,7 +610,11 @@ class PlanView(pg.PlotWidget):
 
     def _on_move(self, scene_pos) -> None:
         if self.getViewBox().sceneBoundingRect().contains(scene_pos):
-            self.cursorMoved.emit(*self.world_pos(scene_pos))
+            x, y = self.world_pos(scene_pos)
+            self.cursorMoved.emit(x, y)
+            if self.add_wall_mode:
+                from PySide6.QtWidgets import QApplication
+                self._update_draft(x, y, snapping=not QApplication.keyboardModifiers() & Qt.ShiftModifier)
 
     def _on_click(self, event) -> None:
         if event.button() != Qt.LeftButton:
@@ -452,15 +622,47 @@ class PlanView(pg.PlotWidget):
         if not self.getViewBox().sceneBoundingRect().contains(event.scenePos()):
             return
         x, y = self.world_pos(event.scenePos())
+        if not self.add_wall_mode and event.modifiers() & Qt.ControlModifier:
+            element_id = self.element_at(x, y)
+            if element_id:
+                self.elementToggled.emit(element_id)
+            return
         if self.add_wall_mode:
+            snapping = not event.modifiers() & Qt.ShiftModifier
+            point = self.snap(x, y, anchor=self._first_click)[0] if snapping else np.array([x, y])
             if self._first_click is None:
-                self._first_click = (x, y)
+                self._first_click = (float(point[0]), float(point[1]))
+                self._typed = ""
                 self.redraw_overlay()
+                self._update_draft(x, y, snapping)
             else:
                 (x0, y0), self._first_click = self._first_click, None
-                self.wallDrawn.emit(x0, y0, x, y)
+                self._draft.setData([], [])
+                self.wallDrawn.emit(x0, y0, float(point[0]), float(point[1]))
             return
         self.elementClicked.emit(self.element_at(x, y))
+
+    def _on_box(self, rect: QRectF, additive: bool) -> None:
+        self.boxSelected.emit(self.elements_in(rect.left(), rect.top(), rect.right(), rect.bottom()), additive)
+
+    def elements_in(self, x0: float, y0: float, x1: float, y1: float) -> list[str]:
+        """Ids of the shown walls with both ends, and of the openings with their centre, inside the
+        world box (x0, y0)-(x1, y1) (CAD's window selection)."""
+        if self.building is None or self.storey is None:
+            return []
+        lo, hi = np.minimum([x0, y0], [x1, y1]), np.maximum([x0, y0], [x1, y1])
+        inside = lambda p: bool(np.all((lo <= p) & (p <= hi)))  # noqa: E731
+        ids = []
+        for wall in self.building.walls_of(self.storey.id):
+            if wall.id in self.hidden:
+                continue
+            if inside(np.asarray(wall.start, float)) and inside(np.asarray(wall.end, float)):
+                ids.append(wall.id)
+            for opening in self.building.openings_of(wall.id):
+                a, b = opening_span(wall, opening)
+                if opening.id not in self.hidden and inside((a + b) / 2):
+                    ids.append(opening.id)
+        return ids
 
     def element_at(self, x: float, y: float) -> str:
         """Id of the opening or wall under the world point (openings win), or ""."""
