@@ -177,20 +177,19 @@ def _canonical(drafts: list[WallDraft], position_step_m: float = 0.05):
 
 def make_walls(drafts: list[WallDraft], storey_id: str, base_z: float, height: float, start_index: int = 0,
                min_length_m: float = 0.4) -> list[Wall]:
-    """Model walls from joined drafts at least `min_length_m` long; confidence grows with the seen faces
-    and the point support per metre. Walls are ordered and oriented the same way whatever the order
-    the directions were found in (by direction to the degree, then position across and along), so a
-    denser or re-run scan numbers its walls alike."""
+    """Model walls from joined drafts at least `min_length_m` long (confidence 0: the walls stage sets
+    it with engine.confidence, judging the storey's walls together). Walls are ordered and oriented
+    the same way whatever the order the directions were found in (by direction to the degree, then
+    position across and along), so a denser or re-run scan numbers its walls alike."""
     walls = []
     for w, start, end in _canonical(drafts):
         if w.length < min_length_m:
             continue
         p = w.piece
         assumed = [] if (p.seen_lo and p.seen_hi) else ["thickness"]
-        confidence = (0.9 if not assumed else 0.6) * min(1.0, p.support / max(w.length, 1e-6) / 500.0) ** 0.25
         walls.append(Wall(id=f"W{storey_id[1:] if storey_id.startswith('S') else storey_id}-{start_index + len(walls)}",
                           storey_id=storey_id, start=[float(v) for v in start], end=[float(v) for v in end],
                           thickness=float(w.thickness), base_z=float(base_z), height=float(height),
-                          is_external=w.external, confidence=float(round(confidence, 3)),
+                          is_external=w.external, confidence=0.0,
                           point_support=int(p.support), assumed=assumed))
     return walls
