@@ -53,7 +53,8 @@ class Surface:
     area_m2, above, below (points in the cells voting for each side), cells_above, cells_below,
     cells_through (cells with points on both sides, left out), walled: the fraction of its outer
     edge with walls standing along it, reason: why it has its role;
-    mask: its plan occupancy (bool, on SlabSurfaces.grid).
+    mask: its plan occupancy (bool, on SlabSurfaces.grid); flat: the cells of `mask` not passed
+    through by vertical structure (None: not judged).
     """
 
     z: float
@@ -72,6 +73,7 @@ class Surface:
     walled: float = 0.0
     reason: str = ""
     mask: np.ndarray | None = None
+    flat: np.ndarray | None = None
 
     def summary(self) -> dict:
         return {"z": self.z, "z_lo": self.z_lo, "z_hi": self.z_hi, "half_width_m": self.half_width_m,

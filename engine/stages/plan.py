@@ -68,6 +68,17 @@ class BandAccumulator:
         out.bits = np.bitwise_or.reduce(np.bitwise_or.reduce(bits.reshape(blocks), axis=4), axis=2)
         return out
 
+    def keep_within(self, regions: list[np.ndarray], region_grid: Grid) -> None:
+        """Drop, per storey, the counts outside its region (a bool mask on `region_grid`): a
+        storey's walls stand on its own floor, not on a split-level wing's beside it."""
+        x, y = self.grid.centres(np.arange(self.grid.rows), np.arange(self.grid.cols))
+        col = np.clip(np.floor((x - region_grid.x0) / region_grid.cell_m).astype(np.int64), 0, region_grid.cols - 1)
+        row = np.clip(np.floor((y - region_grid.y0) / region_grid.cell_m).astype(np.int64), 0, region_grid.rows - 1)
+        for k, region in enumerate(regions):
+            outside = ~region[np.ix_(row, col)]
+            self.density[k][outside] = 0
+            self.bits[k][outside] = 0
+
     def _inside(self, xyz: np.ndarray) -> np.ndarray:
         x0, y0, x1, y1 = self.grid.extent
         x, y = xyz[:, 0], xyz[:, 1]
@@ -164,6 +175,16 @@ PLAN_WORK_BYTES_PER_CELL = 48
 PLAN_BYTES_PER_POINT = 40
 
 
+def storey_regions(surfaces: SlabSurfaces, margin_m: float) -> list[np.ndarray]:
+    """Per level, the plan cells (on the surfaces' grid) its walls may stand on: its plan
+    (`storey_plan`) grown by `margin_m` (out past the walls' outer faces)."""
+    from cloud2ifc.engine.stages.slabs import storey_plan
+    grow = max(1, int(np.ceil(margin_m / surfaces.grid.cell_m)))
+    kernel = np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)
+    return [cv2.dilate(storey_plan(level, surfaces.grid.cell_m).astype(np.uint8), kernel).astype(bool)
+            for level in surfaces.levels]
+
+
 def plan_cell(box: tuple[float, float, float, float], n_storeys: int, cell_m: float, max_cell_m: float,
               budget: MemoryBudget, chunk_points: int, source: str = "") -> tuple[float, str | None]:
     """The plan cell for rasters over `box` (xmin, ymin, xmax, ymax in m) of `n_storeys` storeys:
@@ -202,6 +223,7 @@ def run(points: PointCloud, surfaces: SlabSurfaces, storeys: list[Storey], param
     for chunk in points.chunks(params.io.chunk_points):
         acc.add(chunk)
         ctx.report(0.5)
+    acc.keep_within(storey_regions(surfaces, PLAN_MARGIN_M), sgrid)
     # a sparse scan's walls scatter over small cells that each see a slice or two of the band:
     # the cell grows (whole multiples: the counts just add up) until most band points lie on
     # cells seen over the band's height

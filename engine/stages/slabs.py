@@ -16,6 +16,7 @@ extra surface (a table level) or a missing one (no roof scanned) never shifts th
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import cv2
@@ -39,8 +40,13 @@ from cloud2ifc.engine.products import CEILING, FLOOR, OTHER, Level, SlabSurfaces
 
 def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: float = 0.03,
                   max_half_width_m: float = 0.15, spread_rel_height: float = 0.9,
-                  merge_valley_ratio: float = 0.5) -> tuple[list[Surface], float]:
-    """Peaks of the z histogram whose prominence reaches `min_fraction` of the strongest one.
+                  merge_valley_ratio: float = 0.5, min_contrast: float = 2.0,
+                  min_small_fraction: float = 0.01) -> tuple[list[Surface], float]:
+    """Peaks of the z histogram whose prominence reaches `min_fraction` of the strongest one, or
+    `min_small_fraction` of it when the peak rises at least `min_contrast` times above the counts
+    around it (its base): a level covering a small part of the plan (a split-level wing, a
+    mezzanine) is a peak far below the largest floor's, yet it stands out of the walls passing its
+    height. A plateau wider than the 1 m window has no prominence and is no surface.
 
     Each surface's z band reaches down and up to where its peak has fallen by `spread_rel_height`
     of its prominence (a real floor or ceiling is not a perfect plane: a slight sag or a
@@ -57,12 +63,17 @@ def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: fl
     wlen = max(3, int(round(1.0 / hist.bin_m)))
     # zeros around: a floor in the first bin (nothing scanned below it) is a peak too
     padded = np.concatenate([[0.0], counts, [0.0]])
-    peaks, props = signal.find_peaks(padded, prominence=0, wlen=wlen)
-    if len(peaks) == 0:
+    with warnings.catch_warnings():   # zero prominences (wide plateaus) are dropped just below
+        warnings.filterwarnings("ignore", "some peaks have a prominence of 0")   # scipy's PeakPropertyWarning
+        peaks, props = signal.find_peaks(padded, prominence=0, wlen=wlen)
+    prominences = props["prominences"]
+    if len(peaks) == 0 or prominences.max() <= 0:
         return [], 0.0
-    threshold = float(min_fraction * props["prominences"].max())
-    strong = props["prominences"] >= threshold
-    peaks, prominences = peaks[strong], props["prominences"][strong]
+    threshold = float(min_fraction * prominences.max())
+    standing_out = (prominences >= min_small_fraction * prominences.max()) & \
+        (prominences >= min_contrast * (padded[peaks] - prominences))
+    strong = ((prominences >= threshold) | standing_out) & (prominences > 0)
+    peaks, prominences = peaks[strong], prominences[strong]
     _, _, left, right = signal.peak_widths(padded, peaks, rel_height=spread_rel_height, wlen=wlen)
     groups: list[list[int]] = []
     for k in range(len(peaks)):
@@ -97,8 +108,10 @@ def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: fl
 @dataclass
 class SurfaceRasters:
     """Per surface i: plan counts of its own points (`on[i]`), of the points in the probe band just
-    above (`above[i]`) and just below (`below[i]`), all (n_surfaces, rows, cols) on `grid`, and the
-    summed z of its own points (`sum_z[i]`, for its mean height).
+    above (`above[i]`) and just below (`below[i]`), which stop short of the neighbouring surfaces'
+    bands, and in the whole probe reach above and below (`above_full[i]`, `below_full[i]`, through
+    the neighbours' bands), all (n_surfaces, rows, cols) on `grid`, and the summed z of its own
+    points (`sum_z[i]`, for its mean height).
 
     `add` holds the raster indices of up to `max_held_indices` points and counts them together
     (a chunk reaches rows across the whole site, so a count per chunk would cost the site's area
@@ -106,43 +119,52 @@ class SurfaceRasters:
 
     grid: Grid
     hist: ZHistogram
-    tables: list[np.ndarray]   # z-bin label tables: own, above, below
+    tables: list[np.ndarray]   # z-bin label tables, one per role: own, above, below, then the full probes' layers
     on: np.ndarray
     above: np.ndarray
     below: np.ndarray
+    above_full: np.ndarray
+    below_full: np.ndarray
     sum_z: np.ndarray
     bands: list[list[tuple[float, float]]]
+    role_output: list[int]     # per table, which of (on, above, below, above_full, below_full) it counts into
     max_held_indices: int = 32_000_000
     held: list[HeldCounts] = field(init=False)
 
     def __post_init__(self) -> None:
-        self.held = [HeldCounts(out, self.max_held_indices // 3) for out in (self.on, self.above, self.below)]
+        outputs = (self.on, self.above, self.below, self.above_full, self.below_full)
+        self.held = [HeldCounts(out, self.max_held_indices // len(outputs)) for out in outputs]
 
     @classmethod
     def empty(cls, surfaces: list[Surface], hist: ZHistogram, grid: Grid, probe_m: float = 0.5,
               margin_m: float = 0.01, gap_m: float = 0.05) -> "SurfaceRasters":
         """Rasters for `surfaces` (ordered by z); the probe bands start `gap_m` beyond a surface's
         band (sloping ground crossing the band goes on just past it in the next cells: no sign of a
-        room on either side) and reach `probe_m` from it, but stop `margin_m` short of the
-        neighbouring surface's band."""
+        room on either side) and reach `probe_m` from it; the near probes stop `margin_m` short of
+        the neighbouring surface's band, the full ones do not (they overlap: `_layered_tables`)."""
         n = len(surfaces)
-        bands: list[list[tuple[float, float]]] = [[], [], []]
+        bands: list[list[tuple[float, float]]] = [[], [], [], [], []]
         for i, s in enumerate(surfaces):
             top = surfaces[i + 1].z_lo - margin_m if i + 1 < n else np.inf
             bottom = surfaces[i - 1].z_hi + margin_m if i > 0 else -np.inf
             bands[0].append((s.z_lo, s.z_hi))
             bands[1].append((s.z_hi + gap_m, min(s.z_hi + probe_m, top)))
             bands[2].append((max(s.z_lo - probe_m, bottom), s.z_lo - gap_m))
+            bands[3].append((s.z_hi + gap_m, s.z_hi + probe_m))
+            bands[4].append((s.z_lo - probe_m, s.z_lo - gap_m))
+        full_above, full_below = _layered_tables(hist, bands[3]), _layered_tables(hist, bands[4])
+        tables = [hist.table(b) for b in bands[:3]] + full_above + full_below
+        role_output = [0, 1, 2] + [3] * len(full_above) + [4] * len(full_below)
         shape = (n, grid.rows, grid.cols)   # int32 counts: half the memory traffic of every sum
-        return cls(grid, hist, [hist.table(b) for b in bands], np.zeros(shape, np.int32),
-                   np.zeros(shape, np.int32), np.zeros(shape, np.int32), np.zeros(n), bands)
+        return cls(grid, hist, tables, *(np.zeros(shape, np.int32) for _ in range(5)), np.zeros(n), bands,
+                   role_output)
 
     def add(self, xyz: np.ndarray) -> None:
         """Add a chunk of (n, 3) points."""
         self.hold(self.indices(xyz))
 
     def indices(self, xyz: np.ndarray) -> tuple[list[np.ndarray], np.ndarray] | None:
-        """What a chunk of (n, 3) points adds, for `hold`: (per role (own, above, below), the flat
+        """What a chunk of (n, 3) points adds, for `hold`: (per role (one per table), the flat
         raster index of each point in that role's bands; summed z per surface), None for nothing.
         Reads only the rasters' constants: chunks can be prepared on several threads."""
         n = len(self.bands[0])
@@ -159,7 +181,7 @@ class SurfaceRasters:
         index_type = np.int32 if n * cells < 2**31 else np.int64
         flat = flat.astype(index_type)
         per_role, sum_z = [], None
-        for role in range(3):
+        for role in range(len(tables)):
             label = tables[role][bins]
             hit = np.flatnonzero(label >= 0)
             index = label[hit].astype(index_type)
@@ -176,8 +198,8 @@ class SurfaceRasters:
         if prepared is None:
             return
         per_role, sum_z = prepared
-        for held, index in zip(self.held, per_role):
-            held.add(index)
+        for output, index in zip(self.role_output, per_role):
+            self.held[output].add(index)
         self.sum_z += sum_z
 
     def flush(self) -> None:
@@ -195,9 +217,29 @@ class SurfaceRasters:
                 s.z, s.count = float(total / n), int(n)
 
 
+def _layered_tables(hist: ZHistogram, ranges: list[tuple[float, float]]) -> list[np.ndarray]:
+    """`ZHistogram.table`s for z ranges that may overlap: a bin inside m of the ranges carries the
+    label of each of them in one of m tables (layers)."""
+    centres = hist.centres
+    inside = np.array([(centres >= lo) & (centres <= hi) for lo, hi in ranges]).reshape(len(ranges), -1)
+    layer = np.cumsum(inside, axis=0) - 1      # how many earlier ranges hold the bin
+    tables = []
+    for k in range(int(inside.sum(axis=0).max(initial=0))):
+        table = np.full(len(centres), -1, np.int16)
+        for i in range(len(ranges)):
+            table[inside[i] & (layer[i] == k)] = i
+        tables.append(table)
+    return tables
+
+
 def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area_m2: float = 4.0,
-                      min_side_ratio: float = 0.01, dominance: float = 5.0, wall_reach_cells: int = 2) -> None:
-    """Set each surface's role (floor / ceiling / other), area and evidence, in place.
+                      min_side_ratio: float = 0.01, dominance: float = 5.0, wall_reach_cells: int = 2,
+                      region_gap_cells: int = 1, min_presence: float = 0.3, same_level_m: float = 0.08,
+                      storey_height_m: tuple[float, float] = (2.0, 8.0),
+                      min_overlap: float = 0.5) -> tuple[list[Surface], list[int]]:
+    """Set each surface's role (floor / ceiling / other), area and evidence, and split off the parts
+    of a band that are another level (a split-level wing's ceiling at the height of the desks in
+    the main building). Returns (the surfaces, ordered by z, the index of each one's rasters).
 
     The evidence is judged per plan cell over the cells a surface covers (grown by one cell, to
     reach the walls standing on it or hanging under it). A cell with points both just above and just
@@ -212,36 +254,139 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
     cells_above / cells_below (the votes), cells_through (the cells left out) and walled: the
     fraction of the outer edge of its footprint (`footprint_mask`) with points above it within
     `wall_reach_cells` (walls standing along it; the terrain's outer edge is where the scan ends).
+
+    The whole band is judged on the near probes (which stop short of the neighbouring bands). Then
+    each part of it (its cells off the walls, more than `region_gap_cells` apart; walls cross every
+    band and would join a wing's floor with every wall of the main building) of at least `min_area_m2` is
+    judged alone, on the full probes on a side where no neighbouring surface within the probe
+    reaches `min_presence` of the part's inner cells (a neighbour elsewhere in plan must not cut its
+    probe short); a part found to be a floor or a ceiling the band as a whole is not becomes a
+    surface of its own (the band keeps the rest) when it has a partner (`_has_partner`: a floor part
+    a ceiling a storey's height, `storey_height_m`, above it over `min_overlap` of it; a ceiling
+    part likewise a floor) and no band within `same_level_m` already plays
+    that role (`_twin`).
     """
-    cell_area = rasters.grid.cell_m ** 2
+    cell_m = rasters.grid.cell_m
+    for i, s in enumerate(surfaces):
+        _judge(s, rasters.on[i] > 0, rasters.above[i], rasters.below[i], cell_m, min_area_m2, min_side_ratio,
+               dominance, wall_reach_cells)
+    candidates: list[tuple[int, Surface]] = []
     for i, s in enumerate(surfaces):
         occupied = rasters.on[i] > 0
-        s.mask = occupied
-        cover = _dilate(occupied, 1)
-        above, below = rasters.above[i], rasters.below[i]
-        up, down = cover & (above > 0), cover & (below > 0)
-        through = up & down
-        up, down = up & ~through, down & ~through
-        # a band through the walls (door and window heads) is no surface: only its cells off them count
-        s.area_m2 = float((occupied & ~through).sum() * cell_area)
-        s.above, s.below = int(above[up].sum()), int(below[down].sum())
-        s.cells_above, s.cells_below, s.cells_through = int(up.sum()), int(down.sum()), int(through.sum())
-        edge = _outer_edge(footprint_mask(occupied))
-        standing = _dilate(cover & (above > 0), wall_reach_cells)
-        s.walled = float((edge & standing).sum() / edge.sum()) if edge.any() else 0.0
-        room_above = s.above >= min_side_ratio * s.count
-        room_below = s.below >= min_side_ratio * s.count
-        votes = f"{s.cells_above} cells with points above only, {s.cells_below} below only"
-        if s.area_m2 < min_area_m2:
-            s.role, s.reason = OTHER, f"area {s.area_m2:.1f} m2 below {min_area_m2} m2"
-        elif room_above and s.cells_above >= dominance * s.cells_below:
-            s.role, s.reason = FLOOR, f"room above, empty below ({votes})"
-        elif room_below and s.cells_below >= dominance * s.cells_above:
-            s.role, s.reason = CEILING, f"room below, empty above ({votes})"
-        elif not room_above and not room_below:
-            s.role, s.reason = OTHER, "nothing above or below it (a lone plane, not a room)"
-        else:
-            s.role, s.reason = OTHER, f"points on both sides (a furniture level: {votes})"
+        near = [t for j, t in enumerate(surfaces) if j != i and abs(t.z - s.z) < same_level_m]
+        flat = occupied & ~((rasters.above[i] > 0) & (rasters.below[i] > 0))   # not walls passing through
+        for part in _regions(flat, occupied, region_gap_cells):
+            if (part & flat).sum() * cell_m ** 2 < min_area_m2:
+                continue
+            above, below = _part_probes(surfaces, rasters, i, part, min_presence)
+            piece = Surface(z=s.z, half_width_m=s.half_width_m, count=int(rasters.on[i][part].sum()),
+                            prominence=s.prominence, z_lo=s.z_lo, z_hi=s.z_hi)
+            _judge(piece, part, above, below, cell_m, min_area_m2, min_side_ratio, dominance, wall_reach_cells)
+            if piece.role not in (s.role, OTHER) and not _twin(piece, near, min_overlap):
+                candidates.append((i, piece))
+    levels = surfaces + [q for _, q in candidates]
+    parts: dict[int, list[Surface]] = {}
+    for i, q in candidates:
+        if _has_partner(q, levels, storey_height_m, min_overlap):
+            q.reason += " (a part of its band judged alone)"
+            parts.setdefault(i, []).append(q)
+    out: list[Surface] = []
+    index: list[int] = []
+    for i, s in enumerate(surfaces):
+        occupied = rasters.on[i] > 0
+        mine = parts.get(i, [])
+        rest = occupied & ~np.any([q.mask for q in mine], axis=0) if mine else occupied
+        if mine and rest.any():
+            s.count = int(rasters.on[i][rest].sum())
+            _judge(s, rest, rasters.above[i], rasters.below[i], cell_m, min_area_m2, min_side_ratio, dominance,
+                   wall_reach_cells)
+        for q in ([s] if rest.any() else []) + mine:
+            out.append(q)
+            index.append(i)
+    return out, index
+
+
+def _twin(part: Surface, near: list[Surface], min_overlap: float) -> bool:
+    """Whether one of the bands `near` (within a slab's thinnest of `part`) plays `part`'s role
+    already: for a floor any of them (one floor whose rooms the stations' registration put a few
+    centimetres apart: the two would compete for one ceiling), for a ceiling one over `min_overlap`
+    of it (terrain a few centimetres below a basement's ceiling is no twin of it)."""
+    if part.role == FLOOR:
+        return any(t.role == FLOOR for t in near)
+    return any(t.role == part.role and overlap_fraction(_flat(part), _flat(t)) >= min_overlap for t in near)
+
+
+def _has_partner(part: Surface, surfaces: list[Surface], storey_height_m: tuple[float, float],
+                 min_overlap: float) -> bool:
+    """Whether a floor `part` has a ceiling among `surfaces` a storey's height (`storey_height_m`,
+    (min, max)) above it, or a ceiling part a floor as far below it, with `min_overlap` of the floor
+    lying under the ceiling: a split level's floor and ceiling, not the terrain beside the building."""
+    lo, hi = storey_height_m
+    if part.role == FLOOR:
+        return any(t.role == CEILING and lo <= t.z - part.z <= hi
+                   and overlap_fraction(_flat(part), _flat(t)) >= min_overlap for t in surfaces)
+    return any(t.role == FLOOR and lo <= part.z - t.z <= hi
+               and overlap_fraction(_flat(t), _flat(part)) >= min_overlap for t in surfaces)
+
+
+def _judge(s: Surface, occupied: np.ndarray, above: np.ndarray, below: np.ndarray, cell_m: float,
+           min_area_m2: float, min_side_ratio: float, dominance: float, wall_reach_cells: int) -> None:
+    """The votes of `classify_surfaces` over the cells `occupied` of surface `s`, with the probe
+    counts `above` and `below`: sets its mask, area, evidence, walled, role and reason."""
+    s.mask = occupied
+    cover = _dilate(occupied, 1)
+    up, down = cover & (above > 0), cover & (below > 0)
+    through = up & down
+    up, down = up & ~through, down & ~through
+    # a band through the walls (door and window heads) is no surface: only its cells off them count
+    s.flat = occupied & ~through
+    s.area_m2 = float(s.flat.sum() * cell_m ** 2)
+    s.above, s.below = int(above[up].sum()), int(below[down].sum())
+    s.cells_above, s.cells_below, s.cells_through = int(up.sum()), int(down.sum()), int(through.sum())
+    edge = _outer_edge(footprint_mask(occupied))
+    standing = _dilate(cover & (above > 0), wall_reach_cells)
+    s.walled = float((edge & standing).sum() / edge.sum()) if edge.any() else 0.0
+    room_above = s.above >= min_side_ratio * s.count
+    room_below = s.below >= min_side_ratio * s.count
+    votes = f"{s.cells_above} cells with points above only, {s.cells_below} below only"
+    if s.area_m2 < min_area_m2:
+        s.role, s.reason = OTHER, f"area {s.area_m2:.1f} m2 below {min_area_m2} m2"
+    elif room_above and s.cells_above >= dominance * s.cells_below:
+        s.role, s.reason = FLOOR, f"room above, empty below ({votes})"
+    elif room_below and s.cells_below >= dominance * s.cells_above:
+        s.role, s.reason = CEILING, f"room below, empty above ({votes})"
+    elif not room_above and not room_below:
+        s.role, s.reason = OTHER, "nothing above or below it (a lone plane, not a room)"
+    else:
+        s.role, s.reason = OTHER, f"points on both sides (a furniture level: {votes})"
+
+
+def _regions(seeds: np.ndarray, mask: np.ndarray, gap_cells: int) -> list[np.ndarray]:
+    """The parts of `seeds` whose cells lie more than `gap_cells` apart, each as the cells of `mask`
+    within `gap_cells` of it (a floor with the foot of the walls around it)."""
+    n, labels = cv2.connectedComponents(_dilate(seeds, gap_cells).astype(np.uint8))
+    return [(labels == k) & mask for k in range(1, n)]
+
+
+def _part_probes(surfaces: list[Surface], rasters: SurfaceRasters, i: int, part: np.ndarray,
+                 min_presence: float, rim_cells: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """The (above, below) probe counts for `part` of surface i: on each side the full probe when no
+    neighbouring surface starting within its reach covers `min_presence` of the part's inner cells
+    (its footprint less a rim of `rim_cells`, where the walls stand: walls cross every band),
+    else the near probe."""
+    kernel = np.ones((2 * rim_cells + 1, 2 * rim_cells + 1), np.uint8)
+    inner = cv2.erode(footprint_mask(part).astype(np.uint8), kernel, borderValue=0).astype(bool)
+    if not inner.any():
+        inner = part
+    reach_above, reach_below = rasters.bands[3][i][1], rasters.bands[4][i][0]
+
+    def present(j: int) -> bool:
+        return bool((rasters.on[j][inner] > 0).sum() >= min_presence * inner.sum())
+
+    blocked_above = any(present(j) for j, t in enumerate(surfaces) if j > i and t.z_lo < reach_above)
+    blocked_below = any(present(j) for j, t in enumerate(surfaces) if j < i and t.z_hi > reach_below)
+    return (rasters.above[i] if blocked_above else rasters.above_full[i],
+            rasters.below[i] if blocked_below else rasters.below_full[i])
 
 
 def overlap_fraction(a: np.ndarray, b: np.ndarray, grow_cells: int = 3) -> float:
@@ -276,6 +421,21 @@ def storey_cover(level: "Level", grow_cells: int = 3) -> np.ndarray:
     if level.ceiling is None:
         return level.floor.mask
     return (level.floor.mask | level.ceiling.mask) & _dilate(level.ceiling.mask, grow_cells)
+
+
+def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0) -> np.ndarray:
+    """The plan cells a storey stands on, off its walls and furniture bands: its floor cells under
+    its ceiling and its ceiling cells over its floor (each within `reach_m` of the other: furniture
+    hides much of a floor from the stations), closed and holes filled; its floor alone when it has
+    no ceiling. Unlike `storey_cover` it leaves out whatever else lies in the ceiling's band (a
+    split-level wing's ceiling is at the height of the desks in the main building). `cell_m`: the
+    masks' cell size."""
+    floor = _flat(level.floor)
+    if level.ceiling is None:
+        return footprint_mask(floor)
+    ceiling = _flat(level.ceiling)
+    reach = max(1, int(np.ceil(reach_m / cell_m)))
+    return footprint_mask((floor & _dilate(ceiling, reach)) | (ceiling & _dilate(floor, reach)))
 
 
 def building_extent(footprint: np.ndarray, wall_cells: np.ndarray, reach_cells: int = 6,
@@ -416,10 +576,28 @@ def _ceiling_over(floor: Surface, ceilings: list[Surface], min_storey_height_m: 
     above = sorted((c for c in ceilings if 0 < c.z - floor.z <= max_storey_height_m
                     and shared_overlap(floor.mask, c.mask) >= min_overlap), key=lambda c: c.z)
     for c in above:
-        if c.z - floor.z >= min_storey_height_m or (overlap_fraction(floor.mask, c.mask) >= min_overlap
-                                                    and c.area_m2 >= min_overlap * floor.area_m2):
+        if c.z - floor.z >= min_storey_height_m:
+            if not _under_a_wider_ceiling(c, floor, above, min_overlap):
+                return c
+        # judged on the cells off the walls: a low ceiling's walls hem in a small floor beside it
+        elif overlap_fraction(_flat(floor), _flat(c)) >= min_overlap and c.area_m2 >= min_overlap * floor.area_m2:
             return c
     return None
+
+
+def _under_a_wider_ceiling(c: Surface, floor: Surface, ceilings: list[Surface], min_overlap: float) -> bool:
+    """Whether ceiling `c` covers less than `min_overlap` of `floor` and lies (at least `min_overlap`
+    of it) under a higher one of `ceilings` that does cover it: the top of a tall cupboard or a
+    bulkhead in the room under that ceiling, not the room's ceiling."""
+    if overlap_fraction(_flat(floor), _flat(c)) >= min_overlap:
+        return False
+    return any(h.z > c.z and overlap_fraction(_flat(floor), _flat(h)) >= min_overlap
+               and overlap_fraction(_flat(c), _flat(h)) >= min_overlap for h in ceilings)
+
+
+def _flat(s: Surface) -> np.ndarray:
+    """A surface's cells off the walls (`Surface.flat`), its whole mask when not judged."""
+    return s.flat if s.flat is not None else s.mask
 
 
 def _area_under(floor: Surface, ceiling: Surface, grow_cells: int = 3) -> float:
@@ -440,9 +618,9 @@ def wall_top_z(hist: ZHistogram, floor_z: float, top_limit_z: float | None = Non
     return float(c[sel][np.nonzero(counts >= level)[0].max()] + hist.bin_m / 2)
 
 
-#: Peak bytes per plan cell and surface of `SurfaceRasters`: three int32 counts, the int64 counts of
+#: Peak bytes per plan cell and surface of `SurfaceRasters`: five int32 counts, the int64 counts of
 #: held indices, the surface's mask and the masks classify_surfaces grows from it.
-SURFACE_BYTES_PER_CELL = 3 * 4 + 8 + 4
+SURFACE_BYTES_PER_CELL = 5 * 4 + 8 + 4
 #: Bytes per point of a chunk being binned (z bins, plan index, three roles' indices, temporaries).
 SURFACE_BYTES_PER_POINT = 48
 
@@ -491,11 +669,13 @@ def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         rasters.hold(prepared)
         ctx.report(0.6)
     rasters.refine(surfaces)
-    classify_surfaces(surfaces, rasters, p.min_surface_area_m2)
+    surfaces, raster_index = classify_surfaces(
+        surfaces, rasters, p.min_surface_area_m2, same_level_m=p.min_thickness_m,
+        storey_height_m=(params.storeys.min_height_m, params.storeys.max_height_m))
     levels, notes = pair_levels(surfaces, params.storeys.min_height_m, params.storeys.max_height_m,
                                 p.min_thickness_m, p.max_thickness_m)
     reach = max(1, int(round(p.outline_reach_m / grid.cell_m)))
-    index = {id(s): i for i, s in enumerate(surfaces)}
+    index = {id(s): i for s, i in zip(surfaces, raster_index)}
     for level in levels:
         level.extent = building_extent(storey_cover(level), rasters.above[index[id(level.floor)]] > 0, reach)
         if level.ceiling is not None:

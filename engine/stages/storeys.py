@@ -3,7 +3,8 @@
 One storey per storey floor: elevation = the floor's top, height = up to the ceiling (the underside of
 the slab above), and the z band used for walls, chosen clear of furniture and of the ceiling.
 Storeys are named "Level 0", "Level 1", ... from the lowest up (the default level names of BIM
-modellers), so the name matches the storey's position whatever the GUI labels say.
+modellers), so the name matches the storey's position whatever the GUI labels say; a split level
+between two of them is "Level 0.5" (`storey_names`).
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from cloud2ifc.engine.core.zhist import ZHistogram
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import Level, SlabSurfaces, StageResult
-from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline, wall_top_z
+from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline, storey_plan, wall_top_z
 
 
 def wall_band(elevation: float, height: float, bottom_above_floor_m: float = 1.2,
@@ -28,6 +29,24 @@ def wall_band(elevation: float, height: float, bottom_above_floor_m: float = 1.2
     if top - bottom >= min_band_m:
         return bottom, top, False
     return elevation + 0.35 * height, elevation + 0.85 * height, True
+
+
+def storey_names(levels: list[Level], cell_m: float, min_share: float = 0.5) -> list[str]:
+    """Storey names: "Level 0", "Level 1", ... for the storeys over the building's plan, from the lowest up; a
+    split level (a storey whose plan is less than `min_share` of the largest storey's, between two
+    of those) is "Level k.5" after the storey below it. `cell_m`: the levels' mask cell size."""
+    areas = [float(storey_plan(level, cell_m).sum()) for level in levels]
+    largest = max(areas, default=0.0)
+    full = [a >= min_share * largest for a in areas]
+    names, number = [], -1
+    for k, whole in enumerate(full):
+        between = any(full[:k]) and any(full[k + 1:])
+        if whole or not between:
+            number += 1
+            names.append(f"Level {number}")
+        else:
+            names.append(f"Level {number}.5")
+    return names
 
 
 def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_above_floor_m: float = 1.2,
@@ -46,6 +65,7 @@ def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_a
     storeys: list[Storey] = []
     slabs: list[Slab] = []
     warnings: list[str] = []
+    names = storey_names(levels, grid.cell_m)
     for k, level in enumerate(levels):
         sid = f"S{k}"
         elevation = level.floor.z
@@ -62,7 +82,7 @@ def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_a
             warnings.append(f"storey {sid}: only {height:.2f} m high: wall band set to {bottom - elevation:.2f}-"
                             f"{top - elevation:.2f} m above the floor")
         support = level.floor.count + (level.ceiling.count if level.ceiling is not None else 0)
-        storeys.append(Storey(id=sid, name=f"Level {k}", elevation=float(elevation), height=float(height),
+        storeys.append(Storey(id=sid, name=names[k], elevation=float(elevation), height=float(height),
                               wall_band_bottom_m=float(bottom), wall_band_top_m=float(top),
                               confidence=1.0 if level.ceiling is not None else 0.6,
                               point_support=int(support), assumed=assumed))

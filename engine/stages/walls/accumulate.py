@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 from cloud2ifc.engine.core.parallel import default_jobs, in_order
 from cloud2ifc.engine.core.rasters import Grid, clipped_cell_index
-from cloud2ifc.engine.core.zhist import ZHistogram, bin_labels
+from cloud2ifc.engine.core.zhist import ZHistogram, padded_table, z_bins
 from cloud2ifc.engine.model import Storey
 from scipy import ndimage
 
@@ -105,20 +105,21 @@ class FaceAccumulator:
         self.grid, self.hist, self.n_slices = grid, hist, n_slices
         self.storeys = storeys
         lowest = min((s.elevation for s in storeys), default=0.0)
-        table = np.full(len(hist.counts), -1, np.int16)
         c = hist.centres
-        self.stride = stride = n_slices + 2   # band slices, room, top
-        for i, s in enumerate(storeys):
+        # one table per storey: a split level's storey spans heights of the storeys beside it
+        self.tables = []
+        for s in storeys:
+            table = np.full(len(hist.counts), -1, np.int8)
             ceiling = s.elevation + s.height
             bottom = s.elevation - (below_floor_m if s.elevation == lowest else 0.05)
             # room ranges first: the band's slices and the top slice win where they touch
             for lo, hi in ((bottom, s.wall_band_bottom_m), (s.wall_band_top_m, ceiling + 0.05)):
-                table[(c >= lo) & (c <= hi)] = i * stride + n_slices
-            table[(c >= ceiling - top_below_ceiling_m) & (c < ceiling - top_clear_m)] = i * stride + n_slices + 1
+                table[(c >= lo) & (c <= hi)] = n_slices
+            table[(c >= ceiling - top_below_ceiling_m) & (c < ceiling - top_clear_m)] = n_slices + 1
             edges = np.linspace(s.wall_band_bottom_m, s.wall_band_top_m, n_slices + 1)
             for k in range(n_slices):
-                table[(c >= edges[k]) & (c < edges[k + 1])] = i * stride + k
-        self.table = table
+                table[(c >= edges[k]) & (c < edges[k + 1])] = k
+            self.tables.append(padded_table(table))
         self.labels = [lab.ravel() for lab in labels]
         near_px = int(np.ceil(near_wall_m / grid.cell_m))
         kernel = np.ones((2 * near_px + 1,) * 2, np.uint8)
@@ -170,9 +171,9 @@ class FaceAccumulator:
 
         Storeys, then families, are independent (each family has its own arrays): they are
         processed on `threads` threads (numpy releases the GIL in most of the work)."""
-        label = bin_labels(xyz[:, 2], self.hist.z0, self.hist.bin_m, self.table)
+        bins = z_bins(xyz[:, 2], self.hist.z0, self.hist.bin_m, len(self.hist.counts))
         storeys = [s for s in range(len(self.storeys)) if self.frames[s]]
-        points = dict(in_order(lambda s: self._storey_points(xyz, label, s), storeys, self.threads))
+        points = dict(in_order(lambda s: self._storey_points(xyz, bins, s), storeys, self.threads))
         work = [(s, k) for s in storeys if points[s] is not None
                 for k in range(len(self.frames[s])) if self.regions[s][k]]
         # longest first (the most points in the frame), so that the threads finish together
@@ -180,15 +181,15 @@ class FaceAccumulator:
         for _ in in_order(lambda sk: self._add_family(*sk, *points[sk[0]]), work, self.threads):
             pass
 
-    def _storey_points(self, xyz: np.ndarray, label: np.ndarray, s: int) -> tuple[np.ndarray, ...] | None:
+    def _storey_points(self, xyz: np.ndarray, bins: np.ndarray, s: int) -> tuple[np.ndarray, ...] | None:
         """(x, y, kind, family label, slice bit, in-band flag) of the chunk's points of storey s
-        (`label`: z-bin labels of `self.table`), as `_add_family` takes them; None when it has none."""
-        stride = self.stride
-        pick = np.flatnonzero((label >= s * stride) & (label < (s + 1) * stride))
+        (`bins`: the points' `z_bins`), as `_add_family` takes them; None when it has none."""
+        label = self.tables[s][bins]
+        pick = np.flatnonzero(label >= 0)
         if len(pick) == 0:
             return None
         cell = clipped_cell_index(self.grid, xyz[pick, 0], xyz[pick, 1])
-        slice_ = (label[pick] - s * stride).astype(np.int8)
+        slice_ = label[pick]
         # points outside the band only matter beside walls: the rest of the floor and ceiling is skipped
         band = slice_ < self.n_slices
         keep = np.flatnonzero(band | self.near_walls[s][cell])
