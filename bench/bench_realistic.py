@@ -3,6 +3,7 @@
     python bench/bench_realistic.py                  # 4 realistic seeds + one seed per site (SITES)
     python bench/bench_realistic.py --seeds 8 --sites ""   # 8 realistic seeds, no site variants
     python bench/bench_realistic.py --without-far-points   # stray and glitch points left out
+    python bench/bench_realistic.py --seeds 0 --first-site-seed 9000 --sites "split level,basement"
 
 Every case is `realistic_spec(seed, storeys, site)` (engine/sim/scanner.py): clutter at any angle,
 open and closed doors, outdoor objects, a neighbour's facade (some seeds), raised outside stations,
@@ -143,6 +144,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=4, help="realistic preset seeds (their site drawn), 7000 + k")
     ap.add_argument("--sites", default=",".join(SITES), help="comma-separated sites, one seed (8000 + k) each")
+    ap.add_argument("--first-seed", type=int, default=7000, help="seed of the first realistic preset case")
+    ap.add_argument("--first-site-seed", type=int, default=8000, help="seed of the first site case")
     ap.add_argument("--storeys", type=int, default=2)
     ap.add_argument("--without-far-points", action="store_true", help="leave out stray and glitch points")
     ap.add_argument("--no-retry", action="store_true", help="do not re-run a failed case without far points")
@@ -161,7 +164,8 @@ def main() -> None:
     unknown = [s for s in sites if s not in SITES]
     if unknown:
         ap.error(f"unknown sites {unknown}; sites are {', '.join(SITES)}")
-    cases = [(7000 + k, "") for k in range(args.seeds)] + [(8000 + k, s) for k, s in enumerate(sites)]
+    cases = [(args.first_seed + k, "") for k in range(args.seeds)] + \
+        [(args.first_site_seed + k, s) for k, s in enumerate(sites)]
     print(HEADER, flush=True)
     rows = []
     for seed, site in cases:

@@ -175,16 +175,6 @@ PLAN_WORK_BYTES_PER_CELL = 48
 PLAN_BYTES_PER_POINT = 40
 
 
-def storey_regions(surfaces: SlabSurfaces, margin_m: float) -> list[np.ndarray]:
-    """Per level, the plan cells (on the surfaces' grid) its walls may stand on: its plan
-    (`storey_plan`) grown by `margin_m` (out past the walls' outer faces)."""
-    from cloud2ifc.engine.stages.slabs import storey_plan
-    grow = max(1, int(np.ceil(margin_m / surfaces.grid.cell_m)))
-    kernel = np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)
-    return [cv2.dilate(storey_plan(level, surfaces.grid.cell_m).astype(np.uint8), kernel).astype(bool)
-            for level in surfaces.levels]
-
-
 def plan_cell(box: tuple[float, float, float, float], n_storeys: int, cell_m: float, max_cell_m: float,
               budget: MemoryBudget, chunk_points: int, source: str = "") -> tuple[float, str | None]:
     """The plan cell for rasters over `box` (xmin, ymin, xmax, ymax in m) of `n_storeys` storeys:
@@ -223,7 +213,8 @@ def run(points: PointCloud, surfaces: SlabSurfaces, storeys: list[Storey], param
     for chunk in points.chunks(params.io.chunk_points):
         acc.add(chunk)
         ctx.report(0.5)
-    acc.keep_within(storey_regions(surfaces, PLAN_MARGIN_M), sgrid)
+    from cloud2ifc.engine.stages.slabs import STOREY_WALL_REACH_M, storey_regions
+    acc.keep_within(storey_regions(surfaces, STOREY_WALL_REACH_M), sgrid)
     # a sparse scan's walls scatter over small cells that each see a slice or two of the band:
     # the cell grows (whole multiples: the counts just add up) until most band points lie on
     # cells seen over the band's height

@@ -423,11 +423,11 @@ def storey_cover(level: "Level", grow_cells: int = 3) -> np.ndarray:
     return (level.floor.mask | level.ceiling.mask) & _dilate(level.ceiling.mask, grow_cells)
 
 
-def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0) -> np.ndarray:
+def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0, min_area_m2: float = 4.0) -> np.ndarray:
     """The plan cells a storey stands on, off its walls and furniture bands: its floor cells under
     its ceiling and its ceiling cells over its floor (each within `reach_m` of the other: furniture
-    hides much of a floor from the stations), closed and holes filled; its floor alone when it has
-    no ceiling. Unlike `storey_cover` it leaves out whatever else lies in the ceiling's band (a
+    hides much of a floor from the stations), closed and holes filled, its parts smaller than
+    `min_area_m2` left out; its floor alone when it has no ceiling. Unlike `storey_cover` it leaves out whatever else lies in the ceiling's band (a
     split-level wing's ceiling is at the height of the desks in the main building). `cell_m`: the
     masks' cell size."""
     floor = _flat(level.floor)
@@ -435,7 +435,22 @@ def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0) -> np.ndarr
         return footprint_mask(floor)
     ceiling = _flat(level.ceiling)
     reach = max(1, int(np.ceil(reach_m / cell_m)))
-    return footprint_mask((floor & _dilate(ceiling, reach)) | (ceiling & _dilate(floor, reach)))
+    plan = footprint_mask((floor & _dilate(ceiling, reach)) | (ceiling & _dilate(floor, reach)))
+    # window sills and heads in the two bands meet along the facades: small parts are no plan
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(plan.astype(np.uint8))
+    large = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] * cell_m ** 2 >= min_area_m2)
+    return np.isin(labels, large[large > 0])
+
+
+#: How far out of a storey's plan its walls may stand (m): past their outer faces.
+STOREY_WALL_REACH_M = 1.0
+
+
+def storey_regions(surfaces: SlabSurfaces, margin_m: float) -> list[np.ndarray]:
+    """Per level, the plan cells (on the surfaces' grid) its walls may stand on: its plan
+    (`storey_plan`) grown by `margin_m` (out past the walls' outer faces)."""
+    grow = max(1, int(np.ceil(margin_m / surfaces.grid.cell_m)))
+    return [_dilate(storey_plan(level, surfaces.grid.cell_m), grow) for level in surfaces.levels]
 
 
 def building_extent(footprint: np.ndarray, wall_cells: np.ndarray, reach_cells: int = 6,
@@ -587,12 +602,14 @@ def _ceiling_over(floor: Surface, ceilings: list[Surface], min_storey_height_m: 
 
 def _under_a_wider_ceiling(c: Surface, floor: Surface, ceilings: list[Surface], min_overlap: float) -> bool:
     """Whether ceiling `c` covers less than `min_overlap` of `floor` and lies (at least `min_overlap`
-    of it) under a higher one of `ceilings` that does cover it: the top of a tall cupboard or a
-    bulkhead in the room under that ceiling, not the room's ceiling."""
+    of it) under a higher one of `ceilings` that covers the floor or is larger than `c` by
+    1 / `min_overlap`: the top of a tall cupboard, the lamps or a bulkhead in the room under that
+    ceiling, not the room's ceiling."""
     if overlap_fraction(_flat(floor), _flat(c)) >= min_overlap:
         return False
-    return any(h.z > c.z and overlap_fraction(_flat(floor), _flat(h)) >= min_overlap
-               and overlap_fraction(_flat(c), _flat(h)) >= min_overlap for h in ceilings)
+    return any(h.z > c.z and overlap_fraction(_flat(c), _flat(h)) >= min_overlap
+               and (overlap_fraction(_flat(floor), _flat(h)) >= min_overlap or c.area_m2 < min_overlap * h.area_m2)
+               for h in ceilings)
 
 
 def _flat(s: Surface) -> np.ndarray:

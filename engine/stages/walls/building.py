@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 from cloud2ifc.engine.core.progress import StageContext
-from cloud2ifc.engine.core.rasters import PlanRaster
+from cloud2ifc.engine.core.rasters import PlanRaster, clipped_cell_index
 from cloud2ifc.engine.model import PointCloud, Storey
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import ScanFrame, SlabSurfaces, StageResult
@@ -61,7 +61,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     Returns products {"walls": [Wall]}; diagnostics {storey id: families_deg, direction_histogram,
     family_labels image, faces, pairings, one_sided (with side evidence), top_slice_used,
     histogram_cells, footprint polygon}."""
-    from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline, storey_cover
+    from cloud2ifc.engine.stages.slabs import (STOREY_WALL_REACH_M, footprint_mask, mask_outline, storey_cover,
+                                               storey_regions)
     p = params.walls
     plan = plan_rasters
     warnings: list[str] = []
@@ -104,6 +105,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         acc.add(chunk)
         ctx.report(0.5)
     sgrid = surfaces.grid
+    on_plan = storey_regions(surfaces, STOREY_WALL_REACH_M)   # per storey, where its walls may stand
     walls = []
     for s_index, (storey, level) in enumerate(zip(storeys, surfaces.levels)):
         room = storey_cover(level)   # the floor under its ceiling: not the terrain or a terrace beside it
@@ -182,6 +184,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 # the building's edge carries a façade on across glazing and a gable down to its low ends
                 merged = extend_along_outline(merged, frames[k], edge_polygon)
                 drafts += to_drafts(drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
+        drafts = _standing_on(drafts, on_plan[s_index], sgrid)
         reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
         join_walls(drafts, p.join_tolerance_m)
         if p.select_by_rooms:
@@ -213,6 +216,19 @@ def _select_by_rooms(drafts, level, below, grid, p) -> tuple[list, dict]:
     free = closed_mask(cover)
     return decide_walls(drafts, free, grid, p.room_free_fraction, (p.min_thickness_m, p.max_thickness_m),
                         p.join_tolerance_m)
+
+
+def _standing_on(drafts: list, region: np.ndarray, grid, min_inside: float = 0.8) -> list:
+    """The drafts whose axis lies at least `min_inside` (by length) in `region` (a bool mask on
+    `grid`): a storey's walls stand on its own plan; the main building's walls passing through a
+    split-level wing's heights belong to the storeys they stand on."""
+    keep = []
+    for d in drafts:
+        n = max(2, int(np.hypot(*(d.end - d.start)) / grid.cell_m) + 1)
+        xy = d.start + np.linspace(0.0, 1.0, n)[:, None] * (d.end - d.start)
+        if region.ravel()[clipped_cell_index(grid, xy[:, 0], xy[:, 1])].mean() >= min_inside:
+            keep.append(d)
+    return keep
 
 
 def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0.1):
