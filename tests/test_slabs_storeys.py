@@ -341,6 +341,60 @@ def test_terrain_below_an_open_room_without_ceiling_is_not_its_floor():
     assert any("level at z=-1.00 m left out: terrain" in w for w in b.warnings), b.warnings
 
 
+
+def _simulated_site(**site) -> tuple:
+    """A small 2-storey building on the simulator's site options, scanned coarsely (1.5 deg: a few
+    hundred thousand points) from every room and outside."""
+    from cloud2ifc.engine.sim.scanner import BuildingSpec, ScanSpec, simulate
+    spec = BuildingSpec(storeys=site.pop("storeys", 2), seed=1, foundation_walls=True, length_range_m=(9.0, 11.0),
+                        depth_range_m=(7.0, 9.0), **site)
+    return simulate(spec, ScanSpec(seed=1, stations_per_room=1, outside_stations=True, angular_step_deg=1.5))
+
+
+def test_a_split_level_wing_is_its_own_storey_with_its_walls():
+    """A wing half a storey up beside the main building (its floor at 1.55 m, its ceiling at the
+    height of the upper storey's window sills): three storeys, the wing's named Level 0.5; the
+    wing's three walls stand on it, the main building's walls on their own storeys."""
+    from shapely.geometry import LineString, Polygon
+    cloud, truth = _simulated_site(split_level=True)
+    state = run(cloud, _fast_params(), stop_after="walls")
+    b = state.building
+    assert [round(s.elevation, 2) for s in b.storeys] == [s.elevation for s in truth.storeys], b.warnings
+    assert [s.name for s in b.storeys] == ["Level 0", "Level 0.5", "Level 1"]
+    assert max(abs(d.height - t.height) for d, t in zip(b.storeys, truth.storeys)) <= 0.02
+    wing = b.storeys[1]
+    plan = Polygon(next(s for s in truth.slabs if s.id == "SL0.5").outline)
+    on_wing = [LineString([w.start, w.end]) for w in b.walls if w.storey_id == wing.id]
+    for t in (w for w in truth.walls if w.storey_id == "S0.5"):
+        axis = LineString([t.start, t.end])
+        assert any(a.hausdorff_distance(axis) <= 0.1 for a in on_wing), (t.id, on_wing)
+    # besides its own: the main facade it stands against (the side of its room) and, still, the
+    # two faces of an interior wall meeting that facade next to the wing; not the main building's
+    assert sum(not plan.buffer(0.3).contains(a) for a in on_wing) <= 3, on_wing
+    elsewhere = [LineString([w.start, w.end]) for w in b.walls if w.storey_id != wing.id]
+    assert not any(plan.buffer(-0.3).intersects(a) for a in elsewhere)
+    for storey, sid in ((b.storeys[0], "S0"), (b.storeys[2], "S1")):
+        mine = [LineString([w.start, w.end]) for w in b.walls if w.storey_id == storey.id]
+        for t in (w for w in truth.walls if w.storey_id == sid):
+            assert any(a.hausdorff_distance(LineString([t.start, t.end])) <= 0.3 for a in mine), (sid, t.id)
+
+
+@pytest.mark.parametrize("above_ceiling_m", [0.05, -0.08], ids=["terrain 5 cm above the ceiling",
+                                                              "terrain 8 cm below it"])
+def test_a_basement_whose_ceiling_is_at_the_terrain_keeps_its_storey(above_ceiling_m):
+    """The terrain around the building within 10 cm of the basement's ceiling (the ground slab's
+    underside), in a z band of its own just above or below it: the terrain band must not take the
+    basement's ceiling away (below it, it cut the ceiling's probe short and played its part)."""
+    from cloud2ifc.engine.sim.scanner import BuildingSpec, make_building
+    building = make_building(BuildingSpec(storeys=1, seed=1, basement=True, length_range_m=(9.0, 11.0),
+                                          depth_range_m=(7.0, 9.0)))
+    slab = next(s for s in building.slabs if s.id == "SL0")   # the ground slab: its underside is the ceiling
+    cloud, truth = _simulated_site(storeys=1, basement=True, terrain_drop_m=slab.thickness - above_ceiling_m)
+    b = run(cloud, _fast_params(), stop_after="storeys").building
+    assert [round(s.elevation, 2) for s in b.storeys] == [s.elevation for s in truth.storeys], b.warnings
+    assert max(abs(d.height - t.height) for d, t in zip(b.storeys, truth.storeys)) <= 0.02
+
+
 DUPLEX = IFC_DIR / "webifc_duplex.ifc"
 
 

@@ -424,18 +424,19 @@ def storey_cover(level: "Level", grow_cells: int = 3) -> np.ndarray:
 
 
 def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0, min_area_m2: float = 4.0) -> np.ndarray:
-    """The plan cells a storey stands on, off its walls and furniture bands: its floor cells under
-    its ceiling and its ceiling cells over its floor (each within `reach_m` of the other: furniture
-    hides much of a floor from the stations), closed and holes filled, its parts smaller than
-    `min_area_m2` left out; its floor alone when it has no ceiling. Unlike `storey_cover` it leaves out whatever else lies in the ceiling's band (a
-    split-level wing's ceiling is at the height of the desks in the main building). `cell_m`: the
-    masks' cell size."""
-    floor = _flat(level.floor)
+    """The plan cells a storey stands on, off its walls and furniture bands: its floor cells (off
+    the walls, closed, holes filled) within `reach_m` of its ceiling, and the parts of its ceiling
+    reaching over its floor (furniture hides much of a floor from the stations; the terrain beside
+    the building has no ceiling), its parts smaller than `min_area_m2` left out; its floor alone
+    when it has no ceiling. Unlike `storey_cover` it leaves out whatever else lies in the ceiling's
+    band (a split-level wing's ceiling is at the height of the desks in the main building).
+    `cell_m`: the masks' cell size."""
+    floor = footprint_mask(_flat(level.floor))
     if level.ceiling is None:
-        return footprint_mask(floor)
-    ceiling = _flat(level.ceiling)
+        return floor
+    ceiling = footprint_mask(_flat(level.ceiling))
     reach = max(1, int(np.ceil(reach_m / cell_m)))
-    plan = footprint_mask((floor & _dilate(ceiling, reach)) | (ceiling & _dilate(floor, reach)))
+    plan = (floor & _dilate(ceiling, reach)) | _parts_touching(ceiling, _dilate(floor, reach))
     # window sills and heads in the two bands meet along the facades: small parts are no plan
     n, labels, stats, _ = cv2.connectedComponentsWithStats(plan.astype(np.uint8))
     large = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] * cell_m ** 2 >= min_area_m2)
@@ -444,6 +445,13 @@ def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0, min_area_m2
 
 #: How far out of a storey's plan its walls may stand (m): past their outer faces.
 STOREY_WALL_REACH_M = 1.0
+
+
+def _parts_touching(mask: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """The connected parts of `mask` that share a cell with `other`."""
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8))
+    touching = np.unique(labels[mask & other])
+    return np.isin(labels, touching[touching > 0])
 
 
 def storey_regions(surfaces: SlabSurfaces, margin_m: float) -> list[np.ndarray]:

@@ -58,6 +58,23 @@ def room_polygons(walls: list[Wall], axis_extension_m: float = 0.3, min_area_m2:
     return rooms
 
 
+def closing_walls(mine: list[Wall], walls: list[Wall], storey: Storey, reach_m: float = 0.3,
+                  min_z_overlap_m: float = 0.5) -> list[Wall]:
+    """The walls of other storeys that close a split level's rooms: standing beside its heights
+    (their z spans overlap by `min_z_overlap_m`) with one of its walls `mine` ending within
+    `reach_m` of their axis (a wing's walls end on the main building's facade)."""
+    top = storey.elevation + storey.height
+    ends = shapely.MultiPoint([p for w in mine for p in (w.start, w.end)]) if mine else None
+    out = []
+    for w in walls:
+        if ends is None or w.storey_id == storey.id or w.status == "rejected":
+            continue
+        overlap = min(top, w.base_z + w.height) - max(storey.elevation, w.base_z)
+        if overlap >= min_z_overlap_m and LineString([w.start, w.end]).distance(ends) <= reach_m:
+            out.append(w)
+    return out
+
+
 def detect_spaces(walls: list[Wall], storeys: list[Storey], axis_extension_m: float = 0.3,
                   min_area_m2: float = 1.0) -> tuple[list[Space], dict[str, dict]]:
     """Spaces of every storey. Returns (spaces, diagnostics per storey id).
@@ -69,7 +86,7 @@ def detect_spaces(walls: list[Wall], storeys: list[Storey], axis_extension_m: fl
     spaces, diagnostics = [], {}
     for number, storey in enumerate(sorted(storeys, key=lambda s: s.elevation)):
         mine = [w for w in walls if w.storey_id == storey.id and w.status != "rejected"]
-        rooms = room_polygons(mine, axis_extension_m, min_area_m2)
+        rooms = room_polygons(mine + closing_walls(mine, walls, storey), axis_extension_m, min_area_m2)
         for k, room in enumerate(rooms):
             ring = shapely.geometry.polygon.orient(room, sign=1.0).exterior.coords[:-1]
             spaces.append(Space(
