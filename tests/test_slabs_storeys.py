@@ -412,3 +412,15 @@ def test_duplex_on_terrain_below_its_ground_floor_keeps_its_two_storeys(request)
     assert report.storeys.count_detected == report.storeys.matched == 2, b.warnings
     assert report.storeys.max_elevation_error_m < 0.03
     assert all(s.elevation > -0.1 for s in b.storeys)
+
+
+def test_a_plateau_wider_than_the_peak_window_is_no_surface_and_no_warning(recwarn):
+    """A run of equal counts wider than the 1 m peak window (a sparse scan's walls) has no
+    prominence: scipy warned on stderr about it (PeakPropertyWarning); it is simply no surface."""
+    from cloud2ifc.engine.core.zhist import ZHistogram
+    from cloud2ifc.engine.stages.slabs import find_surfaces
+    counts = np.zeros(400, np.int64)
+    counts[20], counts[40:340], counts[360] = 1000, 5, 800   # floor, 3 m of walls, ceiling
+    surfaces, _ = find_surfaces(ZHistogram(0.01, 0.0, counts))
+    assert [s.z for s in surfaces] == pytest.approx([0.205, 3.605])
+    assert not [w for w in recwarn.list if "peak" in str(w.message)], [str(w.message) for w in recwarn.list]
