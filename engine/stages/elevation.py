@@ -141,37 +141,42 @@ def point_bands(xyz: np.ndarray, frames: WallFrames, grid: Grid, labels: np.ndar
                 inside_margin_m: float, front_depth_m: float) -> np.ndarray:
     """Flat accumulator indices (int64) of the points of `xyz` that fall in some wall's raster.
 
-    storey_elevations_m: elevation of each label layer (ascending); a point belongs to the highest
-    storey whose elevation minus 5 cm is below it. Index = offset[wall] + band * rows * cols
+    storey_elevations_m: elevation of each label layer (ascending); a point belongs to every storey
+    whose walls' rows (from its elevation up) reach it. Index = offset[wall] + band * rows * cols
     + row * cols + col, with band codes in the order of BANDS.
 
     The work is ordered so that the cheap tests (storey and z row, then the plan label) discard
     floors, ceilings and points far from walls before any per-wall transform is computed; all
     coordinate maths is float32.
     """
-    floor_tolerance_m = 0.05   # floor points measured slightly below the floor's top
     inv_cell = np.float32(1.0 / cell_m)
     x, y, z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     elevations = np.asarray(storey_elevations_m, dtype=np.float32)
-    layer = np.searchsorted(elevations - np.float32(floor_tolerance_m), z, side="right") - 1
     # z row in the storey's frame; the highest wall of each storey bounds the rows worth keeping
-    layer_rows = np.zeros(len(elevations) + 1, dtype=np.float32)      # last slot (-1): below every storey
+    layer_rows = np.zeros(len(elevations), dtype=np.float32)
     known = frames.layer >= 0
     np.maximum.at(layer_rows, frames.layer[known], frames.rows[known])
-    row_f = (z - np.append(elevations, 0)[layer]) * inv_cell
-    keep = (row_f >= 0) & (row_f < layer_rows[layer])
-    # plan label of the point's cell in its storey's layer
     plan_inv = np.float32(1.0 / grid.cell_m)
     px = (x - np.float32(grid.x0)) * plan_inv
     py = (y - np.float32(grid.y0)) * plan_inv
-    keep &= (px >= 0) & (px < grid.cols) & (py >= 0) & (py < grid.rows)
-    idx = np.flatnonzero(keep)
-    # int32 indices: the label image (int32) itself is far smaller than 2**31 cells
-    plan_cell = (py[idx].astype(np.int32) * np.int32(grid.cols) + px[idx].astype(np.int32)
-                 + layer[idx].astype(np.int32) * np.int32(grid.rows * grid.cols))
-    wall = labels.reshape(-1)[plan_cell] - 1
-    hit = wall >= 0
-    idx, wall = idx[hit], wall[hit]
+    in_plan = (px >= 0) & (px < grid.cols) & (py >= 0) & (py < grid.rows)
+    # a point counts for every storey whose walls' rows reach it: a split level's storey spans
+    # heights of the storeys beside it (storeys one above the other never share a row)
+    parts, walls_hit, rows_f = [], [], []
+    for layer, elevation in enumerate(elevations):
+        row_f = (z - elevation) * inv_cell
+        idx = np.flatnonzero((row_f >= 0) & (row_f < layer_rows[layer]) & in_plan)
+        # int32 indices: the label image (int32) itself is far smaller than 2**31 cells
+        plan_cell = (py[idx].astype(np.int32) * np.int32(grid.cols) + px[idx].astype(np.int32)
+                     + np.int32(layer * grid.rows * grid.cols))
+        wall = labels.reshape(-1)[plan_cell] - 1
+        hit = wall >= 0
+        parts.append(idx[hit])
+        walls_hit.append(wall[hit])
+        rows_f.append(row_f[idx[hit]])
+    if not parts:
+        return np.zeros(0, dtype=np.int64)
+    idx, wall, row_f = np.concatenate(parts), np.concatenate(walls_hit), np.concatenate(rows_f)
     # the wall's own frame: u along the axis, d across it (float32 affine coefficients; 1D tables
     # gathered with np.take are much faster than rows of a 2D table)
     xs, ys = x[idx], y[idx]
@@ -186,7 +191,7 @@ def point_bands(xyz: np.ndarray, frames: WallFrames, grid: Grid, labels: np.ndar
     band = _BAND_CODE.take(2 * step + (d <= 0).view(np.int8))
     cols = frames.cols32.take(wall)
     col = u_f.astype(np.int32)
-    row = row_f[idx].astype(np.int32)
+    row = row_f.astype(np.int32)
     valid = (band >= 0) & (u_f >= 0) & (col < cols) & (row < frames.rows32.take(wall))
     # start of (wall, band) in the accumulator, then row-major cells
     flat = frames.band_start.take(wall * len(BANDS) + band) + (row * cols + col)
