@@ -434,9 +434,9 @@ def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0, min_area_m2
     floor = footprint_mask(_flat(level.floor))
     if level.ceiling is None:
         return floor
-    ceiling = footprint_mask(_flat(level.ceiling))
+    ceiling = _flat(level.ceiling)   # not closed: the walls keep a wing's ceiling apart from the desks beside it
     reach = max(1, int(np.ceil(reach_m / cell_m)))
-    plan = (floor & _dilate(ceiling, reach)) | _parts_touching(ceiling, _dilate(floor, reach))
+    plan = footprint_mask((floor & _dilate(ceiling, reach)) | _parts_touching(ceiling, _dilate(floor, reach)))
     # window sills and heads in the two bands meet along the facades: small parts are no plan
     n, labels, stats, _ = cv2.connectedComponentsWithStats(plan.astype(np.uint8))
     large = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] * cell_m ** 2 >= min_area_m2)
