@@ -454,11 +454,22 @@ def _parts_touching(mask: np.ndarray, other: np.ndarray) -> np.ndarray:
     return np.isin(labels, touching[touching > 0])
 
 
+def split_levels(levels: list["Level"], cell_m: float, min_share: float = 0.5) -> list[bool]:
+    """Per level, whether it is a split level: its plan (`storey_plan`) less than `min_share` of
+    the largest storey's, between two storeys that are not."""
+    areas = [float(storey_plan(level, cell_m).sum()) for level in levels]
+    full = [a >= min_share * max(areas, default=0.0) for a in areas]
+    return [not whole and any(full[:k]) and any(full[k + 1:]) for k, whole in enumerate(full)]
+
+
 def storey_regions(surfaces: SlabSurfaces, margin_m: float) -> list[np.ndarray]:
-    """Per level, the plan cells (on the surfaces' grid) its walls may stand on: its plan
-    (`storey_plan`) grown by `margin_m` (out past the walls' outer faces)."""
+    """Per level, the plan cells (on the surfaces' grid) its walls may stand on: a split level's
+    plan (`storey_plan`) grown by `margin_m` (out past the walls' outer faces); everywhere for
+    the other storeys (their floors and ceilings are what a real scan sees least well)."""
     grow = max(1, int(np.ceil(margin_m / surfaces.grid.cell_m)))
-    return [_dilate(storey_plan(level, surfaces.grid.cell_m), grow) for level in surfaces.levels]
+    everywhere = np.ones((surfaces.grid.rows, surfaces.grid.cols), bool)
+    return [_dilate(storey_plan(level, surfaces.grid.cell_m), grow) if split else everywhere
+            for level, split in zip(surfaces.levels, split_levels(surfaces.levels, surfaces.grid.cell_m))]
 
 
 def building_extent(footprint: np.ndarray, wall_cells: np.ndarray, reach_cells: int = 6,

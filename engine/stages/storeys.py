@@ -14,7 +14,7 @@ from cloud2ifc.engine.core.zhist import ZHistogram
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import Level, SlabSurfaces, StageResult
-from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline, storey_plan, wall_top_z
+from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline, split_levels, wall_top_z
 
 
 def wall_band(elevation: float, height: float, bottom_above_floor_m: float = 1.2,
@@ -31,21 +31,16 @@ def wall_band(elevation: float, height: float, bottom_above_floor_m: float = 1.2
     return elevation + 0.35 * height, elevation + 0.85 * height, True
 
 
-def storey_names(levels: list[Level], cell_m: float, min_share: float = 0.5) -> list[str]:
-    """Storey names: "Level 0", "Level 1", ... for the storeys over the building's plan, from the lowest up; a
-    split level (a storey whose plan is less than `min_share` of the largest storey's, between two
-    of those) is "Level k.5" after the storey below it. `cell_m`: the levels' mask cell size."""
-    areas = [float(storey_plan(level, cell_m).sum()) for level in levels]
-    largest = max(areas, default=0.0)
-    full = [a >= min_share * largest for a in areas]
+def storey_names(levels: list[Level], cell_m: float) -> list[str]:
+    """Storey names: "Level 0", "Level 1", ... from the lowest up; a split level (`split_levels`)
+    is "Level k.5" after the storey below it. `cell_m`: the levels' mask cell size."""
     names, number = [], -1
-    for k, whole in enumerate(full):
-        between = any(full[:k]) and any(full[k + 1:])
-        if whole or not between:
+    for split in split_levels(levels, cell_m):
+        if split:
+            names.append(f"Level {number}.5")
+        else:
             number += 1
             names.append(f"Level {number}")
-        else:
-            names.append(f"Level {number}.5")
     return names
 
 
