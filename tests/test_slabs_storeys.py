@@ -330,6 +330,22 @@ def test_a_crawl_space_is_reported_not_a_storey():
     assert ground.top_z == pytest.approx(0.0, abs=0.01)
 
 
+def test_walls_near_their_tops_are_no_crawl_space_under_the_roof():
+    """The demo's walls give small peaks 0.1-0.4 m under the roof's underside (split-level peaks
+    are taken from 1 % of the largest); two of them, each judged empty on the side the other's band
+    cut its probe to nothing, are a "floor" 0.29 m under a "ceiling". That level lies inside the
+    upper storey (over its floor, under its ceiling): wall tops, not a crawl space, which lies under
+    a storey (still reported: test_a_crawl_space_is_reported_not_a_storey); the storeys stay."""
+    from cloud2ifc.engine.cli import DEMO_SCAN
+    state = run(str(DEMO_SCAN), Params(), stop_after="storeys")
+    b = state.building
+    assert not [w for w in b.warnings if "crawl space" in w], b.warnings
+    assert [round(s.elevation, 2) for s in b.storeys] == [251.5, 254.63]
+    assert [round(s.height, 2) for s in b.storeys] == [2.84, 3.15]
+    crawl = run(_house_on_site(-1.25, crawl_space=True), _fast_params(), stop_after="storeys").building
+    assert [w for w in crawl.warnings if "crawl space" in w], crawl.warnings
+
+
 def test_terrain_below_an_open_room_without_ceiling_is_not_its_floor():
     """No ceiling anywhere (an open room) and the terrain 1 m below it, larger than the room and
     with the facade standing on it: the room's floor, bounded by its walls, is the storey, not the

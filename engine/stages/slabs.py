@@ -543,13 +543,13 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     ceilings = [s for s in surfaces if s.role == CEILING]
     chosen: dict[int, Surface] = {}     # id(ceiling) -> its floor
     no_ceiling: list[Surface] = []
+    low: list[tuple[Surface, Surface]] = []   # floors under a ceiling nearer than a storey's height
     for f in floors:
         ceiling = _ceiling_over(f, ceilings, min_storey_height_m, max_storey_height_m, min_overlap)
         if ceiling is None:
             no_ceiling.append(f)
         elif ceiling.z - f.z < min_storey_height_m:
-            notes.append(f"level at z={f.z:.2f} m left out: only {ceiling.z - f.z:.2f} m under its ceiling at "
-                         f"z={ceiling.z:.2f} m, less than a storey's {min_storey_height_m} m (a crawl space)")
+            low.append((f, ceiling))
         else:
             rival = chosen.get(id(ceiling))
             if rival is None or _area_under(f, ceiling) > _area_under(rival, ceiling):
@@ -561,6 +561,7 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
                 notes.append(f"level at z={f.z:.2f} m left out: under the ceiling at z={ceiling.z:.2f} m of the floor "
                              f"at z={winner.z:.2f} m, {what}")
     ceiling_of = {id(f): c for c in ceilings for f in [chosen.get(id(c))] if f is not None}
+    notes += [_low_level_note(f, c, chosen.values(), ceiling_of, min_storey_height_m, min_overlap) for f, c in low]
     storey_floors = sorted(chosen.values(), key=lambda f: f.z)
     footprints = [footprint_mask(f.mask | ceiling_of[id(f)].mask) for f in storey_floors]
     building = np.any(footprints, axis=0) if footprints else None
@@ -598,6 +599,22 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
                             floor_underside=max(underside, key=lambda c: c.z) if underside else None,
                             footprint=footprints[k]))
     return levels, notes
+
+
+def _low_level_note(floor: Surface, ceiling: Surface, storey_floors, ceiling_of: dict[int, Surface],
+                    min_storey_height_m: float, min_overlap: float) -> str:
+    """Why a floor under a ceiling nearer than `min_storey_height_m` is left out: inside a storey
+    (above one of `storey_floors` and under its ceiling, `ceiling_of` by id, over `min_overlap` of
+    it) it is a level in that room (the tops of its walls, a platform: a crawl space lies under a
+    storey, not inside one), else a crawl space."""
+    head = f"level at z={floor.z:.2f} m left out: only {ceiling.z - floor.z:.2f} m under its ceiling at z={ceiling.z:.2f} m"
+    inside = [g for g in storey_floors if g.z < floor.z < ceiling_of[id(g)].z
+              and overlap_fraction(_flat(floor), _flat(ceiling_of[id(g)])) >= min_overlap]
+    if inside:
+        g = inside[0]
+        return (f"{head}, inside the storey on the floor at z={g.z:.2f} m under its ceiling at "
+                f"z={ceiling_of[id(g)].z:.2f} m (wall tops or a platform)")
+    return f"{head}, less than a storey's {min_storey_height_m} m (a crawl space)"
 
 
 def _ceiling_over(floor: Surface, ceilings: list[Surface], min_storey_height_m: float, max_storey_height_m: float,
