@@ -65,26 +65,27 @@ def reach_across_doorways(drafts: list[WallDraft], density: np.ndarray, grid, re
     seems to stop up to `reach_m` short of that wall. An end is carried to the nearest non-parallel
     wall ahead of it within `reach_m` (to its near face) when the wall band shows points on the
     partition's line over at least `min_fraction` of the gap (`band_seen_fraction`): the lintel above
-    a door lies in the band, an open passage leaves it empty."""
+    a door lies in the band, an open passage leaves it empty. Ends move one wall after the other, so
+    a later wall sees where the earlier ones went."""
+    axes = _Axes(drafts)
     cos_parallel = np.cos(np.radians(parallel_deg))
-    for a in drafts:
+    for i, a in enumerate(drafts):
         for e in (0, 1):
             point, outward = (a.start, -a.direction) if e == 0 else (a.end, a.direction)
-            best = None
-            for b, hit in _crossing_axes(a, drafts, cos_parallel):
-                sin_angle = abs(a.direction[0] * b.direction[1] - a.direction[1] * b.direction[0])
-                gap = float((hit - point) @ outward) - 0.5 * b.thickness / max(sin_angle, 0.2)
-                tb = float((hit - b.start) @ b.direction)
-                if 0.05 < gap <= reach_m and 0 <= tb <= b.length and (best is None or gap < best[0]):
-                    best = (gap, b)
-            if best is None:
+            others, hit = axes.crossing(i, cos_parallel)
+            sin_angle = np.abs(axes.cross(i)[others])
+            gap = (hit - point) @ outward - 0.5 * axes.thickness[others] / np.maximum(sin_angle, 0.2)
+            tb = axes.along(others, hit)
+            ok = (gap > 0.05) & (gap <= reach_m) & (tb >= 0) & (tb <= axes.length[others])
+            if not ok.any():
                 continue
-            moved = point + outward * best[0]
+            moved = point + outward * float(gap[ok].min())
             if band_seen_fraction(density, grid, point, moved, 0.5 * a.thickness) >= min_fraction:
                 if e == 0:
                     a.start = moved
                 else:
                     a.end = moved
+                axes.update(i, a)
 
 
 def join_walls(drafts: list[WallDraft], tolerance_m: float = 0.5, parallel_deg: float = 10.0) -> None:
@@ -93,44 +94,61 @@ def join_walls(drafts: list[WallDraft], tolerance_m: float = 0.5, parallel_deg: 
     An end within `tolerance_m` (plus both half thicknesses) of another, non-parallel wall's axis
     line, at a point within that wall's extent (same margin), moves to the intersection of the two
     axis lines; the nearest such wall wins. Corners thus close without overlap or gap."""
+    axes = _Axes(drafts)
     cos_parallel = np.cos(np.radians(parallel_deg))
     new_ends = []
-    for a in drafts:
+    for i, a in enumerate(drafts):
         ends = [a.start.copy(), a.end.copy()]
-        for e, point in enumerate((a.start, a.end)):
-            best, best_d = None, np.inf
-            for b, hit in _crossing_axes(a, drafts, cos_parallel):
-                margin = tolerance_m + 0.5 * (a.thickness + b.thickness)
-                d = float(np.hypot(*(hit - point)))
-                tb = float((hit - b.start) @ b.direction)
-                if d <= margin and -margin <= tb <= b.length + margin and d < best_d:
-                    # the move must keep the wall's direction (not flip it)
-                    other = a.end if e == 0 else a.start
-                    if float((other - hit) @ (other - point)) > 0:
-                        best, best_d = hit, d
-            if best is not None:
-                ends[e] = best
+        others, hit = axes.crossing(i, cos_parallel)
+        margin = tolerance_m + 0.5 * (a.thickness + axes.thickness[others])
+        tb = axes.along(others, hit)
+        for e, (point, other) in enumerate(((a.start, a.end), (a.end, a.start))):
+            d = np.hypot(hit[:, 0] - point[0], hit[:, 1] - point[1])
+            # the move must keep the wall's direction (not flip it)
+            ok = ((d <= margin) & (tb >= -margin) & (tb <= axes.length[others] + margin)
+                  & ((other - hit) @ (other - point) > 0))
+            if ok.any():
+                ends[e] = hit[np.flatnonzero(ok)[np.argmin(d[ok])]]
         new_ends.append(ends)
     for a, (s, e) in zip(drafts, new_ends):
         a.start, a.end = s, e
 
 
-def _crossing_axes(a: WallDraft, drafts: list[WallDraft], cos_parallel: float):
-    """(b, intersection point of a's and b's axis lines) for every other draft b not parallel to a."""
-    for b in drafts:
-        if b is a or abs(float(a.direction @ b.direction)) > cos_parallel:
-            continue
-        hit = _line_intersection(a.start, a.direction, b.start, b.direction)
-        if hit is not None:
-            yield b, hit
+class _Axes:
+    """The drafts' axis lines as arrays (start, unit direction, length, thickness), for testing one
+    wall against all others at once; `update` after a wall's end moved."""
 
+    def __init__(self, drafts: list[WallDraft]):
+        self.start = np.array([d.start for d in drafts], dtype=np.float64).reshape(-1, 2)
+        end = np.array([d.end for d in drafts], dtype=np.float64).reshape(-1, 2)
+        self.thickness = np.array([d.thickness for d in drafts], dtype=np.float64)
+        along = end - self.start
+        self.length = np.hypot(along[:, 0], along[:, 1])
+        self.direction = along / np.maximum(self.length, 1e-12)[:, None]
 
-def _line_intersection(p, d, q, e):
-    den = d[0] * e[1] - d[1] * e[0]
-    if abs(den) < 1e-9:
-        return None
-    t = ((q[0] - p[0]) * e[1] - (q[1] - p[1]) * e[0]) / den
-    return p + t * d
+    def update(self, i: int, draft: WallDraft) -> None:
+        self.start[i] = draft.start
+        self.direction[i] = draft.direction
+        self.length[i] = draft.length
+
+    def cross(self, i: int) -> np.ndarray:
+        """z of the cross product of wall i's direction with every wall's."""
+        d = self.direction
+        return d[i, 0] * d[:, 1] - d[i, 1] * d[:, 0]
+
+    def crossing(self, i: int, cos_parallel: float) -> tuple[np.ndarray, np.ndarray]:
+        """(indices of the other walls not parallel to wall i, where each one's axis line meets i's)."""
+        den = self.cross(i)
+        others = np.flatnonzero((np.abs(self.direction @ self.direction[i]) <= cos_parallel) & (np.abs(den) >= 1e-9))
+        others = others[others != i]
+        q = self.start[others] - self.start[i]
+        e = self.direction[others]
+        t = (q[:, 0] * e[:, 1] - q[:, 1] * e[:, 0]) / den[others]
+        return others, self.start[i] + t[:, None] * self.direction[i]
+
+    def along(self, others: np.ndarray, hit: np.ndarray) -> np.ndarray:
+        """Position of each point `hit` along the axis of the wall in `others` it lies on."""
+        return np.einsum("ij,ij->i", hit - self.start[others], self.direction[others])
 
 
 def footprint_polygon(drafts: list[WallDraft], room_polygon: Polygon | None, close_m: float = 0.8) -> Polygon:
