@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import ifcopenshell
 
+from cloud2ifc.engine.ifc.entities import new
 from cloud2ifc.engine.model import Opening, Space, Wall
 
 #: A space edge bounds a wall when it runs within this angle of the wall's axis (degrees) ...
@@ -59,41 +60,35 @@ def wall_boundaries(space: Space, walls: list[Wall], angle_deg: float = BOUNDARY
     return result
 
 
-def _plane(model, location, axis=None, ref_direction=None):
-    placement = model.createIfcAxis2Placement3D(
-        model.createIfcCartesianPoint(tuple(float(v) for v in location)),
-        None if axis is None else model.createIfcDirection(tuple(float(v) for v in axis)),
-        None if ref_direction is None else model.createIfcDirection(tuple(float(v) for v in ref_direction)))
-    return model.createIfcPlane(placement)
+def _surface(model, shapes, plane, polygon_2d):
+    curve = shapes.polyline(polygon_2d, closed=True)
+    return new(model, "IfcConnectionSurfaceGeometry",
+               SurfaceOnRelatingElement=new(model, "IfcCurveBoundedPlane", BasisSurface=plane, OuterBoundary=curve,
+                                            InnerBoundaries=[]))
 
 
-def _surface(model, plane, polygon_2d):
-    points = [model.createIfcCartesianPoint((float(x), float(y))) for x, y in polygon_2d]
-    curve = model.createIfcPolyline(points + [points[0]])
-    return model.createIfcConnectionSurfaceGeometry(model.createIfcCurveBoundedPlane(plane, curve, []))
-
-
-def create_space_boundaries(model: ifcopenshell.file, guids, space: Space, ifc_space, walls: list[Wall],
+def create_space_boundaries(model: ifcopenshell.file, guids, shapes, space: Space, ifc_space, walls: list[Wall],
                             ifc_walls: list, wall_external, floor=None, ceiling=None,
                             openings_by_wall: dict[str, list[Opening]] | None = None,
                             fillings: dict | None = None) -> int:
     """IfcRelSpaceBoundary1stLevel (PHYSICAL) from `ifc_space` to each bounding wall of its storey
     (wall_boundaries; a vertical rectangle from the floor to the space's height, EXTERNAL where the
     wall is external), to the doors and windows in that part of the wall (their clear opening,
-    clipped to the wall's boundary; parent: the wall's boundary; fillings: {opening id: IfcDoor or
-    IfcWindow}) and to the slabs below and above it: floor, ceiling = (IfcSlab, "INTERNAL" |
-    "EXTERNAL" | "EXTERNAL_EARTH") or None, each bounding the space's outline at its floor / its
-    height. Coordinates are the space's own (its placement is the storey's). Returns the count."""
+    clipped to the wall's boundary, on the wall boundary's plane; parent: the wall's boundary;
+    fillings: {opening id: IfcDoor or IfcWindow}) and to the slabs below and above it: floor,
+    ceiling = (IfcSlab, "INTERNAL" | "EXTERNAL" | "EXTERNAL_EARTH") or None, each bounding the
+    space's outline at its floor / its height. Coordinates are the space's own (its placement is
+    the storey's); shapes: the exporter's ShapeBuilder. Returns the count."""
     count = 0
     openings_by_wall, fillings = openings_by_wall or {}, fillings or {}
 
-    def relate(element, geometry, side, key, parent=None):
+    def relate(element, plane, polygon_2d, side, key, parent=None):
         nonlocal count
         count += 1
-        return model.create_entity("IfcRelSpaceBoundary1stLevel", GlobalId=guids(f"boundary|{space.id}|{key}"),
-                                   Name="1stLevel", RelatingSpace=ifc_space, RelatedBuildingElement=element,
-                                   ConnectionGeometry=geometry, PhysicalOrVirtualBoundary="PHYSICAL",
-                                   InternalOrExternalBoundary=side, ParentBoundary=parent)
+        return new(model, "IfcRelSpaceBoundary1stLevel", GlobalId=guids(f"boundary|{space.id}|{key}"),
+                   Name="1stLevel", RelatingSpace=ifc_space, RelatedBuildingElement=element,
+                   ConnectionGeometry=_surface(model, shapes, plane, polygon_2d), PhysicalOrVirtualBoundary="PHYSICAL",
+                   InternalOrExternalBoundary=side, ParentBoundary=parent)
 
     def rectangle(x0, x1, z0, z1):
         return [(x0, z0), (x1, z0), (x1, z1), (x0, z1)]
@@ -105,19 +100,17 @@ def create_space_boundaries(model: ifcopenshell.file, guids, space: Space, ifc_s
         d /= run
         side = "EXTERNAL" if wall_external[w] else "INTERNAL"
         # x along the edge, y up, so the plane's normal (x cross y) points out of the space
-        location, axis, ref = (p0[0], p0[1], 0.0), (d[1], -d[0], 0.0), (d[0], d[1], 0.0)
-        parent = relate(ifc_walls[w], _surface(model, _plane(model, location, axis, ref),
-                                               rectangle(0.0, run, 0.0, space.height_m)), side, f"{wall.id}#{k}")
+        plane = new(model, "IfcPlane", Position=shapes.axes((p0[0], p0[1], 0.0), (d[1], -d[0], 0.0), (d[0], d[1], 0.0)))
+        parent = relate(ifc_walls[w], plane, rectangle(0.0, run, 0.0, space.height_m), side, f"{wall.id}#{k}")
         for opening in openings_by_wall.get(wall.id, []):
             ends = [(np.asarray(wall.start) + wall.direction * u - p0) @ d
                     for u in (opening.u_start_m, opening.u_start_m + opening.width_m)]
             x0, x1 = max(min(ends), 0.0), min(max(ends), run)
             z0, z1 = opening.sill_m, min(opening.sill_m + opening.height_m, space.height_m)
             if x1 - x0 > 1e-6 and z1 - z0 > 1e-6 and opening.id in fillings:
-                relate(fillings[opening.id], _surface(model, _plane(model, location, axis, ref),
-                                                      rectangle(float(x0), float(x1), z0, z1)),
-                       side, f"{opening.id}#{k}", parent)
+                relate(fillings[opening.id], plane, rectangle(float(x0), float(x1), z0, z1), side,
+                       f"{opening.id}#{k}", parent)
     for name, bound, z in (("floor", floor, 0.0), ("ceiling", ceiling, space.height_m)):
         if bound is not None:
-            relate(bound[0], _surface(model, _plane(model, (0.0, 0.0, z)), space.outline), bound[1], name)
+            relate(bound[0], new(model, "IfcPlane", Position=shapes.axes((0.0, 0.0, z))), space.outline, bound[1], name)
     return count

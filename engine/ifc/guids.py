@@ -65,30 +65,11 @@ class GuidSource:
         return ifcopenshell.guid.compress(uuid.uuid5(self.namespace, key).hex)
 
 
-#: Relationships that ifcopenshell.api helpers create with random GlobalIds.
-API_RELATIONSHIPS = ("IfcRelAggregates", "IfcRelVoidsElement", "IfcRelFillsElement", "IfcRelDefinesByType",
-                     "IfcRelAssociatesMaterial", "IfcRelContainedInSpatialStructure")
-
-
-def stabilise_relationship_guids(model: ifcopenshell.file, guids: GuidSource, classes=API_RELATIONSHIPS) -> None:
-    """Give every relationship of `classes` a GlobalId derived from its class and the GlobalIds of
-    the objects it relates (the ifcopenshell.api helpers create them with random ones). Elements
-    must already carry their final GlobalIds. Returns nothing; edits `model` in place."""
-    used: set[str] = set()
-    for root in model.by_type("IfcRoot"):
-        if root.is_a() not in classes:
-            used.add(root.GlobalId)
-    rels = sorted((r for c in classes for r in model.by_type(c)), key=lambda r: r.id())
-    for rel in rels:
-        parts = [rel.is_a()]
-        for value in list(rel)[4:]:  # skip GlobalId, OwnerHistory, Name, Description
-            parts.append(_reference_key(value))
-        key = "|".join(parts)
-        guid, n = guids(key), 1
-        while guid in used:  # identical relationships twice: still deterministic (creation order)
-            guid, n = guids(f"{key}#{n}"), n + 1
-        used.add(guid)
-        rel.GlobalId = guid
+def relationship_key(ifc_class: str, *values) -> str:
+    """The GlobalId key of a relationship of `ifc_class` relating `values` (its attributes after
+    Description: entities by their GlobalIds, lists of them sorted, others by class or value), so
+    that a relationship keeps its GlobalId as long as it relates the same objects."""
+    return "|".join([ifc_class] + [_reference_key(v) for v in values])
 
 
 def _reference_key(value) -> str:

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import ifcopenshell
-import ifcopenshell.api.feature
 
+from cloud2ifc.engine.ifc.entities import new, relationship
 from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set, add_quantity_set
 from cloud2ifc.engine.ifc.quantities import opening_quantities
 from cloud2ifc.engine.model import Opening, Wall
@@ -124,29 +124,26 @@ def create_filling_types(model: ifcopenshell.file, guids, shapes, openings: list
         if name not in types:
             attributes = ({"OperationType": "SINGLE_SWING_LEFT"} if opening.kind == "door"
                           else {"PartitioningType": "SINGLE_PANEL"})
-            types[name] = model.create_entity(type_class, GlobalId=guids(f"{type_class}:{name}"), Name=name,
-                                              PredefinedType=predefined, **attributes)
+            types[name] = new(model, type_class, GlobalId=guids(f"{type_class}:{name}"), Name=name,
+                              PredefinedType=predefined, **attributes)
             by_kind.setdefault(opening.kind, []).append(types[name])
         if (name, depth) in bodies:
             continue
         body = filling_body(shapes, opening.kind, opening.width_m, opening.height_m, depth)
-        origin = model.createIfcAxis2Placement3D(model.createIfcCartesianPoint((0.0, 0.0, 0.0)))
-        representation_map = model.createIfcRepresentationMap(origin, body)
+        representation_map = new(model, "IfcRepresentationMap", MappingOrigin=shapes.origin_3d,
+                                 MappedRepresentation=body)
         types[name].RepresentationMaps = list(types[name].RepresentationMaps or ()) + [representation_map]
         bodies[(name, depth)] = (representation_map, depth / 2)
     for kind, kind_types in by_kind.items():
-        model.create_entity("IfcRelAssociatesMaterial", GlobalId=guids(f"material|{kind}"),
-                            RelatedObjects=kind_types, RelatingMaterial=materials[kind][0])
+        relationship(model, guids, "IfcRelAssociatesMaterial", kind_types, materials[kind][0])
     return types, bodies
 
 
 def _mapped_body(model: ifcopenshell.file, shapes, representation_map):
-    """The occurrence's Body: its type's representation map, placed at the occurrence's origin."""
-    operator = model.createIfcCartesianTransformationOperator3D(
-        None, None, model.createIfcCartesianPoint((0.0, 0.0, 0.0)), None, None)
-    item = model.createIfcMappedItem(representation_map, operator)
-    return shapes.product_shape(model.createIfcShapeRepresentation(shapes.body, "Body", "MappedRepresentation",
-                                                                   [item]))
+    """The occurrence's Body: its type's representation map, placed at the occurrence's origin (by
+    the identity transformation all of them share)."""
+    item = new(model, "IfcMappedItem", MappingSource=representation_map, MappingTarget=shapes.identity_transform)
+    return shapes.product_shape(shapes.representation(shapes.body, "Body", "MappedRepresentation", [item]))
 
 
 def create_openings(model: ifcopenshell.file, guids, shapes, wall: Wall, ifc_wall, openings: list[Opening],
@@ -164,29 +161,28 @@ def create_openings(model: ifcopenshell.file, guids, shapes, wall: Wall, ifc_wal
     `containing_storey_products` and to `typed[type name]` (for one IfcRelDefinesByType per type)."""
     types, bodies = filling_types
     depth = wall.thickness + 2 * OPENING_MARGIN_M
+    wall_placement = ifc_wall.ObjectPlacement
     for opening in openings:
         ifc_class, _, predefined, qto_name = _KIND[opening.kind]
-        void = model.create_entity("IfcOpeningElement", GlobalId=guids(f"IfcOpeningElement:{opening.id}"),
-                                   Name=f"Opening {opening.id}", PredefinedType="OPENING")
-        void.Representation = shapes.product_shape(
-            shapes.box_representation(0.0, 0.0, opening.width_m, depth, opening.height_m))
-        ifcopenshell.api.feature.add_feature(model, feature=void, element=ifc_wall)
         z = storey_elevation + opening.sill_m - wall.base_z
-        void.ObjectPlacement = shapes.placement(ifc_wall.ObjectPlacement,
-                                                (opening.u_start_m, -wall.thickness / 2 - OPENING_MARGIN_M, z))
+        void_placement = shapes.placement(wall_placement, (opening.u_start_m, -wall.thickness / 2 - OPENING_MARGIN_M, z))
+        void = new(model, "IfcOpeningElement", GlobalId=guids(f"IfcOpeningElement:{opening.id}"),
+                   Name=f"Opening {opening.id}", PredefinedType="OPENING", ObjectPlacement=void_placement,
+                   Representation=shapes.product_shape(
+                       shapes.box_representation(0.0, 0.0, opening.width_m, depth, opening.height_m)))
+        relationship(model, guids, "IfcRelVoidsElement", ifc_wall, void)
         add_quantity_set(model, void, "Qto_OpeningElementBaseQuantities", {
             k: ("area" if k == "Area" else "length", v) for k, v in opening_quantities(opening, depth).items()})
 
         name = size_name(opening.kind, opening.width_m, opening.height_m)
         representation_map, body_y_centre = bodies[(name, filling_depth_m(wall.thickness))]
-        filling = model.create_entity(ifc_class, GlobalId=guids(f"{ifc_class}:{opening.id}"), Name=opening.id,
-                                      ObjectType=name, PredefinedType=predefined,
-                                      OverallWidth=float(opening.width_m), OverallHeight=float(opening.height_m))
-        filling.Representation = _mapped_body(model, shapes, representation_map)
+        filling = new(model, ifc_class, GlobalId=guids(f"{ifc_class}:{opening.id}"), Name=opening.id, ObjectType=name,
+                      ObjectPlacement=shapes.placement(
+                          void_placement, (0.0, OPENING_MARGIN_M + wall.thickness / 2 - body_y_centre, 0.0)),
+                      Representation=_mapped_body(model, shapes, representation_map), PredefinedType=predefined,
+                      OverallWidth=float(opening.width_m), OverallHeight=float(opening.height_m))
         typed.setdefault(name, []).append(filling)
-        ifcopenshell.api.feature.add_filling(model, opening=void, element=filling)
-        filling.ObjectPlacement = shapes.placement(
-            void.ObjectPlacement, (0.0, OPENING_MARGIN_M + wall.thickness / 2 - body_y_centre, 0.0))
+        relationship(model, guids, "IfcRelFillsElement", void, filling)
         add_property_set(model, filling, "Pset_DoorCommon" if opening.kind == "door" else "Pset_WindowCommon", {
             "Reference": ("IfcIdentifier", name),
             "IsExternal": ("IfcBoolean", bool(is_external)),
@@ -198,10 +194,3 @@ def create_openings(model: ifcopenshell.file, guids, shapes, wall: Wall, ifc_wal
                                  ["operation_type" if opening.kind == "door" else "partitioning_type"],
                                  measured.get(opening.id))
         containing_storey_products.append(filling)
-
-
-def assign_filling_types(model: ifcopenshell.file, guids, types: dict, typed: dict[str, list]) -> None:
-    """One IfcRelDefinesByType per door/window type with all its occurrences."""
-    for name in sorted(typed):
-        model.create_entity("IfcRelDefinesByType", GlobalId=guids(f"type|{name}"), RelatedObjects=typed[name],
-                            RelatingType=types[name])

@@ -6,6 +6,7 @@ from typing import Any
 
 import ifcopenshell
 
+from cloud2ifc.engine.ifc.entities import new
 from cloud2ifc.engine.ifc.guids import derived_guid
 from cloud2ifc.engine.model import Element
 
@@ -22,11 +23,10 @@ def add_property_set(model: ifcopenshell.file, product: ifcopenshell.entity_inst
                      values: dict[str, tuple[str, Any]]) -> ifcopenshell.entity_instance:
     """Attach IfcPropertySet `name` to `product`. values: property name -> (IFC value type such as
     "IfcBoolean", value); None values are left out (unknown). Returns the IfcPropertySet."""
-    properties = [model.create_entity("IfcPropertySingleValue", Name=key,
-                                      NominalValue=model.create_entity(kind, value))
+    properties = [new(model, "IfcPropertySingleValue", Name=key, NominalValue=new(model, kind, wrappedValue=value))
                   for key, (kind, value) in values.items() if value is not None]
-    pset = model.create_entity("IfcPropertySet", GlobalId=derived_guid(f"{product.GlobalId}|{name}"),
-                               Name=name, HasProperties=properties)
+    pset = new(model, "IfcPropertySet", GlobalId=derived_guid(f"{product.GlobalId}|{name}"), Name=name,
+               HasProperties=properties)
     _define_by(model, product, pset)
     return pset
 
@@ -39,10 +39,9 @@ def add_quantity_set(model: ifcopenshell.file, product: ifcopenshell.entity_inst
     quantities = []
     for key, (kind, value) in values.items():
         cls, attribute = _QUANTITY_CLASS[kind]
-        quantities.append(model.create_entity(cls, Name=key, **{attribute: float(value)}))
-    qto = model.create_entity("IfcElementQuantity", GlobalId=derived_guid(f"{product.GlobalId}|{name}"),
-                              Name=name, MethodOfMeasurement="cloud2ifc: from the detected geometry",
-                              Quantities=quantities)
+        quantities.append(new(model, cls, Name=key, **{attribute: float(value)}))
+    qto = new(model, "IfcElementQuantity", GlobalId=derived_guid(f"{product.GlobalId}|{name}"), Name=name,
+              MethodOfMeasurement="cloud2ifc: from the detected geometry", Quantities=quantities)
     _define_by(model, product, qto)
     return qto
 
@@ -67,5 +66,5 @@ def add_detection_properties(model: ifcopenshell.file, product: ifcopenshell.ent
 
 
 def _define_by(model, product, definition) -> None:
-    model.create_entity("IfcRelDefinesByProperties", GlobalId=derived_guid(f"rel|{definition.GlobalId}"),
-                        RelatedObjects=[product], RelatingPropertyDefinition=definition)
+    new(model, "IfcRelDefinesByProperties", GlobalId=derived_guid(f"rel|{definition.GlobalId}"),
+        RelatedObjects=[product], RelatingPropertyDefinition=definition)

@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 import ifcopenshell
-import ifcopenshell.api.feature
-import ifcopenshell.api.material
 import shapely
 from shapely.geometry.polygon import orient
 
+from cloud2ifc.engine.ifc.entities import new, relationship
 from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set, add_quantity_set
 from cloud2ifc.engine.ifc.quantities import body_outline, slab_quantities
-from cloud2ifc.engine.ifc.walls import find_joins, modelled_thickness_m, wall_body_ends
+from cloud2ifc.engine.ifc.walls import find_joins, modelled_thickness_m, one_layer_set, wall_body_ends
 from cloud2ifc.engine.model import Slab, Wall
 
 PREDEFINED_TYPE = {"floor": "BASESLAB", "intermediate": "FLOOR", "roof": "ROOF"}
@@ -70,13 +69,10 @@ def create_slab_types(model: ifcopenshell.file, guids, slabs: list[Slab], materi
         name = slab_type_name(slab)
         if name in types:
             continue
-        slab_type = model.create_entity("IfcSlabType", GlobalId=guids(f"IfcSlabType:{name}"), Name=name,
-                                        PredefinedType=PREDEFINED_TYPE[slab.kind])
-        layer_set = ifcopenshell.api.material.add_material_set(model, name=name, set_type="IfcMaterialLayerSet")
-        layer = ifcopenshell.api.material.add_layer(model, layer_set=layer_set, material=material)
-        ifcopenshell.api.material.edit_layer(model, layer=layer,
-                                             attributes={"LayerThickness": modelled_thickness_m(slab.thickness)})
-        ifcopenshell.api.material.assign_material(model, products=[slab_type], material=layer_set)
+        slab_type = new(model, "IfcSlabType", GlobalId=guids(f"IfcSlabType:{name}"), Name=name,
+                        PredefinedType=PREDEFINED_TYPE[slab.kind])
+        relationship(model, guids, "IfcRelAssociatesMaterial", [slab_type],
+                     one_layer_set(model, name, material, modelled_thickness_m(slab.thickness)))
         types[name] = slab_type
     return types
 
@@ -87,19 +83,16 @@ def create_slab(model: ifcopenshell.file, guids, shapes, slab: Slab, storey_plac
     its thickness, with its type, a layer set usage (the layer runs down from the top face),
     Pset_SlabCommon, Qto_SlabBaseQuantities and detection properties (with the `measured`
     thickness when it was rounded). Returns the IfcSlab."""
-    ifc_slab = model.create_entity("IfcSlab", GlobalId=guids(f"IfcSlab:{slab.id}"), Name=slab.id,
-                                   ObjectType=slab.kind, PredefinedType=PREDEFINED_TYPE[slab.kind])
-    ifc_slab.Representation = shapes.product_shape(
-        shapes.outline_representation(slab.outline, slab.thickness, downwards=True))
-    ifc_slab.ObjectPlacement = shapes.placement(storey_placement, (0.0, 0.0, slab.top_z - storey_elevation))
+    placement = shapes.placement(storey_placement, (0.0, 0.0, slab.top_z - storey_elevation))
+    ifc_slab = new(model, "IfcSlab", GlobalId=guids(f"IfcSlab:{slab.id}"), Name=slab.id, ObjectType=slab.kind,
+                   ObjectPlacement=placement, PredefinedType=PREDEFINED_TYPE[slab.kind],
+                   Representation=shapes.product_shape(
+                       shapes.outline_representation(slab.outline, slab.thickness, downwards=True)))
     slab_type = slab_types[slab_type_name(slab)]
-    model.create_entity("IfcRelDefinesByType", GlobalId=guids(f"type|{slab.id}"), RelatedObjects=[ifc_slab],
-                        RelatingType=slab_type)
-    usage = model.create_entity("IfcMaterialLayerSetUsage",
-                                ForLayerSet=slab_type.HasAssociations[0].RelatingMaterial,
-                                LayerSetDirection="AXIS3", DirectionSense="NEGATIVE", OffsetFromReferenceLine=0.0)
-    model.create_entity("IfcRelAssociatesMaterial", GlobalId=guids(f"material|{slab.id}"),
-                        RelatedObjects=[ifc_slab], RelatingMaterial=usage)
+    relationship(model, guids, "IfcRelDefinesByType", [ifc_slab], slab_type)
+    usage = new(model, "IfcMaterialLayerSetUsage", ForLayerSet=slab_type.HasAssociations[0].RelatingMaterial,
+                LayerSetDirection="AXIS3", DirectionSense="NEGATIVE", OffsetFromReferenceLine=0.0)
+    relationship(model, guids, "IfcRelAssociatesMaterial", [ifc_slab], usage)
     add_property_set(model, ifc_slab, "Pset_SlabCommon", {
         "Reference": ("IfcIdentifier", slab_type_name(slab)),
         "IsExternal": ("IfcBoolean", IS_EXTERNAL[slab.kind]),
@@ -108,7 +101,7 @@ def create_slab(model: ifcopenshell.file, guids, shapes, slab: Slab, storey_plac
         k: ("length" if k in ("Width", "Perimeter") else "area" if "Area" in k else "volume", v)
         for k, v in slab_quantities(slab).items()})
     add_detection_properties(model, ifc_slab, slab, measured=measured)
-    create_slab_voids(model, guids, shapes, slab, ifc_slab)
+    create_slab_voids(model, guids, shapes, slab, ifc_slab, placement)
     return ifc_slab
 
 
@@ -116,14 +109,14 @@ def create_slab(model: ifcopenshell.file, guids, shapes, slab: Slab, storey_plac
 VOID_MARGIN_M = 0.05
 
 
-def create_slab_voids(model: ifcopenshell.file, guids, shapes, slab: Slab, ifc_slab) -> None:
+def create_slab_voids(model: ifcopenshell.file, guids, shapes, slab: Slab, ifc_slab, slab_placement) -> None:
     """An IfcOpeningElement (OPENING) per void of `slab` (a stairwell or shaft), its outline extruded
     down through the slab with VOID_MARGIN_M to spare on both faces, voiding it (IfcRelVoidsElement)."""
     for index, void in enumerate(slab.voids):
-        opening = model.create_entity("IfcOpeningElement", GlobalId=guids(f"IfcOpeningElement:{slab.id}:void{index}"),
-                                      Name=f"Void {slab.id}-{index + 1}", ObjectType="stairwell or shaft",
-                                      PredefinedType="OPENING")
-        opening.Representation = shapes.product_shape(
-            shapes.outline_representation(void, slab.thickness + 2 * VOID_MARGIN_M, downwards=True))
-        opening.ObjectPlacement = shapes.placement(ifc_slab.ObjectPlacement, (0.0, 0.0, VOID_MARGIN_M))
-        ifcopenshell.api.feature.add_feature(model, feature=opening, element=ifc_slab)
+        opening = new(model, "IfcOpeningElement", GlobalId=guids(f"IfcOpeningElement:{slab.id}:void{index}"),
+                      Name=f"Void {slab.id}-{index + 1}", ObjectType="stairwell or shaft",
+                      ObjectPlacement=shapes.placement(slab_placement, (0.0, 0.0, VOID_MARGIN_M)),
+                      Representation=shapes.product_shape(
+                          shapes.outline_representation(void, slab.thickness + 2 * VOID_MARGIN_M, downwards=True)),
+                      PredefinedType="OPENING")
+        relationship(model, guids, "IfcRelVoidsElement", ifc_slab, opening)

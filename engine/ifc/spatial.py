@@ -6,12 +6,12 @@ import datetime
 import getpass
 
 import ifcopenshell
-import ifcopenshell.api.aggregate
 import ifcopenshell.api.context
 import ifcopenshell.api.project
 import ifcopenshell.api.unit
 
 from cloud2ifc.engine import __version__
+from cloud2ifc.engine.ifc.entities import new, relationship
 from cloud2ifc.engine.ifc.properties import add_detection_properties, add_quantity_set
 from cloud2ifc.engine.model import Building, Storey
 from cloud2ifc.engine.params import ProjectParams
@@ -37,9 +37,9 @@ def create_model(file_name: str, project: ProjectParams, timestamp_s: int, guids
     header.file_name.originating_system = f"{APPLICATION_NAME} {__version__}"
     header.file_name.authorization = author
 
-    ifc_project = model.create_entity("IfcProject", GlobalId=guids("IfcProject"), Name=project.project_name,
-                                      LongName=project.long_name or None,
-                                      Description=project.description or None, Phase=project.phase or None)
+    ifc_project = new(model, "IfcProject", GlobalId=guids("IfcProject"), Name=project.project_name,
+                      LongName=project.long_name or None, Description=project.description or None,
+                      Phase=project.phase or None)
     assign_si_units(model)
     model_context = ifcopenshell.api.context.add_context(model, context_type="Model")
     body = ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Body",
@@ -93,36 +93,34 @@ def create_spatial_structure(model: ifcopenshell.file, guids, shapes, ifc_projec
     (Elevation, placement relative to the building).
     Returns (site, ifc_building, {storey id: (IfcBuildingStorey, its IfcLocalPlacement)})."""
     located = project.site_latitude_deg != 0.0 or project.site_longitude_deg != 0.0
-    site = model.create_entity("IfcSite", GlobalId=guids("IfcSite"), Name="Site", CompositionType="ELEMENT",
-                               RefLatitude=compound_angle(project.site_latitude_deg) if located else None,
-                               RefLongitude=compound_angle(project.site_longitude_deg) if located else None,
-                               RefElevation=float(project.site_elevation_m) if located else None)
-    ifc_building = model.create_entity("IfcBuilding", GlobalId=guids("IfcBuilding"),
-                                       Name=project.building_name or building.name,
-                                       ObjectType=project.building_type or None, CompositionType="ELEMENT")
-    ifcopenshell.api.aggregate.assign_object(model, products=[site], relating_object=ifc_project)
-    ifcopenshell.api.aggregate.assign_object(model, products=[ifc_building], relating_object=site)
-    site.ObjectPlacement = shapes.placement(None, (0.0, 0.0, 0.0))
-    ifc_building.ObjectPlacement = shapes.placement(site.ObjectPlacement, (0.0, 0.0, 0.0))
+    site_placement = shapes.placement(None, (0.0, 0.0, 0.0))
+    site = new(model, "IfcSite", GlobalId=guids("IfcSite"), Name="Site", ObjectPlacement=site_placement,
+               CompositionType="ELEMENT",
+               RefLatitude=compound_angle(project.site_latitude_deg) if located else None,
+               RefLongitude=compound_angle(project.site_longitude_deg) if located else None,
+               RefElevation=float(project.site_elevation_m) if located else None)
+    building_placement = shapes.placement(site_placement, (0.0, 0.0, 0.0))
+    ifc_building = new(model, "IfcBuilding", GlobalId=guids("IfcBuilding"), Name=project.building_name or building.name,
+                       ObjectType=project.building_type or None, ObjectPlacement=building_placement,
+                       CompositionType="ELEMENT")
+    relationship(model, guids, "IfcRelAggregates", ifc_project, [site])
+    relationship(model, guids, "IfcRelAggregates", site, [ifc_building])
 
-    by_id = {}
+    placements = {}
     ordered = sorted(storeys, key=lambda s: s.elevation)
     for index, storey in enumerate(ordered):
-        ifc_storey = model.create_entity("IfcBuildingStorey", GlobalId=guids(f"IfcBuildingStorey:{storey.id}"),
-                                         Name=storey.name or f"Level {index}", CompositionType="ELEMENT",
-                                         Elevation=float(storey.elevation))
-        by_id[storey.id] = ifc_storey
-    ifcopenshell.api.aggregate.assign_object(model, products=list(by_id.values()), relating_object=ifc_building)
-    placements = {}
-    for index, storey in enumerate(ordered):
-        ifc_storey = by_id[storey.id]
-        ifc_storey.ObjectPlacement = shapes.placement(ifc_building.ObjectPlacement, (0.0, 0.0, storey.elevation))
-        placements[storey.id] = (ifc_storey, ifc_storey.ObjectPlacement)
+        placement = shapes.placement(building_placement, (0.0, 0.0, storey.elevation))
+        ifc_storey = new(model, "IfcBuildingStorey", GlobalId=guids(f"IfcBuildingStorey:{storey.id}"),
+                         Name=storey.name or f"Level {index}", ObjectPlacement=placement, CompositionType="ELEMENT",
+                         Elevation=float(storey.elevation))
+        placements[storey.id] = (ifc_storey, placement)
         add_detection_properties(model, ifc_storey, storey)
         heights = {"NetHeight": ("length", storey.height)}
         if index + 1 < len(ordered):
             heights["GrossHeight"] = ("length", ordered[index + 1].elevation - storey.elevation)
         add_quantity_set(model, ifc_storey, "Qto_BuildingStoreyBaseQuantities", heights)
+    if placements:
+        relationship(model, guids, "IfcRelAggregates", ifc_building, [s for s, _ in placements.values()])
     return site, ifc_building, placements
 
 

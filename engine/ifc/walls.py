@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import ifcopenshell
-import ifcopenshell.api.material
-import ifcopenshell.api.type
 import shapely
 
+from cloud2ifc.engine.ifc.entities import new, relationship
 from cloud2ifc.engine.ifc.properties import add_property_set, add_quantity_set
 from cloud2ifc.engine.ifc.quantities import body_outline, wall_quantities
 from cloud2ifc.engine.model import Opening, Wall
@@ -35,14 +34,17 @@ def create_wall_types(model: ifcopenshell.file, guids, walls: list[Wall], materi
     types = {}
     for thickness in sorted({modelled_thickness_m(w.thickness) for w in walls}):
         name = wall_type_name(thickness)
-        wall_type = model.create_entity("IfcWallType", GlobalId=guids(f"IfcWallType:{name}"), Name=name,
-                                        PredefinedType="STANDARD")
-        layer_set = ifcopenshell.api.material.add_material_set(model, name=name, set_type="IfcMaterialLayerSet")
-        layer = ifcopenshell.api.material.add_layer(model, layer_set=layer_set, material=material)
-        ifcopenshell.api.material.edit_layer(model, layer=layer, attributes={"LayerThickness": thickness})
-        ifcopenshell.api.material.assign_material(model, products=[wall_type], material=layer_set)
+        wall_type = new(model, "IfcWallType", GlobalId=guids(f"IfcWallType:{name}"), Name=name,
+                        PredefinedType="STANDARD")
+        relationship(model, guids, "IfcRelAssociatesMaterial", [wall_type], one_layer_set(model, name, material, thickness))
         types[name] = wall_type
     return types
+
+
+def one_layer_set(model: ifcopenshell.file, name: str, material, thickness_m: float):
+    """IfcMaterialLayerSet `name` of one layer of `material`, thickness_m thick (a wall or slab type's)."""
+    layer = new(model, "IfcMaterialLayer", Material=material, LayerThickness=float(thickness_m))
+    return new(model, "IfcMaterialLayerSet", MaterialLayers=[layer], LayerSetName=name)
 
 
 def infer_external(walls: list[Wall], probe_m: float = 0.25) -> np.ndarray:
@@ -235,25 +237,27 @@ def wall_body_ends(walls: list[Wall], joins: list[tuple[int, str, int, str]],
 
 def create_walls(model: ifcopenshell.file, guids, shapes, walls: list[Wall],
                  openings_by_wall: dict[str, list[Opening]], storey_placement, storey_elevation: float,
-                 wall_types: dict, external: np.ndarray,
+                 wall_types: dict, external: np.ndarray, typed: dict[str, list],
                  join_tolerance_m: float = 0.05) -> tuple[list[ifcopenshell.entity_instance], list[str]]:
     """IfcWall per wall of one storey, placed relative to the storey at its axis start (x along
     the axis, base at base_z), with an Axis (the centreline, start to end) and a Body (the plan
     outline from wall_body_ends: mitred at corners, ending on the through wall's face at
     T-junctions) representation, material layer set usage (centred on the axis),
-    Pset_WallCommon, Qto_WallBaseQuantities of that body, and path connections.
+    Pset_WallCommon, Qto_WallBaseQuantities of that body, and path connections. Each wall is
+    appended to typed[its type name] (for one IfcRelDefinesByType per type, engine.ifc.entities.assign_types).
     Returns (the IfcWalls in order, notes on junctions that could not be modelled cleanly)."""
     joins = find_joins(walls, join_tolerance_m)
     face_ends, notes = wall_body_ends(walls, joins)
     products = []
     for wall, is_external, wall_ends in zip(walls, external, face_ends):
-        ifc_wall = model.create_entity("IfcWall", GlobalId=guids(f"IfcWall:{wall.id}"), Name=wall.id,
-                                       PredefinedType="STANDARD")
-        ifc_wall.Representation = shapes.product_shape(
-            shapes.axis_representation(wall.length),
-            shapes.outline_representation(body_outline(wall, wall_ends), wall.height))
-        ifc_wall.ObjectPlacement = shapes.placement(
-            storey_placement, (wall.start[0], wall.start[1], wall.base_z - storey_elevation), wall.direction)
+        ifc_wall = new(model, "IfcWall", GlobalId=guids(f"IfcWall:{wall.id}"), Name=wall.id,
+                       ObjectPlacement=shapes.placement(storey_placement,
+                                                        (wall.start[0], wall.start[1], wall.base_z - storey_elevation),
+                                                        wall.direction),
+                       Representation=shapes.product_shape(
+                           shapes.axis_representation(wall.length),
+                           shapes.outline_representation(body_outline(wall, wall_ends), wall.height)),
+                       PredefinedType="STANDARD")
         add_property_set(model, ifc_wall, "Pset_WallCommon", {
             "Reference": ("IfcIdentifier", wall_type_name(wall.thickness)),
             "IsExternal": ("IfcBoolean", bool(is_external)),
@@ -267,20 +271,16 @@ def create_walls(model: ifcopenshell.file, guids, shapes, walls: list[Wall],
     for wall, ifc_wall in zip(walls, products):
         by_type.setdefault(wall_type_name(wall.thickness), []).append(ifc_wall)
     for name, members in by_type.items():
-        ifcopenshell.api.type.assign_type(model, related_objects=members, relating_type=wall_types[name])
-    for wall, ifc_wall in zip(walls, products):
-        usage = ifc_wall.HasAssociations[0].RelatingMaterial if ifc_wall.HasAssociations else None
-        if usage is None or not usage.is_a("IfcMaterialLayerSetUsage"):
-            layer_set = wall_types[wall_type_name(wall.thickness)].HasAssociations[0].RelatingMaterial
-            usage = ifcopenshell.api.material.assign_material(model, products=[ifc_wall],
-                                                              type="IfcMaterialLayerSetUsage", material=layer_set)
-            usage = ifc_wall.HasAssociations[0].RelatingMaterial
-        # the axis is the wall's centreline: the layer set starts half a thickness to the right
-        usage.OffsetFromReferenceLine = -wall_types[wall_type_name(wall.thickness)].HasAssociations[0] \
-            .RelatingMaterial.MaterialLayers[0].LayerThickness / 2
+        wall_type = wall_types[name]
+        typed.setdefault(name, []).extend(members)
+        # one usage per type and storey; the axis is the wall's centreline: the layer set starts
+        # half a thickness to the right
+        layer_set = wall_type.HasAssociations[0].RelatingMaterial
+        usage = new(model, "IfcMaterialLayerSetUsage", ForLayerSet=layer_set, LayerSetDirection="AXIS2",
+                    DirectionSense="POSITIVE", OffsetFromReferenceLine=-layer_set.MaterialLayers[0].LayerThickness / 2)
+        relationship(model, guids, "IfcRelAssociatesMaterial", members, usage)
     for i, end_i, j, end_j in joins:
-        model.create_entity("IfcRelConnectsPathElements", GlobalId=guids(f"join:{walls[i].id}:{walls[j].id}"),
-                            RelatingElement=products[i], RelatedElement=products[j],
-                            RelatingPriorities=[], RelatedPriorities=[],
-                            RelatingConnectionType=end_i, RelatedConnectionType=end_j)
+        new(model, "IfcRelConnectsPathElements", GlobalId=guids(f"join:{walls[i].id}:{walls[j].id}"),
+            RelatingElement=products[i], RelatedElement=products[j], RelatingPriorities=[], RelatedPriorities=[],
+            RelatingConnectionType=end_i, RelatedConnectionType=end_j)
     return products, notes

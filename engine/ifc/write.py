@@ -13,9 +13,10 @@ from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.ifc.boundaries import create_space_boundaries
 from cloud2ifc.engine.ifc.frame import ModelFrame, in_model_frame, model_frame
 from cloud2ifc.engine.ifc.georef import UNKNOWN_CRS_NAME, add_map_conversion
-from cloud2ifc.engine.ifc.guids import GuidSource, content_uid, project_identity, stabilise_relationship_guids
+from cloud2ifc.engine.ifc.entities import assign_types, relationship
+from cloud2ifc.engine.ifc.guids import GuidSource, content_uid, project_identity
 from cloud2ifc.engine.ifc.materials import SPACE_STYLE, assign_presentation_layers, create_materials, create_style
-from cloud2ifc.engine.ifc.openings import assign_filling_types, create_filling_types, create_openings, type_sizes
+from cloud2ifc.engine.ifc.openings import create_filling_types, create_openings, type_sizes
 from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set
 from cloud2ifc.engine.ifc.shapes import ShapeBuilder
 from cloud2ifc.engine.ifc.slabs import create_slab, create_slab_types, outline_on_wall_faces
@@ -218,6 +219,7 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
     for opening in building.openings:
         openings_by_wall.setdefault(opening.wall_id, []).append(opening)
 
+    typed_walls: dict[str, list] = {}
     typed_fillings: dict[str, list] = {}
     storey_walls, ifc_slabs, ifc_spaces = {}, {}, []
     for storey in sorted(building.storeys, key=lambda s: s.elevation):
@@ -229,7 +231,7 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
             if wall.is_external is not None:
                 external[k] = wall.is_external
         ifc_walls, wall_notes = create_walls(model, guids, shapes, walls, openings_by_wall, placement,
-                                             storey.elevation, wall_types, external, JOIN_TOLERANCE_M)
+                                             storey.elevation, wall_types, external, typed_walls, JOIN_TOLERANCE_M)
         notes += wall_notes
         storey_walls[storey.id] = (walls, ifc_walls, external)
         for wall, ifc_wall, is_external in zip(walls, ifc_walls, external):
@@ -245,17 +247,20 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
                                                  measured.get(slab.id))
                 contained.append(ifc_slabs[slab.id])
         if contained:  # created directly: the api helper re-computes every placement (3 s for 500 walls)
-            model.create_entity("IfcRelContainedInSpatialStructure", GlobalId=guids(f"contains|{storey.id}"),
-                                RelatedElements=contained, RelatingStructure=ifc_storey)
-        for index, space in enumerate(building.spaces_of(storey.id)):
-            ifc_spaces.append((space, create_space(model, guids, shapes, space, ifc_storey, index, space_style)))
-    assign_filling_types(model, guids, filling_types, typed_fillings)
+            relationship(model, guids, "IfcRelContainedInSpatialStructure", contained, ifc_storey)
+        storey_spaces = [(space, create_space(model, guids, shapes, space, ifc_storey, index, space_style))
+                         for index, space in enumerate(building.spaces_of(storey.id))]
+        if storey_spaces:
+            relationship(model, guids, "IfcRelAggregates", ifc_storey, [s for _, s in storey_spaces])
+        ifc_spaces += storey_spaces
+    assign_types(model, guids, wall_types, typed_walls)
+    assign_types(model, guids, filling_types, typed_fillings)
     below_above = storey_slabs(building)
     fillings = {f.Name: f for f in model.by_type("IfcDoor") + model.by_type("IfcWindow")}
     for space, ifc_space in ifc_spaces:
         floor, ceiling = (None if slab is None else (ifc_slabs[slab.id], side)
                           for slab, side in below_above[space.storey_id])
-        create_space_boundaries(model, guids, space, ifc_space, *storey_walls[space.storey_id], floor, ceiling,
+        create_space_boundaries(model, guids, shapes, space, ifc_space, *storey_walls[space.storey_id], floor, ceiling,
                                 openings_by_wall, fillings)
 
     add_property_set(model, ifc_project, "Cloud2IFC_Export", {
@@ -269,19 +274,8 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
     assign_presentation_layers(model)
     owner_history = create_owner_history(model, project, timestamp_s)
     for root in model.by_type("IfcRoot"):
-        root.OwnerHistory = owner_history
-    _sort_related_objects(model)
-    stabilise_relationship_guids(model, guids)
+        root.set_attribute_value_py(1, owner_history)  # IfcRoot.OwnerHistory, set directly (engine.ifc.entities)
     return model, notes
-
-
-def _sort_related_objects(model: ifcopenshell.file) -> None:
-    """Put the members of every relationship in creation order (some ifcopenshell.api helpers
-    collect them in sets, whose order changes from run to run)."""
-    for rel in model.by_type("IfcRelationship"):
-        for index, value in enumerate(rel):
-            if isinstance(value, tuple) and len(value) > 1 and isinstance(value[0], ifcopenshell.entity_instance):
-                rel[index] = sorted(value, key=lambda e: e.id())
 
 
 def write_ifc(building: Building, path, params: Params | None = None,
