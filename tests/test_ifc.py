@@ -679,6 +679,18 @@ def test_ids_fails_a_wall_without_is_external(exported, tmp_path):
     assert failed == ["Walls say whether they are external and have a material layer set"]
 
 
+def test_name_guid_is_ifcopenshells_compressed_uuid5():
+    import uuid
+    import ifcopenshell.guid
+    from cloud2ifc.engine.ifc.guids import name_guid
+    namespace = uuid.uuid5(uuid.NAMESPACE_URL, "test")
+    rng = np.random.default_rng(3)
+    keys = ["", "IfcWall:s0-ext0", "boundary|r1|w2#0", "Bürowand 240 mm"] + \
+        ["".join(rng.choice(list("ab|:#$_é0"), size=n)) for n in rng.integers(0, 60, 500)]
+    for key in keys:
+        assert name_guid(namespace, key) == ifcopenshell.guid.compress(uuid.uuid5(namespace, key).hex)
+
+
 def test_same_input_same_bytes_and_stable_guids(tmp_path):
     building = box_building(angle_deg=30.0, origin=SURVEY_ORIGIN)
     (tmp_path / "a").mkdir(), (tmp_path / "b").mkdir()

@@ -11,7 +11,6 @@ import os
 import uuid
 
 import ifcopenshell
-import ifcopenshell.guid
 
 #: Root namespace of every cloud2ifc GlobalId; a project's namespace is uuid5(this, project identity).
 GUID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "https://cloud2ifc/ifc/globalid")
@@ -62,7 +61,22 @@ class GuidSource:
         self.namespace = uuid.uuid5(GUID_NAMESPACE, identity)
 
     def __call__(self, key: str) -> str:
-        return ifcopenshell.guid.compress(uuid.uuid5(self.namespace, key).hex)
+        return name_guid(self.namespace, key)
+
+
+#: The 64 characters of IFC's GlobalId encoding, in value order.
+_IFC_DIGITS = "0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz_$"
+
+
+def name_guid(namespace: uuid.UUID, key: str) -> str:
+    """The IFC GlobalId of uuid.uuid5(namespace, key): the same 22 characters as
+    ifcopenshell.guid.compress(uuid.uuid5(namespace, key).hex) (a test checks), computed without
+    the UUID object and the hex round trip, which took a tenth of an export's time."""
+    digest = bytearray(hashlib.sha1(namespace.bytes + key.encode("utf-8")).digest()[:16])
+    digest[6] = (digest[6] & 0x0F) | 0x50  # version 5
+    digest[8] = (digest[8] & 0x3F) | 0x80  # RFC 4122 variant
+    value = int.from_bytes(digest, "big")
+    return "".join(_IFC_DIGITS[(value >> shift) & 63] for shift in range(126, -1, -6))
 
 
 def relationship_key(ifc_class: str, *values) -> str:
@@ -74,7 +88,7 @@ def relationship_key(ifc_class: str, *values) -> str:
 
 def _reference_key(value) -> str:
     if isinstance(value, ifcopenshell.entity_instance):
-        return value.GlobalId if hasattr(value, "GlobalId") else value.is_a()
+        return value.get_argument(0) if value.is_a("IfcRoot") else value.is_a()  # IfcRoot.GlobalId
     if isinstance(value, (list, tuple)):
         return "[" + ",".join(sorted(_reference_key(v) for v in value)) + "]"
     return str(value)
@@ -83,4 +97,4 @@ def _reference_key(value) -> str:
 def derived_guid(key: str) -> str:
     """GlobalId of an entity that belongs to another one whose (project-specific) GlobalId is part
     of `key`, e.g. a property set: f"{product.GlobalId}|Pset_WallCommon"."""
-    return ifcopenshell.guid.compress(uuid.uuid5(GUID_NAMESPACE, key).hex)
+    return name_guid(GUID_NAMESPACE, key)

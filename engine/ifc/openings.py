@@ -8,7 +8,7 @@ import numpy as np
 import ifcopenshell
 
 from cloud2ifc.engine.ifc.entities import new, relationship
-from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set, add_quantity_set
+from cloud2ifc.engine.ifc.properties import SharedPropertySets, add_detection_properties, add_quantity_set
 from cloud2ifc.engine.ifc.quantities import opening_quantities
 from cloud2ifc.engine.model import Opening, Wall
 
@@ -149,12 +149,13 @@ def _mapped_body(model: ifcopenshell.file, shapes, representation_map):
 def create_openings(model: ifcopenshell.file, guids, shapes, wall: Wall, ifc_wall, openings: list[Opening],
                     storey_elevation: float, filling_types: tuple[dict, dict], is_external: bool,
                     measured: dict[str, dict[str, float]], containing_storey_products: list,
-                    typed: dict[str, list]) -> None:
+                    typed: dict[str, list], shared_psets: SharedPropertySets) -> None:
     """For each opening of `wall`: an IfcOpeningElement placed relative to the wall (u along the
     axis, z = storey elevation + sill, absolute), its body wall thickness + 2 * OPENING_MARGIN_M
     deep, IfcRelVoidsElement; an IfcDoor/IfcWindow placed in the opening, centred in the wall,
     with OverallWidth/OverallHeight, its type's body for this wall depth, Pset_DoorCommon /
-    Pset_WindowCommon (IsExternal from the host wall), quantities and detection properties (the
+    Pset_WindowCommon (IsExternal from the host wall; from `shared_psets`: one per type and
+    IsExternal), quantities and detection properties (the
     type's operation / partitioning marked as assumed), filling the opening (IfcRelFillsElement).
     filling_types: (types, bodies) from create_filling_types; measured: the measured sizes that
     were rounded to the type's, by opening id (engine.ifc.write.as_modelled). The fillings are appended to
@@ -183,7 +184,7 @@ def create_openings(model: ifcopenshell.file, guids, shapes, wall: Wall, ifc_wal
                       OverallWidth=float(opening.width_m), OverallHeight=float(opening.height_m))
         typed.setdefault(name, []).append(filling)
         relationship(model, guids, "IfcRelFillsElement", void, filling)
-        add_property_set(model, filling, "Pset_DoorCommon" if opening.kind == "door" else "Pset_WindowCommon", {
+        shared_psets.add(filling, "Pset_DoorCommon" if opening.kind == "door" else "Pset_WindowCommon", {
             "Reference": ("IfcIdentifier", name),
             "IsExternal": ("IfcBoolean", bool(is_external)),
         })

@@ -23,12 +23,44 @@ def add_property_set(model: ifcopenshell.file, product: ifcopenshell.entity_inst
                      values: dict[str, tuple[str, Any]]) -> ifcopenshell.entity_instance:
     """Attach IfcPropertySet `name` to `product`. values: property name -> (IFC value type such as
     "IfcBoolean", value); None values are left out (unknown). Returns the IfcPropertySet."""
+    pset = _property_set(model, derived_guid(f"{product.GlobalId}|{name}"), name, values)
+    _define_by(model, [product], pset)
+    return pset
+
+
+def _property_set(model: ifcopenshell.file, guid: str, name: str, values: dict[str, tuple[str, Any]]):
     properties = [new(model, "IfcPropertySingleValue", Name=key, NominalValue=new(model, kind, wrappedValue=value))
                   for key, (kind, value) in values.items() if value is not None]
-    pset = new(model, "IfcPropertySet", GlobalId=derived_guid(f"{product.GlobalId}|{name}"), Name=name,
-               HasProperties=properties)
-    _define_by(model, product, pset)
-    return pset
+    return new(model, "IfcPropertySet", GlobalId=guid, Name=name, HasProperties=properties)
+
+
+class SharedPropertySets:
+    """Property sets whose values many elements have in common (a type's, such as Pset_WallCommon's
+    Reference and IsExternal): one IfcPropertySet per name and values, related to all its
+    elements by one IfcRelDefinesByProperties, as authoring tools share type-level values
+    (ifcopenshell.api.pset.unshare_pset gives an element its own copy to edit). guids: the
+    project's GuidSource; the set's GlobalId follows from its name and values."""
+
+    def __init__(self, model: ifcopenshell.file, guids):
+        self.model = model
+        self.guids = guids
+        self._sets: dict[tuple, tuple[ifcopenshell.entity_instance, list]] = {}
+
+    def add(self, product: ifcopenshell.entity_instance, name: str,
+            values: dict[str, tuple[str, Any]]) -> ifcopenshell.entity_instance:
+        """Give `product` the property set `name` with these values (as in add_property_set), the
+        one shared by every product given the same. relate_all relates them. Returns the IfcPropertySet."""
+        key = (name, tuple(values.items()))
+        if key not in self._sets:
+            guid = self.guids("pset|" + "|".join([name] + [f"{k}={kind}:{v!r}" for k, (kind, v) in values.items()]))
+            self._sets[key] = (_property_set(self.model, guid, name, values), [])
+        self._sets[key][1].append(product)
+        return self._sets[key][0]
+
+    def relate_all(self) -> None:
+        """One IfcRelDefinesByProperties per shared set, relating every product given it."""
+        for pset, products in self._sets.values():
+            _define_by(self.model, products, pset)
 
 
 def add_quantity_set(model: ifcopenshell.file, product: ifcopenshell.entity_instance, name: str,
@@ -42,7 +74,7 @@ def add_quantity_set(model: ifcopenshell.file, product: ifcopenshell.entity_inst
         quantities.append(new(model, cls, Name=key, **{attribute: float(value)}))
     qto = new(model, "IfcElementQuantity", GlobalId=derived_guid(f"{product.GlobalId}|{name}"), Name=name,
               MethodOfMeasurement="cloud2ifc: from the detected geometry", Quantities=quantities)
-    _define_by(model, product, qto)
+    _define_by(model, [product], qto)
     return qto
 
 
@@ -65,6 +97,6 @@ def add_detection_properties(model: ifcopenshell.file, product: ifcopenshell.ent
     return add_property_set(model, product, DETECTION_PSET, values)
 
 
-def _define_by(model, product, definition) -> None:
+def _define_by(model, products: list, definition) -> None:
     new(model, "IfcRelDefinesByProperties", GlobalId=derived_guid(f"rel|{definition.GlobalId}"),
-        RelatedObjects=[product], RelatingPropertyDefinition=definition)
+        RelatedObjects=products, RelatingPropertyDefinition=definition)

@@ -10,7 +10,7 @@ import shapely
 from shapely.geometry.polygon import orient
 
 from cloud2ifc.engine.ifc.entities import new, relationship
-from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set, add_quantity_set
+from cloud2ifc.engine.ifc.properties import SharedPropertySets, add_detection_properties, add_quantity_set
 from cloud2ifc.engine.ifc.quantities import body_outline, slab_quantities
 from cloud2ifc.engine.ifc.walls import find_joins, modelled_thickness_m, one_layer_set, wall_body_ends
 from cloud2ifc.engine.model import Slab, Wall
@@ -78,10 +78,10 @@ def create_slab_types(model: ifcopenshell.file, guids, slabs: list[Slab], materi
 
 
 def create_slab(model: ifcopenshell.file, guids, shapes, slab: Slab, storey_placement, storey_elevation: float,
-                slab_types: dict, measured: dict[str, float] | None = None):
+                slab_types: dict, shared_psets: SharedPropertySets, measured: dict[str, float] | None = None):
     """IfcSlab placed relative to its storey at z = top_z (outline in local x, y), extruded down by
     its thickness, with its type, a layer set usage (the layer runs down from the top face),
-    Pset_SlabCommon, Qto_SlabBaseQuantities and detection properties (with the `measured`
+    Pset_SlabCommon (from `shared_psets`: one per type), Qto_SlabBaseQuantities and detection properties (with the `measured`
     thickness when it was rounded). Returns the IfcSlab."""
     placement = shapes.placement(storey_placement, (0.0, 0.0, slab.top_z - storey_elevation))
     ifc_slab = new(model, "IfcSlab", GlobalId=guids(f"IfcSlab:{slab.id}"), Name=slab.id, ObjectType=slab.kind,
@@ -93,7 +93,7 @@ def create_slab(model: ifcopenshell.file, guids, shapes, slab: Slab, storey_plac
     usage = new(model, "IfcMaterialLayerSetUsage", ForLayerSet=slab_type.HasAssociations[0].RelatingMaterial,
                 LayerSetDirection="AXIS3", DirectionSense="NEGATIVE", OffsetFromReferenceLine=0.0)
     relationship(model, guids, "IfcRelAssociatesMaterial", [ifc_slab], usage)
-    add_property_set(model, ifc_slab, "Pset_SlabCommon", {
+    shared_psets.add(ifc_slab, "Pset_SlabCommon", {
         "Reference": ("IfcIdentifier", slab_type_name(slab)),
         "IsExternal": ("IfcBoolean", IS_EXTERNAL[slab.kind]),
     })

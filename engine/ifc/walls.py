@@ -8,7 +8,7 @@ import ifcopenshell
 import shapely
 
 from cloud2ifc.engine.ifc.entities import new, relationship
-from cloud2ifc.engine.ifc.properties import add_property_set, add_quantity_set
+from cloud2ifc.engine.ifc.properties import SharedPropertySets, add_quantity_set
 from cloud2ifc.engine.ifc.quantities import body_outline, wall_quantities
 from cloud2ifc.engine.model import Opening, Wall
 
@@ -238,12 +238,13 @@ def wall_body_ends(walls: list[Wall], joins: list[tuple[int, str, int, str]],
 def create_walls(model: ifcopenshell.file, guids, shapes, walls: list[Wall],
                  openings_by_wall: dict[str, list[Opening]], storey_placement, storey_elevation: float,
                  wall_types: dict, external: np.ndarray, typed: dict[str, list],
-                 join_tolerance_m: float = 0.05) -> tuple[list[ifcopenshell.entity_instance], list[str]]:
+                 shared_psets: SharedPropertySets, join_tolerance_m: float = 0.05) -> tuple[list[ifcopenshell.entity_instance], list[str]]:
     """IfcWall per wall of one storey, placed relative to the storey at its axis start (x along
     the axis, base at base_z), with an Axis (the centreline, start to end) and a Body (the plan
     outline from wall_body_ends: mitred at corners, ending on the through wall's face at
     T-junctions) representation, material layer set usage (centred on the axis),
-    Pset_WallCommon, Qto_WallBaseQuantities of that body, and path connections. Each wall is
+    Pset_WallCommon (from `shared_psets`: one per type and IsExternal), Qto_WallBaseQuantities of
+    that body, and path connections. Each wall is
     appended to typed[its type name] (for one IfcRelDefinesByType per type, engine.ifc.entities.assign_types).
     Returns (the IfcWalls in order, notes on junctions that could not be modelled cleanly)."""
     joins = find_joins(walls, join_tolerance_m)
@@ -258,7 +259,7 @@ def create_walls(model: ifcopenshell.file, guids, shapes, walls: list[Wall],
                            shapes.axis_representation(wall.length),
                            shapes.outline_representation(body_outline(wall, wall_ends), wall.height)),
                        PredefinedType="STANDARD")
-        add_property_set(model, ifc_wall, "Pset_WallCommon", {
+        shared_psets.add(ifc_wall, "Pset_WallCommon", {
             "Reference": ("IfcIdentifier", wall_type_name(wall.thickness)),
             "IsExternal": ("IfcBoolean", bool(is_external)),
         })

@@ -17,7 +17,7 @@ from cloud2ifc.engine.ifc.entities import assign_types, relationship
 from cloud2ifc.engine.ifc.guids import GuidSource, content_uid, project_identity
 from cloud2ifc.engine.ifc.materials import SPACE_STYLE, assign_presentation_layers, create_materials, create_style
 from cloud2ifc.engine.ifc.openings import create_filling_types, create_openings, type_sizes
-from cloud2ifc.engine.ifc.properties import add_detection_properties, add_property_set
+from cloud2ifc.engine.ifc.properties import SharedPropertySets, add_detection_properties, add_property_set
 from cloud2ifc.engine.ifc.shapes import ShapeBuilder
 from cloud2ifc.engine.ifc.slabs import create_slab, create_slab_types, outline_on_wall_faces
 from cloud2ifc.engine.ifc.spaces import create_space
@@ -219,6 +219,7 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
     for opening in building.openings:
         openings_by_wall.setdefault(opening.wall_id, []).append(opening)
 
+    shared_psets = SharedPropertySets(model, guids)
     typed_walls: dict[str, list] = {}
     typed_fillings: dict[str, list] = {}
     storey_walls, ifc_slabs, ifc_spaces = {}, {}, []
@@ -231,7 +232,8 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
             if wall.is_external is not None:
                 external[k] = wall.is_external
         ifc_walls, wall_notes = create_walls(model, guids, shapes, walls, openings_by_wall, placement,
-                                             storey.elevation, wall_types, external, typed_walls, JOIN_TOLERANCE_M)
+                                             storey.elevation, wall_types, external, typed_walls,
+                                             shared_psets, JOIN_TOLERANCE_M)
         notes += wall_notes
         storey_walls[storey.id] = (walls, ifc_walls, external)
         for wall, ifc_wall, is_external in zip(walls, ifc_walls, external):
@@ -240,11 +242,11 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
             contained.append(ifc_wall)
             create_openings(model, guids, shapes, wall, ifc_wall, openings_by_wall.get(wall.id, []),
                             storey.elevation, (filling_types, filling_bodies), bool(is_external), measured,
-                            contained, typed_fillings)
+                            contained, typed_fillings, shared_psets)
         for slab in building.slabs:
             if slab.storey_id == storey.id:
                 ifc_slabs[slab.id] = create_slab(model, guids, shapes, slab, placement, storey.elevation, slab_types,
-                                                 measured.get(slab.id))
+                                                 shared_psets, measured.get(slab.id))
                 contained.append(ifc_slabs[slab.id])
         if contained:  # created directly: the api helper re-computes every placement (3 s for 500 walls)
             relationship(model, guids, "IfcRelContainedInSpatialStructure", contained, ifc_storey)
@@ -254,6 +256,7 @@ def _build(building: Building, params: Params, file_name: str, timestamp_s: int)
             relationship(model, guids, "IfcRelAggregates", ifc_storey, [s for _, s in storey_spaces])
         ifc_spaces += storey_spaces
     assign_types(model, guids, wall_types, typed_walls)
+    shared_psets.relate_all()
     assign_types(model, guids, filling_types, typed_fillings)
     below_above = storey_slabs(building)
     fillings = {f.Name: f for f in model.by_type("IfcDoor") + model.by_type("IfcWindow")}
