@@ -1,15 +1,18 @@
 """Seconds to write (and validate, read back) an IFC4 file of a many-wall building or of the demo.
 
-Usage: python bench/bench_ifc_write.py [n_walls=500 | demo | office] [repeats=3]
+Usage: python bench/bench_ifc_write.py [n_walls=500 | demo | office] [repeats=7]
 n_walls: every wall gets a door or a window; rooms of 4 x 4 m on a grid, one storey.
 demo: the building the pipeline finds in the bundled demo scan (the pipeline run is not timed).
 office: the georeferenced 4-storey building of issue 16 (realistic_spec(16, storeys=4), 9 M points
 when scanned) as the simulator's truth: the walls, openings, slabs and spaces the IFC gets from it.
-The write time printed is the median of `repeats` writes.
+The write times printed are the medians of `repeats` writes: wall clock and the process's CPU
+time (on a shared machine the CPU time is the steadier figure), with the 1-minute load average and
+the file's entity count.
 """
 from __future__ import annotations
 
 import math
+import os
 import statistics
 import sys
 import tempfile
@@ -59,15 +62,17 @@ def office_building(seed: int = 16, storeys: int = 4) -> Building:
     return building
 
 
-def main(target: str = "500", repeats: int = 3) -> None:
+def main(target: str = "500", repeats: int = 7) -> None:
     building = {"demo": demo_building, "office": office_building}.get(target, lambda: grid_building(int(target)))()
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "model.ifc"
-        seconds = []
+        seconds, cpu_seconds = [], []
         for _ in range(repeats):
-            t0 = time.perf_counter()
-            write_ifc(building, path)
+            t0, c0 = time.perf_counter(), time.process_time()
+            model = write_ifc(building, path)
             seconds.append(time.perf_counter() - t0)
+            cpu_seconds.append(time.process_time() - c0)
+        load = os.getloadavg()[0]
         t1 = time.perf_counter()
         errors = validate_ifc(path)
         t2 = time.perf_counter()
@@ -75,10 +80,11 @@ def main(target: str = "500", repeats: int = 3) -> None:
         t3 = time.perf_counter()
         size_mb = path.stat().st_size / 1e6
     print(f"{building.name}: {len(building.walls)} walls, {len(building.openings)} openings: write "
-          f"{statistics.median(seconds):.2f} s (median of {repeats}: {', '.join(f'{s:.2f}' for s in seconds)}; "
-          f"{size_mb:.1f} MB), validate {t2 - t1:.2f} s ({len(errors)} errors), "
+          f"{statistics.median(seconds):.2f} s (median of {repeats}: {', '.join(f'{s:.2f}' for s in seconds)}), "
+          f"CPU {statistics.median(cpu_seconds):.2f} s ({', '.join(f'{s:.2f}' for s in cpu_seconds)}), load {load:.1f}; "
+          f"{len(list(model))} entities, {size_mb:.1f} MB; validate {t2 - t1:.2f} s ({len(errors)} errors), "
           f"read back {t3 - t2:.2f} s ({len(back.walls)} walls, {len(back.openings)} openings)")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "500", int(sys.argv[2]) if len(sys.argv) > 2 else 3)
+    main(sys.argv[1] if len(sys.argv) > 1 else "500", int(sys.argv[2]) if len(sys.argv) > 2 else 7)

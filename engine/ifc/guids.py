@@ -6,6 +6,7 @@
   (a model federated from both in a BIM tool has no clashes)."""
 from __future__ import annotations
 
+import base64
 import hashlib
 import os
 import uuid
@@ -64,8 +65,9 @@ class GuidSource:
         return name_guid(self.namespace, key)
 
 
-#: The 64 characters of IFC's GlobalId encoding, in value order.
-_IFC_DIGITS = "0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz_$"
+#: Standard base64's digits to IFC's GlobalId digits (both in value order).
+_TO_IFC_DIGITS = str.maketrans("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/",
+                               "0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz_$")
 
 
 def name_guid(namespace: uuid.UUID, key: str) -> str:
@@ -75,8 +77,10 @@ def name_guid(namespace: uuid.UUID, key: str) -> str:
     digest = bytearray(hashlib.sha1(namespace.bytes + key.encode("utf-8")).digest()[:16])
     digest[6] = (digest[6] & 0x0F) | 0x50  # version 5
     digest[8] = (digest[8] & 0x3F) | 0x80  # RFC 4122 variant
-    value = int.from_bytes(digest, "big")
-    return "".join(_IFC_DIGITS[(value >> shift) & 63] for shift in range(126, -1, -6))
+    # IFC writes the 128 bits as one 2-bit digit and 21 6-bit ones: base64 of the bits after 4 zero
+    # bits (and 12 more to fill 18 bytes, the last two digits, dropped)
+    value = int.from_bytes(digest, "big") << 12
+    return base64.b64encode(value.to_bytes(18, "big")).decode("ascii")[:22].translate(_TO_IFC_DIGITS)
 
 
 def relationship_key(ifc_class: str, *values) -> str:
