@@ -671,8 +671,12 @@ def test_ids_fails_a_wall_without_is_external(exported, tmp_path):
     model = ifcopenshell.open(str(path))
     wall = model.by_type("IfcWall")[0]
     for rel in wall.IsDefinedBy:
-        if rel.RelatingPropertyDefinition.Name == "Pset_WallCommon":
-            model.remove(rel)
+        if rel.RelatingPropertyDefinition.Name == "Pset_WallCommon":  # shared by its type: this wall only
+            others = [o for o in rel.RelatedObjects if o != wall]
+            if others:
+                rel.RelatedObjects = others
+            else:
+                model.remove(rel)
     ids = ids_module.open(str(RESOURCES / "cloud2ifc.ids"))
     ids.validate(model)
     failed = [s.name for s in ids.specifications if not s.status]

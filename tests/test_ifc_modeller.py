@@ -266,6 +266,29 @@ def test_standard_property_sets_and_styled_materials():
         assert all(r.LayerAssignments[0] == layers["Walls"] for r in wall.Representation.Representations)
 
 
+def test_type_level_property_sets_are_shared_and_can_be_unshared():
+    """Walls (doors, windows, slabs) of one type and the same IsExternal share one common property
+    set, as authoring tools do; each still reads its own values, and unsharing gives one wall its
+    own copy to edit without touching the others."""
+    import ifcopenshell.api.pset
+    model = build_model(box_building(), project_params())
+    get = ifcopenshell.util.element.get_pset
+    for ifc_class, pset_name in (("IfcWall", "Pset_WallCommon"), ("IfcDoor", "Pset_DoorCommon"),
+                                 ("IfcWindow", "Pset_WindowCommon"), ("IfcSlab", "Pset_SlabCommon")):
+        elements = model.by_type(ifc_class)
+        groups = {(e.IsTypedBy[0].RelatingType.Name, get(e, pset_name)["IsExternal"]) for e in elements}
+        psets = [p for p in model.by_type("IfcPropertySet") if p.Name == pset_name]
+        assert len(psets) == len(groups) < len(elements) or ifc_class == "IfcSlab", ifc_class
+        for element in elements:
+            assert get(element, pset_name)["Reference"] == element.IsTypedBy[0].RelatingType.Name
+    walls = [w for w in model.by_type("IfcWall") if get(w, "Pset_WallCommon")["IsExternal"]]
+    shared = model.by_id(get(walls[0], "Pset_WallCommon")["id"])
+    copy = ifcopenshell.api.pset.unshare_pset(model, products=[walls[0]], pset=shared)[0]
+    ifcopenshell.api.pset.edit_pset(model, pset=copy, properties={"IsExternal": False})
+    assert get(walls[0], "Pset_WallCommon")["IsExternal"] is False
+    assert get(walls[1], "Pset_WallCommon")["IsExternal"] is True
+
+
 def test_space_boundaries_to_walls_slabs_doors_and_windows():
     """Each room of the box is bounded by the four walls around it (their surfaces run the room's
     whole perimeter, floor to ceiling), by its floor slab and by the slab or roof above it, and by
