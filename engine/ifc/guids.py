@@ -6,12 +6,12 @@
   (a model federated from both in a BIM tool has no clashes)."""
 from __future__ import annotations
 
+import base64
 import hashlib
 import os
 import uuid
 
 import ifcopenshell
-import ifcopenshell.guid
 
 #: Root namespace of every cloud2ifc GlobalId; a project's namespace is uuid5(this, project identity).
 GUID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "https://cloud2ifc/ifc/globalid")
@@ -62,38 +62,37 @@ class GuidSource:
         self.namespace = uuid.uuid5(GUID_NAMESPACE, identity)
 
     def __call__(self, key: str) -> str:
-        return ifcopenshell.guid.compress(uuid.uuid5(self.namespace, key).hex)
+        return name_guid(self.namespace, key)
 
 
-#: Relationships that ifcopenshell.api helpers create with random GlobalIds.
-API_RELATIONSHIPS = ("IfcRelAggregates", "IfcRelVoidsElement", "IfcRelFillsElement", "IfcRelDefinesByType",
-                     "IfcRelAssociatesMaterial", "IfcRelContainedInSpatialStructure")
+#: Standard base64's digits to IFC's GlobalId digits (both in value order).
+_TO_IFC_DIGITS = str.maketrans("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/",
+                               "0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz_$")
 
 
-def stabilise_relationship_guids(model: ifcopenshell.file, guids: GuidSource, classes=API_RELATIONSHIPS) -> None:
-    """Give every relationship of `classes` a GlobalId derived from its class and the GlobalIds of
-    the objects it relates (the ifcopenshell.api helpers create them with random ones). Elements
-    must already carry their final GlobalIds. Returns nothing; edits `model` in place."""
-    used: set[str] = set()
-    for root in model.by_type("IfcRoot"):
-        if root.is_a() not in classes:
-            used.add(root.GlobalId)
-    rels = sorted((r for c in classes for r in model.by_type(c)), key=lambda r: r.id())
-    for rel in rels:
-        parts = [rel.is_a()]
-        for value in list(rel)[4:]:  # skip GlobalId, OwnerHistory, Name, Description
-            parts.append(_reference_key(value))
-        key = "|".join(parts)
-        guid, n = guids(key), 1
-        while guid in used:  # identical relationships twice: still deterministic (creation order)
-            guid, n = guids(f"{key}#{n}"), n + 1
-        used.add(guid)
-        rel.GlobalId = guid
+def name_guid(namespace: uuid.UUID, key: str) -> str:
+    """The IFC GlobalId of uuid.uuid5(namespace, key): the same 22 characters as
+    ifcopenshell.guid.compress(uuid.uuid5(namespace, key).hex) (a test checks), computed without
+    the UUID object and the hex round trip, which took a tenth of an export's time."""
+    digest = bytearray(hashlib.sha1(namespace.bytes + key.encode("utf-8")).digest()[:16])
+    digest[6] = (digest[6] & 0x0F) | 0x50  # version 5
+    digest[8] = (digest[8] & 0x3F) | 0x80  # RFC 4122 variant
+    # IFC writes the 128 bits as one 2-bit digit and 21 6-bit ones: base64 of the bits after 4 zero
+    # bits (and 12 more to fill 18 bytes, the last two digits, dropped)
+    value = int.from_bytes(digest, "big") << 12
+    return base64.b64encode(value.to_bytes(18, "big")).decode("ascii")[:22].translate(_TO_IFC_DIGITS)
+
+
+def relationship_key(ifc_class: str, *values) -> str:
+    """The GlobalId key of a relationship of `ifc_class` relating `values` (its attributes after
+    Description: entities by their GlobalIds, lists of them sorted, others by class or value), so
+    that a relationship keeps its GlobalId as long as it relates the same objects."""
+    return "|".join([ifc_class] + [_reference_key(v) for v in values])
 
 
 def _reference_key(value) -> str:
     if isinstance(value, ifcopenshell.entity_instance):
-        return value.GlobalId if hasattr(value, "GlobalId") else value.is_a()
+        return value.get_argument(0) if value.is_a("IfcRoot") else value.is_a()  # IfcRoot.GlobalId
     if isinstance(value, (list, tuple)):
         return "[" + ",".join(sorted(_reference_key(v) for v in value)) + "]"
     return str(value)
@@ -102,4 +101,4 @@ def _reference_key(value) -> str:
 def derived_guid(key: str) -> str:
     """GlobalId of an entity that belongs to another one whose (project-specific) GlobalId is part
     of `key`, e.g. a property set: f"{product.GlobalId}|Pset_WallCommon"."""
-    return ifcopenshell.guid.compress(uuid.uuid5(GUID_NAMESPACE, key).hex)
+    return name_guid(GUID_NAMESPACE, key)
