@@ -18,6 +18,7 @@ left out (they are not exported). The checks:
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -56,29 +57,53 @@ def _active(items):
     return [e for e in items if e.status != "rejected"]
 
 
-def _footprint(wall: Wall) -> Polygon:
-    """The wall's plan rectangle: its axis, its thickness about it (no extension at the ends)."""
-    n, h = wall.normal, wall.thickness / 2
-    s, e = np.asarray(wall.start, float), np.asarray(wall.end, float)
-    return Polygon([s + n * h, e + n * h, e - n * h, s - n * h])
+class _WallArrays:
+    """The walls' axes as arrays (m): start, end, unit direction, left normal, length, thickness,
+    so that the checks measure all candidate pairs in one array operation."""
+
+    def __init__(self, walls: list[Wall]) -> None:
+        self.start = np.array([w.start for w in walls], float).reshape(-1, 2)
+        self.end = np.array([w.end for w in walls], float).reshape(-1, 2)
+        vector = self.end - self.start
+        self.length = np.hypot(vector[:, 0], vector[:, 1])
+        self.direction = vector / np.maximum(self.length, 1e-12)[:, None]
+        self.normal = np.column_stack([-self.direction[:, 1], self.direction[:, 0]])
+        self.thickness = np.array([w.thickness for w in walls], float)
+
+    def footprints(self, index=slice(None)) -> np.ndarray:
+        """The walls' plan rectangles (shapely polygons): the axis, the thickness about it, no
+        extension at the ends."""
+        offset = self.normal[index] * (self.thickness[index] / 2)[:, None]
+        s, e = self.start[index], self.end[index]
+        return shapely.polygons(np.stack([s + offset, e + offset, e - offset, s - offset], axis=1))
 
 
-def _parallel(a: Wall, b: Wall, parallel_deg: float) -> bool:
-    return abs(float(a.direction @ b.direction)) >= np.cos(np.radians(parallel_deg))
-
-
-def _pairs_by_storey(walls: list[Wall], reach_m: float = np.inf):
-    """Pairs of walls of one storey whose axes' bounding boxes come within `reach_m` (m) of each
-    other (by default every pair)."""
+def _pairs_by_storey(walls: list[Wall], reach_m: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays (i, j), i < j, in row order, of the pairs of walls of one storey whose axes'
+    bounding boxes come within `reach_m` (m) of each other (by default every pair of the storey).
+    Sort and sweep along x, then the y test, in array operations: a large office floor's walls
+    are not compared pair by pair."""
     if not walls:
-        return
-    lo = np.array([np.minimum(w.start, w.end) for w in walls], float)
-    hi = np.array([np.maximum(w.start, w.end) for w in walls], float)
-    for i, a in enumerate(walls):
-        near = np.all((lo[i + 1:] <= hi[i] + reach_m) & (hi[i + 1:] >= lo[i] - reach_m), axis=1)
-        for j in np.nonzero(near)[0] + i + 1:
-            if walls[j].storey_id == a.storey_id:
-                yield a, walls[j]
+        return np.empty(0, int), np.empty(0, int)
+    ends = np.array([[w.start, w.end] for w in walls], float)                      # (n, 2 ends, 2)
+    lo, hi = ends.min(axis=1) - reach_m / 2, ends.max(axis=1) + reach_m / 2
+    storey = np.unique([w.storey_id for w in walls], return_inverse=True)[1]
+    order = np.argsort(lo[:, 0], kind="stable")
+    lo, hi, storey = lo[order], hi[order], storey[order]
+    # every wall after k in x order whose box starts before k's ends overlaps it in x
+    stop = np.searchsorted(lo[:, 0], hi[:, 0], side="right")
+    counts = np.maximum(stop - np.arange(len(walls)) - 1, 0)
+    first = np.repeat(np.arange(len(walls)), counts)
+    second = first + 1 + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    near = ((storey[first] == storey[second]) & (lo[second, 1] <= hi[first, 1]) & (hi[second, 1] >= lo[first, 1]))
+    a, b = order[first[near]], order[second[near]]
+    i, j = np.minimum(a, b), np.maximum(a, b)
+    row = np.lexsort((j, i))
+    return i[row], j[row]
+
+
+def _parallel(a: _WallArrays, i: np.ndarray, j: np.ndarray, parallel_deg: float) -> np.ndarray:
+    return np.abs(np.sum(a.direction[i] * a.direction[j], axis=1)) >= np.cos(np.radians(parallel_deg))
 
 
 def short_walls(building: Building, min_length_m: float = 0.6) -> list[Finding]:
@@ -91,43 +116,46 @@ def close_parallel_walls(building: Building, min_gap_m: float = 0.6, min_overlap
                          parallel_deg: float = 5.0) -> list[Finding]:
     """Pairs of walls within `parallel_deg` of parallel whose facing faces are less than `min_gap_m`
     apart (m; overlapping bodies count as 0) over at least `min_overlap_m` (m) of their length."""
-    out = []
-    for a, b in _pairs_by_storey(_active(building.walls)):
-        if not _parallel(a, b, parallel_deg):
-            continue
-        d = a.direction
-        ta = sorted(float((np.asarray(p) - a.start) @ d) for p in (b.start, b.end))
-        overlap = min(a.length, ta[1]) - max(0.0, ta[0])
-        across = abs(float((np.add(b.start, b.end) / 2 - a.start) @ a.normal))
-        gap = max(0.0, across - 0.5 * (a.thickness + b.thickness))
-        if overlap >= min_overlap_m and gap < min_gap_m:
-            out.append(Finding("close_parallel_walls", [a.id, b.id],
-                               f"walls {a.id} and {b.id} run parallel {gap:.2f} m apart over {overlap:.2f} m", gap))
-    return out
+    walls = _active(building.walls)
+    w = _WallArrays(walls)
+    # faces closer than min_gap_m: the axes are within min_gap_m plus the two half thicknesses
+    i, j = _pairs_by_storey(walls, min_gap_m + (w.thickness.max() if walls else 0.0))
+    keep = _parallel(w, i, j, parallel_deg)
+    i, j = i[keep], j[keep]
+    d, origin = w.direction[i], w.start[i]
+    ta = np.sort(np.column_stack([np.sum((w.start[j] - origin) * d, axis=1),
+                                  np.sum((w.end[j] - origin) * d, axis=1)]), axis=1)
+    overlap = np.minimum(w.length[i], ta[:, 1]) - np.maximum(0.0, ta[:, 0])
+    across = np.abs(np.sum(((w.start[j] + w.end[j]) / 2 - origin) * w.normal[i], axis=1))
+    gap = np.maximum(0.0, across - 0.5 * (w.thickness[i] + w.thickness[j]))
+    hit = (overlap >= min_overlap_m) & (gap < min_gap_m)
+    return [Finding("close_parallel_walls", [walls[a].id, walls[b].id],
+                    f"walls {walls[a].id} and {walls[b].id} run parallel {g:.2f} m apart over {o:.2f} m", float(g))
+            for a, b, g, o in zip(i[hit], j[hit], gap[hit], overlap[hit])]
 
 
 def overlapping_walls(building: Building, min_area_m2: float = 0.01, parallel_deg: float = 5.0) -> list[Finding]:
     """Non-parallel walls whose footprints overlap by more than `min_area_m2` (m2) beyond their joins:
     around every wall end, a square of the two walls' thickness is where a corner or a T-junction
     legitimately overlaps. Parallel overlaps are `close_parallel_walls`' findings."""
-    out = []
     walls = _active(building.walls)
+    w = _WallArrays(walls)
     # footprints reach half a thickness beyond the axes: farther apart, they cannot overlap
-    reach = max((w.thickness for w in walls), default=0.0)
-    for a, b in _pairs_by_storey(walls, reach):
-        if _parallel(a, b, parallel_deg):
-            continue
-        overlap = _footprint(a).intersection(_footprint(b))
-        if overlap.area <= min_area_m2:
-            continue
-        reach = a.thickness + b.thickness
-        joints = shapely.union_all([shapely.Point(p).buffer(reach, cap_style="square")
-                                    for p in (a.start, a.end, b.start, b.end)])
-        beyond = overlap.difference(joints).area
-        if beyond > min_area_m2:
-            out.append(Finding("overlapping_walls", [a.id, b.id],
-                               f"walls {a.id} and {b.id} overlap by {beyond:.2f} m2 beyond their joins", beyond))
-    return out
+    i, j = _pairs_by_storey(walls, w.thickness.max() if walls else 0.0)
+    keep = ~_parallel(w, i, j, parallel_deg)
+    i, j = i[keep], j[keep]
+    overlap = shapely.intersection(w.footprints(i), w.footprints(j))
+    keep = shapely.area(overlap) > min_area_m2
+    i, j, overlap = i[keep], j[keep], overlap[keep]
+    reach = (w.thickness[i] + w.thickness[j])[:, None]
+    ends = np.stack([w.start[i], w.end[i], w.start[j], w.end[j]], axis=1)          # (pairs, 4, 2)
+    joints = shapely.union_all(shapely.box(ends[..., 0] - reach, ends[..., 1] - reach,
+                                           ends[..., 0] + reach, ends[..., 1] + reach), axis=1)
+    beyond = shapely.area(shapely.difference(overlap, joints))
+    hit = beyond > min_area_m2
+    return [Finding("overlapping_walls", [walls[a].id, walls[b].id],
+                    f"walls {walls[a].id} and {walls[b].id} overlap by {area:.2f} m2 beyond their joins", float(area))
+            for a, b, area in zip(i[hit], j[hit], beyond[hit])]
 
 
 def _floor_outlines(building: Building) -> dict[str, Polygon]:
@@ -173,19 +201,24 @@ def overlapping_openings(building: Building, min_area_m2: float = 0.01) -> list[
     """Openings (of one wall or of two) whose cut-outs overlap in plan by more than `min_area_m2` (m2)
     and in height."""
     walls = {w.id: w for w in _active(building.walls)}
-    items = []
+    by_storey: dict[str, list] = {}
     for o in _active(building.openings):
         wall = walls.get(o.wall_id)
         if wall is not None:
-            items.append((o, wall, _opening_box(o, wall), wall.base_z + o.sill_m))
+            z = wall.base_z + o.sill_m
+            by_storey.setdefault(wall.storey_id, []).append((o, wall, _opening_box(o, wall), z, z + o.height_m))
     out = []
-    for i, (a, wa, box_a, za) in enumerate(items):
-        for b, wb, box_b, zb in items[i + 1:]:
-            if wa.storey_id != wb.storey_id:
-                continue
-            dz = min(za + a.height_m, zb + b.height_m) - max(za, zb)
+    for items in by_storey.values():
+        # only cut-outs whose plan boxes and heights overlap are intersected (one array operation)
+        bounds = np.array([item[2].bounds for item in items])                  # x0, y0, x1, y1
+        z = np.array([item[3:] for item in items])
+        near = ((bounds[:, None, 0] <= bounds[None, :, 2]) & (bounds[:, None, 2] >= bounds[None, :, 0])
+                & (bounds[:, None, 1] <= bounds[None, :, 3]) & (bounds[:, None, 3] >= bounds[None, :, 1])
+                & (z[:, None, 0] < z[None, :, 1]) & (z[:, None, 1] > z[None, :, 0]))
+        for i, j in zip(*np.nonzero(np.triu(near, k=1))):
+            (a, wa, box_a, _, _), (b, wb, box_b, _, _) = items[i], items[j]
             area = box_a.intersection(box_b).area
-            if dz > 0 and area > min_area_m2:
+            if area > min_area_m2:
                 out.append(Finding("overlapping_openings", [a.id, b.id],
                                    f"openings {a.id} ({wa.id}) and {b.id} ({wb.id}) overlap", area))
     return out
@@ -200,7 +233,8 @@ def uncovered_floor(building: Building, min_area_m2: float = 1.0, min_width_m: f
         floor = floors.get(storey.id)
         if floor is None:
             continue
-        walls = [_footprint(w) for w in _active(building.walls) if w.storey_id == storey.id and w.length > 0]
+        walls = [w for w in _active(building.walls) if w.storey_id == storey.id and w.length > 0]
+        walls = list(_WallArrays(walls).footprints()) if walls else []
         spaces = [shapely.make_valid(Polygon(s.outline)) for s in _active(building.spaces)
                   if s.storey_id == storey.id and len(s.outline) >= 3]
         left = floor.difference(shapely.union_all(walls + spaces)) if walls or spaces else floor
@@ -219,7 +253,23 @@ CHECKS = {f.__name__: f for f in (short_walls, close_parallel_walls, overlapping
                                   overlapping_openings, uncovered_floor)}
 
 
-def check_model(building: Building) -> CheckReport:
-    """Every check of CHECKS on `building`, with default limits."""
+def storey_part(building: Building, storey_ids) -> Building:
+    """The part of `building` on the storeys `storey_ids`: their storeys, slabs, walls, the walls'
+    openings and spaces. Every check looks at one storey at a time, so checking the parts storey by
+    storey finds what checking the whole finds (an edit needs only its storey checked again)."""
+    keep = set(storey_ids)
+    walls = [w for w in building.walls if w.storey_id in keep]
+    wall_ids = {w.id for w in walls}
+    return dataclasses.replace(building, storeys=[s for s in building.storeys if s.id in keep],
+                               slabs=[s for s in building.slabs if s.storey_id in keep], walls=walls,
+                               openings=[o for o in building.openings if o.wall_id in wall_ids],
+                               spaces=[s for s in building.spaces if s.storey_id in keep])
+
+
+def check_model(building: Building, storey_ids=None) -> CheckReport:
+    """Every check of CHECKS on `building` (only on the storeys `storey_ids` when given), with
+    default limits."""
+    if storey_ids is not None:
+        building = storey_part(building, storey_ids)
     findings = [finding for check in CHECKS.values() for finding in check(building)]
     return CheckReport(findings, walls_checked=len(_active(building.walls)))

@@ -89,3 +89,34 @@ def test_floor_in_no_space_is_flagged_with_its_area():
 def test_rejected_elements_are_not_checked():
     stub = Wall(id="X", storey_id="S0", start=[2.0, 0.0], end=[2.0, 0.45], thickness=0.1, status="rejected")
     assert check_model(_room([stub])).findings == []
+
+
+def _office_floor(rooms: int, storey_id: str = "S0", z: float = 0.0) -> list[Wall]:
+    """A storey of `rooms` x `rooms` 3 m rooms: every room side its own 0.15 m wall."""
+    walls = []
+    for k in range(rooms + 1):
+        for j in range(rooms):
+            walls.append(Wall(id=f"{storey_id}-h{k}-{j}", storey_id=storey_id, start=[3.0 * j, 3.0 * k],
+                              end=[3.0 * j + 3.0, 3.0 * k], thickness=0.15, base_z=z))
+            walls.append(Wall(id=f"{storey_id}-v{k}-{j}", storey_id=storey_id, start=[3.0 * k, 3.0 * j],
+                              end=[3.0 * k, 3.0 * j + 3.0], thickness=0.15, base_z=z))
+    return walls
+
+
+def test_checks_of_a_large_office_floor_take_a_fraction_of_a_second_storey_by_storey():
+    import time
+    storeys = [Storey(id="S0", name="Level 0", elevation=0.0, height=3.0),
+               Storey(id="S1", name="Level 1", elevation=3.0, height=3.0)]
+    b = Building(storeys=storeys, walls=_office_floor(25) + _office_floor(4, "S1", 3.0))
+    dup = Wall(id="dup", storey_id="S0", start=[30.0, 0.2], end=[33.0, 0.2], thickness=0.15)
+    b.walls.append(dup)
+    started = time.perf_counter()
+    whole = check_model(b)
+    seconds = time.perf_counter() - started
+    print(f"\nchecks of {len(b.walls)} walls: {seconds:.2f} s")
+    assert seconds < 3.0                            # every pair compared took 10 s (1400 walls)
+    assert [f.element_ids for f in whole.findings] == [["S0-h0-10", "dup"]]
+    # storey by storey: the same findings and walls
+    parts = [check_model(b, [s.id]) for s in storeys]
+    assert [f.element_ids for p in parts for f in p.findings] == [["S0-h0-10", "dup"]]
+    assert sum(p.walls_checked for p in parts) == whole.walls_checked == len(b.walls)
