@@ -39,27 +39,37 @@ class AddElementCommand(QUndoCommand):
         self.refresh()
 
 
-class SetManyFieldsCommand(QUndoCommand):
-    """Set the same fields on many elements as one undo step, e.g. {"status": "accepted"} on the
-    selection or on the rest of a storey; the window is refreshed once, not per element."""
+class SetEachFieldsCommand(QUndoCommand):
+    """Set fields of many elements, each its own values ([(element id, {field name: value})]), as one
+    undo step; the window is refreshed once, not per element (e.g. a moved wall and the ends joined
+    to it)."""
 
-    def __init__(self, project: Project, element_ids: list[str], values: dict[str, Any], text: str,
+    def __init__(self, project: Project, changes: list[tuple[str, dict[str, Any]]], text: str,
                  refresh: Callable[[], None]) -> None:
         super().__init__(text)
-        self.project, self.element_ids, self.values, self.refresh = project, list(element_ids), dict(values), refresh
+        self.project, self.changes, self.refresh = project, [(i, dict(v)) for i, v in changes], refresh
         self.generation = project.generation
         self._tokens: list[tuple] = []
 
     def redo(self) -> None:
         # a re-run since the edit may have renumbered the elements
         self._tokens = [self.project.set_field(self.project.current_id(element_id, self.generation), name, value)
-                        for element_id in self.element_ids for name, value in self.values.items()]
+                        for element_id, values in self.changes for name, value in values.items()]
         self.refresh()
 
     def undo(self) -> None:
         for token in reversed(self._tokens):
             self.project.restore_field(token)
         self.refresh()
+
+
+class SetManyFieldsCommand(SetEachFieldsCommand):
+    """Set the same fields on many elements as one undo step, e.g. {"status": "accepted"} on the
+    selection or on the rest of a storey."""
+
+    def __init__(self, project: Project, element_ids: list[str], values: dict[str, Any], text: str,
+                 refresh: Callable[[], None]) -> None:
+        super().__init__(project, [(element_id, values) for element_id in element_ids], text, refresh)
 
 
 class SetFieldsCommand(SetManyFieldsCommand):

@@ -4,6 +4,8 @@ reading a typed length and angle, and finding the wall ends joined to a moved on
     point, kind = snap_point(walls, (x, y), tolerance_m, anchor=first_point)
     length_m, angle_deg = parse_length_angle("3,20<90")
     ends = joined_ends(walls, "W0-3", "end")          # [("W0-4", "start"), ...]
+    tees = t_junction_ends(walls, "W0-3")              # [("W0-7", "end", 0.1), ...]: ends on its faces
+    follow_t_junctions(walls, tees, new_start, new_end)   # where those ends go when W0-3 moves
 """
 from __future__ import annotations
 
@@ -16,6 +18,9 @@ import numpy as np
 ORTHO_SNAP_DEG = 4.0
 #: Wall ends closer than this (m) are one joint: moving one moves the others.
 JOINT_TOLERANCE_M = 0.05
+#: A wall end on another wall's body is a T-junction when the two meet at more than this angle (deg);
+#: a wall continuing the other one nearly in line is not.
+T_JUNCTION_MIN_ANGLE_DEG = 30.0
 
 
 def wall_directions_deg(walls) -> tuple[float, float]:
@@ -93,3 +98,52 @@ def joined_ends(walls, wall_id: str, which: str, tolerance_m: float = JOINT_TOLE
     p = np.asarray(getattr(wall, which), float)
     return [(w.id, end) for w in walls if w.id != wall_id for end in ("start", "end")
             if float(np.hypot(*(np.asarray(getattr(w, end), float) - p))) <= tolerance_m]
+
+
+def t_junction_ends(walls, wall_id: str, tolerance_m: float = JOINT_TOLERANCE_M,
+                    min_angle_deg: float = T_JUNCTION_MIN_ANGLE_DEG) -> list[tuple[str, str, float]]:
+    """The other walls' ends that stop on wall `wall_id` away from its end points (T-junctions): an
+    end within the wall's footprint grown by `tolerance_m` (m), of a wall meeting it at more than
+    `min_angle_deg`, and not joined to one of its ends (`joined_ends`). Each is (id, "start" | "end",
+    offset across in m along the wall's normal: +-thickness/2 on a face, 0 on the axis)."""
+    wall = next(w for w in walls if w.id == wall_id)
+    start, d, n = np.asarray(wall.start, float), wall.direction, wall.normal
+    corners = set(joined_ends(walls, wall_id, "start", tolerance_m) + joined_ends(walls, wall_id, "end", tolerance_m))
+    out = []
+    for other in walls:
+        if other.id == wall_id or abs(float(other.direction @ d)) > math.cos(math.radians(min_angle_deg)):
+            continue
+        for end in ("start", "end"):
+            p = np.asarray(getattr(other, end), float) - start
+            u, v = float(p @ d), float(p @ n)
+            if (other.id, end) not in corners and -tolerance_m <= u <= wall.length + tolerance_m \
+                    and abs(v) <= wall.thickness / 2 + tolerance_m:
+                out.append((other.id, end, v))
+    return out
+
+
+def follow_t_junctions(walls, tees: list[tuple[str, str, float]], new_start, new_end) -> list[tuple[str, str, list]]:
+    """Where the T-junction ends `tees` (`t_junction_ends` of a wall, before it moved) go when that
+    wall's axis moves to `new_start`-`new_end`: each wall keeps its other end and its direction,
+    and its end slides along its own axis to the same offset from the moved wall's axis (so an end
+    on a face stays on that face). Returns [(id, "start" | "end", [x, y])]; an end whose wall runs
+    parallel to the moved one is left where it is (it cannot reach the line)."""
+    a, b = np.asarray(new_start, float), np.asarray(new_end, float)
+    length = float(np.hypot(*(b - a)))
+    if length < 1e-9:
+        return []
+    d = (b - a) / length
+    n = np.array([-d[1], d[0]])
+    by_id = {w.id: w for w in walls}
+    out = []
+    for wall_id, end, offset in tees:
+        wall = by_id[wall_id]
+        fixed = np.asarray(wall.end if end == "start" else wall.start, float)
+        along = np.asarray(getattr(wall, end), float) - fixed
+        # the end is fixed + t * along where it meets the line a + offset * n + s * d
+        rate = float(along @ n)
+        if abs(rate) < 1e-9 * max(float(np.hypot(*along)), 1e-9):
+            continue
+        t = float((a + offset * n - fixed) @ n) / rate
+        out.append((wall_id, end, [float(v) for v in fixed + t * along]))
+    return out

@@ -28,8 +28,8 @@ from cloud2ifc.engine import __version__
 from cloud2ifc.engine.errors import InputError
 from cloud2ifc.engine.model import Opening, Storey, Wall
 from cloud2ifc.engine.params import ParamsError, describe, set_value
-from cloud2ifc.gui.drafting import joined_ends
-from cloud2ifc.gui.commands import AddElementCommand, DeleteElementCommand, SetFieldsCommand
+from cloud2ifc.gui.drafting import follow_t_junctions, joined_ends, t_junction_ends
+from cloud2ifc.gui.commands import AddElementCommand, DeleteElementCommand, SetEachFieldsCommand, SetFieldsCommand
 from cloud2ifc.gui.export_process import export_summary, shared_export_service
 from cloud2ifc.gui.panels.building_tree import BuildingTree
 from cloud2ifc.gui.panels.log import LogPanel
@@ -190,6 +190,9 @@ class MainWindow(QMainWindow):
                                   "Change the selected opening from door to window or back (K)")
         self.actionAddWall = a("actionAddWall", "Add &Wall", self._on_add_wall_tool, "W",
                                "Add a wall: click its two end points in the plan (W)", checkable=True)
+        self.actionMoveWall = a("actionMoveWall", "&Move Wall or End", self._on_move_tool, "G",
+                                "Move the selected wall or one of its ends: click a base point, then where it "
+                                "goes, or type a distance<angle such as 1,2<0 (G)", checkable=True)
         self.actionRunAll = a("actionRunAll", "&Run All", self.run_all, "F5", "Run every stage on the scan (F5)")
         self.actionCancel = a("actionCancel", "&Cancel", self.cancel_run, tip="Cancel the running stage (Esc)")
         # Esc ends whatever is going on: a drawing tool first, else a running task (one action: two
@@ -232,7 +235,7 @@ class MainWindow(QMainWindow):
         edit = bar.addMenu("&Edit")
         for action in (self.actionUndo, self.actionRedo, None, self.actionAccept, self.actionReject,
                        self.review.actionAcceptRest, self.review.actionSelectStorey, None,
-                       self.actionDelete, self.actionToggleKind, self.actionAddWall):
+                       self.actionDelete, self.actionToggleKind, self.actionAddWall, self.actionMoveWall):
             edit.addSeparator() if action is None else edit.addAction(action)
         view = bar.addMenu("&View")
         for dock in self.docks():
@@ -265,7 +268,7 @@ class MainWindow(QMainWindow):
         for action, pixmap in standard.items():
             action.setIcon(self.style().standardIcon(pixmap))
         for action, words in ((self.actionExportIfc, "Export IFC"), (self.actionToggleKind, "Door\u2194Window"),
-                              (self.actionAddWall, "+ Wall"), (self.actionShowMask, "Mask"),
+                              (self.actionAddWall, "+ Wall"), (self.actionMoveWall, "Move"), (self.actionShowMask, "Mask"),
                               (self.actionColourConfidence, "Confidence"), (self.actionZoomExtent, "Extent"),
                               (self.actionZoomSelected, "Zoom to"), (self.actionShortcuts, "?")):
             action.setIconText(words)
@@ -287,7 +290,8 @@ class MainWindow(QMainWindow):
         self.storey_label.setMinimumWidth(QFontMetrics(bold).horizontalAdvance("Storey 12 of 12, +1234.56 m") + 24)
         bar.addWidget(self.storey_label)
         bar.addSeparator()
-        for action in (self.actionAccept, self.actionReject, self.actionToggleKind, self.actionAddWall, None,
+        for action in (self.actionAccept, self.actionReject, self.actionToggleKind, self.actionAddWall,
+                       self.actionMoveWall, None,
                        self.actionShowMask, self.actionColourConfidence, self.actionZoomExtent, self.actionZoomSelected,
                        None, self.actionUndo, self.actionRedo, self.actionShortcuts):
             bar.addSeparator() if action is None else bar.addAction(action)
@@ -320,6 +324,7 @@ class MainWindow(QMainWindow):
             lambda x, y: self.coords_label.setText(f"x {x:.3f} m, y {y:.3f} m"))
         self.plan_view.wallEndMoved.connect(self._on_wall_end_moved)
         self.plan_view.wallDrawn.connect(self._on_wall_drawn)
+        self.plan_view.wallMoved.connect(self._on_wall_moved)
         self.plan_view.elementMenuRequested.connect(self.show_element_menu)
         self.plan_view.promptChanged.connect(self.stage_label.setText)
         self.properties.editRequested.connect(self._on_property_edit)
@@ -820,13 +825,28 @@ class MainWindow(QMainWindow):
 
     def escape(self) -> None:
         """Esc: end the drawing tool if one is active, else cancel the running task."""
-        if self.actionAddWall.isChecked():
+        if self.actionAddWall.isChecked() or self.actionMoveWall.isChecked():
             self.actionAddWall.setChecked(False)
+            self.actionMoveWall.setChecked(False)
         elif self.worker is not None:
             self.cancel_run()
 
     def _on_add_wall_tool(self, on: bool) -> None:
+        if on:
+            self.actionMoveWall.setChecked(False)
         self.plan_view.set_add_wall_mode(on)        # the plan gives the tool's prompts
+        if not on:
+            self.stage_label.setText(SELECT_PROMPT)
+
+    def _on_move_tool(self, on: bool) -> None:
+        wall = self._element_or_none(self.selected_id)
+        if on and not isinstance(wall, Wall):
+            self.actionMoveWall.setChecked(False)
+            self.stage_label.setText("Move: select a wall first, then press G")
+            return
+        if on:
+            self.actionAddWall.setChecked(False)
+        self.plan_view.set_move_wall(wall.id if on else "")
         if not on:
             self.stage_label.setText(SELECT_PROMPT)
 
@@ -886,17 +906,39 @@ class MainWindow(QMainWindow):
             self._edit(element_id, {field: value}, f"Edit {element_id}.{field}")
 
     def _on_wall_end_moved(self, wall_id: str, which: str, x: float, y: float) -> None:
-        """A dragged wall end (snapped by the plan): the ends joined to it move with it, in one undo step."""
+        """A dragged wall end (snapped by the plan)."""
+        self.move_wall(wall_id, {which: [x, y]})
+
+    def _on_wall_moved(self, wall_id: str, which: str, dx: float, dy: float) -> None:
+        """The Move tool: wall `wall_id` ("wall") or one of its ends ("start", "end") moved by (dx, dy) m."""
+        self.actionMoveWall.setChecked(False)           # one move, as CAD's Move command
         wall = self._element_or_none(wall_id)
-        if wall is None:
+        if wall is not None:
+            ends = ("start", "end") if which == "wall" else (which,)
+            self.move_wall(wall_id, {end: [getattr(wall, end)[0] + dx, getattr(wall, end)[1] + dy] for end in ends})
+
+    def move_wall(self, wall_id: str, moves: dict[str, list[float]]) -> None:
+        """Move wall `wall_id`'s ends ({"start" | "end": [x, y]}) as one undo step, with what is joined
+        to it: the other walls' ends at a moved end move with it (a corner stays closed), and the
+        walls ending on its faces (T-junctions) slide along their own axes to stay on the face."""
+        wall = self._element_or_none(wall_id)
+        if not isinstance(wall, Wall):
             return
-        joined = joined_ends(self.project.building.walls_of(wall.storey_id), wall_id, which)
-        self.undo_stack.beginMacro(f"Move {wall_id} {which}" + (f" and {len(joined)} joined end(s)" if joined else ""))
-        for element_id, end in [(wall_id, which)] + joined:
-            self._edit(element_id, {end: [x, y]}, f"Move {element_id} {end}")
-        self.undo_stack.endMacro()
-        self.stage_label.setText(f"moved {wall_id} {which}" + (f" and the joined {', '.join(i for i, _ in joined)}"
-                                                               if joined else "") + f" to ({x:.3f}, {y:.3f})")
+        walls = self.project.building.walls_of(wall.storey_id)
+        joined = [(other, end, moves[which]) for which in moves for other, end in joined_ends(walls, wall_id, which)]
+        new_start, new_end = moves.get("start", wall.start), moves.get("end", wall.end)
+        tees = follow_t_junctions(walls, t_junction_ends(walls, wall_id), new_start, new_end)
+        what = f"{wall_id} " + ("" if len(moves) == 2 else next(iter(moves)))
+        followers = [i for i, _, _ in joined + tees]
+        changes = [(element_id, {end: [float(v) for v in point]}) for element_id, end, point in
+                   [(wall_id, which, point) for which, point in moves.items()] + joined + tees]
+        self.undo_stack.push(SetEachFieldsCommand(
+            self.project, changes, f"Move {what.strip()}" + (f" and {len(followers)} joined end(s)" if followers else ""),
+            self.refresh))
+        x, y = moves.get("end", moves.get("start"))
+        self.stage_label.setText(f"moved {what.strip()}" + (f" and the joined {', '.join(dict.fromkeys(followers))}"
+                                                             if followers else "") +
+                                 (f" to ({x:.3f}, {y:.3f})" if len(moves) == 1 else ""))
 
     def _on_wall_drawn(self, x0: float, y0: float, x1: float, y1: float) -> None:
         storey = self.current_storey()

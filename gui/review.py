@@ -10,13 +10,14 @@ from __future__ import annotations
 
 from PySide6.QtWidgets import QCheckBox, QLabel
 
-from cloud2ifc.engine.checks import check_model
+from cloud2ifc.engine.checks import CheckReport, check_model
 from cloud2ifc.engine.edits import REVIEWED_LISTS, review_counts, storey_element_ids
 from cloud2ifc.gui.commands import DeleteElementCommand, SetManyFieldsCommand
 
 #: The prompt of the select tool (the default one), in the status bar.
-SELECT_PROMPT = ("Click selects, Ctrl+click adds or removes, Shift+drag selects a box (Ctrl+Shift adds); "
-                 "A accepts, R rejects, Shift+A accepts the rest of the storey")
+SELECT_PROMPT = ("Click selects, Ctrl+click adds or removes, Shift+drag a box selects the walls, openings, "
+                 "spaces and slab wholly inside it (Ctrl+Shift adds); A accepts, R rejects, Shift+A accepts "
+                 "the rest of the storey")
 
 
 class Review:
@@ -26,12 +27,12 @@ class Review:
         self.window = window
         self.findings: dict[str, list[str]] = {}
         self.report = None                  # the model checks' last CheckReport
-        self._checked = None                # what they were run on (see _checked_content)
+        self._checked: dict = {}            # storey id: (what it was checked on, its CheckReport)
         a = window._action
         self.actionAcceptRest = a("actionAcceptRest", "Accept Rest of &Storey", self.accept_rest_of_storey,
                                   "Shift+A", "Accept every element of this storey still proposed (Shift+A)")
         self.actionSelectStorey = a("actionSelectStorey", "Select All on Storey", self.select_storey, "Ctrl+A",
-                                    "Select every wall and opening of this storey (Ctrl+A)")
+                                    "Select every wall, opening, space and slab of this storey (Ctrl+A)")
         self.actionLegend = a("actionLegend", "&Legend", window.plan_view.legend.setVisible, "L",
                               "Show the plan's legend: element kinds, review states, to check (L)", checkable=True)
         self.actionLegend.setChecked(True)
@@ -74,10 +75,8 @@ class Review:
         w = self.window
         storey = w.current_storey()
         if storey is not None:
-            building, hidden = w.project.building, w.tree.hidden_ids()
-            walls = [x for x in building.walls_of(storey.id) if x.id not in hidden]
-            self.select([x.id for x in walls] + [o.id for x in walls for o in building.openings_of(x.id)
-                                                  if o.id not in hidden])
+            hidden = w.tree.hidden_ids()
+            self.select([i for i in storey_element_ids(w.project.building, storey.id) if i not in hidden])
 
     # -- batch edits -----------------------------------------------------------------------
     def set_status(self, element_ids: list[str], status: str) -> None:
@@ -117,13 +116,18 @@ class Review:
     # -- what the window shows -------------------------------------------------------------
     def update_findings(self) -> None:
         """Run the model checks on the building as it is now (after the user's edits) and mark what
-        they flag in the tree and the plan. The checks look at geometry and at which elements are
-        rejected only, so they run again only when one of those changed (not on an accept)."""
+        they flag in the tree and the plan. The checks look at one storey at a time, at geometry and
+        at which elements are rejected only, so only the storeys where one of those changed are
+        checked again (an edit re-checks its storey; an accept re-checks nothing)."""
         building = self.window.project.building
-        key = _checked_content(building)
-        if key != self._checked:
-            self._checked = key
-            self.report = check_model(building) if building is not None else None
+        contents = _checked_content(building)
+        if contents != {sid: key for sid, (key, _) in self._checked.items()}:
+            self._checked = {sid: self._checked[sid] if self._checked.get(sid, (None,))[0] == key
+                             else (key, check_model(building, [sid])) for sid, key in contents.items()}
+            reports = [report for _, report in self._checked.values()]
+            self.report = CheckReport([f for r in reports for f in r.findings],
+                                      walls_checked=sum(r.walls_checked for r in reports)) \
+                if building is not None else None
             self.findings = {}
             for finding in (self.report.findings if self.report is not None else []):
                 for element_id in finding.element_ids:
@@ -165,11 +169,18 @@ class Review:
         self.window.refresh()
 
 
-def _checked_content(building) -> tuple | None:
-    """What the model checks depend on: every element's geometry and whether it is rejected (an
-    accept changes nothing they see)."""
+def _checked_content(building) -> dict[str, tuple]:
+    """What the model checks depend on, per storey id: every element's geometry and whether it is
+    rejected (an accept changes nothing they see)."""
     if building is None:
-        return None
-    return tuple((type(e).__name__, e.id, e.status == "rejected",
-                  repr({k: v for k, v in vars(e).items() if k not in ("status", "confidence", "point_support")}))
-                 for attr in ("storeys", "walls", "openings", "slabs", "spaces") for e in getattr(building, attr))
+        return {}
+    storey_of_wall = {w.id: w.storey_id for w in building.walls}
+    keys: dict[str, list] = {s.id: [] for s in building.storeys}
+    for attr in ("storeys", "walls", "openings", "slabs", "spaces"):
+        for e in getattr(building, attr):
+            storey_id = e.id if attr == "storeys" else storey_of_wall.get(e.wall_id, "") if attr == "openings" \
+                else e.storey_id
+            keys.setdefault(storey_id, []).append(
+                (attr, e.id, e.status == "rejected",
+                 repr({k: v for k, v in vars(e).items() if k not in ("status", "confidence", "point_support")})))
+    return {storey_id: tuple(key) for storey_id, key in keys.items()}

@@ -890,16 +890,24 @@ def test_box_select_then_accept_all_is_one_undo_step_and_the_counter_follows(qtb
     building = window.project.building
     storey = building.storeys[0]
     walls = building.walls_of(storey.id)
-    expected = {w.id for w in walls} | {o.id for w in walls for o in building.openings_of(w.id)}
+    floor = next(s for s in building.slabs if s.storey_id == storey.id and s.kind != "roof")
+    ends = np.array([p for w in walls for p in (w.start, w.end)] + list(floor.outline))
+    lo, hi = ends.min(axis=0) - 0.3, ends.max(axis=0) + 0.3
+    # a box round the storey takes its walls, openings, rooms and the floor slab inside it
+    enclosed = [e for e in building.spaces + building.slabs if e.storey_id == storey.id
+                and np.all((lo <= np.asarray(e.outline)) & (np.asarray(e.outline) <= hi))]
+    assert len([e for e in enclosed if e in building.spaces]) >= 5 and any(e in building.slabs for e in enclosed)
+    expected = ({w.id for w in walls} | {o.id for w in walls for o in building.openings_of(w.id)}
+                | {e.id for e in enclosed})
+    assert "spaces and slab wholly inside" in window.stage_label.text()      # the prompt says what a box takes
     total = review_counts(building)[1]
     storey_total = review_counts(building, storey.id)[1]
     assert total == len(building.walls) + len(building.openings) + len(building.slabs) + len(building.spaces)
     assert window.review.counter_label.text() == f"0 of {total} reviewed (this storey 0 of {storey_total})"
     window.plan_view.zoom_to_extent()
     qtbot.wait(50)
-    ends = np.array([p for w in walls for p in (w.start, w.end)])
     range_before = window.plan_view.getViewBox().viewRange()
-    _drag(window.plan_view, ends.min(axis=0) - 0.3, ends.max(axis=0) + 0.3, Qt.ShiftModifier)
+    _drag(window.plan_view, lo, hi, Qt.ShiftModifier)
     assert set(window.selection) == expected                   # every wall and opening of the storey
     assert window.plan_view.getViewBox().viewRange() == range_before          # a box, not a pan
     assert window.plan_view.selected_ids == expected
@@ -1186,3 +1194,127 @@ def test_snapping_and_typed_lengths_by_themselves():
     for bad in ("", "abc", "0", "3<<9"):
         with pytest.raises(ValueError):
             parse_length_angle(bad)
+
+
+def _t_junction(building):
+    """The longest wall with another wall's end on its body (a T-junction): (wall, its T ends)."""
+    from cloud2ifc.gui.drafting import t_junction_ends
+    found = [(w, t_junction_ends(building.walls_of(w.storey_id), w.id)) for w in building.walls]
+    return max(((w, tees) for w, tees in found if tees), key=lambda pair: pair[0].length)
+
+
+def _type(qtbot, view, text: str) -> None:
+    for char in text:                  # keyClicks sends "<" without its Shift on some platforms
+        qtbot.keyClick(view, char)
+
+
+def test_a_wall_moved_by_a_typed_distance_keeps_its_t_junctions_on_its_face(qtbot, review):
+    window = review
+    building = window.project.building
+    view = window.plan_view
+    wall, tees = _t_junction(building)
+    before = {w.id: (list(w.start), list(w.end)) for w in building.walls}
+    window.select_element(wall.id)
+    window.actionZoomSelected.trigger()
+    window.activateWindow()
+    view.setFocus()
+    qtbot.keyClick(view, Qt.Key_G)
+    assert window.actionMoveWall.isChecked() and f"Move {wall.id}: click one of its ends" in window.stage_label.text()
+    angle = float(np.degrees(np.arctan2(wall.normal[1], wall.normal[0])))
+    angle = round(angle, 3)
+    text = f"0,25<{angle:.3f}".replace(".", ",")
+    _type(qtbot, view, text)
+    assert f"typed: {text}" in window.stage_label.text()
+    qtbot.keyClick(view, Qt.Key_Return)
+    step = 0.25 * np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
+    moved = building.wall(wall.id)
+    assert moved.start == pytest.approx(list(np.add(before[wall.id][0], step)), abs=1e-9)
+    assert moved.end == pytest.approx(list(np.add(before[wall.id][1], step)), abs=1e-9)
+    for other_id, end, offset in tees:                    # each T end is on the same face of the moved wall
+        other = building.wall(other_id)
+        p = np.asarray(getattr(other, end))
+        assert float((p - moved.start) @ moved.normal) == pytest.approx(offset, abs=1e-6)
+        fixed = "end" if end == "start" else "start"
+        assert getattr(other, fixed) == pytest.approx(before[other_id][0 if fixed == "start" else 1], abs=1e-12)
+        old = np.subtract(*before[other_id][::-1])
+        new = np.subtract(other.end, other.start)
+        assert abs(old[0] * new[1] - old[1] * new[0]) / np.hypot(*old) < 1e-6      # still the same direction
+        assert np.hypot(*(p - before[other_id][0 if end == "start" else 1])) == pytest.approx(0.25, abs=0.02)
+    assert not window.actionMoveWall.isChecked() and "joined" in window.stage_label.text()
+    save_shot(view, "17_moved_wall_t_junctions")
+    window.undo_stack.undo()                              # one step puts the wall and its T ends back
+    assert {w.id: (list(w.start), list(w.end)) for w in building.walls} == before
+
+
+def test_a_wall_end_moved_by_a_typed_distance_takes_its_corner_along(qtbot, review):
+    from cloud2ifc.gui.drafting import joined_ends
+    window = review
+    building = window.project.building
+    view = window.plan_view
+    walls = building.walls_of(building.storeys[0].id)
+    wall, which, joined = max(((w, end, joined_ends(walls, w.id, end)) for w in walls for end in ("start", "end")
+                               if joined_ends(walls, w.id, end)), key=lambda t: t[0].length)
+    corner = np.asarray(getattr(wall, which), float)
+    window.select_element(wall.id)
+    window.plan_view.zoom_to_element(wall.id)
+    qtbot.wait(50)
+    window.activateWindow()
+    view.setFocus()
+    window.actionMoveWall.trigger()
+    pixel = abs(view.getViewBox().viewPixelSize()[0])
+    qtbot.mouseClick(view.viewport(), Qt.LeftButton, pos=_world_to_port(view, corner + [3 * pixel, 2 * pixel]))
+    assert f"Move the {which} of {wall.id}" in window.stage_label.text()
+    outwards = wall.direction * (1 if which == "end" else -1)
+    angle = round(float(np.degrees(np.arctan2(outwards[1], outwards[0]))), 4)
+    _type(qtbot, view, f"0.4<{angle:.4f}")
+    qtbot.keyClick(view, Qt.Key_Return)
+    moved = np.asarray(getattr(wall, which))
+    assert np.hypot(*(moved - corner - 0.4 * outwards)) < 1e-5
+    for other_id, end in joined:
+        assert getattr(building.wall(other_id), end) == pytest.approx(list(moved), abs=1e-9)
+    window.undo_stack.undo()
+    assert getattr(wall, which) == pytest.approx(list(corner), abs=1e-9)
+    # without a wall selected the tool says what it needs
+    window.select_element("")
+    window.actionMoveWall.trigger()
+    assert not window.actionMoveWall.isChecked() and "select a wall first" in window.stage_label.text()
+
+
+def test_the_legend_explains_colour_by_confidence(qtbot, review):
+    window = review
+    view = window.plan_view
+    assert "exterior wall" in view.legend_entries()
+    window.activateWindow()
+    view.setFocus()
+    qtbot.keyClick(view, Qt.Key_C)
+    entries = view.legend_entries()
+    assert entries[:5] == ["confidence 1.00 (high)", "confidence 0.75", "confidence 0.50", "confidence 0.25",
+                           "confidence 0.00 (low)"]
+    assert "exterior wall" not in entries and "to check" in entries
+    qtbot.wait(50)
+    save_shot(view, "18_confidence_legend")
+    qtbot.keyClick(view, Qt.Key_C)
+    assert "exterior wall" in view.legend_entries() and "confidence 0.50" not in view.legend_entries()
+
+
+def test_an_edit_checks_only_its_storey_again(qtbot, review, monkeypatch):
+    import cloud2ifc.gui.review as review_module
+    window = review
+    building = window.project.building
+    calls = []
+    real = review_module.check_model
+    monkeypatch.setattr(review_module, "check_model", lambda b, storey_ids=None: (calls.append(list(storey_ids)),
+                                                                                  real(b, storey_ids))[1])
+    wall = building.walls_of(building.storeys[1].id)[0]
+    window.select_element(wall.id)
+    window.actionReject.trigger()
+    assert calls == [[building.storeys[1].id]]
+    assert window.review.report.walls_checked == len(building.walls) - 1
+    window.actionAccept.trigger()                       # back from rejected: its storey again
+    window.undo_stack.undo()
+    window.undo_stack.undo()
+    assert calls == [[building.storeys[1].id]] * 4 and wall.status == "proposed"
+    calls.clear()
+    window.set_selected_status("accepted")              # the checks see no difference: nothing re-runs
+    assert calls == [] and wall.status == "accepted"
+    assert window.review.report.walls_checked == len(building.walls)

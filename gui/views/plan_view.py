@@ -31,6 +31,11 @@ FIRST_POINT_PROMPT = ("Add wall: click its first end (snaps to wall ends, faces 
                       "Esc ends the tool)")
 SECOND_POINT_PROMPT = ("Add wall: click its second end, or type its length [<angle] and Enter; "
                        "now {length:.2f} m at {angle:.0f}\u00b0{snap}{typed}")
+#: The Move tool's prompts.
+MOVE_PICK_PROMPT = ("Move {wall}: click one of its ends to move that end, or the wall to move it whole; or type "
+                    "a distance<angle (e.g. 1,2<0) and Enter to move it whole; Esc ends the tool{typed}")
+MOVE_TO_PROMPT = ("Move {what}: click where it goes (snaps; Shift: no snap), or type a distance [<angle] and "
+                  "Enter; now {length:.2f} m at {angle:.0f}\u00b0{snap}{typed}")
 
 
 def wall_outline(wall, margin_m: float = 0.0) -> np.ndarray:
@@ -113,6 +118,7 @@ class PlanView(pg.PlotWidget):
     cursorMoved = Signal(float, float)
     wallEndMoved = Signal(str, str, float, float)     # wall id, "start" | "end", x, y
     wallDrawn = Signal(float, float, float, float)    # x0, y0, x1, y1
+    wallMoved = Signal(str, str, float, float)        # the Move tool: wall id, "wall" | "start" | "end", dx, dy
     elementMenuRequested = Signal(str, QPoint)        # element id, global screen position
     promptChanged = Signal(str)                       # what the active tool asks for, for the status bar
 
@@ -147,9 +153,13 @@ class PlanView(pg.PlotWidget):
         self.selected_ids: set[str] = set()      # every selected element, the primary one included
         self.to_check: set[str] = set()          # ids a model check flagged
         self.colour_mode = "kind"
+        self._fill_legend()
         self.show_mask = False
         self.add_wall_mode = False
         self._first_click = None
+        self.move_wall_id = ""            # the Move tool's wall ("" when the tool is off)
+        self._move_which = ""             # what it moves once a base point is picked: "wall", "start", "end"
+        self._move_base = None            # the picked base point
         self._typed = ""                  # a length [<angle] typed while drawing
         self._cursor = None               # the last snapped cursor point while drawing
         self._draft = pg.PlotDataItem([], [], pen=pg.mkPen(style.KIND_COLOURS["user"], width=2, style=Qt.DashLine))
@@ -164,15 +174,26 @@ class PlanView(pg.PlotWidget):
         self.scene().sigMouseMoved.connect(self._on_move)
 
     def _build_legend(self) -> pg.LegendItem:
-        """The key to the plan, in its top-left corner: element kinds by colour, review states and
-        "to check" by line."""
+        """The key to the plan, in its top-left corner (filled by `_fill_legend`)."""
         legend = pg.LegendItem(offset=(8, 8), labelTextSize="8pt", labelTextColor=(230, 230, 230),
                                brush=pg.mkBrush(18, 18, 24, 210), pen=pg.mkPen(90, 90, 100))
         legend.setParentItem(self.getViewBox())
-        for key, name in (("wall_external", "exterior wall"), ("wall_internal", "interior wall"),
-                          ("wall_unknown", "wall, side unknown"), ("door", "door"), ("window", "window"),
-                          ("slab", "slab edge"), ("space", "space")):
-            colour = style.KIND_COLOURS[key]
+        return legend
+
+    def _fill_legend(self) -> None:
+        """The legend's entries for the colour mode: element kinds by colour, or the confidence
+        scale when elements are coloured by confidence; then review states and "to check" by line."""
+        legend = self.legend
+        legend.clear()
+        if self.colour_mode == "confidence":
+            swatches = [(style.confidence_colour(c), f"confidence {c:.2f}" + note)
+                        for c, note in ((1.0, " (high)"), (0.75, ""), (0.5, ""), (0.25, ""), (0.0, " (low)"))]
+        else:
+            swatches = [(style.KIND_COLOURS[key], name) for key, name in (
+                ("wall_external", "exterior wall"), ("wall_internal", "interior wall"),
+                ("wall_unknown", "wall, side unknown"), ("door", "door"), ("window", "window"),
+                ("slab", "slab edge"), ("space", "space"))]
+        for colour, name in swatches:
             legend.addItem(pg.ScatterPlotItem(symbol="s", size=10, brush=pg.mkBrush(colour), pen=pg.mkPen(colour)),
                            name)
         grey = QColor(200, 200, 200)
@@ -181,7 +202,6 @@ class PlanView(pg.PlotWidget):
                           (pg.mkPen(style.TO_CHECK_COLOUR, width=3, style=Qt.DashLine), "to check"),
                           (pg.mkPen(style.KIND_COLOURS["selected"], width=3), "selected")):
             legend.addItem(pg.PlotDataItem([], [], pen=pen), name)
-        return legend
 
     def legend_entries(self) -> list[str]:
         """The legend's labels, top to bottom."""
@@ -200,8 +220,9 @@ class PlanView(pg.PlotWidget):
             self.zoom_to_extent()
 
     def set_colour_mode(self, mode: str) -> None:
-        """"kind" or "confidence"."""
+        """"kind" or "confidence" (the legend follows)."""
         self.colour_mode = mode
+        self._fill_legend()
         self.redraw_overlay()
 
     def set_show_mask(self, show: bool) -> None:
@@ -221,14 +242,27 @@ class PlanView(pg.PlotWidget):
 
     def set_add_wall_mode(self, on: bool) -> None:
         self.add_wall_mode = bool(on)
-        self._first_click = None
+        self._start_tool(on)
+        if on:
+            self.promptChanged.emit(FIRST_POINT_PROMPT)
+
+    def set_move_wall(self, wall_id: str) -> None:
+        """Start the Move tool on wall `wall_id` ("" ends it): the user picks an end or the wall
+        (the base point), then clicks where it goes or types a distance and angle."""
+        self.move_wall_id = wall_id or ""
+        self._start_tool(bool(wall_id))
+        if wall_id:
+            self.promptChanged.emit(MOVE_PICK_PROMPT.format(wall=wall_id, typed=""))
+
+    def _start_tool(self, on: bool) -> None:
+        """Clear what a drawing tool held (first point, base point, typed text, rubber band)."""
+        self._first_click = self._move_base = None
+        self._move_which = ""
         self._typed = ""
         self._draft.setData([], [])
         self._snap_marker.setData([], [])
         self.setCursor(Qt.CrossCursor if on else Qt.ArrowCursor)
         self.redraw_overlay()
-        if on:
-            self.promptChanged.emit(FIRST_POINT_PROMPT)
 
     def snap(self, x: float, y: float, anchor=None, exclude=()) -> tuple[np.ndarray, str]:
         """(x, y) snapped to the shown walls of the storey (gui.drafting.snap_point) within
@@ -238,28 +272,52 @@ class PlanView(pg.PlotWidget):
         tolerance = SNAP_TOLERANCE_PX * abs(self.getViewBox().viewPixelSize()[0])
         return snap_point(walls, (x, y), tolerance, anchor=anchor, exclude=exclude)
 
+    def _anchor(self):
+        """The point the active tool measures from (a drawn wall's first end, a moved element's
+        base point), or None."""
+        return self._first_click if self.add_wall_mode else self._move_base
+
+    def _move_target(self) -> str:
+        """What the Move tool moves, for the prompt: "W0-3", "the start of W0-3"."""
+        return self.move_wall_id if self._move_which in ("", "wall") else f"the {self._move_which} of {self.move_wall_id}"
+
     def _update_draft(self, x: float, y: float, snapping: bool = True) -> None:
-        """Move the drawing tool's cursor: snap it, draw the rubber band from the first point, and
-        say the length and angle in the prompt."""
-        point, kind = self.snap(x, y, anchor=self._first_click) if snapping else (np.array([x, y]), "")
+        """Move the drawing tool's cursor: snap it, draw the rubber band from the first (or base)
+        point, and say the length and angle in the prompt."""
+        anchor = self._anchor()
+        exclude = (self.move_wall_id,) if self.move_wall_id else ()
+        other = self._moved_end_anchor()
+        point, kind = self.snap(x, y, anchor=anchor if other is None else other, exclude=exclude) if snapping \
+            else (np.array([x, y]), "")
         self._cursor = point
         self._snap_marker.setData([point[0]], [point[1]]) if kind else self._snap_marker.setData([], [])
-        if self._first_click is None:
-            self.promptChanged.emit(FIRST_POINT_PROMPT + (f" [{kind}]" if kind else ""))
+        typed = f"; typed: {self._typed}" if self._typed else ""
+        if anchor is None:
+            self.promptChanged.emit(FIRST_POINT_PROMPT + (f" [{kind}]" if kind else "") if self.add_wall_mode
+                                    else MOVE_PICK_PROMPT.format(wall=self.move_wall_id, typed=typed))
             return
-        a = np.asarray(self._first_click, float)
+        a = np.asarray(anchor, float)
         self._draft.setData([a[0], point[0]], [a[1], point[1]])
         v = point - a
-        self.promptChanged.emit(SECOND_POINT_PROMPT.format(
-            length=float(np.hypot(*v)), angle=float(np.degrees(np.arctan2(v[1], v[0]))),
-            snap=f" [{kind}]" if kind else "", typed=f"; typed: {self._typed}" if self._typed else ""))
+        prompt = SECOND_POINT_PROMPT if self.add_wall_mode else MOVE_TO_PROMPT
+        self.promptChanged.emit(prompt.format(
+            what=self._move_target(), length=float(np.hypot(*v)), angle=float(np.degrees(np.arctan2(v[1], v[0]))),
+            snap=f" [{kind}]" if kind else "", typed=typed))
+
+    def _moved_end_anchor(self):
+        """Moving one end of a wall: its other end (a snap squares the wall up from there)."""
+        if self.move_wall_id and self._move_which in ("start", "end") and self.building is not None:
+            wall = self.building.wall(self.move_wall_id)
+            return wall.end if self._move_which == "start" else wall.start
+        return None
 
     def keyPressEvent(self, event) -> None:
-        """While drawing a wall from its first point: digits, a decimal point or comma, "<" or a
-        space and an angle, then Enter draw it that long (along the cursor's direction when no angle
-        is typed); Backspace edits what was typed."""
+        """While drawing a wall from its first point, or moving a wall or a wall end: digits, a
+        decimal point or comma, "<" or a space and an angle, then Enter draw it that long or move
+        it that far (along the cursor's direction when no angle is typed); Backspace edits what was
+        typed."""
         text = event.text()
-        if not self.add_wall_mode or self._first_click is None:
+        if not self.move_wall_id and (not self.add_wall_mode or self._first_click is None):
             super().keyPressEvent(event)
             return
         if event.key() in (Qt.Key_Return, Qt.Key_Enter) and self._typed:
@@ -274,22 +332,37 @@ class PlanView(pg.PlotWidget):
         event.accept()
         if self._cursor is not None:
             self._update_draft(*self._cursor, snapping=False)
+        elif self.move_wall_id:
+            self.promptChanged.emit(MOVE_PICK_PROMPT.format(wall=self.move_wall_id, typed=f"; typed: {self._typed}"))
 
     def _finish_typed(self) -> None:
+        tool = "Add wall" if self.add_wall_mode else f"Move {self.move_wall_id}"
         try:
             length, angle = parse_length_angle(self._typed)
+            a = self._anchor()
+            if angle is None and (a is None or self._cursor is None):
+                raise ValueError("type an angle too (e.g. 1,2<0: 1.2 m towards +x), or click a base point first")
         except ValueError as exc:
             self._typed = ""
-            self.promptChanged.emit(f"Add wall: {exc}")
+            self.promptChanged.emit(f"{tool}: {exc}")
             return
-        a = np.asarray(self._first_click, float)
+        a = np.zeros(2) if a is None else np.asarray(a, float)
         if angle is None:
-            v = (self._cursor if self._cursor is not None else a + [1.0, 0.0]) - a
+            v = np.asarray(self._cursor, float) - a
             angle = float(np.degrees(np.arctan2(v[1], v[0]))) if np.hypot(*v) > 1e-9 else 0.0
-        b = a + length * np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
-        self._first_click, self._typed = None, ""
+        step = length * np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
+        self._finish(a, a + step)
+
+    def _finish(self, a: np.ndarray, b: np.ndarray) -> None:
+        """The active tool's second point is `b`: draw the wall a-b, or move by b - a."""
+        wall_id, which = self.move_wall_id, self._move_which or "wall"
+        self._first_click = self._move_base = None
+        self._typed = ""
         self._draft.setData([], [])
-        self.wallDrawn.emit(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+        if self.add_wall_mode:
+            self.wallDrawn.emit(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+        else:
+            self.wallMoved.emit(wall_id, which, float(b[0] - a[0]), float(b[1] - a[1]))
 
     def zoom_to_extent(self) -> None:
         box = self._extent()
@@ -382,6 +455,22 @@ class PlanView(pg.PlotWidget):
         """Every overlay item, all layers."""
         return [item for items in self._layers.values() for item in items]
 
+    def _shown(self) -> tuple[list, list, list, list]:
+        """The storey's shown walls, (wall, opening) pairs, spaces and floor slabs (not hidden in
+        the tree); the openings grouped by wall once, not looked up wall by wall."""
+        building, storey = self.building, self.storey
+        walls = [w for w in building.walls if w.storey_id == storey.id and w.id not in self.hidden]
+        by_wall: dict[str, list] = {}
+        for o in building.openings:
+            if o.id not in self.hidden:
+                by_wall.setdefault(o.wall_id, []).append(o)
+        openings = [(w, o) for w in walls for o in by_wall.get(w.id, ())]
+        spaces = [s for s in building.spaces if s.storey_id == storey.id and len(s.outline) >= 3
+                  and s.id not in self.hidden]
+        slabs = [s for s in building.slabs if s.storey_id == storey.id and s.kind != "roof"
+                 and len(s.outline) >= 3 and s.id not in self.hidden]
+        return walls, openings, spaces, slabs
+
     def redraw_overlay(self) -> None:
         """Draw slabs, spaces, walls and openings of the storey. Each is a layer with a signature of
         what it shows; a layer whose signature is unchanged (e.g. the walls after a re-run of the
@@ -394,11 +483,7 @@ class PlanView(pg.PlotWidget):
             for name in list(self._layers):
                 self._set_layer(name, None, lambda: None)
             return
-        slabs = [s for s in building.slabs if s.storey_id == storey.id and s.kind != "roof"
-                 and len(s.outline) >= 3 and s.id not in self.hidden]
-        spaces = [s for s in building.spaces_of(storey.id) if s.id not in self.hidden]
-        walls = [w for w in building.walls_of(storey.id) if w.id not in self.hidden]
-        openings = [(w, o) for w in walls for o in building.openings_of(w.id) if o.id not in self.hidden]
+        walls, openings, spaces, slabs = self._shown()
         wall_key = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness, w.is_external, w.status, w.confidence)
                          for w in walls)
         selected = lambda ids: tuple(sorted((self.selected_ids | self.to_check) & ids)) + (  # noqa: E731
@@ -612,7 +697,7 @@ class PlanView(pg.PlotWidget):
         if self.getViewBox().sceneBoundingRect().contains(scene_pos):
             x, y = self.world_pos(scene_pos)
             self.cursorMoved.emit(x, y)
-            if self.add_wall_mode:
+            if self.add_wall_mode or self.move_wall_id:
                 from PySide6.QtWidgets import QApplication
                 self._update_draft(x, y, snapping=not QApplication.keyboardModifiers() & Qt.ShiftModifier)
 
@@ -622,6 +707,9 @@ class PlanView(pg.PlotWidget):
         if not self.getViewBox().sceneBoundingRect().contains(event.scenePos()):
             return
         x, y = self.world_pos(event.scenePos())
+        if self.move_wall_id:
+            self._move_click(x, y, snapping=not event.modifiers() & Qt.ShiftModifier)
+            return
         if not self.add_wall_mode and event.modifiers() & Qt.ControlModifier:
             element_id = self.element_at(x, y)
             if element_id:
@@ -636,32 +724,48 @@ class PlanView(pg.PlotWidget):
                 self.redraw_overlay()
                 self._update_draft(x, y, snapping)
             else:
-                (x0, y0), self._first_click = self._first_click, None
-                self._draft.setData([], [])
-                self.wallDrawn.emit(x0, y0, float(point[0]), float(point[1]))
+                self._finish(np.asarray(self._first_click, float), point)
             return
         self.elementClicked.emit(self.element_at(x, y))
+
+    def _move_click(self, x: float, y: float, snapping: bool) -> None:
+        """A click of the Move tool: first the base point (an end of the wall, within the snap
+        distance, moves that end; a point on the wall moves it whole), then where it goes."""
+        wall = self.building.wall(self.move_wall_id)
+        if self._move_base is None:
+            tolerance = SNAP_TOLERANCE_PX * abs(self.getViewBox().viewPixelSize()[0])
+            near = [(float(np.hypot(x - p[0], y - p[1])), end, p) for end, p in (("start", wall.start), ("end", wall.end))]
+            distance, end, p = min(near)
+            if distance <= tolerance:
+                self._move_which, self._move_base = end, np.asarray(p, float)
+            elif self.element_at(x, y) == wall.id:
+                self._move_which = "wall"
+                self._move_base = self.snap(x, y)[0] if snapping else np.array([x, y])
+            else:
+                self.promptChanged.emit(f"Move {wall.id}: click on {wall.id} or on one of its ends (Esc ends the tool)")
+                return
+            self._typed = ""
+            self._update_draft(x, y, snapping)
+            return
+        point = self.snap(x, y, anchor=self._moved_end_anchor(), exclude=(wall.id,))[0] if snapping \
+            else np.array([x, y])
+        self._finish(self._move_base, point)
 
     def _on_box(self, rect: QRectF, additive: bool) -> None:
         self.boxSelected.emit(self.elements_in(rect.left(), rect.top(), rect.right(), rect.bottom()), additive)
 
     def elements_in(self, x0: float, y0: float, x1: float, y1: float) -> list[str]:
-        """Ids of the shown walls with both ends, and of the openings with their centre, inside the
-        world box (x0, y0)-(x1, y1) (CAD's window selection)."""
+        """Ids of the shown elements wholly inside the world box (x0, y0)-(x1, y1) (CAD's window
+        selection): walls with both ends inside, openings with their centre, spaces and the floor
+        slab with their whole outline."""
         if self.building is None or self.storey is None:
             return []
         lo, hi = np.minimum([x0, y0], [x1, y1]), np.maximum([x0, y0], [x1, y1])
-        inside = lambda p: bool(np.all((lo <= p) & (p <= hi)))  # noqa: E731
-        ids = []
-        for wall in self.building.walls_of(self.storey.id):
-            if wall.id in self.hidden:
-                continue
-            if inside(np.asarray(wall.start, float)) and inside(np.asarray(wall.end, float)):
-                ids.append(wall.id)
-            for opening in self.building.openings_of(wall.id):
-                a, b = opening_span(wall, opening)
-                if opening.id not in self.hidden and inside((a + b) / 2):
-                    ids.append(opening.id)
+        inside = lambda points: bool(np.all((lo <= points) & (points <= hi)))  # noqa: E731
+        walls, openings, spaces, slabs = self._shown()
+        ids = [w.id for w in walls if inside(np.array([w.start, w.end], float))]
+        ids += [o.id for w, o in openings if inside(np.mean(opening_span(w, o), axis=0))]
+        ids += [e.id for e in spaces + slabs if inside(np.asarray(e.outline, float))]
         return ids
 
     def element_at(self, x: float, y: float) -> str:
