@@ -2,6 +2,7 @@
 
     python -m bench.bench_confidence                       # unseen seeds: 7000-7003 and 8000 + k per site
     python -m bench.bench_confidence --seeds 9000,9001 --sites ""
+    python -m bench.bench_confidence --seeds 7600,7601 --first-site-seed 8600     # seeds held out
 
 Every case is `realistic_spec(seed, storeys, site)` (engine/sim/scanner.py), simulated once and cached
 like bench/bench_realistic.py, run with default Params; each detected wall is true when
@@ -52,12 +53,13 @@ def main() -> None:
     from cloud2ifc.engine.sim.scanner import SITES
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", default="7000,7001,7002,7003", help="realistic seeds (their site drawn)")
-    ap.add_argument("--sites", default=",".join(SITES), help="sites, one seed (8000 + k) each")
+    ap.add_argument("--sites", default=",".join(SITES), help="sites, one seed (first site seed + k) each")
+    ap.add_argument("--first-site-seed", type=int, default=8000, help="the seed of the first site's case")
     ap.add_argument("--storeys", type=int, default=2)
     ap.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "cloud2ifc-bench-realistic"))
     args = ap.parse_args()
     cases = [(int(s), None) for s in args.seeds.split(",") if s]
-    cases += [(8000 + k, s) for k, s in enumerate(x for x in args.sites.split(",") if x)]
+    cases += [(args.first_site_seed + k, s) for k, s in enumerate(x for x in args.sites.split(",") if x)]
     print(" seed site          walls true false  conf. true false   AUC   run s", flush=True)
     pooled_scores, pooled_labels = [], []
     for seed, site in cases:

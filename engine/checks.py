@@ -173,10 +173,12 @@ def _floor_outlines(building: Building) -> dict[str, Polygon]:
     return out
 
 
-def walls_outside_slab(building: Building, tolerance_m: float = 0.1, min_outside_m: float = 0.3) -> list[Finding]:
+def walls_outside_slab(building: Building, tolerance_m: float = 0.1, min_outside_m: float = 0.3,
+                       floors: dict | None = None) -> list[Finding]:
     """Walls whose axis runs more than `min_outside_m` (m) outside their storey's floor slab grown by
-    half the wall's thickness plus `tolerance_m` (m). Storeys without a floor slab are not checked."""
-    floors = _floor_outlines(building)
+    half the wall's thickness plus `tolerance_m` (m). Storeys without a floor slab are not checked.
+    `floors`: the storeys' `_floor_outlines` when already traced."""
+    floors = _floor_outlines(building) if floors is None else floors
     out = []
     for w in _active(building.walls):
         floor = floors.get(w.storey_id)
@@ -224,10 +226,12 @@ def overlapping_openings(building: Building, min_area_m2: float = 0.01) -> list[
     return out
 
 
-def uncovered_floor(building: Building, min_area_m2: float = 1.0, min_width_m: float = 0.5) -> list[Finding]:
+def uncovered_floor(building: Building, min_area_m2: float = 1.0, min_width_m: float = 0.5,
+                    floors: dict | None = None) -> list[Finding]:
     """Regions of a storey's floor slab, less the wall footprints, that no space covers: each one at
-    least `min_area_m2` (m2) and `min_width_m` (m) wide (slivers along the slab's edge are not rooms)."""
-    floors = _floor_outlines(building)
+    least `min_area_m2` (m2) and `min_width_m` (m) wide (slivers along the slab's edge are not rooms).
+    `floors`: the storeys' `_floor_outlines` when already traced."""
+    floors = _floor_outlines(building) if floors is None else floors
     out = []
     for storey in building.storeys:
         floor = floors.get(storey.id)
@@ -271,5 +275,8 @@ def check_model(building: Building, storey_ids=None) -> CheckReport:
     default limits."""
     if storey_ids is not None:
         building = storey_part(building, storey_ids)
-    findings = [finding for check in CHECKS.values() for finding in check(building)]
+    floors = _floor_outlines(building)          # two checks use the slabs' outlines: traced once
+    findings = [finding for check in CHECKS.values()
+                for finding in (check(building, floors=floors) if check in (walls_outside_slab, uncovered_floor)
+                                else check(building))]
     return CheckReport(findings, walls_checked=len(_active(building.walls)))

@@ -36,92 +36,121 @@ class BuildingTree(QTreeWidget):
         self.to_check_only = False
         self.findings: dict[str, list[str]] = {}     # element id -> the model checks' messages on it
         self._items: dict[str, QTreeWidgetItem] = {}
+        self._shown_rows: list[tuple] = []          # what the rows show (see _rows)
         self._filling = False
         self.itemSelectionChanged.connect(self._on_selection)
         self.itemChanged.connect(self._on_item_changed)
 
     # -- content -------------------------------------------------------------------------
     def set_building(self, building, hidden: set[str], selected_id: str = "") -> None:
-        """Rebuild the tree, keeping which groups were expanded."""
+        """Show `building`, keeping which groups were expanded. When the rows are the same elements
+        in the same places as shown (an accept, a moved wall), only the rows whose text, status or
+        findings changed are rewritten: rebuilding every row of a large building took most of an
+        edit's time."""
+        rows = self._rows(building) if building is not None else []
+        header = self.header()
+        # columns sized to their contents re-measure every row on each change: once, at the end
+        for column in range(len(COLUMNS)):
+            header.setSectionResizeMode(column, QHeaderView.Interactive)
+        try:
+            self._show_rows(rows, hidden)
+        finally:
+            for column in range(len(COLUMNS)):
+                header.setSectionResizeMode(column, QHeaderView.ResizeToContents)
+        self.select_id(selected_id)
+
+    def _show_rows(self, rows: list[tuple], hidden: set[str]) -> None:
+        if [row[:2] for row in rows] == [row[:2] for row in self._shown_rows]:
+            self._filling = True          # a rewritten row is not a user's tick (itemChanged)
+            for row, old in zip(rows, self._shown_rows):
+                if row[2:] != old[2:]:
+                    self._fill(self._items[row[0]], *row[2:])
+            self._filling = False
+            self._shown_rows = rows
+            return
         expanded = {item.data(0, ID_ROLE) for item in self._items.values() if item.isExpanded()}
         first_fill = not self._items
         self._filling = True
         self.blockSignals(True)           # a rebuild is not a user's selection
         self.clear()
         self._items = {}
-        if building is not None:
-            root = self._group(self.invisibleRootItem(), f"Storeys ({len(building.storeys)})", "#storeys", hidden)
-            root.setExpanded(True)
-            for storey in building.storeys:
-                walls = building.walls_of(storey.id)
-                slabs = [s for s in building.slabs if s.storey_id == storey.id]
-                spaces = building.spaces_of(storey.id)
-                s_item = self._element(root, storey, "storey",
-                                       f"{storey.name or storey.id}  {storey.elevation:+.2f} m", hidden)
-                w_group = self._group(s_item, f"Walls ({len(walls)})", f"#walls:{storey.id}", hidden)
-                for wall in walls:
-                    openings = building.openings_of(wall.id)
-                    if not self._shown(wall) and not any(self._shown(o) for o in openings):
-                        continue
-                    w_item = self._element(w_group, wall, style.wall_colour_key(wall.is_external),
-                                           f"{wall.id}  {wall.length:.2f} m \u00d7 {wall.thickness * 100:.0f} cm"
-                                           + (f"  ({len(openings)})" if openings else ""), hidden)
-                    for opening in openings:
-                        if self._shown(opening):
-                            self._element(w_item, opening, "door" if opening.kind == "door" else "window",
-                                          f"{opening.id}  {opening.kind} {opening.width_m * 100:.0f} x "
-                                          f"{opening.height_m * 100:.0f}", hidden)
-                sl_group = self._group(s_item, f"Slabs ({len(slabs)})", f"#slabs:{storey.id}", hidden)
-                for slab in slabs:
-                    if self._shown(slab):
-                        self._element(sl_group, slab, "slab", f"{slab.id}  {slab.kind} "
-                                                              f"{slab.thickness * 100:.0f} cm", hidden)
-                sp_group = self._group(s_item, f"Spaces ({len(spaces)})", f"#spaces:{storey.id}", hidden)
-                for space in spaces:
-                    if self._shown(space):
-                        self._element(sp_group, space, "space", f"{space.name or space.id}  "
-                                                                f"{space.area_m2:.1f} m²", hidden)
-                for group in (w_group, sl_group, sp_group):
-                    self._sync_group_check(group)
-                if first_fill:
-                    s_item.setExpanded(True)
-                    w_group.setExpanded(True)
-        for key in expanded:
-            if key in self._items:
+        for key, parent, element, kind_key, text, _ in rows:
+            item = QTreeWidgetItem(self._items[parent] if parent else self.invisibleRootItem())
+            item.setData(0, ID_ROLE, key)
+            item.setFlags(item.flags() | Qt.ItemIsUserCheckable)
+            item.setCheckState(0, Qt.Unchecked if key in hidden else Qt.Checked)
+            self._items[key] = item
+            self._fill(item, element, kind_key, text, _)
+        for key, item in self._items.items():
+            if key.startswith("#") and key != "#storeys":
+                self._sync_group_check(item)
+        if "#storeys" in self._items:
+            self._items["#storeys"].setExpanded(True)
+        # the first time: every storey open on its walls
+        opened = {row[0] for row in rows if row[1] == "#storeys" or row[0].startswith("#walls:")} if first_fill \
+            else set()
+        for key in expanded | opened:
+            if key in self._items and self._items[key].childCount():
                 self._items[key].setExpanded(True)
+        self._shown_rows = rows
         self._filling = False
         self.blockSignals(False)
-        self.select_id(selected_id)
+
+    def _rows(self, building) -> list[tuple]:
+        """The rows to show, parents first: (key, parent key or "", element or None for a group row,
+        kind key, text, what else the row shows: status, confidence, points, findings, assumed)."""
+        by_wall: dict[str, list] = {}
+        for o in building.openings:
+            by_wall.setdefault(o.wall_id, []).append(o)
+
+        def row(element, parent, kind_key, text):
+            return (element.id, parent, element, kind_key, text,
+                    (element.status, round(element.confidence, 2), element.point_support,
+                     tuple(self.findings.get(element.id, ())), tuple(element.assumed)))
+        rows = [("#storeys", "", None, "", f"Storeys ({len(building.storeys)})", ())]
+        for storey in building.storeys:
+            walls = [w for w in building.walls if w.storey_id == storey.id]
+            slabs = [s for s in building.slabs if s.storey_id == storey.id]
+            spaces = [s for s in building.spaces if s.storey_id == storey.id]
+            rows.append(row(storey, "#storeys", "storey", f"{storey.name or storey.id}  {storey.elevation:+.2f} m"))
+            rows.append((f"#walls:{storey.id}", storey.id, None, "", f"Walls ({len(walls)})", ()))
+            for wall in walls:
+                openings = by_wall.get(wall.id, [])
+                if not self._shown(wall) and not any(self._shown(o) for o in openings):
+                    continue
+                rows.append(row(wall, f"#walls:{storey.id}", style.wall_colour_key(wall.is_external),
+                                f"{wall.id}  {wall.length:.2f} m \u00d7 {wall.thickness * 100:.0f} cm"
+                                + (f"  ({len(openings)})" if openings else "")))
+                rows += [row(o, wall.id, "door" if o.kind == "door" else "window",
+                             f"{o.id}  {o.kind} {o.width_m * 100:.0f} x {o.height_m * 100:.0f}")
+                         for o in openings if self._shown(o)]
+            rows.append((f"#slabs:{storey.id}", storey.id, None, "", f"Slabs ({len(slabs)})", ()))
+            rows += [row(s, f"#slabs:{storey.id}", "slab", f"{s.id}  {s.kind} {s.thickness * 100:.0f} cm")
+                     for s in slabs if self._shown(s)]
+            rows.append((f"#spaces:{storey.id}", storey.id, None, "", f"Spaces ({len(spaces)})", ()))
+            rows += [row(s, f"#spaces:{storey.id}", "space", f"{s.name or s.id}  {s.area_m2:.1f} m²")
+                     for s in spaces if self._shown(s)]
+        return rows
 
     def _shown(self, element) -> bool:
         return ((not self.low_confidence_only or element.confidence < self.low_confidence_below)
                 and (not self.to_check_only or element.id in self.findings))
 
-    def _group(self, parent, text: str, key: str, hidden: set[str]) -> QTreeWidgetItem:
-        item = QTreeWidgetItem(parent, [text])
-        item.setData(0, ID_ROLE, key)
-        item.setFlags(item.flags() | Qt.ItemIsUserCheckable)
-        item.setCheckState(0, Qt.Checked)
-        self._items[key] = item
-        return item
-
-    def _element(self, parent, element, kind_key: str, text: str, hidden: set[str]) -> QTreeWidgetItem:
-        item = QTreeWidgetItem(parent, [text, element.status, f"{element.confidence:.2f}",
-                                        f"{element.point_support:,}"])
-        item.setData(0, ID_ROLE, element.id)
-        item.setIcon(0, style.status_icon(kind_key, element.status))
-        item.setFlags(item.flags() | Qt.ItemIsUserCheckable)
-        item.setCheckState(0, Qt.Unchecked if element.id in hidden else Qt.Checked)
-        item.setForeground(1, style.STATUS_COLOURS.get(element.status, style.STATUS_COLOURS["proposed"]))
-        tips = (["assumed: " + ", ".join(element.assumed)] if element.assumed else [])
-        if element.id in self.findings:
-            item.setText(0, TO_CHECK_MARK + text)
-            item.setForeground(0, style.TO_CHECK_COLOUR)
-            tips += ["to check:"] + self.findings[element.id]
-        if tips:
-            item.setToolTip(0, "\n".join(tips))
-        self._items[element.id] = item
-        return item
+    def _fill(self, item: QTreeWidgetItem, element, kind_key: str, text: str, shown: tuple) -> None:
+        """Write a row: a group's text, or an element's name, status, confidence, points, icon and
+        tooltip (assumed values, the model checks' findings)."""
+        if element is None:
+            item.setText(0, text)
+            return
+        status, confidence, points, findings, assumed = shown
+        for column, value in enumerate((TO_CHECK_MARK + text if findings else text, status, f"{confidence:.2f}",
+                                        f"{points:,}")):
+            item.setText(column, value)
+        item.setIcon(0, style.status_icon(kind_key, status))
+        item.setForeground(1, style.STATUS_COLOURS.get(status, style.STATUS_COLOURS["proposed"]))
+        item.setForeground(0, style.TO_CHECK_COLOUR if findings else self.palette().text())
+        tips = (["assumed: " + ", ".join(assumed)] if assumed else []) + (["to check:", *findings] if findings else [])
+        item.setToolTip(0, "\n".join(tips))
 
     def _sync_group_check(self, group: QTreeWidgetItem) -> None:
         states = {group.child(i).checkState(0) for i in range(group.childCount())}

@@ -16,6 +16,8 @@ LABEL_FONT = QFont()
 LABEL_FONT.setPointSize(8)
 #: Labels in one column closer than this fraction of the z range are pushed apart (about one text line).
 LABEL_GAP_FRACTION = 0.045
+#: Opacity (0-255) of a storey's wall band in the histogram: (other storeys, the current one).
+STOREY_BAND_ALPHA = (25, 70)
 
 
 def spread_labels(z: np.ndarray, gap: float) -> np.ndarray:
@@ -47,18 +49,21 @@ class ZHistogramView(pg.PlotWidget):
         self._items: list = []
         self.current_storey_id = ""
         self._drawn_key = None
+        self._storey_bands: dict = {}          # storey id -> its wall band
 
     def set_content(self, building, slabs_diag, current_storey_id: str = "") -> None:
         """Draw the histogram of the slabs stage (a dict; anything else: "not available").
         Nothing is redrawn when neither the histogram nor the storeys and slabs changed (a re-run
         of later stages, an edit of a wall)."""
-        key = (id(slabs_diag), current_storey_id, None if building is None else (
+        key = (id(slabs_diag), None if building is None else (
             tuple((s.id, s.name, s.elevation, s.height, s.wall_band_bottom_m, s.wall_band_top_m)
                   for s in building.storeys),
             tuple((s.kind, s.top_z, s.thickness) for s in building.slabs)))
         if key == self._drawn_key:
+            self._mark_current_storey(current_storey_id)      # a storey step: the bands' shade only
             return
         self._drawn_key = key
+        self._storey_bands = {}
         for item in self._items:
             self.removeItem(item)
         self._items = []
@@ -95,13 +100,14 @@ class ZHistogramView(pg.PlotWidget):
         if building is not None:
             for storey in building.storeys:
                 colour = QColor(style.KIND_COLOURS["storey"])
-                colour.setAlpha(70 if storey.id == current_storey_id else 25)
+                colour.setAlpha(STOREY_BAND_ALPHA[storey.id == current_storey_id])
                 if storey.wall_band_top_m > storey.wall_band_bottom_m:
                     band = pg.LinearRegionItem((storey.wall_band_bottom_m, storey.wall_band_top_m),
                                                orientation="horizontal", movable=False,
                                                brush=pg.mkBrush(colour), pen=pg.mkPen(None))
                     band.setZValue(-5)
                     self._keep(band)
+                    self._storey_bands[storey.id] = band
                 left.append((storey.elevation + storey.height / 2,
                              f"{storey.name or storey.id}  {storey.elevation:+.2f} m", QColor(240, 240, 240)))
             for slab in building.slabs:
@@ -126,6 +132,15 @@ class ZHistogramView(pg.PlotWidget):
                 label.setZValue(30)
                 self._keep(label)
         self.autoRange(padding=0.03)
+
+    def _mark_current_storey(self, current_storey_id: str) -> None:
+        """Shade the current storey's wall band darker than the others'."""
+        self.current_storey_id = current_storey_id
+        for storey_id, band in self._storey_bands.items():
+            colour = QColor(style.KIND_COLOURS["storey"])
+            colour.setAlpha(STOREY_BAND_ALPHA[storey_id == current_storey_id])
+            band.setBrush(pg.mkBrush(colour))
+            band.update()
 
     def _keep(self, item, bounds: bool = False):
         self.addItem(item, ignoreBounds=not bounds)

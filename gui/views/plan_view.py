@@ -133,8 +133,8 @@ class PlanView(pg.PlotWidget):
         self._image = pg.ImageItem(autoDownsample=True)   # thin walls stay visible when zoomed out
         self._image.setZValue(-10)
         self.addItem(self._image)
-        self._layers: dict[str, list] = {}      # layer name -> its items (see redraw_overlay)
-        self._layer_keys: dict[str, object] = {}
+        self._layers: dict[tuple, list] = {}    # (storey id, layer name) -> its items (see redraw_overlay)
+        self._layer_keys: dict[tuple, object] = {}
         self._building_layer: list = []
         self._paths: dict = {}
         self._label_parent = None
@@ -452,8 +452,9 @@ class PlanView(pg.PlotWidget):
     # -- overlay -------------------------------------------------------------------------
     @property
     def _overlay(self) -> list:
-        """Every overlay item, all layers."""
-        return [item for items in self._layers.values() for item in items]
+        """Every overlay item of the storey shown, all layers."""
+        shown = self.storey.id if self.storey is not None else None
+        return [item for (storey_id, _), items in self._layers.items() if storey_id == shown for item in items]
 
     def _shown(self) -> tuple[list, list, list, list]:
         """The storey's shown walls, (wall, opening) pairs, spaces and floor slabs (not hidden in
@@ -474,7 +475,8 @@ class PlanView(pg.PlotWidget):
     def redraw_overlay(self) -> None:
         """Draw slabs, spaces, walls and openings of the storey. Each is a layer with a signature of
         what it shows; a layer whose signature is unchanged (e.g. the walls after a re-run of the
-        openings stage) keeps its items, since adding many items to the plot is what takes time."""
+        openings stage) keeps its items, since adding many items to the plot is what takes time.
+        Other storeys' layers are hidden, not removed: stepping back to a storey shows them again."""
         building, storey = self.building, self.storey
         for item in self._handles:
             self.removeItem(item)
@@ -483,6 +485,9 @@ class PlanView(pg.PlotWidget):
             for name in list(self._layers):
                 self._set_layer(name, None, lambda: None)
             return
+        for (storey_id, _), items in self._layers.items():
+            for item in items:
+                item.setVisible(storey_id == storey.id)
         walls, openings, spaces, slabs = self._shown()
         wall_key = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness, w.is_external, w.status, w.confidence)
                          for w in walls)
@@ -504,8 +509,11 @@ class PlanView(pg.PlotWidget):
         if self.selected_id and len(self.selected_ids) <= 1:
             self._add_selection_handles()
 
-    def _set_layer(self, name: str, key, build) -> None:
-        """Rebuild layer `name` with `build()` unless it already shows `key`."""
+    def _set_layer(self, name, key, build) -> None:
+        """Rebuild layer `name` of the storey shown (or the layer (storey id, name)) with `build()`
+        unless it already shows `key`."""
+        if isinstance(name, str):
+            name = (self.storey.id, name)
         if name in self._layers and self._layer_keys.get(name) == key:
             return
         for item in self._layers.pop(name, []):

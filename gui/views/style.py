@@ -1,6 +1,8 @@
 """Colours and small drawing helpers shared by the views and the tree (one look across the app)."""
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
@@ -72,8 +74,10 @@ def density_display(counts: np.ndarray, percentile: float = 98.0) -> np.ndarray:
     return out
 
 
+@functools.lru_cache(maxsize=None)
 def status_icon(kind_key: str, status: str, size: int = 14) -> QIcon:
-    """A square of the kind's colour with a status dot (proposed blue, accepted green, rejected red)."""
+    """A square of the kind's colour with a status dot (proposed blue, accepted green, rejected red);
+    made once per kind and status (a tree of thousands of rows asks for the same few)."""
     pixmap = QPixmap(size, size)
     pixmap.fill(Qt.transparent)
     painter = QPainter(pixmap)
