@@ -1,6 +1,6 @@
 """Times a user sees in the desktop app (offscreen): scan open to the first plan view, one storey
-step, selecting and reviewing (one wall, a whole storey, batch accept and undo), and the re-run after
-changing an opening param, on a tiled copy of the demo building.
+step, selecting and reviewing (one wall, a whole storey, batch accept and undo, a reject, a move),
+and the re-run after changing an opening param, on a tiled copy of the demo building.
 
     QT_QPA_PLATFORM=offscreen /work/venv/bin/python -m bench.bench_gui [--points 10000000]
 
@@ -66,7 +66,8 @@ def main() -> None:
                       ("accept the selection (one undo step)", lambda: window.set_selected_status("accepted")),
                       ("undo it", window.undo_stack.undo),
                       ("reject one wall (model checks included)", lambda: (window.select_element(wall.id),
-                                                                          window.set_selected_status("rejected")))):
+                                                                          window.set_selected_status("rejected"))),
+                      ("move it 0.1 m (joined ends follow)", lambda: window._on_wall_moved(wall.id, "wall", 0.0, 0.1))):
         t0 = time.perf_counter()
         act()
         print(f"{what}: {(time.perf_counter() - t0) * 1000:.0f} ms ({len(window.selection)} selected)")

@@ -1318,3 +1318,31 @@ def test_an_edit_checks_only_its_storey_again(qtbot, review, monkeypatch):
     window.set_selected_status("accepted")              # the checks see no difference: nothing re-runs
     assert calls == [] and wall.status == "accepted"
     assert window.review.report.walls_checked == len(building.walls)
+
+
+def test_a_selected_room_and_slab_are_drawn_selected(qtbot, review):
+    from PySide6.QtGui import QColor
+    from cloud2ifc.gui.views import style
+    window = review
+    building = window.project.building
+    storey = building.storeys[0]
+    room = max(building.spaces_of(storey.id), key=lambda s: s.area_m2)
+    floor = next(s for s in building.slabs if s.storey_id == storey.id and s.kind != "roof")
+    window.plan_view.zoom_to_extent()
+    red = style.KIND_COLOURS["selected"]
+    target = np.array([red.red(), red.green(), red.blue()])
+
+    def selected_pixels() -> int:
+        qtbot.wait(50)
+        image = window.plan_view.grab().toImage()
+        pixels = np.array([[QColor(image.pixel(x, y)).getRgb()[:3] for x in range(0, image.width(), 2)]
+                           for y in range(0, image.height(), 2)])
+        return int((np.abs(pixels - target).sum(axis=2) < 60).sum())
+    window.select_element("")
+    nothing = selected_pixels()
+    window.select_element(room.id)
+    one_room = selected_pixels()
+    save_shot(window.plan_view, "19_selected_room")
+    window.review.select([room.id, floor.id])
+    room_and_floor = selected_pixels()
+    assert one_room - nothing > 100 and room_and_floor - one_room > 100, (nothing, one_room, room_and_floor)

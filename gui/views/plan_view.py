@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
+import shapely
 from PySide6.QtCore import QPoint, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPolygonF, QTransform
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem, QGraphicsSimpleTextItem
@@ -22,6 +23,8 @@ LABEL_FONT.setPointSize(7)
 IMAGE_CACHE_SIZE = 3
 #: How far (m) the "to check" outline stands off an element, so it shows beside the selection's.
 TO_CHECK_MARGIN_M = 0.08
+#: How far (m) inside its outline a selected space's outline is drawn (its outline runs on wall faces).
+SELECTED_SPACE_INSET_M = 0.15
 #: Hit tolerance of a click, in screen pixels.
 CLICK_TOLERANCE_PX = 6
 #: How near (screen pixels) a drawn point must come to a wall end, face or axis to snap to it.
@@ -494,14 +497,18 @@ class PlanView(pg.PlotWidget):
         selected = lambda ids: tuple(sorted((self.selected_ids | self.to_check) & ids)) + (  # noqa: E731
             tuple(sorted(self.to_check & ids)), self.selected_id in ids)
         mode = self.colour_mode
-        self._set_layer("slabs", (mode, tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)),
+        self._set_layer("slabs", (mode, selected({s.id for s in slabs}),
+                                  tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)),
                         lambda: [self._add_slab(s) for s in slabs])
-        self._set_layer("spaces", (mode, tuple((s.id, s.name, s.area_m2, s.confidence, tuple(map(tuple, s.outline)))
-                                               for s in spaces)),
+        self._set_layer("spaces", (mode, selected({s.id for s in spaces}),
+                                   tuple((s.id, s.name, s.area_m2, s.confidence, tuple(map(tuple, s.outline)))
+                                         for s in spaces)),
                         lambda: [self._add_space(s) for s in spaces])
         self._set_layer("walls", (mode, wall_key, selected({w.id for w in walls})),
                         lambda: [self._add_wall(w) for w in walls])
-        self._set_layer("openings", (mode, wall_key, selected({o.id for _, o in openings}),
+        # the openings are drawn from their walls' geometry only (not the walls' status or colour)
+        geometry = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness) for w in walls)
+        self._set_layer("openings", (mode, geometry, selected({o.id for _, o in openings}),
                                      tuple((o.id, o.kind, o.u_start_m, o.width_m, o.status, o.confidence)
                                            for _, o in openings)),
                         lambda: [self._add_opening(w, o) for w, o in openings])
@@ -657,6 +664,8 @@ class PlanView(pg.PlotWidget):
         outline = list(slab.outline) + [slab.outline[0]]
         xs, ys = zip(*outline)
         self._keep(pg.PlotDataItem(xs, ys, pen=pg.mkPen(colour, width=1.5, style=Qt.DashDotLine)), bounds=True)
+        if slab.id in self.selected_ids:
+            self._halo(np.asarray(slab.outline, float), style.KIND_COLOURS["selected"], Qt.SolidLine)
 
     def _add_space(self, space) -> None:
         colour = self._element_colour(space, "space")
@@ -668,6 +677,11 @@ class PlanView(pg.PlotWidget):
             poly.setPen(pg.mkPen(None))
             poly.setZValue(-5)
             self._keep(poly)
+            if space.id in self.selected_ids:
+                # inside the room, off the walls' faces it shares its outline with
+                inner = shapely.Polygon(space.outline).buffer(-SELECTED_SPACE_INSET_M, join_style="mitre")
+                for part in shapely.get_parts(inner):
+                    self._halo(np.asarray(part.exterior.coords[:-1]), style.KIND_COLOURS["selected"], Qt.DashLine)
             centre = label_point(space.outline)
             label = pg.TextItem(html=f"<div style='text-align:center;color:#f0f0f0'><b>{space.name or space.id}"
                                      f"</b><br>{space.area_m2:.1f} m²</div>", anchor=(0.5, 0.5))
