@@ -204,26 +204,26 @@ def overlapping_openings(building: Building, min_area_m2: float = 0.01) -> list[
     and in height."""
     walls = {w.id: w for w in _active(building.walls)}
     by_storey: dict[str, list] = {}
-    for o in _active(building.openings):
+    for k, o in enumerate(_active(building.openings)):
         wall = walls.get(o.wall_id)
         if wall is not None:
             z = wall.base_z + o.sill_m
-            by_storey.setdefault(wall.storey_id, []).append((o, wall, _opening_box(o, wall), z, z + o.height_m))
+            by_storey.setdefault(wall.storey_id, []).append((o, wall, _opening_box(o, wall), z, z + o.height_m, k))
     out = []
     for items in by_storey.values():
         # only cut-outs whose plan boxes and heights overlap are intersected (one array operation)
         bounds = np.array([item[2].bounds for item in items])                  # x0, y0, x1, y1
-        z = np.array([item[3:] for item in items])
+        z = np.array([item[3:5] for item in items])
         near = ((bounds[:, None, 0] <= bounds[None, :, 2]) & (bounds[:, None, 2] >= bounds[None, :, 0])
                 & (bounds[:, None, 1] <= bounds[None, :, 3]) & (bounds[:, None, 3] >= bounds[None, :, 1])
                 & (z[:, None, 0] < z[None, :, 1]) & (z[:, None, 1] > z[None, :, 0]))
         for i, j in zip(*np.nonzero(np.triu(near, k=1))):
-            (a, wa, box_a, _, _), (b, wb, box_b, _, _) = items[i], items[j]
+            (a, wa, box_a, _, _, ka), (b, wb, box_b, _, _, kb) = items[i], items[j]
             area = box_a.intersection(box_b).area
             if area > min_area_m2:
-                out.append(Finding("overlapping_openings", [a.id, b.id],
-                                   f"openings {a.id} ({wa.id}) and {b.id} ({wb.id}) overlap", area))
-    return out
+                out.append(((ka, kb), Finding("overlapping_openings", [a.id, b.id],
+                                              f"openings {a.id} ({wa.id}) and {b.id} ({wb.id}) overlap", area)))
+    return [finding for _, finding in sorted(out, key=lambda pair: pair[0])]      # in the openings' order
 
 
 def uncovered_floor(building: Building, min_area_m2: float = 1.0, min_width_m: float = 0.5,

@@ -1023,22 +1023,26 @@ def test_to_check_filter_lists_what_the_model_checks_flag_with_a_legend(qtbot, w
     assert "W0-stub" in listed() and len(listed()) > len(flagged)
 
 
-def test_a_rejected_stub_is_drawn_clearly(qtbot, review):
+def _pixels_of_colour(qtbot, widget, colour, tolerance: int) -> int:
+    """How many of every other pixel (in x and y) of `widget` as shown are within `tolerance` (sum
+    of the RGB differences) of `colour`."""
     from PySide6.QtGui import QColor
+    qtbot.wait(50)
+    image = widget.grab().toImage()
+    pixels = np.array([[QColor(image.pixel(x, y)).getRgb()[:3] for x in range(0, image.width(), 2)]
+                       for y in range(0, image.height(), 2)])
+    return int((np.abs(pixels - [colour.red(), colour.green(), colour.blue()]).sum(axis=2) < tolerance).sum())
+
+
+def test_a_rejected_stub_is_drawn_clearly(qtbot, review):
     from cloud2ifc.gui.views import style
     window = review
     state, _ = _with_junk(window.project.state)
     window.show_state(state)
     window.plan_view.zoom_to_element("W0-stub", margin_m=1.0)
-    red = style.STATUS_COLOURS["rejected"]
-    target = np.array([red.red(), red.green(), red.blue()])
 
     def rejected_pixels() -> int:
-        qtbot.wait(50)
-        image = window.plan_view.grab().toImage()
-        pixels = np.array([[QColor(image.pixel(x, y)).getRgb()[:3] for x in range(0, image.width(), 2)]
-                           for y in range(0, image.height(), 2)])
-        return int((np.abs(pixels - target).sum(axis=2) < 40).sum())
+        return _pixels_of_colour(qtbot, window.plan_view, style.STATUS_COLOURS["rejected"], 40)
     before = rejected_pixels()
     window.select_element("W0-stub")
     window.actionReject.trigger()
@@ -1321,7 +1325,6 @@ def test_an_edit_checks_only_its_storey_again(qtbot, review, monkeypatch):
 
 
 def test_a_selected_room_and_slab_are_drawn_selected(qtbot, review):
-    from PySide6.QtGui import QColor
     from cloud2ifc.gui.views import style
     window = review
     building = window.project.building
@@ -1329,15 +1332,9 @@ def test_a_selected_room_and_slab_are_drawn_selected(qtbot, review):
     room = max(building.spaces_of(storey.id), key=lambda s: s.area_m2)
     floor = next(s for s in building.slabs if s.storey_id == storey.id and s.kind != "roof")
     window.plan_view.zoom_to_extent()
-    red = style.KIND_COLOURS["selected"]
-    target = np.array([red.red(), red.green(), red.blue()])
 
     def selected_pixels() -> int:
-        qtbot.wait(50)
-        image = window.plan_view.grab().toImage()
-        pixels = np.array([[QColor(image.pixel(x, y)).getRgb()[:3] for x in range(0, image.width(), 2)]
-                           for y in range(0, image.height(), 2)])
-        return int((np.abs(pixels - target).sum(axis=2) < 60).sum())
+        return _pixels_of_colour(qtbot, window.plan_view, style.KIND_COLOURS["selected"], 60)
     window.select_element("")
     nothing = selected_pixels()
     window.select_element(room.id)
