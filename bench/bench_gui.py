@@ -3,13 +3,18 @@ step, selecting and reviewing (one wall, a whole storey, batch accept and undo, 
 and the re-run after changing an opening param, on a tiled copy of the demo building.
 
     QT_QPA_PLATFORM=offscreen /work/venv/bin/python -m bench.bench_gui [--points 10000000]
+    QT_QPA_PLATFORM=offscreen /work/venv/bin/python -m bench.bench_gui --tiled-building 3
 
-The LAZ is written once to /tmp (bench.bench_pipeline.make_tiled_laz). The load average is printed
-because the machine may be shared.
+The LAZ is written once to /tmp (bench.bench_pipeline.make_tiled_laz). With --tiled-building N no
+scan is opened: the demo scan's detected building, copied N x N times side by side, is shown (the
+review times only, for as many elements as a large scan has, in a minute and without its memory).
+The load average is printed because the machine may be shared.
 """
 from __future__ import annotations
 
 import argparse
+import copy
+import dataclasses
 import os
 import time
 
@@ -18,14 +23,35 @@ import numpy as np
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 
+def tiled_state(state, copies_per_side: int, gap_m: float = 6.0):
+    """`state` with its building copied `copies_per_side` x `copies_per_side` times on a grid
+    `gap_m` (m) apart (ids prefixed "t<k>-"); the plan rasters are the original's (first copy)."""
+    building = copy.deepcopy(state.building)
+    ends = np.array([p for w in building.walls for p in (w.start, w.end)])
+    span = ends.max(axis=0) - ends.min(axis=0) + gap_m
+    shifted = lambda points, shift: [list(np.add(p, shift)) for p in points]  # noqa: E731
+    lists = {name: [] for name in ("walls", "openings", "spaces", "slabs")}
+    for k in range(copies_per_side ** 2):
+        shift, tag = span * [k % copies_per_side, k // copies_per_side], f"t{k}-"
+        lists["walls"] += [dataclasses.replace(w, id=tag + w.id, start=list(np.add(w.start, shift)),
+                                               end=list(np.add(w.end, shift))) for w in building.walls]
+        lists["openings"] += [dataclasses.replace(o, id=tag + o.id, wall_id=tag + o.wall_id) for o in building.openings]
+        for name in ("spaces", "slabs"):
+            lists[name] += [dataclasses.replace(e, id=tag + e.id, outline=shifted(e.outline, shift))
+                            for e in getattr(building, name)]
+    return dataclasses.replace(state, building=dataclasses.replace(building, **lists))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=float, default=10e6)
+    parser.add_argument("--tiled-building", type=int, default=0, metavar="N",
+                        help="open no scan: show the demo's building copied N x N times (review times only)")
     args = parser.parse_args()
     points = int(args.points)
-    from bench.bench_pipeline import make_tiled_laz
     path = f"/tmp/cloud2ifc_gui_bench_{points}.laz"
-    if not os.path.isfile(path):
+    if not args.tiled_building and not os.path.isfile(path):
+        from bench.bench_pipeline import make_tiled_laz
         make_tiled_laz(path, points)
     from PySide6.QtCore import QEventLoop, QSettings, QTimer
     from cloud2ifc.gui.app import create_main_window
@@ -49,17 +75,31 @@ def main() -> None:
         gaps = max(b - a for a, b in zip(ticks, ticks[1:])) if len(ticks) > 1 else seconds
         return got[0], seconds, gaps
 
-    print(f"load average {os.getloadavg()[0]:.1f}; {path}")
-    status, seconds, gap = wait(lambda: window.open_path(path))
-    building = window.project.building
-    if status != "finished":
-        raise SystemExit(f"open {status} after {seconds:.1f} s:\n" + "\n".join(window.log_panel.lines[-5:]))
-    print(f"open to first plan view: {seconds:.1f} s ({status}; {len(building.storeys)} storeys, "
-          f"{len(building.walls)} walls, {len(building.openings)} openings; longest GUI stall {gap:.2f} s)")
-    print("  stages: " + ", ".join(f"{k} {v:.1f}s" for k, v in window.project.state.timings.items()))
-    window.next_storey()
+    if args.tiled_building:
+        from cloud2ifc.engine import RESOURCES, pipeline
+        from cloud2ifc.engine.io import read_cloud
+        from cloud2ifc.engine.params import Params
+        print(f"load average {os.getloadavg()[0]:.1f}; the demo's building {args.tiled_building} x "
+              f"{args.tiled_building} times")
+        window.show_state(tiled_state(pipeline.run(read_cloud(RESOURCES / "demo" / "demo_scan.laz"), Params()),
+                                      args.tiled_building))
+        building = window.project.building
+        print(f"{len(building.storeys)} storeys, {len(building.walls)} walls, {len(building.openings)} openings, "
+              f"{len(building.spaces)} spaces")
+    else:
+        print(f"load average {os.getloadavg()[0]:.1f}; {path}")
+        status, seconds, gap = wait(lambda: window.open_path(path))
+        building = window.project.building
+        if status != "finished":
+            raise SystemExit(f"open {status} after {seconds:.1f} s:\n" + "\n".join(window.log_panel.lines[-5:]))
+        print(f"open to first plan view: {seconds:.1f} s ({status}; {len(building.storeys)} storeys, "
+              f"{len(building.walls)} walls, {len(building.openings)} openings; longest GUI stall {gap:.2f} s)")
+        print("  stages: " + ", ".join(f"{k} {v:.1f}s" for k, v in window.project.state.timings.items()))
+    for what, step in (("storey step, first visit", window.next_storey), ("storey step back", window.previous_storey),
+                       ("storey step again", window.next_storey)):
+        step()
+        print(f"{what}: {window.timings['storey step'] * 1000:.0f} ms")
     window.previous_storey()
-    print(f"storey step: {window.timings['storey step'] * 1000:.0f} ms")
     wall = max(building.walls_of(building.storeys[0].id), key=lambda w: w.length)
     for what, act in (("select a wall", lambda: window.select_element(wall.id)),
                       ("select the storey's walls and openings", window.review.select_storey),
@@ -71,6 +111,9 @@ def main() -> None:
         t0 = time.perf_counter()
         act()
         print(f"{what}: {(time.perf_counter() - t0) * 1000:.0f} ms ({len(window.selection)} selected)")
+    if args.tiled_building:
+        window.close()
+        return
     z = window.project.state.cloud.xyz[:, 2]
     first = building.storeys[0]
     storey_points = np.count_nonzero((z >= first.elevation) & (z < first.elevation + first.height))

@@ -494,24 +494,24 @@ class PlanView(pg.PlotWidget):
         walls, openings, spaces, slabs = self._shown()
         wall_key = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness, w.is_external, w.status, w.confidence)
                          for w in walls)
-        selected = lambda ids: tuple(sorted((self.selected_ids | self.to_check) & ids)) + (  # noqa: E731
-            tuple(sorted(self.to_check & ids)), self.selected_id in ids)
         mode = self.colour_mode
-        self._set_layer("slabs", (mode, selected({s.id for s in slabs}),
-                                  tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)),
-                        lambda: [self._add_slab(s) for s in slabs])
-        self._set_layer("spaces", (mode, selected({s.id for s in spaces}),
-                                   tuple((s.id, s.name, s.area_m2, s.confidence, tuple(map(tuple, s.outline)))
-                                         for s in spaces)),
-                        lambda: [self._add_space(s) for s in spaces])
-        self._set_layer("walls", (mode, wall_key, selected({w.id for w in walls})),
+        slab_key = tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)
+        space_key = tuple((s.id, s.name, s.area_m2, s.confidence, tuple(map(tuple, s.outline))) for s in spaces)
+        self._set_layer("slabs", (mode, slab_key), lambda: [self._add_slab(s) for s in slabs])
+        self._set_layer("spaces", (mode, space_key), lambda: [self._add_space(s) for s in spaces])
+        self._set_layer("walls", (mode, wall_key, tuple(sorted(self.to_check & {w.id for w in walls}))),
                         lambda: [self._add_wall(w) for w in walls])
         # the openings are drawn from their walls' geometry only (not the walls' status or colour)
         geometry = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness) for w in walls)
-        self._set_layer("openings", (mode, geometry, selected({o.id for _, o in openings}),
-                                     tuple((o.id, o.kind, o.u_start_m, o.width_m, o.status, o.confidence)
-                                           for _, o in openings)),
+        opening_key = tuple((o.id, o.kind, o.u_start_m, o.width_m, o.status, o.confidence) for _, o in openings)
+        self._set_layer("openings", (mode, geometry, tuple(sorted(self.to_check & {o.id for _, o in openings})),
+                                     opening_key),
                         lambda: [self._add_opening(w, o) for w, o in openings])
+        # the selection's marks are a layer of their own: selecting redraws only them
+        shown = {e.id for e in walls + spaces + slabs} | {o.id for _, o in openings}
+        self._set_layer("selection", (tuple(sorted(self.selected_ids & shown)), geometry, opening_key, slab_key,
+                                      space_key),
+                        lambda: self._add_selection(walls, openings, spaces, slabs))
         self._set_layer("marker", self._first_click, self._add_first_click)
         if self.selected_id and len(self.selected_ids) <= 1:
             self._add_selection_handles()
@@ -606,8 +606,6 @@ class PlanView(pg.PlotWidget):
             axis.lineTo(*wall.end)
         if wall.id in self.to_check:
             self._halo(wall_outline(wall, TO_CHECK_MARGIN_M), style.TO_CHECK_COLOUR, Qt.DashLine)
-        if wall.id in self.selected_ids:
-            self._halo(outline, style.KIND_COLOURS["selected"], Qt.SolidLine)
         mid = (np.asarray(wall.start) + np.asarray(wall.end)) / 2 + wall.normal * (wall.thickness / 2 + 0.05)
         self._label(wall.id, (225, 225, 225, 190), mid, (0.5, 1.0))
 
@@ -622,7 +620,6 @@ class PlanView(pg.PlotWidget):
         n, half = wall.normal, wall.thickness / 2
         kind_key = "door" if opening.kind == "door" else "window"
         colour = self._element_colour(opening, kind_key)
-        selected = opening.id in self.selected_ids
         # the opening cuts the wall: paint its footprint in the canvas colour
         gap = self._path(colour, 1, Qt.SolidLine, QColor(18, 18, 24, 230), 2)
         gap.addPolygon(_polygon([a + n * half, b + n * half, b - n * half, a - n * half]))
@@ -634,8 +631,15 @@ class PlanView(pg.PlotWidget):
         rejected = opening.status == "rejected"
         if rejected:
             colour = style.STATUS_COLOURS["rejected"]
-        path = self._path(style.KIND_COLOURS["selected"] if selected else colour, 3 if selected else 2,
-                          Qt.DashLine if rejected and not selected else Qt.SolidLine, None, 3)
+        self._opening_symbol(self._path(colour, 2, Qt.DashLine if rejected else Qt.SolidLine, None, 3), wall, opening)
+        tag = "D" if opening.kind == "door" else "W"
+        self._label(f"{tag} {opening.width_m * 100:.0f}", colour, (a + b) / 2 - n * (half + 0.05), (0.5, 0.0))
+
+    @staticmethod
+    def _opening_symbol(path: QPainterPath, wall, opening) -> None:
+        """Add an opening's plan symbol to `path`: a door's leaf and swing, a window's frame and glass."""
+        a, b = opening_span(wall, opening)
+        n, half = wall.normal, wall.thickness / 2
         if opening.kind == "door":
             # leaf drawn open at 90 degrees from the hinge `a`, and the swing arc to `b`
             width = opening.width_m
@@ -656,16 +660,12 @@ class PlanView(pg.PlotWidget):
             path.lineTo(*(a - n * half))
             path.moveTo(*(b + n * half))
             path.lineTo(*(b - n * half))
-        tag = "D" if opening.kind == "door" else "W"
-        self._label(f"{tag} {opening.width_m * 100:.0f}", colour, (a + b) / 2 - n * (half + 0.05), (0.5, 0.0))
 
     def _add_slab(self, slab) -> None:
         colour = self._element_colour(slab, "slab")
         outline = list(slab.outline) + [slab.outline[0]]
         xs, ys = zip(*outline)
         self._keep(pg.PlotDataItem(xs, ys, pen=pg.mkPen(colour, width=1.5, style=Qt.DashDotLine)), bounds=True)
-        if slab.id in self.selected_ids:
-            self._halo(np.asarray(slab.outline, float), style.KIND_COLOURS["selected"], Qt.SolidLine)
 
     def _add_space(self, space) -> None:
         colour = self._element_colour(space, "space")
@@ -677,17 +677,32 @@ class PlanView(pg.PlotWidget):
             poly.setPen(pg.mkPen(None))
             poly.setZValue(-5)
             self._keep(poly)
-            if space.id in self.selected_ids:
-                # inside the room, off the walls' faces it shares its outline with
-                inner = shapely.Polygon(space.outline).buffer(-SELECTED_SPACE_INSET_M, join_style="mitre")
-                for part in shapely.get_parts(inner):
-                    self._halo(np.asarray(part.exterior.coords[:-1]), style.KIND_COLOURS["selected"], Qt.DashLine)
             centre = label_point(space.outline)
             label = pg.TextItem(html=f"<div style='text-align:center;color:#f0f0f0'><b>{space.name or space.id}"
                                      f"</b><br>{space.area_m2:.1f} m²</div>", anchor=(0.5, 0.5))
             label.setPos(*centre)
             label.setZValue(6)
             self._keep(label)
+
+    def _add_selection(self, walls, openings, spaces, slabs) -> None:
+        """The selected elements' marks: a wall's and a slab's outline, an opening's symbol, a room's
+        outline just inside its walls (its own outline runs on their faces), in the selected colour."""
+        colour, ids = style.KIND_COLOURS["selected"], self.selected_ids
+        for wall in walls:
+            if wall.id in ids:
+                self._halo(wall_outline(wall), colour, Qt.SolidLine)
+        symbols = self._path(colour, 3, Qt.SolidLine, None, 4)
+        for wall, opening in openings:
+            if opening.id in ids:
+                self._opening_symbol(symbols, wall, opening)
+        for slab in slabs:
+            if slab.id in ids:
+                self._halo(np.asarray(slab.outline, float), colour, Qt.SolidLine)
+        rooms = [s for s in spaces if s.id in ids]
+        for inner in shapely.buffer([shapely.Polygon(s.outline) for s in rooms], -SELECTED_SPACE_INSET_M,
+                                    join_style="mitre") if rooms else ():
+            for part in shapely.get_parts(inner):
+                self._halo(np.asarray(part.exterior.coords[:-1]), colour, Qt.DashLine)
 
     def _add_selection_handles(self) -> None:
         try:
