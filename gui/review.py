@@ -15,9 +15,9 @@ from cloud2ifc.engine.edits import REVIEWED_LISTS, review_counts, storey_element
 from cloud2ifc.gui.commands import DeleteElementCommand, SetManyFieldsCommand
 
 #: The prompt of the select tool (the default one), in the status bar.
-SELECT_PROMPT = ("Click selects, Ctrl+click adds or removes, Shift+drag a box selects the walls, openings, "
-                 "spaces and slab wholly inside it (Ctrl+Shift adds); A accepts, R rejects, Shift+A accepts "
-                 "the rest of the storey")
+#: (short enough for the status bar of a 1366-pixel screen; F1 lists the rest)
+SELECT_PROMPT = ("Click selects (Ctrl toggles); Shift+drag boxes walls, openings, rooms and slab wholly inside; "
+                 "A accepts, R rejects, Shift+A the rest")
 
 
 class Review:

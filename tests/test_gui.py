@@ -899,7 +899,7 @@ def test_box_select_then_accept_all_is_one_undo_step_and_the_counter_follows(qtb
     assert len([e for e in enclosed if e in building.spaces]) >= 5 and any(e in building.slabs for e in enclosed)
     expected = ({w.id for w in walls} | {o.id for w in walls for o in building.openings_of(w.id)}
                 | {e.id for e in enclosed})
-    assert "spaces and slab wholly inside" in window.stage_label.text()      # the prompt says what a box takes
+    assert "rooms and slab wholly inside" in window.stage_label.text()       # the prompt says what a box takes
     total = review_counts(building)[1]
     storey_total = review_counts(building, storey.id)[1]
     assert total == len(building.walls) + len(building.openings) + len(building.slabs) + len(building.spaces)
