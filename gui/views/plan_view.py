@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
+import shapely
 from PySide6.QtCore import QPoint, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPolygonF, QTransform
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem, QGraphicsSimpleTextItem
@@ -22,6 +23,8 @@ LABEL_FONT.setPointSize(7)
 IMAGE_CACHE_SIZE = 3
 #: How far (m) the "to check" outline stands off an element, so it shows beside the selection's.
 TO_CHECK_MARGIN_M = 0.08
+#: How far (m) inside its outline a selected space's outline is drawn (its outline runs on wall faces).
+SELECTED_SPACE_INSET_M = 0.15
 #: Hit tolerance of a click, in screen pixels.
 CLICK_TOLERANCE_PX = 6
 #: How near (screen pixels) a drawn point must come to a wall end, face or axis to snap to it.
@@ -31,6 +34,11 @@ FIRST_POINT_PROMPT = ("Add wall: click its first end (snaps to wall ends, faces 
                       "Esc ends the tool)")
 SECOND_POINT_PROMPT = ("Add wall: click its second end, or type its length [<angle] and Enter; "
                        "now {length:.2f} m at {angle:.0f}\u00b0{snap}{typed}")
+#: The Move tool's prompts.
+MOVE_PICK_PROMPT = ("Move {wall}: click one of its ends to move that end, or the wall to move it whole; or type "
+                    "a distance<angle (e.g. 1,2<0) and Enter to move it whole; Esc ends the tool{typed}")
+MOVE_TO_PROMPT = ("Move {what}: click where it goes (snaps; Shift: no snap), or type a distance [<angle] and "
+                  "Enter; now {length:.2f} m at {angle:.0f}\u00b0{snap}{typed}")
 
 
 def wall_outline(wall, margin_m: float = 0.0) -> np.ndarray:
@@ -113,6 +121,7 @@ class PlanView(pg.PlotWidget):
     cursorMoved = Signal(float, float)
     wallEndMoved = Signal(str, str, float, float)     # wall id, "start" | "end", x, y
     wallDrawn = Signal(float, float, float, float)    # x0, y0, x1, y1
+    wallMoved = Signal(str, str, float, float)        # the Move tool: wall id, "wall" | "start" | "end", dx, dy
     elementMenuRequested = Signal(str, QPoint)        # element id, global screen position
     promptChanged = Signal(str)                       # what the active tool asks for, for the status bar
 
@@ -127,8 +136,8 @@ class PlanView(pg.PlotWidget):
         self._image = pg.ImageItem(autoDownsample=True)   # thin walls stay visible when zoomed out
         self._image.setZValue(-10)
         self.addItem(self._image)
-        self._layers: dict[str, list] = {}      # layer name -> its items (see redraw_overlay)
-        self._layer_keys: dict[str, object] = {}
+        self._layers: dict[tuple, list] = {}    # (storey id, layer name) -> its items (see redraw_overlay)
+        self._layer_keys: dict[tuple, object] = {}
         self._building_layer: list = []
         self._paths: dict = {}
         self._label_parent = None
@@ -147,9 +156,13 @@ class PlanView(pg.PlotWidget):
         self.selected_ids: set[str] = set()      # every selected element, the primary one included
         self.to_check: set[str] = set()          # ids a model check flagged
         self.colour_mode = "kind"
+        self._fill_legend()
         self.show_mask = False
         self.add_wall_mode = False
         self._first_click = None
+        self.move_wall_id = ""            # the Move tool's wall ("" when the tool is off)
+        self._move_which = ""             # what it moves once a base point is picked: "wall", "start", "end"
+        self._move_base = None            # the picked base point
         self._typed = ""                  # a length [<angle] typed while drawing
         self._cursor = None               # the last snapped cursor point while drawing
         self._draft = pg.PlotDataItem([], [], pen=pg.mkPen(style.KIND_COLOURS["user"], width=2, style=Qt.DashLine))
@@ -164,15 +177,26 @@ class PlanView(pg.PlotWidget):
         self.scene().sigMouseMoved.connect(self._on_move)
 
     def _build_legend(self) -> pg.LegendItem:
-        """The key to the plan, in its top-left corner: element kinds by colour, review states and
-        "to check" by line."""
+        """The key to the plan, in its top-left corner (filled by `_fill_legend`)."""
         legend = pg.LegendItem(offset=(8, 8), labelTextSize="8pt", labelTextColor=(230, 230, 230),
                                brush=pg.mkBrush(18, 18, 24, 210), pen=pg.mkPen(90, 90, 100))
         legend.setParentItem(self.getViewBox())
-        for key, name in (("wall_external", "exterior wall"), ("wall_internal", "interior wall"),
-                          ("wall_unknown", "wall, side unknown"), ("door", "door"), ("window", "window"),
-                          ("slab", "slab edge"), ("space", "space")):
-            colour = style.KIND_COLOURS[key]
+        return legend
+
+    def _fill_legend(self) -> None:
+        """The legend's entries for the colour mode: element kinds by colour, or the confidence
+        scale when elements are coloured by confidence; then review states and "to check" by line."""
+        legend = self.legend
+        legend.clear()
+        if self.colour_mode == "confidence":
+            swatches = [(style.confidence_colour(c), f"confidence {c:.2f}" + note)
+                        for c, note in ((1.0, " (high)"), (0.75, ""), (0.5, ""), (0.25, ""), (0.0, " (low)"))]
+        else:
+            swatches = [(style.KIND_COLOURS[key], name) for key, name in (
+                ("wall_external", "exterior wall"), ("wall_internal", "interior wall"),
+                ("wall_unknown", "wall, side unknown"), ("door", "door"), ("window", "window"),
+                ("slab", "slab edge"), ("space", "space"))]
+        for colour, name in swatches:
             legend.addItem(pg.ScatterPlotItem(symbol="s", size=10, brush=pg.mkBrush(colour), pen=pg.mkPen(colour)),
                            name)
         grey = QColor(200, 200, 200)
@@ -181,7 +205,6 @@ class PlanView(pg.PlotWidget):
                           (pg.mkPen(style.TO_CHECK_COLOUR, width=3, style=Qt.DashLine), "to check"),
                           (pg.mkPen(style.KIND_COLOURS["selected"], width=3), "selected")):
             legend.addItem(pg.PlotDataItem([], [], pen=pen), name)
-        return legend
 
     def legend_entries(self) -> list[str]:
         """The legend's labels, top to bottom."""
@@ -200,8 +223,9 @@ class PlanView(pg.PlotWidget):
             self.zoom_to_extent()
 
     def set_colour_mode(self, mode: str) -> None:
-        """"kind" or "confidence"."""
+        """"kind" or "confidence" (the legend follows)."""
         self.colour_mode = mode
+        self._fill_legend()
         self.redraw_overlay()
 
     def set_show_mask(self, show: bool) -> None:
@@ -221,14 +245,27 @@ class PlanView(pg.PlotWidget):
 
     def set_add_wall_mode(self, on: bool) -> None:
         self.add_wall_mode = bool(on)
-        self._first_click = None
+        self._start_tool(on)
+        if on:
+            self.promptChanged.emit(FIRST_POINT_PROMPT)
+
+    def set_move_wall(self, wall_id: str) -> None:
+        """Start the Move tool on wall `wall_id` ("" ends it): the user picks an end or the wall
+        (the base point), then clicks where it goes or types a distance and angle."""
+        self.move_wall_id = wall_id or ""
+        self._start_tool(bool(wall_id))
+        if wall_id:
+            self.promptChanged.emit(MOVE_PICK_PROMPT.format(wall=wall_id, typed=""))
+
+    def _start_tool(self, on: bool) -> None:
+        """Clear what a drawing tool held (first point, base point, typed text, rubber band)."""
+        self._first_click = self._move_base = None
+        self._move_which = ""
         self._typed = ""
         self._draft.setData([], [])
         self._snap_marker.setData([], [])
         self.setCursor(Qt.CrossCursor if on else Qt.ArrowCursor)
         self.redraw_overlay()
-        if on:
-            self.promptChanged.emit(FIRST_POINT_PROMPT)
 
     def snap(self, x: float, y: float, anchor=None, exclude=()) -> tuple[np.ndarray, str]:
         """(x, y) snapped to the shown walls of the storey (gui.drafting.snap_point) within
@@ -238,28 +275,52 @@ class PlanView(pg.PlotWidget):
         tolerance = SNAP_TOLERANCE_PX * abs(self.getViewBox().viewPixelSize()[0])
         return snap_point(walls, (x, y), tolerance, anchor=anchor, exclude=exclude)
 
+    def _anchor(self):
+        """The point the active tool measures from (a drawn wall's first end, a moved element's
+        base point), or None."""
+        return self._first_click if self.add_wall_mode else self._move_base
+
+    def _move_target(self) -> str:
+        """What the Move tool moves, for the prompt: "W0-3", "the start of W0-3"."""
+        return self.move_wall_id if self._move_which in ("", "wall") else f"the {self._move_which} of {self.move_wall_id}"
+
     def _update_draft(self, x: float, y: float, snapping: bool = True) -> None:
-        """Move the drawing tool's cursor: snap it, draw the rubber band from the first point, and
-        say the length and angle in the prompt."""
-        point, kind = self.snap(x, y, anchor=self._first_click) if snapping else (np.array([x, y]), "")
+        """Move the drawing tool's cursor: snap it, draw the rubber band from the first (or base)
+        point, and say the length and angle in the prompt."""
+        anchor = self._anchor()
+        exclude = (self.move_wall_id,) if self.move_wall_id else ()
+        other = self._moved_end_anchor()
+        point, kind = self.snap(x, y, anchor=anchor if other is None else other, exclude=exclude) if snapping \
+            else (np.array([x, y]), "")
         self._cursor = point
         self._snap_marker.setData([point[0]], [point[1]]) if kind else self._snap_marker.setData([], [])
-        if self._first_click is None:
-            self.promptChanged.emit(FIRST_POINT_PROMPT + (f" [{kind}]" if kind else ""))
+        typed = f"; typed: {self._typed}" if self._typed else ""
+        if anchor is None:
+            self.promptChanged.emit(FIRST_POINT_PROMPT + (f" [{kind}]" if kind else "") if self.add_wall_mode
+                                    else MOVE_PICK_PROMPT.format(wall=self.move_wall_id, typed=typed))
             return
-        a = np.asarray(self._first_click, float)
+        a = np.asarray(anchor, float)
         self._draft.setData([a[0], point[0]], [a[1], point[1]])
         v = point - a
-        self.promptChanged.emit(SECOND_POINT_PROMPT.format(
-            length=float(np.hypot(*v)), angle=float(np.degrees(np.arctan2(v[1], v[0]))),
-            snap=f" [{kind}]" if kind else "", typed=f"; typed: {self._typed}" if self._typed else ""))
+        prompt = SECOND_POINT_PROMPT if self.add_wall_mode else MOVE_TO_PROMPT
+        self.promptChanged.emit(prompt.format(
+            what=self._move_target(), length=float(np.hypot(*v)), angle=float(np.degrees(np.arctan2(v[1], v[0]))),
+            snap=f" [{kind}]" if kind else "", typed=typed))
+
+    def _moved_end_anchor(self):
+        """Moving one end of a wall: its other end (a snap squares the wall up from there)."""
+        if self.move_wall_id and self._move_which in ("start", "end") and self.building is not None:
+            wall = self.building.wall(self.move_wall_id)
+            return wall.end if self._move_which == "start" else wall.start
+        return None
 
     def keyPressEvent(self, event) -> None:
-        """While drawing a wall from its first point: digits, a decimal point or comma, "<" or a
-        space and an angle, then Enter draw it that long (along the cursor's direction when no angle
-        is typed); Backspace edits what was typed."""
+        """While drawing a wall from its first point, or moving a wall or a wall end: digits, a
+        decimal point or comma, "<" or a space and an angle, then Enter draw it that long or move
+        it that far (along the cursor's direction when no angle is typed); Backspace edits what was
+        typed."""
         text = event.text()
-        if not self.add_wall_mode or self._first_click is None:
+        if not self.move_wall_id and (not self.add_wall_mode or self._first_click is None):
             super().keyPressEvent(event)
             return
         if event.key() in (Qt.Key_Return, Qt.Key_Enter) and self._typed:
@@ -274,22 +335,37 @@ class PlanView(pg.PlotWidget):
         event.accept()
         if self._cursor is not None:
             self._update_draft(*self._cursor, snapping=False)
+        elif self.move_wall_id:
+            self.promptChanged.emit(MOVE_PICK_PROMPT.format(wall=self.move_wall_id, typed=f"; typed: {self._typed}"))
 
     def _finish_typed(self) -> None:
+        tool = "Add wall" if self.add_wall_mode else f"Move {self.move_wall_id}"
         try:
             length, angle = parse_length_angle(self._typed)
+            a = self._anchor()
+            if angle is None and (a is None or self._cursor is None):
+                raise ValueError("type an angle too (e.g. 1,2<0: 1.2 m towards +x), or click a base point first")
         except ValueError as exc:
             self._typed = ""
-            self.promptChanged.emit(f"Add wall: {exc}")
+            self.promptChanged.emit(f"{tool}: {exc}")
             return
-        a = np.asarray(self._first_click, float)
+        a = np.zeros(2) if a is None else np.asarray(a, float)
         if angle is None:
-            v = (self._cursor if self._cursor is not None else a + [1.0, 0.0]) - a
+            v = np.asarray(self._cursor, float) - a
             angle = float(np.degrees(np.arctan2(v[1], v[0]))) if np.hypot(*v) > 1e-9 else 0.0
-        b = a + length * np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
-        self._first_click, self._typed = None, ""
+        step = length * np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
+        self._finish(a, a + step)
+
+    def _finish(self, a: np.ndarray, b: np.ndarray) -> None:
+        """The active tool's second point is `b`: draw the wall a-b, or move by b - a."""
+        wall_id, which = self.move_wall_id, self._move_which or "wall"
+        self._first_click = self._move_base = None
+        self._typed = ""
         self._draft.setData([], [])
-        self.wallDrawn.emit(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+        if self.add_wall_mode:
+            self.wallDrawn.emit(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+        else:
+            self.wallMoved.emit(wall_id, which, float(b[0] - a[0]), float(b[1] - a[1]))
 
     def zoom_to_extent(self) -> None:
         box = self._extent()
@@ -379,13 +455,31 @@ class PlanView(pg.PlotWidget):
     # -- overlay -------------------------------------------------------------------------
     @property
     def _overlay(self) -> list:
-        """Every overlay item, all layers."""
-        return [item for items in self._layers.values() for item in items]
+        """Every overlay item of the storey shown, all layers."""
+        shown = self.storey.id if self.storey is not None else None
+        return [item for (storey_id, _), items in self._layers.items() if storey_id == shown for item in items]
+
+    def _shown(self) -> tuple[list, list, list, list]:
+        """The storey's shown walls, (wall, opening) pairs, spaces and floor slabs (not hidden in
+        the tree); the openings grouped by wall once, not looked up wall by wall."""
+        building, storey = self.building, self.storey
+        walls = [w for w in building.walls if w.storey_id == storey.id and w.id not in self.hidden]
+        by_wall: dict[str, list] = {}
+        for o in building.openings:
+            if o.id not in self.hidden:
+                by_wall.setdefault(o.wall_id, []).append(o)
+        openings = [(w, o) for w in walls for o in by_wall.get(w.id, ())]
+        spaces = [s for s in building.spaces if s.storey_id == storey.id and len(s.outline) >= 3
+                  and s.id not in self.hidden]
+        slabs = [s for s in building.slabs if s.storey_id == storey.id and s.kind != "roof"
+                 and len(s.outline) >= 3 and s.id not in self.hidden]
+        return walls, openings, spaces, slabs
 
     def redraw_overlay(self) -> None:
         """Draw slabs, spaces, walls and openings of the storey. Each is a layer with a signature of
         what it shows; a layer whose signature is unchanged (e.g. the walls after a re-run of the
-        openings stage) keeps its items, since adding many items to the plot is what takes time."""
+        openings stage) keeps its items, since adding many items to the plot is what takes time.
+        Other storeys' layers are hidden, not removed: stepping back to a storey shows them again."""
         building, storey = self.building, self.storey
         for item in self._handles:
             self.removeItem(item)
@@ -394,33 +488,39 @@ class PlanView(pg.PlotWidget):
             for name in list(self._layers):
                 self._set_layer(name, None, lambda: None)
             return
-        slabs = [s for s in building.slabs if s.storey_id == storey.id and s.kind != "roof"
-                 and len(s.outline) >= 3 and s.id not in self.hidden]
-        spaces = [s for s in building.spaces_of(storey.id) if s.id not in self.hidden]
-        walls = [w for w in building.walls_of(storey.id) if w.id not in self.hidden]
-        openings = [(w, o) for w in walls for o in building.openings_of(w.id) if o.id not in self.hidden]
+        for (storey_id, _), items in self._layers.items():
+            for item in items:
+                item.setVisible(storey_id == storey.id)
+        walls, openings, spaces, slabs = self._shown()
         wall_key = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness, w.is_external, w.status, w.confidence)
                          for w in walls)
-        selected = lambda ids: tuple(sorted((self.selected_ids | self.to_check) & ids)) + (  # noqa: E731
-            tuple(sorted(self.to_check & ids)), self.selected_id in ids)
         mode = self.colour_mode
-        self._set_layer("slabs", (mode, tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)),
-                        lambda: [self._add_slab(s) for s in slabs])
-        self._set_layer("spaces", (mode, tuple((s.id, s.name, s.area_m2, s.confidence, tuple(map(tuple, s.outline)))
-                                               for s in spaces)),
-                        lambda: [self._add_space(s) for s in spaces])
-        self._set_layer("walls", (mode, wall_key, selected({w.id for w in walls})),
+        slab_key = tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)
+        space_key = tuple((s.id, s.name, s.area_m2, s.confidence, tuple(map(tuple, s.outline))) for s in spaces)
+        self._set_layer("slabs", (mode, slab_key), lambda: [self._add_slab(s) for s in slabs])
+        self._set_layer("spaces", (mode, space_key), lambda: [self._add_space(s) for s in spaces])
+        self._set_layer("walls", (mode, wall_key, tuple(sorted(self.to_check & {w.id for w in walls}))),
                         lambda: [self._add_wall(w) for w in walls])
-        self._set_layer("openings", (mode, wall_key, selected({o.id for _, o in openings}),
-                                     tuple((o.id, o.kind, o.u_start_m, o.width_m, o.status, o.confidence)
-                                           for _, o in openings)),
+        # the openings are drawn from their walls' geometry only (not the walls' status or colour)
+        geometry = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness) for w in walls)
+        opening_key = tuple((o.id, o.kind, o.u_start_m, o.width_m, o.status, o.confidence) for _, o in openings)
+        self._set_layer("openings", (mode, geometry, tuple(sorted(self.to_check & {o.id for _, o in openings})),
+                                     opening_key),
                         lambda: [self._add_opening(w, o) for w, o in openings])
+        # the selection's marks are a layer of their own: selecting redraws only them
+        shown = {e.id for e in walls + spaces + slabs} | {o.id for _, o in openings}
+        self._set_layer("selection", (tuple(sorted(self.selected_ids & shown)), geometry, opening_key, slab_key,
+                                      space_key),
+                        lambda: self._add_selection(walls, openings, spaces, slabs))
         self._set_layer("marker", self._first_click, self._add_first_click)
         if self.selected_id and len(self.selected_ids) <= 1:
             self._add_selection_handles()
 
-    def _set_layer(self, name: str, key, build) -> None:
-        """Rebuild layer `name` with `build()` unless it already shows `key`."""
+    def _set_layer(self, name, key, build) -> None:
+        """Rebuild layer `name` of the storey shown (or the layer (storey id, name)) with `build()`
+        unless it already shows `key`."""
+        if isinstance(name, str):
+            name = (self.storey.id, name)
         if name in self._layers and self._layer_keys.get(name) == key:
             return
         for item in self._layers.pop(name, []):
@@ -506,8 +606,6 @@ class PlanView(pg.PlotWidget):
             axis.lineTo(*wall.end)
         if wall.id in self.to_check:
             self._halo(wall_outline(wall, TO_CHECK_MARGIN_M), style.TO_CHECK_COLOUR, Qt.DashLine)
-        if wall.id in self.selected_ids:
-            self._halo(outline, style.KIND_COLOURS["selected"], Qt.SolidLine)
         mid = (np.asarray(wall.start) + np.asarray(wall.end)) / 2 + wall.normal * (wall.thickness / 2 + 0.05)
         self._label(wall.id, (225, 225, 225, 190), mid, (0.5, 1.0))
 
@@ -522,7 +620,6 @@ class PlanView(pg.PlotWidget):
         n, half = wall.normal, wall.thickness / 2
         kind_key = "door" if opening.kind == "door" else "window"
         colour = self._element_colour(opening, kind_key)
-        selected = opening.id in self.selected_ids
         # the opening cuts the wall: paint its footprint in the canvas colour
         gap = self._path(colour, 1, Qt.SolidLine, QColor(18, 18, 24, 230), 2)
         gap.addPolygon(_polygon([a + n * half, b + n * half, b - n * half, a - n * half]))
@@ -534,8 +631,15 @@ class PlanView(pg.PlotWidget):
         rejected = opening.status == "rejected"
         if rejected:
             colour = style.STATUS_COLOURS["rejected"]
-        path = self._path(style.KIND_COLOURS["selected"] if selected else colour, 3 if selected else 2,
-                          Qt.DashLine if rejected and not selected else Qt.SolidLine, None, 3)
+        self._opening_symbol(self._path(colour, 2, Qt.DashLine if rejected else Qt.SolidLine, None, 3), wall, opening)
+        tag = "D" if opening.kind == "door" else "W"
+        self._label(f"{tag} {opening.width_m * 100:.0f}", colour, (a + b) / 2 - n * (half + 0.05), (0.5, 0.0))
+
+    @staticmethod
+    def _opening_symbol(path: QPainterPath, wall, opening) -> None:
+        """Add an opening's plan symbol to `path`: a door's leaf and swing, a window's frame and glass."""
+        a, b = opening_span(wall, opening)
+        n, half = wall.normal, wall.thickness / 2
         if opening.kind == "door":
             # leaf drawn open at 90 degrees from the hinge `a`, and the swing arc to `b`
             width = opening.width_m
@@ -556,8 +660,6 @@ class PlanView(pg.PlotWidget):
             path.lineTo(*(a - n * half))
             path.moveTo(*(b + n * half))
             path.lineTo(*(b - n * half))
-        tag = "D" if opening.kind == "door" else "W"
-        self._label(f"{tag} {opening.width_m * 100:.0f}", colour, (a + b) / 2 - n * (half + 0.05), (0.5, 0.0))
 
     def _add_slab(self, slab) -> None:
         colour = self._element_colour(slab, "slab")
@@ -581,6 +683,26 @@ class PlanView(pg.PlotWidget):
             label.setPos(*centre)
             label.setZValue(6)
             self._keep(label)
+
+    def _add_selection(self, walls, openings, spaces, slabs) -> None:
+        """The selected elements' marks: a wall's and a slab's outline, an opening's symbol, a room's
+        outline just inside its walls (its own outline runs on their faces), in the selected colour."""
+        colour, ids = style.KIND_COLOURS["selected"], self.selected_ids
+        for wall in walls:
+            if wall.id in ids:
+                self._halo(wall_outline(wall), colour, Qt.SolidLine)
+        symbols = self._path(colour, 3, Qt.SolidLine, None, 4)
+        for wall, opening in openings:
+            if opening.id in ids:
+                self._opening_symbol(symbols, wall, opening)
+        for slab in slabs:
+            if slab.id in ids:
+                self._halo(np.asarray(slab.outline, float), colour, Qt.SolidLine)
+        rooms = [s for s in spaces if s.id in ids]
+        for inner in shapely.buffer([shapely.Polygon(s.outline) for s in rooms], -SELECTED_SPACE_INSET_M,
+                                    join_style="mitre") if rooms else ():
+            for part in shapely.get_parts(inner):
+                self._halo(np.asarray(part.exterior.coords[:-1]), colour, Qt.DashLine)
 
     def _add_selection_handles(self) -> None:
         try:
@@ -612,7 +734,7 @@ class PlanView(pg.PlotWidget):
         if self.getViewBox().sceneBoundingRect().contains(scene_pos):
             x, y = self.world_pos(scene_pos)
             self.cursorMoved.emit(x, y)
-            if self.add_wall_mode:
+            if self.add_wall_mode or self.move_wall_id:
                 from PySide6.QtWidgets import QApplication
                 self._update_draft(x, y, snapping=not QApplication.keyboardModifiers() & Qt.ShiftModifier)
 
@@ -622,6 +744,9 @@ class PlanView(pg.PlotWidget):
         if not self.getViewBox().sceneBoundingRect().contains(event.scenePos()):
             return
         x, y = self.world_pos(event.scenePos())
+        if self.move_wall_id:
+            self._move_click(x, y, snapping=not event.modifiers() & Qt.ShiftModifier)
+            return
         if not self.add_wall_mode and event.modifiers() & Qt.ControlModifier:
             element_id = self.element_at(x, y)
             if element_id:
@@ -636,32 +761,48 @@ class PlanView(pg.PlotWidget):
                 self.redraw_overlay()
                 self._update_draft(x, y, snapping)
             else:
-                (x0, y0), self._first_click = self._first_click, None
-                self._draft.setData([], [])
-                self.wallDrawn.emit(x0, y0, float(point[0]), float(point[1]))
+                self._finish(np.asarray(self._first_click, float), point)
             return
         self.elementClicked.emit(self.element_at(x, y))
+
+    def _move_click(self, x: float, y: float, snapping: bool) -> None:
+        """A click of the Move tool: first the base point (an end of the wall, within the snap
+        distance, moves that end; a point on the wall moves it whole), then where it goes."""
+        wall = self.building.wall(self.move_wall_id)
+        if self._move_base is None:
+            tolerance = SNAP_TOLERANCE_PX * abs(self.getViewBox().viewPixelSize()[0])
+            near = [(float(np.hypot(x - p[0], y - p[1])), end, p) for end, p in (("start", wall.start), ("end", wall.end))]
+            distance, end, p = min(near)
+            if distance <= tolerance:
+                self._move_which, self._move_base = end, np.asarray(p, float)
+            elif self.element_at(x, y) == wall.id:
+                self._move_which = "wall"
+                self._move_base = self.snap(x, y)[0] if snapping else np.array([x, y])
+            else:
+                self.promptChanged.emit(f"Move {wall.id}: click on {wall.id} or on one of its ends (Esc ends the tool)")
+                return
+            self._typed = ""
+            self._update_draft(x, y, snapping)
+            return
+        point = self.snap(x, y, anchor=self._moved_end_anchor(), exclude=(wall.id,))[0] if snapping \
+            else np.array([x, y])
+        self._finish(self._move_base, point)
 
     def _on_box(self, rect: QRectF, additive: bool) -> None:
         self.boxSelected.emit(self.elements_in(rect.left(), rect.top(), rect.right(), rect.bottom()), additive)
 
     def elements_in(self, x0: float, y0: float, x1: float, y1: float) -> list[str]:
-        """Ids of the shown walls with both ends, and of the openings with their centre, inside the
-        world box (x0, y0)-(x1, y1) (CAD's window selection)."""
+        """Ids of the shown elements wholly inside the world box (x0, y0)-(x1, y1) (CAD's window
+        selection): walls with both ends inside, openings with their centre, spaces and the floor
+        slab with their whole outline."""
         if self.building is None or self.storey is None:
             return []
         lo, hi = np.minimum([x0, y0], [x1, y1]), np.maximum([x0, y0], [x1, y1])
-        inside = lambda p: bool(np.all((lo <= p) & (p <= hi)))  # noqa: E731
-        ids = []
-        for wall in self.building.walls_of(self.storey.id):
-            if wall.id in self.hidden:
-                continue
-            if inside(np.asarray(wall.start, float)) and inside(np.asarray(wall.end, float)):
-                ids.append(wall.id)
-            for opening in self.building.openings_of(wall.id):
-                a, b = opening_span(wall, opening)
-                if opening.id not in self.hidden and inside((a + b) / 2):
-                    ids.append(opening.id)
+        inside = lambda points: bool(np.all((lo <= points) & (points <= hi)))  # noqa: E731
+        walls, openings, spaces, slabs = self._shown()
+        ids = [w.id for w in walls if inside(np.array([w.start, w.end], float))]
+        ids += [o.id for w, o in openings if inside(np.mean(opening_span(w, o), axis=0))]
+        ids += [e.id for e in spaces + slabs if inside(np.asarray(e.outline, float))]
         return ids
 
     def element_at(self, x: float, y: float) -> str:
