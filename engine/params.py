@@ -192,6 +192,7 @@ class OpeningParams:
     occluder_max_fraction: float = _p(0.3, "ratio", "An empty region with something in front of this fraction of it is a shadow", 0, 1)
     min_reveal_points: float = _p(8.0, "points", "Points on a reveal/sill/head line needed to place an edge from it", 1, 10000)
     frame_max_width_m: float = _p(1.8, "m", "Widest door found from its frame alone (jambs and head inside the wall, faces empty between them)", 0.1, 10)
+    frame_max_hidden_m: float = _p(0.8, "m", "A door frame whose lower part something hides (a desk before it) is still a door when that rises at most this high (below window sills), the jambs run down to it and no sill line crosses them", 0, 3)
     min_reveal_edges_one_sided: int = _p(1, "edges", "On a wall scanned from one side, an opening needs this many edges seen as reveal/sill/head (a shadow has none)", 0, 4)
     reveal_max_depth_m: float = _p(1.0, "m", "Deepest reveal measured behind the seen face of a wall seen from one side (its thickness at most)", 0.1, 3)
     reveal_band_m: float = _p(0.03, "m", "Points this close to an opening's side, sill or head count for that reveal surface", 0.005, 0.3)

@@ -104,9 +104,7 @@ def selected_run(real_run):
 def test_one_closed_room_of_four_walls_and_nothing_outside_it(selected_run):
     """With walls.select_by_rooms the room is closed by its four walls (the far end, thinly scanned,
     too), one IfcSpace fills it (about 10.7 m x 4.55 m between the faces), no wall stands outside it
-    (the next room seen through the doorway, furniture and a recess are no walls). The door behind
-    the desk is then found as a window: the desk face, no longer a wall, no longer keeps its
-    points from the end wall's front band (the openings stage's frame rule sees it as an occluder)."""
+    (the next room seen through the doorway, furniture and a recess are no walls)."""
     from shapely.geometry import LineString, Polygon
     name, state = selected_run
     b = state.building
@@ -122,14 +120,11 @@ def test_one_closed_room_of_four_walls_and_nothing_outside_it(selected_run):
 #: m): a closed leaf set 25 cm back in the end wall, its frame (the jambs, the head at about 2.3 m)
 #: seen inside the wall's thickness; a desk hides it below 0.75 m, and the room face around it is
 #: little seen (in scan2 on 24.8 % of the wall: too little for empty-face evidence), so it is found
-#: from its frame. The north long wall also has a 2.1 m wide passage under a lintel (the next room's
+#: from its frame: its jambs run down to the desk, where a window's would end at a sill. The north long wall also has a 2.1 m wide passage under a lintel (the next room's
 #: floor seen through it), which is not asserted: furniture hides its edges in both scans.
 DOOR_CENTRE = {"room_scan1.pcd": (-2.62, -0.17), "room_scan2.pcd": (-3.73, 2.90)}
 
 
-@pytest.mark.xfail(strict=True, reason="open (issue 12): with walls.select_by_rooms, on by default, the desk "
-                   "before the door's lower 0.75 m is no longer a wall, and the openings stage's frame rule "
-                   "sees it as an occluder that may hide a sill: the door is found as a window")
 def test_the_doorway(real_run):
     name, state = real_run
     b = state.building

@@ -359,7 +359,7 @@ def _widest_gap(occupied: np.ndarray) -> int:
 def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: float = 1.8,
                 jamb_band_m: tuple[float, float] = (1.0, 1.8), head_band_m: tuple[float, float] = (1.8, 2.6),
                 slice_m: float = 0.1, min_line_fraction: float = 0.7, max_face_fraction: float = 0.1,
-                min_line_points: float = 8.0, line_contrast: float = 3.0) -> list[dict]:
+                min_line_points: float = 8.0, line_contrast: float = 3.0, max_hidden_m: float = 0.8) -> list[dict]:
     """Doorways outlined by their frame inside the wall's thickness, found from the frame alone.
 
     A door seen through, or a closed leaf set back in its frame, leaves a face of the wall empty
@@ -374,15 +374,17 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
       `line_contrast` times the median row below it (the head); one face at least holds points
       in at most `max_face_fraction` of the slice_m x slice_m cells between them from the floor
       up to the head, and `min_line_points` within 1 m beside the jambs (it was scanned there; a
-      leaf closed flush with the other face fills that one); nothing stands in the front bands
-      before the part below the jambs (its emptiness was seen, not hidden: a window whose sill is
-      hidden stays a window); and each jamb and the head hold at least `min_line_points` points
+      leaf closed flush with the other face fills that one); the part below the jambs was seen
+      empty, or what stands before it (a desk) rises at most `max_hidden_m` (m, below window
+      sills) and both jambs run down to it (`_hidden_sill`: a window whose sill may be hidden
+      stays a window); and each jamb and the head hold at least `min_line_points` points
       (mullions seen through glass hold a few).
 
     Returns one record per pair of neighbouring jambs: {"u_start_m", "width_m"} (m, between the
     jambs' outer lines, the reveals, at their cells' centres; frame and leaf details lie inside
     them) and either "reason" (why it is no doorway) or "height_m" (floor to the head's
-    underside: its row's centre), "jamb_points" and "head_points"."""
+    underside: its row's centre), "jamb_points", "head_points" and "hidden_below_m" (how high
+    something stands before its lower part, 0 when nothing does)."""
     cell = raster.grid.cell_m
     step = max(1, int(round(slice_m / cell)))
     inside = raster.faces["inside"]
@@ -437,8 +439,9 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
         if faces_hit > max_face_fraction:
             record["reason"] = (f"no face scanned beside the jambs is empty between them (at least "
                                 f"{faces_hit:.0%} of cells hold points)")
-        elif any(raster.faces[f"{f}_front"][below, c0:c1].any() for f in ("left", "right")):
-            record["reason"] = "something stands before its lower part: a hidden sill cannot be ruled out"
+        elif (hidden := _hidden_sill(raster, (c0, left_end, right_start, c1), below, rows.start, step,
+                                     max_hidden_m))[0] is not None:
+            record["reason"] = hidden[0]
         else:
             jamb_points = (int(inside[rows, c0:left_end].sum()), int(inside[rows, right_start:c1].sum()))
             head_points = int(inside[head_row:head_row + 2, c0:c1].sum())
@@ -447,8 +450,50 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
                                     f"(each needs {min_line_points:g})")
             else:
                 record.update(height_m=round((head_row + 0.5) * cell, 3), jamb_points=sum(jamb_points),
-                              head_points=head_points)
+                              head_points=head_points, hidden_below_m=round(hidden[1], 3))
     return out
+
+
+def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below: slice, jamb_row: int,
+                 step: int, max_hidden_m: float) -> tuple[str | None, float]:
+    """Whether a door frame's lower part (rows `below`, under the jamb band that starts at row
+    `jamb_row`) may hide a window's sill: (why, or None when it cannot; how high (m) something
+    stands before it, 0 when nothing does). cols: (c0, left_end, right_start, c1), the jambs'
+    column runs (exclusive ends).
+
+    It cannot when nothing stands in the front bands before the part between the jambs, or when
+    that (a desk) rises at most `max_hidden_m` (m, below window sills) and each jamb's line of
+    inside points runs on unbroken from the jamb band down to within `step` cells (a slice) of
+    what stands before it: a window's jambs end at its sill. Within that slice a sill and the
+    occluder's edge (its mixed returns) look alike: the door is then assumed, and says so."""
+    c0, left_end, right_start, c1 = cols
+    front = raster.faces["left_front"][below] + raster.faces["right_front"][below]
+
+    def top_row(a: int, b: int) -> int:
+        """First row above what stands before columns a..b (below.start when nothing does)."""
+        filled = np.flatnonzero(front[:, max(a, 0):b].any(axis=1))
+        return below.start + (int(filled[-1]) + 1 if len(filled) else 0)
+
+    top = top_row(left_end, right_start)
+    if top == below.start:
+        return None, 0.0
+    cell = raster.grid.cell_m
+    if top * cell > max_hidden_m:
+        return (f"something stands before its lower part up to {top * cell:.2f} m (above {max_hidden_m:g} m): "
+                "a hidden sill cannot be ruled out"), top * cell
+    inside = raster.faces["inside"]
+    for side, (a, b) in (("left", (c0, left_end)), ("right", (right_start, c1))):
+        # the jamb may be hidden higher up by something standing before the jamb itself
+        lowest_visible = max(top, top_row(a - 1, b + 1))
+        seen = np.flatnonzero(inside[lowest_visible:jamb_row, max(a - 1, 0):b + 1].any(axis=1))
+        # its line's lowest point: the start of the unbroken run that reaches the jamb band
+        breaks = np.flatnonzero(np.diff(np.r_[seen, jamb_row - lowest_visible]) > step)
+        end = lowest_visible + (int(seen[breaks[-1] + 1]) if len(breaks) else int(seen[0]) if len(seen)
+                                else jamb_row - lowest_visible)
+        if end - lowest_visible > step:
+            return (f"its {side} jamb ends at {end * cell:.2f} m, above what stands before it (up to "
+                    f"{lowest_visible * cell:.2f} m): a window's sill there cannot be ruled out"), top * cell
+    return None, top * cell
 
 
 def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams = OpeningParams(),
@@ -528,7 +573,7 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
         confidence = min(1.0, 0.4 + 0.15 * reveal_edges + (0.2 if two_faces else 0.0)) * (1 - occluded)
         candidates.append((confidence, record, door, e, int(raster.faces["inside"][r0:r1, c0:c1][region].sum())))
     diag["frames"] = door_frames(raster, params.min_width_m, params.frame_max_width_m,
-                                 min_line_points=params.min_reveal_points)
+                                 min_line_points=params.min_reveal_points, max_hidden_m=params.frame_max_hidden_m)
     for frame in diag["frames"]:
         if "reason" in frame:
             continue
@@ -539,13 +584,15 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             frame["reason"] = "where another wall abuts this one"
         else:
             record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": 0.0,
-                      "height_m": frame["height_m"], "occluded_fraction": 0.0, "reveal_edges": 3, "frame": True}
+                      "height_m": frame["height_m"], "occluded_fraction": 0.0, "reveal_edges": 3, "frame": True,
+                      "hidden_below_m": frame["hidden_below_m"]}
             edges = {"u0": u0, "u1": u1, "z0": 0.0, "z1": frame["height_m"],
                      "sources": {"u0": "reveal", "u1": "reveal", "z0": "floor", "z1": "reveal"}}
             confidence = min(1.0, 0.85 + (0.2 if len(info["seen_faces"]) == 2 else 0.0))
             candidates.append((confidence, record, True, edges, frame["jamb_points"] + frame["head_points"]))
-    # overlapping candidates: keep the more confident one
-    candidates.sort(key=lambda c: -c[0])
+    # overlapping candidates: keep the more confident one; of equal ones a door's frame before a
+    # window (an empty face above a hidden lower part), an empty-face door before a frame
+    candidates.sort(key=lambda c: (-c[0], 1 if c[1].get("frame") else 0 if c[2] else 2))
     kept = []
     for cand in candidates:
         r = cand[1]
@@ -568,7 +615,9 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             u_start_m=r["u_start_m"], width_m=r["width_m"], height_m=round(height, 4), sill_m=sill,
             confidence=round(confidence, 3), point_support=support,
             assumed=([] if len(info["seen_faces"]) == 2 else ["seen from one side only"])
-            + (["found from its frame: sill taken at the floor"] if r.get("frame") else [])))
+            + (["found from its frame: sill taken at the floor"] if r.get("frame") else [])
+            + ([f"its lower part hidden up to {r['hidden_below_m']:.2f} m by something before it: a door, "
+                "as its jambs run down to that"] if r.get("hidden_below_m") else [])))
     diag["accepted"] = [{"id": o.id, "sources": e["sources"], "reveal_edges": r["reveal_edges"],
                          "occluded_fraction": r["occluded_fraction"]} for o, (_, r, _, e, _) in zip(openings, kept)]
     return openings, diag
