@@ -475,22 +475,27 @@ def test_a_region_is_cut_where_its_vertical_extent_jumps():
     assert pieces[1][4].all()
 
 
-def _recessed_door_scene(face_below_door: bool = False, points_per_metre: float = 50.0):
+def _recessed_door_scene(face_below_door: bool = False, points_per_metre: float = 50.0,
+                         desk_m: float | None = None, jambs_from_m: float = 0.8):
     """A one-sided 0.3 m wall, 4 m long, whose room face (y = +0.15) was scanned only on
     u 2.6-3.4 (20 % of it: a desk and a cupboard hid the rest), with a closed leaf set back in
     its frame at u 1.5-2.3: the leaf at y = -0.05 and the frame (jambs at u 1.5 and 2.3, head
-    at z 2.1) inside the wall's thickness, seen from 0.8 m up. face_below_door: the face is
-    solid between the jambs below 0.9 m (a window whose sill is hidden instead of a door)."""
+    at z 2.1) inside the wall's thickness, seen from `jambs_from_m` (0.8 m) up. face_below_door:
+    the face is solid between the jambs below 0.9 m (a window whose sill is hidden instead of a
+    door). desk_m: a desk top this high stands before u 1.2-2.6, 0.1-0.6 m out from the face."""
     step = 1 / points_per_metre
     grid_u, grid_z = np.meshgrid(np.arange(0, 4, step), np.arange(0, 3, step))
     u, z = grid_u.ravel(), grid_z.ravel()
     face = (u > 2.6) & (u < 3.4) | (face_below_door & (u > 1.5) & (u < 2.3) & (z < 0.9))
     parts = [np.c_[u[face], np.full(face.sum(), 0.15), z[face]]]
-    leaf = (u > 1.5) & (u < 2.3) & (z > 0.8) & (z < 2.1)
+    leaf = (u > 1.5) & (u < 2.3) & (z > jambs_from_m) & (z < 2.1)
     parts.append(np.c_[u[leaf], np.full(leaf.sum(), -0.05), z[leaf]])
     depth = np.arange(-0.05, 0.15, step)      # reveals span the leaf's setback: a line face-on
+    if desk_m is not None:
+        du, dy = (a.ravel() for a in np.meshgrid(np.arange(1.2, 2.6, step), np.arange(0.25, 0.75, step)))
+        parts.append(np.c_[du, dy, np.full(len(du), desk_m)])
     for jamb_u in (1.5, 2.3):
-        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(0.8, 2.1, step), depth))
+        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(jambs_from_m, 2.1, step), depth))
         parts.append(np.c_[np.full(len(zz), jamb_u), dd, zz])
     uu, dd = (a.ravel() for a in np.meshgrid(np.arange(1.5, 2.3, step), depth))
     parts.append(np.c_[uu, dd, np.full(len(uu), 2.1)])
@@ -509,6 +514,26 @@ def test_a_closed_door_set_back_in_its_frame_is_found_from_the_frame():
     assert abs(door.u_start_m - 1.5) < 0.03 and abs(door.width_m - 0.8) < 0.04
     assert abs(door.height_m - 2.1) < 0.04 and door.sill_m == 0.0
     assert any("frame" in a for a in door.assumed)
+
+
+def test_a_door_frame_behind_a_desk_is_a_door_when_its_jambs_run_down_to_the_desk():
+    """The real office scans' door: a desk hides its lower 0.78 m; its jambs are seen from the head
+    down to the desk top (a window's would end at its sill), so it is a door, and it says the
+    lower part was assumed."""
+    openings, diag = _recessed_door_scene(desk_m=0.78)
+    assert [o.kind for o in openings] == ["door"], diag["W"]["frames"]
+    door = openings[0]
+    assert abs(door.u_start_m - 1.5) < 0.03 and abs(door.height_m - 2.1) < 0.04
+    assert any("lower part hidden up to 0.8" in a for a in door.assumed)
+
+
+def test_a_frame_behind_a_desk_whose_jambs_end_above_it_or_behind_a_higher_occluder_is_no_door():
+    # the jambs end 0.2 m above the desk top: a window's sill may lie there
+    openings, diag = _recessed_door_scene(desk_m=0.75, jambs_from_m=0.95)
+    assert openings == [] and "jamb ends at 0.9" in diag["W"]["frames"][0]["reason"]
+    # something higher than a desk (a sideboard of 0.9 m) may hide any window's sill
+    openings, diag = _recessed_door_scene(desk_m=0.9, jambs_from_m=0.92)
+    assert openings == [] and "a hidden sill cannot be ruled out" in diag["W"]["frames"][0]["reason"]
 
 
 def test_a_frame_over_a_solid_lower_face_or_of_a_few_points_is_no_door():

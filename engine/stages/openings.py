@@ -582,6 +582,9 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             frame["reason"] = f"closer than {params.min_edge_distance_m} m to the wall's end"
         elif any(a < u1 and u0 < b for a, b in covered_u):
             frame["reason"] = "where another wall abuts this one"
+        elif frame["hidden_below_m"] and (sill := _seen_sill(candidates, u0, u1, params.door_max_sill_m)):
+            frame["reason"] = (f"a window's sill is seen at {sill:.2f} m, above what stands before its lower "
+                               f"part (up to {frame['hidden_below_m']:.2f} m)")
         else:
             record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": 0.0,
                       "height_m": frame["height_m"], "occluded_fraction": 0.0, "reveal_edges": 3, "frame": True,
@@ -621,6 +624,14 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
     diag["accepted"] = [{"id": o.id, "sources": e["sources"], "reveal_edges": r["reveal_edges"],
                          "occluded_fraction": r["occluded_fraction"]} for o, (_, r, _, e, _) in zip(openings, kept)]
     return openings, diag
+
+
+def _seen_sill(candidates: list[tuple], u0: float, u1: float, door_max_sill_m: float) -> float | None:
+    """The sill (m) of an empty-face window among `candidates` overlapping u0..u1 (m) whose bottom
+    edge was seen (a sill line, or the face's step above the wall below it), else None."""
+    return next((r["sill_m"] for _, r, door, e, _ in candidates
+                 if not door and r["sill_m"] > door_max_sill_m and e["sources"]["z0"] in ("reveal", "face")
+                 and r["u_start_m"] < u1 and u0 < r["u_start_m"] + r["width_m"]), None)
 
 
 def opening_id(wall_id: str, u_centre_m: float, taken: set[str] = frozenset()) -> str:
