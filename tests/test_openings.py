@@ -531,6 +531,8 @@ def test_a_frame_behind_a_desk_whose_jambs_end_above_it_or_behind_a_higher_occlu
     # the jambs end 0.2 m above the desk top: a window's sill may lie there
     openings, diag = _recessed_door_scene(desk_m=0.75, jambs_from_m=0.95)
     assert openings == [] and "jamb ends at 0.9" in diag["W"]["frames"][0]["reason"]
+    openings, diag = _recessed_door_scene(desk_m=0.75, jambs_from_m=1.05)   # none seen below the jamb band
+    assert openings == [] and "jamb ends at 1.0" in diag["W"]["frames"][0]["reason"]
     # something higher than a desk (a sideboard of 0.9 m) may hide any window's sill
     openings, diag = _recessed_door_scene(desk_m=0.9, jambs_from_m=0.92)
     assert openings == [] and "a hidden sill cannot be ruled out" in diag["W"]["frames"][0]["reason"]

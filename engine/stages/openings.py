@@ -485,11 +485,12 @@ def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below
     for side, (a, b) in (("left", (c0, left_end)), ("right", (right_start, c1))):
         # the jamb may be hidden higher up by something standing before the jamb itself
         lowest_visible = max(top, top_row(a - 1, b + 1))
-        seen = np.flatnonzero(inside[lowest_visible:jamb_row, max(a - 1, 0):b + 1].any(axis=1))
+        # the rows holding its line, and the jamb band's first row
+        seen = np.r_[np.flatnonzero(inside[lowest_visible:jamb_row, max(a - 1, 0):b + 1].any(axis=1)),
+                     jamb_row - lowest_visible]
         # its line's lowest point: the start of the unbroken run that reaches the jamb band
-        breaks = np.flatnonzero(np.diff(np.r_[seen, jamb_row - lowest_visible]) > step)
-        end = lowest_visible + (int(seen[breaks[-1] + 1]) if len(breaks) else int(seen[0]) if len(seen)
-                                else jamb_row - lowest_visible)
+        breaks = np.flatnonzero(np.diff(seen) > step)
+        end = lowest_visible + int(seen[breaks[-1] + 1] if len(breaks) else seen[0])
         if end - lowest_visible > step:
             return (f"its {side} jamb ends at {end * cell:.2f} m, above what stands before it (up to "
                     f"{lowest_visible * cell:.2f} m): a window's sill there cannot be ruled out"), top * cell
