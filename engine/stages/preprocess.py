@@ -11,7 +11,7 @@ import numpy as np
 
 from cloud2ifc.engine.core.extent import dense_part, extent_summary
 from cloud2ifc.engine.core.progress import StageContext
-from cloud2ifc.engine.core.voxels import voxel_cells, voxel_groups, voxel_keys, voxel_thin_indices
+from cloud2ifc.engine.core.voxels import voxel_groups, voxel_keys, voxel_thin_indices
 from cloud2ifc.engine.errors import InputError, NoBuildingError
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.params import Params
@@ -242,17 +242,15 @@ def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: int = 3,
     return keep
 
 
-def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_cells: int = 5, cells_per_edge: int = 5,
+def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_points: int = 10,
                   max_points: int = 2_000_000, seed: int = 0
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Plane normals of the points of each voxel of `voxel_m` metres.
 
-    At most `max_points` points (a reproducible random subsample) are used. A voxel's plane is
-    fitted when its points occupy at least `min_cells` of its cells_per_edge**3 sub-cells: what
-    counts is how much of the voxel the surface is seen over, not how many points say so, so a
-    scan given twice (or twice as dense) fits the same voxels, to the same planes. Returns
+    At most `max_points` points (a reproducible random subsample) are used. Returns
     (normals (K, 3) unit vectors, planarity (K,) in [0, 1] = 1 - smallest/middle eigenvalue,
-    counts (K,) points per voxel, centres (K, 3) mean point of each voxel in metres) for those voxels.
+    counts (K,) points per voxel, centres (K, 3) mean point of each voxel in metres) for the
+    voxels holding at least `min_points` points.
     """
     if len(xyz) > max_points:
         # the picks are sorted below, so they need not be shuffled (the same set, 3x faster)
@@ -264,9 +262,6 @@ def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_cells: int = 5, ce
     k = len(counts)
     inverse = np.empty(len(xyz), dtype=np.int64)
     inverse[order] = np.repeat(np.arange(k), counts)
-    sub = voxel_cells(xyz, voxel_m / cells_per_edge).astype(np.int64) % cells_per_edge
-    sub_key = inverse * cells_per_edge ** 3 + (sub[:, 0] * cells_per_edge + sub[:, 1]) * cells_per_edge + sub[:, 2]
-    occupied = np.bincount(np.unique(sub_key) // cells_per_edge ** 3, minlength=k)
     # centre per voxel first (sums of squares of large coordinates lose precision in float64 too)
     p = xyz.astype(np.float64)
     mean = np.stack([np.bincount(inverse, p[:, i], k) for i in range(3)], axis=1) / counts[:, None]
@@ -275,7 +270,7 @@ def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_cells: int = 5, ce
     for i in range(3):
         for j in range(i, 3):
             cov[:, i, j] = cov[:, j, i] = np.bincount(inverse, d[:, i] * d[:, j], k) / counts
-    keep = occupied >= min_cells
+    keep = counts >= min_points
     values, vectors = np.linalg.eigh(cov[keep])
     planarity = 1.0 - values[:, 0] / np.maximum(values[:, 1], 1e-12)
     return vectors[:, :, 0], planarity, counts[keep], mean[keep]
