@@ -595,8 +595,9 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             confidence = min(1.0, 0.85 + (0.2 if len(info["seen_faces"]) == 2 else 0.0))
             candidates.append((confidence, record, True, edges, frame["jamb_points"] + frame["head_points"]))
     # overlapping candidates: keep the more confident one; of equal ones a door's frame before a
-    # window (an empty face above a hidden lower part), an empty-face door before a frame
-    candidates.sort(key=lambda c: (-c[0], 1 if c[1].get("frame") else 0 if c[2] else 2))
+    # window whose bottom edge was not seen (an empty face above a hidden lower part)
+    candidates.sort(key=lambda c: (-c[0], 1 if c[1].get("frame") else 2 if not c[2] and c[3]["sources"]["z0"]
+                                   not in ("reveal", "face") else 0))
     kept = []
     for cand in candidates:
         r = cand[1]
