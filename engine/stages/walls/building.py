@@ -42,7 +42,7 @@ from cloud2ifc.engine.stages.walls.merging import (
     merge_collinear,
 )
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
-from cloud2ifc.engine.stages.walls.evidence import ray_free_space, scan_stations
+from cloud2ifc.engine.stages.walls.evidence import ray_free_space, scan_stations, station_storeys
 from cloud2ifc.engine.stages.walls.selection import Evidence, closed_mask, decide_walls
 from shapely.geometry import Polygon
 
@@ -208,21 +208,18 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
 class _StationRays:
     """The scanner stations and their rays' counts (evidence.py), handed to each storey's selection."""
 
-    def __init__(self, stations, counts, inside, building, storeys_z, min_rays: int = 2):
+    def __init__(self, stations, counts, inside, building, storeys, min_rays: int = 2):
         self.stations, self.counts, self.inside, self.building = stations, counts, inside, building
-        self.storeys_z, self.min_rays = storeys_z, min_rays
+        self.storeys, self.min_rays = storeys, min_rays
 
     def storey(self, s: int, grid) -> tuple[Evidence, np.ndarray]:
         """(the storey's Evidence, bool on `grid`: cells its own stations' rays crossed at wall height
         within the building's footprint; rays through a window light the garden, not a room)."""
-        xy, z = self.stations.seeds[:, :2], self.stations.seeds[:, 2]
+        xy = self.stations.seeds[:, :2]
         flat, ok = grid.cell_index(xy[:, 0], xy[:, 1])
-        on = np.zeros(len(xy), bool)
-        on[ok] = self.inside[s].ravel()[flat[ok]]
         in_building = np.zeros(len(xy), bool)
         in_building[ok] = self.building.ravel()[flat[ok]]
-        storey = self.storeys_z[s]
-        inside = on & (z > storey[0]) & (z < storey[1])
+        inside = station_storeys(self.stations.seeds, self.storeys, grid, self.inside) == s
         evidence = Evidence(xy[inside], xy[~in_building], self.counts.low[s], self.counts.top[s])
         return evidence, (self.counts.band_room[s] >= self.min_rays) & self.building
 
@@ -239,7 +236,7 @@ def _station_rays(points, storeys, surfaces, warnings, diag) -> _StationRays:
     counts = ray_free_space(points, stations, storeys, surfaces.grid, inside)
     diag["stations"] = {"positions": stations.seeds.tolist(), "estimated": stations.estimated.tolist(),
                         "rays": counts.rays}
-    return _StationRays(stations, counts, inside, building, [(s.elevation, s.elevation + s.height) for s in storeys])
+    return _StationRays(stations, counts, inside, building, storeys)
 
 
 def _select_by_rooms(drafts, level, below, grid, p, evidence) -> tuple[list, dict]:

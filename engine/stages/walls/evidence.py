@@ -119,6 +119,28 @@ def density_peaks(xy: np.ndarray, cell_m: float, blur_m: float, min_peak: float,
     return lo + (np.column_stack([cols, rows]) + 0.5) * cell_m, blurred[rows, cols] / cell_m ** 2
 
 
+def station_storeys(positions: np.ndarray, storeys: list[Storey], grid, inside: list[np.ndarray]) -> np.ndarray:
+    """(k,) the storey index each station of `positions` (k, 3) stands in, -1 for none (outside the
+    building): its height between the storey's floor and ceiling, on the storey's cover `inside[s]`
+    (bool on `grid`); or, on no cover of a storey at its height but on another storey's (the
+    building's footprint), the storey at its height: a room whose ceiling the slabs stage lost is
+    missing from its storey's cover, yet a scanner standing in it at that height stands in that
+    storey."""
+    home = np.full(len(positions), -1)
+    if not len(positions) or not storeys:
+        return home
+    flat, ok = grid.cell_index(positions[:, 0], positions[:, 1])
+    on = np.array([np.where(ok, cover.ravel()[np.where(ok, flat, 0)], False) for cover in inside])   # (storeys, k)
+    z = positions[:, 2]
+    at_height = np.array([(s.elevation < z) & (z < s.elevation + s.height) for s in storeys])
+    in_building = on.any(axis=0)
+    for s in range(len(storeys)):   # the last storey matching wins, as the storeys are ordered upwards
+        home[at_height[s] & on[s]] = s
+    lost = (home < 0) & in_building & (at_height.sum(axis=0) == 1)
+    home[lost] = np.argmax(at_height[:, lost], axis=0)
+    return home
+
+
 @dataclass
 class RayCounts:
     """Per storey, (rows, cols) counts on the plan grid of ray samples in its wall band from its own
@@ -151,12 +173,7 @@ def ray_free_space(points: PointCloud, stations: Stations, storeys: list[Storey]
     if scans is None or not known.any() or not storeys:
         return RayCounts(band_room, low, top, 0)
     home = np.full(len(stations.positions), -1)   # the storey a station stands in, -1: none (outside)
-    for k in np.flatnonzero(known):
-        x, y, z = stations.positions[k]
-        flat, ok = grid.cell_index(np.array([x]), np.array([y]))
-        for s, storey in enumerate(storeys):
-            if ok[0] and storey.elevation < z < storey.elevation + storey.height and inside[s].ravel()[flat[0]]:
-                home[k] = s
+    home[known] = station_storeys(stations.positions[known], storeys, grid, inside)
     step = max(1, len(points) // max_rays)
     pick = np.arange(0, len(points), step)
     pick = pick[known[np.minimum(scans[pick], len(known) - 1)] & (scans[pick] < len(known))]
