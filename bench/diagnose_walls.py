@@ -39,8 +39,12 @@ def _axis_match(wall_start, wall_end, candidate: dict, max_offset_m: float = 0.3
 
 
 def _nearest(wall, others, shift):
+    """(id, offset, angle, overlap) of the wall of `others` (in z beside `wall`) nearest its axis."""
     best = None
+    z0 = wall.base_z + shift[2]
     for o in others:
+        if min(z0 + wall.height, o.base_z + o.height) - max(z0, o.base_z) < 0.5 * min(wall.height, o.height):
+            continue
         angle, offset, overlap = _wall_geometry(wall, o, shift)
         if angle <= 10 and overlap > 0 and (best is None or offset < best[1]):
             best = (o.id, offset, angle, overlap)

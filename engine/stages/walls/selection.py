@@ -255,12 +255,16 @@ def side_labels(drafts: list[WallDraft], arrangement: Arrangement, probe_m: floa
 
 
 def select_walls(drafts: list[WallDraft], arrangement: Arrangement, crossings: np.ndarray | None = None,
-                 min_bounding: float = 0.5, max_over_top: float = 0.2) -> tuple[list[WallDraft], list[dict]]:
+                 min_bounding: float = 0.5, max_over_top: float = 0.2,
+                 min_one_sided_m: float = 1.5) -> tuple[list[WallDraft], list[dict]]:
     """The drafts that bound a room: room on one side and outside on the other over at least
     `min_bounding` of their length, or room on both sides there with both faces seen, or with one
     face seen when both its ends stand on walls (a partition beside an unscanned closet; furniture
     stands free or against one wall) or no ray passed over it below the ceiling (`crossings`, from
     `ray_crossings`: at most `max_over_top` of it; light passes over a cabinet, not over a wall).
+    A draft seen from one side only and shorter than `min_one_sided_m` goes whatever its labels say:
+    the face of a cabinet, a shelf or a door leaf; where a room needs it to close, `close_rooms`
+    brings it back.
     Returns (kept drafts, one decision per draft: its labels' shares, its ray crossings and the reason)."""
     if crossings is None:
         crossings = np.zeros((len(drafts), 2))
@@ -270,7 +274,9 @@ def select_walls(drafts: list[WallDraft], arrangement: Arrangement, crossings: n
         room_room = float(np.mean(labels.min(axis=1) == 1))
         two_sided = _measured(d)
         has_rays = bool(crossings.any())
-        if room_out >= min_bounding:
+        if not two_sided and d.length < min_one_sided_m:
+            reason = f"dropped: one face seen and shorter than {min_one_sided_m:g} m (furniture)"
+        elif room_out >= min_bounding:
             reason = "bounds a room"
         elif two_sided and room_out + room_room >= min_bounding:
             reason = "partition between rooms, both faces seen"
@@ -297,36 +303,61 @@ def _strength(d: WallDraft) -> tuple:
 
 
 def drop_crossing(drafts: list[WallDraft], clear_m: float = 0.3, parallel_deg: float = 5.0,
-                  acute_deg: float = 15.0, short_acute_deg: float = 20.0, short_m: float = 2.5) -> list[WallDraft]:
+                  acute_deg: float = 15.0, short_acute_deg: float = 20.0, short_m: float = 2.5,
+                  max_overrun: float = 0.25) -> list[WallDraft]:
     """Of two drafts that cannot both be walls, the weaker goes (`_strength`): axes that cross each
     other's middle (farther than `clear_m` plus half the other's thickness from every end: not a
     corner or a T-junction), or that meet or nearly meet (within `clear_m` beyond their bodies) at
     less than `acute_deg` (`short_acute_deg` when the weaker is shorter than `short_m`) but more
     than `parallel_deg`. Walls do not run through walls nor meet at a sliver of an angle, while a
-    rotated desk's or shelf's face, short, lies across or beside one."""
+    rotated desk's or shelf's face, short, lies across or beside one. Where the stronger of two
+    crossing drafts runs past the weaker's axis by at most `max_overrun` of its length, it is a
+    T-junction run on too far (a merge across the junction, a room closed past it): the stronger
+    ends at the crossing and both stay. Changes the kept drafts' ends in place."""
     cos_parallel = np.cos(np.radians(parallel_deg))
     out = []
     for d in sorted(drafts, key=_strength, reverse=True):
         cos_acute = np.cos(np.radians(short_acute_deg if d.length < short_m else acute_deg))
-        if not any(_conflict(d, k, clear_m, cos_parallel, cos_acute) for k in out):
+        conflicts = [(k, _conflict(d, k, clear_m, cos_parallel, cos_acute)) for k in out]
+        conflicts = [(k, hit) for k, hit in conflicts if hit is not None]
+        overruns = [(k, hit) for k, hit in conflicts if hit is not True and _overrun(k, hit) <= max_overrun * k.length]
+        if len(overruns) == len(conflicts):
+            for k, hit in overruns:
+                _end_at(k, hit)
             out.append(d)
     return out
 
 
-def _conflict(d: WallDraft, k: WallDraft, clear_m: float, cos_parallel: float, cos_acute: float) -> bool:
+def _conflict(d: WallDraft, k: WallDraft, clear_m: float, cos_parallel: float, cos_acute: float):
+    """None when d and k can both stand; True when they meet at a sliver of an angle; the crossing
+    point (2,) when their axes run through each other's middle."""
     cos = abs(float(d.direction @ k.direction))
     if cos >= cos_parallel:
-        return False
+        return None
     axis_d, axis_k = LineString([d.start, d.end]), LineString([k.start, k.end])
     if cos > cos_acute:
-        return axis_d.distance(axis_k) <= clear_m + 0.5 * (d.thickness + k.thickness)
+        return True if axis_d.distance(axis_k) <= clear_m + 0.5 * (d.thickness + k.thickness) else None
     hit = axis_d.intersection(axis_k)
     if hit.is_empty or hit.geom_type != "Point":
-        return False
+        return None
     p = np.array(hit.coords[0])
     td, tk = float((p - d.start) @ d.direction), float((p - k.start) @ k.direction)
     md, mk = clear_m + 0.5 * k.thickness, clear_m + 0.5 * d.thickness
-    return md < td < d.length - md and mk < tk < k.length - mk
+    return p if md < td < d.length - md and mk < tk < k.length - mk else None
+
+
+def _overrun(k: WallDraft, point: np.ndarray) -> float:
+    """How far k runs past `point` on its axis, on the shorter side (m)."""
+    t = float((point - k.start) @ k.direction)
+    return min(t, k.length - t)
+
+
+def _end_at(k: WallDraft, point: np.ndarray) -> None:
+    """Cut k, in place, at `point` on its axis, keeping its longer side."""
+    if float((point - k.start) @ k.direction) < 0.5 * k.length:
+        k.start = point.copy()
+    else:
+        k.end = point.copy()
 
 
 def _ends_on_walls(d: WallDraft, drafts: list[WallDraft], tolerance_m: float = 0.05) -> bool:
@@ -406,6 +437,29 @@ def merge_duplicates(drafts: list[WallDraft], thickness_range_m: tuple[float, fl
             if changed:
                 break
     return alive
+
+
+def drop_beside_walls(drafts: list[WallDraft], min_gap_m: float = 0.6, min_overlap: float = 0.5,
+                      parallel_deg: float = 5.0) -> list[WallDraft]:
+    """The drafts less a one-sided one running beside a stronger parallel draft (`_strength`) closer
+    than `min_gap_m` between their bodies, over at least `min_overlap` of its length: no room is that
+    narrow, so it is the face of a tall cabinet or a shelf in front of the wall (the model checks
+    flag such pairs as close parallel walls)."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    out = []
+    for d in sorted(drafts, key=_strength, reverse=True):
+        if not _measured(d) and any(_runs_beside(d, k, min_gap_m, min_overlap, cos_parallel) for k in out):
+            continue
+        out.append(d)
+    return out
+
+
+def _runs_beside(d: WallDraft, k: WallDraft, gap_m: float, min_overlap: float, cos_parallel: float) -> bool:
+    if abs(float(d.direction @ k.direction)) < cos_parallel or d.length <= 0:
+        return False
+    n = np.array([-k.direction[1], k.direction[0]])
+    across = abs(float((0.5 * (d.start + d.end) - k.start) @ n))
+    return across - 0.5 * (d.thickness + k.thickness) < gap_m and _overlap_along(d, k) >= min_overlap * d.length
 
 
 def _cover(a: WallDraft, b: WallDraft) -> None:
@@ -525,7 +579,7 @@ def decide_walls(drafts: list[WallDraft], free: np.ndarray, grid, min_free_fract
     arrangement = label_rooms(solid, free, grid, evidence, min_free_fraction=min_free_fraction)
     kept, decisions = select_walls(solid, arrangement, crossings[~crossed])
     dropped = [d for d in solid if not any(d is k for k in kept)]   # may come back to close a room
-    walls = merge_duplicates(drop_crossing(kept), thickness_range_m)
+    walls = drop_beside_walls(merge_duplicates(drop_crossing(kept), thickness_range_m))
     region = arrangement.region()
     walls = close_rooms(walls, dropped, region)
     walls = merge_duplicates(walls, thickness_range_m)   # walls run on onto each other
