@@ -202,7 +202,38 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         diag[storey.id]["footprint"] = [list(c) for c in footprint.exterior.coords] if not footprint.is_empty else []
         walls += calibrate_wall_confidence(make_walls(drafts, storey.id, storey.elevation, storey.height, 0,
                                                       p.min_length_m), room_polygon)
+    walls, copies = drop_copies_across_storeys(walls, p.max_thickness_m)
+    if copies:
+        warnings.append(f"{len(copies)} wall(s) of a split level lay on a wall of a storey beside its heights "
+                        f"(the same wall seen from both): left out ({', '.join(copies)})")
     return StageResult({"walls": walls}, diag, warnings)
+
+
+def drop_copies_across_storeys(walls: list, max_thickness_m: float = 0.6, min_z_overlap_m: float = 0.5,
+                               min_covered: float = 0.9, parallel_deg: float = 5.0) -> tuple[list, list[str]]:
+    """(the walls less those lying on a longer wall of another storey whose heights overlap theirs
+    by `min_z_overlap_m`: parallel, the axis within half of `max_thickness_m` of the other's and
+    covered along by it over `min_covered` of its length; the ids left out). A split level's wing
+    stands beside the main building's storeys, so the main building's facade it ends on is seen
+    from the wing as well: one wall, which the main storey keeps and the wing's rooms close on."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    by_length = sorted(walls, key=lambda w: -w.length)
+    dropped = set()
+    for i, w in enumerate(by_length):
+        for v in by_length[:i]:
+            if v.storey_id == w.storey_id or v.id in dropped:
+                continue
+            z = min(w.base_z + w.height, v.base_z + v.height) - max(w.base_z, v.base_z)
+            if z < min_z_overlap_m or abs(float(w.direction @ v.direction)) < cos_parallel:
+                continue
+            d = v.direction
+            t = sorted(float((np.asarray(q) - v.start) @ d) for q in (w.start, w.end))
+            across = abs(float((0.5 * np.add(w.start, w.end) - v.start) @ v.normal))
+            covered = min(v.length, t[1]) - max(0.0, t[0])
+            if across <= 0.5 * max_thickness_m and covered >= min_covered * w.length:
+                dropped.add(w.id)
+                break
+    return [w for w in walls if w.id not in dropped], sorted(dropped)
 
 
 class _StationRays:
