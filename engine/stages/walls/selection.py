@@ -310,20 +310,21 @@ def drop_crossing(drafts: list[WallDraft], clear_m: float = 0.3, parallel_deg: f
     corner or a T-junction), or that meet or nearly meet (within `clear_m` beyond their bodies) at
     less than `acute_deg` (`short_acute_deg` when the weaker is shorter than `short_m`) but more
     than `parallel_deg`. Walls do not run through walls nor meet at a sliver of an angle, while a
-    rotated desk's or shelf's face, short, lies across or beside one. Where the stronger of two
-    crossing drafts runs past the weaker's axis by at most `max_overrun` of its length, it is a
-    T-junction run on too far (a merge across the junction, a room closed past it): the stronger
-    ends at the crossing and both stay. Changes the kept drafts' ends in place."""
+    rotated desk's or shelf's face, short, lies across or beside one. Where one of two crossing
+    drafts runs past the other's axis by at most `max_overrun` of its own length, it is a T-junction
+    run on too far (a merge across the junction, a room closed past it): that one ends at the
+    crossing and both stay. Changes the drafts' ends in place."""
     cos_parallel = np.cos(np.radians(parallel_deg))
     out = []
     for d in sorted(drafts, key=_strength, reverse=True):
         cos_acute = np.cos(np.radians(short_acute_deg if d.length < short_m else acute_deg))
         conflicts = [(k, _conflict(d, k, clear_m, cos_parallel, cos_acute)) for k in out]
         conflicts = [(k, hit) for k, hit in conflicts if hit is not None]
-        overruns = [(k, hit) for k, hit in conflicts if hit is not True and _overrun(k, hit) <= max_overrun * k.length]
-        if len(overruns) == len(conflicts):
-            for k, hit in overruns:
-                _end_at(k, hit)
+        overrun = [hit is not True and min(_overrun(k, hit) / k.length, _overrun(d, hit) / d.length) <= max_overrun
+                   for k, hit in conflicts]
+        if all(overrun):
+            for k, hit in conflicts:   # the one running on less, as a share of its length, ends there
+                _end_at(k if _overrun(k, hit) / k.length <= _overrun(d, hit) / d.length else d, hit)
             out.append(d)
     return out
 
