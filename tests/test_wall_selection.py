@@ -87,3 +87,68 @@ def test_a_station_makes_a_room_of_an_unseen_floor_and_rays_through_a_candidate_
     assert any(abs(w.start[0] - 9.1) < 0.05 and abs(w.end[0] - 9.1) < 0.05 for w in walls), _ends(walls)
     assert not any(abs(w.start[0] - 3.0) < 0.1 and abs(w.end[0] - 3.0) < 0.1 for w in walls), _ends(walls)
     assert len(diag["crossed_by_rays"]) == 1
+
+
+def _rays_below_the_ceiling_only():
+    """Evidence with rays seen just above the floor over the room and none just below the ceiling:
+    every candidate in it seems to reach the ceiling."""
+    from cloud2ifc.engine.stages.walls.selection import Evidence
+    rows, cols = np.mgrid[0:GRID.rows, 0:GRID.cols]
+    x, y = GRID.centres(rows.ravel(), cols.ravel())
+    low = np.zeros((GRID.rows, GRID.cols), np.int64)
+    low.ravel()[(x > 0.2) & (x < 5.8) & (y > 0.2) & (y < 3.8)] = 10
+    return Evidence(np.array([[4.0, 2.0]]), np.zeros((0, 2)), low, np.zeros_like(low))
+
+
+def test_short_one_sided_stubs_go_unless_a_room_needs_them_to_close():
+    """A 1 m face seen from one side in the room (a wardrobe's side, up to the ceiling) is furniture;
+    the far wall found over 1 m only is a stub too, but the room closes on it, so it comes back."""
+    walls = _room_walls()
+    walls[3] = _draft(90, 1.5, 2.5, -6.2, -6.0, True, False, 200)
+    stub = _draft(90, 0.1, 1.1, -2.05, -1.95, True, False, 400)       # at x = 2, from the south wall
+    kept, diag = decide_walls(walls + [stub], _free(), GRID, evidence=_rays_below_the_ceiling_only())
+    assert len(kept) == 4, _ends(kept)
+    assert diag["candidates"][4]["reason"].startswith("dropped: one face seen and shorter")
+    far = [w for w in kept if abs(w.start[0] - 6.1) < 0.05 and abs(w.end[0] - 6.1) < 0.05]
+    assert len(far) == 1 and far[0].length == pytest.approx(4.2, abs=0.05)
+
+
+def test_a_tall_cabinet_face_beside_a_wall_goes():
+    """A face 2.5 m long 0.4 m in front of the y = 4 wall, seen from the room, reaching the ceiling:
+    no room is 0.4 m wide, it is a cabinet's front."""
+    cabinet = _draft(0, 1, 3.5, 3.4, 3.6, True, False, 300)
+    kept, diag = decide_walls(_room_walls() + [cabinet], _free(), GRID, evidence=_rays_below_the_ceiling_only())
+    assert not diag["candidates"][4]["reason"].startswith("dropped")   # the labels alone keep it
+    assert len(kept) == 4, _ends(kept)
+    assert not any(abs(w.start[1] - 3.5) < 0.05 for w in kept)
+
+
+def test_a_partition_run_on_past_a_t_junction_ends_there_and_both_stay():
+    """A partition at x = 3 and one at y = 2 that runs 0.8 m past it (a merge across the junction):
+    not two walls crossing, a T-junction."""
+    across = _draft(90, 0, 4, -3.05, -2.95, True, True, 2000)
+    run_on = _draft(0, 0, 3.8, 1.95, 2.05, True, True, 1000)
+    kept, _ = decide_walls(_room_walls() + [across, run_on], _free(), GRID)
+    assert len(kept) == 6, _ends(kept)
+    middle = [w for w in kept if abs(w.start[1] - 2.0) < 0.05 and abs(w.end[1] - 2.0) < 0.05]
+    assert len(middle) == 1 and max(middle[0].start[0], middle[0].end[0]) == pytest.approx(3.0, abs=0.02)
+
+
+def test_a_split_levels_copy_of_the_main_facade_goes_stacked_storeys_keep_theirs():
+    from cloud2ifc.engine.model import Wall
+    from cloud2ifc.engine.stages.walls.building import drop_copies_across_storeys
+    main = Wall(id="W0-0", storey_id="S0", start=[0, 0], end=[10, 0], thickness=0.3, base_z=0.0, height=3.0)
+    above = Wall(id="W2-0", storey_id="S2", start=[0, 0], end=[10, 0], thickness=0.3, base_z=3.3, height=3.0)
+    wing = Wall(id="W1-0", storey_id="S1", start=[2, 0.03], end=[6, 0.03], thickness=0.3, base_z=1.6, height=2.5)
+    wing_own = Wall(id="W1-1", storey_id="S1", start=[2, 0], end=[2, -4], thickness=0.2, base_z=1.6, height=2.5)
+    kept, dropped = drop_copies_across_storeys([main, above, wing, wing_own])
+    assert dropped == ["W1-0"] and [w.id for w in kept] == ["W0-0", "W2-0", "W1-1"]
+
+
+def test_a_station_in_a_room_its_storeys_ceiling_missed_stands_in_that_storey():
+    from cloud2ifc.engine.model import Storey
+    from cloud2ifc.engine.stages.walls.evidence import station_storeys
+    storeys = [Storey(id="S0", elevation=0.0, height=3.0), Storey(id="S1", elevation=3.3, height=3.0)]
+    ground, upper = _free(0, 0, 3, 4), _free(0, 0, 6, 4)          # the ground floor's east room was lost
+    stations = np.array([[1.5, 2.0, 1.5], [4.5, 2.0, 1.5], [4.5, 2.0, 4.8], [8.0, 2.0, 1.5]])
+    assert station_storeys(stations, storeys, GRID, [ground, upper]).tolist() == [0, 0, 1, -1]
