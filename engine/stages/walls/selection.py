@@ -22,11 +22,14 @@ labelled cells of a plan arrangement), the storey is decided as a whole:
    of its length, or two room cells when both its faces were seen, both its ends stand on walls
    or no ray passed over it just below the ceiling (a partition, a closet's wall); a candidate with
    the same label on both sides is clutter in a room or something standing outside (a hedge, a
-   vehicle, a fence, a neighbour's facade).
+   vehicle, a fence, a neighbour's facade); one seen from one side only and short is furniture.
 4. `drop_crossing`: of two kept candidates running through each other or meeting at a sliver of an
-   angle, the weaker goes (a rotated desk's face across or beside a wall). `merge_duplicates`: of two parallel kept candidates lying on one another, the inner and outer
-   face of one wall seen from opposite sides become one wall of the measured thickness; otherwise
-   the one with less support (a stub of the same partition, a copy) goes.
+   angle, the weaker goes (a rotated desk's face across or beside a wall), unless one runs only a
+   little past the other (a T-junction run on too far: it ends there). `merge_duplicates`: of two
+   parallel kept candidates lying on one another, the inner and outer face of one wall seen from
+   opposite sides become one wall of the measured thickness; otherwise the one with less support
+   (a stub of the same partition, a copy) goes. `drop_beside_walls`: a one-sided candidate closer
+   to a stronger parallel one than any room is wide is a tall cabinet's face.
 5. `close_rooms`: the room region's boundary is walled: every kept wall runs on along its line as
    far as the boundary does, and a boundary stretch with no kept wall on it gets back the dropped
    candidate on that line, so the rooms close by construction.
