@@ -193,14 +193,19 @@ def overlapping_openings(building: Building, min_area_m2: float = 0.01) -> list[
 
 def uncovered_floor(building: Building, min_area_m2: float = 1.0, min_width_m: float = 0.5) -> list[Finding]:
     """Regions of a storey's floor slab, less the wall footprints, that no space covers: each one at
-    least `min_area_m2` (m2) and `min_width_m` (m) wide (slivers along the slab's edge are not rooms)."""
+    least `min_area_m2` (m2) and `min_width_m` (m) wide (slivers along the slab's edge are not rooms).
+    The walls are the storey's own and those of other storeys its rooms close on (a split level's
+    on the main building's facade: spaces.closing_walls)."""
+    from cloud2ifc.engine.stages.spaces import closing_walls
     floors = _floor_outlines(building)
+    everything = _active(building.walls)
     out = []
     for storey in building.storeys:
         floor = floors.get(storey.id)
         if floor is None:
             continue
-        walls = [_footprint(w) for w in _active(building.walls) if w.storey_id == storey.id and w.length > 0]
+        mine = [w for w in everything if w.storey_id == storey.id]
+        walls = [_footprint(w) for w in mine + closing_walls(mine, everything, storey) if w.length > 0]
         spaces = [shapely.make_valid(Polygon(s.outline)) for s in _active(building.spaces)
                   if s.storey_id == storey.id and len(s.outline) >= 3]
         left = floor.difference(shapely.union_all(walls + spaces)) if walls or spaces else floor

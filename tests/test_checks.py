@@ -89,3 +89,20 @@ def test_floor_in_no_space_is_flagged_with_its_area():
 def test_rejected_elements_are_not_checked():
     stub = Wall(id="X", storey_id="S0", start=[2.0, 0.0], end=[2.0, 0.45], thickness=0.1, status="rejected")
     assert check_model(_room([stub])).findings == []
+
+
+def test_a_split_levels_floor_ending_on_the_main_facade_is_covered():
+    """A wing at +1.5 m whose room closes on the main building's 0.6 m facade (a wall of the ground
+    storey): the floor under that facade is no room of the wing left out."""
+    main = Storey(id="S0", name="Level 0", elevation=0.0, height=3.0)
+    wing = Storey(id="S1", name="Level 0.5", elevation=1.5, height=2.5)
+    facade = Wall(id="F", storey_id="S0", start=[0, 0], end=[10, 0], thickness=0.6, height=3.0)
+    corners = [(2, 0), (2, -4), (6, -4), (6, 0)]
+    own = [Wall(id=f"V{k}", storey_id="S1", start=list(corners[k]), end=list(corners[k + 1]), thickness=0.2,
+                base_z=1.5, height=2.5) for k in range(3)]
+    slab = Slab(id="SL1", kind="floor", storey_id="S1", top_z=1.5,
+                outline=[[1.9, -4.1], [6.1, -4.1], [6.1, 0.3], [1.9, 0.3]])
+    b = Building(storeys=[main, wing], slabs=[slab], walls=[facade] + own)
+    b.spaces = detect_spaces(b.walls, b.storeys)[0]
+    assert len([s for s in b.spaces if s.storey_id == "S1"]) == 1
+    assert _found(b, "uncovered_floor") == []
