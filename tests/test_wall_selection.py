@@ -104,13 +104,13 @@ def test_short_one_sided_stubs_go_unless_a_room_needs_them_to_close():
     """A 1 m face seen from one side in the room (a wardrobe's side, up to the ceiling) is furniture;
     the far wall found over 1 m only is a stub too, but the room closes on it, so it comes back."""
     walls = _room_walls()
-    walls[3] = _draft(90, 1.5, 2.5, -6.2, -6.0, True, False, 200)
+    walls[3] = _draft(90, 0.8, 1.7, -6.1, -6.0, True, False, 200)   # 0.1 m: joins reach less far
     stub = _draft(90, 0.1, 1.1, -2.05, -1.95, True, False, 400)       # at x = 2, from the south wall
     kept, diag = decide_walls(walls + [stub], _free(), GRID, evidence=_rays_below_the_ceiling_only())
     assert len(kept) == 4, _ends(kept)
     assert diag["candidates"][4]["reason"].startswith("dropped: one face seen and shorter")
-    far = [w for w in kept if abs(w.start[0] - 6.1) < 0.05 and abs(w.end[0] - 6.1) < 0.05]
-    assert len(far) == 1 and far[0].length == pytest.approx(4.2, abs=0.05)
+    far = [w for w in kept if abs(w.start[0] - 6.05) < 0.05 and abs(w.end[0] - 6.05) < 0.05]
+    assert len(far) == 1 and sorted([far[0].start[1], far[0].end[1]]) == pytest.approx([-0.1, 4.1], abs=0.02)
 
 
 def test_a_tall_cabinet_face_beside_a_wall_goes():

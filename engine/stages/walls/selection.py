@@ -518,7 +518,7 @@ def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon
     draft and reaching that draft's extent becomes part of it, so the draft runs on to the corners
     of the room. A boundary stretch farther than `reach_m` from every kept wall's body brings back a
     dropped draft on its line when it covers at least `min_revived` of that draft's length (the
-    draft bounds the room after all). Returns the walls."""
+    draft bounds the room after all), and runs on to the corners as a kept one does. Returns the walls."""
     if region.is_empty:
         return kept
     boundary = region.boundary
@@ -527,6 +527,16 @@ def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon
 
     def cover(d):
         return LineString([d.start, d.end]).buffer(0.5 * d.thickness + reach_m, cap_style="flat")
+
+    def run_on(d, line, along):
+        """(lo, hi) of d's extent grown over the stretches of `along` on its `line` that reach it,
+        and how much of d those stretches cover (m)."""
+        lo, hi, own = 0.0, d.length, 0.0
+        for a, b in _intervals_along(d, along.intersection(line.buffer(tolerance_m))):
+            if b >= lo - tolerance_m and a <= hi + tolerance_m and b - a > 10 * tolerance_m:
+                own += max(0.0, min(b, d.length) - max(a, 0.0))
+                lo, hi = min(lo, a), max(hi, b)
+        return lo, hi, own
     for d in kept + dropped:
         if uncovered.is_empty:
             break
@@ -534,16 +544,11 @@ def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon
         line = _full_line(d, region.envelope.buffer(1.0))
         if line is None:
             continue
-        intervals = _intervals_along(d, (boundary if is_kept else uncovered).intersection(line.buffer(tolerance_m)))
-        lo, hi, own = 0.0, d.length, 0.0
-        for a, b in intervals:
-            if b >= lo - tolerance_m and a <= hi + tolerance_m and b - a > 10 * tolerance_m:
-                own += max(0.0, min(b, d.length) - max(a, 0.0))
-                lo, hi = min(lo, a), max(hi, b)
         if not is_kept:
-            if own < min_revived * d.length:
+            if run_on(d, line, uncovered)[2] < min_revived * d.length:
                 continue
             walls.append(d)
+        lo, hi, _ = run_on(d, line, boundary)
         start = d.start + d.direction * lo
         d.start, d.end = start, start + d.direction * (hi - lo)
         uncovered = uncovered.difference(cover(d))
