@@ -152,3 +152,15 @@ def test_a_station_in_a_room_its_storeys_ceiling_missed_stands_in_that_storey():
     ground, upper = _free(0, 0, 3, 4), _free(0, 0, 6, 4)          # the ground floor's east room was lost
     stations = np.array([[1.5, 2.0, 1.5], [4.5, 2.0, 1.5], [4.5, 2.0, 4.8], [8.0, 2.0, 1.5]])
     assert station_storeys(stations, storeys, GRID, [ground, upper]).tolist() == [0, 0, 1, -1]
+
+
+def test_a_wing_whose_copy_is_longer_still_leaves_the_main_storeys_walls():
+    """The wing (beside the heights of the storey below and the one above) saw more of the facade
+    than the ground storey's wall: the ground storey's wall stays, the wing's copy goes."""
+    from cloud2ifc.engine.model import Wall
+    from cloud2ifc.engine.stages.walls.building import drop_copies_across_storeys
+    main = Wall(id="W0-0", storey_id="S0", start=[2, 0], end=[8, 0], thickness=0.3, base_z=0.0, height=3.0)
+    above = Wall(id="W2-0", storey_id="S2", start=[0, 5], end=[1, 5], thickness=0.3, base_z=3.3, height=3.0)
+    wing = Wall(id="W1-0", storey_id="S1", start=[0, 0.03], end=[10, 0.03], thickness=0.3, base_z=1.6, height=2.5)
+    kept, dropped = drop_copies_across_storeys([main, above, wing])
+    assert dropped == ["W1-0"]

@@ -211,16 +211,24 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
 
 def drop_copies_across_storeys(walls: list, max_thickness_m: float = 0.6, min_z_overlap_m: float = 0.5,
                                min_covered: float = 0.9, parallel_deg: float = 5.0) -> tuple[list, list[str]]:
-    """(the walls less those lying on a longer wall of another storey whose heights overlap theirs
-    by `min_z_overlap_m`: parallel, the axis within half of `max_thickness_m` of the other's and
-    covered along by it over `min_covered` of its length; the ids left out). A split level's wing
+    """(the walls less those lying on a wall of another storey whose heights overlap theirs by
+    `min_z_overlap_m`: parallel, the axis within half of `max_thickness_m` of the other's, the two
+    overlapping along over `min_covered` of the shorter one; the ids left out). A split level's wing
     stands beside the main building's storeys, so the main building's facade it ends on is seen
-    from the wing as well: one wall, which the main storey keeps and the wing's rooms close on."""
+    from the wing as well: one wall, which the main storey keeps and the wing's rooms close on.
+    The wing is the storey beside the heights of more storeys than the other (it overlaps the one
+    below and the one above); between storeys alike, the longer wall stays."""
     cos_parallel = np.cos(np.radians(parallel_deg))
-    by_length = sorted(walls, key=lambda w: -w.length)
+    spans = {}
+    for w in walls:
+        lo, hi = spans.get(w.storey_id, (np.inf, -np.inf))
+        spans[w.storey_id] = (min(lo, w.base_z), max(hi, w.base_z + w.height))
+    beside = {s: sum(min(hi, h) - max(lo, lo2) >= min_z_overlap_m for t, (lo2, h) in spans.items() if t != s)
+              for s, (lo, hi) in spans.items()}
+    order = sorted(walls, key=lambda w: (beside[w.storey_id], -w.length))
     dropped = set()
-    for i, w in enumerate(by_length):
-        for v in by_length[:i]:
+    for i, w in enumerate(order):
+        for v in order[:i]:
             if v.storey_id == w.storey_id or v.id in dropped:
                 continue
             z = min(w.base_z + w.height, v.base_z + v.height) - max(w.base_z, v.base_z)
@@ -230,7 +238,7 @@ def drop_copies_across_storeys(walls: list, max_thickness_m: float = 0.6, min_z_
             t = sorted(float((np.asarray(q) - v.start) @ d) for q in (w.start, w.end))
             across = abs(float((0.5 * np.add(w.start, w.end) - v.start) @ v.normal))
             covered = min(v.length, t[1]) - max(0.0, t[0])
-            if across <= 0.5 * max_thickness_m and covered >= min_covered * w.length:
+            if across <= 0.5 * max_thickness_m and covered >= min_covered * min(w.length, v.length):
                 dropped.add(w.id)
                 break
     return [w for w in walls if w.id not in dropped], sorted(dropped)
