@@ -230,14 +230,19 @@ def uncovered_floor(building: Building, min_area_m2: float = 1.0, min_width_m: f
                     floors: dict | None = None) -> list[Finding]:
     """Regions of a storey's floor slab, less the wall footprints, that no space covers: each one at
     least `min_area_m2` (m2) and `min_width_m` (m) wide (slivers along the slab's edge are not rooms).
-    `floors`: the storeys' `_floor_outlines` when already traced."""
+    The walls are the storey's own and those of other storeys its rooms close on (a split level's
+    on the main building's facade: spaces.closing_walls). `floors`: the storeys' `_floor_outlines`
+    when already traced."""
+    from cloud2ifc.engine.stages.spaces import closing_walls
     floors = _floor_outlines(building) if floors is None else floors
+    everything = _active(building.walls)
     out = []
     for storey in building.storeys:
         floor = floors.get(storey.id)
         if floor is None:
             continue
-        walls = [w for w in _active(building.walls) if w.storey_id == storey.id and w.length > 0]
+        mine = [w for w in everything if w.storey_id == storey.id]
+        walls = [w for w in mine + closing_walls(mine, everything, storey) if w.length > 0]
         walls = list(_WallArrays(walls).footprints()) if walls else []
         spaces = [shapely.make_valid(Polygon(s.outline)) for s in _active(building.spaces)
                   if s.storey_id == storey.id and len(s.outline) >= 3]

@@ -42,7 +42,7 @@ from cloud2ifc.engine.stages.walls.merging import (
     merge_collinear,
 )
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
-from cloud2ifc.engine.stages.walls.evidence import ray_free_space, scan_stations
+from cloud2ifc.engine.stages.walls.evidence import ray_free_space, scan_stations, station_storeys
 from cloud2ifc.engine.stages.walls.selection import Evidence, closed_mask, decide_walls
 from shapely.geometry import Polygon
 
@@ -202,27 +202,63 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         diag[storey.id]["footprint"] = [list(c) for c in footprint.exterior.coords] if not footprint.is_empty else []
         walls += calibrate_wall_confidence(make_walls(drafts, storey.id, storey.elevation, storey.height, 0,
                                                       p.min_length_m), room_polygon)
+    walls, copies = drop_copies_across_storeys(walls, p.max_thickness_m)
+    if copies:
+        warnings.append(f"{len(copies)} wall(s) of a split level lay on a wall of a storey beside its heights "
+                        f"(the same wall seen from both): left out ({', '.join(copies)})")
     return StageResult({"walls": walls}, diag, warnings)
+
+
+def drop_copies_across_storeys(walls: list, max_thickness_m: float = 0.6, min_z_overlap_m: float = 0.5,
+                               min_covered: float = 0.9, parallel_deg: float = 5.0) -> tuple[list, list[str]]:
+    """(the walls less those lying on a wall of another storey whose heights overlap theirs by
+    `min_z_overlap_m`: parallel, the axis within half of `max_thickness_m` of the other's, the two
+    overlapping along over `min_covered` of the shorter one; the ids left out). A split level's wing
+    stands beside the main building's storeys, so the main building's facade it ends on is seen
+    from the wing as well: one wall, which the main storey keeps and the wing's rooms close on.
+    The wing is the storey beside the heights of more storeys than the other (it overlaps the one
+    below and the one above); between storeys alike, the longer wall stays."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    spans = {}
+    for w in walls:
+        lo, hi = spans.get(w.storey_id, (np.inf, -np.inf))
+        spans[w.storey_id] = (min(lo, w.base_z), max(hi, w.base_z + w.height))
+    beside = {s: sum(min(hi, h) - max(lo, lo2) >= min_z_overlap_m for t, (lo2, h) in spans.items() if t != s)
+              for s, (lo, hi) in spans.items()}
+    order = sorted(walls, key=lambda w: (beside[w.storey_id], -w.length))
+    dropped = set()
+    for i, w in enumerate(order):
+        for v in order[:i]:
+            if v.storey_id == w.storey_id or v.id in dropped:
+                continue
+            z = min(w.base_z + w.height, v.base_z + v.height) - max(w.base_z, v.base_z)
+            if z < min_z_overlap_m or abs(float(w.direction @ v.direction)) < cos_parallel:
+                continue
+            d = v.direction
+            t = sorted(float((np.asarray(q) - v.start) @ d) for q in (w.start, w.end))
+            across = abs(float((0.5 * np.add(w.start, w.end) - v.start) @ v.normal))
+            covered = min(v.length, t[1]) - max(0.0, t[0])
+            if across <= 0.5 * max_thickness_m and covered >= min_covered * min(w.length, v.length):
+                dropped.add(w.id)
+                break
+    return [w for w in walls if w.id not in dropped], sorted(dropped)
 
 
 class _StationRays:
     """The scanner stations and their rays' counts (evidence.py), handed to each storey's selection."""
 
-    def __init__(self, stations, counts, inside, building, storeys_z, min_rays: int = 2):
+    def __init__(self, stations, counts, inside, building, storeys, min_rays: int = 2):
         self.stations, self.counts, self.inside, self.building = stations, counts, inside, building
-        self.storeys_z, self.min_rays = storeys_z, min_rays
+        self.storeys, self.min_rays = storeys, min_rays
 
     def storey(self, s: int, grid) -> tuple[Evidence, np.ndarray]:
         """(the storey's Evidence, bool on `grid`: cells its own stations' rays crossed at wall height
         within the building's footprint; rays through a window light the garden, not a room)."""
-        xy, z = self.stations.seeds[:, :2], self.stations.seeds[:, 2]
+        xy = self.stations.seeds[:, :2]
         flat, ok = grid.cell_index(xy[:, 0], xy[:, 1])
-        on = np.zeros(len(xy), bool)
-        on[ok] = self.inside[s].ravel()[flat[ok]]
         in_building = np.zeros(len(xy), bool)
         in_building[ok] = self.building.ravel()[flat[ok]]
-        storey = self.storeys_z[s]
-        inside = on & (z > storey[0]) & (z < storey[1])
+        inside = station_storeys(self.stations.seeds, self.storeys, grid, self.inside) == s
         evidence = Evidence(xy[inside], xy[~in_building], self.counts.low[s], self.counts.top[s])
         return evidence, (self.counts.band_room[s] >= self.min_rays) & self.building
 
@@ -239,7 +275,7 @@ def _station_rays(points, storeys, surfaces, warnings, diag) -> _StationRays:
     counts = ray_free_space(points, stations, storeys, surfaces.grid, inside)
     diag["stations"] = {"positions": stations.seeds.tolist(), "estimated": stations.estimated.tolist(),
                         "rays": counts.rays}
-    return _StationRays(stations, counts, inside, building, [(s.elevation, s.elevation + s.height) for s in storeys])
+    return _StationRays(stations, counts, inside, building, storeys)
 
 
 def _select_by_rooms(drafts, level, below, grid, p, evidence) -> tuple[list, dict]:
