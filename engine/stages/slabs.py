@@ -207,14 +207,45 @@ class SurfaceRasters:
         for held in self.held:
             held.flush()
 
-    def refine(self, surfaces: list[Surface]) -> None:
-        """Count what `add` holds, then set each surface's z to the mean z of its points and its
-        count to their number."""
+    def refine(self, surfaces: list[Surface], min_probe_m: float = 0.05, min_layer_gap_m: float = 0.05) -> None:
+        """Count what `add` holds, set each surface's z to the mean z of its points and its count to
+        their number, then bridge the near probes a neighbouring band cut short (`bridge_cut_probes`)."""
         self.flush()
         counts = self.on.reshape(len(surfaces), -1).sum(axis=1)
         for s, n, total in zip(surfaces, counts, self.sum_z):
             if n:
                 s.z, s.count = float(total / n), int(n)
+        self.bridge_cut_probes(surfaces, min_probe_m, min_layer_gap_m)
+
+    def bridge_cut_probes(self, surfaces: list[Surface], min_probe_m: float = 0.05,
+                          min_layer_gap_m: float = 0.05) -> None:
+        """Where the next band lies so close that a surface's near probe towards it is shorter than
+        `min_probe_m` (judged on it, the surface would always look empty on that side), the probe
+        on that side becomes the neighbour's near probe beyond it. A neighbour at least
+        `min_layer_gap_m` away is another layer (lamps or wall tops under a ceiling, desks beside a
+        wing's ceiling): its points count in too, so plan cell by plan cell, where both bands hold
+        points the higher one has points under it (the ceiling over its lamps) and the lower one
+        points above it (no ceiling), and where only one does each is judged as if the other were
+        not there. A nearer neighbour is the same surface spread by the registration or a slight
+        tilt: its points do not count (they would make each half furniture on the other). One
+        neighbour is bridged, from the near probes as counted (a chain of close bands does not
+        add up)."""
+        n = len(surfaces)
+        cut_above = [i + 1 < n and hi - lo < min_probe_m for i, (lo, hi) in enumerate(self.bands[1])]
+        cut_below = [i > 0 and hi - lo < min_probe_m for i, (lo, hi) in enumerate(self.bands[2])]
+
+        def through(j: int, beyond: np.ndarray, gap_m: float) -> np.ndarray:
+            return beyond + self.on[j] if gap_m >= min_layer_gap_m else beyond.copy()
+
+        bridged_above = [through(i + 1, self.above[i + 1], surfaces[i + 1].z - surfaces[i].z) if cut_above[i]
+                         else None for i in range(n)]
+        bridged_below = [through(i - 1, self.below[i - 1], surfaces[i].z - surfaces[i - 1].z) if cut_below[i]
+                         else None for i in range(n)]
+        for i in range(n):
+            if bridged_above[i] is not None:
+                self.above[i] += bridged_above[i]
+            if bridged_below[i] is not None:
+                self.below[i] += bridged_below[i]
 
 
 def _layered_tables(hist: ZHistogram, ranges: list[tuple[float, float]]) -> list[np.ndarray]:
