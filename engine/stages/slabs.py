@@ -550,7 +550,8 @@ def mask_outline(mask: np.ndarray, grid: Grid, simplify_m: float = 0.1) -> list[
 
 def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_storey_height_m: float = 8.0,
                 min_thickness_m: float = 0.08, max_thickness_m: float = 0.8,
-                min_overlap: float = 0.5, min_walled: float = 0.5) -> tuple[list[Level], list[str]]:
+                min_overlap: float = 0.5, min_walled: float = 0.5,
+                same_surface_m: float = 0.05) -> tuple[list[Level], list[str]]:
     """Group floors and ceilings into storeys by geometry (never by index parity), each level by what
     it is, so that one odd level never takes the others with it.
 
@@ -561,7 +562,9 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     floor and is about as large (see `_ceiling_over`): reported, not a storey; a low ceiling over
     a small part of the floor (a bulkhead, a table) is passed over. When several floors share one ceiling (a table
     level, a raised platform, terrain seen beside the building), the one with the most area under
-    it is the storey's floor. A floor without a ceiling is a storey when it lies inside the building
+    it is the storey's floor; two of them less than `same_surface_m` apart are one floor split in two
+    peaks (the registration or a slight tilt put its rooms a few centimetres apart): the one with
+    more area under the ceiling takes in the other (`_absorb`). A floor without a ceiling is a storey when it lies inside the building
     (overlaps a storey's footprint), not within a storey's height above a storey floor; with no
     ceiling anywhere, the largest floor bounded by walls (`Surface.walled` >= `min_walled`: walls
     stand along its outer edge) is the one open storey. Every other floor (the terrain outside the
@@ -583,6 +586,13 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
             low.append((f, ceiling))
         else:
             rival = chosen.get(id(ceiling))
+            if rival is not None and abs(f.z - rival.z) < same_surface_m:
+                winner, other = (f, rival) if _area_under(f, ceiling) > _area_under(rival, ceiling) else (rival, f)
+                notes.append(f"levels at z={other.z:.2f} m and z={winner.z:.2f} m taken as one floor "
+                             f"({abs(f.z - rival.z) * 100:.0f} cm apart: the registration or a slight tilt)")
+                _absorb(winner, other)
+                chosen[id(ceiling)] = winner
+                continue
             if rival is None or _area_under(f, ceiling) > _area_under(rival, ceiling):
                 chosen[id(ceiling)], f = f, rival
             if f is not None:
@@ -630,6 +640,23 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
                             floor_underside=max(underside, key=lambda c: c.z) if underside else None,
                             footprint=footprints[k]))
     return levels, notes
+
+
+def _absorb(surface: Surface, other: Surface) -> None:
+    """Make `surface` the one surface it and `other` (the same level split in two z peaks) are:
+    masks joined, z the mean of both bands' points, counts and votes added."""
+    total = surface.count + other.count
+    surface.z = (surface.z * surface.count + other.z * other.count) / max(total, 1)
+    surface.z_lo, surface.z_hi = min(surface.z_lo, other.z_lo), max(surface.z_hi, other.z_hi)
+    surface.half_width_m = max(surface.z - surface.z_lo, surface.z_hi - surface.z)
+    cell_m2 = surface.area_m2 / max(int(_flat(surface).sum()), 1)
+    surface.mask = surface.mask | other.mask
+    surface.flat = _flat(surface) | _flat(other)
+    surface.area_m2 = float(surface.flat.sum() * cell_m2)
+    surface.count = total
+    for name in ("above", "below", "cells_above", "cells_below", "cells_through"):
+        setattr(surface, name, getattr(surface, name) + getattr(other, name))
+    surface.reason += f"; with the band at z={other.z:.2f} m, the same level"
 
 
 def _low_level_note(floor: Surface, ceiling: Surface, storey_floors, ceiling_of: dict[int, Surface],

@@ -196,6 +196,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
             below = surfaces.levels[s_index - 1] if s_index > 0 else None
             drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, below, sgrid, p,
                                                                     rays.storey(s_index, sgrid))
+            # the walls it ran on along a split level's rooms stand on its plan too (not on the hall's)
+            drafts = _standing_on(drafts, on_plan[s_index], sgrid)
         footprint = footprint_polygon(drafts, room_polygon)
         for w in drafts:
             w.external = is_exterior(w, footprint)
