@@ -306,15 +306,26 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
         occupied = rasters.on[i] > 0
         near = [t for j, t in enumerate(surfaces) if j != i and abs(t.z - s.z) < same_level_m]
         flat = occupied & ~((rasters.above[i] > 0) & (rasters.below[i] > 0))   # not walls passing through
-        for part in _regions(flat, occupied, region_gap_cells):
-            if (part & flat).sum() * cell_m ** 2 < min_area_m2:
+        for region in _regions(flat, occupied, region_gap_cells):
+            if (region & flat).sum() * cell_m ** 2 < min_area_m2:
                 continue
-            above, below = _part_probes(surfaces, rasters, i, part, min_presence)
-            piece = Surface(z=s.z, half_width_m=s.half_width_m, count=int(rasters.on[i][part].sum()),
-                            prominence=s.prominence, z_lo=s.z_lo, z_hi=s.z_hi)
-            _judge(piece, part, above, below, cell_m, min_area_m2, min_side_ratio, dominance, wall_reach_cells)
-            if piece.role not in (s.role, OTHER) and not _twin(piece, near, min_overlap):
-                candidates.append((i, piece))
+            whole = Surface(z=s.z, half_width_m=s.half_width_m, count=0, prominence=s.prominence)
+            _judge(whole, region, rasters.above[i], rasters.below[i], cell_m, min_area_m2, min_side_ratio, dominance,
+                   wall_reach_cells)
+            # votes for both sides: a thin wall alone may part the terrain outside from a basement's
+            # ceiling inside, each side is judged alone
+            mixed = whole.cells_above > 0 and whole.cells_below > 0 and whole.role == OTHER
+            for part in _vote_regions(region, rasters.above[i], rasters.below[i]) if mixed else [region]:
+                if (part & flat).sum() * cell_m ** 2 < min_area_m2:
+                    continue
+                above, below = _part_probes(surfaces, rasters, i, part, min_presence)
+                piece = Surface(z=s.z, half_width_m=s.half_width_m, count=int(rasters.on[i][part].sum()),
+                                prominence=s.prominence, z_lo=s.z_lo, z_hi=s.z_hi)
+                # a side's cells hold its votes already: grown, they would reach the other side's
+                _judge(piece, part, above, below, cell_m, min_area_m2, min_side_ratio, dominance, wall_reach_cells,
+                       grow_cells=0 if mixed else 1)
+                if piece.role not in (s.role, OTHER) and not _twin(piece, near, min_overlap):
+                    candidates.append((i, piece))
     levels = surfaces + [q for _, q in candidates]
     parts: dict[int, list[Surface]] = {}
     for i, q in candidates:
@@ -361,11 +372,13 @@ def _has_partner(part: Surface, surfaces: list[Surface], storey_height_m: tuple[
 
 
 def _judge(s: Surface, occupied: np.ndarray, above: np.ndarray, below: np.ndarray, cell_m: float,
-           min_area_m2: float, min_side_ratio: float, dominance: float, wall_reach_cells: int) -> None:
-    """The votes of `classify_surfaces` over the cells `occupied` of surface `s`, with the probe
-    counts `above` and `below`: sets its mask, area, evidence, walled, role and reason."""
+           min_area_m2: float, min_side_ratio: float, dominance: float, wall_reach_cells: int,
+           grow_cells: int = 1) -> None:
+    """The votes of `classify_surfaces` over the cells `occupied` of surface `s` grown by
+    `grow_cells` (to the walls standing on it), with the probe counts `above` and `below`: sets
+    its mask, area, evidence, walled, role and reason."""
     s.mask = occupied
-    cover = _dilate(occupied, 1)
+    cover = _dilate(occupied, grow_cells)
     up, down = cover & (above > 0), cover & (below > 0)
     through = up & down
     up, down = up & ~through, down & ~through
@@ -397,6 +410,29 @@ def _regions(seeds: np.ndarray, mask: np.ndarray, gap_cells: int) -> list[np.nda
     within `gap_cells` of it (a floor with the foot of the walls around it)."""
     n, labels = cv2.connectedComponents(_dilate(seeds, gap_cells).astype(np.uint8))
     return [(labels == k) & mask for k in range(1, n)]
+
+
+def _vote_regions(part: np.ndarray, above: np.ndarray, below: np.ndarray) -> list[np.ndarray]:
+    """The connected parts of `part` grown by a cell (to the walls on it) nearest to a cell voting
+    floor (points above it only) and nearest to one voting ceiling (points below it only), each
+    side alone: in one band, the terrain outside meets a basement's ceiling inside across no more
+    than the wall between them. [part] when only one side has votes."""
+    rows, cols = np.nonzero(_dilate(part, 1))
+    box = slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1)
+    cover, up, down = _dilate(part, 1)[box], above[box] > 0, below[box] > 0
+    floor_votes, ceiling_votes = cover & up & ~down, cover & down & ~up
+    if not floor_votes.any() or not ceiling_votes.any():
+        return [part]
+    _, (r, c) = ndimage.distance_transform_edt(~(floor_votes | ceiling_votes), return_indices=True)
+    nearer_floor = floor_votes[r, c]
+    out = []
+    for side in (nearer_floor, ~nearer_floor):
+        n, labels = cv2.connectedComponents((cover & side).astype(np.uint8))
+        for k in range(1, n):
+            region = np.zeros_like(part)
+            region[box] = labels == k
+            out.append(region)
+    return out
 
 
 def _part_probes(surfaces: list[Surface], rasters: SurfaceRasters, i: int, part: np.ndarray,
