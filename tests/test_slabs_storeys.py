@@ -130,6 +130,41 @@ def test_a_sagging_ceiling_is_one_surface():
     assert b.storeys[0].height == pytest.approx(float(np.mean(z)), abs=0.02)
 
 
+@pytest.mark.parametrize("below_m", [0.07, 0.10])
+def test_lamps_a_few_cm_under_the_ceiling_do_not_lower_it(below_m):
+    """Small lamps hung all over the room 7-10 cm under its ceiling, the ceiling seen between
+    them in the same plan cells: their band's probe up to the ceiling is cut to nothing, and was
+    judged empty, so the lamps were taken for the ceiling (storeys 7-11 cm low on level sites).
+    The storey is as high as the room."""
+    cloud = _box_room()
+    rng = np.random.default_rng(7)
+    centres = np.stack(np.meshgrid(np.arange(0.1, 6.0, 0.2), np.arange(0.1, 4.0, 0.2)), -1).reshape(-1, 2)
+    plate = rng.random((len(centres), 60, 2)) * 0.1 - 0.05      # 10 cm plates 20 cm apart, 60 points each
+    xy = (centres[:, None, :] + plate).reshape(-1, 2)
+    lamps = np.column_stack([xy, 3.0 - below_m + rng.normal(0, 0.002, len(xy))])
+    state = run(PointCloud(np.concatenate([cloud.xyz, lamps.astype(np.float32)])), _fast_params(),
+                stop_after="storeys")
+    b = state.building
+    assert len(b.storeys) == 1, b.warnings
+    assert b.storeys[0].height == pytest.approx(3.0, abs=0.02), b.warnings
+
+
+def test_a_floor_split_in_two_peaks_by_the_registration_is_one_floor():
+    """Two quarters of a room's floor 3 cm below the other two (stations registered a little apart):
+    two z peaks that both look like floors under the one ceiling. They are one floor: the storey's
+    floor covers the whole room (not half of it), its elevation between the two."""
+    cloud = _box_room(floor=False)
+    rng = np.random.default_rng(3)
+    x, y = rng.random(300_000) * 6, rng.random(300_000) * 4
+    z = np.where((x < 3.0) ^ (y < 2.0), 0.0, -0.03) + rng.normal(0, 0.002, len(x))
+    xyz = np.concatenate([cloud.xyz, np.column_stack([x, y, z]).astype(np.float32)])
+    state = run(PointCloud(xyz), _fast_params(), stop_after="storeys")
+    b = state.building
+    assert len(b.storeys) == 1, b.warnings
+    assert -0.025 < b.storeys[0].elevation < -0.005
+    assert state.product("surfaces").levels[0].floor.area_m2 >= 0.9 * 6 * 4, b.warnings
+
+
 def test_rerunning_preprocess_starts_from_the_cloud_as_read():
     xyz = _box_room().xyz.astype(np.float64)
     t = np.radians(2.0)
@@ -391,17 +426,22 @@ def test_a_split_level_wing_is_its_own_storey_with_its_walls():
     assert sum(not plan.buffer(0.3).contains(a) for a in on_wing) <= 3, on_wing
 
 
-@pytest.mark.parametrize("above_ceiling_m", [0.05, -0.08], ids=["terrain 5 cm above the ceiling",
-                                                              "terrain 8 cm below it"])
-def test_a_basement_whose_ceiling_is_at_the_terrain_keeps_its_storey(above_ceiling_m):
+@pytest.mark.parametrize("above_ceiling_m, walls_m", [(0.05, None), (-0.08, None), (0.0, 0.15)],
+                         ids=["terrain 5 cm above the ceiling", "terrain 8 cm below it",
+                              "terrain level with it, 15 cm walls"])
+def test_a_basement_whose_ceiling_is_at_the_terrain_keeps_its_storey(above_ceiling_m, walls_m):
     """The terrain around the building within 10 cm of the basement's ceiling (the ground slab's
-    underside), in a z band of its own just above or below it: the terrain band must not take the
-    basement's ceiling away (below it, it cut the ceiling's probe short and played its part)."""
+    underside), in a z band of its own just above or below it, or in the ceiling's own band with
+    only a thin wall between the two: the terrain must not take the basement's ceiling away
+    (below it, it cut the ceiling's probe short and played its part; level with it, the band was
+    one part with floor and ceiling votes, "a furniture level"), and is never a storey."""
     from cloud2ifc.engine.sim.scanner import BuildingSpec, make_building
+    walls = {} if walls_m is None else {"exterior_thickness_range_m": (walls_m, walls_m)}
     building = make_building(BuildingSpec(storeys=1, seed=1, basement=True, length_range_m=(9.0, 11.0),
-                                          depth_range_m=(7.0, 9.0)))
+                                          depth_range_m=(7.0, 9.0), **walls))
     slab = next(s for s in building.slabs if s.id == "SL0")   # the ground slab: its underside is the ceiling
-    cloud, truth = _simulated_site(storeys=1, basement=True, terrain_drop_m=slab.thickness - above_ceiling_m)
+    cloud, truth = _simulated_site(storeys=1, basement=True, terrain_drop_m=slab.thickness - above_ceiling_m,
+                                   **walls)
     b = run(cloud, _fast_params(), stop_after="storeys").building
     assert [round(s.elevation, 2) for s in b.storeys] == [s.elevation for s in truth.storeys], b.warnings
     assert max(abs(d.height - t.height) for d, t in zip(b.storeys, truth.storeys)) <= 0.02
