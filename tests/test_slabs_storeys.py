@@ -447,6 +447,24 @@ def test_a_basement_whose_ceiling_is_at_the_terrain_keeps_its_storey(above_ceili
     assert max(abs(d.height - t.height) for d, t in zip(b.storeys, truth.storeys)) <= 0.02
 
 
+@pytest.mark.parametrize("roof_room", [True, False], ids=["a room on the roof", "a parapet alone"])
+def test_a_roof_storey_only_where_walls_stand_on_the_roof(roof_room):
+    """A 1 m parapet round the roof, with or without a room on the roof (a penthouse, its four
+    walls, windows and door, its own roof): the room is a storey of its own on the roof slab
+    with its four walls; the parapet alone is no storey and no wall."""
+    from shapely.geometry import LineString
+    cloud, truth = _simulated_site(roof_room=roof_room, parapet_height_m=1.0)
+    b = run(cloud, _fast_params(), stop_after="walls").building
+    assert [round(s.elevation, 2) for s in b.storeys] == [s.elevation for s in truth.storeys], b.warnings
+    assert max(abs(d.height - t.height) for d, t in zip(b.storeys, truth.storeys)) <= 0.02
+    top, truth_top = b.storeys[-1], truth.storeys[-1]
+    on_top = [LineString([w.start, w.end]) for w in b.walls if w.storey_id == top.id]
+    expected = [LineString([w.start, w.end]) for w in truth.walls if w.storey_id == truth_top.id]
+    assert len(on_top) == len(expected)
+    for axis in expected:
+        assert any(a.hausdorff_distance(axis) <= 0.15 for a in on_top), (axis, on_top)
+
+
 DUPLEX = IFC_DIR / "webifc_duplex.ifc"
 
 

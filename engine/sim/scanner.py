@@ -95,6 +95,10 @@ class BuildingSpec:
     room of that storey over a room of the storey below (the slab's `voids`), drawn from its own
     random stream (the rest of the building is the same with or without); in the scene a flight of
     solid steps rises through it from the floor below, and a 1 m balustrade guards its other sides.
+    roof_room: a room on the roof (a penthouse): a storey "Level n" (id S<n>) over the top storey,
+    on the roof slab, 1-2 m in from the first façade side, four 0.2 m exterior walls with windows and
+    a door onto the roof, its own roof slab; drawn from its own random stream (the rest of the
+    building is the same with or without).
     window_frames (scene only): every window gets a frame (FRAME_WIDTH_M wide, FRAME_DEPTH_M deep)
     holding its glass, at a depth drawn per wall (anywhere from flush with one face to flush with the
     other), so the reveal is seen in front of the frame and, through the glass, behind it.
@@ -128,6 +132,7 @@ class BuildingSpec:
     split_level: bool = False
     stairwell: bool = False
     window_frames: bool = False
+    roof_room: bool = False
 
 
 #: A window frame's profile (m): its width in the opening's plane and its depth across the wall.
@@ -186,6 +191,8 @@ def make_building(spec: BuildingSpec = BuildingSpec()) -> Building:
         _add_basement(building, corners, length, depth, t_ext, inner, outer_outline, spec, rng)
     if spec.split_level:
         _add_split_level(building, corners, t_ext, spec, rng)
+    if spec.roof_room:
+        _add_roof_room(building, corners, t_ext, spec.storeys, np.random.default_rng([spec.seed, 73]))
     if spec.rotation_deg:
         rotate_building(building, spec.rotation_deg)
     return building
@@ -322,6 +329,46 @@ def rotate_building(building: Building, angle_deg: float) -> None:
         slab.voids = [[rot(p) for p in void] for void in slab.voids]
     for sp in building.spaces:
         sp.outline = [rot(p) for p in sp.outline]
+
+
+#: A roof room's walls: thickness (m).
+ROOF_ROOM_WALL_M = 0.2
+
+
+def _add_roof_room(building: Building, corners, t_ext: float, storeys: int, rng) -> None:
+    """A room on the roof slab (storey S<storeys>, "Level <storeys>"): a rectangle 3.5-6 m along the
+    façade side corners[0] -> corners[1], 3-4 m deep, 1-2 m in from that side's inner face; four
+    exterior walls (the room on their left), windows and a door onto the roof, its own roof slab.
+    ValueError when it does not fit on the roof."""
+    a, b = np.asarray(corners[0], float), np.asarray(corners[1], float)
+    side = float(np.hypot(*(b - a)))
+    d = (b - a) / side
+    inward = np.array([-d[1], d[0]])   # CCW axes: left of the side is inside
+    roof = next(sl for sl in building.slabs if sl.kind == "roof")
+    span = round(float(rng.uniform(3.5, min(6.0, side - 3.0))), 2)
+    u0 = round(float(rng.uniform(1.5, side - span - 1.5)), 2)
+    set_in = round(float(t_ext / 2 + rng.uniform(1.0, 2.0)), 2)
+    reach = round(float(rng.uniform(3.0, 4.0)), 2)
+    height = round(float(rng.uniform(2.4, 2.8)), 2)
+    roof_t = round(float(rng.uniform(0.2, 0.3)), 2)
+    p0 = a + d * u0 + inward * set_in
+    ends = [p0, p0 + d * span, p0 + d * span + inward * reach, p0 + inward * reach]
+    axes = Polygon(ends)
+    if not Polygon(corners).buffer(-t_ext / 2 - 0.5).contains(axes.buffer(ROOF_ROOM_WALL_M / 2)):
+        raise ValueError(f"a {span:.2f} x {reach:.2f} m roof room does not fit on the roof")
+    sid, label = f"S{storeys}", str(storeys)
+    elevation = roof.top_z
+    building.storeys.append(Storey(id=sid, name=f"Level {storeys}", elevation=elevation, height=height,
+                                   wall_band_bottom_m=elevation, wall_band_top_m=elevation + height))
+    building.slabs.append(Slab(id=f"SL{storeys}R", kind="roof", top_z=round(elevation + height + roof_t, 3),
+                               thickness=roof_t, storey_id=sid,
+                               outline=_ccw_outline(axes.buffer(ROOF_ROOM_WALL_M / 2, join_style="mitre"))))
+    walls = [Wall(id=f"W{label}-{i}", storey_id=sid, start=[float(v) for v in ends[i]],
+                  end=[float(v) for v in ends[(i + 1) % 4]], thickness=ROOF_ROOM_WALL_M, base_z=elevation,
+                  height=height, is_external=True) for i in range(4)]
+    building.walls += walls
+    building.openings += _place_openings(walls, label, rng, entrance=True)
+    building.spaces += _spaces(walls, axes.buffer(-ROOF_ROOM_WALL_M / 2, join_style="mitre"), sid, label, height)
 
 
 def _footprint_axes(kind, length, depth, rng) -> list[tuple[float, float]]:
