@@ -197,8 +197,6 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
             below = surfaces.levels[s_index - 1] if s_index > 0 else None
             drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, below, sgrid, p,
                                                                     rays.storey(s_index, sgrid))
-            # the walls it ran on along a split level's rooms stand on its plan too (not on the hall's)
-            drafts = _standing_on(drafts, on_plan[s_index], sgrid)
         if splits[s_index]:
             drafts = _off_walls_below(drafts, walls, storey.wall_band_bottom_m)
         footprint = footprint_polygon(drafts, room_polygon)
