@@ -295,7 +295,9 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
     surface of its own (the band keeps the rest) when it has a partner (`_has_partner`: a floor part
     a ceiling a storey's height, `storey_height_m`, above it over `min_overlap` of it; a ceiling
     part likewise a floor) and no band within `same_level_m` already plays
-    that role (`_twin`).
+    that role (`_twin`). A part whose cells vote both ways on the near probes (neither side
+    `dominance` times the other) is first parted by the nearest votes (`_vote_regions`), each side
+    judged on its own cells: the terrain and a basement's ceiling in one band, a thin wall apart.
     """
     cell_m = rasters.grid.cell_m
     for i, s in enumerate(surfaces):
@@ -309,6 +311,7 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
         for region in _regions(flat, occupied, region_gap_cells):
             if (region & flat).sum() * cell_m ** 2 < min_area_m2:
                 continue
+            # count 0: the cells' votes alone decide whether the region is one side or mixed
             whole = Surface(z=s.z, half_width_m=s.half_width_m, count=0, prominence=s.prominence)
             _judge(whole, region, rasters.above[i], rasters.below[i], cell_m, min_area_m2, min_side_ratio, dominance,
                    wall_reach_cells)
