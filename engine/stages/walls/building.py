@@ -64,8 +64,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     Returns products {"walls": [Wall]}; diagnostics {storey id: families_deg, direction_histogram,
     family_labels image, faces, pairings, one_sided (with side evidence), top_slice_used,
     histogram_cells, footprint polygon}."""
-    from cloud2ifc.engine.stages.slabs import (STOREY_WALL_REACH_M, footprint_mask, mask_outline, split_levels,
-                                               storey_cover, storey_regions)
+    from cloud2ifc.engine.stages.slabs import (STOREY_WALL_REACH_M, footprint_mask, mask_outline, storey_cover,
+                                               storey_regions)
     p = params.walls
     plan = plan_rasters
     warnings: list[str] = []
@@ -111,7 +111,6 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     sgrid = surfaces.grid
     rays = _station_rays(points, storeys, surfaces, warnings, diag) if p.select_by_rooms else None
     on_plan = storey_regions(surfaces, STOREY_WALL_REACH_M)   # per storey, where its walls may stand
-    splits = split_levels(surfaces.levels, surfaces.grid.cell_m)
     walls = []
     for s_index, (storey, level) in enumerate(zip(storeys, surfaces.levels)):
         room = storey_cover(level)   # the floor under its ceiling: not the terrain or a terrace beside it
@@ -197,8 +196,6 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
             below = surfaces.levels[s_index - 1] if s_index > 0 else None
             drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, below, sgrid, p,
                                                                     rays.storey(s_index, sgrid))
-        if splits[s_index]:
-            drafts = _off_walls_below(drafts, walls, storey.wall_band_bottom_m)
         footprint = footprint_polygon(drafts, room_polygon)
         for w in drafts:
             w.external = is_exterior(w, footprint)
@@ -282,27 +279,6 @@ def _standing_on(drafts: list, region: np.ndarray, grid, min_inside: float = 0.8
         n = max(2, int(np.hypot(*(d.end - d.start)) / grid.cell_m) + 1)
         xy = d.start + np.linspace(0.0, 1.0, n)[:, None] * (d.end - d.start)
         if region.ravel()[clipped_cell_index(grid, xy[:, 0], xy[:, 1])].mean() >= min_inside:
-            keep.append(d)
-    return keep
-
-
-def _off_walls_below(drafts: list, walls: list, band_bottom_z: float, clearance_m: float = 0.1,
-                     max_share: float = 0.5) -> list:
-    """The drafts of a split level that do not lie (over more than `max_share` of their length,
-    within both half thicknesses and `clearance_m` of its axis) along one of `walls` of the storeys
-    below whose top rises above the split level's wall band bottom `band_bottom_z`: the main
-    building's facade beside a wing, seen from the wing, is the wall of the storey it stands on."""
-    from shapely.geometry import LineString
-    from shapely.ops import unary_union
-    rising = [w for w in walls if w.base_z + w.height > band_bottom_z]
-    if not rising:
-        return drafts
-    keep = []
-    for d in drafts:
-        axis = LineString([d.start, d.end])
-        along = unary_union([LineString([w.start, w.end]).buffer(0.5 * (w.thickness + d.thickness) + clearance_m,
-                                                                 cap_style="flat") for w in rising])
-        if axis.intersection(along).length <= max_share * axis.length:
             keep.append(d)
     return keep
 
