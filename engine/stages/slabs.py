@@ -207,14 +207,45 @@ class SurfaceRasters:
         for held in self.held:
             held.flush()
 
-    def refine(self, surfaces: list[Surface]) -> None:
-        """Count what `add` holds, then set each surface's z to the mean z of its points and its
-        count to their number."""
+    def refine(self, surfaces: list[Surface], min_probe_m: float = 0.05, min_layer_gap_m: float = 0.05) -> None:
+        """Count what `add` holds, set each surface's z to the mean z of its points and its count to
+        their number, then bridge the near probes a neighbouring band cut short (`bridge_cut_probes`)."""
         self.flush()
         counts = self.on.reshape(len(surfaces), -1).sum(axis=1)
         for s, n, total in zip(surfaces, counts, self.sum_z):
             if n:
                 s.z, s.count = float(total / n), int(n)
+        self.bridge_cut_probes(surfaces, min_probe_m, min_layer_gap_m)
+
+    def bridge_cut_probes(self, surfaces: list[Surface], min_probe_m: float = 0.05,
+                          min_layer_gap_m: float = 0.05) -> None:
+        """Where the next band lies so close that a surface's near probe towards it is shorter than
+        `min_probe_m` (judged on it, the surface would always look empty on that side), the probe
+        on that side becomes the neighbour's near probe beyond it. A neighbour at least
+        `min_layer_gap_m` away is another layer (lamps or wall tops under a ceiling, desks beside a
+        wing's ceiling): its points count in too, so plan cell by plan cell, where both bands hold
+        points the higher one has points under it (the ceiling over its lamps) and the lower one
+        points above it (no ceiling), and where only one does each is judged as if the other were
+        not there. A nearer neighbour is the same surface spread by the registration or a slight
+        tilt: its points do not count (they would make each half furniture on the other). One
+        neighbour is bridged, from the near probes as counted (a chain of close bands does not
+        add up)."""
+        n = len(surfaces)
+        cut_above = [i + 1 < n and hi - lo < min_probe_m for i, (lo, hi) in enumerate(self.bands[1])]
+        cut_below = [i > 0 and hi - lo < min_probe_m for i, (lo, hi) in enumerate(self.bands[2])]
+
+        def through(j: int, beyond: np.ndarray, gap_m: float) -> np.ndarray:
+            return beyond + self.on[j] if gap_m >= min_layer_gap_m else beyond.copy()
+
+        bridged_above = [through(i + 1, self.above[i + 1], surfaces[i + 1].z - surfaces[i].z) if cut_above[i]
+                         else None for i in range(n)]
+        bridged_below = [through(i - 1, self.below[i - 1], surfaces[i].z - surfaces[i - 1].z) if cut_below[i]
+                         else None for i in range(n)]
+        for i in range(n):
+            if bridged_above[i] is not None:
+                self.above[i] += bridged_above[i]
+            if bridged_below[i] is not None:
+                self.below[i] += bridged_below[i]
 
 
 def _layered_tables(hist: ZHistogram, ranges: list[tuple[float, float]]) -> list[np.ndarray]:
@@ -264,7 +295,9 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
     surface of its own (the band keeps the rest) when it has a partner (`_has_partner`: a floor part
     a ceiling a storey's height, `storey_height_m`, above it over `min_overlap` of it; a ceiling
     part likewise a floor) and no band within `same_level_m` already plays
-    that role (`_twin`).
+    that role (`_twin`). A part whose cells vote both ways on the near probes (neither side
+    `dominance` times the other) is first parted by the nearest votes (`_vote_regions`), each side
+    judged on its own cells: the terrain and a basement's ceiling in one band, a thin wall apart.
     """
     cell_m = rasters.grid.cell_m
     for i, s in enumerate(surfaces):
@@ -275,15 +308,27 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
         occupied = rasters.on[i] > 0
         near = [t for j, t in enumerate(surfaces) if j != i and abs(t.z - s.z) < same_level_m]
         flat = occupied & ~((rasters.above[i] > 0) & (rasters.below[i] > 0))   # not walls passing through
-        for part in _regions(flat, occupied, region_gap_cells):
-            if (part & flat).sum() * cell_m ** 2 < min_area_m2:
+        for region in _regions(flat, occupied, region_gap_cells):
+            if (region & flat).sum() * cell_m ** 2 < min_area_m2:
                 continue
-            above, below = _part_probes(surfaces, rasters, i, part, min_presence)
-            piece = Surface(z=s.z, half_width_m=s.half_width_m, count=int(rasters.on[i][part].sum()),
-                            prominence=s.prominence, z_lo=s.z_lo, z_hi=s.z_hi)
-            _judge(piece, part, above, below, cell_m, min_area_m2, min_side_ratio, dominance, wall_reach_cells)
-            if piece.role not in (s.role, OTHER) and not _twin(piece, near, min_overlap):
-                candidates.append((i, piece))
+            # count 0: the cells' votes alone decide whether the region is one side or mixed
+            whole = Surface(z=s.z, half_width_m=s.half_width_m, count=0, prominence=s.prominence)
+            _judge(whole, region, rasters.above[i], rasters.below[i], cell_m, min_area_m2, min_side_ratio, dominance,
+                   wall_reach_cells)
+            # votes for both sides: a thin wall alone may part the terrain outside from a basement's
+            # ceiling inside, each side is judged alone
+            mixed = whole.cells_above > 0 and whole.cells_below > 0 and whole.role == OTHER
+            for part in _vote_regions(region, rasters.above[i], rasters.below[i]) if mixed else [region]:
+                if (part & flat).sum() * cell_m ** 2 < min_area_m2:
+                    continue
+                above, below = _part_probes(surfaces, rasters, i, part, min_presence)
+                piece = Surface(z=s.z, half_width_m=s.half_width_m, count=int(rasters.on[i][part].sum()),
+                                prominence=s.prominence, z_lo=s.z_lo, z_hi=s.z_hi)
+                # a side's cells hold its votes already: grown, they would reach the other side's
+                _judge(piece, part, above, below, cell_m, min_area_m2, min_side_ratio, dominance, wall_reach_cells,
+                       grow_cells=0 if mixed else 1)
+                if piece.role not in (s.role, OTHER) and not _twin(piece, near, min_overlap):
+                    candidates.append((i, piece))
     levels = surfaces + [q for _, q in candidates]
     parts: dict[int, list[Surface]] = {}
     for i, q in candidates:
@@ -330,11 +375,13 @@ def _has_partner(part: Surface, surfaces: list[Surface], storey_height_m: tuple[
 
 
 def _judge(s: Surface, occupied: np.ndarray, above: np.ndarray, below: np.ndarray, cell_m: float,
-           min_area_m2: float, min_side_ratio: float, dominance: float, wall_reach_cells: int) -> None:
-    """The votes of `classify_surfaces` over the cells `occupied` of surface `s`, with the probe
-    counts `above` and `below`: sets its mask, area, evidence, walled, role and reason."""
+           min_area_m2: float, min_side_ratio: float, dominance: float, wall_reach_cells: int,
+           grow_cells: int = 1) -> None:
+    """The votes of `classify_surfaces` over the cells `occupied` of surface `s` grown by
+    `grow_cells` (to the walls standing on it), with the probe counts `above` and `below`: sets
+    its mask, area, evidence, walled, role and reason."""
     s.mask = occupied
-    cover = _dilate(occupied, 1)
+    cover = _dilate(occupied, grow_cells)
     up, down = cover & (above > 0), cover & (below > 0)
     through = up & down
     up, down = up & ~through, down & ~through
@@ -366,6 +413,29 @@ def _regions(seeds: np.ndarray, mask: np.ndarray, gap_cells: int) -> list[np.nda
     within `gap_cells` of it (a floor with the foot of the walls around it)."""
     n, labels = cv2.connectedComponents(_dilate(seeds, gap_cells).astype(np.uint8))
     return [(labels == k) & mask for k in range(1, n)]
+
+
+def _vote_regions(part: np.ndarray, above: np.ndarray, below: np.ndarray) -> list[np.ndarray]:
+    """The connected parts of `part` grown by a cell (to the walls on it) nearest to a cell voting
+    floor (points above it only) and nearest to one voting ceiling (points below it only), each
+    side alone: in one band, the terrain outside meets a basement's ceiling inside across no more
+    than the wall between them. [part] when only one side has votes."""
+    rows, cols = np.nonzero(_dilate(part, 1))
+    box = slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1)
+    cover, up, down = _dilate(part, 1)[box], above[box] > 0, below[box] > 0
+    floor_votes, ceiling_votes = cover & up & ~down, cover & down & ~up
+    if not floor_votes.any() or not ceiling_votes.any():
+        return [part]
+    _, (r, c) = ndimage.distance_transform_edt(~(floor_votes | ceiling_votes), return_indices=True)
+    nearer_floor = floor_votes[r, c]
+    out = []
+    for side in (nearer_floor, ~nearer_floor):
+        n, labels = cv2.connectedComponents((cover & side).astype(np.uint8))
+        for k in range(1, n):
+            region = np.zeros_like(part)
+            region[box] = labels == k
+            out.append(region)
+    return out
 
 
 def _part_probes(surfaces: list[Surface], rasters: SurfaceRasters, i: int, part: np.ndarray,
@@ -519,7 +589,8 @@ def mask_outline(mask: np.ndarray, grid: Grid, simplify_m: float = 0.1) -> list[
 
 def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_storey_height_m: float = 8.0,
                 min_thickness_m: float = 0.08, max_thickness_m: float = 0.8,
-                min_overlap: float = 0.5, min_walled: float = 0.5) -> tuple[list[Level], list[str]]:
+                min_overlap: float = 0.5, min_walled: float = 0.5,
+                same_surface_m: float = 0.05) -> tuple[list[Level], list[str]]:
     """Group floors and ceilings into storeys by geometry (never by index parity), each level by what
     it is, so that one odd level never takes the others with it.
 
@@ -530,7 +601,9 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     floor and is about as large (see `_ceiling_over`): reported, not a storey; a low ceiling over
     a small part of the floor (a bulkhead, a table) is passed over. When several floors share one ceiling (a table
     level, a raised platform, terrain seen beside the building), the one with the most area under
-    it is the storey's floor. A floor without a ceiling is a storey when it lies inside the building
+    it is the storey's floor; two of them less than `same_surface_m` apart are one floor split in two
+    peaks (the registration or a slight tilt put its rooms a few centimetres apart): the one with
+    more area under the ceiling takes in the other (`_absorb`). A floor without a ceiling is a storey when it lies inside the building
     (overlaps a storey's footprint), not within a storey's height above a storey floor; with no
     ceiling anywhere, the largest floor bounded by walls (`Surface.walled` >= `min_walled`: walls
     stand along its outer edge) is the one open storey. Every other floor (the terrain outside the
@@ -552,6 +625,13 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
             low.append((f, ceiling))
         else:
             rival = chosen.get(id(ceiling))
+            if rival is not None and abs(f.z - rival.z) < same_surface_m:
+                winner, other = (f, rival) if _area_under(f, ceiling) > _area_under(rival, ceiling) else (rival, f)
+                notes.append(f"levels at z={other.z:.2f} m and z={winner.z:.2f} m taken as one floor "
+                             f"({abs(f.z - rival.z) * 100:.0f} cm apart: the registration or a slight tilt)")
+                _absorb(winner, other)
+                chosen[id(ceiling)] = winner
+                continue
             if rival is None or _area_under(f, ceiling) > _area_under(rival, ceiling):
                 chosen[id(ceiling)], f = f, rival
             if f is not None:
@@ -599,6 +679,23 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
                             floor_underside=max(underside, key=lambda c: c.z) if underside else None,
                             footprint=footprints[k]))
     return levels, notes
+
+
+def _absorb(surface: Surface, other: Surface) -> None:
+    """Make `surface` the one surface it and `other` (the same level split in two z peaks) are:
+    masks joined, z the mean of both bands' points, counts and votes added."""
+    total = surface.count + other.count
+    surface.z = (surface.z * surface.count + other.z * other.count) / max(total, 1)
+    surface.z_lo, surface.z_hi = min(surface.z_lo, other.z_lo), max(surface.z_hi, other.z_hi)
+    surface.half_width_m = max(surface.z - surface.z_lo, surface.z_hi - surface.z)
+    cell_m2 = surface.area_m2 / max(int(_flat(surface).sum()), 1)
+    surface.mask = surface.mask | other.mask
+    surface.flat = _flat(surface) | _flat(other)
+    surface.area_m2 = float(surface.flat.sum() * cell_m2)
+    surface.count = total
+    for name in ("above", "below", "cells_above", "cells_below", "cells_through"):
+        setattr(surface, name, getattr(surface, name) + getattr(other, name))
+    surface.reason += f"; with the band at z={other.z:.2f} m, the same level"
 
 
 def _low_level_note(floor: Surface, ceiling: Surface, storey_floors, ceiling_of: dict[int, Surface],
