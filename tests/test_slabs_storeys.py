@@ -494,3 +494,18 @@ def test_a_plateau_wider_than_the_peak_window_is_no_surface_and_no_warning(recwa
     surfaces, _ = find_surfaces(ZHistogram(0.01, 0.0, counts))
     assert [s.z for s in surfaces] == pytest.approx([0.205, 3.605])
     assert not [w for w in recwarn.list if "peak" in str(w.message)], [str(w.message) for w in recwarn.list]
+
+
+def test_a_basements_cover_leaves_out_the_terrain_in_its_ceilings_band():
+    """The terrain a few cm under a basement's ceiling lies in the ceiling's z band, 10 m from the
+    basement's floor: it is no part of the storey (its slab was once traced on the terrain)."""
+    from types import SimpleNamespace
+
+    from cloud2ifc.engine.stages.slabs import storey_cover
+    floor = np.zeros((200, 200), bool)
+    floor[20:60, 20:60] = True
+    ceiling = floor.copy()
+    ceiling[120:190, 100:190] = True            # the terrain beside the building, 6 m away
+    cover = storey_cover(SimpleNamespace(floor=SimpleNamespace(mask=floor), ceiling=SimpleNamespace(mask=ceiling)))
+    assert cover[20:60, 20:60].all()
+    assert not cover[100:, :].any()

@@ -487,10 +487,13 @@ def footprint_mask(mask: np.ndarray, close_cells: int = 3) -> np.ndarray:
 def storey_cover(level: "Level", grow_cells: int = 3) -> np.ndarray:
     """The plan cells a storey covers: its floor and ceiling cells, and when it has a ceiling only
     those under it (grown by `grow_cells`): a terrace or the terrain beside an L-shaped building at
-    floor level has open sky above, so it is not part of the storey."""
+    floor level has open sky above, so it is not part of the storey. Parts of the ceiling's band that
+    reach no floor cell (within `grow_cells`) are left out: the terrain a few cm under a basement's
+    ceiling lies in that band, far from the basement's floor."""
     if level.ceiling is None:
         return level.floor.mask
-    return (level.floor.mask | level.ceiling.mask) & _dilate(level.ceiling.mask, grow_cells)
+    ceiling = _parts_touching(level.ceiling.mask, _dilate(level.floor.mask, grow_cells))
+    return (level.floor.mask | ceiling) & _dilate(ceiling, grow_cells)
 
 
 def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0, min_area_m2: float = 4.0) -> np.ndarray:
