@@ -509,3 +509,14 @@ def test_a_basements_cover_leaves_out_the_terrain_in_its_ceilings_band():
     cover = storey_cover(SimpleNamespace(floor=SimpleNamespace(mask=floor), ceiling=SimpleNamespace(mask=ceiling)))
     assert cover[20:60, 20:60].all()
     assert not cover[100:, :].any()
+
+
+def test_a_speckled_band_gives_only_its_parts_large_enough_to_judge():
+    """Clutter in a band parts it into thousands of specks; each used to become a full-size mask
+    (19 GB and 75 s on a 9 M-point scan): only the parts that can be judged come back."""
+    from cloud2ifc.engine.stages.slabs import _regions
+    seeds = np.zeros((1000, 1000), bool)
+    seeds[::10, ::10] = True                     # 10,000 specks 1 m apart on 0.1 m cells
+    seeds[100:300, 100:300] = True               # one floor of 400 m2
+    parts = _regions(seeds, seeds, 2, min_seed_cells=400)
+    assert len(parts) == 1 and parts[0][150, 150]

@@ -308,7 +308,7 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
         occupied = rasters.on[i] > 0
         near = [t for j, t in enumerate(surfaces) if j != i and abs(t.z - s.z) < same_level_m]
         flat = occupied & ~((rasters.above[i] > 0) & (rasters.below[i] > 0))   # not walls passing through
-        for region in _regions(flat, occupied, region_gap_cells):
+        for region in _regions(flat, occupied, region_gap_cells, min_area_m2 / cell_m ** 2):
             if (region & flat).sum() * cell_m ** 2 < min_area_m2:
                 continue
             # count 0: the cells' votes alone decide whether the region is one side or mixed
@@ -318,7 +318,8 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
             # votes for both sides: a thin wall alone may part the terrain outside from a basement's
             # ceiling inside, each side is judged alone
             mixed = whole.cells_above > 0 and whole.cells_below > 0 and whole.role == OTHER
-            for part in _vote_regions(region, rasters.above[i], rasters.below[i]) if mixed else [region]:
+            for part in (_vote_regions(region, rasters.above[i], rasters.below[i], min_area_m2 / cell_m ** 2)
+                         if mixed else [region]):
                 if (part & flat).sum() * cell_m ** 2 < min_area_m2:
                     continue
                 above, below = _part_probes(surfaces, rasters, i, part, min_presence)
@@ -408,18 +409,22 @@ def _judge(s: Surface, occupied: np.ndarray, above: np.ndarray, below: np.ndarra
         s.role, s.reason = OTHER, f"points on both sides (a furniture level: {votes})"
 
 
-def _regions(seeds: np.ndarray, mask: np.ndarray, gap_cells: int) -> list[np.ndarray]:
+def _regions(seeds: np.ndarray, mask: np.ndarray, gap_cells: int, min_seed_cells: float = 0.0) -> list[np.ndarray]:
     """The parts of `seeds` whose cells lie more than `gap_cells` apart, each as the cells of `mask`
-    within `gap_cells` of it (a floor with the foot of the walls around it)."""
+    within `gap_cells` of it (a floor with the foot of the walls around it); parts with fewer than
+    `min_seed_cells` cells of `seeds` are left out."""
     n, labels = cv2.connectedComponents(_dilate(seeds, gap_cells).astype(np.uint8))
-    return [(labels == k) & mask for k in range(1, n)]
+    # a speckled band parts into thousands: a full-size mask for each would cost gigabytes
+    seeds_per_part = np.bincount(labels[seeds], minlength=n)
+    return [(labels == k) & mask for k in np.flatnonzero(seeds_per_part >= max(min_seed_cells, 1)) if k > 0]
 
 
-def _vote_regions(part: np.ndarray, above: np.ndarray, below: np.ndarray) -> list[np.ndarray]:
+def _vote_regions(part: np.ndarray, above: np.ndarray, below: np.ndarray, min_cells: float = 0.0) -> list[np.ndarray]:
     """The connected parts of `part` grown by a cell (to the walls on it) nearest to a cell voting
     floor (points above it only) and nearest to one voting ceiling (points below it only), each
-    side alone: in one band, the terrain outside meets a basement's ceiling inside across no more
-    than the wall between them. [part] when only one side has votes."""
+    side alone, those of fewer than `min_cells` cells left out: in one band, the terrain outside
+    meets a basement's ceiling inside across no more than the wall between them. [part] when only
+    one side has votes."""
     rows, cols = np.nonzero(_dilate(part, 1))
     box = slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1)
     cover, up, down = _dilate(part, 1)[box], above[box] > 0, below[box] > 0
@@ -430,8 +435,11 @@ def _vote_regions(part: np.ndarray, above: np.ndarray, below: np.ndarray) -> lis
     nearer_floor = floor_votes[r, c]
     out = []
     for side in (nearer_floor, ~nearer_floor):
-        n, labels = cv2.connectedComponents((cover & side).astype(np.uint8))
-        for k in range(1, n):
+        n, labels, stats, _ = cv2.connectedComponentsWithStats((cover & side).astype(np.uint8))
+        # a noisy band parts into thousands of specks: a full-size mask for each would cost gigabytes
+        for k in np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= min_cells):
+            if k == 0:
+                continue
             region = np.zeros_like(part)
             region[box] = labels == k
             out.append(region)
