@@ -544,3 +544,24 @@ def test_a_frame_over_a_solid_lower_face_or_of_a_few_points_is_no_door():
     # mullions seen through glass: lines of a few points each
     openings, diag = _recessed_door_scene(points_per_metre=4.0)
     assert openings == []
+
+
+def test_a_window_with_a_pot_on_part_of_its_sill_is_one_window():
+    """A flower pot on the sill (points on the room face over 0.3 m of the window's width, 0.2 m
+    up) makes the empty region's bottom jump, so it is cut there; the pieces either side have the
+    same refined sill and head, so they are one window, not a narrow window and a sliver."""
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
+    storey = Storey(id="S", elevation=0.0, height=3)
+    rng = np.random.default_rng(4)
+    u = rng.uniform(0, 5, 400_000)
+    z = rng.uniform(0, 3, 400_000)
+    side = np.where(rng.random(len(u)) < 0.5, 0.1, -0.1)
+    hole = (u > 1.234) & (u < 2.456) & (z > 0.913) & (z < 2.111)
+    pot = (u > 1.6) & (u < 1.9) & (z < 1.12) & (side > 0)
+    xyz = np.c_[u, side, z][~hole | pot].astype(np.float32)
+    openings, diag = detect_all_openings(elevation_rasters([xyz], [wall], [storey]), [wall])
+    assert diag["W"]["merged_pieces"] >= 1
+    assert [o.kind for o in openings] == ["window"]
+    o = openings[0]
+    assert abs(o.u_start_m - 1.234) < 0.02 and abs(o.width_m - 1.222) < 0.03
+    assert abs(o.height_m + o.sill_m - 2.111) < 0.02 and abs(o.sill_m - 0.913) < 0.1

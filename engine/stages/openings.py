@@ -339,6 +339,45 @@ def split_at_steps(region: np.ndarray, row0: int, col0: int, step_cells: int,
     return out
 
 
+#: Pieces of one empty region whose refined sills and heads agree this closely are one opening (m).
+_PIECES_AGREE_M = 0.05
+
+
+def agreeing_pieces(pieces: list[tuple[int, int, int, int, int]], edges: list[dict], cell_m: float,
+                    min_width_m: float, agree_m: float = _PIECES_AGREE_M) -> list[list[int]]:
+    """Groups (indices, in order along the wall) of the pieces split_at_steps cut an empty region
+    into that are one opening. pieces: (region label, row0, row1, col0, col1) in the order given by
+    split_at_steps; edges: each piece's refine_rectangle result.
+
+    A cut follows a jump of the region's raw bottom or top row, but a stray point before the face
+    near a head, or sill returns missing in a few columns, make such jumps inside one window: the
+    pieces' refined sills and heads then agree within `agree_m` (m). Neighbouring pieces of one
+    region less than `min_width_m` apart whose edges agree are one group; a piece narrower than
+    `min_width_m` between two agreeing ones (the bite of the stray point) joins them."""
+    groups: list[list[int]] = []
+    pending: list[int] = []          # narrow pieces after the last group's last member
+
+    def agree(a: dict, b: dict) -> bool:
+        return abs(a["z0"] - b["z0"]) <= agree_m and abs(a["z1"] - b["z1"]) <= agree_m
+
+    for i, (label, _, _, c0, c1) in enumerate(pieces):
+        last = groups[-1] if groups else None
+        if (last is not None and pieces[last[-1]][0] == label
+                and (c0 - pieces[(pending or last)[-1]][4]) * cell_m < min_width_m):
+            if agree(edges[last[0]], edges[i]):
+                last.extend([*pending, i])
+                pending = []
+                continue
+            if edges[i]["u1"] - edges[i]["u0"] < min_width_m:
+                pending.append(i)
+                continue
+        groups.extend([k] for k in pending)
+        pending = []
+        groups.append([i])
+    groups.extend([k] for k in pending)
+    return sorted(groups)
+
+
 def _slice_presence(counts: np.ndarray, slice_rows: int, slice_cols: int = 1) -> np.ndarray:
     """(row slices, column slices) boolean: each block of slice_rows x slice_cols cells holds a
     point (cells left over at the top and right are dropped)."""
@@ -529,17 +568,34 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
     candidates = []
     length = raster.grid.cols * cell
     top = raster.grid.rows * cell
-    pieces = [piece for k, sl in enumerate(ndimage.find_objects(labels) if n else [])
+    pieces = [(k, *piece) for k, sl in enumerate(ndimage.find_objects(labels) if n else [])
               for piece in split_at_steps(labels[sl] == k + 1, sl[0].start, sl[1].start, kh, kw)]
     diag["pieces"] = len(pieces)
-    for r0, r1, c0, c1, region in pieces:
-        search = max(info["faces"][f]["window_cells"] for f in info["seen_faces"]) // 2 + 3
-        shrink = int(round(params.occluder_margin_m / cell)) if len(info["seen_faces"]) == 1 else 0
+    search = max((info["faces"][f]["window_cells"] for f in info["seen_faces"]), default=3) // 2 + 3
+    shrink = int(round(params.occluder_margin_m / cell)) if len(info["seen_faces"]) == 1 else 0
+
+    def refine(r0: int, r1: int, c0: int, c1: int, region: np.ndarray) -> tuple[list[str], dict]:
         open_faces = _open_faces(raster, info, (c0, c1, r0, r1), region)
-        e = refine_rectangle(raster, open_faces, (c0, c1, r0, r1), params.min_reveal_points, search, shrink)
+        return open_faces, refine_rectangle(raster, open_faces, (c0, c1, r0, r1), params.min_reveal_points,
+                                            search, shrink)
+
+    refined = [refine(*piece[1:]) for piece in pieces]
+    merged = []
+    for group in agreeing_pieces([p[:5] for p in pieces], [e for _, e in refined], cell, params.min_width_m):
+        if len(group) == 1:
+            merged.append((*pieces[group[0]][1:], *refined[group[0]]))
+            continue
+        k = pieces[group[0]][0]
+        r0, r1 = min(pieces[i][1] for i in group), max(pieces[i][2] for i in group)
+        c0, c1 = pieces[group[0]][3], pieces[group[-1]][4]
+        region = labels[r0:r1, c0:c1] == k + 1
+        merged.append((r0, r1, c0, c1, region, *refine(r0, r1, c0, c1, region)))
+    diag["merged_pieces"] = len(pieces) - len(merged)
+    for r0, r1, c0, c1, region, open_faces, e in merged:
         u0, u1, z0, z1 = e["u0"], e["u1"], e["z0"], e["z1"]
         record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": round(z0, 4),
-                  "height_m": round(z1 - z0, 4)}
+                  "height_m": round(z1 - z0, 4), "sources": e["sources"],
+                  "inside_points": int(raster.faces["inside"][max(r0 - 3, 0):r1 + 3, max(c0 - 3, 0):c1 + 3].sum())}
         fill = float(region.mean())
         reason = None
         if u1 - u0 < params.min_width_m:
