@@ -194,6 +194,7 @@ class OpeningParams:
     frame_max_width_m: float = _p(1.8, "m", "Widest door found from its frame alone (jambs and head inside the wall, faces empty between them)", 0.1, 10)
     frame_max_hidden_m: float = _p(0.8, "m", "A door frame whose lower part something hides (a desk before it) is still a door when that rises at most this high (below window sills), the jambs run down to it and no sill line crosses them", 0, 3)
     min_reveal_edges_one_sided: int = _p(1, "edges", "On a wall scanned from one side, an opening needs this many edges seen as reveal/sill/head (a shadow has none)", 0, 4)
+    min_inside_points_per_m: float = _p(0.8, "points/m", "An opening with no edge seen as a reveal needs this many points inside the wall's thickness per metre of its outline (the scan looked into the wall there) when it rests on one face's emptiness: on a wall scanned from one side (then only a window, the face seen below it, qualifies this way) or when the other face is hidden by something before it", 0, 1000)
     reveal_max_depth_m: float = _p(1.0, "m", "Deepest reveal measured behind the seen face of a wall seen from one side (its thickness at most)", 0.1, 3)
     reveal_band_m: float = _p(0.03, "m", "Points this close to an opening's side, sill or head count for that reveal surface", 0.005, 0.3)
     reveal_min_surfaces: int = _p(2, "surfaces", "A one-sided wall's thickness is measured when this many reveal surfaces (jambs, sills, heads) agree", 1, 20)

@@ -565,3 +565,69 @@ def test_a_window_with_a_pot_on_part_of_its_sill_is_one_window():
     o = openings[0]
     assert abs(o.u_start_m - 1.234) < 0.02 and abs(o.width_m - 1.222) < 0.03
     assert abs(o.height_m + o.sill_m - 2.111) < 0.02 and abs(o.sill_m - 0.913) < 0.1
+
+
+def _face_hole_scene(one_sided: bool, hole: tuple[float, float, float, float], reveal_points: bool,
+                     cabinet: bool = False, seed: int = 5):
+    """A 5 m wall, 0.3 m thick, its faces at y = +-0.15 scanned uniformly (one face only when
+    `one_sided`), with a rectangle hole = (u0, u1, z0, z1) (m) empty on the faces; reveal_points:
+    the scan looked into it and a few points (about 4 per metre, too few for a reveal line) lie on
+    its jambs, head and sill inside the wall; cabinet: a cabinet front 0.2 m before the y = -0.15
+    face covers u 1-4.5 from the floor to 2.2 m (it hides that face there)."""
+    rng = np.random.default_rng(seed)
+    n = 200_000 if one_sided else 400_000
+    u, z = rng.uniform(0, 5, n), rng.uniform(0, 3, n)
+    side = np.full(n, 0.15) if one_sided else np.where(rng.random(n) < 0.5, 0.15, -0.15)
+    u0, u1, z0, z1 = hole
+    empty = (u > u0) & (u < u1) & (z > z0) & (z < z1)
+    if cabinet:
+        empty |= (side < 0) & (u > 1) & (u < 4.5) & (z < 2.2)
+    parts = [np.c_[u, side, z][~empty]]
+    if cabinet:
+        cu, cz = rng.uniform(1, 4.5, 40_000), rng.uniform(0, 2.2, 40_000)
+        parts.append(np.c_[cu, np.full(len(cu), -0.35), cz])
+    if reveal_points:
+        outline = 2 * (u1 - u0 + z1 - z0)
+        k = int(4 * outline)
+        t = rng.uniform(0, outline, k)
+        along = np.where(t < u1 - u0, u0 + t, np.where(t < 2 * (u1 - u0), u0 + t - (u1 - u0), 0))
+        up = np.where(t < u1 - u0, z0, np.where(t < 2 * (u1 - u0), z1, 0))
+        rest = t - 2 * (u1 - u0)
+        side_cols = rest >= 0
+        along[side_cols] = np.where(rest[side_cols] < z1 - z0, u0, u1)
+        up[side_cols] = z0 + np.mod(rest[side_cols], z1 - z0)
+        parts.append(np.c_[along, rng.uniform(-0.12, 0.12, k), up])
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.3, height=3)
+    rasters = elevation_rasters([np.vstack(parts).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    return detect_all_openings(rasters, [wall])
+
+
+def test_a_window_on_a_one_sided_wall_without_reveal_lines_is_found_from_points_inside_the_wall():
+    """A far, sparsely scanned exterior wall: the window's reveals hold a few points (no line a
+    reveal edge can be placed on), but the scan did look into the wall there: a window."""
+    openings, diag = _face_hole_scene(True, (1.5, 2.7, 0.9, 2.1), reveal_points=True)
+    assert len(diag["W"]["seen_faces"]) == 1
+    assert [o.kind for o in openings] == ["window"]
+    assert abs(openings[0].u_start_m - 1.5) < 0.03 and abs(openings[0].width_m - 1.2) < 0.05
+    assert any("no edge seen as a reveal" in a for a in openings[0].assumed)
+    # the same hole with nothing seen inside the wall is a shadow, and so is an empty stretch
+    # from the floor (furniture's shadows reach the floor) even with points inside the wall
+    openings, diag = _face_hole_scene(True, (1.5, 2.7, 0.9, 2.1), reveal_points=False)
+    assert openings == [] and "a shadow" in diag["W"]["rejected"][0]["reason"]
+    openings, diag = _face_hole_scene(True, (1.5, 2.5, 0.0, 2.1), reveal_points=True)
+    assert openings == [] and "at floor level" in diag["W"]["rejected"][0]["reason"]
+
+
+def test_a_door_whose_other_face_a_cabinet_hides_needs_points_inside_the_wall():
+    """Both faces empty over a door-sized stretch, but a cabinet stands before one of them: that
+    face's emptiness is its shadow. With nothing inside the wall there it is no door; with a few
+    points on the jambs and head (the scan looked through) it is."""
+    openings, diag = _face_hole_scene(False, (2.0, 3.0, 0.0, 2.1), reveal_points=False, cabinet=True)
+    assert openings == []
+    assert any("hidden by something before it" in r["reason"] for r in diag["W"]["rejected"])
+    openings, _ = _face_hole_scene(False, (2.0, 3.0, 0.0, 2.1), reveal_points=True, cabinet=True)
+    assert [o.kind for o in openings] == ["door"]
+    assert abs(openings[0].u_start_m - 2.0) < 0.04 and abs(openings[0].width_m - 1.0) < 0.06
+    # without the cabinet both empty faces are the evidence, as before
+    openings, _ = _face_hole_scene(False, (2.0, 3.0, 0.0, 2.1), reveal_points=False)
+    assert [o.kind for o in openings] == ["door"]

@@ -554,7 +554,8 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
                            "door_min_height_m": params.door_min_height_m,
                            "min_edge_distance_m": params.min_edge_distance_m,
                            "occluder_max_fraction": params.occluder_max_fraction,
-                           "min_reveal_edges_one_sided": params.min_reveal_edges_one_sided},
+                           "min_reveal_edges_one_sided": params.min_reveal_edges_one_sided,
+                           "min_inside_points_per_m": params.min_inside_points_per_m},
             **info, "rejected": [], "candidates": 0}
     if not info["seen_faces"]:
         diag["note"] = "no face of this wall was scanned: openings cannot be found from empty faces, only doors from their frames"
@@ -594,8 +595,9 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
     for r0, r1, c0, c1, region, open_faces, e in merged:
         u0, u1, z0, z1 = e["u0"], e["u1"], e["z0"], e["z1"]
         record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": round(z0, 4),
-                  "height_m": round(z1 - z0, 4), "sources": e["sources"],
-                  "inside_points": int(raster.faces["inside"][max(r0 - 3, 0):r1 + 3, max(c0 - 3, 0):c1 + 3].sum())}
+                  "height_m": round(z1 - z0, 4), "sources": e["sources"]}
+        record["inside_points_per_m"] = round(inside_points_per_m(raster, u0, u1, z0, z1), 2)
+        looked_into = record["inside_points_per_m"] >= params.min_inside_points_per_m
         fill = float(region.mean())
         reason = None
         if u1 - u0 < params.min_width_m:
@@ -620,9 +622,20 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
         if reason is None and occluded > params.occluder_max_fraction:
             reason = f"something stands in front of it ({occluded:.0%} covered): a shadow"
         if (reason is None and len(info["seen_faces"]) == 1
-                and reveal_edges < params.min_reveal_edges_one_sided):
+                and reveal_edges < params.min_reveal_edges_one_sided and (door or not looked_into)):
             reason = (f"one-sided wall and only {reveal_edges} edge(s) seen as reveal/sill/head "
-                      f"(needs {params.min_reveal_edges_one_sided}): a shadow")
+                      f"(needs {params.min_reveal_edges_one_sided}), "
+                      + ("at floor level" if door else f"{record['inside_points_per_m']:g} points per metre of "
+                         f"its outline inside the wall (a window needs {params.min_inside_points_per_m:g})")
+                      + ": a shadow")
+        # a face hidden by something standing before it is no evidence: the other face alone is
+        # then as weak as a one-sided wall's, so the scan must have looked into the wall there
+        hidden = [f for f in open_faces if len(info["seen_faces"]) == 2 and reveal_edges == 0
+                  and _occluded_fraction(raster, [f], (c0, c1, r0, r1)) > params.occluder_max_fraction]
+        if reason is None and hidden and not looked_into:
+            reason = (f"its {hidden[0]} face hidden by something before it, no edge seen as reveal and "
+                      f"{record['inside_points_per_m']:g} points per metre of its outline inside the wall "
+                      f"(needs {params.min_inside_points_per_m:g}): a shadow")
         if reason is not None:
             diag["rejected"].append({**record, "reason": reason})
             continue
@@ -677,11 +690,28 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             confidence=round(confidence, 3), point_support=support,
             assumed=([] if len(info["seen_faces"]) == 2 else ["seen from one side only"])
             + (["found from its frame: sill taken at the floor"] if r.get("frame") else [])
+            + ([f"no edge seen as a reveal: an opening from its empty faces and the {r['inside_points_per_m']:g} "
+                "points per metre of its outline seen inside the wall"] if r["reveal_edges"] == 0 else [])
             + ([f"its lower part hidden up to {r['hidden_below_m']:.2f} m by something before it: a door, "
                 "as its jambs run down to that"] if r.get("hidden_below_m") else [])))
     diag["accepted"] = [{"id": o.id, "sources": e["sources"], "reveal_edges": r["reveal_edges"],
                          "occluded_fraction": r["occluded_fraction"]} for o, (_, r, _, e, _) in zip(openings, kept)]
     return openings, diag
+
+
+#: Points this far outside an opening's edges still lie on its reveals (the edges' uncertainty) (m).
+_REVEAL_REACH_M = 0.06
+
+
+def inside_points_per_m(raster: ElevationRaster, u0: float, u1: float, z0: float, z1: float) -> float:
+    """Points inside the wall's thickness (the "inside" band) over an opening's rectangle u0..u1 x
+    z0..z1 (m) grown by _REVEAL_REACH_M, per metre of its outline: a scan that looked into the
+    opening saw its reveals, glass or frame there; a shadow on the faces shows nothing inside."""
+    cell = raster.grid.cell_m
+    c0, c1 = max(int((u0 - _REVEAL_REACH_M) / cell), 0), int(np.ceil((u1 + _REVEAL_REACH_M) / cell))
+    r0, r1 = max(int((z0 - _REVEAL_REACH_M) / cell), 0), int(np.ceil((z1 + _REVEAL_REACH_M) / cell))
+    points = int(raster.faces["inside"][r0:r1, c0:c1].sum())
+    return points / max(2 * (u1 - u0 + z1 - z0), 1e-6)
 
 
 def _seen_sill(candidates: list[tuple], u0: float, u1: float, door_max_sill_m: float) -> float | None:
