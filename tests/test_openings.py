@@ -538,6 +538,17 @@ def test_a_frame_behind_a_desk_whose_jambs_end_above_it_or_behind_a_higher_occlu
     assert openings == [] and "a hidden sill cannot be ruled out" in diag["W"]["frames"][0]["reason"]
 
 
+def test_a_frame_whose_jambs_are_seen_down_to_the_floor_is_a_door_whatever_stands_before_it():
+    """An open leaf (or a sideboard) stands before the doorway higher than a desk, but both jambs
+    are seen unbroken from the floor to the head: no sill interrupts them, so it is a door; with
+    the jambs seen only from 0.92 m up behind the same thing it stays undecided (no door)."""
+    openings, diag = _recessed_door_scene(desk_m=0.9, jambs_from_m=0.0)
+    assert [o.kind for o in openings] == ["door"], diag["W"]["frames"]
+    assert abs(openings[0].u_start_m - 1.5) < 0.03 and abs(openings[0].height_m - 2.1) < 0.04
+    openings, diag = _recessed_door_scene(desk_m=0.9, jambs_from_m=0.92)
+    assert openings == []
+
+
 def test_a_frame_over_a_solid_lower_face_or_of_a_few_points_is_no_door():
     openings, diag = _recessed_door_scene(face_below_door=True)
     assert openings == [] and "is empty between them" in diag["W"]["frames"][0]["reason"]

@@ -504,8 +504,12 @@ def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below
     that (a desk) rises at most `max_hidden_m` (m, below window sills) and each jamb's line of
     inside points runs on unbroken from the jamb band down to within `step` cells (a slice) of
     what stands before it: a window's jambs end at its sill. Within that slice a sill and the
-    occluder's edge (its mixed returns) look alike: the door is then assumed, and says so."""
+    occluder's edge (its mixed returns) look alike: the door is then assumed, and says so. Nor can
+    it, however high that stands (an open leaf before the doorway), when both jambs' lines are seen
+    unbroken from the floor band up to the jamb band: no sill interrupts them."""
     c0, left_end, right_start, c1 = cols
+    inside = raster.faces["inside"]
+    jambs = (("left", (c0, left_end)), ("right", (right_start, c1)))
     front = raster.faces["left_front"][below] + raster.faces["right_front"][below]
 
     def top_row(a: int, b: int) -> int:
@@ -517,23 +521,27 @@ def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below
     if top == below.start:
         return None, 0.0
     cell = raster.grid.cell_m
+    if all(_line_bottom(inside, a, b, below.start, jamb_row, step) - below.start <= step for _, (a, b) in jambs):
+        return None, top * cell
     if top * cell > max_hidden_m:
         return (f"something stands before its lower part up to {top * cell:.2f} m (above {max_hidden_m:g} m): "
                 "a hidden sill cannot be ruled out"), top * cell
-    inside = raster.faces["inside"]
-    for side, (a, b) in (("left", (c0, left_end)), ("right", (right_start, c1))):
+    for side, (a, b) in jambs:
         # the jamb may be hidden higher up by something standing before the jamb itself
         lowest_visible = max(top, top_row(a - 1, b + 1))
-        # the rows holding its line, and the jamb band's first row
-        seen = np.r_[np.flatnonzero(inside[lowest_visible:jamb_row, max(a - 1, 0):b + 1].any(axis=1)),
-                     jamb_row - lowest_visible]
-        # its line's lowest point: the start of the unbroken run that reaches the jamb band
-        breaks = np.flatnonzero(np.diff(seen) > step)
-        end = lowest_visible + int(seen[breaks[-1] + 1] if len(breaks) else seen[0])
+        end = _line_bottom(inside, a, b, lowest_visible, jamb_row, step)
         if end - lowest_visible > step:
             return (f"its {side} jamb ends at {end * cell:.2f} m, above what stands before it (up to "
                     f"{lowest_visible * cell:.2f} m): a window's sill there cannot be ruled out"), top * cell
     return None, top * cell
+
+
+def _line_bottom(inside: np.ndarray, a: int, b: int, lowest: int, jamb_row: int, step: int) -> int:
+    """Lowest row (not below `lowest`) of a jamb's line of inside points (columns a..b, one more
+    either side) that runs unbroken (gaps of at most `step` rows) up to row `jamb_row`."""
+    seen = np.r_[np.flatnonzero(inside[lowest:jamb_row, max(a - 1, 0):b + 1].any(axis=1)), jamb_row - lowest]
+    breaks = np.flatnonzero(np.diff(seen) > step)
+    return lowest + int(seen[breaks[-1] + 1] if len(breaks) else seen[0])
 
 
 def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams = OpeningParams(),
