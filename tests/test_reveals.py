@@ -108,3 +108,16 @@ def test_a_rerun_from_openings_measures_the_same_walls(indoor_run):
                          start_stage="openings")
     assert [(w.id, w.start, w.end, w.thickness, w.assumed) for w in again.building.walls] == \
         [(w.id, w.start, w.end, w.thickness, w.assumed) for w in state.building.walls]
+
+
+def test_a_wall_without_reveals_borrows_the_largest_agreeing_group_of_measured_thicknesses():
+    """Measured exterior walls 0.381 and 0.404 m agree; a false wall (0.09) and a reveal hidden by
+    a closed leaf (0.165) do not: the unmeasured walls take 0.39 m, not nothing (the median of all
+    four, 0.27 m, agrees with none of them)."""
+    from cloud2ifc.engine.stages.reveals import agreeing_thickness
+    value, count = agreeing_thickness([0.09, 0.381, 0.165, 0.404], 0.03)
+    assert count == 2 and abs(value - 0.3925) < 1e-9
+    assert agreeing_thickness([0.30], 0.03) is None
+    assert agreeing_thickness([0.2, 0.3, 0.4], 0.03) is None
+    # two groups of two: the thicker one
+    assert agreeing_thickness([0.20, 0.21, 0.36, 0.37], 0.03)[0] == pytest.approx(0.365)

@@ -314,6 +314,20 @@ def wall_thickness(reveals: list[dict], min_surfaces: int, agreement_m: float) -
                                     f"(depths {', '.join(f'{v:.3f}' for v in depths)} m)"}
 
 
+def agreeing_thickness(measured: list[float], agreement_m: float) -> tuple[float, int] | None:
+    """(median, count) of the largest group of `measured` thicknesses (m) within `agreement_m` of
+    one of them, when it holds at least two; of equal groups the thicker (a reveal can look
+    shallower than its wall, never deeper). A wall measured wrong (a false wall, a reveal hidden
+    by a closed leaf) then stays out of the group instead of pulling a median off every value."""
+    values = np.sort(np.asarray(measured, dtype=np.float64))
+    best = None
+    for v in values:
+        group = values[np.abs(values - v) <= agreement_m]
+        if len(group) >= 2 and (best is None or (len(group), np.median(group)) >= (len(best), np.median(best))):
+            best = group
+    return None if best is None else (float(np.median(best)), len(best))
+
+
 def rejoin_walls(walls: list[Wall], moved: dict[str, tuple[np.ndarray, np.ndarray]], tolerance_m: float = 0.01
                  ) -> list[Wall]:
     """`walls` with the axes in `moved` ({wall id: (new start, new end)}, each a parallel shift) put in,
@@ -388,10 +402,10 @@ def measure_walls(chunks, walls: list[Wall], openings: list[Opening], rasters: d
             continue
         for where, pool in (("its storey", [v for s, v in measured_ext if s == t.wall.storey_id]),
                             ("the building", [v for _, v in measured_ext])):
-            agreeing = [v for v in pool if abs(v - np.median(pool)) <= params.reveal_agreement_m] if pool else []
-            if len(agreeing) >= 2:
-                borrowed[t.wall.id] = round(float(np.median(agreeing)), 3)
-                diag[t.wall.id]["assumed_from"] = f"median of {len(agreeing)} agreeing exterior walls measured on {where}"
+            agreeing = agreeing_thickness(pool, params.reveal_agreement_m)
+            if agreeing is not None:
+                borrowed[t.wall.id] = round(agreeing[0], 3)
+                diag[t.wall.id]["assumed_from"] = f"median of {agreeing[1]} agreeing exterior walls measured on {where}"
                 break
     moved, changed = {}, {}
     for t in targets:
