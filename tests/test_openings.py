@@ -642,3 +642,40 @@ def test_a_door_whose_other_face_a_cabinet_hides_needs_points_inside_the_wall():
     # without the cabinet both empty faces are the evidence, as before
     openings, _ = _face_hole_scene(False, (2.0, 3.0, 0.0, 2.1), reveal_points=False)
     assert [o.kind for o in openings] == ["door"]
+
+
+def test_a_window_over_an_unscanned_stretch_reaching_the_floor_stays_one_window():
+    """Below the middle of a 1.5 m window both faces are empty down to the floor over 0.6 m (a
+    shadow, an unscanned stretch): the region is cut into a sill piece, a piece reaching the floor
+    and a sill piece, all with the window's head. That is one window, not a door between two
+    narrow windows."""
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
+    storey = Storey(id="S", elevation=0.0, height=3)
+    rng = np.random.default_rng(6)
+    u = rng.uniform(0, 5, 400_000)
+    z = rng.uniform(0, 3, 400_000)
+    side = np.where(rng.random(len(u)) < 0.5, 0.1, -0.1)
+    window = (u > 1.5) & (u < 3.0) & (z > 0.9) & (z < 2.1)
+    below = (u > 1.95) & (u < 2.55) & (z < 0.9)
+    xyz = np.c_[u, side, z][~(window | below)].astype(np.float32)
+    openings, diag = detect_all_openings(elevation_rasters([xyz], [wall], [storey]), [wall])
+    assert [o.kind for o in openings] == ["window"], diag["W"]["rejected"]
+    o = openings[0]
+    assert abs(o.u_start_m - 1.5) < 0.03 and abs(o.width_m - 1.5) < 0.05
+    assert abs(o.sill_m - 0.9) < 0.05 and abs(o.sill_m + o.height_m - 2.1) < 0.03
+
+
+def test_pieces_reaching_the_floor_join_only_a_window_whose_pieces_agree_on_its_sill():
+    from cloud2ifc.engine.stages.openings import agreeing_pieces
+
+    def edges(u0, u1, z0, z1):
+        return {"u0": u0, "u1": u1, "z0": z0, "z1": z1,
+                "sources": {"u0": "face", "u1": "face", "z0": "floor" if z0 == 0 else "face", "z1": "face"}}
+    pieces = [(0, 45, 105, 50, 75), (0, 0, 105, 75, 105), (0, 45, 105, 105, 130)]
+    one = [edges(1.0, 1.5, 0.9, 2.1), edges(1.5, 2.1, 0.0, 2.1), edges(2.1, 2.6, 0.91, 2.1)]
+    assert agreeing_pieces(pieces, one, 0.02, 0.4) == [[0, 1, 2]]
+    # a shadow reaching the floor, then two sill pieces that disagree (0.47 against 0.9 m): no one
+    # window is there to join, so they are left apart
+    pieces = [(0, 0, 105, 50, 80), (0, 25, 105, 80, 105), (0, 45, 105, 105, 130)]
+    apart = [edges(1.0, 1.6, 0.0, 2.1), edges(1.6, 2.1, 0.47, 2.1), edges(2.1, 2.6, 0.9, 2.1)]
+    assert agreeing_pieces(pieces, apart, 0.02, 0.4) == [[0], [1], [2]]

@@ -353,12 +353,16 @@ def agreeing_pieces(pieces: list[tuple[int, int, int, int, int]], edges: list[di
     near a head, or sill returns missing in a few columns, make such jumps inside one window: the
     pieces' refined sills and heads then agree within `agree_m` (m). Neighbouring pieces of one
     region less than `min_width_m` apart whose edges agree are one group; a piece narrower than
-    `min_width_m` between two agreeing ones (the bite of the stray point) joins them."""
+    `min_width_m` between two agreeing ones (the bite of the stray point) joins them. A piece
+    reaching the floor whose head agrees with a neighbour that has a sill is that window's lower
+    part hidden on both faces (a shadow below it): it joins the window (see merged_rows)."""
     groups: list[list[int]] = []
     pending: list[int] = []          # narrow pieces after the last group's last member
 
     def agree(a: dict, b: dict) -> bool:
-        return abs(a["z0"] - b["z0"]) <= agree_m and abs(a["z1"] - b["z1"]) <= agree_m
+        heads = abs(a["z1"] - b["z1"]) <= agree_m
+        one_on_floor = (a["sources"]["z0"] == "floor") != (b["sources"]["z0"] == "floor")
+        return heads and (abs(a["z0"] - b["z0"]) <= agree_m or one_on_floor)
 
     for i, (label, _, _, c0, c1) in enumerate(pieces):
         last = groups[-1] if groups else None
@@ -375,7 +379,21 @@ def agreeing_pieces(pieces: list[tuple[int, int, int, int, int]], edges: list[di
         pending = []
         groups.append([i])
     groups.extend([k] for k in pending)
-    return sorted(groups)
+    # a shadow below a window joins it only when the window's own pieces agree on its sill
+    out = []
+    for group in groups:
+        sills = [edges[i]["z0"] for i in group if edges[i]["sources"]["z0"] != "floor"]
+        on_floor = len(sills) < len(group)
+        out.extend([[i] for i in group] if on_floor and sills and max(sills) - min(sills) > agree_m else [group])
+    return sorted(out)
+
+
+def merged_rows(rows: list[tuple[int, int]], edges: list[dict]) -> tuple[int, int]:
+    """Row bounds (row0, row1) of a group of agreeing pieces ((row0, row1) each, and their
+    refine_rectangle edges): from the lowest bottom of the pieces with a sill when any has one (the
+    parts reaching the floor are a shadow below that window), else of all, to the highest top."""
+    sills = [r for r, e in zip(rows, edges) if e["sources"]["z0"] != "floor"] or rows
+    return min(r0 for r0, _ in sills), max(r1 for _, r1 in rows)
 
 
 def _slice_presence(counts: np.ndarray, slice_rows: int, slice_cols: int = 1) -> np.ndarray:
@@ -595,7 +613,7 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             merged.append((*pieces[group[0]][1:], *refined[group[0]]))
             continue
         k = pieces[group[0]][0]
-        r0, r1 = min(pieces[i][1] for i in group), max(pieces[i][2] for i in group)
+        r0, r1 = merged_rows([pieces[i][1:3] for i in group], [refined[i][1] for i in group])
         c0, c1 = pieces[group[0]][3], pieces[group[-1]][4]
         region = labels[r0:r1, c0:c1] == k + 1
         merged.append((r0, r1, c0, c1, region, *refine(r0, r1, c0, c1, region)))
