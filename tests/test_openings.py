@@ -557,20 +557,26 @@ def test_a_frame_over_a_solid_lower_face_or_of_a_few_points_is_no_door():
     assert openings == []
 
 
+def _two_faced_wall_without(left_out, seed: int):
+    """detect_all_openings on a 5 m wall, 0.2 m thick, both faces scanned uniformly (400 000
+    points) except where left_out(u, z, side) (arrays, m; side +-0.1) is True."""
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
+    storey = Storey(id="S", elevation=0.0, height=3)
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(0, 5, 400_000)
+    z = rng.uniform(0, 3, 400_000)
+    side = np.where(rng.random(len(u)) < 0.5, 0.1, -0.1)
+    xyz = np.c_[u, side, z][~left_out(u, z, side)].astype(np.float32)
+    return detect_all_openings(elevation_rasters([xyz], [wall], [storey]), [wall])
+
+
 def test_a_window_with_a_pot_on_part_of_its_sill_is_one_window():
     """A flower pot on the sill (points on the room face over 0.3 m of the window's width, 0.2 m
     up) makes the empty region's bottom jump, so it is cut there; the pieces either side have the
     same refined sill and head, so they are one window, not a narrow window and a sliver."""
-    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
-    storey = Storey(id="S", elevation=0.0, height=3)
-    rng = np.random.default_rng(4)
-    u = rng.uniform(0, 5, 400_000)
-    z = rng.uniform(0, 3, 400_000)
-    side = np.where(rng.random(len(u)) < 0.5, 0.1, -0.1)
-    hole = (u > 1.234) & (u < 2.456) & (z > 0.913) & (z < 2.111)
-    pot = (u > 1.6) & (u < 1.9) & (z < 1.12) & (side > 0)
-    xyz = np.c_[u, side, z][~hole | pot].astype(np.float32)
-    openings, diag = detect_all_openings(elevation_rasters([xyz], [wall], [storey]), [wall])
+    openings, diag = _two_faced_wall_without(
+        lambda u, z, side: ((u > 1.234) & (u < 2.456) & (z > 0.913) & (z < 2.111))
+        & ~((u > 1.6) & (u < 1.9) & (z < 1.12) & (side > 0)), seed=4)
     assert diag["W"]["merged_pieces"] >= 1
     assert [o.kind for o in openings] == ["window"]
     o = openings[0]
@@ -649,16 +655,9 @@ def test_a_window_over_an_unscanned_stretch_reaching_the_floor_stays_one_window(
     shadow, an unscanned stretch): the region is cut into a sill piece, a piece reaching the floor
     and a sill piece, all with the window's head. That is one window, not a door between two
     narrow windows."""
-    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
-    storey = Storey(id="S", elevation=0.0, height=3)
-    rng = np.random.default_rng(6)
-    u = rng.uniform(0, 5, 400_000)
-    z = rng.uniform(0, 3, 400_000)
-    side = np.where(rng.random(len(u)) < 0.5, 0.1, -0.1)
-    window = (u > 1.5) & (u < 3.0) & (z > 0.9) & (z < 2.1)
-    below = (u > 1.95) & (u < 2.55) & (z < 0.9)
-    xyz = np.c_[u, side, z][~(window | below)].astype(np.float32)
-    openings, diag = detect_all_openings(elevation_rasters([xyz], [wall], [storey]), [wall])
+    openings, diag = _two_faced_wall_without(
+        lambda u, z, side: ((u > 1.5) & (u < 3.0) & (z > 0.9) & (z < 2.1))
+        | ((u > 1.95) & (u < 2.55) & (z < 0.9)), seed=6)
     assert [o.kind for o in openings] == ["window"], diag["W"]["rejected"]
     o = openings[0]
     assert abs(o.u_start_m - 1.5) < 0.03 and abs(o.width_m - 1.5) < 0.05
