@@ -164,3 +164,13 @@ def test_a_wing_whose_copy_is_longer_still_leaves_the_main_storeys_walls():
     wing = Wall(id="W1-0", storey_id="S1", start=[0, 0.03], end=[10, 0.03], thickness=0.3, base_z=1.6, height=2.5)
     kept, dropped = drop_copies_across_storeys([main, above, wing])
     assert dropped == ["W1-0"]
+
+
+def test_a_short_panel_seen_from_both_sides_does_not_undo_the_wall_it_leans_on():
+    """A 2 m panel 6 cm thick at 10 degrees, both faces seen, leaning on the south wall (seen from the
+    room only, with more points): they meet at a sliver of an angle, so one goes, and it is the panel."""
+    panel = _draft(10, 1.03, 3.03, 0.04, 0.10, True, True, 300)
+    kept, _ = decide_walls(_room_walls() + [panel], _free(), GRID)
+    assert len(kept) == 4, _ends(kept)
+    south = [w for w in kept if abs(w.start[1] + 0.1) < 0.05 and abs(w.end[1] + 0.1) < 0.05]
+    assert len(south) == 1 and abs(south[0].end[0] - south[0].start[0]) == pytest.approx(6.2, abs=0.02)

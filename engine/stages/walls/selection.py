@@ -24,8 +24,8 @@ labelled cells of a plan arrangement), the storey is decided as a whole:
    the same label on both sides is clutter in a room or something standing outside (a hedge, a
    vehicle, a fence, a neighbour's facade); one seen from one side only and short is furniture.
 4. `drop_crossing`: of two kept candidates running through each other or meeting at a sliver of an
-   angle, the weaker goes (a rotated desk's face across or beside a wall), unless one runs only a
-   little past the other (a T-junction run on too far: it ends there). `merge_duplicates`: of two
+   angle, the one fewer points support goes (a rotated desk's face across or beside a wall), unless
+   one runs only a little past the other (a T-junction run on too far: it ends there). `merge_duplicates`: of two
    parallel kept candidates lying on one another, the inner and outer face of one wall seen from
    opposite sides become one wall of the measured thickness; otherwise the one with less support
    (a stub of the same partition, a copy) goes. `drop_beside_walls`: a one-sided candidate closer
@@ -308,7 +308,8 @@ def _strength(d: WallDraft) -> tuple:
 def drop_crossing(drafts: list[WallDraft], clear_m: float = 0.3, parallel_deg: float = 5.0,
                   acute_deg: float = 15.0, short_acute_deg: float = 20.0, short_m: float = 2.5,
                   max_overrun: float = 0.25) -> list[WallDraft]:
-    """Of two drafts that cannot both be walls, the weaker goes (`_strength`): axes that cross each
+    """Of two drafts that cannot both be walls, the one fewer points support goes (a short panel seen
+    from both sides leaning on a long wall seen from one is no surer than that wall): axes that cross each
     other's middle (farther than `clear_m` plus half the other's thickness from every end: not a
     corner or a T-junction), or that meet or nearly meet (within `clear_m` beyond their bodies) at
     less than `acute_deg` (`short_acute_deg` when the weaker is shorter than `short_m`) but more
@@ -319,7 +320,7 @@ def drop_crossing(drafts: list[WallDraft], clear_m: float = 0.3, parallel_deg: f
     crossing and both stay. Changes the drafts' ends in place."""
     cos_parallel = np.cos(np.radians(parallel_deg))
     out = []
-    for d in sorted(drafts, key=_strength, reverse=True):
+    for d in sorted(drafts, key=lambda d: d.piece.support, reverse=True):
         cos_acute = np.cos(np.radians(short_acute_deg if d.length < short_m else acute_deg))
         conflicts = [(k, _conflict(d, k, clear_m, cos_parallel, cos_acute)) for k in out]
         conflicts = [(k, hit) for k, hit in conflicts if hit is not None]
