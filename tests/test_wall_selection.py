@@ -174,3 +174,17 @@ def test_a_short_panel_seen_from_both_sides_does_not_undo_the_wall_it_leans_on()
     assert len(kept) == 4, _ends(kept)
     south = [w for w in kept if abs(w.start[1] + 0.1) < 0.05 and abs(w.end[1] + 0.1) < 0.05]
     assert len(south) == 1 and abs(south[0].end[0] - south[0].start[0]) == pytest.approx(6.2, abs=0.02)
+
+
+def test_two_partitions_meeting_a_crossing_wall_with_a_jog_stay_two_walls():
+    """Partitions at y = 2.0 (x 0-3) and y = 2.09 (x 3-6) meet the partition at x = 3 from its two
+    sides, their axes 9 cm apart: two walls, each on its own axis, not one merged across the jog."""
+    across = _draft(90, 0, 4, -3.05, -2.95, True, True, 2000)
+    west = _draft(0, 0, 3, 1.9, 2.1, True, True, 1000)
+    east = _draft(0, 3, 6, 1.99, 2.19, True, True, 900)
+    kept, _ = decide_walls(_room_walls() + [across, west, east], _free(), GRID)
+    assert len(kept) == 7, _ends(kept)
+    for y, x_far in ((2.0, -0.1), (2.09, 6.1)):
+        piece = [w for w in kept if abs(w.start[1] - y) < 0.01 and abs(w.end[1] - y) < 0.01]
+        assert len(piece) == 1 and sorted([piece[0].start[0], piece[0].end[0]]) == pytest.approx(
+            sorted([x_far, 3.0]), abs=0.02)

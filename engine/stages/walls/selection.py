@@ -417,7 +417,8 @@ def merge_duplicates(drafts: list[WallDraft], thickness_range_m: tuple[float, fl
     that a room's closing ran on until they met): two one-sided drafts seen from
     opposite sides, their seen faces within `thickness_range_m` apart with the bodies between, are
     the two faces of one wall (the longer takes the measured thickness and the union of their
-    lengths); otherwise the draft with the lower point support goes."""
+    lengths); otherwise the draft with the lower point support goes. Two drafts on the two sides of a
+    wall crossing their line stay two (`_apart_across`)."""
     cos_parallel = np.cos(np.radians(parallel_deg))
     alive = sorted(drafts, key=_strength, reverse=True)
     changed = True
@@ -429,7 +430,7 @@ def merge_duplicates(drafts: list[WallDraft], thickness_range_m: tuple[float, fl
                     continue
                 if not _on_one_another(a, b, gap_m, thickness_range_m[1]):
                     continue
-                if _overlap_along(a, b) < -touch_m:
+                if _overlap_along(a, b) < -touch_m or _apart_across(a, b, alive, cos_parallel, touch_m):
                     continue
                 joined = _two_faces(a, b, thickness_range_m) if a.length >= b.length else _two_faces(b, a, thickness_range_m)
                 if joined is not None:
@@ -442,6 +443,28 @@ def merge_duplicates(drafts: list[WallDraft], thickness_range_m: tuple[float, fl
             if changed:
                 break
     return alive
+
+
+def _apart_across(a: WallDraft, b: WallDraft, drafts: list[WallDraft], cos_parallel: float, touch_m: float) -> bool:
+    """True when a draft of `drafts` crossing the line of parallel a and b stands between them: a and b
+    lie on its two sides (neither runs past its axis by more than half its thickness and `touch_m`)
+    and it reaches beyond both faces of a. Two walls meeting at a crossing wall from opposite
+    sides are two walls even where their axes nearly line up (a partition's jog at a junction)."""
+    for k in drafts:
+        if k is a or k is b or abs(float(k.direction @ a.direction)) >= cos_parallel:
+            continue
+        n_k = np.array([-k.direction[1], k.direction[0]])
+        side_a, side_b = ((np.array([d.start, d.end]) - k.start) @ n_k for d in (a, b))
+        tolerance = 0.5 * k.thickness + touch_m
+        if not ((side_a.min() >= -tolerance and side_b.max() <= tolerance)
+                or (side_a.max() <= tolerance and side_b.min() >= -tolerance)):
+            continue
+        n_a = np.array([-a.direction[1], a.direction[0]])
+        reach = (np.array([k.start, k.end]) - a.start) @ n_a
+        beyond = 0.5 * a.thickness + touch_m
+        if reach.min() < -beyond and reach.max() > beyond:
+            return True
+    return False
 
 
 def drop_beside_walls(drafts: list[WallDraft], min_gap_m: float = 0.6, min_overlap: float = 0.5,
