@@ -24,8 +24,8 @@ labelled cells of a plan arrangement), the storey is decided as a whole:
    the same label on both sides is clutter in a room or something standing outside (a hedge, a
    vehicle, a fence, a neighbour's facade); one seen from one side only and short is furniture.
 4. `drop_crossing`: of two kept candidates running through each other or meeting at a sliver of an
-   angle, the weaker goes (a rotated desk's face across or beside a wall), unless one runs only a
-   little past the other (a T-junction run on too far: it ends there). `merge_duplicates`: of two
+   angle, the one fewer points support goes (a rotated desk's face across or beside a wall), unless
+   one runs only a little past the other (a T-junction run on too far: it ends there). `merge_duplicates`: of two
    parallel kept candidates lying on one another, the inner and outer face of one wall seen from
    opposite sides become one wall of the measured thickness; otherwise the one with less support
    (a stub of the same partition, a copy) goes. `drop_beside_walls`: a one-sided candidate closer
@@ -308,7 +308,8 @@ def _strength(d: WallDraft) -> tuple:
 def drop_crossing(drafts: list[WallDraft], clear_m: float = 0.3, parallel_deg: float = 5.0,
                   acute_deg: float = 15.0, short_acute_deg: float = 20.0, short_m: float = 2.5,
                   max_overrun: float = 0.25) -> list[WallDraft]:
-    """Of two drafts that cannot both be walls, the weaker goes (`_strength`): axes that cross each
+    """Of two drafts that cannot both be walls, the one fewer points support goes (a short panel seen
+    from both sides leaning on a long wall seen from one is no surer than that wall): axes that cross each
     other's middle (farther than `clear_m` plus half the other's thickness from every end: not a
     corner or a T-junction), or that meet or nearly meet (within `clear_m` beyond their bodies) at
     less than `acute_deg` (`short_acute_deg` when the weaker is shorter than `short_m`) but more
@@ -319,7 +320,7 @@ def drop_crossing(drafts: list[WallDraft], clear_m: float = 0.3, parallel_deg: f
     crossing and both stay. Changes the drafts' ends in place."""
     cos_parallel = np.cos(np.radians(parallel_deg))
     out = []
-    for d in sorted(drafts, key=_strength, reverse=True):
+    for d in sorted(drafts, key=lambda d: d.piece.support, reverse=True):
         cos_acute = np.cos(np.radians(short_acute_deg if d.length < short_m else acute_deg))
         conflicts = [(k, _conflict(d, k, clear_m, cos_parallel, cos_acute)) for k in out]
         conflicts = [(k, hit) for k, hit in conflicts if hit is not None]
@@ -416,7 +417,8 @@ def merge_duplicates(drafts: list[WallDraft], thickness_range_m: tuple[float, fl
     that a room's closing ran on until they met): two one-sided drafts seen from
     opposite sides, their seen faces within `thickness_range_m` apart with the bodies between, are
     the two faces of one wall (the longer takes the measured thickness and the union of their
-    lengths); otherwise the draft with the lower point support goes."""
+    lengths); otherwise the draft with the lower point support goes. Two drafts on the two sides of a
+    wall crossing their line stay two (`_apart_across`)."""
     cos_parallel = np.cos(np.radians(parallel_deg))
     alive = sorted(drafts, key=_strength, reverse=True)
     changed = True
@@ -428,7 +430,7 @@ def merge_duplicates(drafts: list[WallDraft], thickness_range_m: tuple[float, fl
                     continue
                 if not _on_one_another(a, b, gap_m, thickness_range_m[1]):
                     continue
-                if _overlap_along(a, b) < -touch_m:
+                if _overlap_along(a, b) < -touch_m or _apart_across(a, b, alive, cos_parallel, touch_m):
                     continue
                 joined = _two_faces(a, b, thickness_range_m) if a.length >= b.length else _two_faces(b, a, thickness_range_m)
                 if joined is not None:
@@ -441,6 +443,28 @@ def merge_duplicates(drafts: list[WallDraft], thickness_range_m: tuple[float, fl
             if changed:
                 break
     return alive
+
+
+def _apart_across(a: WallDraft, b: WallDraft, drafts: list[WallDraft], cos_parallel: float, touch_m: float) -> bool:
+    """True when a draft of `drafts` crossing the line of parallel a and b stands between them: a and b
+    lie on its two sides (neither runs past its axis by more than half its thickness and `touch_m`)
+    and it reaches beyond both faces of a. Two walls meeting at a crossing wall from opposite
+    sides are two walls even where their axes nearly line up (a partition's jog at a junction)."""
+    for k in drafts:
+        if k is a or k is b or abs(float(k.direction @ a.direction)) >= cos_parallel:
+            continue
+        n_k = np.array([-k.direction[1], k.direction[0]])
+        side_a, side_b = ((np.array([d.start, d.end]) - k.start) @ n_k for d in (a, b))
+        tolerance = 0.5 * k.thickness + touch_m
+        if not ((side_a.min() >= -tolerance and side_b.max() <= tolerance)
+                or (side_a.max() <= tolerance and side_b.min() >= -tolerance)):
+            continue
+        n_a = np.array([-a.direction[1], a.direction[0]])
+        reach = (np.array([k.start, k.end]) - a.start) @ n_a
+        beyond = 0.5 * a.thickness + touch_m
+        if reach.min() < -beyond and reach.max() > beyond:
+            return True
+    return False
 
 
 def drop_beside_walls(drafts: list[WallDraft], min_gap_m: float = 0.6, min_overlap: float = 0.5,
