@@ -70,7 +70,7 @@ class PreprocessParams:
     min_scan_density_m2: float = _p(25.0, "points/m2", "A building scan is dense where the building is: a part of "
                                     "the cloud with no 1 m cell holding this many points per m2 of plan (spacing over "
                                     "20 cm, too sparse for walls) is no building", 0, 1e6)
-    drop_duplicates: bool = _p(False, "", "Drop exact duplicate points (the same x, y, z twice: a scan or station read twice, overlapping exports; how many is always said in the warnings). Off by default: on a sparse scan every point-count threshold then sees half the points (room_scan1, every point twice, then levels 0.09 deg differently and its walls stage finds no wall)")
+    drop_duplicates: bool = _p(True, "", "Drop exact duplicate points (the same x, y, z twice: a scan or station read twice, overlapping exports; how many is always said in the warnings). Off: they are kept and weigh twice in every count (the point-count thresholds follow the measured spacing, which they halve)")
     outlier_removal: bool = _p(True, "", "Drop isolated points (few neighbours in their voxel neighbourhood)")
     outlier_voxel_m: float = _p(0.1, "m", "Voxel size used to count neighbours for outlier removal", 0.01, 1)
     outlier_min_neighbours: int = _p(3, "points",

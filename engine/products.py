@@ -32,11 +32,14 @@ from cloud2ifc.engine.model import PointCloud
 
 @dataclass
 class ScanFrame:
-    """How the preprocessed cloud sits: the levelling applied (3x3 rotation, identity when none) and
-    the dominant wall direction in plan (deg, in [0, 90))."""
+    """How the preprocessed cloud sits: the levelling applied (3x3 rotation, identity when none),
+    the dominant wall direction in plan (deg, in [0, 90)) and the point spacing measured on it (m,
+    `core.spacing.surface_spacing`; the stages' point-count thresholds follow it; 0 in a project
+    saved before it was measured: the thresholds then stay as set)."""
 
     levelling_rotation: np.ndarray
     dominant_direction_deg: float
+    point_spacing_m: float = 0.0
 
 
 #: Surface.role values.

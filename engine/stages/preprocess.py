@@ -11,11 +11,16 @@ import numpy as np
 
 from cloud2ifc.engine.core.extent import dense_part, extent_summary
 from cloud2ifc.engine.core.progress import StageContext
+from cloud2ifc.engine.core.spacing import REFERENCE_SPACING_M, count_scale, surface_spacing
 from cloud2ifc.engine.core.voxels import voxel_groups, voxel_keys, voxel_thin_indices
 from cloud2ifc.engine.errors import InputError, NoBuildingError
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import ScanFrame, StageResult
+
+#: Points a levelling voxel needs for its plane fit at the reference spacing (`core.spacing`), and at
+#: the least however sparse the scan (fewer give no plane, only noise).
+PLANE_POINTS, MIN_PLANE_POINTS = 10, 5
 
 
 def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
@@ -25,7 +30,8 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     Returns products {"points": the preprocessed cloud, "frame": ScanFrame}; diagnostics: points_in,
     points_out, duplicates (exact repeats found), removed_by_crop/_thinning,
     removed_as_duplicates/_far/_outliers, tilt_deg, floor_z_m,
-    levelling_rotation, dominant_direction_deg, direction_histogram, direction_bin_deg."""
+    levelling_rotation, dominant_direction_deg, direction_histogram, direction_bin_deg,
+    point_spacing_m (`surface_spacing`), count_scale (how the point-count thresholds follow it)."""
     p = params.preprocess
     warnings: list[str] = []
     diag: dict = {"points_in": len(cloud), "removed_by_crop": 0, "removed_as_duplicates": 0, "removed_as_far": 0,
@@ -47,7 +53,7 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
             keep[repeated] = False
             cloud = cloud.subset(keep)
         else:
-            warnings.append(f"{said}: kept, so point counts weigh them twice (preprocess.drop_duplicates drops them)")
+            warnings.append(f"{said}: kept (preprocess.drop_duplicates is off), so point counts weigh them twice")
     near = None   # indices of the points that are not far, when not yet taken
     if p.far_points_removal:
         try:
@@ -84,7 +90,16 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
                                        f"{diag['removed_by_crop']} outside the crop box, {diag['removed_as_outliers']} "
                                        f"isolated (fewer than {p.outlier_min_neighbours} points in their 3x3x3 "
                                        f"neighbourhood of {p.outlier_voxel_m} m voxels)")
-    normals, planarity, _, centres = voxel_normals(cloud.xyz, p.normal_voxel_m)
+    spacing = surface_spacing(cloud.xyz)
+    scale = count_scale(spacing)
+    diag["point_spacing_m"], diag["count_scale"] = spacing, scale
+    if scale < 1:
+        warnings.append(f"a sparse scan: {100 * spacing:.1f} cm between points around the typical point (point-count "
+                        f"thresholds are set for {100 * REFERENCE_SPACING_M:.1f} cm): they are lowered to "
+                        f"{100 * scale:.0f}%")
+    # a plane needs as many points per voxel at any density: the count follows the spacing
+    normals, planarity, _, centres = voxel_normals(cloud.xyz, p.normal_voxel_m,
+                                                   max(MIN_PLANE_POINTS, round(PLANE_POINTS * scale)))
     rotation = np.eye(3)
     if p.level_frame:
         try:
@@ -113,7 +128,7 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
                            cloud.scan_index, cloud.source, list(cloud.warnings),
                            None if cloud.stations is None else cloud.stations @ rotation.T)
     diag["points_out"] = len(cloud)
-    return StageResult({"points": cloud, "frame": ScanFrame(rotation, float(angle))}, diag, warnings)
+    return StageResult({"points": cloud, "frame": ScanFrame(rotation, float(angle), spacing)}, diag, warnings)
 
 
 def crop_mask(xyz: np.ndarray, box_min: tuple[float, float, float],

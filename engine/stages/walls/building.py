@@ -8,6 +8,7 @@ from cloud2ifc.engine.confidence import calibrate_wall_confidence
 from cloud2ifc.engine.core.memory import MemoryBudget
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.core.rasters import PlanRaster, clipped_cell_index
+from cloud2ifc.engine.core.spacing import count_scale
 from cloud2ifc.engine.model import PointCloud, Storey
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import ScanFrame, SlabSurfaces, StageResult
@@ -54,6 +55,12 @@ FACE_U_BIN_M = 0.1
 REGION_REACH_BEYOND_MERGE_M = 1.0
 #: Douglas-Peucker tolerance of the storey's floor and ceiling outlines (m).
 OUTLINE_SIMPLIFY_M = 0.05
+#: Points per bin along a face line that make it a candidate, at the reference spacing (`core.spacing`).
+LINE_POINTS_PER_BIN = 2.0
+#: Points per band slice that make a face's column dense (extract_faces), at the reference spacing.
+FACE_POINTS_PER_SLICE = 2.0
+#: Station rays through a plan cell that show it free (a room), at the reference spacing.
+FREE_SPACE_MIN_RAYS = 2.0
 
 
 def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: list[Storey],
@@ -63,7 +70,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
 
     Returns products {"walls": [Wall]}; diagnostics {storey id: families_deg, direction_histogram,
     family_labels image, faces, pairings, one_sided (with side evidence), top_slice_used,
-    histogram_cells, footprint polygon}."""
+    histogram_cells, footprint polygon}, stations, count_scale (the point counts' factor,
+    `core.spacing.count_scale` of the spacing preprocess measured)."""
     from cloud2ifc.engine.stages.slabs import (STOREY_WALL_REACH_M, footprint_mask, mask_outline, storey_cover,
                                                storey_regions)
     p = params.walls
@@ -71,6 +79,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     warnings: list[str] = []
     if not plan:  # no storeys (the slabs stage said why): no walls
         return StageResult({"walls": []}, {}, warnings)
+    # a sparse scan puts fewer points on every face: the point counts below follow its spacing
+    scale = count_scale(frame.point_spacing_m) if frame.point_spacing_m > 0 else 1.0
     dominant = frame.dominant_direction_deg
     labels, families, extents, occupied, diag = [], [], [], [], {}
     for storey in storeys:
@@ -97,6 +107,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         occupied.append(occupied_points(raster.density > 0, raster.grid))
         diag[storey.id] = {"families_deg": fams, "direction_histogram": fam_hist,
                            "family_labels": lab, "faces": [], "pairings": [], "one_sided": []}
+    diag["count_scale"] = scale
     grid = next(iter(plan.values())).grid if plan else None
     # each family's arrays cover its walls and what a merge or a look behind a face may reach; a
     # sparse scan's coarser plan cell (see the plan stage) coarsens the bins along the faces alike
@@ -109,7 +120,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         acc.add(chunk)
         ctx.report(0.5)
     sgrid = surfaces.grid
-    rays = _station_rays(points, storeys, surfaces, warnings, diag) if p.select_by_rooms else None
+    rays = _station_rays(points, storeys, surfaces, warnings, diag, FREE_SPACE_MIN_RAYS * scale) \
+        if p.select_by_rooms else None
     on_plan = storey_regions(surfaces, STOREY_WALL_REACH_M)   # per storey, where its walls may stand
     walls = []
     for s_index, (storey, level) in enumerate(zip(storeys, surfaces.levels)):
@@ -130,9 +142,10 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
             candidates.append([])
             for region in regions:
                 arr, frame = region.arrays, region.frame
-                lines = face_lines(arr.labelled, min_points=2 * p.min_face_length_m / frame.u_bin_m)
+                lines = face_lines(arr.labelled, LINE_POINTS_PER_BIN * scale * p.min_face_length_m / frame.u_bin_m)
                 candidates[k].append((lines, extract_faces(arr, frame, k, lines, p.min_face_length_m,
-                                                           p.min_height_fraction, min_top_fraction=0.0)))
+                                                           p.min_height_fraction, min_top_fraction=0.0,
+                                                           points_per_slice=FACE_POINTS_PER_SLICE * scale)))
         # walls reach the ceiling, furniture does not; a scan whose faces are hardly ever seen just
         # below the ceiling (a sagging or unseen ceiling) cannot tell them apart that way
         use_top = top_slice_usable([f for per_region in candidates for _, faces in per_region for f in faces],
@@ -247,7 +260,7 @@ def drop_copies_across_storeys(walls: list, max_thickness_m: float = 0.6, min_z_
 class _StationRays:
     """The scanner stations and their rays' counts (evidence.py), handed to each storey's selection."""
 
-    def __init__(self, stations, counts, inside, building, storeys, min_rays: int = 2):
+    def __init__(self, stations, counts, inside, building, storeys, min_rays: float):
         self.stations, self.counts, self.inside, self.building = stations, counts, inside, building
         self.storeys, self.min_rays = storeys, min_rays
 
@@ -263,10 +276,10 @@ class _StationRays:
         return evidence, (self.counts.band_room[s] >= self.min_rays) & self.building
 
 
-def _station_rays(points, storeys, surfaces, warnings, diag) -> _StationRays:
+def _station_rays(points, storeys, surfaces, warnings, diag, min_rays: float) -> _StationRays:
     """The stations (the file's, else estimated: said in the warnings) and their rays counted per
     storey on the slabs grid; a station stands in a storey on its footprint (floor and ceiling
-    cover, holes filled)."""
+    cover, holes filled); `min_rays` rays through a cell show it free."""
     from cloud2ifc.engine.stages.slabs import footprint_mask, storey_cover
     stations = scan_stations(points, storeys)
     warnings += stations.warnings
@@ -275,7 +288,7 @@ def _station_rays(points, storeys, surfaces, warnings, diag) -> _StationRays:
     counts = ray_free_space(points, stations, storeys, surfaces.grid, inside)
     diag["stations"] = {"positions": stations.seeds.tolist(), "estimated": stations.estimated.tolist(),
                         "rays": counts.rays}
-    return _StationRays(stations, counts, inside, building, storeys)
+    return _StationRays(stations, counts, inside, building, storeys, min_rays)
 
 
 def _select_by_rooms(drafts, level, below, grid, p, evidence) -> tuple[list, dict]:

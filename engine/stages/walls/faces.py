@@ -38,18 +38,20 @@ class Face:
 
 
 def face_lines(labelled: np.ndarray, min_points: float, min_separation_bins: int = 4,
-               background_bins: int = 31, contrast: float = 3.0) -> np.ndarray:
-    """Rows (v bins) of candidate face lines: peaks of the across profile of `labelled` holding at
-    least `min_points` and `contrast` times the profile's running median over `background_bins`
-    (crossing walls and clutter add a smooth background); peaks closer than `min_separation_bins`
-    keep the stronger."""
+               background_bins: int = 31, contrast: float = 3.0, strip_half_bins: int = 2) -> np.ndarray:
+    """Rows (v bins) of candidate face lines: peaks of the across profile of `labelled` whose strip
+    (the peak +- `strip_half_bins` rows, as extract_faces reads it: a sparse, noisy face spreads
+    over several rows) holds at least `min_points`, and `contrast` times the profile's running
+    median over `background_bins` (crossing walls and clutter add a smooth background); peaks
+    closer than `min_separation_bins` keep the stronger."""
     profile = labelled.sum(axis=1).astype(np.float64)
     if len(profile) < 3:
         return np.zeros(0, np.intp)
     background = ndimage.median_filter(profile, size=background_bins, mode="constant")
+    strip = np.convolve(profile, np.ones(2 * strip_half_bins + 1), mode="same")
     peaks, _ = signal.find_peaks(np.concatenate([[0], profile, [0]]), distance=min_separation_bins)
     peaks -= 1
-    keep = (profile[peaks] >= min_points) & (profile[peaks] >= contrast * background[peaks])
+    keep = (strip[peaks] >= min_points) & (profile[peaks] >= contrast * background[peaks])
     return peaks[keep]
 
 
