@@ -56,7 +56,7 @@ STAGE_TABLE: tuple[Stage, ...] = (
           ("walls",), 0.15),
     Stage("elevation", elevation.run, ("elevation", "io"), ("points", "walls", "storeys"), ("elevation_rasters",),
           0.15),
-    Stage("openings", openings.run, ("openings",), ("elevation_rasters", "walls"), ("openings",), 0.1),
+    Stage("openings", openings.run, ("openings",), ("elevation_rasters", "walls", "frame"), ("openings",), 0.1),
     Stage("reveals", reveals.run, ("openings", "io"), ("points", "walls", "openings", "elevation_rasters"), ("walls",),
           0.05),
     Stage("spaces", spaces.run, ("spaces",), ("walls", "storeys", "slabs", "openings"), ("spaces",), 0.04),

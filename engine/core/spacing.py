@@ -9,29 +9,34 @@ area per point and its thresholds double: the counts and their thresholds stay i
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from cloud2ifc.engine.core.voxels import voxel_keys
 
-#: The spacing (m) the engine's point-count thresholds were set at: the sparsest scans they are known
-#: to work on unscaled (the real office scans as stored, every point twice: 2.5 and 2.8 cm by
-#: `surface_spacing`; the simulated surveys measure 1.4-2.3 cm). Denser scans keep the thresholds
-#: as they are; sparser ones scale them by `count_scale`.
-REFERENCE_SPACING_M = 0.028
+#: The spacing (m) the engine's point-count thresholds were set at: that of the sparsest scans they
+#: are known to work on unscaled (the real office scans as stored, every point twice: 2.5 and 2.8 cm
+#: by `surface_spacing`; the simulated surveys and the demo measure 1.4-2.3 cm). Denser scans keep
+#: the thresholds as they are; sparser ones scale them by `count_scale`.
+REFERENCE_SPACING_M = 0.0265
 
 
-def surface_spacing(xyz: np.ndarray, voxel_m: float = 0.25, max_points: int = 2_000_000) -> float:
+def surface_spacing(xyz: np.ndarray, rows: np.ndarray | None = None, voxel_m: float = 0.25,
+                    max_points: int = 2_000_000) -> float:
     """The point spacing around the typical point of the scan (m): the points are counted per voxel
     of edge `voxel_m`, and the voxel holding the median point (voxels ordered by their count) holds
     n of them on a surface of about voxel_m**2, so the spacing is voxel_m / sqrt(n). Weighed by
     points, clutter, terrain and stray points (many voxels, few points each) hardly move it, and it
     hardly depends on `voxel_m` (real office scans: 2.5 cm at 0.25 m voxels, 2.6 cm at 0.5 m).
-    At most `max_points` points (every k-th: a uniform thinning of the scan) are counted, the counts
-    scaled back to the whole cloud. Raises ValueError on an empty cloud."""
-    n = len(xyz)
+    Only the points `rows` (indices) count when given. At most `max_points` points (every k-th: a
+    uniform thinning of the scan) are counted, the counts scaled back to the whole cloud. Raises
+    ValueError on an empty cloud."""
+    n = len(xyz) if rows is None else len(rows)
     if n == 0:
         raise ValueError("no points to measure a spacing on")
-    xyz = xyz[::-(-n // max_points)]
+    step = -(-n // max_points)
+    xyz = xyz[::step] if rows is None else xyz[rows[::step]]
     keys, _ = voxel_keys(xyz, voxel_m)
     keys.sort()
     starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
@@ -45,7 +50,16 @@ def count_scale(spacing_m: float, reference_spacing_m: float = REFERENCE_SPACING
     """The factor (0, 1] by which a point-count threshold set at `reference_spacing_m` follows a
     scan of `spacing_m` (m, `surface_spacing`): the ratio of the two densities, (reference /
     spacing)**2, for a sparser scan; 1 for one as dense or denser (the thresholds then sit well
-    below what a surface holds, and raising them would only drop small, far surfaces)."""
+    below what a surface holds, and raising them would only drop small, far surfaces), and 1 for
+    spacing 0: not measured (a project saved before the spacing was), the thresholds as set."""
+    if spacing_m == 0:
+        return 1.0
     if not spacing_m > 0:
         raise ValueError(f"point spacing must be a positive number of metres, got {spacing_m!r}")
     return float(min(1.0, (reference_spacing_m / spacing_m) ** 2))
+
+
+def scaled_counts(group, names: tuple[str, ...], scale: float):
+    """A copy of the parameter group `group` (a dataclass) with its point counts `names` times
+    `scale` (`count_scale`)."""
+    return dataclasses.replace(group, **{name: getattr(group, name) * scale for name in names})

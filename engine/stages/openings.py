@@ -35,9 +35,10 @@ import shapely
 from scipy import ndimage
 
 from cloud2ifc.engine.core.progress import StageContext
+from cloud2ifc.engine.core.spacing import count_scale, scaled_counts
 from cloud2ifc.engine.model import Opening, Wall
 from cloud2ifc.engine.params import OpeningParams, Params
-from cloud2ifc.engine.products import StageResult
+from cloud2ifc.engine.products import ScanFrame, StageResult
 from cloud2ifc.engine.core.rasters import ElevationRaster, true_runs
 
 #: Rows at the bottom of an elevation (floor returns) ignored when looking for occluders (m).
@@ -727,13 +728,16 @@ def junction_intervals(walls: list[Wall], margin_m: float = 0.02) -> dict[str, l
     return out
 
 
-def run(elevation_rasters: dict[str, ElevationRaster], walls: list[Wall], params: Params,
+def run(elevation_rasters: dict[str, ElevationRaster], walls: list[Wall], frame: ScanFrame, params: Params,
         ctx: StageContext) -> StageResult:
     """Doors and windows of the walls not rejected, from their elevation rasters only (never the
-    points, so it re-runs fast; parameters `openings`).
+    points, so it re-runs fast; parameters `openings`, their point counts following the spacing
+    preprocess measured, `frame.point_spacing_m`).
 
     Returns products {"openings": [Opening]}; diagnostics {wall id: thresholds, rejected candidates
     with their reasons}."""
+    counts = scaled_counts(params.openings, ("min_points_per_window", "min_reveal_points"),
+                           count_scale(frame.point_spacing_m))
     openings, diagnostics = detect_all_openings(elevation_rasters, [w for w in walls if w.status != "rejected"],
-                                                params.openings, report=ctx.report)
+                                                counts, report=ctx.report)
     return StageResult({"openings": openings}, diagnostics, [])

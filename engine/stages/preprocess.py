@@ -77,8 +77,18 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         diag["removed_by_thinning"] = int(len(cloud) - len(keep))
         cloud = cloud.subset(keep)
     ctx.report(0.3)
+    # measured before the outliers go: how many neighbours a point has follows the spacing too
+    spacing = surface_spacing(cloud.xyz, near)
+    scale = count_scale(spacing)
+    diag["point_spacing_m"], diag["count_scale"] = spacing, scale
+    if scale < 1:
+        warnings.append(f"a sparse scan: {100 * spacing:.1f} cm between points around the typical point (point-count "
+                        f"thresholds are set for {100 * REFERENCE_SPACING_M:.1f} cm): they are lowered to "
+                        f"{100 * scale:.0f}%")
     if p.outlier_removal:
-        keep = outlier_mask(cloud.xyz if near is None else cloud.xyz[near], p.outlier_voxel_m, p.outlier_min_neighbours)
+        # a point and one neighbour at the least: fewer keeps every stray point
+        min_neighbours = max(min(2, p.outlier_min_neighbours), p.outlier_min_neighbours * scale)
+        keep = outlier_mask(cloud.xyz if near is None else cloud.xyz[near], p.outlier_voxel_m, min_neighbours)
         diag["removed_as_outliers"] = int(len(keep) - keep.sum())
         if near is not None:
             cloud = cloud.subset(near[keep])
@@ -90,16 +100,9 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
                                        f"{diag['removed_by_crop']} outside the crop box, {diag['removed_as_outliers']} "
                                        f"isolated (fewer than {p.outlier_min_neighbours} points in their 3x3x3 "
                                        f"neighbourhood of {p.outlier_voxel_m} m voxels)")
-    spacing = surface_spacing(cloud.xyz)
-    scale = count_scale(spacing)
-    diag["point_spacing_m"], diag["count_scale"] = spacing, scale
-    if scale < 1:
-        warnings.append(f"a sparse scan: {100 * spacing:.1f} cm between points around the typical point (point-count "
-                        f"thresholds are set for {100 * REFERENCE_SPACING_M:.1f} cm): they are lowered to "
-                        f"{100 * scale:.0f}%")
     # a plane needs as many points per voxel at any density: the count follows the spacing
     normals, planarity, _, centres = voxel_normals(cloud.xyz, p.normal_voxel_m,
-                                                   max(MIN_PLANE_POINTS, round(PLANE_POINTS * scale)))
+                                                   max(MIN_PLANE_POINTS, int(PLANE_POINTS * scale)))
     rotation = np.eye(3)
     if p.level_frame:
         try:
@@ -192,7 +195,7 @@ def voxel_thin(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
     return voxel_thin_indices(xyz, voxel_m)
 
 
-def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: int = 3,
+def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: float = 3,
                  chunk_points: int = 262_144) -> np.ndarray:
     """(N,) bool: True for points kept, i.e. whose 3x3x3 voxel neighbourhood (voxels of `voxel_m`
     metres) holds at least `min_neighbours` points, the point itself included.

@@ -80,7 +80,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     if not plan:  # no storeys (the slabs stage said why): no walls
         return StageResult({"walls": []}, {}, warnings)
     # a sparse scan puts fewer points on every face: the point counts below follow its spacing
-    scale = count_scale(frame.point_spacing_m) if frame.point_spacing_m > 0 else 1.0
+    scale = count_scale(frame.point_spacing_m)
     dominant = frame.dominant_direction_deg
     labels, families, extents, occupied, diag = [], [], [], [], {}
     for storey in storeys:
