@@ -74,7 +74,7 @@ class PreprocessParams:
     outlier_removal: bool = _p(True, "", "Drop isolated points (few neighbours in their voxel neighbourhood)")
     outlier_voxel_m: float = _p(0.1, "m", "Voxel size used to count neighbours for outlier removal", 0.01, 1)
     outlier_min_neighbours: int = _p(3, "points",
-                                     "A point is kept if its 3x3x3 voxel neighbourhood holds at least this many points (at 2.5 cm point spacing; a sparser scan lowers it with its density, to 2 at the least)",
+                                     "A point is kept if its 3x3x3 voxel neighbourhood holds at least this many points (at 2.65 cm point spacing; a sparser scan lowers it with its density, to 2 at the least)",
                                      1, 1000)
     level_frame: bool = _p(True, "", "Level a tilted scan so that the floor is horizontal (from the floor normal)")
     direction_bin_deg: float = _p(0.5, "deg", "Angle bin of the dominant-direction histogram", 0.05, 5)

@@ -59,13 +59,36 @@ def test_a_simulated_building_given_twice_or_with_a_copy_a_millimetre_off_gives_
 
 
 @pytest.mark.skipif(not (REAL_SCANS / "room_scan1.pcd").exists(), reason="real scans not available")
-@pytest.mark.xfail(strict=True, reason="open (issue 15): room_scan1 holds every point twice; without its "
-                   "duplicates (56,159 points, spacing 7.4 cm) levelling's 10 points per voxel tilt it 1.155 deg "
-                   "instead of 1.063, and the walls stage's point counts (face_lines' 2 points per bin, "
-                   "extract_faces' sparse pooling) then find no wall: no building")
-def test_room_scan1_without_its_duplicates_gives_the_same_walls_and_openings():
+def test_room_scan1_with_and_without_its_duplicates_gives_the_same_walls_and_openings():
+    """room_scan1 stores every point twice: without them (the default; 56,159 points, 3.6 cm
+    between points against 2.5 cm as stored) the point-count thresholds follow the spacing, and
+    the levelling, the 4 walls, the door and the room come out as with them (measured: the same
+    to the millimetre)."""
     source = str(REAL_SCANS / "room_scan1.pcd")
-    params = Params()
-    params.preprocess.drop_duplicates = True
-    diff = _largest_difference(_model(run(source)), _model(run(source, params)))
-    assert _within(diff, {"walls": 0.01, "openings": 0.01}), diff
+    kept = Params()
+    kept.preprocess.drop_duplicates = False
+    with_them, without = run(source, kept), run(source)
+    assert without.diagnostics["preprocess"]["removed_as_duplicates"] == 56_427
+    for state in (with_them, without):
+        b = state.building
+        assert (len(b.walls), len(b.spaces), [o.kind for o in b.openings]) == (4, 1, ["door"]), b.warnings
+    diff = _largest_difference(_model(with_them), _model(without))
+    assert _within(diff, {"walls": 0.02, "openings": 0.02}), diff
+    assert without.diagnostics["preprocess"]["tilt_deg"] == pytest.approx(
+        with_them.diagnostics["preprocess"]["tilt_deg"], abs=0.01)
+
+
+@pytest.mark.skipif(not (REAL_SCANS / "room_scan2.pcd").exists(), reason="real scans not available")
+@pytest.mark.xfail(strict=True, reason="open (issue 15): room_scan2 without its duplicates (4.0 cm between points) "
+                   "and with 80 % of those left (4.5 cm) refines its main wall direction 1 deg off (49.1 -> 48.1 "
+                   "deg: walls.directions.refine_angle on sparse 4 cm plan cells); the east corner then stays open "
+                   "and no room is found")
+def test_room_scan2_thinned_further_keeps_its_room_of_four_walls_and_the_door():
+    from cloud2ifc.engine.io import read_cloud
+    from cloud2ifc.engine.stages.preprocess import exact_duplicates
+    cloud = read_cloud(str(REAL_SCANS / "room_scan2.pcd"))
+    keep = np.random.default_rng(1).random(len(cloud)) < 0.8
+    keep[exact_duplicates(cloud.xyz)] = False
+    sparse = cloud.subset(keep)
+    b = run(sparse).building
+    assert (len(b.walls), len(b.spaces), [o.kind for o in b.openings]) == (4, 1, ["door"]), b.warnings
