@@ -90,18 +90,18 @@ def test_exact_duplicates_are_the_later_copies_of_repeated_points_and_nothing_el
     assert len(pre.exact_duplicates(xyz[:1])) == 0
 
 
-def test_duplicates_are_counted_in_the_warnings_and_dropped_when_asked():
+def test_duplicates_are_counted_in_the_warnings_and_dropped_unless_asked_to_keep_them():
     from cloud2ifc.engine.core.progress import StageContext
     from cloud2ifc.engine.model import PointCloud
     from cloud2ifc.engine.params import Params
     xyz = _room()
     cloud = PointCloud(np.concatenate([xyz, xyz[:20_000]]))
     params = Params()
+    params.preprocess.drop_duplicates = False
     kept = pre.run(cloud, params, StageContext(lambda f, s: None, lambda: False))
     assert kept.diagnostics["duplicates"] == 20_000 and len(kept.products["points"]) >= len(cloud) - 100
     assert any("20,000 points are exact duplicates" in w and "kept" in w for w in kept.warnings)
-    params.preprocess.drop_duplicates = True
-    dropped = pre.run(cloud, params, StageContext(lambda f, s: None, lambda: False))
+    dropped = pre.run(cloud, Params(), StageContext(lambda f, s: None, lambda: False))
     assert dropped.diagnostics["removed_as_duplicates"] == 20_000
     assert len(dropped.products["points"]) <= len(xyz)
     assert any("20,000 points are exact duplicates" in w and "dropped" in w for w in dropped.warnings)
