@@ -120,7 +120,8 @@ def test_far_points_and_glitches_at_the_origin_change_nothing_and_are_reported(b
     rng = np.random.default_rng(2)
     clusters = np.repeat(rng.uniform(-5000, 5000, (6, 3)) * [1, 1, 0.001], 10, axis=0) + rng.normal(0, 0.05, (60, 3))
     glitches = np.tile(-survey.origin, (10, 1))           # world (0, 0, 0)
-    for extra, count, distance in ((clusters, 60, "km"), (glitches, 10, "km")):
+    # the 10 glitches are one point repeated: 9 go as exact duplicates, the 10th as a far point
+    for extra, count, distance in ((clusters, 60, "km"), (glitches, 1, "km")):
         state, peak = traced_run(with_points(survey, extra))
         b = state.building
         assert [(w.start, w.end, w.thickness) for w in b.walls] == \
