@@ -208,7 +208,8 @@ def test_a_survey_las_with_glitches_at_the_origin_is_read_in_metres(building, tm
     write_las(str(path), PointCloud(np.vstack([cloud.xyz, np.tile(-origin, (10, 1))]), origin))
     b = pipeline.run(str(path)).building
     assert not any("millimetres" in w for w in b.warnings), b.warnings
-    assert any(w.startswith("10 far points ignored") for w in b.warnings), b.warnings
+    # one far point: the other 9 glitches repeat it and go as exact duplicates
+    assert any(w.startswith("1 far points ignored") for w in b.warnings), b.warnings
     assert len(b.storeys) == len(truth.storeys)
     assert b.storeys[0].elevation + b.origin[2] == pytest.approx(truth.storeys[0].elevation + origin[2], abs=0.02)
 

@@ -20,6 +20,8 @@ from cloud2ifc.engine.errors import Cancelled
 from cloud2ifc.engine.model import Building, PointCloud, Storey, Wall
 from cloud2ifc.engine.stages.openings import detect_all_openings
 from cloud2ifc.engine.params import OpeningParams, Params
+from cloud2ifc.engine.products import ScanFrame
+from cloud2ifc.engine.core.spacing import surface_spacing
 from cloud2ifc.engine.evaluate import evaluate
 
 
@@ -33,9 +35,15 @@ def walls_only(truth: Building) -> Building:
     return b
 
 
+def scan_frame(cloud) -> ScanFrame:
+    """The frame preprocess hands on for a level cloud: no rotation, its measured point spacing."""
+    return ScanFrame(np.eye(3), 0.0, surface_spacing(cloud.xyz))
+
+
 def run_openings(cloud, truth: Building, params: Params | None = None) -> pipeline.PipelineState:
     """elevation -> openings -> spaces on the truth walls, through the pipeline."""
-    state = pipeline.PipelineState(products={"points": cloud}, building=walls_only(truth), origin=cloud.origin.copy(),
+    state = pipeline.PipelineState(products={"points": cloud, "frame": scan_frame(cloud)}, building=walls_only(truth),
+                                   origin=cloud.origin.copy(),
                                    completed=list(pipeline.STAGES[:pipeline.STAGES.index("elevation")]))
     return pipeline.run(state=state, params=params or Params(), start_stage="elevation")
 
@@ -312,7 +320,8 @@ def test_morphology_and_median_helpers_match_their_scipy_numpy_definitions():
 
 def test_cancel_during_elevation_leaves_no_partial_result(simulated):
     cloud, truth = simulated("simple", 0)
-    start = pipeline.PipelineState(products={"points": cloud}, building=walls_only(truth), origin=cloud.origin.copy(),
+    start = pipeline.PipelineState(products={"points": cloud, "frame": scan_frame(cloud)}, building=walls_only(truth),
+                                   origin=cloud.origin.copy(),
                                    completed=list(pipeline.STAGES[:pipeline.STAGES.index("elevation")]))
     calls = []
     params = Params()
