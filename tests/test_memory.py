@@ -120,7 +120,8 @@ def test_far_points_and_glitches_at_the_origin_change_nothing_and_are_reported(b
     rng = np.random.default_rng(2)
     clusters = np.repeat(rng.uniform(-5000, 5000, (6, 3)) * [1, 1, 0.001], 10, axis=0) + rng.normal(0, 0.05, (60, 3))
     glitches = np.tile(-survey.origin, (10, 1))           # world (0, 0, 0)
-    for extra, count, distance in ((clusters, 60, "km"), (glitches, 10, "km")):
+    # the 10 glitches are one point repeated: 9 go as exact duplicates, the 10th as a far point
+    for extra, count, distance in ((clusters, 60, "km"), (glitches, 1, "km")):
         state, peak = traced_run(with_points(survey, extra))
         b = state.building
         assert [(w.start, w.end, w.thickness) for w in b.walls] == \
@@ -207,7 +208,8 @@ def test_a_survey_las_with_glitches_at_the_origin_is_read_in_metres(building, tm
     write_las(str(path), PointCloud(np.vstack([cloud.xyz, np.tile(-origin, (10, 1))]), origin))
     b = pipeline.run(str(path)).building
     assert not any("millimetres" in w for w in b.warnings), b.warnings
-    assert any(w.startswith("10 far points ignored") for w in b.warnings), b.warnings
+    # one far point: the other 9 glitches repeat it and go as exact duplicates
+    assert any(w.startswith("1 far points ignored") for w in b.warnings), b.warnings
     assert len(b.storeys) == len(truth.storeys)
     assert b.storeys[0].elevation + b.origin[2] == pytest.approx(truth.storeys[0].elevation + origin[2], abs=0.02)
 

@@ -11,11 +11,16 @@ import numpy as np
 
 from cloud2ifc.engine.core.extent import dense_part, extent_summary
 from cloud2ifc.engine.core.progress import StageContext
+from cloud2ifc.engine.core.spacing import REFERENCE_SPACING_M, count_scale, surface_spacing
 from cloud2ifc.engine.core.voxels import voxel_groups, voxel_keys, voxel_thin_indices
 from cloud2ifc.engine.errors import InputError, NoBuildingError
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import ScanFrame, StageResult
+
+#: Points a levelling voxel needs for its plane fit at the reference spacing (`core.spacing`), and at
+#: the least however sparse the scan (fewer give no plane, only noise).
+PLANE_POINTS, MIN_PLANE_POINTS = 10, 5
 
 
 def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
@@ -25,7 +30,8 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     Returns products {"points": the preprocessed cloud, "frame": ScanFrame}; diagnostics: points_in,
     points_out, duplicates (exact repeats found), removed_by_crop/_thinning,
     removed_as_duplicates/_far/_outliers, tilt_deg, floor_z_m,
-    levelling_rotation, dominant_direction_deg, direction_histogram, direction_bin_deg."""
+    levelling_rotation, dominant_direction_deg, direction_histogram, direction_bin_deg,
+    point_spacing_m (`surface_spacing`), count_scale (how the point-count thresholds follow it)."""
     p = params.preprocess
     warnings: list[str] = []
     diag: dict = {"points_in": len(cloud), "removed_by_crop": 0, "removed_as_duplicates": 0, "removed_as_far": 0,
@@ -47,7 +53,7 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
             keep[repeated] = False
             cloud = cloud.subset(keep)
         else:
-            warnings.append(f"{said}: kept, so point counts weigh them twice (preprocess.drop_duplicates drops them)")
+            warnings.append(f"{said}: kept (preprocess.drop_duplicates is off), so point counts weigh them twice")
     near = None   # indices of the points that are not far, when not yet taken
     if p.far_points_removal:
         try:
@@ -71,8 +77,18 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         diag["removed_by_thinning"] = int(len(cloud) - len(keep))
         cloud = cloud.subset(keep)
     ctx.report(0.3)
+    # measured before the outliers go: how many neighbours a point has follows the spacing too
+    spacing = surface_spacing(cloud.xyz, near)
+    scale = count_scale(spacing)
+    diag["point_spacing_m"], diag["count_scale"] = spacing, scale
+    if scale < 1:
+        warnings.append(f"a sparse scan: {100 * spacing:.1f} cm between points around the typical point (point-count "
+                        f"thresholds are set for {100 * REFERENCE_SPACING_M:.1f} cm): they are lowered to "
+                        f"{100 * scale:.0f}%")
     if p.outlier_removal:
-        keep = outlier_mask(cloud.xyz if near is None else cloud.xyz[near], p.outlier_voxel_m, p.outlier_min_neighbours)
+        # a point and one neighbour at the least: fewer keeps every stray point
+        min_neighbours = max(min(2, p.outlier_min_neighbours), p.outlier_min_neighbours * scale)
+        keep = outlier_mask(cloud.xyz if near is None else cloud.xyz[near], p.outlier_voxel_m, min_neighbours)
         diag["removed_as_outliers"] = int(len(keep) - keep.sum())
         if near is not None:
             cloud = cloud.subset(near[keep])
@@ -84,7 +100,9 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
                                        f"{diag['removed_by_crop']} outside the crop box, {diag['removed_as_outliers']} "
                                        f"isolated (fewer than {p.outlier_min_neighbours} points in their 3x3x3 "
                                        f"neighbourhood of {p.outlier_voxel_m} m voxels)")
-    normals, planarity, _, centres = voxel_normals(cloud.xyz, p.normal_voxel_m)
+    # a plane needs as many points per voxel at any density: the count follows the spacing
+    normals, planarity, _, centres = voxel_normals(cloud.xyz, p.normal_voxel_m,
+                                                   max(MIN_PLANE_POINTS, int(PLANE_POINTS * scale)))
     rotation = np.eye(3)
     if p.level_frame:
         try:
@@ -113,7 +131,7 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
                            cloud.scan_index, cloud.source, list(cloud.warnings),
                            None if cloud.stations is None else cloud.stations @ rotation.T)
     diag["points_out"] = len(cloud)
-    return StageResult({"points": cloud, "frame": ScanFrame(rotation, float(angle))}, diag, warnings)
+    return StageResult({"points": cloud, "frame": ScanFrame(rotation, float(angle), spacing)}, diag, warnings)
 
 
 def crop_mask(xyz: np.ndarray, box_min: tuple[float, float, float],
@@ -157,7 +175,12 @@ def exact_duplicates(xyz: np.ndarray) -> np.ndarray:
     members = index[positions]                       # ascending within each run: its first point leads
     run_of = np.repeat(np.arange(len(lengths)), lengths)
     leader = members[offsets][run_of]
-    same = np.all(bits[members] == bits[leader], axis=1)
+    same = np.ones(len(members), dtype=bool)
+    for k in range(3):
+        # a column at a time, the leader's value read from the run's own gathered first member: one
+        # random gather per column, not two of whole rows (a scan given twice: 5x faster)
+        column = np.ascontiguousarray(bits[:, k])[members]
+        same &= column == column[offsets][run_of]
     duplicate = same & (members != leader)
     mixed = np.unique(run_of[~same])                 # runs with a collision in them
     if len(mixed):
@@ -177,7 +200,7 @@ def voxel_thin(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
     return voxel_thin_indices(xyz, voxel_m)
 
 
-def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: int = 3,
+def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: float = 3,
                  chunk_points: int = 262_144) -> np.ndarray:
     """(N,) bool: True for points kept, i.e. whose 3x3x3 voxel neighbourhood (voxels of `voxel_m`
     metres) holds at least `min_neighbours` points, the point itself included.
