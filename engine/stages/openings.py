@@ -848,7 +848,8 @@ def run(elevation_rasters: dict[str, ElevationRaster], walls: list[Wall], frame:
 
     Returns products {"openings": [Opening]}; diagnostics {wall id: thresholds, rejected candidates
     with their reasons}."""
-    counts = scaled_counts(params.openings, ("min_points_per_window", "min_reveal_points"),
+    counts = scaled_counts(params.openings, ("min_points_per_window", "min_reveal_points",
+                                            "min_inside_points_per_m"),
                            count_scale(frame.point_spacing_m))
     openings, diagnostics = detect_all_openings(elevation_rasters, [w for w in walls if w.status != "rejected"],
                                                 counts, report=ctx.report)
