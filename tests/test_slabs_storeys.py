@@ -393,13 +393,14 @@ def test_terrain_below_an_open_room_without_ceiling_is_not_its_floor():
 
 
 
-def _simulated_site(**site) -> tuple:
+def _simulated_site(scan: dict | None = None, **site) -> tuple:
     """A small 2-storey building on the simulator's site options, scanned coarsely (1.5 deg: a few
-    hundred thousand points) from every room and outside."""
+    hundred thousand points) from every room and outside (`scan`: other ScanSpec options)."""
     from cloud2ifc.engine.sim.scanner import BuildingSpec, ScanSpec, simulate
-    spec = BuildingSpec(storeys=site.pop("storeys", 2), seed=1, foundation_walls=True, length_range_m=(9.0, 11.0),
-                        depth_range_m=(7.0, 9.0), **site)
-    return simulate(spec, ScanSpec(seed=1, stations_per_room=1, outside_stations=True, angular_step_deg=1.5))
+    spec = BuildingSpec(storeys=site.pop("storeys", 2), seed=site.pop("seed", 1), foundation_walls=True,
+                        length_range_m=(9.0, 11.0), depth_range_m=(7.0, 9.0), **site)
+    return simulate(spec, ScanSpec(seed=1, stations_per_room=1, outside_stations=True, angular_step_deg=1.5,
+                                   **(scan or {})))
 
 
 def test_a_split_level_wing_is_its_own_storey_with_its_walls():
@@ -424,6 +425,45 @@ def test_a_split_level_wing_is_its_own_storey_with_its_walls():
     # two faces of an interior wall meeting that facade next to the wing; not the main building's
     # others
     assert sum(not plan.buffer(0.3).contains(a) for a in on_wing) <= 3, on_wing
+
+
+def _house_with_wing(roof_points: int, seed: int = 0) -> PointCloud:
+    """`_house_on_site` (terrain 0.3 m below) with a wing against its x = 10.3 facade: a 3.7 x 3.4 m
+    room, floor 1.35 (half a storey up), ceiling 3.85, four 0.4 x 0.4 m lamps 0.2 m under it, the
+    inner faces of its three walls and their outer faces from the terrain to its roof at 4.1, and
+    `roof_points` points on that roof (seen from masts outside: a point or two in a cell)."""
+    f = _Faces(seed)
+    x0, x1, y0, y1, floor, ceiling, roof = 10.3, 14.0, 2.3, 5.7, 1.35, 3.85, 4.1
+    for z, n in ((floor, 60_000), (ceiling, 60_000)):
+        f.plane(n, lambda u, v: x0 + (x1 - x0) * u, lambda u, v: y0 + (y1 - y0) * v, lambda u, v: 0 * u + z)
+    f.plane(20_000, lambda u, v: 0 * u + x1, lambda u, v: y0 + (y1 - y0) * u, lambda u, v: floor + (ceiling - floor) * v)
+    for y in (y0, y1):
+        f.plane(20_000, lambda u, v: x0 + (x1 - x0) * u, lambda u, v: 0 * u + y,
+                lambda u, v: floor + (ceiling - floor) * v)
+    for lx, ly in ((11.0, 3.0), (11.0, 4.6), (12.8, 3.0), (12.8, 4.6)):
+        f.plane(3_000, lambda u, v: lx + 0.4 * u, lambda u, v: ly + 0.4 * v, lambda u, v: 0 * u + ceiling - 0.2)
+    f.plane(20_000, lambda u, v: 0 * u + x1 + 0.3, lambda u, v: y0 - 0.3 + (y1 - y0 + 0.6) * u,
+            lambda u, v: -0.3 + (roof + 0.3) * v)
+    for y in (y0 - 0.3, y1 + 0.3):
+        f.plane(20_000, lambda u, v: x0 + (x1 + 0.3 - x0) * u, lambda u, v: 0 * u + y, lambda u, v: -0.3 + (roof + 0.3) * v)
+    f.plane(roof_points, lambda u, v: x0 + (x1 + 0.3 - x0) * u, lambda u, v: y0 - 0.3 + (y1 - y0 + 0.6) * v,
+            lambda u, v: 0 * u + roof)
+    house = _house_on_site(-0.3, seed=seed).xyz
+    x, y = house[:, 0], house[:, 1]   # the terrain stops at the wing's foundation walls
+    under = (x > x0) & (x < x1 + 0.3) & (y > y0 - 0.3) & (y < y1 + 0.3) & (house[:, 2] < 0)
+    return PointCloud(np.concatenate([house[~under], np.concatenate(f.parts).astype(np.float32)]))
+
+
+@pytest.mark.parametrize("roof_points", [0, 150], ids=["roof unseen", "roof seen from masts"])
+def test_a_split_level_wing_whose_roof_the_masts_see_keeps_its_storey(roof_points):
+    """Masts outside see the wing's roof a slab's thickness over its ceiling: a point or two over
+    many of the ceiling's cells, against dozens from the lamps under them. The wing's ceiling is
+    still a ceiling (it was "points on both sides", and the wing's floor, with no ceiling over it,
+    was left out as a platform inside the ground storey)."""
+    b = run(_house_with_wing(roof_points), _fast_params(), stop_after="storeys").building
+    assert [round(s.elevation, 2) for s in b.storeys] == [0.0, 1.35, 2.7], b.warnings
+    assert [s.name for s in b.storeys] == ["Level 0", "Level 0.5", "Level 1"]
+    assert round(b.storeys[1].height, 2) == 2.5
 
 
 @pytest.mark.parametrize("above_ceiling_m, walls_m", [(0.05, None), (-0.08, None), (0.0, 0.15)],

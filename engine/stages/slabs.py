@@ -327,7 +327,7 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
                                 prominence=s.prominence, z_lo=s.z_lo, z_hi=s.z_hi)
                 # a side's cells hold its votes already: grown, they would reach the other side's
                 _judge(piece, part, above, below, cell_m, min_area_m2, min_side_ratio, dominance, wall_reach_cells,
-                       grow_cells=0 if mixed else 1)
+                       grow_cells=0 if mixed else 1, point_dominance=dominance ** 2)
                 if piece.role not in (s.role, OTHER) and not _twin(piece, near, min_overlap):
                     candidates.append((i, piece))
     levels = surfaces + [q for _, q in candidates]
@@ -377,10 +377,14 @@ def _has_partner(part: Surface, surfaces: list[Surface], storey_height_m: tuple[
 
 def _judge(s: Surface, occupied: np.ndarray, above: np.ndarray, below: np.ndarray, cell_m: float,
            min_area_m2: float, min_side_ratio: float, dominance: float, wall_reach_cells: int,
-           grow_cells: int = 1) -> None:
+           grow_cells: int = 1, point_dominance: float | None = None) -> None:
     """The votes of `classify_surfaces` over the cells `occupied` of surface `s` grown by
     `grow_cells` (to the walls standing on it), with the probe counts `above` and `below`: sets
-    its mask, area, evidence, walled, role and reason."""
+    its mask, area, evidence, walled, role and reason. With `point_dominance`, a side also wins
+    with fewer than `dominance` times the other's cells when it has more cells and
+    `point_dominance` times the other's points: a wing's roof seen from raised stations outside
+    leaves a point or two over many cells of its ceiling, where the lamps and walls below it
+    leave dozens."""
     s.mask = occupied
     cover = _dilate(occupied, grow_cells)
     up, down = cover & (above > 0), cover & (below > 0)
@@ -399,14 +403,23 @@ def _judge(s: Surface, occupied: np.ndarray, above: np.ndarray, below: np.ndarra
     votes = f"{s.cells_above} cells with points above only, {s.cells_below} below only"
     if s.area_m2 < min_area_m2:
         s.role, s.reason = OTHER, f"area {s.area_m2:.1f} m2 below {min_area_m2} m2"
-    elif room_above and s.cells_above >= dominance * s.cells_below:
+    elif room_above and _dominates(s.cells_above, s.cells_below, s.above, s.below, dominance, point_dominance):
         s.role, s.reason = FLOOR, f"room above, empty below ({votes})"
-    elif room_below and s.cells_below >= dominance * s.cells_above:
+    elif room_below and _dominates(s.cells_below, s.cells_above, s.below, s.above, dominance, point_dominance):
         s.role, s.reason = CEILING, f"room below, empty above ({votes})"
     elif not room_above and not room_below:
         s.role, s.reason = OTHER, "nothing above or below it (a lone plane, not a room)"
     else:
         s.role, s.reason = OTHER, f"points on both sides (a furniture level: {votes})"
+
+
+def _dominates(cells: int, other_cells: int, points: int, other_points: int, dominance: float,
+               point_dominance: float | None) -> bool:
+    """Whether a side's votes (`cells` holding `points`) outweigh the other side's: `dominance`
+    times its cells, or, with `point_dominance`, more cells and `point_dominance` times its points."""
+    if cells >= dominance * other_cells:
+        return True
+    return point_dominance is not None and cells > other_cells and points >= point_dominance * other_points
 
 
 def _regions(seeds: np.ndarray, mask: np.ndarray, gap_cells: int, min_seed_cells: float = 0.0) -> list[np.ndarray]:
