@@ -267,7 +267,7 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
                       min_side_ratio: float = 0.01, dominance: float = 5.0, wall_reach_cells: int = 2,
                       region_gap_cells: int = 1, min_presence: float = 0.3, same_level_m: float = 0.08,
                       storey_height_m: tuple[float, float] = (2.0, 8.0),
-                      min_overlap: float = 0.5) -> tuple[list[Surface], list[int]]:
+                      min_overlap: float = 0.5, small_floor_share: float = 0.25) -> tuple[list[Surface], list[int]]:
     """Set each surface's role (floor / ceiling / other), area and evidence, and split off the parts
     of a band that are another level (a split-level wing's ceiling at the height of the desks in
     the main building). Returns (the surfaces, ordered by z, the index of each one's rasters).
@@ -298,18 +298,23 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
     that role (`_twin`). A part whose cells vote both ways on the near probes (neither side
     `dominance` times the other) is first parted by the nearest votes (`_vote_regions`), each side
     judged on its own cells: the terrain and a basement's ceiling in one band, a thin wall apart.
+    A floor part down to `small_floor_share` of `min_area_m2` is kept under a ceiling part of at
+    least `min_area_m2` (furniture hides most of a small wing's floor; its ceiling, split off its
+    band, shows the room is there); a desk under a whole band's ceiling is not kept.
     """
     cell_m = rasters.grid.cell_m
+    min_part_m2 = small_floor_share * min_area_m2
     for i, s in enumerate(surfaces):
         _judge(s, rasters.on[i] > 0, rasters.above[i], rasters.below[i], cell_m, min_area_m2, min_side_ratio,
                dominance, wall_reach_cells)
     candidates: list[tuple[int, Surface]] = []
+    small: set[int] = set()   # ids of the floor parts smaller than min_area_m2
     for i, s in enumerate(surfaces):
         occupied = rasters.on[i] > 0
         near = [t for j, t in enumerate(surfaces) if j != i and abs(t.z - s.z) < same_level_m]
         flat = occupied & ~((rasters.above[i] > 0) & (rasters.below[i] > 0))   # not walls passing through
-        for region in _regions(flat, occupied, region_gap_cells, min_area_m2 / cell_m ** 2):
-            if (region & flat).sum() * cell_m ** 2 < min_area_m2:
+        for region in _regions(flat, occupied, region_gap_cells, min_part_m2 / cell_m ** 2):
+            if (region & flat).sum() * cell_m ** 2 < min_part_m2:
                 continue
             # count 0: the cells' votes alone decide whether the region is one side or mixed
             whole = Surface(z=s.z, half_width_m=s.half_width_m, count=0, prominence=s.prominence)
@@ -318,21 +323,31 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
             # votes for both sides: a thin wall alone may part the terrain outside from a basement's
             # ceiling inside, each side is judged alone
             mixed = whole.cells_above > 0 and whole.cells_below > 0 and whole.role == OTHER
-            for part in (_vote_regions(region, rasters.above[i], rasters.below[i], min_area_m2 / cell_m ** 2)
+            for part in (_vote_regions(region, rasters.above[i], rasters.below[i], min_part_m2 / cell_m ** 2)
                          if mixed else [region]):
-                if (part & flat).sum() * cell_m ** 2 < min_area_m2:
+                part_m2 = (part & flat).sum() * cell_m ** 2
+                if part_m2 < min_part_m2:
                     continue
                 above, below = _part_probes(surfaces, rasters, i, part, min_presence)
                 piece = Surface(z=s.z, half_width_m=s.half_width_m, count=int(rasters.on[i][part].sum()),
                                 prominence=s.prominence, z_lo=s.z_lo, z_hi=s.z_hi)
                 # a side's cells hold its votes already: grown, they would reach the other side's
-                _judge(piece, part, above, below, cell_m, min_area_m2, min_side_ratio, dominance, wall_reach_cells,
-                       grow_cells=0 if mixed else 1, point_dominance=dominance ** 2)
-                if piece.role not in (s.role, OTHER) and not _twin(piece, near, min_overlap):
+                _judge(piece, part, above, below, cell_m, min_area_m2 if part_m2 >= min_area_m2 else min_part_m2,
+                       min_side_ratio, dominance, wall_reach_cells, grow_cells=0 if mixed else 1,
+                       point_dominance=dominance ** 2)
+                if part_m2 < min_area_m2 and piece.role != FLOOR:
+                    continue
+                if piece.role not in (s.role, OTHER) and not _twin(piece, near, surfaces, storey_height_m,
+                                                                   min_overlap):
                     candidates.append((i, piece))
+                    if part_m2 < min_area_m2:
+                        small.add(id(piece))
     levels = surfaces + [q for _, q in candidates]
+    ceiling_parts = [q for _, q in candidates if q.role == CEILING]
     parts: dict[int, list[Surface]] = {}
     for i, q in candidates:
+        if id(q) in small and not _has_partner(q, ceiling_parts, storey_height_m, min_overlap):
+            continue
         if _has_partner(q, levels, storey_height_m, min_overlap):
             q.reason += " (a part of its band judged alone)"
             parts.setdefault(i, []).append(q)
@@ -352,13 +367,16 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
     return out, index
 
 
-def _twin(part: Surface, near: list[Surface], min_overlap: float) -> bool:
+def _twin(part: Surface, near: list[Surface], surfaces: list[Surface], storey_height_m: tuple[float, float],
+          min_overlap: float) -> bool:
     """Whether one of the bands `near` (within a slab's thinnest of `part`) plays `part`'s role
-    already: for a floor any of them (one floor whose rooms the stations' registration put a few
-    centimetres apart: the two would compete for one ceiling), for a ceiling one over `min_overlap`
-    of it (terrain a few centimetres below a basement's ceiling is no twin of it)."""
+    already: for a floor any of them with a ceiling over it among `surfaces` (`_has_partner`: one
+    floor whose rooms the stations' registration put a few centimetres apart: the two would
+    compete for one ceiling; the terrain a few centimetres below the ground floor has none), for a
+    ceiling one over `min_overlap` of it (terrain a few centimetres below a basement's ceiling is
+    no twin of it)."""
     if part.role == FLOOR:
-        return any(t.role == FLOOR for t in near)
+        return any(t.role == FLOOR and _has_partner(t, surfaces, storey_height_m, min_overlap) for t in near)
     return any(t.role == part.role and overlap_fraction(_flat(part), _flat(t)) >= min_overlap for t in near)
 
 
@@ -380,11 +398,11 @@ def _judge(s: Surface, occupied: np.ndarray, above: np.ndarray, below: np.ndarra
            grow_cells: int = 1, point_dominance: float | None = None) -> None:
     """The votes of `classify_surfaces` over the cells `occupied` of surface `s` grown by
     `grow_cells` (to the walls standing on it), with the probe counts `above` and `below`: sets
-    its mask, area, evidence, walled, role and reason. With `point_dominance`, a side also wins
-    with fewer than `dominance` times the other's cells when it has more cells and
-    `point_dominance` times the other's points: a wing's roof seen from raised stations outside
-    leaves a point or two over many cells of its ceiling, where the lamps and walls below it
-    leave dozens."""
+    its mask, area, evidence, walled, role and reason. With `point_dominance`, a ceiling also wins
+    with fewer than `dominance` times the cells above it when it has more cells and
+    `point_dominance` times the points: a wing's roof seen from raised stations outside leaves a
+    point or two over many cells of its ceiling, where the lamps and walls below it leave dozens
+    (a floor gets no such allowance: a lamp plate's full probe reaches the dense ceiling above)."""
     s.mask = occupied
     cover = _dilate(occupied, grow_cells)
     up, down = cover & (above > 0), cover & (below > 0)
@@ -403,7 +421,7 @@ def _judge(s: Surface, occupied: np.ndarray, above: np.ndarray, below: np.ndarra
     votes = f"{s.cells_above} cells with points above only, {s.cells_below} below only"
     if s.area_m2 < min_area_m2:
         s.role, s.reason = OTHER, f"area {s.area_m2:.1f} m2 below {min_area_m2} m2"
-    elif room_above and _dominates(s.cells_above, s.cells_below, s.above, s.below, dominance, point_dominance):
+    elif room_above and _dominates(s.cells_above, s.cells_below, s.above, s.below, dominance, None):
         s.role, s.reason = FLOOR, f"room above, empty below ({votes})"
     elif room_below and _dominates(s.cells_below, s.cells_above, s.below, s.above, dominance, point_dominance):
         s.role, s.reason = CEILING, f"room below, empty above ({votes})"
@@ -642,7 +660,8 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     no_ceiling: list[Surface] = []
     low: list[tuple[Surface, Surface]] = []   # floors under a ceiling nearer than a storey's height
     for f in floors:
-        ceiling = _ceiling_over(f, ceilings, min_storey_height_m, max_storey_height_m, min_overlap)
+        ceiling = _ceiling_over(f, ceilings, min_storey_height_m, max_storey_height_m, min_overlap,
+                                (min_thickness_m, max_thickness_m), floors)
         if ceiling is None:
             no_ceiling.append(f)
         elif ceiling.z - f.z < min_storey_height_m:
@@ -651,7 +670,9 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
             rival = chosen.get(id(ceiling))
             if rival is not None and abs(f.z - rival.z) < same_surface_m:
                 winner, other = (f, rival) if _area_under(f, ceiling) > _area_under(rival, ceiling) else (rival, f)
-                notes.append(f"levels at z={other.z:.2f} m and z={winner.z:.2f} m taken as one floor "
+                one_band = (other.z_lo, other.z_hi) == (winner.z_lo, winner.z_hi)
+                notes.append(f"parts of the floor at z={winner.z:.2f} m taken as one (furniture between them)"
+                             if one_band else f"levels at z={other.z:.2f} m and z={winner.z:.2f} m taken as one floor "
                              f"({abs(f.z - rival.z) * 100:.0f} cm apart: the registration or a slight tilt)")
                 _absorb(winner, other)
                 chosen[id(ceiling)] = winner
@@ -739,12 +760,16 @@ def _low_level_note(floor: Surface, ceiling: Surface, storey_floors, ceiling_of:
 
 
 def _ceiling_over(floor: Surface, ceilings: list[Surface], min_storey_height_m: float, max_storey_height_m: float,
-                  min_overlap: float) -> Surface | None:
+                  min_overlap: float, thickness_m: tuple[float, float] = (0.08, 0.8),
+                  floors: list[Surface] = ()) -> Surface | None:
     """The lowest ceiling above `floor`, at most `max_storey_height_m` above it, overlapping it in
     plan (`shared_overlap` >= `min_overlap`), passing over a ceiling lower than
-    `min_storey_height_m` unless it covers at least `min_overlap` of the floor and is at least
-    `min_overlap` of its area (a bulkhead, a table or a worktop is not the ceiling of a crawl
-    space); None when there is none."""
+    `min_storey_height_m` unless it covers at least `min_overlap` of the floor, is at least
+    `min_overlap` of its area and is the underside of a slab (one of `floors` a slab's thickness,
+    `thickness_m` (min, max), above it lies over `min_overlap` of the floor) or no ceiling a
+    storey's height up covers that much of the floor (a bulkhead, a table or a worktop is not the
+    ceiling of a crawl space, nor the sills in a split-level wing's band of the main building's
+    lamps, under the wing's own ceiling); None when there is none."""
     above = sorted((c for c in ceilings if 0 < c.z - floor.z <= max_storey_height_m
                     and shared_overlap(floor.mask, c.mask) >= min_overlap), key=lambda c: c.z)
     for c in above:
@@ -752,16 +777,25 @@ def _ceiling_over(floor: Surface, ceilings: list[Surface], min_storey_height_m: 
             if not _under_a_wider_ceiling(c, floor, above, min_overlap):
                 return c
         # judged on the cells off the walls: a low ceiling's walls hem in a small floor beside it
-        elif overlap_fraction(_flat(floor), _flat(c)) >= min_overlap and c.area_m2 >= min_overlap * floor.area_m2:
+        elif overlap_fraction(_flat(floor), _flat(c)) >= min_overlap and c.area_m2 >= min_overlap * floor.area_m2 \
+                and (any(thickness_m[0] <= f.z - c.z <= thickness_m[1]
+                         and overlap_fraction(_flat(floor), _flat(f)) >= min_overlap for f in floors)
+                     or not any(h.z - floor.z >= min_storey_height_m
+                                and overlap_fraction(_flat(floor), _flat(h)) >= min_overlap for h in above)):
             return c
     return None
 
 
-def _under_a_wider_ceiling(c: Surface, floor: Surface, ceilings: list[Surface], min_overlap: float) -> bool:
-    """Whether ceiling `c` covers less than `min_overlap` of `floor` and lies (at least `min_overlap`
-    of it) under a higher one of `ceilings` that covers the floor or is larger than `c` by
+def _under_a_wider_ceiling(c: Surface, floor: Surface, ceilings: list[Surface], min_overlap: float,
+                           hanging_m: tuple[float, float] = (0.08, 0.5)) -> bool:
+    """Whether ceiling `c` lies under a higher one of `ceilings`: one `hanging_m` (min, max) above
+    it (nearer, it is the same ceiling in two z peaks) that covers `min_overlap` of `floor` too (the lamps hanging in a small room, a split-level
+    wing's, judged a ceiling over its floor), or, when `c` covers less than `min_overlap` of
+    `floor`, one over at least `min_overlap` of `c` that covers the floor or is larger than `c` by
     1 / `min_overlap`: the top of a tall cupboard, the lamps or a bulkhead in the room under that
     ceiling, not the room's ceiling."""
+    if any(hanging_m[0] <= h.z - c.z <= hanging_m[1] and overlap_fraction(_flat(floor), _flat(h)) >= min_overlap for h in ceilings):
+        return True
     if overlap_fraction(_flat(floor), _flat(c)) >= min_overlap:
         return False
     return any(h.z > c.z and overlap_fraction(_flat(c), _flat(h)) >= min_overlap
