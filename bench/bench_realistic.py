@@ -155,7 +155,7 @@ HEADER = (" seed site                       points  storeys      walls P    R   
 
 
 def main() -> None:
-    from cloud2ifc.engine.sim.scanner import SITES
+    from cloud2ifc.engine.sim.scanner import OPT_IN_SITES, SITES
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=4, help="realistic preset seeds (their site drawn), 7000 + k")
     ap.add_argument("--sites", default=",".join(SITES), help="comma-separated sites, one seed (8000 + k) each")
@@ -178,9 +178,9 @@ def main() -> None:
         _child(args)
         return
     sites = [s for s in args.sites.split(",") if s]
-    unknown = [s for s in sites if s not in SITES]
+    unknown = [s for s in sites if s not in SITES + OPT_IN_SITES]
     if unknown:
-        ap.error(f"unknown sites {unknown}; sites are {', '.join(SITES)}")
+        ap.error(f"unknown sites {unknown}; sites are {', '.join(SITES + OPT_IN_SITES)}")
     cases = [(args.first_seed + k, "") for k in range(args.seeds)] + \
         [(args.first_site_seed + k, s) for k, s in enumerate(sites)]
     print(HEADER, flush=True)

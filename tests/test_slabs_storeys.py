@@ -466,6 +466,26 @@ def test_a_split_level_wing_whose_roof_the_masts_see_keeps_its_storey(roof_point
     assert round(b.storeys[1].height, 2) == 2.5
 
 
+@pytest.mark.parametrize("step_m", [0.2, 0.45])
+def test_a_garage_a_step_down_is_part_of_the_ground_storey(step_m):
+    """A ground-floor room (a garage) whose floor lies a step lower than the rest: still one
+    ground storey at the ground floor's level, the garage's floor reported as left out, and the
+    garage's walls found on that storey."""
+    from shapely.geometry import LineString, Polygon
+    cloud, truth = _simulated_site(garage_step_m=step_m)
+    b = run(cloud, _fast_params(), stop_after="walls").building
+    assert [round(s.elevation, 2) for s in b.storeys] == [s.elevation for s in truth.storeys], b.warnings
+    assert any(f"level at z={-step_m:.2f} m left out" in w for w in b.warnings), b.warnings
+    garage = Polygon(next(s for s in truth.slabs if s.id == "SL0G").outline)
+    ground = [LineString([w.start, w.end]) for w in b.walls if w.storey_id == b.storeys[0].id]
+    around = [w for w in truth.walls if w.storey_id == "S0"
+              and LineString([w.start, w.end]).distance(garage) < 0.5 * w.thickness + 0.05]
+    assert len(around) >= 4
+    for t in around:   # the walls round the garage, where they run along it
+        part = LineString([t.start, t.end]).intersection(garage.buffer(0.5 * t.thickness + 0.05))
+        assert any(a.hausdorff_distance(part) <= 0.3 or part.within(a.buffer(0.15)) for a in ground), (t.id, part)
+
+
 @pytest.mark.parametrize("above_ceiling_m, walls_m", [(0.05, None), (-0.08, None), (0.0, 0.15)],
                          ids=["terrain 5 cm above the ceiling", "terrain 8 cm below it",
                               "terrain level with it, 15 cm walls"])

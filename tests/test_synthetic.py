@@ -489,6 +489,24 @@ def test_realistic_spec_turns_everything_on_and_is_deterministic():
         realistic_spec(5, site="moon")
 
 
+def test_the_garage_site_is_opt_in_and_leaves_the_rest_of_the_survey_as_drawn():
+    """realistic_spec(seed, site="garage") is the level site's survey with a ground-floor room a
+    step of 0.15-0.5 m down; it is never drawn, so every drawn site stays what it was."""
+    import dataclasses
+    from cloud2ifc.engine.sim.scanner import OPT_IN_SITES, SITES, realistic_spec
+    assert "garage" in OPT_IN_SITES and "garage" not in SITES
+    for seed in range(5):
+        garage, scan = realistic_spec(seed, site="garage")
+        level, level_scan = realistic_spec(seed, site="level")
+        assert 0.15 <= garage.garage_step_m <= 0.5 and level.garage_step_m == 0.0
+        assert dataclasses.replace(garage, terrain_drop_m=level.terrain_drop_m, garage_step_m=0.0) == level
+        assert scan == level_scan
+    truth = make_building(realistic_spec(0, site="garage")[0])
+    ground, step = (next(sl for sl in truth.slabs if sl.id == k) for k in ("SL0", "SL0G"))
+    assert step.storey_id == "S0" and step.top_z == pytest.approx(ground.top_z - realistic_spec(0, site="garage")[0].garage_step_m)
+    assert [st.id for st in truth.storeys] == ["S0", "S1"]
+
+
 def test_default_spec_adds_none_of_the_new_objects():
     truth = make_building(BuildingSpec(storeys=2, seed=3))
     scene = make_scene(truth, BuildingSpec(storeys=2, seed=3))

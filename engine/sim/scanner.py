@@ -99,6 +99,11 @@ class BuildingSpec:
     on the roof slab, 1-2 m in from the first façade side, four 0.2 m exterior walls with windows and
     a door onto the roof, its own roof slab; drawn from its own random stream (the rest of the
     building is the same with or without).
+    garage_step_m: a ground-floor room (a garage, drawn from its own random stream) whose floor
+    lies this much lower than the rest of the ground floor (0.15-0.5 m in real houses; 0: none):
+    in the truth a floor slab "SL0G" of storey S0 under the room at -garage_step_m (still one
+    storey); in the scene the ground slab is cut there and a 5 cm step face runs round the room
+    from the garage floor up to the ground floor.
     window_frames (scene only): every window gets a frame (FRAME_WIDTH_M wide, FRAME_DEPTH_M deep)
     holding its glass, at a depth drawn per wall (anywhere from flush with one face to flush with the
     other), so the reveal is seen in front of the frame and, through the glass, behind it.
@@ -133,6 +138,7 @@ class BuildingSpec:
     stairwell: bool = False
     window_frames: bool = False
     roof_room: bool = False
+    garage_step_m: float = 0.0
 
 
 #: A window frame's profile (m): its width in the opening's plane and its depth across the wall.
@@ -193,6 +199,8 @@ def make_building(spec: BuildingSpec = BuildingSpec()) -> Building:
         _add_split_level(building, corners, t_ext, spec, rng)
     if spec.roof_room:
         _add_roof_room(building, corners, t_ext, spec.storeys, np.random.default_rng([spec.seed, 73]))
+    if spec.garage_step_m > 0:
+        _add_garage(building, spec.garage_step_m, np.random.default_rng([spec.seed, 79]))
     if spec.rotation_deg:
         rotate_building(building, spec.rotation_deg)
     return building
@@ -313,6 +321,28 @@ def _add_split_level(building: Building, corners, t_ext: float, spec: BuildingSp
         o.wall_id in facade and o.u_start_m < u0 + span + 0.3 and o.u_start_m + o.width_m > u0 - 0.3
         and building.opening_bottom_z(o) < z1 and building.opening_bottom_z(o) + o.height_m > z0)]
     building.storeys.sort(key=lambda st: st.elevation)
+
+
+def _add_garage(building: Building, step_m: float, rng) -> None:
+    """A ground-floor room drawn from `rng` (of those of at least 12 m2) whose floor lies `step_m`
+    lower: a floor slab "SL0G" of storey S0 under it, as thick as the ground slab (a rectangular room:
+    the scene cuts it out of the ground slab in rectangles)."""
+    ground = next(sl for sl in building.slabs if sl.id == "SL0")
+    rooms = [sp for sp in building.spaces if sp.storey_id == "S0" and sp.area_m2 >= 12.0 and len(sp.outline) == 4]
+    if not rooms:
+        raise ValueError("garage_step_m: the ground floor has no rectangular room of 12 m2 or more")
+    room = rooms[int(rng.integers(0, len(rooms)))]
+    building.slabs.append(Slab(id="SL0G", kind="floor", top_z=ground.top_z - step_m, thickness=ground.thickness,
+                               outline=[list(p) for p in room.outline], storey_id="S0"))
+
+
+def _lowered_floors(truth: Building, slab: Slab) -> list[Slab]:
+    """The floor slabs of `slab`'s storey lying lower than it inside its outline (a garage floor
+    a step down): the scene cuts them out of `slab`."""
+    if slab.kind != "floor":
+        return []
+    return [o for o in truth.slabs if o is not slab and o.kind == "floor" and o.storey_id == slab.storey_id
+            and o.top_z < slab.top_z]
 
 
 def rotate_building(building: Building, angle_deg: float) -> None:
@@ -614,6 +644,10 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
                                    side=1.0 - 2.0 * (sides >> 1))
     for slab in truth.slabs:
         poly = Polygon(slab.outline, slab.voids)
+        for lower in _lowered_floors(truth, slab):
+            poly = poly.difference(Polygon(lower.outline))
+            # the step's face, from the lower floor up, round the room
+            _add_outline_band(sb, lower.outline, 0.05, lower.top_z, slab.top_z, f"step {lower.id}")
         for piece in _rectangles_of(poly):
             centre, direction, length, width = piece
             sb.add_plan_box(centre, direction, length, width, slab.bottom_z, slab.top_z, f"slab {slab.id}")
@@ -1577,6 +1611,9 @@ def realistic_building(seed: int = 0, storeys: int = 2, closed_door_fraction: fl
 #: Sites of `realistic_spec` (issue 19): terrain at the ground floor's level, 0.8 m above it,
 #: 1.25 m below it, sloping 6-12 %, with a basement, with a split-level wing.
 SITES = ("level", "raised", "sunken", "sloping", "basement", "split level")
+#: Sites `realistic_spec` makes only when asked (never drawn for a seed, so that the drawn sites stay
+#: as they were): a level site whose ground floor has a garage a step of 0.15-0.5 m down.
+OPT_IN_SITES = ("garage",)
 
 
 def realistic_spec(seed: int, storeys: int = 2, site: str | None = None) -> tuple[BuildingSpec, ScanSpec]:
@@ -1585,8 +1622,8 @@ def realistic_spec(seed: int, storeys: int = 2, site: str | None = None) -> tupl
     The building: rotated 15-40 deg in survey coordinates, L or rectangular, one wall per storey at
     60-75 deg, furniture, lamps and 2-5 more pieces per room at any angle, 10-30 % of the doors
     closed and most others open at any angle, hedges, vehicles and fences around it, a neighbour's
-    facade 3-8 m away (half of the seeds), a parapet (half of the seeds), on `site` (one of SITES;
-    None: drawn from the seed; the terrain stops at the foundation walls).
+    facade 3-8 m away (half of the seeds), a parapet (half of the seeds), on `site` (one of SITES
+    or OPT_IN_SITES; None: drawn from SITES by the seed; the terrain stops at the foundation walls).
     The scan: 1-2 stations per room, 25-50 % of the façade sides never scanned from outside, outside
     stations 5-15 m out and a fifth to a half of them raised 3-6 m, 20-40 % of the stations swept
     at twice the 0.5 deg step, range noise 2-4 mm plus 0.1-0.4 mm per metre, half the returns lost
@@ -1597,14 +1634,17 @@ def realistic_spec(seed: int, storeys: int = 2, site: str | None = None) -> tupl
     rng = np.random.default_rng([seed, 101])
     if site is None:
         site = SITES[int(rng.integers(0, len(SITES)))]
-    if site not in SITES:
-        raise ValueError(f"site must be one of {SITES}, got {site!r}")
+    if site not in SITES + OPT_IN_SITES:
+        raise ValueError(f"site must be one of {SITES + OPT_IN_SITES}, got {site!r}")
     terrain = {"level": dict(terrain_drop_m=float(rng.uniform(0.05, 0.3))),
                "raised": dict(terrain_drop_m=-0.8),
                "sunken": dict(terrain_drop_m=1.25),
                "sloping": dict(terrain_drop_m=float(rng.uniform(0.1, 0.5)), terrain_slope_pct=float(rng.uniform(6, 12))),
                "basement": dict(terrain_drop_m=float(rng.uniform(0.1, 0.3)), basement=True),
-               "split level": dict(terrain_drop_m=float(rng.uniform(0.05, 0.3)), split_level=True)}[site]
+               "split level": dict(terrain_drop_m=float(rng.uniform(0.05, 0.3)), split_level=True)}.get(site)
+    if site == "garage":   # its own random stream: the other draws stay those of the drawn sites
+        opt_in = np.random.default_rng([seed, 89])
+        terrain = dict(terrain_drop_m=float(opt_in.uniform(0.05, 0.3)), garage_step_m=float(opt_in.uniform(0.15, 0.5)))
     spec = BuildingSpec(
         storeys=storeys, seed=seed, rotation_deg=float(rng.uniform(15, 40)),
         survey_offset=(512000.0 + float(rng.uniform(0, 500)), 5412000.0 + float(rng.uniform(0, 500)),
