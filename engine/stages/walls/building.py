@@ -3,6 +3,8 @@ faces -> pairing -> merging -> joining).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from cloud2ifc.engine.confidence import calibrate_wall_confidence
 from cloud2ifc.engine.core.memory import MemoryBudget
@@ -306,17 +308,38 @@ def _select_by_rooms(drafts, level, below, grid, p, evidence) -> tuple[list, dic
                         p.join_tolerance_m, stations)
 
 
-def _standing_on(drafts: list, region: np.ndarray, grid, min_inside: float = 0.8) -> list:
+def _standing_on(drafts: list, region: np.ndarray, grid, min_inside: float = 0.8, min_run_m: float = 1.5) -> list:
     """The drafts whose axis lies at least `min_inside` (by length) in `region` (a bool mask on
     `grid`): a storey's walls stand on its own plan; the main building's walls passing through a
-    split-level wing's heights belong to the storeys they stand on."""
+    split-level wing's heights belong to the storeys they stand on. Of a draft lying less in it,
+    its longest stretch in `region` of at least `min_run_m` is kept (the main facade a wing stands
+    against is the wall on that side of the wing's room: without it the room lies open)."""
     keep = []
     for d in drafts:
         n = max(2, int(np.hypot(*(d.end - d.start)) / grid.cell_m) + 1)
-        xy = d.start + np.linspace(0.0, 1.0, n)[:, None] * (d.end - d.start)
-        if region.ravel()[clipped_cell_index(grid, xy[:, 0], xy[:, 1])].mean() >= min_inside:
+        t = np.linspace(0.0, 1.0, n)
+        xy = d.start + t[:, None] * (d.end - d.start)
+        inside = region.ravel()[clipped_cell_index(grid, xy[:, 0], xy[:, 1])]
+        if inside.mean() >= min_inside:
             keep.append(d)
+            continue
+        run = _longest_run(inside)
+        if run is not None and (t[run[1]] - t[run[0]]) * d.length >= min_run_m:
+            u0, u1 = d.piece.u0, d.piece.u1
+            piece = dataclasses.replace(d.piece, u0=u0 + t[run[0]] * (u1 - u0), u1=u0 + t[run[1]] * (u1 - u0),
+                                        support=int(round(d.piece.support * (t[run[1]] - t[run[0]]))))
+            keep.append(dataclasses.replace(d, start=xy[run[0]], end=xy[run[1]], piece=piece, joins=[]))
     return keep
+
+
+def _longest_run(flags: np.ndarray) -> tuple[int, int] | None:
+    """(first, last) index of the longest run of True in `flags`, None when there is none."""
+    edges = np.diff(np.concatenate([[0], flags.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    if not len(starts):
+        return None
+    k = int(np.argmax(ends - starts))
+    return int(starts[k]), int(ends[k])
 
 
 def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0.1):
