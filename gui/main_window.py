@@ -18,7 +18,7 @@ import traceback
 import uuid
 from pathlib import Path
 
-from PySide6.QtCore import QSettings, Qt, Signal
+from PySide6.QtCore import QSettings, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QFontMetrics, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QDockWidget, QFileDialog,
                                QFormLayout, QLabel, QLineEdit, QDoubleSpinBox, QMainWindow, QMenu, QMessageBox,
@@ -52,6 +52,10 @@ MAX_RECENT = 10
 LAYOUT_VERSION = 2
 
 
+#: How long (ms) drawing storeys ahead waits when a step is not ready (an image made in a thread).
+PREPARE_POLL_MS = 50
+
+
 class MainWindow(QMainWindow):
     pipelineFinished = Signal(str)          # "finished", "error" or "cancelled"
     exportFinished = Signal(str)            # the same, for an IFC export
@@ -76,6 +80,11 @@ class MainWindow(QMainWindow):
         self.timings: dict[str, float] = {}
         self._run_started = 0.0
         self._run_kind = ""
+        # drawing the storeys not shown ahead, one short step per turn of the event loop
+        self._prepare_steps: list = []
+        self._prepare_timer = QTimer(self)
+        self._prepare_timer.setInterval(0)
+        self._prepare_timer.timeout.connect(self._prepare_next)
         self.setAcceptDrops(True)
         self.resize(1600, 1000)
         self._build_views()
@@ -208,10 +217,12 @@ class MainWindow(QMainWindow):
                                     "Zoom the plan to the selected element (Z)")
         self.actionShortcuts = a("actionShortcuts", "&Keyboard Shortcuts", self.show_shortcuts, "F1",
                                  "List the keyboard shortcuts (F1)")
-        self.actionShowMask = a("actionShowMask", "Show &Mask", self.plan_view.set_show_mask, "M",
+        self.actionShowMask = a("actionShowMask", "Show &Mask",
+                                lambda on: (self.plan_view.set_show_mask(on), self.prepare_storeys()), "M",
                                 "Show the binary wall mask instead of the density image (M)", checkable=True)
         self.actionColourConfidence = a("actionColourConfidence", "Colour by &Confidence",
-                                        lambda on: self.plan_view.set_colour_mode("confidence" if on else "kind"),
+                                        lambda on: (self.plan_view.set_colour_mode("confidence" if on else "kind"),
+                                                   self.prepare_storeys()),
                                         "C", "Colour elements by confidence (red low, green high) instead of kind",
                                         checkable=True)
         self.actionResetLayout = a("actionResetLayout", "&Reset Layout", self.reset_layout)
@@ -630,6 +641,35 @@ class MainWindow(QMainWindow):
         self.refresh(zoom=zoom)
         if building is not None:
             self.log_panel.log(f"showing {self._counts_text()}")
+        self.prepare_storeys()
+
+    def prepare_storeys(self) -> None:
+        """Draw every storey not shown ahead, hidden, in idle time (its plan image, then each of its
+        layers, one per turn of the event loop, so the window never stalls for long): the first step
+        to a storey then only shows what is ready. Restarted by each new result."""
+        building, shown = self.project.building, self.current_storey()
+        plans = self.project.products.get("plan_rasters") or {}
+        others = [] if building is None else [storey for storey in building.storeys if storey is not shown]
+        images = [self.plan_view.start_display_image(plans.get(storey.id)) for storey in others]
+        self._prepare_steps = [step for storey in others for step in self.plan_view.storey_steps(storey)]
+        self._prepare_steps += [step for step in images if step is not None]
+        if self._prepare_steps:
+            self._prepare_timer.start()
+        else:
+            self._prepare_timer.stop()
+
+    def _prepare_next(self) -> None:
+        """One step of `prepare_storeys`; a step not done yet (an image still made in its thread)
+        goes to the back of the queue and the next step waits PREPARE_POLL_MS."""
+        done = True
+        if self._prepare_steps:
+            step = self._prepare_steps.pop(0)
+            done = step() is not False
+            if not done:
+                self._prepare_steps.append(step)
+        self._prepare_timer.setInterval(0 if done else PREPARE_POLL_MS)
+        if not self._prepare_steps:
+            self._prepare_timer.stop()
 
     def _exists(self, element_id: str) -> bool:
         try:

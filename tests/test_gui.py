@@ -563,12 +563,10 @@ def test_space_labels_show_name_and_area(review):
     storey = window.current_storey()
     spaces = building.spaces_of(storey.id)
     assert spaces, "the demo's ground floor has rooms"
-    labels = [item for item in window.plan_view._overlay if type(item).__name__ == "TextItem"
-              and "m²" in item.textItem.toPlainText()]
-    assert len(labels) == len(spaces)
-    texts = {item.textItem.toPlainText() for item in labels}
+    labels = window.plan_view.labels()
+    assert len([t for t in labels if t.endswith(" m²")]) == len(spaces)
     for space in spaces:
-        assert any(space.name in t and f"{space.area_m2:.1f} m²" in t for t in texts)
+        assert space.name in labels and f"{space.area_m2:.1f} m²" in labels
 
 
 def test_walls_lie_on_the_dense_lines_of_the_plan_image(review):

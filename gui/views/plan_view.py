@@ -5,12 +5,14 @@ upwards, so the image is transposed for pyqtgraph's [x, y] image axis order and 
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pyqtgraph as pg
 import shapely
 from PySide6.QtCore import QPoint, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPolygonF, QTransform
-from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem, QGraphicsSimpleTextItem
+from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsSimpleTextItem
 
 from cloud2ifc.gui.drafting import parse_length_angle, snap_point
 from cloud2ifc.gui.views import style
@@ -18,13 +20,18 @@ from cloud2ifc.gui.views import style
 MASK_COLOURS = pg.ColorMap([0.0, 1.0], [(10, 10, 14), (225, 225, 225)])
 LABEL_FONT = QFont()
 LABEL_FONT.setPointSize(7)
+SPACE_NAME_FONT, SPACE_AREA_FONT = QFont(), QFont()
+SPACE_NAME_FONT.setBold(True)
 
-#: Display images kept for quick storey stepping.
-IMAGE_CACHE_SIZE = 3
+#: Display images kept for quick storey stepping (uint8, a byte a cell: a 9 M-point building's two
+#: storeys hold 2 x 73 MB), oldest dropped first beyond this many MB.
+IMAGE_CACHE_MB = 600
 #: How far (m) the "to check" outline stands off an element, so it shows beside the selection's.
 TO_CHECK_MARGIN_M = 0.08
 #: How far (m) inside its outline a selected space's outline is drawn (its outline runs on wall faces).
 SELECTED_SPACE_INSET_M = 0.15
+#: The signature of a layer being drawn ahead, part by part (it matches no content).
+_PARTIAL = object()
 #: Hit tolerance of a click, in screen pixels.
 CLICK_TOLERANCE_PX = 6
 #: How near (screen pixels) a drawn point must come to a wall end, face or axis to snap to it.
@@ -133,7 +140,12 @@ class PlanView(pg.PlotWidget):
         self.setLabel("bottom", "x", units="m")
         self.setLabel("left", "y", units="m")
         self.getPlotItem().hideButtons()
-        self._image = pg.ImageItem(autoDownsample=True)   # thin walls stay visible when zoomed out
+        # a large plan is shown from a pyramid of halved images (`image_pyramid`), the level that
+        # matches the screen's pixels picked as the view zooms; pyqtgraph's own downsampling would
+        # average the whole plan again at every storey step and zoom (0.7 s for 73 M cells)
+        self._image = pg.ImageItem(autoDownsample=False)
+        self._pyramid: list[np.ndarray] = []
+        self._pyramid_levels = (0, 255)
         self._image.setZValue(-10)
         self.addItem(self._image)
         self._layers: dict[tuple, list] = {}    # (storey id, layer name) -> its items (see redraw_overlay)
@@ -173,8 +185,11 @@ class PlanView(pg.PlotWidget):
             self.addItem(item, ignoreBounds=True)
         self._drawn_key = None
         self._image_cache: dict = {}
+        self._image_jobs: dict = {}            # cache key -> Future of a display image made in a thread
+        self._image_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="plan-image")
         self.scene().sigMouseClicked.connect(self._on_click)
         self.scene().sigMouseMoved.connect(self._on_move)
+        self.getViewBox().sigTransformChanged.connect(self._show_pyramid_level)
 
     def _build_legend(self) -> pg.LegendItem:
         """The key to the plan, in its top-left corner (filled by `_fill_legend`)."""
@@ -429,28 +444,70 @@ class PlanView(pg.PlotWidget):
             return
         self._image.setVisible(True)
         self._message.setText("")
-        data, levels, colours = self._display_image(raster, image)
+        self._pyramid, self._pyramid_levels, colours = self._display_image(raster, image)
         self._image.setColorMap(colours)
-        self._image.setImage(data, levels=levels, autoLevels=False)
-        x0, y0, x1, y1 = raster.grid.extent
-        self._image.setRect(QRectF(x0, y0, x1 - x0, y1 - y0))
+        self._image.clear()
+        self._show_pyramid_level()
+
+    def _show_pyramid_level(self, *_) -> None:
+        """Show the pyramid's level whose cells are as near a screen pixel as possible without being
+        larger (the full plan when zoomed in): max-pooled, so a thin wall stays visible."""
+        if not self._pyramid or self.raster is None:
+            return
+        x0, y0, x1, y1 = self.raster.grid.extent
+        metres_per_pixel = abs(self.getViewBox().viewPixelSize()[0])
+        cells_per_pixel = metres_per_pixel * self._pyramid[0].shape[0] / max(x1 - x0, 1e-9)
+        level = int(np.clip(np.floor(np.log2(max(cells_per_pixel, 1.0))), 0, len(self._pyramid) - 1))
+        data = self._pyramid[level]
+        if self._image.image is not data:
+            self._image.setImage(data, levels=self._pyramid_levels, autoLevels=False)
+            # a padded level reaches up to a cell of its own past the plan's far sides
+            grow = np.array(data.shape, float) * 2 ** level / self._pyramid[0].shape
+            self._image.setRect(QRectF(x0, y0, (x1 - x0) * grow[0], (y1 - y0) * grow[1]))
 
     def _display_image(self, raster, image):
         """(data, levels, colour map) to show; cached per raster, so stepping back to a storey does
-        not recompute a many-million-pixel log image."""
+        not recompute a many-million-pixel log image (nor to one `start_display_image` made ahead)."""
         key = (id(raster), id(image), self.show_mask)
         cached = self._image_cache.get(key)
         if cached is not None and cached[3] is raster:
             return cached[:3]
-        if self.show_mask:
-            cached = (np.asarray(image, dtype=np.float32).T, (0, 1), MASK_COLOURS)
-        else:
-            cached = (style.density_display(image, 98.0).T, (0, 255), style.density_colormap())
-        # a large plan's display copy is ~100 MB: keep only the last few (storey back and forth)
-        while len(self._image_cache) >= IMAGE_CACHE_SIZE:
-            self._image_cache.pop(next(iter(self._image_cache)))
+        job = self._image_jobs.pop(key, None)
+        data = job.result() if job is not None and job.raster is raster else self._image_data(image, self.show_mask)
+        cached = (data, (0, 1), MASK_COLOURS) if self.show_mask else (data, (0, 255), style.density_colormap())
         self._image_cache[key] = (*cached, raster)     # holding the raster keeps its id unique
+        megabytes = lambda: sum(a.nbytes for c in self._image_cache.values() for a in c[0]) / 2**20  # noqa: E731
+        while len(self._image_cache) > 1 and megabytes() > IMAGE_CACHE_MB:
+            self._image_cache.pop(next(iter(self._image_cache)))
         return cached
+
+    @staticmethod
+    def _image_data(image, show_mask: bool) -> list[np.ndarray]:
+        """The pyramid (`image_pyramid`) an ImageItem shows of a plan raster's density (log-scaled
+        uint8) or mask, in pyqtgraph's [x, y] order."""
+        shown = np.asarray(image, dtype=np.uint8) if show_mask else style.density_display(image, 98.0)
+        return style.image_pyramid(shown.T)
+
+    def start_display_image(self, raster):
+        """Start making `raster`'s display image in a thread (numpy lets the window run meanwhile);
+        returns a step that is False until the image is made, then caches it (None: nothing to make)."""
+        image = getattr(raster, "mask" if self.show_mask else "density", None) if raster is not None else None
+        if image is None or getattr(raster, "grid", None) is None or np.size(image) == 0:
+            return None
+        key = (id(raster), id(image), self.show_mask)
+        if key not in self._image_cache and key not in self._image_jobs:
+            job = self._image_pool.submit(self._image_data, image, self.show_mask)
+            job.raster = raster
+            self._image_jobs[key] = job
+
+        def collect() -> bool:
+            job = self._image_jobs.get(key)
+            if job is not None and not job.done():
+                return False
+            if job is not None and job.raster is raster and key[2] == self.show_mask:
+                self._display_image(raster, image)
+            return True
+        return collect
 
     # -- overlay -------------------------------------------------------------------------
     @property
@@ -459,10 +516,10 @@ class PlanView(pg.PlotWidget):
         shown = self.storey.id if self.storey is not None else None
         return [item for (storey_id, _), items in self._layers.items() if storey_id == shown for item in items]
 
-    def _shown(self) -> tuple[list, list, list, list]:
-        """The storey's shown walls, (wall, opening) pairs, spaces and floor slabs (not hidden in
-        the tree); the openings grouped by wall once, not looked up wall by wall."""
-        building, storey = self.building, self.storey
+    def _shown(self, storey=None) -> tuple[list, list, list, list]:
+        """`storey`'s (default: the storey shown) walls, (wall, opening) pairs, spaces and floor
+        slabs not hidden in the tree; the openings grouped by wall once, not looked up wall by wall."""
+        building, storey = self.building, storey or self.storey
         walls = [w for w in building.walls if w.storey_id == storey.id and w.id not in self.hidden]
         by_wall: dict[str, list] = {}
         for o in building.openings:
@@ -475,11 +532,36 @@ class PlanView(pg.PlotWidget):
                  and len(s.outline) >= 3 and s.id not in self.hidden]
         return walls, openings, spaces, slabs
 
+    def _element_layers(self, storey) -> list[tuple[str, object, list, object]]:
+        """(name, signature, elements, draw one element) of `storey`'s element layers: slabs, spaces,
+        walls, openings and the selection's marks. A layer whose signature is unchanged (e.g. the
+        walls after a re-run of the openings stage) keeps its items, since adding many items is what
+        takes time."""
+        shown = self._shown(storey)
+        walls, openings, spaces, slabs = shown
+        wall_key = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness, w.is_external, w.status, w.confidence)
+                         for w in walls)
+        mode = self.colour_mode
+        slab_key = tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)
+        space_key = tuple((s.id, s.name, s.area_m2, s.confidence, tuple(map(tuple, s.outline))) for s in spaces)
+        # the openings are drawn from their walls' geometry only (not the walls' status or colour)
+        geometry = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness) for w in walls)
+        opening_key = tuple((o.id, o.kind, o.u_start_m, o.width_m, o.status, o.confidence) for _, o in openings)
+        # the selection's marks are a layer of their own: selecting redraws only them
+        ids = {e.id for e in walls + spaces + slabs} | {o.id for _, o in openings}
+        return [
+            ("slabs", (mode, slab_key), slabs, self._add_slab),
+            ("spaces", (mode, space_key), spaces, self._add_space),
+            ("walls", (mode, wall_key, tuple(sorted(self.to_check & {w.id for w in walls}))), walls, self._add_wall),
+            ("openings", (mode, geometry, tuple(sorted(self.to_check & {o.id for _, o in openings})), opening_key),
+             openings, lambda pair: self._add_opening(*pair)),
+            ("selection", (tuple(sorted(self.selected_ids & ids)), geometry, opening_key, slab_key, space_key),
+             [shown], lambda all_shown: self._add_selection(*all_shown))]
+
     def redraw_overlay(self) -> None:
-        """Draw slabs, spaces, walls and openings of the storey. Each is a layer with a signature of
-        what it shows; a layer whose signature is unchanged (e.g. the walls after a re-run of the
-        openings stage) keeps its items, since adding many items to the plot is what takes time.
-        Other storeys' layers are hidden, not removed: stepping back to a storey shows them again."""
+        """Draw the storey's layers (`_element_layers`), the first point of a wall being drawn and
+        the selected wall's handles. Other storeys' layers are hidden, not removed: stepping back
+        to a storey (or to one drawn ahead, `storey_steps`) shows them again."""
         building, storey = self.building, self.storey
         for item in self._handles:
             self.removeItem(item)
@@ -491,30 +573,46 @@ class PlanView(pg.PlotWidget):
         for (storey_id, _), items in self._layers.items():
             for item in items:
                 item.setVisible(storey_id == storey.id)
-        walls, openings, spaces, slabs = self._shown()
-        wall_key = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness, w.is_external, w.status, w.confidence)
-                         for w in walls)
-        mode = self.colour_mode
-        slab_key = tuple((s.id, s.confidence, tuple(map(tuple, s.outline))) for s in slabs)
-        space_key = tuple((s.id, s.name, s.area_m2, s.confidence, tuple(map(tuple, s.outline))) for s in spaces)
-        self._set_layer("slabs", (mode, slab_key), lambda: [self._add_slab(s) for s in slabs])
-        self._set_layer("spaces", (mode, space_key), lambda: [self._add_space(s) for s in spaces])
-        self._set_layer("walls", (mode, wall_key, tuple(sorted(self.to_check & {w.id for w in walls}))),
-                        lambda: [self._add_wall(w) for w in walls])
-        # the openings are drawn from their walls' geometry only (not the walls' status or colour)
-        geometry = tuple((w.id, tuple(w.start), tuple(w.end), w.thickness) for w in walls)
-        opening_key = tuple((o.id, o.kind, o.u_start_m, o.width_m, o.status, o.confidence) for _, o in openings)
-        self._set_layer("openings", (mode, geometry, tuple(sorted(self.to_check & {o.id for _, o in openings})),
-                                     opening_key),
-                        lambda: [self._add_opening(w, o) for w, o in openings])
-        # the selection's marks are a layer of their own: selecting redraws only them
-        shown = {e.id for e in walls + spaces + slabs} | {o.id for _, o in openings}
-        self._set_layer("selection", (tuple(sorted(self.selected_ids & shown)), geometry, opening_key, slab_key,
-                                      space_key),
-                        lambda: self._add_selection(walls, openings, spaces, slabs))
+        for name, key, elements, draw in self._element_layers(storey):
+            self._set_layer((storey.id, name), key, lambda elements=elements, draw=draw: [draw(e) for e in elements])
         self._set_layer("marker", self._first_click, self._add_first_click)
         if self.selected_id and len(self.selected_ids) <= 1:
             self._add_selection_handles()
+
+    def storey_steps(self, storey, elements_per_step: int = 40) -> list:
+        """What showing `storey` the first time would draw, as steps that each take a fraction of
+        the time (callables): its element layers, `elements_per_step` elements a step, drawn hidden.
+        The window runs them in idle time after a result is shown (with `start_display_image` for
+        its plan), so that stepping to a storey later only shows what is ready."""
+        return [lambda name=name, start=start: self._prepare_layer(storey, name, start, start + elements_per_step)
+                for name, _, elements, _ in self._element_layers(storey)
+                for start in range(0, max(len(elements), 1), elements_per_step)]
+
+    def _prepare_layer(self, storey, name: str, start: int, stop: int) -> None:
+        """Draw elements [start, stop) of layer `name` of `storey`, hidden, into the layer begun by
+        the step that drew its first ones; the layer takes its signature with its last element (till
+        then it matches none, so a storey shown before it is done is drawn afresh). Nothing when the
+        storey went or is the one shown, or the layer is already drawn."""
+        if self.building is None or storey not in self.building.storeys or storey is self.storey:
+            return
+        full = (storey.id, name)
+        for layer, key, elements, draw in self._element_layers(storey):
+            if layer != name or self._layer_keys.get(full) == key:
+                continue
+            if start == 0:
+                for item in self._layers.pop(full, []):
+                    self.removeItem(item)
+                self._layers[full], self._layer_keys[full] = [], _PARTIAL
+            elif self._layer_keys.get(full) is not _PARTIAL:
+                return                          # redrawn meanwhile (shown and left): the next start redoes it
+            self._building_layer, self._paths, self._label_parent = self._layers[full], {}, None
+            for element in elements[start:stop]:
+                draw(element)
+            self._flush_paths()
+            for item in self._layers[full]:
+                item.setVisible(False)
+            if stop >= len(elements):
+                self._layer_keys[full] = key
 
     def _set_layer(self, name, key, build) -> None:
         """Rebuild layer `name` of the storey shown (or the layer (storey id, name)) with `build()`
@@ -542,21 +640,26 @@ class PlanView(pg.PlotWidget):
             self._paths[key] = (QPainterPath(), pen_colour, width, line_style, brush, z)
         return self._paths[key][0]
 
-    def _label(self, text: str, colour, pos, anchor: tuple[float, float]) -> None:
-        """A small fixed-size label at world point `pos`; `anchor` (0..1, 0..1) is the point of the
-        text placed there, (0.5, 0) = top centre. A plain QGraphicsSimpleTextItem under one
-        container per layer: far cheaper than a pyqtgraph TextItem when there are hundreds."""
+    def _label(self, text: str, colour, pos, anchor: tuple[float, float], font: QFont = LABEL_FONT) -> None:
+        """A fixed-size label at world point `pos`; `anchor` (0..1, 0..1) is the point of the text
+        placed there, (0.5, 0) = top centre. A plain QGraphicsSimpleTextItem under one container per
+        layer: far cheaper than a pyqtgraph TextItem when there are hundreds."""
         if self._label_parent is None:
             self._label_parent = QGraphicsPathItem()        # an empty item that only carries labels
             self._label_parent.setZValue(6)
             self._keep(self._label_parent)
         item = QGraphicsSimpleTextItem(text, self._label_parent)
-        item.setFont(LABEL_FONT)
+        item.setFont(font)
         item.setBrush(QBrush(QColor(*colour) if isinstance(colour, tuple) else QColor(colour)))
         item.setFlag(QGraphicsItem.ItemIgnoresTransformations)
         box = item.boundingRect()
         item.setTransform(QTransform.fromTranslate(-anchor[0] * box.width(), -anchor[1] * box.height()))
         item.setPos(float(pos[0]), float(pos[1]))
+
+    def labels(self) -> list[str]:
+        """The texts of the labels shown (walls, openings, rooms) on the storey shown."""
+        return [child.text() for item in self._overlay if item.isVisible() for child in item.childItems()
+                if isinstance(child, QGraphicsSimpleTextItem)]
 
     def _flush_paths(self) -> None:
         for path, colour, width, line_style, brush, z in self._paths.values():
@@ -616,8 +719,8 @@ class PlanView(pg.PlotWidget):
         path.closeSubpath()
 
     def _add_opening(self, wall, opening) -> None:
+        d, n, half = wall.direction, wall.normal, wall.thickness / 2
         a, b = opening_span(wall, opening)
-        n, half = wall.normal, wall.thickness / 2
         kind_key = "door" if opening.kind == "door" else "window"
         colour = self._element_colour(opening, kind_key)
         # the opening cuts the wall: paint its footprint in the canvas colour
@@ -625,32 +728,30 @@ class PlanView(pg.PlotWidget):
         gap.addPolygon(_polygon([a + n * half, b + n * half, b - n * half, a - n * half]))
         gap.closeSubpath()
         if opening.id in self.to_check:
-            m, d = half + TO_CHECK_MARGIN_M, wall.direction * TO_CHECK_MARGIN_M
-            self._halo(np.array([a - d + n * m, b + d + n * m, b + d - n * m, a - d - n * m]), style.TO_CHECK_COLOUR,
+            m, e = half + TO_CHECK_MARGIN_M, d * TO_CHECK_MARGIN_M
+            self._halo(np.array([a - e + n * m, b + e + n * m, b + e - n * m, a - e - n * m]), style.TO_CHECK_COLOUR,
                        Qt.DashLine)
         rejected = opening.status == "rejected"
         if rejected:
             colour = style.STATUS_COLOURS["rejected"]
-        self._opening_symbol(self._path(colour, 2, Qt.DashLine if rejected else Qt.SolidLine, None, 3), wall, opening)
+        self._opening_symbol(self._path(colour, 2, Qt.DashLine if rejected else Qt.SolidLine, None, 3), wall, opening,
+                             (a, b, d, n))
         tag = "D" if opening.kind == "door" else "W"
         self._label(f"{tag} {opening.width_m * 100:.0f}", colour, (a + b) / 2 - n * (half + 0.05), (0.5, 0.0))
 
-    @staticmethod
-    def _opening_symbol(path: QPainterPath, wall, opening) -> None:
-        """Add an opening's plan symbol to `path`: a door's leaf and swing, a window's frame and glass."""
-        a, b = opening_span(wall, opening)
-        n, half = wall.normal, wall.thickness / 2
+    #: The angles of a door's swing arc, drawn as a polyline.
+    _SWING = np.linspace(0, np.pi / 2, 24)
+
+    @classmethod
+    def _opening_symbol(cls, path: QPainterPath, wall, opening, frame=None) -> None:
+        """Add an opening's plan symbol to `path`: a door's leaf and swing, a window's frame and glass.
+        `frame`: (its edges a and b on the axis, the wall's direction and normal), when known."""
+        a, b, d, n = frame if frame is not None else (*opening_span(wall, opening), wall.direction, wall.normal)
+        half = wall.thickness / 2
         if opening.kind == "door":
-            # leaf drawn open at 90 degrees from the hinge `a`, and the swing arc to `b`
-            width = opening.width_m
-            tip = a + n * width
-            path.moveTo(*a)
-            path.lineTo(*tip)
-            angles = np.linspace(0, np.pi / 2, 24)
-            d = wall.direction
-            for t in angles:
-                p = a + width * (np.cos(t) * n + np.sin(t) * d)
-                path.lineTo(*p)
+            # leaf drawn open at 90 degrees from the hinge `a`, then the swing arc to `b`
+            swing = a + opening.width_m * (np.cos(cls._SWING)[:, None] * n + np.sin(cls._SWING)[:, None] * d)
+            path.addPolygon(_polygon(np.vstack([a, swing])))
         else:
             # window: frame lines on both faces and the glass on the axis
             for offset in (half, 0.0, -half):
@@ -668,21 +769,15 @@ class PlanView(pg.PlotWidget):
         self._keep(pg.PlotDataItem(xs, ys, pen=pg.mkPen(colour, width=1.5, style=Qt.DashDotLine)), bounds=True)
 
     def _add_space(self, space) -> None:
-        colour = self._element_colour(space, "space")
-        if len(space.outline) >= 3:
-            fill = QColor(colour)
-            fill.setAlpha(28)
-            poly = QGraphicsPolygonItem(_polygon(space.outline))
-            poly.setBrush(QBrush(fill))
-            poly.setPen(pg.mkPen(None))
-            poly.setZValue(-5)
-            self._keep(poly)
-            centre = label_point(space.outline)
-            label = pg.TextItem(html=f"<div style='text-align:center;color:#f0f0f0'><b>{space.name or space.id}"
-                                     f"</b><br>{space.area_m2:.1f} m²</div>", anchor=(0.5, 0.5))
-            label.setPos(*centre)
-            label.setZValue(6)
-            self._keep(label)
+        """A room's tinted floor (one path per colour for all rooms) and its name and area."""
+        fill = QColor(self._element_colour(space, "space"))
+        fill.setAlpha(28)
+        floor = self._path(fill, 0, Qt.NoPen, fill, -5)
+        floor.addPolygon(_polygon(space.outline))
+        floor.closeSubpath()
+        centre = label_point(space.outline)
+        self._label(space.name or space.id, (240, 240, 240), centre, (0.5, 1.0), SPACE_NAME_FONT)
+        self._label(f"{space.area_m2:.1f} m²", (240, 240, 240), centre, (0.5, 0.0), SPACE_AREA_FONT)
 
     def _add_selection(self, walls, openings, spaces, slabs) -> None:
         """The selected elements' marks: a wall's and a slab's outline, an opening's symbol, a room's

@@ -74,6 +74,23 @@ def density_display(counts: np.ndarray, percentile: float = 98.0) -> np.ndarray:
     return out
 
 
+def image_pyramid(image: np.ndarray, smallest_px: int = 512) -> list[np.ndarray]:
+    """`image` and its halvings, each cell the brightest of the 2 x 2 it covers (a one-cell wall line
+    stays visible, where an average would fade it), until the larger side is at most `smallest_px`.
+    An odd side's last cell covers one cell, so every level spans the plan and at most one of its own
+    cells more. Halved by strided views in the image's own memory order (fast for a transposed one)."""
+    levels = [image]
+    while max(levels[-1].shape) > smallest_px:
+        a = levels[-1]
+        h, w = a.shape[0] // 2, a.shape[1] // 2
+        half = a[0::2, 0::2].copy(order="K")
+        np.maximum(half[:, :w], a[0::2, 1::2], out=half[:, :w])
+        np.maximum(half[:h], a[1::2, 0::2], out=half[:h])
+        np.maximum(half[:h, :w], a[1::2, 1::2], out=half[:h, :w])
+        levels.append(half)
+    return levels
+
+
 @functools.lru_cache(maxsize=None)
 def status_icon(kind_key: str, status: str, size: int = 14) -> QIcon:
     """A square of the kind's colour with a status dot (proposed blue, accepted green, rejected red);
