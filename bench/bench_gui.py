@@ -1,14 +1,18 @@
-"""Times a user sees in the desktop app (offscreen): scan open to the first plan view, one storey
-step, selecting and reviewing (one wall, a whole storey, batch accept and undo, a reject, a move),
-and the re-run after changing an opening param, on a tiled copy of the demo building.
+"""Times a user sees in the desktop app (offscreen): scan open to the first plan view, the storeys
+drawn ahead after it (and the longest stall of the window meanwhile), each storey step with the
+plan painted, selecting and reviewing (one wall, a whole storey, batch accept and undo, a reject,
+a move), and the re-run after changing an opening param, on a tiled copy of the demo building or
+the simulated 4-storey office of issue 16.
 
     QT_QPA_PLATFORM=offscreen /work/venv/bin/python -m bench.bench_gui [--points 10000000]
+    QT_QPA_PLATFORM=offscreen /work/venv/bin/python -m bench.bench_gui --office
     QT_QPA_PLATFORM=offscreen /work/venv/bin/python -m bench.bench_gui --tiled-building 3
 
-The LAZ is written once to /tmp (bench.bench_pipeline.make_tiled_laz). With --tiled-building N no
-scan is opened: the demo scan's detected building, copied N x N times side by side, is shown (the
-review times only, for as many elements as a large scan has, in a minute and without its memory).
-The load average is printed because the machine may be shared.
+The LAZ is written once to /tmp (bench.bench_pipeline.make_tiled_laz; the office: simulated once by
+bench.bench_realistic.simulate_case, realistic_spec(16, storeys=4), 9 M points). With
+--tiled-building N no scan is opened: the demo scan's detected building, copied N x N times side
+by side, is shown (the review times only, for as many elements as a large scan has, in a minute and
+without its memory). The load average is printed because the machine may be shared.
 """
 from __future__ import annotations
 
@@ -42,15 +46,49 @@ def tiled_state(state, copies_per_side: int, gap_m: float = 6.0):
     return dataclasses.replace(state, building=dataclasses.replace(building, **lists))
 
 
+def write_office_laz(path: str, seed: int = 16, storeys: int = 4) -> None:
+    """The 4-storey office of issue 16 (realistic_spec(seed, storeys)) as a LAZ in survey coordinates."""
+    import laspy
+    import tempfile
+    from bench.bench_realistic import simulate_case
+    cloud, _, _ = simulate_case(seed, None, storeys, True, os.path.join(tempfile.gettempdir(), "cloud2ifc-bench-realistic"))
+    xyz = cloud.xyz.astype(np.float64) + cloud.origin
+    header = laspy.LasHeader(point_format=6, version="1.4")
+    header.scales = np.array([0.001, 0.001, 0.001])
+    header.offsets = np.floor(xyz.min(axis=0))
+    points = laspy.ScaleAwarePointRecord.zeros(len(xyz), header=header)
+    points.x, points.y, points.z = xyz.T
+    with laspy.open(path + ".tmp", mode="w", header=header, do_compress=True) as writer:
+        writer.write_points(points)
+    os.replace(path + ".tmp", path)
+
+
+def wait_drawn_ahead(window) -> tuple[float, float]:
+    """Spin the event loop until the window has drawn every storey ahead: (seconds, the longest
+    gap between two 20 ms ticks of a timer meanwhile, i.e. how long the window stalled)."""
+    from PySide6.QtCore import QEventLoop, QTimer
+    loop, ticks = QEventLoop(), []
+    timer = QTimer()
+    timer.timeout.connect(lambda: (ticks.append(time.perf_counter()), window._prepare_timer.isActive() or loop.quit()))
+    started = time.perf_counter()
+    timer.start(20)
+    loop.exec()
+    timer.stop()
+    return time.perf_counter() - started, max((b - a for a, b in zip(ticks, ticks[1:])), default=0.0)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=float, default=10e6)
+    parser.add_argument("--office", action="store_true", help="the simulated 4-storey office of issue 16")
     parser.add_argument("--tiled-building", type=int, default=0, metavar="N",
                         help="open no scan: show the demo's building copied N x N times (review times only)")
     args = parser.parse_args()
     points = int(args.points)
-    path = f"/tmp/cloud2ifc_gui_bench_{points}.laz"
-    if not args.tiled_building and not os.path.isfile(path):
+    path = "/tmp/cloud2ifc_gui_bench_office.laz" if args.office else f"/tmp/cloud2ifc_gui_bench_{points}.laz"
+    if args.office and not os.path.isfile(path):
+        write_office_laz(path)
+    elif not args.tiled_building and not os.path.isfile(path):
         from bench.bench_pipeline import make_tiled_laz
         make_tiled_laz(path, points)
     from PySide6.QtCore import QEventLoop, QSettings, QTimer
@@ -95,11 +133,16 @@ def main() -> None:
         print(f"open to first plan view: {seconds:.1f} s ({status}; {len(building.storeys)} storeys, "
               f"{len(building.walls)} walls, {len(building.openings)} openings; longest GUI stall {gap:.2f} s)")
         print("  stages: " + ", ".join(f"{k} {v:.1f}s" for k, v in window.project.state.timings.items()))
-    for what, step in (("storey step, first visit", window.next_storey), ("storey step back", window.previous_storey),
-                       ("storey step again", window.next_storey)):
-        step()
-        print(f"{what}: {window.timings['storey step'] * 1000:.0f} ms")
-    window.previous_storey()
+    seconds, gap = wait_drawn_ahead(window)
+    print(f"storeys drawn ahead: {seconds:.1f} s (longest GUI stall {gap:.2f} s)")
+    n = len(building.storeys)
+    for what, index in ([(f"storey step to {k + 1} of {n}, first visit", k) for k in range(1, n)]
+                        + [("storey step back", n - 2), ("storey step again", n - 1), ("to the first", 0)]):
+        t0 = time.perf_counter()
+        window.set_current_storey(index)
+        window.plan_view.grab()                   # what the plan's paint takes
+        print(f"{what}: {window.timings['storey step'] * 1000:.0f} ms, "
+              f"{(time.perf_counter() - t0) * 1000:.0f} ms with the plan painted")
     wall = max(building.walls_of(building.storeys[0].id), key=lambda w: w.length)
     for what, act in (("select a wall", lambda: window.select_element(wall.id)),
                       ("select the storey's walls and openings", window.review.select_storey),
@@ -110,7 +153,10 @@ def main() -> None:
                       ("move it 0.1 m (joined ends follow)", lambda: window._on_wall_moved(wall.id, "wall", 0.0, 0.1))):
         t0 = time.perf_counter()
         act()
-        print(f"{what}: {(time.perf_counter() - t0) * 1000:.0f} ms ({len(window.selection)} selected)")
+        acted = time.perf_counter() - t0
+        window.plan_view.grab()
+        print(f"{what}: {acted * 1000:.0f} ms, {(time.perf_counter() - t0) * 1000:.0f} ms with the plan painted "
+              f"({len(window.selection)} selected)")
     if args.tiled_building:
         window.close()
         return

@@ -1341,3 +1341,74 @@ def test_a_selected_room_and_slab_are_drawn_selected(qtbot, review):
     window.review.select([room.id, floor.id])
     room_and_floor = selected_pixels()
     assert one_room - nothing > 100 and room_and_floor - one_room > 100, (nothing, one_room, room_and_floor)
+
+
+def test_image_pyramid_halves_by_the_brightest_cell_and_keeps_the_extent():
+    from cloud2ifc.gui.views.style import image_pyramid
+    image = np.zeros((1001, 700), np.uint8)
+    image[:, 333] = 200                         # a wall one cell thick
+    image[1000, 0] = 7                          # the odd last row's cell
+    levels = image_pyramid(image.T, smallest_px=130)       # as the plan shows it, transposed
+    assert [lv.shape for lv in levels] == [(700, 1001), (350, 501), (175, 251), (88, 126)]
+    for k, level in enumerate(levels):
+        assert (level[333 >> k, :] == 200).all() and level.max() == 200     # the line is never averaged away
+        assert level[0, -1] == 7                                             # nor the odd side's last cell
+
+
+def _wait_drawn_ahead(qtbot, window):
+    qtbot.waitUntil(lambda: not window._prepare_timer.isActive(), timeout=60_000)
+
+
+def test_storeys_are_drawn_ahead_so_a_first_step_adds_nothing_to_the_plan(qtbot, review):
+    window = review
+    _wait_drawn_ahead(qtbot, window)
+    scene = window.plan_view.scene()
+    items = len(scene.items())
+    window.next_storey()
+    storey = window.current_storey()
+    assert len(scene.items()) == items, "the step drew the storey (it was not drawn ahead)"
+    labels = window.plan_view.labels()
+    walls = window.project.building.walls_of(storey.id)
+    assert walls and {w.id for w in walls} <= set(labels)
+    assert not {w.id for w in window.project.building.walls_of(window.project.building.storeys[0].id)} & set(labels)
+    assert window.timings["storey step"] < 0.2
+    save_shot(window.plan_view, "20_second_storey_drawn_ahead")
+
+
+def test_a_large_plan_is_shown_at_the_screen_resolution_without_losing_thin_walls(qtbot, window, reference_state):
+    """A plan of 67 M cells (a large building's storey at 2.5 mm): the image item holds a level of the
+    pyramid about the screen's size, not the whole plan (which pyqtgraph would average down at every
+    paint); the walls still lie on its bright lines."""
+    from cloud2ifc.engine.core.rasters import Grid, PlanRaster
+    state = fresh_copy(reference_state)
+    storey = state.building.storeys[0]
+    small = state.products["plan_rasters"][storey.id]
+    k = max(1, int(np.ceil(np.sqrt(67e6 / small.density.size))))
+    grid = Grid(small.grid.x0, small.grid.y0, small.grid.cell_m / k, small.grid.rows * k, small.grid.cols * k)
+    big = PlanRaster(storey.id, grid, np.kron(small.density, np.ones((k, k), small.density.dtype)),
+                     np.kron(small.mask, np.ones((k, k), small.mask.dtype)))
+    state.products["plan_rasters"] = {**state.products["plan_rasters"], storey.id: big}
+    window.show_state(state)
+    qtbot.wait(50)
+    view = window.plan_view
+    shown = view._image.image
+    pixels = view.viewport().width() * view.viewport().height()
+    assert big.density.size > 50 * pixels
+    assert pixels / 4 <= shown.size <= 4 * pixels, (shown.shape, view.viewport().size())
+    t0 = time.perf_counter()
+    view.grab()
+    painted = time.perf_counter() - t0
+    density = shown.astype(np.float32)
+    on = []
+    for wall in window.project.building.walls_of(storey.id):
+        for side in (-1, 1):
+            face = (np.asarray(wall.start) + wall.end) / 2 + side * wall.normal * wall.thickness / 2
+            local = view._image.mapFromView(QPointF(*face))
+            i, j = int(local.x()), int(local.y())
+            on.append(density[max(i - 2, 0):i + 3, max(j - 2, 0):j + 3].max())
+    assert np.median(on) > 100, np.median(on)
+    view.zoom_to_element(wall.id)             # zoomed in: a finer level
+    qtbot.wait(20)
+    assert view._image.image.size > shown.size
+    print(f"\nplan {big.density.shape} shown as {shown.shape}; painted in {painted * 1000:.0f} ms")
+    save_shot(view, "21_large_plan")
