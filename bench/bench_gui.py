@@ -9,7 +9,7 @@ the simulated 4-storey office of issue 16.
     QT_QPA_PLATFORM=offscreen /work/venv/bin/python -m bench.bench_gui --tiled-building 3
 
 The LAZ is written once to /tmp (bench.bench_pipeline.make_tiled_laz; the office: simulated once by
-bench.bench_realistic.simulate_case, realistic_spec(16, storeys=4), 9 M points). With
+bench.bench_realistic.simulate_case, realistic_spec(16, storeys=4), 3.6 M points). With
 --tiled-building N no scan is opened: the demo scan's detected building, copied N x N times side
 by side, is shown (the review times only, for as many elements as a large scan has, in a minute and
 without its memory). The load average is printed because the machine may be shared.
@@ -51,7 +51,8 @@ def write_office_laz(path: str, seed: int = 16, storeys: int = 4) -> None:
     import laspy
     import tempfile
     from bench.bench_realistic import simulate_case
-    cloud, _, _ = simulate_case(seed, None, storeys, True, os.path.join(tempfile.gettempdir(), "cloud2ifc-bench-realistic"))
+    # without the stray and glitch points: a glitch at the survey's zero does not fit LAZ's integers
+    cloud, _, _ = simulate_case(seed, None, storeys, False, os.path.join(tempfile.gettempdir(), "cloud2ifc-bench-realistic"))
     xyz = cloud.xyz.astype(np.float64) + cloud.origin
     header = laspy.LasHeader(point_format=6, version="1.4")
     header.scales = np.array([0.001, 0.001, 0.001])

@@ -841,6 +841,8 @@ def test_layout_fits_a_laptop_screen(qtbot, review, size):
     assert elevation.isVisible() and elevation.width() >= 0.45 * size[0], elevation.size()
     # the element names first: as wide as they need, the numbers after them
     assert window.tree.columnWidth(0) >= window.tree.sizeHintForColumn(0)
+    legend = window.plan_view.legend
+    assert legend.boundingRect().height() <= 0.5 * plan.height(), (legend.boundingRect(), plan.size())
     assert window.log_dock in window.tabifiedDockWidgets(window.elevation_dock)
     assert window.parameters_dock in window.tabifiedDockWidgets(window.histogram_dock)
     save_shot(window, f"13_layout_{size[0]}x{size[1]}")
@@ -1412,3 +1414,16 @@ def test_a_large_plan_is_shown_at_the_screen_resolution_without_losing_thin_wall
     assert view._image.image.size > shown.size
     print(f"\nplan {big.density.shape} shown as {shown.shape}; painted in {painted * 1000:.0f} ms")
     save_shot(view, "21_large_plan")
+
+
+def test_plan_labels_tell_wall_ids_from_window_tags(review):
+    """Wall ids ("W0-2") and window tags once both began with W and read alike."""
+    window = review
+    building, storey = window.project.building, window.current_storey()
+    labels = window.plan_view.labels()
+    walls = {w.id for w in building.walls_of(storey.id)}
+    openings = [o for w in building.walls_of(storey.id) for o in building.openings_of(w.id)]
+    tags = [t for t in labels if t not in walls and not t.endswith(" m²") and t not in {s.name for s in building.spaces}]
+    assert len(tags) == len(openings) and walls <= set(labels)
+    assert all(t.startswith("D ") or t.startswith("Win ") for t in tags), tags
+    assert sorted(t.startswith("D ") for t in tags) == sorted(o.kind == "door" for o in openings)

@@ -250,8 +250,7 @@ class ElevationView(QWidget):
             self._add(self.image_plot, rect, bounds=True)
             rect.setToolTip(f"{opening.id}: {opening.kind} {opening.width_m:.2f} \u00d7 {opening.height_m:.2f} m, "
                             f"sill {opening.sill_m:.2f} m, confidence {opening.confidence:.2f}, {opening.status}")
-            label = pg.TextItem(f"{'D' if opening.kind == 'door' else 'W'} {opening.width_m * 100:.0f}\u00d7"
-                                f"{opening.height_m * 100:.0f}", color=colour, anchor=(0.5, 1.0))
+            label = pg.TextItem(style.opening_tag(opening, with_height=True), color=colour, anchor=(0.5, 1.0))
             label.setFont(SMALL_FONT)
             self._add(self.image_plot, label)
             size = label.textItem.boundingRect()

@@ -221,6 +221,20 @@ class PlanView(pg.PlotWidget):
                           (pg.mkPen(style.KIND_COLOURS["selected"], width=3), "selected")):
             legend.addItem(pg.PlotDataItem([], [], pen=pen), name)
 
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        if "legend" in self.__dict__:              # not while pyqtgraph builds the widget
+            self._fit_legend()
+
+    def _fit_legend(self, max_share: float = 0.45) -> None:
+        """Two columns for the legend when one would take more than `max_share` of the plan's
+        height (a laptop screen), so it covers less of the building."""
+        rows = len(self.legend.items)
+        one_column = rows * self.legend.layout.itemAt(0, 0).boundingRect().height() if rows else 0.0
+        columns = 1 if one_column <= max_share * self.height() else 2
+        if self.legend.columnCount != columns:
+            self.legend.setColumnCount(columns)
+
     def legend_entries(self) -> list[str]:
         """The legend's labels, top to bottom."""
         return [label.text for _, label in self.legend.items]
@@ -736,8 +750,7 @@ class PlanView(pg.PlotWidget):
             colour = style.STATUS_COLOURS["rejected"]
         self._opening_symbol(self._path(colour, 2, Qt.DashLine if rejected else Qt.SolidLine, None, 3), wall, opening,
                              (a, b, d, n))
-        tag = "D" if opening.kind == "door" else "W"
-        self._label(f"{tag} {opening.width_m * 100:.0f}", colour, (a + b) / 2 - n * (half + 0.05), (0.5, 0.0))
+        self._label(style.opening_tag(opening), colour, (a + b) / 2 - n * (half + 0.05), (0.5, 0.0))
 
     #: The angles of a door's swing arc, drawn as a polyline.
     _SWING = np.linspace(0, np.pi / 2, 24)

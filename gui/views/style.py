@@ -40,6 +40,13 @@ def wall_colour_key(is_external) -> str:
     return {True: "wall_external", False: "wall_internal"}.get(is_external, "wall_unknown")
 
 
+def opening_tag(opening, with_height: bool = False) -> str:
+    """A door's or window's label: "D 90" or "Win 120" (its width in cm; "Win 120×150" with the
+    height). Not "W ...": the walls' ids ("W0-2") start with W."""
+    tag = f"{'D' if opening.kind == 'door' else 'Win'} {opening.width_m * 100:.0f}"
+    return tag + (f"\u00d7{opening.height_m * 100:.0f}" if with_height else "")
+
+
 def density_colormap(first_visible: float = 0.3) -> pg.ColorMap:
     """A perceptual colour map for densities: empty cells black, and the part of "inferno" from
     `first_visible` (0..1) up for the densities, so that cells holding one or two points of a
