@@ -43,10 +43,21 @@ PARALLEL_DEG = 5.0
 FLOOR_TOLERANCE_M = 0.15
 #: Walls at least this long (m) set the storey's typical support.
 TYPICAL_WALL_M = 1.5
+#: A wall's end meets another wall when it lies within both half thicknesses plus this (m) of the
+#: other's axis; the factor of each end that meets none (walls of a building meet at corners and
+#: T-junctions, a cabinet front or a hedge stands free).
+JOIN_TOLERANCE_M = 0.3
+FREE_END_FACTOR = 0.8
+#: A wall more than this (degrees) off both of the storey's main directions (the length-weighted
+#: mean of the walls' directions, modulo 90 degrees) gets OFF_GRID_FACTOR: most walls are square to
+#: each other, a diagonal is more often a shortcut across a corner than a real wall.
+OFF_GRID_DEG = 8.0
+OFF_GRID_FACTOR = 0.85
 
 
 def wall_evidence(walls: list[Wall], floor: Polygon | None, duplicate_gap_m: float = DUPLICATE_GAP_M,
-                  parallel_deg: float = PARALLEL_DEG, floor_tolerance_m: float = FLOOR_TOLERANCE_M) -> dict:
+                  parallel_deg: float = PARALLEL_DEG, floor_tolerance_m: float = FLOOR_TOLERANCE_M,
+                  join_tolerance_m: float = JOIN_TOLERANCE_M) -> dict:
     """Evidence of one storey's `walls` (arrays in the walls' order): "length_m"; "support_share"
     (points per m2 of face over the storey's median of walls at least TYPICAL_WALL_M long);
     "one_sided" (bool); "inside_share" (share of the axis within `floor` grown by half the wall's
@@ -68,7 +79,41 @@ def wall_evidence(walls: list[Wall], floor: Polygon | None, duplicate_gap_m: flo
                 grown = floor.buffer(w.thickness / 2 + floor_tolerance_m)
                 inside[i] = LineString([w.start, w.end]).intersection(grown).length / length[i]
     return {"length_m": length, "support_share": support_share, "one_sided": one_sided, "inside_share": inside,
-            "duplicate_share": _duplicate_share(walls, length, duplicate_gap_m, parallel_deg)}
+            "duplicate_share": _duplicate_share(walls, length, duplicate_gap_m, parallel_deg),
+            "external": np.array([w.is_external is True for w in walls], bool),
+            "free_ends": _free_ends(walls, join_tolerance_m), "off_grid_deg": _off_grid_deg(walls, length)}
+
+
+def _off_grid_deg(walls: list[Wall], length: np.ndarray) -> np.ndarray:
+    """Per wall, how far (degrees, 0..45) its direction lies from the nearer of the storey's two
+    main directions (the length-weighted mean of all directions modulo 90 degrees)."""
+    if not walls:
+        return np.zeros(0)
+    d = np.array([np.subtract(w.end, w.start) for w in walls], float)
+    angle = np.arctan2(d[:, 1], d[:, 0])
+    main = np.angle(np.sum(length * np.exp(4j * angle))) / 4
+    return np.abs((np.degrees(angle - main) + 45.0) % 90.0 - 45.0)
+
+
+def _free_ends(walls: list[Wall], tolerance_m: float) -> np.ndarray:
+    """Per wall, how many of its two ends (0, 1, 2) lie farther than both walls' half thicknesses
+    plus `tolerance_m` (m) from every other wall's axis."""
+    n = len(walls)
+    if n < 2:
+        return np.full(n, 2)
+    start = np.array([w.start for w in walls], float)
+    end = np.array([w.end for w in walls], float)
+    half = np.array([w.thickness for w in walls], float) / 2
+    axis = end - start
+    ends = np.concatenate([start, end])                           # (2n, 2): every start, then every end
+    owner = np.tile(np.arange(n), 2)
+    # [e, j]: distance from end e to wall j's axis segment
+    t = np.einsum("ejk,jk->ej", ends[:, None, :] - start[None, :, :], axis) / np.maximum((axis ** 2).sum(1), 1e-12)
+    nearest = start[None, :, :] + np.clip(t, 0.0, 1.0)[:, :, None] * axis[None, :, :]
+    distance = np.hypot(*(nearest - ends[:, None, :]).transpose(2, 0, 1))
+    distance[np.arange(2 * n), owner] = np.inf
+    free = ~(distance <= half[None, :] + half[owner][:, None] + tolerance_m).any(axis=1)
+    return free[:n].astype(int) + free[n:]
 
 
 def _duplicate_share(walls: list[Wall], length: np.ndarray, gap_m: float, parallel_deg: float) -> np.ndarray:
@@ -101,11 +146,13 @@ def _duplicate_share(walls: list[Wall], length: np.ndarray, gap_m: float, parall
 def confidence_from_evidence(evidence: dict) -> np.ndarray:
     """Map `wall_evidence` to confidences in [0, TOP_CONFIDENCE]: the product of one factor per piece
     of evidence (see the module's docstring)."""
-    one_sided = evidence["one_sided"]
+    # a façade is seen from inside only: one face seen tells against a wall within the building
+    one_sided = evidence["one_sided"] & ~evidence["external"]
     stub = np.where(one_sided, ONE_SIDED_STUB_LENGTH_M, STUB_LENGTH_M)
     f_length = 1.0 / (1.0 + np.exp(-(evidence["length_m"] - stub) / (0.25 * stub)))
     f_support = np.clip(evidence["support_share"] / THIN_SUPPORT_SHARE, 0.05, 1.0) ** 0.5
-    f_sides = np.where(one_sided, ONE_SIDED_FACTOR, 1.0)
+    f_sides = np.where(one_sided, ONE_SIDED_FACTOR, 1.0) * FREE_END_FACTOR ** evidence["free_ends"]
+    f_sides = f_sides * np.where(evidence["off_grid_deg"] > OFF_GRID_DEG, OFF_GRID_FACTOR, 1.0)
     f_inside = np.clip(evidence["inside_share"], 0.02, 1.0) ** 2
     f_unique = np.clip(1.0 - evidence["duplicate_share"], 0.05, 1.0)
     return TOP_CONFIDENCE * f_length * f_support * f_sides * f_inside * f_unique
