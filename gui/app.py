@@ -32,6 +32,9 @@ def create_main_window(settings=None):
 
     settings: a QSettings where the window keeps its layout and recent files (default: the user's)."""
     _application()
+    # the model checks shown with every result trace floors as the IFC writer does: its library takes
+    # 0.4-2 s to load, which the window would otherwise stall for when it shows the first result
+    import cloud2ifc.engine.ifc  # noqa: F401
     from cloud2ifc.gui.main_window import MainWindow
     from cloud2ifc.gui.panels.log import QtLogHandler
     window = MainWindow(settings)

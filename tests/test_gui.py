@@ -1427,3 +1427,17 @@ def test_plan_labels_tell_wall_ids_from_window_tags(review):
     assert len(tags) == len(openings) and walls <= set(labels)
     assert all(t.startswith("D ") or t.startswith("Win ") for t in tags), tags
     assert sorted(t.startswith("D ") for t in tags) == sorted(o.kind == "door" for o in openings)
+
+
+def test_the_ifc_library_is_loaded_with_the_window_not_when_the_first_result_shows(tmp_path):
+    """The model checks of a shown result need the IFC package; loading it then stalled the window
+    for 0.4-2 s just as the first result appeared (a fresh process: this one has loaded it already)."""
+    import subprocess
+    import sys
+    code = ("import os, sys; os.environ['QT_QPA_PLATFORM'] = 'offscreen'\n"
+            "from PySide6.QtCore import QSettings\n"
+            "from cloud2ifc.gui.app import create_main_window\n"
+            f"window = create_main_window(QSettings({str(tmp_path / 's.ini')!r}, QSettings.IniFormat))\n"
+            "print('ifcopenshell' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip().splitlines()[-1] == "True", out.stdout + out.stderr
