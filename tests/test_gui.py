@@ -841,8 +841,6 @@ def test_layout_fits_a_laptop_screen(qtbot, review, size):
     assert elevation.isVisible() and elevation.width() >= 0.45 * size[0], elevation.size()
     # the element names first: as wide as they need, the numbers after them
     assert window.tree.columnWidth(0) >= window.tree.sizeHintForColumn(0)
-    legend = window.plan_view.legend
-    assert legend.boundingRect().height() <= 0.5 * plan.height(), (legend.boundingRect(), plan.size())
     assert window.log_dock in window.tabifiedDockWidgets(window.elevation_dock)
     assert window.parameters_dock in window.tabifiedDockWidgets(window.histogram_dock)
     save_shot(window, f"13_layout_{size[0]}x{size[1]}")
@@ -1441,3 +1439,20 @@ def test_the_ifc_library_is_loaded_with_the_window_not_when_the_first_result_sho
             "print('ifcopenshell' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.stdout.strip().splitlines()[-1] == "True", out.stdout + out.stderr
+
+
+@pytest.mark.parametrize("size", [(1366, 768), (960, 700)], ids=["laptop", "half_screen"])
+def test_the_legend_covers_none_of_the_building(qtbot, review, size):
+    window = review
+    window.resize(*size)
+    qtbot.wait(50)
+    window.plan_view.zoom_to_extent()
+    view, legend = window.plan_view, window.plan_view.legend
+    box = view.getViewBox()
+    walls = window.project.building.walls_of(window.current_storey().id)
+    corners = np.vstack([np.array([w.start, w.end]) for w in walls])
+    on_screen = [box.mapViewToScene(QPointF(*p)) for p in corners]
+    legend_rect = legend.mapRectToScene(legend.boundingRect())
+    assert legend.isVisible() and not any(legend_rect.contains(p) for p in on_screen)
+    assert min(p.x() for p in on_screen) > legend_rect.right()
+    save_shot(window, f"22_legend_beside_the_building_{size[0]}x{size[1]}")

@@ -221,20 +221,6 @@ class PlanView(pg.PlotWidget):
                           (pg.mkPen(style.KIND_COLOURS["selected"], width=3), "selected")):
             legend.addItem(pg.PlotDataItem([], [], pen=pen), name)
 
-    def resizeEvent(self, event) -> None:
-        super().resizeEvent(event)
-        if "legend" in self.__dict__:              # not while pyqtgraph builds the widget
-            self._fit_legend()
-
-    def _fit_legend(self, max_share: float = 0.45) -> None:
-        """Two columns for the legend when one would take more than `max_share` of the plan's
-        height (a laptop screen), so it covers less of the building."""
-        rows = len(self.legend.items)
-        one_column = rows * self.legend.layout.itemAt(0, 0).boundingRect().height() if rows else 0.0
-        columns = 1 if one_column <= max_share * self.height() else 2
-        if self.legend.columnCount != columns:
-            self.legend.setColumnCount(columns)
-
     def legend_entries(self) -> list[str]:
         """The legend's labels, top to bottom."""
         return [label.text for _, label in self.legend.items]
@@ -396,11 +382,23 @@ class PlanView(pg.PlotWidget):
         else:
             self.wallMoved.emit(wall_id, which, float(b[0] - a[0]), float(b[1] - a[1]))
 
-    def zoom_to_extent(self) -> None:
+    def zoom_to_extent(self, padding: float = 0.04) -> None:
+        """Show the storey whole (`_extent`, `padding` of its size around), right of the legend when
+        it is shown: a legend over the building would hide part of it on a small screen."""
         box = self._extent()
-        if box is not None:
-            x0, y0, x1, y1 = box
-            self.getViewBox().setRange(QRectF(x0, y0, x1 - x0, y1 - y0), padding=0.04)
+        if box is None:
+            return
+        x0, y0, x1, y1 = box
+        w, h = (x1 - x0) * (1 + 2 * padding), (y1 - y0) * (1 + 2 * padding)
+        x0, y0 = x0 - padding * (x1 - x0), y0 - padding * (y1 - y0)
+        view = self.getViewBox().size()
+        legend = self.legend.mapRectToParent(self.legend.boundingRect()).right() if self.legend.isVisible() else 0.0
+        free = view.width() - legend
+        if free > 0.3 * view.width() and view.height() > 0:
+            scale = min(free / w, view.height() / h)          # pixels per metre with the legend's strip kept free
+            x0 -= legend / scale
+            w += legend / scale
+        self.getViewBox().setRange(QRectF(x0, y0, w, h), padding=0.0)
 
     def zoom_to_element(self, element_id: str, margin_m: float = 1.0) -> bool:
         """Show a wall, or an opening with its wall's thickness around it, with `margin_m` around;
