@@ -80,7 +80,6 @@ def wall_evidence(walls: list[Wall], floor: Polygon | None, duplicate_gap_m: flo
                 inside[i] = LineString([w.start, w.end]).intersection(grown).length / length[i]
     return {"length_m": length, "support_share": support_share, "one_sided": one_sided, "inside_share": inside,
             "duplicate_share": _duplicate_share(walls, length, duplicate_gap_m, parallel_deg),
-            "external": np.array([w.is_external is True for w in walls], bool),
             "free_ends": _free_ends(walls, join_tolerance_m), "off_grid_deg": _off_grid_deg(walls, length)}
 
 
@@ -146,8 +145,9 @@ def _duplicate_share(walls: list[Wall], length: np.ndarray, gap_m: float, parall
 def confidence_from_evidence(evidence: dict) -> np.ndarray:
     """Map `wall_evidence` to confidences in [0, TOP_CONFIDENCE]: the product of one factor per piece
     of evidence (see the module's docstring)."""
-    # a façade is seen from inside only: one face seen tells against a wall within the building
-    one_sided = evidence["one_sided"] & ~evidence["external"]
+    # one face seen tells even on the building's edge: a façade is often seen from inside only, but
+    # most false walls there are one-sided too (a shortcut across a corner, a terrace's edge)
+    one_sided = evidence["one_sided"]
     stub = np.where(one_sided, ONE_SIDED_STUB_LENGTH_M, STUB_LENGTH_M)
     f_length = 1.0 / (1.0 + np.exp(-(evidence["length_m"] - stub) / (0.25 * stub)))
     f_support = np.clip(evidence["support_share"] / THIN_SUPPORT_SHARE, 0.05, 1.0) ** 0.5

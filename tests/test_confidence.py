@@ -59,16 +59,6 @@ def test_the_score_does_not_depend_on_the_scanners_density():
     assert calibrate_wall_confidence(_room(), None)[7].confidence > 0.3
 
 
-def test_a_facade_seen_from_inside_only_scores_as_high_as_a_wall_seen_from_both_sides():
-    """A scan from inside sees a façade's inner face only: that is no sign of junk (it was: 0.73)."""
-    walls = _room()
-    for w in walls[:4]:
-        w.is_external, w.assumed = True, ["thickness"]
-    conf = {w.id: w.confidence for w in calibrate_wall_confidence(walls, FLOOR)}
-    assert min(conf[i] for i in ("south", "east", "north", "west")) >= 0.9, conf
-    assert conf["shelf"] < 0.5, conf                        # one-sided within the building still tells
-
-
 def test_a_free_standing_wall_and_a_diagonal_across_a_corner_score_below_the_walls_around_them():
     walls = _room()[:5] + [_wall("cabinet", (6.5, 3), (8.5, 3)),          # seen from both sides, both ends free
                            _wall("diagonal", (0, 6), (2, 8))]             # meets west and north at 45 degrees
