@@ -14,7 +14,11 @@ The evidence, each mapped to a factor in (0, 1] and multiplied:
 - the share of the axis inside the storey's floor (hedges, vehicles, a neighbour's facade stand
   outside it);
 - duplicates: the share of the wall's length run alongside (within `duplicate_gap_m`, face to face)
-  by a parallel wall with more points.
+  by a parallel wall with more points;
+- free ends: an end that meets no other wall (walls meet at corners and T-junctions; a cabinet
+  front or a hedge stands free);
+- off the grid: a wall more than OFF_GRID_DEG off the storey's two main directions (a shortcut
+  across a corner more often than a real diagonal wall).
 bench/bench_confidence.py reports how well the result ranks true against false walls (ROC AUC).
 """
 from __future__ import annotations
