@@ -563,12 +563,10 @@ def test_space_labels_show_name_and_area(review):
     storey = window.current_storey()
     spaces = building.spaces_of(storey.id)
     assert spaces, "the demo's ground floor has rooms"
-    labels = [item for item in window.plan_view._overlay if type(item).__name__ == "TextItem"
-              and "m²" in item.textItem.toPlainText()]
-    assert len(labels) == len(spaces)
-    texts = {item.textItem.toPlainText() for item in labels}
+    labels = window.plan_view.labels()
+    assert len([t for t in labels if t.endswith(" m²")]) == len(spaces)
     for space in spaces:
-        assert any(space.name in t and f"{space.area_m2:.1f} m²" in t for t in texts)
+        assert space.name in labels and f"{space.area_m2:.1f} m²" in labels
 
 
 def test_walls_lie_on_the_dense_lines_of_the_plan_image(review):
@@ -1343,3 +1341,118 @@ def test_a_selected_room_and_slab_are_drawn_selected(qtbot, review):
     window.review.select([room.id, floor.id])
     room_and_floor = selected_pixels()
     assert one_room - nothing > 100 and room_and_floor - one_room > 100, (nothing, one_room, room_and_floor)
+
+
+def test_image_pyramid_halves_by_the_brightest_cell_and_keeps_the_extent():
+    from cloud2ifc.gui.views.style import image_pyramid
+    image = np.zeros((1001, 700), np.uint8)
+    image[:, 333] = 200                         # a wall one cell thick
+    image[1000, 0] = 7                          # the odd last row's cell
+    levels = image_pyramid(image.T, smallest_px=130)       # as the plan shows it, transposed
+    assert [lv.shape for lv in levels] == [(700, 1001), (350, 501), (175, 251), (88, 126)]
+    for k, level in enumerate(levels):
+        assert (level[333 >> k, :] == 200).all() and level.max() == 200     # the line is never averaged away
+        assert level[0, -1] == 7                                             # nor the odd side's last cell
+
+
+def _wait_drawn_ahead(qtbot, window):
+    qtbot.waitUntil(lambda: not window._prepare_timer.isActive(), timeout=60_000)
+
+
+def test_storeys_are_drawn_ahead_so_a_first_step_adds_nothing_to_the_plan(qtbot, review):
+    window = review
+    _wait_drawn_ahead(qtbot, window)
+    scene = window.plan_view.scene()
+    items = len(scene.items())
+    window.next_storey()
+    storey = window.current_storey()
+    assert len(scene.items()) == items, "the step drew the storey (it was not drawn ahead)"
+    labels = window.plan_view.labels()
+    walls = window.project.building.walls_of(storey.id)
+    assert walls and {w.id for w in walls} <= set(labels)
+    assert not {w.id for w in window.project.building.walls_of(window.project.building.storeys[0].id)} & set(labels)
+    assert window.timings["storey step"] < 0.2
+    save_shot(window.plan_view, "20_second_storey_drawn_ahead")
+
+
+def test_a_large_plan_is_shown_at_the_screen_resolution_without_losing_thin_walls(qtbot, window, reference_state):
+    """A plan of 67 M cells (a large building's storey at 2.5 mm): the image item holds a level of the
+    pyramid about the screen's size, not the whole plan (which pyqtgraph would average down at every
+    paint); the walls still lie on its bright lines."""
+    from cloud2ifc.engine.core.rasters import Grid, PlanRaster
+    state = fresh_copy(reference_state)
+    storey = state.building.storeys[0]
+    small = state.products["plan_rasters"][storey.id]
+    k = max(1, int(np.ceil(np.sqrt(67e6 / small.density.size))))
+    grid = Grid(small.grid.x0, small.grid.y0, small.grid.cell_m / k, small.grid.rows * k, small.grid.cols * k)
+    big = PlanRaster(storey.id, grid, np.kron(small.density, np.ones((k, k), small.density.dtype)),
+                     np.kron(small.mask, np.ones((k, k), small.mask.dtype)))
+    state.products["plan_rasters"] = {**state.products["plan_rasters"], storey.id: big}
+    window.show_state(state)
+    qtbot.wait(50)
+    view = window.plan_view
+    shown = view._image.image
+    pixels = view.viewport().width() * view.viewport().height()
+    assert big.density.size > 50 * pixels
+    assert pixels / 4 <= shown.size <= 4 * pixels, (shown.shape, view.viewport().size())
+    t0 = time.perf_counter()
+    view.grab()
+    painted = time.perf_counter() - t0
+    density = shown.astype(np.float32)
+    on = []
+    for wall in window.project.building.walls_of(storey.id):
+        for side in (-1, 1):
+            face = (np.asarray(wall.start) + wall.end) / 2 + side * wall.normal * wall.thickness / 2
+            local = view._image.mapFromView(QPointF(*face))
+            i, j = int(local.x()), int(local.y())
+            on.append(density[max(i - 2, 0):i + 3, max(j - 2, 0):j + 3].max())
+    assert np.median(on) > 100, np.median(on)
+    view.zoom_to_element(wall.id)             # zoomed in: a finer level
+    qtbot.wait(20)
+    assert view._image.image.size > shown.size
+    print(f"\nplan {big.density.shape} shown as {shown.shape}; painted in {painted * 1000:.0f} ms")
+    save_shot(view, "21_large_plan")
+
+
+def test_plan_labels_tell_wall_ids_from_window_tags(review):
+    """Wall ids ("W0-2") and window tags once both began with W and read alike."""
+    window = review
+    building, storey = window.project.building, window.current_storey()
+    labels = window.plan_view.labels()
+    walls = {w.id for w in building.walls_of(storey.id)}
+    openings = [o for w in building.walls_of(storey.id) for o in building.openings_of(w.id)]
+    tags = [t for t in labels if t not in walls and not t.endswith(" m²") and t not in {s.name for s in building.spaces}]
+    assert len(tags) == len(openings) and walls <= set(labels)
+    assert all(t.startswith("D ") or t.startswith("Win ") for t in tags), tags
+    assert sorted(t.startswith("D ") for t in tags) == sorted(o.kind == "door" for o in openings)
+
+
+def test_the_ifc_library_is_loaded_with_the_window_not_when_the_first_result_shows(tmp_path):
+    """The model checks of a shown result need the IFC package; loading it then stalled the window
+    for 0.4-2 s just as the first result appeared (a fresh process: this one has loaded it already)."""
+    import subprocess
+    import sys
+    code = ("import os, sys; os.environ['QT_QPA_PLATFORM'] = 'offscreen'\n"
+            "from PySide6.QtCore import QSettings\n"
+            "from cloud2ifc.gui.app import create_main_window\n"
+            f"window = create_main_window(QSettings({str(tmp_path / 's.ini')!r}, QSettings.IniFormat))\n"
+            "print('ifcopenshell' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip().splitlines()[-1] == "True", out.stdout + out.stderr
+
+
+@pytest.mark.parametrize("size", [(1366, 768), (960, 700)], ids=["laptop", "half_screen"])
+def test_the_legend_covers_none_of_the_building(qtbot, review, size):
+    window = review
+    window.resize(*size)
+    qtbot.wait(50)
+    window.plan_view.zoom_to_extent()
+    view, legend = window.plan_view, window.plan_view.legend
+    box = view.getViewBox()
+    walls = window.project.building.walls_of(window.current_storey().id)
+    corners = np.vstack([np.array([w.start, w.end]) for w in walls])
+    on_screen = [box.mapViewToScene(QPointF(*p)) for p in corners]
+    legend_rect = legend.mapRectToScene(legend.boundingRect())
+    assert legend.isVisible() and not any(legend_rect.contains(p) for p in on_screen)
+    assert min(p.x() for p in on_screen) > legend_rect.right()
+    save_shot(window, f"22_legend_beside_the_building_{size[0]}x{size[1]}")

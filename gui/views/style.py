@@ -40,6 +40,13 @@ def wall_colour_key(is_external) -> str:
     return {True: "wall_external", False: "wall_internal"}.get(is_external, "wall_unknown")
 
 
+def opening_tag(opening, with_height: bool = False) -> str:
+    """A door's or window's label: "D 90" or "Win 120" (its width in cm; "Win 120×150" with the
+    height). Not "W ...": the walls' ids ("W0-2") start with W."""
+    tag = f"{'D' if opening.kind == 'door' else 'Win'} {opening.width_m * 100:.0f}"
+    return tag + (f"\u00d7{opening.height_m * 100:.0f}" if with_height else "")
+
+
 def density_colormap(first_visible: float = 0.3) -> pg.ColorMap:
     """A perceptual colour map for densities: empty cells black, and the part of "inferno" from
     `first_visible` (0..1) up for the densities, so that cells holding one or two points of a
@@ -72,6 +79,23 @@ def density_display(counts: np.ndarray, percentile: float = 98.0) -> np.ndarray:
     table = np.clip(table, 1.0, 255.0).astype(np.uint8)     # a filled cell never shows as empty
     out[filled] = table[values]
     return out
+
+
+def image_pyramid(image: np.ndarray, smallest_px: int = 512) -> list[np.ndarray]:
+    """`image` and its halvings, each cell the brightest of the 2 x 2 it covers (a one-cell wall line
+    stays visible, where an average would fade it), until the larger side is at most `smallest_px`.
+    An odd side's last cell covers one cell, so every level spans the plan and at most one of its own
+    cells more. Halved by strided views in the image's own memory order (fast for a transposed one)."""
+    levels = [image]
+    while max(levels[-1].shape) > smallest_px:
+        a = levels[-1]
+        h, w = a.shape[0] // 2, a.shape[1] // 2
+        half = a[0::2, 0::2].copy(order="K")
+        np.maximum(half[:, :w], a[0::2, 1::2], out=half[:, :w])
+        np.maximum(half[:h], a[1::2, 0::2], out=half[:h])
+        np.maximum(half[:h, :w], a[1::2, 1::2], out=half[:h, :w])
+        levels.append(half)
+    return levels
 
 
 @functools.lru_cache(maxsize=None)
