@@ -580,3 +580,27 @@ def test_a_speckled_band_gives_only_its_parts_large_enough_to_judge():
     seeds[100:300, 100:300] = True               # one floor of 400 m2
     parts = _regions(seeds, seeds, 2, min_seed_cells=400)
     assert len(parts) == 1 and parts[0][150, 150]
+
+
+def test_rooms_the_registration_lifted_share_the_ground_floor_whose_band_takes_in_the_level_terrain():
+    """On a level site the ground floor's z band takes in the terrain around the building, so a
+    ceiling lies over only a small share of it; rooms a few centimetres higher (registration) are
+    still the same floor. Terrain a few centimetres below a floor, with no ceiling over it, is not."""
+    from cloud2ifc.engine.products import CEILING, FLOOR, Surface
+    from cloud2ifc.engine.stages.slabs import _twin
+
+    def surface(z, role, rows, cols, shape=(300, 300)):
+        s = Surface(z=z, half_width_m=0.03, count=1, prominence=1.0, role=role)
+        s.mask = np.zeros(shape, bool)
+        s.mask[rows, cols] = True
+        return s
+
+    site_and_floor = surface(-0.04, FLOOR, slice(0, 300), slice(0, 300))     # 30 x 30 m, terrain and all
+    ceiling = surface(2.64, CEILING, slice(100, 200), slice(100, 200))       # over the 10 x 10 m building
+    lifted_rooms = surface(0.03, FLOOR, slice(110, 150), slice(110, 150))
+    assert _twin(lifted_rooms, [site_and_floor], [site_and_floor, ceiling, lifted_rooms], (2.0, 8.0), 0.5)
+
+    terrain_ring = surface(-0.08, FLOOR, slice(0, 300), slice(0, 300))
+    terrain_ring.mask[95:205, 95:205] = False                                 # outside the walls only
+    ground_floor = surface(0.0, FLOOR, slice(100, 200), slice(100, 200))
+    assert not _twin(ground_floor, [terrain_ring], [terrain_ring, ceiling, ground_floor], (2.0, 8.0), 0.5)

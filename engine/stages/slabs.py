@@ -376,8 +376,23 @@ def _twin(part: Surface, near: list[Surface], surfaces: list[Surface], storey_he
     ceiling one over `min_overlap` of it (terrain a few centimetres below a basement's ceiling is
     no twin of it)."""
     if part.role == FLOOR:
-        return any(t.role == FLOOR and _has_partner(t, surfaces, storey_height_m, min_overlap) for t in near)
+        return any(t.role == FLOOR and (_has_partner(t, surfaces, storey_height_m, min_overlap)
+                                        or _shares_ceiling(part, t, surfaces, storey_height_m, min_overlap))
+                   for t in near)
     return any(t.role == part.role and overlap_fraction(_flat(part), _flat(t)) >= min_overlap for t in near)
+
+
+def _shares_ceiling(part: Surface, other: Surface, surfaces: list[Surface], storey_height_m: tuple[float, float],
+                    min_overlap: float) -> bool:
+    """Whether floor `other` lies under a ceiling among `surfaces` that covers `min_overlap` of floor
+    `part`, over at least `min_overlap` of `part`'s area: a ground floor whose band takes in the level
+    terrain around it has a ceiling over only a small share of itself, but over as much of it as the
+    rooms the registration lifted a few centimetres (terrain beside the building meets the ceiling
+    only along its edge)."""
+    lo, hi = storey_height_m
+    part_cells = _flat(part).sum()
+    return any(c.role == CEILING and lo <= c.z - part.z <= hi and overlap_fraction(_flat(part), _flat(c)) >= min_overlap
+               and _area_under(other, c) >= min_overlap * part_cells for c in surfaces)
 
 
 def _has_partner(part: Surface, surfaces: list[Surface], storey_height_m: tuple[float, float],
