@@ -3,6 +3,8 @@ faces -> pairing -> merging -> joining).
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from cloud2ifc.engine.confidence import calibrate_wall_confidence
 from cloud2ifc.engine.core.memory import MemoryBudget
@@ -194,8 +196,10 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         join_walls(drafts, p.join_tolerance_m)
         if p.select_by_rooms:
             below = surfaces.levels[s_index - 1] if s_index > 0 else None
+            evidence, ray_free = rays.storey(s_index, sgrid)
+            evidence = replace(evidence, band_density=plan[storey.id].density, band_grid=plan[storey.id].grid)
             drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, below, sgrid, p,
-                                                                    rays.storey(s_index, sgrid))
+                                                                    (evidence, ray_free))
         footprint = footprint_polygon(drafts, room_polygon)
         for w in drafts:
             w.external = is_exterior(w, footprint)

@@ -42,10 +42,17 @@ def to_drafts(pieces: list[WallPiece], frame: FamilyFrame) -> list[WallDraft]:
 def band_seen_fraction(density: np.ndarray, grid, p0: np.ndarray, p1: np.ndarray, half_width_m: float) -> float:
     """Fraction of the stretch p0 -> p1 (local metres) over which the plan density (wall-band points
     per cell, `grid` its Grid) holds points within `half_width_m` across the line."""
+    seen = band_seen_samples(density, grid, p0, p1, half_width_m)
+    return float(seen.mean()) if len(seen) else 0.0
+
+
+def band_seen_samples(density: np.ndarray, grid, p0: np.ndarray, p1: np.ndarray, half_width_m: float) -> np.ndarray:
+    """(n,) bool: for samples one plan cell apart along p0 -> p1, whether the plan density holds
+    points within `half_width_m` across the line there (empty for a zero-length stretch)."""
     along = p1 - p0
     length = float(np.hypot(*along))
     if length <= 0:
-        return 0.0
+        return np.zeros(0, bool)
     n = max(int(np.ceil(length / grid.cell_m)), 1)
     normal = np.array([-along[1], along[0]]) / length
     across = np.arange(-half_width_m, half_width_m + 1e-9, grid.cell_m)
@@ -54,7 +61,7 @@ def band_seen_fraction(density: np.ndarray, grid, p0: np.ndarray, p1: np.ndarray
     flat, inside = grid.cell_index(pts[..., 0].ravel(), pts[..., 1].ravel())
     hit = np.zeros(flat.shape, dtype=bool)
     hit[inside] = density.ravel()[flat[inside]] > 0
-    return float(hit.reshape(n, len(across)).any(axis=1).mean())
+    return hit.reshape(n, len(across)).any(axis=1)
 
 
 def reach_across_doorways(drafts: list[WallDraft], density: np.ndarray, grid, reach_m: float = 1.6,

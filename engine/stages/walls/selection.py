@@ -44,7 +44,7 @@ import shapely
 from shapely.geometry import LineString, Polygon, box
 from shapely.strtree import STRtree
 
-from cloud2ifc.engine.stages.walls.joining import WallDraft, join_walls
+from cloud2ifc.engine.stages.walls.joining import WallDraft, _Axes, band_seen_samples, join_walls
 from cloud2ifc.engine.stages.walls.pairing import WallPiece
 
 
@@ -116,6 +116,8 @@ class Evidence:
     outside_stations: np.ndarray
     low_rays: np.ndarray | None = None
     top_rays: np.ndarray | None = None
+    band_density: np.ndarray | None = None   # wall-band points per plan cell (the plan stage's raster)
+    band_grid: object = None                 # the Grid of band_density
 
 
 NO_EVIDENCE = Evidence(np.zeros((0, 2)), np.zeros((0, 2)))
@@ -536,6 +538,61 @@ def _piece_in_frame(piece: WallPiece, a: WallDraft, start: np.ndarray) -> WallPi
                      piece.external, piece.side_evidence, True)
 
 
+def run_on_to_walls(walls: list[WallDraft], evidence: Evidence, grid, max_run_m: float = 6.0,
+                    min_support: float = 0.5, max_gap_m: float = 1.2, max_over_top: float = 0.2,
+                    band_margin_m: float = 0.05, parallel_deg: float = 10.0) -> list[dict]:
+    """Carry each wall's ends, in place, along its axis on to the next non-parallel wall ahead (to its
+    near face, at most `max_run_m` away) where the scan says the wall goes on: the wall band holds
+    points within half its thickness and `band_margin_m` across the line over at least
+    `min_support` metres per metre of the extension (evidence.band_density), no stretch without
+    them is longer than `max_gap_m` (a doorway's width: its lintel is in the band, an open passage
+    is not), and the stations' rays crossed at most `max_over_top` of it just below the ceiling
+    (they pass over furniture and through open space, never through a wall). A partition whose
+    face was seen only in part between clutter thus runs on to the walls at its ends. Ends move one
+    wall after the other. Returns one record per end carried (from, to, support, longest gap)."""
+    if evidence.band_density is None or len(walls) < 2:
+        return []
+    axes = _Axes(walls)
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    step_m = evidence.band_grid.cell_m
+    moved_ends = []
+    for i, a in enumerate(walls):
+        for e in (0, 1):
+            point, outward = (a.start, -a.direction) if e == 0 else (a.end, a.direction)
+            others, hit = axes.crossing(i, cos_parallel)
+            sin_angle = np.abs(axes.cross(i)[others])
+            gap = (hit - point) @ outward - 0.5 * axes.thickness[others] / np.maximum(sin_angle, 0.2)
+            tb = axes.along(others, hit)
+            ahead = (gap > 0.05) & (gap <= max_run_m) & (tb >= 0) & (tb <= axes.length[others])
+            if not ahead.any():
+                continue
+            target = point + outward * float(gap[ahead].min())
+            seen = band_seen_samples(evidence.band_density, evidence.band_grid, point, target,
+                                     0.5 * a.thickness + band_margin_m)
+            if not len(seen):
+                continue
+            support, longest_gap = float(seen.mean()), _longest_false_run(seen) * step_m
+            extension = WallDraft(point.copy(), target, a.thickness, a.piece, a.frame)
+            over_top = float(ray_crossings([extension], evidence, grid)[0, 1])
+            if support < min_support or longest_gap > max_gap_m or over_top > max_over_top:
+                continue
+            moved_ends.append({"from": point.tolist(), "to": target.tolist(), "support": support,
+                               "longest_gap_m": longest_gap, "rays_top": over_top})
+            if e == 0:
+                a.start = target
+            else:
+                a.end = target
+            axes.update(i, a)
+    return moved_ends
+
+
+def _longest_false_run(flags: np.ndarray) -> int:
+    """The length of the longest run of False in the bool array `flags`."""
+    edges = np.diff(np.concatenate([[1], flags.astype(np.int8), [1]]))
+    starts, ends = np.flatnonzero(edges == -1), np.flatnonzero(edges == 1)
+    return int((ends - starts).max()) if len(starts) else 0
+
+
 def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon, reach_m: float = 0.6,
                 min_revived: float = 0.5, tolerance_m: float = 1e-3) -> list[WallDraft]:
     """Walls around the room `region`: every stretch of its boundary lying on the axis line of a kept
@@ -613,12 +670,14 @@ def decide_walls(drafts: list[WallDraft], free: np.ndarray, grid, min_free_fract
     kept, decisions = select_walls(solid, arrangement, crossings[~crossed])
     dropped = [d for d in solid if not any(d is k for k in kept)]   # may come back to close a room
     walls = drop_beside_walls(merge_duplicates(drop_crossing(kept), thickness_range_m))
+    carried = run_on_to_walls(walls, evidence, grid)
     region = arrangement.region()
     walls = close_rooms(walls, dropped, region)
     walls = merge_duplicates(walls, thickness_range_m)   # walls run on onto each other
     join_walls(walls, join_tolerance_m)
     return walls, {"cells": len(arrangement.cells), "room_cells": int(arrangement.room.sum()),
                    "room_area_m2": float(region.area), "candidates": decisions,
+                   "run_on_to_walls": carried,
                    "crossed_by_rays": [{"start": d.start.tolist(), "end": d.end.tolist()}
                                        for d, c in zip(drafts, crossed) if c],
                    "evidence": f"floor, ceiling and ray free space; {len(evidence.inside_stations)} station(s) "
