@@ -188,3 +188,55 @@ def test_two_partitions_meeting_a_crossing_wall_with_a_jog_stay_two_walls():
         piece = [w for w in kept if abs(w.start[1] - y) < 0.01 and abs(w.end[1] - y) < 0.01]
         assert len(piece) == 1 and sorted([piece[0].start[0], piece[0].end[0]]) == pytest.approx(
             sorted([x_far, 3.0]), abs=0.02)
+
+
+PLAN_GRID = Grid(-3.0, -3.0, 0.02, 500, 600)
+
+
+def _band_points(*boxes) -> np.ndarray:
+    """A wall-band density on PLAN_GRID holding points in each (x0, y0, x1, y1) box."""
+    rows, cols = np.mgrid[0:PLAN_GRID.rows, 0:PLAN_GRID.cols]
+    x, y = PLAN_GRID.centres(rows.ravel(), cols.ravel())
+    density = np.zeros(PLAN_GRID.rows * PLAN_GRID.cols, np.int32)
+    for x0, y0, x1, y1 in boxes:
+        density[(x > x0) & (x < x1) & (y > y0) & (y < y1)] = 5
+    return density.reshape(PLAN_GRID.rows, PLAN_GRID.cols)
+
+
+def _partition_found_in_part(density, top_rays=None):
+    """The room split at x = 3 by a partition whose faces were found over its first 0.6 m only."""
+    from cloud2ifc.engine.stages.walls.selection import Evidence
+    partition = _draft(90, 0, 0.6, -3.05, -2.95, True, True, 300)
+    evidence = Evidence(np.array([[1.5, 2.0], [4.5, 2.0]]), np.zeros((0, 2)),
+                        None if top_rays is None else np.zeros_like(top_rays), top_rays, density, PLAN_GRID)
+    walls, diag = decide_walls(_room_walls() + [partition], _free(), GRID, evidence=evidence)
+    middle = [w for w in walls if abs(w.start[0] - 3.0) < 0.05 and abs(w.end[0] - 3.0) < 0.05]
+    assert len(middle) == 1, _ends(walls)
+    return sorted([middle[0].start[1], middle[0].end[1]]), diag
+
+
+def test_a_partition_found_in_part_runs_on_to_the_wall_its_points_reach():
+    """The band shows the partition on from 0.6 m to the far wall, with a 0.9 m doorway (its lintel
+    unseen) in it: the partition runs on to the y = 4 wall."""
+    density = _band_points((2.96, 0.0, 3.04, 2.0), (2.96, 2.9, 3.04, 4.0))
+    ends, diag = _partition_found_in_part(density)
+    assert ends == pytest.approx([-0.1, 4.1], abs=0.02)
+    assert len(diag["run_on_to_walls"]) == 1 and diag["run_on_to_walls"][0]["longest_gap_m"] == pytest.approx(0.9, abs=0.05)
+
+
+@pytest.mark.parametrize("case", ["open passage", "gap wider than a doorway", "rays passed over it"])
+def test_a_partition_found_in_part_stays_short_without_evidence_that_it_goes_on(case):
+    """No points past 1.2 m (an open passage); points with a 1.6 m gap; points all along (shelves
+    on the line) but rays crossed the line just below the ceiling: it stays 0.6 m (plus its join)."""
+    boxes = {"open passage": [(2.96, 0.0, 3.04, 1.2)],
+             "gap wider than a doorway": [(2.96, 0.0, 3.04, 1.4), (2.96, 3.0, 3.04, 4.0)],
+             "rays passed over it": [(2.96, 0.0, 3.04, 4.0)]}[case]
+    top = None
+    if case == "rays passed over it":
+        rows, cols = np.mgrid[0:GRID.rows, 0:GRID.cols]
+        x, y = GRID.centres(rows.ravel(), cols.ravel())
+        top = np.zeros((GRID.rows, GRID.cols), np.int64)
+        top.ravel()[(x > 0.2) & (x < 5.8) & (y > 1.0) & (y < 3.8)] = 10
+    ends, diag = _partition_found_in_part(_band_points(*boxes), top)
+    assert ends == pytest.approx([-0.1, 0.6], abs=0.02)
+    assert diag["run_on_to_walls"] == []
