@@ -547,7 +547,8 @@ def run_on_to_walls(walls: list[WallDraft], evidence: Evidence, grid, max_run_m:
     `min_support` metres per metre of the extension (evidence.band_density), no stretch without
     them is longer than `max_gap_m` (a doorway's width: its lintel is in the band, an open passage
     is not), and the stations' rays crossed at most `max_over_top` of it just below the ceiling
-    (they pass over furniture and through open space, never through a wall). A partition whose
+    (they pass over furniture and through open space, never through a wall); never over another
+    wall's body on the way (`_runs_into_another`: a collinear wall, a jog). A partition whose
     face was seen only in part between clutter thus runs on to the walls at its ends. Ends move one
     wall after the other. Returns one record per end carried (from, to, support, longest gap)."""
     if evidence.band_density is None or len(walls) < 2:
@@ -566,7 +567,10 @@ def run_on_to_walls(walls: list[WallDraft], evidence: Evidence, grid, max_run_m:
             ahead = (gap > 0.05) & (gap <= max_run_m) & (tb >= 0) & (tb <= axes.length[others])
             if not ahead.any():
                 continue
-            target = point + outward * float(gap[ahead].min())
+            nearest = int(np.argmin(np.where(ahead, gap, np.inf)))
+            target = point + outward * float(gap[nearest])
+            if _runs_into_another(walls, (i, int(others[nearest])), point, target, a.thickness):
+                continue
             seen = band_seen_samples(evidence.band_density, evidence.band_grid, point, target,
                                      0.5 * a.thickness + band_margin_m)
             if not len(seen):
@@ -584,6 +588,21 @@ def run_on_to_walls(walls: list[WallDraft], evidence: Evidence, grid, max_run_m:
                 a.end = target
             axes.update(i, a)
     return moved_ends
+
+
+def _runs_into_another(walls: list[WallDraft], skip: tuple[int, int], p0: np.ndarray, p1: np.ndarray,
+                      thickness: float, clear_m: float = 0.05, min_overlap_m2: float = 0.01) -> bool:
+    """True when the body of thickness `thickness` from p0 to p1 (less `clear_m` at both ends)
+    overlaps the body of a wall of `walls` other than those indexed in `skip` by more than
+    `min_overlap_m2`: a collinear wall or one a little off the line (a jog) lies on the way, and
+    the run would lay one wall over another."""
+    along = (p1 - p0) / max(float(np.hypot(*(p1 - p0))), 1e-12)
+    if float(np.hypot(*(p1 - p0))) <= 2 * clear_m:
+        return False
+    body = LineString([p0 + along * clear_m, p1 - along * clear_m]).buffer(0.5 * thickness, cap_style="flat")
+    others = [LineString([w.start, w.end]).buffer(0.5 * w.thickness, cap_style="flat")
+              for j, w in enumerate(walls) if j not in skip and w.length > 0]
+    return bool(others) and bool((shapely.area(shapely.intersection(body, others)) > min_overlap_m2).any())
 
 
 def _longest_false_run(flags: np.ndarray) -> int:
