@@ -240,3 +240,19 @@ def test_a_partition_found_in_part_stays_short_without_evidence_that_it_goes_on(
     ends, diag = _partition_found_in_part(_band_points(*boxes), top)
     assert ends == pytest.approx([-0.1, 0.6], abs=0.02)
     assert diag["run_on_to_walls"] == []
+
+
+def test_a_partition_does_not_run_on_over_a_wall_a_little_off_its_line():
+    """Past the partition found over 0.6 m (0.1 m thick) stands a 0.2 m thick piece 0.1 m off its
+    line from y = 2.5 (a jog); the band shows points all along: running on either of them would lay
+    one over the other, so both stay as found (the jog's two walls)."""
+    from cloud2ifc.engine.stages.walls.selection import Evidence
+    partition = _draft(90, 0, 0.6, -3.05, -2.95, True, True, 300)
+    jog = _draft(90, 2.5, 4.0, -3.2, -3.0, True, True, 300)
+    density = _band_points((2.96, 0.0, 3.04, 2.5), (3.01, 2.5, 3.19, 4.0))
+    evidence = Evidence(np.array([[1.5, 2.0], [4.5, 2.0]]), np.zeros((0, 2)), None, None, density, PLAN_GRID)
+    walls, diag = decide_walls(_room_walls() + [partition, jog], _free(), GRID, evidence=evidence)
+    assert len(walls) == 6, _ends(walls)
+    first = [w for w in walls if abs(w.start[0] - 3.0) < 0.03 and abs(w.end[0] - 3.0) < 0.03]
+    assert len(first) == 1 and sorted([first[0].start[1], first[0].end[1]]) == pytest.approx([-0.1, 0.6], abs=0.02)
+    assert diag["run_on_to_walls"] == []
