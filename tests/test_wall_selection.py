@@ -256,3 +256,17 @@ def test_a_partition_does_not_run_on_over_a_wall_a_little_off_its_line():
     first = [w for w in walls if abs(w.start[0] - 3.0) < 0.03 and abs(w.end[0] - 3.0) < 0.03]
     assert len(first) == 1 and sorted([first[0].start[1], first[0].end[1]]) == pytest.approx([-0.1, 0.6], abs=0.02)
     assert diag["run_on_to_walls"] == []
+
+
+def test_a_partition_ending_at_a_t_junction_does_not_run_on_through_that_wall():
+    """A partition from the wall across the room at y = 2 to the north wall, and a 1.1 m cabinet on
+    its line beyond the y = 2 wall (points in the band): its end at the junction stays there."""
+    from cloud2ifc.engine.stages.walls.selection import Evidence
+    across = _draft(0, 0, 6, 1.95, 2.05, True, True, 2000)
+    partition = _draft(90, 2.0, 4.0, -3.05, -2.95, True, True, 800)
+    density = _band_points((2.96, 0.9, 3.04, 4.0))
+    evidence = Evidence(np.array([[1.5, 1.0], [1.5, 3.0], [4.5, 3.0]]), np.zeros((0, 2)), None, None, density,
+                        PLAN_GRID)
+    walls, diag = decide_walls(_room_walls() + [across, partition], _free(), GRID, evidence=evidence)
+    middle = [w for w in walls if abs(w.start[0] - 3.0) < 0.03 and abs(w.end[0] - 3.0) < 0.03]
+    assert len(middle) == 1 and sorted([middle[0].start[1], middle[0].end[1]]) == pytest.approx([2.0, 4.1], abs=0.02)

@@ -548,7 +548,8 @@ def run_on_to_walls(walls: list[WallDraft], evidence: Evidence, grid, max_run_m:
     them is longer than `max_gap_m` (a doorway's width: its lintel is in the band, an open passage
     is not), and the stations' rays crossed at most `max_over_top` of it just below the ceiling
     (they pass over furniture and through open space, never through a wall); never over another
-    wall's body on the way (`_runs_into_another`: a collinear wall, a jog). A partition whose
+    wall's body on the way (`_runs_into_another`: a collinear wall, a jog), and never from an end
+    that stands in a wall's body already (a T-junction). A partition whose
     face was seen only in part between clutter thus runs on to the walls at its ends. Ends move one
     wall after the other. Returns one record per end carried (from, to, support, longest gap)."""
     if evidence.band_density is None or len(walls) < 2:
@@ -560,6 +561,8 @@ def run_on_to_walls(walls: list[WallDraft], evidence: Evidence, grid, max_run_m:
     for i, a in enumerate(walls):
         for e in (0, 1):
             point, outward = (a.start, -a.direction) if e == 0 else (a.end, a.direction)
+            if _in_another_body(walls, i, point, band_margin_m):
+                continue   # it ends at a junction already
             others, hit = axes.crossing(i, cos_parallel)
             sin_angle = np.abs(axes.cross(i)[others])
             gap = (hit - point) @ outward - 0.5 * axes.thickness[others] / np.maximum(sin_angle, 0.2)
@@ -588,6 +591,13 @@ def run_on_to_walls(walls: list[WallDraft], evidence: Evidence, grid, max_run_m:
                 a.end = target
             axes.update(i, a)
     return moved_ends
+
+
+def _in_another_body(walls: list[WallDraft], i: int, point: np.ndarray, margin_m: float) -> bool:
+    """True when `point` lies within half its thickness and `margin_m` of the axis of a wall of
+    `walls` other than the i-th."""
+    return any(LineString([w.start, w.end]).distance(shapely.Point(point)) <= 0.5 * w.thickness + margin_m
+               for j, w in enumerate(walls) if j != i and w.length > 0)
 
 
 def _runs_into_another(walls: list[WallDraft], skip: tuple[int, int], p0: np.ndarray, p1: np.ndarray,
