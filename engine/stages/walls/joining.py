@@ -79,11 +79,8 @@ def reach_across_doorways(drafts: list[WallDraft], density: np.ndarray, grid, re
     for i, a in enumerate(drafts):
         for e in (0, 1):
             point, outward = (a.start, -a.direction) if e == 0 else (a.end, a.direction)
-            others, hit = axes.crossing(i, cos_parallel)
-            sin_angle = np.abs(axes.cross(i)[others])
-            gap = (hit - point) @ outward - 0.5 * axes.thickness[others] / np.maximum(sin_angle, 0.2)
-            tb = axes.along(others, hit)
-            ok = (gap > 0.05) & (gap <= reach_m) & (tb >= 0) & (tb <= axes.length[others])
+            _, gap = walls_ahead(axes, i, point, outward, cos_parallel)
+            ok = (gap > 0.05) & (gap <= reach_m)
             if not ok.any():
                 continue
             moved = point + outward * float(gap[ok].min())
@@ -93,6 +90,18 @@ def reach_across_doorways(drafts: list[WallDraft], density: np.ndarray, grid, re
                 else:
                     a.end = moved
                 axes.update(i, a)
+
+
+def walls_ahead(axes: "_Axes", i: int, point: np.ndarray, outward: np.ndarray, cos_parallel: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(the indices of the walls not parallel to wall i whose axis i's line meets within their
+    extent, how far each one's near face lies from `point` along `outward`: m, negative behind)."""
+    others, hit = axes.crossing(i, cos_parallel)
+    sin_angle = np.abs(axes.cross(i)[others])
+    gap = (hit - point) @ outward - 0.5 * axes.thickness[others] / np.maximum(sin_angle, 0.2)
+    tb = axes.along(others, hit)
+    within = (tb >= 0) & (tb <= axes.length[others])
+    return others[within], gap[within]
 
 
 def join_walls(drafts: list[WallDraft], tolerance_m: float = 0.5, parallel_deg: float = 10.0) -> None:

@@ -44,7 +44,7 @@ import shapely
 from shapely.geometry import LineString, Polygon, box
 from shapely.strtree import STRtree
 
-from cloud2ifc.engine.stages.walls.joining import WallDraft, _Axes, band_seen_samples, join_walls
+from cloud2ifc.engine.stages.walls.joining import WallDraft, _Axes, band_seen_samples, join_walls, walls_ahead
 from cloud2ifc.engine.stages.walls.pairing import WallPiece
 
 
@@ -563,11 +563,8 @@ def run_on_to_walls(walls: list[WallDraft], evidence: Evidence, grid, max_run_m:
             point, outward = (a.start, -a.direction) if e == 0 else (a.end, a.direction)
             if _in_another_body(walls, i, point, band_margin_m):
                 continue   # it ends at a junction already
-            others, hit = axes.crossing(i, cos_parallel)
-            sin_angle = np.abs(axes.cross(i)[others])
-            gap = (hit - point) @ outward - 0.5 * axes.thickness[others] / np.maximum(sin_angle, 0.2)
-            tb = axes.along(others, hit)
-            ahead = (gap > 0.05) & (gap <= max_run_m) & (tb >= 0) & (tb <= axes.length[others])
+            others, gap = walls_ahead(axes, i, point, outward, cos_parallel)
+            ahead = (gap > 0.05) & (gap <= max_run_m)
             if not ahead.any():
                 continue
             nearest = int(np.argmin(np.where(ahead, gap, np.inf)))
