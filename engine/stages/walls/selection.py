@@ -29,7 +29,10 @@ labelled cells of a plan arrangement), the storey is decided as a whole:
    parallel kept candidates lying on one another, the inner and outer face of one wall seen from
    opposite sides become one wall of the measured thickness; otherwise the one with less support
    (a stub of the same partition, a copy) goes. `drop_beside_walls`: a one-sided candidate closer
-   to a stronger parallel one than any room is wide is a tall cabinet's face.
+   to a stronger parallel one than any room is wide is a tall cabinet's face. `run_on_to_walls`: a
+   wall whose face was found only in part between clutter runs on to the next wall ahead where the
+   wall band's points support it (metres per metre, no gap wider than a doorway) and no ray passed
+   over the extension just below the ceiling.
 5. `close_rooms`: the room region's boundary is walled: every kept wall runs on along its line as
    far as the boundary does, and a boundary stretch with no kept wall on it gets back the dropped
    candidate on that line, so the rooms close by construction.
