@@ -188,3 +188,85 @@ def test_two_partitions_meeting_a_crossing_wall_with_a_jog_stay_two_walls():
         piece = [w for w in kept if abs(w.start[1] - y) < 0.01 and abs(w.end[1] - y) < 0.01]
         assert len(piece) == 1 and sorted([piece[0].start[0], piece[0].end[0]]) == pytest.approx(
             sorted([x_far, 3.0]), abs=0.02)
+
+
+PLAN_GRID = Grid(-3.0, -3.0, 0.02, 500, 600)
+
+
+def _band_points(*boxes) -> np.ndarray:
+    """A wall-band density on PLAN_GRID holding points in each (x0, y0, x1, y1) box."""
+    rows, cols = np.mgrid[0:PLAN_GRID.rows, 0:PLAN_GRID.cols]
+    x, y = PLAN_GRID.centres(rows.ravel(), cols.ravel())
+    density = np.zeros(PLAN_GRID.rows * PLAN_GRID.cols, np.int32)
+    for x0, y0, x1, y1 in boxes:
+        density[(x > x0) & (x < x1) & (y > y0) & (y < y1)] = 5
+    return density.reshape(PLAN_GRID.rows, PLAN_GRID.cols)
+
+
+def _partition_found_in_part(density, top_rays=None):
+    """The room split at x = 3 by a partition whose faces were found over its first 0.6 m only."""
+    from cloud2ifc.engine.stages.walls.selection import Evidence
+    partition = _draft(90, 0, 0.6, -3.05, -2.95, True, True, 300)
+    evidence = Evidence(np.array([[1.5, 2.0], [4.5, 2.0]]), np.zeros((0, 2)),
+                        None if top_rays is None else np.zeros_like(top_rays), top_rays, density, PLAN_GRID)
+    walls, diag = decide_walls(_room_walls() + [partition], _free(), GRID, evidence=evidence)
+    middle = [w for w in walls if abs(w.start[0] - 3.0) < 0.05 and abs(w.end[0] - 3.0) < 0.05]
+    assert len(middle) == 1, _ends(walls)
+    return sorted([middle[0].start[1], middle[0].end[1]]), diag
+
+
+def test_a_partition_found_in_part_runs_on_to_the_wall_its_points_reach():
+    """The band shows the partition on from 0.6 m to the far wall, with a 0.9 m doorway (its lintel
+    unseen) in it: the partition runs on to the y = 4 wall."""
+    density = _band_points((2.96, 0.0, 3.04, 2.0), (2.96, 2.9, 3.04, 4.0))
+    ends, diag = _partition_found_in_part(density)
+    assert ends == pytest.approx([-0.1, 4.1], abs=0.02)
+    assert len(diag["run_on_to_walls"]) == 1 and diag["run_on_to_walls"][0]["longest_gap_m"] == pytest.approx(0.9, abs=0.05)
+
+
+@pytest.mark.parametrize("case", ["open passage", "gap wider than a doorway", "rays passed over it"])
+def test_a_partition_found_in_part_stays_short_without_evidence_that_it_goes_on(case):
+    """No points past 1.2 m (an open passage); points with a 1.6 m gap; points all along (shelves
+    on the line) but rays crossed the line just below the ceiling: it stays 0.6 m (plus its join)."""
+    boxes = {"open passage": [(2.96, 0.0, 3.04, 1.2)],
+             "gap wider than a doorway": [(2.96, 0.0, 3.04, 1.4), (2.96, 3.0, 3.04, 4.0)],
+             "rays passed over it": [(2.96, 0.0, 3.04, 4.0)]}[case]
+    top = None
+    if case == "rays passed over it":
+        rows, cols = np.mgrid[0:GRID.rows, 0:GRID.cols]
+        x, y = GRID.centres(rows.ravel(), cols.ravel())
+        top = np.zeros((GRID.rows, GRID.cols), np.int64)
+        top.ravel()[(x > 0.2) & (x < 5.8) & (y > 1.0) & (y < 3.8)] = 10
+    ends, diag = _partition_found_in_part(_band_points(*boxes), top)
+    assert ends == pytest.approx([-0.1, 0.6], abs=0.02)
+    assert diag["run_on_to_walls"] == []
+
+
+def test_a_partition_does_not_run_on_over_a_wall_a_little_off_its_line():
+    """Past the partition found over 0.6 m (0.1 m thick) stands a 0.2 m thick piece 0.1 m off its
+    line from y = 2.5 (a jog); the band shows points all along: running on either of them would lay
+    one over the other, so both stay as found (the jog's two walls)."""
+    from cloud2ifc.engine.stages.walls.selection import Evidence
+    partition = _draft(90, 0, 0.6, -3.05, -2.95, True, True, 300)
+    jog = _draft(90, 2.5, 4.0, -3.2, -3.0, True, True, 300)
+    density = _band_points((2.96, 0.0, 3.04, 2.5), (3.01, 2.5, 3.19, 4.0))
+    evidence = Evidence(np.array([[1.5, 2.0], [4.5, 2.0]]), np.zeros((0, 2)), None, None, density, PLAN_GRID)
+    walls, diag = decide_walls(_room_walls() + [partition, jog], _free(), GRID, evidence=evidence)
+    assert len(walls) == 6, _ends(walls)
+    first = [w for w in walls if abs(w.start[0] - 3.0) < 0.03 and abs(w.end[0] - 3.0) < 0.03]
+    assert len(first) == 1 and sorted([first[0].start[1], first[0].end[1]]) == pytest.approx([-0.1, 0.6], abs=0.02)
+    assert diag["run_on_to_walls"] == []
+
+
+def test_a_partition_ending_at_a_t_junction_does_not_run_on_through_that_wall():
+    """A partition from the wall across the room at y = 2 to the north wall, and a 1.1 m cabinet on
+    its line beyond the y = 2 wall (points in the band): its end at the junction stays there."""
+    from cloud2ifc.engine.stages.walls.selection import Evidence
+    across = _draft(0, 0, 6, 1.95, 2.05, True, True, 2000)
+    partition = _draft(90, 2.0, 4.0, -3.05, -2.95, True, True, 800)
+    density = _band_points((2.96, 0.9, 3.04, 4.0))
+    evidence = Evidence(np.array([[1.5, 1.0], [1.5, 3.0], [4.5, 3.0]]), np.zeros((0, 2)), None, None, density,
+                        PLAN_GRID)
+    walls, diag = decide_walls(_room_walls() + [across, partition], _free(), GRID, evidence=evidence)
+    middle = [w for w in walls if abs(w.start[0] - 3.0) < 0.03 and abs(w.end[0] - 3.0) < 0.03]
+    assert len(middle) == 1 and sorted([middle[0].start[1], middle[0].end[1]]) == pytest.approx([2.0, 4.1], abs=0.02)

@@ -42,10 +42,17 @@ def to_drafts(pieces: list[WallPiece], frame: FamilyFrame) -> list[WallDraft]:
 def band_seen_fraction(density: np.ndarray, grid, p0: np.ndarray, p1: np.ndarray, half_width_m: float) -> float:
     """Fraction of the stretch p0 -> p1 (local metres) over which the plan density (wall-band points
     per cell, `grid` its Grid) holds points within `half_width_m` across the line."""
+    seen = band_seen_samples(density, grid, p0, p1, half_width_m)
+    return float(seen.mean()) if len(seen) else 0.0
+
+
+def band_seen_samples(density: np.ndarray, grid, p0: np.ndarray, p1: np.ndarray, half_width_m: float) -> np.ndarray:
+    """(n,) bool: for samples one plan cell apart along p0 -> p1, whether the plan density holds
+    points within `half_width_m` across the line there (empty for a zero-length stretch)."""
     along = p1 - p0
     length = float(np.hypot(*along))
     if length <= 0:
-        return 0.0
+        return np.zeros(0, bool)
     n = max(int(np.ceil(length / grid.cell_m)), 1)
     normal = np.array([-along[1], along[0]]) / length
     across = np.arange(-half_width_m, half_width_m + 1e-9, grid.cell_m)
@@ -54,7 +61,7 @@ def band_seen_fraction(density: np.ndarray, grid, p0: np.ndarray, p1: np.ndarray
     flat, inside = grid.cell_index(pts[..., 0].ravel(), pts[..., 1].ravel())
     hit = np.zeros(flat.shape, dtype=bool)
     hit[inside] = density.ravel()[flat[inside]] > 0
-    return float(hit.reshape(n, len(across)).any(axis=1).mean())
+    return hit.reshape(n, len(across)).any(axis=1)
 
 
 def reach_across_doorways(drafts: list[WallDraft], density: np.ndarray, grid, reach_m: float = 1.6,
@@ -72,11 +79,8 @@ def reach_across_doorways(drafts: list[WallDraft], density: np.ndarray, grid, re
     for i, a in enumerate(drafts):
         for e in (0, 1):
             point, outward = (a.start, -a.direction) if e == 0 else (a.end, a.direction)
-            others, hit = axes.crossing(i, cos_parallel)
-            sin_angle = np.abs(axes.cross(i)[others])
-            gap = (hit - point) @ outward - 0.5 * axes.thickness[others] / np.maximum(sin_angle, 0.2)
-            tb = axes.along(others, hit)
-            ok = (gap > 0.05) & (gap <= reach_m) & (tb >= 0) & (tb <= axes.length[others])
+            _, gap = walls_ahead(axes, i, point, outward, cos_parallel)
+            ok = (gap > 0.05) & (gap <= reach_m)
             if not ok.any():
                 continue
             moved = point + outward * float(gap[ok].min())
@@ -86,6 +90,18 @@ def reach_across_doorways(drafts: list[WallDraft], density: np.ndarray, grid, re
                 else:
                     a.end = moved
                 axes.update(i, a)
+
+
+def walls_ahead(axes: "_Axes", i: int, point: np.ndarray, outward: np.ndarray, cos_parallel: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(the indices of the walls not parallel to wall i whose axis i's line meets within their
+    extent, how far each one's near face lies from `point` along `outward`: m, negative behind)."""
+    others, hit = axes.crossing(i, cos_parallel)
+    sin_angle = np.abs(axes.cross(i)[others])
+    gap = (hit - point) @ outward - 0.5 * axes.thickness[others] / np.maximum(sin_angle, 0.2)
+    tb = axes.along(others, hit)
+    within = (tb >= 0) & (tb <= axes.length[others])
+    return others[within], gap[within]
 
 
 def join_walls(drafts: list[WallDraft], tolerance_m: float = 0.5, parallel_deg: float = 10.0) -> None:

@@ -29,7 +29,10 @@ labelled cells of a plan arrangement), the storey is decided as a whole:
    parallel kept candidates lying on one another, the inner and outer face of one wall seen from
    opposite sides become one wall of the measured thickness; otherwise the one with less support
    (a stub of the same partition, a copy) goes. `drop_beside_walls`: a one-sided candidate closer
-   to a stronger parallel one than any room is wide is a tall cabinet's face.
+   to a stronger parallel one than any room is wide is a tall cabinet's face. `run_on_to_walls`: a
+   wall whose face was found only in part between clutter runs on to the next wall ahead where the
+   wall band's points support it (metres per metre, no gap wider than a doorway) and no ray passed
+   over the extension just below the ceiling.
 5. `close_rooms`: the room region's boundary is walled: every kept wall runs on along its line as
    far as the boundary does, and a boundary stretch with no kept wall on it gets back the dropped
    candidate on that line, so the rooms close by construction.
@@ -44,7 +47,7 @@ import shapely
 from shapely.geometry import LineString, Polygon, box
 from shapely.strtree import STRtree
 
-from cloud2ifc.engine.stages.walls.joining import WallDraft, join_walls
+from cloud2ifc.engine.stages.walls.joining import WallDraft, _Axes, band_seen_samples, join_walls, walls_ahead
 from cloud2ifc.engine.stages.walls.pairing import WallPiece
 
 
@@ -116,6 +119,8 @@ class Evidence:
     outside_stations: np.ndarray
     low_rays: np.ndarray | None = None
     top_rays: np.ndarray | None = None
+    band_density: np.ndarray | None = None   # wall-band points per plan cell (the plan stage's raster)
+    band_grid: object = None                 # the Grid of band_density
 
 
 NO_EVIDENCE = Evidence(np.zeros((0, 2)), np.zeros((0, 2)))
@@ -536,6 +541,87 @@ def _piece_in_frame(piece: WallPiece, a: WallDraft, start: np.ndarray) -> WallPi
                      piece.external, piece.side_evidence, True)
 
 
+def run_on_to_walls(walls: list[WallDraft], evidence: Evidence, grid, max_run_m: float = 6.0,
+                    min_support: float = 0.5, max_gap_m: float = 1.2, max_over_top: float = 0.2,
+                    band_margin_m: float = 0.05, parallel_deg: float = 10.0) -> list[dict]:
+    """Carry each wall's ends, in place, along its axis on to the next non-parallel wall ahead (to its
+    near face, at most `max_run_m` away) where the scan says the wall goes on: the wall band holds
+    points within half its thickness and `band_margin_m` across the line over at least
+    `min_support` metres per metre of the extension (evidence.band_density), no stretch without
+    them is longer than `max_gap_m` (a doorway's width: its lintel is in the band, an open passage
+    is not), and the stations' rays crossed at most `max_over_top` of it just below the ceiling
+    (they pass over furniture and through open space, never through a wall); never over another
+    wall's body on the way (`_runs_into_another`: a collinear wall, a jog), and never from an end
+    that stands in a wall's body already (a T-junction). A partition whose
+    face was seen only in part between clutter thus runs on to the walls at its ends. Ends move one
+    wall after the other. Returns one record per end carried (from, to, support, longest gap)."""
+    if evidence.band_density is None or len(walls) < 2:
+        return []
+    axes = _Axes(walls)
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    step_m = evidence.band_grid.cell_m
+    moved_ends = []
+    for i, a in enumerate(walls):
+        for e in (0, 1):
+            point, outward = (a.start, -a.direction) if e == 0 else (a.end, a.direction)
+            if _in_another_body(walls, i, point, band_margin_m):
+                continue   # it ends at a junction already
+            others, gap = walls_ahead(axes, i, point, outward, cos_parallel)
+            ahead = (gap > 0.05) & (gap <= max_run_m)
+            if not ahead.any():
+                continue
+            nearest = int(np.argmin(np.where(ahead, gap, np.inf)))
+            target = point + outward * float(gap[nearest])
+            if _runs_into_another(walls, (i, int(others[nearest])), point, target, a.thickness):
+                continue
+            seen = band_seen_samples(evidence.band_density, evidence.band_grid, point, target,
+                                     0.5 * a.thickness + band_margin_m)
+            if not len(seen):
+                continue
+            support, longest_gap = float(seen.mean()), _longest_false_run(seen) * step_m
+            extension = WallDraft(point.copy(), target, a.thickness, a.piece, a.frame)
+            over_top = float(ray_crossings([extension], evidence, grid)[0, 1])
+            if support < min_support or longest_gap > max_gap_m or over_top > max_over_top:
+                continue
+            moved_ends.append({"from": point.tolist(), "to": target.tolist(), "support": support,
+                               "longest_gap_m": longest_gap, "rays_top": over_top})
+            if e == 0:
+                a.start = target
+            else:
+                a.end = target
+            axes.update(i, a)
+    return moved_ends
+
+
+def _in_another_body(walls: list[WallDraft], i: int, point: np.ndarray, margin_m: float) -> bool:
+    """True when `point` lies within half its thickness and `margin_m` of the axis of a wall of
+    `walls` other than the i-th."""
+    return any(LineString([w.start, w.end]).distance(shapely.Point(point)) <= 0.5 * w.thickness + margin_m
+               for j, w in enumerate(walls) if j != i and w.length > 0)
+
+
+def _runs_into_another(walls: list[WallDraft], skip: tuple[int, int], p0: np.ndarray, p1: np.ndarray,
+                      thickness: float, clear_m: float = 0.05, min_overlap_m2: float = 0.01) -> bool:
+    """True when the body of thickness `thickness` from p0 to p1 (less `clear_m` at both ends)
+    overlaps the body of a wall of `walls` other than those indexed in `skip` by more than
+    `min_overlap_m2`: a collinear wall or one a little off the line (a jog) lies on the way, and
+    the run would lay one wall over another."""
+    along = (p1 - p0) / max(float(np.hypot(*(p1 - p0))), 1e-12)
+    if float(np.hypot(*(p1 - p0))) <= 2 * clear_m:
+        return False
+    body = LineString([p0 + along * clear_m, p1 - along * clear_m]).buffer(0.5 * thickness, cap_style="flat")
+    others = [LineString([w.start, w.end]).buffer(0.5 * w.thickness, cap_style="flat")
+              for j, w in enumerate(walls) if j not in skip and w.length > 0]
+    return bool(others) and bool((shapely.area(shapely.intersection(body, others)) > min_overlap_m2).any())
+
+
+def _longest_false_run(flags: np.ndarray) -> int:
+    """The length of the longest run of False in the bool array `flags`."""
+    edges = np.diff(np.concatenate([[1], flags.astype(np.int8), [1]]))
+    starts, ends = np.flatnonzero(edges == -1), np.flatnonzero(edges == 1)
+    return int((ends - starts).max()) if len(starts) else 0
+
+
 def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon, reach_m: float = 0.6,
                 min_revived: float = 0.5, tolerance_m: float = 1e-3) -> list[WallDraft]:
     """Walls around the room `region`: every stretch of its boundary lying on the axis line of a kept
@@ -613,12 +699,14 @@ def decide_walls(drafts: list[WallDraft], free: np.ndarray, grid, min_free_fract
     kept, decisions = select_walls(solid, arrangement, crossings[~crossed])
     dropped = [d for d in solid if not any(d is k for k in kept)]   # may come back to close a room
     walls = drop_beside_walls(merge_duplicates(drop_crossing(kept), thickness_range_m))
+    carried = run_on_to_walls(walls, evidence, grid)
     region = arrangement.region()
     walls = close_rooms(walls, dropped, region)
     walls = merge_duplicates(walls, thickness_range_m)   # walls run on onto each other
     join_walls(walls, join_tolerance_m)
     return walls, {"cells": len(arrangement.cells), "room_cells": int(arrangement.room.sum()),
                    "room_area_m2": float(region.area), "candidates": decisions,
+                   "run_on_to_walls": carried,
                    "crossed_by_rays": [{"start": d.start.tolist(), "end": d.end.tolist()}
                                        for d, c in zip(drafts, crossed) if c],
                    "evidence": f"floor, ceiling and ray free space; {len(evidence.inside_stations)} station(s) "
