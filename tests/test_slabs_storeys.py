@@ -604,3 +604,28 @@ def test_rooms_the_registration_lifted_share_the_ground_floor_whose_band_takes_i
     terrain_ring.mask[95:205, 95:205] = False                                 # outside the walls only
     ground_floor = surface(0.0, FLOOR, slice(100, 200), slice(100, 200))
     assert not _twin(ground_floor, [terrain_ring], [terrain_ring, ceiling, ground_floor], (2.0, 8.0), 0.5)
+
+
+def test_a_footprint_is_the_same_on_its_bounding_box_as_on_the_whole_site():
+    """footprint_mask works on the mask's bounding box (a 9 M-point scan's slabs took 86 s filling
+    holes over the whole site for each of 428 small parts): its cells are those of the closing and
+    hole filling done over the whole raster, also where a part touches the raster's edge."""
+    import cv2
+    from scipy import ndimage
+
+    from cloud2ifc.engine.stages.slabs import _dilate, footprint_mask
+
+    def on_whole_raster(mask, close_cells):
+        kernel = np.ones((2 * close_cells + 1, 2 * close_cells + 1), np.uint8)
+        closed = cv2.erode(_dilate(mask, close_cells).astype(np.uint8), kernel, borderValue=0).astype(bool)
+        return ndimage.binary_fill_holes(closed | mask)
+
+    rng = np.random.default_rng(5)
+    for _ in range(60):
+        mask = np.zeros((int(rng.integers(20, 160)), int(rng.integers(20, 160))), bool)
+        for _ in range(int(rng.integers(1, 6))):
+            r, c = rng.integers(0, mask.shape[0]), rng.integers(0, mask.shape[1])
+            mask[r:r + rng.integers(1, 40), c:c + rng.integers(1, 40)] = True
+        mask &= rng.random(mask.shape) > 0.3 * rng.random()
+        for close_cells in (1, 3):
+            assert np.array_equal(footprint_mask(mask, close_cells), on_whole_raster(mask, close_cells))

@@ -530,12 +530,22 @@ def shared_overlap(a: np.ndarray, b: np.ndarray, grow_cells: int = 3) -> float:
 
 
 def footprint_mask(mask: np.ndarray, close_cells: int = 3) -> np.ndarray:
-    """A surface's plan occupancy closed over wall footprints and furniture shadows, holes filled."""
-    closed = _dilate(mask, close_cells)
+    """A surface's plan occupancy closed over wall footprints and furniture shadows, holes filled.
+    Computed on the mask's bounding box with a margin the closing cannot cross (the same cells as on
+    the whole raster): a band's parts are small against the site, and filling holes costs the area."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    out = np.zeros(mask.shape, bool)
+    if rows.size == 0:
+        return out
+    margin = 2 * close_cells + 2
+    box = (slice(max(rows[0] - margin, 0), rows[-1] + margin + 1), slice(max(cols[0] - margin, 0), cols[-1] + margin + 1))
+    part = mask[box]
+    closed = _dilate(part, close_cells)
     if close_cells > 0:
         kernel = np.ones((2 * close_cells + 1, 2 * close_cells + 1), np.uint8)
         closed = cv2.erode(closed.astype(np.uint8), kernel, borderValue=0).astype(bool)
-    return ndimage.binary_fill_holes(closed | mask)
+    out[box] = ndimage.binary_fill_holes(closed | part)
+    return out
 
 
 def storey_cover(level: "Level", grow_cells: int = 3) -> np.ndarray:
