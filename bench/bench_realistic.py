@@ -62,6 +62,24 @@ def simulate_case(seed: int, site: str | None, storeys: int, far_points: bool, c
     return cloud, truth, seconds
 
 
+def kept_case_run(seed: int, site: str | None, folder: str | None, make):
+    """`make(cloud, truth)` of one case simulated as this bench does (2 storeys, far points, the
+    default cache), pickled in `folder` when one is given and read back from there next time (the
+    diagnosis tools re-read a run instead of repeating it; delete the folder after an engine change)."""
+    path = os.path.join(folder, f"{seed}-{site or 'drawn'}.pkl") if folder else None
+    if path and os.path.exists(path):
+        with open(path, "rb") as f:
+            return pickle.load(f)
+    cloud, truth, _ = simulate_case(seed, site, 2, True, os.path.join("/tmp", "cloud2ifc-bench-realistic"))
+    out = make(cloud, truth)
+    if path:
+        os.makedirs(folder, exist_ok=True)
+        with open(path + ".tmp", "wb") as f:
+            pickle.dump(out, f)
+        os.replace(path + ".tmp", path)
+    return out
+
+
 def space_coverage(detected, truth, storey_max_elevation_m: float = 0.5) -> tuple[float, float]:
     """(worst storey, whole building) share of the truth rooms' plan area covered by detected spaces
     of a storey within storey_max_elevation_m of the truth storey's elevation."""

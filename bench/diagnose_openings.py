@@ -18,34 +18,24 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import pickle
 import time
 
 import numpy as np
 
-from bench.bench_realistic import simulate_case
+from bench.bench_realistic import kept_case_run
 from cloud2ifc.engine.evaluate import evaluate, matched_walls
 from cloud2ifc.engine.params import Params
 
 
 def state_to_openings(seed: int, site: str | None, states: str | None):
     """(state after the elevation stage, truth), run once and kept in `states`."""
-    path = os.path.join(states, f"{seed}-{site or 'drawn'}.pkl") if states else None
-    if path and os.path.exists(path):
-        with open(path, "rb") as f:
-            return pickle.load(f)
-    from cloud2ifc.engine.pipeline import run
-    cloud, truth, _ = simulate_case(seed, site, 2, True, os.path.join("/tmp", "cloud2ifc-bench-realistic"))
-    state = run(cloud, Params(), stop_after="elevation")
-    state.products.pop("cloud", None)       # the raw cloud: later stages read the preprocessed points
-    state.given_cloud = None
-    if path:
-        os.makedirs(states, exist_ok=True)
-        with open(path + ".tmp", "wb") as f:
-            pickle.dump((state, truth), f)
-        os.replace(path + ".tmp", path)
-    return state, truth
+    def to_elevation(cloud, truth):
+        from cloud2ifc.engine.pipeline import run
+        state = run(cloud, Params(), stop_after="elevation")
+        state.products.pop("cloud", None)       # the raw cloud: later stages read the preprocessed points
+        state.given_cloud = None
+        return state, truth
+    return kept_case_run(seed, site, states, to_elevation)
 
 
 def _wall_frame(wall, shift):

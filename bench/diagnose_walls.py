@@ -16,13 +16,11 @@ Use it on tuning seeds only (never the lead's held-out ones).
 from __future__ import annotations
 
 import argparse
-import os
-import pickle
 import time
 
 import numpy as np
 
-from bench.bench_realistic import simulate_case, space_coverage
+from bench.bench_realistic import kept_case_run, space_coverage
 from cloud2ifc.engine.checks import check_model
 from cloud2ifc.engine.evaluate import _wall_geometry, evaluate
 from cloud2ifc.engine.model import Wall
@@ -67,22 +65,14 @@ def _candidates_text(start, end, selection: dict) -> list[str]:
 
 
 def run_or_load(seed: int, site: str | None, runs: str | None):
-    path = os.path.join(runs, f"{seed}-{site or 'drawn'}.pkl") if runs else None
-    if path and os.path.exists(path):
-        with open(path, "rb") as f:
-            return pickle.load(f)
-    from cloud2ifc.engine.params import Params
-    from cloud2ifc.engine.pipeline import run
-    cloud, truth, _ = simulate_case(seed, site, 2, True, os.path.join("/tmp", "cloud2ifc-bench-realistic"))
-    t0 = time.perf_counter()
-    state = run(cloud, Params())
-    seconds = time.perf_counter() - t0
-    out = (state.building, truth, state.diagnostics.get("walls", {}), seconds)
-    if path:
-        os.makedirs(runs, exist_ok=True)
-        with open(path, "wb") as f:
-            pickle.dump(out, f)
-    return out
+    """(building, truth, the walls stage's diagnostics, seconds of the run), kept in `runs`."""
+    def whole_run(cloud, truth):
+        from cloud2ifc.engine.params import Params
+        from cloud2ifc.engine.pipeline import run
+        t0 = time.perf_counter()
+        state = run(cloud, Params())
+        return state.building, truth, state.diagnostics.get("walls", {}), time.perf_counter() - t0
+    return kept_case_run(seed, site, runs, whole_run)
 
 
 def diagnose(seed: int, site: str | None, runs: str | None = None) -> None:
