@@ -17,8 +17,9 @@ from cloud2ifc.engine.core.voxels import voxel_keys
 
 #: The spacing (m) the engine's point-count thresholds were set at: that of the sparsest scans they
 #: are known to work on unscaled, the real office scans as stored (every point twice: 2.5 and 2.8 cm
-#: by `surface_spacing`; the simulated surveys and the demo measure 1.4-2.3 cm), taken between the
-#: two. Denser scans keep the thresholds as they are; sparser ones scale them by `count_scale`.
+#: by `surface_spacing`; the simulated surveys measure 1.3-2.4 cm), taken between the two. Denser
+#: scans keep the thresholds as they are; sparser ones scale them by `count_scale` (the demo scan,
+#: 3.2 cm, runs at 67 % of them).
 REFERENCE_SPACING_M = 0.0265
 
 
