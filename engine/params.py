@@ -206,6 +206,7 @@ class SpaceParams:
     enabled: bool = _p(True, "", "Detect rooms (IfcSpace)")
     min_area_m2: float = _p(1.0, "m2", "Smallest room kept", 0.01, 1e5)
     axis_extension_m: float = _p(0.3, "m", "Wall axes are extended by half their thickness plus this to close gaps at junctions", 0, 5)
+    max_gap_m: float = _p(1.2, "m", "A wall end with no wall near runs on along its axis to the next wall up to this much farther, closing its room across a doorway whose lintel was not found", 0, 5)
 
 
 @dataclass

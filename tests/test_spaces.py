@@ -26,6 +26,20 @@ def test_two_rooms_with_walls_of_different_thickness_and_a_t_junction_gap():
     assert Polygon(spaces[0].outline).exterior.is_ccw
 
 
+def test_a_room_whose_wall_stops_a_doorway_short_of_the_corner_closes_across_the_gap():
+    # the wall piece over a door beside the corner was not found: the room still gives its space,
+    # bounded by the walls and closed across the 0.9 m gap, with the clear area of the whole room
+    walls = [Wall(id="a", storey_id="S", start=[0, 0], end=[6, 0], thickness=0.2),
+             Wall(id="b", storey_id="S", start=[6, 0], end=[6, 4], thickness=0.2),
+             Wall(id="c", storey_id="S", start=[6, 4], end=[0.9, 4], thickness=0.2),
+             Wall(id="d", storey_id="S", start=[0, 4], end=[0, 0], thickness=0.2)]
+    spaces, _ = detect_spaces(walls, [Storey(id="S", elevation=0, height=2.8)])
+    assert len(spaces) == 1
+    assert spaces[0].area_m2 == pytest.approx(5.8 * 3.8, rel=0.02)
+    # a gap wider than max_gap_m (no doorway) leaves the room open
+    assert detect_spaces(walls, [Storey(id="S", elevation=0, height=2.8)], max_gap_m=0.3)[0] == []
+
+
 def test_no_rooms_without_enclosure():
     walls = [Wall(id="a", storey_id="S", start=[0, 0], end=[8, 0]),
              Wall(id="b", storey_id="S", start=[8, 0], end=[8, 5])]
