@@ -75,3 +75,19 @@ def test_demo_scan_end_to_end_finds_every_room_and_opening():
     assert report.walls.f1 == 1.0
     assert report.spaces.recall == 1.0 and report.spaces.area_error_median_pct < 3.0
     assert report.openings.f1 >= 0.97 and report.openings.kind_accuracy == 1.0
+
+
+def test_the_spaces_stage_reports_the_floor_it_could_not_cover():
+    # a 6 m x 4 m slab, walls on three sides only: no space, and the stage says how much floor is left
+    from cloud2ifc.engine.core.progress import StageContext
+    from cloud2ifc.engine.model import Slab
+    from cloud2ifc.engine.params import Params
+    from cloud2ifc.engine.stages.spaces import run
+    storey = Storey(id="S0", name="Level 0", elevation=0.0, height=2.8)
+    walls = [Wall(id=f"W{k}", storey_id="S0", start=list(a), end=list(b), thickness=0.2)
+             for k, (a, b) in enumerate([((0, 0), (6, 0)), ((6, 0), (6, 4)), ((6, 4), (0, 4))])]
+    slab = Slab(id="SL0", kind="floor", storey_id="S0", outline=[[-0.1, -0.1], [6.1, -0.1], [6.1, 4.1], [-0.1, 4.1]])
+    result = run(walls, [storey], [slab], [], Params(), StageContext(lambda f, s: None, lambda: False))
+    assert result.products["spaces"] == []
+    assert len(result.warnings) == 1 and "of the floor of Level 0 lie in no space" in result.warnings[0]
+    assert result.diagnostics["S0"]["uncovered_floor_m2"] == pytest.approx(6.0 * 3.9, rel=0.05)
