@@ -9,7 +9,8 @@ run and its truth with the rules below, so two engine versions are compared by t
 - a false wall: "copy of a found wall" (parallel within 0.6 m of a truth wall that another detected
   wall matched), "geometry off" (on the line of an unmatched truth wall but off its tolerances),
   "outside the building" (its middle outside the truth's rooms grown by 0.5 m) or "junk in a room";
-- a finding: true when it names a false wall, or a floor region mostly inside the truth's rooms;
+- a finding: true when it names a false wall, or a floor region mostly inside the truth's rooms
+  (a true wall outside the slab: "true (slab short of a true wall)", the slab is wrong);
   false when every wall it names is a true wall and the truth model has the same finding there
   (or its floor region lies outside the truth's rooms);
 - a truth room (of a storey below the cover) not covered: "labelled outside" (no space over it
@@ -76,6 +77,8 @@ def finding_truth(finding, building, truth, shift, false_ids: set[str], matched:
         return "true"
     if any(e in false_ids for e in finding.element_ids):
         return "true"
+    if finding.check == "walls_outside_slab":
+        return "true (slab short of a true wall)"
     key = (finding.check, tuple(sorted(matched.get(e, e) for e in finding.element_ids)))
     return "false" if key in truth_findings else "true"
 
