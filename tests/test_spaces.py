@@ -1,6 +1,7 @@
 """Rooms from wall axes: every simulated room found, clear floor area within 3 %."""
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
@@ -91,3 +92,34 @@ def test_the_spaces_stage_reports_the_floor_it_could_not_cover():
     assert result.products["spaces"] == []
     assert len(result.warnings) == 1 and "of the floor of Level 0 lie in no space" in result.warnings[0]
     assert result.diagnostics["S0"]["uncovered_floor_m2"] == pytest.approx(6.0 * 3.9, rel=0.05)
+
+
+def test_a_single_room_scanned_from_its_middle_with_thin_far_ends_is_one_closed_space():
+    # a 12 m x 4.5 m room scanned from one station near its middle, returns thinning with range
+    # (half of them lost at 4 m: the far ends get about a fifth of the points): its 4 walls and
+    # one space over its clear floor, nothing outside it
+    import shapely
+    from shapely.geometry import Polygon
+
+    from cloud2ifc.engine.evaluate import evaluate
+    from cloud2ifc.engine.params import Params
+    from cloud2ifc.engine.pipeline import run
+    from cloud2ifc.engine.sim.scanner import ScanSpec, scan_building
+
+    truth = make_building(BuildingSpec(seed=3, storeys=1, length_range_m=(12.0, 12.0), depth_range_m=(4.5, 4.5)))
+    facade = [w for w in truth.walls if w.is_external]
+    truth.walls = facade
+    truth.openings = [o for o in truth.openings if o.wall_id in {w.id for w in facade}]
+    room = Polygon([w.start for w in facade]).buffer(-facade[0].thickness / 2, join_style="mitre")
+    truth.spaces = truth.spaces[:1]
+    truth.spaces[0].outline = [list(p) for p in room.exterior.coords[:-1]]
+    truth.spaces[0].area_m2 = room.area
+    cloud = scan_building(truth, ScanSpec(seed=1, outside_stations=False, angular_step_deg=0.25,
+                                          range_half_return_m=4.0))
+    building = run(cloud, Params()).building
+    walls = evaluate(building, truth).walls
+    assert (walls.count_detected, walls.precision, walls.recall) == (4, 1.0, 1.0)
+    assert len(building.spaces) == 1
+    space = Polygon(building.spaces[0].outline)
+    shift = np.subtract(building.origin, truth.origin)[:2]
+    assert shapely.affinity.translate(space, *shift).intersection(room).area >= 0.95 * room.area
