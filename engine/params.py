@@ -160,7 +160,7 @@ class WallParams:
     min_unseen_side_length_m: float = _p(1.0, "m", "Shortest one-sided wall whose open side was never seen (no floor or ceiling beside either face)", 0, 100)
     top_below_ceiling_m: float = _p(0.15, "m", "The slice that shows walls reaching the ceiling starts this far below the ceiling (and ends 4 cm below it)", 0.06, 1)
     select_by_rooms: bool = _p(True, "", "Keep the candidate walls that bound the storey's rooms (cells of their arrangement labelled room or outside by a minimum cut on free-space evidence: floor and ceiling seen, the scanner stations and the rays from them), make duplicates one and close the rooms (off: every candidate wall judged on its own, as before)")
-    room_free_fraction: float = _p(0.35, "ratio", "A cell of the walls' arrangement is room when floor or ceiling points were seen over this fraction of it", 0, 1)
+    room_free_fraction: float = _p(0.5, "ratio", "A cell of the walls' arrangement is room when floor or ceiling points were seen over this fraction of it", 0, 1)
 
 
 @dataclass

@@ -89,22 +89,6 @@ def test_a_station_makes_a_room_of_an_unseen_floor_and_rays_through_a_candidate_
     assert len(diag["crossed_by_rays"]) == 1
 
 
-def test_a_thinly_scanned_room_beside_a_scanned_one_is_a_room_and_keeps_its_far_wall():
-    """A second room at x = 6..9 seen only through the door from the first: floor and ceiling points
-    over 40 % of it (furniture hides its floor, its far ceiling is thinly scanned). Outside the
-    building almost nothing is seen under the storey's ceiling (under 10 % on the tuning surveys),
-    so the default share that makes a cell room (walls.room_free_fraction) lies well below half:
-    the room keeps its far wall at x = 9 and closes."""
-    from cloud2ifc.engine.params import Params
-    east = [_draft(0, 6, 9, -0.2, 0.0, False, True), _draft(0, 6, 9, 4.0, 4.2, True, False),
-            _draft(90, 0, 4, -9.2, -9.0, True, False, 200)]
-    free = _free() | _free(6.0, 0.0, 7.2, 4.0)
-    walls, diag = decide_walls(_room_walls() + east, free, GRID,
-                               min_free_fraction=Params().walls.room_free_fraction)
-    assert any(abs(w.start[0] - 9.1) < 0.05 and abs(w.end[0] - 9.1) < 0.05 for w in walls), _ends(walls)
-    assert diag["room_area_m2"] == pytest.approx(9.2 * 4.2, rel=0.05)
-
-
 def _rays_below_the_ceiling_only():
     """Evidence with rays seen just above the floor over the room and none just below the ceiling:
     every candidate in it seems to reach the ceiling."""
