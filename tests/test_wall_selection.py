@@ -113,18 +113,6 @@ def test_short_one_sided_stubs_go_unless_a_room_needs_them_to_close():
     assert len(far) == 1 and sorted([far[0].start[1], far[0].end[1]]) == pytest.approx([-0.1, 4.1], abs=0.02)
 
 
-def test_a_far_wall_found_only_as_a_stub_at_a_corner_comes_back_to_close_the_room():
-    """The far wall at x = 6 found over 0.5 m next to the corner only (shadowed beyond): the stub lies
-    where the south wall's reach covers the room's boundary, but the open stretch on its line starts
-    within reach of it, so the room closes on it and it runs on to both corners."""
-    walls = _room_walls()
-    walls[3] = _draft(90, 0.1, 0.6, -6.1, -6.0, True, False, 200)
-    kept, _ = decide_walls(walls, _free(), GRID, evidence=_rays_below_the_ceiling_only())
-    far = [w for w in kept if abs(w.start[0] - 6.05) < 0.05 and abs(w.end[0] - 6.05) < 0.05]
-    assert len(far) == 1, _ends(kept)
-    assert sorted([far[0].start[1], far[0].end[1]]) == pytest.approx([-0.1, 4.1], abs=0.02)
-
-
 def test_a_dropped_stub_a_few_millimetres_off_the_rooms_boundary_still_closes_it():
     """The room's far side follows another candidate of the same wall, 1 cm off the dropped 0.5 m stub
     at x = 6.05 (the boundary runs 6.05 -> 6.07 m over the 4 m): the stub comes back and runs on."""

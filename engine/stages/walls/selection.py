@@ -627,12 +627,11 @@ def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon
     """Walls around the room `region`: every stretch of its boundary lying on the axis line of a kept
     draft and reaching that draft's extent becomes part of it, so the draft runs on to the corners
     of the room. A boundary stretch farther than `reach_m` from every kept wall's body brings back a
-    dropped draft on its line when it covers at least `min_revived` of that draft's length grown by
-    `reach_m` at both ends (the draft bounds the room after all; a stub found next to a corner lies
-    within the reach of the wall there, the open stretch beginning just past it), and runs on to the
-    corners as a kept one does. A boundary stretch lies on a draft's line when it lies within
-    `tolerance_m` of it (two candidates of one wall a few millimetres apart make the cells along it,
-    and the boundary follows either) over at least `min_stretch_m`. Returns the walls."""
+    dropped draft on its line when it covers at least `min_revived` of that draft's length (the
+    draft bounds the room after all), and runs on to the corners as a kept one does. A boundary
+    stretch lies on a draft's line when it lies within `tolerance_m` of it (two candidates of one
+    wall a few millimetres apart make the cells along it, and the boundary follows either) over at
+    least `min_stretch_m`. Returns the walls."""
     if region.is_empty:
         return kept
     boundary = region.boundary
@@ -642,13 +641,13 @@ def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon
     def cover(d):
         return LineString([d.start, d.end]).buffer(0.5 * d.thickness + reach_m, cap_style="flat")
 
-    def run_on(d, line, along, grow_m=0.0):
-        """(lo, hi) of d's extent grown over the stretches of `along` on its `line` that reach it
-        (within `grow_m` of its ends), and how much of that extent those stretches cover (m)."""
+    def run_on(d, line, along):
+        """(lo, hi) of d's extent grown over the stretches of `along` on its `line` that reach it,
+        and how much of d those stretches cover (m)."""
         lo, hi, own = 0.0, d.length, 0.0
         for a, b in _intervals_along(d, along.intersection(line.buffer(tolerance_m))):
-            if b >= lo - grow_m - tolerance_m and a <= hi + grow_m + tolerance_m and b - a > min_stretch_m:
-                own += max(0.0, min(b, d.length + grow_m) - max(a, -grow_m))
+            if b >= lo - tolerance_m and a <= hi + tolerance_m and b - a > min_stretch_m:
+                own += max(0.0, min(b, d.length) - max(a, 0.0))
                 lo, hi = min(lo, a), max(hi, b)
         return lo, hi, own
     for d in kept + dropped:
@@ -659,7 +658,7 @@ def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon
         if line is None:
             continue
         if not is_kept:
-            if run_on(d, line, uncovered, reach_m)[2] < min_revived * d.length:
+            if run_on(d, line, uncovered)[2] < min_revived * d.length:
                 continue
             walls.append(d)
         lo, hi, _ = run_on(d, line, boundary)
