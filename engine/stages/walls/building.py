@@ -46,6 +46,7 @@ from cloud2ifc.engine.stages.walls.merging import (
 )
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
 from cloud2ifc.engine.stages.walls.evidence import ray_free_space, scan_stations, station_storeys
+from cloud2ifc.engine.stages.walls.freespace import free_space_walls, station_reach
 from cloud2ifc.engine.stages.walls.selection import Evidence, closed_mask, decide_walls
 from shapely.geometry import Polygon
 
@@ -63,6 +64,8 @@ LINE_POINTS_PER_BIN = 2.0
 FACE_POINTS_PER_SLICE = 2.0
 #: Station rays through a plan cell that show it free (a room), at the reference spacing.
 FREE_SPACE_MIN_RAYS = 2.0
+#: Points sampled to tell how far and in which directions each station saw (freespace.station_reach).
+REACH_SAMPLE_POINTS = 400_000
 
 
 def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: list[Storey],
@@ -205,14 +208,22 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 merged = extend_along_outline(merged, frames[k], edge_polygon)
                 drafts += to_drafts(drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
         drafts = _standing_on(drafts, on_plan[s_index], sgrid)
-        reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
-        join_walls(drafts, p.join_tolerance_m)
         if p.select_by_rooms:
             below = surfaces.levels[s_index - 1] if s_index > 0 else None
             evidence, ray_free = rays.storey(s_index, sgrid)
             evidence = dataclasses.replace(evidence, band_density=plan[storey.id].density, band_grid=plan[storey.id].grid)
-            drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, level, below, sgrid, p,
-                                                                    (evidence, ray_free))
+            free, why = _storey_free_space(level, below, (evidence, ray_free))
+            if free is not None:   # walls no face was found for, where the free space ends
+                main = [k for k, f in enumerate(frames) if min(abs((f.angle_deg - dominant - a + 90.0) % 180.0 - 90.0)
+                                                               for a in (0.0, 90.0)) <= 2 * p.angle_tolerance_deg]
+                found, diag[storey.id]["free_space"] = free_space_walls(
+                    drafts, free, sgrid, frames, main, rays.reach, rays.in_storey(s_index, sgrid),
+                    p.default_exterior_thickness_m)
+                drafts += found
+        reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
+        join_walls(drafts, p.join_tolerance_m)
+        if p.select_by_rooms:
+            drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, free, why, sgrid, p, evidence)
         footprint = footprint_polygon(drafts, room_polygon)
         for w in drafts:
             w.external = is_exterior(w, footprint)
@@ -264,9 +275,16 @@ def drop_copies_across_storeys(walls: list, max_thickness_m: float = 0.6, min_z_
 class _StationRays:
     """The scanner stations and their rays' counts (evidence.py), handed to each storey's selection."""
 
-    def __init__(self, stations, counts, inside, building, storeys, min_rays: float):
+    def __init__(self, stations, counts, inside, building, storeys, min_rays: float, reach):
         self.stations, self.counts, self.inside, self.building = stations, counts, inside, building
-        self.storeys, self.min_rays = storeys, min_rays
+        self.storeys, self.min_rays, self.reach = storeys, min_rays, reach
+
+    def in_storey(self, s: int, grid) -> np.ndarray:
+        """(S,) bool: the scans whose station (known, one per scan) stands in storey s."""
+        known = ~np.isnan(self.stations.positions[:, 0])
+        home = np.full(len(known), -1)
+        home[known] = station_storeys(self.stations.positions[known], self.storeys, grid, self.inside)
+        return home == s
 
     def storey(self, s: int, grid) -> tuple[Evidence, np.ndarray]:
         """(the storey's Evidence, bool on `grid`: cells its own stations' rays crossed at wall height
@@ -292,33 +310,46 @@ def _station_rays(points, storeys, surfaces, warnings, diag, min_rays: float) ->
     counts = ray_free_space(points, stations, storeys, surfaces.grid, inside)
     diag["stations"] = {"positions": stations.seeds.tolist(), "estimated": stations.estimated.tolist(),
                         "rays": counts.rays}
-    return _StationRays(stations, counts, inside, building, storeys, min_rays)
+    scans = points.scan_index if points.scan_index is not None else np.zeros(len(points), np.uint16)
+    step = max(1, len(points) // REACH_SAMPLE_POINTS)
+    reach = station_reach(points.xyz[::step], scans[::step], stations.positions)
+    return _StationRays(stations, counts, inside, building, storeys, min_rays, reach)
 
 
-def _select_by_rooms(drafts, level, below, grid, p, evidence) -> tuple[list, dict]:
-    """The storey's walls decided at once (`decide_walls`) on the free space its floor and ceiling
-    points show, under its ceiling (terrain beside the building has open sky above), or, with no
-    ceiling seen, its floor where it lies over the storey below (`below`, a Level, or None): terrain
-    does not lie above a storey; and on the space its stations' rays crossed (`evidence`: the
-    storey's Evidence and ray free-space mask). A ground storey without a ceiling keeps its
-    candidates: its floor alone cannot tell rooms from the terrain around them. A storey without a
+def _storey_free_space(level, below, evidence) -> tuple[np.ndarray | None, str]:
+    """(the storey's free space, bool on the slabs grid, or None; why there is none): the cells its
+    floor and ceiling points show free, under its ceiling (terrain beside the building has open sky
+    above), or, with no ceiling seen, its floor where it lies over the storey below (`below`, a
+    Level, or None): terrain does not lie above a storey; and the cells its stations' rays crossed
+    (`evidence`: the storey's Evidence and ray free-space mask). A ground storey without a ceiling
+    has none: its floor alone cannot tell rooms from the terrain around them. A storey without a
     ceiling that no station stood on, in a survey with stations outside, is a roof seen from
-    outside: no walls (its parapets and chimneys are none)."""
+    outside."""
     from cloud2ifc.engine.stages.slabs import footprint_mask, storey_cover
     stations, ray_free = evidence
     if level.ceiling is None and below is not None and not len(stations.inside_stations) \
             and len(stations.outside_stations):
-        return [], {"skipped": "no ceiling and no station on it, stations outside: a roof seen from outside, "
-                               f"its {len(drafts)} candidate(s) dropped"}
+        return None, "no ceiling and no station on it, stations outside: a roof seen from outside"
     if level.ceiling is not None:
         cover = storey_cover(level)
     elif below is not None:
         cover = level.floor.mask & footprint_mask(below.extent if below.extent is not None else below.footprint)
     else:
-        return drafts, {"skipped": "no ceiling and no storey below: floor points alone do not tell rooms from terrain"}
+        return None, "no ceiling and no storey below: floor points alone do not tell rooms from terrain"
     # closed over the gaps between a far floor's scan lines, never filled: a closet or a stair core
     # that no station saw is a hole in it, not a room
-    free = closed_mask(cover) | ray_free
+    return closed_mask(cover) | ray_free, ""
+
+
+def _select_by_rooms(drafts, free, why, grid, p, stations) -> tuple[list, dict]:
+    """The storey's walls decided at once (`decide_walls`) on its free space (`free`, from
+    `_storey_free_space`, None with `why` it has none) and its stations' Evidence. A ground storey
+    without a ceiling keeps its candidates; a roof seen from outside gets no walls (its parapets
+    and chimneys are none)."""
+    if free is None:
+        if why.startswith("no ceiling and no station"):
+            return [], {"skipped": f"{why}, its {len(drafts)} candidate(s) dropped"}
+        return drafts, {"skipped": why}
     return decide_walls(drafts, free, grid, p.room_free_fraction, (p.min_thickness_m, p.max_thickness_m),
                         p.join_tolerance_m, stations)
 

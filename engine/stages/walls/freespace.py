@@ -1,0 +1,220 @@
+"""Wall candidates where a storey's scanned free space ends and no face was found.
+
+A wall seen only through a doorway at a grazing angle, behind clutter or from a far station
+returns too few points for a face (faces.py), yet the scan shows where it stands: the storey's
+free space (floor and ceiling cover, the cells the stations' rays crossed) ends there and nothing
+is seen beyond it. The cover of such a wall's room seldom ends along the wall itself: seen through
+a doorway, it stops on the doorway's shadow line, at a slant to the wall, touching the wall at one
+end only. So the candidate is the envelope of the free space in one of the storey's directions
+(the line through its farthest cell), not a line fitted to its boundary.
+
+Free space also ends where a station's sight ends: at its range, or at the edge of what it
+scanned (an unscanned side). That is no wall: the line must lie where a station of the storey
+would have seen the floor beyond it had nothing stood there (`StationReach`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from cloud2ifc.engine.core.rasters import true_runs
+from cloud2ifc.engine.stages.walls.accumulate import FamilyFrame
+from cloud2ifc.engine.stages.walls.joining import WallDraft, to_drafts
+from cloud2ifc.engine.stages.walls.pairing import WallPiece
+
+
+@dataclass
+class StationReach:
+    """What each station saw: its plan position (S, 2), the horizontal range (m) within which lay
+    `range_quantile` of its points, and which of `azimuth_bins` plan directions its points cover
+    ((S, azimuth_bins) bool)."""
+
+    xy: np.ndarray
+    range_m: np.ndarray
+    azimuths: np.ndarray
+
+    def sees(self, xy: np.ndarray, which: np.ndarray) -> np.ndarray:
+        """(n,) bool: whether one of the stations `which` (bool (S,)) looked in the direction of
+        each point of `xy` (n, 2) and saw that far."""
+        seen = np.zeros(len(xy), bool)
+        bins = self.azimuths.shape[1]
+        for k in np.flatnonzero(which):
+            d = xy - self.xy[k]
+            az = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / (2 * np.pi) * bins).astype(np.int64) % bins
+            seen |= self.azimuths[k, az] & (np.hypot(d[:, 0], d[:, 1]) <= self.range_m[k])
+        return seen
+
+
+def station_reach(xyz: np.ndarray, scans: np.ndarray, positions: np.ndarray, range_quantile: float = 0.995,
+                  azimuth_bins: int = 180, min_points_per_bin: int = 3) -> StationReach:
+    """The StationReach of the stations `positions` (S, 3; NaN rows: unknown, they see nothing)
+    from a sample of points `xyz` (n, 3) and the scan (station) each belongs to, `scans` (n,). A
+    direction counts as scanned with at least `min_points_per_bin` points in its bin."""
+    n = len(positions)
+    range_m, azimuths = np.zeros(n), np.zeros((n, azimuth_bins), bool)
+    known = ~np.isnan(positions[:, 0])
+    for k in np.flatnonzero(known):
+        d = xyz[scans == k, :2].astype(np.float64) - positions[k, :2]
+        if not len(d):
+            continue
+        range_m[k] = float(np.quantile(np.hypot(d[:, 0], d[:, 1]), range_quantile))
+        az = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / (2 * np.pi) * azimuth_bins).astype(np.int64) % azimuth_bins
+        azimuths[k] = np.bincount(az, minlength=azimuth_bins) >= min_points_per_bin
+    return StationReach(np.where(known[:, None], positions[:, :2], 0.0), range_m, azimuths)
+
+
+def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: list[FamilyFrame],
+                     directions: list[int], reach: StationReach, stations: np.ndarray, thickness_m: float = 0.30,
+                     bin_m: float = 0.1, min_length_m: float = 1.5, max_recess_m: float = 2.5,
+                     covered_within_m: tuple[float, float] = (0.5, 1.5), depth_m: float = 1.5,
+                     min_seen: float = 0.6, bridge_m: float = 0.3, parallel_deg: float = 5.0,
+                     max_step_m: float = 0.5, end_reach_m: float = 1.0, end_gap_m: float = 4.0
+                     ) -> tuple[list[WallDraft], list[dict]]:
+    """One-sided wall candidates (drafts, of the default exterior `thickness_m`, assumed) where the
+    storey's free space (`free`, bool on `grid`) ends in one of the directions of `frames` and no
+    candidate of `drafts` stands, with their evidence (one dict each). Only the families
+    `directions` (indices into `frames`: the storey's main pair) are looked along: an oblique
+    line meets walls of every other direction, so only a main direction's can close a room.
+
+    Per direction and side, in `bin_m` bins of the direction's frame: the outermost free cell of
+    every column across it; a column is open where no parallel draft stands from
+    `covered_within_m[0]` before that cell to `covered_within_m[1]` beyond it; a run of open
+    columns (gaps up to `bridge_m`), cut where the outermost free cell moves by over `max_step_m`
+    from one column to the next, is a candidate on the envelope line through its farthest free
+    cell, over the columns whose free space comes within `max_recess_m` of that line (the cover of
+    a room seen through a doorway ends on a slant), at least `min_length_m` long, when no free
+    cell lies beyond it within `depth_m` and a station of the storey (`stations`, bool per station
+    of `reach`) would have seen over `min_seen` of the line had it been open (not beyond its range
+    nor outside what it scanned), and both its ends meet a crossing draft (`_end_on_a_wall`): it
+    closes a room's open side between two walls, and runs from one to the other."""
+    rows, cols = np.nonzero(free)
+    if not len(rows) or not stations.any():
+        return [], []
+    x, y = grid.centres(rows, cols)
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    out, evidence = [], []
+    for k in directions:
+        family = frames[k]
+        u, v = family.uv(x, y)
+        u0, v0 = float(u.min()) - depth_m, float(v.min()) - depth_m
+        nu = int((u.max() - u0 + depth_m) / bin_m) + 1
+        nv = int((v.max() - v0 + depth_m) / bin_m) + 1
+        frame = FamilyFrame(family.angle_deg, u0, v0, nu, nv, bin_m, bin_m)
+        # the family frame sampled at its bin centres: no gaps where a plan cell falls between two bins
+        cu, cv = np.meshgrid(u0 + (np.arange(nu) + 0.5) * bin_m, v0 + (np.arange(nv) + 0.5) * bin_m)
+        c, s = np.cos(np.radians(family.angle_deg)), np.sin(np.radians(family.angle_deg))
+        flat, ok = grid.cell_index((cu * c - cv * s).ravel(), (cu * s + cv * c).ravel())
+        sampled = np.zeros(nu * nv, bool)
+        sampled[ok] = free.ravel()[flat[ok]]
+        sampled = sampled.reshape(nv, nu)
+        parallel = [d for d in drafts if abs(float(d.direction @ frame.xy(1.0, 0.0))) >= cos_parallel]
+        crossing = [d for d in drafts if abs(float(d.direction @ frame.xy(1.0, 0.0))) < cos_parallel]
+        for side in (1, -1):
+            image = sampled if side > 0 else sampled[::-1]
+            cells = (u, side * v, 0.5 * grid.cell_m)
+            for piece, found in _envelope_pieces(image, frame, side, parallel, k, thickness_m, min_length_m,
+                                                 max_recess_m, covered_within_m, depth_m, bridge_m, max_step_m,
+                                                 cells):
+                draft = to_drafts([piece], family)[0]
+                n = max(2, int(draft.length / 0.2))
+                face_v = piece.v_lo if side > 0 else piece.v_hi
+                t = piece.u0 + (np.arange(n) + 0.5) / n * (piece.u1 - piece.u0)
+                along = np.array([family.xy(ti, face_v) for ti in t])
+                beyond = along + side * 0.5 * depth_m * (family.xy(0.0, 1.0) - family.xy(0.0, 0.0))
+                seen = float(reach.sees(beyond, stations).mean())
+                found.update(start=draft.start.tolist(), end=draft.end.tolist(), seen_beyond=seen)
+                if seen < min_seen:
+                    found["kept"] = (f"not proposed: the stations would have seen {100 * seen:.0f} % of the "
+                                     f"space beyond it (< {100 * min_seen:.0f} %): the edge of what they saw")
+                    evidence.append(found)
+                    continue
+                ends = [_end_on_a_wall(end, draft.direction, crossing, end_reach_m, end_gap_m)
+                        for end in (draft.start, draft.end)]
+                if any(end is None for end in ends):
+                    found["kept"] = "not proposed: an end meets no wall (the free space's corner, not a room's open side)"
+                elif abs(np.subtract(*(float(family.uv(*end)[0]) for end in ends))) < min_length_m:
+                    found["kept"] = "not proposed: both ends on one wall"
+                else:   # it runs from wall to wall
+                    a, b = (float(family.uv(*end)[0]) for end in ends)
+                    draft = to_drafts([replace(piece, u0=min(a, b), u1=max(a, b))], family)[0]
+                    found.update(kept="proposed", start=draft.start.tolist(), end=draft.end.tolist())
+                    out.append(draft)
+                evidence.append(found)
+    return out, evidence
+
+
+def _envelope_pieces(image: np.ndarray, frame: FamilyFrame, side: int, parallel: list[WallDraft], family: int,
+                     thickness_m: float, min_length_m: float, max_recess_m: float,
+                     covered_within_m: tuple[float, float], depth_m: float, bridge_m: float, max_step_m: float,
+                     cells: tuple[np.ndarray, np.ndarray, float]):
+    """(WallPiece, evidence dict) of every envelope candidate of `image` (free bins (nv, nu) of
+    `frame`, rows flipped when `side` < 0, so that the free space ends towards higher rows); see
+    free_space_walls. `cells`: (u, side * v, half their size) of the free plan cells, which place
+    the face at the farthest one's edge (the bins only find it)."""
+    nv, nu = image.shape
+    bin_m = frame.v_bin_m
+    has = image.any(axis=0)
+    top = np.where(has, nv - 1 - np.argmax(image[::-1], axis=0), -1)   # outermost free row per column
+    # a column's outermost free cell as v in the (unflipped) frame: its face side
+    face_row = top + 1 if side > 0 else nv - 1 - top
+    face_v = frame.v0 + face_row * bin_m
+    u = frame.u0 + (np.arange(nu) + 0.5) * bin_m
+    covered = ~has
+    lo_m, hi_m = covered_within_m
+    for d in parallel:
+        a, b = (float(frame.uv(*p)[0]) for p in (d.start, d.end))
+        va = float(frame.uv(*(0.5 * (d.start + d.end)))[1])
+        near, far = va - side * (0.5 * d.thickness), va + side * (0.5 * d.thickness)
+        beyond_lo, beyond_hi = (near - face_v) * side, (far - face_v) * side   # distances beyond each face
+        on = (u >= min(a, b)) & (u <= max(a, b)) & (beyond_hi >= -lo_m) & (beyond_lo <= hi_m)
+        covered |= on
+    bridge = int(round(bridge_m / bin_m))
+    min_bins = int(np.ceil(min_length_m / bin_m))
+    recess = int(round(max_recess_m / bin_m))
+    depth = int(round(depth_m / bin_m))
+    jump = int(round(max_step_m / bin_m))
+    open_runs = [(a, b) for a, b in true_runs(~covered, bridge) if b - a >= min_bins]
+    # a run beside a crossing wall starts with columns of the room beyond it: cut where the outermost
+    # free cell jumps (a slanted cover's edge moves a few cm per column)
+    steps = [(a, b, np.flatnonzero(np.abs(np.diff(top[a:b])) > jump) + 1) for a, b in open_runs]
+    for a, b in ((a + c0, a + c1) for a, b, cuts in steps
+                 for c0, c1 in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [b - a]]))):
+        if b - a < min_bins:
+            continue
+        line = int(top[a:b].max())
+        near = (top[a:b] >= line - recess) & has[a:b]
+        for c0, c1 in true_runs(near, bridge):
+            c0, c1 = a + c0, a + c1
+            if c1 - c0 < min_bins or image[line + 1:line + 1 + depth, c0:c1].any():
+                continue
+            cu, cv, half = cells
+            run = (cu >= frame.u0 + c0 * bin_m) & (cu < frame.u0 + c1 * bin_m)
+            v_face = side * (float(cv[run].max()) + half)
+            lo, hi = (v_face, v_face + thickness_m) if side > 0 else (v_face - thickness_m, v_face)
+            evidence = (f"free space ends here (floor, ceiling or rays on its {'-v' if side > 0 else '+v'} side, "
+                        f"none beyond): no face seen, thickness assumed")
+            piece = WallPiece(family, lo, hi, frame.u0 + c0 * bin_m, frame.u0 + c1 * bin_m, side > 0, side < 0, 0,
+                              None, evidence, True)
+            recessed = float(np.mean(line - top[c0:c1])) * bin_m
+            yield piece, {"family": family, "length_m": float((c1 - c0) * bin_m), "mean_recess_m": recessed,
+                          "evidence": evidence}
+
+
+def _end_on_a_wall(point: np.ndarray, direction: np.ndarray, crossing: list[WallDraft], reach_m: float,
+                   gap_m: float) -> np.ndarray | None:
+    """Where the line through `point` along `direction` meets the axis of the nearest of `crossing`
+    (drafts of other directions) that passes within `reach_m` of `point`, at most `gap_m` beyond
+    its ends along it (a wall seen in part, whose cover stopped short like the missing wall's,
+    still stands on its line); None when none does."""
+    best, best_distance = None, np.inf
+    for d in crossing:
+        normal = np.array([-d.direction[1], d.direction[0]])
+        across = float((point - d.start) @ normal)
+        if abs(across) > reach_m:
+            continue
+        meet = point - direction * across / float(direction @ normal)
+        along = float((meet - d.start) @ d.direction)
+        distance = float(np.hypot(*(meet - point)))
+        if -gap_m <= along <= d.length + gap_m and distance < best_distance:
+            best, best_distance = meet, distance
+    return best
