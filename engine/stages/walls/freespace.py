@@ -85,14 +85,15 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
     a room seen through a doorway ends on a slant), at least `min_length_m` long, when no free
     cell lies beyond it within `depth_m` and a station of the storey (`stations`, bool per station
     of `reach`) would have seen over `min_seen` of the line had it been open (not beyond its range
-    nor outside what it scanned), and both its ends meet a crossing draft (`_end_on_a_wall`): it
-    closes a room's open side between two walls, and runs from one to the other."""
+    nor outside what it scanned), and its ends meet crossing drafts, or one of them such a line of
+    the other direction (`_end_on_a_wall`): it closes a room's open side between two walls (or an
+    alcove's two missing walls meet), and runs from one to the other."""
     rows, cols = np.nonzero(free)
     if not len(rows) or not stations.any():
         return [], []
     x, y = grid.centres(rows, cols)
     cos_parallel = np.cos(np.radians(parallel_deg))
-    out, evidence = [], []
+    pending, evidence = [], []   # (draft, its evidence) of the lines a station would have seen beyond
     for k in directions:
         family = frames[k]
         u, v = family.uv(x, y)
@@ -108,7 +109,6 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
         sampled[ok] = free.ravel()[flat[ok]]
         sampled = sampled.reshape(nv, nu)
         parallel = [d for d in drafts if abs(float(d.direction @ frame.xy(1.0, 0.0))) >= cos_parallel]
-        crossing = [d for d in drafts if abs(float(d.direction @ frame.xy(1.0, 0.0))) < cos_parallel]
         for side in (1, -1):
             image = sampled if side > 0 else sampled[::-1]
             cells = (u, side * v, 0.5 * grid.cell_m)
@@ -123,23 +123,34 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
                 beyond = along + side * 0.5 * depth_m * (family.xy(0.0, 1.0) - family.xy(0.0, 0.0))
                 seen = float(reach.sees(beyond, stations).mean())
                 found.update(start=draft.start.tolist(), end=draft.end.tolist(), seen_beyond=seen)
+                evidence.append(found)
                 if seen < min_seen:
                     found["kept"] = (f"not proposed: the stations would have seen {100 * seen:.0f} % of the "
                                      f"space beyond it (< {100 * min_seen:.0f} %): the edge of what they saw")
-                    evidence.append(found)
-                    continue
-                ends = [_end_on_a_wall(end, draft.direction, crossing, end_reach_m, end_gap_m)
-                        for end in (draft.start, draft.end)]
-                if any(end is None for end in ends):
-                    found["kept"] = "not proposed: an end meets no wall (the free space's corner, not a room's open side)"
-                elif abs(np.subtract(*(float(family.uv(*end)[0]) for end in ends))) < min_length_m:
-                    found["kept"] = "not proposed: both ends on one wall"
-                else:   # it runs from wall to wall
-                    a, b = (float(family.uv(*end)[0]) for end in ends)
-                    draft = to_drafts([replace(piece, u0=min(a, b), u1=max(a, b))], family)[0]
-                    found.update(kept="proposed", start=draft.start.tolist(), end=draft.end.tolist())
-                    out.append(draft)
-                evidence.append(found)
+                else:
+                    pending.append((draft, found))
+    # each end on a crossing draft or on another such line (two missing walls of an alcove meet)
+    out = []
+    for draft, found in pending:
+        family = draft.frame
+        walls = [d for d in drafts if abs(float(d.direction @ draft.direction)) < cos_parallel]
+        lines = [p for p, _ in pending if abs(float(p.direction @ draft.direction)) < cos_parallel]
+        on_walls = [_end_on_a_wall(end, draft.direction, walls, end_reach_m, end_gap_m)
+                    for end in (draft.start, draft.end)]
+        on_lines = [_end_on_a_wall(end, draft.direction, lines, end_reach_m, end_gap_m)
+                    for end in (draft.start, draft.end)]
+        ends = [w if w is not None else q for w, q in zip(on_walls, on_lines)]
+        if all(end is None for end in on_walls) or any(end is None for end in ends):
+            found["kept"] = ("not proposed: an end meets no wall (the free space's corner, not a room's "
+                             "open side)")
+            continue
+        a, b = sorted(float(family.uv(*end)[0]) for end in ends)
+        if b - a < min_length_m:
+            found["kept"] = "not proposed: both ends on one wall"
+            continue
+        draft = to_drafts([replace(draft.piece, u0=a, u1=b)], family)[0]   # it runs from wall to wall
+        found.update(kept="proposed", start=draft.start.tolist(), end=draft.end.tolist())
+        out.append(draft)
     return out, evidence
 
 
