@@ -21,7 +21,12 @@
    seen open; beyond the longest opening only where the wall runs on enclosed by other faces),
    `drop_enclosed`, `join_walls`, `is_exterior`: one wall per straight wall, axes meeting at corners
    and T-junctions.
-7. `decide_walls` (walls.select_by_rooms): the storey decided at once. The scanner stations (the
+7. `free_space_walls` (freespace.py, with walls.select_by_rooms): a wall that returned no face (seen
+   through a doorway at a grazing angle, behind clutter, from far) still ends the storey's free
+   space: along each main direction, the envelope of the free space between two found walls,
+   with nothing free beyond it where a station would have seen beyond (not the edge of its range
+   or of what it scanned), is a one-sided candidate of assumed thickness, judged like the others.
+8. `decide_walls` (walls.select_by_rooms): the storey decided at once. The scanner stations (the
    file's, else estimated from the floor density) and their rays (evidence.py) tell free space;
    the candidates' axis lines cut the plan into cells, labelled room / outside by a minimum cut
    on that evidence, and a candidate stays where it bounds a room (room on one side, outside on
@@ -30,7 +35,7 @@
    walls run on along the rooms' boundary, so every scanned room is closed.
 
 Modules, in the order the stage uses them: directions (1-2), accumulate (3), faces (4), pairing (5),
-merging and joining (6), evidence and selection (7); building holds the stage's entry point `run`, which applies
+merging and joining (6), freespace (7), evidence and selection (8); building holds the stage's entry point `run`, which applies
 them storey by storey.
 """
 from cloud2ifc.engine.stages.walls.building import run
