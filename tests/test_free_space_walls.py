@@ -83,9 +83,6 @@ def test_no_wall_where_a_candidate_stands_free_space_goes_on_or_no_wall_meets_it
     # a room seen beyond: the free space does not end at y = 4 (the next room's end is another line)
     beyond = _candidates(_three_walls(), _slanted_room(beyond=True), _all_round())[0]
     assert not any(abs(w.start[1] - 4.15) < 1.0 for w in beyond)
-    # with only the wall at y = 0 the line at y = 4 meets no wall at either end
+    # with only the wall at y = 0 the lines at y = 4, x = 0 and x = 6 have an end on no wall
     found, evidence = _candidates(_three_walls()[:1], _slanted_room(), _all_round())
-    top = [e for e in evidence if min(e["start"][1], e["end"][1]) > 3.5]
-    assert len(top) == 1 and "meets no wall" in top[0]["kept"]
-    assert all(min(w.start[1], w.end[1]) < 3.5 for w in found)
-    assert _candidates([], _slanted_room(), _all_round())[0] == []
+    assert found == [] and sum("meets no wall" in e["kept"] for e in evidence) == 3

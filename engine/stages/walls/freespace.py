@@ -85,9 +85,9 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
     a room seen through a doorway ends on a slant), at least `min_length_m` long, when no free
     cell lies beyond it within `depth_m` and a station of the storey (`stations`, bool per station
     of `reach`) would have seen over `min_seen` of the line had it been open (not beyond its range
-    nor outside what it scanned), and its ends meet crossing drafts, or one of them such a line of
-    the other direction (`_end_on_a_wall`): it closes a room's open side between two walls (or an
-    alcove's two missing walls meet), and runs from one to the other."""
+    nor outside what it scanned), and both its ends meet crossing drafts (`_end_on_a_wall`): it
+    closes a room's open side between two walls, and runs from one to the other (two missing walls
+    meeting each other make none: on the tuning cases that added a false wall and found none)."""
     rows, cols = np.nonzero(free)
     if not len(rows) or not stations.any():
         return [], []
@@ -129,18 +129,12 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
                                      f"space beyond it (< {100 * min_seen:.0f} %): the edge of what they saw")
                 else:
                     pending.append((draft, found))
-    # each end on a crossing draft or on another such line (two missing walls of an alcove meet)
     out = []
     for draft, found in pending:
         family = draft.frame
         walls = [d for d in drafts if abs(float(d.direction @ draft.direction)) < cos_parallel]
-        lines = [p for p, _ in pending if abs(float(p.direction @ draft.direction)) < cos_parallel]
-        on_walls = [_end_on_a_wall(end, draft.direction, walls, end_reach_m, end_gap_m)
-                    for end in (draft.start, draft.end)]
-        on_lines = [_end_on_a_wall(end, draft.direction, lines, end_reach_m, end_gap_m)
-                    for end in (draft.start, draft.end)]
-        ends = [w if w is not None else q for w, q in zip(on_walls, on_lines)]
-        if all(end is None for end in on_walls) or any(end is None for end in ends):
+        ends = [_end_on_a_wall(end, draft.direction, walls, end_reach_m, end_gap_m) for end in (draft.start, draft.end)]
+        if any(end is None for end in ends):
             found["kept"] = ("not proposed: an end meets no wall (the free space's corner, not a room's "
                              "open side)")
             continue
@@ -198,9 +192,12 @@ def _envelope_pieces(image: np.ndarray, frame: FamilyFrame, side: int, parallel:
             c0, c1 = a + c0, a + c1
             if c1 - c0 < min_bins or image[line + 1:line + 1 + depth, c0:c1].any():
                 continue
+            # the face at the edge of the farthest free cell of the line's own bin (not a stray cell further out)
+            binned = side * (frame.v0 + ((line + 1) if side > 0 else (nv - 1 - line)) * bin_m)
             cu, cv, half = cells
-            run = (cu >= frame.u0 + c0 * bin_m) & (cu < frame.u0 + c1 * bin_m)
-            v_face = side * (float(cv[run].max()) + half)
+            run = (cu >= frame.u0 + c0 * bin_m) & (cu < frame.u0 + c1 * bin_m) & (cv <= binned) \
+                & (cv >= binned - 2 * bin_m)
+            v_face = side * (float(cv[run].max()) + half if run.any() else binned)
             lo, hi = (v_face, v_face + thickness_m) if side > 0 else (v_face - thickness_m, v_face)
             evidence = (f"free space ends here (floor, ceiling or rays on its {'-v' if side > 0 else '+v'} side, "
                         f"none beyond): no face seen, thickness assumed")
