@@ -687,3 +687,43 @@ def test_pieces_reaching_the_floor_join_only_a_window_whose_pieces_agree_on_its_
     pieces = [(0, 0, 105, 50, 80), (0, 25, 105, 80, 105), (0, 45, 105, 105, 130)]
     apart = [edges(1.0, 1.6, 0.0, 2.1), edges(1.6, 2.1, 0.47, 2.1), edges(2.1, 2.6, 0.9, 2.1)]
     assert agreeing_pieces(pieces, apart, 0.02, 0.4) == [[0], [1], [2]]
+
+
+def _window_over_a_shadow_scene(sill_m: float | None, seed: int = 6):
+    """A 5 m wall, 0.2 m thick, both faces scanned, with an opening at u 1.2-2.4 up to z 2.1 whose
+    faces are empty from the floor up (a desk's shadow under a window on both faces: nothing
+    says on the faces where the sill is). Inside the wall's thickness the scan saw the opening's
+    jambs and head, and with `sill_m` a sill's top surface there (the jambs standing on it; the
+    wall solid below it); with None the jambs run down to the floor (a doorway)."""
+    def left_out(u, z, side):
+        return (u > 1.2) & (u < 2.4) & (z < 2.1)
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
+    rng = np.random.default_rng(seed)
+    u, z = rng.uniform(0, 5, 400_000), rng.uniform(0, 3, 400_000)
+    side = np.where(rng.random(len(u)) < 0.5, 0.1, -0.1)
+    parts = [np.c_[u, side, z][~left_out(u, z, side)]]
+    step = 0.01
+    depth = np.arange(-0.08, 0.08, step)
+    bottom = 0.0 if sill_m is None else sill_m
+    for jamb_u in (1.2, 2.4):
+        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(bottom, 2.1, step), depth))
+        parts.append(np.c_[np.full(len(zz), jamb_u), dd, zz])
+    for line_z in (2.1,) if sill_m is None else (2.1, sill_m):
+        uu, dd = (a.ravel() for a in np.meshgrid(np.arange(1.2, 2.4, step), depth))
+        parts.append(np.c_[uu, dd, np.full(len(uu), line_z)])
+    xyz = np.vstack(parts).astype(np.float32)
+    return detect_all_openings(elevation_rasters([xyz], [wall], [Storey(id="S", height=3)]), [wall])
+
+
+def test_an_opening_empty_to_the_floor_with_a_sill_line_inside_the_wall_is_a_window():
+    """Both faces are empty under a window down to the floor (a desk's shadow): the line of the
+    sill's top inside the wall, with the wall solid under it, makes it a window from that sill,
+    not a door; the same emptiness with jambs running to the floor and no sill stays a door."""
+    openings, diag = _window_over_a_shadow_scene(sill_m=0.9)
+    assert [o.kind for o in openings] == ["window"], diag["W"]["rejected"]
+    o = openings[0]
+    assert abs(o.sill_m - 0.9) < 0.03 and abs(o.sill_m + o.height_m - 2.1) < 0.03
+    assert abs(o.u_start_m - 1.2) < 0.03 and abs(o.width_m - 1.2) < 0.04
+    openings, diag = _window_over_a_shadow_scene(sill_m=None)
+    assert [o.kind for o in openings] == ["door"], diag["W"]["rejected"]
+    assert abs(openings[0].height_m - 2.1) < 0.03

@@ -44,6 +44,12 @@ from cloud2ifc.engine.core.rasters import ElevationRaster, true_runs
 #: Rows at the bottom of an elevation (floor returns) ignored when looking for occluders (m).
 _FLOOR_BAND_M = 0.06
 
+#: A line of inside points lower than this is a threshold, a skirting or floor returns, not a sill (m).
+_LOWEST_SILL_M = 0.3
+
+#: Height of the slices in which a frame's or sill's line of inside points is followed (m).
+_SLICE_M = 0.1
+
 
 def box_mean(counts: np.ndarray, window_cells: int) -> np.ndarray:
     """Mean of a non-negative whole-number image (counts, masks) in a square window of
@@ -416,7 +422,7 @@ def _widest_gap(occupied: np.ndarray) -> int:
 
 def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: float = 1.8,
                 jamb_band_m: tuple[float, float] = (1.0, 1.8), head_band_m: tuple[float, float] = (1.8, 2.6),
-                slice_m: float = 0.1, min_line_fraction: float = 0.7, max_face_fraction: float = 0.1,
+                slice_m: float = _SLICE_M, min_line_fraction: float = 0.7, max_face_fraction: float = 0.1,
                 min_line_points: float = 8.0, line_contrast: float = 3.0, max_hidden_m: float = 0.8) -> list[dict]:
     """Doorways outlined by their frame inside the wall's thickness, found from the frame alone.
 
@@ -563,6 +569,55 @@ def _line_bottom(inside: np.ndarray, a: int, b: int, lowest: int, jamb_row: int,
     return lowest + int(seen[breaks[-1] + 1] if len(breaks) else seen[0])
 
 
+def sill_line(inside: np.ndarray, cols: tuple[int, int], rows: tuple[int, int], floor_row: int, step: int,
+              min_line_points: float, max_below_fraction: float = 0.1) -> int | None:
+    """Row of a window's sill line across columns `cols` = (c0, c1) of the "inside" band, looked for
+    in rows `rows` = (lowest, highest) (exclusive end), or None when there is none; floor_row: the
+    first row above the floor's returns.
+
+    A window's sill is a line of inside points across the opening (its top surface, seen from the
+    room) with the wall solid below it: the part under the line holds (almost) no inside points.
+    A doorway has no such line: the floor runs on through it and its jambs run down to the floor.
+    The line is the lowest row (two rows pooled) of the inner columns (a fifth of the width in from
+    each side, clear of the jambs) whose points cross them with no gap wider than two `step`-cell
+    slices and hold `min_line_points`; under it, down to floor_row, the candidate's columns (the
+    jambs' lines with them) hold per row at most `max_below_fraction` of the line's points per row
+    (noise, a mixed pixel now and then)."""
+    c0, c1 = cols
+    lowest, highest = rows
+    width = c1 - c0
+    inner = inside[:, c0 + width // 5:c1 - width // 5]
+    if inner.shape[1] < 2 or highest - lowest < 2:
+        return None
+    pooled = inner[lowest:highest - 1] + inner[lowest + 1:highest]
+    points = pooled.sum(axis=1)
+    for k in np.flatnonzero(points >= min_line_points):
+        if _widest_gap(pooled[k] > 0) > 2 * step:
+            continue
+        below = inside[floor_row:lowest + k, max(c0 - 1, 0):c1 + 1].sum() / max(lowest + k - floor_row, 1)
+        if below <= max_below_fraction * points[k] / 2:
+            return lowest + k + int(inner[lowest + k + 1].sum() > inner[lowest + k].sum())
+    return None
+
+
+def _window_sill(raster: ElevationRaster, edges: dict, params: OpeningParams) -> tuple[int, float] | None:
+    """(row, height in m) of the sill line (see sill_line) of a candidate reaching the floor whose
+    refined edges are `edges` (refine_rectangle), between _LOWEST_SILL_M and min_height_m under
+    its head; None when it has none (a door)."""
+    cell = raster.grid.cell_m
+    inside = raster.faces["inside"]
+    c0, c1 = int(round(edges["u0"] / cell)), int(round(edges["u1"] / cell))
+    lowest = int(np.ceil(_LOWEST_SILL_M / cell))
+    highest = min(int((edges["z1"] - params.min_height_m) / cell), inside.shape[0])
+    row = sill_line(inside, (c0, c1), (lowest, highest), int(np.ceil(_FLOOR_BAND_M / cell)),
+                    max(1, int(round(_SLICE_M / cell))),
+                    params.min_reveal_points)
+    if row is None:
+        return None
+    profile = inside[:, c0 + (c1 - c0) // 5:c1 - (c1 - c0) // 5].sum(axis=1, dtype=np.int64)
+    return row, _reveal_position(profile, row, cell, params.min_reveal_points, 2) or (row + 0.5) * cell
+
+
 def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams = OpeningParams(),
                     covered_u: list[tuple[float, float]] = ()) -> tuple[list[Opening], dict]:
     """Openings of one wall from its elevation raster; covered_u: u intervals (m) hidden by abutting
@@ -620,6 +675,12 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
         merged.append((r0, r1, c0, c1, region, *refine(r0, r1, c0, c1, region)))
     diag["merged_pieces"] = len(pieces) - len(merged)
     for r0, r1, c0, c1, region, open_faces, e in merged:
+        if (e["z0"] <= params.door_max_sill_m and e["z1"] >= params.door_min_height_m
+                and (sill := _window_sill(raster, e, params)) is not None):
+            # a window over a shadow reaching the floor (a desk before the wall below it)
+            row, z = sill
+            region, r0 = region[max(row - r0, 0):], max(row, r0)
+            e = {**e, "z0": z, "sources": {**e["sources"], "z0": "reveal"}}
         u0, u1, z0, z1 = e["u0"], e["u1"], e["z0"], e["z1"]
         record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": round(z0, 4),
                   "height_m": round(z1 - z0, 4), "sources": e["sources"]}
