@@ -485,29 +485,34 @@ def test_a_region_is_cut_where_its_vertical_extent_jumps():
 
 
 def _recessed_door_scene(face_below_door: bool = False, points_per_metre: float = 50.0,
-                         desk_m: float | None = None, jambs_from_m: float = 0.8):
+                         desk_m: float | None = None, jambs_from_m: float = 0.8,
+                         right_jamb_from_m: float | None = None, sill_m: float | None = None):
     """A one-sided 0.3 m wall, 4 m long, whose room face (y = +0.15) was scanned only on
     u 2.6-3.4 (20 % of it: a desk and a cupboard hid the rest), with a closed leaf set back in
     its frame at u 1.5-2.3: the leaf at y = -0.05 and the frame (jambs at u 1.5 and 2.3, head
     at z 2.1) inside the wall's thickness, seen from `jambs_from_m` (0.8 m) up. face_below_door:
     the face is solid between the jambs below 0.9 m (a window whose sill is hidden instead of a
-    door). desk_m: a desk top this high stands before u 1.2-2.6, 0.1-0.6 m out from the face."""
+    door). desk_m: a desk top this high stands before u 1.2-2.6, 0.1-0.6 m out from the face.
+    right_jamb_from_m: the right jamb seen from there up instead (the leaf from the higher of the
+    two); sill_m: a line across the frame at that height inside the wall (a window's sill)."""
     step = 1 / points_per_metre
     grid_u, grid_z = np.meshgrid(np.arange(0, 4, step), np.arange(0, 3, step))
     u, z = grid_u.ravel(), grid_z.ravel()
     face = (u > 2.6) & (u < 3.4) | (face_below_door & (u > 1.5) & (u < 2.3) & (z < 0.9))
     parts = [np.c_[u[face], np.full(face.sum(), 0.15), z[face]]]
-    leaf = (u > 1.5) & (u < 2.3) & (z > jambs_from_m) & (z < 2.1)
+    jambs_from = {1.5: jambs_from_m, 2.3: jambs_from_m if right_jamb_from_m is None else right_jamb_from_m}
+    leaf = (u > 1.5) & (u < 2.3) & (z > max(jambs_from.values())) & (z < 2.1)
     parts.append(np.c_[u[leaf], np.full(leaf.sum(), -0.05), z[leaf]])
     depth = np.arange(-0.05, 0.15, step)      # reveals span the leaf's setback: a line face-on
     if desk_m is not None:
         du, dy = (a.ravel() for a in np.meshgrid(np.arange(1.2, 2.6, step), np.arange(0.25, 0.75, step)))
         parts.append(np.c_[du, dy, np.full(len(du), desk_m)])
-    for jamb_u in (1.5, 2.3):
-        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(jambs_from_m, 2.1, step), depth))
+    for jamb_u, from_m in jambs_from.items():
+        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(from_m, 2.1, step), depth))
         parts.append(np.c_[np.full(len(zz), jamb_u), dd, zz])
-    uu, dd = (a.ravel() for a in np.meshgrid(np.arange(1.5, 2.3, step), depth))
-    parts.append(np.c_[uu, dd, np.full(len(uu), 2.1)])
+    for line_z in (2.1,) if sill_m is None else (2.1, sill_m):
+        uu, dd = (a.ravel() for a in np.meshgrid(np.arange(1.5, 2.3, step), depth))
+        parts.append(np.c_[uu, dd, np.full(len(uu), line_z)])
     wall = Wall(id="W", storey_id="S", start=[0, 0], end=[4, 0], thickness=0.3, height=3)
     rasters = elevation_rasters([np.vstack(parts).astype(np.float32)], [wall], [Storey(id="S", height=3)])
     return detect_all_openings(rasters, [wall])
@@ -556,6 +561,19 @@ def test_a_frame_whose_jambs_are_seen_down_to_the_floor_is_a_door_whatever_stand
     assert abs(openings[0].u_start_m - 1.5) < 0.03 and abs(openings[0].height_m - 2.1) < 0.04
     openings, diag = _recessed_door_scene(desk_m=0.9, jambs_from_m=0.92)
     assert openings == []
+
+
+def test_a_frame_with_one_jamb_seen_to_the_floor_behind_an_open_leaf_is_a_door_unless_a_sill_crosses_it():
+    """An open leaf stands before the doorway up to 0.9 m and hides one jamb below that (its hinge
+    side); the other jamb is seen unbroken from the floor and no sill line crosses the frame: a
+    door, saying how it was decided. A line across the frame at 0.9 m with the wall empty of
+    points below it is a window's sill: no door."""
+    openings, diag = _recessed_door_scene(desk_m=0.9, jambs_from_m=0.0, right_jamb_from_m=0.92)
+    assert [o.kind for o in openings] == ["door"], diag["W"]["frames"]
+    assert abs(openings[0].u_start_m - 1.5) < 0.03 and abs(openings[0].height_m - 2.1) < 0.04
+    assert any("one jamb runs down to the floor" in a for a in openings[0].assumed)
+    openings, diag = _recessed_door_scene(desk_m=0.9, jambs_from_m=0.0, right_jamb_from_m=0.92, sill_m=0.9)
+    assert openings == [], [o.assumed for o in openings]
 
 
 def test_a_frame_over_a_solid_lower_face_or_of_a_few_points_is_no_door():

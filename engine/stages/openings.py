@@ -447,8 +447,9 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
     Returns one record per pair of neighbouring jambs: {"u_start_m", "width_m"} (m, between the
     jambs' outer lines, the reveals, at their cells' centres; frame and leaf details lie inside
     them) and either "reason" (why it is no doorway) or "height_m" (floor to the head's
-    underside: its row's centre), "jamb_points", "head_points" and "hidden_below_m" (how high
-    something stands before its lower part, 0 when nothing does)."""
+    underside: its row's centre), "jamb_points", "head_points", "hidden_below_m" (how high
+    something stands before its lower part, 0 when nothing does) and "one_jamb_to_floor" (only
+    one jamb was seen down to the floor, see _hidden_sill)."""
     cell = raster.grid.cell_m
     step = max(1, int(round(slice_m / cell)))
     inside = raster.faces["inside"]
@@ -504,7 +505,7 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
             record["reason"] = (f"no face scanned beside the jambs is empty between them (at least "
                                 f"{faces_hit:.0%} of cells hold points)")
         elif (hidden := _hidden_sill(raster, (c0, left_end, right_start, c1), below, rows.start, step,
-                                     max_hidden_m))[0] is not None:
+                                     max_hidden_m, min_line_points))[0] is not None:
             record["reason"] = hidden[0]
         else:
             jamb_points = (int(inside[rows, c0:left_end].sum()), int(inside[rows, right_start:c1].sum()))
@@ -514,12 +515,13 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
                                     f"(each needs {min_line_points:g})")
             else:
                 record.update(height_m=round((head_row + 0.5) * cell, 3), jamb_points=sum(jamb_points),
-                              head_points=head_points, hidden_below_m=round(hidden[1], 3))
+                              head_points=head_points, hidden_below_m=round(hidden[1], 3),
+                              one_jamb_to_floor=hidden[2])
     return out
 
 
 def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below: slice, jamb_row: int,
-                 step: int, max_hidden_m: float) -> tuple[str | None, float]:
+                 step: int, max_hidden_m: float, min_line_points: float) -> tuple[str | None, float, bool]:
     """Whether a door frame's lower part (rows `below`, under the jamb band that starts at row
     `jamb_row`) may hide a window's sill: (why, or None when it cannot; how high (m) something
     stands before it, 0 when nothing does). cols: (c0, left_end, right_start, c1), the jambs'
@@ -531,7 +533,9 @@ def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below
     what stands before it: a window's jambs end at its sill. Within that slice a sill and the
     occluder's edge (its mixed returns) look alike: the door is then assumed, and says so. Nor can
     it, however high that stands (an open leaf before the doorway), when both jambs' lines are seen
-    unbroken from the floor band up to the jamb band: no sill interrupts them."""
+    unbroken from the floor band up to the jamb band: no sill interrupts them; or when one is (the
+    leaf hides the other, on its hinge side) and no sill line (see sill_line) crosses between them:
+    a window's sill would end both. The third value says whether only one jamb was seen so."""
     c0, left_end, right_start, c1 = cols
     inside = raster.faces["inside"]
     jambs = (("left", (c0, left_end)), ("right", (right_start, c1)))
@@ -544,21 +548,25 @@ def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below
 
     top = top_row(left_end, right_start)
     if top == below.start:
-        return None, 0.0
+        return None, 0.0, False
     cell = raster.grid.cell_m
-    if all(_line_bottom(inside, a, b, below.start, jamb_row, step) - below.start <= step for _, (a, b) in jambs):
-        return None, top * cell
+    to_floor = [_line_bottom(inside, a, b, below.start, jamb_row, step) - below.start <= step for _, (a, b) in jambs]
+    if all(to_floor):
+        return None, top * cell, False
+    if any(to_floor) and sill_line(inside, (left_end + 1, right_start - 1), (int(np.ceil(_LOWEST_SILL_M / cell)), jamb_row),
+                                   below.start, step, min_line_points) is None:
+        return None, top * cell, True
     if top * cell > max_hidden_m:
         return (f"something stands before its lower part up to {top * cell:.2f} m (above {max_hidden_m:g} m): "
-                "a hidden sill cannot be ruled out"), top * cell
+                "a hidden sill cannot be ruled out"), top * cell, False
     for side, (a, b) in jambs:
         # the jamb may be hidden higher up by something standing before the jamb itself
         lowest_visible = max(top, top_row(a - 1, b + 1))
         end = _line_bottom(inside, a, b, lowest_visible, jamb_row, step)
         if end - lowest_visible > step:
             return (f"its {side} jamb ends at {end * cell:.2f} m, above what stands before it (up to "
-                    f"{lowest_visible * cell:.2f} m): a window's sill there cannot be ruled out"), top * cell
-    return None, top * cell
+                    f"{lowest_visible * cell:.2f} m): a window's sill there cannot be ruled out"), top * cell, False
+    return None, top * cell, False
 
 
 def _line_bottom(inside: np.ndarray, a: int, b: int, lowest: int, jamb_row: int, step: int) -> int:
@@ -570,7 +578,7 @@ def _line_bottom(inside: np.ndarray, a: int, b: int, lowest: int, jamb_row: int,
 
 
 def sill_line(inside: np.ndarray, cols: tuple[int, int], rows: tuple[int, int], floor_row: int, step: int,
-              min_line_points: float, max_below_fraction: float = 0.1) -> int | None:
+              min_line_points: float, max_below_fraction: float = 0.1, line_contrast: float = 3.0) -> int | None:
     """Row of a window's sill line across columns `cols` = (c0, c1) of the "inside" band, looked for
     in rows `rows` = (lowest, highest) (exclusive end), or None when there is none; floor_row: the
     first row above the floor's returns.
@@ -580,19 +588,23 @@ def sill_line(inside: np.ndarray, cols: tuple[int, int], rows: tuple[int, int], 
     A doorway has no such line: the floor runs on through it and its jambs run down to the floor.
     The line is the lowest row (two rows pooled) of the inner columns (a fifth of the width in from
     each side, clear of the jambs) whose points cross them with no gap wider than two `step`-cell
-    slices and hold `min_line_points`; under it, down to floor_row, the candidate's columns (the
-    jambs' lines with them) hold per row at most `max_below_fraction` of the line's points per row
-    (noise, a mixed pixel now and then)."""
+    slices and hold `min_line_points` and `line_contrast` times the median of the (pooled) rows of
+    the two slices above it (a sill stands out from the glass over it; a leaf set back in its
+    frame is a surface, not a line); under it, down to floor_row, the candidate's columns (the
+    jambs' lines with them) hold per row at most `max_below_fraction` of the line's points per
+    row (noise, a mixed pixel now and then)."""
     c0, c1 = cols
     lowest, highest = rows
     width = c1 - c0
     inner = inside[:, c0 + width // 5:c1 - width // 5]
     if inner.shape[1] < 2 or highest - lowest < 2:
         return None
-    pooled = inner[lowest:highest - 1] + inner[lowest + 1:highest]
+    # pooled pairs of rows from `lowest` up to the top (the slices above a line are looked at too)
+    pooled = inner[lowest:-1] + inner[lowest + 1:]
     points = pooled.sum(axis=1)
-    for k in np.flatnonzero(points >= min_line_points):
-        if _widest_gap(pooled[k] > 0) > 2 * step:
+    for k in np.flatnonzero(points[:highest - lowest - 1] >= min_line_points):
+        if (_widest_gap(pooled[k] > 0) > 2 * step
+                or points[k] < line_contrast * np.median(points[k + 2:k + 2 + 2 * step])):
             continue
         below = inside[floor_row:lowest + k, max(c0 - 1, 0):c1 + 1].sum() / max(lowest + k - floor_row, 1)
         if below <= max_below_fraction * points[k] / 2:
@@ -746,7 +758,7 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
         else:
             record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": 0.0,
                       "height_m": frame["height_m"], "occluded_fraction": 0.0, "reveal_edges": 3, "frame": True,
-                      "hidden_below_m": frame["hidden_below_m"]}
+                      "hidden_below_m": frame["hidden_below_m"], "one_jamb_to_floor": frame["one_jamb_to_floor"]}
             edges = {"u0": u0, "u1": u1, "z0": 0.0, "z1": frame["height_m"],
                      "sources": {"u0": "reveal", "u1": "reveal", "z0": "floor", "z1": "reveal"}}
             confidence = min(1.0, 0.85 + (0.2 if len(info["seen_faces"]) == 2 else 0.0))
@@ -781,7 +793,10 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             + ([f"no edge seen as a reveal: an opening from its empty faces and the {r['inside_points_per_m']:g} "
                 "points per metre of its outline seen inside the wall"] if r["reveal_edges"] == 0 else [])
             + ([f"its lower part hidden up to {r['hidden_below_m']:.2f} m by something before it: a door, "
-                "as its jambs run down to that"] if r.get("hidden_below_m") else [])))
+                "as its jambs run down to that"] if r.get("hidden_below_m") and not r.get("one_jamb_to_floor") else [])
+            + ([f"its lower part hidden up to {r['hidden_below_m']:.2f} m by something before it (an open leaf): "
+                "a door, as one jamb runs down to the floor and no sill line crosses it"]
+               if r.get("one_jamb_to_floor") else [])))
     diag["accepted"] = [{"id": o.id, "sources": e["sources"], "reveal_edges": r["reveal_edges"],
                          "occluded_fraction": r["occluded_fraction"]} for o, (_, r, _, e, _) in zip(openings, kept)]
     return openings, diag
