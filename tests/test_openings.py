@@ -745,3 +745,21 @@ def test_an_opening_empty_to_the_floor_with_a_sill_line_inside_the_wall_is_a_win
     openings, diag = _window_over_a_shadow_scene(sill_m=None)
     assert [o.kind for o in openings] == ["door"], diag["W"]["rejected"]
     assert abs(openings[0].height_m - 2.1) < 0.03
+
+
+def test_ceiling_returns_over_a_wall_are_not_points_seen_inside_it():
+    """A strip of a one-sided wall under the ceiling is empty on its face (2.4-2.9 m: a shadow of
+    a lamp or a beam) and shows nothing inside the wall, but the ceiling's returns lie over the
+    wall's footprint in its top rows: they are no sign the scan looked into the wall, so the strip
+    stays a shadow, not a high window."""
+    rng = np.random.default_rng(5)
+    u, z = rng.uniform(0, 5, 200_000), rng.uniform(0, 3, 200_000)
+    empty = (u > 1.5) & (u < 2.7) & (z > 2.4) & (z < 2.9)
+    face = np.c_[u, np.full(len(u), 0.15), z][~empty]
+    ceiling = np.c_[rng.uniform(0, 5, 20_000), rng.uniform(-0.15, 0.15, 20_000), rng.uniform(2.96, 3.0, 20_000)]
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.3, height=3)
+    rasters = elevation_rasters([np.vstack([face, ceiling]).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    openings, diag = detect_all_openings(rasters, [wall])
+    assert openings == [], [o.assumed for o in openings]
+    rejected = diag["W"]["rejected"][0]
+    assert rejected["inside_points_per_m"] == 0 and "a shadow" in rejected["reason"]

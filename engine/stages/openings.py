@@ -809,10 +809,14 @@ _REVEAL_REACH_M = 0.06
 def inside_points_per_m(raster: ElevationRaster, u0: float, u1: float, z0: float, z1: float) -> float:
     """Points inside the wall's thickness (the "inside" band) over an opening's rectangle u0..u1 x
     z0..z1 (m) grown by _REVEAL_REACH_M, per metre of its outline: a scan that looked into the
-    opening saw its reveals, glass or frame there; a shadow on the faces shows nothing inside."""
+    opening saw its reveals, glass or frame there; a shadow on the faces shows nothing inside.
+    The rows of the floor's and the ceiling's returns (_FLOOR_BAND_M at the bottom and the top of
+    the raster) are left out: they lie beside the wall, not inside it."""
     cell = raster.grid.cell_m
+    band = int(np.ceil(_FLOOR_BAND_M / cell))
     c0, c1 = max(int((u0 - _REVEAL_REACH_M) / cell), 0), int(np.ceil((u1 + _REVEAL_REACH_M) / cell))
-    r0, r1 = max(int((z0 - _REVEAL_REACH_M) / cell), 0), int(np.ceil((z1 + _REVEAL_REACH_M) / cell))
+    r0 = max(int((z0 - _REVEAL_REACH_M) / cell), band)
+    r1 = min(int(np.ceil((z1 + _REVEAL_REACH_M) / cell)), raster.grid.rows - band)
     points = int(raster.faces["inside"][r0:r1, c0:c1].sum())
     return points / max(2 * (u1 - u0 + z1 - z0), 1e-6)
 
