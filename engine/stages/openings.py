@@ -622,8 +622,7 @@ def _window_sill(raster: ElevationRaster, edges: dict, params: OpeningParams) ->
     lowest = int(np.ceil(_LOWEST_SILL_M / cell))
     highest = min(int((edges["z1"] - params.min_height_m) / cell), inside.shape[0])
     row = sill_line(inside, (c0, c1), (lowest, highest), int(np.ceil(_FLOOR_BAND_M / cell)),
-                    max(1, int(round(_SLICE_M / cell))),
-                    params.min_reveal_points)
+                    max(1, int(round(_SLICE_M / cell))), params.min_reveal_points)
     if row is None:
         return None
     profile = inside[:, c0 + (c1 - c0) // 5:c1 - (c1 - c0) // 5].sum(axis=1, dtype=np.int64)
