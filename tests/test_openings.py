@@ -763,3 +763,23 @@ def test_ceiling_returns_over_a_wall_are_not_points_seen_inside_it():
     assert openings == [], [o.assumed for o in openings]
     rejected = diag["W"]["rejected"][0]
     assert rejected["inside_points_per_m"] == 0 and "a shadow" in rejected["reason"]
+
+
+def test_a_face_hole_behind_which_the_scan_saw_a_surface_inside_the_wall_is_no_window():
+    """A one-sided wall's face has an empty rectangle, but the scan saw a surface 10 cm behind the
+    face's plane across it (the wall's own face, the thickness assumed for the wall being wrong
+    there): points fill the inside band over the whole rectangle, not its outline, so it is no
+    window (glass leaves sparse returns); with only a few points on its outline it is one."""
+    rng = np.random.default_rng(7)
+    u, z = rng.uniform(0, 5, 200_000), rng.uniform(0, 3, 200_000)
+    hole = (u > 1.5) & (u < 2.7) & (z > 0.9) & (z < 2.1)
+    face = np.c_[u, np.full(len(u), 0.15), z][~hole]
+    su, sz = rng.uniform(1.2, 3.0, 30_000), rng.uniform(0.6, 2.4, 30_000)
+    surface = np.c_[su, np.full(len(su), 0.05), sz]
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.3, height=3)
+    rasters = elevation_rasters([np.vstack([face, surface]).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    openings, diag = detect_all_openings(rasters, [wall])
+    assert openings == [], [o.assumed for o in openings]
+    assert any("the wall's own surface" in r["reason"] for r in diag["W"]["rejected"])
+    openings, diag = _face_hole_scene(True, (1.5, 2.7, 0.9, 2.1), reveal_points=True)
+    assert [o.kind for o in openings] == ["window"]

@@ -735,6 +735,12 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             reason = (f"its {hidden[0]} face hidden by something before it, no edge seen as reveal and "
                       f"{record['inside_points_per_m']:g} points per metre of its outline inside the wall "
                       f"(needs {params.min_inside_points_per_m:g}): a shadow")
+        if reason is None and not door and reveal_edges == 0:
+            record["inside_surface_fraction"] = round(inside_surface_fraction(raster, u0, u1, z0, z1), 3)
+            if record["inside_surface_fraction"] > params.max_inside_surface_fraction:
+                reason = (f"no edge seen as reveal and points inside the wall over "
+                          f"{record['inside_surface_fraction']:.0%} of it (at most "
+                          f"{params.max_inside_surface_fraction:.0%} for glass): the wall's own surface")
         if reason is not None:
             diag["rejected"].append({**record, "reason": reason})
             continue
@@ -818,6 +824,20 @@ def inside_points_per_m(raster: ElevationRaster, u0: float, u1: float, z0: float
     r1 = min(int(np.ceil((z1 + _REVEAL_REACH_M) / cell)), raster.grid.rows - band)
     points = int(raster.faces["inside"][r0:r1, c0:c1].sum())
     return points / max(2 * (u1 - u0 + z1 - z0), 1e-6)
+
+
+def inside_surface_fraction(raster: ElevationRaster, u0: float, u1: float, z0: float, z1: float) -> float:
+    """Share of the cells of an opening's rectangle u0..u1 x z0..z1 (m), shrunk by _REVEAL_REACH_M
+    (its reveals left out), that hold a point of the "inside" band within 10 cm: glass leaves
+    sparse returns there, a surface (the wall's face lying inside the thickness assumed for it,
+    a one-sided wall's default) fills it."""
+    cell = raster.grid.cell_m
+    c0, c1 = int(np.ceil((u0 + _REVEAL_REACH_M) / cell)), int((u1 - _REVEAL_REACH_M) / cell)
+    r0, r1 = int(np.ceil((z0 + _REVEAL_REACH_M) / cell)), int((z1 - _REVEAL_REACH_M) / cell)
+    if c1 <= c0 or r1 <= r0:
+        return 0.0
+    occupied = face_density(raster.faces["inside"], max(3, int(round(0.1 / cell)) | 1))[r0:r1, c0:c1] > 0
+    return float(occupied.mean())
 
 
 def _seen_sill(candidates: list[tuple], u0: float, u1: float, door_max_sill_m: float) -> float | None:
