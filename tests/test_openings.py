@@ -768,8 +768,9 @@ def test_ceiling_returns_over_a_wall_are_not_points_seen_inside_it():
 def test_a_face_hole_behind_which_the_scan_saw_a_surface_inside_the_wall_is_no_window():
     """A one-sided wall's face has an empty rectangle, but the scan saw a surface 10 cm behind the
     face's plane across it (the wall's own face, the thickness assumed for the wall being wrong
-    there): points fill the inside band over the whole rectangle, not its outline, so it is no
-    window (glass leaves sparse returns); with only a few points on its outline it is one."""
+    there): points fill the inside band over the whole rectangle and around it, so it is no
+    window (glass leaves sparse returns, a leaf ends at the outline); with only a few points on its
+    outline, or a surface filling the rectangle only, it is an opening."""
     rng = np.random.default_rng(7)
     u, z = rng.uniform(0, 5, 200_000), rng.uniform(0, 3, 200_000)
     hole = (u > 1.5) & (u < 2.7) & (z > 0.9) & (z < 2.1)
@@ -781,5 +782,10 @@ def test_a_face_hole_behind_which_the_scan_saw_a_surface_inside_the_wall_is_no_w
     openings, diag = detect_all_openings(rasters, [wall])
     assert openings == [], [o.assumed for o in openings]
     assert any("the wall's own surface" in r["reason"] for r in diag["W"]["rejected"])
+    # a leaf set back in its frame fills the rectangle too, but ends at its outline: an opening
+    leaf = surface[(su > 1.5) & (su < 2.7) & (sz > 0.9) & (sz < 2.1)]
+    rasters = elevation_rasters([np.vstack([face, leaf]).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    openings, diag = detect_all_openings(rasters, [wall])
+    assert len(openings) == 1 and abs(openings[0].u_start_m - 1.5) < 0.03
     openings, diag = _face_hole_scene(True, (1.5, 2.7, 0.9, 2.1), reveal_points=True)
     assert [o.kind for o in openings] == ["window"]

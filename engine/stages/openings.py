@@ -736,11 +736,12 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
                       f"{record['inside_points_per_m']:g} points per metre of its outline inside the wall "
                       f"(needs {params.min_inside_points_per_m:g}): a shadow")
         if reason is None and not door and reveal_edges == 0:
-            record["inside_surface_fraction"] = round(inside_surface_fraction(raster, u0, u1, z0, z1), 3)
-            if record["inside_surface_fraction"] > params.max_inside_surface_fraction:
-                reason = (f"no edge seen as reveal and points inside the wall over "
-                          f"{record['inside_surface_fraction']:.0%} of it (at most "
-                          f"{params.max_inside_surface_fraction:.0%} for glass): the wall's own surface")
+            inner, ring = inside_surface_fraction(raster, u0, u1, z0, z1)
+            record["inside_surface_fraction"] = [round(inner, 3), round(ring, 3)]
+            if min(inner, ring) > params.max_inside_surface_fraction:
+                reason = (f"no edge seen as reveal and points inside the wall over {inner:.0%} of it and "
+                          f"{ring:.0%} around it (at most {params.max_inside_surface_fraction:.0%} for glass, "
+                          "a leaf ends at its outline): the wall's own surface")
         if reason is not None:
             diag["rejected"].append({**record, "reason": reason})
             continue
@@ -826,18 +827,26 @@ def inside_points_per_m(raster: ElevationRaster, u0: float, u1: float, z0: float
     return points / max(2 * (u1 - u0 + z1 - z0), 1e-6)
 
 
-def inside_surface_fraction(raster: ElevationRaster, u0: float, u1: float, z0: float, z1: float) -> float:
-    """Share of the cells of an opening's rectangle u0..u1 x z0..z1 (m), shrunk by _REVEAL_REACH_M
-    (its reveals left out), that hold a point of the "inside" band within 10 cm: glass leaves
-    sparse returns there, a surface (the wall's face lying inside the thickness assumed for it,
-    a one-sided wall's default) fills it."""
+def inside_surface_fraction(raster: ElevationRaster, u0: float, u1: float, z0: float, z1: float,
+                            ring_m: float = 0.3) -> tuple[float, float]:
+    """Shares of cells holding a point of the "inside" band within 10 cm: over an opening's
+    rectangle u0..u1 x z0..z1 (m) shrunk by _REVEAL_REACH_M (its reveals left out), and over the
+    ring `ring_m` (m) wide around it beyond the reveals (within the raster). Glass leaves sparse
+    returns inside; a leaf set back in its frame fills the rectangle and ends at its outline; the
+    wall's own face lying inside the thickness assumed for it (a one-sided wall's default) fills
+    both."""
     cell = raster.grid.cell_m
-    c0, c1 = int(np.ceil((u0 + _REVEAL_REACH_M) / cell)), int((u1 - _REVEAL_REACH_M) / cell)
-    r0, r1 = int(np.ceil((z0 + _REVEAL_REACH_M) / cell)), int((z1 - _REVEAL_REACH_M) / cell)
-    if c1 <= c0 or r1 <= r0:
-        return 0.0
-    occupied = face_density(raster.faces["inside"], max(3, int(round(0.1 / cell)) | 1))[r0:r1, c0:c1] > 0
-    return float(occupied.mean())
+    occupied = face_density(raster.faces["inside"], max(3, int(round(0.1 / cell)) | 1)) > 0
+
+    def box(grow_m: float) -> tuple[slice, slice]:
+        return (slice(max(int(np.ceil((z0 - grow_m) / cell)), 0), max(int((z1 + grow_m) / cell), 0)),
+                slice(max(int(np.ceil((u0 - grow_m) / cell)), 0), max(int((u1 + grow_m) / cell), 0)))
+
+    inner = occupied[box(-_REVEAL_REACH_M)]
+    near, outer = occupied[box(_REVEAL_REACH_M)], occupied[box(_REVEAL_REACH_M + ring_m)]
+    ring_cells = outer.size - near.size
+    ring = (int(outer.sum()) - int(near.sum())) / ring_cells if ring_cells > 0 else 0.0
+    return (float(inner.mean()) if inner.size else 0.0), ring
 
 
 def _seen_sill(candidates: list[tuple], u0: float, u1: float, door_max_sill_m: float) -> float | None:
