@@ -485,29 +485,34 @@ def test_a_region_is_cut_where_its_vertical_extent_jumps():
 
 
 def _recessed_door_scene(face_below_door: bool = False, points_per_metre: float = 50.0,
-                         desk_m: float | None = None, jambs_from_m: float = 0.8):
+                         desk_m: float | None = None, jambs_from_m: float = 0.8,
+                         right_jamb_from_m: float | None = None, sill_m: float | None = None):
     """A one-sided 0.3 m wall, 4 m long, whose room face (y = +0.15) was scanned only on
     u 2.6-3.4 (20 % of it: a desk and a cupboard hid the rest), with a closed leaf set back in
     its frame at u 1.5-2.3: the leaf at y = -0.05 and the frame (jambs at u 1.5 and 2.3, head
     at z 2.1) inside the wall's thickness, seen from `jambs_from_m` (0.8 m) up. face_below_door:
     the face is solid between the jambs below 0.9 m (a window whose sill is hidden instead of a
-    door). desk_m: a desk top this high stands before u 1.2-2.6, 0.1-0.6 m out from the face."""
+    door). desk_m: a desk top this high stands before u 1.2-2.6, 0.1-0.6 m out from the face.
+    right_jamb_from_m: the right jamb seen from there up instead (the leaf from the higher of the
+    two); sill_m: a line across the frame at that height inside the wall (a window's sill)."""
     step = 1 / points_per_metre
     grid_u, grid_z = np.meshgrid(np.arange(0, 4, step), np.arange(0, 3, step))
     u, z = grid_u.ravel(), grid_z.ravel()
     face = (u > 2.6) & (u < 3.4) | (face_below_door & (u > 1.5) & (u < 2.3) & (z < 0.9))
     parts = [np.c_[u[face], np.full(face.sum(), 0.15), z[face]]]
-    leaf = (u > 1.5) & (u < 2.3) & (z > jambs_from_m) & (z < 2.1)
+    jambs_from = {1.5: jambs_from_m, 2.3: jambs_from_m if right_jamb_from_m is None else right_jamb_from_m}
+    leaf = (u > 1.5) & (u < 2.3) & (z > max(jambs_from.values())) & (z < 2.1)
     parts.append(np.c_[u[leaf], np.full(leaf.sum(), -0.05), z[leaf]])
     depth = np.arange(-0.05, 0.15, step)      # reveals span the leaf's setback: a line face-on
     if desk_m is not None:
         du, dy = (a.ravel() for a in np.meshgrid(np.arange(1.2, 2.6, step), np.arange(0.25, 0.75, step)))
         parts.append(np.c_[du, dy, np.full(len(du), desk_m)])
-    for jamb_u in (1.5, 2.3):
-        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(jambs_from_m, 2.1, step), depth))
+    for jamb_u, from_m in jambs_from.items():
+        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(from_m, 2.1, step), depth))
         parts.append(np.c_[np.full(len(zz), jamb_u), dd, zz])
-    uu, dd = (a.ravel() for a in np.meshgrid(np.arange(1.5, 2.3, step), depth))
-    parts.append(np.c_[uu, dd, np.full(len(uu), 2.1)])
+    for line_z in (2.1,) if sill_m is None else (2.1, sill_m):
+        uu, dd = (a.ravel() for a in np.meshgrid(np.arange(1.5, 2.3, step), depth))
+        parts.append(np.c_[uu, dd, np.full(len(uu), line_z)])
     wall = Wall(id="W", storey_id="S", start=[0, 0], end=[4, 0], thickness=0.3, height=3)
     rasters = elevation_rasters([np.vstack(parts).astype(np.float32)], [wall], [Storey(id="S", height=3)])
     return detect_all_openings(rasters, [wall])
@@ -556,6 +561,19 @@ def test_a_frame_whose_jambs_are_seen_down_to_the_floor_is_a_door_whatever_stand
     assert abs(openings[0].u_start_m - 1.5) < 0.03 and abs(openings[0].height_m - 2.1) < 0.04
     openings, diag = _recessed_door_scene(desk_m=0.9, jambs_from_m=0.92)
     assert openings == []
+
+
+def test_a_frame_with_one_jamb_seen_to_the_floor_behind_an_open_leaf_is_a_door_unless_a_sill_crosses_it():
+    """An open leaf stands before the doorway up to 0.9 m and hides one jamb below that (its hinge
+    side); the other jamb is seen unbroken from the floor and no sill line crosses the frame: a
+    door, saying how it was decided. A line across the frame at 0.9 m with the wall empty of
+    points below it is a window's sill: no door."""
+    openings, diag = _recessed_door_scene(desk_m=0.9, jambs_from_m=0.0, right_jamb_from_m=0.92)
+    assert [o.kind for o in openings] == ["door"], diag["W"]["frames"]
+    assert abs(openings[0].u_start_m - 1.5) < 0.03 and abs(openings[0].height_m - 2.1) < 0.04
+    assert any("one jamb runs down to the floor" in a for a in openings[0].assumed)
+    openings, diag = _recessed_door_scene(desk_m=0.9, jambs_from_m=0.0, right_jamb_from_m=0.92, sill_m=0.9)
+    assert openings == [], [o.assumed for o in openings]
 
 
 def test_a_frame_over_a_solid_lower_face_or_of_a_few_points_is_no_door():
@@ -687,3 +705,87 @@ def test_pieces_reaching_the_floor_join_only_a_window_whose_pieces_agree_on_its_
     pieces = [(0, 0, 105, 50, 80), (0, 25, 105, 80, 105), (0, 45, 105, 105, 130)]
     apart = [edges(1.0, 1.6, 0.0, 2.1), edges(1.6, 2.1, 0.47, 2.1), edges(2.1, 2.6, 0.9, 2.1)]
     assert agreeing_pieces(pieces, apart, 0.02, 0.4) == [[0], [1], [2]]
+
+
+def _window_over_a_shadow_scene(sill_m: float | None, seed: int = 6):
+    """A 5 m wall, 0.2 m thick, both faces scanned, with an opening at u 1.2-2.4 up to z 2.1 whose
+    faces are empty from the floor up (a desk's shadow under a window on both faces: nothing
+    says on the faces where the sill is). Inside the wall's thickness the scan saw the opening's
+    jambs and head, and with `sill_m` a sill's top surface there (the jambs standing on it; the
+    wall solid below it); with None the jambs run down to the floor (a doorway)."""
+    def left_out(u, z, side):
+        return (u > 1.2) & (u < 2.4) & (z < 2.1)
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
+    rng = np.random.default_rng(seed)
+    u, z = rng.uniform(0, 5, 400_000), rng.uniform(0, 3, 400_000)
+    side = np.where(rng.random(len(u)) < 0.5, 0.1, -0.1)
+    parts = [np.c_[u, side, z][~left_out(u, z, side)]]
+    step = 0.01
+    depth = np.arange(-0.08, 0.08, step)
+    bottom = 0.0 if sill_m is None else sill_m
+    for jamb_u in (1.2, 2.4):
+        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(bottom, 2.1, step), depth))
+        parts.append(np.c_[np.full(len(zz), jamb_u), dd, zz])
+    for line_z in (2.1,) if sill_m is None else (2.1, sill_m):
+        uu, dd = (a.ravel() for a in np.meshgrid(np.arange(1.2, 2.4, step), depth))
+        parts.append(np.c_[uu, dd, np.full(len(uu), line_z)])
+    xyz = np.vstack(parts).astype(np.float32)
+    return detect_all_openings(elevation_rasters([xyz], [wall], [Storey(id="S", height=3)]), [wall])
+
+
+def test_an_opening_empty_to_the_floor_with_a_sill_line_inside_the_wall_is_a_window():
+    """Both faces are empty under a window down to the floor (a desk's shadow): the line of the
+    sill's top inside the wall, with the wall solid under it, makes it a window from that sill,
+    not a door; the same emptiness with jambs running to the floor and no sill stays a door."""
+    openings, diag = _window_over_a_shadow_scene(sill_m=0.9)
+    assert [o.kind for o in openings] == ["window"], diag["W"]["rejected"]
+    o = openings[0]
+    assert abs(o.sill_m - 0.9) < 0.03 and abs(o.sill_m + o.height_m - 2.1) < 0.03
+    assert abs(o.u_start_m - 1.2) < 0.03 and abs(o.width_m - 1.2) < 0.04
+    openings, diag = _window_over_a_shadow_scene(sill_m=None)
+    assert [o.kind for o in openings] == ["door"], diag["W"]["rejected"]
+    assert abs(openings[0].height_m - 2.1) < 0.03
+
+
+def test_ceiling_returns_over_a_wall_are_not_points_seen_inside_it():
+    """A strip of a one-sided wall under the ceiling is empty on its face (2.4-2.9 m: a shadow of
+    a lamp or a beam) and shows nothing inside the wall, but the ceiling's returns lie over the
+    wall's footprint in its top rows: they are no sign the scan looked into the wall, so the strip
+    stays a shadow, not a high window."""
+    rng = np.random.default_rng(5)
+    u, z = rng.uniform(0, 5, 200_000), rng.uniform(0, 3, 200_000)
+    empty = (u > 1.5) & (u < 2.7) & (z > 2.4) & (z < 2.9)
+    face = np.c_[u, np.full(len(u), 0.15), z][~empty]
+    ceiling = np.c_[rng.uniform(0, 5, 20_000), rng.uniform(-0.15, 0.15, 20_000), rng.uniform(2.96, 3.0, 20_000)]
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.3, height=3)
+    rasters = elevation_rasters([np.vstack([face, ceiling]).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    openings, diag = detect_all_openings(rasters, [wall])
+    assert openings == [], [o.assumed for o in openings]
+    rejected = diag["W"]["rejected"][0]
+    assert rejected["inside_points_per_m"] == 0 and "a shadow" in rejected["reason"]
+
+
+def test_a_face_hole_behind_which_the_scan_saw_a_surface_inside_the_wall_is_no_window():
+    """A one-sided wall's face has an empty rectangle, but the scan saw a surface 10 cm behind the
+    face's plane across it (the wall's own face, the thickness assumed for the wall being wrong
+    there): points fill the inside band over the whole rectangle and around it, so it is no
+    window (glass leaves sparse returns, a leaf ends at the outline); with only a few points on its
+    outline, or a surface filling the rectangle only, it is an opening."""
+    rng = np.random.default_rng(7)
+    u, z = rng.uniform(0, 5, 200_000), rng.uniform(0, 3, 200_000)
+    hole = (u > 1.5) & (u < 2.7) & (z > 0.9) & (z < 2.1)
+    face = np.c_[u, np.full(len(u), 0.15), z][~hole]
+    su, sz = rng.uniform(1.2, 3.0, 30_000), rng.uniform(0.6, 2.4, 30_000)
+    surface = np.c_[su, np.full(len(su), 0.05), sz]
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.3, height=3)
+    rasters = elevation_rasters([np.vstack([face, surface]).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    openings, diag = detect_all_openings(rasters, [wall])
+    assert openings == [], [o.assumed for o in openings]
+    assert any("the wall's own surface" in r["reason"] for r in diag["W"]["rejected"])
+    # a leaf set back in its frame fills the rectangle too, but ends at its outline: an opening
+    leaf = surface[(su > 1.5) & (su < 2.7) & (sz > 0.9) & (sz < 2.1)]
+    rasters = elevation_rasters([np.vstack([face, leaf]).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    openings, diag = detect_all_openings(rasters, [wall])
+    assert len(openings) == 1 and abs(openings[0].u_start_m - 1.5) < 0.03
+    openings, diag = _face_hole_scene(True, (1.5, 2.7, 0.9, 2.1), reveal_points=True)
+    assert [o.kind for o in openings] == ["window"]

@@ -44,6 +44,12 @@ from cloud2ifc.engine.core.rasters import ElevationRaster, true_runs
 #: Rows at the bottom of an elevation (floor returns) ignored when looking for occluders (m).
 _FLOOR_BAND_M = 0.06
 
+#: A line of inside points lower than this is a threshold, a skirting or floor returns, not a sill (m).
+_LOWEST_SILL_M = 0.3
+
+#: Height of the slices in which a frame's or sill's line of inside points is followed (m).
+_SLICE_M = 0.1
+
 
 def box_mean(counts: np.ndarray, window_cells: int) -> np.ndarray:
     """Mean of a non-negative whole-number image (counts, masks) in a square window of
@@ -416,7 +422,7 @@ def _widest_gap(occupied: np.ndarray) -> int:
 
 def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: float = 1.8,
                 jamb_band_m: tuple[float, float] = (1.0, 1.8), head_band_m: tuple[float, float] = (1.8, 2.6),
-                slice_m: float = 0.1, min_line_fraction: float = 0.7, max_face_fraction: float = 0.1,
+                slice_m: float = _SLICE_M, min_line_fraction: float = 0.7, max_face_fraction: float = 0.1,
                 min_line_points: float = 8.0, line_contrast: float = 3.0, max_hidden_m: float = 0.8) -> list[dict]:
     """Doorways outlined by their frame inside the wall's thickness, found from the frame alone.
 
@@ -441,8 +447,9 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
     Returns one record per pair of neighbouring jambs: {"u_start_m", "width_m"} (m, between the
     jambs' outer lines, the reveals, at their cells' centres; frame and leaf details lie inside
     them) and either "reason" (why it is no doorway) or "height_m" (floor to the head's
-    underside: its row's centre), "jamb_points", "head_points" and "hidden_below_m" (how high
-    something stands before its lower part, 0 when nothing does)."""
+    underside: its row's centre), "jamb_points", "head_points", "hidden_below_m" (how high
+    something stands before its lower part, 0 when nothing does) and "one_jamb_to_floor" (only
+    one jamb was seen down to the floor, see _hidden_sill)."""
     cell = raster.grid.cell_m
     step = max(1, int(round(slice_m / cell)))
     inside = raster.faces["inside"]
@@ -498,7 +505,7 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
             record["reason"] = (f"no face scanned beside the jambs is empty between them (at least "
                                 f"{faces_hit:.0%} of cells hold points)")
         elif (hidden := _hidden_sill(raster, (c0, left_end, right_start, c1), below, rows.start, step,
-                                     max_hidden_m))[0] is not None:
+                                     max_hidden_m, min_line_points))[0] is not None:
             record["reason"] = hidden[0]
         else:
             jamb_points = (int(inside[rows, c0:left_end].sum()), int(inside[rows, right_start:c1].sum()))
@@ -508,12 +515,13 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
                                     f"(each needs {min_line_points:g})")
             else:
                 record.update(height_m=round((head_row + 0.5) * cell, 3), jamb_points=sum(jamb_points),
-                              head_points=head_points, hidden_below_m=round(hidden[1], 3))
+                              head_points=head_points, hidden_below_m=round(hidden[1], 3),
+                              one_jamb_to_floor=hidden[2])
     return out
 
 
 def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below: slice, jamb_row: int,
-                 step: int, max_hidden_m: float) -> tuple[str | None, float]:
+                 step: int, max_hidden_m: float, min_line_points: float) -> tuple[str | None, float, bool]:
     """Whether a door frame's lower part (rows `below`, under the jamb band that starts at row
     `jamb_row`) may hide a window's sill: (why, or None when it cannot; how high (m) something
     stands before it, 0 when nothing does). cols: (c0, left_end, right_start, c1), the jambs'
@@ -525,7 +533,9 @@ def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below
     what stands before it: a window's jambs end at its sill. Within that slice a sill and the
     occluder's edge (its mixed returns) look alike: the door is then assumed, and says so. Nor can
     it, however high that stands (an open leaf before the doorway), when both jambs' lines are seen
-    unbroken from the floor band up to the jamb band: no sill interrupts them."""
+    unbroken from the floor band up to the jamb band: no sill interrupts them; or when one is (the
+    leaf hides the other, on its hinge side) and no sill line (see sill_line) crosses between them:
+    a window's sill would end both. The third value says whether only one jamb was seen so."""
     c0, left_end, right_start, c1 = cols
     inside = raster.faces["inside"]
     jambs = (("left", (c0, left_end)), ("right", (right_start, c1)))
@@ -538,21 +548,25 @@ def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below
 
     top = top_row(left_end, right_start)
     if top == below.start:
-        return None, 0.0
+        return None, 0.0, False
     cell = raster.grid.cell_m
-    if all(_line_bottom(inside, a, b, below.start, jamb_row, step) - below.start <= step for _, (a, b) in jambs):
-        return None, top * cell
+    to_floor = [_line_bottom(inside, a, b, below.start, jamb_row, step) - below.start <= step for _, (a, b) in jambs]
+    if all(to_floor):
+        return None, top * cell, False
+    if any(to_floor) and sill_line(inside, (left_end + 1, right_start - 1), (int(np.ceil(_LOWEST_SILL_M / cell)), jamb_row),
+                                   below.start, step, min_line_points) is None:
+        return None, top * cell, True
     if top * cell > max_hidden_m:
         return (f"something stands before its lower part up to {top * cell:.2f} m (above {max_hidden_m:g} m): "
-                "a hidden sill cannot be ruled out"), top * cell
+                "a hidden sill cannot be ruled out"), top * cell, False
     for side, (a, b) in jambs:
         # the jamb may be hidden higher up by something standing before the jamb itself
         lowest_visible = max(top, top_row(a - 1, b + 1))
         end = _line_bottom(inside, a, b, lowest_visible, jamb_row, step)
         if end - lowest_visible > step:
             return (f"its {side} jamb ends at {end * cell:.2f} m, above what stands before it (up to "
-                    f"{lowest_visible * cell:.2f} m): a window's sill there cannot be ruled out"), top * cell
-    return None, top * cell
+                    f"{lowest_visible * cell:.2f} m): a window's sill there cannot be ruled out"), top * cell, False
+    return None, top * cell, False
 
 
 def _line_bottom(inside: np.ndarray, a: int, b: int, lowest: int, jamb_row: int, step: int) -> int:
@@ -561,6 +575,58 @@ def _line_bottom(inside: np.ndarray, a: int, b: int, lowest: int, jamb_row: int,
     seen = np.r_[np.flatnonzero(inside[lowest:jamb_row, max(a - 1, 0):b + 1].any(axis=1)), jamb_row - lowest]
     breaks = np.flatnonzero(np.diff(seen) > step)
     return lowest + int(seen[breaks[-1] + 1] if len(breaks) else seen[0])
+
+
+def sill_line(inside: np.ndarray, cols: tuple[int, int], rows: tuple[int, int], floor_row: int, step: int,
+              min_line_points: float, max_below_fraction: float = 0.1, line_contrast: float = 3.0) -> int | None:
+    """Row of a window's sill line across columns `cols` = (c0, c1) of the "inside" band, looked for
+    in rows `rows` = (lowest, highest) (exclusive end), or None when there is none; floor_row: the
+    first row above the floor's returns.
+
+    A window's sill is a line of inside points across the opening (its top surface, seen from the
+    room) with the wall solid below it: the part under the line holds (almost) no inside points.
+    A doorway has no such line: the floor runs on through it and its jambs run down to the floor.
+    The line is the lowest row (two rows pooled) of the inner columns (a fifth of the width in from
+    each side, clear of the jambs) whose points cross them with no gap wider than two `step`-cell
+    slices and hold `min_line_points` and `line_contrast` times the median of the (pooled) rows of
+    the two slices above it (a sill stands out from the glass over it; a leaf set back in its
+    frame is a surface, not a line); under it, down to floor_row, the candidate's columns (the
+    jambs' lines with them) hold per row at most `max_below_fraction` of the line's points per
+    row (noise, a mixed pixel now and then)."""
+    c0, c1 = cols
+    lowest, highest = rows
+    width = c1 - c0
+    inner = inside[:, c0 + width // 5:c1 - width // 5]
+    if inner.shape[1] < 2 or highest - lowest < 2:
+        return None
+    # pooled pairs of rows from `lowest` up to the top (the slices above a line are looked at too)
+    pooled = inner[lowest:-1] + inner[lowest + 1:]
+    points = pooled.sum(axis=1)
+    for k in np.flatnonzero(points[:highest - lowest - 1] >= min_line_points):
+        if (_widest_gap(pooled[k] > 0) > 2 * step
+                or points[k] < line_contrast * np.median(points[k + 2:k + 2 + 2 * step])):
+            continue
+        below = inside[floor_row:lowest + k, max(c0 - 1, 0):c1 + 1].sum() / max(lowest + k - floor_row, 1)
+        if below <= max_below_fraction * points[k] / 2:
+            return lowest + k + int(inner[lowest + k + 1].sum() > inner[lowest + k].sum())
+    return None
+
+
+def _window_sill(raster: ElevationRaster, edges: dict, params: OpeningParams) -> tuple[int, float] | None:
+    """(row, height in m) of the sill line (see sill_line) of a candidate reaching the floor whose
+    refined edges are `edges` (refine_rectangle), between _LOWEST_SILL_M and min_height_m under
+    its head; None when it has none (a door)."""
+    cell = raster.grid.cell_m
+    inside = raster.faces["inside"]
+    c0, c1 = int(round(edges["u0"] / cell)), int(round(edges["u1"] / cell))
+    lowest = int(np.ceil(_LOWEST_SILL_M / cell))
+    highest = min(int((edges["z1"] - params.min_height_m) / cell), inside.shape[0])
+    row = sill_line(inside, (c0, c1), (lowest, highest), int(np.ceil(_FLOOR_BAND_M / cell)),
+                    max(1, int(round(_SLICE_M / cell))), params.min_reveal_points)
+    if row is None:
+        return None
+    profile = inside[:, c0 + (c1 - c0) // 5:c1 - (c1 - c0) // 5].sum(axis=1, dtype=np.int64)
+    return row, _reveal_position(profile, row, cell, params.min_reveal_points, 2) or (row + 0.5) * cell
 
 
 def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams = OpeningParams(),
@@ -620,6 +686,12 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
         merged.append((r0, r1, c0, c1, region, *refine(r0, r1, c0, c1, region)))
     diag["merged_pieces"] = len(pieces) - len(merged)
     for r0, r1, c0, c1, region, open_faces, e in merged:
+        if (e["z0"] <= params.door_max_sill_m and e["z1"] >= params.door_min_height_m
+                and (sill := _window_sill(raster, e, params)) is not None):
+            # a window over a shadow reaching the floor (a desk before the wall below it)
+            row, z = sill
+            region, r0 = region[max(row - r0, 0):], max(row, r0)
+            e = {**e, "z0": z, "sources": {**e["sources"], "z0": "reveal"}}
         u0, u1, z0, z1 = e["u0"], e["u1"], e["z0"], e["z1"]
         record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": round(z0, 4),
                   "height_m": round(z1 - z0, 4), "sources": e["sources"]}
@@ -663,6 +735,13 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             reason = (f"its {hidden[0]} face hidden by something before it, no edge seen as reveal and "
                       f"{record['inside_points_per_m']:g} points per metre of its outline inside the wall "
                       f"(needs {params.min_inside_points_per_m:g}): a shadow")
+        if reason is None and not door and reveal_edges == 0:
+            inner, ring = inside_surface_fraction(raster, u0, u1, z0, z1)
+            record["inside_surface_fraction"] = [round(inner, 3), round(ring, 3)]
+            if min(inner, ring) > params.max_inside_surface_fraction:
+                reason = (f"no edge seen as reveal and points inside the wall over {inner:.0%} of it and "
+                          f"{ring:.0%} around it (at most {params.max_inside_surface_fraction:.0%} for glass, "
+                          "a leaf ends at its outline): the wall's own surface")
         if reason is not None:
             diag["rejected"].append({**record, "reason": reason})
             continue
@@ -685,7 +764,7 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
         else:
             record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": 0.0,
                       "height_m": frame["height_m"], "occluded_fraction": 0.0, "reveal_edges": 3, "frame": True,
-                      "hidden_below_m": frame["hidden_below_m"]}
+                      "hidden_below_m": frame["hidden_below_m"], "one_jamb_to_floor": frame["one_jamb_to_floor"]}
             edges = {"u0": u0, "u1": u1, "z0": 0.0, "z1": frame["height_m"],
                      "sources": {"u0": "reveal", "u1": "reveal", "z0": "floor", "z1": "reveal"}}
             confidence = min(1.0, 0.85 + (0.2 if len(info["seen_faces"]) == 2 else 0.0))
@@ -720,7 +799,10 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             + ([f"no edge seen as a reveal: an opening from its empty faces and the {r['inside_points_per_m']:g} "
                 "points per metre of its outline seen inside the wall"] if r["reveal_edges"] == 0 else [])
             + ([f"its lower part hidden up to {r['hidden_below_m']:.2f} m by something before it: a door, "
-                "as its jambs run down to that"] if r.get("hidden_below_m") else [])))
+                "as its jambs run down to that"] if r.get("hidden_below_m") and not r.get("one_jamb_to_floor") else [])
+            + ([f"its lower part hidden up to {r['hidden_below_m']:.2f} m by something before it (an open leaf): "
+                "a door, as one jamb runs down to the floor and no sill line crosses it"]
+               if r.get("one_jamb_to_floor") else [])))
     diag["accepted"] = [{"id": o.id, "sources": e["sources"], "reveal_edges": r["reveal_edges"],
                          "occluded_fraction": r["occluded_fraction"]} for o, (_, r, _, e, _) in zip(openings, kept)]
     return openings, diag
@@ -733,12 +815,38 @@ _REVEAL_REACH_M = 0.06
 def inside_points_per_m(raster: ElevationRaster, u0: float, u1: float, z0: float, z1: float) -> float:
     """Points inside the wall's thickness (the "inside" band) over an opening's rectangle u0..u1 x
     z0..z1 (m) grown by _REVEAL_REACH_M, per metre of its outline: a scan that looked into the
-    opening saw its reveals, glass or frame there; a shadow on the faces shows nothing inside."""
+    opening saw its reveals, glass or frame there; a shadow on the faces shows nothing inside.
+    The rows of the floor's and the ceiling's returns (_FLOOR_BAND_M at the bottom and the top of
+    the raster) are left out: they lie beside the wall, not inside it."""
     cell = raster.grid.cell_m
+    band = int(np.ceil(_FLOOR_BAND_M / cell))
     c0, c1 = max(int((u0 - _REVEAL_REACH_M) / cell), 0), int(np.ceil((u1 + _REVEAL_REACH_M) / cell))
-    r0, r1 = max(int((z0 - _REVEAL_REACH_M) / cell), 0), int(np.ceil((z1 + _REVEAL_REACH_M) / cell))
+    r0 = max(int((z0 - _REVEAL_REACH_M) / cell), band)
+    r1 = min(int(np.ceil((z1 + _REVEAL_REACH_M) / cell)), raster.grid.rows - band)
     points = int(raster.faces["inside"][r0:r1, c0:c1].sum())
     return points / max(2 * (u1 - u0 + z1 - z0), 1e-6)
+
+
+def inside_surface_fraction(raster: ElevationRaster, u0: float, u1: float, z0: float, z1: float,
+                            ring_m: float = 0.3) -> tuple[float, float]:
+    """Shares of cells holding a point of the "inside" band within 10 cm: over an opening's
+    rectangle u0..u1 x z0..z1 (m) shrunk by _REVEAL_REACH_M (its reveals left out), and over the
+    ring `ring_m` (m) wide around it beyond the reveals (within the raster). Glass leaves sparse
+    returns inside; a leaf set back in its frame fills the rectangle and ends at its outline; the
+    wall's own face lying inside the thickness assumed for it (a one-sided wall's default) fills
+    both."""
+    cell = raster.grid.cell_m
+    occupied = face_density(raster.faces["inside"], max(3, int(round(0.1 / cell)) | 1)) > 0
+
+    def box(grow_m: float) -> tuple[slice, slice]:
+        return (slice(max(int(np.ceil((z0 - grow_m) / cell)), 0), max(int((z1 + grow_m) / cell), 0)),
+                slice(max(int(np.ceil((u0 - grow_m) / cell)), 0), max(int((u1 + grow_m) / cell), 0)))
+
+    inner = occupied[box(-_REVEAL_REACH_M)]
+    near, outer = occupied[box(_REVEAL_REACH_M)], occupied[box(_REVEAL_REACH_M + ring_m)]
+    ring_cells = outer.size - near.size
+    ring = (int(outer.sum()) - int(near.sum())) / ring_cells if ring_cells > 0 else 0.0
+    return (float(inner.mean()) if inner.size else 0.0), ring
 
 
 def _seen_sill(candidates: list[tuple], u0: float, u1: float, door_max_sill_m: float) -> float | None:
