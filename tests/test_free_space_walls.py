@@ -7,7 +7,9 @@ import pytest
 
 from cloud2ifc.engine.core.rasters import Grid
 from cloud2ifc.engine.stages.walls.accumulate import FamilyFrame
-from cloud2ifc.engine.stages.walls.freespace import StationReach, free_space_walls, station_reach
+from cloud2ifc.engine.stages.walls.freespace import (
+    StationReach, free_space_walls, onto_walls_above_or_below, station_reach,
+)
 from cloud2ifc.engine.stages.walls.joining import WallDraft
 from cloud2ifc.engine.stages.walls.pairing import WallPiece
 
@@ -86,3 +88,26 @@ def test_no_wall_where_a_candidate_stands_free_space_goes_on_or_no_wall_meets_it
     # with only the wall at y = 0 the lines at y = 4, x = 0 and x = 6 have an end on no wall
     found, evidence = _candidates(_three_walls()[:1], _slanted_room(), _all_round())
     assert found == [] and sum("meets no wall" in e["kept"] for e in evidence) == 3
+
+
+def test_a_wall_placed_on_the_free_space_moves_onto_the_measured_wall_of_the_storey_above():
+    """The free space's edge is a poor line (furniture along the wall, rays and the mask's closing
+    crossing its face): the same facade measured a storey up, 16 cm off, places it; a wall of the
+    storey above 0.8 m away, or one with no face measured, does not."""
+    found, _ = _candidates(_three_walls(), _slanted_room(), _all_round())
+    placed = found[0]
+    y_placed = float(placed.start[1])
+    above = _draft(0, -0.1, 6.1, y_placed - 0.16 - 0.13, y_placed - 0.16 + 0.13, True, False)   # 0.26 m, measured inner face
+    far = _draft(0, -0.1, 6.1, y_placed + 0.8 - 0.1, y_placed + 0.8 + 0.1, True, True)
+    moves = onto_walls_above_or_below([_three_walls() + [placed], [above, far]], [[placed], []])
+    assert list(moves) == [0] and moves[0][0]["shift_m"] == pytest.approx(-0.16, abs=0.005)   # into the room
+    assert placed.start[1] == pytest.approx(y_placed - 0.16, abs=0.005)
+    assert placed.end[1] == pytest.approx(y_placed - 0.16, abs=0.005)
+    assert placed.thickness == pytest.approx(0.26) and placed.piece.thickness == pytest.approx(0.26)
+
+    found, _ = _candidates(_three_walls(), _slanted_room(), _all_round())
+    alone = found[0]
+    unseen = _draft(0, -0.1, 6.1, y_placed - 0.3, y_placed, False, False)
+    unseen.piece.support = 0
+    assert onto_walls_above_or_below([[alone], [far, unseen]], [[alone], []]) == {}
+    assert alone.start[1] == pytest.approx(y_placed)

@@ -46,7 +46,7 @@ from cloud2ifc.engine.stages.walls.merging import (
 )
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
 from cloud2ifc.engine.stages.walls.evidence import ray_free_space, scan_stations, station_storeys
-from cloud2ifc.engine.stages.walls.freespace import free_space_walls, station_reach
+from cloud2ifc.engine.stages.walls.freespace import free_space_walls, onto_walls_above_or_below, station_reach
 from cloud2ifc.engine.stages.walls.selection import Evidence, closed_mask, decide_walls
 from shapely.geometry import Polygon
 
@@ -128,7 +128,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     rays = _station_rays(points, storeys, surfaces, warnings, diag, FREE_SPACE_MIN_RAYS * scale) \
         if p.select_by_rooms else None
     on_plan = storey_regions(surfaces, STOREY_WALL_REACH_M)   # per storey, where its walls may stand
-    walls = []
+    decided = []   # per storey: (storey, its drafts, its room polygon, its drafts placed on the free space)
     for s_index, (storey, level) in enumerate(zip(storeys, surfaces.levels)):
         room = storey_cover(level)   # the floor under its ceiling: not the terrain or a terrace beside it
         inside = footprint_mask(room)
@@ -213,6 +213,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
             evidence, ray_free = rays.storey(s_index, sgrid)
             evidence = dataclasses.replace(evidence, band_density=plan[storey.id].density, band_grid=plan[storey.id].grid)
             free, why = _storey_free_space(level, below, (evidence, ray_free))
+            found = []
             if free is not None:   # walls no face was found for, where the free space ends
                 main = [k for k, f in enumerate(frames) if min(abs((f.angle_deg - dominant - a + 90.0) % 180.0 - 90.0)
                                                                for a in (0.0, 90.0)) <= 2 * p.angle_tolerance_deg]
@@ -224,6 +225,14 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         join_walls(drafts, p.join_tolerance_m)
         if p.select_by_rooms:
             drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, free, why, sgrid, p, evidence)
+        kept = {id(d) for d in drafts}
+        decided.append((storey, drafts, room_polygon, [d for d in found if id(d) in kept] if p.select_by_rooms else []))
+    for s_index, moves in onto_walls_above_or_below([d for _, d, _, _ in decided], [f for *_, f in decided]).items():
+        storey, drafts = decided[s_index][:2]
+        diag[storey.id]["free_space_stacked"] = moves
+        join_walls(drafts, p.join_tolerance_m)   # the crossing walls' ends follow the moved wall
+    walls = []
+    for storey, drafts, room_polygon, _ in decided:
         footprint = footprint_polygon(drafts, room_polygon)
         for w in drafts:
             w.external = is_exterior(w, footprint)

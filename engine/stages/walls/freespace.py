@@ -226,3 +226,45 @@ def _end_on_a_wall(point: np.ndarray, direction: np.ndarray, crossing: list[Wall
         if -gap_m <= along <= d.length + gap_m and distance < best_distance:
             best, best_distance = meet, distance
     return best
+
+
+def onto_walls_above_or_below(storeys: list[list[WallDraft]], placed: list[list[WallDraft]],
+                              max_shift_m: float = 0.6, min_overlap: float = 0.5,
+                              parallel_deg: float = 5.0) -> dict[int, list[dict]]:
+    """Walls placed where their storey's free space ended (`placed[s]`, drafts of `storeys[s]`, from
+    free_space_walls) moved, in place, onto the axis of the nearest parallel wall of the storey above
+    or below with a face measured, within `max_shift_m` across and overlapping them along over
+    `min_overlap` of their length; they take its thickness. Exterior walls stand on one another, and
+    the edge of a room's free space seen at a grazing angle is a poor line: it stops short where
+    furniture stands along the wall and runs on where rays and the mask's closing cross its face.
+    Returns, per storey index with a move, one dict per moved wall (its shift outwards, from its
+    room, and thickness)."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    moves: dict[int, list[dict]] = {}
+    for s, mine in enumerate(placed):
+        beside = [d for t in (s - 1, s + 1) if 0 <= t < len(storeys) for d in storeys[t]
+                  if (d.piece.seen_lo or d.piece.seen_hi) and d.piece.support > 0]
+        for draft in mine:
+            # the room lies on the side of the face free space was seen from
+            v_axis = draft.frame.xy(0.0, 1.0) - draft.frame.xy(0.0, 0.0)
+            outward = v_axis if draft.piece.seen_lo else -v_axis
+            best = None
+            for other in beside:
+                if abs(float(other.direction @ draft.direction)) < cos_parallel:
+                    continue
+                shift = float((0.5 * (other.start + other.end) - draft.start) @ outward)
+                t = sorted(float((q - draft.start) @ draft.direction) for q in (other.start, other.end))
+                overlap = min(draft.length, t[1]) - max(0.0, t[0])
+                if abs(shift) <= max_shift_m and overlap >= min_overlap * draft.length \
+                        and (best is None or abs(shift) < abs(best[0])):
+                    best = (shift, other)
+            if best is None:
+                continue
+            shift, other = best
+            draft.start, draft.end = draft.start + shift * outward, draft.end + shift * outward
+            axis_v = draft.piece.axis_v + (shift if draft.piece.seen_lo else -shift)
+            draft.thickness = other.thickness
+            draft.piece = replace(draft.piece, v_lo=axis_v - 0.5 * other.thickness, v_hi=axis_v + 0.5 * other.thickness)
+            moves.setdefault(s, []).append({"start": draft.start.tolist(), "end": draft.end.tolist(),
+                                            "shift_m": shift, "thickness_m": other.thickness})
+    return moves
