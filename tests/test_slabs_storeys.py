@@ -629,3 +629,31 @@ def test_a_footprint_is_the_same_on_its_bounding_box_as_on_the_whole_site():
         mask &= rng.random(mask.shape) > 0.3 * rng.random()
         for close_cells in (1, 3):
             assert np.array_equal(footprint_mask(mask, close_cells), on_whole_raster(mask, close_cells))
+
+
+def test_a_ceiling_seen_a_few_cm_higher_from_a_lifted_station_is_no_roof_storey():
+    """The registration lifts one station by 3 cm: part of the top storey's ceiling band is a peak
+    of its own 3 cm over the ceiling, judged a floor (the roof and parapets seen above it). No slab
+    is that thin: it is no storey (8950 had a third storey with no walls at the roof), and the note
+    says which level went and why."""
+    from cloud2ifc.engine.products import CEILING, FLOOR, Surface
+    from cloud2ifc.engine.stages.slabs import pair_levels
+
+    def surface(z, role, rows, cols, shape=(120, 120)):
+        s = Surface(z=z, half_width_m=0.03, count=1000, prominence=1.0, role=role, area_m2=1.0)
+        s.mask = np.zeros(shape, bool)
+        s.mask[rows, cols] = True
+        return s
+
+    ground = surface(0.0, FLOOR, slice(10, 110), slice(10, 110))
+    first_ceiling = surface(2.7, CEILING, slice(10, 110), slice(10, 110))
+    first = surface(3.0, FLOOR, slice(10, 110), slice(10, 110))
+    top_ceiling = surface(6.0, CEILING, slice(10, 110), slice(10, 110))
+    lifted = surface(6.03, FLOOR, slice(20, 60), slice(20, 60))
+    levels, notes = pair_levels([ground, first_ceiling, first, top_ceiling, lifted])
+    assert [round(level.floor.z, 2) for level in levels] == [0.0, 3.0]
+    assert any("z=6.03 m left out" in n and "less than a slab" in n for n in notes), notes
+    # a real floor a slab's thickness over that ceiling (a room on the roof) is still a storey
+    roof_room = surface(6.25, FLOOR, slice(20, 60), slice(20, 60))
+    levels, _ = pair_levels([ground, first_ceiling, first, top_ceiling, roof_room])
+    assert [round(level.floor.z, 2) for level in levels] == [0.0, 3.0, 6.25]

@@ -671,7 +671,9 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     it is the storey's floor; two of them less than `same_surface_m` apart are one floor split in two
     peaks (the registration or a slight tilt put its rooms a few centimetres apart): the one with
     more area under the ceiling takes in the other (`_absorb`). A floor without a ceiling is a storey when it lies inside the building
-    (overlaps a storey's footprint), not within a storey's height above a storey floor; with no
+    (overlaps a storey's footprint), not within a storey's height above a storey floor nor less
+    than `min_thickness_m` above a storey's ceiling over `min_overlap` of it (no slab is that thin:
+    that ceiling's band, seen a few cm higher from a station the registration lifted); with no
     ceiling anywhere, the largest floor bounded by walls (`Surface.walled` >= `min_walled`: walls
     stand along its outer edge) is the one open storey. Every other floor (the terrain outside the
     walls, a crawl space, a level inside a storey) is left out with a note saying which and why.
@@ -718,9 +720,16 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     open_floors = []
     for f in no_ceiling:
         below = [g for g in storey_floors if 0 < f.z - g.z < min_storey_height_m]
+        # no slab is thinner: the ceiling's band seen a few cm higher by a station the registration lifted
+        on_ceiling = [c for c in ceiling_of.values() if 0 < f.z - c.z < min_thickness_m
+                      and overlap_fraction(_flat(f), _flat(c)) >= min_overlap]
         if building is not None and overlap_fraction(f.mask, building) < min_overlap:
             notes.append(f"level at z={f.z:.2f} m left out: terrain (no ceiling over it, outside the building's "
                          f"walls)")
+        elif on_ceiling:
+            notes.append(f"level at z={f.z:.2f} m left out: {f.z - on_ceiling[0].z:.2f} m over the storey ceiling at "
+                         f"z={on_ceiling[0].z:.2f} m it lies on, less than a slab's {min_thickness_m} m (that ceiling, "
+                         f"seen higher by a station the registration lifted)")
         elif below:
             notes.append(f"level at z={f.z:.2f} m left out: no ceiling over it, {f.z - below[-1].z:.2f} m above the "
                          f"floor at z={below[-1].z:.2f} m, less than a storey (furniture or a platform)")
