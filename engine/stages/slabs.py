@@ -560,20 +560,24 @@ def storey_cover(level: "Level", grow_cells: int = 3) -> np.ndarray:
     return (level.floor.mask | ceiling) & _dilate(ceiling, grow_cells)
 
 
-def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0, min_area_m2: float = 4.0) -> np.ndarray:
+def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0, min_area_m2: float = 4.0,
+                others: np.ndarray | None = None) -> np.ndarray:
     """The plan cells a storey stands on, off its walls and furniture bands: its floor cells (off
     the walls, closed, holes filled) within `reach_m` of its ceiling, and the parts of its ceiling
     reaching over its floor (furniture hides much of a floor from the stations; the terrain beside
     the building has no ceiling), its parts smaller than `min_area_m2` left out; its floor alone
     when it has no ceiling. Unlike `storey_cover` it leaves out whatever else lies in the ceiling's
     band (a split-level wing's ceiling is at the height of the desks in the main building).
-    `cell_m`: the masks' cell size."""
-    floor = footprint_mask(_flat(level.floor))
+    `others`: the cells of the storeys beside a split level (`levels_beside`), left out before and
+    after the holes are filled (the cupboard tops and desks in its bands ring the main building:
+    filled, they made the wing's plan the whole house). `cell_m`: the masks' cell size."""
+    free = ~others if others is not None else np.ones(level.floor.mask.shape, bool)
+    floor = footprint_mask(_flat(level.floor) & free) & free
     if level.ceiling is None:
         return floor
-    ceiling = _flat(level.ceiling)   # not closed: the walls keep a wing's ceiling apart from the desks beside it
+    ceiling = _flat(level.ceiling) & free   # not closed: the walls keep a wing's ceiling apart from the desks beside it
     reach = max(1, int(np.ceil(reach_m / cell_m)))
-    plan = footprint_mask((floor & _dilate(ceiling, reach)) | _parts_touching(ceiling, _dilate(floor, reach)))
+    plan = footprint_mask((floor & _dilate(ceiling, reach)) | _parts_touching(ceiling, _dilate(floor, reach))) & free
     # window sills and heads in the two bands meet along the facades: small parts are no plan
     n, labels, stats, _ = cv2.connectedComponentsWithStats(plan.astype(np.uint8))
     large = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] * cell_m ** 2 >= min_area_m2)
@@ -591,22 +595,51 @@ def _parts_touching(mask: np.ndarray, other: np.ndarray) -> np.ndarray:
     return np.isin(labels, touching[touching > 0])
 
 
-def split_levels(levels: list["Level"], cell_m: float, min_share: float = 0.5) -> list[bool]:
-    """Per level, whether it is a split level: its plan (`storey_plan`) less than `min_share` of
-    the largest storey's, between two storeys that are not."""
-    areas = [float(storey_plan(level, cell_m).sum()) for level in levels]
-    full = [a >= min_share * max(areas, default=0.0) for a in areas]
-    return [not whole and any(full[:k]) and any(full[k + 1:]) for k, whole in enumerate(full)]
+def levels_beside(levels: list["Level"]) -> list[list[int]]:
+    """Per level, the levels it is a split level beside: those whose z span (floor to ceiling, the
+    floor alone without one) overlaps its own (a wing half a storey up from the hall has its floor
+    under the hall's ceiling; a mezzanine shares the ceiling of the double-height room it looks
+    into) and that cover more plan (`storey_cover`): the main storeys. Stacked storeys never overlap."""
+    spans = [(level.floor.z, level.ceiling.z if level.ceiling is not None else level.floor.z) for level in levels]
+    covers = [float(storey_cover(level).sum()) for level in levels]
+    return [[j for j, (lo, hi) in enumerate(spans) if j != k and lo < spans[k][1] and spans[k][0] < hi
+             and covers[j] > covers[k]] for k in range(len(levels))]
 
 
-def storey_regions(surfaces: SlabSurfaces, margin_m: float) -> list[np.ndarray]:
+def split_levels(levels: list["Level"]) -> list[bool]:
+    """Per level, whether it is a split level (beside a main storey, `levels_beside`)."""
+    return [bool(beside) for beside in levels_beside(levels)]
+
+
+def storey_regions(surfaces: SlabSurfaces, margin_m: float, facade_reach_m: float = 0.4) -> list[np.ndarray]:
     """Per level, the plan cells (on the surfaces' grid) its walls may stand on: a split level's
-    plan (`storey_plan`) grown by `margin_m` (out past the walls' outer faces); everywhere for
-    the other storeys (their floors and ceilings are what a real scan sees least well)."""
+    plan (`storey_plan`, off the storeys beside it) grown by `margin_m` (out past the walls' outer
+    faces); for the other storeys everywhere (their floors and ceilings are what a real scan sees
+    least well) but that grown plan of a split level beside them, outside their own plan
+    (`storey_plan`) grown by `facade_reach_m` (a wing's walls cross the heights of the storeys
+    below and above it: seen from there, they were taken for theirs, and the wing's own went as
+    their copies; the facade the wing stands against, out to its outer face, stays the main
+    storey's; their covers are no guide: the wing's walls cross their ceiling's or floor's band)."""
     grow = max(1, int(np.ceil(margin_m / surfaces.grid.cell_m)))
-    everywhere = np.ones((surfaces.grid.rows, surfaces.grid.cols), bool)
-    return [_dilate(storey_plan(level, surfaces.grid.cell_m), grow) if split else everywhere
-            for level, split in zip(surfaces.levels, split_levels(surfaces.levels, surfaces.grid.cell_m))]
+    levels = surfaces.levels
+    beside = levels_beside(levels)
+    covers = [storey_cover(level) for level in levels]
+    wings = [_dilate(storey_plan(level, surfaces.grid.cell_m, others=np.any([covers[j] for j in mine], axis=0)), grow)
+             if mine else None for level, mine in zip(levels, beside)]
+    regions = []
+    for j in range(len(levels)):
+        if wings[j] is not None:
+            regions.append(wings[j])
+            continue
+        region = np.ones((surfaces.grid.rows, surfaces.grid.cols), bool)
+        own = [k for k, mine in enumerate(beside) if j in mine]
+        if own:
+            claim = _dilate(storey_plan(levels[j], surfaces.grid.cell_m),
+                            max(1, int(np.ceil(facade_reach_m / surfaces.grid.cell_m))))
+            for k in own:
+                region &= ~(wings[k] & ~claim)
+        regions.append(region)
+    return regions
 
 
 def building_extent(footprint: np.ndarray, wall_cells: np.ndarray, reach_cells: int = 6,

@@ -31,13 +31,13 @@ def wall_band(elevation: float, height: float, bottom_above_floor_m: float = 1.2
     return elevation + 0.35 * height, elevation + 0.85 * height, True
 
 
-def storey_names(levels: list[Level], cell_m: float) -> list[str]:
+def storey_names(levels: list[Level]) -> list[str]:
     """Storey names: "Level 0", "Level 1", ... from the lowest up; a split level (`split_levels`)
-    is "Level k.5" after the storey below it. `cell_m`: the levels' mask cell size."""
+    is "Level k.5" after the storey below it."""
     names, number = [], -1
-    for split in split_levels(levels, cell_m):
-        if split:
-            names.append(f"Level {number}.5")
+    for split in split_levels(levels):
+        if split:   # a wing half a storey down from the lowest storey is "Level -0.5"
+            names.append(f"Level {number}.5" if number >= 0 else "Level -0.5")
         else:
             number += 1
             names.append(f"Level {number}")
@@ -60,7 +60,7 @@ def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_a
     storeys: list[Storey] = []
     slabs: list[Slab] = []
     warnings: list[str] = []
-    names = storey_names(levels, grid.cell_m)
+    names = storey_names(levels)
     for k, level in enumerate(levels):
         sid = f"S{k}"
         elevation = level.floor.z
