@@ -406,8 +406,8 @@ def _simulated_site(scan: dict | None = None, **site) -> tuple:
 def test_a_split_level_wing_is_its_own_storey_with_its_walls():
     """A wing half a storey up beside the main building (its floor at 1.55 m, its ceiling at the
     height of the upper storey's window sills): three storeys, the wing's named Level 0.5; the
-    wing's three walls stand on it, not the main building's (whose storeys still also take the
-    wing's walls seen in their wall bands)."""
+    wing's three walls stand on it, not the main building's (whose storeys leave the wing's walls
+    crossing their wall bands to the wing)."""
     from shapely.geometry import LineString, Polygon
     cloud, truth = _simulated_site(split_level=True)
     state = run(cloud, _fast_params(), stop_after="walls")
@@ -657,3 +657,34 @@ def test_a_ceiling_seen_a_few_cm_higher_from_a_lifted_station_is_no_roof_storey(
     roof_room = surface(6.25, FLOOR, slice(20, 60), slice(20, 60))
     levels, _ = pair_levels([ground, first_ceiling, first, top_ceiling, roof_room])
     assert [round(level.floor.z, 2) for level in levels] == [0.0, 3.0, 6.25]
+
+
+def test_a_gallery_over_part_of_a_double_height_hall_is_its_own_storey_named_level_0_5():
+    """A ground storey 5.4 m high with a gallery 2.6 m up over part of its largest room, under the
+    same ceiling: the gallery's floor and the hall's shared one ceiling, so the gallery was left
+    out as "a platform or furniture level". It is a storey of its own, "Level 0.5" between
+    Level 0 and Level 1, with no walls of its own (the hall's stay the ground storey's), and the
+    warnings say it is a mezzanine."""
+    cloud, truth = _simulated_site(mezzanine=True)
+    state = run(cloud, _fast_params(), stop_after="walls")
+    b = state.building
+    assert [s.name for s in b.storeys] == ["Level 0", "Level 0.5", "Level 1"], b.warnings
+    assert [round(s.elevation, 2) for s in b.storeys] == pytest.approx([s.elevation for s in truth.storeys], abs=0.02)
+    walls = {s.name: sum(w.storey_id == s.id for w in b.walls) for s in b.storeys}
+    assert walls["Level 0.5"] == 0 and walls["Level 1"] == sum(w.storey_id == "S1" for w in truth.walls), walls
+    assert any("mezzanine" in w and "z=2.56 m" in w for w in b.warnings), b.warnings
+
+
+def test_a_site_sloping_away_steeply_with_stations_far_down_it_is_never_a_storey():
+    """Terrain falling 20 % away from the building, outside stations 8-18 m out on it (the lowest
+    over a metre under the ground floor, their points reaching 4 m down the slope): the two storeys
+    and their walls as on a level site, no storey on the terrain."""
+    cloud, truth = _simulated_site(seed=2, terrain_drop_m=0.3, terrain_slope_pct=20.0,
+                                   scan=dict(outside_distance_m=(8.0, 18.0)))
+    assert np.asarray(cloud.stations)[:, 2].min() < -0.9 and cloud.xyz[:, 2].min() < -3.0
+    state = run(cloud, _fast_params(), stop_after="walls")
+    b = state.building
+    assert [(s.name, round(s.elevation, 2)) for s in b.storeys] == [(s.name, s.elevation) for s in truth.storeys], \
+        b.warnings
+    assert [sum(w.storey_id == s.id for w in b.walls) for s in b.storeys] == \
+        [sum(w.storey_id == s.id for w in truth.walls) for s in truth.storeys]

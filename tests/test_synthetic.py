@@ -507,6 +507,28 @@ def test_the_garage_site_is_opt_in_and_leaves_the_rest_of_the_survey_as_drawn():
     assert [st.id for st in truth.storeys] == ["S0", "S1"]
 
 
+def test_the_steep_slope_and_mezzanine_sites_are_opt_in_and_leave_the_drawn_sites_as_they_were():
+    """realistic_spec(seed, site="steep slope") is a site falling 15-25 % with the outside stations
+    8-18 m out; site="mezzanine" a level site whose ground storey is a double-height hall with a
+    gallery, "Level 0.5" in the truth with no walls. Neither is drawn: the drawn sites stay."""
+    import dataclasses
+    from cloud2ifc.engine.sim.scanner import OPT_IN_SITES, SITES, realistic_spec
+    assert {"steep slope", "mezzanine"} <= set(OPT_IN_SITES) and not {"steep slope", "mezzanine"} & set(SITES)
+    for seed in range(5):
+        steep, steep_scan = realistic_spec(seed, site="steep slope")
+        level, level_scan = realistic_spec(seed, site="level")
+        assert 15 <= steep.terrain_slope_pct <= 25 and steep_scan.outside_distance_m == (8.0, 18.0)
+        assert dataclasses.replace(steep_scan, outside_distance_m=level_scan.outside_distance_m) == level_scan
+        mezzanine, mezzanine_scan = realistic_spec(seed, site="mezzanine")
+        assert mezzanine.mezzanine and mezzanine_scan == level_scan
+        assert dataclasses.replace(mezzanine, terrain_drop_m=level.terrain_drop_m, mezzanine=False) == level
+    truth = make_building(realistic_spec(0, site="mezzanine")[0])
+    assert [st.name for st in truth.storeys] == ["Level 0", "Level 0.5", "Level 1"]
+    ground, gallery = truth.storeys[0], truth.storeys[1]
+    assert ground.height > 4.8 and gallery.elevation + gallery.height == pytest.approx(ground.elevation + ground.height)
+    assert not [w for w in truth.walls if w.storey_id == "S0.5"] and len(truth.spaces_of("S0.5")) == 1
+
+
 def test_default_spec_adds_none_of_the_new_objects():
     truth = make_building(BuildingSpec(storeys=2, seed=3))
     scene = make_scene(truth, BuildingSpec(storeys=2, seed=3))

@@ -47,7 +47,7 @@ modules is the next step when it grows again.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import shapely
@@ -104,6 +104,10 @@ class BuildingSpec:
     in the truth a floor slab "SL0G" of storey S0 under the room at -garage_step_m (still one
     storey); in the scene the ground slab is cut there and a 5 cm step face runs round the room
     from the garage floor up to the ground floor.
+    mezzanine: the ground storey 2.2-2.6 m taller (a double-height hall) with a gallery over part
+    of its largest room: in the truth a storey "Level 0.5" (id S0.5) on the gallery's floor
+    2.5-2.9 m up, under the hall's ceiling, with its slab and one space and no walls of its own;
+    in the scene a 1 m balustrade along its open edges; drawn from its own random streams.
     window_frames (scene only): every window gets a frame (FRAME_WIDTH_M wide, FRAME_DEPTH_M deep)
     holding its glass, at a depth drawn per wall (anywhere from flush with one face to flush with the
     other), so the reveal is seen in front of the frame and, through the glass, behind it.
@@ -139,6 +143,7 @@ class BuildingSpec:
     window_frames: bool = False
     roof_room: bool = False
     garage_step_m: float = 0.0
+    mezzanine: bool = False
 
 
 #: A window frame's profile (m): its width in the opening's plane and its depth across the wall.
@@ -179,6 +184,8 @@ def make_building(spec: BuildingSpec = BuildingSpec()) -> Building:
     slab_t = round(float(rng.uniform(*spec.slab_thickness_range_m)), 2)
     for s in range(spec.storeys):
         height = round(float(rng.uniform(*spec.storey_height_range_m)), 2)
+        if s == 0 and spec.mezzanine:   # a double-height ground storey
+            height = round(height + float(np.random.default_rng([spec.seed, 83]).uniform(2.2, 2.6)), 2)
         sid = f"S{s}"
         building.storeys.append(Storey(id=sid, name=f"Level {s}", elevation=elevation, height=height,
                                        wall_band_bottom_m=elevation, wall_band_top_m=elevation + height))
@@ -201,6 +208,8 @@ def make_building(spec: BuildingSpec = BuildingSpec()) -> Building:
         _add_roof_room(building, corners, t_ext, spec.storeys, np.random.default_rng([spec.seed, 73]))
     if spec.garage_step_m > 0:
         _add_garage(building, spec.garage_step_m, np.random.default_rng([spec.seed, 79]))
+    if spec.mezzanine:
+        _add_mezzanine(building, np.random.default_rng([spec.seed, 85]))
     if spec.rotation_deg:
         rotate_building(building, spec.rotation_deg)
     return building
@@ -334,6 +343,43 @@ def _add_garage(building: Building, step_m: float, rng) -> None:
     room = rooms[int(rng.integers(0, len(rooms)))]
     building.slabs.append(Slab(id="SL0G", kind="floor", top_z=ground.top_z - step_m, thickness=ground.thickness,
                                outline=[list(p) for p in room.outline], storey_id="S0"))
+
+
+#: A gallery's floor slab and its balustrade (height, thickness), m.
+GALLERY_SLAB_M, GALLERY_BALUSTRADE_M = 0.2, (1.0, 0.05)
+
+
+def _add_mezzanine(building: Building, rng) -> None:
+    """A gallery over part of the ground storey's largest room (storey S0.5 "Level 0.5"): a strip
+    1.8-2.6 m deep (at most 40 % of the room) along the longer side of the room's bounding box,
+    its floor 2.5-2.9 m over the ground floor, under the room's ceiling; its slab, one space."""
+    ground = next(st for st in building.storeys if st.id == "S0")
+    room = Polygon(max((sp for sp in building.spaces if sp.storey_id == "S0"), key=lambda sp: sp.area_m2).outline)
+    x0, y0, x1, y1 = room.bounds
+    along_x = x1 - x0 >= y1 - y0
+    depth = min(float(rng.uniform(1.8, 2.6)), 0.4 * min(x1 - x0, y1 - y0))
+    strip = shapely_box(x0, y0, x1, y0 + depth) if along_x else shapely_box(x0, y0, x0 + depth, y1)
+    gallery = room.intersection(strip)
+    elevation = round(ground.elevation + float(rng.uniform(2.5, 2.9)), 2)
+    height = round(ground.elevation + ground.height - elevation, 3)
+    building.storeys.append(Storey(id="S0.5", name="Level 0.5", elevation=elevation, height=height,
+                                   wall_band_bottom_m=elevation, wall_band_top_m=elevation + height))
+    outline = _ccw_outline(gallery)
+    building.slabs.append(Slab(id="SL0.5", kind="floor", top_z=elevation, thickness=GALLERY_SLAB_M, outline=outline,
+                               storey_id="S0.5"))
+    building.spaces.append(Space(id="SP0.5-0", storey_id="S0.5", name="Gallery", outline=outline,
+                                 area_m2=float(gallery.area), height_m=height))
+    building.storeys.sort(key=lambda st: st.elevation)
+
+
+def _gallery_edges(truth: Building) -> list[LineString]:
+    """The open edges of the gallery (slab SL0.5): those not on a wall of the room it lies in."""
+    gallery = next((sl for sl in truth.slabs if sl.id == "SL0.5"), None)
+    if gallery is None:
+        return []
+    room = unary_union([Polygon(sp.outline) for sp in truth.spaces if sp.storey_id == "S0"])
+    open_edges = Polygon(gallery.outline).boundary.difference(room.boundary.buffer(0.01))
+    return [g for g in getattr(open_edges, "geoms", [open_edges]) if g.length > 0.1]
 
 
 def _lowered_floors(truth: Building, slab: Slab) -> list[Slab]:
@@ -653,6 +699,12 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
             sb.add_plan_box(centre, direction, length, width, slab.bottom_z, slab.top_z, f"slab {slab.id}")
         if slab.voids:
             _add_stairs(sb, truth, slab)
+    for edge in _gallery_edges(truth):
+        height, thick = GALLERY_BALUSTRADE_M
+        top = next(sl for sl in truth.slabs if sl.id == "SL0.5").top_z
+        for a, b in zip(edge.coords[:-1], edge.coords[1:]):
+            a, b = np.asarray(a), np.asarray(b)
+            sb.add_plan_box((a + b) / 2, b - a, float(np.hypot(*(b - a))), thick, top, top + height, "balustrade")
     site = np.random.default_rng([spec.seed, 41])
     plane = _terrain_plane(truth, spec, site)
     if plane is not None and not _stands_in_terrain(spec):
@@ -1612,8 +1664,11 @@ def realistic_building(seed: int = 0, storeys: int = 2, closed_door_fraction: fl
 #: 1.25 m below it, sloping 6-12 %, with a basement, with a split-level wing.
 SITES = ("level", "raised", "sunken", "sloping", "basement", "split level")
 #: Sites `realistic_spec` makes only when asked (never drawn for a seed, so that the drawn sites stay
-#: as they were): a level site whose ground floor has a garage a step of 0.15-0.5 m down.
-OPT_IN_SITES = ("garage",)
+#: as they were): a level site whose ground floor has a garage a step of 0.15-0.5 m down; a site
+#: sloping away 15-25 % with the outside stations 8-18 m out on it (those downhill 2-4 m below the
+#: ground floor, their points reaching far down the slope); a level site whose ground storey is a
+#: double-height hall with a gallery ("Level 0.5") over part of its largest room.
+OPT_IN_SITES = ("garage", "steep slope", "mezzanine")
 
 
 def realistic_spec(seed: int, storeys: int = 2, site: str | None = None) -> tuple[BuildingSpec, ScanSpec]:
@@ -1642,9 +1697,13 @@ def realistic_spec(seed: int, storeys: int = 2, site: str | None = None) -> tupl
                "sloping": dict(terrain_drop_m=float(rng.uniform(0.1, 0.5)), terrain_slope_pct=float(rng.uniform(6, 12))),
                "basement": dict(terrain_drop_m=float(rng.uniform(0.1, 0.3)), basement=True),
                "split level": dict(terrain_drop_m=float(rng.uniform(0.05, 0.3)), split_level=True)}.get(site)
-    if site == "garage":   # its own random stream: the other draws stay those of the drawn sites
-        opt_in = np.random.default_rng([seed, 89])
+    opt_in = np.random.default_rng([seed, 89])   # its own stream: the other draws stay those of the drawn sites
+    if site == "garage":
         terrain = dict(terrain_drop_m=float(opt_in.uniform(0.05, 0.3)), garage_step_m=float(opt_in.uniform(0.15, 0.5)))
+    if site == "steep slope":
+        terrain = dict(terrain_drop_m=float(opt_in.uniform(0.1, 0.5)), terrain_slope_pct=float(opt_in.uniform(15, 25)))
+    if site == "mezzanine":
+        terrain = dict(terrain_drop_m=float(opt_in.uniform(0.05, 0.3)), mezzanine=True)
     spec = BuildingSpec(
         storeys=storeys, seed=seed, rotation_deg=float(rng.uniform(15, 40)),
         survey_offset=(512000.0 + float(rng.uniform(0, 500)), 5412000.0 + float(rng.uniform(0, 500)),
@@ -1666,4 +1725,6 @@ def realistic_spec(seed: int, storeys: int = 2, site: str | None = None) -> tupl
         registration_error_m=float(rng.uniform(0.003, 0.015)), registration_error_deg=float(rng.uniform(0.01, 0.05)),
         stray_points=int(rng.integers(20, 201)), stray_range_m=(100.0, 3000.0),
         origin_glitch_points=int(rng.integers(0, 21)))
+    if site == "steep slope":
+        scan = replace(scan, outside_distance_m=(8.0, 18.0))
     return spec, scan

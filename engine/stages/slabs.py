@@ -599,11 +599,18 @@ def levels_beside(levels: list["Level"]) -> list[list[int]]:
     """Per level, the levels it is a split level beside: those whose z span (floor to ceiling, the
     floor alone without one) overlaps its own (a wing half a storey up from the hall has its floor
     under the hall's ceiling; a mezzanine shares the ceiling of the double-height room it looks
-    into) and that cover more plan (`storey_cover`): the main storeys. Stacked storeys never overlap."""
+    into) and that cover more plan (`storey_cover`): the main storeys; of two under one ceiling (a
+    gallery and its hall, whose covers both take in that ceiling), the lower. Stacked storeys never
+    overlap."""
     spans = [(level.floor.z, level.ceiling.z if level.ceiling is not None else level.floor.z) for level in levels]
     covers = [float(storey_cover(level).sum()) for level in levels]
+
+    def main_beside(j: int, k: int) -> bool:
+        shared = levels[j].ceiling is not None and levels[j].ceiling is levels[k].ceiling
+        return spans[j][0] < spans[k][0] if shared else covers[j] > covers[k]
+
     return [[j for j, (lo, hi) in enumerate(spans) if j != k and lo < spans[k][1] and spans[k][0] < hi
-             and covers[j] > covers[k]] for k in range(len(levels))]
+             and main_beside(j, k)] for k in range(len(levels))]
 
 
 def split_levels(levels: list["Level"]) -> list[bool]:
@@ -719,6 +726,7 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     chosen: dict[int, Surface] = {}     # id(ceiling) -> its floor
     no_ceiling: list[Surface] = []
     low: list[tuple[Surface, Surface]] = []   # floors under a ceiling nearer than a storey's height
+    galleries: list[tuple[Surface, Surface]] = []   # (floor, the ceiling it shares with a storey's floor)
     for f in floors:
         ceiling = _ceiling_over(f, ceilings, min_storey_height_m, max_storey_height_m, min_overlap,
                                 (min_thickness_m, max_thickness_m), floors)
@@ -737,6 +745,15 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
                 _absorb(winner, other)
                 chosen[id(ceiling)] = winner
                 continue
+            if rival is not None and abs(f.z - rival.z) >= min_storey_height_m and \
+                    ceiling.z - max(f.z, rival.z) >= min_storey_height_m:
+                # a storey's height over the other and under the ceiling: a gallery in a double-height room
+                chosen[id(ceiling)], gallery = (f, rival) if f.z < rival.z else (rival, f)
+                galleries.append((gallery, ceiling))
+                notes.append(f"level at z={gallery.z:.2f} m: a mezzanine, {gallery.z - chosen[id(ceiling)].z:.2f} m over "
+                             f"the floor at z={chosen[id(ceiling)].z:.2f} m under the same ceiling at z={ceiling.z:.2f} m "
+                             f"(a storey of its own, named as a split level)")
+                continue
             if rival is None or _area_under(f, ceiling) > _area_under(rival, ceiling):
                 chosen[id(ceiling)], f = f, rival
             if f is not None:
@@ -749,6 +766,10 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     notes += [_low_level_note(f, c, chosen.values(), ceiling_of, min_storey_height_m, min_overlap) for f, c in low]
     storey_floors = sorted(chosen.values(), key=lambda f: f.z)
     footprints = [footprint_mask(f.mask | ceiling_of[id(f)].mask) for f in storey_floors]
+    for gallery, ceiling in galleries:   # its own floor's footprint: the hall's ceiling is the hall's
+        ceiling_of[id(gallery)] = ceiling
+        storey_floors.append(gallery)
+        footprints.append(footprint_mask(gallery.mask))
     building = np.any(footprints, axis=0) if footprints else None
     open_floors = []
     for f in no_ceiling:
