@@ -365,16 +365,16 @@ def _add_mezzanine(building: Building, rng) -> None:
     building.storeys.append(Storey(id="S0.5", name="Level 0.5", elevation=elevation, height=height,
                                    wall_band_bottom_m=elevation, wall_band_top_m=elevation + height))
     outline = _ccw_outline(gallery)
-    building.slabs.append(Slab(id="SL0.5", kind="floor", top_z=elevation, thickness=GALLERY_SLAB_M, outline=outline,
+    building.slabs.append(Slab(id="SL0.5M", kind="floor", top_z=elevation, thickness=GALLERY_SLAB_M, outline=outline,
                                storey_id="S0.5"))
-    building.spaces.append(Space(id="SP0.5-0", storey_id="S0.5", name="Gallery", outline=outline,
+    building.spaces.append(Space(id="SP0.5M", storey_id="S0.5", name="Gallery", outline=outline,
                                  area_m2=float(gallery.area), height_m=height))
     building.storeys.sort(key=lambda st: st.elevation)
 
 
 def _gallery_edges(truth: Building) -> list[LineString]:
-    """The open edges of the gallery (slab SL0.5): those not on a wall of the room it lies in."""
-    gallery = next((sl for sl in truth.slabs if sl.id == "SL0.5"), None)
+    """The open edges of the gallery (slab SL0.5M): those not on a wall of the room it lies in."""
+    gallery = next((sl for sl in truth.slabs if sl.id == "SL0.5M"), None)
     if gallery is None:
         return []
     room = unary_union([Polygon(sp.outline) for sp in truth.spaces if sp.storey_id == "S0"])
@@ -701,7 +701,7 @@ def make_scene(truth: Building, spec: BuildingSpec | None = None) -> Scene:
             _add_stairs(sb, truth, slab)
     for edge in _gallery_edges(truth):
         height, thick = GALLERY_BALUSTRADE_M
-        top = next(sl for sl in truth.slabs if sl.id == "SL0.5").top_z
+        top = next(sl for sl in truth.slabs if sl.id == "SL0.5M").top_z
         for a, b in zip(edge.coords[:-1], edge.coords[1:]):
             a, b = np.asarray(a), np.asarray(b)
             sb.add_plan_box((a + b) / 2, b - a, float(np.hypot(*(b - a))), thick, top, top + height, "balustrade")
