@@ -688,3 +688,34 @@ def test_a_site_sloping_away_steeply_with_stations_far_down_it_is_never_a_storey
         b.warnings
     assert [sum(w.storey_id == s.id for w in b.walls) for s in b.storeys] == \
         [sum(w.storey_id == s.id for w in truth.walls) for s in truth.storeys]
+
+
+def test_a_wing_floor_too_faint_for_the_whole_scan_is_found_under_its_own_ceiling():
+    """A split-level wing's floor that furniture hides to a few thousand points is no peak of the
+    whole scan's histogram (8905 lost its wing storey so), but it is the peak under the wing's
+    ceiling part: hidden_floors finds it there, paired with that ceiling, and leaves out a peak
+    whose band an existing surface already has."""
+    from cloud2ifc.engine.core.rasters import Grid
+    from cloud2ifc.engine.core.zhist import ZHistogram
+    from cloud2ifc.engine.products import CEILING, Surface
+    from cloud2ifc.engine.stages.slabs import find_surfaces, hidden_floors
+    rng = np.random.default_rng(2)
+
+    def plane(n, x0, x1, y0, y1, z):
+        return np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n), z + rng.normal(0, 0.003, n)])
+
+    main = [plane(400_000, 0, 10, 0, 8, z) for z in (0.0, 2.8, 3.1, 5.9)]     # the main storeys' floors, ceilings
+    wing = [plane(3_000, 10.4, 14, 1, 6, 1.55), plane(60_000, 10.4, 14, 1, 6, 4.0)]   # faint floor, its ceiling
+    walls = np.column_stack([rng.uniform(0, 14, 300_000), rng.uniform(0, 8, 300_000), rng.uniform(0, 6, 300_000)])
+    cloud = PointCloud(np.concatenate(main + wing + [walls]).astype(np.float32))
+    hist = ZHistogram(0.01)
+    hist.add(cloud.xyz)
+    surfaces = find_surfaces(hist)[0]
+    assert not any(abs(s.z - 1.55) < 0.05 for s in surfaces)       # no peak of the whole scan
+    grid = Grid.covering(0, 0, 14, 8, 0.1)
+    ceiling = Surface(z=4.0, half_width_m=0.03, count=60_000, prominence=1.0, role=CEILING, z_lo=3.97, z_hi=4.03)
+    ceiling.mask = np.zeros((grid.rows, grid.cols), bool)
+    ceiling.mask[10:60, 104:140] = True
+    found = hidden_floors(cloud, [ceiling], surfaces, hist, grid, (2.0, 8.0), 1_000_000)
+    assert [(round(f.z, 2), c) for f, c in found] == [(1.55, ceiling)]
+    assert hidden_floors(cloud, [ceiling], surfaces + [found[0][0]], hist, grid, (2.0, 8.0), 1_000_000) == []

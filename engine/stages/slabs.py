@@ -267,7 +267,8 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
                       min_side_ratio: float = 0.01, dominance: float = 5.0, wall_reach_cells: int = 2,
                       region_gap_cells: int = 1, min_presence: float = 0.3, same_level_m: float = 0.08,
                       storey_height_m: tuple[float, float] = (2.0, 8.0),
-                      min_overlap: float = 0.5, small_floor_share: float = 0.25) -> tuple[list[Surface], list[int]]:
+                      min_overlap: float = 0.5, small_floor_share: float = 0.25,
+                      unpaired: list[Surface] | None = None) -> tuple[list[Surface], list[int]]:
     """Set each surface's role (floor / ceiling / other), area and evidence, and split off the parts
     of a band that are another level (a split-level wing's ceiling at the height of the desks in
     the main building). Returns (the surfaces, ordered by z, the index of each one's rasters).
@@ -300,7 +301,9 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
     judged on its own cells: the terrain and a basement's ceiling in one band, a thin wall apart.
     A floor part down to `small_floor_share` of `min_area_m2` is kept under a ceiling part of at
     least `min_area_m2` (furniture hides most of a small wing's floor; its ceiling, split off its
-    band, shows the room is there); a desk under a whole band's ceiling is not kept.
+    band, shows the room is there); a desk under a whole band's ceiling is not kept. Ceiling parts
+    of at least `min_area_m2` with no floor partner are appended to `unpaired` when given
+    (`hidden_floors` looks under them).
     """
     cell_m = rasters.grid.cell_m
     min_part_m2 = small_floor_share * min_area_m2
@@ -351,6 +354,8 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
         if _has_partner(q, levels, storey_height_m, min_overlap):
             q.reason += " (a part of its band judged alone)"
             parts.setdefault(i, []).append(q)
+        elif unpaired is not None and q.role == CEILING:
+            unpaired.append(q)
     out: list[Surface] = []
     index: list[int] = []
     for i, s in enumerate(surfaces):
@@ -914,6 +919,42 @@ def wall_top_z(hist: ZHistogram, floor_z: float, top_limit_z: float | None = Non
     return float(c[sel][np.nonzero(counts >= level)[0].max()] + hist.bin_m / 2)
 
 
+def hidden_floors(points: PointCloud, ceilings: list[Surface], surfaces: list[Surface], hist: ZHistogram,
+                  grid: Grid, storey_height_m: tuple[float, float], chunk_points: int,
+                  peak_args: tuple = (), rim_cells: int = 3) -> list[tuple[Surface, Surface]]:
+    """Floors too faint to be peaks of the whole scan's z histogram (`find_surfaces` with
+    `peak_args`) found as peaks of the histogram of the points under `ceilings` (ceiling parts with
+    no floor a storey below them, their footprints less a rim of `rim_cells` where the walls stand):
+    a split-level wing's floor, its furniture hiding all but a few thousand points, beside the main
+    building's floors. Kept: a peak a storey's height (`storey_height_m`, (min, max)) under one of
+    those ceilings whose band meets no band of `surfaces`. One more pass over the points.
+    Returns [(floor, the ceiling part over it)] for the notes."""
+    kernel = np.ones((2 * rim_cells + 1, 2 * rim_cells + 1), np.uint8)
+    under = np.zeros((grid.rows, grid.cols), bool)
+    for c in ceilings:
+        under |= cv2.erode(footprint_mask(c.mask).astype(np.uint8), kernel, borderValue=0).astype(bool)
+    if not under.any():
+        return []
+    local = ZHistogram(hist.bin_m)
+    x0, y0, x1, y1 = grid.extent
+    for chunk in points.chunks(chunk_points):
+        x, y = chunk[:, 0], chunk[:, 1]
+        inside = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
+        keep = np.flatnonzero(inside)
+        keep = keep[under.ravel()[clipped_cell_index(grid, x[keep], y[keep])]]
+        if len(keep):
+            local.add(chunk[keep])
+    if local.counts.sum() == 0:
+        return []
+    lo, hi = storey_height_m
+    found = []
+    for f in find_surfaces(local, *peak_args)[0]:
+        over = [c for c in ceilings if lo <= c.z - f.z <= hi]
+        if over and not any(f.z_lo < s.z_hi and s.z_lo < f.z_hi for s in surfaces + [g for g, _ in found]):
+            found.append((f, over[0]))
+    return found
+
+
 #: Peak bytes per plan cell and surface of `SurfaceRasters`: five int32 counts, the int64 counts of
 #: held indices, the surface's mask and the masks classify_surfaces grows from it.
 SURFACE_BYTES_PER_CELL = 5 * 4 + 8 + 4
@@ -956,21 +997,34 @@ def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         ctx.report(0.2)
     if hist.counts.sum() == 0:
         raise InputError(points.source, "the cloud has no points")
-    surfaces, threshold = find_surfaces(hist, p.min_surface_fraction, p.surface_half_width_m,
-                                        p.max_surface_half_width_m)
+    peak_args = (p.min_surface_fraction, p.surface_half_width_m, p.max_surface_half_width_m)
+    surfaces, threshold = find_surfaces(hist, *peak_args)
+    storey_height = (params.storeys.min_height_m, params.storeys.max_height_m)
     threads = default_jobs(max_jobs=2)
-    grid, budget_note = surface_grid(hist, len(surfaces), p.plan_cell_m, p.max_plan_cell_m,
-                                     MemoryBudget.of(params.io.memory_budget_gb), n * (threads + 1), points.source)
-    rasters = SurfaceRasters.empty(surfaces, hist, grid, p.probe_m)
-    for _, prepared in in_order(rasters.indices, points.chunks(n), threads):
-        rasters.hold(prepared)
-        ctx.report(0.6)
-    rasters.refine(surfaces)
-    surfaces, raster_index = classify_surfaces(
-        surfaces, rasters, p.min_surface_area_m2, same_level_m=p.min_thickness_m,
-        storey_height_m=(params.storeys.min_height_m, params.storeys.max_height_m))
-    levels, notes = pair_levels(surfaces, params.storeys.min_height_m, params.storeys.max_height_m,
-                                p.min_thickness_m, p.max_thickness_m)
+
+    def judged(found: list[Surface], unpaired: list[Surface] | None):
+        grid, budget_note = surface_grid(hist, len(found), p.plan_cell_m, p.max_plan_cell_m,
+                                         MemoryBudget.of(params.io.memory_budget_gb), n * (threads + 1), points.source)
+        rasters = SurfaceRasters.empty(found, hist, grid, p.probe_m)
+        for _, prepared in in_order(rasters.indices, points.chunks(n), threads):
+            rasters.hold(prepared)
+            ctx.report(0.6)
+        rasters.refine(found)
+        judged_surfaces, raster_index = classify_surfaces(found, rasters, p.min_surface_area_m2,
+                                                          same_level_m=p.min_thickness_m,
+                                                          storey_height_m=storey_height, unpaired=unpaired)
+        return judged_surfaces, raster_index, rasters, grid, budget_note
+
+    unpaired: list[Surface] = []
+    judged_surfaces, raster_index, rasters, grid, budget_note = judged(surfaces, unpaired)
+    hidden = hidden_floors(points, unpaired, surfaces, hist, grid, storey_height, n, peak_args) if unpaired else []
+    if hidden:   # judged again with them, from fresh surfaces (judging splits and marks them)
+        fresh = find_surfaces(hist, *peak_args)[0] + [f for f, _ in hidden]
+        judged_surfaces, raster_index, rasters, grid, budget_note = judged(sorted(fresh, key=lambda s: s.z), None)
+    surfaces = judged_surfaces
+    levels, notes = pair_levels(surfaces, *storey_height, p.min_thickness_m, p.max_thickness_m)
+    notes = [f"level at z={f.z:.2f} m: too few points for a peak of the whole scan, found under the ceiling part "
+             f"at z={c.z:.2f} m" for f, c in hidden] + notes
     reach = max(1, int(round(p.outline_reach_m / grid.cell_m)))
     index = {id(s): i for s, i in zip(surfaces, raster_index)}
     for level in levels:
