@@ -611,11 +611,16 @@ def levels_beside(levels: list["Level"]) -> list[list[int]]:
     covers = [float(storey_cover(level).sum()) for level in levels]
 
     def main_beside(j: int, k: int) -> bool:
-        shared = levels[j].ceiling is not None and levels[j].ceiling is levels[k].ceiling
-        return spans[j][0] < spans[k][0] if shared else covers[j] > covers[k]
+        return spans[j][0] < spans[k][0] if same_ceiling(levels[j], levels[k]) else covers[j] > covers[k]
 
     return [[j for j, (lo, hi) in enumerate(spans) if j != k and lo < spans[k][1] and spans[k][0] < hi
              and main_beside(j, k)] for k in range(len(levels))]
+
+
+def same_ceiling(a: "Level", b: "Level") -> bool:
+    """Whether two levels (not the same one) lie under one ceiling (a gallery and its hall), by
+    the ceiling's height: a project read back holds a copy per level."""
+    return a is not b and a.ceiling is not None and b.ceiling is not None and a.ceiling.z == b.ceiling.z
 
 
 def split_levels(levels: list["Level"]) -> list[bool]:
@@ -1028,7 +1033,10 @@ def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     reach = max(1, int(round(p.outline_reach_m / grid.cell_m)))
     index = {id(s): i for s, i in zip(surfaces, raster_index)}
     for level in levels:
-        level.extent = building_extent(storey_cover(level), rasters.above[index[id(level.floor)]] > 0, reach)
+        # a gallery's slab is its floor, not the hall's ceiling it shares
+        gallery = any(same_ceiling(g, level) and g.floor.z < level.floor.z for g in levels)
+        level.extent = building_extent(level.floor.mask if gallery else storey_cover(level),
+                                       rasters.above[index[id(level.floor)]] > 0, reach)
         if level.ceiling is not None:
             level.ceiling_extent = building_extent(level.ceiling.mask, rasters.below[index[id(level.ceiling)]] > 0,
                                                    reach)

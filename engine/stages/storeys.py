@@ -14,7 +14,7 @@ from cloud2ifc.engine.core.zhist import ZHistogram
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.params import Params
 from cloud2ifc.engine.products import Level, SlabSurfaces, StageResult
-from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline, split_levels, wall_top_z
+from cloud2ifc.engine.stages.slabs import footprint_mask, mask_outline, same_ceiling, split_levels, wall_top_z
 
 
 def wall_band(elevation: float, height: float, bottom_above_floor_m: float = 1.2,
@@ -42,6 +42,12 @@ def storey_names(levels: list[Level]) -> list[str]:
             number += 1
             names.append(f"Level {number}")
     return names
+
+
+def galleries_over(levels: list[Level], k: int) -> list[Level]:
+    """The levels under the same ceiling as level `k` (`same_ceiling`) with a higher floor:
+    galleries over its hall."""
+    return [g for g in levels if same_ceiling(g, levels[k]) and g.floor.z > levels[k].floor.z]
 
 
 def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_above_floor_m: float = 1.2,
@@ -72,7 +78,11 @@ def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_a
             height = wall_top_z(hist, elevation, limit) - elevation
             assumed.append("height")
             warnings.append(f"storey {sid}: no ceiling found: storey height {height:.2f} m taken from the wall tops")
-        bottom, top, adapted = wall_band(elevation, height, bottom_above_floor_m, below_ceiling_m)
+        gallery = galleries_over(levels, k)
+        # under a gallery the band stops below its slab: its balustrade and furniture are no walls
+        under = (min(g.floor_underside.z if g.floor_underside is not None else g.floor.z - default_slab_thickness_m
+                     for g in gallery) - elevation if gallery else height)
+        bottom, top, adapted = wall_band(elevation, min(height, under), bottom_above_floor_m, below_ceiling_m)
         if adapted:
             warnings.append(f"storey {sid}: only {height:.2f} m high: wall band set to {bottom - elevation:.2f}-"
                             f"{top - elevation:.2f} m above the floor")
