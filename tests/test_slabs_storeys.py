@@ -406,8 +406,8 @@ def _simulated_site(scan: dict | None = None, **site) -> tuple:
 def test_a_split_level_wing_is_its_own_storey_with_its_walls():
     """A wing half a storey up beside the main building (its floor at 1.55 m, its ceiling at the
     height of the upper storey's window sills): three storeys, the wing's named Level 0.5; the
-    wing's three walls stand on it, not the main building's (whose storeys still also take the
-    wing's walls seen in their wall bands)."""
+    wing's three walls stand on it, not the main building's (whose storeys leave the wing's walls
+    crossing their wall bands to the wing)."""
     from shapely.geometry import LineString, Polygon
     cloud, truth = _simulated_site(split_level=True)
     state = run(cloud, _fast_params(), stop_after="walls")
@@ -629,3 +629,93 @@ def test_a_footprint_is_the_same_on_its_bounding_box_as_on_the_whole_site():
         mask &= rng.random(mask.shape) > 0.3 * rng.random()
         for close_cells in (1, 3):
             assert np.array_equal(footprint_mask(mask, close_cells), on_whole_raster(mask, close_cells))
+
+
+def test_a_ceiling_seen_a_few_cm_higher_from_a_lifted_station_is_no_roof_storey():
+    """The registration lifts one station by 3 cm: part of the top storey's ceiling band is a peak
+    of its own 3 cm over the ceiling, judged a floor (the roof and parapets seen above it). No slab
+    is that thin: it is no storey (8950 had a third storey with no walls at the roof), and the note
+    says which level went and why."""
+    from cloud2ifc.engine.products import CEILING, FLOOR, Surface
+    from cloud2ifc.engine.stages.slabs import pair_levels
+
+    def surface(z, role, rows, cols, shape=(120, 120)):
+        s = Surface(z=z, half_width_m=0.03, count=1000, prominence=1.0, role=role, area_m2=1.0)
+        s.mask = np.zeros(shape, bool)
+        s.mask[rows, cols] = True
+        return s
+
+    ground = surface(0.0, FLOOR, slice(10, 110), slice(10, 110))
+    first_ceiling = surface(2.7, CEILING, slice(10, 110), slice(10, 110))
+    first = surface(3.0, FLOOR, slice(10, 110), slice(10, 110))
+    top_ceiling = surface(6.0, CEILING, slice(10, 110), slice(10, 110))
+    lifted = surface(6.03, FLOOR, slice(20, 60), slice(20, 60))
+    levels, notes = pair_levels([ground, first_ceiling, first, top_ceiling, lifted])
+    assert [round(level.floor.z, 2) for level in levels] == [0.0, 3.0]
+    assert any("z=6.03 m left out" in n and "less than a slab" in n for n in notes), notes
+    # a real floor a slab's thickness over that ceiling (a room on the roof) is still a storey
+    roof_room = surface(6.25, FLOOR, slice(20, 60), slice(20, 60))
+    levels, _ = pair_levels([ground, first_ceiling, first, top_ceiling, roof_room])
+    assert [round(level.floor.z, 2) for level in levels] == [0.0, 3.0, 6.25]
+
+
+def test_a_gallery_over_part_of_a_double_height_hall_is_its_own_storey_named_level_0_5():
+    """A ground storey 5.4 m high with a gallery 2.6 m up over part of its largest room, under the
+    same ceiling: the gallery's floor and the hall's shared one ceiling, so the gallery was left
+    out as "a platform or furniture level". It is a storey of its own, "Level 0.5" between
+    Level 0 and Level 1, with no walls of its own (the hall's stay the ground storey's), and the
+    warnings say it is a mezzanine."""
+    cloud, truth = _simulated_site(mezzanine=True)
+    state = run(cloud, _fast_params(), stop_after="walls")
+    b = state.building
+    assert [s.name for s in b.storeys] == ["Level 0", "Level 0.5", "Level 1"], b.warnings
+    assert [round(s.elevation, 2) for s in b.storeys] == pytest.approx([s.elevation for s in truth.storeys], abs=0.02)
+    walls = {s.name: sum(w.storey_id == s.id for w in b.walls) for s in b.storeys}
+    assert walls["Level 0.5"] == 0 and walls["Level 1"] == sum(w.storey_id == "S1" for w in truth.walls), walls
+    assert any("mezzanine" in w and "z=2.56 m" in w for w in b.warnings), b.warnings
+
+
+def test_a_site_sloping_away_steeply_with_stations_far_down_it_is_never_a_storey():
+    """Terrain falling 20 % away from the building, outside stations 8-18 m out on it (the lowest
+    over a metre under the ground floor, their points reaching 4 m down the slope): the two storeys
+    and their walls as on a level site, no storey on the terrain."""
+    cloud, truth = _simulated_site(seed=2, terrain_drop_m=0.3, terrain_slope_pct=20.0,
+                                   scan=dict(outside_distance_m=(8.0, 18.0)))
+    assert np.asarray(cloud.stations)[:, 2].min() < -0.9 and cloud.xyz[:, 2].min() < -3.0
+    state = run(cloud, _fast_params(), stop_after="walls")
+    b = state.building
+    assert [(s.name, round(s.elevation, 2)) for s in b.storeys] == [(s.name, s.elevation) for s in truth.storeys], \
+        b.warnings
+    assert [sum(w.storey_id == s.id for w in b.walls) for s in b.storeys] == \
+        [sum(w.storey_id == s.id for w in truth.walls) for s in truth.storeys]
+
+
+def test_a_wing_floor_too_faint_for_the_whole_scan_is_found_under_its_own_ceiling():
+    """A split-level wing's floor that furniture hides to a few thousand points is no peak of the
+    whole scan's histogram (8905 lost its wing storey so), but it is the peak under the wing's
+    ceiling part: hidden_floors finds it there, paired with that ceiling, and leaves out a peak
+    whose band an existing surface already has."""
+    from cloud2ifc.engine.core.rasters import Grid
+    from cloud2ifc.engine.core.zhist import ZHistogram
+    from cloud2ifc.engine.products import CEILING, Surface
+    from cloud2ifc.engine.stages.slabs import find_surfaces, hidden_floors
+    rng = np.random.default_rng(2)
+
+    def plane(n, x0, x1, y0, y1, z):
+        return np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n), z + rng.normal(0, 0.003, n)])
+
+    main = [plane(400_000, 0, 10, 0, 8, z) for z in (0.0, 2.8, 3.1, 5.9)]     # the main storeys' floors, ceilings
+    wing = [plane(3_000, 10.4, 14, 1, 6, 1.55), plane(60_000, 10.4, 14, 1, 6, 4.0)]   # faint floor, its ceiling
+    walls = np.column_stack([rng.uniform(0, 14, 300_000), rng.uniform(0, 8, 300_000), rng.uniform(0, 6, 300_000)])
+    cloud = PointCloud(np.concatenate(main + wing + [walls]).astype(np.float32))
+    hist = ZHistogram(0.01)
+    hist.add(cloud.xyz)
+    surfaces = find_surfaces(hist)[0]
+    assert not any(abs(s.z - 1.55) < 0.05 for s in surfaces)       # no peak of the whole scan
+    grid = Grid.covering(0, 0, 14, 8, 0.1)
+    ceiling = Surface(z=4.0, half_width_m=0.03, count=60_000, prominence=1.0, role=CEILING, z_lo=3.97, z_hi=4.03)
+    ceiling.mask = np.zeros((grid.rows, grid.cols), bool)
+    ceiling.mask[10:60, 104:140] = True
+    found = hidden_floors(cloud, [ceiling], surfaces, hist, grid, (2.0, 8.0), 1_000_000)
+    assert [(round(f.z, 2), c) for f, c in found] == [(1.55, ceiling)]
+    assert hidden_floors(cloud, [ceiling], surfaces + [found[0][0]], hist, grid, (2.0, 8.0), 1_000_000) == []

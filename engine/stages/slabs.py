@@ -267,7 +267,8 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
                       min_side_ratio: float = 0.01, dominance: float = 5.0, wall_reach_cells: int = 2,
                       region_gap_cells: int = 1, min_presence: float = 0.3, same_level_m: float = 0.08,
                       storey_height_m: tuple[float, float] = (2.0, 8.0),
-                      min_overlap: float = 0.5, small_floor_share: float = 0.25) -> tuple[list[Surface], list[int]]:
+                      min_overlap: float = 0.5, small_floor_share: float = 0.25,
+                      unpaired: list[Surface] | None = None) -> tuple[list[Surface], list[int]]:
     """Set each surface's role (floor / ceiling / other), area and evidence, and split off the parts
     of a band that are another level (a split-level wing's ceiling at the height of the desks in
     the main building). Returns (the surfaces, ordered by z, the index of each one's rasters).
@@ -300,7 +301,9 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
     judged on its own cells: the terrain and a basement's ceiling in one band, a thin wall apart.
     A floor part down to `small_floor_share` of `min_area_m2` is kept under a ceiling part of at
     least `min_area_m2` (furniture hides most of a small wing's floor; its ceiling, split off its
-    band, shows the room is there); a desk under a whole band's ceiling is not kept.
+    band, shows the room is there); a desk under a whole band's ceiling is not kept. Ceiling parts
+    of at least `min_area_m2` with no floor partner are appended to `unpaired` when given
+    (`hidden_floors` looks under them).
     """
     cell_m = rasters.grid.cell_m
     min_part_m2 = small_floor_share * min_area_m2
@@ -351,6 +354,8 @@ def classify_surfaces(surfaces: list[Surface], rasters: SurfaceRasters, min_area
         if _has_partner(q, levels, storey_height_m, min_overlap):
             q.reason += " (a part of its band judged alone)"
             parts.setdefault(i, []).append(q)
+        elif unpaired is not None and q.role == CEILING:
+            unpaired.append(q)
     out: list[Surface] = []
     index: list[int] = []
     for i, s in enumerate(surfaces):
@@ -560,20 +565,24 @@ def storey_cover(level: "Level", grow_cells: int = 3) -> np.ndarray:
     return (level.floor.mask | ceiling) & _dilate(ceiling, grow_cells)
 
 
-def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0, min_area_m2: float = 4.0) -> np.ndarray:
+def storey_plan(level: "Level", cell_m: float, reach_m: float = 1.0, min_area_m2: float = 4.0,
+                others: np.ndarray | None = None) -> np.ndarray:
     """The plan cells a storey stands on, off its walls and furniture bands: its floor cells (off
     the walls, closed, holes filled) within `reach_m` of its ceiling, and the parts of its ceiling
     reaching over its floor (furniture hides much of a floor from the stations; the terrain beside
     the building has no ceiling), its parts smaller than `min_area_m2` left out; its floor alone
     when it has no ceiling. Unlike `storey_cover` it leaves out whatever else lies in the ceiling's
     band (a split-level wing's ceiling is at the height of the desks in the main building).
-    `cell_m`: the masks' cell size."""
-    floor = footprint_mask(_flat(level.floor))
+    `others`: the cells of the storeys beside a split level (`levels_beside`), left out before and
+    after the holes are filled (the cupboard tops and desks in its bands ring the main building:
+    filled, they made the wing's plan the whole house). `cell_m`: the masks' cell size."""
+    free = ~others if others is not None else np.ones(level.floor.mask.shape, bool)
+    floor = footprint_mask(_flat(level.floor) & free) & free
     if level.ceiling is None:
         return floor
-    ceiling = _flat(level.ceiling)   # not closed: the walls keep a wing's ceiling apart from the desks beside it
+    ceiling = _flat(level.ceiling) & free   # not closed: the walls keep a wing's ceiling apart from the desks beside it
     reach = max(1, int(np.ceil(reach_m / cell_m)))
-    plan = footprint_mask((floor & _dilate(ceiling, reach)) | _parts_touching(ceiling, _dilate(floor, reach)))
+    plan = footprint_mask((floor & _dilate(ceiling, reach)) | _parts_touching(ceiling, _dilate(floor, reach))) & free
     # window sills and heads in the two bands meet along the facades: small parts are no plan
     n, labels, stats, _ = cv2.connectedComponentsWithStats(plan.astype(np.uint8))
     large = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] * cell_m ** 2 >= min_area_m2)
@@ -591,22 +600,63 @@ def _parts_touching(mask: np.ndarray, other: np.ndarray) -> np.ndarray:
     return np.isin(labels, touching[touching > 0])
 
 
-def split_levels(levels: list["Level"], cell_m: float, min_share: float = 0.5) -> list[bool]:
-    """Per level, whether it is a split level: its plan (`storey_plan`) less than `min_share` of
-    the largest storey's, between two storeys that are not."""
-    areas = [float(storey_plan(level, cell_m).sum()) for level in levels]
-    full = [a >= min_share * max(areas, default=0.0) for a in areas]
-    return [not whole and any(full[:k]) and any(full[k + 1:]) for k, whole in enumerate(full)]
+def levels_beside(levels: list["Level"]) -> list[list[int]]:
+    """Per level, the levels it is a split level beside: those whose z span (floor to ceiling, the
+    floor alone without one) overlaps its own (a wing half a storey up from the hall has its floor
+    under the hall's ceiling; a mezzanine shares the ceiling of the double-height room it looks
+    into) and that cover more plan (`storey_cover`): the main storeys; of two under one ceiling (a
+    gallery and its hall, whose covers both take in that ceiling), the lower. Stacked storeys never
+    overlap."""
+    spans = [(level.floor.z, level.ceiling.z if level.ceiling is not None else level.floor.z) for level in levels]
+    covers = [float(storey_cover(level).sum()) for level in levels]
+
+    def main_beside(j: int, k: int) -> bool:
+        return spans[j][0] < spans[k][0] if same_ceiling(levels[j], levels[k]) else covers[j] > covers[k]
+
+    return [[j for j, (lo, hi) in enumerate(spans) if j != k and lo < spans[k][1] and spans[k][0] < hi
+             and main_beside(j, k)] for k in range(len(levels))]
 
 
-def storey_regions(surfaces: SlabSurfaces, margin_m: float) -> list[np.ndarray]:
+def same_ceiling(a: "Level", b: "Level") -> bool:
+    """Whether two levels (not the same one) lie under one ceiling (a gallery and its hall), by
+    the ceiling's height: a project read back holds a copy per level."""
+    return a is not b and a.ceiling is not None and b.ceiling is not None and a.ceiling.z == b.ceiling.z
+
+
+def split_levels(levels: list["Level"]) -> list[bool]:
+    """Per level, whether it is a split level (beside a main storey, `levels_beside`)."""
+    return [bool(beside) for beside in levels_beside(levels)]
+
+
+def storey_regions(surfaces: SlabSurfaces, margin_m: float, facade_reach_m: float = 0.4) -> list[np.ndarray]:
     """Per level, the plan cells (on the surfaces' grid) its walls may stand on: a split level's
-    plan (`storey_plan`) grown by `margin_m` (out past the walls' outer faces); everywhere for
-    the other storeys (their floors and ceilings are what a real scan sees least well)."""
+    plan (`storey_plan`, off the storeys beside it) grown by `margin_m` (out past the walls' outer
+    faces); for the other storeys everywhere (their floors and ceilings are what a real scan sees
+    least well) but that grown plan of a split level beside them, outside their own plan
+    (`storey_plan`) grown by `facade_reach_m` (a wing's walls cross the heights of the storeys
+    below and above it: seen from there, they were taken for theirs, and the wing's own went as
+    their copies; the facade the wing stands against, out to its outer face, stays the main
+    storey's; their covers are no guide: the wing's walls cross their ceiling's or floor's band)."""
     grow = max(1, int(np.ceil(margin_m / surfaces.grid.cell_m)))
-    everywhere = np.ones((surfaces.grid.rows, surfaces.grid.cols), bool)
-    return [_dilate(storey_plan(level, surfaces.grid.cell_m), grow) if split else everywhere
-            for level, split in zip(surfaces.levels, split_levels(surfaces.levels, surfaces.grid.cell_m))]
+    levels = surfaces.levels
+    beside = levels_beside(levels)
+    covers = [storey_cover(level) for level in levels]
+    wings = [_dilate(storey_plan(level, surfaces.grid.cell_m, others=np.any([covers[j] for j in mine], axis=0)), grow)
+             if mine else None for level, mine in zip(levels, beside)]
+    regions = []
+    for j in range(len(levels)):
+        if wings[j] is not None:
+            regions.append(wings[j])
+            continue
+        region = np.ones((surfaces.grid.rows, surfaces.grid.cols), bool)
+        own = [k for k, mine in enumerate(beside) if j in mine]
+        if own:
+            claim = _dilate(storey_plan(levels[j], surfaces.grid.cell_m),
+                            max(1, int(np.ceil(facade_reach_m / surfaces.grid.cell_m))))
+            for k in own:
+                region &= ~(wings[k] & ~claim)
+        regions.append(region)
+    return regions
 
 
 def building_extent(footprint: np.ndarray, wall_cells: np.ndarray, reach_cells: int = 6,
@@ -671,7 +721,9 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     it is the storey's floor; two of them less than `same_surface_m` apart are one floor split in two
     peaks (the registration or a slight tilt put its rooms a few centimetres apart): the one with
     more area under the ceiling takes in the other (`_absorb`). A floor without a ceiling is a storey when it lies inside the building
-    (overlaps a storey's footprint), not within a storey's height above a storey floor; with no
+    (overlaps a storey's footprint), not within a storey's height above a storey floor nor less
+    than `min_thickness_m` above a storey's ceiling over `min_overlap` of it (no slab is that thin:
+    that ceiling's band, seen a few cm higher from a station the registration lifted); with no
     ceiling anywhere, the largest floor bounded by walls (`Surface.walled` >= `min_walled`: walls
     stand along its outer edge) is the one open storey. Every other floor (the terrain outside the
     walls, a crawl space, a level inside a storey) is left out with a note saying which and why.
@@ -684,6 +736,7 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     chosen: dict[int, Surface] = {}     # id(ceiling) -> its floor
     no_ceiling: list[Surface] = []
     low: list[tuple[Surface, Surface]] = []   # floors under a ceiling nearer than a storey's height
+    galleries: list[tuple[Surface, Surface]] = []   # (floor, the ceiling it shares with a storey's floor)
     for f in floors:
         ceiling = _ceiling_over(f, ceilings, min_storey_height_m, max_storey_height_m, min_overlap,
                                 (min_thickness_m, max_thickness_m), floors)
@@ -702,6 +755,15 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
                 _absorb(winner, other)
                 chosen[id(ceiling)] = winner
                 continue
+            if rival is not None and abs(f.z - rival.z) >= min_storey_height_m and \
+                    ceiling.z - max(f.z, rival.z) >= min_storey_height_m:
+                # a storey's height over the other and under the ceiling: a gallery in a double-height room
+                chosen[id(ceiling)], gallery = (f, rival) if f.z < rival.z else (rival, f)
+                galleries.append((gallery, ceiling))
+                notes.append(f"level at z={gallery.z:.2f} m: a mezzanine, {gallery.z - chosen[id(ceiling)].z:.2f} m over "
+                             f"the floor at z={chosen[id(ceiling)].z:.2f} m under the same ceiling at z={ceiling.z:.2f} m "
+                             f"(a storey of its own, named as a split level)")
+                continue
             if rival is None or _area_under(f, ceiling) > _area_under(rival, ceiling):
                 chosen[id(ceiling)], f = f, rival
             if f is not None:
@@ -714,13 +776,24 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     notes += [_low_level_note(f, c, chosen.values(), ceiling_of, min_storey_height_m, min_overlap) for f, c in low]
     storey_floors = sorted(chosen.values(), key=lambda f: f.z)
     footprints = [footprint_mask(f.mask | ceiling_of[id(f)].mask) for f in storey_floors]
+    for gallery, ceiling in galleries:   # its own floor's footprint: the hall's ceiling is the hall's
+        ceiling_of[id(gallery)] = ceiling
+        storey_floors.append(gallery)
+        footprints.append(footprint_mask(gallery.mask))
     building = np.any(footprints, axis=0) if footprints else None
     open_floors = []
     for f in no_ceiling:
         below = [g for g in storey_floors if 0 < f.z - g.z < min_storey_height_m]
+        # no slab is thinner: the ceiling's band seen a few cm higher by a station the registration lifted
+        on_ceiling = [c for c in ceiling_of.values() if 0 < f.z - c.z < min_thickness_m
+                      and overlap_fraction(_flat(f), _flat(c)) >= min_overlap]
         if building is not None and overlap_fraction(f.mask, building) < min_overlap:
             notes.append(f"level at z={f.z:.2f} m left out: terrain (no ceiling over it, outside the building's "
                          f"walls)")
+        elif on_ceiling:
+            notes.append(f"level at z={f.z:.2f} m left out: {f.z - on_ceiling[0].z:.2f} m over the storey ceiling at "
+                         f"z={on_ceiling[0].z:.2f} m it lies on, less than a slab's {min_thickness_m} m (that ceiling, "
+                         f"seen higher by a station the registration lifted)")
         elif below:
             notes.append(f"level at z={f.z:.2f} m left out: no ceiling over it, {f.z - below[-1].z:.2f} m above the "
                          f"floor at z={below[-1].z:.2f} m, less than a storey (furniture or a platform)")
@@ -851,6 +924,42 @@ def wall_top_z(hist: ZHistogram, floor_z: float, top_limit_z: float | None = Non
     return float(c[sel][np.nonzero(counts >= level)[0].max()] + hist.bin_m / 2)
 
 
+def hidden_floors(points: PointCloud, ceilings: list[Surface], surfaces: list[Surface], hist: ZHistogram,
+                  grid: Grid, storey_height_m: tuple[float, float], chunk_points: int,
+                  peak_args: tuple = (), rim_cells: int = 3) -> list[tuple[Surface, Surface]]:
+    """Floors too faint to be peaks of the whole scan's z histogram (`find_surfaces` with
+    `peak_args`) found as peaks of the histogram of the points under `ceilings` (ceiling parts with
+    no floor a storey below them, their footprints less a rim of `rim_cells` where the walls stand):
+    a split-level wing's floor, its furniture hiding all but a few thousand points, beside the main
+    building's floors. Kept: a peak a storey's height (`storey_height_m`, (min, max)) under one of
+    those ceilings whose band meets no band of `surfaces`. One more pass over the points.
+    Returns [(floor, the ceiling part over it)] for the notes."""
+    kernel = np.ones((2 * rim_cells + 1, 2 * rim_cells + 1), np.uint8)
+    under = np.zeros((grid.rows, grid.cols), bool)
+    for c in ceilings:
+        under |= cv2.erode(footprint_mask(c.mask).astype(np.uint8), kernel, borderValue=0).astype(bool)
+    if not under.any():
+        return []
+    local = ZHistogram(hist.bin_m)
+    x0, y0, x1, y1 = grid.extent
+    for chunk in points.chunks(chunk_points):
+        x, y = chunk[:, 0], chunk[:, 1]
+        inside = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
+        keep = np.flatnonzero(inside)
+        keep = keep[under.ravel()[clipped_cell_index(grid, x[keep], y[keep])]]
+        if len(keep):
+            local.add(chunk[keep])
+    if local.counts.sum() == 0:
+        return []
+    lo, hi = storey_height_m
+    found = []
+    for f in find_surfaces(local, *peak_args)[0]:
+        over = [c for c in ceilings if lo <= c.z - f.z <= hi]
+        if over and not any(f.z_lo < s.z_hi and s.z_lo < f.z_hi for s in surfaces + [g for g, _ in found]):
+            found.append((f, over[0]))
+    return found
+
+
 #: Peak bytes per plan cell and surface of `SurfaceRasters`: five int32 counts, the int64 counts of
 #: held indices, the surface's mask and the masks classify_surfaces grows from it.
 SURFACE_BYTES_PER_CELL = 5 * 4 + 8 + 4
@@ -893,25 +1002,41 @@ def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
         ctx.report(0.2)
     if hist.counts.sum() == 0:
         raise InputError(points.source, "the cloud has no points")
-    surfaces, threshold = find_surfaces(hist, p.min_surface_fraction, p.surface_half_width_m,
-                                        p.max_surface_half_width_m)
+    peak_args = (p.min_surface_fraction, p.surface_half_width_m, p.max_surface_half_width_m)
+    surfaces, threshold = find_surfaces(hist, *peak_args)
+    storey_height = (params.storeys.min_height_m, params.storeys.max_height_m)
     threads = default_jobs(max_jobs=2)
-    grid, budget_note = surface_grid(hist, len(surfaces), p.plan_cell_m, p.max_plan_cell_m,
-                                     MemoryBudget.of(params.io.memory_budget_gb), n * (threads + 1), points.source)
-    rasters = SurfaceRasters.empty(surfaces, hist, grid, p.probe_m)
-    for _, prepared in in_order(rasters.indices, points.chunks(n), threads):
-        rasters.hold(prepared)
-        ctx.report(0.6)
-    rasters.refine(surfaces)
-    surfaces, raster_index = classify_surfaces(
-        surfaces, rasters, p.min_surface_area_m2, same_level_m=p.min_thickness_m,
-        storey_height_m=(params.storeys.min_height_m, params.storeys.max_height_m))
-    levels, notes = pair_levels(surfaces, params.storeys.min_height_m, params.storeys.max_height_m,
-                                p.min_thickness_m, p.max_thickness_m)
+
+    def judged(found: list[Surface], unpaired: list[Surface] | None):
+        grid, budget_note = surface_grid(hist, len(found), p.plan_cell_m, p.max_plan_cell_m,
+                                         MemoryBudget.of(params.io.memory_budget_gb), n * (threads + 1), points.source)
+        rasters = SurfaceRasters.empty(found, hist, grid, p.probe_m)
+        for _, prepared in in_order(rasters.indices, points.chunks(n), threads):
+            rasters.hold(prepared)
+            ctx.report(0.6)
+        rasters.refine(found)
+        judged_surfaces, raster_index = classify_surfaces(found, rasters, p.min_surface_area_m2,
+                                                          same_level_m=p.min_thickness_m,
+                                                          storey_height_m=storey_height, unpaired=unpaired)
+        return judged_surfaces, raster_index, rasters, grid, budget_note
+
+    unpaired: list[Surface] = []
+    judged_surfaces, raster_index, rasters, grid, budget_note = judged(surfaces, unpaired)
+    hidden = hidden_floors(points, unpaired, surfaces, hist, grid, storey_height, n, peak_args) if unpaired else []
+    if hidden:   # judged again with them, from fresh surfaces (judging splits and marks them)
+        fresh = find_surfaces(hist, *peak_args)[0] + [f for f, _ in hidden]
+        judged_surfaces, raster_index, rasters, grid, budget_note = judged(sorted(fresh, key=lambda s: s.z), None)
+    surfaces = judged_surfaces
+    levels, notes = pair_levels(surfaces, *storey_height, p.min_thickness_m, p.max_thickness_m)
+    notes = [f"level at z={f.z:.2f} m: too few points for a peak of the whole scan, found under the ceiling part "
+             f"at z={c.z:.2f} m" for f, c in hidden] + notes
     reach = max(1, int(round(p.outline_reach_m / grid.cell_m)))
     index = {id(s): i for s, i in zip(surfaces, raster_index)}
     for level in levels:
-        level.extent = building_extent(storey_cover(level), rasters.above[index[id(level.floor)]] > 0, reach)
+        # a gallery's slab is its floor, not the hall's ceiling it shares
+        gallery = any(same_ceiling(g, level) and g.floor.z < level.floor.z for g in levels)
+        level.extent = building_extent(level.floor.mask if gallery else storey_cover(level),
+                                       rasters.above[index[id(level.floor)]] > 0, reach)
         if level.ceiling is not None:
             level.ceiling_extent = building_extent(level.ceiling.mask, rasters.below[index[id(level.ceiling)]] > 0,
                                                    reach)
