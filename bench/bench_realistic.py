@@ -4,6 +4,7 @@
     python bench/bench_realistic.py --seeds 8 --sites ""   # 8 realistic seeds, no site variants
     python bench/bench_realistic.py --without-far-points   # stray and glitch points left out
     python bench/bench_realistic.py --seeds 0 --first-site-seed 9000 --sites "split level,basement"
+    python bench/bench_realistic.py --scanner handheld      # the same buildings walked with a SLAM scanner
 
 Every case is `realistic_spec(seed, storeys, site)` (engine/sim/scanner.py): clutter at any angle,
 open and closed doors, outdoor objects, a neighbour's facade (some seeds), raised outside stations,
@@ -31,33 +32,37 @@ import tempfile
 import time
 
 
-def _simulator_version() -> str:
-    from cloud2ifc.engine.sim import scanner
-    return hashlib.sha1(open(scanner.__file__, "rb").read()).hexdigest()[:12]
+def _simulator_version(scanner: str = "tls") -> str:
+    """The hash of the simulator's source: scanner.py, and scanners.py for the other scanner models."""
+    from cloud2ifc.engine.sim import scanner as tls, scanners
+    files = [tls.__file__] + ([] if scanner == "tls" else [scanners.__file__])
+    return hashlib.sha1(b"".join(open(f, "rb").read() for f in files)).hexdigest()[:12]
 
 
-def simulate_case(seed: int, site: str | None, storeys: int, far_points: bool, cache: str):
+def simulate_case(seed: int, site: str | None, storeys: int, far_points: bool, cache: str, scanner: str = "tls"):
     """(cloud, truth, seconds it took to simulate) of one case, simulated once and then cached.
     The stray and glitch points are the cloud's last rows (drawn apart from everything else), so
-    the case without them is the same simulation with those rows left out."""
-    from cloud2ifc.engine.sim.scanner import realistic_spec, simulate
-    spec, scan = realistic_spec(seed, storeys=storeys, site=site)
+    the case without them is the same simulation with those rows left out. `scanner`: one of
+    engine.sim.scanners.SCANNERS (the others record no stray or glitch points)."""
+    from cloud2ifc.engine.sim.scanners import simulate_survey, survey_spec
+    spec, scan = survey_spec(seed, storeys=storeys, site=site, scanner=scanner)
     os.makedirs(cache, exist_ok=True)
-    path = os.path.join(cache, f"{_simulator_version()}-{seed}-{site or 'drawn'}-{storeys}.pkl")
+    model = "" if scanner == "tls" else f"-{scanner.replace(' ', '_')}"
+    path = os.path.join(cache, f"{_simulator_version(scanner)}-{seed}-{site or 'drawn'}-{storeys}{model}.pkl")
     timing = path + ".seconds"
     if os.path.exists(path):
         with open(path, "rb") as f:
             cloud, truth = pickle.load(f)
     else:
         t0 = time.perf_counter()
-        cloud, truth = simulate(spec, scan)
+        cloud, truth = simulate_survey(spec, scan)
         with open(timing, "w") as f:
             f.write(f"{time.perf_counter() - t0:.1f}")
         with open(path + ".tmp", "wb") as f:
             pickle.dump((cloud, truth), f)
         os.replace(path + ".tmp", path)
     seconds = float(open(timing).read()) if os.path.exists(timing) else float("nan")
-    if not far_points:
+    if not far_points and scanner == "tls":
         cloud = cloud.subset(slice(0, len(cloud) - scan.stray_points - scan.origin_glitch_points))
     return cloud, truth, seconds
 
@@ -117,19 +122,20 @@ def params_with(settings: list[str]):
 
 
 def run_case(seed: int, site: str | None, storeys: int, far_points: bool, cache: str,
-             settings: list[str] = ()) -> dict:
+             settings: list[str] = (), scanner: str = "tls") -> dict:
     """Simulate, run and score one case; returns the figures as a dict."""
     from cloud2ifc.engine.checks import check_model
     from cloud2ifc.engine.evaluate import evaluate
     from cloud2ifc.engine.pipeline import run
-    cloud, truth, sim_s = simulate_case(seed, site, storeys, far_points, cache)
+    cloud, truth, sim_s = simulate_case(seed, site, storeys, far_points, cache, scanner)
     t0 = time.perf_counter()
     state = run(cloud, params_with(list(settings)))
     run_s = time.perf_counter() - t0
     report = evaluate(state.building, truth)
     worst, overall = space_coverage(state.building, truth)
     st, w, o = report.storeys, report.walls, report.openings
-    return dict(seed=seed, site=site or _drawn_site(seed, storeys), far_points=far_points, points=len(cloud),
+    return dict(seed=seed, site=site or _drawn_site(seed, storeys), scanner=scanner, far_points=far_points,
+                points=len(cloud),
                 storeys_matched=st.matched, storeys_true=st.count_truth, storeys_detected=st.count_detected,
                 wall_p=w.precision, wall_r=w.recall, wall_f1=w.f1, walls_detected=w.count_detected,
                 walls_true=w.count_truth, openings_f1=o.f1, spaces_worst=worst, spaces_all=overall,
@@ -155,7 +161,8 @@ def _child(args) -> None:
     limit = int(args.memory_gb * 2 ** 30)
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     site = args.site or None
-    print(json.dumps(run_case(args.seed, site, args.storeys, not args.without_far_points, args.cache, args.param)))
+    print(json.dumps(run_case(args.seed, site, args.storeys, not args.without_far_points, args.cache, args.param,
+                              args.scanner)))
 
 
 def _row(r: dict) -> str:
@@ -174,6 +181,7 @@ HEADER = (" seed site                       points  storeys      walls P    R   
 
 def main() -> None:
     from cloud2ifc.engine.sim.scanner import OPT_IN_SITES, SITES
+    from cloud2ifc.engine.sim.scanners import SCANNERS
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=4, help="realistic preset seeds (their site drawn), 7000 + k")
     ap.add_argument("--sites", default=",".join(SITES), help="comma-separated sites, one seed (8000 + k) each")
@@ -188,6 +196,8 @@ def main() -> None:
     ap.add_argument("--json", help="write every case's figures to this file")
     ap.add_argument("--param", action="append", default=[], metavar="GROUP.NAME=VALUE",
                     help="a parameter other than its default (repeatable), e.g. walls.select_by_rooms=off")
+    ap.add_argument("--scanner", default="tls", choices=SCANNERS,
+                    help="the scanner model that surveys every case (engine.sim.scanners)")
     ap.add_argument("--case", type=int, help=argparse.SUPPRESS)   # child process: this seed
     ap.add_argument("--site", default="", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -207,7 +217,8 @@ def main() -> None:
         far = not args.without_far_points
         for attempt in (far, False) if far and not args.no_retry else (far,):
             cmd = [sys.executable, os.path.abspath(__file__), "--case", str(seed), "--site", site,
-                   "--storeys", str(args.storeys), "--memory-gb", str(args.memory_gb), "--cache", args.cache]
+                   "--storeys", str(args.storeys), "--memory-gb", str(args.memory_gb), "--cache", args.cache,
+                   "--scanner", args.scanner]
             cmd += [f"--param={setting}" for setting in args.param]
             if not attempt:
                 cmd.append("--without-far-points")
