@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 
 from cloud2ifc.engine.core.extent import dense_part, extent_summary
+from cloud2ifc.engine.core.noise import voxel_planes
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.core.spacing import REFERENCE_SPACING_M, count_scale, surface_spacing
-from cloud2ifc.engine.core.voxels import voxel_groups, voxel_keys, voxel_thin_indices
+from cloud2ifc.engine.core.voxels import voxel_keys, voxel_thin_indices
 from cloud2ifc.engine.errors import InputError, NoBuildingError
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.params import Params
@@ -268,35 +269,16 @@ def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: float = 
 def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_points: int = 10,
                   max_points: int = 2_000_000, seed: int = 0
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Plane normals of the points of each voxel of `voxel_m` metres.
+    """Plane normals of the points of each voxel of `voxel_m` metres (`core.noise.voxel_planes`).
 
     At most `max_points` points (a reproducible random subsample) are used. Returns
     (normals (K, 3) unit vectors, planarity (K,) in [0, 1] = 1 - smallest/middle eigenvalue,
     counts (K,) points per voxel, centres (K, 3) mean point of each voxel in metres) for the
     voxels holding at least `min_points` points.
     """
-    if len(xyz) > max_points:
-        # the picks are sorted below, so they need not be shuffled (the same set, 3x faster)
-        pick = np.random.default_rng(seed).choice(len(xyz), max_points, replace=False, shuffle=False)
-        xyz = xyz[np.sort(pick)]
-    if len(xyz) == 0:
-        return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 3))
-    order, _, counts, _ = voxel_groups(xyz, voxel_m)
-    k = len(counts)
-    inverse = np.empty(len(xyz), dtype=np.int64)
-    inverse[order] = np.repeat(np.arange(k), counts)
-    # centre per voxel first (sums of squares of large coordinates lose precision in float64 too)
-    p = xyz.astype(np.float64)
-    mean = np.stack([np.bincount(inverse, p[:, i], k) for i in range(3)], axis=1) / counts[:, None]
-    d = p - mean[inverse]
-    cov = np.empty((k, 3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            cov[:, i, j] = cov[:, j, i] = np.bincount(inverse, d[:, i] * d[:, j], k) / counts
-    keep = counts >= min_points
-    values, vectors = np.linalg.eigh(cov[keep])
-    planarity = 1.0 - values[:, 0] / np.maximum(values[:, 1], 1e-12)
-    return vectors[:, :, 0], planarity, counts[keep], mean[keep]
+    values, vectors, counts, centres = voxel_planes(xyz, voxel_m, min_points, max_points, seed)
+    planarity = 1.0 - values[:, 0] / np.maximum(values[:, 1], 1e-12) if len(values) else np.zeros(0)
+    return vectors[:, :, 0], planarity, counts, centres
 
 
 def levelling_rotation(normals: np.ndarray, planarity: np.ndarray, centres: np.ndarray,

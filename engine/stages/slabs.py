@@ -38,6 +38,12 @@ from cloud2ifc.engine.products import CEILING, FLOOR, OTHER, Level, SlabSurfaces
 
 
 
+#: How many standard deviations of its own spread a surface's band reaches from its peak at the
+#: least (`find_surfaces`): a noisier scan's surfaces get wider bands, so that their tails do not
+#: reach the probes beside a neighbouring surface (3.5: 0.05 % of a Gaussian's points lie beyond).
+NOISE_TAIL_SIGMAS = 3.5
+
+
 def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: float = 0.03,
                   max_half_width_m: float = 0.15, spread_rel_height: float = 0.9,
                   merge_valley_ratio: float = 0.5, min_contrast: float = 2.0,
@@ -75,6 +81,10 @@ def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: fl
     strong = ((prominences >= threshold) | standing_out) & (prominences > 0)
     peaks, prominences = peaks[strong], prominences[strong]
     _, _, left, right = signal.peak_widths(padded, peaks, rel_height=spread_rel_height, wlen=wlen)
+    # the surface's own spread (noise, drift): its tails reach NOISE_TAIL_SIGMAS standard deviations
+    # out, a Gaussian's full width at half its prominence being 2.355 of them
+    half_widths = signal.peak_widths(padded, peaks, rel_height=0.5, wlen=wlen)[0]
+    tails = NOISE_TAIL_SIGMAS * half_widths / 2.355
     groups: list[list[int]] = []
     for k in range(len(peaks)):
         if groups:
@@ -88,8 +98,11 @@ def find_surfaces(hist: ZHistogram, min_fraction: float = 0.05, half_width_m: fl
     bands = []   # (peak, lo, hi) in padded-bin units, lo/hi as bin edges
     for g in groups:
         top = g[int(np.argmax(padded[peaks[g]]))]
-        lo = max(min(left[g[0]], peaks[top] - half), peaks[top] - max_half)
-        hi = min(max(right[g[-1]], peaks[top] + half), peaks[top] + max_half)
+        # as far as the strongest peak's fall too: a lesser peak of the group (a sagging ceiling's
+        # near part) has a small prominence of its own and so a narrow width
+        reach = max(half, tails[top])
+        lo = max(min(left[g[0]], left[top], peaks[top] - reach), peaks[top] - max_half)
+        hi = min(max(right[g[-1]], right[top], peaks[top] + reach), peaks[top] + max_half)
         bands.append([peaks[top], lo, hi, float(prominences[g].max())])
     for a, b in zip(bands[:-1], bands[1:]):
         if a[2] > b[1]:  # overlapping bands: split at the lowest bin between the two peaks
