@@ -52,7 +52,7 @@ class PhaseShiftSpec:
     or more farther, the return lies uniformly between the two ranges."""
 
     scan: ScanSpec
-    rays_per_station: int = 400_000
+    rays_per_station: int = 300_000
     footprint_steps: float = 0.7
 
 

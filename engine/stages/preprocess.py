@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from cloud2ifc.engine.core.extent import dense_part, extent_summary
-from cloud2ifc.engine.core.noise import voxel_planes
+from cloud2ifc.engine.core.noise import surface_noise, voxel_planes
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.core.spacing import REFERENCE_SPACING_M, count_scale, surface_spacing
 from cloud2ifc.engine.core.voxels import voxel_keys, voxel_thin_indices
@@ -22,6 +22,8 @@ from cloud2ifc.engine.products import ScanFrame, StageResult
 #: Points a levelling voxel needs for its plane fit at the reference spacing (`core.spacing`), and at
 #: the least however sparse the scan (fewer give no plane, only noise).
 PLANE_POINTS, MIN_PLANE_POINTS = 10, 5
+#: A scan whose flat surfaces spread more than this (m, `core.noise.surface_noise`) is said to be noisy.
+NOISY_SCAN_M = 0.008
 
 
 def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
@@ -32,7 +34,8 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     points_out, duplicates (exact repeats found), removed_by_crop/_thinning,
     removed_as_duplicates/_far/_outliers, tilt_deg, floor_z_m,
     levelling_rotation, dominant_direction_deg, direction_histogram, direction_bin_deg,
-    point_spacing_m (`surface_spacing`), count_scale (how the point-count thresholds follow it)."""
+    point_spacing_m (`surface_spacing`), count_scale (how the point-count thresholds follow it),
+    surface_noise_m (`core.noise.surface_noise`: the spread of points across flat surfaces)."""
     p = params.preprocess
     warnings: list[str] = []
     diag: dict = {"points_in": len(cloud), "removed_by_crop": 0, "removed_as_duplicates": 0, "removed_as_far": 0,
@@ -82,6 +85,12 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     spacing = surface_spacing(cloud.xyz, near)
     scale = count_scale(spacing)
     diag["point_spacing_m"], diag["count_scale"] = spacing, scale
+    # how thick flat surfaces come out (the scanner's noise and drift): the user sees what kind of scan it is
+    diag["surface_noise_m"] = noise = surface_noise(cloud.xyz if near is None else cloud.xyz[near])
+    if noise > NOISY_SCAN_M:
+        warnings.append(f"a noisy scan: floors and ceilings are {100 * noise:.1f} cm thick (one standard deviation; a "
+                        f"tripod scanner gives a few mm: a handheld or mobile scanner?): the surface bands follow "
+                        f"their own spread")
     if scale < 1:
         warnings.append(f"a sparse scan: {100 * spacing:.1f} cm between points around the typical point (point-count "
                         f"thresholds are set for {100 * REFERENCE_SPACING_M:.1f} cm): they are lowered to "
