@@ -140,3 +140,21 @@ def test_the_doorway(real_run):
     assert any(d <= 0.3 and 0.4 <= wid <= 1.2 and 1.9 <= h <= 2.6 for d, wid, h in found), found
     # the desk shadow beside it (empty up to 2.2 m, 0.75 m off) is no door
     assert all(d <= 0.3 or d > 3.0 for d, _, _ in found), found
+
+
+@pytest.mark.parametrize("axis", ["x", "y"])
+def test_room_scan1_tilted_a_tenth_of_a_degree_keeps_its_four_walls_and_its_room(axis):
+    """A real scan's walls must not hang on a tenth of a degree of levelling: room_scan1 turned by
+    0.1 deg about x or y (the levelling then takes out 1.04-1.14 deg instead of 1.06) keeps its
+    4 walls, its door and its room."""
+    from cloud2ifc.engine.io import read_cloud
+    from cloud2ifc.engine.model import PointCloud
+    cloud = read_cloud(str(DATA / "room_scan1.pcd"))
+    a = np.radians(0.1)
+    c, s = np.cos(a), np.sin(a)
+    turn = np.array([[1, 0, 0], [0, c, -s], [0, s, c]] if axis == "x" else [[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    tilted = PointCloud((cloud.xyz.astype(np.float64) @ turn.T).astype(np.float32), cloud.origin, cloud.rgb,
+                        cloud.intensity, cloud.scan_index, cloud.source,
+                        stations=None if cloud.stations is None else cloud.stations @ turn.T)
+    b = run(tilted).building
+    assert (len(b.walls), len(b.spaces), [o.kind for o in b.openings]) == (4, 1, ["door"]), b.warnings

@@ -50,14 +50,17 @@ def surface_noise(xyz: np.ndarray, voxel_m: float = 0.5, min_points: int = 30, m
     `min_points` points) lies within `max_tilt_deg` of horizontal and is flat (smallest over middle
     eigenvalue at most `max_flatness`: no corner, no furniture edge) of the square root of the
     smallest eigenvalue. Voxels of 0.5 m keep a plane spread by 3 cm of noise flat enough to be
-    seen as one; the median leaves out the few voxels a surface shares with another. 0.0 when no
-    such voxel is seen."""
-    values, vectors, _, _ = voxel_planes(xyz, voxel_m, min_points, max_points)
-    if not len(values):
-        return 0.0
-    up = np.abs(vectors[:, 2, 0]) >= np.cos(np.radians(max_tilt_deg))
-    flat = values[:, 0] <= max_flatness * np.maximum(values[:, 1], 1e-12)
-    use = up & flat
-    if not use.any():
-        return 0.0
-    return float(np.median(np.sqrt(np.maximum(values[use, 0], 0.0))))
+    seen as one; the median leaves out the few voxels a surface shares with another. The points are
+    counted on two grids half a voxel apart (the larger figure). 0.0 when no such voxel is seen."""
+    spreads = []
+    # a surface lying on a voxel boundary is cut in two halves (each 0.6 as spread): on the grid
+    # shifted by half a voxel it is whole, so the larger of the two grids' figures counts
+    for shift in (0.0, 0.5 * voxel_m):
+        values, vectors, _, _ = voxel_planes(xyz + np.float32(shift), voxel_m, min_points, max_points)
+        if not len(values):
+            continue
+        up = np.abs(vectors[:, 2, 0]) >= np.cos(np.radians(max_tilt_deg))
+        flat = values[:, 0] <= max_flatness * np.maximum(values[:, 1], 1e-12)
+        if (up & flat).any():
+            spreads.append(float(np.median(np.sqrt(np.maximum(values[up & flat, 0], 0.0)))))
+    return max(spreads, default=0.0)
