@@ -137,6 +137,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 if level.ceiling is not None else outline)
         edge_polygon = Polygon(edge) if len(edge) >= 3 else None
         rows, cols = np.nonzero(inside)
+        walked = _walked_stations(rays, storey)
         centre = np.array(sgrid.centres(rows, cols)).mean(axis=1) if len(rows) else np.zeros(2)
         per_family = []
         candidates = []   # per family, per region: (lines, faces)
@@ -175,8 +176,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
 
                 def side_of(face, u0, u1, frame=frame):
                     normal = frame.xy(0.0, 1.0) - frame.xy(0.0, 0.0)
-                    towards_centre = float(np.dot(centre - frame.xy(0.5 * (u0 + u1), face.v), normal))
-                    return (-1 if towards_centre > 0 else 1), "side not seen: wall placed towards the building centre"
+                    return unseen_side(frame.xy(0.5 * (u0 + u1), face.v), normal, centre, walked)
 
                 one_sided = one_sided_pieces(leftovers, thickness_of, p.min_length_m, side_of)
                 per_family[k] += pieces + one_sided
@@ -382,6 +382,31 @@ def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0
         return any(bodies[i].intersects(below) and bodies[i].intersects(above)
                    for i in tree.query(gap, predicate="intersects"))
     return blocked
+
+
+def _walked_stations(rays, storey: Storey) -> np.ndarray:
+    """(k, 2) plan positions of the stations estimated at `storey`'s height for a scan that merges
+    several (no station in the file, several floor-density peaks: a mobile scanner's walk, a merged
+    export), where the scanner went; none when every scan has one station, the file's (a TLS's
+    own, seen from outside too) or estimated, or there are no rays."""
+    merged = rays.stations.estimated & np.isnan(rays.stations.positions[:, 0]) if rays is not None else None
+    if merged is None or not merged.any():
+        return np.zeros((0, 2))
+    z = rays.stations.seeds[:, 2]
+    return rays.stations.seeds[(z > storey.elevation) & (z < storey.elevation + storey.height), :2]
+
+
+def unseen_side(at: np.ndarray, normal: np.ndarray, centre: np.ndarray, walked: np.ndarray) -> tuple[int, str]:
+    """The side (+1: towards `normal`) a face at plan point `at` whose points did not tell was seen
+    from, and why: that of the nearest of the `walked` stations (a scanner carried through the rooms
+    sees a wall from the room it walks, also an exterior wall seen from inside only), else the side
+    away from the building `centre` (a face seen from outside)."""
+    if len(walked):
+        nearest = walked[np.argmin(np.hypot(*(walked - at).T))]
+        return (1 if float(np.dot(nearest - at, normal)) > 0 else -1), \
+            "side not seen: wall placed away from the nearest station (estimated, on the scanner's walk)"
+    towards_centre = float(np.dot(centre - at, normal))
+    return (-1 if towards_centre > 0 else 1), "side not seen: wall placed towards the building centre"
 
 
 def _beyond_is_outside(frame, u: float, v: float, sign: int, inside: np.ndarray, grid, probe_m: float = 0.45) -> bool:
