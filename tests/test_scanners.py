@@ -47,12 +47,14 @@ def test_a_handheld_walk_goes_in_by_the_entrance_through_every_room_and_out(smal
     assert np.allclose(path[0], path[-1])
 
 
-def test_a_handheld_scan_gives_the_storey_its_walls_and_the_partitions_within_five_centimetres(small_building):
+def test_a_handheld_scan_gives_the_storey_and_its_walls_on_the_right_side_of_their_faces(small_building):
     """A SLAM walk (2 cm of range noise, 4 cm and 0.15 deg of drift, no stations in the file): the
     storey at its height (the surface bands follow the 1.4 cm the flat surfaces measure; at the
     2 cm a TLS needs they did not), as many walls as the truth and every partition within 5 cm,
-    and the run says the scan is noisy and the stations were estimated. (Exterior walls seen from
-    inside only are not asserted: their body is put on the room side of the seen face, open.)"""
+    exterior walls seen from inside only with their body outside the seen face (3 of the 4 within
+    10 cm; before, a face whose points did not tell its side got its body towards the building
+    centre: 1 of 4; the entrance's facade, seen from the walk outside the door too, still is), and
+    the run says the scan is noisy and the stations were estimated."""
     from cloud2ifc.engine.evaluate import matched_walls
     truth, scene = small_building
     cloud = handheld_scan(truth, HandheldSpec(seed=3, pose_step_m=0.5, angular_step_deg=4.0), scene)
@@ -63,6 +65,8 @@ def test_a_handheld_scan_gives_the_storey_its_walls_and_the_partitions_within_fi
     assert len(b.walls) == len(truth.walls), b.warnings
     partitions = {w.id for w in truth.walls if not w.is_external}
     assert partitions <= set(matched_walls(b, truth, wall_max_offset_m=0.05).values()), b.warnings
+    exterior = {w.id for w in truth.walls if w.is_external}
+    assert len(exterior & set(matched_walls(b, truth, wall_max_offset_m=0.10).values())) >= 3, b.warnings
     assert any("a noisy scan" in w for w in b.warnings), b.warnings
     assert any("stations estimated" in w for w in b.warnings), b.warnings
     assert 0.008 < state.diagnostics["preprocess"]["surface_noise_m"] < 0.03

@@ -63,6 +63,8 @@ LINE_POINTS_PER_BIN = 2.0
 FACE_POINTS_PER_SLICE = 2.0
 #: Station rays through a plan cell that show it free (a room), at the reference spacing.
 FREE_SPACE_MIN_RAYS = 2.0
+#: How far beyond the thickest wall (m) a face's sides are probed for the building's edge.
+EDGE_PROBE_BEYOND_M = 0.15
 
 
 def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: list[Storey],
@@ -137,7 +139,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 if level.ceiling is not None else outline)
         edge_polygon = Polygon(edge) if len(edge) >= 3 else None
         rows, cols = np.nonzero(inside)
-        walked = _walked_stations(rays, storey)
+        walked = _walked(rays)
         centre = np.array(sgrid.centres(rows, cols)).mean(axis=1) if len(rows) else np.zeros(2)
         per_family = []
         candidates = []   # per family, per region: (lines, faces)
@@ -175,8 +177,18 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                     return p.default_exterior_thickness_m if exterior else p.default_interior_thickness_m
 
                 def side_of(face, u0, u1, frame=frame):
+                    u = 0.5 * (u0 + u1)
+                    if walked:
+                        # beyond the thickest wall on each side: outside the storey on one side only
+                        # is the building's edge, which a scanner carried through the rooms saw from inside
+                        out = [_beyond_is_outside(frame, u, face.v, sign, inside, sgrid,
+                                                  p.max_thickness_m + EDGE_PROBE_BEYOND_M) for sign in (1, -1)]
+                        if out[0] != out[1]:
+                            return (-1 if out[0] else 1), "side not seen: a wall on the building's edge, seen " \
+                                                          "from inside (a scan walked through the rooms)"
                     normal = frame.xy(0.0, 1.0) - frame.xy(0.0, 0.0)
-                    return unseen_side(frame.xy(0.5 * (u0 + u1), face.v), normal, centre, walked)
+                    towards_centre = float(np.dot(centre - frame.xy(u, face.v), normal))
+                    return (-1 if towards_centre > 0 else 1), "side not seen: wall placed towards the building centre"
 
                 one_sided = one_sided_pieces(leftovers, thickness_of, p.min_length_m, side_of)
                 per_family[k] += pieces + one_sided
@@ -384,29 +396,11 @@ def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0
     return blocked
 
 
-def _walked_stations(rays, storey: Storey) -> np.ndarray:
-    """(k, 2) plan positions of the stations estimated at `storey`'s height for a scan that merges
-    several (no station in the file, several floor-density peaks: a mobile scanner's walk, a merged
-    export), where the scanner went; none when every scan has one station, the file's (a TLS's
-    own, seen from outside too) or estimated, or there are no rays."""
-    merged = rays.stations.estimated & np.isnan(rays.stations.positions[:, 0]) if rays is not None else None
-    if merged is None or not merged.any():
-        return np.zeros((0, 2))
-    z = rays.stations.seeds[:, 2]
-    return rays.stations.seeds[(z > storey.elevation) & (z < storey.elevation + storey.height), :2]
-
-
-def unseen_side(at: np.ndarray, normal: np.ndarray, centre: np.ndarray, walked: np.ndarray) -> tuple[int, str]:
-    """The side (+1: towards `normal`) a face at plan point `at` whose points did not tell was seen
-    from, and why: that of the nearest of the `walked` stations (a scanner carried through the rooms
-    sees a wall from the room it walks, also an exterior wall seen from inside only), else the side
-    away from the building `centre` (a face seen from outside)."""
-    if len(walked):
-        nearest = walked[np.argmin(np.hypot(*(walked - at).T))]
-        return (1 if float(np.dot(nearest - at, normal)) > 0 else -1), \
-            "side not seen: wall placed away from the nearest station (estimated, on the scanner's walk)"
-    towards_centre = float(np.dot(centre - at, normal))
-    return (-1 if towards_centre > 0 else 1), "side not seen: wall placed towards the building centre"
+def _walked(rays) -> bool:
+    """Whether a scan with no station in the file shows several (its floor density peaks more than
+    once: a mobile scanner's walk, a merged export); False when every scan has one station, the
+    file's (a TLS's own, which may stand outside too) or estimated, or there are no rays."""
+    return rays is not None and bool((rays.stations.estimated & np.isnan(rays.stations.positions[:, 0])).any())
 
 
 def _beyond_is_outside(frame, u: float, v: float, sign: int, inside: np.ndarray, grid, probe_m: float = 0.45) -> bool:
