@@ -49,14 +49,16 @@ def surface_noise(xyz: np.ndarray, voxel_m: float = 0.5, min_points: int = 30, m
     scan: the median over the voxels of `voxel_m` whose plane (`voxel_planes`, at least
     `min_points` points) lies within `max_tilt_deg` of horizontal and is flat (smallest over middle
     eigenvalue at most `max_flatness`: no corner, no furniture edge) of the square root of the
-    smallest eigenvalue. Voxels of 0.5 m keep a plane spread by 3 cm of noise flat enough to be
+    smallest eigenvalue, on at most `max_points` points (every k-th). Voxels of 0.5 m keep a plane spread by 3 cm of noise flat enough to be
     seen as one; the median leaves out the few voxels a surface shares with another. The points are
     counted on two grids half a voxel apart (the larger figure). 0.0 when no such voxel is seen."""
     spreads = []
+    # every k-th point (a view: a 50 M point cloud is not copied), shifted below on this sample only
+    sample = xyz[::-(-len(xyz) // max_points)] if len(xyz) > max_points else xyz
     # a surface lying on a voxel boundary is cut in two halves (each 0.6 as spread): on the grid
     # shifted by half a voxel it is whole, so the larger of the two grids' figures counts
     for shift in (0.0, 0.5 * voxel_m):
-        values, vectors, _, _ = voxel_planes(xyz + np.float32(shift), voxel_m, min_points, max_points)
+        values, vectors, _, _ = voxel_planes(sample + np.float32(shift), voxel_m, min_points, len(sample))
         if not len(values):
             continue
         up = np.abs(vectors[:, 2, 0]) >= np.cos(np.radians(max_tilt_deg))
