@@ -44,7 +44,7 @@ def voxel_planes(xyz: np.ndarray, voxel_m: float, min_points: int, max_points: i
 
 
 def surface_noise(xyz: np.ndarray, voxel_m: float = 0.5, min_points: int = 30, max_tilt_deg: float = 10.0,
-                  max_flatness: float = 0.25, max_points: int = 1_000_000) -> float:
+                  max_flatness: float = 0.25, max_points: int = 300_000) -> float:
     """The typical spread (m, a standard deviation) of points across the horizontal surfaces of the
     scan: the median over the voxels of `voxel_m` whose plane (`voxel_planes`, at least
     `min_points` points) lies within `max_tilt_deg` of horizontal and is flat (smallest over middle
