@@ -43,18 +43,21 @@ def voxel_planes(xyz: np.ndarray, voxel_m: float, min_points: int, max_points: i
     return values, vectors, counts[keep], mean[keep]
 
 
-def surface_noise(xyz: np.ndarray, voxel_m: float = 0.5, min_points: int = 30, max_tilt_deg: float = 10.0,
+def surface_noise(xyz: np.ndarray, rows: np.ndarray | None = None, voxel_m: float = 0.5, min_points: int = 30, max_tilt_deg: float = 10.0,
                   max_flatness: float = 0.25, max_points: int = 300_000) -> float:
     """The typical spread (m, a standard deviation) of points across the horizontal surfaces of the
     scan: the median over the voxels of `voxel_m` whose plane (`voxel_planes`, at least
     `min_points` points) lies within `max_tilt_deg` of horizontal and is flat (smallest over middle
     eigenvalue at most `max_flatness`: no corner, no furniture edge) of the square root of the
-    smallest eigenvalue, on at most `max_points` points (every k-th). Voxels of 0.5 m keep a plane spread by 3 cm of noise flat enough to be
+    smallest eigenvalue, on at most `max_points` points (every k-th; only the points `rows`,
+    indices, when given). Voxels of 0.5 m keep a plane spread by 3 cm of noise flat enough to be
     seen as one; the median leaves out the few voxels a surface shares with another. The points are
     counted on two grids half a voxel apart (the larger figure). 0.0 when no such voxel is seen."""
     spreads = []
-    # every k-th point (a view: a 50 M point cloud is not copied), shifted below on this sample only
-    sample = xyz[::-(-len(xyz) // max_points)] if len(xyz) > max_points else xyz
+    # every k-th point (a 50 M point cloud is not copied), shifted below on this sample only
+    n = len(xyz) if rows is None else len(rows)
+    step = max(1, -(-n // max_points))
+    sample = xyz[::step] if rows is None else xyz[rows[::step]]
     # a surface lying on a voxel boundary is cut in two halves (each 0.6 as spread): on the grid
     # shifted by half a voxel it is whole, so the larger of the two grids' figures counts
     for shift in (0.0, 0.5 * voxel_m):

@@ -86,7 +86,7 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     scale = count_scale(spacing)
     diag["point_spacing_m"], diag["count_scale"] = spacing, scale
     # how thick flat surfaces come out (the scanner's noise and drift): the user sees what kind of scan it is
-    diag["surface_noise_m"] = noise = surface_noise(cloud.xyz if near is None else cloud.xyz[near])
+    diag["surface_noise_m"] = noise = surface_noise(cloud.xyz, near)
     if noise > NOISY_SCAN_M:
         warnings.append(f"a noisy scan: floors and ceilings are {100 * noise:.1f} cm thick (one standard deviation; a "
                         f"tripod scanner gives a few mm: a handheld or mobile scanner?): the surface bands follow "
