@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 
 from cloud2ifc.engine.core.extent import dense_part, extent_summary
+from cloud2ifc.engine.core.noise import surface_noise, voxel_planes
 from cloud2ifc.engine.core.progress import StageContext
 from cloud2ifc.engine.core.spacing import REFERENCE_SPACING_M, count_scale, surface_spacing
-from cloud2ifc.engine.core.voxels import voxel_groups, voxel_keys, voxel_thin_indices
+from cloud2ifc.engine.core.voxels import voxel_keys, voxel_thin_indices
 from cloud2ifc.engine.errors import InputError, NoBuildingError
 from cloud2ifc.engine.model import PointCloud
 from cloud2ifc.engine.params import Params
@@ -21,6 +22,8 @@ from cloud2ifc.engine.products import ScanFrame, StageResult
 #: Points a levelling voxel needs for its plane fit at the reference spacing (`core.spacing`), and at
 #: the least however sparse the scan (fewer give no plane, only noise).
 PLANE_POINTS, MIN_PLANE_POINTS = 10, 5
+#: A scan whose flat surfaces spread more than this (m, `core.noise.surface_noise`) is said to be noisy.
+NOISY_SCAN_M = 0.008
 
 
 def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
@@ -31,7 +34,8 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     points_out, duplicates (exact repeats found), removed_by_crop/_thinning,
     removed_as_duplicates/_far/_outliers, tilt_deg, floor_z_m,
     levelling_rotation, dominant_direction_deg, direction_histogram, direction_bin_deg,
-    point_spacing_m (`surface_spacing`), count_scale (how the point-count thresholds follow it)."""
+    point_spacing_m (`surface_spacing`), count_scale (how the point-count thresholds follow it),
+    surface_noise_m (`core.noise.surface_noise`: the spread of points across flat surfaces)."""
     p = params.preprocess
     warnings: list[str] = []
     diag: dict = {"points_in": len(cloud), "removed_by_crop": 0, "removed_as_duplicates": 0, "removed_as_far": 0,
@@ -81,6 +85,12 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     spacing = surface_spacing(cloud.xyz, near)
     scale = count_scale(spacing)
     diag["point_spacing_m"], diag["count_scale"] = spacing, scale
+    # how thick flat surfaces come out (the scanner's noise and drift): the user sees what kind of scan it is
+    diag["surface_noise_m"] = noise = surface_noise(cloud.xyz, near)
+    if noise > NOISY_SCAN_M:
+        warnings.append(f"a noisy scan: floors and ceilings are {100 * noise:.1f} cm thick (one standard deviation; a "
+                        f"tripod scanner gives a few mm: a handheld or mobile scanner?): the surface bands follow "
+                        f"their own spread")
     if scale < 1:
         warnings.append(f"a sparse scan: {100 * spacing:.1f} cm between points around the typical point (point-count "
                         f"thresholds are set for {100 * REFERENCE_SPACING_M:.1f} cm): they are lowered to "
@@ -268,35 +278,16 @@ def outlier_mask(xyz: np.ndarray, voxel_m: float = 0.1, min_neighbours: float = 
 def voxel_normals(xyz: np.ndarray, voxel_m: float = 0.25, min_points: int = 10,
                   max_points: int = 2_000_000, seed: int = 0
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Plane normals of the points of each voxel of `voxel_m` metres.
+    """Plane normals of the points of each voxel of `voxel_m` metres (`core.noise.voxel_planes`).
 
     At most `max_points` points (a reproducible random subsample) are used. Returns
     (normals (K, 3) unit vectors, planarity (K,) in [0, 1] = 1 - smallest/middle eigenvalue,
     counts (K,) points per voxel, centres (K, 3) mean point of each voxel in metres) for the
     voxels holding at least `min_points` points.
     """
-    if len(xyz) > max_points:
-        # the picks are sorted below, so they need not be shuffled (the same set, 3x faster)
-        pick = np.random.default_rng(seed).choice(len(xyz), max_points, replace=False, shuffle=False)
-        xyz = xyz[np.sort(pick)]
-    if len(xyz) == 0:
-        return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 3))
-    order, _, counts, _ = voxel_groups(xyz, voxel_m)
-    k = len(counts)
-    inverse = np.empty(len(xyz), dtype=np.int64)
-    inverse[order] = np.repeat(np.arange(k), counts)
-    # centre per voxel first (sums of squares of large coordinates lose precision in float64 too)
-    p = xyz.astype(np.float64)
-    mean = np.stack([np.bincount(inverse, p[:, i], k) for i in range(3)], axis=1) / counts[:, None]
-    d = p - mean[inverse]
-    cov = np.empty((k, 3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            cov[:, i, j] = cov[:, j, i] = np.bincount(inverse, d[:, i] * d[:, j], k) / counts
-    keep = counts >= min_points
-    values, vectors = np.linalg.eigh(cov[keep])
-    planarity = 1.0 - values[:, 0] / np.maximum(values[:, 1], 1e-12)
-    return vectors[:, :, 0], planarity, counts[keep], mean[keep]
+    values, vectors, counts, centres = voxel_planes(xyz, voxel_m, min_points, max_points, seed)
+    planarity = 1.0 - values[:, 0] / np.maximum(values[:, 1], 1e-12) if len(values) else np.zeros(0)
+    return vectors[:, :, 0], planarity, counts, centres
 
 
 def levelling_rotation(normals: np.ndarray, planarity: np.ndarray, centres: np.ndarray,

@@ -66,6 +66,8 @@ FACE_POINTS_PER_SLICE = 2.0
 FREE_SPACE_MIN_RAYS = 2.0
 #: Points sampled to tell how far and in which directions each station saw (freespace.station_reach).
 REACH_SAMPLE_POINTS = 400_000
+#: How far beyond the thickest wall (m) a face's sides are probed for the building's edge.
+EDGE_PROBE_BEYOND_M = 0.15
 
 
 def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: list[Storey],
@@ -140,6 +142,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 if level.ceiling is not None else outline)
         edge_polygon = Polygon(edge) if len(edge) >= 3 else None
         rows, cols = np.nonzero(inside)
+        walked = _walked(rays)
         centre = np.array(sgrid.centres(rows, cols)).mean(axis=1) if len(rows) else np.zeros(2)
         per_family = []
         candidates = []   # per family, per region: (lines, faces)
@@ -177,8 +180,17 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                     return p.default_exterior_thickness_m if exterior else p.default_interior_thickness_m
 
                 def side_of(face, u0, u1, frame=frame):
+                    u = 0.5 * (u0 + u1)
+                    if walked:
+                        # beyond the thickest wall on each side: outside the storey on one side only
+                        # is the building's edge, which a scanner carried through the rooms saw from inside
+                        out = [_beyond_is_outside(frame, u, face.v, sign, inside, sgrid,
+                                                  p.max_thickness_m + EDGE_PROBE_BEYOND_M) for sign in (1, -1)]
+                        if out[0] != out[1]:
+                            return (-1 if out[0] else 1), "side not seen: a wall on the building's edge, seen " \
+                                                          "from inside (a scan walked through the rooms)"
                     normal = frame.xy(0.0, 1.0) - frame.xy(0.0, 0.0)
-                    towards_centre = float(np.dot(centre - frame.xy(0.5 * (u0 + u1), face.v), normal))
+                    towards_centre = float(np.dot(centre - frame.xy(u, face.v), normal))
                     return (-1 if towards_centre > 0 else 1), "side not seen: wall placed towards the building centre"
 
                 one_sided = one_sided_pieces(leftovers, thickness_of, p.min_length_m, side_of)
@@ -422,6 +434,13 @@ def _crossing_test(frame, bodies, clearance_m: float = 0.03, beyond_m: float = 0
         return any(bodies[i].intersects(below) and bodies[i].intersects(above)
                    for i in tree.query(gap, predicate="intersects"))
     return blocked
+
+
+def _walked(rays) -> bool:
+    """Whether a scan with no station in the file shows several (its floor density peaks more than
+    once: a mobile scanner's walk, a merged export); False when every scan has one station, the
+    file's (a TLS's own, which may stand outside too) or estimated, or there are no rays."""
+    return rays is not None and bool((rays.stations.estimated & np.isnan(rays.stations.positions[:, 0])).any())
 
 
 def _beyond_is_outside(frame, u: float, v: float, sign: int, inside: np.ndarray, grid, probe_m: float = 0.45) -> bool:
