@@ -364,3 +364,27 @@ def test_a_door_beside_a_junction_does_not_cut_the_partition_short():
     through, partition = drafts()
     reach_across_doorways([through, partition], lintel, grid, reach_m=0.8)
     assert partition.start[1] == pytest.approx(1.25)              # beyond the reach
+
+
+def test_a_wing_wall_whose_band_runs_on_in_line_with_a_main_wall_stops_at_the_wings_plan():
+    """A split level's side wall is in line with a partition of the storey above: its band runs on
+    1.2 m into the main building. The wall keeps its 6 m on the wing's plan (it was kept whole,
+    then went as a wall crossing the facade); a wall wholly on the plan is unchanged, and one mostly
+    off it keeps its longest stretch on it."""
+    from cloud2ifc.engine.core.rasters import Grid
+    from cloud2ifc.engine.stages.walls.accumulate import FamilyFrame
+    from cloud2ifc.engine.stages.walls.building import _standing_on
+    from cloud2ifc.engine.stages.walls.joining import to_drafts
+    grid = Grid(-2.0, -2.0, 0.05, 200, 300)
+    wing = np.zeros((grid.rows, grid.cols), bool)
+    wing[:, int(2.0 / 0.05):int(8.0 / 0.05)] = True   # the wing's plan: x 0 to 6 m
+    frame = FamilyFrame(0.0, 0.0, 0.0, 1, 1)
+
+    def draft(u0, u1):
+        return to_drafts([pairing.WallPiece(0, 1.9, 2.1, u0, u1, True, True, 700)], frame)[0]
+
+    running_on, inside, mostly_off = _standing_on([draft(0.0, 7.2), draft(1.0, 5.0), draft(4.0, 10.0)], wing, grid)
+    assert running_on.start[0] == pytest.approx(0.0, abs=0.06) and running_on.end[0] == pytest.approx(6.0, abs=0.06)
+    assert running_on.piece.u1 == pytest.approx(6.0, abs=0.06) and running_on.piece.support < 700
+    assert (inside.start[0], inside.end[0]) == (1.0, 5.0)
+    assert mostly_off.start[0] == pytest.approx(4.0, abs=0.06) and mostly_off.end[0] == pytest.approx(6.0, abs=0.06)

@@ -377,25 +377,32 @@ def _select_by_rooms(drafts, free, why, grid, p, stations) -> tuple[list, dict]:
 
 def _standing_on(drafts: list, region: np.ndarray, grid, min_inside: float = 0.8, min_run_m: float = 1.5) -> list:
     """The drafts whose axis lies at least `min_inside` (by length) in `region` (a bool mask on
-    `grid`): a storey's walls stand on its own plan; the main building's walls passing through a
-    split-level wing's heights belong to the storeys they stand on. Of a draft lying less in it,
-    its longest stretch in `region` of at least `min_run_m` is kept (the main facade a wing stands
-    against is the wall on that side of the wing's room: without it the room lies open)."""
+    `grid`), their ends outside it cut off: a storey's walls stand on its own plan; the main
+    building's walls passing through a split-level wing's heights belong to the storeys they stand
+    on, and a wing's wall whose band runs on along a main storey's wall in line with it stops at
+    the wing's plan. Of a draft lying less in it, its longest stretch in `region` of at least
+    `min_run_m` is kept (the main facade a wing stands against is the wall on that side of the
+    wing's room: without it the room lies open)."""
     keep = []
     for d in drafts:
         n = max(2, int(np.hypot(*(d.end - d.start)) / grid.cell_m) + 1)
         t = np.linspace(0.0, 1.0, n)
         xy = d.start + t[:, None] * (d.end - d.start)
         inside = region.ravel()[clipped_cell_index(grid, xy[:, 0], xy[:, 1])]
-        if inside.mean() >= min_inside:
+        if inside.all():
             keep.append(d)
             continue
-        run = _longest_run(inside)
-        if run is not None and (t[run[1]] - t[run[0]]) * d.length >= min_run_m:
-            u0, u1 = d.piece.u0, d.piece.u1
-            piece = dataclasses.replace(d.piece, u0=u0 + t[run[0]] * (u1 - u0), u1=u0 + t[run[1]] * (u1 - u0),
-                                        support=int(round(d.piece.support * (t[run[1]] - t[run[0]]))))
-            keep.append(dataclasses.replace(d, start=xy[run[0]], end=xy[run[1]], piece=piece, joins=[]))
+        if inside.mean() >= min_inside:
+            within = np.flatnonzero(inside)
+            run = (int(within[0]), int(within[-1]))
+        else:
+            run = _longest_run(inside)
+            if run is None or (t[run[1]] - t[run[0]]) * d.length < min_run_m:
+                continue
+        u0, u1 = d.piece.u0, d.piece.u1
+        piece = dataclasses.replace(d.piece, u0=u0 + t[run[0]] * (u1 - u0), u1=u0 + t[run[1]] * (u1 - u0),
+                                    support=int(round(d.piece.support * (t[run[1]] - t[run[0]]))))
+        keep.append(dataclasses.replace(d, start=xy[run[0]], end=xy[run[1]], piece=piece, joins=[]))
     return keep
 
 
