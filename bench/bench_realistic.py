@@ -85,6 +85,20 @@ def kept_case_run(seed: int, site: str | None, folder: str | None, make):
     return out
 
 
+def diagnosis_parser(doc: str) -> argparse.ArgumentParser:
+    """The command line of a diagnosis tool (bench/diagnose_*.py): `doc` as its help, its cases
+    (each `seed` or `seed:site`, read as (seed, site or None) by `parse_case`) as the arguments."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("cases", nargs="+", type=parse_case, help="seed or seed:site")
+    return ap
+
+
+def parse_case(text: str) -> tuple[int, str | None]:
+    """(seed, site or None for the seed's drawn site) of a case written `seed` or `seed:site`."""
+    seed, _, site = text.partition(":")
+    return int(seed), site or None
+
+
 def space_coverage(detected, truth, storey_max_elevation_m: float = 0.5) -> tuple[float, float]:
     """(worst storey, whole building) share of the truth rooms' plan area covered by detected spaces
     of a storey within storey_max_elevation_m of the truth storey's elevation."""

@@ -16,13 +16,12 @@ Use it on tuning seeds only (never the lead's held-out ones).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import time
 
 import numpy as np
 
-from bench.bench_realistic import kept_case_run
+from bench.bench_realistic import diagnosis_parser, kept_case_run
 from cloud2ifc.engine.evaluate import evaluate, matched_walls
 from cloud2ifc.engine.params import Params
 
@@ -161,15 +160,13 @@ def exterior_thickness_errors(building, truth, pairs: dict[str, str], reveals: d
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("cases", nargs="+", help="seed or seed:site")
+    ap = diagnosis_parser(__doc__)
     ap.add_argument("--states", help="keep each case's state after the elevation stage here")
     ap.add_argument("--json", help="write every case's rows to this file")
     args = ap.parse_args()
     out = []
-    for case in args.cases:
-        seed, _, site = case.partition(":")
-        out.append(diagnose(int(seed), site or None, args.states))
+    for seed, site in args.cases:
+        out.append(diagnose(seed, site, args.states))
     if len(out) > 1:
         counts: dict[str, int] = {}
         for case in out:

@@ -21,7 +21,6 @@ Use it on tuning seeds only (never the lead's held-out ones).
 """
 from __future__ import annotations
 
-import argparse
 import collections
 import json
 
@@ -29,7 +28,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from bench.bench_realistic import space_coverage
+from bench.bench_realistic import diagnosis_parser, space_coverage
 from bench.diagnose_walls import _axis_match, run_or_load
 from cloud2ifc.engine.checks import check_model
 from cloud2ifc.engine.evaluate import _wall_geometry, evaluate
@@ -130,7 +129,7 @@ def room_shortfall_causes(building, truth, shift, storey, false_walls: list[Wall
 
 
 def diagnose_case(seed: int, site: str | None, runs: str | None, min_cover: float, details: bool) -> dict:
-    building, truth, diag, seconds = run_or_load(seed, site, runs)
+    building, truth, diag, seconds, _ = run_or_load(seed, site, runs)
     report = evaluate(building, truth)
     w = report.walls
     worst, overall = space_coverage(building, truth)
@@ -169,17 +168,15 @@ def diagnose_case(seed: int, site: str | None, runs: str | None, min_cover: floa
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("cases", nargs="+", help="seed or seed:site")
+    ap = diagnosis_parser(__doc__)
     ap.add_argument("--runs", help="keep each run here and read it back next time")
     ap.add_argument("--json", help="write the per-case causes here")
     ap.add_argument("--min-cover", type=float, default=0.95, help="a storey's room covered below this is counted")
     ap.add_argument("--details", action="store_true", help="print every false wall, finding and room")
     args = ap.parse_args()
     cases = []
-    for case in args.cases:
-        seed, _, site = case.partition(":")
-        cases.append(diagnose_case(int(seed), site or None, args.runs, args.min_cover, args.details))
+    for seed, site in args.cases:
+        cases.append(diagnose_case(seed, site, args.runs, args.min_cover, args.details))
     walls = collections.Counter(c for case in cases for c in case["false_walls"])
     kinds = collections.Counter(f"{kind} {check}" for case in cases for check, kind in case["findings_kinds"])
     rooms = collections.Counter(cause for case in cases for _, cause, _ in case["rooms"])

@@ -15,12 +15,11 @@ Use it on tuning seeds only (never the lead's held-out ones).
 """
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 
-from bench.bench_realistic import kept_case_run, space_coverage
+from bench.bench_realistic import diagnosis_parser, kept_case_run, space_coverage
 from cloud2ifc.engine.checks import check_model
 from cloud2ifc.engine.evaluate import _wall_geometry, evaluate
 from cloud2ifc.engine.model import Wall
@@ -191,14 +190,12 @@ def diagnose(seed: int, site: str | None, runs: str | None = None) -> dict[str, 
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("cases", nargs="+", help="seed or seed:site")
+    ap = diagnosis_parser(__doc__)
     ap.add_argument("--runs", help="keep each run here and read it back next time")
     args = ap.parse_args()
     total: dict[str, int] = {}
-    for case in args.cases:
-        seed, _, site = case.partition(":")
-        for cause, n in diagnose(int(seed), site or None, args.runs).items():
+    for seed, site in args.cases:
+        for cause, n in diagnose(seed, site, args.runs).items():
             total[cause] = total.get(cause, 0) + n
     print("== missed walls by cause, all cases:")
     for cause, n in sorted(total.items(), key=lambda item: -item[1]):

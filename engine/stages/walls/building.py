@@ -4,6 +4,7 @@ faces -> pairing -> merging -> joining).
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from cloud2ifc.engine.confidence import calibrate_wall_confidence
@@ -224,25 +225,25 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
             below = surfaces.levels[s_index - 1] if s_index > 0 else None
             evidence, ray_free = rays.storey(s_index, sgrid)
             evidence = dataclasses.replace(evidence, band_density=plan[storey.id].density, band_grid=plan[storey.id].grid)
-            free, why = _storey_free_space(level, below, (evidence, ray_free))
+            free = _storey_free_space(level, below, (evidence, ray_free))
             found = []
-            if free is not None:   # walls no face was found for, where the free space ends
+            if free.mask is not None:   # walls no face was found for, where the free space ends
                 main = [k for k, f in enumerate(frames) if min(abs((f.angle_deg - dominant - a + 90.0) % 180.0 - 90.0)
                                                                for a in (0.0, 90.0)) <= 2 * p.angle_tolerance_deg]
                 found, diag[storey.id]["free_space"] = free_space_walls(
-                    drafts, free, sgrid, frames, main, rays.reach, rays.in_storey(s_index, sgrid),
+                    drafts, free.mask, sgrid, frames, main, rays.reach, rays.in_storey(s_index, sgrid),
                     p.default_exterior_thickness_m)
                 drafts += found
         reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
         join_walls(drafts, p.join_tolerance_m)
         if p.select_by_rooms:
-            drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, free, why, sgrid, p, evidence)
+            drafts, diag[storey.id]["selection"] = _select_by_rooms(drafts, free, sgrid, p, evidence)
         kept = {id(d) for d in drafts}
-        decided.append((storey, drafts, room_polygon, [d for d in found if id(d) in kept] if p.select_by_rooms else []))
-    for s_index, moves in onto_walls_above_or_below([d for _, d, _, _ in decided], [f for *_, f in decided]).items():
-        storey, drafts = decided[s_index][:2]
-        diag[storey.id]["free_space_stacked"] = moves
-        join_walls(drafts, p.join_tolerance_m)   # the crossing walls' ends follow the moved wall
+        decided.append(_Decided(storey, drafts, room_polygon,
+                                [d for d in found if id(d) in kept] if p.select_by_rooms else []))
+    for s_index, moves in onto_walls_above_or_below([d.drafts for d in decided], [d.placed for d in decided]).items():
+        diag[decided[s_index].storey.id]["free_space_stacked"] = moves
+        join_walls(decided[s_index].drafts, p.join_tolerance_m)   # the crossing walls' ends follow the moved wall
     walls = []
     for storey, drafts, room_polygon, _ in decided:
         footprint = footprint_polygon(drafts, room_polygon)
@@ -337,12 +338,31 @@ def _station_rays(points, storeys, surfaces, warnings, diag, min_rays: float) ->
     return _StationRays(stations, counts, inside, building, storeys, min_rays, reach)
 
 
-def _storey_free_space(level, below, evidence) -> tuple[np.ndarray | None, str]:
-    """(the storey's free space, bool on the slabs grid, or None; why there is none): the cells its
-    floor and ceiling points show free, under its ceiling (terrain beside the building has open sky
-    above), or, with no ceiling seen, its floor where it lies over the storey below (`below`, a
-    Level, or None): terrain does not lie above a storey; and the cells its stations' rays crossed
-    (`evidence`: the storey's Evidence and ray free-space mask). A ground storey without a ceiling
+class _Decided(NamedTuple):
+    """A storey's walls after its selection: its drafts, its room polygon, and those of its drafts
+    placed on its free space (free_space_walls), which the storeys beside may still move."""
+
+    storey: Storey
+    drafts: list
+    room_polygon: Polygon | None
+    placed: list
+
+
+class _FreeSpace(NamedTuple):
+    """A storey's free space (bool on the slabs grid) or None with why there is none, and whether
+    its candidates stand without it (a ground storey with no ceiling) or go (a roof seen from outside)."""
+
+    mask: np.ndarray | None
+    why: str = ""
+    candidates_stand: bool = True
+
+
+def _storey_free_space(level, below, evidence) -> _FreeSpace:
+    """The storey's _FreeSpace: the cells its floor and ceiling points show free, under its ceiling
+    (terrain beside the building has open sky above), or, with no ceiling seen, its floor where it
+    lies over the storey below (`below`, a Level, or None): terrain does not lie above a storey;
+    and the cells its stations' rays crossed (`evidence`: the storey's Evidence and ray free-space
+    mask). A ground storey without a ceiling
     has none: its floor alone cannot tell rooms from the terrain around them. A storey without a
     ceiling that no station stood on, in a survey with stations outside, is a roof seen from
     outside."""
@@ -350,28 +370,27 @@ def _storey_free_space(level, below, evidence) -> tuple[np.ndarray | None, str]:
     stations, ray_free = evidence
     if level.ceiling is None and below is not None and not len(stations.inside_stations) \
             and len(stations.outside_stations):
-        return None, "no ceiling and no station on it, stations outside: a roof seen from outside"
+        return _FreeSpace(None, "no ceiling and no station on it, stations outside: a roof seen from outside", False)
     if level.ceiling is not None:
         cover = storey_cover(level)
     elif below is not None:
         cover = level.floor.mask & footprint_mask(below.extent if below.extent is not None else below.footprint)
     else:
-        return None, "no ceiling and no storey below: floor points alone do not tell rooms from terrain"
+        return _FreeSpace(None, "no ceiling and no storey below: floor points alone do not tell rooms from terrain")
     # closed over the gaps between a far floor's scan lines, never filled: a closet or a stair core
     # that no station saw is a hole in it, not a room
-    return closed_mask(cover) | ray_free, ""
+    return _FreeSpace(closed_mask(cover) | ray_free)
 
 
-def _select_by_rooms(drafts, free, why, grid, p, stations) -> tuple[list, dict]:
-    """The storey's walls decided at once (`decide_walls`) on its free space (`free`, from
-    `_storey_free_space`, None with `why` it has none) and its stations' Evidence. A ground storey
-    without a ceiling keeps its candidates; a roof seen from outside gets no walls (its parapets
-    and chimneys are none)."""
-    if free is None:
-        if why.startswith("no ceiling and no station"):
-            return [], {"skipped": f"{why}, its {len(drafts)} candidate(s) dropped"}
-        return drafts, {"skipped": why}
-    return decide_walls(drafts, free, grid, p.room_free_fraction, (p.min_thickness_m, p.max_thickness_m),
+def _select_by_rooms(drafts, free: _FreeSpace, grid, p, stations) -> tuple[list, dict]:
+    """The storey's walls decided at once (`decide_walls`) on its free space (`_storey_free_space`)
+    and its stations' Evidence. With no free space, a ground storey without a ceiling keeps its
+    candidates; a roof seen from outside gets no walls (its parapets and chimneys are none)."""
+    if free.mask is None:
+        if not free.candidates_stand:
+            return [], {"skipped": f"{free.why}, its {len(drafts)} candidate(s) dropped"}
+        return drafts, {"skipped": free.why}
+    return decide_walls(drafts, free.mask, grid, p.room_free_fraction, (p.min_thickness_m, p.max_thickness_m),
                         p.join_tolerance_m, stations)
 
 
