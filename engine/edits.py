@@ -315,11 +315,12 @@ def remove_element(building: Building, element_id: str) -> list[tuple[str, int, 
 
 
 def exportable_building(building: Building) -> Building:
-    """A copy without rejected elements (and without openings of rejected or missing walls)."""
+    """A copy without rejected elements (and without openings of rejected or missing walls); a level
+    the engine left out (`Storey.left_out`) stays, for the IFC writer to give its slabs to the storey below."""
     out = copy.deepcopy(building)
     keep = lambda items: [e for e in items if e.status != "rejected"]  # noqa: E731
-    out.storeys, out.slabs, out.walls, out.spaces = (keep(out.storeys), keep(out.slabs), keep(out.walls),
-                                                     keep(out.spaces))
+    out.storeys = [s for s in out.storeys if s.status != "rejected" or s.left_out]
+    out.slabs, out.walls, out.spaces = keep(out.slabs), keep(out.walls), keep(out.spaces)
     wall_ids = {w.id for w in out.walls}
     out.openings = [o for o in keep(out.openings) if o.wall_id in wall_ids]
     return out

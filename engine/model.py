@@ -146,7 +146,9 @@ class Slab(Element):
 class Storey(Element):
     """A storey. elevation: local z of the top of its floor (m); height: floor top to the underside
     of the slab above (m). wall_band_bottom_m / wall_band_top_m: the z band (absolute local z) whose
-    points were used to find walls.
+    points were used to find walls. left_out: why the engine left this level out of the model after
+    the walls stage (no walls stand on it, its walls close no room; `status` is then "rejected"),
+    "" when it is a storey; a re-run from the walls stage decides it again.
     """
 
     name: str = ""
@@ -154,6 +156,7 @@ class Storey(Element):
     height: float = 3.0
     wall_band_bottom_m: float = 0.0
     wall_band_top_m: float = 0.0
+    left_out: str = ""
 
 
 @dataclass

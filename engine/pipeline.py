@@ -204,6 +204,10 @@ def run(source: str | list[str] | PointCloud | None = None, params: Params | Non
             if stage.name == "read":
                 new.origin = new.raw_cloud.origin.copy()
                 new.building.origin = [float(v) for v in new.origin]
+            if stage.name == "walls":   # only now is it known which levels have walls and rooms
+                new.building.storeys, left_out = storeys.leave_out_empty_levels(new.building.storeys,
+                                                                                new.building.walls)
+                new.stage_warnings[stage.name] += left_out
             new.timings[stage.name] = time.perf_counter() - started
             peak = peak_resident_bytes()
             if peak is not None:

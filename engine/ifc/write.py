@@ -1,6 +1,7 @@
 """write_ifc: Building -> IFC4 file (.ifc or .ifczip), atomic and deterministic."""
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import zipfile
@@ -23,7 +24,7 @@ from cloud2ifc.engine.ifc.slabs import create_slab, create_slab_types, outline_o
 from cloud2ifc.engine.ifc.spaces import create_space
 from cloud2ifc.engine.ifc.spatial import author_name, create_model, create_owner_history, create_spatial_structure
 from cloud2ifc.engine.ifc.walls import create_wall_types, create_walls, infer_external, modelled_thickness_m
-from cloud2ifc.engine.model import Building, write_atomically
+from cloud2ifc.engine.model import Building, Storey, write_atomically
 from cloud2ifc.engine.params import Params, ProjectParams, set_value
 
 log = logging.getLogger(__name__)
@@ -65,8 +66,13 @@ def exportable(building: Building) -> tuple[Building, list[str]]:
             continue
         openings.append(opening)
     slabs, spaces = [], []
+    below = storey_below_left_out(building.storeys)
     for group, target, what in ((building.slabs, slabs, "slab"), (building.spaces, spaces, "space")):
         for item in group:
+            if what == "slab" and keep(item) and item.storey_id in below:
+                notes.append(f"slab {item.id} written on storey {below[item.storey_id].name or below[item.storey_id].id}: "
+                             f"its level {item.storey_id} was left out ({building.storey(item.storey_id).left_out})")
+                item = dataclasses.replace(item, storey_id=below[item.storey_id].id)
             if not keep(item) or item.storey_id not in storey_ids:
                 continue
             if len(item.outline) < 3 or not shapely.Polygon(item.outline).area > 0:
@@ -79,6 +85,19 @@ def exportable(building: Building) -> tuple[Building, list[str]]:
                       walls=walls, openings=openings, spaces=spaces, params=building.params,
                       warnings=list(building.warnings), software_version=building.software_version)
     return result, notes
+
+
+def storey_below_left_out(storeys: list[Storey]) -> dict[str, Storey]:
+    """{id of a level the engine left out (`Storey.left_out`): the storey kept below it (or, for the
+    lowest, above it)}, which takes its slabs: a roof terrace's floor is the roof of the storey under it."""
+    ordered = sorted(storeys, key=lambda s: s.elevation)
+    kept = [s for s in ordered if s.status != "rejected"]
+    out = {}
+    for storey in ordered:
+        if storey.left_out and kept:
+            lower = [s for s in kept if s.elevation < storey.elevation]
+            out[storey.id] = lower[-1] if lower else kept[0]
+    return out
 
 
 def export_notes(building: Building, params: Params | None = None) -> list[str]:

@@ -8,7 +8,9 @@ between two of them is "Level 0.5" (`storey_names`).
 """
 from __future__ import annotations
 
-from cloud2ifc.engine.model import Slab, Storey
+from dataclasses import replace
+
+from cloud2ifc.engine.model import Slab, Storey, Wall
 from cloud2ifc.engine.core.rasters import Grid
 from cloud2ifc.engine.core.zhist import ZHistogram
 from cloud2ifc.engine.core.progress import StageContext
@@ -111,6 +113,46 @@ def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_a
                           storey_id=storeys[-1].id, confidence=0.7, point_support=int(ceiling.count),
                           assumed=["thickness", "top_z"]))
     return storeys, slabs, warnings
+
+
+def leave_out_empty_levels(storeys: list[Storey], walls: list[Wall], same_ceiling_m: float = 0.1
+                           ) -> tuple[list[Storey], list[str]]:
+    """Decide, after the walls stage, which levels are no storey: one on which no wall stands, unless
+    it is a gallery (over the floor of a storey with walls and under the same ceiling, within
+    `same_ceiling_m`: the hall's walls are its room), or whose walls close no room
+    (`room_polygons`, with the walls beside a split level that close it). Such a level is marked rejected with its reason
+    (`Storey.left_out`), so it is not written as a storey; its slabs go to the storey below in the IFC.
+
+    The decision is made again from the current walls every time: a level this left out before is
+    a storey again once walls stand on it; a storey the user rejected or accepted is left as it is.
+    Returns (the storeys, copied where changed; warnings saying which level was left out and why)."""
+    from cloud2ifc.engine.stages.spaces import closing_walls, room_polygons   # the rooms the spaces stage finds
+    out, warnings = [], []
+    own = {s.id: [w for w in walls if w.storey_id == s.id and w.status != "rejected"] for s in storeys}
+    kept_with_walls = [s for s in storeys if own[s.id] and (s.status != "rejected" or s.left_out)]
+    if not kept_with_walls:   # no storey has walls: nothing to tell apart (the elevation stage says so)
+        return list(storeys), warnings
+    for storey in storeys:
+        if storey.left_out:   # decided again from scratch
+            storey = replace(storey, status="proposed", left_out="")
+        if storey.status != "proposed":
+            out.append(storey)
+            continue
+        mine = own[storey.id]
+        top = storey.elevation + storey.height
+        hall = next((s for s in kept_with_walls if s.id != storey.id and s.elevation < storey.elevation
+                     and abs(s.elevation + s.height - top) <= same_ceiling_m), None)
+        reason = ""
+        if not mine and hall is None:
+            reason = "no wall stands on it"
+        elif mine and not room_polygons(mine + closing_walls(mine, walls, storey)):
+            reason = f"its {len(mine)} walls close no room"
+        if reason:
+            storey = replace(storey, status="rejected", left_out=reason)
+            warnings.append(f"level {storey.name or storey.id} at z={storey.elevation:.2f} m left out: {reason}; "
+                            f"not a storey (its slab goes to the storey below)")
+        out.append(storey)
+    return out, warnings
 
 
 def run(surfaces: SlabSurfaces, params: Params, ctx: StageContext) -> StageResult:
