@@ -735,10 +735,12 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     peaks (the registration or a slight tilt put its rooms a few centimetres apart): the one with
     more area under the ceiling takes in the other (`_absorb`). A floor without a ceiling is a storey when it lies inside the building
     (overlaps a storey's footprint), not within a storey's height above a storey floor nor less
-    than `min_thickness_m` above a storey's ceiling over `min_overlap` of it (no slab is that thin:
+    than `min_thickness_m` above a ceiling over `min_overlap` of it (no slab is that thin:
     that ceiling's band, seen a few cm higher from a station the registration lifted); with no
     ceiling anywhere, the largest floor bounded by walls (`Surface.walled` >= `min_walled`: walls
-    stand along its outer edge) is the one open storey. Every other floor (the terrain outside the
+    stand along its outer edge) is the one open storey. A floor with another floor a slab's thickness
+    (`min_thickness_m` to `max_thickness_m`) over `min_overlap` of it has no room above: it is that
+    slab's underside, left out (`_floor_over`). Every other floor (the terrain outside the
     walls, a crawl space, a level inside a storey) is left out with a note saying which and why.
     A ceiling pairs with the floor above it within the thickness limits (the two faces of one
     slab). Returns (levels ordered by elevation, notes on the floors left out).
@@ -751,6 +753,12 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     low: list[tuple[Surface, Surface]] = []   # floors under a ceiling nearer than a storey's height
     galleries: list[tuple[Surface, Surface]] = []   # (floor, the ceiling it shares with a storey's floor)
     for f in floors:
+        slab_top = _floor_over(f, floors, min_thickness_m, max_thickness_m, min_overlap)
+        if slab_top is not None:
+            notes.append(f"level at z={f.z:.2f} m left out: the floor at z={slab_top.z:.2f} m lies "
+                         f"{slab_top.z - f.z:.2f} m over most of it, a slab's thickness (no room between: "
+                         f"that slab's underside)")
+            continue
         ceiling = _ceiling_over(f, ceilings, min_storey_height_m, max_storey_height_m, min_overlap,
                                 (min_thickness_m, max_thickness_m), floors)
         if ceiling is None:
@@ -798,13 +806,13 @@ def pair_levels(surfaces: list[Surface], min_storey_height_m: float = 2.0, max_s
     for f in no_ceiling:
         below = [g for g in storey_floors if 0 < f.z - g.z < min_storey_height_m]
         # no slab is thinner: the ceiling's band seen a few cm higher by a station the registration lifted
-        on_ceiling = [c for c in ceiling_of.values() if 0 < f.z - c.z < min_thickness_m
+        on_ceiling = [c for c in ceilings if 0 < f.z - c.z < min_thickness_m
                       and overlap_fraction(_flat(f), _flat(c)) >= min_overlap]
         if building is not None and overlap_fraction(f.mask, building) < min_overlap:
             notes.append(f"level at z={f.z:.2f} m left out: terrain (no ceiling over it, outside the building's "
                          f"walls)")
         elif on_ceiling:
-            notes.append(f"level at z={f.z:.2f} m left out: {f.z - on_ceiling[0].z:.2f} m over the storey ceiling at "
+            notes.append(f"level at z={f.z:.2f} m left out: {f.z - on_ceiling[0].z:.2f} m over the ceiling at "
                          f"z={on_ceiling[0].z:.2f} m it lies on, less than a slab's {min_thickness_m} m (that ceiling, "
                          f"seen higher by a station the registration lifted)")
         elif below:
@@ -868,6 +876,16 @@ def _low_level_note(floor: Surface, ceiling: Surface, storey_floors, ceiling_of:
         return (f"{head}, inside the storey on the floor at z={g.z:.2f} m under its ceiling at "
                 f"z={ceiling_of[id(g)].z:.2f} m (wall tops or a platform)")
     return f"{head}, less than a storey's {min_storey_height_m} m (a crawl space)"
+
+
+def _floor_over(floor: Surface, floors: list[Surface], min_thickness_m: float, max_thickness_m: float,
+                min_overlap: float) -> Surface | None:
+    """The floor a slab's thickness (`min_thickness_m` to `max_thickness_m`) over `floor` covering
+    at least `min_overlap` of it, or None. With no room between, `floor` is that slab's underside
+    judged a floor (the floor above lies within the probe over it)."""
+    over = [g for g in floors if min_thickness_m <= g.z - floor.z <= max_thickness_m
+            and overlap_fraction(_flat(floor), _flat(g)) >= min_overlap]
+    return min(over, key=lambda g: g.z) if over else None
 
 
 def _ceiling_over(floor: Surface, ceilings: list[Surface], min_storey_height_m: float, max_storey_height_m: float,
