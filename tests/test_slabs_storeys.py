@@ -507,13 +507,20 @@ def test_a_basement_whose_ceiling_is_at_the_terrain_keeps_its_storey(above_ceili
     assert max(abs(d.height - t.height) for d, t in zip(b.storeys, truth.storeys)) <= 0.02
 
 
+@pytest.fixture(scope="module")
+def roof_room_site():
+    """The small building with a 1 m parapet round its roof and a room on the roof (simulated once)."""
+    return _simulated_site(roof_room=True, parapet_height_m=1.0)
+
+
 @pytest.mark.parametrize("roof_room", [True, False], ids=["a room on the roof", "a parapet alone"])
-def test_a_roof_storey_only_where_walls_stand_on_the_roof(roof_room):
+def test_a_roof_storey_only_where_walls_stand_on_the_roof(roof_room, request):
     """A 1 m parapet round the roof, with or without a room on the roof (a penthouse, its four
     walls, windows and door, its own roof): the room is a storey of its own on the roof slab
     with its four walls; the parapet alone is no storey and no wall."""
     from shapely.geometry import LineString
-    cloud, truth = _simulated_site(roof_room=roof_room, parapet_height_m=1.0)
+    cloud, truth = (request.getfixturevalue("roof_room_site") if roof_room
+                    else _simulated_site(roof_room=False, parapet_height_m=1.0))
     b = run(cloud, _fast_params(), stop_after="walls").building
     assert [round(s.elevation, 2) for s in b.storeys] == [s.elevation for s in truth.storeys], b.warnings
     assert max(abs(d.height - t.height) for d, t in zip(b.storeys, truth.storeys)) <= 0.02
@@ -523,6 +530,79 @@ def test_a_roof_storey_only_where_walls_stand_on_the_roof(roof_room):
     assert len(on_top) == len(expected)
     for axis in expected:
         assert any(a.hausdorff_distance(axis) <= 0.15 for a in on_top), (axis, on_top)
+
+
+def _without_walls_of(cloud: PointCloud, truth, storey_id: str) -> PointCloud:
+    """`cloud` without the points of the walls of truth storey `storey_id` (within 8 cm of their
+    faces, from the storey's floor to its ceiling): its floor and roof stay, on no wall."""
+    storey = truth.storey(storey_id)
+    xy, z = cloud.xyz[:, :2].astype(np.float64), cloud.xyz[:, 2]
+    near = np.zeros(len(cloud), bool)
+    for w in truth.walls_of(storey_id):
+        u = (xy - w.start) @ w.direction
+        v = (xy - w.start) @ w.normal
+        near |= (u > -0.3) & (u < w.length + 0.3) & (np.abs(v) < w.thickness / 2 + 0.08)
+    return cloud.subset(~(near & (z > storey.elevation + 0.05) & (z < storey.elevation + storey.height + 0.02)))
+
+
+def test_a_level_on_which_no_wall_stands_is_left_out_and_reported(roof_room_site):
+    """The room on the roof without its walls (a roof terrace under a canopy, behind its parapet):
+    the slabs stage still finds a level on the roof slab, but no wall stands on it. After the
+    walls stage it is left out: marked rejected with its reason, said in the warnings, no
+    IfcBuildingStorey, its floor slab written on the storey below (the roof of that storey). A
+    re-run from the walls stage decides it again, the same way, and says it once."""
+    from cloud2ifc.engine.ifc.write import exportable
+    cloud, truth = roof_room_site
+    cloud = _without_walls_of(cloud, truth, truth.storeys[-1].id)
+    state = run(cloud, _fast_params(), stop_after="walls")
+    b = state.building
+    kept = [s for s in b.storeys if s.status != "rejected"]
+    assert [round(s.elevation, 2) for s in kept] == [s.elevation for s in truth.storeys[:-1]], b.warnings
+    terrace = next(s for s in b.storeys if s.status == "rejected")
+    assert abs(terrace.elevation - truth.storeys[-1].elevation) <= 0.03 and terrace.left_out == "no wall stands on it"
+    said = [w for w in b.warnings if f"level {terrace.name} at z={terrace.elevation:.2f} m left out: no wall" in w]
+    assert len(said) == 1, b.warnings
+    written, notes = exportable(b)
+    assert [s.id for s in written.storeys] == [s.id for s in kept]
+    terrace_slab = next(sl for sl in written.slabs if abs(sl.top_z - terrace.elevation) < 0.01)
+    assert terrace_slab.storey_id == kept[-1].id
+    assert any(f"its level {terrace.id} was left out" in n for n in notes), notes
+    again = run(state=state, params=_fast_params(), start_stage="walls", stop_after="walls").building
+    assert [(s.id, s.status, s.left_out) for s in again.storeys] == [(s.id, s.status, s.left_out) for s in b.storeys]
+    assert sum("left out: no wall" in w for w in again.warnings) == 1, again.warnings
+
+
+def test_a_level_left_out_is_a_storey_again_once_walls_stand_on_it():
+    """The decision after the walls stage is made again from the current walls: a level left out
+    for want of walls is a storey again when its walls are there (a re-run from the walls stage
+    with other parameters), a gallery under its hall's ceiling with no walls of its own stays a
+    storey, walls that close no room leave their level out, and a storey the user rejected or
+    accepted is left as it is."""
+    from cloud2ifc.engine.model import Storey, Wall
+    from cloud2ifc.engine.stages.storeys import leave_out_empty_levels
+
+    def room(storey_id, z, x0=0.0, size=5.0):
+        corners = [(x0, 0.0), (x0 + size, 0.0), (x0 + size, size), (x0, size)]
+        return [Wall(id=f"W{storey_id}-{k}", storey_id=storey_id, start=list(a), end=list(b), base_z=z)
+                for k, (a, b) in enumerate(zip(corners, corners[1:] + corners[:1]))]
+
+    hall = Storey(id="S0", name="Level 0", elevation=0.0, height=5.4)
+    gallery = Storey(id="S1", name="Level 0.5", elevation=2.6, height=2.8)
+    upper = Storey(id="S2", name="Level 1", elevation=5.7, height=2.7)
+    roof = Storey(id="S3", name="Level 2", elevation=8.7, height=2.5)
+    walls = room("S0", 0.0) + room("S2", 5.7)
+    storeys, warnings = leave_out_empty_levels([hall, gallery, upper, roof], walls)
+    assert [(s.status, s.left_out) for s in storeys] == [("proposed", "")] * 3 + [("rejected", "no wall stands on it")]
+    assert warnings == ["level Level 2 at z=8.70 m left out: no wall stands on it; not a storey (its slab goes "
+                        "to the storey below)"]
+    again, warnings = leave_out_empty_levels(storeys, walls + room("S3", 8.7))
+    assert [(s.status, s.left_out) for s in again] == [("proposed", "")] * 4 and warnings == []
+    two = room("S3", 8.7)[:2]
+    assert leave_out_empty_levels(storeys, walls + two)[0][3].left_out == "its 2 walls close no room"
+    mine = [Storey(id="S0", elevation=0.0, height=2.7), Storey(id="S1", elevation=3.0, status="rejected"),
+            Storey(id="S2", elevation=6.0, status="accepted")]
+    assert [(s.status, s.left_out) for s in leave_out_empty_levels(mine, room("S0", 0.0))[0]] == \
+        [("proposed", ""), ("rejected", ""), ("accepted", "")]
 
 
 DUPLEX = IFC_DIR / "webifc_duplex.ifc"
