@@ -629,7 +629,8 @@ class MainWindow(QMainWindow):
         self.storey_combo.clear()
         if building is not None:
             for storey in building.storeys:
-                self.storey_combo.addItem(f"{storey.name or storey.id}  {storey.elevation:+.2f} m", storey.id)
+                left_out = f"  (left out: {storey.left_out})" if storey.left_out else ""
+                self.storey_combo.addItem(f"{storey.name or storey.id}  {storey.elevation:+.2f} m{left_out}", storey.id)
         self.storey_combo.setCurrentIndex(self._storey_index if n else -1)
         self.storey_combo.blockSignals(False)
         if building is not None:

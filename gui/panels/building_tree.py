@@ -112,7 +112,8 @@ class BuildingTree(QTreeWidget):
             walls = [w for w in building.walls if w.storey_id == storey.id]
             slabs = [s for s in building.slabs if s.storey_id == storey.id]
             spaces = [s for s in building.spaces if s.storey_id == storey.id]
-            rows.append(row(storey, "#storeys", "storey", f"{storey.name or storey.id}  {storey.elevation:+.2f} m"))
+            left_out = f"  (left out: {storey.left_out})" if storey.left_out else ""
+            rows.append(row(storey, "#storeys", "storey", f"{storey.name or storey.id}  {storey.elevation:+.2f} m{left_out}"))
             rows.append((f"#walls:{storey.id}", storey.id, None, "", f"Walls ({len(walls)})", ()))
             for wall in walls:
                 openings = by_wall.get(wall.id, [])
