@@ -237,7 +237,7 @@ def uncovered_floor(building: Building, min_area_m2: float = 1.0, min_width_m: f
     floors = _floor_outlines(building) if floors is None else floors
     everything = _active(building.walls)
     out = []
-    for storey in building.storeys:
+    for storey in _active(building.storeys):   # a level left out has no rooms to cover its floor
         floor = floors.get(storey.id)
         if floor is None:
             continue

@@ -551,6 +551,7 @@ def test_a_level_on_which_no_wall_stands_is_left_out_and_reported(roof_room_site
     walls stage it is left out: marked rejected with its reason, said in the warnings, no
     IfcBuildingStorey, its floor slab written on the storey below (the roof of that storey). A
     re-run from the walls stage decides it again, the same way, and says it once."""
+    from cloud2ifc.engine.checks import check_model
     from cloud2ifc.engine.ifc.write import exportable
     cloud, truth = roof_room_site
     cloud = _without_walls_of(cloud, truth, truth.storeys[-1].id)
@@ -567,6 +568,7 @@ def test_a_level_on_which_no_wall_stands_is_left_out_and_reported(roof_room_site
     terrace_slab = next(sl for sl in written.slabs if abs(sl.top_z - terrace.elevation) < 0.01)
     assert terrace_slab.storey_id == kept[-1].id
     assert any(f"its level {terrace.id} was left out" in n for n in notes), notes
+    assert not [f for f in check_model(b).findings if terrace.id in f.element_ids]   # no floor "in no space"
     again = run(state=state, params=_fast_params(), start_stage="walls", stop_after="walls").building
     assert [(s.id, s.status, s.left_out) for s in again.storeys] == [(s.id, s.status, s.left_out) for s in b.storeys]
     assert sum("left out: no wall" in w for w in again.warnings) == 1, again.warnings
