@@ -62,6 +62,7 @@ def summary(state) -> dict:
             "doors": sum(o.kind == "door" for o in openings),
             "windows": sum(o.kind == "window" for o in openings),
             "spaces": len(b.spaces_of(storey.id)),
+            **({"left_out": storey.left_out} if storey.left_out else {}),   # a level that is no storey
         })
     assumed = [{"id": e.id, "assumed": e.assumed}
                for group in (b.storeys, b.slabs, b.walls, b.openings, b.spaces) for e in group if e.assumed]
@@ -181,7 +182,9 @@ def _run(args, inputs: list[str]) -> int:
         s = summary(state)
         for row in s["storeys"]:
             print(f"{row['storey']}: +{row['elevation_m']:.2f} m, {row['walls']} walls, {row['doors']} doors, "
-                  f"{row['windows']} windows, {row['spaces']} spaces", file=sys.stderr)
+                  f"{row['windows']} windows, {row['spaces']} spaces"
+                  + (f" (left out: {row['left_out']}; not written as a storey)" if "left_out" in row else ""),
+                  file=sys.stderr)
         for warning in s["warnings"]:
             print(f"warning: {warning}", file=sys.stderr)
         for path in (args.output, args.report):
