@@ -755,6 +755,14 @@ def test_a_gallery_over_part_of_a_double_height_hall_is_its_own_storey_named_lev
     walls = {s.name: sum(w.storey_id == s.id for w in b.walls) for s in b.storeys}
     assert walls["Level 0.5"] == 0 and walls["Level 1"] == sum(w.storey_id == "S1" for w in truth.walls), walls
     assert any("mezzanine" in w and "z=2.56 m" in w for w in b.warnings), b.warnings
+    # the gallery's slab is the gallery (out to the outer faces of the hall's walls it meets), not the
+    # whole storey its band crosses with holes for the hall
+    from shapely.geometry import Polygon
+    gallery = Polygon(next(sl for sl in b.slabs if sl.storey_id == b.storeys[1].id).outline)
+    truth_gallery = Polygon(next(sl for sl in truth.slabs if sl.storey_id == "S0.5").outline)
+    assert gallery.intersection(truth_gallery).area >= 0.9 * truth_gallery.area
+    assert gallery.area <= 1.6 * truth_gallery.area, (gallery.area, truth_gallery.area)
+    assert next(sl for sl in b.slabs if sl.storey_id == b.storeys[1].id).voids == []
 
 
 def test_a_site_sloping_away_steeply_with_stations_far_down_it_is_never_a_storey():

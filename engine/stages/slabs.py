@@ -1064,9 +1064,10 @@ def run(points: PointCloud, params: Params, ctx: StageContext) -> StageResult:
     reach = max(1, int(round(p.outline_reach_m / grid.cell_m)))
     index = {id(s): i for s, i in zip(surfaces, raster_index)}
     for level in levels:
-        # a gallery's slab is its floor, not the hall's ceiling it shares
+        # a gallery's slab is its floor off the walls, not the hall's ceiling it shares nor the hall's
+        # walls its band crosses (closed, they would span the whole storey)
         gallery = any(same_ceiling(g, level) and g.floor.z < level.floor.z for g in levels)
-        level.extent = building_extent(level.floor.mask if gallery else storey_cover(level),
+        level.extent = building_extent(footprint_mask(_flat(level.floor)) if gallery else storey_cover(level),
                                        rasters.above[index[id(level.floor)]] > 0, reach)
         if level.ceiling is not None:
             level.ceiling_extent = building_extent(level.ceiling.mask, rasters.below[index[id(level.ceiling)]] > 0,
