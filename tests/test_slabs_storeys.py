@@ -765,6 +765,26 @@ def test_a_gallery_over_part_of_a_double_height_hall_is_its_own_storey_named_lev
     assert next(sl for sl in b.slabs if sl.storey_id == b.storeys[1].id).voids == []
 
 
+def test_a_gallery_has_its_floor_within_its_halls_rooms_as_spaces():
+    """A gallery has no walls of its own, so no walls close a room on it: its spaces are its floor
+    slab within the rooms of the hall under the same ceiling (a gallery over two rooms has one space
+    in each). A storey with no walls that is no gallery gets none."""
+    from cloud2ifc.engine.model import Slab, Space, Storey
+    from cloud2ifc.engine.stages.spaces import gallery_rooms
+
+    def box(x0, y0, x1, y1):
+        return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+
+    hall, gallery = Storey(id="S0", elevation=0.0, height=5.4), Storey(id="S1", elevation=2.6, height=2.8)
+    roof = Storey(id="S2", elevation=5.7, height=2.6)
+    spaces = [Space(id="a", storey_id="S0", outline=box(0, 0, 5, 4)), Space(id="b", storey_id="S0", outline=box(5, 0, 10, 4))]
+    slabs = [Slab(id="SL1", kind="intermediate", storey_id="S1", outline=box(3, 0, 7, 2)),
+             Slab(id="SL2", kind="intermediate", storey_id="S2", outline=box(0, 0, 10, 4))]
+    rooms = gallery_rooms(gallery, [hall, gallery, roof], slabs, spaces)
+    assert [round(r.area, 2) for r in rooms] == [4.0, 4.0] and [r.bounds[0] for r in rooms] == [3.0, 5.0]
+    assert gallery_rooms(roof, [hall, gallery, roof], slabs, spaces) == []
+
+
 def test_a_site_sloping_away_steeply_with_stations_far_down_it_is_never_a_storey():
     """Terrain falling 20 % away from the building, outside stations 8-18 m out on it (the lowest
     over a metre under the ground floor, their points reaching 4 m down the slope): the two storeys

@@ -102,9 +102,34 @@ def closing_walls(mine: list[Wall], walls: list[Wall], storey: Storey, reach_m: 
     return out
 
 
+def gallery_rooms(gallery: Storey, storeys: list[Storey], slabs: list[Slab], spaces: list[Space],
+                  min_area_m2: float = 1.0, simplify_m: float = 0.01) -> list[Polygon]:
+    """The rooms of a storey with no walls of its own that is a gallery over a double-height hall
+    (`storeys.hall_under`): its floor slab's outline within each of the hall's rooms (`spaces`,
+    the hall's already found), parts of at least `min_area_m2` (m2). [] for any other storey."""
+    from cloud2ifc.engine.stages.storeys import hall_under
+    hall = hall_under(gallery, storeys)
+    floors = [Polygon(sl.outline) for sl in slabs if sl.storey_id == gallery.id and sl.kind != "roof"
+              and len(sl.outline) >= 3]
+    if hall is None or not floors:
+        return []
+    floor = shapely.make_valid(shapely.union_all(floors))
+    rooms = []
+    for space in spaces:
+        if space.storey_id == hall.id and len(space.outline) >= 3:
+            for part in shapely.get_parts(floor.intersection(shapely.make_valid(Polygon(space.outline)))):
+                if isinstance(part, Polygon) and part.area >= min_area_m2:
+                    rooms.append(part.simplify(simplify_m, preserve_topology=True))
+    rooms.sort(key=lambda p: (round(p.bounds[1], 2), round(p.bounds[0], 2)))
+    return rooms
+
+
 def detect_spaces(walls: list[Wall], storeys: list[Storey], axis_extension_m: float = 0.3,
-                  min_area_m2: float = 1.0, max_gap_m: float = 1.2) -> tuple[list[Space], dict[str, dict]]:
-    """Spaces of every storey. Returns (spaces, diagnostics per storey id).
+                  min_area_m2: float = 1.0, max_gap_m: float = 1.2,
+                  slabs: list[Slab] = ()) -> tuple[list[Space], dict[str, dict]]:
+    """Spaces of every storey. Returns (spaces, diagnostics per storey id). A storey with no walls
+    of its own over a double-height hall (a gallery) has its floor `slabs` within the hall's rooms
+    (`gallery_rooms`).
 
     Names are "Room <storey number>.<room number>" (storeys from 0 by elevation, rooms from 1);
     height_m is the storey height; outlines are counter-clockwise without the closing vertex.
@@ -114,7 +139,8 @@ def detect_spaces(walls: list[Wall], storeys: list[Storey], axis_extension_m: fl
     for number, storey in enumerate(sorted(storeys, key=lambda s: s.elevation)):
         mine = [w for w in walls if w.storey_id == storey.id and w.status != "rejected"]
         rooms = room_polygons(mine + closing_walls(mine, walls, storey), axis_extension_m, min_area_m2,
-                              max_gap_m=max_gap_m)
+                              max_gap_m=max_gap_m) if mine else gallery_rooms(storey, storeys, slabs, spaces,
+                                                                              min_area_m2)
         for k, room in enumerate(rooms):
             ring = shapely.geometry.polygon.orient(room, sign=1.0).exterior.coords[:-1]
             spaces.append(Space(
@@ -154,7 +180,7 @@ def run(walls: list[Wall], storeys: list[Storey], slabs: list[Slab], openings: l
     else:
         spaces, diagnostics = detect_spaces(walls, storeys, axis_extension_m=params.spaces.axis_extension_m,
                                             min_area_m2=params.spaces.min_area_m2,
-                                            max_gap_m=params.spaces.max_gap_m)
+                                            max_gap_m=params.spaces.max_gap_m, slabs=slabs)
     model = Building(storeys=storeys, slabs=slabs, walls=walls, openings=openings, spaces=spaces)
     report = check_model(model)
     diagnostics["checks"] = report.to_dict()

@@ -115,11 +115,18 @@ def build_storeys(levels: list[Level], hist: ZHistogram, grid: Grid, *, bottom_a
     return storeys, slabs, warnings
 
 
+def hall_under(gallery: Storey, storeys: list[Storey], same_ceiling_m: float = 0.1) -> Storey | None:
+    """The storey among `storeys` whose floor lies below `gallery`'s under the same ceiling (their
+    tops within `same_ceiling_m`): the double-height hall a gallery looks into, or None."""
+    top = gallery.elevation + gallery.height
+    return next((s for s in storeys if s.id != gallery.id and s.elevation < gallery.elevation
+                 and abs(s.elevation + s.height - top) <= same_ceiling_m), None)
+
+
 def leave_out_empty_levels(storeys: list[Storey], walls: list[Wall], same_ceiling_m: float = 0.1
                            ) -> tuple[list[Storey], list[str]]:
     """Decide, after the walls stage, which levels are no storey: one on which no wall stands, unless
-    it is a gallery (over the floor of a storey with walls and under the same ceiling, within
-    `same_ceiling_m`: the hall's walls are its room), or whose walls close no room
+    it is a gallery (`hall_under` a storey with walls: the hall's walls are its room), or whose walls close no room
     (`room_polygons`, with the walls beside a split level that close it). Such a level is marked rejected with its reason
     (`Storey.left_out`), so it is not written as a storey; its slabs go to the storey below in the IFC.
 
@@ -139,11 +146,8 @@ def leave_out_empty_levels(storeys: list[Storey], walls: list[Wall], same_ceilin
             out.append(storey)
             continue
         mine = own[storey.id]
-        top = storey.elevation + storey.height
-        hall = next((s for s in kept_with_walls if s.id != storey.id and s.elevation < storey.elevation
-                     and abs(s.elevation + s.height - top) <= same_ceiling_m), None)
         reason = ""
-        if not mine and hall is None:
+        if not mine and hall_under(storey, kept_with_walls, same_ceiling_m) is None:
             reason = "no wall stands on it"
         elif mine and not room_polygons(mine + closing_walls(mine, walls, storey)):
             reason = f"its {len(mine)} walls close no room"
