@@ -789,3 +789,20 @@ def test_a_face_hole_behind_which_the_scan_saw_a_surface_inside_the_wall_is_no_w
     assert len(openings) == 1 and abs(openings[0].u_start_m - 1.5) < 0.03
     openings, diag = _face_hole_scene(True, (1.5, 2.7, 0.9, 2.1), reveal_points=True)
     assert [o.kind for o in openings] == ["window"]
+
+
+def test_two_shadows_overlapping_on_the_two_faces_are_no_door():
+    """Each face of a wall scanned from both sides has a shadow reaching the floor (of something
+    standing well before it), the two overlapping over a door-sized 1.0 x 2.0 m stretch, and the
+    scan saw nothing inside the wall there: no door, as the left face stays empty past the
+    overlap's left side and the right face past its right side. The same stretch empty on both
+    faces alone (a hole with its outline on both) is a door, as before."""
+    def shadows(u, z, side):
+        return (((side > 0) & (u > 1.0) & (u < 3.5) & (z < 2.0))
+                | ((side < 0) & (u > 2.5) & (u < 4.6) & (z < 2.6)))
+    openings, diag = _two_faced_wall_without(shadows, seed=7)
+    assert openings == [], [(o.kind, o.u_start_m, o.width_m) for o in openings]
+    assert any("two shadows meeting" in r["reason"] for r in diag["W"]["rejected"])
+    openings, _ = _two_faced_wall_without(lambda u, z, side: (u > 2.5) & (u < 3.5) & (z < 2.0), seed=7)
+    assert [o.kind for o in openings] == ["door"]
+    assert abs(openings[0].u_start_m - 2.5) < 0.03 and abs(openings[0].width_m - 1.0) < 0.05

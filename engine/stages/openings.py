@@ -735,6 +735,13 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             reason = (f"its {hidden[0]} face hidden by something before it, no edge seen as reveal and "
                       f"{record['inside_points_per_m']:g} points per metre of its outline inside the wall "
                       f"(needs {params.min_inside_points_per_m:g}): a shadow")
+        if reason is None and len(open_faces) == 2 and reveal_edges == 0 and not looked_into:
+            outline = min(outline_seen_fraction(raster, f, u0, u1, z0, z1, door) for f in open_faces)
+            record["outline_seen_fraction"] = round(outline, 3)
+            if outline < params.min_outline_seen_fraction:
+                reason = (f"no edge seen as reveal, {record['inside_points_per_m']:g} points per metre of its "
+                          f"outline inside the wall and a face seen around it in only {outline:.0%} of some "
+                          f"side's ring (needs {params.min_outline_seen_fraction:.0%}): two shadows meeting")
         if reason is None and not door and reveal_edges == 0:
             inner, ring = inside_surface_fraction(raster, u0, u1, z0, z1)
             record["inside_surface_fraction"] = [round(inner, 3), round(ring, 3)]
@@ -847,6 +854,35 @@ def inside_surface_fraction(raster: ElevationRaster, u0: float, u1: float, z0: f
     ring_cells = outer.size - near.size
     ring = (int(outer.sum()) - int(near.sum())) / ring_cells if ring_cells > 0 else 0.0
     return (float(inner.mean()) if inner.size else 0.0), ring
+
+
+def outline_seen_fraction(raster: ElevationRaster, face: str, u0: float, u1: float, z0: float, z1: float,
+                          door: bool, ring_m: float = 0.15) -> float:
+    """The least share, over the sides of an opening's rectangle u0..u1 x z0..z1 (m), of cells of
+    `face` holding a point within 10 cm in a ring `ring_m` (m) wide beyond that side (past the
+    edges' uncertainty, _REVEAL_REACH_M): beside both jambs (above the floor band), over the head
+    and, for a window (not `door`), under the sill. A hole in the wall shows its outline on every
+    face that was scanned around it; where two shadows (of things standing before either face)
+    happen to overlap, at least one face stays empty past the overlap's edges. Sides lying
+    outside the raster are left out (1.0 when none is left)."""
+    cell = raster.grid.cell_m
+    occupied = face_density(raster.faces[face], max(3, int(round(0.1 / cell)) | 1)) > 0
+    rows, cols = occupied.shape
+
+    def col(u: float) -> int:
+        return int(np.clip(round(u / cell), 0, cols))
+
+    def row(z: float) -> int:
+        return int(np.clip(round(z / cell), 0, rows))
+
+    gap = _REVEAL_REACH_M
+    bottom = max(z0, _FLOOR_BAND_M) if door else z0
+    sides = [occupied[row(bottom):row(z1), col(u0 - gap - ring_m):col(u0 - gap)],
+             occupied[row(bottom):row(z1), col(u1 + gap):col(u1 + gap + ring_m)],
+             occupied[row(z1 + gap):row(z1 + gap + ring_m), col(u0):col(u1)]]
+    if not door:
+        sides.append(occupied[row(z0 - gap - ring_m):row(z0 - gap), col(u0):col(u1)])
+    return min((float(s.mean()) for s in sides if s.size), default=1.0)
 
 
 def _seen_sill(candidates: list[tuple], u0: float, u1: float, door_max_sill_m: float) -> float | None:
