@@ -806,3 +806,48 @@ def test_two_shadows_overlapping_on_the_two_faces_are_no_door():
     openings, _ = _two_faced_wall_without(lambda u, z, side: (u > 2.5) & (u < 3.5) & (z < 2.0), seed=7)
     assert [o.kind for o in openings] == ["door"]
     assert abs(openings[0].u_start_m - 2.5) < 0.03 and abs(openings[0].width_m - 1.0) < 0.05
+
+
+def _thin_far_wall_scene(stray_points: list[tuple[float, float]], windows: list[tuple[float, float]],
+                         seed: int = 8):
+    """detect_all_openings on a 6 m wall, 0.3 m thick, seen from one side only and thinly (its face
+    at y = 0.15 holds about 0.6 points per 2 cm cell), with windows (u0, u1) from 0.9 to 2.1 m
+    empty on the face, their sill and head lines seen inside the wall, and a stray point before
+    the face 0.3 m out at each (u, z) of stray_points (a mixed pixel, noise)."""
+    rng = np.random.default_rng(seed)
+    u, z = rng.uniform(0, 6, 27_000), rng.uniform(0, 3, 27_000)
+    hole = np.zeros(len(u), dtype=bool)
+    parts = []
+    for u0, u1 in windows:
+        hole |= (u > u0) & (u < u1) & (z > 0.9) & (z < 2.1)
+        for line_z in (0.9, 2.1):
+            lu = rng.uniform(u0, u1, 200)
+            parts.append(np.c_[lu, rng.uniform(-0.12, 0.12, len(lu)), line_z + rng.normal(0, 0.004, len(lu))])
+    parts.append(np.c_[u, np.full(len(u), 0.15), z][~hole])
+    parts.append(np.array([[su, 0.45, sz] for su, sz in stray_points]).reshape(-1, 3))
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[6, 0], thickness=0.3, height=3)
+    rasters = elevation_rasters([np.vstack(parts).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    return detect_all_openings(rasters, [wall])
+
+
+def test_a_window_cut_in_two_by_a_stray_point_on_a_thin_far_wall_is_one_window():
+    """A stray point before a thinly scanned one-sided wall, near the head of a 1.4 m window's right
+    part, takes cells out of the evidence (its occluder margin): the window comes as two pieces,
+    the right one's head cut low. The face between them is as empty as the hole: one window."""
+    openings, diag = _thin_far_wall_scene([(2.75, 2.02)], [(1.5, 2.9)])
+    assert len(diag["W"]["seen_faces"]) == 1
+    assert [o.kind for o in openings] == ["window"], [(o.u_start_m, o.width_m) for o in openings]
+    o = openings[0]
+    assert abs(o.u_start_m - 1.5) < 0.04 and abs(o.width_m - 1.4) < 0.06
+    assert abs(o.sill_m - 0.9) < 0.03 and abs(o.sill_m + o.height_m - 2.1) < 0.03
+    assert diag["W"]["joined_pieces"] == 1
+
+
+def test_two_windows_with_scanned_wall_between_them_stay_two():
+    """Two windows 0.12 m apart on the same thin far wall, sharing sill and head: the pier between
+    them is scanned like the wall, not empty like the holes, so they stay two windows."""
+    openings, diag = _thin_far_wall_scene([], [(1.5, 2.3), (2.42, 3.2)])
+    assert [o.kind for o in openings] == ["window", "window"], diag["W"]["rejected"]
+    assert diag["W"]["joined_pieces"] == 0
+    assert abs(openings[0].u_start_m - 1.5) < 0.04 and abs(openings[0].width_m - 0.8) < 0.06
+    assert abs(openings[1].u_start_m - 2.42) < 0.04 and abs(openings[1].width_m - 0.78) < 0.06

@@ -141,23 +141,25 @@ EVIDENCE_PARAMS = ("reference_window_m", "min_points_per_window", "seen_min_frac
 
 
 def cached_opening_evidence(raster: ElevationRaster, params: OpeningParams,
-                            covered_u: list[tuple[float, float]] = ()) -> tuple[np.ndarray, dict]:
+                            covered_u: list[tuple[float, float]] = ()) -> tuple[np.ndarray, np.ndarray, dict]:
     """opening_evidence, reused from raster.extra["opening_evidence"] when it was last computed with
     the same EVIDENCE_PARAMS and covered_u (the rasters outlive a re-run of the openings stage).
-    The evidence image is shared: do not modify it."""
+    The evidence and emptiness images are shared: do not modify them."""
     key = (tuple(getattr(params, name) for name in EVIDENCE_PARAMS),
            tuple((float(a), float(b)) for a, b in covered_u))
     cached = raster.extra.get("opening_evidence")
     if cached is None or cached[0] != key:
         cached = (key, *opening_evidence(raster, params, covered_u))
         raster.extra["opening_evidence"] = cached
-    return cached[1], copy.deepcopy(cached[2])
+    return cached[1], cached[2], copy.deepcopy(cached[3])
 
 
 def opening_evidence(raster: ElevationRaster, params: OpeningParams,
-                     covered_u: list[tuple[float, float]] = ()) -> tuple[np.ndarray, dict]:
-    """Boolean (rows, cols) image of cells that look like an opening, and what was decided on the way:
-    which faces count as seen, the smoothing windows and reference densities used.
+                     covered_u: list[tuple[float, float]] = ()) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Boolean (rows, cols) images of cells that look like an opening and of cells where every seen
+    face is empty (the same before what stands before a one-sided wall's face and the abutting walls
+    are taken out, and a recess added), and what was decided on the way: which faces count as seen,
+    the smoothing windows and reference densities used.
     covered_u: u intervals (m) where another wall abuts or crosses this one: its faces are hidden
     there by that wall, which is no evidence of an opening."""
     cell = raster.grid.cell_m
@@ -173,8 +175,10 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
     seen = [n for n in faces if faces[n]["seen"]]
     info = {"faces": faces, "seen_faces": seen, "reference_window_cells": ref_window}
     if not seen:
-        return np.zeros(raster.faces["left"].shape, dtype=bool), info
+        nothing = np.zeros(raster.faces["left"].shape, dtype=bool)
+        return nothing, nothing, info
     evidence = np.ones(raster.faces["left"].shape, dtype=bool)
+    faces_empty = np.ones_like(evidence)
     floor_rows = int(np.ceil(_FLOOR_BAND_M / cell))
     inside = raster.faces["inside"].astype(np.float32)
     recess = np.zeros_like(evidence)
@@ -185,6 +189,7 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
         ref = reference_density(counts, density > 0, ref_window, f["mean_level"])
         empty = density < params.empty_fraction * ref
         evidence &= empty
+        faces_empty &= empty
         if len(seen) == 2:
             # seen behind this face's plane where the face is missing: a recess (a door closed flush
             # with the other face, glass): no shadow shows what lies behind the face
@@ -202,7 +207,7 @@ def opening_evidence(raster: ElevationRaster, params: OpeningParams,
     for u0, u1 in covered_u:
         evidence[:, max(int(np.floor(u0 / cell)), 0):max(int(np.ceil(u1 / cell)), 0)] = False
     info["covered_u_m"] = [[round(a, 3), round(b, 3)] for a, b in covered_u]
-    return evidence, info
+    return evidence, faces_empty, info
 
 
 def _edge_from_profile(profile: np.ndarray, edge: int, outward: int, cell_m: float,
@@ -393,6 +398,66 @@ def agreeing_pieces(pieces: list[tuple[int, int, int, int, int]], edges: list[di
         on_floor = len(sills) < len(group)
         out.extend([[i] for i in group] if on_floor and sills and max(sills) - min(sills) > agree_m else [group])
     return sorted(out)
+
+
+#: Widest gap (m) between two pieces of one window that can be a mullion's shadow or a stray
+#: point's mask rather than the wall between two windows.
+_MULLION_M = 0.15
+
+#: Share of a band's cells empty on every seen face above which the band looks like the hole.
+_HOLE_LIKE_FRACTION = 0.5
+
+
+def join_split_windows(pieces: list[tuple], faces_empty: np.ndarray, cell_m: float, door_max_sill_m: float,
+                       refine, agree_m: float = _PIECES_AGREE_M, max_gap_m: float = _MULLION_M
+                       ) -> tuple[list[tuple], int]:
+    """Neighbouring window candidates that are one window cut in two, joined: pieces = [(row0, row1,
+    col0, col1, region, open faces, refine_rectangle edges)], refine(row0, row1, col0, col1, region)
+    -> (open faces, edges) of a joined box. Returns (the pieces with the joined ones replaced, how
+    many joins).
+
+    On a thinly scanned far wall seen from one side a stray point before the face (its occluder
+    margin), or a line of points on a frame, takes cells out of a window's evidence: the window
+    comes out as two pieces side by side, or touching with one's head or sill cut lower. Two
+    window pieces (bottoms above door_max_sill_m) are one when they are at most `max_gap_m` (m,
+    narrower than a mullion) apart and share their sill and head: each within `agree_m` (m), or,
+    for at most one of them, the band between the two pieces' values over the piece that stops
+    short looks like the hole (empty on every seen face in most of its cells, `faces_empty`) rather
+    than wall; so must the gap between them. Wall between two windows is scanned, a hole is not."""
+    def hole_like(z_lo: float, z_hi: float, u_lo: float, u_hi: float) -> bool:
+        band = faces_empty[max(int(round(z_lo / cell_m)), 0):int(round(z_hi / cell_m)),
+                           max(int(round(u_lo / cell_m)), 0):int(round(u_hi / cell_m))]
+        return band.size == 0 or float(band.mean()) >= _HOLE_LIKE_FRACTION
+
+    def same_window(a: dict, b: dict) -> bool:
+        gap = b["u0"] - a["u1"]
+        if not -agree_m <= gap <= max_gap_m or min(a["z0"], b["z0"]) <= door_max_sill_m:
+            return False
+        agreeing = 0
+        for key, short in (("z0", max), ("z1", min)):
+            if abs(a[key] - b[key]) <= agree_m:
+                agreeing += 1
+                continue
+            # the piece that stops short: the higher sill, the lower head
+            e = a if short(a[key], b[key]) == a[key] else b
+            if not hole_like(min(a[key], b[key]), max(a[key], b[key]), e["u0"], e["u1"]):
+                return False
+        return agreeing >= 1 and (gap <= 0 or hole_like(max(a["z0"], b["z0"]), min(a["z1"], b["z1"]),
+                                                          a["u1"], b["u0"]))
+
+    out, joins = [], 0
+    for piece in sorted(pieces, key=lambda p: p[6]["u0"]):
+        if out and same_window(out[-1][6], piece[6]):
+            a = out.pop()
+            r0, r1, c0, c1 = min(a[0], piece[0]), max(a[1], piece[1]), a[2], max(a[3], piece[3])
+            region = faces_empty[r0:r1, c0:c1].copy()
+            for p in (a, piece):
+                region[p[0] - r0:p[1] - r0, p[2] - c0:p[3] - c0] |= p[4]
+            out.append((r0, r1, c0, c1, region, *refine(r0, r1, c0, c1, region)))
+            joins += 1
+            continue
+        out.append(piece)
+    return out, joins
 
 
 def merged_rows(rows: list[tuple[int, int]], edges: list[dict]) -> tuple[int, int]:
@@ -640,7 +705,7 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
     storey elevation.
     """
     cell = raster.grid.cell_m
-    evidence, info = cached_opening_evidence(raster, params, covered_u)
+    evidence, faces_empty, info = cached_opening_evidence(raster, params, covered_u)
     diag = {"thresholds": {"empty_fraction": params.empty_fraction, "min_width_m": params.min_width_m,
                            "max_width_m": params.max_width_m, "min_height_m": params.min_height_m,
                            "door_max_sill_m": params.door_max_sill_m,
@@ -685,6 +750,7 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
         region = labels[r0:r1, c0:c1] == k + 1
         merged.append((r0, r1, c0, c1, region, *refine(r0, r1, c0, c1, region)))
     diag["merged_pieces"] = len(pieces) - len(merged)
+    merged, diag["joined_pieces"] = join_split_windows(merged, faces_empty, cell, params.door_max_sill_m, refine)
     for r0, r1, c0, c1, region, open_faces, e in merged:
         if (e["z0"] <= params.door_max_sill_m and e["z1"] >= params.door_min_height_m
                 and (sill := _window_sill(raster, e, params)) is not None):
