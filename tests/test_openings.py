@@ -851,3 +851,43 @@ def test_two_windows_with_scanned_wall_between_them_stay_two():
     assert diag["W"]["joined_pieces"] == 0
     assert abs(openings[0].u_start_m - 1.5) < 0.04 and abs(openings[0].width_m - 0.8) < 0.06
     assert abs(openings[1].u_start_m - 2.42) < 0.04 and abs(openings[1].width_m - 0.78) < 0.06
+
+
+def _door_behind_a_low_object_scene(jambs_from_m: float, seed: int = 9):
+    """detect_all_openings on a 5 m wall, 0.2 m thick, both faces scanned uniformly, with a 1.0 x
+    2.1 m doorway at u 2-3 empty on both faces, except a low object against the right face across
+    it (its points in that face's band, 0.3-0.8 m up); a desk 0.95 m high before the left face
+    (its top 0.3-0.6 m out); the frame's jambs inside the wall seen from `jambs_from_m` up to the
+    head line at 2.1 m."""
+    rng = np.random.default_rng(seed)
+    u, z = rng.uniform(0, 5, 400_000), rng.uniform(0, 3, 400_000)
+    side = np.where(rng.random(len(u)) < 0.5, 0.1, -0.1)
+    doorway = (u > 2.0) & (u < 3.0) & (z < 2.1) & ~((side < 0) & (z > 0.3) & (z < 0.8))
+    parts = [np.c_[u, side, z][~doorway]]
+    du, dy = (a.ravel() for a in np.meshgrid(np.arange(1.7, 3.3, 0.02), np.arange(0.4, 0.7, 0.02)))
+    parts.append(np.c_[du, dy, np.full(len(du), 0.95)])
+    depth = np.arange(-0.08, 0.08, 0.02)
+    for jamb_u in (2.0, 3.0):
+        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(jambs_from_m, 2.1, 0.02), depth))
+        parts.append(np.c_[np.full(len(zz), jamb_u), dd, zz])
+    uu, dd = (a.ravel() for a in np.meshgrid(np.arange(2.0, 3.0, 0.02), depth))
+    parts.append(np.c_[uu, dd, np.full(len(uu), 2.1)])
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
+    rasters = elevation_rasters([np.vstack(parts).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    return detect_all_openings(rasters, [wall])
+
+
+def test_a_door_frame_whose_jambs_run_to_the_floor_is_a_door_over_a_low_object_against_one_face():
+    """A low object against one face across a doorway makes that face's emptiness start 0.8 m up,
+    like a window's sill, and a desk before the other face hides the doorway's lower part. The
+    jambs are seen unbroken down to the floor behind them, which a window's would not be (they end
+    at its sill): a door, 1.0 x 2.1 m. With the jambs seen only from the object's top up it stays
+    the window the faces show."""
+    openings, diag = _door_behind_a_low_object_scene(jambs_from_m=0.0)
+    assert [o.kind for o in openings] == ["door"], diag["W"]["frames"]
+    door = openings[0]
+    assert abs(door.u_start_m - 2.0) < 0.03 and abs(door.width_m - 1.0) < 0.04
+    assert abs(door.height_m - 2.1) < 0.04 and door.sill_m == 0.0
+    openings, diag = _door_behind_a_low_object_scene(jambs_from_m=0.8)
+    assert [o.kind for o in openings] == ["window"], diag["W"]["frames"]
+    assert abs(openings[0].sill_m - 0.8) < 0.05

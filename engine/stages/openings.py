@@ -420,7 +420,8 @@ def join_split_windows(pieces: list[tuple], faces_empty: np.ndarray, cell_m: flo
     margin), or a line of points on a frame, takes cells out of a window's evidence: the window
     comes out as two pieces side by side, or touching with one's head or sill cut lower. Two
     window pieces (bottoms above door_max_sill_m) are one when they are at most `max_gap_m` (m,
-    narrower than a mullion) apart and share their sill and head: each within `agree_m` (m), or,
+    narrower than a mullion) apart, the outer sides of the two were seen (as a reveal or a face's
+    step) and they share their sill and head: each within `agree_m` (m), or,
     for at most one of them, the band between the two pieces' values over the piece that stops
     short looks like the hole (empty on every seen face in most of its cells, `faces_empty`) rather
     than wall; so must the gap between them. Wall between two windows is scanned, a hole is not."""
@@ -433,6 +434,8 @@ def join_split_windows(pieces: list[tuple], faces_empty: np.ndarray, cell_m: flo
         gap = b["u0"] - a["u1"]
         if not -agree_m <= gap <= max_gap_m or min(a["z0"], b["z0"]) <= door_max_sill_m:
             return False
+        if a["sources"]["u0"] not in ("reveal", "face") or b["sources"]["u1"] not in ("reveal", "face"):
+            return False        # the joined window's own sides must be seen, or it is no hole
         agreeing = 0
         for key, short in (("z0", max), ("z1", min)):
             if abs(a[key] - b[key]) <= agree_m:
@@ -513,8 +516,10 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
     jambs' outer lines, the reveals, at their cells' centres; frame and leaf details lie inside
     them) and either "reason" (why it is no doorway) or "height_m" (floor to the head's
     underside: its row's centre), "jamb_points", "head_points", "hidden_below_m" (how high
-    something stands before its lower part, 0 when nothing does) and "one_jamb_to_floor" (only
-    one jamb was seen down to the floor, see _hidden_sill)."""
+    something stands before its lower part, 0 when nothing does), "jambs_to_floor" (how many
+    jambs were seen down to the floor behind it), "one_jamb_to_floor" (only one was, see
+    _hidden_sill) and "inside_below_fraction" (the share of cells between the jambs under the jamb
+    band holding inside points within 10 cm)."""
     cell = raster.grid.cell_m
     step = max(1, int(round(slice_m / cell)))
     inside = raster.faces["inside"]
@@ -579,18 +584,22 @@ def door_frames(raster: ElevationRaster, min_width_m: float = 0.4, max_width_m: 
                 record["reason"] = (f"jambs / head hold {jamb_points[0]}, {jamb_points[1]} / {head_points} points "
                                     f"(each needs {min_line_points:g})")
             else:
+                # inside points filling the part below the jamb band between the jambs: a surface
+                # there (the wall below a sill inside the thickness assumed) makes any column a line
+                below_inside = face_density(inside[below, inner], max(3, int(round(0.1 / cell)) | 1)) > 0
                 record.update(height_m=round((head_row + 0.5) * cell, 3), jamb_points=sum(jamb_points),
                               head_points=head_points, hidden_below_m=round(hidden[1], 3),
-                              one_jamb_to_floor=hidden[2])
+                              one_jamb_to_floor=hidden[2] == 1, jambs_to_floor=hidden[2],
+                              inside_below_fraction=round(float(below_inside.mean()) if below_inside.size else 0.0, 3))
     return out
 
 
 def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below: slice, jamb_row: int,
-                 step: int, max_hidden_m: float, min_line_points: float) -> tuple[str | None, float, bool]:
+                 step: int, max_hidden_m: float, min_line_points: float) -> tuple[str | None, float, int]:
     """Whether a door frame's lower part (rows `below`, under the jamb band that starts at row
     `jamb_row`) may hide a window's sill: (why, or None when it cannot; how high (m) something
-    stands before it, 0 when nothing does). cols: (c0, left_end, right_start, c1), the jambs'
-    column runs (exclusive ends).
+    stands before it, 0 when nothing does; how many jambs were seen down to the floor behind it).
+    cols: (c0, left_end, right_start, c1), the jambs' column runs (exclusive ends).
 
     It cannot when nothing stands in the front bands before the part between the jambs, or when
     that (a desk) rises at most `max_hidden_m` (m, below window sills) and each jamb's line of
@@ -600,7 +609,8 @@ def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below
     it, however high that stands (an open leaf before the doorway), when both jambs' lines are seen
     unbroken from the floor band up to the jamb band: no sill interrupts them; or when one is (the
     leaf hides the other, on its hinge side) and no sill line (see sill_line) crosses between them:
-    a window's sill would end both. The third value says whether only one jamb was seen so."""
+    a window's sill would end both. The third value counts the jambs seen so (0 when nothing
+    stands before the part between them: they were not looked at)."""
     c0, left_end, right_start, c1 = cols
     inside = raster.faces["inside"]
     jambs = (("left", (c0, left_end)), ("right", (right_start, c1)))
@@ -613,25 +623,25 @@ def _hidden_sill(raster: ElevationRaster, cols: tuple[int, int, int, int], below
 
     top = top_row(left_end, right_start)
     if top == below.start:
-        return None, 0.0, False
+        return None, 0.0, 0
     cell = raster.grid.cell_m
     to_floor = [_line_bottom(inside, a, b, below.start, jamb_row, step) - below.start <= step for _, (a, b) in jambs]
     if all(to_floor):
-        return None, top * cell, False
+        return None, top * cell, 2
     if any(to_floor) and sill_line(inside, (left_end + 1, right_start - 1), (int(np.ceil(_LOWEST_SILL_M / cell)), jamb_row),
                                    below.start, step, min_line_points) is None:
-        return None, top * cell, True
+        return None, top * cell, 1
     if top * cell > max_hidden_m:
         return (f"something stands before its lower part up to {top * cell:.2f} m (above {max_hidden_m:g} m): "
-                "a hidden sill cannot be ruled out"), top * cell, False
+                "a hidden sill cannot be ruled out"), top * cell, sum(to_floor)
     for side, (a, b) in jambs:
         # the jamb may be hidden higher up by something standing before the jamb itself
         lowest_visible = max(top, top_row(a - 1, b + 1))
         end = _line_bottom(inside, a, b, lowest_visible, jamb_row, step)
         if end - lowest_visible > step:
             return (f"its {side} jamb ends at {end * cell:.2f} m, above what stands before it (up to "
-                    f"{lowest_visible * cell:.2f} m): a window's sill there cannot be ruled out"), top * cell, False
-    return None, top * cell, False
+                    f"{lowest_visible * cell:.2f} m): a window's sill there cannot be ruled out"), top * cell, sum(to_floor)
+    return None, top * cell, sum(to_floor)
 
 
 def _line_bottom(inside: np.ndarray, a: int, b: int, lowest: int, jamb_row: int, step: int) -> int:
@@ -801,7 +811,9 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             reason = (f"its {hidden[0]} face hidden by something before it, no edge seen as reveal and "
                       f"{record['inside_points_per_m']:g} points per metre of its outline inside the wall "
                       f"(needs {params.min_inside_points_per_m:g}): a shadow")
-        if reason is None and len(open_faces) == 2 and reveal_edges == 0 and not looked_into:
+        # two empty faces with (almost) nothing seen inside the wall: a hole must show its outline
+        if (reason is None and len(open_faces) == 2 and reveal_edges == 0
+                and record["inside_points_per_m"] < params.min_inside_points_per_m / 2):
             outline = min(outline_seen_fraction(raster, f, u0, u1, z0, z1, door) for f in open_faces)
             record["outline_seen_fraction"] = round(outline, 3)
             if outline < params.min_outline_seen_fraction:
@@ -831,21 +843,26 @@ def detect_openings(raster: ElevationRaster, wall: Wall, params: OpeningParams =
             frame["reason"] = f"closer than {params.min_edge_distance_m} m to the wall's end"
         elif any(a < u1 and u0 < b for a, b in covered_u):
             frame["reason"] = "where another wall abuts this one"
-        elif frame["hidden_below_m"] and (sill := _seen_sill(candidates, u0, u1, params.door_max_sill_m)):
+        elif frame["hidden_below_m"] and (sill := _seen_sill(
+                candidates, u0, u1, params.door_max_sill_m,
+                frame["jambs_to_floor"] == 2 and frame["inside_below_fraction"] <= params.max_inside_surface_fraction)):
             frame["reason"] = (f"a window's sill is seen at {sill:.2f} m, above what stands before its lower "
                                f"part (up to {frame['hidden_below_m']:.2f} m)")
         else:
             record = {"u_start_m": round(u0, 4), "width_m": round(u1 - u0, 4), "sill_m": 0.0,
                       "height_m": frame["height_m"], "occluded_fraction": 0.0, "reveal_edges": 3, "frame": True,
-                      "hidden_below_m": frame["hidden_below_m"], "one_jamb_to_floor": frame["one_jamb_to_floor"]}
+                      "hidden_below_m": frame["hidden_below_m"], "one_jamb_to_floor": frame["one_jamb_to_floor"],
+                      "jambs_to_floor": frame["jambs_to_floor"]}
             edges = {"u0": u0, "u1": u1, "z0": 0.0, "z1": frame["height_m"],
                      "sources": {"u0": "reveal", "u1": "reveal", "z0": "floor", "z1": "reveal"}}
             confidence = min(1.0, 0.85 + (0.2 if len(info["seen_faces"]) == 2 else 0.0))
             candidates.append((confidence, record, True, edges, frame["jamb_points"] + frame["head_points"]))
-    # overlapping candidates: keep the more confident one; of equal ones a door's frame before a
-    # window whose bottom edge was not seen (an empty face above a hidden lower part)
-    candidates.sort(key=lambda c: (-c[0], 1 if c[1].get("frame") else 2 if not c[2] and c[3]["sources"]["z0"]
-                                   not in ("reveal", "face") else 0))
+    # overlapping candidates: keep the more confident one; of equal ones a door's frame whose jambs
+    # run down to the floor behind what stands before it first (no window's sill ends them), any
+    # door's frame before a window whose bottom edge was not seen (an empty face above a hidden
+    # lower part)
+    candidates.sort(key=lambda c: (-c[0], -1 if c[1].get("jambs_to_floor") == 2 else 1 if c[1].get("frame")
+                                   else 2 if not c[2] and c[3]["sources"]["z0"] not in ("reveal", "face") else 0))
     kept = []
     for cand in candidates:
         r = cand[1]
@@ -951,11 +968,16 @@ def outline_seen_fraction(raster: ElevationRaster, face: str, u0: float, u1: flo
     return min((float(s.mean()) for s in sides if s.size), default=1.0)
 
 
-def _seen_sill(candidates: list[tuple], u0: float, u1: float, door_max_sill_m: float) -> float | None:
+def _seen_sill(candidates: list[tuple], u0: float, u1: float, door_max_sill_m: float,
+               jambs_to_floor: bool = False) -> float | None:
     """The sill (m) of an empty-face window among `candidates` overlapping u0..u1 (m) whose bottom
-    edge was seen (a sill line, or the face's step above the wall below it), else None."""
+    edge was seen (a sill line, or the face's step above the wall below it), else None. When the
+    frame's jambs were both seen down to the floor with no surface between them inside the wall
+    (`jambs_to_floor`) only a sill line inside the wall counts: a window's jambs end at its sill,
+    and a face's step there is where something against that face ends."""
+    sources = ("reveal",) if jambs_to_floor else ("reveal", "face")
     return next((r["sill_m"] for _, r, door, e, _ in candidates
-                 if not door and r["sill_m"] > door_max_sill_m and e["sources"]["z0"] in ("reveal", "face")
+                 if not door and r["sill_m"] > door_max_sill_m and e["sources"]["z0"] in sources
                  and r["u_start_m"] < u1 and u0 < r["u_start_m"] + r["width_m"]), None)
 
 
