@@ -789,3 +789,105 @@ def test_a_face_hole_behind_which_the_scan_saw_a_surface_inside_the_wall_is_no_w
     assert len(openings) == 1 and abs(openings[0].u_start_m - 1.5) < 0.03
     openings, diag = _face_hole_scene(True, (1.5, 2.7, 0.9, 2.1), reveal_points=True)
     assert [o.kind for o in openings] == ["window"]
+
+
+def test_two_shadows_overlapping_on_the_two_faces_are_no_door():
+    """Each face of a wall scanned from both sides has a shadow reaching the floor (of something
+    standing well before it), the two overlapping over a door-sized 1.0 x 2.0 m stretch, and the
+    scan saw nothing inside the wall there: no door, as the left face stays empty past the
+    overlap's left side and the right face past its right side. The same stretch empty on both
+    faces alone (a hole with its outline on both) is a door, as before."""
+    def shadows(u, z, side):
+        return (((side > 0) & (u > 1.0) & (u < 3.5) & (z < 2.0))
+                | ((side < 0) & (u > 2.5) & (u < 4.6) & (z < 2.6)))
+    openings, diag = _two_faced_wall_without(shadows, seed=7)
+    assert openings == [], [(o.kind, o.u_start_m, o.width_m) for o in openings]
+    assert any("two shadows meeting" in r["reason"] for r in diag["W"]["rejected"])
+    openings, _ = _two_faced_wall_without(lambda u, z, side: (u > 2.5) & (u < 3.5) & (z < 2.0), seed=7)
+    assert [o.kind for o in openings] == ["door"]
+    assert abs(openings[0].u_start_m - 2.5) < 0.03 and abs(openings[0].width_m - 1.0) < 0.05
+
+
+def _thin_far_wall_scene(stray_points: list[tuple[float, float]], windows: list[tuple[float, float]],
+                         seed: int = 8):
+    """detect_all_openings on a 6 m wall, 0.3 m thick, seen from one side only and thinly (its face
+    at y = 0.15 holds about 0.6 points per 2 cm cell), with windows (u0, u1) from 0.9 to 2.1 m
+    empty on the face, their sill and head lines seen inside the wall, and a stray point before
+    the face 0.3 m out at each (u, z) of stray_points (a mixed pixel, noise)."""
+    rng = np.random.default_rng(seed)
+    u, z = rng.uniform(0, 6, 27_000), rng.uniform(0, 3, 27_000)
+    hole = np.zeros(len(u), dtype=bool)
+    parts = []
+    for u0, u1 in windows:
+        hole |= (u > u0) & (u < u1) & (z > 0.9) & (z < 2.1)
+        for line_z in (0.9, 2.1):
+            lu = rng.uniform(u0, u1, 200)
+            parts.append(np.c_[lu, rng.uniform(-0.12, 0.12, len(lu)), line_z + rng.normal(0, 0.004, len(lu))])
+    parts.append(np.c_[u, np.full(len(u), 0.15), z][~hole])
+    parts.append(np.array([[su, 0.45, sz] for su, sz in stray_points]).reshape(-1, 3))
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[6, 0], thickness=0.3, height=3)
+    rasters = elevation_rasters([np.vstack(parts).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    return detect_all_openings(rasters, [wall])
+
+
+def test_a_window_cut_in_two_by_a_stray_point_on_a_thin_far_wall_is_one_window():
+    """A stray point before a thinly scanned one-sided wall, near the head of a 1.4 m window's right
+    part, takes cells out of the evidence (its occluder margin): the window comes as two pieces,
+    the right one's head cut low. The face between them is as empty as the hole: one window."""
+    openings, diag = _thin_far_wall_scene([(2.75, 2.02)], [(1.5, 2.9)])
+    assert len(diag["W"]["seen_faces"]) == 1
+    assert [o.kind for o in openings] == ["window"], [(o.u_start_m, o.width_m) for o in openings]
+    o = openings[0]
+    assert abs(o.u_start_m - 1.5) < 0.04 and abs(o.width_m - 1.4) < 0.06
+    assert abs(o.sill_m - 0.9) < 0.03 and abs(o.sill_m + o.height_m - 2.1) < 0.03
+    assert diag["W"]["joined_pieces"] == 1
+
+
+def test_two_windows_with_scanned_wall_between_them_stay_two():
+    """Two windows 0.12 m apart on the same thin far wall, sharing sill and head: the pier between
+    them is scanned like the wall, not empty like the holes, so they stay two windows."""
+    openings, diag = _thin_far_wall_scene([], [(1.5, 2.3), (2.42, 3.2)])
+    assert [o.kind for o in openings] == ["window", "window"], diag["W"]["rejected"]
+    assert diag["W"]["joined_pieces"] == 0
+    assert abs(openings[0].u_start_m - 1.5) < 0.04 and abs(openings[0].width_m - 0.8) < 0.06
+    assert abs(openings[1].u_start_m - 2.42) < 0.04 and abs(openings[1].width_m - 0.78) < 0.06
+
+
+def _door_behind_a_low_object_scene(jambs_from_m: float, seed: int = 9):
+    """detect_all_openings on a 5 m wall, 0.2 m thick, both faces scanned uniformly, with a 1.0 x
+    2.1 m doorway at u 2-3 empty on both faces, except a low object against the right face across
+    it (its points in that face's band, 0.3-0.8 m up); a desk 0.95 m high before the left face
+    (its top 0.3-0.6 m out); the frame's jambs inside the wall seen from `jambs_from_m` up to the
+    head line at 2.1 m."""
+    rng = np.random.default_rng(seed)
+    u, z = rng.uniform(0, 5, 400_000), rng.uniform(0, 3, 400_000)
+    side = np.where(rng.random(len(u)) < 0.5, 0.1, -0.1)
+    doorway = (u > 2.0) & (u < 3.0) & (z < 2.1) & ~((side < 0) & (z > 0.3) & (z < 0.8))
+    parts = [np.c_[u, side, z][~doorway]]
+    du, dy = (a.ravel() for a in np.meshgrid(np.arange(1.7, 3.3, 0.02), np.arange(0.4, 0.7, 0.02)))
+    parts.append(np.c_[du, dy, np.full(len(du), 0.95)])
+    depth = np.arange(-0.08, 0.08, 0.02)
+    for jamb_u in (2.0, 3.0):
+        zz, dd = (a.ravel() for a in np.meshgrid(np.arange(jambs_from_m, 2.1, 0.02), depth))
+        parts.append(np.c_[np.full(len(zz), jamb_u), dd, zz])
+    uu, dd = (a.ravel() for a in np.meshgrid(np.arange(2.0, 3.0, 0.02), depth))
+    parts.append(np.c_[uu, dd, np.full(len(uu), 2.1)])
+    wall = Wall(id="W", storey_id="S", start=[0, 0], end=[5, 0], thickness=0.2, height=3)
+    rasters = elevation_rasters([np.vstack(parts).astype(np.float32)], [wall], [Storey(id="S", height=3)])
+    return detect_all_openings(rasters, [wall])
+
+
+def test_a_door_frame_whose_jambs_run_to_the_floor_is_a_door_over_a_low_object_against_one_face():
+    """A low object against one face across a doorway makes that face's emptiness start 0.8 m up,
+    like a window's sill, and a desk before the other face hides the doorway's lower part. The
+    jambs are seen unbroken down to the floor behind them, which a window's would not be (they end
+    at its sill): a door, 1.0 x 2.1 m. With the jambs seen only from the object's top up it stays
+    the window the faces show."""
+    openings, diag = _door_behind_a_low_object_scene(jambs_from_m=0.0)
+    assert [o.kind for o in openings] == ["door"], diag["W"]["frames"]
+    door = openings[0]
+    assert abs(door.u_start_m - 2.0) < 0.03 and abs(door.width_m - 1.0) < 0.04
+    assert abs(door.height_m - 2.1) < 0.04 and door.sill_m == 0.0
+    openings, diag = _door_behind_a_low_object_scene(jambs_from_m=0.8)
+    assert [o.kind for o in openings] == ["window"], diag["W"]["frames"]
+    assert abs(openings[0].sill_m - 0.8) < 0.05
