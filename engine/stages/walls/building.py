@@ -232,7 +232,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                                                                for a in (0.0, 90.0)) <= 2 * p.angle_tolerance_deg]
                 found, diag[storey.id]["free_space"] = free_space_walls(
                     drafts, free.mask, sgrid, frames, main, rays.reach, rays.in_storey(s_index, sgrid),
-                    p.default_exterior_thickness_m)
+                    p.default_exterior_thickness_m, cover=free.points)
                 drafts += found
         reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
         join_walls(drafts, p.join_tolerance_m)
@@ -355,6 +355,7 @@ class _FreeSpace(NamedTuple):
     mask: np.ndarray | None
     why: str = ""
     candidates_stand: bool = True
+    points: np.ndarray | None = None   # the cells of its floor and ceiling points alone (no rays, no closing)
 
 
 def _storey_free_space(level, below, evidence) -> _FreeSpace:
@@ -379,7 +380,7 @@ def _storey_free_space(level, below, evidence) -> _FreeSpace:
         return _FreeSpace(None, "no ceiling and no storey below: floor points alone do not tell rooms from terrain")
     # closed over the gaps between a far floor's scan lines, never filled: a closet or a stair core
     # that no station saw is a hole in it, not a room
-    return _FreeSpace(closed_mask(cover) | ray_free)
+    return _FreeSpace(closed_mask(cover) | ray_free, points=cover)
 
 
 def _select_by_rooms(drafts, free: _FreeSpace, grid, p, stations) -> tuple[list, dict]:

@@ -68,8 +68,8 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
                      bin_m: float = 0.1, min_length_m: float = 1.5, max_recess_m: float = 2.5,
                      covered_within_m: tuple[float, float] = (0.5, 1.5), depth_m: float = 1.5,
                      min_seen: float = 0.6, bridge_m: float = 0.3, parallel_deg: float = 5.0,
-                     max_step_m: float = 0.5, end_reach_m: float = 1.0, end_gap_m: float = 4.0
-                     ) -> tuple[list[WallDraft], list[dict]]:
+                     max_step_m: float = 0.5, end_reach_m: float = 1.0, end_gap_m: float = 4.0,
+                     cover: np.ndarray | None = None) -> tuple[list[WallDraft], list[dict]]:
     """One-sided wall candidates (drafts, of the default exterior `thickness_m`, assumed) where the
     storey's free space (`free`, bool on `grid`) ends in one of the directions of `frames` and no
     candidate of `drafts` stands, with their evidence (one dict each). Only the families
@@ -87,16 +87,23 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
     of `reach`) would have seen over `min_seen` of the line had it been open (not beyond its range
     nor outside what it scanned), and both its ends meet crossing drafts (`_end_on_a_wall`): it
     closes a room's open side between two walls, and runs from one to the other (two missing walls
-    meeting each other make none: on the tuning cases that added a false wall and found none)."""
+    meeting each other make none: on the tuning cases that added a false wall and found none).
+    Its face is then placed where the floor and ceiling points (`cover`, bool on `grid`; None: `free`
+    alone) end between the inner faces of those two walls (`_face_between`): rays cross a window or
+    graze a face, and the free space at a corner runs on past the wall, so neither places it; where
+    no such point lies near the line, the free space's edge does. Its position is marked assumed."""
     rows, cols = np.nonzero(free)
     if not len(rows) or not stations.any():
         return [], []
     x, y = grid.centres(rows, cols)
+    points_cover = np.nonzero(cover if cover is not None else free)
+    xc, yc = grid.centres(*points_cover)
     cos_parallel = np.cos(np.radians(parallel_deg))
     pending, evidence = [], []   # (draft, its evidence) of the lines a station would have seen beyond
     for k in directions:
         family = frames[k]
         u, v = family.uv(x, y)
+        uc, vc = family.uv(xc, yc)
         u0, v0 = float(u.min()) - depth_m, float(v.min()) - depth_m
         nu = int((u.max() - u0 + depth_m) / bin_m) + 1
         nv = int((v.max() - v0 + depth_m) / bin_m) + 1
@@ -128,9 +135,9 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
                     found["kept"] = (f"not proposed: the stations would have seen {100 * seen:.0f} % of the "
                                      f"space beyond it (< {100 * min_seen:.0f} %): the edge of what they saw")
                 else:
-                    pending.append((draft, found))
+                    pending.append((draft, found, side, ((uc, side * vc, cells[2]), cells)))
     out = []
-    for draft, found in pending:
+    for draft, found, side, (cover_cells, free_cells) in pending:
         family = draft.frame
         walls = [d for d in drafts if abs(float(d.direction @ draft.direction)) < cos_parallel]
         ends = [_end_on_a_wall(end, draft.direction, walls, end_reach_m, end_gap_m) for end in (draft.start, draft.end)]
@@ -138,14 +145,51 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
             found["kept"] = ("not proposed: an end meets no wall (the free space's corner, not a room's "
                              "open side)")
             continue
-        a, b = sorted(float(family.uv(*end)[0]) for end in ends)
+        (a, wall_a), (b, wall_b) = sorted(((float(family.uv(*meet)[0]), wall) for meet, wall in ends),
+                                          key=lambda end: end[0])
         if b - a < min_length_m:
             found["kept"] = "not proposed: both ends on one wall"
             continue
-        draft = to_drafts([replace(draft.piece, u0=a, u1=b)], family)[0]   # it runs from wall to wall
-        found.update(kept="proposed", start=draft.start.tolist(), end=draft.end.tolist())
+        piece = draft.piece
+        inner = [0.5 * w.thickness / max(abs(float(np.array([-w.direction[1], w.direction[0]]) @ draft.direction)),
+                                         0.5) for w in (wall_a, wall_b)]
+        line = side * (piece.v_lo if side > 0 else piece.v_hi)
+        face, source = _face_between(a + inner[0], b - inner[1], line, max_recess_m, bin_m,
+                                     (("the floor and ceiling points", cover_cells),
+                                      ("the free space (rays crossed it)", free_cells)))
+        lo, hi = (side * face, side * face + thickness_m) if side > 0 else (side * face - thickness_m, side * face)
+        evidence_text = (f"free space ends here (floor, ceiling or rays on its {'-v' if side > 0 else '+v'} side, "
+                         f"none beyond): no face seen, thickness assumed, face placed where {source} end")
+        piece = replace(piece, v_lo=lo, v_hi=hi, u0=a, u1=b, side_evidence=evidence_text)
+        draft = to_drafts([piece], family)[0]   # it runs from wall to wall
+        draft.assumed = ("position",)
+        found.update(kept="proposed", start=draft.start.tolist(), end=draft.end.tolist(), placed_by=source,
+                     evidence=evidence_text)
         out.append(draft)
     return out, evidence
+
+
+def _face_between(u_lo: float, u_hi: float, line: float, max_recess_m: float, bin_m: float,
+                  sources: tuple) -> tuple[float, str]:
+    """(where a free-space wall's face stands, as side * v, and the name of the cells that placed
+    it): the farthest reach towards the wall, within `max_recess_m` of its envelope `line` and not
+    beyond it, that two neighbouring `bin_m` columns along it between `u_lo` and `u_hi` (the end
+    walls' inner faces) share, from the first of `sources` ((name, (u, side * v, half a cell))
+    of plan cells) holding cells there; `line` itself when none does. One column alone reaching
+    farther is a ray through a window or the closing of a corner; a room's cover stopping on a
+    slant still reaches the wall over more than one column."""
+    for name, (cu, cv, half) in sources:
+        near = (cu > u_lo) & (cu < u_hi) & (cv <= line) & (cv >= line - max_recess_m)
+        if not near.any():
+            continue
+        column = ((cu[near] - u_lo) / bin_m).astype(np.int64)
+        reach = np.full(int(column.max()) + 1, -np.inf)
+        np.maximum.at(reach, column, cv[near])
+        reach = reach[np.isfinite(reach)]
+        shared = np.minimum(reach[:-1], reach[1:]) if len(reach) > 1 else reach
+        return min(float(shared.max()) + half, line), name
+    return line, "the free space"
+
 
 
 def _envelope_pieces(image: np.ndarray, frame: FamilyFrame, side: int, parallel: list[WallDraft], family: int,
@@ -209,11 +253,11 @@ def _envelope_pieces(image: np.ndarray, frame: FamilyFrame, side: int, parallel:
 
 
 def _end_on_a_wall(point: np.ndarray, direction: np.ndarray, crossing: list[WallDraft], reach_m: float,
-                   gap_m: float) -> np.ndarray | None:
-    """Where the line through `point` along `direction` meets the axis of the nearest of `crossing`
+                   gap_m: float) -> tuple[np.ndarray, WallDraft] | None:
+    """(where the line through `point` along `direction` meets the axis of the nearest of `crossing`
     (drafts of other directions) that passes within `reach_m` of `point`, at most `gap_m` beyond
     its ends along it (a wall seen in part, whose cover stopped short like the missing wall's,
-    still stands on its line); None when none does."""
+    still stands on its line), that draft); None when none does."""
     best, best_distance = None, np.inf
     for d in crossing:
         normal = np.array([-d.direction[1], d.direction[0]])
@@ -224,7 +268,7 @@ def _end_on_a_wall(point: np.ndarray, direction: np.ndarray, crossing: list[Wall
         along = float((meet - d.start) @ d.direction)
         distance = float(np.hypot(*(meet - point)))
         if -gap_m <= along <= d.length + gap_m and distance < best_distance:
-            best, best_distance = meet, distance
+            best, best_distance = (meet, d), distance
     return best
 
 
@@ -237,34 +281,51 @@ def onto_walls_above_or_below(storeys: list[list[WallDraft]], placed: list[list[
     `min_overlap` of their length; they take its thickness. Exterior walls stand on one another, and
     the edge of a room's free space seen at a grazing angle is a poor line: it stops short where
     furniture stands along the wall and runs on where rays and the mask's closing cross its face.
+    A wall moved so stands where a face was measured: a placed wall of the next storey moves onto
+    it in turn (a basement's measured facade places the ground floor's and then the upper floor's),
+    and its position is no longer assumed.
     Returns, per storey index with a move, one dict per moved wall (its shift outwards, from its
     room, and thickness)."""
     cos_parallel = np.cos(np.radians(parallel_deg))
     moves: dict[int, list[dict]] = {}
-    for s, mine in enumerate(placed):
-        beside = [d for t in (s - 1, s + 1) if 0 <= t < len(storeys) for d in storeys[t]
-                  if (d.piece.seen_lo or d.piece.seen_hi) and d.piece.support > 0]
-        for draft in mine:
-            # the room lies on the side of the face free space was seen from
-            v_axis = draft.frame.xy(0.0, 1.0) - draft.frame.xy(0.0, 0.0)
-            outward = v_axis if draft.piece.seen_lo else -v_axis
-            best = None
-            for other in beside:
-                if abs(float(other.direction @ draft.direction)) < cos_parallel:
-                    continue
-                shift = float((0.5 * (other.start + other.end) - draft.start) @ outward)
-                t = sorted(float((q - draft.start) @ draft.direction) for q in (other.start, other.end))
-                overlap = min(draft.length, t[1]) - max(0.0, t[0])
-                if abs(shift) <= max_shift_m and overlap >= min_overlap * draft.length \
-                        and (best is None or abs(shift) < abs(best[0])):
-                    best = (shift, other)
-            if best is None:
+    moved: set[int] = set()
+    while True:
+        before = len(moved)
+        for s, mine in enumerate(placed):
+            beside = [d for t in (s - 1, s + 1) if 0 <= t < len(storeys) for d in storeys[t]
+                      if ((d.piece.seen_lo or d.piece.seen_hi) and d.piece.support > 0) or id(d) in moved]
+            _move_onto(s, [d for d in mine if id(d) not in moved], beside, max_shift_m, min_overlap, cos_parallel,
+                       moves, moved)
+        if len(moved) == before:
+            return moves
+
+
+def _move_onto(s: int, mine: list[WallDraft], beside: list[WallDraft], max_shift_m: float, min_overlap: float,
+               cos_parallel: float, moves: dict[int, list[dict]], moved: set[int]) -> None:
+    """One pass of onto_walls_above_or_below over storey s's placed walls `mine` and the walls
+    `beside` them that place them; records the moves in `moves` and the moved walls' ids in `moved`."""
+    for draft in mine:
+        # the room lies on the side of the face free space was seen from
+        v_axis = draft.frame.xy(0.0, 1.0) - draft.frame.xy(0.0, 0.0)
+        outward = v_axis if draft.piece.seen_lo else -v_axis
+        best = None
+        for other in beside:
+            if abs(float(other.direction @ draft.direction)) < cos_parallel:
                 continue
-            shift, other = best
-            draft.start, draft.end = draft.start + shift * outward, draft.end + shift * outward
-            axis_v = draft.piece.axis_v + (shift if draft.piece.seen_lo else -shift)
-            draft.thickness = other.thickness
-            draft.piece = replace(draft.piece, v_lo=axis_v - 0.5 * other.thickness, v_hi=axis_v + 0.5 * other.thickness)
-            moves.setdefault(s, []).append({"start": draft.start.tolist(), "end": draft.end.tolist(),
-                                            "shift_m": shift, "thickness_m": other.thickness})
-    return moves
+            shift = float((0.5 * (other.start + other.end) - draft.start) @ outward)
+            t = sorted(float((q - draft.start) @ draft.direction) for q in (other.start, other.end))
+            overlap = min(draft.length, t[1]) - max(0.0, t[0])
+            if abs(shift) <= max_shift_m and overlap >= min_overlap * draft.length \
+                    and (best is None or abs(shift) < abs(best[0])):
+                best = (shift, other)
+        if best is None:
+            continue
+        shift, other = best
+        draft.start, draft.end = draft.start + shift * outward, draft.end + shift * outward
+        axis_v = draft.piece.axis_v + (shift if draft.piece.seen_lo else -shift)
+        draft.thickness = other.thickness
+        draft.piece = replace(draft.piece, v_lo=axis_v - 0.5 * other.thickness, v_hi=axis_v + 0.5 * other.thickness)
+        draft.assumed = tuple(a for a in draft.assumed if a != "position")
+        moved.add(id(draft))
+        moves.setdefault(s, []).append({"start": draft.start.tolist(), "end": draft.end.tolist(),
+                                        "shift_m": shift, "thickness_m": other.thickness})

@@ -24,6 +24,7 @@ class WallDraft:
     frame: FamilyFrame
     external: bool | None = None
     joins: list = field(default_factory=list)
+    assumed: tuple[str, ...] = ()   # what was assumed besides a thickness of one face seen (Wall.assumed)
 
     @property
     def direction(self) -> np.ndarray:
@@ -220,7 +221,7 @@ def make_walls(drafts: list[WallDraft], storey_id: str, base_z: float, height: f
         if w.length < min_length_m:
             continue
         p = w.piece
-        assumed = [] if (p.seen_lo and p.seen_hi) else ["thickness"]
+        assumed = ([] if (p.seen_lo and p.seen_hi) else ["thickness"]) + list(w.assumed)
         walls.append(Wall(id=f"W{storey_id[1:] if storey_id.startswith('S') else storey_id}-{start_index + len(walls)}",
                           storey_id=storey_id, start=[float(v) for v in start], end=[float(v) for v in end],
                           thickness=float(w.thickness), base_z=float(base_z), height=float(height),
