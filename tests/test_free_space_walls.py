@@ -111,3 +111,44 @@ def test_a_wall_placed_on_the_free_space_moves_onto_the_measured_wall_of_the_sto
     unseen.piece.support = 0
     assert onto_walls_above_or_below([[alone], [far, unseen]], [[alone], []]) == {}
     assert alone.start[1] == pytest.approx(y_placed)
+
+
+def test_the_face_stands_where_the_room_ends_not_where_rays_past_the_corner_or_a_window_reach():
+    """Rays graze the far wall's corner (its face found only up to y = 2): the free space runs
+    0.25 m past the missing wall's line inside that wall's body; and through a window in the
+    missing wall (x 2-3.2) rays light 0.3 m beyond it. The face stays where the room's floor ends
+    (y = 4), its position marked assumed."""
+    room = _slanted_room(slant_deg=0.0)
+    rows, cols = np.mgrid[0:GRID.rows, 0:GRID.cols]
+    x, y = (c.reshape(rows.shape) for c in GRID.centres(rows.ravel(), cols.ravel()))
+    corner = room | ((x > 6.0) & (x < 6.2) & (y > 3.0) & (y < 4.25))
+    found, _ = _candidates(_three_walls(), corner, _all_round())
+    assert len(found) == 1
+    assert found[0].start[1] == pytest.approx(4.15, abs=0.03) and found[0].end[1] == pytest.approx(4.15, abs=0.03)
+    assert found[0].assumed == ("position",)
+
+    window = room | ((x > 2.0) & (x < 3.2) & (y < 4.3))
+    found, evidence = free_space_walls(_three_walls(), window, GRID, FRAMES, [0, 1], _all_round(), np.array([True]),
+                                       thickness_m=0.3, cover=room)
+    assert len(found) == 1
+    assert found[0].start[1] == pytest.approx(4.15, abs=0.03) and found[0].end[1] == pytest.approx(4.15, abs=0.03)
+    assert [e.get("placed_by") for e in evidence if e["kept"] == "proposed"] == ["the floor and ceiling points"]
+    from cloud2ifc.engine.stages.walls.joining import make_walls
+    wall = make_walls(found, "S0", 0.0, 3.0)[0]
+    assert wall.assumed == ["thickness", "position"]
+
+
+def test_a_placed_wall_moves_onto_the_wall_of_the_storey_below_that_a_measured_one_placed():
+    """A basement's facade measured; the ground floor's and the upper floor's walls there placed on
+    their free space, 35 cm out and 45 cm in: both end on the basement's axis, no longer assumed."""
+    measured = _draft(0, -0.1, 6.1, 4.0, 4.3, True, False)
+    ground = _draft(0, -0.1, 6.1, 4.35, 4.65, True, False)
+    upper = _draft(0, -0.1, 6.1, 3.55, 3.85, True, False)
+    for d in (ground, upper):
+        d.piece.support = 0
+        d.assumed = ("position",)
+    moves = onto_walls_above_or_below([[measured], [ground], [upper]], [[], [ground], [upper]])
+    assert sorted(moves) == [1, 2]
+    for d in (ground, upper):
+        assert d.start[1] == pytest.approx(4.15, abs=0.005) and d.end[1] == pytest.approx(4.15, abs=0.005)
+        assert d.assumed == ()

@@ -283,3 +283,25 @@ def test_a_partition_ending_at_a_t_junction_does_not_run_on_through_that_wall():
     walls, diag = decide_walls(_room_walls() + [across, partition], _free(), GRID, evidence=evidence)
     middle = [w for w in walls if abs(w.start[0] - 3.0) < 0.03 and abs(w.end[0] - 3.0) < 0.03]
     assert len(middle) == 1 and sorted([middle[0].start[1], middle[0].end[1]]) == pytest.approx([2.0, 4.1], abs=0.02)
+
+
+@pytest.mark.parametrize("lintel", [True, False])
+def test_a_partition_split_at_a_doorway_is_one_wall_when_the_band_shows_its_lintel(lintel):
+    """The room split at x = 3 by a partition found in two pieces, y 0-1.5 and 2.4-4, a 0.9 m doorway
+    between: with the lintel's points in the wall band over the doorway it is one wall from wall to
+    wall (the door is an opening in it); with the band empty there (an open passage) two stay."""
+    from cloud2ifc.engine.stages.walls.selection import Evidence
+    south = _draft(90, 0, 1.5, -3.05, -2.95, True, True, 600)
+    north = _draft(90, 2.4, 4.0, -3.06, -2.96, True, True, 500)
+    boxes = [(2.96, 0.0, 3.04, 4.0)] if lintel else [(2.96, 0.0, 3.04, 1.5), (2.96, 2.4, 3.04, 4.0)]
+    evidence = Evidence(np.array([[1.5, 2.0], [4.5, 2.0]]), np.zeros((0, 2)), None, None, _band_points(*boxes),
+                        PLAN_GRID)
+    walls, diag = decide_walls(_room_walls() + [south, north], _free(), GRID, evidence=evidence)
+    middle = [w for w in walls if abs(w.start[0] - 3.0) < 0.05 and abs(w.end[0] - 3.0) < 0.05]
+    if lintel:
+        assert len(walls) == 5 and len(middle) == 1, _ends(walls)
+        assert sorted([middle[0].start[1], middle[0].end[1]]) == pytest.approx([-0.1, 4.1], abs=0.02)
+        assert len(diag["bridged_doorways"]) == 1
+    else:
+        assert len(walls) == 6 and len(middle) == 2, _ends(walls)
+        assert diag["bridged_doorways"] == []

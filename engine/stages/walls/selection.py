@@ -32,7 +32,8 @@ labelled cells of a plan arrangement), the storey is decided as a whole:
    to a stronger parallel one than any room is wide is a tall cabinet's face. `run_on_to_walls`: a
    wall whose face was found only in part between clutter runs on to the next wall ahead where the
    wall band's points support it (metres per metre, no gap wider than a doorway) and no ray passed
-   over the extension just below the ceiling.
+   over the extension just below the ceiling. `bridge_doorways`: two pieces of one wall on one
+   line, a doorway apart with its lintel in the wall band, become one wall.
 5. `close_rooms`: the room region's boundary is walled: every kept wall runs on along its line as
    far as the boundary does, and a boundary stretch with no kept wall on it gets back the dropped
    candidate on that line, so the rooms close by construction.
@@ -593,6 +594,66 @@ def run_on_to_walls(walls: list[WallDraft], evidence: Evidence, grid, max_run_m:
     return moved_ends
 
 
+def bridge_doorways(walls: list[WallDraft], evidence: Evidence, grid, max_gap_m: float = 1.2,
+                    min_support: float = 0.5, max_over_top: float = 0.2, band_margin_m: float = 0.05,
+                    parallel_deg: float = 5.0) -> tuple[list[WallDraft], list[dict]]:
+    """(the walls with two pieces of one wall split at a doorway made one, a record per bridge):
+    two parallel walls on one line (each end of the weaker within half the thinner one's thickness
+    of the stronger's axis) whose facing ends lie at most `max_gap_m` apart (a doorway's width),
+    where the wall band holds points over at least `min_support` of the gap (the lintel above a
+    door lies in the band, an open passage leaves it empty), the stations' rays crossed at most
+    `max_over_top` of it just below the ceiling, and no other wall's body lies in the gap (a wall
+    between them makes them two). The stronger one (`_strength`) runs over both, the other goes:
+    a door is an opening in its wall, not a gap between two."""
+    if evidence.band_density is None:
+        return walls, []
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    alive = sorted(walls, key=_strength, reverse=True)
+    bridged = []
+    changed = True
+    while changed:
+        changed = False
+        for i, a in enumerate(alive):
+            for j in range(i + 1, len(alive)):
+                b = alive[j]
+                gap = _doorway_between(a, b, max_gap_m, cos_parallel)
+                if gap is None or _runs_into_another(alive, (i, j), gap[0], gap[1], min(a.thickness, b.thickness)):
+                    continue
+                seen = band_seen_samples(evidence.band_density, evidence.band_grid, gap[0], gap[1],
+                                         0.5 * a.thickness + band_margin_m)
+                over_top = float(ray_crossings([WallDraft(gap[0], gap[1], a.thickness, a.piece, a.frame)],
+                                               evidence, grid)[0, 1])
+                if not len(seen) or float(seen.mean()) < min_support or over_top > max_over_top:
+                    continue
+                bridged.append({"from": gap[0].tolist(), "to": gap[1].tolist(), "support": float(seen.mean()),
+                                "rays_top": over_top})
+                _cover(a, b)
+                alive.pop(j)
+                changed = True
+                break
+            if changed:
+                break
+    return alive, bridged
+
+
+def _doorway_between(a: WallDraft, b: WallDraft, max_gap_m: float, cos_parallel: float
+                     ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(a's end facing b, b's facing end on a's axis) when parallel a and b lie on one line (b's ends
+    within half the thinner one's thickness of a's axis) apart along it by more than 5 cm and at
+    most `max_gap_m`; None otherwise."""
+    if abs(float(a.direction @ b.direction)) < cos_parallel or a.length <= 0 or b.length <= 0:
+        return None
+    n = np.array([-a.direction[1], a.direction[0]])
+    if max(abs(float((q - a.start) @ n)) for q in (b.start, b.end)) > 0.5 * min(a.thickness, b.thickness):
+        return None
+    t = sorted(float((q - a.start) @ a.direction) for q in (b.start, b.end))
+    if 0.05 < t[0] - a.length <= max_gap_m:
+        return a.end.copy(), a.start + a.direction * t[0]
+    if 0.05 < -t[1] <= max_gap_m:
+        return a.start.copy(), a.start + a.direction * t[1]
+    return None
+
+
 def _in_another_body(walls: list[WallDraft], i: int, point: np.ndarray, margin_m: float) -> bool:
     """True when `point` lies within half its thickness and `margin_m` of the axis of a wall of
     `walls` other than the i-th."""
@@ -703,13 +764,14 @@ def decide_walls(drafts: list[WallDraft], free: np.ndarray, grid, min_free_fract
     dropped = [d for d in solid if not any(d is k for k in kept)]   # may come back to close a room
     walls = drop_beside_walls(merge_duplicates(drop_crossing(kept), thickness_range_m))
     carried = run_on_to_walls(walls, evidence, grid)
+    walls, bridged = bridge_doorways(walls, evidence, grid)
     region = arrangement.region()
     walls = close_rooms(walls, dropped, region)
     walls = merge_duplicates(walls, thickness_range_m)   # walls run on onto each other
     join_walls(walls, join_tolerance_m)
     return walls, {"cells": len(arrangement.cells), "room_cells": int(arrangement.room.sum()),
                    "room_area_m2": float(region.area), "candidates": decisions,
-                   "run_on_to_walls": carried,
+                   "run_on_to_walls": carried, "bridged_doorways": bridged,
                    "crossed_by_rays": [{"start": d.start.tolist(), "end": d.end.tolist()}
                                        for d, c in zip(drafts, crossed) if c],
                    "evidence": f"floor, ceiling and ray free space; {len(evidence.inside_stations)} station(s) "
