@@ -305,3 +305,17 @@ def test_a_partition_split_at_a_doorway_is_one_wall_when_the_band_shows_its_lint
     else:
         assert len(walls) == 6 and len(middle) == 2, _ends(walls)
         assert diag["bridged_doorways"] == []
+
+
+def test_a_pair_of_faces_holding_a_thinner_wall_in_its_body_is_no_wall():
+    """A 0.16 m partition at x = 3 seen on both faces, and a 0.56 m 'wall' paired from its west face
+    and a cabinet front 0.4 m beyond its east face: a face lies inside that body, so it goes and the
+    partition stays; a 0.56 m wall with nothing seen inside it stays."""
+    partition = _draft(90, 0, 4, -3.08, -2.92, True, True, 900)
+    spanning = _draft(90, 0.5, 3.5, -3.48, -2.92, True, True, 1200)
+    walls, _ = decide_walls(_room_walls() + [partition, spanning], _free(), GRID)
+    middle = [w for w in walls if abs(w.start[0] - 3.0) < 0.3 and abs(w.end[0] - 3.0) < 0.3]
+    assert len(walls) == 5 and len(middle) == 1, _ends(walls)
+    assert middle[0].thickness == pytest.approx(0.16) and middle[0].start[0] == pytest.approx(3.0, abs=0.01)
+    walls, _ = decide_walls(_room_walls() + [_draft(90, 0, 4, -3.28, -2.72, True, True, 1200)], _free(), GRID)
+    assert len(walls) == 5 and any(w.thickness == pytest.approx(0.56) for w in walls)

@@ -28,7 +28,8 @@ labelled cells of a plan arrangement), the storey is decided as a whole:
    one runs only a little past the other (a T-junction run on too far: it ends there). `merge_duplicates`: of two
    parallel kept candidates lying on one another, the inner and outer face of one wall seen from
    opposite sides become one wall of the measured thickness; otherwise the one with less support
-   (a stub of the same partition, a copy) goes. `drop_beside_walls`: a one-sided candidate closer
+   (a stub of the same partition, a copy) goes; before that `drop_spanning`: a pair of faces
+   whose body holds a thinner wall seen on both faces is no wall. `drop_beside_walls`: a one-sided candidate closer
    to a stronger parallel one than any room is wide is a tall cabinet's face. `run_on_to_walls`: a
    wall whose face was found only in part between clutter runs on to the next wall ahead where the
    wall band's points support it (metres per metre, no gap wider than a doorway) and no ray passed
@@ -473,6 +474,30 @@ def _apart_across(a: WallDraft, b: WallDraft, drafts: list[WallDraft], cos_paral
     return False
 
 
+def drop_spanning(drafts: list[WallDraft], min_thinner_m: float = 0.1, tolerance_m: float = 0.02,
+                  min_overlap: float = 0.5, parallel_deg: float = 5.0) -> list[WallDraft]:
+    """The drafts less a two-sided one whose body holds the body of a thinner two-sided parallel one
+    (its faces within `tolerance_m` of the thicker one's or inside them, at least `min_thinner_m`
+    thinner) over at least `min_overlap` of its length: a face seen inside a wall's body shows
+    that the body is no solid wall; the thicker pair is a wall's far face paired with a cabinet's
+    or a shelf's front beyond its near face."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    two_sided = [d for d in drafts if _measured(d)]
+    return [d for d in drafts if not (_measured(d) and any(
+        _holds(d, k, min_thinner_m, tolerance_m, min_overlap, cos_parallel) for k in two_sided if k is not d))]
+
+
+def _holds(d: WallDraft, k: WallDraft, min_thinner_m: float, tolerance_m: float, min_overlap: float,
+           cos_parallel: float) -> bool:
+    """True when parallel k's body lies within d's (see drop_spanning)."""
+    if abs(float(d.direction @ k.direction)) < cos_parallel or k.thickness > d.thickness - min_thinner_m:
+        return False
+    n = np.array([-d.direction[1], d.direction[0]])
+    across = float((0.5 * (k.start + k.end) - d.start) @ n)
+    inside = abs(across) + 0.5 * k.thickness <= 0.5 * d.thickness + tolerance_m
+    return inside and _overlap_along(d, k) >= min_overlap * d.length
+
+
 def drop_beside_walls(drafts: list[WallDraft], min_gap_m: float = 0.6, min_overlap: float = 0.5,
                       parallel_deg: float = 5.0) -> list[WallDraft]:
     """The drafts less a one-sided one running beside a stronger parallel draft (`_strength`) closer
@@ -762,7 +787,7 @@ def decide_walls(drafts: list[WallDraft], free: np.ndarray, grid, min_free_fract
     arrangement = label_rooms(solid, free, grid, evidence, min_free_fraction=min_free_fraction)
     kept, decisions = select_walls(solid, arrangement, crossings[~crossed])
     dropped = [d for d in solid if not any(d is k for k in kept)]   # may come back to close a room
-    walls = drop_beside_walls(merge_duplicates(drop_crossing(kept), thickness_range_m))
+    walls = drop_beside_walls(merge_duplicates(drop_spanning(drop_crossing(kept)), thickness_range_m))
     carried = run_on_to_walls(walls, evidence, grid)
     walls, bridged = bridge_doorways(walls, evidence, grid)
     region = arrangement.region()
