@@ -152,3 +152,19 @@ def test_a_placed_wall_moves_onto_the_wall_of_the_storey_below_that_a_measured_o
     for d in (ground, upper):
         assert d.start[1] == pytest.approx(4.15, abs=0.005) and d.end[1] == pytest.approx(4.15, abs=0.005)
         assert d.assumed == ()
+
+
+def test_no_wall_where_the_free_space_lies_under_open_sky():
+    """A terrace at floor level beside the room (y 4 to 7, floor seen, rays crossed it through the
+    door): its free space ends at y = 7, but no ceiling was seen over it, so no wall stands there;
+    the same line with the ceiling seen over the room beside it is proposed."""
+    rows, cols = np.mgrid[0:GRID.rows, 0:GRID.cols]
+    x, y = (c.reshape(rows.shape) for c in GRID.centres(rows.ravel(), cols.ravel()))
+    terrace = (x > 0) & (x < 6) & (y > 0) & (y < 7.0)
+    walls = [_draft(0, 0, 6, -0.2, 0.0, False, True), _draft(1, 0, 7, 0.0, 0.2, False, True),
+             _draft(1, 0, 7, -6.2, -6.0, True, False)]
+    args = (walls, terrace, GRID, FRAMES, [0, 1], _all_round(), np.array([True]))
+    found, evidence = free_space_walls(*args, thickness_m=0.3, ceiling=terrace & (y < 4.0))
+    assert found == [] and any("open sky" in e["kept"] for e in evidence)
+    found, _ = free_space_walls(*args, thickness_m=0.3, ceiling=terrace)
+    assert len(found) == 1 and found[0].start[1] == pytest.approx(7.15, abs=0.03)

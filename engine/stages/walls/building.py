@@ -232,7 +232,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                                                                for a in (0.0, 90.0)) <= 2 * p.angle_tolerance_deg]
                 found, diag[storey.id]["free_space"] = free_space_walls(
                     drafts, free.mask, sgrid, frames, main, rays.reach, rays.in_storey(s_index, sgrid),
-                    p.default_exterior_thickness_m, cover=free.points)
+                    p.default_exterior_thickness_m, cover=free.points,
+                    ceiling=level.ceiling.mask if level.ceiling is not None else None)
                 drafts += found
         reach_across_doorways(drafts, plan[storey.id].density, plan[storey.id].grid, p.doorway_reach_m)
         join_walls(drafts, p.join_tolerance_m)

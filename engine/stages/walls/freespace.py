@@ -69,7 +69,8 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
                      covered_within_m: tuple[float, float] = (0.5, 1.5), depth_m: float = 1.5,
                      min_seen: float = 0.6, bridge_m: float = 0.3, parallel_deg: float = 5.0,
                      max_step_m: float = 0.5, end_reach_m: float = 1.0, end_gap_m: float = 4.0,
-                     cover: np.ndarray | None = None) -> tuple[list[WallDraft], list[dict]]:
+                     cover: np.ndarray | None = None, ceiling: np.ndarray | None = None,
+                     min_under_ceiling: float = 0.5) -> tuple[list[WallDraft], list[dict]]:
     """One-sided wall candidates (drafts, of the default exterior `thickness_m`, assumed) where the
     storey's free space (`free`, bool on `grid`) ends in one of the directions of `frames` and no
     candidate of `drafts` stands, with their evidence (one dict each). Only the families
@@ -91,19 +92,23 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
     Its face is then placed where the floor and ceiling points (`cover`, bool on `grid`; None: `free`
     alone) end between the inner faces of those two walls (`_face_between`): rays cross a window or
     graze a face, and the free space at a corner runs on past the wall, so neither places it; where
-    no such point lies near the line, the free space's edge does. Its position is marked assumed."""
+    no such point lies near the line, the free space's edge does. Its position is marked assumed.
+    With the storey's `ceiling` (bool on `grid`) given, the ceiling must have been seen within
+    `max_recess_m` of the line over `min_under_ceiling` of it: free space that rays found under
+    open sky (a terrace, the terrain over a basement's extent) is no room's."""
     rows, cols = np.nonzero(free)
     if not len(rows) or not stations.any():
         return [], []
     x, y = grid.centres(rows, cols)
-    points_cover = np.nonzero(cover if cover is not None else free)
-    xc, yc = grid.centres(*points_cover)
+    xc, yc = grid.centres(*np.nonzero(cover if cover is not None else free))
+    xh, yh = grid.centres(*np.nonzero(ceiling)) if ceiling is not None else (None, None)
     cos_parallel = np.cos(np.radians(parallel_deg))
     pending, evidence = [], []   # (draft, its evidence) of the lines a station would have seen beyond
     for k in directions:
         family = frames[k]
         u, v = family.uv(x, y)
         uc, vc = family.uv(xc, yc)
+        uh, vh = family.uv(xh, yh) if ceiling is not None else (None, None)
         u0, v0 = float(u.min()) - depth_m, float(v.min()) - depth_m
         nu = int((u.max() - u0 + depth_m) / bin_m) + 1
         nv = int((v.max() - v0 + depth_m) / bin_m) + 1
@@ -135,9 +140,10 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
                     found["kept"] = (f"not proposed: the stations would have seen {100 * seen:.0f} % of the "
                                      f"space beyond it (< {100 * min_seen:.0f} %): the edge of what they saw")
                 else:
-                    pending.append((draft, found, side, ((uc, side * vc, cells[2]), cells)))
+                    over = (uh, side * vh, cells[2]) if ceiling is not None else None
+                    pending.append((draft, found, side, ((uc, side * vc, cells[2]), cells, over)))
     out = []
-    for draft, found, side, (cover_cells, free_cells) in pending:
+    for draft, found, side, (cover_cells, free_cells, ceiling_cells) in pending:
         family = draft.frame
         walls = [d for d in drafts if abs(float(d.direction @ draft.direction)) < cos_parallel]
         ends = [_end_on_a_wall(end, draft.direction, walls, end_reach_m, end_gap_m) for end in (draft.start, draft.end)]
@@ -154,9 +160,14 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
         inner = [0.5 * w.thickness / max(abs(float(np.array([-w.direction[1], w.direction[0]]) @ draft.direction)),
                                          0.5) for w in (wall_a, wall_b)]
         line = side * (piece.v_lo if side > 0 else piece.v_hi)
-        face, source = _face_between(a + inner[0], b - inner[1], line, max_recess_m, bin_m,
-                                     (("the floor and ceiling points", cover_cells),
-                                      ("the free space (rays crossed it)", free_cells)))
+        if ceiling_cells is not None:
+            under = _column_reach(ceiling_cells, a + inner[0], b - inner[1], line, max_recess_m, bin_m)
+            share = float(np.isfinite(under).mean()) if under is not None else 0.0
+            if share < min_under_ceiling:
+                found["kept"] = (f"not proposed: the ceiling was seen beside {100 * share:.0f} % of it "
+                                 f"(< {100 * min_under_ceiling:.0f} %): free space under open sky, no room's")
+                continue
+        face, source = _face_between(a + inner[0], b - inner[1], line, max_recess_m, bin_m, cover_cells, free_cells)
         lo, hi = (side * face, side * face + thickness_m) if side > 0 else (side * face - thickness_m, side * face)
         evidence_text = (f"free space ends here (floor, ceiling or rays on its {'-v' if side > 0 else '+v'} side, "
                          f"none beyond): no face seen, thickness assumed, face placed where {source} end")
@@ -170,25 +181,50 @@ def free_space_walls(drafts: list[WallDraft], free: np.ndarray, grid, frames: li
 
 
 def _face_between(u_lo: float, u_hi: float, line: float, max_recess_m: float, bin_m: float,
-                  sources: tuple) -> tuple[float, str]:
-    """(where a free-space wall's face stands, as side * v, and the name of the cells that placed
-    it): the farthest reach towards the wall, within `max_recess_m` of its envelope `line` and not
-    beyond it, that two neighbouring `bin_m` columns along it between `u_lo` and `u_hi` (the end
-    walls' inner faces) share, from the first of `sources` ((name, (u, side * v, half a cell))
-    of plan cells) holding cells there; `line` itself when none does. One column alone reaching
+                  cover_cells: tuple, free_cells: tuple, beyond_m: float = 0.1,
+                  max_beyond: float = 0.5) -> tuple[float, str]:
+    """(where a free-space wall's face stands, as side * v, and what placed it), from plan cells
+    ((u, side * v, half a cell) of the floor and ceiling points, `cover_cells`, and of the whole
+    free space, `free_cells`) within `max_recess_m` of its envelope `line` and not beyond it,
+    in `bin_m` columns along it between `u_lo` and `u_hi` (the end walls' inner faces): the
+    farthest reach towards the wall that two neighbouring columns share (one column alone reaching
     farther is a ray through a window or the closing of a corner; a room's cover stopping on a
-    slant still reaches the wall over more than one column."""
-    for name, (cu, cv, half) in sources:
-        near = (cu > u_lo) & (cu < u_hi) & (cv <= line) & (cv >= line - max_recess_m)
-        if not near.any():
-            continue
-        column = ((cu[near] - u_lo) / bin_m).astype(np.int64)
-        reach = np.full(int(column.max()) + 1, -np.inf)
-        np.maximum.at(reach, column, cv[near])
-        reach = reach[np.isfinite(reach)]
-        shared = np.minimum(reach[:-1], reach[1:]) if len(reach) > 1 else reach
-        return min(float(shared.max()) + half, line), name
+    slant still reaches the wall over more than one column). The floor and ceiling points place
+    it, unless the free space reaches over `beyond_m` past them in more than `max_beyond` of the
+    columns (light crossed the space over most of the wall's length: furniture hid the floor);
+    `line` itself when neither holds a cell there."""
+    reaches = [_column_reach(cells, u_lo, u_hi, line, max_recess_m, bin_m) for cells in (cover_cells, free_cells)]
+    faces = [_shared_reach(r) for r in reaches]
+    cover, free = reaches
+    if faces[0] is not None:
+        rays_beyond = float(np.mean(free > faces[0] + beyond_m)) if free is not None else 0.0
+        if rays_beyond <= max_beyond:
+            return min(faces[0], line), "the floor and ceiling points"
+    if faces[1] is not None:
+        return min(faces[1], line), "the free space (rays crossed it)"
     return line, "the free space"
+
+
+def _column_reach(cells: tuple, u_lo: float, u_hi: float, line: float, max_recess_m: float,
+                  bin_m: float) -> np.ndarray | None:
+    """Per `bin_m` column from u_lo to u_hi, the farthest face reached (side * v of its cells'
+    far edges, -inf where none) by `cells` ((u, side * v, half a cell)) within `max_recess_m` of
+    `line`; None when no cell lies there."""
+    cu, cv, half = cells
+    near = (cu > u_lo) & (cu < u_hi) & (cv <= line) & (cv >= line - max_recess_m)
+    if not near.any():
+        return None
+    reach = np.full(max(int((u_hi - u_lo) / bin_m), 0) + 1, -np.inf)
+    np.maximum.at(reach, ((cu[near] - u_lo) / bin_m).astype(np.int64), cv[near] + half)
+    return reach
+
+
+def _shared_reach(reach: np.ndarray | None) -> float | None:
+    """The farthest reach two neighbouring non-empty columns share (the one column's own alone)."""
+    if reach is None:
+        return None
+    reach = reach[np.isfinite(reach)]
+    return float((np.minimum(reach[:-1], reach[1:]) if len(reach) > 1 else reach).max())
 
 
 
