@@ -160,7 +160,8 @@ def diagnose(seed: int, site: str | None, runs: str | None = None) -> dict[str, 
         near = _nearest(d, truth.walls, shift)
         near_text = (f"nearest truth {near[0]} off {near[1] * 100:.0f} cm, {near[2]:.1f} deg, ov {near[3]:.2f}"
                      if near else "no truth wall near")
-        assumed = "assumed" if "thickness" in d.assumed else "measured"
+        assumed = ("assumed" if "thickness" in d.assumed else "measured") + \
+            (", position assumed: a free-space wall" if "position" in d.assumed else "")
         print(f"  FALSE {wid} {d.storey_id} {d.length:.2f} m, t {d.thickness:.2f} ({assumed}), "
               f"ext {d.is_external}: {near_text}")
         for text in _candidates_text(d.start, d.end, diag.get(d.storey_id, {}).get("selection", {})):
