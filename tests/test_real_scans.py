@@ -142,19 +142,41 @@ def test_the_doorway(real_run):
     assert all(d <= 0.3 or d > 3.0 for d, _, _ in found), found
 
 
-@pytest.mark.parametrize("axis", ["x", "y"])
-def test_room_scan1_tilted_a_tenth_of_a_degree_keeps_its_four_walls_and_its_room(axis):
-    """A real scan's walls must not hang on a tenth of a degree of levelling: room_scan1 turned by
-    0.1 deg about x or y (the levelling then takes out 1.04-1.14 deg instead of 1.06) keeps its
-    4 walls, its door and its room."""
-    from cloud2ifc.engine.io import read_cloud
+def _tilted(cloud, axis: str, degrees: float = 0.1):
+    """`cloud` turned by `degrees` about the x or y axis (its stations with it)."""
     from cloud2ifc.engine.model import PointCloud
-    cloud = read_cloud(str(DATA / "room_scan1.pcd"))
-    a = np.radians(0.1)
+    a = np.radians(degrees)
     c, s = np.cos(a), np.sin(a)
     turn = np.array([[1, 0, 0], [0, c, -s], [0, s, c]] if axis == "x" else [[c, 0, s], [0, 1, 0], [-s, 0, c]])
-    tilted = PointCloud((cloud.xyz.astype(np.float64) @ turn.T).astype(np.float32), cloud.origin, cloud.rgb,
-                        cloud.intensity, cloud.scan_index, cloud.source,
-                        stations=None if cloud.stations is None else cloud.stations @ turn.T)
-    b = run(tilted).building
-    assert (len(b.walls), len(b.spaces), [o.kind for o in b.openings]) == (4, 1, ["door"]), b.warnings
+    return PointCloud((cloud.xyz.astype(np.float64) @ turn.T).astype(np.float32), cloud.origin, cloud.rgb,
+                      cloud.intensity, cloud.scan_index, cloud.source,
+                      stations=None if cloud.stations is None else cloud.stations @ turn.T)
+
+
+def _room_of_four_walls_and_the_door(b, name):
+    """The room as a user sees it: 4 walls, one space of about 10.7 m x 4.55 m, the door."""
+    from shapely.geometry import Polygon
+    assert (len(b.walls), len(b.spaces), [o.kind for o in b.openings]) == (4, 1, ["door"]), (name, b.warnings)
+    assert 44.0 <= Polygon(b.spaces[0].outline).area <= 50.0, (name, b.spaces[0].area_m2)
+
+
+@pytest.mark.parametrize("axis", ["x", "y"])
+@pytest.mark.parametrize("name", SCANS)
+def test_a_scan_tilted_a_tenth_of_a_degree_keeps_its_four_walls_and_its_room(name, axis):
+    """A real scan's walls must not hang on a tenth of a degree of levelling: each scan turned by
+    0.1 deg about x or y (the levelling then takes out 0.98-1.04 deg instead of 1.06 for room_scan1,
+    1.64-1.70 instead of 1.73 for room_scan2) keeps its 4 walls, its door and its room. On
+    room_scan2 turned about y the far end wall and the long wall both stop 0.9-1.0 m short of their
+    corner (a junk line cuts the corner off the room cells): the room closes across it
+    (spaces.closed_axis_lines)."""
+    from cloud2ifc.engine.io import read_cloud
+    _room_of_four_walls_and_the_door(run(_tilted(read_cloud(str(DATA / name)), axis)).building, name)
+
+
+def test_room_scan2_with_its_duplicates_kept_keeps_its_four_walls_and_its_room():
+    """room_scan2 stores most points twice; kept (preprocess.drop_duplicates off) they weigh twice
+    in every count, and its far corner stays open by 0.7-0.8 m on both walls: the room still closes."""
+    from cloud2ifc.engine.params import Params
+    params = Params()
+    params.preprocess.drop_duplicates = False
+    _room_of_four_walls_and_the_door(run(str(DATA / "room_scan2.pcd"), params).building, "room_scan2.pcd")

@@ -37,26 +37,39 @@ def closed_axis_lines(walls: list[Wall], axis_extension_m: float = 0.3, max_gap_
     """The walls' axes, each extended by its half thickness plus `axis_extension_m` (m) at both ends;
     an end with no other wall's axis that near (a free end) runs on along its axis, up to `max_gap_m`
     (m) farther, to the first other wall's axis it meets: walls that stop short of each other at a
-    doorway whose lintel was not found still close the room across the gap. A free end meeting
-    nothing within the gap keeps the plain extension."""
+    doorway whose lintel was not found still close the room across the gap. Two free ends of walls
+    at an angle whose run-ons cross (a corner both walls stop short of: furniture or a thin scan hid
+    it) both run on to the crossing. A free end meeting nothing within the gap keeps the plain
+    extension."""
     d = np.array([w.direction for w in walls], float).reshape(-1, 2)
     ext = np.array([w.thickness / 2 + axis_extension_m for w in walls])
     starts, ends = np.array([w.start for w in walls], float), np.array([w.end for w in walls], float)
     plain = [LineString([s - u * e, t + u * e]) for s, t, u, e in zip(starts, ends, d, ext)]
     tree = STRtree(plain)
+    free = {}      # (wall, 0 at its start or 1 at its end) -> the run-on line of that free end
+    for k in range(len(walls)):
+        for e, (point, outward) in enumerate(((starts[k], -d[k]), (ends[k], d[k]))):
+            near = [j for j in tree.query(Point(point), predicate="dwithin", distance=ext[k]) if j != k]
+            if not near and max_gap_m > 0:
+                free[k, e] = LineString([point, point + outward * (ext[k] + max_gap_m)])
+    runs = list(free.values())
+    run_owner = np.array([k for k, _ in free], dtype=np.int64)
+    run_tree = STRtree(runs) if runs else None
     lines = []
     for k in range(len(walls)):
-        reach = []
-        for point, outward in ((starts[k], -d[k]), (ends[k], d[k])):
-            reach.append(ext[k])
-            near = [j for j in tree.query(Point(point), predicate="dwithin", distance=ext[k]) if j != k]
-            if near or max_gap_m <= 0:
+        reach = [ext[k], ext[k]]
+        for e, point in enumerate((starts[k], ends[k])):
+            probe = free.get((k, e))
+            if probe is None:
                 continue
-            probe = LineString([point, point + outward * (ext[k] + max_gap_m)])
             hits = [Point(point).distance(probe.intersection(plain[j]))
                     for j in tree.query(probe, predicate="intersects") if j != k]
+            # a crossing with another free end's run-on: a point (collinear run-ons are the gap above)
+            crossings = [probe.intersection(runs[j]) for j in run_tree.query(probe, predicate="intersects")
+                         if run_owner[j] != k]
+            hits += [Point(point).distance(c) for c in crossings if c.geom_type == "Point"]
             if hits:
-                reach[-1] = max(ext[k], min(hits) + 0.01)   # a centimetre past the axis, so that they node
+                reach[e] = max(ext[k], min(hits) + 0.01)   # a centimetre past the axis, so that they node
         lines.append(LineString([starts[k] - d[k] * reach[0], ends[k] + d[k] * reach[1]]))
     return lines
 
