@@ -283,3 +283,40 @@ def test_a_partition_ending_at_a_t_junction_does_not_run_on_through_that_wall():
     walls, diag = decide_walls(_room_walls() + [across, partition], _free(), GRID, evidence=evidence)
     middle = [w for w in walls if abs(w.start[0] - 3.0) < 0.03 and abs(w.end[0] - 3.0) < 0.03]
     assert len(middle) == 1 and sorted([middle[0].start[1], middle[0].end[1]]) == pytest.approx([2.0, 4.1], abs=0.02)
+
+
+def _corner_both_walls_stop_short_of(top_rays=None):
+    """The room's y = 4 and x = 6 walls found only up to 1.1 m before their corner (6.1, 4.1), a
+    desk's face at 20 deg to the y = 4 wall beside it, and the strip between the desk's line and
+    the corner barely covered (a thinly scanned far end): that strip's cell is outside the room
+    cells, so the room's boundary there runs along the desk's line."""
+    from cloud2ifc.engine.stages.walls.selection import Evidence
+    walls = _room_walls()
+    walls[1] = _draft(0, 0, 5.0, 4.0, 4.2, True, False)          # y = 4 up to x = 5.0
+    walls[3] = _draft(90, 0, 3.0, -6.2, -6.0, True, False, 200)  # x = 6 up to y = 3.0
+    desk = _draft(160, -2.49, -1.49, -4.92, -4.89, False, True, 300)   # (3.08, 4.1) to (4.02, 3.76)
+    rows, cols = np.mgrid[0:GRID.rows, 0:GRID.cols]
+    x, y = GRID.centres(rows.ravel(), cols.ravel())
+    beyond_desk_line = (-np.sin(np.radians(160)) * x + np.cos(np.radians(160)) * y) < -4.905
+    free = _free() & ~beyond_desk_line.reshape(GRID.rows, GRID.cols)
+    evidence = Evidence(np.array([[3.0, 2.0]]), np.zeros((0, 2)), None if top_rays is None else np.zeros_like(top_rays),
+                        top_rays)
+    return decide_walls(walls + [desk], free, GRID, evidence=evidence)
+
+
+def test_two_walls_that_both_stop_short_of_their_corner_run_on_to_it():
+    walls, diag = _corner_both_walls_stop_short_of()
+    assert len(walls) == 4, _ends(walls)
+    corner = [w for w in walls if any(np.hypot(*(p - (6.1, 4.1))) < 0.02 for p in (w.start, w.end))]
+    assert len(corner) == 2, _ends(walls)
+    assert len(diag["corners_closed"]) == 1
+
+
+def test_a_corner_the_rays_passed_through_below_the_ceiling_stays_open():
+    """An open passage at the corner: the stations saw through it just below the ceiling."""
+    rows, cols = np.mgrid[0:GRID.rows, 0:GRID.cols]
+    x, y = GRID.centres(rows.ravel(), cols.ravel())
+    top = (((x > 4.9) & (y > 2.9)) * 10).reshape(GRID.rows, GRID.cols)
+    walls, diag = _corner_both_walls_stop_short_of(top)
+    assert diag["corners_closed"] == []
+    assert not any(np.hypot(*(p - (6.1, 4.1))) < 0.3 for w in walls for p in (w.start, w.end)), _ends(walls)

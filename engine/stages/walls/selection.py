@@ -35,7 +35,8 @@ labelled cells of a plan arrangement), the storey is decided as a whole:
    over the extension just below the ceiling.
 5. `close_rooms`: the room region's boundary is walled: every kept wall runs on along its line as
    far as the boundary does, and a boundary stretch with no kept wall on it gets back the dropped
-   candidate on that line, so the rooms close by construction.
+   candidate on that line, so the rooms close by construction. `close_corners`: two walls that
+   both stop short of their corner (its room cells too little covered to be room) run on to it.
 """
 from __future__ import annotations
 
@@ -668,6 +669,49 @@ def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon
     return walls
 
 
+def close_corners(walls: list[WallDraft], evidence: Evidence, grid, max_gap_m: float = 1.2,
+                  max_over_top: float = 0.2, margin_m: float = 0.05, parallel_deg: float = 10.0) -> list[dict]:
+    """Two walls at an angle that both stop short of the corner their axes make (furniture or a
+    thinly scanned far end hid it, and the room cells there came out too little covered to be
+    room) run on to it, in place: each free end (in no other wall's body, within `margin_m`) lies
+    at most `max_gap_m` before the crossing, the run-ons lie over no other wall's body, and the
+    stations' rays crossed at most `max_over_top` of each run-on just below the ceiling (an open
+    passage at a corner is seen through). The nearest corners close first, each end once. Returns
+    one record per corner closed (the two ends moved and the corner)."""
+    cos_parallel = np.cos(np.radians(parallel_deg))
+    ends = [(i, e) for i, w in enumerate(walls) if w.length > 0 for e in (0, 1)
+            if not _in_another_body(walls, i, w.start if e == 0 else w.end, margin_m)]
+    options = []
+    for a, (i, ei) in enumerate(ends):
+        for j, ej in ends[a + 1:]:
+            wi, wj = walls[i], walls[j]
+            if j == i or abs(float(wi.direction @ wj.direction)) > cos_parallel:
+                continue
+            pi, pj = (wi.start if ei == 0 else wi.end), (wj.start if ej == 0 else wj.end)
+            oi, oj = (-wi.direction if ei == 0 else wi.direction), (-wj.direction if ej == 0 else wj.direction)
+            # the crossing of the two axis lines: pi + ti oi = pj + tj oj
+            ti, tj = np.linalg.solve(np.column_stack([oi, -oj]), pj - pi)
+            if 0 < ti <= max_gap_m and 0 < tj <= max_gap_m:
+                options.append((float(ti + tj), i, ei, j, ej, pi + ti * oi))
+    closed, used = [], set()
+    for _, i, ei, j, ej, corner in sorted(options, key=lambda o: o[0]):
+        if (i, ei) in used or (j, ej) in used:
+            continue
+        runs = [WallDraft((walls[k].start if e == 0 else walls[k].end).copy(), corner.copy(), walls[k].thickness,
+                          walls[k].piece, walls[k].frame) for k, e in ((i, ei), (j, ej))]
+        if any(_runs_into_another(walls, (i, j), r.start, r.end, r.thickness) for r in runs) \
+                or (ray_crossings(runs, evidence, grid)[:, 1] > max_over_top).any():
+            continue
+        closed.append({"ends": [runs[0].start.tolist(), runs[1].start.tolist()], "corner": corner.tolist()})
+        for k, e in ((i, ei), (j, ej)):
+            if e == 0:
+                walls[k].start = corner.copy()
+            else:
+                walls[k].end = corner.copy()
+            used.add((k, e))
+    return closed
+
+
 def _intervals_along(d: WallDraft, geometry) -> list[tuple[float, float]]:
     """The positions along d's axis (m from its start) that the parts of `geometry` span, merged."""
     spans = []
@@ -705,11 +749,12 @@ def decide_walls(drafts: list[WallDraft], free: np.ndarray, grid, min_free_fract
     carried = run_on_to_walls(walls, evidence, grid)
     region = arrangement.region()
     walls = close_rooms(walls, dropped, region)
+    corners = close_corners(walls, evidence, grid)
     walls = merge_duplicates(walls, thickness_range_m)   # walls run on onto each other
     join_walls(walls, join_tolerance_m)
     return walls, {"cells": len(arrangement.cells), "room_cells": int(arrangement.room.sum()),
                    "room_area_m2": float(region.area), "candidates": decisions,
-                   "run_on_to_walls": carried,
+                   "run_on_to_walls": carried, "corners_closed": corners,
                    "crossed_by_rays": [{"start": d.start.tolist(), "end": d.end.tolist()}
                                        for d, c in zip(drafts, crossed) if c],
                    "evidence": f"floor, ceiling and ray free space; {len(evidence.inside_stations)} station(s) "
