@@ -96,8 +96,9 @@ def missing_wall_cause(truth_wall, building, shift, diag: dict) -> str:
 
 
 def room_shortfall_causes(building, truth, shift, storey, false_walls: list[Wall], matched_truth: set[str],
-                          min_cover: float, diag: dict, gap_m: float = 1.2) -> list[tuple[str, float]]:
-    """(cause, m2 not covered) for every truth room of `storey` (truth) covered below `min_cover`."""
+                          min_cover: float, diag: dict, gap_m: float = 1.2) -> list[tuple[str, float, str]]:
+    """(cause, m2 not covered, the truth wall it misses: id, ends and length, or "") for every truth
+    room of `storey` (truth) covered below `min_cover`."""
     det_storeys = [s for s in building.storeys if abs(s.elevation + shift[2] - storey.elevation) <= 0.5]
     spaces = [Polygon(np.asarray(s.outline) + shift[:2]).buffer(0) for s in building.spaces
               if s.status != "rejected" and len(s.outline) >= 3 and any(s.storey_id == d.id for d in det_storeys)]
@@ -113,18 +114,21 @@ def room_shortfall_causes(building, truth, shift, storey, false_walls: list[Wall
             continue
         around = [t for t in truth_walls if LineString([t.start, t.end]).distance(room) < 0.3
                   and LineString([t.start, t.end]).intersection(room.buffer(0.3)).length > 0.5]
+        missed = next((t for t in around if t.id not in matched_truth), None)
         if any(f.storey_id in {d.id for d in det_storeys}
                and LineString([f.start, f.end]).intersection(room.buffer(-0.3)).length > 0.5 for f in false_walls):
             cause = "junk line cutting it"
-        elif any(t.id not in matched_truth for t in around):
-            cause = missing_wall_cause(next(t for t in around if t.id not in matched_truth), building, shift, diag)
+        elif missed is not None:
+            cause = missing_wall_cause(missed, building, shift, diag)
         elif room.intersection(covered).area > 0.05 * room.area:
             cause = "clipped"
         elif missing.difference(closed).area < 0.5 * missing.area:
             cause = "gap at a door"
         else:
             cause = "labelled outside"
-        out.append((cause, float(missing.area)))
+        wall = "" if missed is None else (f"truth wall {missed.id} ({missed.start[0]:.1f}, {missed.start[1]:.1f})-"
+                                          f"({missed.end[0]:.1f}, {missed.end[1]:.1f}) {missed.length:.1f} m")
+        out.append((cause, float(missing.area), wall))
     return out
 
 
@@ -146,10 +150,10 @@ def diagnose_case(seed: int, site: str | None, runs: str | None, min_cover: floa
                      for f in checks.findings]
     rooms = []
     for storey in truth.storeys:
-        for cause, area in room_shortfall_causes(building, truth, shift, storey,
-                                                 false_walls, matched_truth, min_cover,
-                                                 diag):
-            rooms.append((storey.id, cause, area))
+        for cause, area, wall in room_shortfall_causes(building, truth, shift, storey,
+                                                       false_walls, matched_truth, min_cover,
+                                                       diag):
+            rooms.append((storey.id, cause, area, wall))
     active = [x for x in building.walls if x.status != "rejected"]
     case = dict(case=f"{seed}:{site or 'drawn'}", p=w.precision, r=w.recall, f1=w.f1, walls=len(active),
                 findings=len(checks.findings), spaces_worst=worst, spaces_all=overall, seconds=seconds,
@@ -162,8 +166,8 @@ def diagnose_case(seed: int, site: str | None, runs: str | None, min_cover: floa
             print(f"    false wall {wid} {by_id[wid].length:.2f} m: {cause}")
         for f, (_, kind) in zip(checks.findings, finding_kinds):
             print(f"    {kind} finding: {f.message}")
-        for storey_id, cause, area in rooms:
-            print(f"    room of {storey_id}: {area:.1f} m2 not covered: {cause}")
+        for storey_id, cause, area, wall in rooms:
+            print(f"    room of {storey_id}: {area:.1f} m2 not covered: {cause}{'; ' + wall if wall else ''}")
     return case
 
 
@@ -179,10 +183,10 @@ def main() -> None:
         cases.append(diagnose_case(seed, site, args.runs, args.min_cover, args.details))
     walls = collections.Counter(c for case in cases for c in case["false_walls"])
     kinds = collections.Counter(f"{kind} {check}" for case in cases for check, kind in case["findings_kinds"])
-    rooms = collections.Counter(cause for case in cases for _, cause, _ in case["rooms"])
+    rooms = collections.Counter(cause for case in cases for _, cause, _, _ in case["rooms"])
     area = collections.defaultdict(float)
     for case in cases:
-        for _, cause, a in case["rooms"]:
+        for _, cause, a, _ in case["rooms"]:
             area[cause] += a
     n = len(cases)
     print(f"mean of {n}: P {np.mean([c['p'] for c in cases]):.3f} R {np.mean([c['r'] for c in cases]):.3f} "

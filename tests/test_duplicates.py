@@ -80,9 +80,10 @@ def test_room_scan1_with_and_without_its_duplicates_gives_the_same_walls_and_ope
 
 @pytest.mark.skipif(not (REAL_SCANS / "room_scan2.pcd").exists(), reason="real scans not available")
 @pytest.mark.xfail(strict=True, reason="open (issue 15): room_scan2 without its duplicates (4.0 cm between points) "
-                   "and with 80 % of those left (4.5 cm) refines its main wall direction 1 deg off (49.1 -> 48.1 "
-                   "deg: walls.directions.refine_angle on sparse 4 cm plan cells); the east corner then stays open "
-                   "and no room is found")
+                   "and with 80 % of those left (4.5 cm) keeps its 4 walls and its room, but refines its end walls' "
+                   "direction 1 deg off (49.1 -> 48.1 deg, 90.7 deg from the long walls: walls.directions.refine_angle "
+                   "on sparse 4 cm plan cells), and the door's jamb, seen obliquely, then ends at 0.86 m above the "
+                   "desk before it (0.72 m): a window")
 def test_room_scan2_thinned_further_keeps_its_room_of_four_walls_and_the_door():
     from cloud2ifc.engine.io import read_cloud
     from cloud2ifc.engine.stages.preprocess import exact_duplicates
