@@ -41,6 +41,22 @@ def test_a_room_whose_wall_stops_a_doorway_short_of_the_corner_closes_across_the
     assert detect_spaces(walls, [Storey(id="S", elevation=0, height=2.8)], max_gap_m=0.3)[0] == []
 
 
+def test_a_room_whose_two_walls_both_stop_short_of_their_corner_closes_at_the_corner():
+    # the far corner thinly scanned: the east wall ends 0.8 m and the north wall 0.9 m before it;
+    # each alone meets no other wall within the gap, their run-ons meet at the corner
+    walls = [Wall(id="a", storey_id="S", start=[0, 0], end=[6, 0], thickness=0.2),
+             Wall(id="b", storey_id="S", start=[6, 0], end=[6, 3.2], thickness=0.2),
+             Wall(id="c", storey_id="S", start=[5.1, 4], end=[0, 4], thickness=0.2),
+             Wall(id="d", storey_id="S", start=[0, 4], end=[0, 0], thickness=0.2)]
+    spaces, _ = detect_spaces(walls, [Storey(id="S", elevation=0, height=2.8)])
+    assert len(spaces) == 1
+    assert spaces[0].area_m2 == pytest.approx(5.8 * 3.8, rel=0.02)
+    # both 1.6 m short, farther than a doorway (spaces.max_gap_m): the corner stays open
+    apart = [walls[0], Wall(id="b", storey_id="S", start=[6, 0], end=[6, 2.4], thickness=0.2),
+             Wall(id="c", storey_id="S", start=[4.4, 4], end=[0, 4], thickness=0.2), walls[3]]
+    assert detect_spaces(apart, [Storey(id="S", elevation=0, height=2.8)])[0] == []
+
+
 def test_no_rooms_without_enclosure():
     walls = [Wall(id="a", storey_id="S", start=[0, 0], end=[8, 0]),
              Wall(id="b", storey_id="S", start=[8, 0], end=[8, 5])]
