@@ -51,9 +51,9 @@ def test_a_room_whose_two_walls_both_stop_short_of_their_corner_closes_at_the_co
     spaces, _ = detect_spaces(walls, [Storey(id="S", elevation=0, height=2.8)])
     assert len(spaces) == 1
     assert spaces[0].area_m2 == pytest.approx(5.8 * 3.8, rel=0.02)
-    # both 1.6 m short, farther than a doorway (spaces.max_gap_m): the corner stays open
-    apart = [walls[0], Wall(id="b", storey_id="S", start=[6, 0], end=[6, 2.4], thickness=0.2),
-             Wall(id="c", storey_id="S", start=[4.4, 4], end=[0, 4], thickness=0.2), walls[3]]
+    # both 1.9 m short, farther than a doorway past the plain extension: the corner stays open
+    apart = [walls[0], Wall(id="b", storey_id="S", start=[6, 0], end=[6, 2.1], thickness=0.2),
+             Wall(id="c", storey_id="S", start=[4.1, 4], end=[0, 4], thickness=0.2), walls[3]]
     assert detect_spaces(apart, [Storey(id="S", elevation=0, height=2.8)])[0] == []
 
 
