@@ -678,21 +678,24 @@ def close_corners(walls: list[WallDraft], evidence: Evidence, grid, max_gap_m: f
     stations' rays crossed at most `max_over_top` of each run-on just below the ceiling (an open
     passage at a corner is seen through). The nearest corners close first, each end once. Returns
     one record per corner closed (the two ends moved and the corner)."""
-    cos_parallel = np.cos(np.radians(parallel_deg))
     ends = [(i, e) for i, w in enumerate(walls) if w.length > 0 for e in (0, 1)
             if not _in_another_body(walls, i, w.start if e == 0 else w.end, margin_m)]
-    options = []
-    for a, (i, ei) in enumerate(ends):
-        for j, ej in ends[a + 1:]:
-            wi, wj = walls[i], walls[j]
-            if j == i or abs(float(wi.direction @ wj.direction)) > cos_parallel:
-                continue
-            pi, pj = (wi.start if ei == 0 else wi.end), (wj.start if ej == 0 else wj.end)
-            oi, oj = (-wi.direction if ei == 0 else wi.direction), (-wj.direction if ej == 0 else wj.direction)
-            # the crossing of the two axis lines: pi + ti oi = pj + tj oj
-            ti, tj = np.linalg.solve(np.column_stack([oi, -oj]), pj - pi)
-            if 0 < ti <= max_gap_m and 0 < tj <= max_gap_m:
-                options.append((float(ti + tj), i, ei, j, ej, pi + ti * oi))
+    if len(ends) < 2:
+        return []
+    owner = np.array([i for i, _ in ends])
+    point = np.array([walls[i].start if e == 0 else walls[i].end for i, e in ends], float)
+    out = np.array([-walls[i].direction if e == 0 else walls[i].direction for i, e in ends], float)
+    # every pair's crossing of the two axis lines: point_a + t_a out_a = point_b + t_b out_b
+    gap = point[None, :, :] - point[:, None, :]
+    det = out[:, None, 0] * out[None, :, 1] - out[:, None, 1] * out[None, :, 0]
+    apart = np.abs(det) > np.sin(np.radians(parallel_deg))
+    det = np.where(apart, det, 1.0)
+    t_a = (gap[..., 0] * out[None, :, 1] - gap[..., 1] * out[None, :, 0]) / det
+    t_b = (gap[..., 0] * out[:, None, 1] - gap[..., 1] * out[:, None, 0]) / det
+    ok = apart & (owner[:, None] != owner[None, :]) & (t_a > 0) & (t_a <= max_gap_m) & (t_b > 0) & (t_b <= max_gap_m)
+    a, b = np.nonzero(np.triu(ok))
+    options = [(float(t_a[x, y] + t_b[x, y]), *ends[x], *ends[y], point[x] + t_a[x, y] * out[x])
+               for x, y in zip(a, b)]
     closed, used = [], set()
     for _, i, ei, j, ej, corner in sorted(options, key=lambda o: o[0]):
         if (i, ei) in used or (j, ej) in used:
