@@ -4,9 +4,9 @@ The axes of a storey's walls, each extended a little past its ends so that T-jun
 that miss by a few centimetres still close, and a free end (no wall there) run on along its axis to
 the next wall across a gap up to a doorway's width (the wall over a door not found) or to where it
 crosses another free end's run-on (a corner both walls stop short of), are noded and polygonised
-(shapely). Every bounded face of that arrangement is a room candidate; its clear floor outline is the face minus the wall
-footprints (each wall's rectangle of its own thickness), so walls of different thickness are
-handled exactly. Doors are part of their walls here, so rooms joined by a door stay separate.
+(shapely). Every bounded face of that arrangement is a room candidate; its clear floor outline is
+the face minus the wall footprints (each wall's rectangle of its own thickness), so walls of
+different thickness are handled exactly. Doors are part of their walls here, so rooms joined by a door stay separate.
 """
 from __future__ import annotations
 
