@@ -6,7 +6,8 @@ the next wall across a gap up to a doorway's width (the wall over a door not fou
 crosses another free end's run-on (a corner both walls stop short of), are noded and polygonised
 (shapely). Every bounded face of that arrangement is a room candidate; its clear floor outline is
 the face minus the wall footprints (each wall's rectangle of its own thickness), so walls of
-different thickness are handled exactly. Doors are part of their walls here, so rooms joined by a door stay separate.
+different thickness are handled exactly. Doors are part of their walls here, so rooms joined by a
+door stay separate.
 """
 from __future__ import annotations
 
