@@ -37,7 +37,8 @@ labelled cells of a plan arrangement), the storey is decided as a whole:
    line, a doorway apart with its lintel in the wall band, become one wall.
 5. `close_rooms`: the room region's boundary is walled: every kept wall runs on along its line as
    far as the boundary does, and a boundary stretch with no kept wall on it gets back the dropped
-   candidate on that line, so the rooms close by construction.
+   candidate on that line, so the rooms close by construction. `close_corners`: two walls that
+   both stop short of their corner (its room cells too little covered to be room) run on to it.
 """
 from __future__ import annotations
 
@@ -754,6 +755,52 @@ def close_rooms(kept: list[WallDraft], dropped: list[WallDraft], region: Polygon
     return walls
 
 
+def close_corners(walls: list[WallDraft], evidence: Evidence, grid, max_gap_m: float = 1.2,
+                  max_over_top: float = 0.2, margin_m: float = 0.05, parallel_deg: float = 10.0) -> list[dict]:
+    """Two walls at an angle that both stop short of the corner their axes make (furniture or a
+    thinly scanned far end hid it, and the room cells there came out too little covered to be
+    room) run on to it, in place: each free end (in no other wall's body, within `margin_m`) lies
+    at most `max_gap_m` before the crossing, the run-ons lie over no other wall's body, and the
+    stations' rays crossed at most `max_over_top` of each run-on just below the ceiling (an open
+    passage at a corner is seen through). The nearest corners close first, each end once. Returns
+    one record per corner closed (the two ends moved and the corner)."""
+    ends = [(i, e) for i, w in enumerate(walls) if w.length > 0 for e in (0, 1)
+            if not _in_another_body(walls, i, w.start if e == 0 else w.end, margin_m)]
+    if len(ends) < 2:
+        return []
+    owner = np.array([i for i, _ in ends])
+    point = np.array([walls[i].start if e == 0 else walls[i].end for i, e in ends], float)
+    out = np.array([-walls[i].direction if e == 0 else walls[i].direction for i, e in ends], float)
+    # every pair's crossing of the two axis lines: point_a + t_a out_a = point_b + t_b out_b
+    gap = point[None, :, :] - point[:, None, :]
+    det = out[:, None, 0] * out[None, :, 1] - out[:, None, 1] * out[None, :, 0]
+    apart = np.abs(det) > np.sin(np.radians(parallel_deg))
+    det = np.where(apart, det, 1.0)
+    t_a = (gap[..., 0] * out[None, :, 1] - gap[..., 1] * out[None, :, 0]) / det
+    t_b = (gap[..., 0] * out[:, None, 1] - gap[..., 1] * out[:, None, 0]) / det
+    ok = apart & (owner[:, None] != owner[None, :]) & (t_a > 0) & (t_a <= max_gap_m) & (t_b > 0) & (t_b <= max_gap_m)
+    a, b = np.nonzero(np.triu(ok))
+    options = [(float(t_a[x, y] + t_b[x, y]), *ends[x], *ends[y], point[x] + t_a[x, y] * out[x])
+               for x, y in zip(a, b)]
+    closed, used = [], set()
+    for _, i, ei, j, ej, corner in sorted(options, key=lambda o: o[0]):
+        if (i, ei) in used or (j, ej) in used:
+            continue
+        runs = [WallDraft((walls[k].start if e == 0 else walls[k].end).copy(), corner.copy(), walls[k].thickness,
+                          walls[k].piece, walls[k].frame) for k, e in ((i, ei), (j, ej))]
+        if any(_runs_into_another(walls, (i, j), r.start, r.end, r.thickness) for r in runs) \
+                or (ray_crossings(runs, evidence, grid)[:, 1] > max_over_top).any():
+            continue
+        closed.append({"ends": [runs[0].start.tolist(), runs[1].start.tolist()], "corner": corner.tolist()})
+        for k, e in ((i, ei), (j, ej)):
+            if e == 0:
+                walls[k].start = corner.copy()
+            else:
+                walls[k].end = corner.copy()
+            used.add((k, e))
+    return closed
+
+
 def _intervals_along(d: WallDraft, geometry) -> list[tuple[float, float]]:
     """The positions along d's axis (m from its start) that the parts of `geometry` span, merged."""
     spans = []
@@ -792,11 +839,12 @@ def decide_walls(drafts: list[WallDraft], free: np.ndarray, grid, min_free_fract
     walls, bridged = bridge_doorways(walls, evidence, grid)
     region = arrangement.region()
     walls = close_rooms(walls, dropped, region)
+    corners = close_corners(walls, evidence, grid)
     walls = merge_duplicates(walls, thickness_range_m)   # walls run on onto each other
     join_walls(walls, join_tolerance_m)
     return walls, {"cells": len(arrangement.cells), "room_cells": int(arrangement.room.sum()),
                    "room_area_m2": float(region.area), "candidates": decisions,
-                   "run_on_to_walls": carried, "bridged_doorways": bridged,
+                   "run_on_to_walls": carried, "bridged_doorways": bridged, "corners_closed": corners,
                    "crossed_by_rays": [{"start": d.start.tolist(), "end": d.end.tolist()}
                                        for d, c in zip(drafts, crossed) if c],
                    "evidence": f"floor, ceiling and ray free space; {len(evidence.inside_stations)} station(s) "
