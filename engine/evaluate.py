@@ -166,9 +166,11 @@ def matched_walls(detected: Building, truth: Building, *, wall_max_offset_m: flo
 
 
 def _active(building: Building) -> Building:
-    """A shallow copy without rejected elements (and without openings of rejected walls)."""
+    """A shallow copy without rejected elements, the walls of rejected storeys (as in the IFC) and
+    openings of walls left out."""
     keep = lambda items: [e for e in items if e.status != "rejected"]  # noqa: E731
-    walls = keep(building.walls)
+    storey_ids = {s.id for s in keep(building.storeys)}
+    walls = [w for w in keep(building.walls) if w.storey_id in storey_ids]
     wall_ids = {w.id for w in walls}
     return dataclasses.replace(building, storeys=keep(building.storeys), slabs=keep(building.slabs), walls=walls,
                                openings=[o for o in keep(building.openings) if o.wall_id in wall_ids],

@@ -579,7 +579,7 @@ def test_a_level_left_out_is_a_storey_again_once_walls_stand_on_it():
     for want of walls is a storey again when its walls are there (a re-run from the walls stage
     with other parameters), a gallery under its hall's ceiling with no walls of its own stays a
     storey, walls that close no room leave their level out, and a storey the user rejected or
-    accepted is left as it is."""
+    accepted is left as it is; walls that close no room under a storey with rooms keep theirs."""
     from cloud2ifc.engine.model import Storey, Wall
     from cloud2ifc.engine.stages.storeys import leave_out_empty_levels
 
@@ -601,6 +601,9 @@ def test_a_level_left_out_is_a_storey_again_once_walls_stand_on_it():
     assert [(s.status, s.left_out) for s in again] == [("proposed", "")] * 4 and warnings == []
     two = room("S3", 8.7)[:2]
     assert leave_out_empty_levels(storeys, walls + two)[0][3].left_out == "its 2 walls close no room"
+    # below a storey with rooms, walls that close none are a storey whose rooms did not close: kept
+    unclosed = leave_out_empty_levels([hall, upper], room("S0", 0.0)[:3] + room("S2", 5.7))[0]
+    assert [(s.status, s.left_out) for s in unclosed] == [("proposed", "")] * 2
     mine = [Storey(id="S0", elevation=0.0, height=2.7), Storey(id="S1", elevation=3.0, status="rejected"),
             Storey(id="S2", elevation=6.0, status="accepted")]
     assert [(s.status, s.left_out) for s in leave_out_empty_levels(mine, room("S0", 0.0))[0]] == \

@@ -47,7 +47,11 @@ def exportable(building: Building) -> tuple[Building, list[str]]:
     storeys = [s for s in building.storeys if keep(s)]
     storey_ids = {s.id for s in storeys}
     walls = []
+    left_out = {s.id: s.left_out for s in building.storeys if s.left_out}
     for wall in building.walls:
+        if keep(wall) and wall.storey_id in left_out:
+            notes.append(f"wall {wall.id} left out with its openings: its level {wall.storey_id} was left out "
+                         f"({left_out[wall.storey_id]})")
         if not keep(wall) or wall.storey_id not in storey_ids:
             continue
         if wall.length < MIN_WALL_LENGTH_M or wall.thickness <= 0 or wall.height <= 0:
@@ -71,7 +75,7 @@ def exportable(building: Building) -> tuple[Building, list[str]]:
         for item in group:
             if what == "slab" and keep(item) and item.storey_id in below:
                 notes.append(f"slab {item.id} written on storey {below[item.storey_id].name or below[item.storey_id].id}: "
-                             f"its level {item.storey_id} was left out ({building.storey(item.storey_id).left_out})")
+                             f"its level {item.storey_id} was left out ({left_out[item.storey_id]})")
                 item = dataclasses.replace(item, storey_id=below[item.storey_id].id)
             if not keep(item) or item.storey_id not in storey_ids:
                 continue

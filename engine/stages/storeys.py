@@ -127,7 +127,8 @@ def leave_out_empty_levels(storeys: list[Storey], walls: list[Wall], same_ceilin
                            ) -> tuple[list[Storey], list[str]]:
     """Decide, after the walls stage, which levels are no storey: one on which no wall stands, unless
     it is a gallery (`hall_under` a storey with walls: the hall's walls are its room), or whose walls close no room
-    (`room_polygons`, with the walls beside a split level that close it). Such a level is marked rejected with its reason
+    (`room_polygons`, with the walls beside a split level that close it) and that stands above every
+    storey whose walls do. Such a level is marked rejected with its reason
     (`Storey.left_out`), so it is not written as a storey; its slabs go to the storey below in the IFC.
 
     The decision is made again from the current walls every time: a level this left out before is
@@ -139,6 +140,12 @@ def leave_out_empty_levels(storeys: list[Storey], walls: list[Wall], same_ceilin
     kept_with_walls = [s for s in storeys if own[s.id] and (s.status != "rejected" or s.left_out)]
     if not kept_with_walls:   # no storey has walls: nothing to tell apart (the elevation stage says so)
         return list(storeys), warnings
+    closes_room = {s.id: bool(own[s.id]) and bool(room_polygons(own[s.id] + closing_walls(own[s.id], walls, s)))
+                   for s in kept_with_walls}
+    # Walls that close no room make a level no storey only above every storey with a room (parapets
+    # on a roof terrace): lower down they are a storey whose rooms did not close, which a modeller
+    # must see and mend, not lose.
+    top_room_z = max((s.elevation for s in kept_with_walls if closes_room[s.id]), default=float("inf"))
     for storey in storeys:
         if storey.left_out:   # decided again from scratch
             storey = replace(storey, status="proposed", left_out="")
@@ -149,7 +156,7 @@ def leave_out_empty_levels(storeys: list[Storey], walls: list[Wall], same_ceilin
         reason = ""
         if not mine and hall_under(storey, kept_with_walls, same_ceiling_m) is None:
             reason = "no wall stands on it"
-        elif mine and not room_polygons(mine + closing_walls(mine, walls, storey)):
+        elif mine and storey.elevation > top_room_z and not closes_room[storey.id]:
             reason = f"its {len(mine)} walls close no room"
         if reason:
             storey = replace(storey, status="rejected", left_out=reason)
