@@ -67,15 +67,17 @@ def simulate_case(seed: int, site: str | None, storeys: int, far_points: bool, c
     return cloud, truth, seconds
 
 
-def kept_case_run(seed: int, site: str | None, folder: str | None, make):
+def kept_case_run(seed: int, site: str | None, folder: str | None, make, scanner: str = "tls"):
     """`make(cloud, truth)` of one case simulated as this bench does (2 storeys, far points, the
-    default cache), pickled in `folder` when one is given and read back from there next time (the
-    diagnosis tools re-read a run instead of repeating it; delete the folder after an engine change)."""
-    path = os.path.join(folder, f"{seed}-{site or 'drawn'}.pkl") if folder else None
+    default cache, the scanner model `scanner`), pickled in `folder` when one is given and read back
+    from there next time (the diagnosis tools re-read a run instead of repeating it; delete the
+    folder after an engine change)."""
+    model = "" if scanner == "tls" else f"-{scanner.replace(' ', '_')}"
+    path = os.path.join(folder, f"{seed}-{site or 'drawn'}{model}.pkl") if folder else None
     if path and os.path.exists(path):
         with open(path, "rb") as f:
             return pickle.load(f)
-    cloud, truth, _ = simulate_case(seed, site, 2, True, os.path.join("/tmp", "cloud2ifc-bench-realistic"))
+    cloud, truth, _ = simulate_case(seed, site, 2, True, os.path.join("/tmp", "cloud2ifc-bench-realistic"), scanner)
     out = make(cloud, truth)
     if path:
         os.makedirs(folder, exist_ok=True)
@@ -90,6 +92,7 @@ def diagnosis_parser(doc: str) -> argparse.ArgumentParser:
     (each `seed` or `seed:site`, read as (seed, site or None) by `parse_case`) as the arguments."""
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("cases", nargs="+", type=parse_case, help="seed or seed:site")
+    ap.add_argument("--scanner", default="tls", help="scanner model (engine.sim.scanners.SCANNERS)")
     return ap
 
 

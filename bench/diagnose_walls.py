@@ -1,7 +1,7 @@
 """Why each wall of a realistic survey was kept or lost: every false wall and every missed true wall,
 with the storey-wide selection's decision about the candidates on its line.
 
-    python -m bench.diagnose_walls 7000 8001:raised [--runs DIR]
+    python -m bench.diagnose_walls 7000 8001:raised [--runs DIR] [--scanner handheld]
 
 A case is `seed` (the realistic preset's drawn site) or `seed:site`; each is simulated as
 bench_realistic does (its cache), run with default Params, and scored with engine.evaluate. For a
@@ -89,7 +89,7 @@ def face_points(cloud, truth, band_m: tuple[float, float] = (0.5, 0.3), near_m: 
     return out
 
 
-def run_or_load(seed: int, site: str | None, runs: str | None):
+def run_or_load(seed: int, site: str | None, runs: str | None, scanner: str = "tls"):
     """(building, truth, the walls stage's diagnostics, seconds of the run, `face_points` of the
     truth walls), kept in `runs`."""
     def whole_run(cloud, truth):
@@ -99,7 +99,7 @@ def run_or_load(seed: int, site: str | None, runs: str | None):
         state = run(cloud, Params())
         return (state.building, truth, state.diagnostics.get("walls", {}), time.perf_counter() - t0,
                 face_points(cloud, truth))
-    return kept_case_run(seed, site, runs, whole_run)
+    return kept_case_run(seed, site, runs, whole_run, scanner)
 
 
 def _angle_to_families(t, families_deg) -> float:
@@ -141,9 +141,10 @@ def miss_cause(t, back: Wall, on_its_line: list[tuple[float, float]], diag_store
     return "no candidate: points there but no face (pieces below the minimum length, height cover)"
 
 
-def diagnose(seed: int, site: str | None, runs: str | None = None) -> dict[str, int]:
-    """Print every false and missed wall of one case; returns the count of missed walls per cause."""
-    building, truth, diag, seconds, seen = run_or_load(seed, site, runs)
+def diagnose(seed: int, site: str | None, runs: str | None = None, scanner: str = "tls") -> dict[str, int]:
+    """Print every false and missed wall of one case (scanned by `scanner`); returns the count of
+    missed walls per cause."""
+    building, truth, diag, seconds, seen = run_or_load(seed, site, runs, scanner)
     report = evaluate(building, truth)
     w = report.walls
     worst, overall = space_coverage(building, truth)
@@ -195,7 +196,7 @@ def main() -> None:
     args = ap.parse_args()
     total: dict[str, int] = {}
     for seed, site in args.cases:
-        for cause, n in diagnose(seed, site, args.runs).items():
+        for cause, n in diagnose(seed, site, args.runs, args.scanner).items():
             total[cause] = total.get(cause, 0) + n
     print("== missed walls by cause, all cases:")
     for cause, n in sorted(total.items(), key=lambda item: -item[1]):

@@ -35,11 +35,14 @@ class ScanFrame:
     """How the preprocessed cloud sits: the levelling applied (3x3 rotation, identity when none),
     the dominant wall direction in plan (deg, in [0, 90)) and the point spacing measured on it (m,
     `core.spacing.surface_spacing`; the stages' point-count thresholds follow it; 0 in a project
-    saved before it was measured: the thresholds then stay as set)."""
+    saved before it was measured: the thresholds then stay as set) and the spread of its points
+    across flat surfaces (m, a standard deviation, `core.noise.surface_noise`: the scanner's noise
+    and drift; the tolerances that must clear a surface's own points follow it; 0 when unmeasured)."""
 
     levelling_rotation: np.ndarray
     dominant_direction_deg: float
     point_spacing_m: float = 0.0
+    surface_noise_m: float = 0.0
 
 
 #: Surface.role values.

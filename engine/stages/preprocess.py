@@ -141,7 +141,7 @@ def run(cloud: PointCloud, params: Params, ctx: StageContext) -> StageResult:
                            cloud.scan_index, cloud.source, list(cloud.warnings),
                            None if cloud.stations is None else cloud.stations @ rotation.T)
     diag["points_out"] = len(cloud)
-    return StageResult({"points": cloud, "frame": ScanFrame(rotation, float(angle), spacing)}, diag, warnings)
+    return StageResult({"points": cloud, "frame": ScanFrame(rotation, float(angle), spacing, float(noise))}, diag, warnings)
 
 
 def crop_mask(xyz: np.ndarray, box_min: tuple[float, float, float],

@@ -67,6 +67,10 @@ FACE_POINTS_PER_SLICE = 2.0
 FREE_SPACE_MIN_RAYS = 2.0
 #: Points sampled to tell how far and in which directions each station saw (freespace.station_reach).
 REACH_SAMPLE_POINTS = 400_000
+#: How far below the ceiling (m) the slice showing walls reaching it ends, on a scan of a few mm of noise.
+TOP_CLEAR_M = 0.04
+#: How far beyond a one-sided face's unseen side (m) the storey's edge shows it exterior.
+EXTERIOR_PROBE_M = 0.45
 #: How far beyond the thickest wall (m) a face's sides are probed for the building's edge.
 EDGE_PROBE_BEYOND_M = 0.15
 
@@ -80,8 +84,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     family_labels image, faces, pairings, one_sided (with side evidence), top_slice_used,
     histogram_cells, footprint polygon}, stations, count_scale (the point counts' factor,
     `core.spacing.count_scale` of the spacing preprocess measured)."""
-    from cloud2ifc.engine.stages.slabs import (STOREY_WALL_REACH_M, footprint_mask, mask_outline, storey_cover,
-                                               storey_regions)
+    from cloud2ifc.engine.stages.slabs import (NOISE_TAIL_SIGMAS, STOREY_WALL_REACH_M, footprint_mask, mask_outline,
+                                               storey_cover, storey_regions)
     p = params.walls
     plan = plan_rasters
     warnings: list[str] = []
@@ -120,8 +124,12 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     # each family's arrays cover its walls and what a merge or a look behind a face may reach; a
     # sparse scan's coarser plan cell (see the plan stage) coarsens the bins along the faces alike
     sparse_factor = max(1, int(round(grid.cell_m / params.plan.cell_m)))
+    # the slice that shows a line reaching the ceiling lies below the ceiling's own points, which
+    # reach NOISE_TAIL_SIGMAS of the scan's noise down (a handheld's few cm): else every line reaches it
+    lowered = max(0.0, NOISE_TAIL_SIGMAS * frame.surface_noise_m - TOP_CLEAR_M)
     acc = FaceAccumulator(grid, surfaces.histogram, storeys, labels, families, extents,
-                          u_bin_m=FACE_U_BIN_M * sparse_factor, top_below_ceiling_m=p.top_below_ceiling_m,
+                          u_bin_m=FACE_U_BIN_M * sparse_factor, top_below_ceiling_m=p.top_below_ceiling_m + lowered,
+                          top_clear_m=TOP_CLEAR_M + lowered,
                           region_reach_m=0.5 * p.merge_gap_m + REGION_REACH_BEYOND_MERGE_M, occupied=occupied,
                           budget=MemoryBudget.of(params.io.memory_budget_gb), source=points.source)
     for chunk in points.chunks(params.io.chunk_points):
@@ -177,7 +185,11 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                                                arr.counts, frame, arr.room, p.max_solid_thickness_m)
 
                 def thickness_of(face, u0, u1, body_sign, frame=frame):
-                    exterior = _beyond_is_outside(frame, 0.5 * (u0 + u1), face.v, body_sign, inside, sgrid)
+                    # beyond the body: outside just past an ordinary wall's thickness, or past the
+                    # thickest wall's (a thick facade's body, closed over in the storey's cover,
+                    # reaches past the first probe)
+                    exterior = any(_beyond_is_outside_along(frame, u0, u1, face.v, body_sign, inside, sgrid, probe)
+                                   for probe in (EXTERIOR_PROBE_M, p.max_thickness_m + EDGE_PROBE_BEYOND_M))
                     return p.default_exterior_thickness_m if exterior else p.default_interior_thickness_m
 
                 def side_of(face, u0, u1, frame=frame):
@@ -185,8 +197,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                     if walked:
                         # beyond the thickest wall on each side: outside the storey on one side only
                         # is the building's edge, which a scanner carried through the rooms saw from inside
-                        out = [_beyond_is_outside(frame, u, face.v, sign, inside, sgrid,
-                                                  p.max_thickness_m + EDGE_PROBE_BEYOND_M) for sign in (1, -1)]
+                        out = [_beyond_is_outside_along(frame, u0, u1, face.v, sign, inside, sgrid,
+                                                        p.max_thickness_m + EDGE_PROBE_BEYOND_M) for sign in (1, -1)]
                         if out[0] != out[1]:
                             return (-1 if out[0] else 1), "side not seen: a wall on the building's edge, seen " \
                                                           "from inside (a scan walked through the rooms)"
@@ -467,6 +479,15 @@ def _walked(rays) -> bool:
     once: a mobile scanner's walk, a merged export); False when every scan has one station, the
     file's (a TLS's own, which may stand outside too) or estimated, or there are no rays."""
     return rays is not None and bool((rays.stations.estimated & np.isnan(rays.stations.positions[:, 0])).any())
+
+
+def _beyond_is_outside_along(frame, u0: float, u1: float, v: float, sign: int, inside: np.ndarray, grid,
+                             probe_m: float = 0.45, step_m: float = 0.5) -> bool:
+    """`_beyond_is_outside` at points every `step_m` along a face part u0..u1, by majority: one
+    probe can land where the floor runs on out of a doorway (a walked scan's entrance) or in a
+    hole of the storey's cover."""
+    us = np.linspace(u0, u1, max(1, int(round((u1 - u0) / step_m))) + 2)[1:-1]
+    return 2 * sum(_beyond_is_outside(frame, float(u), v, sign, inside, grid, probe_m) for u in us) > len(us)
 
 
 def _beyond_is_outside(frame, u: float, v: float, sign: int, inside: np.ndarray, grid, probe_m: float = 0.45) -> bool:

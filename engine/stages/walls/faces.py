@@ -19,7 +19,9 @@ class Face:
     """A straight face segment in a family frame: v (m, mean of its points), u0..u1 (m), support
     points; side: +1 when it was seen from +v (open space there), -1 from -v, 0 unknown;
     top_slice: the highest band slice it typically reaches; row: its v bin; top_fraction: the share
-    of its length seen in the slice just below the ceiling."""
+    of its length seen in the slice just below the ceiling; spread_bins: the standard deviation of
+    its points across (v bins, `face_spread_bins`: range noise, drift), which its neighbourhood
+    tests keep clear of (a face's own points are neither the room beside it nor a wall's inside)."""
 
     family: int
     v: float
@@ -30,6 +32,12 @@ class Face:
     top_slice: int = 0
     row: int = 0
     top_fraction: float = 1.0
+    spread_bins: float = 0.0
+
+    def clear_bins(self, least: int = 3, sigmas: float = 3.0) -> int:
+        """Bins beside the face's line its own points reach: `sigmas` standard deviations of its
+        spread, at least `least` (a tripod scanner's few millimetres)."""
+        return max(least, int(np.ceil(sigmas * self.spread_bins)))
 
     def as_dict(self, frame: FamilyFrame) -> dict:
         return {"family": self.family, "v": self.v, "u0": self.u0, "u1": self.u1, "support": self.support,
@@ -117,11 +125,32 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
                 continue
             base = frame.v0 + np.arange(rsl.start, rsl.stop)[:, None] * frame.v_bin_m
             v = float((arr.sum_v[rsl, a:b] + arr.counts[rsl, a:b] * base).sum() / n)
-            side = _seen_side(arr.room, frame.row(v), a, b, probe_bins, arr.counts)
-            top_slice = int(np.median(_top_slice(bits[a:b][solid[a:b]])))
-            faces.append(Face(family, v, frame.u0 + a * frame.u_bin_m, frame.u0 + b * frame.u_bin_m, n, side,
-                              top_slice, frame.row(v), top_fraction))
+            face = Face(family, v, frame.u0 + a * frame.u_bin_m, frame.u0 + b * frame.u_bin_m, n, 0,
+                        int(np.median(_top_slice(bits[a:b][solid[a:b]]))), frame.row(v), top_fraction,
+                        face_spread_bins(arr.counts, frame.row(v), a, b))
+            # the wall's own foot and head (below and above the band) are "room" points spread
+            # as its face is: the probe starts beyond them
+            face.side = _seen_side(arr.room, face.row, a, b, (face.clear_bins(probe_bins[0]), probe_bins[1]),
+                                   arr.counts)
+            faces.append(face)
     return faces
+
+
+def face_spread_bins(counts: np.ndarray, row: int, c0: int, c1: int, reach_bins: int = 12) -> float:
+    """The standard deviation (v bins) of a face's points across its line at `row` (columns
+    c0..c1 of the band histogram `counts`), from the half width at half maximum of its across
+    profile within `reach_bins` (a Gaussian's HWHM is 1.18 sigma): a neighbouring face a few
+    centimetres away (a thin wall's other face) does not widen it, as a variance would."""
+    lo, hi = max(0, row - reach_bins), min(counts.shape[0], row + reach_bins + 1)
+    profile = counts[lo:hi, c0:c1].sum(axis=1).astype(np.float64)
+    if row < lo or row >= hi or profile[row - lo] <= 0:
+        return 0.0
+    centre = row - lo
+    half = profile >= 0.5 * profile[centre]
+    left, right = half[:centre][::-1], half[centre + 1:]
+    reach_left = len(left) if left.all() else int(np.argmin(left))
+    reach_right = len(right) if right.all() else int(np.argmin(right))
+    return (0.5 * (reach_left + reach_right) + 0.5) / 1.1774
 
 
 def _strip_half_width(profile: np.ndarray, row: int, rows: np.ndarray, min_half: int, max_half: int) -> int:
@@ -252,8 +281,9 @@ def drop_furniture_faces(faces: list[Face], arr: FamilyArrays, frame: FamilyFram
             for r in behind:
                 _, bits, _ = _strip(arr, int(r), strip_half_bins)
                 above = (bits[c0:c1] >> (f.top_slice + 1)) > 0
+                clear = max(probe_bins[0], int(np.ceil(3.0 * face_spread_bins(arr.counts, int(r), c0, c1))))
                 if above.mean() >= min_behind_fraction and \
-                        _seen_side(arr.room, int(r), c0, c1, probe_bins, arr.counts) == side:
+                        _seen_side(arr.room, int(r), c0, c1, (clear, probe_bins[1]), arr.counts) == side:
                     furniture = True
                     break
         if not furniture:

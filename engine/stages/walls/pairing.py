@@ -114,10 +114,10 @@ def _claim_pairs(candidates, free, pieces, min_overlap_m, counts, frame, room, r
 
 def _empty_between(counts: np.ndarray, frame: FamilyFrame, lo: Face, hi: Face, u0: float, u1: float,
                    max_ratio: float = 0.05, clear_bins: int = 3) -> bool:
-    """True when the cells between two faces (`clear_bins` away from each) hold less than
-    `max_ratio` of the sparser face's points per metre (per column, the densest quarter of the
-    columns left out: reveals at an opening's edge)."""
-    r0, r1 = frame.row(lo.v) + clear_bins, frame.row(hi.v) - clear_bins + 1
+    """True when the cells between two faces (beyond each face's own spread, `Face.clear_bins`, at
+    least `clear_bins`) hold less than `max_ratio` of the sparser face's points per metre (per
+    column, the densest quarter of the columns left out: reveals at an opening's edge)."""
+    r0, r1 = frame.row(lo.v) + lo.clear_bins(clear_bins), frame.row(hi.v) - hi.clear_bins(clear_bins) + 1
     if r1 <= r0:
         return True
     c0, c1 = frame.col(u0), frame.col(u1)
@@ -129,15 +129,18 @@ def _empty_between(counts: np.ndarray, frame: FamilyFrame, lo: Face, hi: Face, u
 def _room_between(room: np.ndarray, frame: FamilyFrame, lo: Face, hi: Face, u0: float, u1: float,
                   max_ratio: float = 0.25, clear_bins: int = 3) -> bool:
     """True when floor/ceiling points lie between two faces: their density per v bin there is more
-    than `max_ratio` of the density on the open side(s) beside the pair (as wide as the gap)."""
+    than `max_ratio` of the density on the open side(s) beside the pair (as wide as the gap). The
+    rows each face's own points reach (its spread, at least `clear_bins`) are left out: the wall's
+    foot and head below and above the band are no floor."""
     r_lo, r_hi = frame.row(lo.v), frame.row(hi.v)
     width = r_hi - r_lo
     c0, c1 = frame.col(u0), frame.col(u1)
-    inner = room[r_lo + clear_bins:r_hi - clear_bins + 1, c0:c1]
+    clear_lo, clear_hi = lo.clear_bins(clear_bins), hi.clear_bins(clear_bins)
+    inner = room[r_lo + clear_lo:r_hi - clear_hi + 1, c0:c1]
     if inner.size == 0:
         return False
-    beside = [room[max(0, r_lo - clear_bins - width):max(0, r_lo - clear_bins + 1), c0:c1],
-              room[r_hi + clear_bins:r_hi + clear_bins + width + 1, c0:c1]]
+    beside = [room[max(0, r_lo - clear_lo - width):max(0, r_lo - clear_lo + 1), c0:c1],
+              room[r_hi + clear_hi:r_hi + clear_hi + width + 1, c0:c1]]
     outer = max(_trimmed_mean(b.sum(axis=0)) / max(b.shape[0], 1) if b.size else 0.0 for b in beside)
     density = _trimmed_mean(inner.sum(axis=0)) / inner.shape[0]
     return density > max_ratio * outer and density > 0
