@@ -24,6 +24,7 @@ from cloud2ifc.engine.stages.walls.directions import (
 )
 from cloud2ifc.engine.stages.walls.faces import (
     drop_furniture_faces,
+    drop_smeared_faces,
     extract_faces,
     face_lines,
     top_slice_usable,
@@ -54,6 +55,8 @@ from shapely.geometry import Polygon
 
 #: Bins along a face (m) at the plan stage's own cell; a sparse scan's coarser cell widens them alike.
 FACE_U_BIN_M = 0.1
+#: Bins across a face (m): FaceAccumulator's.
+FACE_V_BIN_M = 0.01
 #: How far beyond a family's faces its arrays reach (m), on top of half the merge gap: a merge or a
 #: look behind a face must find its points there.
 REGION_REACH_BEYOND_MERGE_M = 1.0
@@ -93,6 +96,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         return StageResult({"walls": []}, {}, warnings)
     # a sparse scan puts fewer points on every face: the point counts below follow its spacing
     scale = count_scale(frame.point_spacing_m)
+    noise_m = frame.surface_noise_m   # the scan's noise: tolerances that clear a surface's own points follow it
     dominant = frame.dominant_direction_deg
     labels, families, extents, occupied, diag = [], [], [], [], {}
     for storey in storeys:
@@ -126,7 +130,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     sparse_factor = max(1, int(round(grid.cell_m / params.plan.cell_m)))
     # the slice that shows a line reaching the ceiling lies below the ceiling's own points, which
     # reach NOISE_TAIL_SIGMAS of the scan's noise down (a handheld's few cm): else every line reaches it
-    lowered = max(0.0, NOISE_TAIL_SIGMAS * frame.surface_noise_m - TOP_CLEAR_M)
+    lowered = max(0.0, NOISE_TAIL_SIGMAS * noise_m - TOP_CLEAR_M)
     acc = FaceAccumulator(grid, surfaces.histogram, storeys, labels, families, extents,
                           u_bin_m=FACE_U_BIN_M * sparse_factor, top_below_ceiling_m=p.top_below_ceiling_m + lowered,
                           top_clear_m=TOP_CLEAR_M + lowered,
@@ -163,6 +167,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 candidates[k].append((lines, extract_faces(arr, frame, k, lines, p.min_face_length_m,
                                                            p.min_height_fraction, min_top_fraction=0.0,
                                                            points_per_slice=FACE_POINTS_PER_SLICE * scale)))
+        candidates = drop_smeared_faces(candidates, FACE_V_BIN_M, noise_m, NOISE_TAIL_SIGMAS)
         # walls reach the ceiling, furniture does not; a scan whose faces are hardly ever seen just
         # below the ceiling (a sagging or unseen ceiling) cannot tell them apart that way
         use_top = top_slice_usable([f for per_region in candidates for _, faces in per_region for f in faces],

@@ -41,7 +41,8 @@ class Face:
 
     def as_dict(self, frame: FamilyFrame) -> dict:
         return {"family": self.family, "v": self.v, "u0": self.u0, "u1": self.u1, "support": self.support,
-                "side": self.side, "start": frame.xy(self.u0, self.v).tolist(),
+                "side": self.side, "top_slice": self.top_slice, "top_fraction": self.top_fraction,
+                "spread_bins": self.spread_bins, "start": frame.xy(self.u0, self.v).tolist(),
                 "end": frame.xy(self.u1, self.v).tolist()}
 
 
@@ -199,6 +200,19 @@ def _pool_sparse_columns(bits: np.ndarray, top: np.ndarray, along: np.ndarray, p
         take = (want > k - 2) & allowed
         out_bits[take], out_top[take] = pooled_bits[take], pooled_top[take]
     return out_bits, out_top
+
+
+def drop_smeared_faces(candidates: list[list[tuple[np.ndarray, list[Face]]]], v_bin_m: float, noise_m: float,
+                       sigmas: float = 3.5, min_spread_m: float = 0.04) -> list[list[tuple[np.ndarray, list[Face]]]]:
+    """A storey's candidates (per family, per region: (lines, faces)) less the faces spread across
+    their line (`Face.spread_bins`) more than `sigmas` times the scan's measured noise `noise_m`
+    (core.noise.surface_noise: the spread of its floors and ceilings) and more than
+    `min_spread_m`: drift and range widen a wall's face beyond its floor's spread, but a wall of
+    another direction crossing the line at an angle, or clutter, makes a wider smear along it,
+    which is no face of this direction."""
+    limit = max(min_spread_m, sigmas * noise_m) / v_bin_m
+    return [[(lines, [f for f in found if f.spread_bins <= limit]) for lines, found in per_region]
+            for per_region in candidates]
 
 
 def top_slice_usable(faces: list[Face], min_top_fraction: float = 0.5) -> bool:
