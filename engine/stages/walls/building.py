@@ -25,6 +25,7 @@ from cloud2ifc.engine.stages.walls.directions import (
 from cloud2ifc.engine.stages.walls.faces import (
     drop_furniture_faces,
     drop_smeared_faces,
+    merge_doubled_faces,
     extract_faces,
     face_lines,
     top_slice_usable,
@@ -186,6 +187,10 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 if use_top:
                     faces = [f for f in faces if f.top_fraction >= p.min_top_fraction]
                 faces = drop_furniture_faces(faces, arr, frame, lines)
+                if walked and level.ceiling is not None:
+                    faces = [_room_side_by_ceiling(f, frame, level.ceiling.mask, sgrid) for f in faces]
+                # one surface doubled by the trajectory's drift is one face: the copies' noise tails meet
+                faces = merge_doubled_faces(faces, frame, 2 * NOISE_TAIL_SIGMAS * noise_m)
                 pieces, leftovers = pair_faces(faces, p.min_thickness_m, p.max_thickness_m, p.min_face_length_m,
                                                arr.counts, frame, arr.room, p.max_solid_thickness_m)
 
@@ -484,6 +489,25 @@ def _walked(rays) -> bool:
     once: a mobile scanner's walk, a merged export); False when every scan has one station, the
     file's (a TLS's own, which may stand outside too) or estimated, or there are no rays."""
     return rays is not None and bool((rays.stations.estimated & np.isnan(rays.stations.positions[:, 0])).any())
+
+
+def _room_side_by_ceiling(face, frame, ceiling: np.ndarray, grid, probe_m: float = 0.15, step_m: float = 0.5,
+                          min_share: float = 0.5):
+    """`face` with its open side where the ceiling (`ceiling`, the storey's ceiling cells on
+    `grid`) lies over one side only, `probe_m` beyond the face's own points, at `min_share` of the
+    points every `step_m` along it and nowhere on the other side: a room lies under a ceiling,
+    the terrain outside under the sky. On a walked scan the floor points cannot tell: the walk
+    stands outside the entrance too, its terrain denser there than the floor inside."""
+    us = np.linspace(face.u0, face.u1, max(1, int(round((face.u1 - face.u0) / step_m))) + 2)[1:-1]
+    reach = face.clear_bins() * frame.v_bin_m + probe_m
+    share = []
+    for sign in (1, -1):
+        x, y = frame.xy(us, np.full(len(us), face.v + sign * reach))
+        share.append(float(ceiling.ravel()[clipped_cell_index(grid, x, y)].mean()))
+    for sign, mine, other in ((1, share[0], share[1]), (-1, share[1], share[0])):
+        if mine >= min_share and other == 0.0 and face.side != sign:
+            return dataclasses.replace(face, side=sign)
+    return face
 
 
 def _beyond_is_outside_along(frame, u0: float, u1: float, v: float, sign: int, inside: np.ndarray, grid,

@@ -202,6 +202,39 @@ def _pool_sparse_columns(bits: np.ndarray, top: np.ndarray, along: np.ndarray, p
     return out_bits, out_top
 
 
+def merge_doubled_faces(faces: list[Face], frame: FamilyFrame, max_gap_m: float, min_overlap: float = 0.5) -> list[Face]:
+    """Faces of one family less the copies of one surface: two faces at most `max_gap_m` apart
+    across (a few noise sigmas: a trajectory's drift puts a surface seen at two times of a walk a
+    few cm beside itself), overlapping along over `min_overlap` of the shorter and not seen from
+    opposite sides (a thin wall's two faces are), are one face: their points' mean, their
+    union along, the side either showed. Closest pairs first."""
+    faces = list(faces)
+    while True:
+        best = None
+        for i, a in enumerate(faces):
+            for j in range(i + 1, len(faces)):
+                b = faces[j]
+                gap = abs(a.v - b.v)
+                overlap = min(a.u1, b.u1) - max(a.u0, b.u0)
+                if gap <= max_gap_m and a.side * b.side >= 0 and \
+                        overlap >= min_overlap * min(a.u1 - a.u0, b.u1 - b.u0) and (best is None or gap < best[0]):
+                    best = (gap, i, j)
+        if best is None:
+            return faces
+        _, i, j = best
+        a, b = faces[i], faces[j]
+        n = a.support + b.support
+        v = (a.v * a.support + b.v * b.support) / max(n, 1)
+        length_a, length_b = a.u1 - a.u0, b.u1 - b.u0
+        merged = Face(a.family, v, min(a.u0, b.u0), max(a.u1, b.u1), n, a.side or b.side,
+                      max(a.top_slice, b.top_slice), frame.row(v),
+                      (a.top_fraction * length_a + b.top_fraction * length_b) / max(length_a + length_b, 1e-9),
+                      # the two copies' spread about their common mean
+                      float(np.sqrt((a.support * (a.spread_bins ** 2 + ((a.v - v) / frame.v_bin_m) ** 2)
+                                     + b.support * (b.spread_bins ** 2 + ((b.v - v) / frame.v_bin_m) ** 2)) / max(n, 1))))
+        faces = [f for k, f in enumerate(faces) if k not in (i, j)] + [merged]
+
+
 def drop_smeared_faces(candidates: list[list[tuple[np.ndarray, list[Face]]]], v_bin_m: float, noise_m: float,
                        sigmas: float = 3.5, min_spread_m: float = 0.04) -> list[list[tuple[np.ndarray, list[Face]]]]:
     """A storey's candidates (per family, per region: (lines, faces)) less the faces spread across
