@@ -47,6 +47,7 @@ from cloud2ifc.engine.stages.walls.merging import (
     gap_shows_wall,
     merge_collinear,
 )
+from cloud2ifc.engine.stages.preprocess import NOISY_SCAN_M
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
 from cloud2ifc.engine.stages.walls.evidence import ray_free_space, scan_stations, station_storeys
 from cloud2ifc.engine.stages.walls.freespace import free_space_walls, onto_walls_above_or_below, station_reach
@@ -71,6 +72,9 @@ FACE_POINTS_PER_SLICE = 2.0
 FREE_SPACE_MIN_RAYS = 2.0
 #: Points sampled to tell how far and in which directions each station saw (freespace.station_reach).
 REACH_SAMPLE_POINTS = 400_000
+#: A piece of a family other than the main directions runs on along the building's edge only where
+#: the edge runs within this angle (deg) of it.
+STRAY_EDGE_ANGLE_DEG = 10.0
 #: How far below the ceiling (m) the slice showing walls reaching it ends, on a scan of a few mm of noise.
 TOP_CLEAR_M = 0.04
 #: How far beyond a one-sided face's unseen side (m) the storey's edge shows it exterior.
@@ -167,8 +171,9 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 lines = face_lines(arr.labelled, LINE_POINTS_PER_BIN * scale * p.min_face_length_m / frame.u_bin_m)
                 candidates[k].append((lines, extract_faces(arr, frame, k, lines, p.min_face_length_m,
                                                            p.min_height_fraction, min_top_fraction=0.0,
-                                                           points_per_slice=FACE_POINTS_PER_SLICE * scale)))
-        candidates = drop_smeared_faces(candidates, FACE_V_BIN_M, noise_m, NOISE_TAIL_SIGMAS)
+                                                           points_per_slice=FACE_POINTS_PER_SLICE * scale,
+                                                           reach_m=NOISE_TAIL_SIGMAS * noise_m)))
+        candidates = drop_smeared_faces(candidates, FACE_V_BIN_M, noise_m, NOISE_TAIL_SIGMAS, NOISY_SCAN_M)
         # walls reach the ceiling, furniture does not; a scan whose faces are hardly ever seen just
         # below the ceiling (a sagging or unseen ceiling) cannot tell them apart that way
         use_top = top_slice_usable([f for per_region in candidates for _, faces in per_region for f in faces],
@@ -240,7 +245,9 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                                                        gap_is_wall=gap_is_wall if use_top else None,
                                                        thickness_range_m=(p.min_thickness_m, p.max_thickness_m)))
                 # the building's edge carries a façade on across glazing and a gable down to its low ends
-                merged = extend_along_outline(merged, frames[k], edge_polygon)
+                merged = extend_along_outline(merged, frames[k], edge_polygon,
+                                              max_angle_deg=None if _is_main(frames[k].angle_deg, dominant, p)
+                                              else STRAY_EDGE_ANGLE_DEG)
                 drafts += to_drafts(drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
         drafts = _standing_on(drafts, on_plan[s_index], sgrid)
         if p.select_by_rooms:
@@ -250,8 +257,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
             free = _storey_free_space(level, below, (evidence, ray_free))
             found = []
             if free.mask is not None:   # walls no face was found for, where the free space ends
-                main = [k for k, f in enumerate(frames) if min(abs((f.angle_deg - dominant - a + 90.0) % 180.0 - 90.0)
-                                                               for a in (0.0, 90.0)) <= 2 * p.angle_tolerance_deg]
+                main = [k for k, f in enumerate(frames) if _is_main(f.angle_deg, dominant, p)]
                 found, diag[storey.id]["free_space"] = free_space_walls(
                     drafts, free.mask, sgrid, frames, main, rays.reach, rays.in_storey(s_index, sgrid),
                     p.default_exterior_thickness_m)
@@ -489,6 +495,12 @@ def _walked(rays) -> bool:
     once: a mobile scanner's walk, a merged export); False when every scan has one station, the
     file's (a TLS's own, which may stand outside too) or estimated, or there are no rays."""
     return rays is not None and bool((rays.stations.estimated & np.isnan(rays.stations.positions[:, 0])).any())
+
+
+def _is_main(angle_deg: float, dominant_deg: float, p) -> bool:
+    """Whether a family's direction is one of the building's two main ones (the dominant direction
+    or square to it, within twice `p.angle_tolerance_deg`)."""
+    return min(abs((angle_deg - dominant_deg - a + 90.0) % 180.0 - 90.0) for a in (0.0, 90.0)) <= 2 * p.angle_tolerance_deg
 
 
 def _room_side_by_ceiling(face, frame, ceiling: np.ndarray, grid, probe_m: float = 0.15, step_m: float = 0.5,

@@ -20,8 +20,10 @@ class Face:
     points; side: +1 when it was seen from +v (open space there), -1 from -v, 0 unknown;
     top_slice: the highest band slice it typically reaches; row: its v bin; top_fraction: the share
     of its length seen in the slice just below the ceiling; spread_bins: the standard deviation of
-    its points across (v bins, `face_spread_bins`: range noise, drift), which its neighbourhood
-    tests keep clear of (a face's own points are neither the room beside it nor a wall's inside)."""
+    its points across (v bins, `face_spread_bins`: range noise, drift); reach_bins: how far its own
+    points reach from its line (v bins: the scan's noise tails, and a doubled face's copies), which
+    its neighbourhood tests keep clear of (a face's own points are neither the room beside it nor
+    a wall's inside)."""
 
     family: int
     v: float
@@ -33,11 +35,12 @@ class Face:
     row: int = 0
     top_fraction: float = 1.0
     spread_bins: float = 0.0
+    reach_bins: float = 0.0
 
-    def clear_bins(self, least: int = 3, sigmas: float = 3.0) -> int:
-        """Bins beside the face's line its own points reach: `sigmas` standard deviations of its
-        spread, at least `least` (a tripod scanner's few millimetres)."""
-        return max(least, int(np.ceil(sigmas * self.spread_bins)))
+    def clear_bins(self, least: int = 3) -> int:
+        """Bins beside the face's line its own points reach (`reach_bins`), at least `least` (a
+        tripod scanner's few millimetres)."""
+        return max(least, int(np.ceil(self.reach_bins)))
 
     def as_dict(self, frame: FamilyFrame) -> dict:
         return {"family": self.family, "v": self.v, "u0": self.u0, "u1": self.u1, "support": self.support,
@@ -74,7 +77,8 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
                   min_face_length_m: float = 0.3, min_height_fraction: float = 0.6, bridge_m: float = 0.2,
                   strip_half_bins: int = 2, probe_bins: tuple[int, int] = (3, 25),
                   min_top_fraction: float = 0.5, min_solid_fraction: float = 0.7,
-                  max_strip_half_bins: int = 4, points_per_slice: float = 2.0, max_pool_m: float = 0.6) -> list[Face]:
+                  max_strip_half_bins: int = 4, points_per_slice: float = 2.0, max_pool_m: float = 0.6,
+                  reach_m: float = 0.0) -> list[Face]:
     """Face segments along the candidate lines `rows`: the stretches of u bins whose strip (the line
     +- `strip_half_bins` v bins) holds points in at least `min_height_fraction` of the band's z
     slices (all band points, so faces run up to the walls they meet), gaps up to `bridge_m`
@@ -94,7 +98,9 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
     hold, the strip widens to the rows around the line holding at least half its peak count (at
     most `max_strip_half_bins`, and short of halfway to the next line), and each sparse column's
     slices are pooled over as many neighbouring columns as make up that count (at most
-    `max_pool_m` wide): a solid face seen that sparsely still fills the band's slices."""
+    `max_pool_m` wide): a solid face seen that sparsely still fills the band's slices.
+    `reach_m`: how far a face's own points reach from its line (the scan's noise tails): the side
+    probe starts beyond them."""
     need = int(np.ceil(min_height_fraction * arr.n_slices - 1e-9))
     bridge = int(round(bridge_m / frame.u_bin_m))
     min_bins = int(np.ceil(min_face_length_m / frame.u_bin_m - 1e-9))
@@ -128,7 +134,7 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
             v = float((arr.sum_v[rsl, a:b] + arr.counts[rsl, a:b] * base).sum() / n)
             face = Face(family, v, frame.u0 + a * frame.u_bin_m, frame.u0 + b * frame.u_bin_m, n, 0,
                         int(np.median(_top_slice(bits[a:b][solid[a:b]]))), frame.row(v), top_fraction,
-                        face_spread_bins(arr.counts, frame.row(v), a, b))
+                        face_spread_bins(arr.counts, frame.row(v), a, b), reach_m / frame.v_bin_m)
             # the wall's own foot and head (below and above the band) are "room" points spread
             # as its face is: the probe starts beyond them
             face.side = _seen_side(arr.room, face.row, a, b, (face.clear_bins(probe_bins[0]), probe_bins[1]),
@@ -229,21 +235,25 @@ def merge_doubled_faces(faces: list[Face], frame: FamilyFrame, max_gap_m: float,
         merged = Face(a.family, v, min(a.u0, b.u0), max(a.u1, b.u1), n, a.side or b.side,
                       max(a.top_slice, b.top_slice), frame.row(v),
                       (a.top_fraction * length_a + b.top_fraction * length_b) / max(length_a + length_b, 1e-9),
-                      # the two copies' spread about their common mean
+                      # the two copies' spread about their common mean; their points reach as far as either's
                       float(np.sqrt((a.support * (a.spread_bins ** 2 + ((a.v - v) / frame.v_bin_m) ** 2)
-                                     + b.support * (b.spread_bins ** 2 + ((b.v - v) / frame.v_bin_m) ** 2)) / max(n, 1))))
+                                     + b.support * (b.spread_bins ** 2 + ((b.v - v) / frame.v_bin_m) ** 2)) / max(n, 1))),
+                      max(a.reach_bins + abs(a.v - v) / frame.v_bin_m, b.reach_bins + abs(b.v - v) / frame.v_bin_m))
         faces = [f for k, f in enumerate(faces) if k not in (i, j)] + [merged]
 
 
 def drop_smeared_faces(candidates: list[list[tuple[np.ndarray, list[Face]]]], v_bin_m: float, noise_m: float,
-                       sigmas: float = 3.5, min_spread_m: float = 0.04) -> list[list[tuple[np.ndarray, list[Face]]]]:
+                       sigmas: float = 3.5, min_noise_m: float = 0.008) -> list[list[tuple[np.ndarray, list[Face]]]]:
     """A storey's candidates (per family, per region: (lines, faces)) less the faces spread across
     their line (`Face.spread_bins`) more than `sigmas` times the scan's measured noise `noise_m`
-    (core.noise.surface_noise: the spread of its floors and ceilings) and more than
-    `min_spread_m`: drift and range widen a wall's face beyond its floor's spread, but a wall of
-    another direction crossing the line at an angle, or clutter, makes a wider smear along it,
-    which is no face of this direction."""
-    limit = max(min_spread_m, sigmas * noise_m) / v_bin_m
+    (core.noise.surface_noise: the spread of its floors and ceilings): drift and range widen a
+    wall's face beyond its floor's spread, but a wall of another direction crossing the line at an
+    angle, or clutter, makes a wider smear along it, which is no face of this direction. On a scan
+    of less noise than `min_noise_m` (a tripod's few mm) a face's spread is the histogram's bins
+    and its sampling, not the scanner's: nothing is dropped."""
+    if noise_m < min_noise_m:
+        return candidates
+    limit = sigmas * noise_m / v_bin_m
     return [[(lines, [f for f in found if f.spread_bins <= limit]) for lines, found in per_region]
             for per_region in candidates]
 
@@ -328,9 +338,9 @@ def drop_furniture_faces(faces: list[Face], arr: FamilyArrays, frame: FamilyFram
             for r in behind:
                 _, bits, _ = _strip(arr, int(r), strip_half_bins)
                 above = (bits[c0:c1] >> (f.top_slice + 1)) > 0
-                clear = max(probe_bins[0], int(np.ceil(3.0 * face_spread_bins(arr.counts, int(r), c0, c1))))
                 if above.mean() >= min_behind_fraction and \
-                        _seen_side(arr.room, int(r), c0, c1, (clear, probe_bins[1]), arr.counts) == side:
+                        _seen_side(arr.room, int(r), c0, c1, (f.clear_bins(probe_bins[0]), probe_bins[1]),
+                                   arr.counts) == side:
                     furniture = True
                     break
         if not furniture:
