@@ -50,11 +50,12 @@ def test_a_handheld_walk_goes_in_by_the_entrance_through_every_room_and_out(smal
 def test_a_handheld_scan_gives_the_storey_and_its_walls_on_the_right_side_of_their_faces(small_building):
     """A SLAM walk (2 cm of range noise, 4 cm and 0.15 deg of drift, no stations in the file): the
     storey at its height (the surface bands follow the 1.4 cm the flat surfaces measure; at the
-    2 cm a TLS needs they did not), as many walls as the truth and every partition within 5 cm,
-    exterior walls seen from inside only with their body outside the seen face (3 of the 4 within
-    10 cm; before, a face whose points did not tell its side got its body towards the building
-    centre: 1 of 4; the entrance's facade, seen from the walk outside the door too, still is), and
-    the run says the scan is noisy and the stations were estimated."""
+    2 cm a TLS needs they did not), as many walls as the truth and every wall within 5 cm, the
+    exterior ones seen from inside only with their body outside the seen face. Before, the
+    entrance's facade (the walk also stands outside the door, where the terrain is denser than the
+    floor inside) had its body inside the room, 20 cm off, and a partition's face doubled by the
+    drift paired with itself into a 6 cm wall: 6 of 7 within 5 cm. The run says the scan is noisy
+    and the stations were estimated."""
     from cloud2ifc.engine.evaluate import matched_walls
     truth, scene = small_building
     cloud = handheld_scan(truth, HandheldSpec(seed=3, pose_step_m=0.5, angular_step_deg=4.0), scene)
@@ -63,10 +64,7 @@ def test_a_handheld_scan_gives_the_storey_and_its_walls_on_the_right_side_of_the
     b = state.building
     assert len(b.storeys) == 1 and abs(b.storeys[0].elevation) < 0.05, b.warnings
     assert len(b.walls) == len(truth.walls), b.warnings
-    partitions = {w.id for w in truth.walls if not w.is_external}
-    assert partitions <= set(matched_walls(b, truth, wall_max_offset_m=0.05).values()), b.warnings
-    exterior = {w.id for w in truth.walls if w.is_external}
-    assert len(exterior & set(matched_walls(b, truth, wall_max_offset_m=0.10).values())) >= 3, b.warnings
+    assert set(matched_walls(b, truth, wall_max_offset_m=0.05).values()) == {w.id for w in truth.walls}, b.warnings
     assert any("a noisy scan" in w for w in b.warnings), b.warnings
     assert any("stations estimated" in w for w in b.warnings), b.warnings
     assert 0.008 < state.diagnostics["preprocess"]["surface_noise_m"] < 0.03

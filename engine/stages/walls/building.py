@@ -102,6 +102,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     # a sparse scan puts fewer points on every face: the point counts below follow its spacing
     scale = count_scale(frame.point_spacing_m)
     noise_m = frame.surface_noise_m   # the scan's noise: tolerances that clear a surface's own points follow it
+    noisy = noise_m >= NOISY_SCAN_M     # a handheld's cm, not a tripod's mm: each face's own spread is measurable
     dominant = frame.dominant_direction_deg
     labels, families, extents, occupied, diag = [], [], [], [], {}
     for storey in storeys:
@@ -172,8 +173,10 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 candidates[k].append((lines, extract_faces(arr, frame, k, lines, p.min_face_length_m,
                                                            p.min_height_fraction, min_top_fraction=0.0,
                                                            points_per_slice=FACE_POINTS_PER_SLICE * scale,
-                                                           reach_m=NOISE_TAIL_SIGMAS * noise_m)))
-        candidates = drop_smeared_faces(candidates, FACE_V_BIN_M, noise_m, NOISE_TAIL_SIGMAS, NOISY_SCAN_M)
+                                                           reach_m=NOISE_TAIL_SIGMAS * noise_m,
+                                                           spread_sigmas=NOISE_TAIL_SIGMAS if noisy else 0.0)))
+        if noisy:
+            candidates = drop_smeared_faces(candidates, FACE_V_BIN_M, noise_m, NOISE_TAIL_SIGMAS)
         # walls reach the ceiling, furniture does not; a scan whose faces are hardly ever seen just
         # below the ceiling (a sagging or unseen ceiling) cannot tell them apart that way
         use_top = top_slice_usable([f for per_region in candidates for _, faces in per_region for f in faces],

@@ -78,7 +78,7 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
                   strip_half_bins: int = 2, probe_bins: tuple[int, int] = (3, 25),
                   min_top_fraction: float = 0.5, min_solid_fraction: float = 0.7,
                   max_strip_half_bins: int = 4, points_per_slice: float = 2.0, max_pool_m: float = 0.6,
-                  reach_m: float = 0.0) -> list[Face]:
+                  reach_m: float = 0.0, spread_sigmas: float = 0.0) -> list[Face]:
     """Face segments along the candidate lines `rows`: the stretches of u bins whose strip (the line
     +- `strip_half_bins` v bins) holds points in at least `min_height_fraction` of the band's z
     slices (all band points, so faces run up to the walls they meet), gaps up to `bridge_m`
@@ -99,8 +99,10 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
     most `max_strip_half_bins`, and short of halfway to the next line), and each sparse column's
     slices are pooled over as many neighbouring columns as make up that count (at most
     `max_pool_m` wide): a solid face seen that sparsely still fills the band's slices.
-    `reach_m`: how far a face's own points reach from its line (the scan's noise tails): the side
-    probe starts beyond them."""
+    `reach_m`: how far a face's own points reach from its line (the scan's noise tails), or
+    `spread_sigmas` times its own measured spread when farther (drift widens a face beyond the
+    scan's noise; 0 on a scan whose noise is below the histogram's bins): the side probe starts
+    beyond them."""
     need = int(np.ceil(min_height_fraction * arr.n_slices - 1e-9))
     bridge = int(round(bridge_m / frame.u_bin_m))
     min_bins = int(np.ceil(min_face_length_m / frame.u_bin_m - 1e-9))
@@ -132,9 +134,10 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
                 continue
             base = frame.v0 + np.arange(rsl.start, rsl.stop)[:, None] * frame.v_bin_m
             v = float((arr.sum_v[rsl, a:b] + arr.counts[rsl, a:b] * base).sum() / n)
+            spread = face_spread_bins(arr.counts, frame.row(v), a, b)
             face = Face(family, v, frame.u0 + a * frame.u_bin_m, frame.u0 + b * frame.u_bin_m, n, 0,
                         int(np.median(_top_slice(bits[a:b][solid[a:b]]))), frame.row(v), top_fraction,
-                        face_spread_bins(arr.counts, frame.row(v), a, b), reach_m / frame.v_bin_m)
+                        spread, max(reach_m / frame.v_bin_m, spread_sigmas * spread))
             # the wall's own foot and head (below and above the band) are "room" points spread
             # as its face is: the probe starts beyond them
             face.side = _seen_side(arr.room, face.row, a, b, (face.clear_bins(probe_bins[0]), probe_bins[1]),
@@ -243,16 +246,14 @@ def merge_doubled_faces(faces: list[Face], frame: FamilyFrame, max_gap_m: float,
 
 
 def drop_smeared_faces(candidates: list[list[tuple[np.ndarray, list[Face]]]], v_bin_m: float, noise_m: float,
-                       sigmas: float = 3.5, min_noise_m: float = 0.008) -> list[list[tuple[np.ndarray, list[Face]]]]:
+                       sigmas: float = 3.5) -> list[list[tuple[np.ndarray, list[Face]]]]:
     """A storey's candidates (per family, per region: (lines, faces)) less the faces spread across
     their line (`Face.spread_bins`) more than `sigmas` times the scan's measured noise `noise_m`
     (core.noise.surface_noise: the spread of its floors and ceilings): drift and range widen a
     wall's face beyond its floor's spread, but a wall of another direction crossing the line at an
-    angle, or clutter, makes a wider smear along it, which is no face of this direction. On a scan
-    of less noise than `min_noise_m` (a tripod's few mm) a face's spread is the histogram's bins
-    and its sampling, not the scanner's: nothing is dropped."""
-    if noise_m < min_noise_m:
-        return candidates
+    angle, or clutter, makes a wider smear along it, which is no face of this direction. For noisy
+    scans only: on a tripod's few mm a face's spread is the histogram's bins and its sampling, not
+    the scanner's."""
     limit = sigmas * noise_m / v_bin_m
     return [[(lines, [f for f in found if f.spread_bins <= limit]) for lines, found in per_region]
             for per_region in candidates]
