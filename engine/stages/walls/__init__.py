@@ -12,7 +12,12 @@
    covered over most of the band's height (a wall; furniture and openings are not), with the side
    the face was seen from. `drop_furniture_faces`: a face with something seen behind it from the
    same side does not reach the band's top (a cabinet or shelf), so it is no wall.
-   Face tests are relative to the density the scan shows around the line (a far wall is sparse).
+   Face tests are relative to the density the scan shows around the line (a far wall is sparse)
+   and to the scan's measured noise (`core.noise.surface_noise`): a face's neighbourhood is read
+   beyond its own points' tails, the slice just below the ceiling lies below the ceiling's own
+   points, and on a noisy (handheld) scan a smear across a line wider than the noise allows (a wall
+   crossing at an angle) is no face, one surface doubled by drift is one face, and on a walked
+   scan the open side of a face is the one under the ceiling (the walk also stands outside).
 5. `pair_faces`: a face seen from -v and one seen from +v within the thickness limits, with nothing
    between them, make a two-sided wall (a thicker solid too when both look onto open space and no
    thinner wall shows inside it); what is left is one-sided, with the default thickness of its
