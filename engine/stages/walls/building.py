@@ -24,6 +24,8 @@ from cloud2ifc.engine.stages.walls.directions import (
 )
 from cloud2ifc.engine.stages.walls.faces import (
     drop_furniture_faces,
+    drop_smeared_faces,
+    merge_doubled_faces,
     extract_faces,
     face_lines,
     top_slice_usable,
@@ -45,6 +47,7 @@ from cloud2ifc.engine.stages.walls.merging import (
     gap_shows_wall,
     merge_collinear,
 )
+from cloud2ifc.engine.stages.preprocess import NOISY_SCAN_M
 from cloud2ifc.engine.stages.walls.pairing import one_sided_pieces, pair_faces
 from cloud2ifc.engine.stages.walls.evidence import ray_free_space, scan_stations, station_storeys
 from cloud2ifc.engine.stages.walls.freespace import free_space_walls, onto_walls_above_or_below, station_reach
@@ -54,6 +57,8 @@ from shapely.geometry import Polygon
 
 #: Bins along a face (m) at the plan stage's own cell; a sparse scan's coarser cell widens them alike.
 FACE_U_BIN_M = 0.1
+#: Bins across a face (m): FaceAccumulator's.
+FACE_V_BIN_M = 0.01
 #: How far beyond a family's faces its arrays reach (m), on top of half the merge gap: a merge or a
 #: look behind a face must find its points there.
 REGION_REACH_BEYOND_MERGE_M = 1.0
@@ -67,6 +72,13 @@ FACE_POINTS_PER_SLICE = 2.0
 FREE_SPACE_MIN_RAYS = 2.0
 #: Points sampled to tell how far and in which directions each station saw (freespace.station_reach).
 REACH_SAMPLE_POINTS = 400_000
+#: A piece of a family other than the main directions runs on along the building's edge only where
+#: the edge runs within this angle (deg) of it.
+STRAY_EDGE_ANGLE_DEG = 10.0
+#: How far below the ceiling (m) the slice showing walls reaching it ends, on a scan of a few mm of noise.
+TOP_CLEAR_M = 0.04
+#: How far beyond a one-sided face's unseen side (m) the storey's edge shows it exterior.
+EXTERIOR_PROBE_M = 0.45
 #: How far beyond the thickest wall (m) a face's sides are probed for the building's edge.
 EDGE_PROBE_BEYOND_M = 0.15
 
@@ -80,8 +92,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     family_labels image, faces, pairings, one_sided (with side evidence), top_slice_used,
     histogram_cells, footprint polygon}, stations, count_scale (the point counts' factor,
     `core.spacing.count_scale` of the spacing preprocess measured)."""
-    from cloud2ifc.engine.stages.slabs import (STOREY_WALL_REACH_M, footprint_mask, mask_outline, storey_cover,
-                                               storey_regions)
+    from cloud2ifc.engine.stages.slabs import (NOISE_TAIL_SIGMAS, STOREY_WALL_REACH_M, footprint_mask, mask_outline,
+                                               storey_cover, storey_regions)
     p = params.walls
     plan = plan_rasters
     warnings: list[str] = []
@@ -89,6 +101,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
         return StageResult({"walls": []}, {}, warnings)
     # a sparse scan puts fewer points on every face: the point counts below follow its spacing
     scale = count_scale(frame.point_spacing_m)
+    noise_m = frame.surface_noise_m   # the scan's noise: tolerances that clear a surface's own points follow it
+    noisy = noise_m >= NOISY_SCAN_M     # a handheld's cm, not a tripod's mm: each face's own spread is measurable
     dominant = frame.dominant_direction_deg
     labels, families, extents, occupied, diag = [], [], [], [], {}
     for storey in storeys:
@@ -120,8 +134,12 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
     # each family's arrays cover its walls and what a merge or a look behind a face may reach; a
     # sparse scan's coarser plan cell (see the plan stage) coarsens the bins along the faces alike
     sparse_factor = max(1, int(round(grid.cell_m / params.plan.cell_m)))
+    # the slice that shows a line reaching the ceiling lies below the ceiling's own points, which
+    # reach NOISE_TAIL_SIGMAS of the scan's noise down (a handheld's few cm): else every line reaches it
+    lowered = max(0.0, NOISE_TAIL_SIGMAS * noise_m - TOP_CLEAR_M)
     acc = FaceAccumulator(grid, surfaces.histogram, storeys, labels, families, extents,
-                          u_bin_m=FACE_U_BIN_M * sparse_factor, top_below_ceiling_m=p.top_below_ceiling_m,
+                          u_bin_m=FACE_U_BIN_M * sparse_factor, top_below_ceiling_m=p.top_below_ceiling_m + lowered,
+                          top_clear_m=TOP_CLEAR_M + lowered,
                           region_reach_m=0.5 * p.merge_gap_m + REGION_REACH_BEYOND_MERGE_M, occupied=occupied,
                           budget=MemoryBudget.of(params.io.memory_budget_gb), source=points.source)
     for chunk in points.chunks(params.io.chunk_points):
@@ -154,7 +172,11 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 lines = face_lines(arr.labelled, LINE_POINTS_PER_BIN * scale * p.min_face_length_m / frame.u_bin_m)
                 candidates[k].append((lines, extract_faces(arr, frame, k, lines, p.min_face_length_m,
                                                            p.min_height_fraction, min_top_fraction=0.0,
-                                                           points_per_slice=FACE_POINTS_PER_SLICE * scale)))
+                                                           points_per_slice=FACE_POINTS_PER_SLICE * scale,
+                                                           reach_m=NOISE_TAIL_SIGMAS * noise_m,
+                                                           spread_sigmas=NOISE_TAIL_SIGMAS if noisy else 0.0)))
+        if noisy:
+            candidates = drop_smeared_faces(candidates, FACE_V_BIN_M, noise_m, NOISE_TAIL_SIGMAS)
         # walls reach the ceiling, furniture does not; a scan whose faces are hardly ever seen just
         # below the ceiling (a sagging or unseen ceiling) cannot tell them apart that way
         use_top = top_slice_usable([f for per_region in candidates for _, faces in per_region for f in faces],
@@ -173,11 +195,19 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                 if use_top:
                     faces = [f for f in faces if f.top_fraction >= p.min_top_fraction]
                 faces = drop_furniture_faces(faces, arr, frame, lines)
+                if walked and level.ceiling is not None:
+                    faces = [_room_side_by_ceiling(f, frame, level.ceiling.mask, sgrid) for f in faces]
+                # one surface doubled by the trajectory's drift is one face: the copies' noise tails meet
+                faces = merge_doubled_faces(faces, frame, 2 * NOISE_TAIL_SIGMAS * noise_m)
                 pieces, leftovers = pair_faces(faces, p.min_thickness_m, p.max_thickness_m, p.min_face_length_m,
                                                arr.counts, frame, arr.room, p.max_solid_thickness_m)
 
                 def thickness_of(face, u0, u1, body_sign, frame=frame):
-                    exterior = _beyond_is_outside(frame, 0.5 * (u0 + u1), face.v, body_sign, inside, sgrid)
+                    # beyond the body: outside just past an ordinary wall's thickness, or past the
+                    # thickest wall's (a thick facade's body, closed over in the storey's cover,
+                    # reaches past the first probe)
+                    exterior = any(_beyond_is_outside_along(frame, u0, u1, face.v, body_sign, inside, sgrid, probe)
+                                   for probe in (EXTERIOR_PROBE_M, p.max_thickness_m + EDGE_PROBE_BEYOND_M))
                     return p.default_exterior_thickness_m if exterior else p.default_interior_thickness_m
 
                 def side_of(face, u0, u1, frame=frame):
@@ -185,8 +215,8 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                     if walked:
                         # beyond the thickest wall on each side: outside the storey on one side only
                         # is the building's edge, which a scanner carried through the rooms saw from inside
-                        out = [_beyond_is_outside(frame, u, face.v, sign, inside, sgrid,
-                                                  p.max_thickness_m + EDGE_PROBE_BEYOND_M) for sign in (1, -1)]
+                        out = [_beyond_is_outside_along(frame, u0, u1, face.v, sign, inside, sgrid,
+                                                        p.max_thickness_m + EDGE_PROBE_BEYOND_M) for sign in (1, -1)]
                         if out[0] != out[1]:
                             return (-1 if out[0] else 1), "side not seen: a wall on the building's edge, seen " \
                                                           "from inside (a scan walked through the rooms)"
@@ -218,7 +248,9 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
                                                        gap_is_wall=gap_is_wall if use_top else None,
                                                        thickness_range_m=(p.min_thickness_m, p.max_thickness_m)))
                 # the building's edge carries a façade on across glazing and a gable down to its low ends
-                merged = extend_along_outline(merged, frames[k], edge_polygon)
+                merged = extend_along_outline(merged, frames[k], edge_polygon,
+                                              max_angle_deg=None if _is_main(frames[k].angle_deg, dominant, p)
+                                              else STRAY_EDGE_ANGLE_DEG)
                 drafts += to_drafts(drop_doubtful(merged, p.min_length_m, p.min_unseen_side_length_m), frames[k])
         drafts = _standing_on(drafts, on_plan[s_index], sgrid)
         if p.select_by_rooms:
@@ -228,8 +260,7 @@ def run(points: PointCloud, frame: ScanFrame, surfaces: SlabSurfaces, storeys: l
             free = _storey_free_space(level, below, (evidence, ray_free))
             found = []
             if free.mask is not None:   # walls no face was found for, where the free space ends
-                main = [k for k, f in enumerate(frames) if min(abs((f.angle_deg - dominant - a + 90.0) % 180.0 - 90.0)
-                                                               for a in (0.0, 90.0)) <= 2 * p.angle_tolerance_deg]
+                main = [k for k, f in enumerate(frames) if _is_main(f.angle_deg, dominant, p)]
                 found, diag[storey.id]["free_space"] = free_space_walls(
                     drafts, free.mask, sgrid, frames, main, rays.reach, rays.in_storey(s_index, sgrid),
                     p.default_exterior_thickness_m, cover=free.points,
@@ -469,6 +500,40 @@ def _walked(rays) -> bool:
     once: a mobile scanner's walk, a merged export); False when every scan has one station, the
     file's (a TLS's own, which may stand outside too) or estimated, or there are no rays."""
     return rays is not None and bool((rays.stations.estimated & np.isnan(rays.stations.positions[:, 0])).any())
+
+
+def _is_main(angle_deg: float, dominant_deg: float, p) -> bool:
+    """Whether a family's direction is one of the building's two main ones (the dominant direction
+    or square to it, within twice `p.angle_tolerance_deg`)."""
+    return min(abs((angle_deg - dominant_deg - a + 90.0) % 180.0 - 90.0) for a in (0.0, 90.0)) <= 2 * p.angle_tolerance_deg
+
+
+def _room_side_by_ceiling(face, frame, ceiling: np.ndarray, grid, probe_m: float = 0.15, step_m: float = 0.5,
+                          min_share: float = 0.5):
+    """`face` with its open side where the ceiling (`ceiling`, the storey's ceiling cells on
+    `grid`) lies over one side only, `probe_m` beyond the face's own points, at `min_share` of the
+    points every `step_m` along it and nowhere on the other side: a room lies under a ceiling,
+    the terrain outside under the sky. On a walked scan the floor points cannot tell: the walk
+    stands outside the entrance too, its terrain denser there than the floor inside."""
+    us = np.linspace(face.u0, face.u1, max(1, int(round((face.u1 - face.u0) / step_m))) + 2)[1:-1]
+    reach = face.clear_bins() * frame.v_bin_m + probe_m
+    share = []
+    for sign in (1, -1):
+        x, y = frame.xy(us, np.full(len(us), face.v + sign * reach))
+        share.append(float(ceiling.ravel()[clipped_cell_index(grid, x, y)].mean()))
+    for sign, mine, other in ((1, share[0], share[1]), (-1, share[1], share[0])):
+        if mine >= min_share and other == 0.0 and face.side != sign:
+            return dataclasses.replace(face, side=sign)
+    return face
+
+
+def _beyond_is_outside_along(frame, u0: float, u1: float, v: float, sign: int, inside: np.ndarray, grid,
+                             probe_m: float = 0.45, step_m: float = 0.5) -> bool:
+    """`_beyond_is_outside` at points every `step_m` along a face part u0..u1, by majority: one
+    probe can land where the floor runs on out of a doorway (a walked scan's entrance) or in a
+    hole of the storey's cover."""
+    us = np.linspace(u0, u1, max(1, int(round((u1 - u0) / step_m))) + 2)[1:-1]
+    return 2 * sum(_beyond_is_outside(frame, float(u), v, sign, inside, grid, probe_m) for u in us) > len(us)
 
 
 def _beyond_is_outside(frame, u: float, v: float, sign: int, inside: np.ndarray, grid, probe_m: float = 0.45) -> bool:

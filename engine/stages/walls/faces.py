@@ -19,7 +19,11 @@ class Face:
     """A straight face segment in a family frame: v (m, mean of its points), u0..u1 (m), support
     points; side: +1 when it was seen from +v (open space there), -1 from -v, 0 unknown;
     top_slice: the highest band slice it typically reaches; row: its v bin; top_fraction: the share
-    of its length seen in the slice just below the ceiling."""
+    of its length seen in the slice just below the ceiling; spread_bins: the standard deviation of
+    its points across (v bins, `face_spread_bins`: range noise, drift); reach_bins: how far its own
+    points reach from its line (v bins: the scan's noise tails, and a doubled face's copies), which
+    its neighbourhood tests keep clear of (a face's own points are neither the room beside it nor
+    a wall's inside)."""
 
     family: int
     v: float
@@ -30,10 +34,18 @@ class Face:
     top_slice: int = 0
     row: int = 0
     top_fraction: float = 1.0
+    spread_bins: float = 0.0
+    reach_bins: float = 0.0
+
+    def clear_bins(self, least: int = 3) -> int:
+        """Bins beside the face's line its own points reach (`reach_bins`), at least `least` (a
+        tripod scanner's few millimetres)."""
+        return max(least, int(np.ceil(self.reach_bins)))
 
     def as_dict(self, frame: FamilyFrame) -> dict:
         return {"family": self.family, "v": self.v, "u0": self.u0, "u1": self.u1, "support": self.support,
-                "side": self.side, "start": frame.xy(self.u0, self.v).tolist(),
+                "side": self.side, "top_slice": self.top_slice, "top_fraction": self.top_fraction,
+                "spread_bins": self.spread_bins, "start": frame.xy(self.u0, self.v).tolist(),
                 "end": frame.xy(self.u1, self.v).tolist()}
 
 
@@ -65,7 +77,8 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
                   min_face_length_m: float = 0.3, min_height_fraction: float = 0.6, bridge_m: float = 0.2,
                   strip_half_bins: int = 2, probe_bins: tuple[int, int] = (3, 25),
                   min_top_fraction: float = 0.5, min_solid_fraction: float = 0.7,
-                  max_strip_half_bins: int = 4, points_per_slice: float = 2.0, max_pool_m: float = 0.6) -> list[Face]:
+                  max_strip_half_bins: int = 4, points_per_slice: float = 2.0, max_pool_m: float = 0.6,
+                  reach_m: float = 0.0, spread_sigmas: float = 0.0) -> list[Face]:
     """Face segments along the candidate lines `rows`: the stretches of u bins whose strip (the line
     +- `strip_half_bins` v bins) holds points in at least `min_height_fraction` of the band's z
     slices (all band points, so faces run up to the walls they meet), gaps up to `bridge_m`
@@ -85,7 +98,11 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
     hold, the strip widens to the rows around the line holding at least half its peak count (at
     most `max_strip_half_bins`, and short of halfway to the next line), and each sparse column's
     slices are pooled over as many neighbouring columns as make up that count (at most
-    `max_pool_m` wide): a solid face seen that sparsely still fills the band's slices."""
+    `max_pool_m` wide): a solid face seen that sparsely still fills the band's slices.
+    `reach_m`: how far a face's own points reach from its line (the scan's noise tails), or
+    `spread_sigmas` times its own measured spread when farther (drift widens a face beyond the
+    scan's noise; 0 on a scan whose noise is below the histogram's bins): the side probe starts
+    beyond them."""
     need = int(np.ceil(min_height_fraction * arr.n_slices - 1e-9))
     bridge = int(round(bridge_m / frame.u_bin_m))
     min_bins = int(np.ceil(min_face_length_m / frame.u_bin_m - 1e-9))
@@ -117,11 +134,33 @@ def extract_faces(arr: FamilyArrays, frame: FamilyFrame, family: int, rows: np.n
                 continue
             base = frame.v0 + np.arange(rsl.start, rsl.stop)[:, None] * frame.v_bin_m
             v = float((arr.sum_v[rsl, a:b] + arr.counts[rsl, a:b] * base).sum() / n)
-            side = _seen_side(arr.room, frame.row(v), a, b, probe_bins, arr.counts)
-            top_slice = int(np.median(_top_slice(bits[a:b][solid[a:b]])))
-            faces.append(Face(family, v, frame.u0 + a * frame.u_bin_m, frame.u0 + b * frame.u_bin_m, n, side,
-                              top_slice, frame.row(v), top_fraction))
+            spread = face_spread_bins(arr.counts, frame.row(v), a, b)
+            face = Face(family, v, frame.u0 + a * frame.u_bin_m, frame.u0 + b * frame.u_bin_m, n, 0,
+                        int(np.median(_top_slice(bits[a:b][solid[a:b]]))), frame.row(v), top_fraction,
+                        spread, max(reach_m / frame.v_bin_m, spread_sigmas * spread))
+            # the wall's own foot and head (below and above the band) are "room" points spread
+            # as its face is: the probe starts beyond them
+            face.side = _seen_side(arr.room, face.row, a, b, (face.clear_bins(probe_bins[0]), probe_bins[1]),
+                                   arr.counts)
+            faces.append(face)
     return faces
+
+
+def face_spread_bins(counts: np.ndarray, row: int, c0: int, c1: int, reach_bins: int = 12) -> float:
+    """The standard deviation (v bins) of a face's points across its line at `row` (columns
+    c0..c1 of the band histogram `counts`), from the half width at half maximum of its across
+    profile within `reach_bins` (a Gaussian's HWHM is 1.18 sigma): a neighbouring face a few
+    centimetres away (a thin wall's other face) does not widen it, as a variance would."""
+    lo, hi = max(0, row - reach_bins), min(counts.shape[0], row + reach_bins + 1)
+    profile = counts[lo:hi, c0:c1].sum(axis=1).astype(np.float64)
+    if row < lo or row >= hi or profile[row - lo] <= 0:
+        return 0.0
+    centre = row - lo
+    half = profile >= 0.5 * profile[centre]
+    left, right = half[:centre][::-1], half[centre + 1:]
+    reach_left = len(left) if left.all() else int(np.argmin(left))
+    reach_right = len(right) if right.all() else int(np.argmin(right))
+    return (0.5 * (reach_left + reach_right) + 0.5) / 1.1774
 
 
 def _strip_half_width(profile: np.ndarray, row: int, rows: np.ndarray, min_half: int, max_half: int) -> int:
@@ -170,6 +209,54 @@ def _pool_sparse_columns(bits: np.ndarray, top: np.ndarray, along: np.ndarray, p
         take = (want > k - 2) & allowed
         out_bits[take], out_top[take] = pooled_bits[take], pooled_top[take]
     return out_bits, out_top
+
+
+def merge_doubled_faces(faces: list[Face], frame: FamilyFrame, max_gap_m: float, min_overlap: float = 0.5) -> list[Face]:
+    """Faces of one family less the copies of one surface: two faces at most `max_gap_m` apart
+    across (a few noise sigmas: a trajectory's drift puts a surface seen at two times of a walk a
+    few cm beside itself), overlapping along over `min_overlap` of the shorter and not seen from
+    opposite sides (a thin wall's two faces are), are one face: their points' mean, their
+    union along, the side either showed. Closest pairs first."""
+    faces = list(faces)
+    while True:
+        best = None
+        for i, a in enumerate(faces):
+            for j in range(i + 1, len(faces)):
+                b = faces[j]
+                gap = abs(a.v - b.v)
+                overlap = min(a.u1, b.u1) - max(a.u0, b.u0)
+                if gap <= max_gap_m and a.side * b.side >= 0 and \
+                        overlap >= min_overlap * min(a.u1 - a.u0, b.u1 - b.u0) and (best is None or gap < best[0]):
+                    best = (gap, i, j)
+        if best is None:
+            return faces
+        _, i, j = best
+        a, b = faces[i], faces[j]
+        n = a.support + b.support
+        v = (a.v * a.support + b.v * b.support) / max(n, 1)
+        length_a, length_b = a.u1 - a.u0, b.u1 - b.u0
+        merged = Face(a.family, v, min(a.u0, b.u0), max(a.u1, b.u1), n, a.side or b.side,
+                      max(a.top_slice, b.top_slice), frame.row(v),
+                      (a.top_fraction * length_a + b.top_fraction * length_b) / max(length_a + length_b, 1e-9),
+                      # the two copies' spread about their common mean; their points reach as far as either's
+                      float(np.sqrt((a.support * (a.spread_bins ** 2 + ((a.v - v) / frame.v_bin_m) ** 2)
+                                     + b.support * (b.spread_bins ** 2 + ((b.v - v) / frame.v_bin_m) ** 2)) / max(n, 1))),
+                      max(a.reach_bins + abs(a.v - v) / frame.v_bin_m, b.reach_bins + abs(b.v - v) / frame.v_bin_m))
+        faces = [f for k, f in enumerate(faces) if k not in (i, j)] + [merged]
+
+
+def drop_smeared_faces(candidates: list[list[tuple[np.ndarray, list[Face]]]], v_bin_m: float, noise_m: float,
+                       sigmas: float = 3.5) -> list[list[tuple[np.ndarray, list[Face]]]]:
+    """A storey's candidates (per family, per region: (lines, faces)) less the faces spread across
+    their line (`Face.spread_bins`) more than `sigmas` times the scan's measured noise `noise_m`
+    (core.noise.surface_noise: the spread of its floors and ceilings): drift and range widen a
+    wall's face beyond its floor's spread, but a wall of another direction crossing the line at an
+    angle, or clutter, makes a wider smear along it, which is no face of this direction. For noisy
+    scans only: on a tripod's few mm a face's spread is the histogram's bins and its sampling, not
+    the scanner's."""
+    limit = sigmas * noise_m / v_bin_m
+    return [[(lines, [f for f in found if f.spread_bins <= limit]) for lines, found in per_region]
+            for per_region in candidates]
 
 
 def top_slice_usable(faces: list[Face], min_top_fraction: float = 0.5) -> bool:
@@ -253,7 +340,8 @@ def drop_furniture_faces(faces: list[Face], arr: FamilyArrays, frame: FamilyFram
                 _, bits, _ = _strip(arr, int(r), strip_half_bins)
                 above = (bits[c0:c1] >> (f.top_slice + 1)) > 0
                 if above.mean() >= min_behind_fraction and \
-                        _seen_side(arr.room, int(r), c0, c1, probe_bins, arr.counts) == side:
+                        _seen_side(arr.room, int(r), c0, c1, (f.clear_bins(probe_bins[0]), probe_bins[1]),
+                                   arr.counts) == side:
                     furniture = True
                     break
         if not furniture:

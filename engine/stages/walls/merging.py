@@ -226,17 +226,30 @@ def drop_doubtful(pieces: list[WallPiece], min_length_m: float = 0.4, min_unseen
 
 
 def extend_along_outline(pieces: list[WallPiece], frame: FamilyFrame, outline: Polygon | None,
-                         probe_m: float = 0.2, step_m: float = 0.1, max_extend_m: float = 12.0) -> list[WallPiece]:
+                         probe_m: float = 0.2, step_m: float = 0.1, max_extend_m: float = 12.0,
+                         max_angle_deg: float | None = None) -> list[WallPiece]:
     """Pieces of one family with their ends moved along their line as far as the storey's floor
     `outline` (plan polygon of the scanned floor and ceiling) keeps running beside them: a point
     `probe_m` beyond one face inside it, one `probe_m` beyond the other face outside it. The
     building's edge is a wall even where the wall band shows none (a glazed façade, the low ends
     of a gable under a pitched roof). Only pieces showing that pattern at their middle are moved,
     in `step_m` steps, at most `max_extend_m`, never onto another piece of the same line (bodies
-    overlapping across it), and only halfway to one that moves towards it too."""
+    overlapping across it), and only halfway to one that moves towards it too; and, given
+    `max_angle_deg` (a family other than the building's main directions), only where the
+    outline's edge within `probe_m` of the piece's body runs within it of the piece (the principal
+    direction of its vertices: a raster outline steps along a slanted wall): a piece at an angle
+    to the edge (furniture, a stub of a stray direction) keeps the pattern for as long as the edge
+    takes to cross its band, which is no façade."""
     if outline is None or outline.is_empty:
         return pieces
     from shapely import contains_xy
+
+    boundary = outline.boundary
+    direction = frame.xy(1.0, 0.0) - frame.xy(0.0, 0.0)
+
+    def along_edge(p: WallPiece) -> bool:
+        near = WallPiece(p.family, p.v_lo - probe_m, p.v_hi + probe_m, p.u0, p.u1, True, True, 0).body(frame)
+        return max_angle_deg is None or _edge_angle_deg(boundary, near, direction) <= max_angle_deg
 
     def pattern(p: WallPiece, u: np.ndarray) -> np.ndarray:
         """Per u: +1 when the room lies beyond the high face and the outside beyond the low face, -1 the reverse, 0 neither."""
@@ -247,7 +260,7 @@ def extend_along_outline(pieces: list[WallPiece], frame: FamilyFrame, outline: P
         return out
 
     out = []
-    signs = [int(pattern(p, np.array([0.5 * (p.u0 + p.u1)]))[0]) for p in pieces]
+    signs = [int(pattern(p, np.array([0.5 * (p.u0 + p.u1)]))[0]) if along_edge(p) else 0 for p in pieces]
     for p, sign in zip(pieces, signs):
         if sign == 0:
             out.append(p)
@@ -276,3 +289,15 @@ def extend_along_outline(pieces: list[WallPiece], frame: FamilyFrame, outline: P
         out.append(WallPiece(p.family, p.v_lo, p.v_hi, u0, u1, p.seen_lo, p.seen_hi, p.support, p.external,
                              p.side_evidence, p.side_seen))
     return out
+
+
+def _edge_angle_deg(boundary, region: Polygon, direction: np.ndarray) -> float:
+    """Angle (deg, 0..90) between `direction` and the principal direction of the vertices of
+    `boundary` (an outline's rings) inside `region`; 90 when fewer than two lie inside."""
+    import shapely
+    xy = shapely.get_coordinates(boundary.intersection(region))
+    if len(xy) < 2:
+        return 90.0
+    _, _, vt = np.linalg.svd(xy - xy.mean(axis=0), full_matrices=False)
+    cos = abs(float(vt[0] @ direction)) / max(float(np.linalg.norm(direction)), 1e-12)
+    return float(np.degrees(np.arccos(min(cos, 1.0))))
