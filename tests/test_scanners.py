@@ -70,15 +70,18 @@ def test_a_handheld_scan_gives_the_storey_and_its_walls_on_the_right_side_of_the
     assert 0.008 < state.diagnostics["preprocess"]["surface_noise_m"] < 0.03
 
 
-@pytest.mark.slow
-def test_a_handheld_scan_of_two_storeys_gives_each_its_floor_and_ceiling():
-    """Two storeys walked with 2.5 cm of range noise: the ground floor's ceiling and the upper
-    floor 0.25 m above it (the slab between) are told apart, each storey's elevation and height
+@pytest.mark.parametrize("slab_m, noise_m", [pytest.param(None, 0.025, marks=pytest.mark.slow), (0.2, 0.03)])
+def test_a_handheld_scan_of_two_storeys_gives_each_its_floor_and_ceiling(slab_m, noise_m):
+    """Two storeys walked with 2.5-3 cm of range noise: the ground floor's ceiling and the upper
+    floor 0.2-0.25 m above it (the slab between) are told apart, each storey's elevation and height
     within 3 cm (before the bands followed the surfaces' spread, the ground storey reached up to
-    the upper floor: 3.34 m high for 3.09 m)."""
+    the upper floor: 3.34 m high for 3.09 m; before the two faces of a 0.2 m slab were judged as
+    such, the short probe between their wide bands was bridged and the ceiling became the floor)."""
     spec = BuildingSpec(storeys=2, seed=4, furniture=True)
+    if slab_m is not None:
+        spec = replace(spec, slab_thickness_range_m=(slab_m, slab_m))
     truth = make_building(spec)
-    cloud = handheld_scan(truth, HandheldSpec(seed=3, pose_step_m=0.8, angular_step_deg=5.0, range_noise_m=0.025),
+    cloud = handheld_scan(truth, HandheldSpec(seed=3, pose_step_m=0.8, angular_step_deg=5.0, range_noise_m=noise_m),
                           make_scene(truth, spec))
     b = run(cloud).building
     assert len(b.storeys) == 2, b.warnings

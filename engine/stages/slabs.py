@@ -230,8 +230,24 @@ class SurfaceRasters:
                 s.z, s.count = float(total / n), int(n)
         self.bridge_cut_probes(surfaces, min_probe_m, min_layer_gap_m)
 
+    def slab_faces(self, lower: int, upper: int, gap_m: float, min_slab_gap_m: float = 0.08,
+                   slab_overlap: float = 0.5, min_room_share: float = 0.05) -> bool:
+        """Whether bands `lower` and `upper`, `gap_m` apart, are the two faces of one slab (a ceiling
+        and the floor on it): at least a slab's thinnest apart, of comparable extent (the smaller
+        covers `slab_overlap` of the larger's cells), lying over each other (the smaller within
+        `slab_overlap` on the larger), and the upper one with a room on it (points just above it in
+        `min_room_share` of its cells: walls and furniture). Lamps a few centimetres under a ceiling
+        may cover as much of the plan, but nothing stands on the ceiling over them."""
+        if gap_m < min_slab_gap_m:
+            return False
+        a, b = self.on[lower] > 0, self.on[upper] > 0
+        small, large = sorted((int(a.sum()), int(b.sum())))
+        return (small >= slab_overlap * large and int((a & b).sum()) >= slab_overlap * small
+                and int((b & (self.above[upper] > 0)).sum()) >= min_room_share * int(b.sum()))
+
     def bridge_cut_probes(self, surfaces: list[Surface], min_probe_m: float = 0.05,
-                          min_layer_gap_m: float = 0.05) -> None:
+                          min_layer_gap_m: float = 0.05, min_slab_gap_m: float = 0.08,
+                          slab_overlap: float = 0.5) -> None:
         """Where the next band lies so close that a surface's near probe towards it is shorter than
         `min_probe_m` (judged on it, the surface would always look empty on that side), the probe
         on that side becomes the neighbour's near probe beyond it. A neighbour at least
@@ -242,10 +258,13 @@ class SurfaceRasters:
         not there. A nearer neighbour is the same surface spread by the registration or a slight
         tilt: its points do not count (they would make each half furniture on the other). One
         neighbour is bridged, from the near probes as counted (a chain of close bands does not
-        add up)."""
+        add up). The two faces of a slab (`slab_faces`) are not bridged: the short probe between
+        them is the slab's inside, empty (wide, noisy bands of a thin slab leave it short)."""
         n = len(surfaces)
-        cut_above = [i + 1 < n and hi - lo < min_probe_m for i, (lo, hi) in enumerate(self.bands[1])]
-        cut_below = [i > 0 and hi - lo < min_probe_m for i, (lo, hi) in enumerate(self.bands[2])]
+        faces = [i + 1 < n and self.slab_faces(i, i + 1, surfaces[i + 1].z - surfaces[i].z, min_slab_gap_m,
+                                               slab_overlap) for i in range(n)]
+        cut_above = [i + 1 < n and hi - lo < min_probe_m and not faces[i] for i, (lo, hi) in enumerate(self.bands[1])]
+        cut_below = [i > 0 and hi - lo < min_probe_m and not faces[i - 1] for i, (lo, hi) in enumerate(self.bands[2])]
 
         def through(j: int, beyond: np.ndarray, gap_m: float) -> np.ndarray:
             return beyond + self.on[j] if gap_m >= min_layer_gap_m else beyond.copy()
