@@ -236,14 +236,17 @@ class SurfaceRasters:
         and the floor on it): at least a slab's thinnest apart, of comparable extent (the smaller
         covers `slab_overlap` of the larger's cells), lying over each other (the smaller within
         `slab_overlap` on the larger), and the upper one with a room on it (points just above it in
-        `min_room_share` of its cells: walls and furniture). Lamps a few centimetres under a ceiling
-        may cover as much of the plan, but nothing stands on the ceiling over them."""
+        `min_room_share` of its cells: walls and furniture). Extent and overlap leave out the cells
+        that walls pass through (points in both full probes): every band holds the walls. Lamps a few centimetres under a
+        ceiling may cover as much of the plan, but nothing stands on the ceiling over them; desks
+        beside a split level's ceiling lie elsewhere in plan."""
         if gap_m < min_slab_gap_m:
             return False
-        a, b = self.on[lower] > 0, self.on[upper] > 0
+        a, b = ((self.on[i] > 0) & ~((self.above_full[i] > 0) & (self.below_full[i] > 0)) for i in (lower, upper))
         small, large = sorted((int(a.sum()), int(b.sum())))
+        band = self.on[upper] > 0
         return (small >= slab_overlap * large and int((a & b).sum()) >= slab_overlap * small
-                and int((b & (self.above[upper] > 0)).sum()) >= min_room_share * int(b.sum()))
+                and int((band & (self.above[upper] > 0)).sum()) >= min_room_share * int(band.sum()))
 
     def bridge_cut_probes(self, surfaces: list[Surface], min_probe_m: float = 0.05,
                           min_layer_gap_m: float = 0.05, min_slab_gap_m: float = 0.08,
