@@ -218,19 +218,16 @@ def merge_doubled_faces(faces: list[Face], frame: FamilyFrame, max_gap_m: float,
     opposite sides (a thin wall's two faces are), are one face: their points' mean, their
     union along, the side either showed. Closest pairs first."""
     faces = list(faces)
-    while True:
-        best = None
-        for i, a in enumerate(faces):
-            for j in range(i + 1, len(faces)):
-                b = faces[j]
-                gap = abs(a.v - b.v)
-                overlap = min(a.u1, b.u1) - max(a.u0, b.u0)
-                if gap <= max_gap_m and a.side * b.side >= 0 and \
-                        overlap >= min_overlap * min(a.u1 - a.u0, b.u1 - b.u0) and (best is None or gap < best[0]):
-                    best = (gap, i, j)
-        if best is None:
-            return faces
-        _, i, j = best
+    while len(faces) > 1:
+        v, u0, u1, side = (np.array([getattr(f, name) for f in faces], float) for name in ("v", "u0", "u1", "side"))
+        gap = np.abs(v[:, None] - v[None, :])
+        overlap = np.minimum(u1[:, None], u1[None, :]) - np.maximum(u0[:, None], u0[None, :])
+        shorter = np.minimum((u1 - u0)[:, None], (u1 - u0)[None, :])
+        doubled = ((gap <= max_gap_m) & (side[:, None] * side[None, :] >= 0) & (overlap >= min_overlap * shorter)
+                   & np.triu(np.ones(gap.shape, bool), 1))
+        if not doubled.any():
+            break
+        i, j = np.unravel_index(np.argmin(np.where(doubled, gap, np.inf)), gap.shape)   # closest, first in order
         a, b = faces[i], faces[j]
         n = a.support + b.support
         v = (a.v * a.support + b.v * b.support) / max(n, 1)
@@ -243,6 +240,7 @@ def merge_doubled_faces(faces: list[Face], frame: FamilyFrame, max_gap_m: float,
                                      + b.support * (b.spread_bins ** 2 + ((b.v - v) / frame.v_bin_m) ** 2)) / max(n, 1))),
                       max(a.reach_bins + abs(a.v - v) / frame.v_bin_m, b.reach_bins + abs(b.v - v) / frame.v_bin_m))
         faces = [f for k, f in enumerate(faces) if k not in (i, j)] + [merged]
+    return faces
 
 
 def drop_smeared_faces(candidates: list[list[tuple[np.ndarray, list[Face]]]], v_bin_m: float, noise_m: float,
